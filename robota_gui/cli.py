@@ -1,0 +1,62 @@
+"""The `robota-gui` command: with no sub-command it opens the window; sub-commands run headless.
+
+Each area registers its own sub-commands from a `commands.py` module, which must stay cheap to
+import (heavy imports go inside the handlers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from robota_gui import __version__
+
+#: Modules exposing `register(subparsers)`; each adds its sub-commands with a `func` default.
+COMMAND_MODULES = (
+    "robota_gui.robot.commands",
+    "robota_gui.storage.commands",
+    "robota_gui.experiments.commands",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="robota-gui",
+        description="Robota Workbench. Without a sub-command, opens the window connected to "
+        "the built-in simulated robot.",
+    )
+    parser.add_argument("--version", action="version", version=f"robota-gui {__version__}")
+    parser.add_argument("--config", help="TOML file with settings (see resources/)")
+    parser.add_argument("--port", help="robot port: 'sim', a device path or a pyserial URL")
+    parser.add_argument("--sessions", help="sessions folder (default ./sessions)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name != name:
+                raise
+            continue
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from robota_gui.config import ConfigError
+
+    try:
+        if args.command is None:
+            from robota_gui.app import run_gui
+
+            return run_gui(args)
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"robota-gui: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("robota-gui: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,187 @@
+"""The `Robot` protocol and the value types that cross it (no serial code here).
+
+Everything the rest of the app knows about a robot goes through these names, so a real
+Robota on a serial port and the simulated one are interchangeable.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Literal, Protocol, runtime_checkable
+
+Outcome = Literal["hit", "miss", "aborted"]
+
+#: Names of events a robot reports (see docs/protocol.md for the wire form).
+EVENT_KINDS = (
+    "launched",  # right arm hit the catapult; data: speed
+    "strike_started",  # left arm began its swing; data: theta1_deg, theta2_deg
+    "hit",  # hit sensor fired
+    "miss",  # ball passed with no hit
+    "trial_done",  # scripted or teleop trial finished; data: TrialResult fields
+    "estop",  # emergency stop latched (by host, button or firmware)
+    "estop_reset",
+    "watchdog",  # firmware stopped the arms because the host went silent
+    "link_lost",  # host side: the port vanished or stopped answering
+    "link_restored",
+    "error",  # any other problem, in words: data["message"]
+)
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Ranges the robot accepts; commands outside are clamped by the host driver."""
+
+    speed_min: float = 0.0
+    speed_max: float = 1.0
+    theta1_min_deg: float = -105.0
+    theta1_max_deg: float = 21.27
+    theta2_min_deg: float = -105.0
+    theta2_max_deg: float = 21.27
+    delay_max_ms: float = 2000.0
+
+    def clamp(
+        self, speed: float, theta1_deg: float, theta2_deg: float
+    ) -> tuple[float, float, float]:
+        return (
+            min(max(speed, self.speed_min), self.speed_max),
+            min(max(theta1_deg, self.theta1_min_deg), self.theta1_max_deg),
+            min(max(theta2_deg, self.theta2_min_deg), self.theta2_max_deg),
+        )
+
+
+@dataclass(frozen=True)
+class RobotIdentity:
+    """What the handshake tells about the robot."""
+
+    model: str
+    serial_number: str
+    firmware_version: str
+    protocol_version: str
+    limits: JointLimits
+    has_hit_sensor: bool
+    watchdog_ms: int
+    max_telemetry_hz: int
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """One telemetry sample. `t_robot_ms` is the robot clock; `t_host_s` is host monotonic."""
+
+    t_robot_ms: float
+    t_host_s: float
+    theta1_deg: float
+    theta2_deg: float
+    launch_arm: str  # "idle" | "launching" | "returning"
+    strike_arm: str  # "idle" | "tracking" | "striking" | "stopped"
+    is_estopped: bool
+    trial_active: bool = False
+    ball_x_m: float | None = None  # ball position for the live drawing, when in flight
+    ball_y_m: float | None = None
+
+
+@dataclass(frozen=True)
+class RobotEvent:
+    kind: str
+    t_robot_ms: float | None
+    t_host_s: float
+    trial_id: int | None = None
+    data: Mapping[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """What a robot reports a trial did. `delay_ms` is measured on the robot clock."""
+
+    trial_id: int
+    speed: float
+    delay_ms: float
+    theta1_deg: float
+    theta2_deg: float
+    outcome: Outcome
+    outcome_source: Literal["sensor", "operator", "fitness", "none"]
+    reason: str = ""
+    t_launch_ms: float | None = None
+    t_strike_ms: float | None = None
+
+
+@dataclass(frozen=True)
+class LinkStats:
+    round_trip_ms: float | None
+    telemetry_hz: float
+    n_bad_frames: int
+    n_timeouts: int
+    last_error: str
+
+
+class RobotError(Exception):
+    """A robot problem in words an operator can act on. `code` is a short stable key
+    ("port_busy", "permission", "no_reply", "not_robota", "version", "link_lost", "estop",
+    "rejected", "timeout")."""
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """A Robota, real or simulated.
+
+    Threads: every method may be called from any thread; commands are serialised by the
+    driver. Subscribers are called on the driver's reader thread and must not block.
+    Errors: commands raise `RobotError` with a plain-language message.
+    """
+
+    @property
+    def identity(self) -> RobotIdentity | None: ...
+
+    def connect(self) -> RobotIdentity:
+        """Open the link and handshake; refuses an incompatible robot with RobotError."""
+
+    def disconnect(self) -> None: ...
+
+    @property
+    def is_connected(self) -> bool: ...
+
+    def latest_state(self) -> RobotState | None:
+        """Newest telemetry sample (thread-safe, never blocks)."""
+
+    def subscribe(self, callback: Callable[[RobotEvent], None]) -> Callable[[], None]:
+        """Deliver events to `callback`; returns a function that unsubscribes."""
+
+    def home(self) -> None: ...
+
+    def stream_setpoint(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
+        """Teleoperation: move the strike arm towards these angles; returns what was sent."""
+
+    def stop_motion(self) -> None:
+        """Hold the strike arm where it is (input lost, deadman released)."""
+
+    def launch(self, speed: float) -> float:
+        """Right arm hits the catapult at `speed` (0..1); returns the speed sent."""
+
+    def start_strike(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
+        """Start the constant-speed swing to these end angles; returns what was sent."""
+
+    def run_trial(
+        self,
+        speed: float,
+        delay_ms: float,
+        theta1_deg: float,
+        theta2_deg: float,
+        timeout_s: float = 5.0,
+    ) -> TrialResult:
+        """Scripted trial timed by the robot; blocks until done. A fault gives
+        outcome="aborted" with a reason, never an exception and never a second launch."""
+
+    def emergency_stop(self) -> None: ...
+
+    def reset_stop(self) -> None: ...
+
+    def query_state(self) -> RobotState: ...
+
+    def set_telemetry_rate(self, hz: int) -> int: ...
+
+    def stats(self) -> LinkStats: ...

@@ -1,0 +1,25 @@
+"""Shared fixtures. Qt fixtures live in tests/gui/conftest.py so non-GUI tests run without Qt."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def sessions_dir(tmp_path):
+    root = tmp_path / "sessions"
+    root.mkdir()
+    return root
