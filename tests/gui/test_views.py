@@ -1,0 +1,48 @@
+"""The small drawing widgets render every state (a paint error in Qt is a crash, not a test
+failure, so each state is painted for real)."""
+
+from PySide6.QtGui import QColor
+
+from robota_gui.gui.robot_view import RobotView
+from robota_gui.gui.speed_bar import SpeedBar, speed_colour
+from robota_gui.robot import RobotState
+
+
+def test_speed_colour_runs_blue_to_red():
+    assert speed_colour(0.0).blue() > 200 and speed_colour(0.0).red() < 60
+    assert speed_colour(1.0).red() > 200 and speed_colour(1.0).blue() < 60
+
+
+def test_speed_bar_marker_follows_speed(qtbot):
+    bar = SpeedBar()
+    qtbot.addWidget(bar)
+    bar.resize(60, 244)
+    bar.set_speed(1.7)
+    assert bar.speed == 1.0
+    bar.set_speed(0.5)
+    image = bar.grab().toImage()
+    # The bar spans y = 22..222; the marker is a black line at its middle.
+    assert QColor(image.pixel(20, 122)).lightness() < 40
+    assert QColor(image.pixel(20, 60)).lightness() > 60
+
+
+def test_robot_view_draws_states(qtbot):
+    view = RobotView()
+    qtbot.addWidget(view)
+    view.resize(480, 300)
+    blank = view.grab().toImage()
+    flying = RobotState(10.0, 0.0, 0.0, 21.27, "launching", "striking", False, True, 0.5, 0.1)
+    view.set_state(flying)
+    assert view.state is flying
+    image = view.grab().toImage()
+    assert image != blank
+    # The striking arm is drawn blue while striking.
+    blues = sum(
+        1
+        for x in range(0, 480, 2)
+        for y in range(0, 300, 2)
+        if QColor(image.pixel(x, y)).name() == "#1565c0"
+    )
+    assert blues > 20
+    view.set_state(RobotState(20.0, 0.0, -105.0, 0.0, "idle", "idle", True))
+    assert view.grab().toImage() != image
