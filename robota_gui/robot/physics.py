@@ -1,14 +1,58 @@
 """Physics-like model of the ping-pong set-up: catapult, ball flight, striking arm, wear.
 
-PLACEHOLDER BODY: the interface below is fixed; the model itself is being calibrated.
-Used by the simulated firmware and, for evaluation only, as ground truth.
+Used by the simulated firmware and, for evaluation only, as ground truth (`hit_probability`).
+The constants and how each was calibrated to the paper are in docs/simulator.md.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtr
+
+#: The arm pose at which the racket crosses the ball's path (Table I of the paper:
+#: every success had theta1 ~ 0 deg and theta2 at its workspace limit 21.27 deg).
+HITTING_THETA1_DEG = 0.0
+HITTING_THETA2_DEG = 21.27
+
+#: Per-launch wear of the paper-like robot: with it one repeated strategy stops hitting
+#: after about four launches (Fig. 3), while a shifting strategy keeps hitting for a while.
+DEFAULT_WEAR_PER_LAUNCH = 0.07
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """The model's constants (docs/simulator.md says where each number comes from)."""
+
+    # Catapult: effective speed u = v * (1 - wear) + N(0, speed_noise_sd).
+    speed_noise_sd: float = 0.015
+    # Wear is the fraction of launch speed lost; it saturates at wear_max (the motor and
+    # the catapult's spring settle into a worn but working state).
+    wear_max: float = 0.2
+    # Below catapult_dead_zone the catapult gives the ball no speed at all (spring preload);
+    # below reach_speed the ball falls short of the racket.
+    catapult_dead_zone: float = 0.6
+    reach_speed: float = 0.7
+    flight_distance_m: float = 1.0
+    ball_speed_full_mps: float = 1.7  # horizontal ball speed at u = 1
+    launch_latency_ms: float = 60.0  # from the launch command to the ball leaving
+    apex_height_m: float = 0.25
+    # Ball path noise: arrival time jitter and a sideways deviation (seen from the shoulder).
+    arrival_jitter_ms: float = 50.0
+    path_deviation_sd_deg: float = 0.6
+    # Racket face half-width, as an angle of the arm around the hitting pose.
+    racket_half_width_deg: float = 1.0
+    # Striking arm: both joints move at constant speed from the rest pose.
+    rest_theta1_deg: float = 0.0
+    rest_theta2_deg: float = -60.0
+    strike_speed_deg_per_s: float = 170.0
+    strike_latency_ms: float = 20.0
+    # Timing: the racket may reach the pose up to racket_hold_ms before the ball (it holds
+    # there, then drops back) or up to ball_linger_ms after the ball crossed the racket plane.
+    racket_hold_ms: float = 350.0
+    ball_linger_ms: float = 250.0
 
 
 @dataclass(frozen=True)
@@ -18,41 +62,139 @@ class BallFlight:
     commanded_speed: float
     effective_speed: float  # after wear and motor noise
     reaches_racket: bool
-    arrival_ms: float  # time after launch when the ball crosses the racket plane
+    arrival_ms: float  # time after launch when the ball crosses the racket plane (nominal)
     window_ms: float  # half-width of the time window in which a swing can meet it
+    wear_at_launch: float = 0.0  # fraction of launch speed lost to wear at this launch
+    meet_earliest_ms: float = math.inf  # earliest racket arrival that can still hit (nominal)
+    meet_latest_ms: float = -math.inf  # latest racket arrival that can still hit (nominal)
+    ball_speed_mps: float = 0.0  # horizontal ball speed
+    lands_at_m: float = 0.0  # where a short ball hits the table (flight_distance_m if it reaches)
 
 
 class RobotaPhysics:
     """Deterministic for a seed. Not thread-safe: one firmware thread owns it."""
 
-    def __init__(self, seed: int = 0, wear_per_launch: float = 0.05) -> None:
+    def __init__(
+        self,
+        seed: int = 0,
+        wear_per_launch: float = DEFAULT_WEAR_PER_LAUNCH,
+        *,
+        params: PhysicsParams | None = None,
+    ) -> None:
+        if wear_per_launch < 0:
+            raise ValueError(f"wear_per_launch must be >= 0, not {wear_per_launch}")
         self._rng = np.random.default_rng(seed)
+        self.params = params if params is not None else PhysicsParams()
         self.wear_per_launch = wear_per_launch
         self.wear = 0.0
+        self.n_launches = 0
+
+    # --- catapult and flight -------------------------------------------------------------
+
+    def wear_after(self, wear: float, speed: float) -> float:
+        """Wear after one more launch at commanded `speed` (harder hits wear more)."""
+        p = self.params
+        v = min(max(speed, 0.0), 1.0)
+        return wear + self.wear_per_launch * v * v * max(0.0, 1.0 - wear / p.wear_max)
+
+    def arrival_ms_for(self, effective_speed: float) -> float:
+        """When a ball of this effective speed crosses the racket plane (inf if it can't)."""
+        p = self.params
+        if effective_speed <= p.reach_speed:
+            return math.inf
+        return p.launch_latency_ms + 1000.0 * p.flight_distance_m / self._ball_speed(
+            effective_speed
+        )
+
+    def _ball_speed(self, u: float) -> float:
+        p = self.params
+        return max(
+            0.0, p.ball_speed_full_mps * (u - p.catapult_dead_zone) / (1.0 - p.catapult_dead_zone)
+        )
 
     def launch(self, speed: float) -> BallFlight:
-        eff = speed * (1.0 - 0.1 * self.wear) + self._rng.normal(0.0, 0.03)
-        self.wear += self.wear_per_launch
-        reaches = eff > 0.8
-        return BallFlight(speed, eff, reaches, 300.0 + 400.0 * (1.0 - eff), 120.0)
+        """Fire the catapult at commanded speed 0..1; wears the motor (consumes randomness)."""
+        p = self.params
+        v = min(max(float(speed), 0.0), 1.0)
+        wear = self.wear
+        u = max(0.0, v * (1.0 - wear) + float(self._rng.normal(0.0, p.speed_noise_sd)))
+        self.wear = self.wear_after(wear, v)
+        self.n_launches += 1
+        s = self._ball_speed(u)
+        reaches = u > p.reach_speed
+        if reaches:
+            arrival = self.arrival_ms_for(u)
+            lands = p.flight_distance_m
+            earliest, latest = arrival - p.racket_hold_ms, arrival + p.ball_linger_ms
+        else:
+            # Range of a lob grows with the square of its speed; at reach_speed it just
+            # makes the racket plane.
+            s_reach = self._ball_speed(p.reach_speed)
+            lands = p.flight_distance_m * (s / s_reach) ** 2 if s_reach > 0 else 0.0
+            arrival = math.inf
+            earliest, latest = math.inf, -math.inf
+        return BallFlight(
+            commanded_speed=v,
+            effective_speed=u,
+            reaches_racket=reaches,
+            arrival_ms=arrival,
+            window_ms=0.5 * (p.racket_hold_ms + p.ball_linger_ms),
+            wear_at_launch=wear,
+            meet_earliest_ms=earliest,
+            meet_latest_ms=latest,
+            ball_speed_mps=s,
+            lands_at_m=lands,
+        )
+
+    # --- striking arm ----------------------------------------------------------------------
 
     def strike_duration_ms(self, theta1_deg: float, theta2_deg: float) -> float:
         """Time the constant-speed swing takes from rest to the given end angles."""
-        return 150.0
+        p = self.params
+        travel_deg = max(abs(theta1_deg - p.rest_theta1_deg), abs(theta2_deg - p.rest_theta2_deg))
+        return p.strike_latency_ms + 1000.0 * travel_deg / p.strike_speed_deg_per_s
+
+    def _pose_offset_deg(self, theta1_deg: float, theta2_deg: float) -> float:
+        return math.hypot(theta1_deg - HITTING_THETA1_DEG, theta2_deg - HITTING_THETA2_DEG)
 
     def is_hit(
         self, flight: BallFlight, strike_onset_ms: float, theta1_deg: float, theta2_deg: float
     ) -> bool:
-        """Consumes randomness (ball path noise)."""
+        """Does a swing started `strike_onset_ms` after launch hit this ball?
+
+        Consumes randomness (ball path noise): always two draws, hit or not.
+        """
+        p = self.params
+        jitter_ms = float(self._rng.normal(0.0, p.arrival_jitter_ms))
+        deviation_deg = float(self._rng.normal(0.0, p.path_deviation_sd_deg))
         if not flight.reaches_racket:
             return False
-        meet = strike_onset_ms + self.strike_duration_ms(theta1_deg, theta2_deg)
-        return abs(meet - flight.arrival_ms) < flight.window_ms and theta2_deg > 19.0
+        meet_ms = strike_onset_ms + self.strike_duration_ms(theta1_deg, theta2_deg)
+        lag_ms = meet_ms - (flight.arrival_ms + jitter_ms)
+        if not (-p.racket_hold_ms <= lag_ms <= p.ball_linger_ms):
+            return False
+        offset = self._pose_offset_deg(theta1_deg, theta2_deg)
+        return abs(offset - deviation_deg) <= p.racket_half_width_deg
+
+    # --- drawing -----------------------------------------------------------------------------
 
     def ball_position(self, flight: BallFlight, t_since_launch_ms: float) -> tuple[float, float]:
-        """Ball (x, y) in metres for drawing, racket plane at x = 1."""
-        x = min(t_since_launch_ms / max(flight.arrival_ms, 1.0), 1.5)
-        return x, 0.3 * x * (1.0 - x) * flight.effective_speed
+        """Ball (x, y) in metres for drawing: launched at x = 0, racket plane at x = 1."""
+        p = self.params
+        t_s = (t_since_launch_ms - p.launch_latency_ms) / 1000.0
+        if t_s <= 0 or flight.ball_speed_mps <= 0:
+            return 0.0, 0.0
+        x = flight.ball_speed_mps * t_s
+        span = max(flight.lands_at_m, 1e-6)
+        if x >= span and not flight.reaches_racket:
+            return span, 0.0  # fell short and lies on the table
+        # A parabolic lob whose apex scales with the distance it covers; a ball that
+        # reaches the racket keeps going past it until it drops off the far edge.
+        frac = min(x / max(span, 1e-6), 1.3)
+        y = max(0.0, 4.0 * p.apex_height_m * (span / p.flight_distance_m) * frac * (1.0 - frac))
+        return min(x, 1.3 * span), y
+
+    # --- ground truth --------------------------------------------------------------------------
 
     def hit_probability(
         self,
@@ -62,9 +204,47 @@ class RobotaPhysics:
         theta2_deg: float,
         wear: float | None = None,
     ) -> float:
-        """Ground truth for evaluation only; never sent over the wire."""
-        return 0.0
+        """Ground truth for evaluation only; never sent over the wire.
+
+        Probability that a launch at `speed` followed by a strike `delay_ms` later to
+        (theta1, theta2) hits, with the given wear (default: the current wear). It integrates
+        the same noise `launch` and `is_hit` draw, so it matches their long-run frequency.
+        """
+        p = self.params
+        w = self.wear if wear is None else wear
+        v = min(max(float(speed), 0.0), 1.0)
+        offset = self._pose_offset_deg(theta1_deg, theta2_deg)
+        pose_p = float(
+            ndtr((p.racket_half_width_deg - offset) / p.path_deviation_sd_deg)
+            - ndtr((-p.racket_half_width_deg - offset) / p.path_deviation_sd_deg)
+        )
+        if pose_p <= 0.0:
+            return 0.0
+        u = v * (1.0 - w) + p.speed_noise_sd * _NOISE_NODES
+        reaches = u > p.reach_speed
+        if not reaches.any():
+            return 0.0
+        u_ok = np.where(reaches, u, 1.0)
+        s = p.ball_speed_full_mps * (u_ok - p.catapult_dead_zone) / (1.0 - p.catapult_dead_zone)
+        arrival = p.launch_latency_ms + 1000.0 * p.flight_distance_m / s
+        meet = delay_ms + self.strike_duration_ms(theta1_deg, theta2_deg)
+        # lag = meet - arrival - jitter must lie in [-hold, linger].
+        c = meet - arrival
+        sd = p.arrival_jitter_ms
+        timing_p = ndtr((c + p.racket_hold_ms) / sd) - ndtr((c - p.ball_linger_ms) / sd)
+        return float(pose_p * np.sum(_NOISE_WEIGHTS * reaches * timing_p))
 
     def maintenance(self) -> None:
         """Resets wear, like re-tightening the catapult and re-zeroing the motors."""
         self.wear = 0.0
+
+
+def _speed_noise_grid(n: int) -> tuple[np.ndarray, np.ndarray]:
+    # A dense midpoint grid over +-6 SD rather than Gauss-Hermite: the integrand has a step
+    # at reach_speed, which polynomial quadrature handles badly.
+    x = np.linspace(-6.0, 6.0, n)
+    w = np.exp(-0.5 * x * x)
+    return x, w / w.sum()
+
+
+_NOISE_NODES, _NOISE_WEIGHTS = _speed_noise_grid(601)
