@@ -1,1 +1,42 @@
-"""learning."""
+"""The MultiDonut learner of "Learning from Failed Demonstrations in Unreliable Systems":
+a headless numpy/scipy library (no Qt, no devices), usable from a notebook or a script.
+"""
+
+from robota_gui.learning.density_grid import DensityGrid
+from robota_gui.learning.fitness_gaussian import DEFAULT_THRESHOLD, FitnessGaussian
+from robota_gui.learning.metrics import (
+    Fig7Blocks,
+    fig7_blocks,
+    measure1,
+    measure2,
+    success_rate_after,
+    third_block_rate,
+    trials_to_successes,
+)
+from robota_gui.learning.multi_donut import (
+    Hole,
+    MultiDonut,
+    MultiDonutOptions,
+    PositivePart,
+    Stage,
+)
+from robota_gui.learning.oracles import table1_fitness
+
+__all__ = [
+    "DEFAULT_THRESHOLD",
+    "DensityGrid",
+    "Fig7Blocks",
+    "FitnessGaussian",
+    "Hole",
+    "MultiDonut",
+    "MultiDonutOptions",
+    "PositivePart",
+    "Stage",
+    "fig7_blocks",
+    "measure1",
+    "measure2",
+    "success_rate_after",
+    "table1_fitness",
+    "third_block_rate",
+    "trials_to_successes",
+]

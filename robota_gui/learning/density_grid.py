@@ -1,0 +1,186 @@
+"""`DensityGrid`: the MultiDonut log-density on a regular 1-D or 2-D grid, kept up to date
+incrementally (a new hole only touches the cells within its reach), for heatmaps and sampling.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from robota_gui.learning.density import HOLE_TOLERANCE, hole_reach_sd, log_positive
+
+if TYPE_CHECKING:
+    from robota_gui.learning.multi_donut import MultiDonut
+
+
+def _cell_centres(lo: float, hi: float, n: int) -> NDArray[np.float64]:
+    edges = np.linspace(lo, hi, n + 1)
+    return 0.5 * (edges[:-1] + edges[1:])
+
+
+class DensityGrid:
+    """Unnormalised log-density of a `MultiDonut` on cell centres of a rectangle.
+
+    ``values[i, j]`` is the log-density at ``(x_centres[i], y_centres[j])``: axis 0 runs along
+    x, as pyqtgraph's ``ImageItem`` expects (for matplotlib's ``imshow`` pass ``values.T`` with
+    ``origin="lower"``). A 1-D learner gives a grid of shape ``(G,)``. Cells outside the
+    learner's bounds are ``-inf``. For a learner with more than two parameters the grid is the
+    slice through ``fixed`` (user units, one value per parameter; those on ``axes`` are ignored).
+
+    The GUI calls ``update()`` after each ``md.tell(...)`` (or on its redraw timer; it costs
+    nothing when the learner has not changed) and then redraws from ``values``. Holes are added
+    cell-window by cell-window; the positive part (cheap: a few Gaussians) is re-evaluated when
+    it changes; with forgetting on, every hole's height changes per trial, so ``update()`` then
+    re-evaluates everything.
+    """
+
+    def __init__(
+        self,
+        md: MultiDonut,
+        x_range: tuple[float, float],
+        y_range: tuple[float, float] | None = None,
+        shape: int | Sequence[int] = 256,
+        axes: Sequence[int] = (0, 1),
+        fixed: ArrayLike | None = None,
+    ) -> None:
+        self._md = md
+        dim = md.dim
+        n_axes = 1 if dim == 1 else 2
+        if n_axes == 2 and y_range is None:
+            raise ValueError("a 2-D (or higher) learner needs y_range as well as x_range")
+        axes_t = tuple(int(a) for a in axes)[:n_axes] if dim > 1 else (0,)
+        if len(set(axes_t)) != n_axes or any(not 0 <= a < dim for a in axes_t):
+            raise ValueError(f"axes must name {n_axes} distinct parameters in 0..{dim - 1}")
+        shape_t = (int(shape),) * n_axes if np.isscalar(shape) else tuple(int(s) for s in shape)
+        if len(shape_t) != n_axes or min(shape_t) < 1:
+            raise ValueError(f"shape must be {n_axes} positive cell counts, got {shape}")
+        ranges = [x_range] if n_axes == 1 else [x_range, y_range]
+        for r in ranges:
+            if r is None or not (np.isfinite(r[0]) and np.isfinite(r[1]) and r[1] > r[0]):
+                raise ValueError(f"a range must be finite with low < high, got {r}")
+        lo, width = md.bounds_low, md.bounds_width
+        if fixed is None:
+            fixed_u = np.full(dim, 0.5)
+        else:
+            fixed_arr = np.broadcast_to(np.asarray(fixed, dtype=float), (dim,))
+            fixed_u = (fixed_arr - lo) / width
+        self._axes = axes_t
+        self._shape = shape_t
+        self._other = [j for j in range(dim) if j not in axes_t]
+        self._fixed_u = fixed_u
+        self.centres: list[NDArray[np.float64]] = [
+            _cell_centres(float(r[0]), float(r[1]), n) for r, n in zip(ranges, shape_t, strict=True)
+        ]
+        self._centres_u = [
+            (c - lo[a]) / width[a] for c, a in zip(self.centres, axes_t, strict=True)
+        ]
+        inside = [(cu >= 0.0) & (cu <= 1.0) for cu in self._centres_u]
+        out_side = np.logical_not(inside[0])
+        if n_axes == 2:
+            out_side = np.logical_not(np.logical_and.outer(inside[0], inside[1]))
+        if self._other and np.any((fixed_u[self._other] < 0) | (fixed_u[self._other] > 1)):
+            out_side = np.ones(shape_t, bool)
+        self._outside = out_side
+        self._holes = np.zeros(shape_t)
+        self._positive = np.zeros(shape_t)
+        self._values = np.zeros(shape_t)
+        self._n_holes_seen = 0
+        self._hole_epoch_seen = -1
+        self._positive_version_seen = -1
+        self.update()
+
+    @property
+    def x_centres(self) -> NDArray[np.float64]:
+        return self.centres[0]
+
+    @property
+    def y_centres(self) -> NDArray[np.float64] | None:
+        return self.centres[1] if len(self.centres) > 1 else None
+
+    @property
+    def values(self) -> NDArray[np.float64]:
+        """Log-density per cell (read-only view; copy before modifying)."""
+        view = self._values.view()
+        view.flags.writeable = False
+        return view
+
+    def update(self) -> bool:
+        """Bring the grid up to date with the learner; True if anything changed."""
+        md = self._md
+        changed = False
+        if md._hole_epoch != self._hole_epoch_seen:
+            self._holes[...] = 0.0
+            self._n_holes_seen = 0
+            self._hole_epoch_seen = md._hole_epoch
+            changed = True
+        n_holes = md.n_holes
+        if n_holes > self._n_holes_seen:
+            centres, sds, heights = md._hole_arrays()
+            for k in range(self._n_holes_seen, n_holes):
+                self._add_hole(centres[k], sds[k], float(heights[k]))
+            self._n_holes_seen = n_holes
+            changed = True
+        if md._positive_version != self._positive_version_seen:
+            self._positive = self._evaluate_positive()
+            self._positive_version_seen = md._positive_version
+            changed = True
+        if changed:
+            np.add(self._positive, self._holes, out=self._values)
+            self._values[self._outside] = -np.inf
+        return changed
+
+    def recompute(self) -> None:
+        """Evaluate everything from scratch (what `update` does after a forgetting step)."""
+        self._hole_epoch_seen = -1
+        self._positive_version_seen = -1
+        self.update()
+
+    def _cell_points_u(self) -> NDArray[np.float64]:
+        dim = self._md.dim
+        if len(self._axes) == 1:
+            pts = np.tile(self._fixed_u, (self._shape[0], 1))
+            pts[:, self._axes[0]] = self._centres_u[0]
+            return pts
+        gx, gy = np.meshgrid(self._centres_u[0], self._centres_u[1], indexing="ij")
+        pts = np.tile(self._fixed_u, (gx.size, 1)).reshape(gx.size, dim)
+        pts[:, self._axes[0]] = gx.ravel()
+        pts[:, self._axes[1]] = gy.ravel()
+        return pts
+
+    def _evaluate_positive(self) -> NDArray[np.float64]:
+        pos = self._md._positive_unit()
+        if pos is None:
+            return np.zeros(self._shape)
+        weights, means, chol = pos
+        return log_positive(self._cell_points_u(), weights, means, chol).reshape(self._shape)
+
+    def _add_hole(
+        self, centre: NDArray[np.float64], sd: NDArray[np.float64], height: float
+    ) -> None:
+        # Parameters off the grid's axes scale the hole's height on this slice (separable).
+        if self._other:
+            z = (self._fixed_u[self._other] - centre[self._other]) / sd[self._other]
+            height *= float(np.exp(-0.5 * np.dot(z, z)))
+        if height < HOLE_TOLERANCE:
+            return
+        reach = float(hole_reach_sd(np.array([height]))[0])
+        factors = []
+        windows = []
+        for cu, a in zip(self._centres_u, self._axes, strict=True):
+            lo_i = int(np.searchsorted(cu, centre[a] - reach * sd[a], side="left"))
+            hi_i = int(np.searchsorted(cu, centre[a] + reach * sd[a], side="right"))
+            if hi_i <= lo_i:
+                return
+            z = (cu[lo_i:hi_i] - centre[a]) / sd[a]
+            factors.append(np.exp(-0.5 * z * z))
+            windows.append(slice(lo_i, hi_i))
+        if len(factors) == 1:
+            self._holes[windows[0]] += np.log1p(-height * factors[0])
+        else:
+            # The hole's kernel is separable: an outer product of two 1-D profiles.
+            self._holes[windows[0], windows[1]] += np.log1p(
+                np.multiply.outer(-height * factors[0], factors[1])
+            )

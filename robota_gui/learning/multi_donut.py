@@ -1,0 +1,577 @@
+"""`MultiDonut`: the paper's stochastic search (sections II.D–II.G, Algorithm 1) as an ask/tell
+learner, with its options (`MultiDonutOptions`) and value types (`Hole`, `PositivePart`, `Stage`).
+
+All internal work happens in standardised coordinates: each parameter mapped to [0, 1] by its
+bounds (the paper also scaled ΔT to [0, 1]). See docs/learning.md for every constant.
+"""
+
+from __future__ import annotations
+
+import copy
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from robota_gui.learning.density import log_holes, log_positive, positive_sample
+from robota_gui.learning.fitness_gaussian import FitnessGaussian
+
+
+class Stage(enum.StrEnum):
+    """Which branch of Algorithm 1 builds the positive part."""
+
+    EMPTY = "empty"  # nothing told yet: uniform over the bounds (the paper starts from data)
+    NO_SUCCESS = "no_success"  # Gaussian over the failed trials
+    FEW_SUCCESSES = "few_successes"  # mixture at the successes, Σ0 ∝ Σ_all
+    FITTED = "fitted"  # mixture fitted to the successes (their own spread)
+
+
+@dataclass(frozen=True)
+class Hole:
+    """One factor ``1 − height·exp(−½ (x−centre)ᵀ covariance⁻¹ (x−centre))``, user units."""
+
+    centre: NDArray[np.float64]
+    covariance: NDArray[np.float64]
+    height: float
+    trial_index: int
+    is_adaptation: bool  # a failure where success was expected: the small hole of section IV
+
+
+@dataclass(frozen=True)
+class PositivePart:
+    """The positive part ``Σ_c w_c N(x | means[c], covariance)``, user units."""
+
+    weights: NDArray[np.float64]
+    means: NDArray[np.float64]
+    covariance: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MultiDonutOptions:
+    """Constants of the learner. Lengths are in standardised units (1 = a parameter's range).
+
+    Defaults reproduce the paper's algorithm; docs/learning.md says why each value was chosen
+    and which benchmark figures it gives.
+    """
+
+    #: Hole height for a failure just outside the success threshold (a near miss) ...
+    hole_height_near: float = 0.5
+    #: ... rising with badness ``1 − fitness/threshold`` to this for a failure far away.
+    hole_height_far: float = 0.95
+    #: Hole SD = this × Euclidean distance (standardised) from the Fitness Gaussian's mean
+    #: (section IV: width proportional to that distance), kept within [min, max].
+    hole_sd_per_distance: float = 0.3
+    hole_sd_min: float = 0.01
+    hole_sd_max: float = 0.3
+    #: The small hole of section IV: a failure where the Fitness Gaussian (or an earlier success
+    #: within ``adaptation_hole_sd``) says the point succeeds.
+    adaptation_hole_height: float = 0.5
+    adaptation_hole_sd: float = 0.02
+    #: Holes when the learner has no Fitness Gaussian (e.g. a live robot with no model yet).
+    plain_hole_height: float = 0.9
+    plain_hole_sd: float = 0.05
+    #: Stage NO_SUCCESS: per-axis SD floor of the Gaussian over failures.
+    no_success_min_sd: float = 0.1
+    #: Stage FEW_SUCCESSES: Σ0 = this × Σ_all (covariance of every trial so far).
+    few_successes_cov_scale: float = 0.05
+    #: Stage FITTED: Σ0 = this × fitness-weighted covariance of the successes.
+    fitted_cov_scale: float = 0.5
+    #: Per-axis SD floor of the positive part in the success stages.
+    min_sd: float = 0.005
+    #: Successes needed for the FITTED stage (the paper's 10).
+    n_successes_to_fit: int = 10
+    #: Fitness weight floor, so a success the model rates ~0 still counts a little.
+    min_weight: float = 1e-3
+    #: Option beyond the paper: outcomes lose weight with age (hole heights and success weights
+    #: halve every this many trials). None = off (paper).
+    forget_half_life_trials: float | None = None
+    #: Rejection sampling budget per ask before switching to the exact fallback.
+    rejection_max_proposals: int = 4096
+    #: When the acceptance estimate is below 1/rejection_max_proposals, only this many
+    #: proposals are tried before the fallback (cheap probe that notices recovery).
+    collapsed_probe_proposals: int = 64
+    #: Fallback grid: cells in 1-D, cells per side in 2-D.
+    fallback_cells_1d: int = 4096
+    fallback_cells_2d: int = 256
+    #: Fallback in 3-D and 4-D: importance-resampling draws (defensive mixture proposal).
+    resample_draws: int = 8192
+
+    def __post_init__(self) -> None:
+        for name in ("hole_height_near", "hole_height_far", "adaptation_hole_height"):
+            v = getattr(self, name)
+            if not 0.0 <= v < 1.0:
+                raise ValueError(f"{name} must be in [0, 1) so the density stays positive")
+        if not 0.0 <= self.plain_hole_height < 1.0:
+            raise ValueError("plain_hole_height must be in [0, 1)")
+        for name in (
+            "hole_sd_min",
+            "hole_sd_max",
+            "adaptation_hole_sd",
+            "plain_hole_sd",
+            "no_success_min_sd",
+            "few_successes_cov_scale",
+            "fitted_cov_scale",
+            "min_sd",
+            "hole_sd_per_distance",
+        ):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0")
+        if self.hole_sd_max < self.hole_sd_min:
+            raise ValueError("hole_sd_max must be >= hole_sd_min")
+        if self.n_successes_to_fit < 1:
+            raise ValueError("n_successes_to_fit must be >= 1")
+        if self.forget_half_life_trials is not None and not self.forget_half_life_trials > 0:
+            raise ValueError("forget_half_life_trials must be > 0 or None")
+
+
+class _Rows:
+    """Append-only (n, d) float array with amortised O(1) append."""
+
+    def __init__(self, d: int) -> None:
+        self._a = np.empty((16, d))
+        self.n = 0
+
+    def append(self, row: NDArray[np.float64]) -> None:
+        if self.n == self._a.shape[0]:
+            self._a = np.concatenate([self._a, np.empty_like(self._a)])
+        self._a[self.n] = row
+        self.n += 1
+
+    @property
+    def view(self) -> NDArray[np.float64]:
+        return self._a[: self.n]
+
+
+@dataclass
+class _Told:
+    u: _Rows
+    x: _Rows
+    success: list[bool] = field(default_factory=list)
+    weight: list[float] = field(default_factory=list)  # fitness weight of successes
+
+
+class MultiDonut:
+    """Ask/tell MultiDonut learner over a box of parameters (user units, order of ``bounds``).
+
+    ``tell(x, success)`` records a trial (demonstrations are told before the first ask);
+    ``ask()`` draws the next parameters from
+    ``P(x) ∝ positive(x) · Π_k (1 − h_k exp(−½ (x−μ_k)ᵀ Σ_k⁻¹ (x−μ_k)))`` restricted to the box.
+    Deterministic for a given seed and sequence of calls; no clock, no I/O.
+    """
+
+    def __init__(
+        self,
+        bounds: Sequence[tuple[float, float]],
+        fitness: FitnessGaussian | None = None,
+        seed: int | None = None,
+        options: MultiDonutOptions | None = None,
+    ) -> None:
+        b = np.asarray(bounds, dtype=float)
+        if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] < 1:
+            raise ValueError("bounds must be a sequence of (low, high) pairs, one per parameter")
+        if not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
+            raise ValueError(f"every bound must be finite with low < high, got {b.tolist()}")
+        if fitness is not None and fitness.dim != b.shape[0]:
+            raise ValueError(
+                f"the Fitness Gaussian is {fitness.dim}-D but bounds give {b.shape[0]} parameters"
+            )
+        self._bounds = b
+        self._lo = b[:, 0].copy()
+        self._width = b[:, 1] - b[:, 0]
+        self._fitness = fitness
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+        self.options = options if options is not None else MultiDonutOptions()
+        d = b.shape[0]
+        self._told = _Told(u=_Rows(d), x=_Rows(d))
+        self._hole_c = _Rows(d)
+        self._hole_sd = _Rows(d)
+        self._hole_h0: list[float] = []
+        self._hole_trial: list[int] = []
+        self._hole_adapt: list[bool] = []
+        self._success_idx: list[int] = []
+        self._positive_version = 0
+        self._hole_epoch = 0
+        self._positive_cache: tuple | None = None
+        self._positive_cache_version = -1
+        self._fallback_grid = None
+        self._fallback_cdf: NDArray[np.float64] | None = None
+        self._acc_estimate = 1.0
+        self.acceptance_rate = math.nan
+        self.last_sampler = "none"
+        self.n_asks = 0
+        if fitness is not None:
+            self._fg_mean_u = (fitness.mean - self._lo) / self._width
+
+    # ------------------------------------------------------------------ state, read-only
+    @property
+    def dim(self) -> int:
+        return int(self._bounds.shape[0])
+
+    @property
+    def bounds(self) -> NDArray[np.float64]:
+        return self._bounds.copy()
+
+    @property
+    def bounds_low(self) -> NDArray[np.float64]:
+        return self._lo.copy()
+
+    @property
+    def bounds_width(self) -> NDArray[np.float64]:
+        return self._width.copy()
+
+    @property
+    def fitness(self) -> FitnessGaussian | None:
+        return self._fitness
+
+    @property
+    def seed(self) -> int | None:
+        return self._seed
+
+    @property
+    def n_trials(self) -> int:
+        return len(self._told.success)
+
+    @property
+    def n_successes(self) -> int:
+        return len(self._success_idx)
+
+    @property
+    def n_holes(self) -> int:
+        return len(self._hole_h0)
+
+    @property
+    def told_points(self) -> NDArray[np.float64]:
+        """(n, d) every told trial, in order, user units."""
+        return self._told.x.view.copy()
+
+    @property
+    def told_successes(self) -> NDArray[np.bool_]:
+        """(n,) outcomes of the told trials, in order."""
+        return np.array(self._told.success, dtype=bool)
+
+    @property
+    def stage(self) -> Stage:
+        if self.n_trials == 0:
+            return Stage.EMPTY
+        if self.n_successes == 0:
+            return Stage.NO_SUCCESS
+        if self.n_successes < self.options.n_successes_to_fit:
+            return Stage.FEW_SUCCESSES
+        return Stage.FITTED
+
+    @property
+    def holes(self) -> tuple[Hole, ...]:
+        """Current holes in user units (heights include forgetting, if on)."""
+        c, s, h = self._hole_arrays()
+        out = []
+        for k in range(c.shape[0]):
+            sd_user = s[k] * self._width
+            out.append(
+                Hole(
+                    centre=self._lo + c[k] * self._width,
+                    covariance=np.diag(sd_user**2),
+                    height=float(h[k]),
+                    trial_index=self._hole_trial[k],
+                    is_adaptation=self._hole_adapt[k],
+                )
+            )
+        return tuple(out)
+
+    @property
+    def positive(self) -> PositivePart | None:
+        """The positive part in user units; None while nothing is told (uniform)."""
+        pos = self._positive_unit()
+        if pos is None:
+            return None
+        w, m, chol = pos
+        cov_u = chol @ chol.T
+        scale = np.diag(self._width)
+        return PositivePart(
+            weights=w / w.sum(),
+            means=self._lo + m * self._width,
+            covariance=scale @ cov_u @ scale,
+        )
+
+    # ------------------------------------------------------------------ ask / tell
+    def tell(self, x: ArrayLike, success: bool) -> None:
+        """Record a trial at ``x`` (user units, shape (d,)) and its binary outcome."""
+        xa = np.asarray(x, dtype=float).reshape(-1)
+        if xa.size != self.dim:
+            raise ValueError(f"x must have {self.dim} values (one per bound), got {xa.size}")
+        if not np.all(np.isfinite(xa)):
+            raise ValueError(f"x must be finite, got {xa.tolist()}")
+        if not isinstance(success, bool | np.bool_):
+            raise ValueError(f"success must be True or False, got {success!r}")
+        success = bool(success)
+        u = (xa - self._lo) / self._width
+        index = self.n_trials
+        if success:
+            f = 1.0 if self._fitness is None else float(self._fitness.fitness(xa)[0])
+            self._told.weight.append(max(f, self.options.min_weight))
+            self._success_idx.append(index)
+        else:
+            self._told.weight.append(0.0)
+            self._add_hole(xa, u, index)
+        self._told.u.append(u)
+        self._told.x.append(xa)
+        self._told.success.append(success)
+        self._positive_version += 1
+        if self.options.forget_half_life_trials is not None:
+            self._hole_epoch += 1  # every height decays by one more trial
+
+    def ask(self) -> NDArray[np.float64]:
+        """Next parameters to try: ndarray (d,), inside the bounds."""
+        self.n_asks += 1
+        pos = self._positive_unit()
+        if pos is None:
+            u = self._rng.random(self.dim)
+            self.acceptance_rate = 1.0
+            self.last_sampler = "uniform"
+        else:
+            u = self._sample_unit(pos)
+        x = self._lo + u * self._width
+        # Rounding guard only (u is in [0, 1]): lo + u·width can exceed hi by one ulp.
+        return np.minimum(np.maximum(x, self._bounds[:, 0]), self._bounds[:, 1])
+
+    def log_density(self, points: ArrayLike) -> NDArray[np.float64]:
+        """(n,) unnormalised log P(x) for (n, d) points in user units; −inf outside bounds.
+
+        The constant differs from the user-unit density by the box's log volume (the work is
+        done in standardised coordinates), which does not matter unnormalised.
+        """
+        x = np.asarray(points, dtype=float)
+        if x.ndim == 1:
+            x = x.reshape(-1, 1) if self.dim == 1 else x.reshape(1, -1)
+        if x.ndim != 2 or x.shape[1] != self.dim:
+            raise ValueError(f"points must have shape (n, {self.dim}), got {x.shape}")
+        u = (x - self._lo) / self._width
+        return self._log_density_unit(u)
+
+    # ------------------------------------------------------------------ copies and replay
+    def copy(self) -> MultiDonut:
+        """Independent deep copy (state, random generator and caches)."""
+        return copy.deepcopy(self)
+
+    def at_trial(self, n: int) -> MultiDonut:
+        """A fresh learner (same settings and seed) told only the first ``n`` trials.
+
+        For a scrubber that redraws the distribution as it was after trial ``n``: the density
+        depends only on what was told, so this is exact.
+        """
+        if not 0 <= n <= self.n_trials:
+            raise ValueError(f"n must be between 0 and {self.n_trials}, got {n}")
+        return MultiDonut.replay(
+            self._told.x.view[:n],
+            self._told.success[:n],
+            bounds=self._bounds,
+            fitness=self._fitness,
+            seed=self._seed,
+            options=self.options,
+        )
+
+    @classmethod
+    def replay(
+        cls,
+        points: ArrayLike,
+        outcomes: Sequence[bool] | ArrayLike,
+        bounds: Sequence[tuple[float, float]] | ArrayLike,
+        fitness: FitnessGaussian | None = None,
+        seed: int | None = None,
+        options: MultiDonutOptions | None = None,
+    ) -> MultiDonut:
+        """A learner told ``points`` (n, d) with ``outcomes`` (n,) in order."""
+        md = cls(bounds=bounds, fitness=fitness, seed=seed, options=options)
+        pts = np.asarray(points, dtype=float).reshape(-1, md.dim)
+        outs = np.asarray(outcomes, dtype=bool).reshape(-1)
+        if pts.shape[0] != outs.size:
+            raise ValueError(f"{pts.shape[0]} points but {outs.size} outcomes")
+        for p, s in zip(pts, outs, strict=True):
+            md.tell(p, bool(s))
+        return md
+
+    # ------------------------------------------------------------------ internals
+    def _add_hole(self, x: NDArray[np.float64], u: NDArray[np.float64], index: int) -> None:
+        o = self.options
+        fg = self._fitness
+        near_success = False
+        if self._success_idx:
+            su = self._told.u.view[self._success_idx]
+            near_success = bool(np.min(np.linalg.norm(su - u, axis=1)) <= o.adaptation_hole_sd)
+        if fg is not None and bool(fg.is_success(x)[0]) or near_success:
+            h, s, adapt = o.adaptation_hole_height, o.adaptation_hole_sd, True
+        elif fg is None:
+            h, s, adapt = o.plain_hole_height, o.plain_hole_sd, False
+        else:
+            badness = 1.0 - float(fg.fitness(x)[0]) / fg.threshold
+            h = o.hole_height_near + (o.hole_height_far - o.hole_height_near) * badness
+            dist = float(np.linalg.norm(u - self._fg_mean_u))
+            s = min(max(o.hole_sd_per_distance * dist, o.hole_sd_min), o.hole_sd_max)
+            adapt = False
+        self._hole_c.append(u)
+        self._hole_sd.append(np.full(self.dim, s))
+        self._hole_h0.append(h)
+        self._hole_trial.append(index)
+        self._hole_adapt.append(adapt)
+
+    def _decay(self, trial_indices: NDArray[np.int64]) -> NDArray[np.float64]:
+        hl = self.options.forget_half_life_trials
+        if hl is None:
+            return np.ones(trial_indices.shape)
+        age = (self.n_trials - 1) - trial_indices
+        return np.exp2(-age / hl)
+
+    def _hole_arrays(self) -> tuple[NDArray, NDArray, NDArray]:
+        h = np.asarray(self._hole_h0, dtype=float)
+        if self.options.forget_half_life_trials is not None and h.size:
+            h = h * self._decay(np.asarray(self._hole_trial))
+        return self._hole_c.view, self._hole_sd.view, h
+
+    def _positive_unit(self) -> tuple[NDArray, NDArray, NDArray] | None:
+        """(weights, means, chol of the shared covariance) in standardised units, cached."""
+        if self._positive_cache_version == self._positive_version:
+            return self._positive_cache
+        self._positive_cache = self._build_positive()
+        self._positive_cache_version = self._positive_version
+        return self._positive_cache
+
+    def _build_positive(self) -> tuple[NDArray, NDArray, NDArray] | None:
+        o = self.options
+        stage = self.stage
+        d = self.dim
+        if stage is Stage.EMPTY:
+            return None
+        u_all = self._told.u.view
+        if stage is Stage.NO_SUCCESS:
+            pts = u_all
+            mean = pts.mean(axis=0, keepdims=True)
+            cov = _cov(pts, None, d)
+            cov = _floor_sd(cov, o.no_success_min_sd)
+            return np.ones(1), mean, np.linalg.cholesky(cov)
+        idx = np.asarray(self._success_idx)
+        means = u_all[idx]
+        weights = np.asarray(self._told.weight)[idx] * self._decay(idx)
+        if stage is Stage.FEW_SUCCESSES:
+            cov = o.few_successes_cov_scale * _cov(u_all, None, d)
+        else:
+            cov = o.fitted_cov_scale * _cov(means, weights, d)
+        cov = _floor_sd(cov, o.min_sd)
+        return weights, means, np.linalg.cholesky(cov)
+
+    def _log_density_unit(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        pos = self._positive_unit()
+        if pos is None:
+            out = np.zeros(u.shape[0])
+        else:
+            out = log_positive(u, *pos)
+        c, s, h = self._hole_arrays()
+        out += log_holes(u, c, s, h)
+        inside = np.all((u >= 0.0) & (u <= 1.0), axis=1)
+        out[~inside] = -np.inf
+        return out
+
+    def _sample_unit(self, pos: tuple[NDArray, NDArray, NDArray]) -> NDArray[np.float64]:
+        o = self.options
+        threshold = 1.0 / o.rejection_max_proposals
+        budget = o.rejection_max_proposals
+        if self._acc_estimate < threshold:
+            budget = o.collapsed_probe_proposals
+        c, s, h = self._hole_arrays()
+        batch = int(min(max(16, math.ceil(2.0 / max(self._acc_estimate, 1e-9))), 1024, budget))
+        proposed = 0
+        accepted = 0
+        first: NDArray[np.float64] | None = None
+        while proposed < budget and first is None:
+            n = min(batch, budget - proposed)
+            cand = positive_sample(self._rng, n, *pos)
+            proposed += n
+            inside = np.all((cand >= 0.0) & (cand <= 1.0), axis=1)
+            cand = cand[inside]
+            if cand.shape[0]:
+                log_h = log_holes(cand, c, s, h)
+                ok = np.log(self._rng.random(cand.shape[0])) < log_h
+                n_ok = int(ok.sum())
+                if n_ok:
+                    accepted += n_ok
+                    first = cand[int(np.argmax(ok))]
+            batch = min(batch * 4, 1024)
+        rate = accepted / proposed
+        self.acceptance_rate = rate
+        # Smoothed estimate used only to size batches and to notice a collapse.
+        self._acc_estimate = 0.5 * self._acc_estimate + 0.5 * rate
+        if first is not None:
+            self.last_sampler = "rejection"
+            return first
+        if self.dim <= 2:
+            self.last_sampler = "grid"
+            return self._sample_grid()
+        self.last_sampler = "resample"
+        return self._sample_resample(pos)
+
+    def _sample_grid(self) -> NDArray[np.float64]:
+        """Exact-to-the-cell inverse-CDF sampling on a fine grid over the whole box."""
+        from robota_gui.learning.density_grid import DensityGrid
+
+        o = self.options
+        if self._fallback_grid is None:
+            shape = o.fallback_cells_1d if self.dim == 1 else o.fallback_cells_2d
+            self._fallback_grid = DensityGrid(
+                self,
+                *[(float(lo), float(lo + w)) for lo, w in zip(self._lo, self._width, strict=True)],
+                shape=shape,
+            )
+        grid = self._fallback_grid
+        if grid.update() or self._fallback_cdf is None:
+            v = grid.values.ravel()
+            p = np.exp(v - np.max(v))
+            self._fallback_cdf = np.cumsum(p)
+        cdf = self._fallback_cdf
+        i = int(np.searchsorted(cdf, self._rng.random() * cdf[-1], side="right"))
+        i = min(i, cdf.size - 1)
+        shape = grid.values.shape
+        idx = np.unravel_index(i, shape)
+        # Uniform within the chosen cell: cells tile the box, so the draw stays inside it.
+        offset = self._rng.random(self.dim)
+        return np.array([(idx[j] + offset[j]) / shape[j] for j in range(self.dim)])
+
+    def _sample_resample(self, pos: tuple[NDArray, NDArray, NDArray]) -> NDArray[np.float64]:
+        """Importance resampling (3-D and up): approximate, error shrinking like 1/draws.
+
+        Proposal: half the positive mixture, half uniform on the box (a defensive mixture, so
+        regions the holes push mass into are still proposed); weights target/proposal in logs.
+        """
+        n = self.options.resample_draws
+        n_pos = int(self._rng.binomial(n, 0.5))
+        draws = np.concatenate(
+            [positive_sample(self._rng, n_pos, *pos), self._rng.random((n - n_pos, self.dim))]
+        )
+        draws = draws[np.all((draws >= 0.0) & (draws <= 1.0), axis=1)]
+        log_pos = log_positive(draws, *pos)
+        log_q = np.logaddexp(log_pos, 0.0) + np.log(0.5)
+        c, s, h = self._hole_arrays()
+        log_w = log_pos + log_holes(draws, c, s, h) - log_q
+        w = np.exp(log_w - np.max(log_w))
+        i = int(self._rng.choice(draws.shape[0], p=w / w.sum()))
+        return draws[i]
+
+
+def _cov(pts: NDArray[np.float64], weights: NDArray[np.float64] | None, d: int) -> NDArray:
+    if pts.shape[0] < 2:
+        return np.zeros((d, d))
+    if weights is None:
+        return np.atleast_2d(np.cov(pts, rowvar=False))
+    w = weights / weights.sum()
+    mean = w @ pts
+    diff = pts - mean
+    return np.atleast_2d((diff * w[:, None]).T @ diff)
+
+
+def _floor_sd(cov: NDArray[np.float64], min_sd: float) -> NDArray[np.float64]:
+    """Raise every per-axis SD to at least ``min_sd`` (keeps correlations of wide axes)."""
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    cov = cov + np.diag(np.maximum(sd, min_sd) ** 2 - sd**2)
+    # A tiny ridge keeps Cholesky working when points are collinear.
+    return cov + np.eye(cov.shape[0]) * (min_sd**2) * 1e-6
