@@ -19,5 +19,32 @@ __all__ = [
     "RobotEvent",
     "RobotIdentity",
     "RobotState",
+    "SerialRobot",
+    "SimFaults",
+    "SimulatorHandle",
     "TrialResult",
+    "list_ports",
+    "open_robot",
+    "start_embedded_simulator",
 ]
+
+
+def __getattr__(name: str):
+    # Lazy: importing the interface must not pull in pyserial (cheap `commands` imports).
+    if name == "SerialRobot":
+        from robota_gui.robot.serial_robot import SerialRobot
+
+        return SerialRobot
+    if name in ("SimFaults", "SimulatorHandle", "start_embedded_simulator"):
+        from robota_gui.robot import sim_link
+
+        return getattr(sim_link, name)
+    if name == "list_ports":
+        from robota_gui.robot.ports import list_ports
+
+        return list_ports
+    if name == "open_robot":
+        from robota_gui.robot.connect import open_robot
+
+        return open_robot
+    raise AttributeError(name)

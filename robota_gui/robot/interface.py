@@ -112,6 +112,9 @@ class LinkStats:
     n_bad_frames: int
     n_timeouts: int
     last_error: str
+    n_telemetry: int = 0  # telemetry frames received since connect
+    n_unsolicited_lost: int = 0  # TEL/EVT frames missing from the robot's sequence
+    n_reconnects: int = 0
 
 
 class RobotError(Exception):

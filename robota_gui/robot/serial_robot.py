@@ -1,0 +1,769 @@
+"""`SerialRobot`: the host-side driver for a Robota (real or simulated) over pyserial.
+
+One link thread reads and parses frames, keeps the latest state under a lock, sends the
+heartbeat the firmware watchdog needs, and reconnects with backoff; commands are written
+under a lock from any thread and matched to replies by sequence number.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import math
+import statistics
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import serial
+
+from robota_gui.robot.interface import (
+    LinkStats,
+    RobotError,
+    RobotEvent,
+    RobotIdentity,
+    RobotState,
+    TrialResult,
+)
+from robota_gui.robot.protocol import (
+    ERROR_CODES,
+    PROTOCOL_MAJOR,
+    PROTOCOL_VERSION,
+    ROBOT_MODEL,
+    capabilities,
+    event_from_frame,
+    identity_from_frame,
+    state_from_frame,
+)
+from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
+
+_READ_TIMEOUT_S = 0.01
+_BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
+#: ERR codes that map to their own RobotError code; the rest are "rejected".
+_ERR_TO_CODE = {"ESTOP": "estop", "VERSION": "version", "NO_SESSION": "link_lost"}
+
+
+@dataclass
+class _Pending:
+    verb: str
+    t_sent_s: float
+    event: threading.Event = field(default_factory=threading.Event)
+    frame: Frame | None = None
+    failure: str = ""
+    is_waited: bool = True
+
+
+@dataclass
+class _TrialWait:
+    event: threading.Event = field(default_factory=threading.Event)
+    done: Frame | None = None
+    abort_reason: str = ""
+
+
+def _host_now() -> float:
+    return time.monotonic()
+
+
+def open_error(url: str, exc: BaseException) -> RobotError:
+    """A pyserial open failure in words an operator can act on."""
+    text = str(exc)
+    code = getattr(exc, "errno", None)
+    lowered = text.lower()
+    if code in (errno.EBUSY, errno.EAGAIN) or "busy" in lowered or "exclusively lock" in lowered:
+        return RobotError(
+            "port_busy",
+            f"{url} is busy: another program (or another Robota Workbench) has it open. "
+            "Close it and try again.",
+        )
+    if (
+        code in (errno.EACCES, errno.EPERM)
+        or "permission" in lowered
+        or "access is denied" in lowered
+    ):
+        return RobotError(
+            "permission",
+            f"Permission denied opening {url}. On Linux add yourself to the 'dialout' group "
+            "(sudo usermod -aG dialout $USER), then log out and back in.",
+        )
+    if code == errno.ENOENT or "no such file" in lowered or "cannot find" in lowered:
+        return RobotError(
+            "not_found",
+            f"There is no port {url}. Is the robot plugged in and powered? "
+            "`robota-gui ports` lists the ports this computer sees.",
+        )
+    if "refused" in lowered:
+        return RobotError("not_found", f"Nothing is listening at {url}. Is the simulator running?")
+    return RobotError("link_lost", f"Could not open {url}: {text}")
+
+
+class SerialRobot:
+    """A Robota on a serial port or any pyserial URL (`/dev/ttyUSB0`, `COM3`,
+    `socket://host:port`, the pty path of the built-in simulator). Implements `Robot`."""
+
+    def __init__(
+        self,
+        url: str,
+        baudrate: int = 115200,
+        timeout_s: float = 0.5,
+        reconnect: bool = True,
+        *,
+        telemetry_hz: int = 200,
+        heartbeat_ms: float = 100.0,
+        n_retries: int = 2,
+        link_silence_s: float = 1.0,
+    ) -> None:
+        self.url = url
+        self.baudrate = baudrate
+        self.timeout_s = timeout_s
+        self.reconnect = reconnect
+        self.telemetry_hz = telemetry_hz
+        self.heartbeat_s = heartbeat_ms / 1000.0
+        self.n_retries = n_retries
+        self.link_silence_s = link_silence_s
+        self._ser: serial.SerialBase | None = None
+        self._identity: RobotIdentity | None = None
+        self._caps: frozenset[str] = frozenset()
+        self._write_lock = threading.Lock()
+        self._lock = threading.Lock()  # state, pending, trials, subscribers, stats
+        self._pending: dict[int, _Pending] = {}
+        self._trials: dict[int, _TrialWait] = {}
+        self._subscribers: list[Callable[[RobotEvent], None]] = []
+        self._latest: RobotState | None = None
+        self._seq = 0
+        self._trial_id = 0
+        self._parser = FrameParser()
+        self._n_bad_frames_before = 0
+        self._n_timeouts = 0
+        self._n_telemetry = 0
+        self._n_lost = 0
+        self._n_reconnects = 0
+        self._last_unsolicited_seq: int | None = None
+        self._tel_times: deque[float] = deque(maxlen=2000)
+        self._rtts_ms: deque[float] = deque(maxlen=500)
+        self._last_error = ""
+        self._last_tx_s = 0.0
+        self._last_rx_s = 0.0
+        self._is_connected = False
+        self._running = False
+        self._thread: threading.Thread | None = None
+        self._needs_hello = False
+
+    # ----- connection
+
+    @property
+    def identity(self) -> RobotIdentity | None:
+        return self._identity
+
+    @property
+    def is_connected(self) -> bool:
+        return self._is_connected
+
+    def connect(self) -> RobotIdentity:
+        if self._running:
+            if self._identity is None:
+                raise RobotError("link_lost", f"{self.url}: reconnecting, not ready yet")
+            return self._identity
+        ser = self._open()
+        try:
+            identity = self._handshake(ser)
+        except RobotError:
+            ser.close()
+            raise
+        self._attach(ser, identity)
+        self._running = True
+        self._thread = threading.Thread(target=self._link_loop, name="robota-link", daemon=True)
+        self._thread.start()
+        if self.telemetry_hz:
+            self.set_telemetry_rate(self.telemetry_hz)
+        return identity
+
+    def disconnect(self) -> None:
+        self._running = False
+        thread = self._thread
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=2.0)
+        self._thread = None
+        self._drop_link("disconnected by the host", emit=False)
+
+    def __enter__(self) -> SerialRobot:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
+
+    def _open(self) -> serial.SerialBase:
+        kwargs: dict[str, object] = {
+            "baudrate": self.baudrate,
+            "timeout": _READ_TIMEOUT_S,
+            "write_timeout": self.timeout_s,
+        }
+        if "://" not in self.url:
+            kwargs["exclusive"] = True  # a second program must not share the robot
+        try:
+            ser = serial.serial_for_url(self.url, **kwargs)
+        except (serial.SerialException, OSError) as exc:
+            raise open_error(self.url, exc) from None
+        except ValueError as exc:
+            raise RobotError("not_found", f"{self.url} is not a usable port: {exc}") from None
+        with contextlib.suppress(serial.SerialException, OSError):
+            ser.reset_input_buffer()  # stale bytes from before we opened it
+        return ser
+
+    def _next_seq(self) -> int:
+        with self._lock:
+            self._seq = self._seq % MAX_SEQ + 1
+            return self._seq
+
+    def _handshake(self, ser: serial.SerialBase) -> RobotIdentity:
+        """HELLO on this thread, before the link thread owns the port."""
+        parser = FrameParser()
+        n_bytes = 0
+        for _ in range(1 + self.n_retries):
+            seq = self._next_seq()
+            try:
+                ser.write(encode(seq, "HELLO", {"proto": PROTOCOL_VERSION, "host": "robota-gui"}))
+            except (serial.SerialException, OSError) as exc:
+                raise RobotError("link_lost", f"Could not write to {self.url}: {exc}") from None
+            deadline = _host_now() + self.timeout_s
+            while _host_now() < deadline:
+                try:
+                    data = ser.read(ser.in_waiting or 1)
+                except (serial.SerialException, OSError) as exc:
+                    raise RobotError("link_lost", f"{self.url} failed: {exc}") from None
+                n_bytes += len(data)
+                for frame in parser.feed(data):
+                    if frame.seq == seq and frame.verb in ("ACK", "ERR"):
+                        return self._check_hello(frame)
+        self._n_bad_frames_before += parser.n_bad_frames
+        if n_bytes and parser.n_frames == 0:
+            raise RobotError(
+                "not_robota",
+                f"The device at {self.url} sends data but does not speak the Robota protocol "
+                "(wrong port, or wrong baud rate?).",
+            )
+        raise RobotError(
+            "no_reply",
+            f"No reply from {self.url} within {self.timeout_s:.1f} s ({1 + self.n_retries} "
+            f"tries). Is the robot powered, and is the baud rate {self.baudrate}?",
+        )
+
+    def _check_hello(self, frame: Frame) -> RobotIdentity:
+        if frame.verb == "ERR":
+            if frame.get("code") == "VERSION":
+                raise RobotError(
+                    "version",
+                    f"The robot speaks protocol {frame.get('proto', '?')} but this app speaks "
+                    f"{PROTOCOL_VERSION}. Update the firmware or the app so the major "
+                    "versions match.",
+                )
+            raise RobotError(
+                "not_robota", f"The robot refused the handshake ({frame.get('code')})."
+            )
+        try:
+            identity = identity_from_frame(frame)
+        except ValueError:
+            raise RobotError("not_robota", "The robot's identity reply is malformed.") from None
+        if identity.model != ROBOT_MODEL:
+            raise RobotError(
+                "not_robota", f"The device is a '{identity.model}', not a {ROBOT_MODEL}."
+            )
+        if identity.protocol_version.partition(".")[0] != str(PROTOCOL_MAJOR):
+            raise RobotError(
+                "version",
+                f"The robot speaks protocol {identity.protocol_version} but this app speaks "
+                f"{PROTOCOL_VERSION}. Update the firmware or the app so the major versions match.",
+            )
+        self._caps = capabilities(frame)
+        return identity
+
+    def _attach(self, ser: serial.SerialBase, identity: RobotIdentity) -> None:
+        with self._lock:
+            self._n_bad_frames_before += self._parser.n_bad_frames
+            self._parser = FrameParser()
+            self._ser = ser
+            self._identity = identity
+            self._last_unsolicited_seq = None
+            self._last_rx_s = self._last_tx_s = _host_now()
+            self._is_connected = True
+
+    def _drop_link(self, reason: str, emit: bool = True) -> None:
+        with self._lock:
+            ser, self._ser = self._ser, None
+            was_connected = self._is_connected
+            self._is_connected = False
+            if emit:
+                self._last_error = reason
+            pending = list(self._pending.values())
+            self._pending.clear()
+            trials = list(self._trials.values())
+        if ser is not None:
+            with contextlib.suppress(serial.SerialException, OSError):
+                ser.close()
+        for p in pending:
+            p.failure = reason
+            p.event.set()
+        for t in trials:
+            t.abort_reason = reason
+            t.event.set()
+        if emit and was_connected:
+            self._emit("link_lost", None, None, {"message": reason})
+
+    # ----- link thread
+
+    def _link_loop(self) -> None:
+        while self._running:
+            ser = self._ser
+            if ser is None:
+                if not self.reconnect:
+                    self._running = False
+                    return
+                self._reconnect_with_backoff()
+                continue
+            try:
+                data = ser.read(ser.in_waiting or 1)
+            except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+                # TypeError/AttributeError: pyserial racing with close() on another thread.
+                if self._running:
+                    self._drop_link(f"link lost: {exc}")
+                continue
+            now = _host_now()
+            if data:
+                self._last_rx_s = now
+                with self._lock:
+                    frames = self._parser.feed(data)
+                for frame in frames:
+                    self._dispatch(frame, now)
+            if now - self._last_rx_s > self.link_silence_s:
+                self._drop_link(
+                    f"link lost: the robot has been silent for {self.link_silence_s:.1f} s"
+                )
+                continue
+            if self._needs_hello:
+                self._needs_hello = False
+                self._send_nowait("HELLO", {"proto": PROTOCOL_VERSION, "host": "robota-gui"})
+            if now - self._last_tx_s >= self.heartbeat_s:
+                self._send_nowait("PING", {})
+            self._prune_pending(now)
+
+    def _reconnect_with_backoff(self) -> None:
+        for delay_s in (*_BACKOFF_S, *([_BACKOFF_S[-1]] * 10_000)):
+            if not self._running:
+                return
+            try:
+                ser = self._open()
+            except RobotError as exc:
+                self._last_error = exc.message
+                self._sleep_while_running(delay_s)
+                continue
+            try:
+                identity = self._handshake(ser)
+            except RobotError as exc:
+                self._last_error = exc.message
+                ser.close()
+                self._sleep_while_running(delay_s)
+                continue
+            self._attach(ser, identity)
+            self._n_reconnects += 1
+            if self.telemetry_hz:
+                self._send_nowait("TELEM", {"hz": self.telemetry_hz})
+            self._emit("link_restored", None, None, {"message": f"reconnected to {self.url}"})
+            return
+
+    def _sleep_while_running(self, delay_s: float) -> None:
+        end = _host_now() + delay_s
+        while self._running and _host_now() < end:
+            time.sleep(min(0.02, delay_s))
+
+    def _prune_pending(self, now: float) -> None:
+        with self._lock:
+            stale = [
+                s
+                for s, p in self._pending.items()
+                if not p.is_waited and now - p.t_sent_s > 4 * self.timeout_s
+            ]
+            for s in stale:
+                del self._pending[s]
+
+    def _dispatch(self, frame: Frame, now: float) -> None:
+        verb = frame.verb
+        if verb in ("ACK", "ERR"):
+            self._on_reply(frame, now)
+            return
+        if verb not in ("TEL", "EVT"):
+            return
+        with self._lock:
+            last = self._last_unsolicited_seq
+            if last is not None:
+                self._n_lost += (frame.seq - last - 1) % (MAX_SEQ + 1)
+            self._last_unsolicited_seq = frame.seq
+        try:
+            if verb == "TEL":
+                state = state_from_frame(frame, now)
+                with self._lock:
+                    self._latest = state
+                    self._n_telemetry += 1
+                    self._tel_times.append(now)
+            else:
+                self._on_event(frame, now)
+        except ValueError:
+            self._n_bad_frames_before += 1
+
+    def _on_reply(self, frame: Frame, now: float) -> None:
+        with self._lock:
+            p = self._pending.get(frame.seq)
+            if p is None or frame.get("cmd") not in (None, p.verb):
+                return
+            if not p.is_waited:
+                del self._pending[frame.seq]
+            if p.frame is None:
+                self._rtts_ms.append((now - p.t_sent_s) * 1000.0)
+            p.frame = frame
+        p.event.set()
+        if p.verb == "HELLO" and frame.verb == "ACK" and not p.is_waited:
+            try:
+                self._identity = self._check_hello(frame)
+            except RobotError as exc:
+                self._drop_link(exc.message)
+                return
+            if self.telemetry_hz:
+                self._send_nowait("TELEM", {"hz": self.telemetry_hz})
+        elif frame.verb == "ERR" and not p.is_waited:
+            code = frame.get("code") or "?"
+            if code == "NO_SESSION":
+                self._needs_hello = True
+            self._emit("error", None, None, {"message": f"{p.verb} refused: {_err_words(frame)}"})
+
+    def _on_event(self, frame: Frame, now: float) -> None:
+        event = event_from_frame(frame, now)
+        wire = frame.get("ev")
+        if wire == "BOOT":
+            # Everything the robot knew is gone, including a trial and our session.
+            self._needs_hello = True
+            self._abort_trials("the robot rebooted during the trial")
+            with self._lock:
+                self._last_unsolicited_seq = frame.seq
+        elif wire == "TRIAL_DONE":
+            trial = frame.get("id")
+            with self._lock:
+                wait = self._trials.get(int(trial)) if trial and trial.isdigit() else None
+            if wait is not None:
+                wait.done = frame
+                wait.event.set()
+        self._deliver(event)
+
+    def _abort_trials(self, reason: str) -> None:
+        with self._lock:
+            trials = list(self._trials.values())
+        for t in trials:
+            if t.done is None:
+                t.abort_reason = reason
+                t.event.set()
+
+    # ----- events
+
+    def subscribe(self, callback: Callable[[RobotEvent], None]) -> Callable[[], None]:
+        with self._lock:
+            self._subscribers.append(callback)
+
+        def unsubscribe() -> None:
+            with self._lock:
+                if callback in self._subscribers:
+                    self._subscribers.remove(callback)
+
+        return unsubscribe
+
+    def _emit(
+        self, kind: str, t_robot_ms: float | None, trial_id: int | None, data: Mapping[str, object]
+    ) -> None:
+        self._deliver(RobotEvent(kind, t_robot_ms, _host_now(), trial_id, dict(data)))
+
+    def _deliver(self, event: RobotEvent) -> None:
+        with self._lock:
+            subscribers = list(self._subscribers)
+        for callback in subscribers:
+            try:
+                callback(event)
+            except Exception as exc:  # a broken subscriber must not kill the link thread
+                print(f"robota-gui: event subscriber failed: {exc!r}", file=sys.stderr)
+
+    # ----- requests
+
+    def _write(self, data: bytes) -> None:
+        ser = self._ser
+        if ser is None:
+            raise RobotError("link_lost", self._not_connected_words())
+        try:
+            with self._write_lock:
+                ser.write(data)
+                self._last_tx_s = _host_now()
+        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            raise RobotError("link_lost", f"Could not write to {self.url}: {exc}") from None
+
+    def _not_connected_words(self) -> str:
+        extra = f" ({self._last_error})" if self._last_error else ""
+        return f"The robot at {self.url} is not connected{extra}."
+
+    def _send_nowait(self, verb: str, fields: Mapping[str, object]) -> int:
+        """Send without waiting; the reply is matched (round-trip time, ERR as an event)."""
+        seq = self._next_seq()
+        with self._lock:
+            self._pending[seq] = _Pending(verb, _host_now(), is_waited=False)
+        try:
+            self._write(encode(seq, verb, fields))
+        except RobotError:
+            with self._lock:
+                self._pending.pop(seq, None)
+            raise
+        return seq
+
+    def _request(
+        self, verb: str, fields: Mapping[str, object], n_retries: int | None = None
+    ) -> Frame:
+        """Send and wait for ACK; retries reuse the sequence number, so the robot never acts
+        twice. Raises RobotError for ERR, no reply, or a lost link."""
+        if not self._is_connected:
+            raise RobotError("link_lost", self._not_connected_words())
+        seq = self._next_seq()
+        data = encode(seq, verb, fields)
+        p = _Pending(verb, _host_now())
+        with self._lock:
+            self._pending[seq] = p
+        try:
+            tries = 1 + (self.n_retries if n_retries is None else n_retries)
+            for _ in range(tries):
+                self._write(data)
+                if p.event.wait(self.timeout_s):
+                    break
+                with self._lock:
+                    self._n_timeouts += 1
+            else:
+                self._last_error = f"no reply to {verb}"
+                raise RobotError(
+                    "no_reply",
+                    f"The robot did not answer {verb} within {self.timeout_s:.1f} s "
+                    f"({tries} tries).",
+                )
+        finally:
+            with self._lock:
+                self._pending.pop(seq, None)
+        if p.frame is None:
+            raise RobotError("link_lost", f"{verb} not confirmed: {p.failure}")
+        if p.frame.verb == "ERR":
+            code = p.frame.get("code") or "?"
+            if code == "NO_SESSION":
+                self._needs_hello = True
+            raise RobotError(_ERR_TO_CODE.get(code, "rejected"), f"{verb}: {_err_words(p.frame)}")
+        return p.frame
+
+    # ----- state
+
+    def latest_state(self) -> RobotState | None:
+        with self._lock:
+            return self._latest
+
+    def query_state(self) -> RobotState:
+        frame = self._request("STATE", {})
+        state = state_from_frame(frame, _host_now())
+        with self._lock:
+            self._latest = state
+        return state
+
+    def set_telemetry_rate(self, hz: int) -> int:
+        frame = self._request("TELEM", {"hz": int(hz)})
+        actual = int(frame.get("hz") or "0")
+        self.telemetry_hz = actual
+        return actual
+
+    def stats(self) -> LinkStats:
+        now = _host_now()
+        with self._lock:
+            recent = [t for t in self._tel_times if now - t <= 1.0]
+            rtt = statistics.median(self._rtts_ms) if self._rtts_ms else None
+            return LinkStats(
+                round_trip_ms=rtt,
+                telemetry_hz=float(len(recent)),
+                n_bad_frames=self._n_bad_frames_before + self._parser.n_bad_frames,
+                n_timeouts=self._n_timeouts,
+                last_error=self._last_error,
+                n_telemetry=self._n_telemetry,
+                n_unsolicited_lost=self._n_lost,
+                n_reconnects=self._n_reconnects,
+            )
+
+    def round_trips_ms(self) -> list[float]:
+        """Recent command round-trip times (for benchmarks and the link panel)."""
+        with self._lock:
+            return list(self._rtts_ms)
+
+    # ----- commands
+
+    def _limits(self):
+        if self._identity is None:
+            raise RobotError("link_lost", self._not_connected_words())
+        return self._identity.limits
+
+    def home(self) -> None:
+        self._request("HOME", {})
+
+    def stream_setpoint(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
+        lim = self._limits()
+        _, t1, t2 = lim.clamp(lim.speed_min, _finite(theta1_deg), _finite(theta2_deg))
+        t1, t2 = round(t1, 3), round(t2, 3)
+        # Streamed at the control rate: never wait; a refusal arrives as an "error" event.
+        self._send_nowait("SET", {"t1": t1, "t2": t2})
+        return t1, t2
+
+    def stop_motion(self) -> None:
+        self._request("STOP", {})
+
+    def launch(self, speed: float) -> float:
+        lim = self._limits()
+        v = round(lim.clamp(_finite(speed), 0.0, 0.0)[0], 3)
+        self._request("LAUNCH", {"v": v})
+        return v
+
+    def start_strike(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
+        lim = self._limits()
+        _, t1, t2 = lim.clamp(lim.speed_min, _finite(theta1_deg), _finite(theta2_deg))
+        t1, t2 = round(t1, 3), round(t2, 3)
+        self._request("STRIKE", {"t1": t1, "t2": t2})
+        return t1, t2
+
+    def emergency_stop(self) -> None:
+        self._request("ESTOP", {}, n_retries=max(self.n_retries, 3))
+
+    def reset_stop(self) -> None:
+        self._request("RESET", {})
+
+    def maintenance(self) -> None:
+        """Simulated robot only: re-tighten the catapult (resets wear)."""
+        if "maintenance" not in self._caps:
+            raise RobotError("rejected", "This robot has no remote maintenance.")
+        self._request("MAINT", {})
+
+    def run_trial(
+        self,
+        speed: float,
+        delay_ms: float,
+        theta1_deg: float,
+        theta2_deg: float,
+        timeout_s: float = 5.0,
+    ) -> TrialResult:
+        with self._lock:
+            self._trial_id += 1
+            trial_id = self._trial_id
+        try:
+            lim = self._limits()
+            v, t1, t2 = lim.clamp(_finite(speed), _finite(theta1_deg), _finite(theta2_deg))
+            dt = min(max(_finite(delay_ms), 0.0), lim.delay_max_ms)
+        except (RobotError, ValueError) as exc:
+            reason = exc.message if isinstance(exc, RobotError) else str(exc)
+            return _aborted(trial_id, speed, delay_ms, theta1_deg, theta2_deg, reason)
+        v, dt, t1, t2 = round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3)
+        wait = _TrialWait()
+        with self._lock:
+            self._trials[trial_id] = wait
+        try:
+            return self._run_trial(wait, trial_id, v, dt, t1, t2, timeout_s)
+        finally:
+            with self._lock:
+                self._trials.pop(trial_id, None)
+
+    def _run_trial(
+        self,
+        wait: _TrialWait,
+        trial_id: int,
+        v: float,
+        dt: float,
+        t1: float,
+        t2: float,
+        timeout_s: float,
+    ) -> TrialResult:
+        fields = {"id": trial_id, "v": v, "dt": dt, "t1": t1, "t2": t2}
+        try:
+            self._request("TRIAL", fields)
+        except RobotError as exc:
+            # Not retried under a new number: the robot may have launched already.
+            return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {exc.message}")
+        deadline = _host_now() + timeout_s
+        poll_s = 0.5
+        while True:
+            if wait.event.wait(min(poll_s, max(deadline - _host_now(), 0.0))):
+                if wait.done is not None:
+                    return self._trial_from_frame(wait.done, v, dt, t1, t2)
+                return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
+            # TRIAL_DONE may have been lost on a noisy line: ask the robot for its record.
+            try:
+                frame = self._request("RESULT", {"id": trial_id})
+            except RobotError as exc:
+                if exc.code == "rejected":
+                    return _aborted(trial_id, v, dt, t1, t2, "the robot lost the trial")
+                if wait.event.is_set():
+                    continue
+                if _host_now() >= deadline:
+                    return _aborted(trial_id, v, dt, t1, t2, f"no result: {exc.message}")
+                continue
+            if frame.get("state") == "done":
+                return self._trial_from_frame(frame, v, dt, t1, t2)
+            if _host_now() >= deadline:
+                return _aborted(trial_id, v, dt, t1, t2, f"no result within {timeout_s:.1f} s")
+
+    def _trial_from_frame(
+        self, frame: Frame, v: float, dt: float, t1: float, t2: float
+    ) -> TrialResult:
+        def num(key: str) -> float | None:
+            text = frame.get(key)
+            try:
+                value = float(text) if text not in (None, "-") else None
+            except ValueError:
+                value = None
+            return value if value is not None and math.isfinite(value) else None
+
+        outcome = frame.get("out") or "aborted"
+        if outcome not in ("hit", "miss", "aborted"):
+            outcome = "aborted"
+        has_sensor = self._identity is not None and self._identity.has_hit_sensor
+        measured_dt = num("dt")
+        return TrialResult(
+            trial_id=int(frame.get("id") or 0),
+            speed=v,
+            delay_ms=measured_dt if measured_dt is not None else math.nan,
+            theta1_deg=t1,
+            theta2_deg=t2,
+            outcome=outcome,  # type: ignore[arg-type]
+            outcome_source="none" if outcome == "aborted" or not has_sensor else "sensor",
+            reason=(frame.get("why") or "").replace("_", " "),
+            t_launch_ms=num("tl"),
+            t_strike_ms=num("ts"),
+        )
+
+
+def _finite(x: float) -> float:
+    value = float(x)
+    if not math.isfinite(value):
+        raise ValueError(f"{x!r} is not a finite number")
+    return value
+
+
+def _err_words(frame: Frame) -> str:
+    code = frame.get("code") or "?"
+    return f"{ERROR_CODES.get(code, 'refused')} ({code})"
+
+
+def _aborted(
+    trial_id: int, speed: float, delay_ms: float, t1: float, t2: float, reason: str
+) -> TrialResult:
+    return TrialResult(
+        trial_id=trial_id,
+        speed=float(speed),
+        delay_ms=math.nan,
+        theta1_deg=float(t1),
+        theta2_deg=float(t2),
+        outcome="aborted",
+        outcome_source="none",
+        reason=reason or "aborted",
+    )

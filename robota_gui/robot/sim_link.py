@@ -1,0 +1,448 @@
+"""Runs `SimulatedRobota` behind a real pseudo-terminal (or a TCP socket) with fault injection.
+
+`start_embedded_simulator()` is what the app and the tests use: it returns a handle whose
+`.url` a `SerialRobot` opens with pyserial exactly like a USB port.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import random
+import select
+import socket
+import sys
+import tempfile
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any, TypeVar
+
+from robota_gui.robot.simulated_robota import SimulatedRobota
+
+T = TypeVar("T")
+
+#: Longest the transport thread sleeps between firmware steps (the firmware "tick").
+TICK_S = 0.001
+#: Bytes the simulated firmware can hold back when the host reads too slowly.
+TX_BUFFER_BYTES = 64 * 1024
+
+
+@dataclass(frozen=True)
+class SimFaults:
+    """Faults injected between the simulated firmware and the host.
+
+    Rates are probabilities: `drop_rate` per byte, `garble_rate` per frame (one byte of the
+    frame is corrupted), both applied in both directions; `latency_ms` (+ uniform
+    `jitter_ms`) delays every byte in each direction, keeping order. A stalled link passes
+    nothing (the firmware's watchdog then trips); a disconnected one looks unplugged: the pty
+    closes (the host sees an I/O error) and its path disappears until restored.
+    `reboot_mid_trial_rate` is the chance that the robot reboots right after a launch.
+    """
+
+    latency_ms: float = 0.0
+    jitter_ms: float = 0.0
+    drop_rate: float = 0.0
+    garble_rate: float = 0.0
+    is_stalled: bool = False
+    is_disconnected: bool = False
+    reboot_mid_trial_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("drop_rate", "garble_rate", "reboot_mid_trial_rate"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be between 0 and 1, not {value}")
+        for name in ("latency_ms", "jitter_ms"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must not be negative")
+
+
+def parse_faults(specs: list[str] | tuple[str, ...]) -> SimFaults:
+    """`["garble_rate=0.01", "latency_ms=5", "is_stalled"]` to SimFaults (ValueError in words)."""
+    known = {f.name: f for f in fields(SimFaults)}
+    values: dict[str, Any] = {}
+    for spec in specs:
+        name, sep, text = spec.partition("=")
+        name = name.strip().replace("-", "_")
+        if name not in known:
+            raise ValueError(f"unknown fault '{name}'; known: {', '.join(sorted(known))}")
+        if name.startswith("is_"):
+            values[name] = not sep or text.strip().lower() in ("1", "true", "yes", "on")
+        else:
+            try:
+                values[name] = float(text)
+            except ValueError:
+                raise ValueError(f"fault {name} needs a number, e.g. {name}=0.01") from None
+    return SimFaults(**values)
+
+
+class _PtyEnd:
+    """The robot's end of a pseudo-terminal, published under a stable symlink so that the
+    host can reopen "the same port" after a simulated unplug."""
+
+    def __init__(self) -> None:
+        self._dir = tempfile.mkdtemp(prefix="robota-sim-")
+        self.url = os.path.join(self._dir, "ttyROBOTA")
+        self.fd: int | None = None
+        self._slave_fd: int | None = None
+        self.open()
+
+    def open(self) -> None:
+        import tty
+
+        master, slave = os.openpty()
+        # Raw mode before the host opens it: no echo, no newline translation.
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        tmp = self.url + ".new"
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        os.symlink(os.ttyname(slave), tmp)
+        os.replace(tmp, self.url)
+        # Keeping our own slave fd open means the host closing its end is not a hang-up here.
+        self.fd, self._slave_fd = master, slave
+
+    def close(self) -> None:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.url)
+        for fd in (self.fd, self._slave_fd):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self.fd = self._slave_fd = None
+
+    def read(self) -> bytes:
+        assert self.fd is not None
+        try:
+            return os.read(self.fd, 65536)
+        except BlockingIOError:
+            return b""
+        except OSError as exc:
+            if exc.errno == errno.EIO:  # no host has the port open right now
+                return b""
+            raise
+
+    def write(self, data: bytes) -> int:
+        assert self.fd is not None
+        try:
+            return os.write(self.fd, data)
+        except (BlockingIOError, OSError):
+            return 0  # host not reading and buffer full: bytes are lost, as on a UART
+
+    def shutdown(self) -> None:
+        self.close()
+        with contextlib.suppress(OSError):
+            os.rmdir(self._dir)
+
+
+class _TcpEnd:
+    """One client at a time on a TCP port (pyserial `socket://host:port`)."""
+
+    def __init__(self, port: int, host: str = "127.0.0.1") -> None:
+        self._host = host
+        self._port = port
+        self._listener: socket.socket | None = None
+        self._client: socket.socket | None = None
+        self.fd: int | None = None
+        self.open()
+        self.url = f"socket://{host}:{self._port}"
+
+    def open(self) -> None:
+        listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        listener.bind((self._host, self._port))
+        self._port = listener.getsockname()[1]
+        listener.listen(1)
+        listener.setblocking(False)
+        self._listener = listener
+        self.fd = listener.fileno()
+
+    def _accept(self) -> None:
+        assert self._listener is not None
+        try:
+            client, _ = self._listener.accept()
+        except (BlockingIOError, OSError):
+            return
+        client.setblocking(False)
+        client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if self._client is not None:
+            self._client.close()
+        self._client = client
+
+    def wait_fds(self) -> list[int]:
+        fds = [self._listener.fileno()] if self._listener else []
+        if self._client is not None:
+            fds.append(self._client.fileno())
+        return fds
+
+    def read(self) -> bytes:
+        self._accept()
+        if self._client is None:
+            return b""
+        try:
+            data = self._client.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:
+            data = b""
+        if not data:
+            self._client.close()
+            self._client = None
+        return data
+
+    def write(self, data: bytes) -> int:
+        if self._client is None:
+            return 0
+        try:
+            return self._client.send(data)
+        except (BlockingIOError, OSError):
+            return 0
+
+    def close(self) -> None:
+        for s in (self._client, self._listener):
+            if s is not None:
+                s.close()
+        self._client = self._listener = None
+        self.fd = None
+
+    def shutdown(self) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class SimLinkStats:
+    n_bytes_in: int
+    n_bytes_out: int
+    n_bytes_lost_overflow: int
+    n_frames_garbled: int
+    n_bytes_dropped: int
+    n_reboots_injected: int
+
+
+class SimulatorHandle:
+    """A running simulated Robota. All methods are thread-safe (they run under the lock the
+    transport thread holds while it steps the firmware)."""
+
+    def __init__(
+        self,
+        firmware: SimulatedRobota,
+        transport: _PtyEnd | _TcpEnd,
+        faults: SimFaults,
+        seed: int,
+    ) -> None:
+        self.firmware = firmware
+        self._transport = transport
+        self.url = transport.url
+        self._faults = faults
+        self._rng = random.Random(seed + 7919)
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._inbound: deque[tuple[float, bytes]] = deque()
+        self._outbound: deque[tuple[float, bytes]] = deque()
+        self._last_due = {"in": 0.0, "out": 0.0}
+        self._counts = dict.fromkeys(("in", "out", "overflow", "garbled", "dropped", "reboots"), 0)
+        self._thread = threading.Thread(target=self._run, name="robota-sim", daemon=True)
+        self._thread.start()
+
+    # ----- control from tests and the app
+
+    @property
+    def physics(self):  # -> RobotaPhysics; ground truth for evaluation only
+        return self.firmware.physics
+
+    @property
+    def faults(self) -> SimFaults:
+        return self._faults
+
+    def set_faults(self, faults: SimFaults | None = None, **changes: Any) -> SimFaults:
+        """Replace the fault settings now (e.g. `set_faults(garble_rate=0.01)`)."""
+        with self._lock:
+            new = replace(faults or self._faults, **changes)
+            if new.is_disconnected != self._faults.is_disconnected:
+                self._set_plugged(not new.is_disconnected)
+            self._faults = new
+            return new
+
+    def disconnect(self) -> None:
+        """Cut the link now, like pulling the USB cable."""
+        self.set_faults(is_disconnected=True)
+
+    def restore(self) -> None:
+        """Plug the cable back in (same URL)."""
+        self.set_faults(is_disconnected=False)
+
+    def call(self, fn: Callable[[SimulatedRobota], T]) -> T:
+        """Run `fn(firmware)` on a consistent firmware (e.g. `lambda fw: fw.theta1_deg`)."""
+        with self._lock:
+            return fn(self.firmware)
+
+    def reboot(self) -> None:
+        self.call(lambda fw: fw.reboot())
+
+    def trip_watchdog(self) -> None:
+        self.call(lambda fw: fw.trip_watchdog())
+
+    def press_estop_button(self) -> None:
+        self.call(lambda fw: fw.press_estop_button())
+
+    def maintenance(self) -> None:
+        self.call(lambda fw: fw.physics.maintenance())
+
+    def stats(self) -> SimLinkStats:
+        c = self._counts
+        return SimLinkStats(
+            c["in"], c["out"], c["overflow"], c["garbled"], c["dropped"], c["reboots"]
+        )
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        self._transport.shutdown()
+
+    def __enter__(self) -> SimulatorHandle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ----- transport thread
+
+    def _set_plugged(self, plugged: bool) -> None:
+        if plugged:
+            self._transport.open()
+        else:
+            self._transport.close()
+            self._inbound.clear()
+            self._outbound.clear()
+
+    def _corrupt(self, data: bytes) -> bytes:
+        f = self._faults
+        if not (f.garble_rate or f.drop_rate) or not data:
+            return data
+        out = bytearray()
+        for segment in data.split(b"\n"):
+            seg = bytearray(segment)
+            if seg and self._rng.random() < f.garble_rate:
+                i = self._rng.randrange(len(seg))
+                seg[i] ^= self._rng.randrange(1, 256)
+                self._counts["garbled"] += 1
+            out += seg + b"\n"
+        out = out[:-1]  # split() added one newline too many
+        if f.drop_rate:
+            kept = bytearray()
+            for b in out:
+                if self._rng.random() < f.drop_rate:
+                    self._counts["dropped"] += 1
+                else:
+                    kept.append(b)
+            out = kept
+        return bytes(out)
+
+    def _delay_s(self, direction: str) -> float:
+        f = self._faults
+        due = time.monotonic()
+        if f.latency_ms or f.jitter_ms:
+            due += (f.latency_ms + self._rng.uniform(0.0, f.jitter_ms)) / 1000.0
+        due = max(due, self._last_due[direction])  # a serial line keeps byte order
+        self._last_due[direction] = due
+        return due
+
+    def _wait(self, timeout_s: float) -> None:
+        t = self._transport
+        fds = t.wait_fds() if isinstance(t, _TcpEnd) else ([t.fd] if t.fd is not None else [])
+        if self._faults.is_stalled or not fds:
+            time.sleep(timeout_s)
+            return
+        with contextlib.suppress(OSError, ValueError):
+            select.select(fds, [], [], timeout_s)
+
+    def _run(self) -> None:
+        fw = self.firmware
+        while not self._stop.is_set():
+            with self._lock:
+                now_s = time.monotonic()
+                wait_s = TICK_S
+                deadline_ms = fw.next_deadline_ms()
+                wait_s = min(wait_s, max((deadline_ms - fw.now_ms()) / 1000.0, 0.0))
+                for queue in (self._inbound, self._outbound):
+                    if queue:
+                        wait_s = min(wait_s, max(queue[0][0] - now_s, 0.0))
+            self._wait(wait_s)
+            with self._lock:
+                try:
+                    self._pump(fw)
+                except Exception as exc:  # keep the robot alive; report like firmware would
+                    print(f"robota-sim: transport error: {exc!r}", file=sys.stderr)
+                    time.sleep(0.01)
+
+    def _pump(self, fw: SimulatedRobota) -> None:
+        f = self._faults
+        plugged = self._transport.fd is not None and not f.is_disconnected
+        if plugged and not f.is_stalled:
+            data = self._transport.read()
+            if data:
+                self._counts["in"] += len(data)
+                self._inbound.append((self._delay_s("in"), self._corrupt(data)))
+        now_s = time.monotonic()
+        fw.advance()
+        while self._inbound and self._inbound[0][0] <= now_s:
+            n_launches = fw.n_launches
+            fw.receive(self._inbound.popleft()[1])
+            fw.advance()
+            if fw.n_launches != n_launches and self._rng.random() < f.reboot_mid_trial_rate:
+                out = fw.take_output()
+                if not fw.instant:  # in instant mode the trial already ended: lose it too
+                    self._outbound.append((self._delay_s("out"), self._corrupt(out)))
+                fw.reboot()
+                self._counts["reboots"] += 1
+        out = fw.take_output()
+        if not plugged or f.is_stalled:
+            return  # nobody listening: the bytes are gone
+        if out:
+            self._outbound.append((self._delay_s("out"), self._corrupt(out)))
+        while self._outbound and self._outbound[0][0] <= now_s:
+            due, chunk = self._outbound.popleft()
+            n = self._transport.write(chunk)
+            self._counts["out"] += n
+            if n < len(chunk):
+                # Host is slow to read: keep the rest, like a firmware TX ring buffer, and
+                # only lose bytes once that buffer would overflow.
+                rest = chunk[n:]
+                backlog = len(rest) + sum(len(c) for _, c in self._outbound)
+                if backlog > TX_BUFFER_BYTES:
+                    self._counts["overflow"] += len(rest)
+                else:
+                    self._outbound.appendleft((due, rest))
+                break
+
+
+def start_embedded_simulator(
+    seed: int = 0,
+    realtime: bool = True,
+    wear_per_launch: float | None = None,
+    faults: SimFaults | Mapping[str, Any] | None = None,
+    tcp_port: int | None = None,
+    **firmware_options: Any,
+) -> SimulatorHandle:
+    """Start a simulated Robota in this process and return its handle (`.url`, `.close()`).
+
+    On a pty by default (POSIX), or on TCP `tcp_port` (0 picks a free port; also the fallback
+    where there are no ptys). `realtime=False` is the instant mode. `firmware_options` go to
+    `SimulatedRobota` (e.g. `protocol_version="2.0"` to test refusal).
+    """
+    if isinstance(faults, Mapping):
+        faults = SimFaults(**faults)
+    firmware = SimulatedRobota(
+        seed=seed, wear_per_launch=wear_per_launch, instant=not realtime, **firmware_options
+    )
+    transport: _PtyEnd | _TcpEnd
+    transport = _PtyEnd() if tcp_port is None and hasattr(os, "openpty") else _TcpEnd(tcp_port or 0)
+    faults = faults or SimFaults()
+    if faults.is_disconnected:
+        transport.close()
+    return SimulatorHandle(firmware, transport, faults, seed)

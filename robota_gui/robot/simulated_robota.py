@@ -1,0 +1,582 @@
+"""The simulated Robota firmware: the protocol state machine of docs/protocol.md, driven by an
+injectable clock, with `RobotaPhysics` deciding ball flights and hits. No I/O here: bytes in,
+bytes out (the pty/TCP transport and link faults live in `sim_link.py`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from robota_gui.robot.interface import JointLimits
+from robota_gui.robot.physics import BallFlight, RobotaPhysics
+from robota_gui.robot.protocol import PROTOCOL_VERSION, ROBOT_MODEL, limits_fields
+from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode, frame_body
+
+#: Strike-arm speed when tracking teleoperation setpoints (degrees per millisecond).
+TRACK_DEG_PER_MS = 0.5
+HOME_DEG = (0.0, 0.0)
+#: The right arm swings into the catapult, then returns; launches are refused until it is back.
+LAUNCH_SWING_MS = 60.0
+LAUNCH_RETURN_MS = 240.0
+#: How many recent (seq -> reply) pairs the firmware remembers to answer retries idempotently.
+N_REMEMBERED_REPLIES = 64
+N_REMEMBERED_RESULTS = 32
+
+
+#: A ball that never reaches the racket has landed on the table by then (ms after launch).
+FALL_SHORT_MS = 900.0
+
+
+def _pass_ms(flight: BallFlight) -> float:
+    """Time after launch by which the ball has passed the racket or fallen short."""
+    end = flight.arrival_ms + flight.window_ms
+    if not flight.reaches_racket or not math.isfinite(end):
+        return FALL_SHORT_MS
+    return end
+
+
+@dataclass
+class _Flight:
+    """The ball in the air and, for a scripted trial, the strike still to come."""
+
+    trial_id: int
+    speed: float
+    flight: BallFlight
+    t_launch_ms: float
+    delay_ms: float | None  # scripted trials only
+    theta1_deg: float
+    theta2_deg: float
+    t_strike_ms: float | None = None
+    is_hit: bool | None = None
+    t_decide_ms: float = math.inf
+
+
+class SimulatedRobota:
+    """Firmware model. Not thread-safe: one transport thread calls `receive`, `advance` and
+    `take_output`. `instant=True` jumps the robot clock over the dead time of a launch, so a
+    scripted trial completes as soon as it is received (telemetry and the watchdog still run
+    on wall-clock time in between)."""
+
+    def __init__(
+        self,
+        seed: int = 0,
+        wear_per_launch: float | None = None,
+        instant: bool = False,
+        clock_ms: Callable[[], float] | None = None,
+        *,
+        serial_number: str = "SIM-0001",
+        firmware_version: str = "sim-1.0.0",
+        protocol_version: str = PROTOCOL_VERSION,
+        model: str = ROBOT_MODEL,
+        limits: JointLimits | None = None,
+        watchdog_ms: int = 250,
+        max_telemetry_hz: int = 1000,
+    ) -> None:
+        kwargs = {} if wear_per_launch is None else {"wear_per_launch": wear_per_launch}
+        self.physics = RobotaPhysics(seed=seed, **kwargs)
+        self.instant = instant
+        self._clock = clock_ms or (lambda: time.monotonic() * 1000.0)
+        self.serial_number = serial_number
+        self.firmware_version = firmware_version
+        self.protocol_version = protocol_version
+        self.model = model
+        self.limits = limits or JointLimits()
+        self.watchdog_ms = watchdog_ms
+        self.max_telemetry_hz = max_telemetry_hz
+        self.n_launches = 0
+        self.n_watchdog_trips = 0
+        self.n_boots = 0
+        self._boot()
+
+    # ----- clock and boot
+
+    def now_ms(self) -> float:
+        """Robot clock: milliseconds since the last boot."""
+        return self._clock() - self._boot_wall_ms + self._skip_ms
+
+    def _boot(self) -> None:
+        self._boot_wall_ms = self._clock()
+        self._skip_ms = 0.0
+        self._parser = FrameParser()
+        self._out: list[bytes] = []
+        self._event_seq = 0
+        self._has_session = False
+        self._replies: OrderedDict[int, tuple[bytes, bytes]] = OrderedDict()
+        self._results: OrderedDict[int, dict[str, object]] = OrderedDict()
+        self._last_rx_ms = 0.0
+        self._watchdog_fired = True  # unarmed until the host says HELLO
+        self.theta1_deg, self.theta2_deg = HOME_DEG
+        self.strike_arm = "idle"
+        self._target = HOME_DEG
+        self._strike_from = HOME_DEG
+        self._strike_t0_ms = 0.0
+        self._strike_duration_ms = 0.0
+        self._motion_ms = 0.0
+        self.launch_arm = "idle"
+        self._launch_arm_until_ms = 0.0
+        self.is_estopped = False
+        self._flight: _Flight | None = None
+        self.telemetry_hz = 0
+        self._next_tel_ms = 0.0
+        self.n_boots += 1
+        self._event("BOOT", fw=self.firmware_version)
+
+    def reboot(self) -> None:
+        """Power-cycle: everything volatile is lost, including a trial in progress."""
+        self._boot()
+
+    # ----- transport side
+
+    def receive(self, data: bytes) -> None:
+        """Bytes from the host."""
+        for frame in self._parser.feed(data):
+            self._on_frame(frame)
+
+    def take_output(self) -> bytes:
+        out = b"".join(self._out)
+        self._out.clear()
+        return out
+
+    @property
+    def n_bad_frames(self) -> int:
+        return self._parser.n_bad_frames
+
+    def next_deadline_ms(self) -> float:
+        """Robot-clock time of the next scheduled action (for a precise sleep)."""
+        deadlines = [math.inf]
+        if self.telemetry_hz > 0:
+            deadlines.append(self._next_tel_ms)
+        if not self._watchdog_fired:
+            deadlines.append(self._last_rx_ms + self.watchdog_ms)
+        f = self._flight
+        if f is not None:
+            if f.t_strike_ms is None and f.delay_ms is not None:
+                deadlines.append(f.t_launch_ms + f.delay_ms)
+            deadlines.append(f.t_decide_ms)
+        if self.launch_arm != "idle":
+            deadlines.append(self._launch_arm_until_ms)
+        if self.strike_arm == "striking":
+            deadlines.append(self._strike_t0_ms + self._strike_duration_ms)
+        return min(deadlines)
+
+    def advance(self) -> None:
+        """Run everything due by now: scripted strike, hit decision, watchdog, telemetry."""
+        now = self.now_ms()
+        if self.instant:
+            # Jump over the dead time of a launch so the trial completes now.
+            while (
+                self._flight is not None
+                or self.launch_arm != "idle"
+                or self.strike_arm == "striking"
+            ):
+                deadline = self._busy_deadline()
+                if deadline > now:
+                    # Skipped time is not host silence: the watchdog counts wall time.
+                    self._skip_ms += deadline - now
+                    self._last_rx_ms += deadline - now
+                    now = deadline
+                self._step(now)
+            self._next_tel_ms = max(self._next_tel_ms, now)
+        self._step(now)
+        self._telemetry(now)
+
+    def _busy_deadline(self) -> float:
+        f = self._flight
+        deadlines = [math.inf]
+        if f is not None:
+            if f.t_strike_ms is None and f.delay_ms is not None:
+                deadlines.append(f.t_launch_ms + f.delay_ms)
+            deadlines.append(f.t_decide_ms)
+        if self.launch_arm != "idle":
+            deadlines.append(self._launch_arm_until_ms)
+        if self.strike_arm == "striking":
+            deadlines.append(self._strike_t0_ms + self._strike_duration_ms)
+        return min(deadlines)
+
+    def _step(self, now: float) -> None:
+        if not self._watchdog_fired and now - self._last_rx_ms > self.watchdog_ms:
+            self.trip_watchdog(now - self._last_rx_ms)
+        f = self._flight
+        if (
+            f is not None
+            and f.delay_ms is not None
+            and f.t_strike_ms is None
+            and now >= f.t_launch_ms + f.delay_ms
+        ):
+            self._start_strike(f.theta1_deg, f.theta2_deg, now)
+        f = self._flight
+        if f is not None and now >= f.t_decide_ms:
+            self._decide(f, now)
+        if self.launch_arm != "idle" and now >= self._launch_arm_until_ms:
+            if self.launch_arm == "launching":
+                self.launch_arm = "returning"
+                self._launch_arm_until_ms += LAUNCH_RETURN_MS
+            else:
+                self.launch_arm = "idle"
+        self._move_arm(now)
+
+    def _move_arm(self, now: float) -> None:
+        if self.strike_arm == "striking":
+            done = now >= self._strike_t0_ms + self._strike_duration_ms
+            u = 1.0 if done else (now - self._strike_t0_ms) / self._strike_duration_ms
+            u = min(max(u, 0.0), 1.0)
+            (a1, a2), (b1, b2) = self._strike_from, self._target
+            self.theta1_deg = a1 + (b1 - a1) * u
+            self.theta2_deg = a2 + (b2 - a2) * u
+            if u >= 1.0:
+                self.strike_arm = "idle"
+        elif self.strike_arm == "tracking":
+            step = TRACK_DEG_PER_MS * max(now - self._motion_ms, 0.0)
+            d1 = self._target[0] - self.theta1_deg
+            d2 = self._target[1] - self.theta2_deg
+            dist = math.hypot(d1, d2)
+            if dist <= step:
+                self.theta1_deg, self.theta2_deg = self._target
+            else:
+                self.theta1_deg += d1 * step / dist
+                self.theta2_deg += d2 * step / dist
+        self._motion_ms = now
+
+    def _telemetry(self, now: float) -> None:
+        if self.telemetry_hz <= 0 or now < self._next_tel_ms:
+            return
+        self._emit_unsolicited("TEL", self._state_fields(now))
+        period = 1000.0 / self.telemetry_hz
+        self._next_tel_ms += period
+        if self._next_tel_ms < now:  # fell behind (stall): no backlog burst
+            self._next_tel_ms = now + period
+
+    # ----- faults
+
+    def trip_watchdog(self, silent_ms: float | None = None) -> None:
+        """What the firmware does when the host goes silent: stop both arms, abort the trial."""
+        now = self.now_ms()
+        self._watchdog_fired = True
+        self.n_watchdog_trips += 1
+        self._halt_arms(now)
+        silent = now - self._last_rx_ms if silent_ms is None else silent_ms
+        self._event("WATCHDOG", silent=f"{silent:.0f}")
+        if self._flight is not None:
+            self._abort(self._flight, now, "watchdog")
+
+    # ----- frames from the host
+
+    def _on_frame(self, frame: Frame) -> None:
+        now = self.now_ms()
+        self._last_rx_ms = now
+        if self._has_session:
+            self._watchdog_fired = False
+        body = frame_body(frame)
+        remembered = self._replies.get(frame.seq)
+        if frame.seq and remembered is not None and remembered[0] == body:
+            # A retry of a command already executed: answer again, never act twice.
+            self._out.append(remembered[1])
+            return
+        handler = getattr(self, f"_cmd_{frame.verb.lower()}", None)
+        if handler is None:
+            reply = self._err(frame, "UNKNOWN_CMD")
+        elif not self._has_session and frame.verb not in ("HELLO", "PING", "STATE"):
+            reply = self._err(frame, "NO_SESSION")
+        else:
+            try:
+                reply = handler(frame, now)
+            except (ValueError, TypeError):
+                reply = self._err(frame, "BAD_ARG")
+        self._out.append(reply)
+        if frame.seq:
+            self._replies[frame.seq] = (body, reply)
+            while len(self._replies) > N_REMEMBERED_REPLIES:
+                self._replies.popitem(last=False)
+
+    def _ack(self, frame: Frame, **fields: object) -> bytes:
+        return encode(frame.seq, "ACK", {"cmd": frame.verb, **fields})
+
+    def _err(self, frame: Frame, code: str, **fields: object) -> bytes:
+        return encode(frame.seq, "ERR", {"cmd": frame.verb, "code": code, **fields})
+
+    def _float(self, frame: Frame, key: str) -> float:
+        value = float(frame.get(key) or "")
+        if not math.isfinite(value):
+            raise ValueError(key)
+        return value
+
+    def _angles(self, frame: Frame) -> tuple[float, float] | None:
+        t1, t2 = self._float(frame, "t1"), self._float(frame, "t2")
+        lim = self.limits
+        if not (lim.theta1_min_deg <= t1 <= lim.theta1_max_deg):
+            return None
+        if not (lim.theta2_min_deg <= t2 <= lim.theta2_max_deg):
+            return None
+        return t1, t2
+
+    def _cmd_hello(self, frame: Frame, now: float) -> bytes:
+        host_proto = frame.get("proto") or ""
+        if host_proto.partition(".")[0] != self.protocol_version.partition(".")[0]:
+            return self._err(frame, "VERSION", proto=self.protocol_version)
+        self._has_session = True
+        self._watchdog_fired = False
+        self._replies.clear()
+        return self._ack(
+            frame,
+            model=self.model,
+            serial=self.serial_number,
+            fw=self.firmware_version,
+            proto=self.protocol_version,
+            **limits_fields(self.limits),
+            caps="hit_sensor,trial,telemetry,maintenance",
+            wdog=self.watchdog_ms,
+            telmax=self.max_telemetry_hz,
+            t=now,
+        )
+
+    def _cmd_ping(self, frame: Frame, now: float) -> bytes:
+        return self._ack(frame, t=now)
+
+    def _cmd_state(self, frame: Frame, now: float) -> bytes:
+        self._move_arm(now)
+        return self._ack(frame, **self._state_fields(now))
+
+    def _cmd_telem(self, frame: Frame, now: float) -> bytes:
+        hz = int(frame.get("hz") or "")
+        self.telemetry_hz = min(max(hz, 0), self.max_telemetry_hz)
+        self._next_tel_ms = now
+        return self._ack(frame, hz=self.telemetry_hz)
+
+    def _cmd_estop(self, frame: Frame, now: float) -> bytes:
+        self._latch_estop(now, "host")
+        return self._ack(frame)
+
+    def press_estop_button(self) -> None:
+        """The red button on the robot itself."""
+        self._latch_estop(self.now_ms(), "button")
+
+    def _latch_estop(self, now: float, why: str) -> None:
+        self._halt_arms(now)
+        if not self.is_estopped:
+            self.is_estopped = True
+            self._event("ESTOP", why=why)
+        if self._flight is not None:
+            self._abort(self._flight, now, "estop")
+
+    def _cmd_reset(self, frame: Frame, now: float) -> bytes:
+        if self.is_estopped:
+            self.is_estopped = False
+            self.strike_arm = "idle"
+            self._event("ESTOP_RESET")
+        return self._ack(frame)
+
+    def _motion_refusal(self, frame: Frame) -> bytes | None:
+        if self.is_estopped:
+            return self._err(frame, "ESTOP")
+        return None
+
+    def _cmd_home(self, frame: Frame, now: float) -> bytes:
+        refusal = self._motion_refusal(frame)
+        if refusal:
+            return refusal
+        if self.strike_arm == "striking":
+            return self._err(frame, "BUSY")
+        self._move_arm(now)
+        self._target = HOME_DEG
+        self.strike_arm = "tracking"
+        return self._ack(frame, t1=HOME_DEG[0], t2=HOME_DEG[1])
+
+    def _cmd_set(self, frame: Frame, now: float) -> bytes:
+        refusal = self._motion_refusal(frame)
+        if refusal:
+            return refusal
+        angles = self._angles(frame)
+        if angles is None:
+            return self._err(frame, "RANGE")
+        if self.strike_arm == "striking":
+            return self._err(frame, "BUSY")
+        self._move_arm(now)
+        self._target = angles
+        self.strike_arm = "tracking"
+        return self._ack(frame, t1=angles[0], t2=angles[1])
+
+    def _cmd_stop(self, frame: Frame, now: float) -> bytes:
+        self._move_arm(now)
+        if self.strike_arm in ("tracking", "striking"):
+            self._target = (self.theta1_deg, self.theta2_deg)
+            self.strike_arm = "idle"
+        return self._ack(frame, t1=self.theta1_deg, t2=self.theta2_deg)
+
+    def _cmd_maint(self, frame: Frame, now: float) -> bytes:
+        if self._flight is not None:
+            return self._err(frame, "BUSY")
+        self.physics.maintenance()
+        return self._ack(frame)
+
+    def _speed(self, frame: Frame) -> float | None:
+        v = self._float(frame, "v")
+        return v if self.limits.speed_min <= v <= self.limits.speed_max else None
+
+    def _launch_refusal(self, frame: Frame) -> bytes | None:
+        refusal = self._motion_refusal(frame)
+        if refusal:
+            return refusal
+        if self._flight is not None or self.launch_arm != "idle":
+            return self._err(frame, "BUSY")
+        return None
+
+    def _cmd_launch(self, frame: Frame, now: float) -> bytes:
+        refusal = self._launch_refusal(frame)
+        if refusal:
+            return refusal
+        v = self._speed(frame)
+        if v is None:
+            return self._err(frame, "RANGE")
+        trial_id = int(frame.get("id") or "0")
+        self._launch(trial_id, v, None, self.theta1_deg, self.theta2_deg, now)
+        return self._ack(frame, id=trial_id, v=v, t=now)
+
+    def _cmd_trial(self, frame: Frame, now: float) -> bytes:
+        refusal = self._launch_refusal(frame)
+        if refusal:
+            return refusal
+        trial_id = int(frame.get("id") or "")
+        v = self._speed(frame)
+        dt = self._float(frame, "dt")
+        angles = self._angles(frame)
+        if trial_id <= 0 or trial_id > MAX_SEQ * 1000:
+            return self._err(frame, "BAD_ARG")
+        if v is None or angles is None or not 0.0 <= dt <= self.limits.delay_max_ms:
+            return self._err(frame, "RANGE")
+        if self.strike_arm == "striking":
+            return self._err(frame, "BUSY")
+        self._launch(trial_id, v, dt, angles[0], angles[1], now)
+        return self._ack(frame, id=trial_id, t=now)
+
+    def _cmd_strike(self, frame: Frame, now: float) -> bytes:
+        refusal = self._motion_refusal(frame)
+        if refusal:
+            return refusal
+        angles = self._angles(frame)
+        if angles is None:
+            return self._err(frame, "RANGE")
+        f = self._flight
+        if self.strike_arm == "striking" or (f is not None and f.delay_ms is not None):
+            return self._err(frame, "BUSY")
+        self._start_strike(angles[0], angles[1], now)
+        return self._ack(frame, t1=angles[0], t2=angles[1], t=now)
+
+    def _cmd_result(self, frame: Frame, now: float) -> bytes:
+        trial_id = int(frame.get("id") or "")
+        if trial_id in self._results:
+            return self._ack(frame, state="done", **self._results[trial_id])
+        if self._flight is not None and self._flight.trial_id == trial_id:
+            return self._ack(frame, id=trial_id, state="pending")
+        return self._err(frame, "UNKNOWN_TRIAL", id=trial_id)
+
+    # ----- trial mechanics
+
+    def _launch(
+        self,
+        trial_id: int,
+        speed: float,
+        delay_ms: float | None,
+        theta1_deg: float,
+        theta2_deg: float,
+        now: float,
+    ) -> None:
+        flight = self.physics.launch(speed)
+        self.n_launches += 1
+        f = _Flight(trial_id, speed, flight, now, delay_ms, theta1_deg, theta2_deg)
+        # With no strike, the ball has passed (or fallen short) once its window is over.
+        f.t_decide_ms = now + _pass_ms(flight)
+        self._flight = f
+        self.launch_arm = "launching"
+        self._launch_arm_until_ms = now + LAUNCH_SWING_MS
+        self._event("LAUNCHED", id=trial_id, v=speed, t=now)
+
+    def _start_strike(self, theta1_deg: float, theta2_deg: float, now: float) -> None:
+        self._move_arm(now)
+        self._strike_from = (self.theta1_deg, self.theta2_deg)
+        self._target = (theta1_deg, theta2_deg)
+        self._strike_t0_ms = now
+        self._strike_duration_ms = self.physics.strike_duration_ms(theta1_deg, theta2_deg)
+        self.strike_arm = "striking"
+        f = self._flight
+        fields: dict[str, object] = {"t1": theta1_deg, "t2": theta2_deg}
+        if f is not None and f.t_strike_ms is None and now < f.t_decide_ms:
+            f.t_strike_ms = now
+            f.theta1_deg, f.theta2_deg = theta1_deg, theta2_deg
+            onset = now - f.t_launch_ms
+            f.is_hit = bool(self.physics.is_hit(f.flight, onset, theta1_deg, theta2_deg))
+            meet = onset + self._strike_duration_ms
+            if f.is_hit:
+                f.t_decide_ms = f.t_launch_ms + meet
+            else:
+                f.t_decide_ms = f.t_launch_ms + max(_pass_ms(f.flight), meet)
+            fields.update(id=f.trial_id, dt=onset)
+        self._event("STRIKE_STARTED", t=now, **fields)
+
+    def _decide(self, f: _Flight, now: float) -> None:
+        outcome = "hit" if f.is_hit else "miss"
+        self._event(outcome.upper(), id=f.trial_id, t=f.t_decide_ms)
+        self._finish(f, outcome, "", f.t_decide_ms)
+
+    def _abort(self, f: _Flight, now: float, why: str) -> None:
+        self._finish(f, "aborted", why, now)
+
+    def _finish(self, f: _Flight, outcome: str, why: str, t: float) -> None:
+        self._flight = None
+        result: dict[str, object] = {
+            "id": f.trial_id,
+            "out": outcome,
+            "why": why or None,
+            "v": f.speed,
+            "dt": "-" if f.t_strike_ms is None else f.t_strike_ms - f.t_launch_ms,
+            "t1": f.theta1_deg,
+            "t2": f.theta2_deg,
+            "tl": f.t_launch_ms,
+            "ts": "-" if f.t_strike_ms is None else f.t_strike_ms,
+        }
+        if f.trial_id:
+            self._results[f.trial_id] = result
+            while len(self._results) > N_REMEMBERED_RESULTS:
+                self._results.popitem(last=False)
+        self._event("TRIAL_DONE", t=t, **result)
+
+    def _halt_arms(self, now: float) -> None:
+        self._move_arm(now)
+        self._target = (self.theta1_deg, self.theta2_deg)
+        self.strike_arm = "stopped"
+        if self.launch_arm == "launching":
+            self.launch_arm = "returning"
+            self._launch_arm_until_ms = now + LAUNCH_RETURN_MS
+
+    # ----- outgoing frames
+
+    def _state_fields(self, now: float) -> dict[str, object]:
+        fields: dict[str, object] = {
+            "t": now,
+            "t1": round(self.theta1_deg, 2),
+            "t2": round(self.theta2_deg, 2),
+            "la": self.launch_arm,
+            "sa": self.strike_arm,
+            "es": self.is_estopped,
+            "tr": self._flight is not None,
+        }
+        f = self._flight
+        if f is not None:
+            since = now - f.t_launch_ms
+            if 0.0 <= since <= _pass_ms(f.flight):
+                x, y = self.physics.ball_position(f.flight, since)
+                if math.isfinite(x) and math.isfinite(y):
+                    fields.update(bx=float(x), by=float(y))
+        return fields
+
+    def _event(self, name: str, **fields: object) -> None:
+        fields.setdefault("t", self.now_ms())
+        self._emit_unsolicited("EVT", {"ev": name, **fields})
+
+    def _emit_unsolicited(self, verb: str, fields: dict[str, object]) -> None:
+        # TEL and EVT share one counter so the host can count every lost frame.
+        self._out.append(encode(self._event_seq, verb, fields))
+        self._event_seq = (self._event_seq + 1) % (MAX_SEQ + 1)

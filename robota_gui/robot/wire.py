@@ -1,0 +1,215 @@
+"""Robota wire format: pure functions between bytes and `Frame`s, and an incremental parser.
+
+No I/O and no threads here; the grammar is documented in docs/protocol.md ("Framing").
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+#: Longest frame accepted, from `$` to `\n` inclusive. Longer input is discarded.
+MAX_FRAME_BYTES = 250
+MAX_SEQ = 65535
+
+_VERB_RE = re.compile(r"[A-Z][A-Z_]{0,11}\Z")
+_KEY_RE = re.compile(r"[a-z][a-z0-9_]{0,11}\Z")
+# Printable ASCII except space and the three framing characters.
+_VALUE_RE = re.compile(r"[!-~]{1,64}\Z")
+_FORBIDDEN_IN_VALUE = frozenset("$*=")
+_SEQ_RE = re.compile(r"[0-9]{1,5}\Z")
+_CRC_RE = re.compile(rb"[0-9A-Fa-f]{4}\Z")
+
+
+def _make_crc_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+        table.append(crc & 0xFFFF)
+    return tuple(table)
+
+
+_CRC_TABLE = _make_crc_table()
+
+
+def crc16_ccitt(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor).
+
+    Check value: crc16_ccitt(b"123456789") == 0x29B1. Cheap enough for an 8-bit MCU with a
+    512-byte table, or bit by bit without one.
+    """
+    crc = 0xFFFF
+    for byte in data:
+        crc = ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[((crc >> 8) ^ byte) & 0xFF]
+    return crc
+
+
+class FrameError(ValueError):
+    """A frame that cannot be encoded (bad verb, key or value)."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One message: sequence number, verb and ordered key=value fields (values are text)."""
+
+    seq: int
+    verb: str
+    fields: tuple[tuple[str, str], ...] = ()
+
+    def get(self, key: str, default: str | None = None) -> str | None:
+        for k, v in self.fields:
+            if k == key:
+                return v
+        return default
+
+    def as_dict(self) -> dict[str, str]:
+        return dict(self.fields)
+
+
+def format_value(value: object) -> str:
+    """Text form of a field value: bools as 1/0, floats with 3 decimals, the rest via str()."""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, float):
+        text = f"{value:.3f}"
+        return "0.000" if text == "-0.000" else text
+    return str(value)
+
+
+def make_frame(seq: int, verb: str, fields: Mapping[str, object] | None = None) -> Frame:
+    """Build a frame, formatting values with `format_value`; None values are left out."""
+    pairs = tuple((k, format_value(v)) for k, v in (fields or {}).items() if v is not None)
+    return Frame(seq, verb, pairs)
+
+
+def _check(frame: Frame) -> None:
+    if not 0 <= frame.seq <= MAX_SEQ:
+        raise FrameError(f"sequence number {frame.seq} is outside 0..{MAX_SEQ}")
+    if not _VERB_RE.match(frame.verb):
+        raise FrameError(f"verb {frame.verb!r} must be 1-12 capital letters or '_'")
+    for key, value in frame.fields:
+        if not _KEY_RE.match(key):
+            raise FrameError(f"key {key!r} must be 1-12 lower-case letters, digits or '_'")
+        if not _VALUE_RE.match(value) or _FORBIDDEN_IN_VALUE.intersection(value):
+            raise FrameError(f"value {value!r} of {key} must be printable, without ' $*='")
+
+
+def frame_body(frame: Frame) -> bytes:
+    """The checked part of a frame: everything between `$` and `*`."""
+    parts = [str(frame.seq), frame.verb, *(f"{k}={v}" for k, v in frame.fields)]
+    return " ".join(parts).encode("ascii")
+
+
+def encode_frame(frame: Frame) -> bytes:
+    """`$<seq> <VERB> k=v ...*<CRC16 hex>\\n`; raises FrameError on fields that cannot be sent."""
+    _check(frame)
+    body = frame_body(frame)
+    data = b"$" + body + b"*" + f"{crc16_ccitt(body):04X}".encode("ascii") + b"\n"
+    if len(data) > MAX_FRAME_BYTES:
+        raise FrameError(f"frame of {len(data)} bytes exceeds {MAX_FRAME_BYTES}")
+    return data
+
+
+def encode(seq: int, verb: str, fields: Mapping[str, object] | None = None) -> bytes:
+    """Shorthand for `encode_frame(make_frame(...))`."""
+    return encode_frame(make_frame(seq, verb, fields))
+
+
+def decode_frame(line: bytes) -> Frame | None:
+    """One complete line (with or without the trailing newline) to a Frame, or None if the
+    line is not a valid frame (bad check, bad grammar, non-ASCII). Never raises."""
+    try:
+        if line.endswith(b"\n"):
+            line = line[:-1]
+        if line.endswith(b"\r"):
+            line = line[:-1]
+        if len(line) + 1 > MAX_FRAME_BYTES or not line.startswith(b"$"):
+            return None
+        star = line.rfind(b"*")
+        if star < 0:
+            return None
+        body, check = line[1:star], line[star + 1 :]
+        if not _CRC_RE.match(check) or int(check, 16) != crc16_ccitt(body):
+            return None
+        text = body.decode("ascii")
+        tokens = text.split(" ")
+        if len(tokens) < 2 or not _SEQ_RE.match(tokens[0]):
+            return None
+        seq = int(tokens[0])
+        fields = []
+        for token in tokens[2:]:
+            key, sep, value = token.partition("=")
+            fields.append((key, value))
+            if not sep:
+                return None
+        frame = Frame(seq, tokens[1], tuple(fields))
+        _check(frame)
+        return frame
+    except (ValueError, UnicodeDecodeError):
+        return None
+
+
+class FrameParser:
+    """Incremental parser: feed it bytes as they arrive, get whole valid frames back.
+
+    Resynchronises on `$`: a frame cut short by a new `$`, a frame longer than
+    MAX_FRAME_BYTES, or one failing its check is counted in `n_bad_frames` and skipped;
+    bytes outside frames are counted in `n_discarded_bytes`. Never raises on any input.
+    """
+
+    def __init__(self) -> None:
+        self._pending = bytearray()  # an unfinished frame, starting with b"$"
+        self.n_frames = 0
+        self.n_bad_frames = 0
+        self.n_discarded_bytes = 0
+
+    def feed(self, data: bytes) -> list[Frame]:
+        frames: list[Frame] = []
+        buf = bytes(self._pending) + bytes(data)
+        self._pending.clear()
+        i, n = 0, len(buf)
+        while i < n:
+            if buf[i] != 0x24:  # "$"
+                start = buf.find(b"$", i)
+                stop = n if start < 0 else start
+                self.n_discarded_bytes += _count_noise(buf, i, stop)
+                i = stop
+                continue
+            newline = buf.find(b"\n", i + 1)
+            dollar = buf.find(b"$", i + 1)
+            if dollar >= 0 and (newline < 0 or dollar < newline):
+                # A new frame begins before this one ended: the link lost bytes.
+                self.n_bad_frames += 1
+                i = dollar
+                continue
+            if newline < 0:
+                if n - i >= MAX_FRAME_BYTES:
+                    self.n_bad_frames += 1
+                    self.n_discarded_bytes += n - i
+                else:
+                    self._pending.extend(buf[i:])
+                break
+            frame = decode_frame(buf[i : newline + 1])
+            if frame is None:
+                self.n_bad_frames += 1
+            else:
+                self.n_frames += 1
+                frames.append(frame)
+            i = newline + 1
+        return frames
+
+    def reset(self) -> None:
+        """Forget a partial frame (after a reconnect); counters are kept."""
+        self._pending.clear()
+
+
+def _count_noise(buf: bytes, start: int, stop: int) -> int:
+    # Line ends between frames are normal (a terminal may add "\r"); anything else is noise.
+    return sum(1 for b in buf[start:stop] if b not in (0x0A, 0x0D))
+
+
+def encode_many(frames: Iterable[Frame]) -> bytes:
+    return b"".join(encode_frame(f) for f in frames)
