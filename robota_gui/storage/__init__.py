@@ -1,1 +1,68 @@
-"""storage."""
+"""Sessions on disk: a crash-safe trial log per session, recovery after a crash, CSV export.
+
+Layout and columns: docs/data-format.md. The API others use::
+
+    store = SessionStore(root)                      # root: the sessions folder
+    writer = store.create(SessionMeta(session_id=sanitize_session_id(text), kind="human",
+                                      subject_id="S07", operator="ab", ...))
+    writer.write_samples(writer.next_trial_index, t_s=..., theta1_deg=...)   # optional, first
+    record = writer.append_trial(started_at=..., ended_at=..., speed=..., delay_ms=...,
+                                 theta1_deg=..., theta2_deg=..., outcome="hit",
+                                 outcome_source="sensor", fitness=None, reason="", extra={})
+    writer.discard(record.trial_index, "volunteer distracted")   # appended flag, row kept
+    writer.close()
+
+- `append_trial` returning is the commit point (one JSON line, flushed and fsynced); it
+  returns the `TrialRecord` with its gap-free `trial_index` (from 1) and a `trial_uid`.
+- `store.list()` / `store.unclosed()` give `SessionSummary`s; `store.load(id)` a
+  `LoadedSession` (meta, trials, problems, warnings, torn tail, orphan samples);
+  `store.resume(id)` recovers and returns a writer that continues the indices;
+  `store.close_session(id)` recovers and closes; `store.discard(id, index, reason)` flags a
+  trial of a session without a live writer; `store.load_samples(id, index)` reads arrays.
+- `export_csv(store, ids_or_None, out_path, ExportFilters(...))` -> `ExportReport`;
+  `read_csv(path)` reads an export back with typed values.
+- Every failure is a `StorageError` whose message is meant for the operator.
+"""
+
+from robota_gui.storage.csv_export import (
+    CSV_COLUMNS,
+    CSV_SCHEMA_VERSION,
+    ExportFilters,
+    ExportReport,
+    export_csv,
+    read_csv,
+)
+from robota_gui.storage.records import (
+    SCHEMA_VERSION,
+    LoadedSession,
+    SessionMeta,
+    SessionSummary,
+    StorageError,
+    TrialRecord,
+    check_session_id,
+    format_utc,
+    sanitize_session_id,
+    utc_now_iso,
+)
+from robota_gui.storage.session_store import SessionStore, SessionWriter
+
+__all__ = [
+    "CSV_COLUMNS",
+    "CSV_SCHEMA_VERSION",
+    "SCHEMA_VERSION",
+    "ExportFilters",
+    "ExportReport",
+    "LoadedSession",
+    "SessionMeta",
+    "SessionStore",
+    "SessionSummary",
+    "SessionWriter",
+    "StorageError",
+    "TrialRecord",
+    "check_session_id",
+    "export_csv",
+    "format_utc",
+    "read_csv",
+    "sanitize_session_id",
+    "utc_now_iso",
+]

@@ -1,0 +1,382 @@
+"""Value types of the session store: metadata, trial rows, summaries, and the storage error.
+
+Pure data and validation only; no file I/O lives here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Literal, NamedTuple
+
+#: Version of the on-disk session layout (session.json, trials.jsonl, samples/).
+SCHEMA_VERSION = 1
+
+SessionKind = Literal["human", "learning", "experiment"]
+TrialOutcome = Literal["hit", "miss", "aborted"]
+OutcomeSource = Literal["sensor", "operator", "fitness"]
+
+SESSION_KINDS: tuple[str, ...] = ("human", "learning", "experiment")
+OUTCOMES: tuple[str, ...] = ("hit", "miss", "aborted")
+OUTCOME_SOURCES: tuple[str, ...] = ("sensor", "operator", "fitness")
+
+_EMPTY: Mapping[str, Any] = MappingProxyType({})
+_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$")
+_ID_BAD_CHARS = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+class StorageError(Exception):
+    """A session cannot be read or written; the message says why in words."""
+
+
+def sanitize_session_id(text: str) -> str:
+    """Turn user text (a subject name, a label) into a safe session id.
+
+    Runs of characters other than letters, digits, '.', '_' and '-' become '-'; leading dots and
+    dashes are dropped so the result is never hidden, never '..' and never an option-like name.
+    Raises StorageError if nothing usable is left.
+    """
+    cleaned = _ID_BAD_CHARS.sub("-", text.strip())
+    cleaned = re.sub(r"\.{2,}", ".", cleaned).lstrip(".-_")[:120].rstrip(".-")
+    if not cleaned or not _ID_RE.match(cleaned):
+        raise StorageError(f"cannot build a session id from {text!r}: use letters and digits")
+    return cleaned
+
+
+def check_session_id(session_id: str) -> str:
+    """Return `session_id` if it is a valid folder name inside the sessions root, else raise."""
+    if not isinstance(session_id, str) or not _ID_RE.match(session_id) or ".." in session_id:
+        raise StorageError(
+            f"invalid session id {session_id!r}: use 1-120 letters, digits, '.', '_' or '-', "
+            "starting with a letter or digit (sanitize_session_id() makes one from any text)"
+        )
+    return session_id
+
+
+def utc_now_iso() -> str:
+    """The current time as the ISO 8601 UTC text used everywhere in the store."""
+    return format_utc(datetime.now(UTC))
+
+
+def format_utc(when: datetime | str) -> str:
+    """Normalise an aware datetime (or ISO text) to 'YYYY-MM-DDTHH:MM:SS.mmmZ'."""
+    if isinstance(when, str):
+        when = parse_utc(when)
+    if not isinstance(when, datetime):
+        raise StorageError(f"expected a datetime or ISO 8601 text, got {type(when).__name__}")
+    if when.tzinfo is None:
+        raise StorageError(f"time {when.isoformat()} has no time zone; pass an aware UTC time")
+    when = when.astimezone(UTC)
+    return when.strftime("%Y-%m-%dT%H:%M:%S.") + f"{when.microsecond // 1000:03d}Z"
+
+
+def parse_utc(text: str) -> datetime:
+    """Parse ISO 8601 text with a time zone ('Z' or an offset) into an aware datetime."""
+    try:
+        when = datetime.fromisoformat(text)
+    except (TypeError, ValueError):
+        raise StorageError(f"{text!r} is not an ISO 8601 time") from None
+    if when.tzinfo is None:
+        raise StorageError(f"time {text!r} has no time zone; ISO 8601 UTC ('...Z') is required")
+    return when.astimezone(UTC)
+
+
+def _plain_json(value: Any, what: str) -> Any:
+    """Return a JSON round-trip copy of `value`, or raise StorageError naming `what`."""
+    try:
+        return json.loads(json.dumps(value, allow_nan=False))
+    except (TypeError, ValueError) as exc:
+        raise StorageError(
+            f"{what} must be plain JSON data (dict/list/str/number): {exc}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class SessionMeta:
+    """What is known about a session when it starts; stored once in session.json.
+
+    `subject_id` is pseudonymous (never a name). `robot` is the handshake identity as a plain
+    dict, `config` the effective configuration (`Config.as_dict()`), `synthetic` marks sessions
+    played by simulated volunteers, and `extra` holds anything area-specific (learner settings).
+    """
+
+    session_id: str
+    kind: SessionKind
+    operator: str = ""
+    subject_id: str = ""
+    pilot: bool = False
+    notes: str = ""
+    created_at: str = field(default_factory=utc_now_iso)
+    app_version: str = ""
+    robot: Mapping[str, Any] = field(default_factory=dict)
+    config: Mapping[str, Any] = field(default_factory=dict)
+    rng_seed: int | None = None
+    synthetic: bool = False
+    extra: Mapping[str, Any] = field(default_factory=dict)
+    schema_version: int = SCHEMA_VERSION
+
+    def validated(self) -> SessionMeta:
+        """Return a normalised copy (UTC time, plain JSON dicts) or raise StorageError."""
+        check_session_id(self.session_id)
+        if self.kind not in SESSION_KINDS:
+            raise StorageError(f"session kind must be one of {SESSION_KINDS}, not {self.kind!r}")
+        for name in ("operator", "subject_id", "notes", "app_version"):
+            if not isinstance(getattr(self, name), str):
+                raise StorageError(f"session {name} must be text")
+        for name in ("pilot", "synthetic"):
+            if not isinstance(getattr(self, name), bool):
+                raise StorageError(f"session {name} must be true or false")
+        if self.rng_seed is not None and (
+            not isinstance(self.rng_seed, int) or isinstance(self.rng_seed, bool)
+        ):
+            raise StorageError("rng_seed must be an integer or None")
+        return SessionMeta(
+            session_id=self.session_id,
+            kind=self.kind,
+            operator=self.operator,
+            subject_id=self.subject_id,
+            pilot=self.pilot,
+            notes=self.notes,
+            created_at=format_utc(self.created_at),
+            app_version=self.app_version,
+            robot=_plain_json(dict(self.robot), "robot identity"),
+            config=_plain_json(dict(self.config), "config"),
+            rng_seed=self.rng_seed,
+            synthetic=self.synthetic,
+            extra=_plain_json(dict(self.extra), "extra"),
+            schema_version=SCHEMA_VERSION,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "schema_version": self.schema_version,
+            "session_id": self.session_id,
+            "created_at": self.created_at,
+            "kind": self.kind,
+            "operator": self.operator,
+            "subject_id": self.subject_id,
+            "pilot": self.pilot,
+            "synthetic": self.synthetic,
+            "notes": self.notes,
+            "app_version": self.app_version,
+            "rng_seed": self.rng_seed,
+            "robot": dict(self.robot),
+            "config": dict(self.config),
+            "extra": dict(self.extra),
+        }
+
+    @classmethod
+    def from_json(cls, data: Any) -> SessionMeta:
+        """Build from parsed session.json; raises StorageError naming what is wrong."""
+        if not isinstance(data, dict):
+            raise StorageError("session.json does not hold a JSON object")
+        version = data.get("schema_version")
+        if not isinstance(version, int) or isinstance(version, bool):
+            raise StorageError("session.json has no schema_version")
+        if version > SCHEMA_VERSION:
+            raise StorageError(
+                f"session.json has schema version {version}; this program reads up to "
+                f"{SCHEMA_VERSION} (update robota-gui)"
+            )
+        missing = [k for k in ("session_id", "kind", "created_at") if k not in data]
+        if missing:
+            raise StorageError(f"session.json lacks required field(s): {', '.join(missing)}")
+        try:
+            meta = cls(
+                session_id=data["session_id"],
+                kind=data["kind"],
+                operator=data.get("operator", ""),
+                subject_id=data.get("subject_id", ""),
+                pilot=data.get("pilot", False),
+                notes=data.get("notes", ""),
+                created_at=data["created_at"],
+                app_version=data.get("app_version", ""),
+                robot=data.get("robot") or {},
+                config=data.get("config") or {},
+                rng_seed=data.get("rng_seed"),
+                synthetic=data.get("synthetic", False),
+                extra=data.get("extra") or {},
+            )
+            return meta.validated()
+        except StorageError as exc:
+            raise StorageError(f"session.json: {exc}") from None
+        except (TypeError, ValueError) as exc:
+            raise StorageError(f"session.json: {exc}") from None
+
+
+class TrialRecord(NamedTuple):
+    """One committed trial row. Times are ISO 8601 UTC text; `trial_index` counts from 1.
+
+    `reason` explains an aborted trial or an operator override; `discarded`/`discard_reason`
+    come from later append-only annotations (the row itself is never changed on disk).
+    `samples_file` is the samples file name relative to the session folder, or "".
+    Immutable like our frozen dataclasses, but a NamedTuple: it builds six times faster, which
+    keeps a 100 000-trial load well under a second. Copy with changes via `_replace`.
+    """
+
+    trial_index: int
+    trial_uid: str
+    started_at: str
+    ended_at: str
+    speed: float
+    delay_ms: float
+    theta1_deg: float
+    theta2_deg: float
+    outcome: TrialOutcome
+    outcome_source: OutcomeSource
+    fitness: float | None = None
+    reason: str = ""
+    discarded: bool = False
+    discard_reason: str = ""
+    samples_file: str = ""
+    extra: Mapping[str, Any] = _EMPTY
+
+
+#: Fields every trial line must carry (the rest have defaults).
+REQUIRED_TRIAL_FIELDS: tuple[str, ...] = (
+    "trial_index",
+    "trial_uid",
+    "started_at",
+    "ended_at",
+    "speed",
+    "delay_ms",
+    "theta1_deg",
+    "theta2_deg",
+    "outcome",
+    "outcome_source",
+)
+
+
+def check_trial_fields(
+    *,
+    speed: Any,
+    delay_ms: Any,
+    theta1_deg: Any,
+    theta2_deg: Any,
+    outcome: Any,
+    outcome_source: Any,
+    fitness: Any,
+    reason: Any,
+) -> list[str]:
+    """Return the problems with one trial's values, in words (empty list when valid)."""
+    problems = []
+    for name, value in (
+        ("speed", speed),
+        ("delay_ms", delay_ms),
+        ("theta1_deg", theta1_deg),
+        ("theta2_deg", theta2_deg),
+    ):
+        if not _is_finite_number(value):
+            problems.append(f"{name} must be a finite number, not {value!r}")
+    if fitness is not None and not _is_finite_number(fitness):
+        problems.append(f"fitness must be a finite number or None, not {fitness!r}")
+    if outcome not in OUTCOMES:
+        problems.append(f"outcome must be one of {', '.join(OUTCOMES)}, not {outcome!r}")
+    if outcome_source not in OUTCOME_SOURCES:
+        problems.append(
+            f"outcome_source must be one of {', '.join(OUTCOME_SOURCES)}, not {outcome_source!r}"
+        )
+    if not isinstance(reason, str):
+        problems.append("reason must be text")
+    elif outcome == "aborted" and not reason.strip():
+        problems.append("an aborted trial needs a reason")
+    return problems
+
+
+def _is_finite_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+@dataclass(frozen=True)
+class SessionSummary:
+    """One line of `SessionStore.list()`: enough to show a table without loading samples.
+
+    `hit_rate` is hits / (hits + misses) over trials not discarded, or None without such trials.
+    `is_open`: never closed; `is_active`: a live writer holds it right now (so `is_open and not
+    is_active` means it needs recovery). `problems` block export; `warnings` do not.
+    """
+
+    session_id: str
+    kind: str
+    subject_id: str
+    operator: str
+    created_at: str
+    n_trials: int
+    n_hits: int
+    n_misses: int
+    n_aborted: int
+    n_discarded: int
+    hit_rate: float | None
+    pilot: bool
+    synthetic: bool
+    is_open: bool
+    is_active: bool
+    problems: tuple[str, ...]
+    warnings: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class LoadedSession:
+    """A session read from disk. `meta` is None when session.json cannot be used.
+
+    `torn_tail` holds the bytes of an unfinished last log line (a crash mid-append); they are not
+    loaded as data. `torn_files` lists side files where earlier torn tails were set aside, and
+    `orphan_samples` the sample files with no committed trial row.
+    """
+
+    session_id: str
+    path: Path
+    meta: SessionMeta | None
+    trials: tuple[TrialRecord, ...]
+    is_open: bool
+    is_active: bool
+    problems: tuple[str, ...]
+    warnings: tuple[str, ...]
+    torn_tail: bytes = b""
+    torn_files: tuple[str, ...] = ()
+    orphan_samples: tuple[str, ...] = ()
+    closed_at: str | None = None
+
+    @property
+    def next_trial_index(self) -> int:
+        return (self.trials[-1].trial_index + 1) if self.trials else 1
+
+    def summary(self) -> SessionSummary:
+        n_hits = n_misses = n_aborted = n_discarded = 0
+        for t in self.trials:
+            if t.discarded:
+                n_discarded += 1
+                continue
+            if t.outcome == "hit":
+                n_hits += 1
+            elif t.outcome == "miss":
+                n_misses += 1
+            else:
+                n_aborted += 1
+        decided = n_hits + n_misses
+        meta = self.meta
+        return SessionSummary(
+            session_id=self.session_id,
+            kind=meta.kind if meta else "?",
+            subject_id=meta.subject_id if meta else "",
+            operator=meta.operator if meta else "",
+            created_at=meta.created_at if meta else "",
+            n_trials=len(self.trials),
+            n_hits=n_hits,
+            n_misses=n_misses,
+            n_aborted=n_aborted,
+            n_discarded=n_discarded,
+            hit_rate=(n_hits / decided) if decided else None,
+            pilot=meta.pilot if meta else False,
+            synthetic=meta.synthetic if meta else False,
+            is_open=self.is_open,
+            is_active=self.is_active,
+            problems=self.problems,
+            warnings=self.warnings,
+        )
