@@ -105,6 +105,7 @@ class ScriptedInput:
         self._current = ScriptedFrame(t_s=0.0)
         self._fresh_t_s = 0.0
         self._events: list[InputEvent] = []
+        self._policy_t_s: float | None = None
 
     @classmethod
     def from_recording(
@@ -226,6 +227,9 @@ class ScriptedInput:
         now = self._clock()
         elapsed = now - self._t0
         if self._policy is not None:
+            if now == self._policy_t_s:
+                return now  # asked already at this instant (latest() then drain_events())
+            self._policy_t_s = now
             frame = self._policy(elapsed)
             if frame is not None:
                 _check_frame(frame)
@@ -243,9 +247,10 @@ class ScriptedInput:
         return now
 
     def _set_frame(self, frame: ScriptedFrame, t_s: float) -> None:
-        self._current = frame
-        if frame.is_fresh:
+        # A fresh frame was being delivered right up to the next frame's time.
+        if frame.is_fresh or self._current.is_fresh:
             self._fresh_t_s = t_s
+        self._current = frame
         for kind in frame.events:
             data = {"speed": frame.speed} if kind == "launch" else {}
             self._events.append(self._event(kind, t_s, data))
