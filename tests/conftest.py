@@ -23,3 +23,24 @@ def sessions_dir(tmp_path):
     root = tmp_path / "sessions"
     root.mkdir()
     return root
+
+
+@pytest.fixture
+def sim():
+    """A simulated Robota in instant mode on a real pty (seed 0); closed afterwards."""
+    from robota_gui.robot.sim_link import start_embedded_simulator
+
+    handle = start_embedded_simulator(seed=0, realtime=False)
+    yield handle
+    handle.close()
+
+
+@pytest.fixture
+def sim_robot(sim):
+    """A connected SerialRobot talking to the `sim` fixture over its pty."""
+    from robota_gui.robot.serial_robot import SerialRobot
+
+    robot = SerialRobot(sim.url, timeout_s=0.5)
+    robot.connect()
+    yield robot
+    robot.disconnect()

@@ -150,6 +150,7 @@ class SerialRobot:
         self._running = False
         self._thread: threading.Thread | None = None
         self._needs_hello = False
+        self._session_id: str | None = None
 
     # ----- connection
 
@@ -278,6 +279,7 @@ class SerialRobot:
                 f"{PROTOCOL_VERSION}. Update the firmware or the app so the major versions match.",
             )
         self._caps = capabilities(frame)
+        self._session_id = frame.get("sid") or None
         return identity
 
     def _attach(self, ser: serial.SerialBase, identity: RobotIdentity) -> None:
@@ -443,6 +445,7 @@ class SerialRobot:
         if wire == "BOOT":
             # Everything the robot knew is gone, including a trial and our session.
             self._needs_hello = True
+            self._session_id = "lost"  # launches tagged with it are refused until HELLO
             self._abort_trials("the robot rebooted during the trial")
             with self._lock:
                 self._last_unsolicited_seq = frame.seq
@@ -623,7 +626,7 @@ class SerialRobot:
     def launch(self, speed: float) -> float:
         lim = self._limits()
         v = round(lim.clamp(_finite(speed), 0.0, 0.0)[0], 3)
-        self._request("LAUNCH", {"v": v})
+        self._request("LAUNCH", {"v": v, "sid": self._session_id})
         return v
 
     def start_strike(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
@@ -683,7 +686,8 @@ class SerialRobot:
         t2: float,
         timeout_s: float,
     ) -> TrialResult:
-        fields = {"id": trial_id, "v": v, "dt": dt, "t1": t1, "t2": t2}
+        # The session id makes a retry that reaches a rebooted robot harmless (NO_SESSION).
+        fields = {"id": trial_id, "v": v, "dt": dt, "t1": t1, "t2": t2, "sid": self._session_id}
         try:
             self._request("TRIAL", fields)
         except RobotError as exc:

@@ -105,6 +105,8 @@ class SimulatedRobota:
         self._out: list[bytes] = []
         self._event_seq = 0
         self._has_session = False
+        self._n_hellos = 0
+        self.session_id = 0
         self._replies: OrderedDict[int, tuple[bytes, bytes]] = OrderedDict()
         self._results: OrderedDict[int, dict[str, object]] = OrderedDict()
         self._last_rx_ms = 0.0
@@ -140,6 +142,11 @@ class SimulatedRobota:
         out = b"".join(self._out)
         self._out.clear()
         return out
+
+    @property
+    def is_busy(self) -> bool:
+        """A ball is in flight or an arm is still moving from a launch."""
+        return self._flight is not None or self.launch_arm != "idle"
 
     @property
     def n_bad_frames(self) -> int:
@@ -320,8 +327,12 @@ class SimulatedRobota:
         self._has_session = True
         self._watchdog_fired = False
         self._replies.clear()
+        # A new id per session (and per boot): a launch tagged with an old one is refused.
+        self._n_hellos += 1
+        self.session_id = (self.n_boots * 7919 + self._n_hellos) % MAX_SEQ + 1
         return self._ack(
             frame,
+            sid=self.session_id,
             model=self.model,
             serial=self.serial_number,
             fw=self.firmware_version,
@@ -417,6 +428,9 @@ class SimulatedRobota:
         return v if self.limits.speed_min <= v <= self.limits.speed_max else None
 
     def _launch_refusal(self, frame: Frame) -> bytes | None:
+        sid = frame.get("sid")
+        if sid is not None and sid != str(self.session_id):
+            return self._err(frame, "NO_SESSION")
         refusal = self._motion_refusal(frame)
         if refusal:
             return refusal

@@ -1,0 +1,115 @@
+"""Wire format: byte-exact frames, CRC, resynchronising parser (fuzzed), and the doc's examples."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robota_gui.robot.wire import (
+    MAX_FRAME_BYTES,
+    Frame,
+    FrameError,
+    FrameParser,
+    crc16_ccitt,
+    decode_frame,
+    encode,
+    encode_frame,
+)
+
+DOC = Path(__file__).resolve().parents[2] / "docs" / "protocol.md"
+
+
+def test_crc_is_ccitt_false():
+    assert crc16_ccitt(b"123456789") == 0x29B1
+    assert crc16_ccitt(b"") == 0xFFFF
+
+
+def test_encode_is_byte_exact():
+    data = encode(7, "LAUNCH", {"v": 0.81})
+    body = b"7 LAUNCH v=0.810"
+    assert data == b"$" + body + b"*" + f"{crc16_ccitt(body):04X}".encode() + b"\n"
+    assert decode_frame(data) == Frame(7, "LAUNCH", (("v", "0.810"),))
+
+
+def test_encode_refuses_what_cannot_be_framed():
+    for bad in (Frame(1, "launch"), Frame(70000, "PING"), Frame(1, "SET", (("t1", "a b"),))):
+        with pytest.raises(FrameError):
+            encode_frame(bad)
+    with pytest.raises(FrameError):
+        encode_frame(Frame(1, "SET", (("v", "$"),)))
+
+
+def test_parser_resynchronises_after_garbage_and_partial_frames():
+    good = encode(1, "PING") + encode(2, "STATE")
+    parser = FrameParser()
+    frames = parser.feed(b"\x00\xffnoise" + encode(9, "HOME")[:6] + good[:5])
+    frames += parser.feed(good[5:] + b"$3 PING*0000\n")
+    assert [f.seq for f in frames] == [1, 2]
+    assert parser.n_bad_frames == 2  # the cut HOME frame and the bad check
+    assert parser.n_discarded_bytes == 7
+
+
+def test_parser_accepts_frames_split_byte_by_byte_and_crlf():
+    data = encode(42, "TELEM", {"hz": 500}).replace(b"\n", b"\r\n") * 3
+    parser = FrameParser()
+    frames = [f for b in data for f in parser.feed(bytes([b]))]
+    assert [f.get("hz") for f in frames] == ["500"] * 3
+    assert parser.n_bad_frames == 0
+
+
+def test_parser_drops_overlong_frames():
+    parser = FrameParser()
+    frames = parser.feed(b"$1 PING " + b"x" * (MAX_FRAME_BYTES + 10) + b"\n" + encode(2, "PING"))
+    assert [f.seq for f in frames] == [2]
+    assert parser.n_bad_frames == 1
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.binary(max_size=80), max_size=8))
+def test_fuzz_parser_never_raises_and_only_accepts_checked_frames(chunks):
+    parser = FrameParser()
+    for chunk in chunks:
+        for frame in parser.feed(chunk):
+            # Every accepted frame re-encodes to a frame whose check is right.
+            assert decode_frame(encode_frame(frame)) == frame
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.integers(0, 65535),
+    st.sampled_from(["PING", "TEL", "TRIAL"]),
+    st.integers(0, 200),
+    st.integers(1, 255),
+)
+def test_fuzz_a_corrupted_byte_is_never_accepted(seq, verb, position, xor):
+    data = bytearray(encode(seq, verb, {"id": seq, "v": 0.5}))
+    i = position % (len(data) - 1)  # leave the newline alone
+    data[i] ^= xor
+    frames = FrameParser().feed(bytes(data))
+    # CRC-16 catches every single-byte error: the frame is rejected, never misread.
+    assert frames == []
+
+
+def _doc_frames() -> list[bytes]:
+    text = DOC.read_text(encoding="utf-8")
+    return [
+        m.group(1).encode() + b"\n"
+        for m in re.finditer(r"^(?:[<>] )?(\$\S.*\*[0-9A-F]{4})$", text, re.M)
+    ]
+
+
+def test_every_example_in_the_protocol_doc_is_a_valid_frame():
+    lines = _doc_frames()
+    assert len(lines) >= 20
+    for line in lines:
+        frame = decode_frame(line)
+        assert frame is not None, line
+        assert encode_frame(frame) == line, line
+
+
+def test_doc_shows_the_canonical_launch_frame():
+    assert encode(7, "LAUNCH", {"v": 0.81}) in _doc_frames()
