@@ -186,7 +186,7 @@ def export_csv(
     if store.root == out.parent or store.root in out.parents:
         problems.append(f"the export must not be written inside the sessions folder {store.root}")
     if out.exists() and not overwrite:
-        problems.append(f"{out} already exists (choose another name or allow overwriting)")
+        problems.append(f"{out} already exists (choose another name, or allow replacing it: --force)")
     if not out.parent.is_dir():
         problems.append(f"the folder {out.parent} does not exist")
     ids = list(dict.fromkeys(session_ids)) if session_ids is not None else store.session_ids()

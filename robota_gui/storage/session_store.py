@@ -29,6 +29,7 @@ from robota_gui.storage.records import (
     SessionSummary,
     StorageError,
     TrialRecord,
+    _plain_json,
     check_session_id,
     check_trial_fields,
     format_utc,
@@ -432,6 +433,9 @@ class SessionWriter:
         if problems:
             raise StorageError("trial not saved: " + "; ".join(problems))
         started, ended = format_utc(started_at), format_utc(ended_at)
+        if extra is not None and not isinstance(extra, Mapping):
+            raise StorageError("trial not saved: extra must be a dict")
+        extra_plain = _plain_json(dict(extra or {}), "trial extra")
         with self._mutex:
             self._check_usable()
             index = self._next_index
@@ -451,7 +455,7 @@ class SessionWriter:
                 "fitness": None if fitness is None else float(fitness),
                 "reason": reason,
                 "samples_file": samples,
-                "extra": dict(extra or {}),
+                "extra": extra_plain,
             }
             self._append(record)
             self._next_index = index + 1
@@ -466,9 +470,13 @@ class SessionWriter:
             self._check_usable()
             _check_discard(trial_index, reason, self._indices, self._discarded)
             self._append(
-                {"type": "discard", "trial_index": trial_index, "reason": reason,
-                 "at": utc_now_iso()}
-            )  # fmt: skip
+                {
+                    "type": "discard",
+                    "trial_index": trial_index,
+                    "reason": reason,
+                    "at": utc_now_iso(),
+                }
+            )
             self._discarded.add(trial_index)
 
     def close(self) -> None:
@@ -623,10 +631,10 @@ class SessionStore:
         """Sessions that were never closed and have no live writer: crashed, to recover."""
         return [s for s in self.list() if s.is_open and not s.is_active]
 
-    def load(self, session_id: str) -> LoadedSession:
+    def load(self, session_id: str, *, _holding_lock: bool = False) -> LoadedSession:
         """Read a session. Damage is reported in `problems`/`warnings`; only a missing folder
         raises StorageError. Read-only: safe while a writer appends."""
-        session, raw = self.read_raw(session_id)
+        session, raw = self.read_raw(session_id, _holding_lock=_holding_lock)
         gc_was_enabled = gc.isenabled()
         gc.disable()  # building 100 000 records trips the cyclic GC dozens of times for nothing
         try:
@@ -636,13 +644,16 @@ class SessionStore:
                 gc.enable()
         return replace(session, trials=trials)
 
-    def read_raw(self, session_id: str) -> tuple[LoadedSession, list[dict[str, Any]]]:
+    def read_raw(
+        self, session_id: str, *, _holding_lock: bool = False
+    ) -> tuple[LoadedSession, list[dict[str, Any]]]:
         """Like `load` but the trials come as checked log dicts (for fast export); the
         returned LoadedSession has no trials."""
         folder = self.folder(session_id)
         if not folder.is_dir():
             raise StorageError(f"there is no session {session_id} in {self.root}")
-        is_active = _is_locked(folder)
+        # While recovering we hold the lock ourselves; nobody else can be appending.
+        is_active = False if _holding_lock else _is_locked(folder)
         problems: list[str] = []
         warnings: list[str] = []
         meta = _read_meta(folder, problems)
@@ -760,7 +771,7 @@ class SessionStore:
             if session.is_open:
                 record = {"type": "close", "at": utc_now_iso(), **recovered}
                 _append_once(folder / LOG_FILE, record)
-            return self.load(session_id)
+            return self.load(session_id, _holding_lock=True)
         finally:
             lock.release()
 
@@ -773,15 +784,19 @@ class SessionStore:
             indices = {t.trial_index for t in session.trials}
             discarded = {t.trial_index for t in session.trials if t.discarded}
             _check_discard(trial_index, reason, indices, discarded)
-            record = {"type": "discard", "trial_index": trial_index, "reason": reason,
-                      "at": utc_now_iso()}  # fmt: skip
+            record = {
+                "type": "discard",
+                "trial_index": trial_index,
+                "reason": reason,
+                "at": utc_now_iso(),
+            }
             _append_once(folder / LOG_FILE, record)
         finally:
             lock.release()
 
     def _recover(self, session_id: str) -> tuple[LoadedSession, dict[str, Any]]:
         """With the lock held: set a torn tail and orphan samples aside (moved, never deleted)."""
-        session = self.load(session_id)
+        session = self.load(session_id, _holding_lock=True)
         folder = session.path
         recovered: dict[str, Any] = {}
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S%fZ")
@@ -818,7 +833,7 @@ class SessionStore:
             _fsync_dir(folder / RECOVERED_DIR)
             recovered["orphan_samples"] = moved
         if recovered:
-            session = self.load(session_id)
+            session = self.load(session_id, _holding_lock=True)
         return session, recovered
 
 

@@ -1,0 +1,260 @@
+"""Sub-commands `sessions list|show|close` and `export`; cheap to import (work is in handlers)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    sessions = subparsers.add_parser("sessions", help="list, inspect or close recorded sessions")
+    sessions_sub = sessions.add_subparsers(dest="sessions_command", metavar="ACTION")
+    sessions.set_defaults(func=_sessions_help(sessions))
+
+    listing = sessions_sub.add_parser("list", help="one line per session")
+    listing.set_defaults(func=cmd_sessions_list)
+
+    show = sessions_sub.add_parser("show", help="metadata, trials and problems of one session")
+    show.add_argument("session_id", metavar="ID")
+    show.add_argument("--trials", action="store_true", help="print every trial row")
+    show.set_defaults(func=cmd_sessions_show)
+
+    close = sessions_sub.add_parser(
+        "close", help="recover and close a session left open by a crash"
+    )
+    close.add_argument("session_id", metavar="ID")
+    close.set_defaults(func=cmd_sessions_close)
+
+    export = subparsers.add_parser(
+        "export",
+        help="write the trials of sessions to one CSV file (see docs/data-format.md)",
+        description="Export trials to CSV. Without IDs, all sessions that pass the filters. "
+        "Pilot sessions are left out unless --include-pilot is given. The data is checked "
+        "first; if anything is wrong, nothing is written and the problems are listed.",
+    )
+    export.add_argument("session_ids", nargs="*", metavar="ID", help="sessions to export")
+    export.add_argument("--out", required=True, metavar="FILE", help="CSV file to write")
+    export.add_argument(
+        "--subject", action="append", default=[], metavar="S", help="only this subject id"
+    )
+    export.add_argument(
+        "--kind",
+        action="append",
+        default=[],
+        choices=("human", "learning", "experiment"),
+        help="only this kind of session",
+    )
+    export.add_argument("--include-pilot", action="store_true", help="include pilot sessions")
+    export.add_argument("--since", type=_date, metavar="DATE", help="created on/after YYYY-MM-DD")
+    export.add_argument("--until", type=_date, metavar="DATE", help="created on/before DATE")
+    export.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    export.set_defaults(func=cmd_export)
+
+
+def _date(text: str) -> date:
+    try:
+        return date.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a date like 2026-12-13") from None
+
+
+def _sessions_help(parser: argparse.ArgumentParser) -> Any:
+    def show_help(args: argparse.Namespace) -> int:
+        parser.print_help()
+        return 2
+
+    return show_help
+
+
+def _store(args: argparse.Namespace) -> Any:
+    from robota_gui.storage import SessionStore
+
+    root = getattr(args, "sessions", None)
+    if root is None:
+        from robota_gui.config import load_config
+
+        root = load_config(getattr(args, "config", None)).sessions.root_path
+    return SessionStore(Path(root))
+
+
+def _fail(message: str) -> int:
+    print(f"robota-gui: {message}", file=sys.stderr)
+    return 1
+
+
+def _status(is_open: bool, is_active: bool) -> str:
+    if is_active:
+        return "recording"
+    return "UNCLOSED" if is_open else "closed"
+
+
+def cmd_sessions_list(args: argparse.Namespace) -> int:
+    from robota_gui.storage import StorageError
+
+    try:
+        store = _store(args)
+        summaries = store.list()
+    except StorageError as exc:
+        return _fail(str(exc))
+    if not summaries:
+        print(f"no sessions in {store.root}")
+        return 0
+    header = (
+        "ID",
+        "KIND",
+        "SUBJECT",
+        "OPERATOR",
+        "CREATED (UTC)",
+        "TRIALS",
+        "HITS",
+        "HIT%",
+        "FLAGS",
+        "STATUS",
+    )
+    rows = []
+    for s in summaries:
+        flags = ",".join(f for f, on in (("pilot", s.pilot), ("synthetic", s.synthetic)) if on)
+        if s.problems:
+            flags = ",".join(filter(None, (flags, f"{len(s.problems)} problem(s)")))
+        rows.append(
+            (
+                s.session_id,
+                s.kind,
+                s.subject_id or "-",
+                s.operator or "-",
+                s.created_at[:19].replace("T", " ") or "-",
+                str(s.n_trials),
+                str(s.n_hits),
+                "-" if s.hit_rate is None else f"{100 * s.hit_rate:.0f}",
+                flags or "-",
+                _status(s.is_open, s.is_active),
+            )
+        )
+    widths = [max(len(r[i]) for r in (header, *rows)) for i in range(len(header))]
+    for row in (header, *rows):
+        print("  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip())
+    unclosed = [s.session_id for s in summaries if s.is_open and not s.is_active]
+    if unclosed:
+        print(
+            f"\n{len(unclosed)} session(s) were not closed (a crash?): resume them in the app "
+            "or run 'robota-gui sessions close ID'"
+        )
+    return 0
+
+
+def cmd_sessions_show(args: argparse.Namespace) -> int:
+    from robota_gui.storage import StorageError
+
+    try:
+        session = _store(args).load(args.session_id)
+    except StorageError as exc:
+        return _fail(str(exc))
+    meta = session.meta
+    s = session.summary()
+    print(f"session   {session.session_id}  ({session.path})")
+    print(
+        f"status    {_status(session.is_open, session.is_active)}"
+        + (f" at {session.closed_at}" if session.closed_at else "")
+    )
+    if meta is not None:
+        print(
+            f"kind      {meta.kind}{'  PILOT' if meta.pilot else ''}"
+            f"{'  SYNTHETIC (simulated volunteer)' if meta.synthetic else ''}"
+        )
+        print(f"subject   {meta.subject_id or '-'}")
+        print(f"operator  {meta.operator or '-'}")
+        print(f"created   {meta.created_at}")
+        print(f"app       {meta.app_version or '-'}   schema {meta.schema_version}")
+        robot = meta.robot
+        if robot:
+            print(
+                f"robot     {robot.get('model', '?')} serial {robot.get('serial_number', '?')}"
+                f" firmware {robot.get('firmware_version', '?')}"
+            )
+        if meta.rng_seed is not None:
+            print(f"rng seed  {meta.rng_seed}")
+        if meta.notes:
+            print(f"notes     {meta.notes}")
+    rate = "-" if s.hit_rate is None else f"{100 * s.hit_rate:.1f}%"
+    print(
+        f"trials    {s.n_trials}: {s.n_hits} hit, {s.n_misses} miss, {s.n_aborted} aborted, "
+        f"{s.n_discarded} discarded; hit rate {rate}"
+    )
+    if args.trials and session.trials:
+        print()
+        print(
+            "  #  STARTED (UTC)            SPEED  DELAY_MS  THETA1  THETA2  OUTCOME  SOURCE"
+            "    FITNESS  NOTE"
+        )
+        for t in session.trials:
+            fitness = "-" if t.fitness is None else f"{t.fitness:.3f}"
+            note = "; ".join(
+                filter(None, (t.reason, f"DISCARDED: {t.discard_reason}" if t.discarded else ""))
+            )
+            print(
+                f"{t.trial_index:3d}  {t.started_at:<24} {t.speed:5.2f}  {t.delay_ms:8.1f}  "
+                f"{t.theta1_deg:6.1f}  {t.theta2_deg:6.1f}  {t.outcome:<7}  "
+                f"{t.outcome_source:<8}  {fitness:>7}  {note}"
+            )
+    for p in session.problems:
+        print(f"PROBLEM   {p}")
+    for w in session.warnings:
+        print(f"warning   {w}")
+    if session.torn_files:
+        print(f"set aside {', '.join(session.torn_files)}")
+    return 1 if session.problems else 0
+
+
+def cmd_sessions_close(args: argparse.Namespace) -> int:
+    from robota_gui.storage import StorageError
+
+    try:
+        before = _store(args).load(args.session_id)
+        after = _store(args).close_session(args.session_id)
+    except StorageError as exc:
+        return _fail(str(exc))
+    if not before.is_open:
+        print(f"session {args.session_id} was already closed")
+    else:
+        print(f"session {args.session_id} closed with {len(after.trials)} trial(s)")
+        if before.torn_tail:
+            print(f"  an unfinished last line ({len(before.torn_tail)} bytes) was set aside")
+        if before.orphan_samples:
+            print(f"  {len(before.orphan_samples)} orphan samples file(s) moved to recovered/")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from robota_gui.storage import ExportFilters, StorageError, export_csv
+
+    filters = ExportFilters(
+        subjects=tuple(args.subject),
+        kinds=tuple(args.kind),
+        include_pilot=args.include_pilot,
+        since=args.since,
+        until=args.until,
+    )
+    try:
+        store = _store(args)
+        report = export_csv(
+            store, args.session_ids or None, args.out, filters, overwrite=args.force
+        )
+    except StorageError as exc:
+        return _fail(str(exc))
+    for sid, why in report.skipped:
+        print(f"skipped {sid}: {why}", file=sys.stderr)
+    for w in report.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    if not report.ok:
+        print("robota-gui: nothing was exported:", file=sys.stderr)
+        for p in report.problems:
+            print(f"  - {p}", file=sys.stderr)
+        return 1
+    print(
+        f"wrote {report.n_rows} trial(s) from {len(report.session_ids)} session(s) to "
+        f"{report.out_path}"
+    )
+    return 0

@@ -1,0 +1,359 @@
+"""SessionStore and SessionWriter on a real folder: commit, ids, discard, damage, recovery."""
+
+from __future__ import annotations
+
+import json
+from datetime import UTC, datetime
+
+import numpy as np
+import pytest
+
+from robota_gui.storage import (
+    SessionStore,
+    StorageError,
+    sanitize_session_id,
+)
+from robota_gui.storage.session_store import LOG_FILE
+
+
+def test_trials_round_trip_with_gap_free_indices(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1", synthetic=True, extra={"learner": {"k": 3}}))
+    records = [add_trial(writer, i) for i in range(5)]
+    aborted = add_trial(writer, 5, outcome="aborted", reason="robot timeout", extra={"t": 1.5})
+    writer.close()
+    assert [r.trial_index for r in records] == [1, 2, 3, 4, 5]
+    assert aborted.trial_index == 6
+    assert len({r.trial_uid for r in [*records, aborted]}) == 6
+
+    session = store.load("s1")
+    assert session.problems == () and session.warnings == ()
+    assert session.is_open is False and session.closed_at is not None
+    assert list(session.trials) == [*records, aborted]
+    assert session.trials[5].reason == "robot timeout" and session.trials[5].extra == {"t": 1.5}
+    assert session.meta.synthetic is True and session.meta.extra == {"learner": {"k": 3}}
+    assert session.meta.robot["serial_number"] == "R-1"
+    assert session.meta.rng_seed == 7
+
+
+def test_summary_counts_and_hit_rate(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    for outcome in ("hit", "miss", "miss", "hit"):
+        add_trial(writer, outcome=outcome)
+    add_trial(writer, outcome="aborted", reason="ball stuck")
+    writer.discard(4, "volunteer sneezed")
+    summary = store.list()[0]
+    assert (summary.n_trials, summary.n_hits, summary.n_misses) == (5, 1, 2)
+    assert (summary.n_aborted, summary.n_discarded) == (1, 1)
+    assert summary.hit_rate == pytest.approx(1 / 3)
+    assert summary.is_open and summary.is_active
+    assert store.unclosed() == []  # a live writer is not a crash
+    writer.close()
+
+
+def test_times_are_normalised_to_utc(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1", created_at="2026-12-13T07:00:00+02:00"))
+    when = datetime(2026, 12, 13, 5, 1, 2, 345678, tzinfo=UTC)
+    record = add_trial(writer, started_at=when, ended_at="2026-12-13T06:01:03.5+01:00")
+    assert record.started_at == "2026-12-13T05:01:02.345Z"
+    assert record.ended_at == "2026-12-13T05:01:03.500Z"
+    assert store.load("s1").meta.created_at == "2026-12-13T05:00:00.000Z"
+    with pytest.raises(StorageError, match="no time zone"):
+        add_trial(writer, started_at=datetime(2026, 12, 13, 5, 0))
+    writer.close()
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("outcome", "win", "outcome must be one of"),
+        ("outcome_source", "guess", "outcome_source must be one of"),
+        ("speed", float("nan"), "speed must be a finite number"),
+        ("delay_ms", "300", "delay_ms must be a finite number"),
+        ("fitness", float("inf"), "fitness must be a finite number or None"),
+    ],
+)
+def test_invalid_trial_is_refused_and_nothing_written(
+    store, make_meta, add_trial, field, value, message
+):
+    writer = store.create(make_meta("s1"))
+    add_trial(writer)
+    size = (store.folder("s1") / LOG_FILE).stat().st_size
+    with pytest.raises(StorageError, match=message):
+        add_trial(writer, **{field: value})
+    assert (store.folder("s1") / LOG_FILE).stat().st_size == size
+    assert writer.next_trial_index == 2
+    writer.close()
+
+
+def test_aborted_needs_reason_and_extra_must_be_json(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    with pytest.raises(StorageError, match="aborted trial needs a reason"):
+        add_trial(writer, outcome="aborted")
+    with pytest.raises(StorageError, match="plain JSON"):
+        add_trial(writer, extra={"when": datetime.now(UTC)})
+    assert writer.next_trial_index == 1
+    writer.close()
+
+
+def test_existing_id_is_refused(store, make_meta):
+    store.create(make_meta("s1")).close()
+    with pytest.raises(StorageError, match="already exists"):
+        store.create(make_meta("s1"))
+    assert len(store.list()) == 1
+
+
+@pytest.mark.parametrize(
+    "bad_id", ["../escape", "..", "a/b", "/abs", ".hidden", "", "a\\b", "x" * 121, "a..b"]
+)
+def test_ids_that_could_escape_are_refused(store, make_meta, bad_id):
+    with pytest.raises(StorageError, match="invalid session id"):
+        store.create(make_meta(bad_id))
+    with pytest.raises(StorageError, match="invalid session id"):
+        store.load(bad_id)
+    assert list(store.root.parent.iterdir()) == [store.root]
+    assert list(store.root.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("Anna Müller / run 2", "Anna-M-ller-run-2"),
+        ("../../etc/passwd", "etc-passwd"),
+        ("..a..b..", "a.b"),
+        ("S07_2026-12-13", "S07_2026-12-13"),
+    ],
+)
+def test_sanitize_session_id_gives_safe_ids(store, make_meta, text, expected):
+    session_id = sanitize_session_id(text)
+    assert session_id == expected
+    store.create(make_meta(session_id)).close()
+    assert (store.root / session_id).is_dir()
+
+
+def test_sanitize_refuses_text_without_usable_characters():
+    with pytest.raises(StorageError, match="cannot build a session id"):
+        sanitize_session_id("../..//")
+
+
+def test_root_inside_the_package_is_refused():
+    import robota_gui
+
+    with pytest.raises(StorageError, match="must not be inside the program"):
+        SessionStore(robota_gui.__file__.rsplit("/", 1)[0] + "/sessions")
+
+
+def test_log_is_append_only(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    add_trial(writer, 0)
+    add_trial(writer, 1)
+    log = store.folder("s1") / LOG_FILE
+    before = log.read_bytes()
+    writer.discard(1, "wrong volunteer")
+    add_trial(writer, 2)
+    writer.close()
+    after = log.read_bytes()
+    assert after.startswith(before)
+    session = store.load("s1")
+    assert session.trials[0].discarded and session.trials[0].discard_reason == "wrong volunteer"
+    assert not session.trials[1].discarded
+
+
+def test_discard_rules(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    add_trial(writer)
+    with pytest.raises(StorageError, match="no trial 2"):
+        writer.discard(2, "x")
+    with pytest.raises(StorageError, match="needs a reason"):
+        writer.discard(1, "  ")
+    writer.discard(1, "bad")
+    with pytest.raises(StorageError, match="already discarded"):
+        writer.discard(1, "again")
+    writer.close()
+    add_more = store.resume("s1")
+    add_trial(add_more)
+    add_more.close()
+    store.discard("s1", 2, "after the fact")
+    assert [t.discarded for t in store.load("s1").trials] == [True, True]
+
+
+def test_closed_writer_refuses_more_trials(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    writer.close()
+    writer.close()  # idempotent
+    with pytest.raises(StorageError, match="is closed"):
+        add_trial(writer)
+
+
+def test_second_writer_is_refused_while_one_is_live(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    add_trial(writer)
+    with pytest.raises(StorageError, match="being written by another"):
+        store.resume("s1")
+    with pytest.raises(StorageError, match="being written by another"):
+        store.close_session("s1")
+    writer.release()
+    resumed = store.resume("s1")
+    assert resumed.next_trial_index == 2
+    resumed.close()
+
+
+def test_samples_are_saved_before_the_row_and_read_back(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    t_s = np.linspace(0, 1, 201)
+    joystick = np.column_stack([np.sin(t_s), np.cos(t_s)]).astype(np.float32)
+    name = writer.write_samples(1, t_s=t_s, joystick=joystick)
+    assert (store.folder("s1") / name).is_file()
+    record = add_trial(writer)
+    assert record.samples_file == name
+    add_trial(writer)  # a trial without samples
+    with pytest.raises(StorageError, match="coming trial 3"):
+        writer.write_samples(1, t_s=t_s)
+    with pytest.raises(StorageError, match="must be numeric"):
+        writer.write_samples(3, labels=np.array(["a", "b"]))
+    writer.close()
+    arrays = store.load_samples("s1", 1)
+    np.testing.assert_array_equal(arrays["t_s"], t_s)
+    np.testing.assert_array_equal(arrays["joystick"], joystick)
+    assert arrays["joystick"].dtype == np.float32
+    assert store.load_samples("s1", 2) == {}
+
+
+def test_torn_last_line_is_set_aside_and_indices_continue(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    for i in range(3):
+        add_trial(writer, i)
+    writer.release()  # as if the process died
+    log = store.folder("s1") / LOG_FILE
+    torn = b'{"type":"trial","trial_index":4,"trial_uid":"abc","started_at":"2026-'
+    with open(log, "ab") as fh:
+        fh.write(torn)
+
+    session = store.load("s1")
+    assert len(session.trials) == 3 and session.problems == ()
+    assert session.torn_tail == torn
+    assert any("cut off" in w for w in session.warnings)
+    assert [s.session_id for s in store.unclosed()] == ["s1"]
+    assert log.read_bytes().endswith(torn)  # load never changes files
+
+    resumed = store.resume("s1")
+    assert resumed.next_trial_index == 4
+    assert add_trial(resumed, 3).trial_index == 4
+    resumed.close()
+    session = store.load("s1")
+    assert [t.trial_index for t in session.trials] == [1, 2, 3, 4]
+    assert session.problems == () and session.warnings == ()
+    assert len(session.torn_files) == 1
+    assert (session.path / session.torn_files[0]).read_bytes() == torn
+    assert store.unclosed() == []
+
+
+def test_orphan_samples_are_reported_then_moved_aside(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    add_trial(writer)
+    writer.write_samples(2, t_s=np.arange(5.0))
+    writer.release()  # died between the samples and the row
+    session = store.load("s1")
+    assert session.orphan_samples == ("samples/trial_000002.npz",)
+    assert any("no saved trial row" in w for w in session.warnings)
+
+    resumed = store.resume("s1")
+    resumed.write_samples(2, t_s=np.arange(3.0))
+    add_trial(resumed)
+    resumed.close()
+    session = store.load("s1")
+    assert session.orphan_samples == () and session.warnings == ()
+    np.testing.assert_array_equal(store.load_samples("s1", 2)["t_s"], np.arange(3.0))
+    kept = list((session.path / "recovered").glob("*trial_000002.npz"))
+    assert len(kept) == 1
+    with np.load(kept[0]) as npz:
+        np.testing.assert_array_equal(npz["t_s"], np.arange(5.0))
+
+
+def test_close_session_recovers_a_crashed_session(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    add_trial(writer)
+    writer.release()
+    with open(store.folder("s1") / LOG_FILE, "ab") as fh:
+        fh.write(b'{"type":"tri')
+    closed = store.close_session("s1")
+    assert not closed.is_open and len(closed.trials) == 1 and closed.torn_files
+    assert closed.warnings == ()
+    again = store.close_session("s1")  # closing twice changes nothing
+    assert (store.folder("s1") / LOG_FILE).read_bytes().count(b'"close"') == 1
+    assert again.trials == closed.trials
+
+
+def test_malformed_metadata_is_reported_and_other_sessions_load(store, make_meta, add_trial):
+    for sid in ("good", "badjson", "nokind", "future"):
+        writer = store.create(make_meta(sid))
+        add_trial(writer)
+        writer.close()
+    (store.folder("badjson") / "session.json").write_text("{not json", encoding="utf-8")
+    meta = json.loads((store.folder("nokind") / "session.json").read_text())
+    del meta["kind"]
+    (store.folder("nokind") / "session.json").write_text(json.dumps(meta))
+    meta["kind"], meta["schema_version"] = "human", 99
+    (store.folder("future") / "session.json").write_text(json.dumps(meta))
+
+    by_id = {s.session_id: s for s in store.list()}
+    assert by_id["good"].problems == () and by_id["good"].n_trials == 1
+    assert "not valid JSON" in by_id["badjson"].problems[0]
+    assert "lacks required field(s): kind" in by_id["nokind"].problems[0]
+    assert "schema version 99" in by_id["future"].problems[0]
+    # the trials of a session with broken metadata are still readable
+    assert len(store.load("badjson").trials) == 1
+    with pytest.raises(StorageError, match="cannot be resumed"):
+        store.resume("badjson")
+
+
+def test_truncated_and_corrupt_log_lines(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    for i in range(4):
+        add_trial(writer, i)
+    writer.close()
+    log = store.folder("s1") / LOG_FILE
+    lines = log.read_bytes().splitlines(keepends=True)
+    lines[1] = b'{"type":"trial","trial_index":2,\n'  # a damaged middle line
+    log.write_bytes(b"".join(lines))
+    session = store.load("s1")
+    assert [t.trial_index for t in session.trials] == [1, 3, 4]
+    text = " ".join(session.problems)
+    assert "line 2 is not a valid record" in text
+    assert "trial index 3 where 2 was expected" in text
+
+
+def test_missing_fields_and_gaps_are_problems(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    for i in range(3):
+        add_trial(writer, i)
+    writer.close()
+    log = store.folder("s1") / LOG_FILE
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    del records[0]["outcome"]
+    records[2]["trial_index"] = 7
+    log.write_text("".join(json.dumps(r) + "\n" for r in records))
+    problems = " ".join(store.load("s1").problems)
+    assert "lacks required field(s) outcome" in problems
+    assert "trial index 7 where 3 was expected" in problems
+
+
+def test_foreign_files_are_warned_about_and_ignored(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    add_trial(writer)
+    writer.close()
+    (store.folder("s1") / "notes.txt").write_text("lab notes")
+    (store.root / "README.txt").write_text("not a session")
+    (store.root / "not a session").mkdir()
+    sessions = store.list()
+    assert [s.session_id for s in sessions] == ["s1"]
+    assert sessions[0].problems == ()
+    assert sessions[0].warnings == ("unexpected file 'notes.txt' in the session folder (ignored)",)
+
+
+def test_missing_session_and_missing_root(store, tmp_path):
+    with pytest.raises(StorageError, match="there is no session nope"):
+        store.load("nope")
+    assert SessionStore(tmp_path / "does-not-exist").list() == []
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(StorageError, match="is a file, not a folder"):
+        SessionStore(tmp_path / "afile")
