@@ -286,7 +286,7 @@ class SimulatedRobota:
         handler = getattr(self, f"_cmd_{frame.verb.lower()}", None)
         if handler is None:
             reply = self._err(frame, "UNKNOWN_CMD")
-        elif not self._has_session and frame.verb not in ("HELLO", "PING", "STATE"):
+        elif not self._has_session and frame.verb not in ("HELLO", "PING", "STATE", "ESTOP"):
             reply = self._err(frame, "NO_SESSION")
         else:
             try:
