@@ -116,7 +116,13 @@ class KeyboardInput:
     def state(self) -> str:
         if not self._is_running:
             return "Keyboard input stopped"
-        return "Keyboard: arrows steer, W/S speed, Space launches, Esc stops, H/M label"
+        b = self.bindings
+        return (
+            f"Keyboard: {_first(b.arm_left)}/{_first(b.arm_right)}/{_first(b.arm_up)}/"
+            f"{_first(b.arm_down)} steer, {_first(b.speed_up)}/{_first(b.speed_down)} speed, "
+            f"{_first(b.launch)} launches, {_first(b.stop)} stops, "
+            f"{_first(b.label_hit)}/{_first(b.label_miss)} label hit/miss"
+        )
 
     def start(self) -> None:
         with self._lock:
@@ -236,3 +242,7 @@ class KeyboardInput:
             self._y = min(max(self._y + delta, -1.0), 1.0)
         else:
             self._speed = min(max(self._speed + delta, 0.0), 1.0)
+
+
+def _first(keys: tuple[str, ...]) -> str:
+    return keys[0] if keys else "-"

@@ -285,3 +285,12 @@ class ProfileStore:
         tmp.write_text(profile.to_json(), encoding="utf-8")
         os.replace(tmp, path)
         return path
+
+
+def default_profile_dir() -> Path:
+    """Where joystick profiles live when the app is not told: the user's config folder."""
+    if os.name == "nt" and os.environ.get("APPDATA"):
+        base = Path(os.environ["APPDATA"])
+    else:
+        base = Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config")
+    return base / "robota-gui" / "joysticks"

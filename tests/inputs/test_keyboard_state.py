@@ -103,3 +103,10 @@ def test_optional_deadman_key(clock):
 def test_stopped_keyboard_allows_no_motion(keyboard):
     keyboard.stop()
     assert keyboard.latest().reason == "keyboard input stopped"
+
+
+def test_state_names_the_bound_keys(clock):
+    keyboard = KeyboardInput(KeyBindings(launch=("Return",)), clock=clock)
+    assert keyboard.state == "Keyboard input stopped"
+    keyboard.start()
+    assert "Left/Right/Up/Down steer" in keyboard.state and "Return launches" in keyboard.state
