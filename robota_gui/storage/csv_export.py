@@ -186,7 +186,9 @@ def export_csv(
     if store.root == out.parent or store.root in out.parents:
         problems.append(f"the export must not be written inside the sessions folder {store.root}")
     if out.exists() and not overwrite:
-        problems.append(f"{out} already exists (choose another name, or allow replacing it: --force)")
+        problems.append(
+            f"{out} already exists (choose another name, or allow replacing it: --force)"
+        )
     if not out.parent.is_dir():
         problems.append(f"the folder {out.parent} does not exist")
     ids = list(dict.fromkeys(session_ids)) if session_ids is not None else store.session_ids()
@@ -233,7 +235,7 @@ def export_csv(
         _fsync_dir(out.parent)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
-        error = _storage_error("writing", out, exc)
+        error = _storage_error("write", out, exc)
         return ExportReport(False, None, chosen, 0, (str(error),), tuple(warnings), tuple(skipped))
     return ExportReport(True, out, chosen, n_rows, (), tuple(warnings), tuple(skipped))
 
@@ -248,7 +250,7 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
         with open(path, encoding="utf-8", newline="") as fh:
             text = fh.read()
     except OSError as exc:
-        raise _storage_error("reading", path, exc) from None
+        raise _storage_error("read", path, exc) from None
     except UnicodeDecodeError:
         raise StorageError(f"{path} is not a UTF-8 text file") from None
     reader = csv.reader(io.StringIO(text, newline=""))

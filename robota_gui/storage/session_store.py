@@ -57,12 +57,12 @@ def samples_name(trial_index: int) -> str:
     return f"{SAMPLES_DIR}/trial_{trial_index:06d}.npz"
 
 
-def _storage_error(action: str, path: Path, exc: OSError) -> StorageError:
+def _storage_error(verb: str, path: Path, exc: OSError) -> StorageError:
     if exc.errno in _DISK_FULL_ERRNOS:
         return StorageError(
-            f"disk full while {action} {path}: free some space; trials saved before are intact"
+            f"disk full: could not {verb} {path}; free some space (trials saved before are intact)"
         )
-    return StorageError(f"could not {action} {path}: {exc.strerror or exc}")
+    return StorageError(f"could not {verb} {path}: {exc.strerror or exc}")
 
 
 def _fsync_dir(path: Path) -> None:
@@ -110,7 +110,7 @@ def _write_file_durably(path: Path, data: bytes) -> None:
         _fsync_dir(path.parent)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
-        raise _storage_error("writing", path, exc) from None
+        raise _storage_error("write", path, exc) from None
 
 
 class _SessionLock:
@@ -123,7 +123,7 @@ class _SessionLock:
         try:
             fd = os.open(folder / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
-            raise _storage_error("opening the lock of", folder, exc) from None
+            raise _storage_error("open the lock of", folder, exc) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -345,7 +345,7 @@ class SessionWriter:
             self._size = os.fstat(self._fd).st_size
         except OSError as exc:
             lock.release()
-            raise _storage_error("opening", log, exc) from None
+            raise _storage_error("open", log, exc) from None
 
     @property
     def session_id(self) -> str:
@@ -531,13 +531,13 @@ class SessionWriter:
                 os.ftruncate(self._fd, self._size)
             except OSError:
                 self._is_broken = True
-            raise _storage_error("appending to", log, exc) from None
+            raise _storage_error("append to", log, exc) from None
         try:
             _sync_data(self._fd)
         except OSError as exc:
             # After a failed fsync the kernel may have dropped the data; do not pretend.
             self._is_broken = True
-            raise _storage_error("syncing", log, exc) from None
+            raise _storage_error("sync", log, exc) from None
         self._size += len(line)
 
 
@@ -580,7 +580,7 @@ class SessionStore:
         try:
             self.root.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise _storage_error("creating", self.root, exc) from None
+            raise _storage_error("create", self.root, exc) from None
         # Build the folder under a hidden name and rename it into place, so a session folder
         # never exists without its metadata.
         tmp = self.root / f".creating-{meta.session_id}-{uuid.uuid4().hex[:8]}"
@@ -600,7 +600,7 @@ class SessionStore:
                 raise StorageError(
                     f"session {meta.session_id} already exists; choose another id"
                 ) from None
-            raise _storage_error("creating", target, exc) from None
+            raise _storage_error("create", target, exc) from None
         except StorageError:
             _remove_tree(tmp)
             raise
@@ -804,7 +804,7 @@ class SessionStore:
             try:
                 (folder / RECOVERED_DIR).mkdir(exist_ok=True)
             except OSError as exc:
-                raise _storage_error("creating", folder / RECOVERED_DIR, exc) from None
+                raise _storage_error("create", folder / RECOVERED_DIR, exc) from None
         if session.torn_tail:
             side = folder / RECOVERED_DIR / f"torn-{stamp}.jsonl.part"
             _write_file_durably(side, session.torn_tail)
@@ -817,7 +817,7 @@ class SessionStore:
                 finally:
                     os.close(fd)
             except OSError as exc:
-                raise _storage_error("trimming", log, exc) from None
+                raise _storage_error("trim", log, exc) from None
             recovered["torn_file"] = f"{RECOVERED_DIR}/{side.name}"
         moved = []
         for name in session.orphan_samples:
@@ -826,7 +826,7 @@ class SessionStore:
             try:
                 os.rename(src, dst)
             except OSError as exc:
-                raise _storage_error("moving aside", src, exc) from None
+                raise _storage_error("move aside", src, exc) from None
             moved.append(f"{RECOVERED_DIR}/{dst.name}")
         if moved:
             _fsync_dir(folder / SAMPLES_DIR)
@@ -852,7 +852,7 @@ def _append_once(log: Path, record: dict[str, Any]) -> None:
         finally:
             os.close(fd)
     except OSError as exc:
-        raise _storage_error("appending to", log, exc) from None
+        raise _storage_error("append to", log, exc) from None
 
 
 def _meta_bytes(meta: SessionMeta) -> bytes:

@@ -1,0 +1,180 @@
+"""CSV export: round trip of values, filters, validation before writing, atomic output."""
+
+from __future__ import annotations
+
+import csv
+import json
+from datetime import date
+
+import pytest
+
+from robota_gui.storage import (
+    CSV_COLUMNS,
+    ExportFilters,
+    StorageError,
+    export_csv,
+    read_csv,
+)
+from robota_gui.storage.session_store import LOG_FILE
+
+ISSUE_COLUMNS = (
+    "session_id subject_id operator kind pilot trial_index trial_uid started_at speed delay_ms "
+    "theta1_deg theta2_deg outcome outcome_source fitness discarded reason synthetic"
+).split()
+
+
+@pytest.fixture
+def two_sessions(store, make_meta, add_trial):
+    writer = store.create(
+        make_meta("a", operator='Dr. "Quote", PhD', created_at="2026-12-01T09:00:00Z")
+    )
+    add_trial(writer, 0, speed=0.1 + 0.2, fitness=1 / 3)
+    add_trial(writer, 1, outcome="aborted", reason="ball jammed,\nrobot reset", fitness=None)
+    add_trial(writer, 2, outcome_source="operator", reason="sensor missed; operator: hit",
+              extra={"override": "hit", "t_launch_ms": 12.5, "note": "ünïcødé"})  # fmt: skip
+    writer.discard(3, 'volunteer said "oops"')
+    writer.close()
+    writer = store.create(
+        make_meta(
+            "b",
+            subject_id="S08",
+            kind="learning",
+            synthetic=True,
+            created_at="2026-12-05T09:00:00Z",
+        )  # fmt: skip
+    )
+    for i in range(4):
+        add_trial(writer, i, outcome_source="fitness", fitness=i * 0.125)
+    writer.close()
+    writer = store.create(make_meta("p", pilot=True, created_at="2026-12-03T09:00:00Z"))
+    add_trial(writer)
+    writer.close()
+    return store
+
+
+def test_round_trip_reads_back_the_same_values(two_sessions, tmp_path):
+    store = two_sessions
+    out = tmp_path / "all.csv"
+    report = export_csv(store, None, out, ExportFilters(include_pilot=True))
+    assert report.ok and report.n_rows == 8 and report.problems == ()
+    assert set(report.session_ids) == {"a", "b", "p"}
+    rows = read_csv(out)
+    assert len(rows) == 8
+    by_uid = {r["trial_uid"]: r for r in rows}
+    for sid in ("a", "b", "p"):
+        session = store.load(sid)
+        for t in session.trials:
+            row = by_uid[t.trial_uid]
+            assert row["session_id"] == sid
+            assert row["subject_id"] == session.meta.subject_id
+            assert row["operator"] == session.meta.operator
+            assert row["kind"] == session.meta.kind
+            assert row["pilot"] is session.meta.pilot
+            assert row["synthetic"] is session.meta.synthetic
+            assert row["session_created_at"] == session.meta.created_at
+            for name in ("trial_index", "started_at", "ended_at", "speed", "delay_ms",
+                         "theta1_deg", "theta2_deg", "outcome", "outcome_source", "fitness",
+                         "discarded", "reason", "discard_reason"):  # fmt: skip
+                assert row[name] == getattr(t, name), name
+            assert row["extra"] == dict(t.extra)
+    a2 = by_uid[store.load("a").trials[1].trial_uid]
+    assert a2["reason"] == "ball jammed,\nrobot reset" and a2["fitness"] is None
+    a1 = by_uid[store.load("a").trials[0].trial_uid]
+    assert a1["speed"] == 0.1 + 0.2 and a1["fitness"] == 1 / 3  # exact floats
+
+
+def test_file_is_standard_csv_with_the_contract_columns(two_sessions, tmp_path):
+    out = tmp_path / "x.csv"
+    assert export_csv(two_sessions, ["a"], out).ok
+    with open(out, newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert set(ISSUE_COLUMNS) <= set(CSV_COLUMNS)
+    assert [r["trial_index"] for r in rows] == ["1", "2", "3"]
+    assert rows[2]["discarded"] == "true" and rows[2]["discard_reason"] == 'volunteer said "oops"'
+    assert json.loads(rows[2]["extra"])["note"] == "ünïcødé"
+    assert rows[0]["started_at"].endswith("Z")
+
+
+@pytest.mark.parametrize(
+    ("filters", "expected"),
+    [
+        (ExportFilters(), {"a", "b"}),
+        (ExportFilters(include_pilot=True), {"a", "b", "p"}),
+        (ExportFilters(subjects=("S08",)), {"b"}),
+        (ExportFilters(kinds=("human",), include_pilot=True), {"a", "p"}),
+        (ExportFilters(since=date(2026, 12, 2), include_pilot=True), {"b", "p"}),
+        (ExportFilters(until=date(2026, 12, 3), include_pilot=True), {"a", "p"}),
+        (ExportFilters(since=date(2026, 12, 5), until=date(2026, 12, 5)), {"b"}),
+    ],
+)
+def test_filters_select_sessions(two_sessions, tmp_path, filters, expected):
+    report = export_csv(two_sessions, None, tmp_path / "f.csv", filters)
+    assert report.ok
+    assert set(report.session_ids) == expected
+    assert {r["session_id"] for r in read_csv(tmp_path / "f.csv")} == expected
+    assert {sid for sid, _ in report.skipped} == {"a", "b", "p"} - expected
+
+
+def test_named_pilot_session_is_skipped_with_a_reason(two_sessions, tmp_path):
+    report = export_csv(two_sessions, ["a", "p"], tmp_path / "x.csv")
+    assert report.ok and report.session_ids == ("a",)
+    assert report.skipped == (("p", "pilot session (use --include-pilot)"),)
+
+
+def test_gap_in_indices_blocks_the_export(two_sessions, tmp_path):
+    log = two_sessions.folder("b") / LOG_FILE
+    lines = log.read_text().splitlines(keepends=True)
+    log.write_text("".join(lines[:1] + lines[2:]))  # trial 2 vanished (hand edit)
+    out = tmp_path / "x.csv"
+    report = export_csv(two_sessions, None, out)
+    assert not report.ok and not out.exists()
+    assert any("b: trial index 3 where 2 was expected" in p for p in report.problems)
+    assert export_csv(two_sessions, ["a"], out).ok  # the other session still exports
+
+
+def test_missing_required_field_blocks_the_export(two_sessions, tmp_path):
+    log = two_sessions.folder("a") / LOG_FILE
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    del records[0]["started_at"]
+    log.write_text("".join(json.dumps(r) + "\n" for r in records))
+    report = export_csv(two_sessions, ["a"], tmp_path / "x.csv")
+    assert not report.ok and not (tmp_path / "x.csv").exists()
+    assert "lacks required field(s) started_at" in report.problems[0]
+
+
+def test_unreadable_metadata_blocks_the_export(two_sessions, tmp_path):
+    (two_sessions.folder("a") / "session.json").write_text("[]")
+    report = export_csv(two_sessions, None, tmp_path / "x.csv")
+    assert not report.ok
+    assert report.problems == ("a: session.json does not hold a JSON object",)
+
+
+def test_refusals_write_nothing(two_sessions, tmp_path):
+    existing = tmp_path / "old.csv"
+    existing.write_text("keep me")
+    report = export_csv(two_sessions, ["a"], existing)
+    assert not report.ok and "already exists" in report.problems[0]
+    assert existing.read_text() == "keep me"
+    assert export_csv(two_sessions, ["a"], existing, overwrite=True).ok
+    assert len(read_csv(existing)) == 3
+
+    inside = two_sessions.root / "a" / "x.csv"
+    assert "inside the sessions folder" in export_csv(two_sessions, ["a"], inside).problems[0]
+    assert "no session nope" in export_csv(two_sessions, ["nope"], tmp_path / "y.csv").problems[0]
+    report = export_csv(two_sessions, None, tmp_path / "z.csv", ExportFilters(subjects=("X",)))
+    assert report.problems == ("no session matches the selection and filters",)
+    assert "does not exist" in export_csv(two_sessions, ["a"], tmp_path / "no/x.csv").problems[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.csv", "sessions"]
+
+
+def test_read_csv_refuses_foreign_files(tmp_path):
+    path = tmp_path / "other.csv"
+    path.write_text("a,b\n1,2\n")
+    with pytest.raises(StorageError, match="not a robota-gui export"):
+        read_csv(path)
+    path.write_text(",".join(CSV_COLUMNS) + "\n" + "x," * 5 + "\n")
+    with pytest.raises(StorageError, match="line 2: 6 values"):
+        read_csv(path)
+    with pytest.raises(StorageError, match="could not read .*missing.csv: No such file"):
+        read_csv(tmp_path / "missing.csv")
