@@ -55,11 +55,32 @@ def log_positive(
     return out + const
 
 
+def hole_coefficients(
+    centres: NDArray[np.float64], sds: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Precomputed (a, c·a, Σ c²a) with a = 1/s², so q = (u²)aᵀ − 2u(c·a)ᵀ + Σc²a is two BLAS
+    products instead of an (n, K, d) temporary."""
+    a = 1.0 / (sds * sds)
+    ca = centres * a
+    return a, ca, np.einsum("kj,kj->k", centres, ca)
+
+
+def _hole_q(u: NDArray[np.float64], coeffs: tuple) -> NDArray[np.float64]:
+    a, ca, cc = coeffs
+    q = (u * u) @ a.T
+    q -= 2.0 * (u @ ca.T)
+    q += cc[None, :]
+    # The expansion can go a rounding error below zero at a hole's centre.
+    np.maximum(q, 0.0, out=q)
+    return q
+
+
 def log_holes(
     u: NDArray[np.float64],
     centres: NDArray[np.float64],
     sds: NDArray[np.float64],
     heights: NDArray[np.float64],
+    coeffs: tuple | None = None,
 ) -> NDArray[np.float64]:
     """Σ_k log1p(-h_k exp(-½ Σ_j ((u_j - c_kj)/s_kj)²)) for (n, d) points; (n,)."""
     n = u.shape[0]
@@ -67,12 +88,38 @@ def log_holes(
     out = np.zeros(n)
     if k == 0 or n == 0:
         return out
-    inv_sd = 1.0 / sds
-    step = max(1, _CHUNK_ELEMENTS // (k * u.shape[1]))
+    if coeffs is None:
+        coeffs = hole_coefficients(centres, sds)
+    step = max(1, _CHUNK_ELEMENTS // k)
     for a in range(0, n, step):
-        diff = (u[a : a + step, None, :] - centres[None, :, :]) * inv_sd[None, :, :]
-        q = np.einsum("nkj,nkj->nk", diff, diff)
-        out[a : a + step] = np.log1p(-heights[None, :] * np.exp(-0.5 * q)).sum(axis=1)
+        q = _hole_q(u[a : a + step], coeffs)
+        q *= -0.5
+        np.exp(q, out=q)
+        q *= -heights[None, :]
+        np.log1p(q, out=q)
+        out[a : a + step] = q.sum(axis=1)
+    return out
+
+
+def hole_factor(
+    u: NDArray[np.float64], heights: NDArray[np.float64], coeffs: tuple
+) -> NDArray[np.float64]:
+    """Π_k (1 − h_k e_k) in linear space, for rejection tests only: a product that
+    underflows to 0 means an acceptance probability below 1e-308, i.e. a rejection. The
+    distances are float64; exp and the factors are float32 (relative error ~1e-6)."""
+    n = u.shape[0]
+    if heights.size == 0:
+        return np.ones(n)
+    out = np.empty(n)
+    h32 = heights.astype(np.float32)
+    step = max(1, _CHUNK_ELEMENTS // heights.size)
+    for a in range(0, n, step):
+        q = _hole_q(u[a : a + step], coeffs).astype(np.float32)
+        q *= np.float32(-0.5)
+        np.exp(q, out=q)
+        q *= h32[None, :]
+        np.subtract(np.float32(1.0), q, out=q)
+        out[a : a + step] = np.prod(q, axis=1, dtype=np.float64)
     return out
 
 

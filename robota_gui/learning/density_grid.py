@@ -119,8 +119,11 @@ class DensityGrid:
         n_holes = md.n_holes
         if n_holes > self._n_holes_seen:
             centres, sds, heights = md._hole_arrays()
-            for k in range(self._n_holes_seen, n_holes):
-                self._add_hole(centres[k], sds[k], float(heights[k]))
+            new = slice(self._n_holes_seen, n_holes)
+            if n_holes - self._n_holes_seen == 1:
+                self._add_hole(centres[new][0], sds[new][0], float(heights[new][0]))
+            else:
+                self._add_holes(centres[new], sds[new], heights[new])
             self._n_holes_seen = n_holes
             changed = True
         if md._positive_version != self._positive_version_seen:
@@ -155,17 +158,53 @@ class DensityGrid:
         if pos is None:
             return np.zeros(self._shape)
         weights, means, chol = pos
-        return log_positive(self._cell_points_u(), weights, means, chol).reshape(self._shape)
+        if len(self._axes) == 1:
+            return log_positive(self._cell_points_u(), weights, means, chol)
+        # On a grid the whitened offset is affine in x and y separately, so each component's
+        # quadratic form is a sum of broadcast (G, 1) and (1, G) terms: no (G², d) temporaries.
+        chol_inv = np.linalg.inv(chol)
+        d = self._md.dim
+        log_norm = -0.5 * (d * np.log(2.0 * np.pi)) - float(np.sum(np.log(np.diag(chol))))
+        log_w = np.log(weights / weights.sum()) + log_norm
+        ax, ay = self._axes
+        alpha = chol_inv[:, ax]
+        beta = chol_inv[:, ay]
+        xs = self._centres_u[0][:, None]
+        ys = self._centres_u[1][None, :]
+        base = (self._fixed_u - means) @ chol_inv.T  # (m, d)
+        base -= np.outer(self._fixed_u[ax], alpha) + np.outer(self._fixed_u[ay], beta)
+        acc = np.full(self._shape, -np.inf)
+        best = np.full(self._shape, -np.inf)
+        terms = []
+        for c in range(means.shape[0]):
+            q = np.zeros(self._shape)
+            for r in range(d):
+                z = base[c, r] + alpha[r] * xs + beta[r] * ys
+                q += z * z
+            term = log_w[c] - 0.5 * q
+            terms.append(term)
+            np.maximum(best, term, out=best)
+            if len(terms) == 32 or c == means.shape[0] - 1:
+                total = np.zeros(self._shape)
+                for t in terms:
+                    total += np.exp(t - best)
+                acc = np.logaddexp(acc, best + np.log(total)) if c >= 32 else best + np.log(
+                    total
+                )
+                terms = []
+                best = np.full(self._shape, -np.inf)
+        return acc
 
-    def _add_hole(
+    def _hole_window(
         self, centre: NDArray[np.float64], sd: NDArray[np.float64], height: float
-    ) -> None:
+    ) -> tuple[float, list[slice], list[NDArray[np.float64]]] | None:
+        """The hole's effective height on this slice, its cell window and 1-D profiles."""
         # Parameters off the grid's axes scale the hole's height on this slice (separable).
         if self._other:
             z = (self._fixed_u[self._other] - centre[self._other]) / sd[self._other]
             height *= float(np.exp(-0.5 * np.dot(z, z)))
         if height < HOLE_TOLERANCE:
-            return
+            return None
         reach = float(hole_reach_sd(np.array([height]))[0])
         factors = []
         windows = []
@@ -173,14 +212,47 @@ class DensityGrid:
             lo_i = int(np.searchsorted(cu, centre[a] - reach * sd[a], side="left"))
             hi_i = int(np.searchsorted(cu, centre[a] + reach * sd[a], side="right"))
             if hi_i <= lo_i:
-                return
+                return None
             z = (cu[lo_i:hi_i] - centre[a]) / sd[a]
             factors.append(np.exp(-0.5 * z * z))
             windows.append(slice(lo_i, hi_i))
+        return height, windows, factors
+
+    def _add_hole(self, centre: NDArray[np.float64], sd: NDArray[np.float64], height: float) -> None:
+        found = self._hole_window(centre, sd, height)
+        if found is None:
+            return
+        h, windows, factors = found
         if len(factors) == 1:
-            self._holes[windows[0]] += np.log1p(-height * factors[0])
+            self._holes[windows[0]] += np.log1p(-h * factors[0])
         else:
             # The hole's kernel is separable: an outer product of two 1-D profiles.
             self._holes[windows[0], windows[1]] += np.log1p(
-                np.multiply.outer(-height * factors[0], factors[1])
+                np.multiply.outer(-h * factors[0], factors[1])
             )
+
+    def _add_holes(self, centres: NDArray, sds: NDArray, heights: NDArray) -> None:
+        """Many holes at once: multiply factors in linear space (one multiply per cell and
+        hole instead of a log1p), taking the log before the product could underflow."""
+        product = np.ones(self._shape)
+        log_floor = 0.0
+        tmp = np.empty(self._shape)
+        for k in range(centres.shape[0]):
+            found = self._hole_window(centres[k], sds[k], float(heights[k]))
+            if found is None:
+                continue
+            h, windows, factors = found
+            if len(factors) == 1:
+                product[windows[0]] *= 1.0 - h * factors[0]
+            else:
+                block = tmp[: factors[0].size, : factors[1].size]
+                np.multiply.outer(-h * factors[0], factors[1], out=block)
+                block += 1.0
+                product[windows[0], windows[1]] *= block
+            # Each factor is at least 1 - h; flush to logs well before 1e-300.
+            log_floor += float(np.log1p(-h))
+            if log_floor < -600.0:
+                self._holes += np.log(product)
+                product.fill(1.0)
+                log_floor = 0.0
+        self._holes += np.log(product)

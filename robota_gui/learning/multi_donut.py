@@ -16,7 +16,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robota_gui.learning.density import log_holes, log_positive, positive_sample
+from robota_gui.learning.density import (
+    hole_coefficients,
+    hole_factor,
+    log_holes,
+    log_positive,
+    positive_sample,
+)
 from robota_gui.learning.fitness_gaussian import FitnessGaussian
 
 
@@ -90,14 +96,19 @@ class MultiDonutOptions:
     forget_half_life_trials: float | None = None
     #: Rejection sampling budget per ask before switching to the exact fallback.
     rejection_max_proposals: int = 4096
-    #: When the acceptance estimate is below 1/rejection_max_proposals, only this many
-    #: proposals are tried before the fallback (cheap probe that notices recovery).
+    #: In 1-D and 2-D, below this smoothed acceptance rate (over 100 proposals per sample)
+    #: rejection counts as collapsed and the grid sampler is used. In 3-D and 4-D the fallback
+    #: is approximate, so rejection is kept down to 1/rejection_max_proposals.
+    grid_below_acceptance: float = 0.01
+    #: While collapsed, every this many asks (and at each stage change) a probe of
+    #: ``collapsed_probe_proposals`` rejection proposals checks whether acceptance recovered.
+    probe_every_asks: int = 8
     collapsed_probe_proposals: int = 64
     #: Fallback grid: cells in 1-D, cells per side in 2-D.
     fallback_cells_1d: int = 4096
     fallback_cells_2d: int = 256
     #: Fallback in 3-D and 4-D: importance-resampling draws (defensive mixture proposal).
-    resample_draws: int = 8192
+    resample_draws: int = 2048
 
     def __post_init__(self) -> None:
         for name in ("hole_height_near", "hole_height_far", "adaptation_hole_height"):
@@ -200,6 +211,9 @@ class MultiDonut:
         self._fallback_grid = None
         self._fallback_cdf: NDArray[np.float64] | None = None
         self._acc_estimate = 1.0
+        self._asks_since_probe = 0
+        self._probe_stage = Stage.EMPTY
+        self._coeff_cache: tuple | None = None
         self.acceptance_rate = math.nan
         self.last_sampler = "none"
         self.n_asks = 0
@@ -319,7 +333,10 @@ class MultiDonut:
         self._told.u.append(u)
         self._told.x.append(xa)
         self._told.success.append(success)
-        self._positive_version += 1
+        # In the FITTED stage the positive part depends on the successes only (forgetting
+        # scales all their weights alike), so a failure leaves it, and cached grids, alone.
+        if success or self.stage is not Stage.FITTED:
+            self._positive_version += 1
         if self.options.forget_half_life_trials is not None:
             self._hole_epoch += 1  # every height decays by one more trial
 
@@ -401,7 +418,7 @@ class MultiDonut:
         if self._success_idx:
             su = self._told.u.view[self._success_idx]
             near_success = bool(np.min(np.linalg.norm(su - u, axis=1)) <= o.adaptation_hole_sd)
-        if fg is not None and bool(fg.is_success(x)[0]) or near_success:
+        if (fg is not None and bool(fg.is_success(x)[0])) or near_success:
             h, s, adapt = o.adaptation_hole_height, o.adaptation_hole_sd, True
         elif fg is None:
             h, s, adapt = o.plain_hole_height, o.plain_hole_sd, False
@@ -463,53 +480,68 @@ class MultiDonut:
 
     def _log_density_unit(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         pos = self._positive_unit()
-        if pos is None:
-            out = np.zeros(u.shape[0])
-        else:
-            out = log_positive(u, *pos)
+        out = np.zeros(u.shape[0]) if pos is None else log_positive(u, *pos)
         c, s, h = self._hole_arrays()
-        out += log_holes(u, c, s, h)
+        out += log_holes(u, c, s, h, self._coefficients())
         inside = np.all((u >= 0.0) & (u <= 1.0), axis=1)
         out[~inside] = -np.inf
         return out
 
     def _sample_unit(self, pos: tuple[NDArray, NDArray, NDArray]) -> NDArray[np.float64]:
         o = self.options
-        threshold = 1.0 / o.rejection_max_proposals
+        low_dim = self.dim <= 2
+        collapsed = self._acc_estimate < (
+            o.grid_below_acceptance if low_dim else 1.0 / o.rejection_max_proposals
+        )
         budget = o.rejection_max_proposals
-        if self._acc_estimate < threshold:
-            budget = o.collapsed_probe_proposals
-        c, s, h = self._hole_arrays()
-        batch = int(min(max(16, math.ceil(2.0 / max(self._acc_estimate, 1e-9))), 1024, budget))
+        if collapsed:
+            # Holes only ever lower the acceptance, so re-probe now and then (and whenever
+            # the positive part moved to a new stage) rather than on every ask.
+            self._asks_since_probe += 1
+            if self._asks_since_probe < o.probe_every_asks and self.stage is self._probe_stage:
+                budget = 0
+            else:
+                budget = o.collapsed_probe_proposals
         proposed = 0
         accepted = 0
         first: NDArray[np.float64] | None = None
-        while proposed < budget and first is None:
-            n = min(batch, budget - proposed)
-            cand = positive_sample(self._rng, n, *pos)
-            proposed += n
-            inside = np.all((cand >= 0.0) & (cand <= 1.0), axis=1)
-            cand = cand[inside]
-            if cand.shape[0]:
-                log_h = log_holes(cand, c, s, h)
-                ok = np.log(self._rng.random(cand.shape[0])) < log_h
-                n_ok = int(ok.sum())
-                if n_ok:
-                    accepted += n_ok
-                    first = cand[int(np.argmax(ok))]
-            batch = min(batch * 4, 1024)
-        rate = accepted / proposed
-        self.acceptance_rate = rate
-        # Smoothed estimate used only to size batches and to notice a collapse.
-        self._acc_estimate = 0.5 * self._acc_estimate + 0.5 * rate
+        if budget:
+            self._asks_since_probe = 0
+            self._probe_stage = self.stage
+            _, _, h = self._hole_arrays()
+            coeffs = self._coefficients()
+            # One batch of about 1/acceptance usually suffices; grow if it does not.
+            batch = int(min(max(16, math.ceil(1.0 / max(self._acc_estimate, 1e-9))), 1024))
+            while proposed < budget and first is None:
+                n = min(batch, budget - proposed)
+                cand = positive_sample(self._rng, n, *pos)
+                proposed += n
+                cand = cand[np.all((cand >= 0.0) & (cand <= 1.0), axis=1)]
+                if cand.shape[0]:
+                    ok = self._rng.random(cand.shape[0]) < hole_factor(cand, h, coeffs)
+                    n_ok = int(ok.sum())
+                    if n_ok:
+                        accepted += n_ok
+                        first = cand[int(np.argmax(ok))]
+                batch = min(batch * 4, 1024)
+            rate = accepted / proposed
+            self.acceptance_rate = rate
+            # Smoothed estimate used only to size batches and to notice a collapse.
+            self._acc_estimate = 0.5 * self._acc_estimate + 0.5 * rate
         if first is not None:
             self.last_sampler = "rejection"
             return first
-        if self.dim <= 2:
+        if low_dim:
             self.last_sampler = "grid"
             return self._sample_grid()
         self.last_sampler = "resample"
         return self._sample_resample(pos)
+
+    def _coefficients(self) -> tuple:
+        if self._coeff_cache is None or self._coeff_cache[0] != self.n_holes:
+            c, s, _ = self._hole_arrays()
+            self._coeff_cache = (self.n_holes, hole_coefficients(c, s))
+        return self._coeff_cache[1]
 
     def _sample_grid(self) -> NDArray[np.float64]:
         """Exact-to-the-cell inverse-CDF sampling on a fine grid over the whole box."""
@@ -552,7 +584,7 @@ class MultiDonut:
         log_pos = log_positive(draws, *pos)
         log_q = np.logaddexp(log_pos, 0.0) + np.log(0.5)
         c, s, h = self._hole_arrays()
-        log_w = log_pos + log_holes(draws, c, s, h) - log_q
+        log_w = log_pos + log_holes(draws, c, s, h, self._coefficients()) - log_q
         w = np.exp(log_w - np.max(log_w))
         i = int(self._rng.choice(draws.shape[0], p=w / w.sum()))
         return draws[i]

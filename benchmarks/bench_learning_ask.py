@@ -1,0 +1,71 @@
+"""`MultiDonut.ask()` latency (p50, p99) with K = 10 ... 10 000 holes in 1-D, 2-D and 4-D.
+
+Holes come from failures at uniform random points under a Table I-like Fitness Gaussian (their
+widths and heights follow the learner's rule), plus three successes so the positive part is the
+paper's mixture. Also prints the sampler used and the acceptance rate.
+Run: python benchmarks/bench_learning_ask.py [--asks 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import Counter
+
+import numpy as np
+
+from robota_gui.learning import FitnessGaussian, MultiDonut
+
+TARGET_P50_MS_2D_K1000 = 1.0
+
+
+def build(dims: int, n_holes: int, seed: int = 0) -> MultiDonut:
+    mean = np.array([298.04, 0.91, 0.0, 0.0][:dims])
+    sd = np.array([325.43, 0.08, 0.1, 0.1][:dims])
+    fg = FitnessGaussian.from_mean_sd(mean, sd)
+    bounds = [(0.0, 2000.0), (0.0, 1.0), (-1.0, 1.0), (-1.0, 1.0)][:dims]
+    md = MultiDonut(bounds=bounds, fitness=fg, seed=seed)
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array(bounds).T
+    for _ in range(3):
+        md.tell(mean + 0.3 * sd * rng.standard_normal(dims), True)
+    told = 0
+    while told < n_holes:
+        x = lo + rng.random(dims) * (hi - lo)
+        if not fg.is_success(x)[0]:
+            md.tell(x, False)
+            told += 1
+    return md
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--asks", type=int, default=200)
+    args = parser.parse_args()
+    print(f"ask() latency over {args.asks} asks (after 3 warm-up asks)")
+    for dims in (1, 2, 4):
+        for k in (10, 100, 1000, 10_000):
+            md = build(dims, k)
+            for _ in range(3):
+                md.ask()
+            times = []
+            samplers: Counter[str] = Counter()
+            rates = []
+            n = args.asks if k < 10_000 or dims < 4 else max(20, args.asks // 10)
+            for _ in range(n):
+                t0 = time.perf_counter()
+                md.ask()
+                times.append(time.perf_counter() - t0)
+                samplers[md.last_sampler] += 1
+                rates.append(md.acceptance_rate)
+            p50, p99 = np.percentile(np.array(times) * 1e3, [50, 99])
+            used = ", ".join(f"{name} {c}" for name, c in samplers.most_common())
+            print(
+                f"  {dims}-D K={k:>6}: p50 {p50:8.3f} ms  p99 {p99:8.3f} ms  "
+                f"acceptance {np.mean(rates):.3g}  sampler: {used}"
+            )
+    print(f"target: p50 <= {TARGET_P50_MS_2D_K1000} ms at K=1000 in 2-D")
+
+
+if __name__ == "__main__":
+    main()

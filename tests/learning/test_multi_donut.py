@@ -1,0 +1,261 @@
+"""MultiDonut: the paper's formula, stages, holes from fitness, adaptation, forgetting,
+bounds, determinism, replay and numerical robustness."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.special import logsumexp
+from scipy.stats import multivariate_normal
+
+from robota_gui.learning import MultiDonut, MultiDonutOptions, Stage, table1_fitness
+from robota_gui.learning.oracles import TABLE1_BOUNDS_1D, TABLE1_BOUNDS_2D
+
+
+def direct_log_density(md: MultiDonut, pts: np.ndarray) -> np.ndarray:
+    """The paper's P(x) in user units, written out from the public positive part and holes."""
+    pos = md.positive
+    comps = [
+        np.log(w) + multivariate_normal(m, pos.covariance).logpdf(pts)
+        for w, m in zip(pos.weights, pos.means, strict=True)
+    ]
+    log_p = np.atleast_1d(logsumexp(np.array(comps).reshape(len(comps), -1), axis=0))
+    for hole in md.holes:
+        diff = pts - hole.centre
+        q = np.einsum("ij,jk,ik->i", diff, np.linalg.inv(hole.covariance), diff)
+        log_p += np.log(1.0 - hole.height * np.exp(-0.5 * q))
+    return log_p
+
+
+def learner_with_trials(n_success: int, n_fail: int, seed: int = 1) -> MultiDonut:
+    fg = table1_fitness(2)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_2D, fitness=fg, seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(n_fail):
+        while True:
+            x = rng.uniform([0, 0], [2000, 1])
+            if not fg.is_success(x)[0]:
+                break
+        md.tell(x, False)
+    for _ in range(n_success):
+        md.tell(fg.mean + 0.5 * fg.sd * rng.uniform(-1, 1, 2), True)
+    return md
+
+
+@pytest.mark.parametrize(("n_success", "n_fail"), [(0, 6), (3, 8), (12, 20)])
+def test_log_density_equals_the_papers_formula(n_success, n_fail):
+    md = learner_with_trials(n_success, n_fail)
+    pts = np.random.default_rng(7).uniform([0, 0], [2000, 1], size=(300, 2))
+    got = md.log_density(pts)
+    want = direct_log_density(md, pts)
+    # Unnormalised: equal up to one additive constant (the box's log volume).
+    offset = got - want
+    np.testing.assert_allclose(offset, offset[0], atol=1e-8)
+    np.testing.assert_allclose(offset[0], np.log(2000.0 * 1.0), rtol=1e-9)
+
+
+def test_holes_lower_density_at_failure_and_raise_it_nearby_after_normalising():
+    fg = table1_fitness(1)
+    xs = np.linspace(0, 2000, 4001)[:, None]
+    md = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0)
+    for x in (800.0, 1000.0, 1200.0):
+        md.tell([x], False)
+    before = np.exp(md.log_density(xs))
+    before /= np.trapezoid(before, xs[:, 0])
+    md.tell([1000.0], False)
+    after = np.exp(md.log_density(xs))
+    after /= np.trapezoid(after, xs[:, 0])
+    at = int(np.argmin(np.abs(xs[:, 0] - 1000.0)))
+    assert after[at] < 0.5 * before[at]
+    far = int(np.argmin(np.abs(xs[:, 0] - 1450.0)))
+    assert after[far] > before[far]
+
+
+def test_stage_changes_at_0_1_and_10_successes():
+    fg = table1_fitness(2)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_2D, fitness=fg, seed=0)
+    assert md.stage is Stage.EMPTY
+    md.tell([1500.0, 0.2], False)
+    assert md.stage is Stage.NO_SUCCESS
+    assert md.positive.weights.size == 1
+    for i in range(9):
+        md.tell([300.0 + 10 * i, 0.9], True)
+        assert md.stage is Stage.FEW_SUCCESSES
+        assert md.positive.weights.size == i + 1
+    md.tell([400.0, 0.92], True)
+    assert md.stage is Stage.FITTED
+    assert (md.n_successes, md.n_trials) == (10, 11)
+
+
+def test_positive_part_follows_algorithm_1():
+    fg = table1_fitness(2)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_2D, fitness=fg, seed=0)
+    fails = np.array([[1500.0, 0.2], [1000.0, 0.5], [1800.0, 0.4]])
+    for f in fails:
+        md.tell(f, False)
+    np.testing.assert_allclose(md.positive.means[0], fails.mean(axis=0))
+    succ = np.array([[300.0, 0.9], [500.0, 0.88]])
+    for s in succ:
+        md.tell(s, True)
+    pos = md.positive
+    # Weighted by fitness; Σ0 ∝ Σ_all (all five trials).
+    w = fg.fitness(succ)
+    np.testing.assert_allclose(pos.weights, w / w.sum())
+    cov_all = np.cov(np.vstack([fails, succ]), rowvar=False)
+    ratio = pos.covariance / cov_all
+    np.testing.assert_allclose(ratio, md.options.few_successes_cov_scale, rtol=1e-3)
+
+
+def test_hole_height_and_width_grow_with_distance_from_fitness_mean():
+    fg = table1_fitness(2)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_2D, fitness=fg, seed=0)
+    near = fg.mean + np.array([0.0, 1.2 * fg.sd[1]])
+    md.tell(near, False)
+    md.tell([1800.0, 0.1], False)
+    h_near, h_far = md.holes
+    assert h_near.height < h_far.height < 1.0
+    assert np.all(np.diag(h_near.covariance) < np.diag(h_far.covariance))
+    assert not h_near.is_adaptation
+
+
+def test_failure_at_previous_success_gets_a_small_hole():
+    fg = table1_fitness(1)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0)
+    md.tell([1500.0], False)
+    md.tell([300.0], True)
+    md.tell([300.0], False)  # the robot wore: the same parameters now fail
+    hole = md.holes[-1]
+    assert hole.is_adaptation
+    assert hole.height == md.options.adaptation_hole_height
+    assert hole.height < md.holes[0].height
+    # The hole moves density from the failed point towards its neighbourhood.
+    before = MultiDonut.replay([[1500.0], [300.0]], [False, True], TABLE1_BOUNDS_1D, fg)
+    pts = np.array([[300.0], [360.0]])
+    drop_after = np.subtract(*md.log_density(pts))
+    drop_before = np.subtract(*before.log_density(pts))
+    assert drop_after < drop_before - 0.3
+
+
+def test_forgetting_is_off_by_default_and_decays_old_holes():
+    fg = table1_fitness(1)
+    plain = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0)
+    forget = MultiDonut(
+        bounds=TABLE1_BOUNDS_1D,
+        fitness=fg,
+        seed=0,
+        options=MultiDonutOptions(forget_half_life_trials=2.0),
+    )
+    for md in (plain, forget):
+        md.tell([1500.0], False)
+        for x in (1700.0, 1800.0, 1900.0, 1950.0):
+            md.tell([x], False)
+    assert plain.holes[0].height == pytest.approx(plain.holes[1].height, rel=0.2)
+    assert forget.holes[0].height == pytest.approx(plain.holes[0].height / 4.0)
+    assert forget.holes[-1].height == pytest.approx(plain.holes[-1].height)
+
+
+@pytest.mark.parametrize("dims", [1, 2])
+def test_asks_stay_inside_bounds_and_never_pile_on_a_bound(dims):
+    fg = table1_fitness(dims)
+    bounds = TABLE1_BOUNDS_1D if dims == 1 else TABLE1_BOUNDS_2D
+    md = MultiDonut(bounds=bounds, fitness=fg, seed=3)
+    # Successes right at v = 1 put half the positive part outside the box.
+    edge = [[300.0, 1.0], [250.0, 0.999], [350.0, 1.0]] if dims == 2 else [[0.0], [5.0]]
+    for e in edge:
+        md.tell(e, True)
+    xs = np.array([md.ask() for _ in range(400)])
+    lo, hi = np.array(bounds).T
+    assert np.all(xs >= lo) and np.all(xs <= hi)
+    assert not np.any(xs == hi) and not np.any(xs == lo)
+
+
+def test_same_seed_same_run():
+    def run(seed):
+        fg = table1_fitness(2)
+        md = MultiDonut(bounds=TABLE1_BOUNDS_2D, fitness=fg, seed=seed)
+        md.tell([1500.0, 0.3], False)
+        out = []
+        for _ in range(40):
+            x = md.ask()
+            md.tell(x, bool(fg.is_success(x)[0]))
+            out.append(x)
+        return np.array(out)
+
+    np.testing.assert_array_equal(run(5), run(5))
+    assert not np.array_equal(run(5), run(6))
+
+
+def test_replay_and_at_trial_reproduce_the_density():
+    md = learner_with_trials(4, 10)
+    pts = np.random.default_rng(2).uniform([0, 0], [2000, 1], size=(50, 2))
+    again = MultiDonut.replay(
+        md.told_points, md.told_successes, TABLE1_BOUNDS_2D, fitness=md.fitness
+    )
+    np.testing.assert_allclose(again.log_density(pts), md.log_density(pts))
+    early = md.at_trial(5)
+    assert early.n_trials == 5 and early.stage is Stage.NO_SUCCESS
+    copy = md.copy()
+    copy.tell([1000.0, 0.5], False)
+    assert copy.n_holes == md.n_holes + 1
+
+
+def test_ten_thousand_holes_stay_finite_and_sampleable():
+    fg = table1_fitness(2)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_2D, fitness=fg, seed=0)
+    md.tell([300.0, 0.9], True)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([0, 0], [2000, 1], size=(10_000, 2))
+    pts[:5000] = [300.0, 0.9] + rng.normal(0, 1, (5000, 2)) * [20, 0.01]
+    pts = np.clip(pts, [0, 0], [2000, 1])
+    for p in pts:
+        md.tell(p, False)
+    vals = md.log_density(rng.uniform([0, 0], [2000, 1], size=(2000, 2)))
+    assert not np.any(np.isnan(vals))
+    assert np.any(np.isfinite(vals))
+    assert np.all(vals < np.inf)
+    x = md.ask()
+    assert md.last_sampler in {"grid", "rejection"}
+    assert np.all((x >= [0, 0]) & (x <= [2000, 1]))
+    assert 0.0 <= md.acceptance_rate <= 1.0
+
+
+def test_log_density_is_minus_inf_outside_bounds():
+    md = learner_with_trials(2, 3)
+    vals = md.log_density([[-1.0, 0.5], [2001.0, 0.5], [1000.0, 1.01], [1000.0, 0.5]])
+    assert np.all(np.isneginf(vals[:3])) and np.isfinite(vals[3])
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda md: md.tell([1.0], True), "2 values"),
+        (lambda md: md.tell([np.nan, 0.5], True), "finite"),
+        (lambda md: md.tell([1.0, 0.5], "yes"), "True or False"),
+        (lambda md: md.log_density(np.zeros((2, 3))), "shape"),
+        (lambda md: md.at_trial(99), "between"),
+    ],
+)
+def test_bad_input_is_refused_in_words_and_loses_nothing(call, message):
+    md = learner_with_trials(1, 2)
+    n = md.n_trials
+    with pytest.raises(ValueError, match=message):
+        call(md)
+    assert md.n_trials == n
+
+
+def test_bad_construction_is_refused_in_words():
+    with pytest.raises(ValueError, match="low < high"):
+        MultiDonut(bounds=[(1.0, 0.0)])
+    with pytest.raises(ValueError, match="2-D"):
+        MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=table1_fitness(2))
+    with pytest.raises(ValueError, match="hole_height_far"):
+        MultiDonutOptions(hole_height_far=1.0)
+
+
+def test_works_without_a_fitness_model():
+    md = MultiDonut(bounds=[(0.0, 1.0), (0.0, 1.0)], seed=0)
+    assert np.all((md.ask() >= 0) & (md.ask() <= 1))
+    md.tell([0.5, 0.5], False)
+    md.tell([0.2, 0.2], True)
+    assert md.holes[0].height == md.options.plain_hole_height
+    assert np.all((md.ask() >= 0) & (md.ask() <= 1))
