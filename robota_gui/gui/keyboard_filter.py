@@ -1,7 +1,7 @@
 """`KeyboardFilter`: the thin Qt adapter that feeds QKeyEvents to a `KeyboardInput`.
 
-Installed on a widget or on the QApplication; it never consumes events, skips keys typed into
-text fields, releases every key when the window loses focus, and beats the keyboard's heartbeat.
+Installed on a widget or on the QApplication; it skips keys typed into text fields, releases
+every key when the window loses focus, and beats the keyboard's heartbeat from the GUI thread.
 """
 
 from __future__ import annotations
@@ -55,14 +55,26 @@ def key_name(key: int) -> str:
 
 
 class KeyboardFilter(QObject):
-    """Feeds `keyboard` from Qt key events; call `install(target)` once."""
+    """Feeds `keyboard` from Qt key events; `install(target)` on a widget or the QApplication.
+
+    With `is_consuming_bound_keys` (default) a bound key is taken away from the widgets, so
+    Space does not also click a focused button and a window shortcut cannot steal Esc; keys
+    typed into text fields are left alone either way.
+    """
 
     def __init__(
-        self, keyboard: KeyboardInput, parent: QObject | None = None, heartbeat_ms: int = 20
+        self,
+        keyboard: KeyboardInput,
+        parent: QObject | None = None,
+        *,
+        heartbeat_ms: int = 20,
+        is_consuming_bound_keys: bool = True,
     ) -> None:
         super().__init__(parent)
         self.keyboard = keyboard
+        self.is_consuming_bound_keys = is_consuming_bound_keys
         self._targets: list[QObject] = []
+        self._is_watching_app_state = False
         # The heartbeat proves the GUI thread is alive, so a held key's release is not stuck.
         self._timer = QTimer(self)
         self._timer.setInterval(heartbeat_ms)
@@ -72,8 +84,9 @@ class KeyboardFilter(QObject):
         target.installEventFilter(self)
         self._targets.append(target)
         app = QApplication.instance()
-        if app is not None and target is not app:
+        if app is not None and not self._is_watching_app_state:
             app.applicationStateChanged.connect(self._on_application_state)
+            self._is_watching_app_state = True
         self.keyboard.heartbeat()
         self._timer.start()
 
@@ -86,23 +99,32 @@ class KeyboardFilter(QObject):
 
     def eventFilter(self, watched: QObject, event: QEvent) -> bool:
         kind = event.type()
-        if kind in (QEvent.Type.KeyPress, QEvent.Type.KeyRelease):
+        if kind in (QEvent.Type.KeyPress, QEvent.Type.KeyRelease, QEvent.Type.ShortcutOverride):
             assert isinstance(event, QKeyEvent)
-            if event.isAutoRepeat() or self._is_typing():
+            if self._is_typing():
                 return False
             name = key_name(event.key())
-            if name:
+            is_bound = bool(name) and self.keyboard.bindings.action_for(name) is not None
+            if not is_bound:
+                return False
+            if kind == QEvent.Type.ShortcutOverride:
+                # Accepting it tells Qt this key is a plain key press here, not a shortcut.
+                if self.is_consuming_bound_keys:
+                    event.accept()
+                    return True
+                return False
+            if not event.isAutoRepeat():
                 if kind == QEvent.Type.KeyPress:
                     self.keyboard.press(name)
                 else:
                     self.keyboard.release(name)
-        elif kind in (QEvent.Type.WindowDeactivate, QEvent.Type.ApplicationDeactivate) or (
-            # On a single widget, releases after a focus change would go elsewhere; on the
-            # application, focus moving between its widgets loses nothing.
-            kind == QEvent.Type.FocusOut and watched is not QApplication.instance()
+            return self.is_consuming_bound_keys
+        if kind in (QEvent.Type.WindowDeactivate, QEvent.Type.ApplicationDeactivate) or (
+            # Installed on one widget, a key released after its focus left goes elsewhere.
+            kind == QEvent.Type.FocusOut and watched in self._targets
         ):
             self.keyboard.release_all()
-        return False  # never swallow: other widgets still see the keys
+        return False
 
     @staticmethod
     def _is_typing() -> bool:

@@ -286,6 +286,7 @@ class PygameJoystick:
         self._devices.clear()
         self._active_id = None
         self._lost_reason = "no joystick connected"
+        self._pump_times.clear()
         self._publish(time.monotonic())
         self._ready.set()
         next_pump = time.monotonic()

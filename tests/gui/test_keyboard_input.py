@@ -6,7 +6,8 @@ import time
 
 import pytest
 from PySide6.QtCore import QEvent, Qt
-from PySide6.QtWidgets import QApplication, QLineEdit, QVBoxLayout, QWidget
+from PySide6.QtGui import QKeyEvent
+from PySide6.QtWidgets import QApplication, QLineEdit, QPushButton, QVBoxLayout, QWidget
 
 from robota_gui.gui.keyboard_filter import KeyboardFilter, key_name
 from robota_gui.inputs import KeyboardInput
@@ -87,3 +88,45 @@ def test_a_stalled_gui_thread_stops_motion(qtbot, rig):
     sample = keyboard.latest()
     assert not sample.is_motion_allowed and "heartbeat" in sample.reason
     qtbot.waitUntil(lambda: keyboard.latest().is_motion_allowed, timeout=2000)
+
+
+def test_space_on_a_focused_button_launches_once_and_does_not_click(qtbot, qapp):
+    window = QWidget()
+    layout = QVBoxLayout(window)
+    button = QPushButton("Launch")
+    layout.addWidget(button)
+    clicks: list[bool] = []
+    button.clicked.connect(lambda: clicks.append(True))
+    qtbot.addWidget(window)
+    window.show()
+    qtbot.waitExposed(window)
+    keyboard = KeyboardInput()
+    keyboard.start()
+    key_filter = KeyboardFilter(keyboard, parent=window)
+    key_filter.install(qapp)  # the whole application, as the main window does
+    try:
+        button.setFocus()
+        qtbot.keyClick(button, Qt.Key.Key_Space)
+        qtbot.keyClick(button, Qt.Key.Key_X)  # unbound keys still reach the widgets
+        assert [e.kind for e in keyboard.drain_events()] == ["launch"]
+        assert clicks == []
+    finally:
+        key_filter.uninstall()
+
+
+def test_bound_keys_claim_the_shortcut_override_so_shortcuts_cannot_steal_them(qtbot, qapp):
+    # Qt sends ShortcutOverride before a key press; an accepted one makes the key a plain
+    # key press for the focused widget instead of triggering a window shortcut such as Esc.
+    window = QWidget()
+    qtbot.addWidget(window)
+    keyboard = KeyboardInput()
+    key_filter = KeyboardFilter(keyboard, parent=window)
+    key_filter.install(qapp)
+    try:
+        for key, is_claimed in ((Qt.Key.Key_Escape, True), (Qt.Key.Key_X, False)):
+            override = QKeyEvent(QEvent.Type.ShortcutOverride, key, Qt.KeyboardModifier.NoModifier)
+            override.ignore()
+            QApplication.sendEvent(window, override)
+            assert override.isAccepted() is is_claimed
+    finally:
+        key_filter.uninstall()

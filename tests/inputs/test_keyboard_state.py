@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from robota_gui.inputs import KeyBindings, KeyboardInput, ManualClock
+from robota_gui.inputs import InputSource, KeyBindings, KeyboardInput, ManualClock
 
 
 @pytest.fixture
@@ -20,6 +20,7 @@ def keyboard(clock) -> KeyboardInput:
 
 
 def test_arrow_press_steps_and_holding_moves_at_a_rate(keyboard, clock):
+    assert isinstance(keyboard, InputSource)
     assert keyboard.press("Right")
     assert keyboard.latest().arm_x == pytest.approx(0.05)
     clock.advance(0.5)

@@ -13,6 +13,7 @@ import pytest
 from robota_gui.inputs import (
     InputError,
     InputEvent,
+    InputSource,
     ProfileStore,
     PygameJoystick,
     VirtualJoystick,
@@ -49,6 +50,7 @@ def tap(joystick: PygameJoystick, pad: VirtualJoystick, button: int) -> None:
 
 
 def test_pad_attached_after_start_up_is_detected(joystick, attach):
+    assert isinstance(joystick, InputSource)
     assert joystick.latest().reason == "no joystick connected"
     assert not joystick.latest().is_motion_allowed
     pad = attach(name="Lab Pad One")
