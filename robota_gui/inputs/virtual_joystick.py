@@ -124,6 +124,10 @@ class VirtualJoystick:
     `PygameJoystick.call_in_sdl_thread` when a `PygameJoystick` is running (SDL's joystick state
     belongs to the thread that pumps its events). Without it, calls run on the caller's thread,
     which must have initialised pygame's joystick subsystem.
+
+    SDL keeps only a virtual pad's newest state and reports it at its next pump, so a press and
+    release between two pumps is never seen: wait until `latest().raw_buttons` shows the press
+    before releasing.
     """
 
     def __init__(self, *, _token: object, run_in_sdl: Callable[[Callable[[], T]], T]) -> None:
