@@ -67,6 +67,17 @@ def hole_coefficients(
 
 def _hole_q(u: NDArray[np.float64], coeffs: tuple) -> NDArray[np.float64]:
     a, ca, cc = coeffs
+    if u.shape[0] > 256:
+        # Large blocks: plain per-axis passes. OpenBLAS goes multi-threaded on big products,
+        # which for d <= 4 is slower than this on a busy 2-core machine.
+        centres = ca / a
+        q = np.zeros((u.shape[0], a.shape[0]))
+        for j in range(u.shape[1]):
+            t = u[:, j, None] - centres[None, :, j]
+            t *= t
+            t *= a[None, :, j]
+            q += t
+        return q
     q = (u * u) @ a.T
     q -= 2.0 * (u @ ca.T)
     q += cc[None, :]

@@ -188,9 +188,7 @@ class DensityGrid:
                 total = np.zeros(self._shape)
                 for t in terms:
                     total += np.exp(t - best)
-                acc = np.logaddexp(acc, best + np.log(total)) if c >= 32 else best + np.log(
-                    total
-                )
+                acc = np.logaddexp(acc, best + np.log(total)) if c >= 32 else best + np.log(total)
                 terms = []
                 best = np.full(self._shape, -np.inf)
         return acc
@@ -218,7 +216,9 @@ class DensityGrid:
             windows.append(slice(lo_i, hi_i))
         return height, windows, factors
 
-    def _add_hole(self, centre: NDArray[np.float64], sd: NDArray[np.float64], height: float) -> None:
+    def _add_hole(
+        self, centre: NDArray[np.float64], sd: NDArray[np.float64], height: float
+    ) -> None:
         found = self._hole_window(centre, sd, height)
         if found is None:
             return

@@ -25,7 +25,7 @@ def test_is_success_is_the_threshold_region():
     outside = fg.mean + 1.01 * np.array([0.0, sd[1]])
     assert fg.is_success(np.array([inside, outside])).tolist() == [True, False]
     assert fg.threshold == pytest.approx(np.exp(-0.5))
-    assert DEFAULT_THRESHOLD == pytest.approx(np.exp(-0.5))
+    assert pytest.approx(np.exp(-0.5)) == DEFAULT_THRESHOLD
 
 
 def test_table1_oracle_uses_sds():
