@@ -5,13 +5,13 @@ from __future__ import annotations
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QLabel, QMainWindow, QTabWidget
 
-from robota_gui.config import Config
+from robota_gui.app import AppServices
 
 
 class MainWindow(QMainWindow):
-    def __init__(self, config: Config) -> None:
+    def __init__(self, services: AppServices) -> None:
         super().__init__()
-        self.config = config
+        self.services = services
         self.setWindowTitle("Robota Workbench")
         self.resize(1280, 800)
         self.tabs = QTabWidget()
