@@ -43,6 +43,8 @@ from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 _READ_TIMEOUT_S = 0.01
 _BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 #: ERR codes that map to their own RobotError code; the rest are "rejected".
+#: Commands the robot accepts without a session (so they need not wait for a re-HELLO).
+_SESSIONLESS = ("HELLO", "PING", "STATE", "ESTOP")
 _ERR_TO_CODE = {"ESTOP": "estop", "VERSION": "version", "NO_SESSION": "link_lost"}
 
 
@@ -151,6 +153,7 @@ class SerialRobot:
         self._thread: threading.Thread | None = None
         self._needs_hello = False
         self._session_id: str | None = None
+        self._session_ready = threading.Event()  # cleared from a reboot until the re-HELLO
 
     # ----- connection
 
@@ -291,12 +294,14 @@ class SerialRobot:
             self._last_unsolicited_seq = None
             self._last_rx_s = self._last_tx_s = _host_now()
             self._is_connected = True
+        self._session_ready.set()
 
     def _drop_link(self, reason: str, emit: bool = True) -> None:
         with self._lock:
             ser, self._ser = self._ser, None
             was_connected = self._is_connected
             self._is_connected = False
+            self._session_ready.clear()
             if emit:
                 self._last_error = reason
             pending = list(self._pending.values())
@@ -431,12 +436,13 @@ class SerialRobot:
             except RobotError as exc:
                 self._drop_link(exc.message)
                 return
+            self._session_ready.set()
             if self.telemetry_hz:
                 self._send_nowait("TELEM", {"hz": self.telemetry_hz})
         elif frame.verb == "ERR" and not p.is_waited:
             code = frame.get("code") or "?"
             if code == "NO_SESSION":
-                self._needs_hello = True
+                self._session_lost()
             self._emit("error", None, None, {"message": f"{p.verb} refused: {_err_words(frame)}"})
 
     def _on_event(self, frame: Frame, now: float) -> None:
@@ -444,7 +450,7 @@ class SerialRobot:
         wire = frame.get("ev")
         if wire == "BOOT":
             # Everything the robot knew is gone, including a trial and our session.
-            self._needs_hello = True
+            self._session_lost()
             self._session_id = "lost"  # launches tagged with it are refused until HELLO
             self._abort_trials("the robot rebooted during the trial")
             with self._lock:
@@ -457,6 +463,10 @@ class SerialRobot:
                 wait.done = frame
                 wait.event.set()
         self._deliver(event)
+
+    def _session_lost(self) -> None:
+        self._session_ready.clear()
+        self._needs_hello = True
 
     def _abort_trials(self, reason: str) -> None:
         with self._lock:
@@ -530,6 +540,14 @@ class SerialRobot:
         twice. Raises RobotError for ERR, no reply, or a lost link."""
         if not self._is_connected:
             raise RobotError("link_lost", self._not_connected_words())
+        if verb not in _SESSIONLESS and not self._session_ready.wait(
+            self.timeout_s * (1 + self.n_retries)
+        ):
+            raise RobotError(
+                "link_lost", f"{verb} not sent: the robot rebooted and has not answered HELLO"
+            )
+        if verb in ("LAUNCH", "TRIAL"):
+            fields = {**fields, "sid": self._session_id}
         seq = self._next_seq()
         data = encode(seq, verb, fields)
         p = _Pending(verb, _host_now())
@@ -558,7 +576,7 @@ class SerialRobot:
         if p.frame.verb == "ERR":
             code = p.frame.get("code") or "?"
             if code == "NO_SESSION":
-                self._needs_hello = True
+                self._session_lost()
             raise RobotError(_ERR_TO_CODE.get(code, "rejected"), f"{verb}: {_err_words(p.frame)}")
         return p.frame
 
@@ -626,7 +644,7 @@ class SerialRobot:
     def launch(self, speed: float) -> float:
         lim = self._limits()
         v = round(lim.clamp(_finite(speed), 0.0, 0.0)[0], 3)
-        self._request("LAUNCH", {"v": v, "sid": self._session_id})
+        self._request("LAUNCH", {"v": v})
         return v
 
     def start_strike(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
@@ -686,8 +704,8 @@ class SerialRobot:
         t2: float,
         timeout_s: float,
     ) -> TrialResult:
-        # The session id makes a retry that reaches a rebooted robot harmless (NO_SESSION).
-        fields = {"id": trial_id, "v": v, "dt": dt, "t1": t1, "t2": t2, "sid": self._session_id}
+        # _request adds the session id: a retry reaching a rebooted robot is refused.
+        fields = {"id": trial_id, "v": v, "dt": dt, "t1": t1, "t2": t2}
         try:
             self._request("TRIAL", fields)
         except RobotError as exc:

@@ -27,6 +27,8 @@ T = TypeVar("T")
 
 #: Longest the transport thread sleeps between firmware steps (the firmware "tick").
 TICK_S = 0.001
+#: Within this of a trial deadline the transport thread spins rather than sleeps.
+SPIN_S = 0.0015
 #: Bytes the simulated firmware can hold back when the host reads too slowly.
 TX_BUFFER_BYTES = 64 * 1024
 
@@ -245,6 +247,11 @@ class SimulatorHandle:
         self._outbound: deque[tuple[float, bytes]] = deque()
         self._last_due = {"in": 0.0, "out": 0.0}
         self._counts = dict.fromkeys(("in", "out", "overflow", "garbled", "dropped", "reboots"), 0)
+        # Python hands the GIL over every 5 ms by default, longer than the 1 ms the strike
+        # timing allows; a real-time simulator in the host's process needs a finer interval.
+        self._old_switch_s = sys.getswitchinterval()
+        if not firmware.instant:
+            sys.setswitchinterval(min(self._old_switch_s, 0.0005))
         self._thread = threading.Thread(target=self._run, name="robota-sim", daemon=True)
         self._thread.start()
 
@@ -303,6 +310,8 @@ class SimulatorHandle:
         if self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
         self._transport.shutdown()
+        if not self.firmware.instant:
+            sys.setswitchinterval(self._old_switch_s)
 
     def __enter__(self) -> SimulatorHandle:
         return self
@@ -368,11 +377,20 @@ class SimulatorHandle:
                 now_s = time.monotonic()
                 wait_s = TICK_S
                 deadline_ms = fw.next_deadline_ms()
-                wait_s = min(wait_s, max((deadline_ms - fw.now_ms()) / 1000.0, 0.0))
+                to_deadline_s = max((deadline_ms - fw.now_ms()) / 1000.0, 0.0)
+                wait_s = min(wait_s, to_deadline_s)
                 for queue in (self._inbound, self._outbound):
                     if queue:
                         wait_s = min(wait_s, max(queue[0][0] - now_s, 0.0))
-            self._wait(wait_s)
+                spin = fw.is_busy and wait_s == to_deadline_s and 0.0 < wait_s < SPIN_S
+            if spin:
+                # Close to a firmware deadline (a scripted strike onset): spin instead of
+                # trusting the OS timer, yielding the GIL so other threads still run.
+                end_s = time.monotonic() + wait_s
+                while time.monotonic() < end_s:
+                    time.sleep(0)
+            else:
+                self._wait(wait_s)
             with self._lock:
                 try:
                     self._pump(fw)
