@@ -18,7 +18,9 @@ COMMAND_MODULES = (
     "robota_gui.robot.commands",
     "robota_gui.inputs.commands",
     "robota_gui.storage.commands",
-    "robota_gui.experiments.commands",
+    # Top-level like this module: they glue learning, robot, storage and (for figures) gui.
+    "robota_gui.learn_cli",
+    "robota_gui.experiment_cli",
 )
 
 
