@@ -100,6 +100,14 @@ def main(argv: list[str] | None = None) -> int:
             f"export {report.n_rows} rows from {len(report.session_ids)} sessions "
             f"(load + validate + write, {size_mb:.0f} MB): {export_s:.3f} s"
         )
+        t0 = time.perf_counter()
+        for sid in report.session_ids:
+            store.read_raw(sid)
+        read_s = time.perf_counter() - t0
+        print(
+            f"  of which reading + checking the logs alone takes {read_s:.3f} s; "
+            f"formatting + writing the CSV about {export_s - read_s:.3f} s"
+        )
     return 0
 
 

@@ -6,6 +6,7 @@ describes every column. Change it only together with `CSV_SCHEMA_VERSION`.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import gc
 import io
@@ -150,11 +151,13 @@ def _session_lines(session: LoadedSession, raw: list[dict[str, Any]]) -> list[st
         if extra_text:
             extra_text = _text(extra_text)
         fitness = r.get("fitness")
+        # Values were checked to be finite numbers on load; repr() of an int reads back as
+        # the same float.
         lines.append(
-            f"{head},{r['trial_index']},{uid},{started},{ended},{float(r['speed'])!r},"
-            f"{float(r['delay_ms'])!r},{float(r['theta1_deg'])!r},{float(r['theta2_deg'])!r},"
+            f"{head},{r['trial_index']},{uid},{started},{ended},{r['speed']!r},"
+            f"{r['delay_ms']!r},{r['theta1_deg']!r},{r['theta2_deg']!r},"
             f"{r['outcome']},{r['outcome_source']},"
-            f"{'' if fitness is None else repr(float(fitness))},"
+            f"{'' if fitness is None else repr(fitness)},"
             f"{'true' if r.get('discarded') else 'false'},{reason},{discard_reason},"
             f"{tail},{extra_text},{version}\n"
         )
@@ -192,52 +195,60 @@ def export_csv(
     if not out.parent.is_dir():
         problems.append(f"the folder {out.parent} does not exist")
     ids = list(dict.fromkeys(session_ids)) if session_ids is not None else store.session_ids()
-    selected: list[tuple[LoadedSession, list[dict[str, Any]]]] = []
-    for sid in ids:
-        try:
-            session, raw = store.read_raw(sid)
-        except StorageError as exc:
-            problems.append(str(exc))
-            continue
-        if session.meta is None:
-            problems.append(f"{sid}: " + "; ".join(session.problems))
-            continue
-        why = filters.excludes(session.meta)
-        if why:
-            skipped.append((sid, why))
-            continue
-        problems.extend(f"{sid}: {p}" for p in session.problems)
-        warnings.extend(f"{sid}: {w}" for w in session.warnings)
-        selected.append((session, raw))
-    if not selected and not problems:
-        problems.append("no session matches the selection and filters")
-    n_rows = sum(len(raw) for _, raw in selected)
-    chosen = tuple(s.session_id for s, _ in selected)
+    chosen: list[str] = []
+    n_rows = 0
+    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp")
+    # One pass, session by session, so a million rows never sit in memory at once: rows go to
+    # a hidden temporary file while the data is checked, and the file is only renamed into
+    # place if every selected session passed. Any problem deletes it instead.
+    gc_was_enabled = gc.isenabled()
+    gc.disable()  # the parsed rows hold no cycles; the collector would only rescan them
+    try:
+        with contextlib.ExitStack() as stack:
+            fh = None
+            if not problems:
+                fh = stack.enter_context(open(tmp, "w", encoding="utf-8", newline=""))
+                fh.write(",".join(CSV_COLUMNS) + "\n")
+            for sid in ids:
+                try:
+                    session, raw = store.read_raw(sid)
+                except StorageError as exc:
+                    problems.append(str(exc))
+                    continue
+                if session.meta is None:
+                    problems.append(f"{sid}: " + "; ".join(session.problems))
+                    continue
+                why = filters.excludes(session.meta)
+                if why:
+                    skipped.append((sid, why))
+                    continue
+                problems.extend(f"{sid}: {p}" for p in session.problems)
+                warnings.extend(f"{sid}: {w}" for w in session.warnings)
+                chosen.append(sid)
+                if fh is not None and not problems:
+                    fh.writelines(_session_lines(session, raw))
+                    n_rows += len(raw)
+                del raw
+            if not chosen and not problems:
+                problems.append("no session matches the selection and filters")
+            if fh is not None and not problems:
+                fh.flush()
+                os.fsync(fh.fileno())
+        if not problems:
+            os.replace(tmp, out)
+            _fsync_dir(out.parent)
+    except OSError as exc:
+        problems.append(str(_storage_error("write", out, exc)))
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+        if problems:
+            tmp.unlink(missing_ok=True)
     if problems:
         return ExportReport(
-            False, None, chosen, 0, tuple(problems), tuple(warnings), tuple(skipped)
+            False, None, tuple(chosen), 0, tuple(problems), tuple(warnings), tuple(skipped)
         )
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            fh.write(",".join(CSV_COLUMNS) + "\n")
-            gc_was_enabled = gc.isenabled()
-            gc.disable()
-            try:
-                for session, raw in selected:
-                    fh.writelines(_session_lines(session, raw))
-            finally:
-                if gc_was_enabled:
-                    gc.enable()
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, out)
-        _fsync_dir(out.parent)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        error = _storage_error("write", out, exc)
-        return ExportReport(False, None, chosen, 0, (str(error),), tuple(warnings), tuple(skipped))
-    return ExportReport(True, out, chosen, n_rows, (), tuple(warnings), tuple(skipped))
+    return ExportReport(True, out, tuple(chosen), n_rows, (), tuple(warnings), tuple(skipped))
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:

@@ -193,6 +193,7 @@ def parse_log(data: bytes) -> tuple[list[dict[str, Any]], list[str], bytes, int]
 
 _OUTCOME_SET = frozenset(OUTCOMES)
 _SOURCE_SET = frozenset(OUTCOME_SOURCES)
+_NUMBER_TYPES = frozenset((int, float))  # exact types: a JSON true is not a speed
 
 
 def scan_records(
@@ -231,11 +232,15 @@ def scan_records(
             reason = rec.get("reason", "")
             try:
                 is_valid = (
-                    isfinite(speed)
+                    type(speed) in _NUMBER_TYPES
+                    and type(delay_ms) in _NUMBER_TYPES
+                    and type(theta1_deg) in _NUMBER_TYPES
+                    and type(theta2_deg) in _NUMBER_TYPES
+                    and isfinite(speed)
                     and isfinite(delay_ms)
                     and isfinite(theta1_deg)
                     and isfinite(theta2_deg)
-                    and (fitness is None or isfinite(fitness))
+                    and (fitness is None or (type(fitness) in _NUMBER_TYPES and isfinite(fitness)))
                     and outcome in _OUTCOME_SET
                     and source in _SOURCE_SET
                     and type(reason) is str

@@ -17,10 +17,26 @@ from robota_gui.storage import (
 )
 from robota_gui.storage.session_store import LOG_FILE
 
-ISSUE_COLUMNS = (
-    "session_id subject_id operator kind pilot trial_index trial_uid started_at speed delay_ms "
-    "theta1_deg theta2_deg outcome outcome_source fitness discarded reason synthetic"
-).split()
+ISSUE_COLUMNS = [
+    "session_id",
+    "subject_id",
+    "operator",
+    "kind",
+    "pilot",
+    "trial_index",
+    "trial_uid",
+    "started_at",
+    "speed",
+    "delay_ms",
+    "theta1_deg",
+    "theta2_deg",
+    "outcome",
+    "outcome_source",
+    "fitness",
+    "discarded",
+    "reason",
+    "synthetic",
+]
 
 
 @pytest.fixture
@@ -30,8 +46,13 @@ def two_sessions(store, make_meta, add_trial):
     )
     add_trial(writer, 0, speed=0.1 + 0.2, fitness=1 / 3)
     add_trial(writer, 1, outcome="aborted", reason="ball jammed,\nrobot reset", fitness=None)
-    add_trial(writer, 2, outcome_source="operator", reason="sensor missed; operator: hit",
-              extra={"override": "hit", "t_launch_ms": 12.5, "note": "ünïcødé"})  # fmt: skip
+    add_trial(
+        writer,
+        2,
+        outcome_source="operator",
+        reason="sensor missed; operator: hit",
+        extra={"override": "hit", "t_launch_ms": 12.5, "note": "ünïcødé"},
+    )
     writer.discard(3, 'volunteer said "oops"')
     writer.close()
     writer = store.create(
@@ -41,7 +62,7 @@ def two_sessions(store, make_meta, add_trial):
             kind="learning",
             synthetic=True,
             created_at="2026-12-05T09:00:00Z",
-        )  # fmt: skip
+        )
     )
     for i in range(4):
         add_trial(writer, i, outcome_source="fitness", fitness=i * 0.125)
@@ -72,9 +93,21 @@ def test_round_trip_reads_back_the_same_values(two_sessions, tmp_path):
             assert row["pilot"] is session.meta.pilot
             assert row["synthetic"] is session.meta.synthetic
             assert row["session_created_at"] == session.meta.created_at
-            for name in ("trial_index", "started_at", "ended_at", "speed", "delay_ms",
-                         "theta1_deg", "theta2_deg", "outcome", "outcome_source", "fitness",
-                         "discarded", "reason", "discard_reason"):  # fmt: skip
+            for name in (
+                "trial_index",
+                "started_at",
+                "ended_at",
+                "speed",
+                "delay_ms",
+                "theta1_deg",
+                "theta2_deg",
+                "outcome",
+                "outcome_source",
+                "fitness",
+                "discarded",
+                "reason",
+                "discard_reason",
+            ):
                 assert row[name] == getattr(t, name), name
             assert row["extra"] == dict(t.extra)
     a2 = by_uid[store.load("a").trials[1].trial_uid]
@@ -176,5 +209,5 @@ def test_read_csv_refuses_foreign_files(tmp_path):
     path.write_text(",".join(CSV_COLUMNS) + "\n" + "x," * 5 + "\n")
     with pytest.raises(StorageError, match="line 2: 6 values"):
         read_csv(path)
-    with pytest.raises(StorageError, match="could not read .*missing.csv: No such file"):
+    with pytest.raises(StorageError, match=r"could not read .*missing\.csv: No such file"):
         read_csv(tmp_path / "missing.csv")
