@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from robota_gui.storage.records import (
     OUTCOME_SOURCES,
@@ -172,7 +172,7 @@ def parse_log(data: bytes) -> tuple[list[dict[str, Any]], list[str], bytes, int]
     try:
         # One parse of the whole log is several times faster than a parse per line.
         records = json.loads(b"[" + b",".join(lines) + b"]")
-        if all(type(r) is dict for r in records):
+        if len(records) == len(lines) and all(type(r) is dict for r in records):
             return records, [], tail, good_len
     except ValueError:
         pass
@@ -628,7 +628,7 @@ class SessionStore:
 
     def list(self) -> list[SessionSummary]:
         """Summaries of all sessions, oldest first; broken sessions are listed with problems."""
-        summaries = [self.load(sid).summary() for sid in self.session_ids()]
+        summaries = [_summarise(*self.read_raw(sid)) for sid in self.session_ids()]
         summaries.sort(key=lambda s: (s.created_at, s.session_id))
         return summaries
 
@@ -762,7 +762,11 @@ class SessionStore:
         except BaseException:
             lock.release()
             raise
-        writer._append({"type": "resume", "at": utc_now_iso(), **recovered})
+        try:
+            writer._append({"type": "resume", "at": utc_now_iso(), **recovered})
+        except BaseException:
+            writer.release()
+            raise
         return writer
 
     def close_session(self, session_id: str) -> LoadedSession:
@@ -840,6 +844,20 @@ class SessionStore:
         if recovered:
             session = self.load(session_id, _holding_lock=True)
         return session, recovered
+
+
+def _summarise(session: LoadedSession, raw: list[dict[str, Any]]) -> SessionSummary:
+    """`session.summary()` computed from raw rows: no TrialRecords, so long logs list fast."""
+    stand_in = [
+        _SummaryRow(rec["trial_index"], rec["outcome"], bool(rec.get("discarded"))) for rec in raw
+    ]
+    return replace(session, trials=tuple(stand_in)).summary()  # type: ignore[arg-type]
+
+
+class _SummaryRow(NamedTuple):
+    trial_index: int
+    outcome: str
+    discarded: bool
 
 
 def _append_once(log: Path, record: dict[str, Any]) -> None:

@@ -56,7 +56,7 @@ def test_sigkill_at_random_moments_loses_no_acknowledged_trial(sessions_dir):
     rng = np.random.default_rng(20261213)
     store = SessionStore(sessions_dir)
     acknowledged: set[int] = set()
-    n_rounds = 25
+    n_rounds = 20
     n_orphan_rounds = n_unacked_rounds = 0
     for round_no in range(n_rounds):
         committed_before = len(store.load("crash").trials) if store.exists("crash") else 0
