@@ -3,7 +3,7 @@
 Layout and columns: docs/data-format.md. The API others use::
 
     store = SessionStore(root)                      # root: the sessions folder
-    writer = store.create(SessionMeta(session_id=sanitize_session_id(text), kind="human",
+    writer = store.create(SessionMeta(session_id=new_session_id("human", "S07"), kind="human",
                                       subject_id="S07", operator="ab", ...))
     writer.write_samples(writer.next_trial_index, t_s=..., theta1_deg=...)   # optional, first
     record = writer.append_trial(started_at=..., ended_at=..., speed=..., delay_ms=...,
@@ -21,6 +21,10 @@ Layout and columns: docs/data-format.md. The API others use::
   trial of a session without a live writer; `store.load_samples(id, index)` reads arrays.
 - `export_csv(store, ids_or_None, out_path, ExportFilters(...))` -> `ExportReport`;
   `read_csv(path)` reads an export back with typed values.
+- Ids: `new_session_id(kind, subject_id)` makes a fresh one; `sanitize_session_id(text)` turns
+  user text into a safe id; `create` refuses an existing id.
+- `outcome` is "hit" / "miss" / "aborted"; `outcome_source` is "sensor" / "operator" /
+  "fitness", or "none" for an aborted trial; an aborted trial needs a `reason`.
 - Every failure is a `StorageError` whose message is meant for the operator.
 """
 
@@ -41,6 +45,7 @@ from robota_gui.storage.records import (
     TrialRecord,
     check_session_id,
     format_utc,
+    new_session_id,
     sanitize_session_id,
     utc_now_iso,
 )
@@ -62,6 +67,7 @@ __all__ = [
     "check_session_id",
     "export_csv",
     "format_utc",
+    "new_session_id",
     "read_csv",
     "sanitize_session_id",
     "utc_now_iso",

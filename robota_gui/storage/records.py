@@ -20,11 +20,12 @@ SCHEMA_VERSION = 1
 
 SessionKind = Literal["human", "learning", "experiment"]
 TrialOutcome = Literal["hit", "miss", "aborted"]
-OutcomeSource = Literal["sensor", "operator", "fitness"]
+OutcomeSource = Literal["sensor", "operator", "fitness", "none"]
 
 SESSION_KINDS: tuple[str, ...] = ("human", "learning", "experiment")
 OUTCOMES: tuple[str, ...] = ("hit", "miss", "aborted")
-OUTCOME_SOURCES: tuple[str, ...] = ("sensor", "operator", "fitness")
+#: "none" is only for aborted trials, where nobody decided an outcome (the robot reports it so).
+OUTCOME_SOURCES: tuple[str, ...] = ("sensor", "operator", "fitness", "none")
 
 _EMPTY: Mapping[str, Any] = MappingProxyType({})
 _ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$")
@@ -47,6 +48,12 @@ def sanitize_session_id(text: str) -> str:
     if not cleaned or not _ID_RE.match(cleaned):
         raise StorageError(f"cannot build a session id from {text!r}: use letters and digits")
     return cleaned
+
+
+def new_session_id(kind: str, subject_id: str = "", when: datetime | None = None) -> str:
+    """A readable, sortable id such as '20261213T052432Z-human-S07' (sanitised)."""
+    stamp = (when or datetime.now(UTC)).astimezone(UTC).strftime("%Y%m%dT%H%M%SZ")
+    return sanitize_session_id("-".join(p for p in (stamp, kind, subject_id) if p))
 
 
 def check_session_id(session_id: str) -> str:
@@ -282,6 +289,8 @@ def check_trial_fields(
         problems.append(
             f"outcome_source must be one of {', '.join(OUTCOME_SOURCES)}, not {outcome_source!r}"
         )
+    if outcome_source == "none" and outcome != "aborted":
+        problems.append("outcome_source 'none' is only for aborted trials; say who decided")
     if not isinstance(reason, str):
         problems.append("reason must be text")
     elif outcome == "aborted" and not reason.strip():

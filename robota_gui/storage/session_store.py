@@ -243,6 +243,7 @@ def scan_records(
                     and (fitness is None or (type(fitness) in _NUMBER_TYPES and isfinite(fitness)))
                     and outcome in _OUTCOME_SET
                     and source in _SOURCE_SET
+                    and (source != "none" or outcome == "aborted")
                     and type(reason) is str
                     and (outcome != "aborted" or bool(reason))
                     and type(started) is str

@@ -11,6 +11,7 @@ import pytest
 from robota_gui.storage import (
     SessionStore,
     StorageError,
+    new_session_id,
     sanitize_session_id,
 )
 from robota_gui.storage.session_store import LOG_FILE
@@ -357,3 +358,21 @@ def test_missing_session_and_missing_root(store, tmp_path):
     (tmp_path / "afile").write_text("x")
     with pytest.raises(StorageError, match="is a file, not a folder"):
         SessionStore(tmp_path / "afile")
+
+
+def test_outcome_source_none_only_for_aborted_trials(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    record = add_trial(writer, outcome="aborted", outcome_source="none", reason="e-stop")
+    assert record.outcome_source == "none"
+    with pytest.raises(StorageError, match="only for aborted trials"):
+        add_trial(writer, outcome="hit", outcome_source="none")
+    writer.close()
+    assert store.load("s1").problems == ()
+
+
+def test_new_session_id_is_readable_and_valid(store, make_meta):
+    when = datetime(2026, 12, 13, 5, 24, 32, tzinfo=UTC)
+    session_id = new_session_id("human", "S 07/a", when)
+    assert session_id == "20261213T052432Z-human-S-07-a"
+    store.create(make_meta(session_id)).close()
+    assert store.exists(session_id)
