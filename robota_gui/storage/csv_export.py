@@ -239,6 +239,8 @@ def export_csv(
             _fsync_dir(out.parent)
     except OSError as exc:
         problems.append(str(_storage_error("write", out, exc)))
+    except UnicodeEncodeError as exc:  # hand-edited logs only: the writer refuses such text
+        problems.append(f"text that cannot be written as UTF-8 in the data: {exc}")
     finally:
         if gc_was_enabled:
             gc.enable()

@@ -134,8 +134,8 @@ class SessionMeta:
         if self.kind not in SESSION_KINDS:
             raise StorageError(f"session kind must be one of {SESSION_KINDS}, not {self.kind!r}")
         for name in ("operator", "subject_id", "notes", "app_version"):
-            if not isinstance(getattr(self, name), str):
-                raise StorageError(f"session {name} must be text")
+            if not is_clean_text(getattr(self, name)):
+                raise StorageError(f"session {name} must be text (valid Unicode)")
         for name in ("pilot", "synthetic"):
             if not isinstance(getattr(self, name), bool):
                 raise StorageError(f"session {name} must be true or false")
@@ -291,11 +291,22 @@ def check_trial_fields(
         )
     if outcome_source == "none" and outcome != "aborted":
         problems.append("outcome_source 'none' is only for aborted trials; say who decided")
-    if not isinstance(reason, str):
-        problems.append("reason must be text")
+    if not is_clean_text(reason):
+        problems.append("reason must be text (valid Unicode)")
     elif outcome == "aborted" and not reason.strip():
         problems.append("an aborted trial needs a reason")
     return problems
+
+
+def is_clean_text(value: Any) -> bool:
+    """True for a str that can be written as UTF-8 (no lone surrogates from a bad paste)."""
+    if not isinstance(value, str):
+        return False
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def _is_finite_number(value: Any) -> bool:

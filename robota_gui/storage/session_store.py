@@ -33,6 +33,7 @@ from robota_gui.storage.records import (
     check_session_id,
     check_trial_fields,
     format_utc,
+    is_clean_text,
     utc_now_iso,
 )
 
@@ -552,8 +553,8 @@ def _check_discard(trial_index: int, reason: str, indices: set[int], discarded: 
         raise StorageError(f"there is no trial {trial_index} to discard")
     if trial_index in discarded:
         raise StorageError(f"trial {trial_index} is already discarded")
-    if not isinstance(reason, str) or not reason.strip():
-        raise StorageError("discarding a trial needs a reason")
+    if not is_clean_text(reason) or not reason.strip():
+        raise StorageError("discarding a trial needs a reason (valid text)")
 
 
 class SessionStore:

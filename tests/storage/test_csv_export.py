@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import csv
 import json
+import tempfile
 from datetime import date
+from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from robota_gui.storage import (
     CSV_COLUMNS,
     ExportFilters,
+    SessionMeta,
+    SessionStore,
     StorageError,
     export_csv,
     read_csv,
@@ -211,3 +217,56 @@ def test_read_csv_refuses_foreign_files(tmp_path):
         read_csv(path)
     with pytest.raises(StorageError, match=r"could not read .*missing\.csv: No such file"):
         read_csv(tmp_path / "missing.csv")
+
+
+_awkward_text = st.text(
+    alphabet=st.sampled_from(list(",\"\r\n\t ;'\\abcZ09éß漢😀\x00\x0b")) | st.characters(),
+    max_size=20,
+)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    operator=_awkward_text,
+    subject=_awkward_text,
+    reason=_awkward_text.filter(str.strip),
+    discard_reason=_awkward_text.filter(str.strip),
+    note=_awkward_text,
+    speed=st.floats(allow_nan=False, allow_infinity=False),
+    fitness=st.none() | st.floats(allow_nan=False, allow_infinity=False),
+)
+def test_any_text_and_float_survive_the_round_trip(
+    operator, subject, reason, discard_reason, note, speed, fitness
+):
+    with tempfile.TemporaryDirectory() as tmp:
+        store = SessionStore(Path(tmp) / "sessions")
+        meta = SessionMeta(session_id="h", kind="human", operator=operator, subject_id=subject)
+        writer = store.create(meta)
+        record = writer.append_trial(
+            started_at="2026-12-13T05:00:00Z",
+            ended_at="2026-12-13T05:00:01Z",
+            speed=speed,
+            delay_ms=-0.0,
+            theta1_deg=1e-300,
+            theta2_deg=-1.7976931348623157e308,
+            outcome="aborted",
+            outcome_source="operator",
+            fitness=fitness,
+            reason=reason,
+            extra={"note": note, note: [note]},
+        )
+        writer.discard(1, discard_reason)
+        writer.close()
+        out = Path(tmp) / "x.csv"
+        assert export_csv(store, None, out).ok
+        (row,) = read_csv(out)
+        assert row["operator"] == operator and row["subject_id"] == subject
+        assert row["reason"] == reason and row["discard_reason"] == discard_reason
+        assert row["extra"] == {"note": note, note: [note]}
+        assert row["speed"] == speed and row["fitness"] == fitness
+        assert (row["delay_ms"], row["theta1_deg"]) == (0.0, 1e-300)
+        assert row["theta2_deg"] == record.theta2_deg
+        # and the file agrees with Python's own csv module, field by field
+        with open(out, newline="", encoding="utf-8") as fh:
+            (plain,) = list(csv.DictReader(fh))
+        assert plain["reason"] == reason and plain["operator"] == operator

@@ -376,3 +376,15 @@ def test_new_session_id_is_readable_and_valid(store, make_meta):
     assert session_id == "20261213T052432Z-human-S-07-a"
     store.create(make_meta(session_id)).close()
     assert store.exists(session_id)
+
+
+def test_text_that_is_not_valid_unicode_is_refused(store, make_meta, add_trial):
+    with pytest.raises(StorageError, match="operator must be text"):
+        store.create(make_meta("s1", operator="bad \udc80 paste"))
+    writer = store.create(make_meta("s2"))
+    with pytest.raises(StorageError, match="reason must be text"):
+        add_trial(writer, outcome="aborted", reason="\ud800")
+    add_trial(writer)
+    with pytest.raises(StorageError, match="needs a reason"):
+        writer.discard(1, "\udfff")
+    writer.close()
