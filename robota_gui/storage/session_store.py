@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import gc
+import io
 import json
 import math
 import os
@@ -376,7 +377,7 @@ class SessionWriter:
         return self._fd is None
 
     def write_samples(self, trial_index: int, **arrays: Any) -> str:
-        """Save the high-rate samples of the coming trial (1-D or 2-D numeric arrays).
+        """Save the high-rate samples of the coming trial as named numeric arrays.
 
         Must be called before `append_trial` for the same index; written durably, so a crash
         leaves the file either whole or absent. Returns the file name relative to the folder.
@@ -398,8 +399,6 @@ class SessionWriter:
                 if array.dtype.kind not in "biuf":
                     raise StorageError(f"samples {name!r} must be numeric, not {array.dtype}")
                 clean[name] = array
-            import io
-
             buffer = io.BytesIO()
             np.savez(buffer, **clean)
             name = samples_name(trial_index)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime
 
 import numpy as np
@@ -388,3 +389,32 @@ def test_text_that_is_not_valid_unicode_is_refused(store, make_meta, add_trial):
     with pytest.raises(StorageError, match="needs a reason"):
         writer.discard(1, "\udfff")
     writer.close()
+
+
+def test_appends_from_several_threads_stay_gap_free(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+
+    def work(k: int) -> list[int]:
+        return [add_trial(writer, k * 100 + i).trial_index for i in range(25)]
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        got = [i for part in pool.map(work, range(4)) for i in part]
+    writer.close()
+    assert sorted(got) == list(range(1, 101))
+    session = store.load("s1")
+    assert [t.trial_index for t in session.trials] == list(range(1, 101))
+    assert session.problems == ()
+
+
+def test_reading_a_live_session_sees_no_damage(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    add_trial(writer)
+    writer.write_samples(2, t_s=np.arange(4.0))  # the coming trial's samples, not an orphan
+    session = store.load("s1")
+    assert session.is_active and session.is_open
+    assert session.warnings == () and session.orphan_samples == ()
+    assert [s.session_id for s in store.list() if s.is_active] == ["s1"]
+    add_trial(writer)
+    writer.close()
+    session = store.load("s1")
+    assert not session.is_active and session.trials[1].samples_file
