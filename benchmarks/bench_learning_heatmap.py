@@ -35,6 +35,20 @@ def build(n_successes: int, n_holes: int, seed: int = 0) -> tuple[MultiDonut, np
     return md, rng
 
 
+def build_from_run(n_holes: int, seed: int = 0) -> tuple[MultiDonut, np.random.Generator]:
+    """A learner's own long run on an unreliable oracle (a success-region trial succeeds with
+    probability 0.5), so its holes sit where it searched: near misses and adaptation holes."""
+    fg = table1_fitness(2)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_2D, fitness=fg, seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(5):
+        md.tell(rng.uniform([0.0, 0.0], [2000.0, 1.0]), False)
+    while md.n_holes < n_holes:
+        x = md.ask()
+        md.tell(x, bool(fg.is_success(x)[0]) and bool(rng.random() < 0.5))
+    return md, rng
+
+
 def next_failure(fg, rng: np.random.Generator) -> np.ndarray:
     lo, hi = np.array(TABLE1_BOUNDS_2D).T
     while True:
@@ -53,8 +67,13 @@ def main() -> None:
     args = parser.parse_args()
     fg = table1_fitness(2)
     print(f"{G}x{G} grid over the whole box, K = {K} holes, median of {args.repeats} repeats")
-    for stage_name, n_succ in (("fitted (>= 10 successes)", 12), ("few successes (3)", 3)):
-        md, rng = build(n_succ, K)
+    scenarios = (
+        ("random failures (wide holes), fitted stage", lambda: build(12, K)),
+        ("random failures (wide holes), 3 successes", lambda: build(3, K)),
+        ("holes from a learner's own unreliable run", lambda: build_from_run(K)),
+    )
+    for stage_name, make in scenarios:
+        md, rng = make()
         full, naive, incr = [], [], []
         pts = None
         for _ in range(args.repeats):
@@ -76,7 +95,7 @@ def main() -> None:
         direct = md.log_density(pts).reshape(G, G)
         err_incr = float(np.max(np.abs(grid.values - direct)))
         f, n, i = np.median(full), np.median(naive), np.median(incr)
-        print(f"  stage {stage_name}:")
+        print(f"  {stage_name} (stage {md.stage.value}):")
         print(f"    full DensityGrid      {f:8.2f} ms   (target <= {TARGET_FULL_MS} ms)")
         print(f"    naive log_density     {n:8.2f} ms   ratio naive/full {n / f:6.1f}x")
         print(

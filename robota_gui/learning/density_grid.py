@@ -160,38 +160,55 @@ class DensityGrid:
         weights, means, chol = pos
         if len(self._axes) == 1:
             return log_positive(self._cell_points_u(), weights, means, chol)
-        # On a grid the whitened offset is affine in x and y separately, so each component's
-        # quadratic form is a sum of broadcast (G, 1) and (1, G) terms: no (G², d) temporaries.
-        chol_inv = np.linalg.inv(chol)
+        return self._positive_on_plane(weights, means, chol)
+
+    def _positive_on_plane(
+        self, weights: NDArray[np.float64], means: NDArray[np.float64], chol: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """log Σ_c w_c N(u | m_c, S) on the 2-D grid with one matrix product.
+
+        With a shared precision P, ``log w_c − ½(u−m_c)ᵀP(u−m_c)`` is ``−½uᵀPu`` plus a term
+        linear in u, and a linear term's exponential factorises into an x part times a y part,
+        so the sum over components is (G×m)·(m×G). Each part is shifted by its maximum over
+        components so nothing overflows; the few cells where the product then underflows are
+        evaluated directly.
+        """
         d = self._md.dim
-        log_norm = -0.5 * (d * np.log(2.0 * np.pi)) - float(np.sum(np.log(np.diag(chol))))
-        log_w = np.log(weights / weights.sum()) + log_norm
+        prec = np.linalg.inv(chol @ chol.T)
+        log_norm = -0.5 * d * np.log(2.0 * np.pi) - float(np.sum(np.log(np.diag(chol))))
         ax, ay = self._axes
-        alpha = chol_inv[:, ax]
-        beta = chol_inv[:, ay]
-        xs = self._centres_u[0][:, None]
-        ys = self._centres_u[1][None, :]
-        base = (self._fixed_u - means) @ chol_inv.T  # (m, d)
-        base -= np.outer(self._fixed_u[ax], alpha) + np.outer(self._fixed_u[ay], beta)
-        acc = np.full(self._shape, -np.inf)
-        best = np.full(self._shape, -np.inf)
-        terms = []
-        for c in range(means.shape[0]):
-            q = np.zeros(self._shape)
-            for r in range(d):
-                z = base[c, r] + alpha[r] * xs + beta[r] * ys
-                q += z * z
-            term = log_w[c] - 0.5 * q
-            terms.append(term)
-            np.maximum(best, term, out=best)
-            if len(terms) == 32 or c == means.shape[0] - 1:
-                total = np.zeros(self._shape)
-                for t in terms:
-                    total += np.exp(t - best)
-                acc = np.logaddexp(acc, best + np.log(total)) if c >= 32 else best + np.log(total)
-                terms = []
-                best = np.full(self._shape, -np.inf)
-        return acc
+        f = self._fixed_u.copy()
+        f[ax] = 0.0
+        f[ay] = 0.0
+        xs = self._centres_u[0]
+        ys = self._centres_u[1]
+        pf = prec @ f
+        quad = (
+            prec[ax, ax] * xs[:, None] ** 2
+            + 2.0 * prec[ax, ay] * np.multiply.outer(xs, ys)
+            + prec[ay, ay] * ys[None, :] ** 2
+            + 2.0 * pf[ax] * xs[:, None]
+            + 2.0 * pf[ay] * ys[None, :]
+            + f @ pf
+        )
+        pm = means @ prec  # (m, d): row c is (P m_c)ᵀ
+        gamma = (
+            np.log(weights / weights.sum())
+            - 0.5 * np.einsum("cj,cj->c", pm, means)
+            + pm @ f
+        )
+        a = np.multiply.outer(pm[:, ax], xs)  # (m, Gx)
+        b = np.multiply.outer(pm[:, ay], ys) + gamma[:, None]  # (m, Gy)
+        a_max = a.max(axis=0)
+        b_max = b.max(axis=0)
+        total = np.exp(a - a_max).T @ np.exp(b - b_max)
+        with np.errstate(divide="ignore"):
+            out = log_norm - 0.5 * quad + a_max[:, None] + b_max[None, :] + np.log(total)
+        low = total < 1e-250
+        if np.any(low):
+            pts = self._cell_points_u().reshape(*self._shape, d)[low]
+            out[low] = log_positive(pts, weights, means, chol)
+        return out
 
     def _hole_window(
         self, centre: NDArray[np.float64], sd: NDArray[np.float64], height: float

@@ -69,7 +69,7 @@ class MultiDonutOptions:
     hole_height_far: float = 0.95
     #: Hole SD = this × Euclidean distance (standardised) from the Fitness Gaussian's mean
     #: (section IV: width proportional to that distance), kept within [min, max].
-    hole_sd_per_distance: float = 0.3
+    hole_sd_per_distance: float = 0.4
     hole_sd_min: float = 0.01
     hole_sd_max: float = 0.3
     #: The small hole of section IV: a failure where the Fitness Gaussian (or an earlier success
@@ -84,7 +84,7 @@ class MultiDonutOptions:
     #: Stage FEW_SUCCESSES: Σ0 = this × Σ_all (covariance of every trial so far).
     few_successes_cov_scale: float = 0.05
     #: Stage FITTED: Σ0 = this × fitness-weighted covariance of the successes.
-    fitted_cov_scale: float = 0.5
+    fitted_cov_scale: float = 0.3
     #: Per-axis SD floor of the positive part in the success stages.
     min_sd: float = 0.005
     #: Successes needed for the FITTED stage (the paper's 10).

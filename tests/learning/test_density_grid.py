@@ -75,7 +75,7 @@ def test_a_hole_changes_only_cells_near_it():
     grid.update()
     changed = np.abs(grid.values - before) > 1e-12
     assert changed[np.abs(grid.x_centres - 298.0) < 50].any()
-    assert not changed[grid.x_centres > 700].any()
+    assert not changed[grid.x_centres > 900].any()
 
 
 def test_one_dimensional_grid():
