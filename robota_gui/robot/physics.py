@@ -17,9 +17,13 @@ from scipy.special import ndtr
 HITTING_THETA1_DEG = 0.0
 HITTING_THETA2_DEG = 21.27
 
-#: Per-launch wear of the paper-like robot: with it one repeated strategy stops hitting
-#: after about four launches (Fig. 3), while a shifting strategy keeps hitting for a while.
-DEFAULT_WEAR_PER_LAUNCH = 0.07
+#: Per-launch wear of the paper-like robot (fraction of launch speed lost per launch at
+#: full commanded speed): with it one repeated strategy stops hitting after about four
+#: launches (Fig. 3), while a strategy that shifts its delay keeps hitting for a while.
+DEFAULT_WEAR_PER_LAUNCH = 0.01
+
+#: Wear never exceeds this (a motor that lost half its speed would be repaired first).
+MAX_WEAR = 0.5
 
 
 @dataclass(frozen=True)
@@ -27,32 +31,36 @@ class PhysicsParams:
     """The model's constants (docs/simulator.md says where each number comes from)."""
 
     # Catapult: effective speed u = v * (1 - wear) + N(0, speed_noise_sd).
-    speed_noise_sd: float = 0.015
-    # Wear is the fraction of launch speed lost; it saturates at wear_max (the motor and
-    # the catapult's spring settle into a worn but working state).
-    wear_max: float = 0.2
-    # Below catapult_dead_zone the catapult gives the ball no speed at all (spring preload);
-    # below reach_speed the ball falls short of the racket.
-    catapult_dead_zone: float = 0.6
-    reach_speed: float = 0.7
+    speed_noise_sd: float = 0.013
+    # The catapult's spring preload eats the first part of the arm's speed: the ball's
+    # horizontal speed is ball_speed_full_mps * (u - dead_zone) / (1 - dead_zone).
+    catapult_dead_zone: float = 0.32
+    # Below reach_speed the lob falls short of the racket (only high speeds can be hit).
+    reach_speed: float = 0.74
     flight_distance_m: float = 1.0
-    ball_speed_full_mps: float = 1.7  # horizontal ball speed at u = 1
-    launch_latency_ms: float = 60.0  # from the launch command to the ball leaving
+    ball_speed_full_mps: float = 2.5
     apex_height_m: float = 0.25
-    # Ball path noise: arrival time jitter and a sideways deviation (seen from the shoulder).
-    arrival_jitter_ms: float = 50.0
-    path_deviation_sd_deg: float = 0.6
+    # From the launch command until the ball leaves the catapult, on a fresh robot.
+    launch_latency_ms: float = 70.0
+    # The worn launching motor also takes up growing slack before it moves, so the ball
+    # leaves later: extra release delay per unit of wear (0.01 wear -> 160 ms).
+    release_delay_ms_per_wear: float = 16000.0
+    # Ball path noise: arrival-time jitter, and a sideways deviation (seen from the
+    # shoulder) that grows with flight time: sd = hypot(base, rate * flight_s).
+    arrival_jitter_ms: float = 70.0
+    path_deviation_base_deg: float = 0.4
+    path_deviation_deg_per_s: float = 1.2
     # Racket face half-width, as an angle of the arm around the hitting pose.
     racket_half_width_deg: float = 1.0
-    # Striking arm: both joints move at constant speed from the rest pose.
+    # Striking arm: both joints move at the same constant speed from the rest pose.
     rest_theta1_deg: float = 0.0
     rest_theta2_deg: float = -60.0
-    strike_speed_deg_per_s: float = 170.0
+    strike_speed_deg_per_s: float = 450.0
     strike_latency_ms: float = 20.0
     # Timing: the racket may reach the pose up to racket_hold_ms before the ball (it holds
     # there, then drops back) or up to ball_linger_ms after the ball crossed the racket plane.
-    racket_hold_ms: float = 350.0
-    ball_linger_ms: float = 250.0
+    racket_hold_ms: float = 340.0
+    ball_linger_ms: float = 260.0
 
 
 @dataclass(frozen=True)
@@ -65,6 +73,7 @@ class BallFlight:
     arrival_ms: float  # time after launch when the ball crosses the racket plane (nominal)
     window_ms: float  # half-width of the time window in which a swing can meet it
     wear_at_launch: float = 0.0  # fraction of launch speed lost to wear at this launch
+    release_ms: float = 0.0  # when the ball left the catapult, after the launch command
     meet_earliest_ms: float = math.inf  # earliest racket arrival that can still hit (nominal)
     meet_latest_ms: float = -math.inf  # latest racket arrival that can still hit (nominal)
     ball_speed_mps: float = 0.0  # horizontal ball speed
@@ -72,7 +81,11 @@ class BallFlight:
 
 
 class RobotaPhysics:
-    """Deterministic for a seed. Not thread-safe: one firmware thread owns it."""
+    """Deterministic for a seed. Not thread-safe: one firmware thread owns it.
+
+    `wear` is the fraction of launch speed the catapult motor has lost; every launch adds
+    `wear_per_launch * v**2` (harder launches wear more) and `maintenance()` resets it.
+    """
 
     def __init__(
         self,
@@ -81,58 +94,66 @@ class RobotaPhysics:
         *,
         params: PhysicsParams | None = None,
     ) -> None:
-        if wear_per_launch < 0:
-            raise ValueError(f"wear_per_launch must be >= 0, not {wear_per_launch}")
+        if not wear_per_launch >= 0:
+            raise ValueError(f"wear_per_launch must be a number >= 0, not {wear_per_launch}")
         self._rng = np.random.default_rng(seed)
         self.params = params if params is not None else PhysicsParams()
-        self.wear_per_launch = wear_per_launch
+        self.wear_per_launch = float(wear_per_launch)
         self.wear = 0.0
         self.n_launches = 0
 
     # --- catapult and flight -------------------------------------------------------------
 
     def wear_after(self, wear: float, speed: float) -> float:
-        """Wear after one more launch at commanded `speed` (harder hits wear more)."""
-        p = self.params
-        v = min(max(speed, 0.0), 1.0)
-        return wear + self.wear_per_launch * v * v * max(0.0, 1.0 - wear / p.wear_max)
+        """Wear after one more launch at commanded `speed` (no randomness)."""
+        v = _clip01(speed)
+        return min(MAX_WEAR, wear + self.wear_per_launch * v * v)
 
-    def arrival_ms_for(self, effective_speed: float) -> float:
-        """When a ball of this effective speed crosses the racket plane (inf if it can't)."""
+    def release_ms_at(self, wear: float) -> float:
+        """When the ball leaves the catapult after the launch command, at this wear."""
+        p = self.params
+        return p.launch_latency_ms + p.release_delay_ms_per_wear * wear
+
+    def flight_ms_for(self, effective_speed: float) -> float:
+        """Release-to-racket flight time of a ball of this effective speed (inf if short)."""
         p = self.params
         if effective_speed <= p.reach_speed:
             return math.inf
-        return p.launch_latency_ms + 1000.0 * p.flight_distance_m / self._ball_speed(
-            effective_speed
-        )
+        return 1000.0 * p.flight_distance_m / self._ball_speed(effective_speed)
+
+    def path_deviation_sd_deg(self, flight_ms: float) -> float:
+        """Sideways scatter of the ball's path at the racket; longer flights scatter more."""
+        p = self.params
+        return math.hypot(p.path_deviation_base_deg, p.path_deviation_deg_per_s * flight_ms / 1e3)
 
     def _ball_speed(self, u: float) -> float:
         p = self.params
         return max(
-            0.0, p.ball_speed_full_mps * (u - p.catapult_dead_zone) / (1.0 - p.catapult_dead_zone)
+            0.0,
+            p.ball_speed_full_mps * (u - p.catapult_dead_zone) / (1.0 - p.catapult_dead_zone),
         )
 
     def launch(self, speed: float) -> BallFlight:
         """Fire the catapult at commanded speed 0..1; wears the motor (consumes randomness)."""
         p = self.params
-        v = min(max(float(speed), 0.0), 1.0)
+        v = _clip01(speed)
         wear = self.wear
         u = max(0.0, v * (1.0 - wear) + float(self._rng.normal(0.0, p.speed_noise_sd)))
         self.wear = self.wear_after(wear, v)
         self.n_launches += 1
         s = self._ball_speed(u)
+        release = self.release_ms_at(wear)
         reaches = u > p.reach_speed
         if reaches:
-            arrival = self.arrival_ms_for(u)
+            arrival = release + self.flight_ms_for(u)
             lands = p.flight_distance_m
             earliest, latest = arrival - p.racket_hold_ms, arrival + p.ball_linger_ms
         else:
-            # Range of a lob grows with the square of its speed; at reach_speed it just
+            # A lob's range grows with the square of its speed; at reach_speed it just
             # makes the racket plane.
             s_reach = self._ball_speed(p.reach_speed)
             lands = p.flight_distance_m * (s / s_reach) ** 2 if s_reach > 0 else 0.0
-            arrival = math.inf
-            earliest, latest = math.inf, -math.inf
+            arrival, earliest, latest = math.inf, math.inf, -math.inf
         return BallFlight(
             commanded_speed=v,
             effective_speed=u,
@@ -140,6 +161,7 @@ class RobotaPhysics:
             arrival_ms=arrival,
             window_ms=0.5 * (p.racket_hold_ms + p.ball_linger_ms),
             wear_at_launch=wear,
+            release_ms=release,
             meet_earliest_ms=earliest,
             meet_latest_ms=latest,
             ball_speed_mps=s,
@@ -154,34 +176,44 @@ class RobotaPhysics:
         travel_deg = max(abs(theta1_deg - p.rest_theta1_deg), abs(theta2_deg - p.rest_theta2_deg))
         return p.strike_latency_ms + 1000.0 * travel_deg / p.strike_speed_deg_per_s
 
-    def _pose_offset_deg(self, theta1_deg: float, theta2_deg: float) -> float:
+    @staticmethod
+    def pose_offset_deg(theta1_deg: float, theta2_deg: float) -> float:
+        """Angular distance of the arm's end pose from the hitting pose."""
         return math.hypot(theta1_deg - HITTING_THETA1_DEG, theta2_deg - HITTING_THETA2_DEG)
 
     def is_hit(
         self, flight: BallFlight, strike_onset_ms: float, theta1_deg: float, theta2_deg: float
     ) -> bool:
-        """Does a swing started `strike_onset_ms` after launch hit this ball?
+        """Does a swing started `strike_onset_ms` after the launch command hit this ball?
 
-        Consumes randomness (ball path noise): always two draws, hit or not.
+        Consumes randomness (ball path noise): always exactly two draws, hit or not, so
+        one trial's outcome never shifts the noise of the next.
         """
         p = self.params
-        jitter_ms = float(self._rng.normal(0.0, p.arrival_jitter_ms))
-        deviation_deg = float(self._rng.normal(0.0, p.path_deviation_sd_deg))
+        jitter = float(self._rng.normal(0.0, 1.0))
+        deviation = float(self._rng.normal(0.0, 1.0))
         if not flight.reaches_racket:
             return False
         meet_ms = strike_onset_ms + self.strike_duration_ms(theta1_deg, theta2_deg)
-        lag_ms = meet_ms - (flight.arrival_ms + jitter_ms)
+        lag_ms = meet_ms - (flight.arrival_ms + p.arrival_jitter_ms * jitter)
         if not (-p.racket_hold_ms <= lag_ms <= p.ball_linger_ms):
             return False
-        offset = self._pose_offset_deg(theta1_deg, theta2_deg)
-        return abs(offset - deviation_deg) <= p.racket_half_width_deg
+        sd_deg = self.path_deviation_sd_deg(flight.arrival_ms - flight.release_ms)
+        offset = self.pose_offset_deg(theta1_deg, theta2_deg)
+        return abs(offset - sd_deg * deviation) <= p.racket_half_width_deg
+
+    def play_trial(
+        self, speed: float, delay_ms: float, theta1_deg: float, theta2_deg: float
+    ) -> bool:
+        """One whole trial with perfect timing: launch, strike `delay_ms` later, outcome."""
+        return self.is_hit(self.launch(speed), delay_ms, theta1_deg, theta2_deg)
 
     # --- drawing -----------------------------------------------------------------------------
 
     def ball_position(self, flight: BallFlight, t_since_launch_ms: float) -> tuple[float, float]:
-        """Ball (x, y) in metres for drawing: launched at x = 0, racket plane at x = 1."""
+        """Ball (x, y) in metres for drawing: catapult at x = 0, racket plane at x = 1."""
         p = self.params
-        t_s = (t_since_launch_ms - p.launch_latency_ms) / 1000.0
+        t_s = (t_since_launch_ms - flight.release_ms) / 1000.0
         if t_s <= 0 or flight.ball_speed_mps <= 0:
             return 0.0, 0.0
         x = flight.ball_speed_mps * t_s
@@ -189,10 +221,10 @@ class RobotaPhysics:
         if x >= span and not flight.reaches_racket:
             return span, 0.0  # fell short and lies on the table
         # A parabolic lob whose apex scales with the distance it covers; a ball that
-        # reaches the racket keeps going past it until it drops off the far edge.
-        frac = min(x / max(span, 1e-6), 1.3)
-        y = max(0.0, 4.0 * p.apex_height_m * (span / p.flight_distance_m) * frac * (1.0 - frac))
-        return min(x, 1.3 * span), y
+        # reaches the racket plane carries on past it and drops behind the robot.
+        frac = min(x / span, 1.3)
+        height = p.apex_height_m * min(span / p.flight_distance_m, 1.0)
+        return frac * span, max(0.0, 4.0 * height * frac * (1.0 - frac))
 
     # --- ground truth --------------------------------------------------------------------------
 
@@ -207,36 +239,37 @@ class RobotaPhysics:
         """Ground truth for evaluation only; never sent over the wire.
 
         Probability that a launch at `speed` followed by a strike `delay_ms` later to
-        (theta1, theta2) hits, with the given wear (default: the current wear). It integrates
-        the same noise `launch` and `is_hit` draw, so it matches their long-run frequency.
+        (theta1, theta2) hits, at the given wear (default: the current wear). It integrates
+        the same noise that `launch` and `is_hit` draw, so it matches their long-run frequency.
         """
         p = self.params
-        w = self.wear if wear is None else wear
-        v = min(max(float(speed), 0.0), 1.0)
-        offset = self._pose_offset_deg(theta1_deg, theta2_deg)
-        pose_p = float(
-            ndtr((p.racket_half_width_deg - offset) / p.path_deviation_sd_deg)
-            - ndtr((-p.racket_half_width_deg - offset) / p.path_deviation_sd_deg)
-        )
-        if pose_p <= 0.0:
-            return 0.0
+        w = self.wear if wear is None else float(wear)
+        v = _clip01(speed)
         u = v * (1.0 - w) + p.speed_noise_sd * _NOISE_NODES
         reaches = u > p.reach_speed
         if not reaches.any():
             return 0.0
-        u_ok = np.where(reaches, u, 1.0)
-        s = p.ball_speed_full_mps * (u_ok - p.catapult_dead_zone) / (1.0 - p.catapult_dead_zone)
-        arrival = p.launch_latency_ms + 1000.0 * p.flight_distance_m / s
-        meet = delay_ms + self.strike_duration_ms(theta1_deg, theta2_deg)
-        # lag = meet - arrival - jitter must lie in [-hold, linger].
-        c = meet - arrival
-        sd = p.arrival_jitter_ms
-        timing_p = ndtr((c + p.racket_hold_ms) / sd) - ndtr((c - p.ball_linger_ms) / sd)
-        return float(pose_p * np.sum(_NOISE_WEIGHTS * reaches * timing_p))
+        s = p.ball_speed_full_mps * (np.where(reaches, u, 1.0) - p.catapult_dead_zone)
+        flight_ms = 1000.0 * p.flight_distance_m * (1.0 - p.catapult_dead_zone) / s
+        arrival = self.release_ms_at(w) + flight_ms
+        # lag = meet - (arrival + jitter) must lie in [-hold, linger].
+        c = delay_ms + self.strike_duration_ms(theta1_deg, theta2_deg) - arrival
+        sd_t = p.arrival_jitter_ms
+        timing_p = ndtr((c + p.racket_hold_ms) / sd_t) - ndtr((c - p.ball_linger_ms) / sd_t)
+        # |offset - deviation| <= half-width, deviation ~ N(0, sd(flight)).
+        sd_deg = np.hypot(p.path_deviation_base_deg, p.path_deviation_deg_per_s * flight_ms / 1e3)
+        offset = self.pose_offset_deg(theta1_deg, theta2_deg)
+        half = p.racket_half_width_deg
+        pose_p = ndtr((offset + half) / sd_deg) - ndtr((offset - half) / sd_deg)
+        return float(np.sum(_NOISE_WEIGHTS * reaches * timing_p * pose_p))
 
     def maintenance(self) -> None:
         """Resets wear, like re-tightening the catapult and re-zeroing the motors."""
         self.wear = 0.0
+
+
+def _clip01(x: float) -> float:
+    return min(max(float(x), 0.0), 1.0)
 
 
 def _speed_noise_grid(n: int) -> tuple[np.ndarray, np.ndarray]:

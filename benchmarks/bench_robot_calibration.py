@@ -1,0 +1,160 @@
+"""Prints the simulated Robota's calibration table: paper target vs what the model measures.
+
+Run: python benchmarks/bench_robot_calibration.py [--trials N]. Takes a few seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from robota_gui.robot.physics import (
+    DEFAULT_WEAR_PER_LAUNCH,
+    HITTING_THETA1_DEG,
+    HITTING_THETA2_DEG,
+    RobotaPhysics,
+)
+
+POSE = (HITTING_THETA1_DEG, HITTING_THETA2_DEG)
+
+
+def human_like_play(n_trials: int, seed: int, wear_per_launch: float, per_subject: int = 20):
+    """v ~ N(0.81, 0.24^2) clipped, dT ~ N(695, 637^2) ms truncated at 0, arm at the pose."""
+    robot = RobotaPhysics(seed, wear_per_launch)
+    rng = np.random.default_rng(seed + 1)
+    speeds, delays, hits = [], [], []
+    for i in range(n_trials):
+        if i % per_subject == 0:
+            robot.maintenance()  # a new subject starts on a serviced robot
+        v = float(np.clip(rng.normal(0.81, 0.24), 0.0, 1.0))
+        d = rng.normal(695.0, 637.0)
+        while d < 0:
+            d = rng.normal(695.0, 637.0)
+        speeds.append(v)
+        delays.append(float(d))
+        hits.append(robot.play_trial(v, d, *POSE))
+    return np.array(speeds), np.array(delays), np.array(hits)
+
+
+def best_delay_ms(robot: RobotaPhysics, speed: float, wear: float) -> tuple[float, float]:
+    grid = np.arange(0.0, 2001.0, 10.0)
+    probs = [robot.hit_probability(speed, d, *POSE, wear=wear) for d in grid]
+    i = int(np.argmax(probs))
+    return float(grid[i]), float(probs[i])
+
+
+def repeated_strategy(seed: int, n_runs: int) -> tuple[float, float, int]:
+    """Fig 3: 8 starting points, each repeated 7 times from a fresh robot, n_runs times."""
+    robot = RobotaPhysics(seed)
+    starts = []
+    for v in (0.9, 0.95, 1.0):
+        d, _ = best_delay_ms(robot, v, 0.0)
+        starts += [(v, d), (v, d + 200.0)]
+    starts += [(0.92, 600.0), (0.85, 300.0)]
+    hits = np.zeros((len(starts), n_runs, 7), bool)
+    for i, (v, d) in enumerate(starts):
+        for r in range(n_runs):
+            robot.maintenance()
+            for k in range(7):
+                hits[i, r, k] = robot.play_trial(v, d, *POSE)
+    longest = 0
+    for seq in hits.reshape(-1, 7):
+        run = 0
+        for h in seq:
+            run = run + 1 if h else 0
+            longest = max(longest, run)
+    late = hits[:, :, 5:].mean()  # repeats 6 and 7
+    return float(hits[:, :, 0].mean()), float(late), longest
+
+
+def oracle_adaptive(seed: int, speed: float, n_warmup: int, n_trials: int, n_runs: int):
+    """Best dT for the current wear (from the ground truth), v fixed: hits in n_trials."""
+    scores = []
+    robot = RobotaPhysics(seed)
+    for _ in range(n_runs):
+        robot.maintenance()
+        for _ in range(n_warmup):
+            robot.launch(speed)
+        n_hits = 0
+        for _ in range(n_trials):
+            d, _ = best_delay_ms(robot, speed, robot.wear)
+            n_hits += robot.play_trial(speed, d, *POSE)
+        scores.append(n_hits)
+    return float(np.mean(scores)), int(np.min(scores)), float(np.mean(np.array(scores) >= 7))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--trials", type=int, default=20000, help="human-like trials")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    rows: list[tuple[str, str, str]] = []
+
+    v, d, h = human_like_play(args.trials, 1, 0.0)
+    rows.append(("human-like play, hit rate (no wear)", "0.20 (53/266)", f"{h.mean():.3f}"))
+    rows.append(("  hits: speed mean (SD)", "0.91 (0.08)", f"{v[h].mean():.3f} ({v[h].std():.3f})"))
+    rows.append(("  hits: dT mean (SD) ms", "298 (325)", f"{d[h].mean():.0f} ({d[h].std():.0f})"))
+    vw, dw, hw = human_like_play(args.trials, 1, DEFAULT_WEAR_PER_LAUNCH)
+    rows.append(
+        (
+            "  same, wearing robot, serviced every 20",
+            "(for the record)",
+            f"{hw.mean():.3f}; v {vw[hw].mean():.2f}; dT {dw[hw].mean():.0f} ({dw[hw].std():.0f})",
+        )
+    )
+    slow = RobotaPhysics(2, 0.0)
+    n_slow = sum(slow.play_trial(0.6, dd, *POSE) for dd in np.linspace(0, 2000, 4000))
+    rows.append(("slow launches (v = 0.6), hits", "never", f"{n_slow} of 4000"))
+    robot = RobotaPhysics(3)
+    d0, p0 = best_delay_ms(robot, 0.95, 0.0)
+    off = max(
+        robot.hit_probability(0.95, dd, t1, t2, wear=0.0)
+        for dd in np.arange(0, 2000, 20.0)
+        for t1, t2 in ((0.0, 16.27), (5.0, 21.27), (-20.0, 0.0))
+    )
+    rows.append(("arm 5 deg or more off the pose, P(hit)", "never", f"{off:.2e}"))
+    rows.append(
+        ("best fixed strategy, fresh (v 0.95)", "often, not always", f"{p0:.3f} at dT {d0:.0f} ms")
+    )
+    first, late, longest = repeated_strategy(4, 40)
+    rows.append(
+        (
+            "one strategy repeated 7x (Fig 3)",
+            "no hit after ~4",
+            f"repeat 1: {first:.2f}; repeats 6-7: {late:.3f}; longest run {longest}",
+        )
+    )
+    for sp in (0.9, 0.92, 0.95):
+        mean, lo, frac = oracle_adaptive(5, sp, 3, 10, 40)
+        rows.append(
+            (
+                f"adaptive (oracle dT, v {sp}), 10 trials after 3 launches",
+                ">= 7 of 10 (paper 5-8)",
+                f"mean {mean:.1f}, min {lo}, P(>=7) {frac:.2f}",
+            )
+        )
+    robot = RobotaPhysics(6)
+    for _ in range(10):
+        robot.launch(1.0)
+    worn = robot.wear
+    robot.maintenance()
+    rows.append(("maintenance", "resets wear", f"{worn:.3f} -> {robot.wear:.3f}"))
+    robot = RobotaPhysics(7, params=None)
+    d_ref = 300.0
+    n = 20000
+    mc = sum(robot.play_trial(0.92, d_ref, *POSE) for _ in range(n) if not robot.maintenance())
+    truth = robot.hit_probability(0.92, d_ref, *POSE, wear=0.0)
+    rows.append(("hit_probability vs Monte Carlo", "agree", f"{truth:.3f} vs {mc / n:.3f} (n {n})"))
+
+    width = max(len(r[0]) for r in rows)
+    twidth = max(len(r[1]) for r in rows)
+    print(f"{'property':<{width}}  {'target (paper)':<{twidth}}  measured")
+    for name, target, measured in rows:
+        print(f"{name:<{width}}  {target:<{twidth}}  {measured}")
+    print(f"({time.perf_counter() - t0:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
