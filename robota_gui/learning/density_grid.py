@@ -192,11 +192,7 @@ class DensityGrid:
             + f @ pf
         )
         pm = means @ prec  # (m, d): row c is (P m_c)ᵀ
-        gamma = (
-            np.log(weights / weights.sum())
-            - 0.5 * np.einsum("cj,cj->c", pm, means)
-            + pm @ f
-        )
+        gamma = np.log(weights / weights.sum()) - 0.5 * np.einsum("cj,cj->c", pm, means) + pm @ f
         a = np.multiply.outer(pm[:, ax], xs)  # (m, Gx)
         b = np.multiply.outer(pm[:, ay], ys) + gamma[:, None]  # (m, Gy)
         a_max = a.max(axis=0)
@@ -249,25 +245,45 @@ class DensityGrid:
             )
 
     def _add_holes(self, centres: NDArray, sds: NDArray, heights: NDArray) -> None:
-        """Many holes at once: multiply factors in linear space (one multiply per cell and
-        hole instead of a log1p), taking the log before the product could underflow."""
+        """Many holes at once: profiles and windows computed for all holes together, then the
+        factors multiplied in linear space (one multiply per cell and hole instead of a
+        log1p), taking the log before the product could underflow."""
+        h = np.asarray(heights, dtype=float).copy()
+        if self._other:
+            z = (self._fixed_u[self._other] - centres[:, self._other]) / sds[:, self._other]
+            h *= np.exp(-0.5 * np.einsum("kj,kj->k", z, z))
+        keep = h >= HOLE_TOLERANCE
+        centres, sds, h = centres[keep], sds[keep], h[keep]
+        if h.size == 0:
+            return
+        reach = hole_reach_sd(h)
+        profiles, los, his = [], [], []
+        for cu, a in zip(self._centres_u, self._axes, strict=True):
+            z = (cu[None, :] - centres[:, a, None]) / sds[:, a, None]
+            profiles.append(np.exp(-0.5 * z * z))
+            los.append(np.searchsorted(cu, centres[:, a] - reach * sds[:, a], side="left"))
+            his.append(np.searchsorted(cu, centres[:, a] + reach * sds[:, a], side="right"))
         product = np.ones(self._shape)
         log_floor = 0.0
         tmp = np.empty(self._shape)
-        for k in range(centres.shape[0]):
-            found = self._hole_window(centres[k], sds[k], float(heights[k]))
-            if found is None:
+        log1m_h = np.log1p(-h)
+        one_d = len(profiles) == 1
+        for k in range(h.size):
+            x0, x1 = los[0][k], his[0][k]
+            if x1 <= x0:
                 continue
-            h, windows, factors = found
-            if len(factors) == 1:
-                product[windows[0]] *= 1.0 - h * factors[0]
+            if one_d:
+                product[x0:x1] *= 1.0 - h[k] * profiles[0][k, x0:x1]
             else:
-                block = tmp[: factors[0].size, : factors[1].size]
-                np.multiply.outer(-h * factors[0], factors[1], out=block)
+                y0, y1 = los[1][k], his[1][k]
+                if y1 <= y0:
+                    continue
+                block = tmp[: x1 - x0, : y1 - y0]
+                np.multiply.outer(-h[k] * profiles[0][k, x0:x1], profiles[1][k, y0:y1], out=block)
                 block += 1.0
-                product[windows[0], windows[1]] *= block
+                product[x0:x1, y0:y1] *= block
             # Each factor is at least 1 - h; flush to logs well before 1e-300.
-            log_floor += float(np.log1p(-h))
+            log_floor += log1m_h[k]
             if log_floor < -600.0:
                 self._holes += np.log(product)
                 product.fill(1.0)
