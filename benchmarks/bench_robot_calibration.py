@@ -141,11 +141,11 @@ def main() -> None:
     worn = robot.wear
     robot.maintenance()
     rows.append(("maintenance", "resets wear", f"{worn:.3f} -> {robot.wear:.3f}"))
-    robot = RobotaPhysics(7, params=None)
+    robot = RobotaPhysics(7, 0.0)  # no wear: every trial has the same ground truth
     d_ref = 300.0
     n = 20000
-    mc = sum(robot.play_trial(0.92, d_ref, *POSE) for _ in range(n) if not robot.maintenance())
-    truth = robot.hit_probability(0.92, d_ref, *POSE, wear=0.0)
+    mc = sum(robot.play_trial(0.92, d_ref, *POSE) for _ in range(n))
+    truth = robot.hit_probability(0.92, d_ref, *POSE)
     rows.append(("hit_probability vs Monte Carlo", "agree", f"{truth:.3f} vs {mc / n:.3f} (n {n})"))
 
     width = max(len(r[0]) for r in rows)

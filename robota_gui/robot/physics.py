@@ -43,8 +43,8 @@ class PhysicsParams:
     # From the launch command until the ball leaves the catapult, on a fresh robot.
     launch_latency_ms: float = 70.0
     # The worn launching motor also takes up growing slack before it moves, so the ball
-    # leaves later: extra release delay per unit of wear (0.01 wear -> 160 ms).
-    release_delay_ms_per_wear: float = 16000.0
+    # leaves later: extra release delay per unit of wear (0.01 wear -> 165 ms).
+    release_delay_ms_per_wear: float = 16500.0
     # Ball path noise: arrival-time jitter, and a sideways deviation (seen from the
     # shoulder) that grows with flight time: sd = hypot(base, rate * flight_s).
     arrival_jitter_ms: float = 70.0
@@ -59,8 +59,8 @@ class PhysicsParams:
     strike_latency_ms: float = 20.0
     # Timing: the racket may reach the pose up to racket_hold_ms before the ball (it holds
     # there, then drops back) or up to ball_linger_ms after the ball crossed the racket plane.
-    racket_hold_ms: float = 340.0
-    ball_linger_ms: float = 260.0
+    racket_hold_ms: float = 360.0
+    ball_linger_ms: float = 270.0
 
 
 @dataclass(frozen=True)
