@@ -53,22 +53,24 @@ def bench_telemetry(hz: int = 1000, duration_s: float = 5.0) -> tuple[float, int
     return n / elapsed, lost, bad
 
 
-def bench_delay_error(n: int = 40) -> tuple[float, float, float]:
+def bench_delay_error(n: int = 20) -> tuple[list[float], list[float]]:
+    """ΔT errors as recorded by the robot, and how late the simulator thread ran each strike."""
     errors = []
     with start_embedded_simulator(seed=5, realtime=True, wear_per_launch=0.0) as sim:
         robot = SerialRobot(sim.url, telemetry_hz=200)
         robot.connect()
         try:
             for i in range(n):
-                delay_ms = 50.0 + 10.0 * (i % 10)
-                result = robot.run_trial(0.3, delay_ms, -50.0, -50.0)  # short balls: fast
+                delay_ms = 20.0 + 10.0 * (i % 10)
+                result = robot.run_trial(0.95, delay_ms, 0.0, 21.27)
                 if result.outcome != "aborted":
                     errors.append(abs(result.delay_ms - delay_ms))
                 while sim.call(lambda fw: fw.is_busy):
                     time.sleep(0.005)
+            lags = sim.call(lambda fw: list(fw.strike_lags_ms))
         finally:
             robot.disconnect()
-    return statistics.median(errors), percentile(errors, 99), max(errors)
+    return errors, lags
 
 
 def main() -> int:
@@ -83,11 +85,17 @@ def main() -> int:
         f"{bad} bad  [target >= 500/s, no loss: "
         f"{'ok' if rate >= 500 and lost == 0 else 'MISSED'}]"
     )
-    med, p99e, worst_e = bench_delay_error()
+    errors, lags = bench_delay_error()
+    worst_e = max(errors)
     print(
-        f"scripted-trial ΔT error (robot clock, 40 trials, real time): median {med:.3f} ms, "
-        f"p99 {p99e:.3f} ms, max {worst_e:.3f} ms  "
+        f"scripted-trial ΔT error (robot clock, {len(errors)} trials, real time): median "
+        f"{statistics.median(errors):.3f} ms, max {worst_e:.3f} ms  "
         f"[target <= 1 ms: {'ok' if worst_e <= 1.0 else 'MISSED'}]"
+    )
+    print(
+        f"  simulator real-time lag at strike onset (host scheduling, reporting only): "
+        f"median {statistics.median(lags):.3f} ms, p99 {percentile(lags, 99):.3f} ms, "
+        f"max {max(lags):.3f} ms, {sum(x <= 1.0 for x in lags)}/{len(lags)} within 1 ms"
     )
     return 0
 

@@ -215,6 +215,28 @@ class _TcpEnd:
         self.close()
 
 
+_switch_lock = threading.Lock()
+_n_realtime = 0
+_saved_switch_s = 0.005
+
+
+def _realtime_started() -> None:
+    global _n_realtime, _saved_switch_s
+    with _switch_lock:
+        if _n_realtime == 0:
+            _saved_switch_s = sys.getswitchinterval()
+            sys.setswitchinterval(min(_saved_switch_s, 0.0005))
+        _n_realtime += 1
+
+
+def _realtime_stopped() -> None:
+    global _n_realtime
+    with _switch_lock:
+        _n_realtime -= 1
+        if _n_realtime == 0:
+            sys.setswitchinterval(_saved_switch_s)
+
+
 @dataclass(frozen=True)
 class SimLinkStats:
     n_bytes_in: int
@@ -243,15 +265,15 @@ class SimulatorHandle:
         self._rng = random.Random(seed + 7919)
         self._lock = threading.RLock()
         self._stop = threading.Event()
+        self._is_closed = False
         self._inbound: deque[tuple[float, bytes]] = deque()
         self._outbound: deque[tuple[float, bytes]] = deque()
         self._last_due = {"in": 0.0, "out": 0.0}
         self._counts = dict.fromkeys(("in", "out", "overflow", "garbled", "dropped", "reboots"), 0)
         # Python hands the GIL over every 5 ms by default, longer than the 1 ms the strike
         # timing allows; a real-time simulator in the host's process needs a finer interval.
-        self._old_switch_s = sys.getswitchinterval()
         if not firmware.instant:
-            sys.setswitchinterval(min(self._old_switch_s, 0.0005))
+            _realtime_started()
         self._thread = threading.Thread(target=self._run, name="robota-sim", daemon=True)
         self._thread.start()
 
@@ -310,8 +332,9 @@ class SimulatorHandle:
         if self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
         self._transport.shutdown()
-        if not self.firmware.instant:
-            sys.setswitchinterval(self._old_switch_s)
+        if not self.firmware.instant and not self._is_closed:
+            _realtime_stopped()
+        self._is_closed = True
 
     def __enter__(self) -> SimulatorHandle:
         return self

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -90,6 +90,9 @@ class SimulatedRobota:
         self.n_launches = 0
         self.n_watchdog_trips = 0
         self.n_boots = 0
+        #: How late (robot ms) each scheduled strike was processed by this thread: the
+        #: simulator's real-time lag, not an error in ΔT (see `_step`). Benchmarks read it.
+        self.strike_lags_ms: deque[float] = deque(maxlen=1000)
         self._boot()
 
     # ----- clock and boot
@@ -205,26 +208,51 @@ class SimulatedRobota:
         return min(deadlines)
 
     def _step(self, now: float) -> None:
-        if not self._watchdog_fired and now - self._last_rx_ms > self.watchdog_ms:
-            self.trip_watchdog(now - self._last_rx_ms)
-        f = self._flight
-        if (
-            f is not None
-            and f.delay_ms is not None
-            and f.t_strike_ms is None
-            and now >= f.t_launch_ms + f.delay_ms
-        ):
-            self._start_strike(f.theta1_deg, f.theta2_deg, now)
-        f = self._flight
-        if f is not None and now >= f.t_decide_ms:
-            self._decide(f, now)
-        if self.launch_arm != "idle" and now >= self._launch_arm_until_ms:
-            if self.launch_arm == "launching":
-                self.launch_arm = "returning"
-                self._launch_arm_until_ms += LAUNCH_RETURN_MS
-            else:
-                self.launch_arm = "idle"
+        """Everything due by `now`, in robot-time order, each at its own scheduled time.
+
+        The simulated controller's timer is exact, as on the real MCU: if the host OS wakes
+        this thread late, the strike still starts (and is stamped) at launch + ΔT and only
+        the frames reporting it leave late. This also keeps outcomes for a seed independent
+        of host scheduling."""
+        while True:
+            due = self._next_due(now)
+            if due is None:
+                break
+            t, kind = due
+            t = max(t, self._motion_ms)  # never move the arm backwards in time
+            f = self._flight
+            if kind == "watchdog":
+                self._trip_watchdog_at(t)
+            elif kind == "strike" and f is not None:
+                self._start_strike(f.theta1_deg, f.theta2_deg, t)
+                self.strike_lags_ms.append(now - t)
+            elif kind == "decide" and f is not None:
+                self._decide(f, t)
+            elif kind == "launch_arm":
+                if self.launch_arm == "launching":
+                    self.launch_arm = "returning"
+                    self._launch_arm_until_ms += LAUNCH_RETURN_MS
+                else:
+                    self.launch_arm = "idle"
+            else:  # end of a swing
+                self._move_arm(t)
         self._move_arm(now)
+
+    def _next_due(self, now: float) -> tuple[float, str] | None:
+        candidates: list[tuple[float, str]] = []
+        if not self._watchdog_fired and now - self._last_rx_ms > self.watchdog_ms:
+            candidates.append((self._last_rx_ms + self.watchdog_ms, "watchdog"))
+        f = self._flight
+        if f is not None:
+            if f.delay_ms is not None and f.t_strike_ms is None:
+                candidates.append((f.t_launch_ms + f.delay_ms, "strike"))
+            candidates.append((f.t_decide_ms, "decide"))
+        if self.launch_arm != "idle":
+            candidates.append((self._launch_arm_until_ms, "launch_arm"))
+        if self.strike_arm == "striking":
+            candidates.append((self._strike_t0_ms + self._strike_duration_ms, "swing_end"))
+        due = [c for c in candidates if c[0] <= now or c[1] == "watchdog"]
+        return min(due) if due else None
 
     def _move_arm(self, now: float) -> None:
         if self.strike_arm == "striking":
@@ -259,16 +287,18 @@ class SimulatedRobota:
 
     # ----- faults
 
-    def trip_watchdog(self, silent_ms: float | None = None) -> None:
+    def trip_watchdog(self) -> None:
+        """Fault injection: trip the watchdog now, as if the host had gone silent."""
+        self._trip_watchdog_at(self.now_ms())
+
+    def _trip_watchdog_at(self, t: float) -> None:
         """What the firmware does when the host goes silent: stop both arms, abort the trial."""
-        now = self.now_ms()
         self._watchdog_fired = True
         self.n_watchdog_trips += 1
-        self._halt_arms(now)
-        silent = now - self._last_rx_ms if silent_ms is None else silent_ms
-        self._event("WATCHDOG", silent=f"{silent:.0f}")
+        self._halt_arms(t)
+        self._event("WATCHDOG", silent=f"{t - self._last_rx_ms:.0f}", t=t)
         if self._flight is not None:
-            self._abort(self._flight, now, "watchdog")
+            self._abort(self._flight, t, "watchdog")
 
     # ----- frames from the host
 

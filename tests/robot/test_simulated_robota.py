@@ -125,7 +125,7 @@ def test_silent_host_trips_watchdog_and_arm_stops():
     assert not events(frames, "WATCHDOG") and b.fw.strike_arm == "tracking"
     frames = b.run(20.0, heartbeat=False)
     (wd,) = events(frames, "WATCHDOG")
-    assert 250.0 < float(wd.get("t")) <= 251.0
+    assert 250.0 <= float(wd.get("t")) <= 251.0
     assert b.fw.strike_arm == "stopped"
     held = (b.fw.theta1_deg, b.fw.theta2_deg)
     b.run(200.0, heartbeat=False)
