@@ -1,1 +1,32 @@
-"""teleop."""
+"""Human trials (teleoperation): the trial state machine and its control loop, Qt-free.
+
+`TeleopLoop(slot, inputs, arbiter=..., settings=TeleopSettings(...))` polls an `InputSource`,
+commands the robot and saves each trial through a `SessionWriter`; the GUI pulls
+`TeleopLoop.snapshot()`. `stick_to_angles` maps the stick onto the joint ranges.
+"""
+
+from robota_gui.teleop.stick_mapping import angles_to_stick, deflection, stick_to_angles
+from robota_gui.teleop.teleop_loop import (
+    STATES,
+    TELEOP_OWNER,
+    FixedRobot,
+    RobotSlot,
+    TeleopLoop,
+    TeleopSettings,
+    TeleopSnapshot,
+    Transition,
+)
+
+__all__ = [
+    "STATES",
+    "TELEOP_OWNER",
+    "FixedRobot",
+    "RobotSlot",
+    "TeleopLoop",
+    "TeleopSettings",
+    "TeleopSnapshot",
+    "Transition",
+    "angles_to_stick",
+    "deflection",
+    "stick_to_angles",
+]
