@@ -301,3 +301,37 @@ def test_real_robota_handshake():
     with SerialRobot(os.environ["ROBOTA_PORT"]) as robot:
         assert robot.identity.model == "Robota"
         assert robot.query_state().t_robot_ms >= 0.0
+
+
+def test_watchdog_trip_mid_trial_is_reported_as_aborted():
+    with start_embedded_simulator(seed=6, realtime=True) as handle:
+        robot = SerialRobot(handle.url)
+        robot.connect()
+        seen = []
+        robot.subscribe(seen.append)
+        try:
+            outcome = {}
+            worker = threading.Thread(
+                target=lambda: outcome.update(r=robot.run_trial(0.9, 900.0, 0.0, 21.27))
+            )
+            worker.start()
+            wait_until(lambda: handle.firmware.n_launches == 1)
+            handle.trip_watchdog()
+            worker.join(timeout=5.0)
+        finally:
+            robot.disconnect()
+    result = outcome["r"]
+    assert result.outcome == "aborted" and result.reason == "watchdog"
+    assert result.t_launch_ms is not None and math.isnan(result.delay_ms)
+    assert any(e.kind == "watchdog" for e in seen)
+
+
+def test_same_seed_gives_the_same_trials_over_the_wire():
+    def play(seed):
+        with start_embedded_simulator(seed=seed, realtime=False) as handle:
+            with SerialRobot(handle.url) as robot:
+                return [robot.run_trial(0.9, 280.0 + 5 * i, 0.0, 21.27).outcome for i in range(40)]
+
+    first = play(11)
+    assert first == play(11)
+    assert set(first) <= {"hit", "miss"}
