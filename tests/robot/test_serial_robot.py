@@ -328,9 +328,9 @@ def test_watchdog_trip_mid_trial_is_reported_as_aborted():
 
 def test_same_seed_gives_the_same_trials_over_the_wire():
     def play(seed):
-        with start_embedded_simulator(seed=seed, realtime=False) as handle:
-            with SerialRobot(handle.url) as robot:
-                return [robot.run_trial(0.9, 280.0 + 5 * i, 0.0, 21.27).outcome for i in range(40)]
+        handle = start_embedded_simulator(seed=seed, realtime=False)
+        with handle, SerialRobot(handle.url) as robot:
+            return [robot.run_trial(0.9, 280.0 + 5 * i, 0.0, 21.27).outcome for i in range(40)]
 
     first = play(11)
     assert first == play(11)
