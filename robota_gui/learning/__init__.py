@@ -19,6 +19,7 @@ from robota_gui.learning.multi_donut import (
     MultiDonutOptions,
     PositivePart,
     Stage,
+    ToldTrial,
 )
 from robota_gui.learning.oracles import table1_fitness
 
@@ -32,6 +33,7 @@ __all__ = [
     "MultiDonutOptions",
     "PositivePart",
     "Stage",
+    "ToldTrial",
     "fig7_blocks",
     "measure1",
     "measure2",

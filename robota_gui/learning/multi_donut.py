@@ -47,6 +47,15 @@ class Hole:
 
 
 @dataclass(frozen=True)
+class ToldTrial:
+    """One told trial: its order, parameters (user units) and outcome."""
+
+    index: int
+    x: NDArray[np.float64]
+    success: bool
+
+
+@dataclass(frozen=True)
 class PositivePart:
     """The positive part ``Σ_c w_c N(x | means[c], covariance)``, user units."""
 
@@ -266,6 +275,14 @@ class MultiDonut:
     def told_successes(self) -> NDArray[np.bool_]:
         """(n,) outcomes of the told trials, in order."""
         return np.array(self._told.success, dtype=bool)
+
+    @property
+    def history(self) -> tuple[ToldTrial, ...]:
+        """Every told trial in order (replay any prefix with `at_trial`)."""
+        xs = self._told.x.view
+        return tuple(
+            ToldTrial(index=i, x=xs[i].copy(), success=s) for i, s in enumerate(self._told.success)
+        )
 
     @property
     def stage(self) -> Stage:
