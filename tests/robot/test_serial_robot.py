@@ -205,17 +205,29 @@ def test_silent_host_arm_stops_within_watchdog_time():
             parser = FrameParser()
             port.write(encode(1, "HELLO", {"proto": "1.0"}))
             port.write(encode(2, "SET", {"t1": -105.0, "t2": -105.0}))
-            acks = []
-            wait_until(lambda: acks.extend(parser.feed(port.read(4096))) or len(acks) >= 2)
-            t_last_rx = handle.call(lambda fw: fw.now_ms())
+            port.write(encode(3, "PING"))
+            frames = []
+
+            def seen(verb, **match):
+                frames.extend(parser.feed(port.read(4096)))
+                return next(
+                    (
+                        f
+                        for f in frames
+                        if f.verb == verb and all(f.get(k) == v for k, v in match.items())
+                    ),
+                    None,
+                )
+
+            ping = wait_until(lambda: seen("ACK", cmd="PING"))
             # The host now says nothing; the arm must stop by itself.
-            wait_until(lambda: handle.call(lambda fw: fw.strike_arm) == "stopped", 2.0)
-            t_stop = handle.call(lambda fw: fw.now_ms())
-            held = handle.call(lambda fw: fw.theta1_deg)
+            watchdog = wait_until(lambda: seen("EVT", ev="WATCHDOG"), 2.0)
+            held = handle.call(lambda fw: (fw.strike_arm, fw.theta1_deg))
         finally:
             port.close()
-    assert t_stop - t_last_rx <= 250.0 + 25.0
-    assert held > -105.0  # stopped on the way, not at the target
+    assert float(watchdog.get("t")) - float(ping.get("t")) <= 250.0 + 2.0
+    assert held[0] == "stopped"
+    assert held[1] > -105.0  # stopped on the way, not at the target
 
 
 def test_heartbeat_keeps_an_idle_robot_alive(sim_robot, sim):
