@@ -6,6 +6,7 @@ Run: `python benchmarks/bench_storage_trials.py [--quick]`; prints the measured 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import statistics
 import sys
@@ -87,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         load_s = time.perf_counter() - t0
         assert len(session.trials) == n_load and not session.problems, session.problems[:3]
         print(f"load a {n_load}-trial session: {load_s:.3f} s")
+        del session  # measure the export as the CLI runs it, without 100k records alive
+        gc.collect()
 
         for k in range(1, 10):
             _fill_log(store, f"big-{k}", n_load)
