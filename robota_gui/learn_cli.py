@@ -1,0 +1,327 @@
+"""The `robota-gui learn` sub-command: a headless MultiDonut run on the simulated or a real
+robot, written trial by trial to a learning session (resumable with --resume).
+
+Cheap to import: the learner, robot and storage are imported inside the handler.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Any
+
+EXIT_SETUP = 1  # bad settings, missing sessions, storage problems
+EXIT_ROBOT = 3  # the robot could not be reached or faulted during the run
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "learn",
+        help="run the MultiDonut learner headless and write a learning session",
+        description="Run the MultiDonut learner (paper sections II-IV) on the Fitness Gaussian, "
+        "the robot, or both in turn (section IV: train on the Fitness Gaussian until a "
+        "success, then continue on the robot). Every trial is written to a learning session; "
+        "an interrupted run continues exactly with --resume ID.",
+    )
+    p.add_argument(
+        "--robot",
+        default="sim",
+        metavar="sim|URL",
+        help="'sim' (built-in simulated, wearing robot; default) or a port / pyserial URL",
+    )
+    p.add_argument(
+        "--dims",
+        default="delay",
+        choices=("delay", "delay,speed", "all"),
+        help="parameters learned: delay (1-D, speed fixed), delay,speed (2-D) or all (4-D)",
+    )
+    p.add_argument(
+        "--init",
+        default="random",
+        metavar="random|human:ID[,ID]|sessions:ID[,ID]",
+        help="start from random points, the first --n-init demonstrations of recorded "
+        "sessions (human:...), or all trials of sessions (sessions:...)",
+    )
+    p.add_argument("--n-init", type=int, default=5, metavar="N", help="initial points (5)")
+    p.add_argument(
+        "--oracle",
+        default="fitness-then-robot",
+        choices=("fitness", "robot", "fitness-then-robot"),
+        help="who decides success (default: fitness-then-robot, the section IV procedure)",
+    )
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=None,
+        metavar="N",
+        help="stop after N trials after initialisation (robot trials for fitness-then-robot; "
+        "default 10, or unlimited when --successes is given)",
+    )
+    p.add_argument("--successes", type=int, default=None, metavar="N", help="stop at N successes")
+    p.add_argument("--seed", type=int, default=0, help="learner seed (default 0)")
+    p.add_argument(
+        "--speed", type=float, default=None, help="1-D: fixed speed (default: successes' mean)"
+    )
+    p.add_argument(
+        "--fast", action="store_true", help="built-in simulator in instant mode (no real time)"
+    )
+    p.add_argument(
+        "--sim-wear",
+        type=float,
+        default=None,
+        metavar="W",
+        help="built-in simulator: wear per launch (default: the simulator's wearing robot)",
+    )
+    p.add_argument("--sim-seed", type=int, default=None, help="simulator seed (default: --seed)")
+    p.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="learner option (MultiDonutOptions field), repeatable",
+    )
+    p.add_argument("--session-id", default=None, metavar="ID", help="id of the new session")
+    p.add_argument("--resume", default=None, metavar="ID", help="continue an interrupted run")
+    p.add_argument("--operator", default="", help="who runs the experiment")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_learn)
+
+
+def _parse_options(specs: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for spec in specs:
+        name, sep, text = spec.partition("=")
+        if not sep:
+            raise ValueError(f"--option needs NAME=VALUE, got {spec!r}")
+        text = text.strip()
+        value: Any
+        if text.lower() in ("none", "off"):
+            value = None
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    raise ValueError(f"--option {name}: {text!r} is not a number") from None
+        out[name.strip()] = value
+    return out
+
+
+def _parse_init(text: str) -> tuple[str, tuple[str, ...]]:
+    if text == "random":
+        return "random", ()
+    kind, sep, ids = text.partition(":")
+    if kind not in ("human", "sessions") or not sep or not ids.strip(","):
+        raise ValueError(
+            f"--init must be random, human:ID[,ID...] or sessions:ID[,ID...], not {text!r}"
+        )
+    return kind, tuple(i for i in ids.split(",") if i)
+
+
+class _Progress:
+    """A one-line progress bar on stderr (redrawn in place on a terminal)."""
+
+    def __init__(self, total: int | None, enabled: bool) -> None:
+        self.total = total
+        self.enabled = enabled
+        self.is_tty = sys.stderr.isatty()
+        self._last_len = 0
+        self._n_drawn = -1
+
+    def draw(self, snap: Any) -> None:
+        if not self.enabled:
+            return
+        done = snap.n_phase_trials
+        if not self.is_tty and done == self._n_drawn:
+            return
+        self._n_drawn = done
+        width = 30
+        if self.total:
+            fill = min(width, round(width * done / self.total))
+            bar = "[" + "#" * fill + "." * (width - fill) + f"] {done}/{self.total}"
+        else:
+            bar = f"[{done}]"
+        line = (
+            f"{bar} {snap.phase.value}: {snap.n_phase_successes} successes, "
+            f"stage {snap.stage.value}"
+        )
+        if self.is_tty:
+            sys.stderr.write("\r" + line.ljust(self._last_len))
+            self._last_len = len(line)
+        else:
+            sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+
+    def end(self) -> None:
+        if self.enabled and self.is_tty and self._last_len:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _fmt(value: float | None, pattern: str = "{:.3f}") -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return pattern.format(value)
+
+
+def cmd_learn(args: argparse.Namespace) -> int:
+    from robota_gui.config import load_config
+    from robota_gui.experiments.learning_session import (
+        LearningSession,
+        LearningSetupError,
+        LearnSettings,
+    )
+    from robota_gui.learning.run_loop import OutcomeSource, Phase, ReplayMismatch, RunStatus
+    from robota_gui.robot.interface import RobotError
+    from robota_gui.storage import SessionStore, StorageError
+
+    def fail(code: int, message: str) -> int:
+        print(f"robota-gui learn: {message}", file=sys.stderr)
+        return code
+
+    config = load_config(getattr(args, "config", None))
+    root = args.sessions if getattr(args, "sessions", None) else config.sessions.root_path
+    store = SessionStore(root)
+    try:
+        options = _parse_options(args.option)
+        init_kind, init_ids = _parse_init(args.init)
+    except ValueError as exc:
+        return fail(2, str(exc))
+
+    settings = None
+    oracle = args.oracle
+    if args.resume is None:
+        n_trials = args.trials
+        if n_trials is None and args.successes is None:
+            n_trials = 10
+        try:
+            settings = LearnSettings(
+                dims=args.dims,
+                init=init_kind,
+                init_sessions=init_ids,
+                n_init=args.n_init,
+                oracle=oracle,
+                n_trials=n_trials,
+                n_successes=args.successes,
+                seed=args.seed,
+                fixed_speed=args.speed,
+                options=options,
+            )
+            settings.learner_options()
+        except LearningSetupError as exc:
+            return fail(2, str(exc))
+    else:
+        try:
+            loaded = store.load(args.resume)
+        except StorageError as exc:
+            return fail(EXIT_SETUP, str(exc))
+        stored = (loaded.meta.extra.get("learning") or {}) if loaded.meta else {}
+        oracle = (stored.get("settings") or {}).get("oracle", oracle)
+
+    robot = sim = None
+    needs_robot = OutcomeSource(oracle) is not OutcomeSource.FITNESS
+    if needs_robot:
+        try:
+            robot, sim = _open_robot(args)
+        except RobotError as exc:
+            return fail(EXIT_ROBOT, f"cannot reach the robot: {exc.message}")
+    session = None
+    progress = None
+    try:
+        try:
+            if args.resume is not None:
+                session = LearningSession.resume(
+                    store,
+                    args.resume,
+                    robot,
+                    n_trials=args.trials,
+                    n_successes=args.successes,
+                )
+            else:
+                assert settings is not None
+                session = LearningSession.start(
+                    settings,
+                    store,
+                    robot,
+                    session_id=args.session_id,
+                    operator=args.operator,
+                    config=config.as_dict(),
+                )
+        except (LearningSetupError, ReplayMismatch, StorageError) as exc:
+            return fail(EXIT_SETUP, str(exc))
+        s = session.settings
+        progress = _Progress(s.n_trials, enabled=not args.quiet)
+        print(f"session {session.session_id}", file=sys.stderr)
+        last = None
+        try:
+            for last in session.steps():
+                progress.draw(last)
+                if last.status is RunStatus.FAULT:
+                    break
+        except StorageError as exc:
+            progress.end()
+            return fail(EXIT_SETUP, f"{exc}; the session {session.session_id} stays open")
+        progress.end()
+        assert last is not None
+        events = session.run.events
+        robot_events = [e for e in events if e.phase is Phase.ROBOT and not e.is_init]
+        print(f"session: {session.session_id}")
+        print(f"status: {last.status.value} ({last.message})")
+        print(f"oracle: {s.oracle}, dims: {s.dims}, init: {s.init}, seed: {s.seed}")
+        print(f"stage: {last.stage.value}")
+        print(f"trials: {last.n_told} told, {last.n_events} recorded, {last.n_aborted} aborted")
+        print(f"successes: {last.n_told_successes}")
+        if s.source is OutcomeSource.FITNESS_THEN_ROBOT:
+            n_train = sum(1 for e in events if e.phase is Phase.FITNESS and not e.is_init)
+            hits = sum(1 for e in robot_events if e.success)
+            n_robot = sum(1 for e in robot_events if e.success is not None)
+            print(f"training trials on the Fitness Gaussian: {n_train}")
+            print(f"robot trials: {n_robot}, robot successes: {hits}")
+        print(f"measure 1 (trials to 10 successes): {_fmt(last.measure1, '{}')}")
+        print(f"measure 2 (success rate after the first): {_fmt(last.measure2)}")
+        print(f"rolling success rate (last 10): {_fmt(last.rolling_success_rate)}")
+        print(f"sampler acceptance rate: {_fmt(last.acceptance_rate)}")
+        if last.status is RunStatus.FAULT:
+            return fail(
+                EXIT_ROBOT,
+                f"robot fault: {last.message}. The session {session.session_id} stays open; "
+                f"fix the robot and continue with: robota-gui learn --resume "
+                f"{session.session_id}",
+            )
+        return 0
+    finally:
+        if progress is not None:
+            progress.end()
+        if session is not None:
+            session.close()
+        if robot is not None:
+            robot.disconnect()
+        if sim is not None:
+            sim.close()
+
+
+def _open_robot(args: argparse.Namespace):
+    """Connect the robot named by --robot; returns (robot, simulator handle or None)."""
+    from robota_gui.robot.serial_robot import SerialRobot
+    from robota_gui.robot.sim_link import start_embedded_simulator
+
+    sim = None
+    url = args.robot
+    if url == "sim":
+        seed = args.seed if args.sim_seed is None else args.sim_seed
+        sim = start_embedded_simulator(
+            seed=seed, realtime=not args.fast, wear_per_launch=args.sim_wear
+        )
+        url = sim.url
+    robot = SerialRobot(url)
+    try:
+        robot.connect()
+    except BaseException:
+        robot.disconnect()
+        if sim is not None:
+            sim.close()
+        raise
+    return robot, sim
