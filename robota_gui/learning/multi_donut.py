@@ -456,7 +456,9 @@ class MultiDonut:
         if hl is None:
             return np.ones(trial_indices.shape)
         age = (self.n_trials - 1) - trial_indices
-        return np.exp2(-age / hl)
+        # Floored so that very old successes keep a (negligible) weight instead of a 0 whose
+        # log would be -inf, and all-forgotten weights still normalise.
+        return np.maximum(np.exp2(-age / hl), 1e-280)
 
     def _hole_arrays(self) -> tuple[NDArray, NDArray, NDArray]:
         h = np.asarray(self._hole_h0, dtype=float)
