@@ -1,0 +1,272 @@
+"""Calibration of the simulated Robota's physics to the paper (issue 3's table), and its API.
+
+All seeded; sizes chosen so each check is decisive yet the file runs in a few seconds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from robota_gui.robot.physics import (
+    DEFAULT_WEAR_PER_LAUNCH,
+    HITTING_THETA1_DEG,
+    HITTING_THETA2_DEG,
+    BallFlight,
+    RobotaPhysics,
+)
+
+POSE = (HITTING_THETA1_DEG, HITTING_THETA2_DEG)
+DELAY_GRID_MS = np.arange(0.0, 2001.0, 20.0)  # the robot's delay range (JointLimits)
+
+
+def best_delay(robot: RobotaPhysics, speed: float, wear: float) -> tuple[float, float]:
+    probs = [robot.hit_probability(speed, d, *POSE, wear=wear) for d in DELAY_GRID_MS]
+    i = int(np.argmax(probs))
+    return float(DELAY_GRID_MS[i]), float(probs[i])
+
+
+def human_like_play(n_trials: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Table I's overall distribution, on a robot that does not wear (docs/simulator.md)."""
+    robot = RobotaPhysics(seed, wear_per_launch=0.0)
+    rng = np.random.default_rng(seed + 1)
+    speeds = np.clip(rng.normal(0.81, 0.24, n_trials), 0.0, 1.0)
+    delays = rng.normal(695.0, 637.0, n_trials)
+    while (neg := delays < 0).any():  # truncated at 0: redraw the negatives
+        delays[neg] = rng.normal(695.0, 637.0, neg.sum())
+    hits = np.array([robot.play_trial(v, d, *POSE) for v, d in zip(speeds, delays, strict=True)])
+    return speeds, delays, hits
+
+
+# --- the calibration table ----------------------------------------------------------------
+
+
+def test_human_like_play_hits_about_a_fifth_where_table_i_says() -> None:
+    speeds, delays, hits = human_like_play(4000, seed=11)
+    # Paper: 53 of 266 (0.20). Our tolerance +-0.05 covers the paper's own sampling error.
+    assert 0.15 <= hits.mean() <= 0.25
+    # Table I, successes: speed 0.91 (SD 0.08); dT 298 ms (SD 325).
+    assert 0.88 <= speeds[hits].mean() <= 0.94
+    assert 0.05 <= speeds[hits].std() <= 0.11
+    assert 220.0 <= delays[hits].mean() <= 380.0
+    # Our hits are more concentrated in dT than the paper's (documented deviation).
+    assert 130.0 <= delays[hits].std() <= 400.0
+    # And hits really concentrate: fast launches and short delays.
+    assert speeds[hits].mean() > speeds.mean() + 0.05
+    assert delays[hits].mean() < delays.mean() - 300.0
+
+
+def test_slow_launches_never_reach_the_racket() -> None:
+    robot = RobotaPhysics(3)
+    rng = np.random.default_rng(3)
+    for v, d in zip(rng.uniform(0.0, 0.6, 1500), rng.uniform(0, 2000, 1500), strict=True):
+        flight = robot.launch(v)
+        assert not flight.reaches_racket
+        assert flight.lands_at_m < robot.params.flight_distance_m
+        assert not robot.is_hit(flight, d, *POSE)
+    robot.maintenance()
+    assert all(robot.hit_probability(0.6, d, *POSE) == 0.0 for d in DELAY_GRID_MS)
+    # ...while fast ones do reach.
+    steady = RobotaPhysics(3, wear_per_launch=0.0)
+    assert all(steady.launch(0.95).reaches_racket for _ in range(200))
+
+
+def test_hits_only_at_the_hitting_pose_at_the_workspace_edge() -> None:
+    robot = RobotaPhysics(4)
+    _, p_pose = best_delay(robot, 0.95, 0.0)
+    assert p_pose > 0.6
+    for theta1, theta2 in [(0.0, 16.27), (5.0, 21.27), (-3.5, 17.7), (-60.0, -20.0), (21.27, 0)]:
+        worst = max(robot.hit_probability(0.95, d, theta1, theta2, wear=0.0) for d in DELAY_GRID_MS)
+        assert worst < 1e-6, (theta1, theta2)
+    # A degree off still hits sometimes (the racket has a width), just less often.
+    d0, _ = best_delay(robot, 0.95, 0.0)
+    assert 0.2 < robot.hit_probability(0.95, d0, 0.0, 20.27, wear=0.0) < p_pose
+    # Sampled: the arm anywhere else in its workspace never hits.
+    rng = np.random.default_rng(4)
+    robot = RobotaPhysics(4, wear_per_launch=0.0)
+    n_far = 0
+    for _ in range(1500):
+        t1, t2 = rng.uniform(-105.0, 21.27, 2)
+        if math.hypot(t1, t2 - 21.27) < 5.0:
+            continue
+        n_far += 1
+        assert not robot.play_trial(0.95, d0, t1, t2)
+    assert n_far > 1400
+
+
+def test_best_fixed_strategy_on_a_fresh_robot_hits_often_but_not_always() -> None:
+    robot = RobotaPhysics(5)
+    best = max(best_delay(robot, v, 0.0)[1] for v in (0.85, 0.9, 0.95, 1.0))
+    assert 0.6 <= best <= 0.9
+    # Sampled on a robot that does not wear, the same strategy keeps that rate.
+    d, p = best_delay(robot, 0.95, 0.0)
+    steady = RobotaPhysics(5, wear_per_launch=0.0)
+    rate = np.mean([steady.play_trial(0.95, d, *POSE) for _ in range(600)])
+    assert abs(rate - p) < 0.06
+    assert rate < 0.95
+
+
+def test_one_strategy_repeated_stops_hitting_after_about_four_repeats() -> None:
+    """Fig 3: 8 starting points, successes and failures, each repeated 7 times from fresh."""
+    robot = RobotaPhysics(6)
+    starts = []
+    for v in (0.9, 0.95, 1.0):
+        d, _ = best_delay(robot, v, 0.0)
+        starts += [(v, d), (v, d + 200.0)]
+    starts += [(0.85, 300.0), (0.92, 800.0)]  # the last one fails on a fresh robot
+    n_runs = 25
+    hits = np.zeros((len(starts), n_runs, 7), dtype=bool)
+    for i, (v, d) in enumerate(starts):
+        for r in range(n_runs):
+            robot.maintenance()
+            for k in range(7):
+                hits[i, r, k] = robot.play_trial(v, d, *POSE)
+    # The fresh best strategies do start by hitting...
+    assert hits[[0, 2, 4], :, 0].mean() > 0.7
+    # ...but those that started as successes no longer hit on repeats 6 and 7...
+    assert hits[:7, :, 5:].mean() <= 0.02
+    # ...and for any starting point a run of five hits is uncommon, of seven never (the
+    # worst-placed delay still makes five in a row about one time in five: docs/simulator.md).
+    runs = []
+    for seq in hits.reshape(-1, 7):
+        run = longest = 0
+        for h in seq:
+            run = run + 1 if h else 0
+            longest = max(longest, run)
+        runs.append(longest)
+    assert max(runs) <= 6
+    assert np.mean(np.array(runs) >= 5) <= 0.1
+    # A starting point that failed at first can succeed later (as in Fig 3).
+    assert hits[7, :, 0].mean() < 0.1 and hits[7, :, 2:5].mean() > 0.5
+
+
+def test_adaptive_delay_keeps_hitting_on_the_worn_robot() -> None:
+    """1D adaptation (paper section IV): v fixed, the best dT for the current wear."""
+    n_runs, scores, fixed_scores = 20, [], []
+    robot = RobotaPhysics(7)
+    for _ in range(n_runs):
+        robot.maintenance()
+        for _ in range(3):  # a few launches before the ten scored trials
+            robot.launch(0.92)
+        d_first, _ = best_delay(robot, 0.92, robot.wear)
+        n_hits = 0
+        for _ in range(10):
+            d, _ = best_delay(robot, 0.92, robot.wear)
+            n_hits += robot.play_trial(0.92, d, *POSE)
+        scores.append(n_hits)
+        robot.maintenance()
+        for _ in range(3):
+            robot.launch(0.92)
+        fixed_scores.append(sum(robot.play_trial(0.92, d_first, *POSE) for _ in range(10)))
+    assert np.mean(scores) >= 7.5
+    assert np.mean(np.array(scores) >= 7) >= 0.8
+    assert np.mean(fixed_scores) <= 4.5  # repeating one strategy does much worse
+
+
+def test_the_hit_region_moves_to_later_delays_rather_than_vanishing() -> None:
+    robot = RobotaPhysics(8)
+    wear, delays, probs = 0.0, [], []
+    for _ in range(13):
+        d, p = best_delay(robot, 0.92, wear)
+        delays.append(d)
+        probs.append(p)
+        wear = robot.wear_after(wear, 0.92)
+    # The best delay moves later by 100-200 ms a launch until the robot's 2 s limit...
+    steps = np.diff(delays)[:-1]  # the last step may be cut short by the limit
+    assert np.all((steps >= 100.0) & (steps <= 200.0)), steps
+    assert delays[-1] <= 2000.0
+    # ...while staying about as hittable as on the fresh robot, 13 launches in.
+    assert min(probs) >= 0.75
+    # A higher speed also compensates: the ball arrives earlier than at the same wear and v 0.9.
+    worn = robot.wear_after(robot.wear_after(0.0, 0.92), 0.92)
+    assert best_delay(robot, 1.0, worn)[0] < best_delay(robot, 0.9, worn)[0]
+
+
+def test_maintenance_resets_wear_and_the_fresh_behaviour_returns() -> None:
+    robot = RobotaPhysics(9)
+    assert robot.wear == 0.0
+    fresh = robot.launch(0.95).arrival_ms
+    for _ in range(8):
+        robot.launch(0.95)
+    assert robot.wear == pytest.approx(9 * DEFAULT_WEAR_PER_LAUNCH * 0.95**2)
+    worn = robot.launch(0.95)
+    assert worn.arrival_ms > fresh + 1000.0
+    assert worn.effective_speed < 0.95 * 0.95
+    robot.maintenance()
+    assert robot.wear == 0.0
+    assert abs(robot.launch(0.95).arrival_ms - fresh) < 100.0
+
+
+def test_a_robot_without_wear_never_wears() -> None:
+    robot = RobotaPhysics(10, wear_per_launch=0.0)
+    for _ in range(200):
+        robot.launch(1.0)
+    assert robot.wear == 0.0
+    assert robot.n_launches == 200
+
+
+@pytest.mark.parametrize(
+    ("speed", "delay_ms", "theta", "wear"),
+    [
+        (0.92, 300.0, POSE, 0.0),  # near the best
+        (0.95, 560.0, POSE, 0.0),  # the late edge of the window
+        (0.80, 400.0, POSE, 0.0),  # slow ball near the reach limit
+        (0.92, 900.0, POSE, 0.04),  # worn robot, later delay
+        (0.95, 260.0, (0.0, 20.5), 0.0),  # slightly off the pose
+    ],
+)
+def test_hit_probability_matches_the_sampler(speed, delay_ms, theta, wear) -> None:
+    robot = RobotaPhysics(12, wear_per_launch=0.0)
+    robot.wear = wear
+    truth = robot.hit_probability(speed, delay_ms, *theta)
+    n = 3000
+    freq = np.mean([robot.play_trial(speed, delay_ms, *theta) for _ in range(n)])
+    se = math.sqrt(max(truth * (1 - truth), 0.01) / n)
+    assert abs(freq - truth) < 4 * se, (truth, freq)
+
+
+def test_deterministic_for_a_seed() -> None:
+    def run(seed: int) -> list[tuple[float, bool]]:
+        robot = RobotaPhysics(seed)
+        out = []
+        for i in range(30):
+            flight = robot.launch(0.8 + 0.2 * (i % 3) / 2)
+            out.append((flight.effective_speed, robot.is_hit(flight, 250.0, *POSE)))
+        return out
+
+    assert run(21) == run(21)
+    assert run(21) != run(22)
+
+
+def test_strike_duration_is_constant_speed_travel_from_rest() -> None:
+    robot = RobotaPhysics()
+    p = robot.params
+    at_pose = robot.strike_duration_ms(*POSE)
+    expected = p.strike_latency_ms + 1000.0 * (21.27 - p.rest_theta2_deg) / p.strike_speed_deg_per_s
+    assert at_pose == pytest.approx(expected)
+    assert robot.strike_duration_ms(p.rest_theta1_deg, p.rest_theta2_deg) == p.strike_latency_ms
+    assert robot.strike_duration_ms(0.0, -105.0) > robot.strike_duration_ms(0.0, -80.0)
+
+
+def test_ball_position_flies_from_the_catapult_to_the_racket_plane() -> None:
+    robot = RobotaPhysics(13)
+    flight = robot.launch(0.95)
+    assert isinstance(flight, BallFlight) and flight.reaches_racket
+    assert robot.ball_position(flight, 0.0) == (0.0, 0.0)
+    x_mid, y_mid = robot.ball_position(flight, 0.5 * (flight.release_ms + flight.arrival_ms))
+    assert 0.4 < x_mid < 0.6 and y_mid > 0.1
+    x_end, _ = robot.ball_position(flight, flight.arrival_ms)
+    assert x_end == pytest.approx(robot.params.flight_distance_m, rel=1e-6)
+    short = robot.launch(0.5)
+    assert not short.reaches_racket and math.isinf(short.arrival_ms)
+    assert robot.ball_position(short, 5000.0) == (short.lands_at_m, 0.0)
+    assert short.lands_at_m < 1.0
+
+
+def test_bad_wear_rate_is_refused_in_words() -> None:
+    with pytest.raises(ValueError, match="wear_per_launch"):
+        RobotaPhysics(0, wear_per_launch=-0.1)
+    with pytest.raises(ValueError, match="wear_per_launch"):
+        RobotaPhysics(0, wear_per_launch=float("nan"))
