@@ -16,7 +16,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import serial
 
@@ -332,6 +332,8 @@ class SerialRobot:
                 continue
             try:
                 data = ser.read(ser.in_waiting or 1)
+                if data and ser.in_waiting:  # the rest of the frame that woke us
+                    data += ser.read(ser.in_waiting)
             except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
                 # TypeError/AttributeError: pyserial racing with close() on another thread.
                 if self._running:
@@ -462,6 +464,15 @@ class SerialRobot:
             if wait is not None:
                 wait.done = frame
                 wait.event.set()
+            # Subscribers get the TrialResult fields (teleoperated launches have trial_id 0).
+            result = self._trial_from_frame(
+                frame,
+                _num(frame, "v", math.nan),
+                math.nan,
+                _num(frame, "t1", math.nan),
+                _num(frame, "t2", math.nan),
+            )
+            event = replace(event, data={**asdict(result), "wire": wire})
         self._deliver(event)
 
     def _session_lost(self) -> None:
@@ -762,6 +773,13 @@ class SerialRobot:
             t_launch_ms=num("tl"),
             t_strike_ms=num("ts"),
         )
+
+
+def _num(frame: Frame, key: str, default: float) -> float:
+    try:
+        return float(frame.get(key) or "")
+    except ValueError:
+        return default
 
 
 def _finite(x: float) -> float:
