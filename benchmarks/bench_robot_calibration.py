@@ -45,28 +45,30 @@ def best_delay_ms(robot: RobotaPhysics, speed: float, wear: float) -> tuple[floa
     return float(grid[i]), float(probs[i])
 
 
-def repeated_strategy(seed: int, n_runs: int) -> tuple[float, float, int]:
+def repeated_strategy(seed: int, n_runs: int) -> tuple[float, float, float, int]:
     """Fig 3: 8 starting points, each repeated 7 times from a fresh robot, n_runs times."""
     robot = RobotaPhysics(seed)
     starts = []
     for v in (0.9, 0.95, 1.0):
         d, _ = best_delay_ms(robot, v, 0.0)
         starts += [(v, d), (v, d + 200.0)]
-    starts += [(0.92, 600.0), (0.85, 300.0)]
+    starts += [(0.85, 300.0), (0.92, 800.0)]  # the last one fails on a fresh robot
     hits = np.zeros((len(starts), n_runs, 7), bool)
     for i, (v, d) in enumerate(starts):
         for r in range(n_runs):
             robot.maintenance()
             for k in range(7):
                 hits[i, r, k] = robot.play_trial(v, d, *POSE)
-    longest = 0
+    runs = []
     for seq in hits.reshape(-1, 7):
-        run = 0
+        run = longest = 0
         for h in seq:
             run = run + 1 if h else 0
             longest = max(longest, run)
-    late = hits[:, :, 5:].mean()  # repeats 6 and 7
-    return float(hits[:, :, 0].mean()), float(late), longest
+        runs.append(longest)
+    late = hits[:7, :, 5:].mean()  # repeats 6 and 7 of the starts that hit when fresh
+    first = hits[:7, :, 0].mean()
+    return float(first), float(late), float(np.mean(np.array(runs) >= 5)), max(runs)
 
 
 def oracle_adaptive(seed: int, speed: float, n_warmup: int, n_trials: int, n_runs: int):
@@ -118,13 +120,16 @@ def main() -> None:
     rows.append(
         ("best fixed strategy, fresh (v 0.95)", "often, not always", f"{p0:.3f} at dT {d0:.0f} ms")
     )
-    first, late, longest = repeated_strategy(4, 40)
+    first, late, frac5, longest = repeated_strategy(4, 40)
     rows.append(
         (
-            "one strategy repeated 7x (Fig 3)",
+            "one strategy repeated 7x (Fig 3), 8 starts",
             "no hit after ~4",
-            f"repeat 1: {first:.2f}; repeats 6-7: {late:.3f}; longest run {longest}",
+            f"success starts: repeat 1 {first:.2f}, repeats 6-7 {late:.3f}",
         )
+    )
+    rows.append(
+        ("  runs of >= 5 hits (all starts)", "none", f"{frac5:.3f} of runs; longest {longest}")
     )
     for sp in (0.9, 0.92, 0.95):
         mean, lo, frac = oracle_adaptive(5, sp, 3, 10, 40)
@@ -135,6 +140,14 @@ def main() -> None:
                 f"mean {mean:.1f}, min {lo}, P(>=7) {frac:.2f}",
             )
         )
+    mean, lo, frac = oracle_adaptive(5, 0.92, 0, 15, 40)
+    rows.append(
+        (
+            "adaptive (oracle dT, v 0.92), 15 trials from fresh",
+            "keeps hitting",
+            f"mean {mean:.1f} of 15, min {lo}",
+        )
+    )
     robot = RobotaPhysics(6)
     for _ in range(10):
         robot.launch(1.0)
