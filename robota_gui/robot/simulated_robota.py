@@ -282,7 +282,9 @@ class SimulatedRobota:
         self._emit_unsolicited("TEL", self._state_fields(now))
         period = 1000.0 / self.telemetry_hz
         self._next_tel_ms += period
-        if self._next_tel_ms < now:  # fell behind (stall): no backlog burst
+        # Briefly late (host scheduling): keep the schedule, catching up one sample per step.
+        # Far behind (a stall): drop the backlog rather than burst.
+        if now - self._next_tel_ms > max(20.0 * period, 20.0):
             self._next_tel_ms = now + period
 
     # ----- faults
