@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robota_gui.robot.protocol import COMMANDS
 from robota_gui.robot.simulated_robota import SimulatedRobota
 from robota_gui.robot.wire import FrameParser, encode
 
@@ -171,3 +175,35 @@ def test_reboot_forgets_the_session_and_the_trial():
     ][:1]
     assert err.get("code") == "NO_SESSION"
     assert not events(b.run(2000.0, heartbeat=False), "TRIAL_DONE")
+
+
+_VALUES = st.one_of(
+    st.sampled_from(["0", "-1", "1e999", "nan", "21.27", "-105", "0.5", "abc", "-", "99999999999"]),
+    st.text(
+        alphabet=st.characters(min_codepoint=33, max_codepoint=126, exclude_characters="$*="),
+        min_size=1,
+        max_size=8,
+    ),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from([*COMMANDS, "BOGUS"]),
+            st.dictionaries(
+                st.sampled_from(["v", "dt", "t1", "t2", "id", "hz", "proto", "sid"]),
+                _VALUES,
+                max_size=5,
+            ),
+        ),
+        max_size=12,
+    )
+)
+def test_fuzz_firmware_answers_every_command_and_never_raises(commands):
+    b = Bench(instant=True)
+    hello(b)
+    for i, (verb, fields) in enumerate(commands, start=2):
+        replies = [f for f in b.send(verb, fields, seq=i) if f.verb in ("ACK", "ERR")]
+        assert len(replies) == 1 and replies[0].seq == i
