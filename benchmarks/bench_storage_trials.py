@@ -20,30 +20,30 @@ from robota_gui.storage.session_store import LOG_FILE
 
 
 def _fill_log(store: SessionStore, session_id: str, n_trials: int) -> None:
-    """Write `n_trials` rows in the writer's exact line format, without an fsync per row."""
+    """Append `n_trials` rows in the writer's exact line format, without an fsync per row."""
     writer = store.create(SessionMeta(session_id=session_id, kind="learning", subject_id="S01"))
     writer.release()
     lines = []
     for i in range(1, n_trials + 1):
-        record = {
-            "type": "trial",
-            "trial_index": i,
-            "trial_uid": uuid.uuid4().hex,
-            "started_at": "2026-12-13T05:24:32.123Z",
-            "ended_at": "2026-12-13T05:24:33.456Z",
-            "speed": 0.5 + (i % 97) / 200,
-            "delay_ms": 250.0 + (i % 89),
-            "theta1_deg": -50.0 + (i % 13) * 0.731,
-            "theta2_deg": 21.27 - (i % 7) * 0.125,
-            "outcome": ("hit", "miss", "miss", "aborted")[i % 4],
-            "outcome_source": "sensor",
-            "fitness": None if i % 4 == 3 else (i % 1000) / 1000,
-            "reason": "robot timeout" if i % 4 == 3 else "",
-            "samples_file": "",
-            "extra": {"stage": "explore"} if i % 10 == 0 else {},
-        }
-        lines.append(json.dumps(record, separators=(",", ":")))
-    (store.folder(session_id) / LOG_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        row = [  # LOG_TRIAL_COLUMNS order, as SessionWriter.append_trial writes it
+            i,
+            uuid.uuid4().hex,
+            "2026-12-13T05:24:32.123Z",
+            "2026-12-13T05:24:33.456Z",
+            0.5 + (i % 97) / 200,
+            250.0 + (i % 89),
+            -50.0 + (i % 13) * 0.731,
+            21.27 - (i % 7) * 0.125,
+            ("hit", "miss", "miss", "aborted")[i % 4],
+            "sensor",
+            None if i % 4 == 3 else (i % 1000) / 1000,
+            "robot timeout" if i % 4 == 3 else "",
+            "",
+            {"stage": "explore"} if i % 10 == 0 else {},
+        ]
+        lines.append(json.dumps(row, separators=(",", ":")) + "\n")
+    with open(store.folder(session_id) / LOG_FILE, "a", encoding="utf-8") as fh:
+        fh.writelines(lines)
     store.close_session(session_id)
 
 

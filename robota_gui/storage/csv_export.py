@@ -114,7 +114,7 @@ def _text(value: str) -> str:
     return value
 
 
-def _session_lines(session: LoadedSession, raw: list[dict[str, Any]]) -> list[str]:
+def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
     """The CSV lines of one session's trials.
 
     Formatted with one f-string per row rather than csv.writer: for a million rows that is
@@ -139,26 +139,37 @@ def _session_lines(session: LoadedSession, raw: list[dict[str, Any]]) -> list[st
     special = _NEEDS_QUOTING.search
     dumps = json.dumps
     lines = []
-    for r in raw:
-        uid, started, ended = r["trial_uid"], r["started_at"], r["ended_at"]
-        reason = r.get("reason", "")
-        discard_reason = r.get("discard_reason", "")
-        extra = r.get("extra")
+    for row in raw:
+        (
+            index,
+            uid,
+            started,
+            ended,
+            speed,
+            delay_ms,
+            theta1_deg,
+            theta2_deg,
+            outcome,
+            source,
+            fitness,
+            reason,
+            _samples,
+            extra,
+            discarded,
+            discard_reason,
+        ) = row
         extra_text = dumps(extra, separators=(",", ":"), sort_keys=True) if extra else ""
         if special(uid + started + ended + reason + discard_reason):
             uid, started, ended = _text(uid), _text(started), _text(ended)
             reason, discard_reason = _text(reason), _text(discard_reason)
         if extra_text:
             extra_text = _text(extra_text)
-        fitness = r.get("fitness")
         # Values were checked to be finite numbers on load; repr() of an int reads back as
         # the same float.
         lines.append(
-            f"{head},{r['trial_index']},{uid},{started},{ended},{r['speed']!r},"
-            f"{r['delay_ms']!r},{r['theta1_deg']!r},{r['theta2_deg']!r},"
-            f"{r['outcome']},{r['outcome_source']},"
-            f"{'' if fitness is None else repr(fitness)},"
-            f"{'true' if r.get('discarded') else 'false'},{reason},{discard_reason},"
+            f"{head},{index},{uid},{started},{ended},{speed!r},{delay_ms!r},{theta1_deg!r},"
+            f"{theta2_deg!r},{outcome},{source},{'' if fitness is None else repr(fitness)},"
+            f"{'true' if discarded else 'false'},{reason},{discard_reason},"
             f"{tail},{extra_text},{version}\n"
         )
     return lines

@@ -239,10 +239,14 @@ class TrialRecord(NamedTuple):
     outcome_source: OutcomeSource
     fitness: float | None = None
     reason: str = ""
-    discarded: bool = False
-    discard_reason: str = ""
     samples_file: str = ""
     extra: Mapping[str, Any] = _EMPTY
+    discarded: bool = False
+    discard_reason: str = ""
+
+
+#: The values of a trial row in trials.jsonl, in order (the first 14 TrialRecord fields).
+LOG_TRIAL_COLUMNS: tuple[str, ...] = TrialRecord._fields[:14]
 
 
 #: Fields every trial line must carry (the rest have defaults).

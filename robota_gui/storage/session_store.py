@@ -22,9 +22,11 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from robota_gui.storage.records import (
+    LOG_TRIAL_COLUMNS,
     OUTCOME_SOURCES,
     OUTCOMES,
     REQUIRED_TRIAL_FIELDS,
+    SCHEMA_VERSION,
     LoadedSession,
     SessionMeta,
     SessionSummary,
@@ -158,7 +160,10 @@ def _is_locked(folder: Path) -> bool:
     return False
 
 
-def parse_log(data: bytes) -> tuple[list[dict[str, Any]], list[str], bytes, int]:
+_RECORD_TYPES = frozenset((dict, list))  # a list is a trial row, an object any other record
+
+
+def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
     """Split raw log bytes into records, problems, the unfinished tail and the good length.
 
     Only a last line without its newline counts as torn: every append ends in a newline, so
@@ -174,7 +179,7 @@ def parse_log(data: bytes) -> tuple[list[dict[str, Any]], list[str], bytes, int]
     try:
         # One parse of the whole log is several times faster than a parse per line.
         records = json.loads(b"[" + b",".join(lines) + b"]")
-        if len(records) == len(lines) and all(type(r) is dict for r in records):
+        if len(records) == len(lines) and all(type(r) in _RECORD_TYPES for r in records):
             return records, [], tail, good_len
     except ValueError:
         pass
@@ -184,7 +189,7 @@ def parse_log(data: bytes) -> tuple[list[dict[str, Any]], list[str], bytes, int]
             record = json.loads(line)
         except ValueError:
             record = None
-        if type(record) is not dict:
+        if type(record) not in _RECORD_TYPES:
             problems.append(
                 f"{LOG_FILE} line {number} is not a valid record and was skipped: {line[:60]!r}"
             )
@@ -198,133 +203,174 @@ _SOURCE_SET = frozenset(OUTCOME_SOURCES)
 _NUMBER_TYPES = frozenset((int, float))  # exact types: a JSON true is not a speed
 
 
-def scan_records(
-    records: list[dict[str, Any]],
-) -> tuple[list[dict[str, Any]], list[str], bool, str | None]:
-    """Check log records; return the trial records (discards applied in place as
-    `discarded`/`discard_reason` keys), problems, is_open and closed_at.
+_TRIAL_DEFAULTS: dict[str, Any] = {"fitness": None, "reason": "", "samples_file": "", "extra": {}}
+_N_LOG_COLUMNS = len(LOG_TRIAL_COLUMNS)
 
-    Hot path for 100 000-trial logs: a cheap combined test per row, the wordy check only when
-    that fails.
+
+def _row_from_mapping(rec: dict[str, Any], number: int, problems: list[str]) -> list[Any] | None:
+    """A trial given as an object (hand-made files, other column orders) as a standard row."""
+    missing = [k for k in REQUIRED_TRIAL_FIELDS if k not in rec]
+    if missing:
+        problems.append(f"trial record #{number} lacks required field(s) {', '.join(missing)}")
+        return None
+    return [rec[c] if c in rec else _TRIAL_DEFAULTS[c] for c in LOG_TRIAL_COLUMNS]
+
+
+def scan_records(
+    records: list[Any],
+) -> tuple[list[list[Any]], list[str], bool, str | None]:
+    """Check log records; return the trial rows, problems, is_open and closed_at.
+
+    Each returned row holds the values of `TrialRecord._fields` in order (the 14 logged
+    columns, then `discarded` and `discard_reason` from the discard annotations). Hot path for
+    100 000-trial logs: a cheap combined test per row, the wordy check only when that fails.
     """
-    trials: list[dict[str, Any]] = []
+    trials: list[list[Any]] = []
     problems: list[str] = []
     discards: dict[Any, str] = {}
     is_open, closed_at = True, None
+    columns: tuple[str, ...] = LOG_TRIAL_COLUMNS
     expected = 1
     seen_uids: set[Any] = set()
     isfinite = math.isfinite
+    numbers = _NUMBER_TYPES
     for number, rec in enumerate(records, 1):
-        kind = rec.get("type")
-        if kind == "trial":
-            try:
-                index = rec["trial_index"]
-                uid = rec["trial_uid"]
-                speed, delay_ms = rec["speed"], rec["delay_ms"]
-                theta1_deg, theta2_deg = rec["theta1_deg"], rec["theta2_deg"]
-                outcome, source = rec["outcome"], rec["outcome_source"]
-                started, ended = rec["started_at"], rec["ended_at"]
-            except KeyError:
-                missing = [k for k in REQUIRED_TRIAL_FIELDS if k not in rec]
-                problems.append(
-                    f"trial record #{number} lacks required field(s) {', '.join(missing)}"
-                )
-                continue
-            fitness = rec.get("fitness")
-            reason = rec.get("reason", "")
-            try:
-                is_valid = (
-                    type(speed) in _NUMBER_TYPES
-                    and type(delay_ms) in _NUMBER_TYPES
-                    and type(theta1_deg) in _NUMBER_TYPES
-                    and type(theta2_deg) in _NUMBER_TYPES
-                    and isfinite(speed)
-                    and isfinite(delay_ms)
-                    and isfinite(theta1_deg)
-                    and isfinite(theta2_deg)
-                    and (fitness is None or (type(fitness) in _NUMBER_TYPES and isfinite(fitness)))
-                    and outcome in _OUTCOME_SET
-                    and source in _SOURCE_SET
-                    and (source != "none" or outcome == "aborted")
-                    and type(reason) is str
-                    and (outcome != "aborted" or bool(reason))
-                    and type(started) is str
-                    and type(ended) is str
-                    and type(uid) is str
-                    and type(rec.get("samples_file", "")) is str
-                    and type(rec.get("extra", {})) is dict
-                )
-            except TypeError:
-                is_valid = False
-            if not is_valid:
-                bad = check_trial_fields(
-                    speed=speed,
-                    delay_ms=delay_ms,
-                    theta1_deg=theta1_deg,
-                    theta2_deg=theta2_deg,
-                    outcome=outcome,
-                    outcome_source=source,
-                    fitness=fitness,
-                    reason=reason,
-                )
-                for name in ("trial_uid", "started_at", "ended_at", "samples_file"):
-                    if type(rec.get(name, "")) is not str:
-                        bad.append(f"{name} must be text")
-                if type(rec.get("extra", {})) is not dict:
-                    bad.append("extra must be a JSON object")
-                problems.append(f"trial {index!r}: {'; '.join(bad) or 'invalid values'}")
-                continue
-            if type(index) is not int or index != expected:
-                problems.append(
-                    f"trial index {index!r} where {expected} was expected (indices must be "
-                    "contiguous from 1)"
-                )
-                if type(index) is not int:
+        if type(rec) is list:
+            if columns is LOG_TRIAL_COLUMNS:
+                if len(rec) != _N_LOG_COLUMNS:
+                    problems.append(
+                        f"trial row #{number} has {len(rec)} values, expected {_N_LOG_COLUMNS}"
+                    )
                     continue
-            expected = index + 1
-            if uid in seen_uids:
-                problems.append(f"trial {index}: duplicate trial_uid {uid}")
-            seen_uids.add(uid)
-            trials.append(rec)
-        elif kind == "discard":
-            discards[rec.get("trial_index")] = str(rec.get("reason", ""))
-        elif kind == "close":
-            is_open, closed_at = False, rec.get("at")
-        elif kind == "resume":
-            is_open, closed_at = True, None
+                row = rec
+            else:
+                if len(rec) != len(columns):
+                    problems.append(
+                        f"trial row #{number} has {len(rec)} values, expected {len(columns)}"
+                    )
+                    continue
+                row = _row_from_mapping(dict(zip(columns, rec, strict=True)), number, problems)
+                if row is None:
+                    continue
+        elif type(rec) is dict:
+            kind = rec.get("type")
+            if kind == "trial":
+                row = _row_from_mapping(rec, number, problems)
+                if row is None:
+                    continue
+            elif kind == "discard":
+                discards[rec.get("trial_index")] = str(rec.get("reason", ""))
+                continue
+            elif kind == "close":
+                is_open, closed_at = False, rec.get("at")
+                continue
+            elif kind == "resume":
+                is_open, closed_at = True, None
+                continue
+            elif kind == "header":
+                declared = rec.get("trial_columns")
+                if not isinstance(declared, list) or not set(REQUIRED_TRIAL_FIELDS) <= set(
+                    declared
+                ):
+                    problems.append(f"log header #{number} does not name the trial columns")
+                elif tuple(declared) != LOG_TRIAL_COLUMNS:
+                    columns = tuple(declared)
+                continue
+            else:
+                problems.append(f"log record #{number} has unknown type {kind!r}")
+                continue
         else:
-            problems.append(f"log record #{number} has unknown type {kind!r}")
+            problems.append(f"log record #{number} is neither a row nor an object")
+            continue
+        (
+            index,
+            uid,
+            started,
+            ended,
+            speed,
+            delay_ms,
+            theta1_deg,
+            theta2_deg,
+            outcome,
+            source,
+            fitness,
+            reason,
+            samples,
+            extra,
+        ) = row
+        try:
+            is_valid = (
+                type(speed) in numbers
+                and type(delay_ms) in numbers
+                and type(theta1_deg) in numbers
+                and type(theta2_deg) in numbers
+                and isfinite(speed)
+                and isfinite(delay_ms)
+                and isfinite(theta1_deg)
+                and isfinite(theta2_deg)
+                and (fitness is None or (type(fitness) in numbers and isfinite(fitness)))
+                and outcome in _OUTCOME_SET
+                and source in _SOURCE_SET
+                and (source != "none" or outcome == "aborted")
+                and type(reason) is str
+                and (outcome != "aborted" or bool(reason))
+                and type(started) is str
+                and type(ended) is str
+                and type(uid) is str
+                and type(samples) is str
+                and type(extra) is dict
+            )
+        except TypeError:
+            is_valid = False
+        if not is_valid:
+            bad = check_trial_fields(
+                speed=speed,
+                delay_ms=delay_ms,
+                theta1_deg=theta1_deg,
+                theta2_deg=theta2_deg,
+                outcome=outcome,
+                outcome_source=source,
+                fitness=fitness,
+                reason=reason,
+            )
+            for name, value in (
+                ("trial_uid", uid),
+                ("started_at", started),
+                ("ended_at", ended),
+                ("samples_file", samples),
+            ):
+                if type(value) is not str:
+                    bad.append(f"{name} must be text")
+            if type(extra) is not dict:
+                bad.append("extra must be a JSON object")
+            problems.append(f"trial {index!r}: {'; '.join(bad) or 'invalid values'}")
+            continue
+        if type(index) is not int or index != expected:
+            problems.append(
+                f"trial index {index!r} where {expected} was expected (indices must be "
+                "contiguous from 1)"
+            )
+            if type(index) is not int:
+                continue
+        expected = index + 1
+        if uid in seen_uids:
+            problems.append(f"trial {index}: duplicate trial_uid {uid}")
+        seen_uids.add(uid)
+        row.append(False)  # discarded
+        row.append("")  # discard_reason
+        trials.append(row)
     if discards:
-        by_index = {t["trial_index"]: t for t in trials}
+        by_index = {t[0]: t for t in trials}
         for index, reason in discards.items():
             if index not in by_index:
                 problems.append(f"a discard names trial {index!r}, which does not exist")
                 continue
-            by_index[index]["discarded"] = True
-            by_index[index]["discard_reason"] = reason
+            by_index[index][14] = True
+            by_index[index][15] = reason
     return trials, problems, is_open, closed_at
 
 
-def _to_trial(rec: dict[str, Any]) -> TrialRecord:
-    get = rec.get
-    return TrialRecord(
-        rec["trial_index"],
-        rec["trial_uid"],
-        rec["started_at"],
-        rec["ended_at"],
-        rec["speed"],
-        rec["delay_ms"],
-        rec["theta1_deg"],
-        rec["theta2_deg"],
-        rec["outcome"],
-        rec["outcome_source"],
-        get("fitness"),
-        get("reason", ""),
-        get("discarded", False),
-        get("discard_reason", ""),
-        get("samples_file", ""),
-        get("extra") or {},
-    )
+_to_trial = TrialRecord._make
 
 
 class SessionWriter:
@@ -446,29 +492,27 @@ class SessionWriter:
             self._check_usable()
             index = self._next_index
             samples = self._pending_samples or ""
-            record = {
-                "type": "trial",
-                "trial_index": index,
-                "trial_uid": uuid.uuid4().hex,
-                "started_at": started,
-                "ended_at": ended,
-                "speed": float(speed),
-                "delay_ms": float(delay_ms),
-                "theta1_deg": float(theta1_deg),
-                "theta2_deg": float(theta2_deg),
-                "outcome": outcome,
-                "outcome_source": outcome_source,
-                "fitness": None if fitness is None else float(fitness),
-                "reason": reason,
-                "samples_file": samples,
-                "extra": extra_plain,
-            }
-            self._append(record)
+            row = [
+                index,
+                uuid.uuid4().hex,
+                started,
+                ended,
+                float(speed),
+                float(delay_ms),
+                float(theta1_deg),
+                float(theta2_deg),
+                outcome,
+                outcome_source,
+                None if fitness is None else float(fitness),
+                reason,
+                samples,
+                extra_plain,
+            ]  # in LOG_TRIAL_COLUMNS order
+            self._append(row)
             self._next_index = index + 1
             self._indices.add(index)
             self._pending_samples = None
-        del record["type"]
-        return TrialRecord(**record)
+        return TrialRecord._make((*row, False, ""))
 
     def discard(self, trial_index: int, reason: str) -> None:
         """Flag a committed trial as discarded; an appended annotation, the row stays."""
@@ -524,7 +568,7 @@ class SessionWriter:
                 "the session to continue"
             )
 
-    def _append(self, record: dict[str, Any]) -> None:
+    def _append(self, record: dict[str, Any] | list[Any]) -> None:
         assert self._fd is not None
         line = (json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n").encode()
         log = self._folder / LOG_FILE
@@ -594,9 +638,7 @@ class SessionStore:
             tmp.mkdir()
             (tmp / SAMPLES_DIR).mkdir()
             _write_file_durably(tmp / META_FILE, _meta_bytes(meta))
-            fd = os.open(tmp / LOG_FILE, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-            os.fsync(fd)
-            os.close(fd)
+            _write_file_durably(tmp / LOG_FILE, _log_header_bytes())
             _fsync_dir(tmp)
             os.rename(tmp, target)
             _fsync_dir(self.root)
@@ -652,9 +694,9 @@ class SessionStore:
 
     def read_raw(
         self, session_id: str, *, _holding_lock: bool = False
-    ) -> tuple[LoadedSession, list[dict[str, Any]]]:
-        """Like `load` but the trials come as checked log dicts (for fast export); the
-        returned LoadedSession has no trials."""
+    ) -> tuple[LoadedSession, list[list[Any]]]:
+        """Like `load` but the trials come as checked rows of `TrialRecord._fields` values
+        (for fast export and listing); the returned LoadedSession has no trials."""
         folder = self.folder(session_id)
         if not folder.is_dir():
             raise StorageError(f"there is no session {session_id} in {self.root}")
@@ -847,11 +889,9 @@ class SessionStore:
         return session, recovered
 
 
-def _summarise(session: LoadedSession, raw: list[dict[str, Any]]) -> SessionSummary:
+def _summarise(session: LoadedSession, raw: list[list[Any]]) -> SessionSummary:
     """`session.summary()` computed from raw rows: no TrialRecords, so long logs list fast."""
-    stand_in = [
-        _SummaryRow(rec["trial_index"], rec["outcome"], bool(rec.get("discarded"))) for rec in raw
-    ]
+    stand_in = [_SummaryRow(row[0], row[8], row[14]) for row in raw]
     return replace(session, trials=tuple(stand_in)).summary()  # type: ignore[arg-type]
 
 
@@ -879,6 +919,15 @@ def _append_once(log: Path, record: dict[str, Any]) -> None:
         raise _storage_error("append to", log, exc) from None
 
 
+def _log_header_bytes() -> bytes:
+    header = {
+        "type": "header",
+        "schema_version": SCHEMA_VERSION,
+        "trial_columns": list(LOG_TRIAL_COLUMNS),
+    }
+    return (json.dumps(header, separators=(",", ":")) + "\n").encode()
+
+
 def _meta_bytes(meta: SessionMeta) -> bytes:
     return (json.dumps(meta.to_json(), indent=2, allow_nan=False) + "\n").encode()
 
@@ -903,15 +952,15 @@ def _read_meta(folder: Path, problems: list[str]) -> SessionMeta | None:
         return None
 
 
-def _orphan_samples(folder: Path, trials: list[dict[str, Any]], is_active: bool) -> list[str]:
+def _orphan_samples(folder: Path, trials: list[list[Any]], is_active: bool) -> list[str]:
     try:
         names = sorted(os.listdir(folder / SAMPLES_DIR))
     except OSError:
         return []
     if not names:
         return []
-    referenced = {t.get("samples_file") for t in trials}
-    next_index = (trials[-1]["trial_index"] + 1) if trials else 1
+    referenced = {t[12] for t in trials}
+    next_index = (trials[-1][0] + 1) if trials else 1
     orphans = []
     for name in names:
         rel = f"{SAMPLES_DIR}/{name}"

@@ -21,6 +21,7 @@ from robota_gui.storage import (
     export_csv,
     read_csv,
 )
+from robota_gui.storage.records import LOG_TRIAL_COLUMNS
 from robota_gui.storage.session_store import LOG_FILE
 
 ISSUE_COLUMNS = [
@@ -164,7 +165,8 @@ def test_named_pilot_session_is_skipped_with_a_reason(two_sessions, tmp_path):
 def test_gap_in_indices_blocks_the_export(two_sessions, tmp_path):
     log = two_sessions.folder("b") / LOG_FILE
     lines = log.read_text().splitlines(keepends=True)
-    log.write_text("".join(lines[:1] + lines[2:]))  # trial 2 vanished (hand edit)
+    assert lines[0].startswith('{"type":"header"')
+    log.write_text("".join(lines[:2] + lines[3:]))  # trial 2 vanished (hand edit)
     out = tmp_path / "x.csv"
     report = export_csv(two_sessions, None, out)
     assert not report.ok and not out.exists()
@@ -175,7 +177,9 @@ def test_gap_in_indices_blocks_the_export(two_sessions, tmp_path):
 def test_missing_required_field_blocks_the_export(two_sessions, tmp_path):
     log = two_sessions.folder("a") / LOG_FILE
     records = [json.loads(line) for line in log.read_text().splitlines()]
-    del records[0]["started_at"]
+    # trial 1 rewritten by hand as an object without its start time
+    records[1] = {"type": "trial", **dict(zip(LOG_TRIAL_COLUMNS, records[1], strict=True))}
+    del records[1]["started_at"]
     log.write_text("".join(json.dumps(r) + "\n" for r in records))
     report = export_csv(two_sessions, ["a"], tmp_path / "x.csv")
     assert not report.ok and not (tmp_path / "x.csv").exists()

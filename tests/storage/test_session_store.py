@@ -15,6 +15,7 @@ from robota_gui.storage import (
     new_session_id,
     sanitize_session_id,
 )
+from robota_gui.storage.records import LOG_TRIAL_COLUMNS
 from robota_gui.storage.session_store import LOG_FILE
 
 
@@ -315,12 +316,12 @@ def test_truncated_and_corrupt_log_lines(store, make_meta, add_trial):
     writer.close()
     log = store.folder("s1") / LOG_FILE
     lines = log.read_bytes().splitlines(keepends=True)
-    lines[1] = b'{"type":"trial","trial_index":2,\n'  # a damaged middle line
+    lines[2] = b'[2,"0a1b2c",\n'  # a damaged middle line (trial 2; line 1 is the header)
     log.write_bytes(b"".join(lines))
     session = store.load("s1")
     assert [t.trial_index for t in session.trials] == [1, 3, 4]
     text = " ".join(session.problems)
-    assert "line 2 is not a valid record" in text
+    assert "line 3 is not a valid record" in text
     assert "trial index 3 where 2 was expected" in text
 
 
@@ -331,12 +332,48 @@ def test_missing_fields_and_gaps_are_problems(store, make_meta, add_trial):
     writer.close()
     log = store.folder("s1") / LOG_FILE
     records = [json.loads(line) for line in log.read_text().splitlines()]
-    del records[0]["outcome"]
-    records[2]["trial_index"] = 7
+    assert records[0]["type"] == "header" and records[0]["trial_columns"][0] == "trial_index"
+    as_object = {"type": "trial", **dict(zip(LOG_TRIAL_COLUMNS, records[1], strict=True))}
+    del as_object["outcome"]
+    records[1] = as_object  # a hand-made object row without its outcome
+    records[2] = records[2][:-1]  # a row missing its last value
+    records[3][0] = 7
+    records.append({"type": "surprise"})
     log.write_text("".join(json.dumps(r) + "\n" for r in records))
     problems = " ".join(store.load("s1").problems)
-    assert "lacks required field(s) outcome" in problems
-    assert "trial index 7 where 3 was expected" in problems
+    assert "trial record #2 lacks required field(s) outcome" in problems
+    assert "trial row #3 has 13 values, expected 14" in problems
+    assert "trial index 7 where 1 was expected" in problems
+    assert "unknown type 'surprise'" in problems
+
+
+def test_a_header_with_other_columns_is_followed(store, make_meta, add_trial):
+    writer = store.create(make_meta("s1"))
+    writer.close()
+    log = store.folder("s1") / LOG_FILE
+    columns = [*reversed(LOG_TRIAL_COLUMNS), "added_later"]
+    header = {"type": "header", "schema_version": 1, "trial_columns": columns}
+    row = dict(
+        trial_index=1,
+        trial_uid="u1",
+        started_at="2026-12-13T05:00:00.000Z",
+        ended_at="2026-12-13T05:00:01.000Z",
+        speed=0.5,
+        delay_ms=300.0,
+        theta1_deg=1.0,
+        theta2_deg=2.0,
+        outcome="hit",
+        outcome_source="sensor",
+        fitness=None,
+        reason="",
+        samples_file="",
+        extra={},
+        added_later=42,
+    )
+    log.write_text(json.dumps(header) + "\n" + json.dumps([row[c] for c in columns]) + "\n")
+    session = store.load("s1")
+    assert session.problems == ()
+    assert session.trials[0].trial_uid == "u1" and session.trials[0].speed == 0.5
 
 
 def test_foreign_files_are_warned_about_and_ignored(store, make_meta, add_trial):

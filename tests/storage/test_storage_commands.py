@@ -61,7 +61,7 @@ def test_sessions_show(filled, capsys):
 def test_sessions_show_reports_problems_and_bad_ids(filled, capsys):
     log = filled.folder("h1") / LOG_FILE
     lines = log.read_text().splitlines(keepends=True)
-    log.write_text("".join(lines[1:]))
+    log.write_text("".join(lines[:1] + lines[2:]))  # trial 1 removed by hand
     assert main(["--sessions", str(filled.root), "sessions", "show", "h1"]) == 1
     assert "PROBLEM   trial index 2 where 1 was expected" in capsys.readouterr().out
     assert main(["--sessions", str(filled.root), "sessions", "show", "../h1"]) == 1
