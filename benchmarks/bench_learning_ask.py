@@ -19,7 +19,7 @@ from robota_gui.learning import FitnessGaussian, MultiDonut
 TARGET_P50_MS_2D_K1000 = 1.0
 
 
-def build(dims: int, n_holes: int, seed: int = 0) -> MultiDonut:
+def build(dims: int, n_holes: int, seed: int = 0, near: bool = False) -> MultiDonut:
     mean = np.array([298.04, 0.91, 0.0, 0.0][:dims])
     sd = np.array([325.43, 0.08, 0.1, 0.1][:dims])
     fg = FitnessGaussian.from_mean_sd(mean, sd)
@@ -31,7 +31,13 @@ def build(dims: int, n_holes: int, seed: int = 0) -> MultiDonut:
         md.tell(mean + 0.3 * sd * rng.standard_normal(dims), True)
     told = 0
     while told < n_holes:
-        x = lo + rng.random(dims) * (hi - lo)
+        if near:
+            # Where a learner searches: around the success region, 1-3 SD out.
+            x = mean + sd * rng.standard_normal(dims) * 2.0
+            if np.any(x < lo) or np.any(x > hi):
+                continue
+        else:
+            x = lo + rng.random(dims) * (hi - lo)
         if not fg.is_success(x)[0]:
             md.tell(x, False)
             told += 1
@@ -43,15 +49,22 @@ def main() -> None:
     parser.add_argument("--asks", type=int, default=200)
     args = parser.parse_args()
     print(f"ask() latency over {args.asks} asks (after 3 warm-up asks)")
+    for near, label in ((False, "uniform random failures"), (True, "failures near the region")):
+        print(f"holes from {label}:")
+        run(args.asks, near)
+    print(f"target: p50 <= {TARGET_P50_MS_2D_K1000} ms at K=1000 in 2-D")
+
+
+def run(asks: int, near: bool) -> None:
     for dims in (1, 2, 4):
         for k in (10, 100, 1000, 10_000):
-            md = build(dims, k)
+            md = build(dims, k, near=near)
             for _ in range(3):
                 md.ask()
             times = []
             samplers: Counter[str] = Counter()
             rates = []
-            n = args.asks if k < 10_000 or dims < 4 else max(20, args.asks // 10)
+            n = asks if k < 10_000 or dims < 4 else max(20, asks // 10)
             for _ in range(n):
                 t0 = time.perf_counter()
                 md.ask()
@@ -64,7 +77,6 @@ def main() -> None:
                 f"  {dims}-D K={k:>6}: p50 {p50:8.3f} ms  p99 {p99:8.3f} ms  "
                 f"acceptance {np.mean(rates):.3g}  sampler: {used}"
             )
-    print(f"target: p50 <= {TARGET_P50_MS_2D_K1000} ms at K=1000 in 2-D")
 
 
 if __name__ == "__main__":

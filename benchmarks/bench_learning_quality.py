@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from robota_gui.learning import MultiDonut, MultiDonutOptions, measure1, table1_fitness
+from robota_gui.learning import MultiDonut, MultiDonutOptions, measure1, measure2, table1_fitness
 from robota_gui.learning.metrics import success_rate_after
 from robota_gui.learning.oracles import TABLE1_BOUNDS_1D, TABLE1_BOUNDS_2D
 
@@ -53,12 +53,14 @@ def run_random(dims: int, seed: int) -> np.ndarray:
 def summarise(name: str, runs: list[np.ndarray]) -> None:
     m1 = np.array([np.nan if (m := measure1(r)) is None else m for r in runs], dtype=float)
     after = np.array([success_rate_after(r, 10, 10) for r in runs])
+    m2 = np.array([measure2(r) for r in runs])
     q1, med, q3 = np.nanpercentile(m1, [25, 50, 75])
     print(
         f"  {name:<12} Measure 1 median {med:6.1f}  IQR [{q1:.1f}, {q3:.1f}]  "
         f"mean {np.nanmean(m1):6.1f}  never {int(np.isnan(m1).sum())}/{len(runs)}  "
         f"success after 10th (10 trials) {100 * np.nanmean(after):5.1f} %  "
-        f"runs >= 90 %: {100 * np.nanmean(after >= 0.9):5.1f} %"
+        f"runs >= 90 %: {100 * np.nanmean(after >= 0.9):5.1f} %  "
+        f"Measure 2 mean {100 * np.nanmean(m2):5.1f} %"
     )
 
 
