@@ -269,6 +269,12 @@ def scan_records(
                 continue
             elif kind == "header":
                 declared = rec.get("trial_columns")
+                version = rec.get("schema_version")
+                if isinstance(version, int) and version > SCHEMA_VERSION:
+                    problems.append(
+                        f"{LOG_FILE} has schema version {version}; this program reads up to "
+                        f"{SCHEMA_VERSION} (update robota-gui)"
+                    )
                 if not isinstance(declared, list) or not set(REQUIRED_TRIAL_FIELDS) <= set(
                     declared
                 ):

@@ -374,6 +374,9 @@ def test_a_header_with_other_columns_is_followed(store, make_meta, add_trial):
     session = store.load("s1")
     assert session.problems == ()
     assert session.trials[0].trial_uid == "u1" and session.trials[0].speed == 0.5
+    header["schema_version"] = 2
+    log.write_text(json.dumps(header) + "\n")
+    assert "schema version 2" in store.load("s1").problems[0]
 
 
 def test_foreign_files_are_warned_about_and_ignored(store, make_meta, add_trial):
