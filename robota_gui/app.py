@@ -16,6 +16,7 @@ from robota_gui.inputs.mapping import default_profile_dir
 from robota_gui.robot.connection import RobotConnection
 from robota_gui.robot.control_arbiter import ControlArbiter
 from robota_gui.storage import SessionStore
+from robota_gui.teleop import TeleopLoop, TeleopSettings
 
 
 @dataclass
@@ -30,11 +31,25 @@ class AppServices:
     joystick: PygameJoystick | None
     profiles: ProfileStore
     problems: list[str] = field(default_factory=list)  # start-up problems to show the operator
+    teleop: TeleopLoop | None = None  # the human-session control loop (runs while the app runs)
+    #: Where the window keeps its remembered settings (INI file); None keeps them in memory only
+    #: (tests), so a test never touches the operator's settings.
+    settings_path: Path | None = None
 
     def close(self) -> None:
+        if self.teleop is not None:
+            self.teleop.stop()
         if self.joystick is not None:
             self.joystick.stop()
         self.connection.disconnect()
+
+
+def teleop_settings(config: Config) -> TeleopSettings:
+    """The teleop loop's settings from the [teleop] configuration section."""
+    return TeleopSettings(
+        control_hz=float(config.teleop.control_hz),
+        input_timeout_ms=float(config.teleop.input_timeout_ms),
+    )
 
 
 def build_services(
@@ -42,6 +57,8 @@ def build_services(
     *,
     profile_dir: Path | None = None,
     use_joystick: bool = True,
+    settings_path: Path | None = None,
+    start_teleop: bool = True,
 ) -> AppServices:
     """Build the devices and the store (nothing connects yet: the window does that off the GUI
     thread). A joystick layer that cannot start is a problem in words, not a crash."""
@@ -69,15 +86,25 @@ def build_services(
         except Exception as exc:  # SDL missing or refusing: play on with the keyboard
             problems.append(f"Joysticks are unavailable ({exc}); the keyboard still works.")
             joystick = None
+    arbiter = ControlArbiter()
+    keyboard.start()
+    inputs = [joystick, keyboard] if joystick is not None else [keyboard]
+    teleop = TeleopLoop(connection, inputs, arbiter=arbiter, settings=teleop_settings(config))
+    if not (joystick is not None and joystick.devices()):
+        teleop.set_active_input(keyboard)
+    if start_teleop:
+        teleop.start()
     return AppServices(
         config=config,
         store=store,
         connection=connection,
-        arbiter=ControlArbiter(),
+        arbiter=arbiter,
         keyboard=keyboard,
         joystick=joystick,
         profiles=profiles,
         problems=problems,
+        teleop=teleop,
+        settings_path=settings_path,
     )
 
 
@@ -91,17 +118,26 @@ def effective_config(args: argparse.Namespace) -> Config:
 
 
 def run_gui(args: argparse.Namespace) -> int:
-    """Open the main window; returns the Qt exit code."""
+    """Open the main window, connecting to the configured robot (the built-in simulator unless
+    told otherwise); returns the Qt exit code."""
     config = effective_config(args)
 
     from PySide6.QtWidgets import QApplication
 
     from robota_gui.gui.main_window import MainWindow
+    from robota_gui.gui.settings_store import SettingsStore, default_settings_path
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("Robota Workbench")
     app.setOrganizationName("RobotaLab")
-    services = build_services(config)
+    settings_path = default_settings_path()
+    remembered = SettingsStore(settings_path)
+    # Remembered choices apply unless the command line names them.
+    if not getattr(args, "sessions", None) and remembered.sessions_folder:
+        config = replace(config, sessions=replace(config.sessions, root=remembered.sessions_folder))
+    if not getattr(args, "port", None) and remembered.last_port:
+        config = replace(config, robot=replace(config.robot, port=remembered.last_port))
+    services = build_services(config, settings_path=settings_path)
     try:
         window = MainWindow(services)
         window.show()

@@ -1,23 +1,217 @@
-"""The main window: device bar, STOP, and the Human session / Robot learns / Data tabs."""
+"""The main window: the device bar and the latched STOP on top, the Human session / Robot learns
+/ Data / Experiments tabs, and a status bar with the control-loop rate and latency.
+
+Tabs are built from `AppServices`; a tab whose module is not there yet is a placeholder. A tab
+may define `shutdown()`, called when the window closes.
+"""
 
 from __future__ import annotations
 
-from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QLabel, QMainWindow, QTabWidget
+import importlib
+
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtGui import QCloseEvent, QKeySequence, QShortcut
+from PySide6.QtWidgets import (
+    QApplication,
+    QHBoxLayout,
+    QLabel,
+    QMainWindow,
+    QMessageBox,
+    QTabWidget,
+    QVBoxLayout,
+    QWidget,
+)
 
 from robota_gui.app import AppServices
+from robota_gui.gui.device_bar import DeviceBar
+from robota_gui.gui.human_session_tab import HumanSessionTab
+from robota_gui.gui.keyboard_filter import KeyboardFilter
+from robota_gui.gui.robot_watcher import RobotWatcher
+from robota_gui.gui.settings_store import SettingsStore
+from robota_gui.gui.stop_control import StopControl
+from robota_gui.teleop import TeleopLoop
+
+#: Tabs written by other areas: (title, module, class). Each is built as cls(services).
+OTHER_TABS = (
+    ("Robot learns", "robota_gui.gui.learn_tab", "LearnTab"),
+    ("Data", "robota_gui.gui.data_tab", "DataTab"),
+    ("Experiments", "robota_gui.gui.experiments_tab", "ExperimentsTab"),
+)
+REFRESH_HZ = 30
+
+
+def build_tab(services: AppServices, title: str, module_name: str, class_name: str) -> QWidget:
+    """The tab, or a placeholder label while its module does not exist yet."""
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name != module_name:
+            raise
+        label = QLabel(f"{title}: not available in this build yet.")
+        label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        label.setObjectName(f"placeholder:{module_name}")
+        return label
+    return getattr(module, class_name)(services)
 
 
 class MainWindow(QMainWindow):
-    def __init__(self, services: AppServices) -> None:
+    def __init__(self, services: AppServices, *, connect_on_start: bool = True) -> None:
         super().__init__()
         self.services = services
+        if services.teleop is None:
+            services.teleop = TeleopLoop(
+                services.connection,
+                [services.keyboard] + ([services.joystick] if services.joystick else []),
+                arbiter=services.arbiter,
+            )
+            services.teleop.start()
+        self.teleop = services.teleop
+        self.settings = SettingsStore(services.settings_path)
+        self.watcher = RobotWatcher(services.connection)
         self.setWindowTitle("Robota Workbench")
-        self.resize(1280, 800)
+        self.resize(1320, 860)
+
+        self.device_bar = DeviceBar(services, self.watcher, self.settings)
+        self.stop_control = StopControl(self.teleop)
+        top = QHBoxLayout()
+        top.setContentsMargins(6, 6, 6, 0)
+        top.addWidget(self.device_bar, 1)
+        top.addWidget(self.stop_control)
+
         self.tabs = QTabWidget()
-        for title in ("Human session", "Robot learns", "Data", "Experiments"):
-            label = QLabel(f"{title}: coming soon")
-            label.setAlignment(Qt.AlignmentFlag.AlignCenter)
-            self.tabs.addTab(label, title)
-        self.setCentralWidget(self.tabs)
-        self.statusBar().showMessage("Ready")
+        self.human_tab = HumanSessionTab(services, self.settings)
+        self.tabs.addTab(self.human_tab, "Human session")
+        for title, module_name, class_name in OTHER_TABS:
+            self.tabs.addTab(build_tab(services, title, module_name, class_name), title)
+        central = QWidget()
+        layout = QVBoxLayout(central)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.addLayout(top)
+        layout.addWidget(self.tabs, 1)
+        self.setCentralWidget(central)
+
+        self.loop_label = QLabel("loop – Hz")
+        self.latency_label = QLabel("latency –")
+        self.owner_label = QLabel("")
+        status = self.statusBar()
+        status.addPermanentWidget(self.owner_label)
+        status.addPermanentWidget(self.loop_label)
+        status.addPermanentWidget(self.latency_label)
+        if services.problems:
+            status.showMessage(" ".join(services.problems))
+
+        # The keyboard feeds the teleop loop from every widget of the app; Esc is the STOP.
+        self.keyboard_filter = KeyboardFilter(services.keyboard, self)
+        app = QApplication.instance()
+        self.keyboard_filter.install(app if app is not None else self)
+        # While a text field has focus the filter lets Esc through; the STOP must still work.
+        self.stop_shortcut = QShortcut(QKeySequence(Qt.Key.Key_Escape), self)
+        self.stop_shortcut.setContext(Qt.ShortcutContext.ApplicationShortcut)
+        self.stop_shortcut.activated.connect(lambda: self.stop_control.press("Esc key"))
+
+        geometry = self.settings.geometry()
+        if geometry is not None:
+            self.restoreGeometry(geometry)
+        state = self.settings.window_state()
+        if state is not None:
+            self.restoreState(state)
+        splitter = self.settings.get("window/human_splitter")
+        if splitter is not None:
+            self.human_tab.splitter.restoreState(splitter)
+        self.tabs.setCurrentIndex(self.settings.int_value("window/tab", 0))
+
+        self.timer = QTimer(self)
+        self.timer.setInterval(int(1000 / REFRESH_HZ))
+        self.timer.timeout.connect(self.refresh)
+        self.timer.start()
+        self.resume_box: QMessageBox | None = None
+        self._is_closed = False
+        if connect_on_start:
+            self.device_bar.connect_robot(services.connection.port)
+        QTimer.singleShot(0, self.offer_resume)
+
+    # ----- start-up
+
+    def offer_resume(self) -> QMessageBox | None:
+        """Offer the newest unclosed human session for resume (a crash or a kill left it
+        open). Non-modal: the operator may ignore it."""
+        options = self.human_tab.resumable()
+        if not options or self._is_closed:
+            return None
+        newest = max(options, key=lambda s: s.created_at)
+        box = QMessageBox(self)
+        box.setIcon(QMessageBox.Icon.Question)
+        box.setWindowTitle("Resume session?")
+        box.setText(
+            f"Session {newest.session_id} (volunteer {newest.subject_id or '?'}) was not "
+            f"closed. It holds {newest.n_trials} saved trial(s). Resume it?"
+        )
+        if len(options) > 1:
+            box.setInformativeText(
+                f"{len(options) - 1} other unclosed session(s) are listed under Resume…."
+            )
+        resume = box.addButton("Resume", QMessageBox.ButtonRole.AcceptRole)
+        later = box.addButton("Not now", QMessageBox.ButtonRole.RejectRole)
+        box.setDefaultButton(resume)
+        box.setProperty("session_id", newest.session_id)
+
+        def on_click(button) -> None:
+            if button is resume:
+                self.human_tab.resume_session(newest.session_id)
+            self.resume_box = None
+
+        box.buttonClicked.connect(on_click)
+        del later
+        self.resume_box = box
+        box.open()
+        return box
+
+    # ----- the timer
+
+    def refresh(self) -> None:
+        snap = self.teleop.snapshot()
+        link = self.watcher.snapshot()
+        self.device_bar.refresh(link, snap)
+        self.stop_control.refresh(snap)
+        if self.tabs.currentWidget() is self.human_tab or self.human_tab.writer is not None:
+            self.human_tab.refresh(snap)
+        self.loop_label.setText(f"control loop {snap.loop_hz:.0f} Hz")
+        p99 = snap.command_latency_p99_ms
+        self.latency_label.setText(
+            f"input→robot p99 {p99:.1f} ms" if p99 is not None else "input→robot –"
+        )
+        owner = snap.owner
+        self.owner_label.setText(f"driving: {owner}" if owner else "driving: nobody")
+        if self.stop_control.last_reset_error:
+            self.statusBar().showMessage(
+                f"STOP not reset: {self.stop_control.last_reset_error}", 8000
+            )
+            self.stop_control.last_reset_error = ""
+
+    # ----- closing
+
+    def closeEvent(self, event: QCloseEvent) -> None:  # Qt override
+        if not self._is_closed:
+            self.shutdown()
+        super().closeEvent(event)
+
+    def shutdown(self) -> None:
+        """Save layout, let every tab finish, stop watching (idempotent)."""
+        if self._is_closed:
+            return
+        self._is_closed = True
+        self.timer.stop()
+        self.settings.save_layout(self.saveGeometry(), self.saveState())
+        self.settings.set("window/human_splitter", self.human_tab.splitter.saveState())
+        self.settings.set("window/tab", self.tabs.currentIndex())
+        self.settings.sync()
+        for i in range(self.tabs.count()):
+            tab = self.tabs.widget(i)
+            stop = getattr(tab, "shutdown", None)
+            if callable(stop):
+                try:
+                    stop()
+                except Exception as exc:  # one tab's failure must not keep data of others
+                    print(f"robota-gui: {self.tabs.tabText(i)} shutdown failed: {exc!r}")
+        self.keyboard_filter.uninstall()
+        self.watcher.close()

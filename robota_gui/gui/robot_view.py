@@ -28,6 +28,7 @@ class RobotView(QWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self._state: RobotState | None = None
+        self._aim: tuple[float, float] | None = None
         self._trail: list[tuple[float, float]] = []
         self.setMinimumSize(320, 200)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
@@ -46,6 +47,28 @@ class RobotView(QWidget):
             self._trail.clear()
         self._state = state
         self.update()
+
+    @property
+    def aim(self) -> tuple[float, float] | None:
+        return self._aim
+
+    def set_aim(self, aim_deg: tuple[float, float] | None) -> None:
+        """Where the stick points (θ1, θ2 in degrees): a dashed ghost arm; None hides it."""
+        if aim_deg is not None:
+            aim_deg = (round(aim_deg[0], 1), round(aim_deg[1], 1))
+        if aim_deg != self._aim:
+            self._aim = aim_deg
+            self.update()
+
+    def _arm_points(
+        self, theta1_deg: float, theta2_deg: float
+    ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+        t1 = math.radians(theta1_deg + 105.0)
+        t2 = math.radians(theta2_deg)
+        sh = _SHOULDER
+        el = (sh[0] - _LINK1_M * math.sin(t1), sh[1] - _LINK1_M * math.cos(t1))
+        hand = (el[0] - _LINK2_M * math.sin(t1 + t2), el[1] - _LINK2_M * math.cos(t1 + t2))
+        return sh, el, hand
 
     def _to_px(self, x: float, y: float) -> QPointF:
         w, h = self.width(), self.height()
@@ -81,11 +104,19 @@ class RobotView(QWidget):
         p.drawLine(self._to_px(*a0), self._to_px(*a1))
         # Striking arm: at theta1 = -105 deg the upper arm hangs down; raising theta1 swings it
         # towards the ball's path, reaching it at the hitting pose (theta1 ~ 0, theta2 ~ 21).
-        t1 = math.radians((st.theta1_deg if st else -105.0) + 105.0)
-        t2 = math.radians(st.theta2_deg if st else 0.0)
-        sh = _SHOULDER
-        el = (sh[0] - _LINK1_M * math.sin(t1), sh[1] - _LINK1_M * math.cos(t1))
-        hand = (el[0] - _LINK2_M * math.sin(t1 + t2), el[1] - _LINK2_M * math.cos(t1 + t2))
+        if self._aim is not None:
+            gsh, gel, ghand = self._arm_points(*self._aim)
+            ghost = QPen(QColor("#7e57c2"), 3, Qt.PenStyle.DashLine)
+            ghost.setCapStyle(Qt.PenCapStyle.RoundCap)
+            p.setPen(ghost)
+            p.setBrush(Qt.BrushStyle.NoBrush)
+            gpath = QPainterPath(self._to_px(*gsh))
+            gpath.lineTo(self._to_px(*gel))
+            gpath.lineTo(self._to_px(*ghand))
+            p.drawPath(gpath)
+        sh, el, hand = self._arm_points(
+            st.theta1_deg if st else -105.0, st.theta2_deg if st else 0.0
+        )
         striking = st is not None and st.strike_arm == "striking"
         p.setPen(_round_pen(QColor("#1565c0") if striking else ink, 6))
         p.setBrush(Qt.BrushStyle.NoBrush)

@@ -356,6 +356,15 @@ class TeleopLoop:
         """Take motion from `source` (added to the polled sources if new)."""
         self._requests.put(("set_input", (source,)))
 
+    @property
+    def active_input(self) -> InputSource:
+        """The source motion comes from now."""
+        return self._active
+
+    @property
+    def inputs(self) -> tuple[InputSource, ...]:
+        return tuple(self._inputs)
+
     def set_settings(self, settings: TeleopSettings) -> None:
         self._requests.put(("settings", (settings,)))
 

@@ -1,0 +1,287 @@
+"""The device bar across the top of the window: the robot (port picker, connect, state light,
+round-trip time, telemetry rate, errors in words) and the joystick (device picker, state, input
+age, mapping editor). It pulls state on the window's timer; connecting runs off the GUI thread.
+"""
+
+from __future__ import annotations
+
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (
+    QFrame,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QSizePolicy,
+    QToolButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from robota_gui.app import AppServices
+from robota_gui.gui.guarded_fields import GuardedComboBox
+from robota_gui.gui.robot_watcher import LinkSnapshot, RobotWatcher
+from robota_gui.gui.settings_store import SettingsStore
+from robota_gui.robot.ports import SIMULATOR_PORT, PortInfo
+from robota_gui.teleop import TeleopSnapshot
+
+_LIGHT_COLOURS = {"green": "#2e7d32", "amber": "#f9a825", "red": "#c62828", "grey": "#9e9e9e"}
+_KEYBOARD = "__keyboard__"
+
+
+def port_label(p: PortInfo) -> str:
+    """One line for the port picker: device, description and VID:PID."""
+    if p.is_simulator:
+        return "Built-in simulator (no hardware needed)"
+    parts = [p.device]
+    if p.description:
+        parts.append(f"– {p.description}")
+    if p.vid_pid:
+        parts.append(f"[{p.vid_pid}]")
+    return " ".join(parts)
+
+
+def _light(colour: str) -> str:
+    return (
+        f"background: {_LIGHT_COLOURS[colour]}; border-radius: 8px; min-width: 16px;"
+        " max-width: 16px; min-height: 16px; max-height: 16px;"
+    )
+
+
+class DeviceBar(QFrame):
+    def __init__(
+        self,
+        services: AppServices,
+        watcher: RobotWatcher,
+        settings: SettingsStore,
+        parent: QWidget | None = None,
+    ) -> None:
+        super().__init__(parent)
+        self.services = services
+        self.watcher = watcher
+        self.settings = settings
+        self.is_keyboard_chosen = False  # the operator picked the keyboard over a pad
+        self.setFrameShape(QFrame.Shape.StyledPanel)
+        self.setObjectName("deviceBar")
+        self.setStyleSheet("QFrame#deviceBar { background: #eef1f6; }")
+
+        # --- robot
+        self.port_combo = GuardedComboBox()
+        self.port_combo.setEditable(True)  # a pyserial URL (socket://host:port) can be typed
+        self.port_combo.setMinimumWidth(280)
+        self.port_combo.setToolTip("Robot port: the built-in simulator, a serial port, or a URL")
+        self.refresh_button = QToolButton()
+        self.refresh_button.setText("⟳")
+        self.refresh_button.setToolTip("Look for serial ports again")
+        self.refresh_button.clicked.connect(self._on_refresh_ports)
+        self.connect_button = QPushButton("Connect")
+        self.connect_button.clicked.connect(self._on_connect_clicked)
+        self.robot_light = QLabel()
+        self.robot_light.setStyleSheet(_light("grey"))
+        self.robot_words = QLabel("Disconnected")
+        self.robot_words.setMinimumWidth(220)
+        self.rtt_label = QLabel("RTT –")
+        self.hz_label = QLabel("TEL – Hz")
+        self.robot_error = QLabel("")
+        self.robot_error.setStyleSheet("color: #b71c1c;")
+        self.robot_error.setWordWrap(True)
+
+        # --- joystick
+        self.input_combo = GuardedComboBox()
+        self.input_combo.setMinimumWidth(200)
+        self.input_combo.setToolTip("Which device steers the arm")
+        self.input_combo.activated.connect(self._on_input_chosen)
+        self.input_light = QLabel()
+        self.input_light.setStyleSheet(_light("grey"))
+        self.input_words = QLabel("")
+        self.input_words.setMinimumWidth(200)
+        self.age_label = QLabel("age –")
+        self.mapping_button = QPushButton("Mapping…")
+        self.mapping_button.setToolTip("Bind axes and buttons, see them live")
+        self.mapping_button.clicked.connect(self._on_mapping)
+        self.mapping_button.setEnabled(services.joystick is not None)
+
+        robot_row = QHBoxLayout()
+        robot_row.addWidget(QLabel("<b>Robot</b>"))
+        robot_row.addWidget(self.port_combo, 1)
+        robot_row.addWidget(self.refresh_button)
+        robot_row.addWidget(self.connect_button)
+        robot_row.addWidget(self.robot_light)
+        robot_row.addWidget(self.robot_words)
+        robot_row.addWidget(self.rtt_label)
+        robot_row.addWidget(self.hz_label)
+        input_row = QHBoxLayout()
+        input_row.addWidget(QLabel("<b>Input</b>"))
+        input_row.addWidget(self.input_combo, 1)
+        input_row.addWidget(self.mapping_button)
+        input_row.addWidget(self.input_light)
+        input_row.addWidget(self.input_words)
+        input_row.addWidget(self.age_label)
+        rows = QVBoxLayout()
+        rows.setContentsMargins(0, 0, 0, 0)
+        rows.addLayout(robot_row)
+        rows.addLayout(input_row)
+        rows.addWidget(self.robot_error)
+        self.setLayout(rows)
+        self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Maximum)
+        self._ports: tuple[PortInfo, ...] = ()
+        self._device_key: tuple = ()
+        self._last_phase = ""
+        self._set_ports((PortInfo(SIMULATOR_PORT, "Built-in simulated Robota", is_simulator=True),))
+        self._select_port(services.connection.port)
+        self._on_refresh_ports()
+        self._mapping_dialog = None
+
+    # ----- robot
+
+    def chosen_port(self) -> str:
+        data = self.port_combo.currentData()
+        text = self.port_combo.currentText().strip()
+        index = self.port_combo.currentIndex()
+        if data and index >= 0 and self.port_combo.itemText(index) == text:
+            return str(data)
+        return text or SIMULATOR_PORT
+
+    def connect_robot(self, port: str | None = None) -> None:
+        port = port or self.chosen_port()
+        self.settings.last_port = port
+        self.watcher.connect(port)
+
+    def _on_connect_clicked(self) -> None:
+        if self.watcher.snapshot().phase in ("connected", "lost", "connecting"):
+            self.watcher.disconnect()
+        else:
+            self.connect_robot()
+
+    def _on_refresh_ports(self) -> None:
+        self.watcher.refresh_ports()
+
+    def _set_ports(self, ports: tuple[PortInfo, ...]) -> None:
+        current = self.chosen_port() if self.port_combo.count() else self.services.connection.port
+        self._ports = ports
+        self.port_combo.blockSignals(True)
+        self.port_combo.clear()
+        for p in ports:
+            self.port_combo.addItem(port_label(p), p.device)
+            tip = f"{p.device}\n{p.description}\n{p.manufacturer}".strip()
+            if p.vid_pid:
+                tip += f"\nVID:PID {p.vid_pid}"
+            if p.serial_number:
+                tip += f"\nserial {p.serial_number}"
+            self.port_combo.setItemData(
+                self.port_combo.count() - 1, tip, Qt.ItemDataRole.ToolTipRole
+            )
+        self.port_combo.blockSignals(False)
+        self._select_port(current)
+
+    def _select_port(self, port: str) -> None:
+        index = self.port_combo.findData(port)
+        if index >= 0:
+            self.port_combo.setCurrentIndex(index)
+        else:
+            self.port_combo.setEditText(port)
+
+    # ----- inputs
+
+    def _on_input_chosen(self, index: int) -> None:
+        teleop = self.services.teleop
+        if teleop is None:
+            return
+        key = self.input_combo.itemData(index)
+        if key == _KEYBOARD:
+            self.is_keyboard_chosen = True
+            teleop.set_active_input(self.services.keyboard)
+            return
+        self.is_keyboard_chosen = False
+        js = self.services.joystick
+        if js is not None:
+            try:
+                js.select_device(str(key))
+            except Exception as exc:  # SDL thread gone: say so, keep the keyboard
+                self.robot_error.setText(f"Could not select the joystick: {exc}")
+                return
+            self.settings.joystick_guid = str(key)
+            teleop.set_active_input(js)
+
+    def _refresh_devices(self) -> None:
+        js = self.services.joystick
+        devices = js.devices() if js is not None else ()
+        key = tuple((d.guid, d.instance_id, d.is_active) for d in devices)
+        if key == self._device_key and self.input_combo.count():
+            return
+        self._device_key = key
+        self.input_combo.blockSignals(True)
+        self.input_combo.clear()
+        for d in devices:
+            self.input_combo.addItem(f"🎮 {d.name}", d.guid)
+        self.input_combo.addItem("⌨ Keyboard (arrows steer, W/S speed, Space launch)", _KEYBOARD)
+        self.input_combo.blockSignals(False)
+
+    def _auto_select_input(self, snap: TeleopSnapshot | None) -> None:
+        """A pad wins over the keyboard unless the operator chose the keyboard; never switch
+        during a trial."""
+        teleop, js = self.services.teleop, self.services.joystick
+        if teleop is None or (snap is not None and snap.is_mid_trial):
+            return
+        has_pad = js is not None and any(d.is_active for d in js.devices())
+        active = teleop.active_input
+        if has_pad and not self.is_keyboard_chosen and active is not js:
+            teleop.set_active_input(js)
+        elif not has_pad and active is js:
+            teleop.set_active_input(self.services.keyboard)
+
+    def _current_input_key(self) -> str:
+        teleop, js = self.services.teleop, self.services.joystick
+        if teleop is None or teleop.active_input is not js or js is None:
+            return _KEYBOARD
+        active = next((d for d in js.devices() if d.is_active), None)
+        return active.guid if active is not None else _KEYBOARD
+
+    def _on_mapping(self) -> None:
+        js = self.services.joystick
+        if js is None:
+            return
+        from robota_gui.gui.mapping_editor import MappingEditor
+
+        if self._mapping_dialog is None:
+            self._mapping_dialog = MappingEditor(js, self)
+        self._mapping_dialog.show()
+        self._mapping_dialog.raise_()
+
+    # ----- the timer
+
+    def refresh(self, link: LinkSnapshot, snap: TeleopSnapshot | None) -> None:
+        ports = self.watcher.ports
+        if ports and ports != self._ports:
+            self._set_ports(ports)
+        self.robot_light.setStyleSheet(_light(link.light))
+        self.robot_words.setText(link.words)
+        self.rtt_label.setText(
+            f"RTT {link.round_trip_ms:.1f} ms" if link.round_trip_ms is not None else "RTT –"
+        )
+        self.hz_label.setText(f"TEL {link.telemetry_hz:.0f} Hz")
+        self.robot_error.setText(link.error)
+        self.robot_error.setVisible(bool(link.error))
+        busy = link.phase == "connecting"
+        self.connect_button.setEnabled(not busy)
+        self.connect_button.setText(
+            "Disconnect" if link.phase in ("connected", "lost") else "Connect"
+        )
+        self.port_combo.setEnabled(link.phase in ("disconnected", "failed"))
+        self.refresh_button.setEnabled(link.phase in ("disconnected", "failed"))
+        if link.phase != self._last_phase:
+            self._last_phase = link.phase
+            if link.phase == "connected":
+                self._select_port(link.port)
+        self._refresh_devices()
+        self._auto_select_input(snap)
+        index = self.input_combo.findData(self._current_input_key())
+        if index >= 0 and index != self.input_combo.currentIndex():
+            self.input_combo.setCurrentIndex(index)
+        if snap is not None:
+            ok = snap.is_input_ok
+            self.input_light.setStyleSheet(_light("green" if ok else "red"))
+            self.input_words.setText(
+                snap.input_name + (": ready" if ok else f": {snap.input_reason}")
+            )
+            age = snap.input_age_ms
+            self.age_label.setText(f"age {age:.0f} ms" if age < 1e5 else "age –")

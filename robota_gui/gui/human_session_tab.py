@@ -1,0 +1,535 @@
+"""The "Human session" tab: start, resume or end a volunteer's session; the live robot drawing,
+the colour bar, the trial state with its countdown, Hit/Miss labels and overrides, the trial
+table, discard / re-record, and the session's v against ΔT scatter (Fig 4 style).
+
+The teleop loop does the work on its own thread; this tab only sends requests and pulls
+`TeleopSnapshot`s on the window's timer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, replace
+from datetime import UTC, datetime
+
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (
+    QDialog,
+    QFrame,
+    QGridLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QMessageBox,
+    QPushButton,
+    QSizePolicy,
+    QSplitter,
+    QVBoxLayout,
+    QWidget,
+)
+
+import robota_gui
+from robota_gui.app import AppServices
+from robota_gui.gui.robot_view import RobotView
+from robota_gui.gui.session_dialogs import NewSessionDialog, NewSessionRequest, ReasonDialog
+from robota_gui.gui.settings_store import SettingsStore
+from robota_gui.gui.speed_bar import SpeedBar, speed_colour
+from robota_gui.gui.trial_table import SessionScatter, TrialTable
+from robota_gui.storage import SessionMeta, SessionWriter, StorageError, sanitize_session_id
+from robota_gui.teleop import TELEOP_OWNER, TeleopSnapshot
+
+_STATE_WORDS = {
+    "idle": ("No session", "#607d8b"),
+    "armed": ("READY – launch!", "#2e7d32"),
+    "launched": ("BALL IN FLIGHT", "#ef6c00"),
+    "striking": ("STRIKING", "#1565c0"),
+    "outcome": ("OUTCOME", "#6a1b9a"),
+    "reset": ("RESETTING", "#546e7a"),
+}
+
+
+class HumanSessionTab(QWidget):
+    """Built from `AppServices`; `refresh(snapshot)` is called by the window's timer."""
+
+    def __init__(
+        self,
+        services: AppServices,
+        settings: SettingsStore | None = None,
+        parent: QWidget | None = None,
+    ) -> None:
+        super().__init__(parent)
+        if services.teleop is None:
+            raise ValueError("the Human session tab needs services.teleop")
+        self.services = services
+        self.teleop = services.teleop
+        self.settings = settings or SettingsStore(None)
+        self.writer: SessionWriter | None = None
+        self.last_problem = ""
+        self._build()
+        self._last_state = ""
+
+    # ----- layout
+
+    def _build(self) -> None:
+        # Session box
+        self.session_label = QLabel("No session. Start one for a volunteer, or practise.")
+        self.session_label.setWordWrap(True)
+        self.progress_label = QLabel("")
+        self.progress_label.setStyleSheet("font-size: 15px; font-weight: bold;")
+        self.new_button = QPushButton("New session…")
+        self.new_button.clicked.connect(self._on_new)
+        self.resume_button = QPushButton("Resume…")
+        self.resume_button.clicked.connect(self._on_resume)
+        self.practice_button = QPushButton("Practice (not saved)")
+        self.practice_button.clicked.connect(self.start_practice)
+        self.end_button = QPushButton("End session")
+        self.end_button.clicked.connect(lambda: self.end_session(confirm=True))
+        for b in (self.new_button, self.resume_button, self.practice_button, self.end_button):
+            b.setFocusPolicy(Qt.FocusPolicy.NoFocus)  # Space is the launch key, not a click
+        session_box = QGroupBox("Session")
+        sl = QHBoxLayout(session_box)
+        sl.addWidget(self.session_label, 1)
+        sl.addWidget(self.progress_label)
+        sl.addWidget(self.new_button)
+        sl.addWidget(self.resume_button)
+        sl.addWidget(self.practice_button)
+        sl.addWidget(self.end_button)
+
+        # Robot drawing and colour bar
+        self.robot_view = RobotView()
+        self.speed_bar = SpeedBar()
+        self.speed_bar.setMinimumWidth(64)
+
+        # Trial state panel
+        self.state_label = QLabel("No session")
+        self.state_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.state_label.setMinimumHeight(48)
+        self.state_label.setStyleSheet(self._state_style("#607d8b"))
+        self.message_label = QLabel("")
+        self.message_label.setWordWrap(True)
+        self.message_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.message_label.setStyleSheet("font-size: 14px;")
+        self.countdown_label = QLabel("")
+        self.countdown_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.countdown_label.setStyleSheet("font-size: 26px; font-weight: bold; color: #37474f;")
+        self.speed_label = QLabel("")
+        self.speed_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.aim_label = QLabel("")
+        self.aim_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.hit_button = QPushButton("Hit (H)")
+        self.hit_button.setStyleSheet("background: #1e63c6; color: white; font-weight: bold;")
+        self.hit_button.clicked.connect(lambda: self._on_label("hit"))
+        self.miss_button = QPushButton("Miss (M)")
+        self.miss_button.setStyleSheet("background: #d32f2f; color: white; font-weight: bold;")
+        self.miss_button.clicked.connect(lambda: self._on_label("miss"))
+        self.accept_button = QPushButton("Save now")
+        self.accept_button.clicked.connect(self.teleop.accept_outcome)
+        for b in (self.hit_button, self.miss_button, self.accept_button):
+            b.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+            b.setMinimumHeight(36)
+        state_box = QGroupBox("Trial")
+        grid = QGridLayout(state_box)
+        grid.addWidget(self.state_label, 0, 0, 1, 3)
+        grid.addWidget(self.countdown_label, 1, 0, 1, 3)
+        grid.addWidget(self.message_label, 2, 0, 1, 3)
+        grid.addWidget(self.speed_label, 3, 0, 1, 3)
+        grid.addWidget(self.aim_label, 4, 0, 1, 3)
+        grid.addWidget(self.hit_button, 5, 0)
+        grid.addWidget(self.miss_button, 5, 1)
+        grid.addWidget(self.accept_button, 5, 2)
+        grid.setRowStretch(6, 1)
+        state_box.setMinimumWidth(300)
+        state_box.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Expanding)
+
+        live = QHBoxLayout()
+        live.addWidget(self.robot_view, 3)
+        live.addWidget(self.speed_bar)
+        live.addWidget(state_box, 1)
+        live_frame = QFrame()
+        live_frame.setLayout(live)
+
+        # Table and scatter
+        self.table = TrialTable()
+        self.discard_button = QPushButton("Discard selected…")
+        self.discard_button.clicked.connect(self._on_discard)
+        self.rerecord_button = QPushButton("Re-record last…")
+        self.rerecord_button.setToolTip(
+            "Discard the last trial (with a reason) and play it again; the row is kept"
+        )
+        self.rerecord_button.clicked.connect(self._on_rerecord)
+        for b in (self.discard_button, self.rerecord_button):
+            b.setFocusPolicy(Qt.FocusPolicy.NoFocus)
+        table_box = QWidget()
+        tl = QVBoxLayout(table_box)
+        tl.setContentsMargins(0, 0, 0, 0)
+        tl.addWidget(self.table, 1)
+        buttons = QHBoxLayout()
+        buttons.addWidget(self.discard_button)
+        buttons.addWidget(self.rerecord_button)
+        buttons.addStretch(1)
+        tl.addLayout(buttons)
+        self.scatter = SessionScatter()
+        bottom = QSplitter(Qt.Orientation.Horizontal)
+        bottom.addWidget(table_box)
+        bottom.addWidget(self.scatter)
+        bottom.setStretchFactor(0, 3)
+        bottom.setStretchFactor(1, 2)
+        self.splitter = QSplitter(Qt.Orientation.Vertical)
+        self.splitter.addWidget(live_frame)
+        self.splitter.addWidget(bottom)
+        self.splitter.setStretchFactor(0, 3)
+        self.splitter.setStretchFactor(1, 2)
+        self.splitter.setObjectName("humanSplitter")
+
+        self.problem_label = QLabel("")
+        self.problem_label.setStyleSheet("color: #b71c1c; font-weight: bold;")
+        self.problem_label.setWordWrap(True)
+        self.problem_label.setVisible(False)
+        layout = QVBoxLayout(self)
+        layout.addWidget(session_box)
+        layout.addWidget(self.problem_label)
+        layout.addWidget(self.splitter, 1)
+
+    @staticmethod
+    def _state_style(colour: str) -> str:
+        return (
+            f"background: {colour}; color: white; font-size: 22px; font-weight: bold;"
+            " border-radius: 8px; padding: 6px;"
+        )
+
+    def _show_problem(self, text: str) -> None:
+        self.last_problem = text
+        self.problem_label.setText(text)
+        self.problem_label.setVisible(bool(text))
+
+    # ----- sessions
+
+    def _unique_session_id(self, subject: str) -> str:
+        day = datetime.now(UTC).strftime("%Y-%m-%d")
+        base = sanitize_session_id(f"{day}-{subject}-human")
+        store = self.services.store
+        candidate, n = base, 1
+        while store.exists(candidate):
+            n += 1
+            candidate = f"{base}-{n}"
+        return candidate
+
+    def _robot_identity(self) -> dict:
+        robot = self.services.connection.robot
+        identity = robot.identity if robot is not None else None
+        return asdict(identity) if identity is not None else {}
+
+    def _check_can_start(self) -> bool:
+        owner = self.services.arbiter.owner
+        if owner is not None and owner != TELEOP_OWNER:
+            self._show_problem(f"The robot is being driven by {owner}; stop it there first.")
+            return False
+        if self.writer is not None or self.teleop.snapshot().is_session_active:
+            self._show_problem("A session is running; end it first.")
+            return False
+        return True
+
+    def _apply_play_options(self, speed_mode: str, trigger: str, review_s: float) -> None:
+        self.teleop.set_settings(
+            replace(
+                self.teleop.settings,
+                speed_mode=speed_mode,
+                strike_trigger=trigger,
+                review_ms=review_s * 1000.0,
+            )
+        )
+
+    def start_new_session(self, request: NewSessionRequest) -> SessionWriter | None:
+        """Create the session on disk and arm its first trial; None (and a problem shown) when
+        it cannot start."""
+        if not self._check_can_start():
+            return None
+        try:
+            meta = SessionMeta(
+                session_id=self._unique_session_id(request.subject_id),
+                kind="human",
+                operator=request.operator,
+                subject_id=request.subject_id,
+                pilot=request.is_pilot,
+                notes=request.notes,
+                app_version=robota_gui.__version__,
+                robot=self._robot_identity(),
+                config=self.services.config.as_dict(),
+                extra={
+                    "quota": request.quota,
+                    "speed_mode": request.speed_mode,
+                    "strike_trigger": request.strike_trigger,
+                    "review_s": request.review_s,
+                    "control_hz": self.teleop.settings.control_hz,
+                },
+            )
+            writer = self.services.store.create(meta)
+        except StorageError as exc:
+            self._show_problem(f"The session could not be created: {exc}")
+            return None
+        self._apply_play_options(request.speed_mode, request.strike_trigger, request.review_s)
+        try:
+            self.teleop.start_session(writer, request.quota)
+        except Exception as exc:  # the arbiter refused (a race with the learner)
+            writer.release()
+            self._show_problem(str(exc))
+            return None
+        self.writer = writer
+        self.settings.operator = request.operator
+        self._show_problem("")
+        return writer
+
+    def resume_session(self, session_id: str) -> SessionWriter | None:
+        """Reopen an unclosed session (recovering it first) and continue its trials."""
+        if not self._check_can_start():
+            return None
+        store = self.services.store
+        try:
+            writer = store.resume(session_id)
+            loaded = store.load(session_id)
+        except StorageError as exc:
+            self._show_problem(f"The session could not be resumed: {exc}")
+            return None
+        extra = dict(writer.meta.extra)
+        quota = int(extra.get("quota", self.services.config.teleop.trial_quota) or 20)
+        self._apply_play_options(
+            str(extra.get("speed_mode", "direct")),
+            str(extra.get("strike_trigger", "auto")),
+            float(extra.get("review_s", 1.5)),
+        )
+        try:
+            self.teleop.start_session(writer, quota, previous=loaded.trials)
+        except Exception as exc:
+            writer.release()
+            self._show_problem(str(exc))
+            return None
+        self.writer = writer
+        self._show_problem("")
+        return writer
+
+    def start_practice(self) -> None:
+        if not self._check_can_start():
+            return
+        try:
+            self.teleop.start_session(None, self.services.config.teleop.trial_quota)
+        except Exception as exc:
+            self._show_problem(str(exc))
+            return
+        self._show_problem("")
+
+    def end_session(self, *, confirm: bool = True) -> bool:
+        snap = self.teleop.snapshot()
+        if not snap.is_session_active and self.writer is None:
+            return False
+        if confirm:
+            left = max(snap.quota - snap.n_valid, 0)
+            text = "End this session now?"
+            if snap.is_mid_trial:
+                text += " The trial in progress will be saved as aborted."
+            if left and not snap.is_practice:
+                text += f" {left} trial(s) of the quota are still to play."
+            answer = QMessageBox.question(
+                self,
+                "End session",
+                text,
+                QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+                QMessageBox.StandardButton.No,
+            )
+            if answer != QMessageBox.StandardButton.Yes:
+                return False
+        self.teleop.end_session()
+        self._close_writer()
+        return True
+
+    def _close_writer(self, *, keep_open: bool = False) -> None:
+        writer, self.writer = self.writer, None
+        if writer is None:
+            return
+        try:
+            if keep_open:
+                writer.release()
+            else:
+                writer.close()
+        except StorageError as exc:
+            self._show_problem(f"Closing the session failed: {exc}")
+
+    def shutdown(self) -> None:
+        """The window is closing: save what is in progress; the session stays open if its quota
+        is not met (so it is offered for resume), else it is closed."""
+        snap = self.teleop.snapshot()
+        done = snap.quota and snap.n_valid >= snap.quota
+        if snap.is_session_active:
+            self.teleop.end_session()
+        self._close_writer(keep_open=not done)
+
+    # ----- labels, discards
+
+    def _on_label(self, outcome: str) -> None:
+        snap = self.teleop.snapshot()
+        if snap.pending_outcome is not None and outcome != snap.pending_outcome:
+            self.teleop.hold_review()
+            dialog = ReasonDialog(
+                "Override the sensor",
+                f"The hit sensor says {snap.pending_outcome}. Why is it {outcome}?",
+                self,
+            )
+            if dialog.exec() == QDialog.DialogCode.Accepted:
+                self.teleop.label(outcome, dialog.reason)
+            else:
+                self.teleop.accept_outcome()
+            return
+        self.teleop.label(outcome)
+
+    def override(self, outcome: str, reason: str) -> None:
+        """Label the trial under review (an override of the sensor needs `reason`)."""
+        self.teleop.label(outcome, reason)
+
+    def discard_trial(self, trial_index: int, reason: str) -> str:
+        """Flag a trial discarded; returns '' or the problem in words."""
+        try:
+            if self.writer is not None:
+                self.teleop.discard(trial_index, reason).result(timeout=5.0)
+            else:
+                raise StorageError("there is no live session to discard from")
+        except (StorageError, TimeoutError) as exc:
+            self._show_problem(f"Not discarded: {exc}")
+            return str(exc)
+        self._show_problem("")
+        return ""
+
+    def _on_discard(self) -> None:
+        trial = self.table.selected_trial()
+        if trial is None:
+            self._show_problem("Select a trial in the table first.")
+            return
+        if trial.discarded:
+            self._show_problem(f"Trial {trial.trial_index} is already discarded.")
+            return
+        dialog = ReasonDialog(
+            "Discard trial",
+            f"Discard trial {trial.trial_index}? It stays in the file, flagged with your reason.",
+            self,
+        )
+        if dialog.exec() == QDialog.DialogCode.Accepted:
+            self.discard_trial(trial.trial_index, dialog.reason)
+
+    def _on_rerecord(self) -> None:
+        trials = [t for t in self.teleop.snapshot().trials if not t.discarded]
+        if not trials:
+            self._show_problem("There is no trial to re-record.")
+            return
+        last = trials[-1]
+        dialog = ReasonDialog(
+            "Re-record trial",
+            f"Discard trial {last.trial_index} and play it again? Why?",
+            self,
+        )
+        if dialog.exec() == QDialog.DialogCode.Accepted:
+            self.discard_trial(last.trial_index, f"re-record: {dialog.reason}")
+
+    # ----- resume dialog
+
+    def _on_new(self) -> None:
+        if not self._check_can_start():
+            return
+        dialog = NewSessionDialog(
+            self,
+            operator=self.settings.operator,
+            quota=self.services.config.teleop.trial_quota,
+        )
+        if dialog.exec() == QDialog.DialogCode.Accepted:
+            self.start_new_session(dialog.request())
+
+    def resumable(self) -> list:
+        try:
+            return [
+                s for s in self.services.store.unclosed() if s.kind == "human" and not s.is_active
+            ]
+        except StorageError as exc:
+            self._show_problem(f"The sessions folder cannot be read: {exc}")
+            return []
+
+    def _on_resume(self) -> None:
+        from PySide6.QtWidgets import QInputDialog
+
+        options = self.resumable()
+        if not options:
+            QMessageBox.information(self, "Resume", "There is no unclosed human session.")
+            return
+        labels = [f"{s.session_id} – {s.subject_id or '?'} – {s.n_trials} trials" for s in options]
+        choice, ok = QInputDialog.getItem(self, "Resume", "Session to resume:", labels, 0, False)
+        if ok:
+            self.resume_session(options[labels.index(choice)].session_id)
+
+    # ----- the timer
+
+    def refresh(self, snap: TeleopSnapshot) -> None:
+        # The loop ended the session itself (quota met, saving failed): let go of the writer.
+        if self.writer is not None and snap.session_id is None and snap.state == "idle":
+            self._close_writer(keep_open=bool(snap.last_error))
+            if snap.last_error:
+                self._show_problem(snap.last_error)
+        self.robot_view.set_state(snap.robot_state)
+        show_aim = snap.is_session_active and snap.state in ("armed", "launched")
+        self.robot_view.set_aim((snap.aim_theta1_deg, snap.aim_theta2_deg) if show_aim else None)
+        self.speed_bar.set_speed(snap.speed)
+        words, colour = _STATE_WORDS.get(snap.state, (snap.state, "#607d8b"))
+        if snap.is_stop_latched:
+            words, colour = "STOPPED", "#b71c1c"
+        elif snap.state == "outcome" and snap.is_label_needed:
+            words = "LABEL: HIT or MISS?"
+        elif snap.state == "outcome" and snap.pending_outcome:
+            words = f"SENSOR: {snap.pending_outcome.upper()}"
+        elif snap.state == "reset" and snap.trials:
+            last = snap.trials[-1]
+            words = last.outcome.upper()
+            colour = {"hit": "#1e63c6", "miss": "#d32f2f"}.get(last.outcome, "#616161")
+        if self.state_label.text() != words or snap.state != self._last_state:
+            self.state_label.setText(words)
+            self.state_label.setStyleSheet(self._state_style(colour))
+            self._last_state = snap.state
+        self.message_label.setText(snap.message)
+        if snap.countdown_s is not None and math.isfinite(snap.countdown_s):
+            self.countdown_label.setText(f"{snap.countdown_s:0.1f} s")
+        else:
+            self.countdown_label.setText("")
+        c = speed_colour(snap.speed)
+        self.speed_label.setText(
+            f"launch speed v = <b style='color:{c.name()}'>{snap.speed:.2f}</b>"
+        )
+        self.aim_label.setText(
+            f"aim θ1 {snap.aim_theta1_deg:6.1f}°  θ2 {snap.aim_theta2_deg:6.1f}°"
+            f"   ({'push the stick' if snap.strike_trigger == 'deflection' else 'launch again'}"
+            " to strike)"
+        )
+        reviewing = snap.state == "outcome" and (
+            snap.is_label_needed or snap.pending_outcome is not None
+        )
+        self.hit_button.setEnabled(reviewing)
+        self.miss_button.setEnabled(reviewing)
+        self.accept_button.setEnabled(snap.pending_outcome is not None and reviewing)
+        active = snap.is_session_active
+        self.new_button.setEnabled(not active)
+        self.resume_button.setEnabled(not active)
+        self.practice_button.setEnabled(not active)
+        self.end_button.setEnabled(active or self.writer is not None)
+        self.discard_button.setEnabled(self.writer is not None)
+        self.rerecord_button.setEnabled(self.writer is not None and not snap.is_mid_trial)
+        if snap.session_id is not None and self.writer is not None:
+            meta = self.writer.meta
+            self.session_label.setText(
+                f"<b>{meta.session_id}</b> · volunteer {meta.subject_id or '?'} · operator "
+                f"{meta.operator or '?'}{' · PILOT' if meta.pilot else ''}"
+            )
+        elif snap.is_practice:
+            self.session_label.setText("<b>Practice</b>: trials are not saved.")
+        elif snap.trials:
+            self.session_label.setText("Session ended. Start a new one, or resume.")
+        else:
+            self.session_label.setText("No session. Start one for a volunteer, or practise.")
+        n_hits = sum(1 for t in snap.trials if t.outcome == "hit" and not t.discarded)
+        self.progress_label.setText(
+            f"{snap.n_valid} / {snap.quota} trials · {n_hits} hits" if active else ""
+        )
+        self.table.set_trials(snap.trials)
+        self.scatter.set_trials(snap.trials)
