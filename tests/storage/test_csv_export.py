@@ -223,8 +223,10 @@ def test_read_csv_refuses_foreign_files(tmp_path):
         read_csv(tmp_path / "missing.csv")
 
 
+# Lone surrogates ("Cs") are left out: the store refuses them on write (tested there).
 _awkward_text = st.text(
-    alphabet=st.sampled_from(list(",\"\r\n\t ;'\\abcZ09éß漢😀\x00\x0b")) | st.characters(),
+    alphabet=st.sampled_from(list(",\"\r\n\t ;'\\abcZ09éß漢😀\x00\x0b"))
+    | st.characters(exclude_categories=("Cs",)),
     max_size=20,
 )
 
