@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field, replace
 import serial
 
 from robota_gui.robot.interface import (
+    JointLimits,
     LinkStats,
     RobotError,
     RobotEvent,
@@ -41,6 +42,8 @@ from robota_gui.robot.protocol import (
 from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 
 _READ_TIMEOUT_S = 0.01
+#: How often a waiting run_trial asks for the result when telemetry gives no hint.
+_RESULT_POLL_S = 0.5
 _BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 #: ERR codes that map to their own RobotError code; the rest are "rejected".
 #: Commands the robot accepts without a session (so they need not wait for a re-HELLO).
@@ -633,7 +636,7 @@ class SerialRobot:
 
     # ----- commands
 
-    def _limits(self):
+    def _limits(self) -> JointLimits:
         if self._identity is None:
             raise RobotError("link_lost", self._not_connected_words())
         return self._identity.limits
@@ -718,18 +721,28 @@ class SerialRobot:
         # _request adds the session id: a retry reaching a rebooted robot is refused.
         fields = {"id": trial_id, "v": v, "dt": dt, "t1": t1, "t2": t2}
         try:
-            self._request("TRIAL", fields)
+            ack = self._request("TRIAL", fields)
         except RobotError as exc:
             # Not retried under a new number: the robot may have launched already.
             return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {exc.message}")
+        t_ack_ms = _num(ack, "t", math.inf)
         deadline = _host_now() + timeout_s
-        poll_s = 0.5
+        next_poll_s = _host_now() + _RESULT_POLL_S
         while True:
-            if wait.event.wait(min(poll_s, max(deadline - _host_now(), 0.0))):
+            slice_s = min(0.02, max(deadline - _host_now(), 0.0))
+            if wait.event.wait(slice_s):
                 if wait.done is not None:
                     return self._trial_from_frame(wait.done, v, dt, t1, t2)
                 return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
-            # TRIAL_DONE may have been lost on a noisy line: ask the robot for its record.
+            now = _host_now()
+            state = self.latest_state()
+            # Telemetry says the trial is over but TRIAL_DONE has not come (lost on a noisy
+            # line), or it has been a while: ask the robot for its record.
+            is_over = state is not None and not state.trial_active and state.t_robot_ms > t_ack_ms
+            if not (is_over or now >= next_poll_s or now >= deadline):
+                continue
+            next_poll_s = now + _RESULT_POLL_S
+            t_ack_ms = state.t_robot_ms if is_over and state is not None else t_ack_ms
             try:
                 frame = self._request("RESULT", {"id": trial_id})
             except RobotError as exc:

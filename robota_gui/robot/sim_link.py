@@ -21,6 +21,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields, replace
 from typing import Any, TypeVar
 
+from robota_gui.robot.physics import RobotaPhysics
 from robota_gui.robot.simulated_robota import SimulatedRobota
 
 T = TypeVar("T")
@@ -280,7 +281,8 @@ class SimulatorHandle:
     # ----- control from tests and the app
 
     @property
-    def physics(self):  # -> RobotaPhysics; ground truth for evaluation only
+    def physics(self) -> RobotaPhysics:
+        """The simulator's model: ground truth for evaluation only, never sent over the wire."""
         return self.firmware.physics
 
     @property

@@ -137,7 +137,7 @@ def test_garbled_line_every_trial_completes_or_aborts():
         robot = SerialRobot(h.url, timeout_s=0.1)
         robot.connect()
         try:
-            results = [robot.run_trial(0.9, 300.0, 0.0, 21.27, timeout_s=2.0) for _ in range(150)]
+            results = [robot.run_trial(0.9, 300.0, 0.0, 21.27, timeout_s=2.0) for _ in range(300)]
             stats = robot.stats()
         finally:
             robot.disconnect()
@@ -145,7 +145,7 @@ def test_garbled_line_every_trial_completes_or_aborts():
     assert h.stats().n_frames_garbled > 0 and stats.n_bad_frames > 0
     assert all(r.outcome in ("hit", "miss", "aborted") for r in results)
     assert all(r.reason for r in results if r.outcome == "aborted")
-    assert sum(r.outcome != "aborted" for r in results) >= 140
+    assert sum(r.outcome != "aborted" for r in results) >= 285
     # A retry never launches twice: at most one launch per trial.
     assert n_launches <= len(results)
 
