@@ -25,6 +25,13 @@ Layout and columns: docs/data-format.md. The API others use::
   user text into a safe id; `create` refuses an existing id.
 - `outcome` is "hit" / "miss" / "aborted"; `outcome_source` is "sensor" / "operator" /
   "fitness", or "none" for an aborted trial; an aborted trial needs a `reason`.
+- One live writer per session (an flock on `.lock`; a second `create`/`resume` is refused).
+  `SessionWriter` is thread-safe. `close()` marks the session closed, `release()` lets it go
+  but leaves it open to be resumed. Used as a context manager it closes on success and
+  releases on an exception.
+- `load`/`list` never change files and are safe while a writer appends (e.g. a data tab).
+  `SessionSummary.is_active` means a live writer holds it; `is_open and not is_active` means a
+  crash left it open (these are what `unclosed()` returns).
 - Every failure is a `StorageError` whose message is meant for the operator.
 """
 
