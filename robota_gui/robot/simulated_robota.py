@@ -25,6 +25,7 @@ LAUNCH_RETURN_MS = 240.0
 #: How many recent (seq -> reply) pairs the firmware remembers to answer retries idempotently.
 N_REMEMBERED_REPLIES = 64
 N_REMEMBERED_RESULTS = 32
+MAX_TRIAL_ID = 999_999_999
 
 
 #: A ball that never reaches the racket has landed on the table by then (ms after launch).
@@ -412,6 +413,11 @@ class SimulatedRobota:
             self._event("ESTOP_RESET")
         return self._ack(frame)
 
+    def _is_arm_owned(self) -> bool:
+        """A swing is in progress, or a scripted trial will swing the arm itself."""
+        f = self._flight
+        return self.strike_arm == "striking" or (f is not None and f.delay_ms is not None)
+
     def _motion_refusal(self, frame: Frame) -> bytes | None:
         if self.is_estopped:
             return self._err(frame, "ESTOP")
@@ -421,7 +427,7 @@ class SimulatedRobota:
         refusal = self._motion_refusal(frame)
         if refusal:
             return refusal
-        if self.strike_arm == "striking":
+        if self._is_arm_owned():
             return self._err(frame, "BUSY")
         self._move_arm(now)
         self._target = HOME_DEG
@@ -435,7 +441,7 @@ class SimulatedRobota:
         angles = self._angles(frame)
         if angles is None:
             return self._err(frame, "RANGE")
-        if self.strike_arm == "striking":
+        if self._is_arm_owned():
             return self._err(frame, "BUSY")
         self._move_arm(now)
         self._target = angles
@@ -489,7 +495,7 @@ class SimulatedRobota:
         v = self._speed(frame)
         dt = self._float(frame, "dt")
         angles = self._angles(frame)
-        if trial_id <= 0 or trial_id > MAX_SEQ * 1000:
+        if not 0 < trial_id <= MAX_TRIAL_ID:
             return self._err(frame, "BAD_ARG")
         if v is None or angles is None or not 0.0 <= dt <= self.limits.delay_max_ms:
             return self._err(frame, "RANGE")
@@ -505,8 +511,7 @@ class SimulatedRobota:
         angles = self._angles(frame)
         if angles is None:
             return self._err(frame, "RANGE")
-        f = self._flight
-        if self.strike_arm == "striking" or (f is not None and f.delay_ms is not None):
+        if self._is_arm_owned():
             return self._err(frame, "BUSY")
         self._start_strike(angles[0], angles[1], now)
         return self._ack(frame, t1=angles[0], t2=angles[1], t=now)

@@ -207,3 +207,19 @@ def test_fuzz_firmware_answers_every_command_and_never_raises(commands):
     for i, (verb, fields) in enumerate(commands, start=2):
         replies = [f for f in b.send(verb, fields, seq=i) if f.verb in ("ACK", "ERR")]
         assert len(replies) == 1 and replies[0].seq == i
+
+
+def test_a_scripted_trial_owns_the_strike_arm():
+    b = Bench()
+    hello(b)
+    b.send("TRIAL", {"id": 1, "v": 0.9, "dt": 400.0, "t1": 0.0, "t2": 21.27})
+    b.run(50.0)
+    for verb, fields in (
+        ("SET", {"t1": -50, "t2": 0}),
+        ("STRIKE", {"t1": 0, "t2": 0}),
+        ("HOME", None),
+    ):
+        (err,) = [f for f in b.send(verb, fields) if f.verb == "ERR"]
+        assert err.get("code") == "BUSY"
+    (err,) = [f for f in b.send("LAUNCH", {"v": 0.5}) if f.verb == "ERR"]
+    assert err.get("code") == "BUSY"
