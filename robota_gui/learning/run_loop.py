@@ -278,6 +278,10 @@ class LearningRun:
     def events(self) -> tuple[TrialEvent, ...]:
         return tuple(self._events)
 
+    def events_since(self, n: int) -> list[TrialEvent]:
+        """Events after the first ``n`` (cheap; for a display that follows the run)."""
+        return self._events[n:]
+
     @property
     def pending_point(self) -> NDArray[np.float64] | None:
         return None if self._pending is None else self._pending.copy()

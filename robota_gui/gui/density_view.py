@@ -1,0 +1,324 @@
+"""`DensityView`: the MultiDonut distribution drawn live. 2-D: a heatmap with a colour bar, holes
+as ellipses (their width) shaded by depth, trials, the next sample and the Fitness Gaussian's
+success region; 1-D: the density curve with the holes on the axis (the paper's Fig 5).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QRectF, Qt
+from PySide6.QtGui import QColor, QPainterPath, QPen
+from PySide6.QtWidgets import QGraphicsPathItem, QVBoxLayout, QWidget
+
+from robota_gui.learning import DensityGrid, FitnessGaussian, Hole
+
+#: Fixed colour levels, so colours keep their meaning from frame to frame (no flicker):
+#: linear density relative to the current peak, or its log10 over six decades.
+LINEAR_LEVELS = (0.0, 1.0)
+LOG_LEVELS = (-6.0, 0.0)
+#: Holes are drawn in this many depth classes (one path item each: thousands stay cheap).
+N_DEPTH_CLASSES = 4
+
+_SUCCESS = QColor(40, 200, 80)
+_FAILURE = QColor(230, 60, 50)
+_ADAPT = QColor(255, 150, 30)
+_NEXT = QColor(255, 255, 255)
+_LAST = QColor(0, 220, 255)
+
+
+@dataclass(frozen=True)
+class ViewTrials:
+    """Points to mark: (n, d) arrays in user units and outcomes (True hit, False miss)."""
+
+    points: np.ndarray
+    outcomes: np.ndarray
+
+
+def relative_density(values: np.ndarray, log_scale: bool) -> np.ndarray:
+    """Grid log-density (natural log) to what is drawn: exp(v − max), or log10 of it,
+    clipped to the fixed levels; cells outside the bounds (−inf) show as the lowest level."""
+    finite = np.isfinite(values)
+    if not finite.any():
+        return np.full(values.shape, LOG_LEVELS[0] if log_scale else 0.0)
+    rel = values - values[finite].max()
+    if log_scale:
+        out = np.where(finite, rel / math.log(10.0), LOG_LEVELS[0])
+        return np.clip(out, *LOG_LEVELS)
+    return np.where(finite, np.exp(rel), 0.0)
+
+
+class DensityView(QWidget):
+    """Draws a `DensityGrid` and the learner's holes; call `show_state` on the GUI thread."""
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.log_scale = False
+        self._dim = 0
+        self._names: tuple[str, ...] = ()
+        self._bounds: tuple[tuple[float, float], ...] = ()
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self.plot_widget = pg.GraphicsLayoutWidget()
+        self.plot_widget.setBackground("k")
+        layout.addWidget(self.plot_widget)
+        self.plot: pg.PlotItem = self.plot_widget.addPlot(row=0, col=0)
+        self.plot.showGrid(x=True, y=True, alpha=0.15)
+        self.plot.setMenuEnabled(False)
+        self.cmap = pg.colormap.get("viridis")
+        self.image = pg.ImageItem(axisOrder="col-major")
+        self.image.setColorMap(self.cmap)
+        self.colour_bar = pg.ColorBarItem(
+            values=LINEAR_LEVELS, colorMap=self.cmap, interactive=False
+        )
+        self.curve = pg.PlotDataItem(pen=pg.mkPen(QColor(120, 200, 255), width=2))
+        self.fill = pg.FillBetweenItem(
+            self.curve, pg.PlotDataItem([0, 1], [0, 0]), brush=QColor(120, 200, 255, 50)
+        )
+        self.region = pg.LinearRegionItem(
+            movable=False, brush=QColor(255, 255, 255, 28), pen=pg.mkPen(None)
+        )
+        self._region_proxy = pg.PlotDataItem(pen=pg.mkPen(QColor(255, 255, 255, 90), width=8))
+        self._next_proxy = pg.PlotDataItem(pen=pg.mkPen(_NEXT, width=1.5))
+        self._last_proxy = pg.PlotDataItem(
+            pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
+        )
+        self._adapt_proxy = pg.PlotDataItem(pen=pg.mkPen(_ADAPT, width=1.5))
+        self.fg_outline = QGraphicsPathItem()
+        self.fg_outline.setPen(_cosmetic(QColor(255, 255, 255, 200), 1.5, Qt.PenStyle.DashLine))
+        self.hole_items = [QGraphicsPathItem() for _ in range(N_DEPTH_CLASSES)]
+        self.adapt_item = QGraphicsPathItem()
+        self.adapt_item.setPen(_cosmetic(_ADAPT, 1.5))
+        for k, item in enumerate(self.hole_items):
+            alpha = int(70 + 185 * (k + 1) / N_DEPTH_CLASSES)
+            item.setPen(_cosmetic(QColor(255, 80, 70, alpha), 1.0 + k * 0.5))
+        self.hole_centres = pg.ScatterPlotItem(size=6, pen=None, brush=pg.mkBrush(_FAILURE))
+        self.successes = pg.ScatterPlotItem(
+            size=9, symbol="o", pen=pg.mkPen(_SUCCESS, width=1.5), brush=pg.mkBrush(None)
+        )
+        self.failures = pg.ScatterPlotItem(
+            size=7, symbol="x", pen=pg.mkPen(_FAILURE, width=1), brush=pg.mkBrush(_FAILURE)
+        )
+        self.next_marker = pg.ScatterPlotItem(
+            size=18, symbol="star", pen=pg.mkPen("k", width=1), brush=pg.mkBrush(_NEXT)
+        )
+        self.last_marker = pg.ScatterPlotItem(
+            size=16, symbol="o", pen=pg.mkPen(_LAST, width=2.5), brush=pg.mkBrush(None)
+        )
+        self.next_line = pg.InfiniteLine(angle=90, pen=pg.mkPen(_NEXT, width=1.5))
+        self.last_line = pg.InfiniteLine(
+            angle=90, pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
+        )
+        self.legend = self.plot.addLegend(offset=(-10, 10), labelTextSize="8pt")
+        self.n_redraws = 0
+        self.shown_values: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ set-up
+    def configure(
+        self,
+        names: Sequence[str],
+        bounds: Sequence[tuple[float, float]],
+        fitness: FitnessGaussian | None,
+        view_axes: tuple[int, ...] = (0, 1),
+    ) -> None:
+        """Lay out for a learner over ``names`` (1-D curve, or a 2-D map of ``view_axes``)."""
+        self.plot.clear()
+        self.legend.clear()
+        if self.colour_bar.scene() is not None:
+            self.plot_widget.removeItem(self.colour_bar)
+        self._names = tuple(names)
+        self._bounds = tuple((float(a), float(b)) for a, b in bounds)
+        self._axes = view_axes if len(names) > 1 else (0,)
+        self._dim = 1 if len(names) == 1 else 2
+        ax = self._axes
+        self.plot.setLabel("bottom", _label(self._names[ax[0]]))
+        x_lo, x_hi = self._bounds[ax[0]]
+        if self._dim == 1:
+            self.plot.setLabel(
+                "left", "density (log10, relative)" if self.log_scale else "P / peak"
+            )
+            self.plot.addItem(self.region)
+            self.plot.addItem(self.fill)
+            self.plot.addItem(self.curve)
+            self.plot.addItem(self.hole_centres)
+            for item in (*self.hole_items, self.adapt_item):
+                self.plot.addItem(item)
+            self.plot.addItem(self.failures)
+            self.plot.addItem(self.successes)
+            self.plot.addItem(self.last_line)
+            self.plot.addItem(self.next_line)
+            levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+            span = levels[1] - levels[0]
+            self.plot.setXRange(x_lo, x_hi, padding=0.02)
+            self.plot.setYRange(levels[0] - 0.22 * span, levels[1] + 0.05 * span, padding=0)
+            if fitness is not None:
+                r = fitness.radius_sd * fitness.sd[0]
+                m = fitness.mean[0]
+                self.region.setRegion((max(m - r, x_lo), min(m + r, x_hi)))
+            self.legend.addItem(self.curve, "MultiDonut density")
+            self.legend.addItem(self.successes, "success")
+            self.legend.addItem(self.failures, "failure")
+            self.legend.addItem(self._next_proxy, "next sample")
+            self.legend.addItem(self._last_proxy, "last commanded")
+            # A legend entry needs a data item; this proxy stands for the shaded region.
+            self.legend.addItem(self._region_proxy, "Fitness Gaussian success")
+        else:
+            y_lo, y_hi = self._bounds[ax[1]]
+            self.plot.setLabel("left", _label(self._names[ax[1]]))
+            self.plot.addItem(self.image)
+            # Applied after each setImage: the rect maps the image's pixels, so it needs them.
+            self._rect = QRectF(x_lo, y_lo, x_hi - x_lo, y_hi - y_lo)
+            self.plot.addItem(self.fg_outline)
+            for item in (*self.hole_items, self.adapt_item):
+                self.plot.addItem(item)
+            self.plot.addItem(self.hole_centres)
+            self.plot.addItem(self.failures)
+            self.plot.addItem(self.successes)
+            self.plot.addItem(self.last_marker)
+            self.plot.addItem(self.next_marker)
+            self.plot.setXRange(x_lo, x_hi, padding=0)
+            self.plot.setYRange(y_lo, y_hi, padding=0)
+            levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+            self.colour_bar.setLevels(levels)
+            self.colour_bar.axis.setLabel(
+                "log10 density / peak" if self.log_scale else "density / peak"
+            )
+            self.plot_widget.addItem(self.colour_bar, row=0, col=1)
+            path = QPainterPath()
+            if fitness is not None:
+                _add_fg_ellipse(path, fitness, ax)
+            self.fg_outline.setPath(path)
+            self._fg_proxy = pg.PlotDataItem(
+                pen=_cosmetic(QColor(255, 255, 255, 200), 1.5, Qt.PenStyle.DashLine)
+            )
+            self.legend.addItem(self._fg_proxy, "Fitness Gaussian success")
+            self.legend.addItem(self.successes, "success")
+            self.legend.addItem(self.failures, "failure")
+            self.legend.addItem(self.next_marker, "next sample")
+            self.legend.addItem(self.last_marker, "last commanded")
+        self.legend.addItem(self.hole_centres, "hole (width, depth)")
+        self.legend.addItem(self._adapt_proxy, "adaptation hole (section IV)")
+
+    def set_log_scale(self, on: bool) -> None:
+        self.log_scale = bool(on)
+
+    # ------------------------------------------------------------------ drawing
+    def show_state(
+        self,
+        grid: DensityGrid | None,
+        holes: Sequence[Hole],
+        trials: ViewTrials,
+        next_point: Sequence[float] | None,
+        last_point: Sequence[float] | None,
+    ) -> None:
+        """Redraw from the grid and the learner's holes (user units)."""
+        self.n_redraws += 1
+        ax = self._axes
+        if grid is not None:
+            rel = relative_density(np.asarray(grid.values), self.log_scale)
+            self.shown_values = rel
+            if self._dim == 1:
+                self.curve.setData(grid.x_centres, rel)
+                base = LOG_LEVELS[0] if self.log_scale else 0.0
+                self.fill.curves[1].setData(grid.x_centres[[0, -1]], [base, base])
+            else:
+                levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+                self.image.setImage(rel, levels=levels, autoLevels=False)
+                self.image.setRect(self._rect)
+        self._draw_holes(holes)
+        pts = trials.points
+        ok = trials.outcomes.astype(bool)
+        if self._dim == 1:
+            y_mark = self._trial_row_y()
+            self.successes.setData(pts[ok, 0], np.full(int(ok.sum()), y_mark))
+            self.failures.setData(pts[~ok, 0], np.full(int((~ok).sum()), y_mark))
+            for line, p in ((self.next_line, next_point), (self.last_line, last_point)):
+                line.setVisible(p is not None)
+                if p is not None:
+                    line.setValue(float(p[0]))
+        else:
+            self.successes.setData(pts[ok, ax[0]], pts[ok, ax[1]])
+            self.failures.setData(pts[~ok, ax[0]], pts[~ok, ax[1]])
+            for marker, p in ((self.next_marker, next_point), (self.last_marker, last_point)):
+                if p is None:
+                    marker.setData([], [])
+                else:
+                    marker.setData([float(p[ax[0]])], [float(p[ax[1]])])
+
+    def _axis_y(self) -> float:
+        """1-D: the row under the curve where the holes sit (Fig 5)."""
+        levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+        return levels[0] - 0.08 * (levels[1] - levels[0])
+
+    def _trial_row_y(self) -> float:
+        """1-D: the row under the holes where the trials are marked."""
+        levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+        return levels[0] - 0.17 * (levels[1] - levels[0])
+
+    def _draw_holes(self, holes: Sequence[Hole]) -> None:
+        ax = self._axes
+        paths = [QPainterPath() for _ in range(N_DEPTH_CLASSES)]
+        adapt = QPainterPath()
+        xs: list[float] = []
+        ys: list[float] = []
+        y_axis = self._axis_y()
+        for h in holes:
+            cx = float(h.centre[ax[0]])
+            sx = math.sqrt(float(h.covariance[ax[0], ax[0]]))
+            k = min(int(h.height * N_DEPTH_CLASSES), N_DEPTH_CLASSES - 1)
+            path = adapt if h.is_adaptation else paths[k]
+            if self._dim == 1:
+                # Fig 5: the hole on the axis, its width a bar of ±1 SD, its depth the bar height.
+                tick = 0.04 * h.height * (LOG_LEVELS[1] - LOG_LEVELS[0] if self.log_scale else 1)
+                path.moveTo(cx - sx, y_axis)
+                path.lineTo(cx + sx, y_axis)
+                path.moveTo(cx, y_axis - tick)
+                path.lineTo(cx, y_axis + tick)
+                xs.append(cx)
+                ys.append(y_axis)
+            else:
+                cy = float(h.centre[ax[1]])
+                sy = math.sqrt(float(h.covariance[ax[1], ax[1]]))
+                path.addEllipse(QRectF(cx - sx, cy - sy, 2 * sx, 2 * sy))
+                xs.append(cx)
+                ys.append(cy)
+        for item, path in zip(self.hole_items, paths, strict=True):
+            item.setPath(path)
+        self.adapt_item.setPath(adapt)
+        self.hole_centres.setData(xs, ys)
+
+
+def _cosmetic(colour: QColor, width: float, style: Qt.PenStyle = Qt.PenStyle.SolidLine) -> QPen:
+    pen = QPen(colour)
+    pen.setWidthF(width)
+    pen.setStyle(style)
+    pen.setCosmetic(True)  # width in pixels whatever the data scale (ms vs 0..1)
+    return pen
+
+
+def _add_fg_ellipse(path: QPainterPath, fitness: FitnessGaussian, axes: tuple[int, ...]) -> None:
+    """The Fitness Gaussian's threshold region on the two viewed axes (its marginal ellipse)."""
+    idx = list(axes[:2])
+    cov = fitness.cov[np.ix_(idx, idx)]
+    mean = fitness.mean[idx]
+    vals, vecs = np.linalg.eigh(cov)
+    t = np.linspace(0.0, 2.0 * math.pi, 97)
+    circle = np.stack([np.cos(t), np.sin(t)])
+    pts = mean[:, None] + vecs @ (np.sqrt(np.maximum(vals, 0.0))[:, None] * circle)
+    pts = mean[:, None] + fitness.radius_sd * (pts - mean[:, None])
+    path.moveTo(float(pts[0, 0]), float(pts[1, 0]))
+    for i in range(1, pts.shape[1]):
+        path.lineTo(float(pts[0, i]), float(pts[1, i]))
+
+
+def _label(name: str) -> str:
+    return {
+        "delay_ms": "ΔT (ms)",
+        "speed": "launch speed v",
+        "theta1_deg": "θ1 (°)",
+        "theta2_deg": "θ2 (°)",
+    }.get(name, name)

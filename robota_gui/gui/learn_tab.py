@@ -1,0 +1,671 @@
+"""The "Robot learns" tab: a live MultiDonut run (paper sections II-IV) with its distribution,
+holes, trials, metrics, a scrubber to replay any past trial, and the Fig 10 comparison with the
+"repeat the first success" baseline. The run itself happens in a `LearnWorker` thread.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import (
+    QApplication,
+    QCheckBox,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QSlider,
+    QSplitter,
+    QVBoxLayout,
+    QWidget,
+)
+
+from robota_gui.experiments.learning_session import (
+    LearningSetupError,
+    LearnSettings,
+    ParameterSpace,
+    build_learner,
+)
+from robota_gui.gui.density_view import DensityView, ViewTrials
+from robota_gui.gui.guarded_fields import GuardedComboBox, GuardedSpinBox
+from robota_gui.gui.learn_worker import LearnRequest, LearnWorker
+from robota_gui.gui.trial_strip import TrialStrip
+from robota_gui.learning import DensityGrid, MultiDonut
+from robota_gui.learning.run_loop import Phase, RunSnapshot, RunStatus, TrialEvent
+
+#: Redraw timer: at most this many redraws per second, whatever the trial rate.
+REDRAW_HZ = 30
+#: Grid cells: 1-D curve, and per side of the 2-D heatmap (live and when scrubbing).
+GRID_CELLS_1D = 600
+GRID_CELLS_2D = 200
+
+_DIMS = (("1-D: ΔT (speed fixed)", "delay"), ("2-D: ΔT and speed", "delay,speed"))
+_DIMS_ALL = ("4-D: ΔT, speed, θ1, θ2 (beyond the paper)", "all")
+_INIT = (
+    ("5 random points", "random"),
+    ("N human demonstrations from sessions", "human"),
+    ("all trials of sessions", "sessions"),
+)
+_ORACLE = (
+    ("Fitness Gaussian, then the robot (section IV)", "fitness-then-robot"),
+    ("Fitness Gaussian only (noise-free)", "fitness"),
+    ("Robot only", "robot"),
+)
+
+
+def _fmt(value, pattern: str = "{:.3f}") -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    return pattern.format(value)
+
+
+def _point_words(space: ParameterSpace | None, x) -> str:
+    if x is None or space is None:
+        return "–"
+    speed, delay, t1, t2 = space.to_trial(x)
+    text = f"ΔT {delay:.0f} ms, v {speed:.3f}"
+    if space.dims == "all":
+        text += f", θ1 {t1:.2f}°, θ2 {t2:.2f}°"
+    return text
+
+
+class LearnTab(QWidget):
+    """The tab; constructed with the app's `AppServices` (it never builds devices itself,
+    except the private instant-mode simulator of the fast mode)."""
+
+    def __init__(self, services, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.services = services
+        self.worker: LearnWorker | None = None
+        self.baseline_worker: LearnWorker | None = None
+        self.replica: MultiDonut | None = None
+        self.grid: DensityGrid | None = None
+        self.space: ParameterSpace | None = None
+        self.settings: LearnSettings | None = None
+        self.session_id: str | None = None
+        self.events: list[TrialEvent] = []
+        self.snapshot: RunSnapshot | None = None
+        self._dirty = False
+        self._scrub_grid: DensityGrid | None = None
+        self._scrub_md: MultiDonut | None = None
+        self._scrub_n: int | None = None
+        self.n_ticks = 0
+        self._build()
+        self.timer = QTimer(self)
+        self.timer.setInterval(int(1000 / REDRAW_HZ))
+        self.timer.timeout.connect(self._on_tick)
+        self.timer.start()
+        self._scrub_timer = QTimer(self)
+        self._scrub_timer.setSingleShot(True)
+        self._scrub_timer.setInterval(60)
+        self._scrub_timer.timeout.connect(self._on_scrub_settled)
+        self._update_buttons()
+
+    # ------------------------------------------------------------------ layout
+    def _build(self) -> None:
+        self.dims = GuardedComboBox()
+        for text, value in (*_DIMS, _DIMS_ALL):
+            self.dims.addItem(text, value)
+        self.init = GuardedComboBox()
+        for text, value in _INIT:
+            self.init.addItem(text, value)
+        self.init_sessions = QLineEdit()
+        self.init_sessions.setPlaceholderText("session ids, comma separated")
+        self.n_init = GuardedSpinBox()
+        self.n_init.setRange(1, 1000)
+        self.n_init.setValue(5)
+        self.oracle = GuardedComboBox()
+        for text, value in _ORACLE:
+            self.oracle.addItem(text, value)
+        self.n_trials = GuardedSpinBox()
+        self.n_trials.setRange(0, 100000)
+        self.n_trials.setValue(10)
+        self.n_trials.setSpecialValueText("no limit")
+        self.n_successes = GuardedSpinBox()
+        self.n_successes.setRange(0, 100000)
+        self.n_successes.setSpecialValueText("no limit")
+        self.seed = GuardedSpinBox()
+        self.seed.setRange(0, 2**31 - 1)
+        self.fast = QCheckBox("fast mode (private simulator, instant)")
+        self.log_scale = QCheckBox("log-scale density")
+        self.log_scale.toggled.connect(self._on_log_scale)
+
+        form = QFormLayout()
+        form.addRow("Dimensions", self.dims)
+        form.addRow("Start from", self.init)
+        form.addRow("Sessions", self.init_sessions)
+        form.addRow("Demonstrations", self.n_init)
+        form.addRow("Outcome", self.oracle)
+        form.addRow("Stop after trials", self.n_trials)
+        form.addRow("or successes", self.n_successes)
+        form.addRow("Seed", self.seed)
+        form.addRow(self.fast)
+        form.addRow(self.log_scale)
+        settings_box = QGroupBox("Settings")
+        settings_box.setLayout(form)
+
+        self.run_button = QPushButton("Run")
+        self.pause_button = QPushButton("Pause after this trial")
+        self.stop_button = QPushButton("Stop now")
+        self.step_button = QPushButton("Single step")
+        self.reset_button = QPushButton("Reset")
+        self.baseline_button = QPushButton("Run baseline: repeat the first success")
+        self.run_button.clicked.connect(self._on_run)
+        self.pause_button.clicked.connect(self._on_pause)
+        self.stop_button.clicked.connect(self._on_stop)
+        self.step_button.clicked.connect(self._on_step)
+        self.reset_button.clicked.connect(self.reset)
+        self.baseline_button.clicked.connect(self._on_baseline)
+        buttons = QVBoxLayout()
+        row = QHBoxLayout()
+        row.addWidget(self.run_button)
+        row.addWidget(self.step_button)
+        buttons.addLayout(row)
+        row = QHBoxLayout()
+        row.addWidget(self.pause_button)
+        row.addWidget(self.stop_button)
+        buttons.addLayout(row)
+        buttons.addWidget(self.reset_button)
+        buttons.addWidget(self.baseline_button)
+
+        self.metric_labels: dict[str, QLabel] = {}
+        metrics = QFormLayout()
+        for key, title in (
+            ("status", "Status"),
+            ("phase", "Outcome from"),
+            ("stage", "Stage"),
+            ("trials", "Trials"),
+            ("successes", "Successes"),
+            ("measure1", "Measure 1 (trials to 10)"),
+            ("measure2", "Measure 2 (after 1st)"),
+            ("rolling", "Rolling success (10)"),
+            ("acceptance", "Sampler acceptance"),
+            ("holes", "Holes"),
+            ("commanded", "Commanded next"),
+            ("last", "Last trial"),
+            ("session", "Session"),
+        ):
+            label = QLabel("–")
+            label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+            label.setWordWrap(True)
+            self.metric_labels[key] = label
+            metrics.addRow(title, label)
+        metrics_box = QGroupBox("Metrics")
+        metrics_box.setLayout(metrics)
+        self.message = QLabel("")
+        self.message.setWordWrap(True)
+        self.message.setStyleSheet("color: #d33; font-weight: bold;")
+
+        side = QVBoxLayout()
+        side.addWidget(settings_box)
+        side.addLayout(buttons)
+        side.addWidget(self.message)
+        side.addWidget(metrics_box)
+        side.addStretch(1)
+        side_widget = QWidget()
+        side_widget.setLayout(side)
+        side_widget.setMaximumWidth(380)
+
+        self.view = DensityView()
+        self.scrubber = QSlider(Qt.Orientation.Horizontal)
+        self.scrubber.setRange(0, 0)
+        self.scrubber.valueChanged.connect(self._on_scrub)
+        self.scrub_label = QLabel("live")
+        scrub_row = QHBoxLayout()
+        scrub_row.addWidget(QLabel("Replay at trial"))
+        scrub_row.addWidget(self.scrubber, 1)
+        scrub_row.addWidget(self.scrub_label)
+        self.strip = TrialStrip("All trials (Fig 7 blocks)")
+        self.robot_strip = TrialStrip("MultiDonut on the robot")
+        self.baseline_strip = TrialStrip("Repeat the first success")
+        fig10 = QHBoxLayout()
+        fig10.addWidget(self.robot_strip)
+        fig10.addWidget(self.baseline_strip)
+
+        centre = QVBoxLayout()
+        centre.addWidget(self.view, 1)
+        centre.addLayout(scrub_row)
+        centre.addWidget(self.strip)
+        centre.addLayout(fig10)
+        centre_widget = QWidget()
+        centre_widget.setLayout(centre)
+
+        splitter = QSplitter()
+        splitter.addWidget(side_widget)
+        splitter.addWidget(centre_widget)
+        splitter.setStretchFactor(1, 1)
+        layout = QHBoxLayout(self)
+        layout.addWidget(splitter)
+
+    # ------------------------------------------------------------------ settings
+    def settings_from_fields(self) -> LearnSettings:
+        """The settings the fields describe; raises LearningSetupError in words."""
+        init = self.init.currentData()
+        ids = tuple(s.strip() for s in self.init_sessions.text().split(",") if s.strip())
+        n_trials = self.n_trials.value() or None
+        n_successes = self.n_successes.value() or None
+        return LearnSettings(
+            dims=self.dims.currentData(),
+            init=init,
+            init_sessions=ids if init != "random" else (),
+            n_init=self.n_init.value(),
+            oracle=self.oracle.currentData(),
+            n_trials=n_trials,
+            n_successes=n_successes,
+            seed=self.seed.value(),
+        )
+
+    def set_fields(self, settings: LearnSettings, fast: bool | None = None) -> None:
+        """Show ``settings`` in the fields (for tests, screenshots and resumed runs)."""
+        for combo, value in (
+            (self.dims, settings.dims),
+            (self.init, settings.init),
+            (self.oracle, settings.oracle),
+        ):
+            combo.setCurrentIndex(max(combo.findData(value), 0))
+        self.init_sessions.setText(",".join(settings.init_sessions))
+        self.n_init.setValue(settings.n_init)
+        self.n_trials.setValue(settings.n_trials or 0)
+        self.n_successes.setValue(settings.n_successes or 0)
+        self.seed.setValue(settings.seed)
+        if fast is not None:
+            self.fast.setChecked(fast)
+
+    # ------------------------------------------------------------------ run control
+    @property
+    def is_running(self) -> bool:
+        return self.worker is not None and self.worker.isRunning()
+
+    @property
+    def is_busy(self) -> bool:
+        baseline = self.baseline_worker
+        return self.is_running or (baseline is not None and baseline.isRunning())
+
+    def start(
+        self,
+        settings: LearnSettings | None = None,
+        *,
+        fast: bool | None = None,
+        pause_at_trial: int | None = None,
+        resume_id: str | None = None,
+    ) -> bool:
+        """Start a run (from the fields unless ``settings`` given); False with a message if
+        it cannot start."""
+        if self.is_busy:
+            return False
+        try:
+            if settings is None and resume_id is None:
+                settings = self.settings_from_fields()
+        except LearningSetupError as exc:
+            self._show_message(str(exc))
+            return False
+        if settings is not None:
+            self.set_fields(settings, fast)
+        fast = self.fast.isChecked() if fast is None else fast
+        self.reset()
+        request = LearnRequest(
+            settings=settings,
+            resume_id=resume_id,
+            fast=fast,
+            sim_seed=settings.seed if settings is not None else 0,
+            pause_at_trial=pause_at_trial,
+        )
+        self.worker = LearnWorker(self.services, request)
+        self.worker.run_failed.connect(self._show_message)
+        self.worker.finished.connect(self._update_buttons)
+        self.worker.start()
+        self._show_message("")
+        self._update_buttons()
+        return True
+
+    def _on_run(self) -> None:
+        if self.is_running and self.worker is not None:
+            self.worker.control.resume()  # continue a paused run
+            self._show_message("")
+            self._update_buttons()
+            return
+        self.start()
+
+    def _on_pause(self) -> None:
+        if self.worker is not None:
+            self.worker.control.pause()
+
+    def _on_stop(self) -> None:
+        for worker in (self.worker, self.baseline_worker):
+            if worker is not None:
+                worker.control.stop()
+
+    def _on_step(self) -> None:
+        if self.is_running and self.worker is not None:
+            self.worker.control.step()
+        elif not self.is_busy and self.start():
+            assert self.worker is not None
+            self.worker.control.step()
+
+    def reset(self) -> None:
+        """Forget the shown run (stopping it first if it is still going)."""
+        if self.is_busy:
+            self._on_stop()
+            return
+        self.replica = None
+        self.grid = None
+        self._scrub_grid = None
+        self._scrub_n = None
+        self.space = None
+        self.settings = None
+        self.session_id = None
+        self.events = []
+        self.snapshot = None
+        self.scrubber.blockSignals(True)
+        self.scrubber.setRange(0, 0)
+        self.scrubber.blockSignals(False)
+        self.scrub_label.setText("live")
+        self.strip.set_outcomes([])
+        self.robot_strip.set_outcomes([])
+        self.baseline_strip.set_outcomes([])
+        for label in self.metric_labels.values():
+            label.setText("–")
+        self.baseline_worker = None
+        self._update_buttons()
+
+    def _on_baseline(self) -> None:
+        """Repeat the point first run on the robot (section IV's comparison, Fig 10)."""
+        if self.is_busy or self.space is None:
+            return
+        first = next((e for e in self.events if e.phase is Phase.ROBOT and not e.is_init), None)
+        if first is None:
+            first = next((e for e in self.events if e.success), None)
+        if first is None:
+            self._show_message("No success yet: nothing to repeat.")
+            return
+        n = max(sum(1 for e in self.events if e.phase is Phase.ROBOT and not e.is_init), 10)
+        fast = self.worker.request.fast if self.worker is not None else self.fast.isChecked()
+        request = LearnRequest(
+            settings=self.settings,
+            fast=fast,
+            sim_seed=self.settings.seed if self.settings else 0,
+            baseline_point=first.x,
+            baseline_space=self.space,
+            n_baseline=n,
+            baseline_of=self.session_id or "",
+        )
+        self.baseline_worker = LearnWorker(self.services, request)
+        self.baseline_worker.run_failed.connect(self._show_message)
+        self.baseline_worker.finished.connect(self._update_buttons)
+        self.baseline_worker.start()
+        self._update_buttons()
+
+    def _update_buttons(self) -> None:
+        running = self.is_running
+        busy = self.is_busy
+        paused = running and self.worker is not None and self.worker.control.is_paused
+        self.run_button.setText("Continue" if paused else "Run")
+        self.run_button.setEnabled(not busy or paused)
+        self.pause_button.setEnabled(running and not paused)
+        self.stop_button.setEnabled(busy)
+        self.step_button.setEnabled(not busy or paused)
+        self.reset_button.setEnabled(not busy and self.space is not None)
+        has_robot_phase = any(e.phase is Phase.ROBOT for e in self.events)
+        self.baseline_button.setEnabled(not busy and has_robot_phase)
+        for field in (
+            self.dims,
+            self.init,
+            self.init_sessions,
+            self.n_init,
+            self.oracle,
+            self.n_trials,
+            self.n_successes,
+            self.seed,
+            self.fast,
+        ):
+            field.setEnabled(not busy)
+
+    def _show_message(self, text: str) -> None:
+        is_problem = text.startswith(("Robot", "Emergency", "Display", "No success")) or (
+            "rror" in text
+        )
+        self.message.setStyleSheet(
+            "color: #c22; font-weight: bold;" if is_problem else "color: #247; font-weight: bold;"
+        )
+        self.message.setText(text)
+
+    def shutdown(self) -> None:
+        """Called by the window on close: stop the run between trials and wait for it."""
+        self.timer.stop()
+        for worker in (self.worker, self.baseline_worker):
+            if worker is not None and worker.isRunning():
+                worker.control.stop()
+                worker.wait(8000)
+
+    # ------------------------------------------------------------------ pulling state
+    def _on_tick(self) -> None:
+        self.n_ticks += 1
+        try:
+            self._pull()
+        except Exception as exc:  # never let a timer slot take the window down
+            self._show_message(f"Display error: {type(exc).__name__}: {exc}")
+
+    def _pull(self) -> None:
+        worker = self.worker
+        if worker is not None:
+            if self.space is None:
+                info = worker.session_info()
+                if info is not None:
+                    self._configure(*info)
+            if self.space is not None:
+                new = worker.events_since(len(self.events))
+                if new:
+                    self._add_events(new)
+                snap = worker.snapshot()
+                if snap is not None and snap is not self.snapshot:
+                    self.snapshot = snap
+                    self._dirty = True
+                message = worker.message or worker.error
+                if message and message != self.message.text():
+                    self._show_message(message)
+        baseline = self.baseline_worker
+        if baseline is not None:
+            outcomes = [e.success for e in baseline.events_since(0)]
+            self.baseline_strip.set_outcomes(outcomes, show_blocks=False)
+            if baseline.message and not baseline.isRunning():
+                self._show_message(baseline.message)
+        if self._dirty:
+            self._dirty = False
+            self._redraw()
+            self._update_buttons()
+
+    def _configure(
+        self, settings: LearnSettings, space: ParameterSpace, session_id: str | None
+    ) -> None:
+        self.settings, self.space, self.session_id = settings, space, session_id
+        self.replica = build_learner(settings, space)
+        self.grid = self._make_grid(self.replica)
+        self.view.configure(space.names, space.bounds, self.replica.fitness)
+        self.metric_labels["session"].setText(session_id or "–")
+        self._dirty = True
+
+    def _make_grid(self, md: MultiDonut, cells: int | None = None) -> DensityGrid:
+        assert self.space is not None
+        b = self.space.bounds
+        if md.dim == 1:
+            return DensityGrid(md, b[0], shape=cells or GRID_CELLS_1D)
+        fixed = None
+        if md.dim > 2:
+            # 4-D: the (ΔT, v) slice through the hitting pose.
+            fixed = [0.0, 0.0, self.space.theta1_deg, self.space.theta2_deg]
+        return DensityGrid(md, b[0], b[1], shape=cells or GRID_CELLS_2D, fixed=fixed)
+
+    def _add_events(self, new: list[TrialEvent]) -> None:
+        assert self.replica is not None
+        for event in new:
+            self.events.append(event)
+            if event.success is not None:
+                self.replica.tell(np.asarray(event.x), event.success)
+        follow = self._scrub_n is None
+        self.scrubber.blockSignals(True)
+        self.scrubber.setRange(0, self.replica.n_trials)
+        if follow:
+            self.scrubber.setValue(self.replica.n_trials)
+        self.scrubber.blockSignals(False)
+        self._dirty = True
+
+    # ------------------------------------------------------------------ scrubber
+    def _on_scrub(self, value: int) -> None:
+        if self.replica is None:
+            return
+        if value >= self.replica.n_trials:
+            self._scrub_n = None
+            self._scrub_grid = None
+            self.scrub_label.setText("live")
+            self._dirty = True
+            return
+        self._scrub_n = value
+        self.scrub_label.setText(f"{value} / {self.replica.n_trials}")
+        self._scrub_timer.start()  # rebuild the grid once the slider rests
+
+    def _on_scrub_settled(self) -> None:
+        if self.replica is None or self._scrub_n is None:
+            return
+        self._scrub_md = self.replica.at_trial(self._scrub_n)
+        self._scrub_grid = self._make_grid(self._scrub_md)
+        self._dirty = True
+
+    def show_trial(self, n: int | None) -> None:
+        """Replay the distribution after ``n`` told trials (None: live)."""
+        if self.replica is None:
+            return
+        value = self.replica.n_trials if n is None else n
+        self.scrubber.setValue(value)
+        if self._scrub_n is not None:
+            self._scrub_timer.stop()
+            self._on_scrub_settled()
+        self._pull()
+
+    # ------------------------------------------------------------------ drawing
+    def shown_learner(self) -> tuple[MultiDonut | None, DensityGrid | None]:
+        """The learner and grid on screen (the replay one while scrubbing)."""
+        if self._scrub_n is not None and self._scrub_grid is not None:
+            return self._scrub_md, self._scrub_grid
+        return self.replica, self.grid
+
+    def _redraw(self) -> None:
+        if self.replica is None or self.space is None:
+            return
+        md, grid = self.shown_learner()
+        if md is None:
+            return
+        if grid is self.grid and grid is not None:
+            grid.update()
+        n = md.n_trials
+        pts = md.told_points if n else np.empty((0, md.dim))
+        trials = ViewTrials(points=pts, outcomes=md.told_successes)
+        snap = self.snapshot
+        live = self._scrub_n is None
+        next_point = snap.next_point if (snap is not None and live and not snap.is_done) else None
+        last_point = pts[-1] if n else None
+        if live and snap is not None and snap.last_point is not None:
+            last_point = snap.last_point
+        self.view.show_state(grid, md.holes, trials, next_point, last_point)
+        self._update_metrics(md)
+        told = [e.success for e in self.events if e.success is not None]
+        marks = [
+            i for i, e in enumerate(e for e in self.events if e.success is not None) if e.is_init
+        ]
+        highlight = (self._scrub_n - 1) if (self._scrub_n and self._scrub_n > 0) else None
+        self.strip.set_outcomes(told, marks=marks, highlight=highlight)
+        robot = [e.success for e in self.events if e.phase is Phase.ROBOT and not e.is_init]
+        self.robot_strip.set_outcomes(robot, show_blocks=False)
+
+    def _update_metrics(self, md: MultiDonut) -> None:
+        snap = self.snapshot
+        labels = self.metric_labels
+        if snap is None:
+            return
+        status = snap.status.value
+        worker = self.worker
+        if snap.status is RunStatus.RUNNING and worker is not None and worker.control.is_paused:
+            status = "pausing after this trial"
+        detail = f" – {snap.message}" if snap.message and snap.message != status else ""
+        labels["status"].setText(status + detail)
+        labels["phase"].setText(
+            "Fitness Gaussian (training)" if snap.phase is Phase.FITNESS else "robot"
+        )
+        labels["stage"].setText(snap.stage.value.replace("_", " "))
+        labels["trials"].setText(
+            f"{snap.n_phase_trials} this phase, {snap.n_told} told, {snap.n_aborted} aborted"
+        )
+        labels["successes"].setText(
+            f"{snap.n_phase_successes} this phase, {snap.n_told_successes} told"
+        )
+        labels["measure1"].setText(_fmt(snap.measure1, "{}"))
+        labels["measure2"].setText(_fmt(snap.measure2, "{:.0%}"))
+        labels["rolling"].setText(_fmt(snap.rolling_success_rate, "{:.0%}"))
+        labels["acceptance"].setText(
+            f"{_fmt(snap.acceptance_rate, '{:.1%}')} ({snap.last_sampler})"
+        )
+        labels["holes"].setText(str(md.n_holes))
+        labels["commanded"].setText(_point_words(self.space, snap.next_point))
+        last = self.events[-1] if self.events else None
+        if last is not None:
+            outcome = "aborted" if last.success is None else ("hit" if last.success else "miss")
+            labels["last"].setText(f"#{last.index} {_point_words(self.space, last.x)}: {outcome}")
+
+    def _on_log_scale(self, on: bool) -> None:
+        self.view.set_log_scale(on)
+        if self.space is not None and self.replica is not None:
+            self.view.configure(self.space.names, self.space.bounds, self.replica.fitness)
+        self._dirty = True
+
+
+def wait_until(predicate, timeout_s: float = 20.0) -> bool:
+    """Process Qt events until ``predicate()`` is true (screenshots and benchmarks)."""
+    import time
+
+    app = QApplication.instance()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        app.processEvents()
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return predicate()
+
+
+def screenshot_states(tab: LearnTab) -> Iterator[str]:
+    """Put the tab in the states worth a screenshot (1-D and 2-D, mid-run, fast mode) and
+    yield a file-name stem for each; the screenshots script grabs the window in between."""
+    runs = (
+        (
+            "learn_tab_1d_mid_run",
+            LearnSettings(dims="delay", oracle="fitness-then-robot", n_trials=40, seed=4),
+            12,
+        ),
+        (
+            "learn_tab_2d_mid_run",
+            LearnSettings(dims="delay,speed", oracle="fitness", n_trials=120, seed=2),
+            25,
+        ),
+    )
+    for stem, settings, pause_at in runs:
+        tab.start(settings, fast=True, pause_at_trial=pause_at)
+
+        def paused() -> bool:
+            snap = tab.snapshot
+            return (
+                snap is not None
+                and snap.status is RunStatus.PAUSED
+                and (tab.worker is not None and not tab.worker.events_since(len(tab.events)))
+            )
+
+        wait_until(paused, 30.0)
+        wait_until(lambda: False, 0.2)  # a few redraw ticks
+        yield stem
+        tab._on_stop()
+        if tab.worker is not None:
+            tab.worker.wait(10000)
+        wait_until(lambda: not tab.is_busy, 5.0)

@@ -1,0 +1,275 @@
+"""`LearnWorker`: the QThread that runs a learning session (or the repeat baseline) off the GUI
+thread. It publishes snapshots and trial events under a lock; the tab pulls them on its timer,
+so the trial rate never drives the redraw rate.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from PySide6.QtCore import QThread, Signal
+
+from robota_gui.experiments.baselines import repeat_point
+from robota_gui.experiments.learning_session import (
+    LearningSession,
+    LearnSettings,
+    ParameterSpace,
+    RobotExecutor,
+    SessionRecorder,
+)
+from robota_gui.learning.run_loop import (
+    Execution,
+    RunControl,
+    RunSnapshot,
+    RunStatus,
+    TrialEvent,
+)
+from robota_gui.robot.interface import RobotError, RobotEvent
+
+#: Who the arbiter sees driving the robot.
+CONTROLLER_NAME = "Robot learns"
+
+
+@dataclass(frozen=True)
+class LearnRequest:
+    """What to run. ``resume_id`` continues a session; ``baseline_point`` (with its space)
+    makes this a "repeat the first success" run of ``n_baseline`` trials instead."""
+
+    settings: LearnSettings | None = None
+    resume_id: str | None = None
+    fast: bool = False
+    sim_seed: int = 0
+    sim_wear_per_launch: float | None = None
+    pause_at_trial: int | None = None  # pause once this many phase trials are done
+    baseline_point: tuple[float, ...] | None = None
+    baseline_space: ParameterSpace | None = None
+    n_baseline: int = 10
+    baseline_of: str = ""
+
+
+class LearnWorker(QThread):
+    """Runs one `LearnRequest`. Thread-safe accessors: `snapshot()`, `events_since(n)`,
+    `session_info()`, `message`, `error`. Control it through `control` (a `RunControl`)."""
+
+    run_failed = Signal(str)
+
+    def __init__(self, services, request: LearnRequest, parent=None) -> None:
+        super().__init__(parent)
+        self.services = services
+        self.request = request
+        self.control = RunControl()
+        self._lock = threading.Lock()
+        self._events: list[TrialEvent] = []
+        self._snapshot: RunSnapshot | None = None
+        self._info: tuple[LearnSettings, ParameterSpace, str | None] | None = None
+        self._message = ""
+        self._error = ""
+        self.session: LearningSession | None = None  # read only after the thread finished
+
+    # ------------------------------------------------------------------ thread-safe reads
+    def snapshot(self) -> RunSnapshot | None:
+        with self._lock:
+            return self._snapshot
+
+    def events_since(self, n: int) -> list[TrialEvent]:
+        with self._lock:
+            return self._events[n:]
+
+    def session_info(self) -> tuple[LearnSettings, ParameterSpace, str | None] | None:
+        with self._lock:
+            return self._info
+
+    @property
+    def message(self) -> str:
+        with self._lock:
+            return self._message
+
+    @property
+    def error(self) -> str:
+        with self._lock:
+            return self._error
+
+    def _set_message(self, text: str) -> None:
+        with self._lock:
+            self._message = text
+
+    # ------------------------------------------------------------------ the thread
+    def run(self) -> None:  # QThread override: runs on the worker thread
+        sim = None
+        own_robot = None
+        unsubscribe: Callable[[], None] | None = None
+        lease_taken = False
+        arbiter = self.services.arbiter
+        try:
+            req = self.request
+            needs_robot = req.baseline_point is not None or self._needs_robot()
+            robot = None
+            if needs_robot:
+                if req.fast:
+                    # Fast mode: a private simulator in instant mode, same serial path.
+                    from robota_gui.robot import SerialRobot, start_embedded_simulator
+
+                    sim = start_embedded_simulator(
+                        seed=req.sim_seed,
+                        realtime=False,
+                        wear_per_launch=req.sim_wear_per_launch,
+                    )
+                    own_robot = SerialRobot(sim.url)
+                    own_robot.connect()
+                    robot = own_robot
+                    unsubscribe = robot.subscribe(self._on_robot_event)
+                else:
+                    arbiter.acquire(CONTROLLER_NAME)
+                    lease_taken = True
+                    connection = self.services.connection
+                    if connection.robot is None or not connection.is_connected:
+                        connection.connect()
+                    robot = connection.robot
+                    unsubscribe = connection.subscribe(self._on_robot_event)
+            if req.baseline_point is not None:
+                self._run_baseline(robot)
+            else:
+                self._run_learning(robot)
+        except RobotError as exc:
+            self._fail(f"Robot: {exc.message}")
+        except Exception as exc:  # shown to the operator in words; the session stays open
+            self._fail(f"{type(exc).__name__}: {exc}")
+        finally:
+            if unsubscribe is not None:
+                unsubscribe()
+            if self.session is not None:
+                self.session.close()
+            if own_robot is not None:
+                own_robot.disconnect()
+            if sim is not None:
+                sim.close()
+            if lease_taken:
+                arbiter.release(CONTROLLER_NAME)
+
+    def _needs_robot(self) -> bool:
+        req = self.request
+        if req.settings is not None:
+            return req.settings.oracle != "fitness"
+        if req.resume_id is not None:
+            loaded = self.services.store.load(req.resume_id)
+            stored = (loaded.meta.extra.get("learning") or {}) if loaded.meta else {}
+            return (stored.get("settings") or {}).get("oracle") != "fitness"
+        return False
+
+    def _fail(self, text: str) -> None:
+        with self._lock:
+            self._error = text
+            self._message = text
+        self.run_failed.emit(text)
+
+    def _on_robot_event(self, event: RobotEvent) -> None:
+        # Reader thread: only flags and words here.
+        if event.kind in ("estop", "link_lost", "watchdog"):
+            self.control.pause()
+            words = {
+                "estop": "Emergency stop",
+                "link_lost": "Robot link lost",
+                "watchdog": "Robot watchdog tripped",
+            }[event.kind]
+            self._set_message(f"{words}: run paused; fix it, then press Run to continue.")
+
+    def _run_learning(self, robot) -> None:
+        req = self.request
+        store = self.services.store
+        if req.resume_id is not None:
+            session = LearningSession.resume(store, req.resume_id, robot, control=self.control)
+        else:
+            assert req.settings is not None
+            session = LearningSession.start(
+                req.settings,
+                store,
+                robot,
+                config=self.services.config.as_dict(),
+                control=self.control,
+            )
+        self.session = session
+        with self._lock:
+            self._info = (session.settings, session.space, session.session_id)
+        n_seen = 0
+        pause_at = req.pause_at_trial
+        for snap in session.steps():
+            new = session.run.events_since(n_seen)
+            n_seen += len(new)
+            with self._lock:
+                self._events.extend(new)
+                self._snapshot = snap
+                if snap.status is RunStatus.FAULT:
+                    self._message = f"Robot fault, run paused: {snap.message}"
+                elif snap.status is RunStatus.PAUSED and not self._message:
+                    self._message = "Paused"
+                elif snap.status is RunStatus.RUNNING:
+                    self._message = ""
+                elif snap.is_done:
+                    self._message = snap.message
+            if (
+                pause_at is not None
+                and snap.n_phase_trials >= pause_at
+                and snap.status is RunStatus.RUNNING
+            ):
+                self.control.pause()
+                pause_at = None  # once: Run continues from there
+            if snap.status in (RunStatus.PAUSED, RunStatus.FAULT):
+                while not self.control.wait_runnable(0.25):
+                    pass
+
+    def _run_baseline(self, robot) -> None:
+        req = self.request
+        space = req.baseline_space
+        assert space is not None and req.baseline_point is not None
+        from robota_gui import __version__
+        from robota_gui.storage import SessionMeta, new_session_id
+
+        executor = RobotExecutor(robot, space)
+        writer = self.services.store.create(
+            SessionMeta(
+                session_id=new_session_id("experiment", "repeat-first-success"),
+                kind="experiment",
+                app_version=__version__,
+                synthetic=True,
+                notes="baseline: repeat the first success (paper, section IV, Fig 10)",
+                extra={
+                    "baseline": "repeat_first_success",
+                    "of_session": req.baseline_of,
+                    "x": list(req.baseline_point),
+                    "space": {"dims": space.dims, "fixed_speed": space.fixed_speed},
+                },
+            )
+        )
+        recorder = SessionRecorder(writer, space)
+        with self._lock:
+            self._info = (
+                self.request.settings or LearnSettings(dims=space.dims),
+                space,
+                writer.session_id,
+            )
+
+        def record(event: TrialEvent) -> None:
+            recorder(event)
+            with self._lock:
+                self._events.append(event)
+
+        def execute(x) -> Execution:
+            return executor(x)
+
+        try:
+            result = repeat_point(
+                execute,
+                req.baseline_point,
+                req.n_baseline,
+                record=record,
+                stop=lambda: self.control.is_stop_requested,
+            )
+        except BaseException:
+            writer.release()
+            raise
+        writer.close()
+        self._set_message(
+            f"Repeat of the first success: {result.n_successes} of {len(result.outcomes)} hits"
+        )

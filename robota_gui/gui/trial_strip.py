@@ -1,0 +1,152 @@
+"""`TrialStrip`: one box per trial, green for a success and red for a failure (paper Figs 7 and
+10), grey for an aborted trial, with Fig 7's blocks (before the first success, up to the 10th,
+up to the 20th) bracketed underneath. Wraps into rows when the run gets long.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from PySide6.QtCore import QRectF, QSize, Qt
+from PySide6.QtGui import QColor, QPainter, QPen
+from PySide6.QtWidgets import QSizePolicy, QWidget
+
+from robota_gui.learning import fig7_blocks
+
+_GREEN = QColor(60, 190, 90)
+_RED = QColor(215, 65, 55)
+_GREY = QColor(140, 140, 140)
+_BLOCK_COLOURS = (QColor(215, 65, 55), QColor(230, 170, 40), QColor(60, 190, 90))
+_BLOCK_NAMES = ("learning (no success yet)", "to 10 successes", "to 20 successes")
+
+
+class TrialStrip(QWidget):
+    """Shows a sequence of outcomes: True (hit), False (miss), None (aborted).
+
+    ``marks`` are trial indices (0-based) drawn with a dot, e.g. initial points.
+    """
+
+    def __init__(self, title: str = "", parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        self.title = title
+        self._outcomes: tuple[bool | None, ...] = ()
+        self._marks: frozenset[int] = frozenset()
+        self._show_blocks = True
+        self._highlight: int | None = None
+        self.setMinimumHeight(64)
+        self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Preferred)
+
+    @property
+    def outcomes(self) -> tuple[bool | None, ...]:
+        return self._outcomes
+
+    def sizeHint(self) -> QSize:  # Qt override
+        return QSize(600, 72)
+
+    def set_outcomes(
+        self,
+        outcomes: Sequence[bool | None],
+        marks: Sequence[int] = (),
+        show_blocks: bool = True,
+        highlight: int | None = None,
+    ) -> None:
+        new = tuple(outcomes)
+        marks_f = frozenset(marks)
+        if (new, marks_f, show_blocks, highlight) != (
+            self._outcomes,
+            self._marks,
+            self._show_blocks,
+            self._highlight,
+        ):
+            self._outcomes, self._marks = new, marks_f
+            self._show_blocks, self._highlight = show_blocks, highlight
+            self.update()
+
+    def _layout(self) -> tuple[float, int, int]:
+        """Box size, boxes per row, rows that fit."""
+        n = max(len(self._outcomes), 1)
+        top = 16 if self.title else 2
+        w = max(self.width() - 8, 10)
+        h = max(self.height() - top - 18, 8)
+        # Largest box (up to 18 px) such that all boxes fit in the rows available.
+        size = 18.0
+        while size > 2.0:
+            per_row = max(int(w // size), 1)
+            rows = math.ceil(n / per_row)
+            if rows * size <= h:
+                break
+            size -= 1.0
+        per_row = max(int(w // size), 1)
+        return size, per_row, max(int(h // size), 1)
+
+    def paintEvent(self, event) -> None:  # Qt override
+        p = QPainter(self)
+        try:
+            self._paint(p)
+        except Exception:  # an exception escaping paintEvent crashes PySide6
+            pass
+        finally:
+            p.end()
+
+    def _paint(self, p: QPainter) -> None:
+        p.fillRect(self.rect(), self.palette().base())
+        top = 2.0
+        if self.title:
+            p.setPen(self.palette().text().color())
+            hits = sum(1 for o in self._outcomes if o)
+            decided = sum(1 for o in self._outcomes if o is not None)
+            p.drawText(4, 12, f"{self.title}: {hits} of {decided} successes")
+            top = 16.0
+        if not self._outcomes:
+            return
+        size, per_row, max_rows = self._layout()
+        first = max(0, len(self._outcomes) - per_row * max_rows)  # oldest rows scroll off
+        gap = 1.0 if size >= 6 else 0.0
+        for i in range(first, len(self._outcomes)):
+            j = i - first
+            r, c = divmod(j, per_row)
+            rect = QRectF(4 + c * size, top + r * size, size - gap, size - gap)
+            o = self._outcomes[i]
+            p.fillRect(rect, _GREY if o is None else (_GREEN if o else _RED))
+            if i in self._marks and size >= 6:
+                p.setPen(Qt.PenStyle.NoPen)
+                p.setBrush(QColor(255, 255, 255, 200))
+                p.drawEllipse(rect.center(), size * 0.15, size * 0.15)
+            if self._highlight == i:
+                p.setPen(QPen(QColor(255, 255, 255), 2))
+                p.setBrush(Qt.BrushStyle.NoBrush)
+                p.drawRect(rect.adjusted(-1, -1, 1, 1))
+        if not self._show_blocks:
+            return
+        told = [bool(o) for o in self._outcomes if o is not None]
+        index_of_told = [i for i, o in enumerate(self._outcomes) if o is not None]
+        if not told:
+            return
+        blocks = fig7_blocks(told)
+        starts = blocks.starts
+        sizes = (blocks.first.size, blocks.second.size, blocks.third.size)
+        rows_used = math.ceil((len(self._outcomes) - first) / per_row)
+        y = top + rows_used * size + 3
+        for k in range(3):
+            if sizes[k] == 0:
+                continue
+            a = index_of_told[starts[k]] - first
+            b = index_of_told[starts[k] + sizes[k] - 1] - first
+            if b < 0:
+                continue
+            a = max(a, 0)
+            ra, ca = divmod(a, per_row)
+            rb, cb = divmod(b, per_row)
+            pen = QPen(_BLOCK_COLOURS[k], 2)
+            p.setPen(pen)
+            # A bracket under the last row of the block (blocks spanning rows: under the end).
+            x0 = 4 + (ca if ra == rb else 0) * size
+            x1 = 4 + (cb + 1) * size - 1
+            p.drawLine(int(x0), int(y), int(x1), int(y))
+            p.drawLine(int(x0), int(y - 3), int(x0), int(y))
+            p.drawLine(int(x1), int(y - 3), int(x1), int(y))
+            if x1 - x0 > 60:
+                p.drawText(
+                    QRectF(x0, y + 1, x1 - x0, 12), Qt.AlignmentFlag.AlignCenter, _BLOCK_NAMES[k]
+                )
