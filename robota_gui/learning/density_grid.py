@@ -28,7 +28,8 @@ class DensityGrid:
     x, as pyqtgraph's ``ImageItem`` expects (for matplotlib's ``imshow`` pass ``values.T`` with
     ``origin="lower"``). A 1-D learner gives a grid of shape ``(G,)``. Cells outside the
     learner's bounds are ``-inf``. For a learner with more than two parameters the grid is the
-    slice through ``fixed`` (user units, one value per parameter; those on ``axes`` are ignored).
+    slice through ``fixed`` (user units, one value per parameter, those on ``axes`` ignored;
+    default: the centre of the box).
 
     The GUI calls ``update()`` after each ``md.tell(...)`` (or on its redraw timer; it costs
     nothing when the learner has not changed) and then redraws from ``values``. Holes are added

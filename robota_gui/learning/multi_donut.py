@@ -223,7 +223,10 @@ class MultiDonut:
         self._asks_since_probe = 0
         self._probe_stage = Stage.EMPTY
         self._coeff_cache: tuple | None = None
+        #: Accepted / proposed in the last rejection attempt (NaN before the first ask; while
+        #: collapsed onto the fallback it keeps the last probe's value).
         self.acceptance_rate = math.nan
+        #: Which sampler produced the last ask: "uniform", "rejection", "grid" or "resample".
         self.last_sampler = "none"
         self.n_asks = 0
         if fitness is not None:
@@ -325,6 +328,12 @@ class MultiDonut:
             weights=w / w.sum(),
             means=self._lo + m * self._width,
             covariance=scale @ cov_u @ scale,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"MultiDonut(dim={self.dim}, stage={self.stage.value}, n_trials={self.n_trials}, "
+            f"n_successes={self.n_successes}, n_holes={self.n_holes})"
         )
 
     # ------------------------------------------------------------------ ask / tell
