@@ -113,3 +113,22 @@ def test_every_example_in_the_protocol_doc_is_a_valid_frame():
 
 def test_doc_shows_the_canonical_launch_frame():
     assert encode(7, "LAUNCH", {"v": 0.81}) in _doc_frames()
+
+
+def test_the_docs_handshake_transcript_is_what_the_firmware_says():
+    from robota_gui.robot.simulated_robota import SimulatedRobota
+
+    text = DOC.read_text(encoding="utf-8").split("## 11.")[1]
+    block = text.split("```")[1].strip().splitlines()
+    t_ms = [0.0]
+    fw = SimulatedRobota(seed=0, clock_ms=lambda: t_ms[0])
+    fw.advance()
+    said = [f"< {line}" for line in fw.take_output().decode().splitlines()]
+    t_ms[0] = 12.0
+    for line in block:
+        if line.startswith("> "):
+            said.append(line)
+            fw.receive(line[2:].encode() + b"\n")
+            fw.advance()
+            said += [f"< {x}" for x in fw.take_output().decode().splitlines()]
+    assert said == block
