@@ -347,3 +347,17 @@ def test_same_seed_gives_the_same_trials_over_the_wire():
     first = play(11)
     assert first == play(11)
     assert set(first) <= {"hit", "miss"}
+
+
+def test_disconnect_then_connect_again(sim):
+    robot = SerialRobot(sim.url)
+    first = robot.connect()
+    assert robot.connect() == first  # already connected: same identity, no new handshake
+    robot.disconnect()
+    assert not robot.is_connected
+    with pytest.raises(RobotError) as info:
+        robot.home()
+    assert info.value.code == "link_lost" and sim.url in info.value.message
+    assert robot.connect() == first
+    assert robot.run_trial(0.9, 300.0, 0.0, 21.27).outcome in ("hit", "miss")
+    robot.disconnect()
