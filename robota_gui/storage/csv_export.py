@@ -237,7 +237,7 @@ def export_csv(
                 warnings.extend(f"{sid}: {w}" for w in session.warnings)
                 chosen.append(sid)
                 if fh is not None and not problems:
-                    fh.writelines(_session_lines(session, raw))
+                    fh.write("".join(_session_lines(session, raw)))
                     n_rows += len(raw)
                 del raw
             if not chosen and not problems:
