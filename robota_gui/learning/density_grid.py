@@ -184,14 +184,6 @@ class DensityGrid:
         xs = self._centres_u[0]
         ys = self._centres_u[1]
         pf = prec @ f
-        quad = (
-            prec[ax, ax] * xs[:, None] ** 2
-            + 2.0 * prec[ax, ay] * np.multiply.outer(xs, ys)
-            + prec[ay, ay] * ys[None, :] ** 2
-            + 2.0 * pf[ax] * xs[:, None]
-            + 2.0 * pf[ay] * ys[None, :]
-            + f @ pf
-        )
         pm = means @ prec  # (m, d): row c is (P m_c)ᵀ
         gamma = np.log(weights / weights.sum()) - 0.5 * np.einsum("cj,cj->c", pm, means) + pm @ f
         a = np.multiply.outer(pm[:, ax], xs)  # (m, Gx)
@@ -199,8 +191,14 @@ class DensityGrid:
         a_max = a.max(axis=0)
         b_max = b.max(axis=0)
         total = np.exp(a - a_max).T @ np.exp(b - b_max)
+        # −½uᵀPu split into x-only, y-only and one cross term, plus the shifts.
+        vx = a_max - 0.5 * (prec[ax, ax] * xs**2 + 2.0 * pf[ax] * xs)
+        vy = b_max - 0.5 * (prec[ay, ay] * ys**2 + 2.0 * pf[ay] * ys)
         with np.errstate(divide="ignore"):
-            out = log_norm - 0.5 * quad + a_max[:, None] + b_max[None, :] + np.log(total)
+            out = np.log(total)
+        out += np.multiply.outer(-prec[ax, ay] * xs, ys)
+        out += vx[:, None]
+        out += vy[None, :] + (log_norm - 0.5 * float(f @ pf))
         low = total < 1e-250
         if np.any(low):
             pts = self._cell_points_u().reshape(*self._shape, d)[low]
