@@ -1,0 +1,319 @@
+"""Learning sessions on the simulated robot over a real pty: each outcome source, resume after a
+crash (SIGKILL of `robota-gui learn`), human initialisation, faults, and the repeat baseline."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from robota_gui.cli import main as cli_main
+from robota_gui.experiments.baselines import first_success, repeat_point
+from robota_gui.experiments.learning_session import (
+    LearningSession,
+    LearningSetupError,
+    LearnSettings,
+    ParameterSpace,
+    plan,
+)
+from robota_gui.learning.run_loop import Phase, RunStatus
+from robota_gui.storage import SessionMeta, SessionStore
+
+
+@pytest.mark.parametrize(
+    ("oracle", "dims", "stop"),
+    [
+        ("fitness", "delay,speed", {"n_successes": 10, "n_trials": None}),
+        ("robot", "delay", {"n_trials": 12}),
+        ("fitness-then-robot", "delay", {"n_trials": 10}),
+        ("robot", "all", {"n_trials": 6}),
+    ],
+)
+def test_run_reaches_its_stop_and_writes_a_complete_session(
+    oracle, dims, stop, sim_robot, sessions_dir
+):
+    store = SessionStore(sessions_dir)
+    settings = LearnSettings(dims=dims, oracle=oracle, seed=11, **stop)
+    session = LearningSession.start(settings, store, sim_robot)
+    snaps = list(session.steps())
+    last = snaps[-1]
+    assert last.status is RunStatus.FINISHED
+    if stop.get("n_trials"):
+        assert last.n_phase_trials == stop["n_trials"]
+    else:
+        assert last.n_phase_successes == stop["n_successes"]
+    loaded = store.load(session.session_id)
+    assert not loaded.is_open and not loaded.problems
+    assert len(loaded.trials) == len(session.run.events) == last.n_events
+    meta = loaded.meta
+    assert meta.kind == "learning" and meta.rng_seed == 11
+    assert meta.extra["learning"]["settings"]["oracle"] == oracle
+    assert meta.robot.get("serial_number") == "SIM-0001"
+    space = session.space
+    for row, event in zip(loaded.trials, session.run.events, strict=True):
+        assert tuple(row.extra["x"]) == event.x
+        speed, delay_ms, t1, t2 = space.to_trial(event.x)
+        assert row.delay_ms == pytest.approx(delay_ms)
+        assert row.speed == pytest.approx(speed, abs=1e-3)  # the robot rounds to 3 decimals
+        assert (row.theta1_deg, row.theta2_deg) == pytest.approx((t1, t2), abs=1e-3)
+        expected_source = "fitness" if event.phase is Phase.FITNESS else "sensor"
+        assert row.outcome_source == expected_source
+        assert row.outcome == ("hit" if event.success else "miss")
+    robot_rows = [t for t in loaded.trials if t.extra["phase"] == "robot"]
+    if oracle == "fitness":
+        assert not robot_rows
+    else:
+        assert robot_rows and all("t_launch_ms" in t.extra for t in robot_rows)
+
+
+def test_space_maps_points_to_trials():
+    one = ParameterSpace("delay", fixed_speed=0.9)
+    assert one.to_trial((400.0,)) == (0.9, 400.0, 0.0, 21.27)
+    assert one.from_trial(0.5, 300.0, 1.0, 2.0) == (300.0,)
+    two = ParameterSpace("delay,speed", fixed_speed=0.9)
+    assert two.bounds == ((0.0, 2000.0), (0.0, 1.0))
+    assert two.to_trial((400.0, 0.8))[:2] == (0.8, 400.0)
+    four = ParameterSpace("all", fixed_speed=0.9)
+    assert four.to_trial((400.0, 0.8, -3.0, 20.0)) == (0.8, 400.0, -3.0, 20.0)
+    assert four.fitness().dim == 4
+    with pytest.raises(LearningSetupError, match="dims"):
+        ParameterSpace("speed", fixed_speed=0.9)
+
+
+def _human_session(store: SessionStore, session_id: str) -> None:
+    writer = store.create(SessionMeta(session_id=session_id, kind="human", subject_id="S01"))
+    rows = [
+        (0.95, 250.0, "hit"),
+        (0.5, 900.0, "miss"),
+        (0.85, 350.0, "hit"),
+        (0.9, 1200.0, "aborted"),
+        (0.7, 1500.0, "miss"),
+        (0.6, 100.0, "miss"),
+        (0.99, 50.0, "miss"),
+    ]
+    for speed, delay, outcome in rows:
+        writer.append_trial(
+            started_at="2026-12-13T05:00:00.000Z",
+            ended_at="2026-12-13T05:00:01.000Z",
+            speed=speed,
+            delay_ms=delay,
+            theta1_deg=0.0,
+            theta2_deg=21.27,
+            outcome=outcome,
+            outcome_source="none" if outcome == "aborted" else "sensor",
+            reason="link lost" if outcome == "aborted" else "",
+        )
+    writer.close()
+
+
+def test_human_demonstrations_initialise_the_run(sessions_dir):
+    store = SessionStore(sessions_dir)
+    _human_session(store, "h1")
+    robot_settings = LearnSettings(
+        dims="delay", init="human", init_sessions=("h1",), oracle="robot"
+    )
+    space, init = plan(robot_settings, store)
+    # First 5 decided trials (the aborted one is skipped); 1-D speed = mean of the hits.
+    assert [p.x for p in init] == [(250.0,), (900.0,), (350.0,), (1500.0,), (100.0,)]
+    assert [p.success for p in init] == [True, False, True, False, False]
+    assert space.fixed_speed == pytest.approx(0.9)
+    fitness_settings = LearnSettings(
+        dims="delay,speed", init="sessions", init_sessions=("h1",), oracle="fitness"
+    )
+    _, all_init = plan(fitness_settings, store)
+    assert len(all_init) == 6 and all(p.success is None for p in all_init)  # judged by the FG
+    session = LearningSession.start(
+        LearnSettings(
+            dims="delay", init="human", init_sessions=("h1",), oracle="fitness", n_trials=3
+        ),
+        store,
+    )
+    list(session.steps())
+    rows = store.load(session.session_id).trials
+    assert [r.extra.get("label") for r in rows[:5]] == [f"h1 trial {i}" for i in (1, 2, 3, 5, 6)]
+    with pytest.raises(LearningSetupError, match="no session"):
+        plan(LearnSettings(init="human", init_sessions=("nope",)), store)
+
+
+def test_fault_pauses_the_run_and_the_session_stays_resumable(sim, sim_robot, sessions_dir):
+    store = SessionStore(sessions_dir)
+    settings = LearnSettings(dims="delay", oracle="robot", n_trials=8, seed=5)
+    session = LearningSession.start(settings, store, sim_robot)
+    steps = session.steps()
+    assert next(steps).message == "initialised"
+    sim.set_faults(reboot_mid_trial_rate=1.0)  # the robot reboots at the next launch
+    fault = next(steps)
+    assert fault.status is RunStatus.FAULT and fault.message.startswith("trial aborted")
+    steps.close()
+    loaded = store.load(session.session_id)
+    assert loaded.is_open and loaded.trials[-1].outcome == "aborted"
+    assert loaded.trials[-1].reason
+    sim.set_faults(reboot_mid_trial_rate=0.0)
+    resumed = LearningSession.resume(store, session.session_id, sim_robot)
+    last = list(resumed.steps())[-1]
+    assert last.status is RunStatus.FINISHED and last.n_phase_trials == 8
+    final = store.load(session.session_id)
+    assert not final.is_open
+    aborted = [t for t in final.trials if t.outcome == "aborted"]
+    assert len(aborted) == 1
+    retry = final.trials[aborted[0].trial_index]  # the row after the aborted one
+    assert retry.extra["x"] == aborted[0].extra["x"]
+
+
+def test_repeat_baseline_runs_one_point_on_the_robot(sim_robot):
+    space = ParameterSpace("delay", fixed_speed=0.91)
+    from robota_gui.experiments.learning_session import RobotExecutor
+
+    executor = RobotExecutor(sim_robot, space)
+    seen = []
+    result = repeat_point(executor, (300.0,), 8, record=seen.append)
+    assert len(result.outcomes) == 8 and len(seen) == 8
+    assert {e.x for e in seen} == {(300.0,)}
+    # The wearing robot: the repeated strategy stops hitting after a few launches.
+    assert result.last_success_trial is not None and result.last_success_trial <= 5
+    assert first_success(seen) is seen[result.outcomes.index(True)]
+
+
+def test_cli_runs_each_oracle_and_prints_metrics(sessions_dir, capsys):
+    for oracle in ("fitness", "robot", "fitness-then-robot"):
+        code = cli_main(
+            [
+                "--sessions",
+                str(sessions_dir),
+                "learn",
+                "--oracle",
+                oracle,
+                "--fast",
+                "--trials",
+                "6",
+                "--seed",
+                "2",
+                "--session-id",
+                f"run-{oracle}",
+            ]
+        )
+        out, err = capsys.readouterr()
+        assert code == 0, err
+        assert f"session: run-{oracle}" in out and "measure 2" in out
+        assert "6/6" in err  # the progress bar reached the end
+    store = SessionStore(sessions_dir)
+    summaries = {s.session_id: s for s in store.list()}
+    assert set(summaries) == {"run-fitness", "run-robot", "run-fitness-then-robot"}
+    assert all(not s.is_open for s in summaries.values())
+
+
+def test_cli_reports_robot_errors_in_words(sessions_dir, capsys, tmp_path):
+    code = cli_main(
+        [
+            "--sessions",
+            str(sessions_dir),
+            "learn",
+            "--oracle",
+            "robot",
+            "--robot",
+            str(tmp_path / "no-such-port"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "cannot reach the robot" in err and "Traceback" not in err
+    code = cli_main(["--sessions", str(sessions_dir), "learn", "--init", "human:"])
+    assert code == 2 and "--init must be" in capsys.readouterr().err
+
+
+def test_cli_fault_exits_non_zero_and_leaves_the_session_open(sessions_dir, capsys):
+    from robota_gui.robot.sim_link import start_embedded_simulator
+
+    handle = start_embedded_simulator(seed=0, realtime=False, faults={"reboot_mid_trial_rate": 1.0})
+    try:
+        code = cli_main(
+            [
+                "--sessions",
+                str(sessions_dir),
+                "learn",
+                "--oracle",
+                "robot",
+                "--robot",
+                handle.url,
+                "--session-id",
+                "faulty",
+                "--quiet",
+            ]
+        )
+    finally:
+        handle.close()
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "robot fault" in err and "--resume faulty" in err
+    assert SessionStore(sessions_dir).load("faulty").is_open
+
+
+def _points(store: SessionStore, session_id: str) -> list[tuple]:
+    return [(tuple(t.extra["x"]), t.outcome) for t in store.load(session_id).trials]
+
+
+def test_resume_after_sigkill_continues_the_same_run(sessions_dir, tmp_path):
+    """A `robota-gui learn` killed at a seeded moment and resumed gives exactly the trials of
+    an uninterrupted run with the same seed."""
+    kill_after = int(np.random.default_rng(2026).integers(40, 120))
+    args = [
+        "learn",
+        "--oracle",
+        "fitness",
+        "--dims",
+        "delay,speed",
+        "--trials",
+        "600",
+        "--seed",
+        "9",
+        "--quiet",
+    ]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    base = [sys.executable, "-m", "robota_gui", "--sessions", str(sessions_dir)]
+    proc = subprocess.Popen(
+        [*base, *args, "--session-id", "killed"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    log = sessions_dir / "killed" / "trials.jsonl"
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline:
+            if log.exists() and log.read_bytes().count(b"\n") > kill_after:
+                break
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.002)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(10)
+        proc.stderr.close()
+    store = SessionStore(sessions_dir)
+    n_before = len(store.load("killed").trials)
+    assert kill_after <= n_before < 605  # killed mid-run
+    resumed = subprocess.run(
+        [*base, "learn", "--resume", "killed", "--quiet"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    whole = subprocess.run(
+        [*base, *args, "--session-id", "whole"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert whole.returncode == 0, whole.stderr
+    killed = _points(store, "killed")
+    assert len(killed) == 605
+    assert killed == _points(store, "whole")
+    assert [t.trial_index for t in store.load("killed").trials] == list(range(1, 606))
+    assert not store.load("killed").is_open
