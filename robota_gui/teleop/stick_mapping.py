@@ -16,8 +16,9 @@ def stick_to_angles(arm_x: float, arm_y: float, limits: JointLimits) -> tuple[fl
     """
     ux = (min(max(arm_x, -1.0), 1.0) + 1.0) / 2.0
     uy = (min(max(arm_y, -1.0), 1.0) + 1.0) / 2.0
-    theta1 = limits.theta1_min_deg + ux * (limits.theta1_max_deg - limits.theta1_min_deg)
-    theta2 = limits.theta2_min_deg + uy * (limits.theta2_max_deg - limits.theta2_min_deg)
+    # Written as a weighted mean so both ends are hit exactly (the hitting pose is at a limit).
+    theta1 = limits.theta1_min_deg * (1.0 - ux) + limits.theta1_max_deg * ux
+    theta2 = limits.theta2_min_deg * (1.0 - uy) + limits.theta2_max_deg * uy
     return theta1, theta2
 
 

@@ -73,7 +73,8 @@ class TeleopSettings:
     `speed_mode`: "direct" (the input's speed level) or "sweep" (the arcade mode: the level
     sweeps 0 -> 1 -> 0 every `sweep_period_s` and the launch press freezes it).
     `review_ms`: after a sensor outcome, the time the operator has to override it before the
-    trial is saved (0 saves at once). Without a hit sensor the operator labels every trial.
+    trial is saved (0 saves at once). Without a hit sensor (or with `use_hit_sensor` off) the
+    operator labels every trial.
     """
 
     control_hz: float = 200.0
@@ -87,6 +88,7 @@ class TeleopSettings:
     result_timeout_ms: float = 4000.0
     reset_timeout_ms: float = 3000.0
     home_after_trial: bool = True
+    use_hit_sensor: bool = True  # False: the operator labels every trial (sensor not trusted)
 
     def __post_init__(self) -> None:
         if self.strike_trigger not in ("auto", "deflection", "button"):
@@ -602,7 +604,7 @@ class TeleopLoop:
 
     def _on_robot_result(self, t: _Trial, robot: Robot | None, now: float) -> None:
         result = t.robot_result or {}
-        out = str(result.get("out", "aborted"))
+        out = str(result.get("outcome", result.get("out", "aborted")))
         if out == "aborted":
             self._abort(
                 f"the robot aborted the trial ({result.get('reason') or 'no reason'})", robot, now
@@ -613,7 +615,7 @@ class TeleopLoop:
             return
         identity = robot.identity if robot is not None else None
         self._enter("outcome", now, t.t_done_ms)
-        if identity is not None and identity.has_hit_sensor:
+        if identity is not None and identity.has_hit_sensor and self.settings.use_hit_sensor:
             t.pending = out
             if self.settings.review_ms <= 0:
                 t.outcome, t.outcome_source = out, "sensor"
@@ -921,7 +923,7 @@ class TeleopLoop:
             "t_strike_ms": t.t_strike_ms,
             "t_done_ms": t.t_done_ms,
             "is_struck": t.strike_angles is not None,
-            "robot_outcome": result.get("out"),
+            "robot_outcome": result.get("outcome", result.get("out")),
             "input": t.input_name,
             "strike_trigger": t.trigger,
             "speed_mode": self.settings.speed_mode,
