@@ -266,6 +266,7 @@ class LearningRun:
         self._n_aborted = 0
         self._pending: NDArray[np.float64] | None = None
         self._pending_stage = Stage.EMPTY
+        self._init_point: NDArray[np.float64] | None = None  # an initial point being run
         self._last: TrialEvent | None = None
         self._done = False
 
@@ -291,6 +292,7 @@ class LearningRun:
         outcomes = self._outcomes
         window = outcomes[-self.settings.rolling_window :]
         last = self._last
+        next_point = self._pending if self._pending is not None else self._init_point
         return RunSnapshot(
             status=status,
             phase=self._phase,
@@ -303,7 +305,7 @@ class LearningRun:
             n_aborted=self._n_aborted,
             last_point=None if last is None else last.x,
             last_success=None if last is None else last.success,
-            next_point=None if self._pending is None else _tup(self._pending),
+            next_point=_tup(next_point) if next_point is not None else None,
             measure1=measure1(outcomes) if outcomes else None,
             measure2=measure2(outcomes) if outcomes else math.nan,
             rolling_success_rate=float(np.mean(window)) if window else math.nan,
@@ -390,6 +392,7 @@ class LearningRun:
             elif self._phase is Phase.FITNESS:
                 event = self._run_point(x, self.md.stage, is_init=True, label=point.label)
             else:
+                self._init_point = x
                 while True:
                     yield from self._until_runnable()
                     if self._done:
@@ -399,6 +402,7 @@ class LearningRun:
                         break
                     self.control.pause()
                     yield self.snapshot(RunStatus.FAULT, f"trial aborted: {event.reason}")
+                self._init_point = None
             self._tell(event)
         if self._init[n_done:]:
             yield self.snapshot(RunStatus.RUNNING, "initialised")

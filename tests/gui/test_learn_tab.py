@@ -1,0 +1,195 @@
+"""The "Robot learns" tab with real widgets and the simulated robot on a pty: a 100-trial fast
+run whose heatmap, holes and metrics match the learner, pause/step/continue, faults, baseline."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from robota_gui.config import Config, RobotConfig, SessionsConfig
+from robota_gui.experiments.learning_session import LearnSettings
+from robota_gui.gui.density_view import relative_density
+from robota_gui.gui.learn_tab import GRID_CELLS_1D, GRID_CELLS_2D, REDRAW_HZ, LearnTab
+from robota_gui.learning import DensityGrid
+from robota_gui.learning.run_loop import Phase, RunStatus
+
+pytestmark = pytest.mark.gui
+
+
+@pytest.fixture
+def services(tmp_path):
+    from robota_gui.app import build_services
+
+    config = Config(
+        robot=RobotConfig(sim_realtime=False, sim_wear_per_launch=0.01),
+        sessions=SessionsConfig(root=str(tmp_path / "sessions")),
+    )
+    built = build_services(config, use_joystick=False)
+    yield built
+    built.close()
+
+
+@pytest.fixture
+def tab(qtbot, services):
+    widget = LearnTab(services)
+    qtbot.addWidget(widget)
+    widget.resize(1200, 800)
+    widget.show()
+    yield widget
+    widget.shutdown()
+
+
+def _finished(tab: LearnTab) -> bool:
+    worker = tab.worker
+    return (
+        worker is not None
+        and not worker.isRunning()
+        and tab.snapshot is not None
+        and tab.snapshot.is_done
+        and len(tab.events) == len(worker.events_since(0))
+    )
+
+
+def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
+    settings = LearnSettings(dims="delay,speed", oracle="robot", n_trials=100, seed=3)
+    t0 = time.monotonic()
+    assert tab.start(settings, fast=True)
+    qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
+    elapsed_s = time.monotonic() - t0
+    md = tab.worker.session.md  # the worker's own learner (its thread has ended)
+    snap = tab.worker.snapshot()
+    assert snap.status is RunStatus.FINISHED and snap.n_phase_trials == 100
+    # The tab's replica holds exactly what the learner was told.
+    assert tab.replica.n_trials == md.n_trials == 105
+    np.testing.assert_array_equal(tab.replica.told_points, md.told_points)
+    # Heatmap: the grid and the image drawn from it match a fresh grid of the learner.
+    reference = DensityGrid(md, *md.bounds.tolist(), shape=GRID_CELLS_2D)
+    finite = np.isfinite(reference.values)
+    np.testing.assert_allclose(tab.grid.values[finite], reference.values[finite], atol=1e-9)
+    np.testing.assert_allclose(
+        tab.view.image.image, relative_density(reference.values, log_scale=False), atol=1e-9
+    )
+    # Holes: one ellipse centre per hole, at the learner's centres.
+    xs, ys = tab.view.hole_centres.getData()
+    centres = np.array([h.centre for h in md.holes])
+    assert len(xs) == md.n_holes == len(centres)
+    np.testing.assert_allclose(np.column_stack([xs, ys]), centres)
+    # Trials marked: successes and failures.
+    n_hits = int(md.told_successes.sum())
+    assert len(tab.view.successes.getData()[0]) == n_hits
+    assert len(tab.view.failures.getData()[0]) == md.n_trials - n_hits
+    # Metrics panel.
+    labels = {k: v.text() for k, v in tab.metric_labels.items()}
+    assert labels["stage"] == md.stage.value.replace("_", " ")
+    assert labels["holes"] == str(md.n_holes)
+    assert labels["measure2"] == f"{snap.measure2:.0%}"
+    assert labels["rolling"] == f"{snap.rolling_success_rate:.0%}"
+    assert labels["trials"].startswith("100 this phase, 105 told")
+    assert labels["session"] == tab.session_id
+    # Trial strips and the session on disk.
+    robot_outcomes = tuple(
+        e.success for e in tab.events if e.phase is Phase.ROBOT and not e.is_init
+    )
+    assert tab.robot_strip.outcomes == robot_outcomes and len(robot_outcomes) == 100
+    loaded = services.store.load(tab.session_id)
+    assert len(loaded.trials) == 105 and not loaded.is_open
+    # Redraws are throttled by the timer, not driven by the trial rate.
+    assert tab.view.n_redraws <= elapsed_s * REDRAW_HZ * 1.5 + 3
+
+    # Scrubber: the distribution as it was after 30 trials.
+    tab.show_trial(30)
+    shown, grid = tab.shown_learner()
+    past = md.at_trial(30)
+    assert shown.n_trials == 30 and grid is not tab.grid
+    assert [tuple(h.centre) for h in shown.holes] == [tuple(h.centre) for h in past.holes]
+    assert len(tab.view.hole_centres.getData()[0]) == past.n_holes
+    assert tab.scrub_label.text() == "30 / 105"
+    tab.show_trial(None)
+    assert tab.shown_learner()[1] is tab.grid and tab.scrub_label.text() == "live"
+
+    # Fig 10: the baseline repeats the first robot trial's point on a fresh fast robot.
+    assert tab.baseline_button.isEnabled()
+    tab.baseline_button.click()
+    qtbot.waitUntil(
+        lambda: (
+            tab.baseline_worker is not None
+            and not tab.baseline_worker.isRunning()
+            and len(tab.baseline_strip.outcomes) == 100
+        ),
+        timeout=30000,
+    )
+    events = tab.baseline_worker.events_since(0)
+    first_robot = next(e for e in tab.events if e.phase is Phase.ROBOT and not e.is_init)
+    assert {e.x for e in events} == {first_robot.x}
+    assert "Repeat of the first success" in tab.message.text()
+
+
+def test_pause_step_and_continue_in_1d(qtbot, tab):
+    settings = LearnSettings(dims="delay", oracle="fitness", n_trials=30, seed=1)
+    assert tab.start(settings, fast=True, pause_at_trial=5)
+    qtbot.waitUntil(
+        lambda: tab.snapshot is not None and tab.snapshot.status is RunStatus.PAUSED, timeout=20000
+    )
+    assert tab.snapshot.n_phase_trials == 5
+    assert tab.run_button.text() == "Continue" and not tab.pause_button.isEnabled()
+    assert not tab.dims.isEnabled()  # settings are locked while a run exists
+    # 1-D view: the curve is the grid's density; the next sample is marked.
+    md_view = tab.replica
+    reference = DensityGrid(md_view, *md_view.bounds.tolist(), shape=GRID_CELLS_1D)
+    _, curve_y = tab.view.curve.getData()
+    np.testing.assert_allclose(curve_y, relative_density(reference.values, False), atol=1e-9)
+    assert tab.view.next_line.isVisible()
+    assert tab.view.next_line.value() == pytest.approx(tab.snapshot.next_point[0])
+    pending = tab.snapshot.next_point
+    tab.step_button.click()
+    qtbot.waitUntil(
+        lambda: tab.snapshot.n_phase_trials == 6 and tab.snapshot.status is RunStatus.PAUSED,
+        timeout=20000,
+    )
+    assert tab.events[-1].x == pending  # the highlighted sample is the one that ran
+    tab.run_button.click()
+    qtbot.waitUntil(lambda: _finished(tab), timeout=20000)
+    assert tab.snapshot.n_phase_trials == 30
+    assert tab.reset_button.isEnabled()
+    tab.reset_button.click()
+    assert tab.replica is None and tab.metric_labels["stage"].text() == "–"
+
+
+def test_robot_fault_pauses_with_a_message_and_the_run_continues(qtbot, tab, services):
+    services.connection.connect()
+    sim = services.connection.simulator
+    sim.set_faults(reboot_mid_trial_rate=1.0)
+    settings = LearnSettings(dims="delay", oracle="robot", n_trials=5, seed=2)
+    assert tab.start(settings, fast=False)
+    qtbot.waitUntil(lambda: "Robot fault" in tab.message.text(), timeout=20000)
+    assert services.arbiter.owner == "Robot learns"
+    assert tab.snapshot.status is RunStatus.FAULT
+    # The point that failed to run is still shown as the commanded one.
+    assert tab.metric_labels["commanded"].text().startswith("ΔT ")
+    assert "aborted" in tab.metric_labels["last"].text()
+    sim.set_faults(reboot_mid_trial_rate=0.0)
+    tab.run_button.click()
+    qtbot.waitUntil(lambda: _finished(tab), timeout=30000)
+    assert tab.snapshot.n_phase_trials == 5
+    assert services.arbiter.owner is None
+    aborted = [e for e in tab.events if e.success is None]
+    assert len(aborted) >= 1
+
+
+def test_a_second_controller_is_refused_in_words(qtbot, tab, services):
+    services.arbiter.acquire("Human session")
+    try:
+        assert tab.start(LearnSettings(oracle="robot", n_trials=3), fast=False)
+        qtbot.waitUntil(lambda: "Human session" in tab.message.text(), timeout=10000)
+        assert tab.worker.error.startswith("Robot:")
+    finally:
+        services.arbiter.release("Human session")
+
+
+def test_bad_settings_give_a_message(qtbot, tab):
+    tab.init.setCurrentIndex(tab.init.findData("human"))
+    tab.init_sessions.setText("")
+    assert not tab.start()
+    assert "session" in tab.message.text()
