@@ -42,6 +42,8 @@ from robota_gui.robot.protocol import (
 from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 
 _READ_TIMEOUT_S = 0.01
+#: Telemetry samples kept for `recent_states` (2 s at 1000 Hz).
+N_HISTORY = 2000
 #: How often a waiting run_trial asks for the result when telemetry gives no hint.
 _RESULT_POLL_S = 0.5
 _BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
@@ -147,6 +149,7 @@ class SerialRobot:
         self._n_reconnects = 0
         self._last_unsolicited_seq: int | None = None
         self._tel_times: deque[float] = deque(maxlen=2000)
+        self._history: deque[RobotState] = deque(maxlen=N_HISTORY)
         self._rtts_ms: deque[float] = deque(maxlen=500)
         self._last_error = ""
         self._last_tx_s = 0.0
@@ -417,6 +420,7 @@ class SerialRobot:
                 state = state_from_frame(frame, now)
                 with self._lock:
                     self._latest = state
+                    self._history.append(state)
                     self._n_telemetry += 1
                     self._tel_times.append(now)
             else:
@@ -599,6 +603,16 @@ class SerialRobot:
     def latest_state(self) -> RobotState | None:
         with self._lock:
             return self._latest
+
+    def recent_states(self, after_t_robot_ms: float | None = None) -> list[RobotState]:
+        """Every telemetry sample received (the last N_HISTORY), oldest first, optionally only
+        those stamped after `after_t_robot_ms`: for recording without missing any, where
+        polling `latest_state` at the control rate would skip some."""
+        with self._lock:
+            states = list(self._history)
+        if after_t_robot_ms is None:
+            return states
+        return [s for s in states if s.t_robot_ms > after_t_robot_ms]
 
     def query_state(self) -> RobotState:
         frame = self._request("STATE", {})

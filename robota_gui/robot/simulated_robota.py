@@ -221,6 +221,7 @@ class SimulatedRobota:
                 break
             t, kind = due
             t = max(t, self._motion_ms)  # never move the arm backwards in time
+            self._move_arm(t)  # the state at the event's own time
             f = self._flight
             if kind == "watchdog":
                 self._trip_watchdog_at(t)
@@ -569,6 +570,9 @@ class SimulatedRobota:
 
     def _decide(self, f: _Flight, now: float) -> None:
         outcome = "hit" if f.is_hit else "miss"
+        if self.telemetry_hz > 0:
+            # The pose at contact (or at the pass) matters to the host: sample it exactly.
+            self._emit_unsolicited("TEL", self._state_fields(f.t_decide_ms))
         self._event(outcome.upper(), id=f.trial_id, t=f.t_decide_ms)
         self._finish(f, outcome, "", f.t_decide_ms)
 

@@ -361,3 +361,21 @@ def test_disconnect_then_connect_again(sim):
     assert robot.connect() == first
     assert robot.run_trial(0.9, 300.0, 0.0, 21.27).outcome in ("hit", "miss")
     robot.disconnect()
+
+
+def test_recent_states_keep_every_sample_including_the_contact_pose():
+    with start_embedded_simulator(seed=1, realtime=True) as handle:
+        robot = SerialRobot(handle.url, telemetry_hz=200)
+        robot.connect()
+        try:
+            start = wait_until(robot.latest_state).t_robot_ms
+            result = robot.run_trial(0.95, 100.0, 0.0, 21.27)
+            states = robot.recent_states(after_t_robot_ms=start)
+        finally:
+            robot.disconnect()
+    times = [s.t_robot_ms for s in states]
+    assert times == sorted(times) and len(times) == len(set(times))
+    assert robot.stats().n_unsolicited_lost == 0
+    # The sample of the decision instant is there: the arm at the end of its swing.
+    assert any(s.theta2_deg == 21.27 and s.t_robot_ms <= result.t_strike_ms + 1000 for s in states)
+    assert max(s.theta2_deg for s in states if s.trial_active) == pytest.approx(21.27)
