@@ -31,3 +31,29 @@ def test_sim_command_prints_a_url_a_robot_can_use(capsys):
 def test_sim_command_rejects_unknown_fault(capsys):
     assert main(["sim", "--fault", "gremlins=1"]) == 2
     assert "unknown fault 'gremlins'" in capsys.readouterr().err
+
+
+def test_open_robot_sim_is_the_same_serial_path():
+    from robota_gui.robot.connect import open_robot
+
+    robot, sim = open_robot("sim", sim_realtime=False, sim_seed=4)
+    try:
+        assert sim is not None and robot.url == sim.url
+        assert robot.connect().model == "Robota"
+        assert robot.run_trial(0.9, 300.0, 0.0, 21.27).outcome in ("hit", "miss")
+    finally:
+        robot.disconnect()
+        sim.close()
+
+
+def test_parse_faults_reads_names_and_values():
+    import pytest
+
+    from robota_gui.robot.sim_link import SimFaults, parse_faults
+
+    faults = parse_faults(["garble_rate=0.01", "latency-ms=5", "is_stalled"])
+    assert faults == SimFaults(garble_rate=0.01, latency_ms=5.0, is_stalled=True)
+    with pytest.raises(ValueError, match="needs a number"):
+        parse_faults(["drop_rate=lots"])
+    with pytest.raises(ValueError, match="between 0 and 1"):
+        parse_faults(["drop_rate=2"])
