@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import threading
 
+import pytest
+
 from robota_gui.cli import main
 from robota_gui.robot.ports import list_ports
 
@@ -47,8 +49,6 @@ def test_open_robot_sim_is_the_same_serial_path():
 
 
 def test_parse_faults_reads_names_and_values():
-    import pytest
-
     from robota_gui.robot.sim_link import SimFaults, parse_faults
 
     faults = parse_faults(["garble_rate=0.01", "latency-ms=5", "is_stalled"])
