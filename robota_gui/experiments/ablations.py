@@ -1,0 +1,104 @@
+"""Baselines every experiment runs beside the MultiDonut, on the same seeds: uniform random
+search, repeat-last-success, and the ablation "Gaussian without holes" (the MultiDonut with its
+failure holes switched off). Each speaks the learner's ask/tell and exposes the few attributes
+`LearningRun` reads, so the issue-7 run loop drives all of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from robota_gui.learning import FitnessGaussian, MultiDonut, MultiDonutOptions, Stage
+
+#: Strategy names, in the order tables and figures list them.
+STRATEGIES = ("multidonut", "uniform-random", "repeat-last-success", "gaussian-no-holes")
+
+#: MultiDonut options with every hole flat: the positive part alone (the ablation).
+NO_HOLES = {
+    "hole_height_near": 0.0,
+    "hole_height_far": 0.0,
+    "adaptation_hole_height": 0.0,
+    "plain_hole_height": 0.0,
+}
+
+
+class _Baseline:
+    """What `LearningRun` reads from a learner, for strategies that are not a MultiDonut."""
+
+    stage = Stage.EMPTY
+    acceptance_rate = 1.0
+    last_sampler = "uniform"
+    n_holes = 0
+
+    def __init__(
+        self,
+        bounds: Sequence[tuple[float, float]],
+        fitness: FitnessGaussian | None = None,
+        seed: int | None = None,
+    ) -> None:
+        self.bounds = np.asarray(bounds, dtype=float)
+        self.fitness = fitness
+        self._rng = np.random.default_rng([0 if seed is None else int(seed), 77])
+        self.n_trials = 0
+        self.n_successes = 0
+
+    @property
+    def bounds_width(self) -> NDArray[np.float64]:
+        return self.bounds[:, 1] - self.bounds[:, 0]
+
+    def _uniform(self) -> NDArray[np.float64]:
+        lo = self.bounds[:, 0]
+        return lo + self._rng.random(lo.size) * self.bounds_width
+
+    def tell(self, x: ArrayLike, success: bool) -> None:
+        self.n_trials += 1
+        self.n_successes += int(bool(success))
+
+
+class UniformRandomSearch(_Baseline):
+    """Each trial uniformly at random in the box, ignoring every outcome."""
+
+    def ask(self) -> NDArray[np.float64]:
+        return self._uniform()
+
+
+class RepeatLastSuccess(_Baseline):
+    """Repeat the most recent success; before the first success, explore uniformly at random
+    (the initial points count: a successful demonstration is repeated at once)."""
+
+    last_sampler = "repeat"
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._last_success: NDArray[np.float64] | None = None
+
+    def tell(self, x: ArrayLike, success: bool) -> None:
+        super().tell(x, success)
+        if success:
+            self._last_success = np.asarray(x, dtype=float).copy()
+
+    def ask(self) -> NDArray[np.float64]:
+        if self._last_success is not None:
+            return self._last_success.copy()
+        return self._uniform()
+
+
+def make_strategy(
+    name: str,
+    bounds: Sequence[tuple[float, float]],
+    fitness: FitnessGaussian | None,
+    seed: int,
+):
+    """A fresh learner of strategy `name` (one of `STRATEGIES`)."""
+    if name == "multidonut":
+        return MultiDonut(bounds, fitness=fitness, seed=seed)
+    if name == "gaussian-no-holes":
+        return MultiDonut(bounds, fitness=fitness, seed=seed, options=MultiDonutOptions(**NO_HOLES))
+    if name == "uniform-random":
+        return UniformRandomSearch(bounds, fitness, seed)
+    if name == "repeat-last-success":
+        return RepeatLastSuccess(bounds, fitness, seed)
+    raise ValueError(f"unknown strategy {name!r}; choose from {', '.join(STRATEGIES)}")

@@ -1,0 +1,170 @@
+"""What the paper's experiments share: the registry of experiments, learning runs of any strategy
+on the Fitness Gaussian or a robot (through the issue-7 `LearningRun`), human demonstrations
+from sessions, and simulated robots on a pty for the serial path. Headless."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from robota_gui.learning import measure1, measure2, success_rate_after, third_block_rate
+from robota_gui.learning.oracles import TABLE1_SPEED_MEAN, table1_fitness
+from robota_gui.learning.run_loop import (
+    InitialPoint,
+    LearningRun,
+    OutcomeSource,
+    RunSettings,
+    TrialEvent,
+)
+from robota_gui.storage import SessionStore, TrialRecord
+
+#: The experiments, in the order the CLI and the tab list them.
+EXPERIMENTS = ("unreliability", "init", "humans", "adaptation")
+#: The search box of the paper (section II): ΔT in [0, 2000] ms, v in [0, 1].
+BOUNDS = {1: ((0.0, 2000.0),), 2: ((0.0, 2000.0), (0.0, 1.0))}
+#: 1-D runs strike at Table I's mean hit speed.
+FIXED_SPEED_1D = TABLE1_SPEED_MEAN
+
+
+class ExperimentError(ValueError):
+    """An experiment cannot run with these inputs (said in words)."""
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """``runs`` seeds ``seed``, ``seed + 1``, ...; every strategy of a run uses the same seed."""
+
+    runs: int = 20
+    seed: int = 0
+    max_trials: int = 400  # cap of a run on the Fitness Gaussian (random search in 2-D needs many)
+    n_init: int = 5
+
+    def __post_init__(self) -> None:
+        if self.runs < 1:
+            raise ExperimentError("--runs must be at least 1")
+        if self.max_trials < 20:
+            raise ExperimentError("max_trials must be at least 20")
+        if self.n_init < 1:
+            raise ExperimentError("n_init must be at least 1")
+
+
+StopFlag = Callable[[], bool] | None
+
+
+def point_of(record: TrialRecord, dims: int) -> tuple[float, ...]:
+    """A trial as a learner point: (ΔT,) or (ΔT, v), clipped into the search box."""
+    lo = [b[0] for b in BOUNDS[dims]]
+    hi = [b[1] for b in BOUNDS[dims]]
+    raw = (record.delay_ms,) if dims == 1 else (record.delay_ms, record.speed)
+    return tuple(float(min(max(v, a), b)) for v, a, b in zip(raw, lo, hi, strict=True))
+
+
+@dataclass(frozen=True)
+class HumanSubject:
+    """One volunteer's decided trials in order (all their human sessions together)."""
+
+    subject_id: str
+    session_ids: tuple[str, ...]
+    trials: tuple[TrialRecord, ...]
+    is_synthetic: bool
+
+
+def human_subjects(store: SessionStore) -> list[HumanSubject]:
+    """Volunteers with decided trials in the store's human sessions (pilots left out)."""
+    by_subject: dict[str, list[tuple[str, str, list[TrialRecord], bool]]] = {}
+    for s in store.list():
+        if s.kind != "human" or s.pilot or s.n_hits + s.n_misses == 0:
+            continue
+        loaded = store.load(s.session_id)
+        decided = [t for t in loaded.trials if t.outcome in ("hit", "miss") and not t.discarded]
+        subject = s.subject_id or s.session_id
+        by_subject.setdefault(subject, []).append(
+            (s.created_at, s.session_id, decided, s.synthetic)
+        )
+    out = []
+    for subject, sessions in sorted(by_subject.items()):
+        sessions.sort()
+        out.append(
+            HumanSubject(
+                subject_id=subject,
+                session_ids=tuple(x[1] for x in sessions),
+                trials=tuple(t for x in sessions for t in x[2]),
+                is_synthetic=all(x[3] for x in sessions),
+            )
+        )
+    return out
+
+
+def random_init(dims: int, seed: int, n: int) -> list[InitialPoint]:
+    """`n` uniform points in the box from their own generator (as issue 7's `plan` does)."""
+    rng = np.random.default_rng([seed, 5])
+    lo = np.array([b[0] for b in BOUNDS[dims]])
+    width = np.array([b[1] - b[0] for b in BOUNDS[dims]])
+    return [
+        InitialPoint(x=tuple(float(v) for v in lo + rng.random(dims) * width), label="random")
+        for _ in range(n)
+    ]
+
+
+def human_init(subject: HumanSubject, dims: int, n: int) -> list[InitialPoint]:
+    """The subject's first `n` demonstrations (outcome judged by the Fitness Gaussian, as
+    Algorithm 1 judges every trial)."""
+    return [
+        InitialPoint(x=point_of(t, dims), label=f"{subject.subject_id} trial {t.trial_index}")
+        for t in subject.trials[:n]
+    ]
+
+
+def fitness_run(
+    learner,
+    init: Sequence[InitialPoint],
+    max_trials: int,
+    n_successes: int = 20,
+) -> tuple[TrialEvent, ...]:
+    """A noise-free run on the learner's Fitness Gaussian until `n_successes` successes after
+    the initial points, or `max_trials` trials."""
+    run = LearningRun(
+        learner,
+        RunSettings(source=OutcomeSource.FITNESS, n_trials=max_trials, n_successes=n_successes),
+        init=list(init),
+    )
+    run.run()
+    return run.events
+
+
+def outcome_metrics(outcomes: Sequence[bool]) -> dict[str, float | int | None]:
+    """The paper's measures (section III, Fig 7) of one run, every told trial counted."""
+    arr = [bool(o) for o in outcomes]
+    hits = [i + 1 for i, o in enumerate(arr) if o]
+    return {
+        "n_trials": len(arr),
+        "first_success": hits[0] if hits else None,
+        "measure1": measure1(arr) if arr else None,
+        "measure2": measure2(arr) if arr else math.nan,
+        "third_block": third_block_rate(arr) if arr else math.nan,
+        "after10": success_rate_after(arr, 10, 10) if arr else math.nan,
+    }
+
+
+def table1_fg(dims: int):
+    return table1_fitness(dims)
+
+
+@contextlib.contextmanager
+def simulated_robot(seed: int, wear_per_launch: float | None = None) -> Iterator[object]:
+    """A `SerialRobot` talking over a real pty to an instant-mode simulated Robota."""
+    from robota_gui.robot.serial_robot import SerialRobot
+    from robota_gui.robot.sim_link import start_embedded_simulator
+
+    sim = start_embedded_simulator(seed=seed, realtime=False, wear_per_launch=wear_per_launch)
+    robot = SerialRobot(sim.url, timeout_s=1.0)
+    try:
+        robot.connect()
+        yield robot
+    finally:
+        robot.disconnect()
+        sim.close()
