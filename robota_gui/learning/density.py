@@ -13,8 +13,12 @@ from scipy.special import logsumexp
 #: then below 1e-9 in magnitude, far under anything a heatmap or a sampler can see.
 HOLE_TOLERANCE = 1e-9
 
-#: Upper bound on (points × holes) evaluated in one numpy call, to bound memory (~32 MB).
+#: Upper bound on (points × components) evaluated in one numpy call, to bound memory (~16 MB).
 _CHUNK_ELEMENTS = 1 << 21
+#: Hole blocks: (points × holes) per call kept cache-sized (2 MB), at most 256 points so the
+#: distances go through the small (single-threaded) BLAS products.
+_HOLE_BLOCK_ELEMENTS = 1 << 18
+_HOLE_BLOCK_ROWS = 256
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -101,7 +105,7 @@ def log_holes(
         return out
     if coeffs is None:
         coeffs = hole_coefficients(centres, sds)
-    step = max(1, _CHUNK_ELEMENTS // k)
+    step = max(1, min(_HOLE_BLOCK_ROWS, _HOLE_BLOCK_ELEMENTS // k))
     for a in range(0, n, step):
         q = _hole_q(u[a : a + step], coeffs)
         q *= -0.5
@@ -123,7 +127,7 @@ def hole_factor(
         return np.ones(n)
     out = np.empty(n)
     h32 = heights.astype(np.float32)
-    step = max(1, _CHUNK_ELEMENTS // heights.size)
+    step = max(1, min(_HOLE_BLOCK_ROWS, _HOLE_BLOCK_ELEMENTS // heights.size))
     for a in range(0, n, step):
         q = _hole_q(u[a : a + step], coeffs).astype(np.float32)
         q *= np.float32(-0.5)

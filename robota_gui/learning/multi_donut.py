@@ -612,8 +612,14 @@ class MultiDonut:
         log_pos = log_positive(draws, *pos)
         log_q = np.logaddexp(log_pos, 0.0) + np.log(0.5)
         c, s, h = self._hole_arrays()
-        log_w = log_pos + log_holes(draws, c, s, h, self._coefficients()) - log_q
-        w = np.exp(log_w - np.max(log_w))
+        coeffs = self._coefficients()
+        log_ratio = log_pos - log_q
+        # The linear-space hole product is cheaper than the log1p sum; only if it underflows
+        # for every draw are the logs needed to rank them.
+        w = np.exp(log_ratio - np.max(log_ratio)) * hole_factor(draws, h, coeffs)
+        if not np.any(w > 0.0):
+            log_w = log_ratio + log_holes(draws, c, s, h, coeffs)
+            w = np.exp(log_w - np.max(log_w))
         i = int(self._rng.choice(draws.shape[0], p=w / w.sum()))
         return draws[i]
 
