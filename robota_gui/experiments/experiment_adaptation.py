@@ -1,0 +1,234 @@
+"""Experiment `adaptation` (section IV and Fig 10 of "Learning from Failed Demonstrations in
+Unreliable Systems"): a 1-D MultiDonut trained on the Fitness Gaussian until it proposes a
+success, then 10 trials on the wearing simulated robot (serial path, instant mode), updating
+from every outcome; against repeating that first success, and the baselines, on the same robot
+seeds (each strategy gets a fresh robot with the same seed)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from robota_gui.experiments.ablations import STRATEGIES, make_strategy
+from robota_gui.experiments.baselines import repeat_point
+from robota_gui.experiments.experiment_runs import (
+    BOUNDS,
+    FIXED_SPEED_1D,
+    ExperimentConfig,
+    HumanSubject,
+    StopFlag,
+    human_init,
+    random_init,
+    simulated_robot,
+    table1_fg,
+)
+from robota_gui.experiments.learning_session import ParameterSpace, RobotExecutor
+from robota_gui.experiments.runs_summary import (
+    Check,
+    ExperimentProgress,
+    ExperimentResult,
+    FigureSpec,
+    lookup,
+    summarise_rows,
+)
+from robota_gui.learning.run_loop import LearningRun, OutcomeSource, RunSettings
+
+NAME = "adaptation"
+N_ROBOT_TRIALS = 10
+#: Strategies of this experiment: the paper's two plus the common baselines.
+ADAPT_STRATEGIES = ("multidonut", "repeat-first-success") + tuple(
+    s for s in STRATEGIES if s != "multidonut"
+)
+COLUMNS = (
+    "run", "seed", "init", "strategy", "start_delay_ms", "n_training", "n_successes",
+    "last_success_trial", "hits_after_4", "outcomes",
+)  # fmt: skip
+METRICS = ("n_successes", "last_success_trial", "hits_after_4", "n_training")
+
+
+def _outcome_text(outcomes) -> str:
+    return "".join("H" if o else ("x" if o is False else "-") for o in outcomes)
+
+
+def run(
+    config: ExperimentConfig,
+    subjects: list[HumanSubject] | None = None,
+    *,
+    strategies: tuple[str, ...] = ADAPT_STRATEGIES,
+    wear_per_launch: float | None = None,
+    stop: StopFlag = None,
+) -> Iterator[ExperimentProgress | ExperimentResult]:
+    """``wear_per_launch`` None is the paper-like wear of `RobotaPhysics` (0.01)."""
+    fg = table1_fg(1)
+    space = ParameterSpace("delay", fixed_speed=FIXED_SPEED_1D)
+    usable = [s for s in (subjects or []) if len(s.trials) >= config.n_init]
+    inits = ["random"] + (["human"] if usable else [])
+    rows = []
+    total = config.runs * len(inits) * len(strategies)
+    done = 0
+    for r in range(config.runs):
+        seed = config.seed + r
+        for init_name in inits:
+            init = (
+                random_init(1, seed, config.n_init)
+                if init_name == "random"
+                else human_init(usable[r % len(usable)], 1, config.n_init)
+            )
+            start_point: tuple[float, ...] | None = None
+            n_training_md = 0
+            for strategy in strategies:
+                if stop is not None and stop():
+                    return
+                with simulated_robot(seed, wear_per_launch) as robot:
+                    execute = RobotExecutor(robot, space)
+                    if strategy == "repeat-first-success":
+                        if start_point is None:
+                            outcomes: list[bool | None] = []
+                            n_training = 0
+                        else:
+                            res = repeat_point(execute, start_point, N_ROBOT_TRIALS)
+                            outcomes = list(res.outcomes)
+                            n_training = n_training_md
+                        start = start_point
+                    else:
+                        name = strategy
+                        learner = make_strategy(name, BOUNDS[1], fg, seed)
+                        lrun = LearningRun(
+                            learner,
+                            RunSettings(
+                                source=OutcomeSource.FITNESS_THEN_ROBOT,
+                                n_trials=N_ROBOT_TRIALS,
+                                max_training_trials=config.max_trials,
+                            ),
+                            execute=execute,
+                            init=init,
+                        )
+                        lrun.run()
+                        robot_events = [e for e in lrun.events if e.phase.value == "robot"]
+                        outcomes = [e.success for e in robot_events]
+                        n_training = len(lrun.events) - len(robot_events)
+                        start = robot_events[0].x if robot_events else None
+                        if strategy == "multidonut":
+                            start_point, n_training_md = start, n_training
+                hits = [i + 1 for i, o in enumerate(outcomes) if o]
+                rows.append(
+                    {
+                        "run": r + 1,
+                        "seed": seed,
+                        "init": init_name,
+                        "strategy": strategy,
+                        "start_delay_ms": None if start is None else float(start[0]),
+                        "n_training": n_training,
+                        "n_successes": len(hits),
+                        "last_success_trial": hits[-1] if hits else 0,
+                        "hits_after_4": sum(1 for h in hits if h > 4),
+                        "outcomes": _outcome_text(outcomes),
+                    }
+                )
+                done += 1
+                yield ExperimentProgress(NAME, done, total, f"run {r + 1}: {init_name} {strategy}")
+    yield build_result(rows, config, strategies, wear_per_launch)
+
+
+def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
+    summary = summarise_rows(rows, ("init", "strategy"), METRICS)
+    partial = ExperimentResult(NAME, COLUMNS, tuple(rows), tuple(summary), (), ())
+    md = lookup(partial, "random / multidonut", "n_successes")
+    rep = lookup(partial, "random / repeat-first-success", "n_successes")
+    rep_last = lookup(partial, "random / repeat-first-success", "last_success_trial")
+    rep_after = lookup(partial, "random / repeat-first-success", "hits_after_4")
+    checks = []
+    if md.n:
+        checks.append(
+            Check(
+                "on the worn robot the MultiDonut scores about 6 of 10 (5–8)",
+                5.0 <= md.mean <= 8.0,
+                f"MultiDonut (random init) {md.mean:.1f} ± {md.sd:.1f} of 10 (median "
+                f"{md.median:.0f}) over {md.n} runs.",
+            )
+        )
+    if rep.n:
+        checks.append(
+            Check(
+                "repeating the first success stops hitting after about 4 repetitions",
+                rep_after.mean <= 0.5,
+                f"repetition {rep.mean:.1f} ± {rep.sd:.1f} of 10; its last hit at trial "
+                f"{rep_last.median:.0f} (median; mean {rep_last.mean:.1f}); hits after the 4th "
+                f"trial {rep_after.mean:.2f} per run.",
+            )
+        )
+    if md.n and rep.n:
+        checks.append(
+            Check(
+                "the MultiDonut beats repetition on the worn robot",
+                md.mean > rep.mean,
+                f"{md.mean:.1f} vs {rep.mean:.1f} successes of 10.",
+            )
+        )
+    inits = sorted({r["init"] for r in rows})
+    rows_fig = []
+    for r in rows[: 8 * len(strategies) * len(inits)]:
+        if r["init"] == "random" and r["strategy"] in ("multidonut", "repeat-first-success"):
+            rows_fig.append(
+                (
+                    f"run {r['run']} {r['strategy']}",
+                    tuple({"H": True, "x": False}.get(c) for c in r["outcomes"]),
+                )
+            )
+    groups = tuple(
+        (
+            f"{i} {s}",
+            tuple(
+                float(r["n_successes"]) for r in rows if r["init"] == i and r["strategy"] == s
+            ),
+        )
+        for i in inits
+        for s in strategies
+    )
+    figures = (
+        FigureSpec(
+            name=f"{NAME}_successes",
+            title="Section IV: successes out of 10 on the wearing robot",
+            kind="groups",
+            y_label="successes of 10",
+            groups=groups,
+        ),
+        FigureSpec(
+            name=f"{NAME}_outcomes",
+            title="Fig 10: outcomes, MultiDonut vs repeating the first success",
+            kind="outcomes",
+            rows=tuple(rows_fig),
+        ),
+    )
+    wear = 0.01 if wear_per_launch is None else wear_per_launch
+    return ExperimentResult(
+        name=NAME,
+        raw_columns=COLUMNS,
+        raw_rows=tuple(rows),
+        summary=tuple(summary),
+        checks=tuple(checks),
+        figures=figures,
+        settings={
+            "runs": config.runs,
+            "seed": config.seed,
+            "robot": f"simulated, wear {wear} per launch (× v²), instant mode, serial link",
+            "dims": "1D (ΔT), speed fixed at 0.91",
+            "robot_trials": N_ROBOT_TRIALS,
+        },
+        notes=(
+            "Every strategy of a run plays on a fresh simulated robot with the run's seed, so "
+            "they meet the same noise; training on the Fitness Gaussian does not launch.",
+            "repeat-first-success repeats the MultiDonut's first proposed success; "
+            "repeat-last-success starts from its own first success and keeps repeating the "
+            "latest hit (identical unless a different point hits).",
+            "outcomes: H hit, x miss, - aborted.",
+        ),
+    )
+
+
+def success_counts(result: ExperimentResult, strategy: str, init: str = "random") -> np.ndarray:
+    return np.array(
+        [r["n_successes"] for r in result.raw_rows if r["strategy"] == strategy
+         and r["init"] == init]
+    )  # fmt: skip
