@@ -23,6 +23,10 @@ LINEAR_LEVELS = (0.0, 1.0)
 LOG_LEVELS = (-6.0, 0.0)
 #: Holes are drawn in this many depth classes (one path item each: thousands stay cheap).
 N_DEPTH_CLASSES = 4
+#: Outlines (ellipses, width bars) for at most this many of the newest holes; every hole's
+#: centre is always marked. Hundreds of overlapping full-size ellipses cost more to stroke
+#: than the 30 frames per second budget allows and show nothing more.
+MAX_HOLE_OUTLINES = 250
 
 _SUCCESS = QColor(40, 200, 80)
 _FAILURE = QColor(230, 60, 50)
@@ -92,10 +96,11 @@ class DensityView(QWidget):
         self.fg_outline.setPen(_cosmetic(QColor(255, 255, 255, 200), 1.5, Qt.PenStyle.DashLine))
         self.hole_items = [QGraphicsPathItem() for _ in range(N_DEPTH_CLASSES)]
         self.adapt_item = QGraphicsPathItem()
-        self.adapt_item.setPen(_cosmetic(_ADAPT, 1.5))
+        self.adapt_item.setPen(_cosmetic(_ADAPT, 1.0))
         for k, item in enumerate(self.hole_items):
             alpha = int(70 + 185 * (k + 1) / N_DEPTH_CLASSES)
-            item.setPen(_cosmetic(QColor(255, 80, 70, alpha), 1.0 + k * 0.5))
+            # Depth as opacity; one-pixel pens, since wide strokes of big ellipses are slow.
+            item.setPen(_cosmetic(QColor(255, 80, 70, alpha), 1.0))
         self.hole_centres = pg.ScatterPlotItem(size=6, pen=None, brush=pg.mkBrush(_FAILURE))
         self.successes = pg.ScatterPlotItem(
             size=9, symbol="o", pen=pg.mkPen(_SUCCESS, width=1.5), brush=pg.mkBrush(None)
@@ -266,11 +271,16 @@ class DensityView(QWidget):
         xs: list[float] = []
         ys: list[float] = []
         y_axis = self._axis_y()
-        for h in holes:
+        first_outline = max(0, len(holes) - MAX_HOLE_OUTLINES)
+        for i, h in enumerate(holes):
             cx = float(h.centre[ax[0]])
             sx = math.sqrt(float(h.covariance[ax[0], ax[0]]))
             k = min(int(h.height * N_DEPTH_CLASSES), N_DEPTH_CLASSES - 1)
             path = adapt if h.is_adaptation else paths[k]
+            if i < first_outline:
+                xs.append(cx)
+                ys.append(y_axis if self._dim == 1 else float(h.centre[ax[1]]))
+                continue
             if self._dim == 1:
                 # Fig 5: the hole on the axis, its width a bar of ±1 SD, its depth the bar height.
                 tick = 0.04 * h.height * (LOG_LEVELS[1] - LOG_LEVELS[0] if self.log_scale else 1)

@@ -95,6 +95,8 @@ class LearnTab(QWidget):
         self._scrub_md: MultiDonut | None = None
         self._scrub_n: int | None = None
         self.n_ticks = 0
+        self._worker_message = ""
+        self._baseline_message = ""
         self._build()
         self.timer = QTimer(self)
         self.timer.setInterval(int(1000 / REDRAW_HZ))
@@ -371,6 +373,7 @@ class LearnTab(QWidget):
         for label in self.metric_labels.values():
             label.setText("–")
         self.baseline_worker = None
+        self._worker_message = self._baseline_message = ""
         self._update_buttons()
 
     def _on_baseline(self) -> None:
@@ -466,14 +469,17 @@ class LearnTab(QWidget):
                     self.snapshot = snap
                     self._dirty = True
                 message = worker.message or worker.error
-                if message and message != self.message.text():
+                if message and message != self._worker_message:
+                    self._worker_message = message  # shown once: others may replace it
                     self._show_message(message)
         baseline = self.baseline_worker
         if baseline is not None:
             outcomes = [e.success for e in baseline.events_since(0)]
             self.baseline_strip.set_outcomes(outcomes, show_blocks=False)
-            if baseline.message and not baseline.isRunning():
-                self._show_message(baseline.message)
+            message = baseline.message or baseline.error
+            if message and message != self._baseline_message:
+                self._baseline_message = message
+                self._show_message(message)
         if self._dirty:
             self._dirty = False
             self._redraw()

@@ -6,6 +6,7 @@ so the trial rate never drives the redraw rate.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -218,6 +219,8 @@ class LearnWorker(QThread):
             if snap.status in (RunStatus.PAUSED, RunStatus.FAULT):
                 while not self.control.wait_runnable(0.25):
                     pass
+            else:
+                time.sleep(0)  # hand the GIL to the GUI thread between trials
 
     def _run_baseline(self, robot) -> None:
         req = self.request

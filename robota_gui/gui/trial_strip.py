@@ -8,8 +8,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 from PySide6.QtCore import QRectF, QSize, Qt
-from PySide6.QtGui import QColor, QPainter, QPen
+from PySide6.QtGui import QColor, QImage, QPainter, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from robota_gui.learning import fig7_blocks
@@ -17,6 +18,10 @@ from robota_gui.learning import fig7_blocks
 _GREEN = QColor(60, 190, 90)
 _RED = QColor(215, 65, 55)
 _GREY = QColor(140, 140, 140)
+#: RGBA per cell code: 0 empty (transparent), 1 success, 2 failure, 3 aborted.
+_PALETTE = np.array(
+    [[0, 0, 0, 0], [60, 190, 90, 255], [215, 65, 55, 255], [140, 140, 140, 255]], dtype=np.uint8
+)
 _BLOCK_COLOURS = (QColor(215, 65, 55), QColor(230, 170, 40), QColor(60, 190, 90))
 _BLOCK_NAMES = ("learning (no success yet)", "to 10 successes", "to 20 successes")
 
@@ -102,21 +107,40 @@ class TrialStrip(QWidget):
             return
         size, per_row, max_rows = self._layout()
         first = max(0, len(self._outcomes) - per_row * max_rows)  # oldest rows scroll off
-        gap = 1.0 if size >= 6 else 0.0
-        for i in range(first, len(self._outcomes)):
+        shown = self._outcomes[first:]
+        rows_used = math.ceil(len(shown) / per_row)
+        # One pixel per trial in an image, scaled up without smoothing: one draw call for
+        # thousands of boxes (a fillRect each would cost milliseconds per frame).
+        codes = np.array([3 if o is None else (1 if o else 2) for o in shown], dtype=np.uint8)
+        cells = np.zeros(rows_used * per_row, dtype=np.uint8)
+        cells[: codes.size] = codes
+        rgba = _PALETTE[cells].reshape(rows_used, per_row, 4)
+        image = QImage(rgba.data, per_row, rows_used, per_row * 4, QImage.Format.Format_RGBA8888)
+        target = QRectF(4, top, per_row * size, rows_used * size)
+        p.drawImage(target, image)
+        if size >= 6:  # gaps between boxes, in the background colour
+            p.setPen(QPen(self.palette().base().color(), 1))
+            for c in range(1, per_row + 1):
+                x = int(4 + c * size - 1)
+                p.drawLine(x, int(top), x, int(top + rows_used * size))
+            for r in range(1, rows_used + 1):
+                y = int(top + r * size - 1)
+                p.drawLine(4, y, int(4 + per_row * size), y)
+        for i in self._marks:
             j = i - first
+            if j < 0 or j >= len(shown) or size < 6:
+                continue
             r, c = divmod(j, per_row)
-            rect = QRectF(4 + c * size, top + r * size, size - gap, size - gap)
-            o = self._outcomes[i]
-            p.fillRect(rect, _GREY if o is None else (_GREEN if o else _RED))
-            if i in self._marks and size >= 6:
-                p.setPen(Qt.PenStyle.NoPen)
-                p.setBrush(QColor(255, 255, 255, 200))
-                p.drawEllipse(rect.center(), size * 0.15, size * 0.15)
-            if self._highlight == i:
-                p.setPen(QPen(QColor(255, 255, 255), 2))
-                p.setBrush(Qt.BrushStyle.NoBrush)
-                p.drawRect(rect.adjusted(-1, -1, 1, 1))
+            rect = QRectF(4 + c * size, top + r * size, size - 1, size - 1)
+            p.setPen(Qt.PenStyle.NoPen)
+            p.setBrush(QColor(255, 255, 255, 200))
+            p.drawEllipse(rect.center(), size * 0.15, size * 0.15)
+        if self._highlight is not None and 0 <= self._highlight - first < len(shown):
+            r, c = divmod(self._highlight - first, per_row)
+            rect = QRectF(4 + c * size, top + r * size, size - 1, size - 1)
+            p.setPen(QPen(QColor(255, 255, 255), 2))
+            p.setBrush(Qt.BrushStyle.NoBrush)
+            p.drawRect(rect.adjusted(-1, -1, 1, 1))
         if not self._show_blocks:
             return
         told = [bool(o) for o in self._outcomes if o is not None]
@@ -126,7 +150,6 @@ class TrialStrip(QWidget):
         blocks = fig7_blocks(told)
         starts = blocks.starts
         sizes = (blocks.first.size, blocks.second.size, blocks.third.size)
-        rows_used = math.ceil((len(self._outcomes) - first) / per_row)
         y = top + rows_used * size + 3
         for k in range(3):
             if sizes[k] == 0:

@@ -123,7 +123,7 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     events = tab.baseline_worker.events_since(0)
     first_robot = next(e for e in tab.events if e.phase is Phase.ROBOT and not e.is_init)
     assert {e.x for e in events} == {first_robot.x}
-    assert "Repeat of the first success" in tab.message.text()
+    assert sum(1 for e in events if e.success) == sum(1 for o in tab.baseline_strip.outcomes if o)
 
 
 def test_pause_step_and_continue_in_1d(qtbot, tab):
