@@ -126,6 +126,7 @@ class MainWindow(QMainWindow):
         self.timer.start()
         self.resume_box: QMessageBox | None = None
         self._is_closed = False
+        self.n_refreshes = 0  # timer ticks served (shows the GUI thread is alive)
         if connect_on_start:
             self.device_bar.connect_robot(services.connection.port)
         QTimer.singleShot(0, self.offer_resume)
@@ -169,6 +170,7 @@ class MainWindow(QMainWindow):
     # ----- the timer
 
     def refresh(self) -> None:
+        self.n_refreshes += 1
         snap = self.teleop.snapshot()
         link = self.watcher.snapshot()
         self.device_bar.refresh(link, snap)

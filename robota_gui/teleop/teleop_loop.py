@@ -866,7 +866,8 @@ class TeleopLoop:
             with contextlib.suppress(RobotError):
                 robot.home()
         timed_out = now >= self._reset_until_s
-        if saved and (robot_ready or timed_out or self._stop_latched or st is None):
+        is_unreachable = robot is None or not robot.is_connected or st is None
+        if saved and (robot_ready or timed_out or is_unreachable):
             if commit is not None and commit.exception() is not None:
                 self._last_error = str(commit.exception())
                 self._finish_session(robot, now, "saving failed")

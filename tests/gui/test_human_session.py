@@ -1,0 +1,78 @@
+"""A whole human session played through a virtual SDL pad in the real window, against the
+real-time simulator on a pty: what is on disk is what the simulator executed."""
+
+from __future__ import annotations
+
+import numpy as np
+import session_play
+from session_play import PadPlayer, TrialRecorder
+
+from robota_gui.gui.session_dialogs import NewSessionRequest
+from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
+from robota_gui.storage import SessionStore
+
+# Shared fixtures (pytest finds fixtures by module attribute).
+app_services = session_play.app_services
+window = session_play.window
+
+
+def request(**changes) -> NewSessionRequest:
+    values = dict(
+        subject_id="S07",
+        operator="ab",
+        is_pilot=False,
+        quota=20,
+        notes="test session",
+        speed_mode="direct",
+        strike_trigger="auto",
+        review_s=0.0,
+    )
+    values.update(changes)
+    return NewSessionRequest(**values)
+
+
+def test_twenty_trial_session_through_the_virtual_pad(qtbot, window, app_services):
+    services = app_services
+    player = PadPlayer(qtbot, services)
+    player.plug()
+    recorder = TrialRecorder(services.connection)
+    tab = window.human_tab
+    writer = tab.start_new_session(request())
+    assert writer is not None
+    session_id = writer.session_id
+    rng = np.random.default_rng(20)
+    played = []
+    for i in range(20):
+        # Mostly near the paper's success region (fast ball, hitting pose), some wild tries.
+        if i % 4 == 3:
+            v, t1, t2 = float(rng.uniform(0.6, 0.9)), -80.0, float(rng.uniform(-100, 0))
+        else:
+            v, t1, t2 = float(rng.uniform(0.9, 1.0)), HITTING_THETA1_DEG, HITTING_THETA2_DEG
+        played.append(player.play(round(v, 2), int(rng.integers(150, 320)), t1, t2))
+    qtbot.waitUntil(lambda: tab.writer is None, timeout=5000)  # the quota closed it
+    recorder.close()
+
+    loaded = SessionStore(services.config.sessions.root_path).load(session_id)
+    assert not loaded.is_open
+    assert len(loaded.trials) == 20
+    assert len(recorder.done) == 20
+    assert services.connection.simulator.call(lambda fw: fw.n_launches) == 20
+    for row, done in zip(loaded.trials, recorder.done, strict=True):
+        executed = done.data
+        assert row.outcome == executed["outcome"]
+        assert row.speed == executed["speed"]
+        assert row.delay_ms == executed["delay_ms"]
+        assert row.theta1_deg == executed["theta1_deg"]
+        assert row.theta2_deg == executed["theta2_deg"]
+        assert row.outcome_source == "sensor"
+    assert [t.trial_uid for t in loaded.trials] == [t.trial_uid for t in played]
+    outcomes = {t.outcome for t in loaded.trials}
+    assert outcomes == {"hit", "miss"}  # the seeded play gives both
+    assert loaded.meta.subject_id == "S07" and loaded.meta.extra["quota"] == 20
+    # The window shows the same: 20 rows, the scatter's hits and misses, the ended session.
+    window.refresh()
+    assert tab.table.rowCount() == 20
+    assert tab.scatter.n_hits + tab.scatter.n_misses == 20
+    assert tab.scatter.n_hits == sum(t.outcome == "hit" for t in loaded.trials)
+    assert "complete" in tab.message_label.text()
+    assert services.arbiter.owner is None

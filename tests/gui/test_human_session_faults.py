@@ -1,0 +1,128 @@
+"""Faults in the middle of a human trial, in the real window: the pad unplugged, the robot link
+cut, the robot's emergency stop; and the STOP from the button, Esc and the pad. Each time the
+arm is stopped, the trial is saved as aborted with a reason, the window keeps refreshing, and
+play continues after the reconnect or reset."""
+
+from __future__ import annotations
+
+import session_play
+from PySide6.QtCore import Qt
+from session_play import STOP, PadPlayer
+from test_human_session import request
+
+from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
+from robota_gui.storage import SessionStore
+
+# Shared fixtures (pytest finds fixtures by module attribute).
+app_services = session_play.app_services
+window = session_play.window
+
+
+def _rows(services, session_id):
+    return SessionStore(services.config.sessions.root_path).load(session_id).trials
+
+
+def _assert_responsive(qtbot, window) -> None:
+    start = window.n_refreshes
+    qtbot.waitUntil(lambda: window.n_refreshes >= start + 3, timeout=1000)
+
+
+def test_pad_unplugged_mid_swing(qtbot, window, app_services):
+    services, sim = app_services, app_services.connection.simulator
+    player = PadPlayer(qtbot, services)
+    player.plug()
+    writer = window.human_tab.start_new_session(request(quota=3))
+    player.launch(0.97)
+    player.aim(HITTING_THETA1_DEG, HITTING_THETA2_DEG)
+    qtbot.waitUntil(lambda: player.snap.state == "striking", timeout=2000)
+    player.unplug()
+    qtbot.waitUntil(lambda: len(player.snap.trials) == 1, timeout=3000)
+    row = _rows(services, writer.session_id)[0]
+    assert row.outcome == "aborted"
+    assert "unplugged" in row.reason or "input lost" in row.reason
+    qtbot.waitUntil(lambda: sim.call(lambda fw: fw.strike_arm) != "striking", timeout=1000)
+    assert sim.call(lambda fw: fw.theta2_deg) < HITTING_THETA2_DEG - 2  # halted mid-swing
+    _assert_responsive(qtbot, window)
+    qtbot.waitUntil(lambda: services.teleop.active_input is services.keyboard, timeout=2000)
+    assert "Keyboard" in window.device_bar.input_combo.currentText()
+    # A pad plugged in again takes over and the session plays on.
+    player.plug()
+    row2 = player.play(0.97, 200, HITTING_THETA1_DEG, HITTING_THETA2_DEG)
+    assert row2.trial_index == 2 and row2.outcome in ("hit", "miss")
+
+
+def test_link_cut_mid_trial_then_reconnect(qtbot, window, app_services):
+    services, sim = app_services, app_services.connection.simulator
+    player = PadPlayer(qtbot, services)
+    player.plug()
+    writer = window.human_tab.start_new_session(request(quota=3))
+    player.launch(0.97)
+    sim.disconnect()
+    qtbot.waitUntil(lambda: len(player.snap.trials) == 1, timeout=3000)
+    row = _rows(services, writer.session_id)[0]
+    assert row.outcome == "aborted" and "link" in row.reason
+    qtbot.waitUntil(
+        lambda: window.device_bar.robot_words.text().startswith("Link lost"), timeout=2000
+    )
+    assert window.watcher.snapshot().light == "red"
+    _assert_responsive(qtbot, window)
+    sim.restore()
+    qtbot.waitUntil(lambda: window.watcher.snapshot().phase == "connected", timeout=5000)
+    row2 = player.play(0.97, 200, HITTING_THETA1_DEG, HITTING_THETA2_DEG)
+    assert row2.trial_index == 2 and row2.outcome in ("hit", "miss")
+
+
+def test_robot_estop_mid_trial_latches_until_reset(qtbot, window, app_services):
+    services, sim = app_services, app_services.connection.simulator
+    player = PadPlayer(qtbot, services)
+    player.plug()
+    writer = window.human_tab.start_new_session(request(quota=3))
+    player.launch(0.97)
+    sim.press_estop_button()
+    qtbot.waitUntil(lambda: len(player.snap.trials) == 1, timeout=3000)
+    row = _rows(services, writer.session_id)[0]
+    assert row.outcome == "aborted" and "emergency stop" in row.reason
+    qtbot.waitUntil(lambda: window.stop_control.is_latched, timeout=1000)
+    assert window.stop_control.button.text() == "STOPPED"
+    assert window.stop_control.reset_button.isEnabled()
+    window.refresh()
+    assert window.human_tab.state_label.text() == "STOPPED"
+    _assert_responsive(qtbot, window)
+    window.stop_control.reset(confirm=False)
+    qtbot.waitUntil(lambda: not window.stop_control.is_latched, timeout=2000)
+    assert not sim.call(lambda fw: fw.is_estopped)
+    row2 = player.play(0.97, 200, HITTING_THETA1_DEG, HITTING_THETA2_DEG)
+    assert row2.outcome in ("hit", "miss")
+
+
+def test_stop_button_esc_and_pad_button_all_send_the_estop(qtbot, window, app_services):
+    services, sim = app_services, app_services.connection.simulator
+    player = PadPlayer(qtbot, services)
+    player.plug()
+
+    def stopped_then_reset() -> None:
+        qtbot.waitUntil(lambda: sim.call(lambda fw: fw.is_estopped), timeout=2000)
+        qtbot.waitUntil(lambda: window.stop_control.is_latched, timeout=1000)
+        window.stop_control.reset(confirm=False)
+        qtbot.waitUntil(lambda: not sim.call(lambda fw: fw.is_estopped), timeout=2000)
+        qtbot.waitUntil(lambda: not services.teleop.snapshot().is_stop_latched, timeout=2000)
+
+    qtbot.mouseClick(window.stop_control.button, Qt.MouseButton.LeftButton)
+    stopped_then_reset()
+    window.activateWindow()
+    qtbot.keyClick(window.human_tab, Qt.Key.Key_Escape)
+    stopped_then_reset()
+    # Esc typed while a text field has focus still stops (the shortcut path).
+    window.device_bar.port_combo.setEnabled(True)
+    window.device_bar.port_combo.lineEdit().setFocus()
+    qtbot.keyClick(window.device_bar.port_combo.lineEdit(), Qt.Key.Key_Escape)
+    stopped_then_reset()
+    player.tap(STOP)
+    stopped_then_reset()
+    # The STOP works while another controller holds the robot.
+    services.arbiter.acquire("Robot learns")
+    try:
+        window.stop_control.press("test")
+        qtbot.waitUntil(lambda: sim.call(lambda fw: fw.is_estopped), timeout=2000)
+    finally:
+        services.arbiter.release("Robot learns")
