@@ -19,6 +19,7 @@ class RobotConfig:
     sim_seed: int = 0
     sim_wear_per_launch: float = 0.0
     sim_realtime: bool = True
+    sim_has_hit_sensor: bool = True
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ class RobotConnection:
         sim_seed: int = 0,
         sim_wear_per_launch: float | None = None,
         sim_realtime: bool = True,
+        sim_has_hit_sensor: bool = True,
     ) -> None:
         self.port = port
         self._options = dict(
@@ -37,6 +38,7 @@ class RobotConnection:
             sim_seed=sim_seed,
             sim_wear_per_launch=sim_wear_per_launch,
             sim_realtime=sim_realtime,
+            sim_has_hit_sensor=sim_has_hit_sensor,
         )
         self._lock = threading.RLock()
         self._robot = None

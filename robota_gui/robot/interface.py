@@ -10,7 +10,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, runtime_checkable
 
-Outcome = Literal["hit", "miss", "aborted"]
+# "unknown": the trial ran but the robot has no hit sensor; the operator must label it.
+Outcome = Literal["hit", "miss", "aborted", "unknown"]
 
 #: Names of events a robot reports (see docs/protocol.md for the wire form).
 EVENT_KINDS = (

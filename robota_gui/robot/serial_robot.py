@@ -784,7 +784,7 @@ class SerialRobot:
             return value if value is not None and math.isfinite(value) else None
 
         outcome = frame.get("out") or "aborted"
-        if outcome not in ("hit", "miss", "aborted"):
+        if outcome not in ("hit", "miss", "aborted", "unknown"):
             outcome = "aborted"
         has_sensor = self._identity is not None and self._identity.has_hit_sensor
         measured_dt = num("dt")

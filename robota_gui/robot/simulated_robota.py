@@ -76,6 +76,7 @@ class SimulatedRobota:
         limits: JointLimits | None = None,
         watchdog_ms: int = 250,
         max_telemetry_hz: int = 1000,
+        has_hit_sensor: bool = True,
     ) -> None:
         kwargs = {} if wear_per_launch is None else {"wear_per_launch": wear_per_launch}
         self.physics = RobotaPhysics(seed=seed, **kwargs)
@@ -88,6 +89,9 @@ class SimulatedRobota:
         self.limits = limits or JointLimits()
         self.watchdog_ms = watchdog_ms
         self.max_telemetry_hz = max_telemetry_hz
+        # Without a racket sensor the robot cannot tell a hit: it reports `out=unknown` and the
+        # operator labels the trial (as on a Robota with no sensor fitted).
+        self.has_hit_sensor = has_hit_sensor
         self.n_launches = 0
         self.n_watchdog_trips = 0
         self.n_boots = 0
@@ -372,7 +376,7 @@ class SimulatedRobota:
             fw=self.firmware_version,
             proto=self.protocol_version,
             **limits_fields(self.limits),
-            caps="hit_sensor,trial,telemetry,maintenance",
+            caps=("hit_sensor," if self.has_hit_sensor else "") + "trial,telemetry,maintenance",
             wdog=self.watchdog_ms,
             telmax=self.max_telemetry_hz,
             t=now,
@@ -573,7 +577,10 @@ class SimulatedRobota:
         if self.telemetry_hz > 0:
             # The pose at contact (or at the pass) matters to the host: sample it exactly.
             self._emit_unsolicited("TEL", self._state_fields(f.t_decide_ms))
-        self._event(outcome.upper(), id=f.trial_id, t=f.t_decide_ms)
+        if not self.has_hit_sensor:
+            outcome = "unknown"
+        else:
+            self._event(outcome.upper(), id=f.trial_id, t=f.t_decide_ms)
         self._finish(f, outcome, "", f.t_decide_ms)
 
     def _abort(self, f: _Flight, now: float, why: str) -> None:
