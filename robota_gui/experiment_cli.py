@@ -1,0 +1,171 @@
+"""`robota-gui demo-data` and `robota-gui experiment NAME`: simulated volunteers' sessions and
+the paper's experiments from the command line. Top-level because it glues experiments, storage
+and (for PNG figures, lazily) `robota_gui.gui.figures`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+EXPERIMENT_NAMES = ("unreliability", "init", "humans", "adaptation")
+
+
+def register(subparsers: Any) -> None:
+    demo = subparsers.add_parser(
+        "demo-data",
+        help="record human sessions played by simulated volunteers (marked synthetic)",
+        description="Simulated novices play through the real teleop path (scripted stick -> "
+        "teleop loop -> serial link -> simulated robot whose clock runs --time-scale times "
+        "faster). Each subject becomes one human session marked synthetic; the sessions are "
+        "also exported to CSV.",
+    )
+    demo.add_argument("--subjects", type=int, default=13, help="volunteers (13, as the paper)")
+    demo.add_argument("--trials", type=int, default=20, help="decided trials each (20)")
+    demo.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    demo.add_argument(
+        "--time-scale", type=float, default=4.0, help="robot clock speed-up, 1 = real time (4)"
+    )
+    demo.add_argument("--export", metavar="CSV", help="CSV to write (default: none)")
+    demo.set_defaults(func=cmd_demo_data)
+
+    exp = subparsers.add_parser(
+        "experiment",
+        help="run one of the paper's experiments (CSV of runs, summary, figures)",
+        description="Experiments of 'Learning from Failed Demonstrations in Unreliable "
+        "Systems': unreliability (Fig 3), init (Fig 8), humans (Fig 9), adaptation (Fig 10, "
+        "section IV). Each writes NAME_runs.csv, NAME_summary.csv, NAME_summary.md and PNG "
+        "figures into --out; the summary states whether the paper's results hold here.",
+    )
+    exp.add_argument("name", choices=EXPERIMENT_NAMES, metavar="NAME", help=", ".join(EXPERIMENT_NAMES))
+    exp.add_argument("--runs", type=int, default=20, help="runs (seeds) per condition (20)")
+    exp.add_argument("--seed", type=int, default=0, help="first seed (0)")
+    exp.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
+    exp.add_argument(
+        "--max-trials", type=int, default=400, help="cap of a run on the Fitness Gaussian (400)"
+    )
+    exp.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    exp.set_defaults(func=cmd_experiment)
+
+
+def _store(args: argparse.Namespace):
+    from robota_gui.storage import SessionStore
+
+    root = getattr(args, "sessions", None)
+    if root is None:
+        from robota_gui.config import load_config
+
+        root = load_config(getattr(args, "config", None)).sessions.root_path
+    Path(root).mkdir(parents=True, exist_ok=True)
+    return SessionStore(Path(root))
+
+
+def _fail(message: str, code: int = 1) -> int:
+    print(f"robota-gui: {message}", file=sys.stderr)
+    return code
+
+
+def cmd_demo_data(args: argparse.Namespace) -> int:
+    from robota_gui.experiments.demo_data import DemoDataRequest, generate_demo_data
+    from robota_gui.experiments.experiment_runs import ExperimentError
+    from robota_gui.experiments.session_stats import compare_with_paper, decided_trials, table1
+    from robota_gui.storage import StorageError, export_csv
+
+    try:
+        request = DemoDataRequest(args.subjects, args.trials, args.seed, args.time_scale)
+        store = _store(args)
+    except (ExperimentError, StorageError, OSError) as exc:
+        return _fail(str(exc), 2)
+    ids: list[str] = []
+    t0 = time.monotonic()
+    try:
+        last = None
+        for p in generate_demo_data(store, request):
+            if p.session_id and p.session_id not in ids:
+                ids.append(p.session_id)
+            if last is None or p.subject_id != last.subject_id or p.n_trials_done == p.n_trials:
+                if p.n_trials_done == p.n_trials:
+                    print(f"  {p.subject_id}: {p.n_trials_done} trials, {p.n_hits} hits "
+                          f"({p.session_id})", flush=True)  # fmt: skip
+            last = p
+    except (StorageError, RuntimeError, OSError) as exc:
+        return _fail(f"demo data stopped: {exc}")
+    records = [t for i in ids for t in store.load(i).trials]
+    trials = decided_trials(records)
+    print(
+        f"recorded {len(ids)} synthetic human sessions in {store.root} "
+        f"({time.monotonic() - t0:.0f} s): {trials.n} decided trials, {trials.n_hits} hits "
+        f"({trials.hit_rate:.1%}; paper 53 of 266 = 19.9 %)"
+    )
+    stats = table1(trials)
+    print("Table I (ours / paper):")
+    for c in compare_with_paper(stats, trials.hit_rate):
+        flag = "ok " if c.is_within else "OFF"
+        print(f"  {flag} {c.what:22s} {c.ours:9.3f} / {c.paper:9.3f}  (± {c.tolerance:g}) {c.why}")
+    if args.export:
+        report = export_csv(store, ids, args.export)
+        if report.problems:
+            return _fail("export failed: " + "; ".join(report.problems))
+        print(f"exported to {args.export}")
+    return 0
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from robota_gui.experiments.demo_data import run_experiment, subjects_for
+    from robota_gui.experiments.experiment_runs import ExperimentConfig, ExperimentError
+    from robota_gui.experiments.runs_summary import (
+        ExperimentProgress,
+        ExperimentResult,
+        markdown,
+        write_result,
+    )
+    from robota_gui.experiments.volunteers import VolunteerProgress
+    from robota_gui.storage import StorageError
+
+    out = Path(args.out)
+    try:
+        config = ExperimentConfig(runs=args.runs, seed=args.seed, max_trials=args.max_trials)
+        out.mkdir(parents=True, exist_ok=True)
+        store = _store(args)
+    except (ExperimentError, OSError, StorageError) as exc:
+        return _fail(str(exc), 2)
+    t0 = time.monotonic()
+    subjects = []
+    try:
+        for item in subjects_for(args.name, store, out / "demo-sessions"):
+            if isinstance(item, VolunteerProgress):
+                if item.n_trials_done == item.n_trials:
+                    print(f"  no human sessions in {store.root}: recorded demo volunteer "
+                          f"{item.subject_id} into {out / 'demo-sessions'}", flush=True)  # fmt: skip
+            else:
+                subjects = item
+        result = None
+        last_pct = -1
+        for item in run_experiment(args.name, config, subjects):
+            if isinstance(item, ExperimentProgress):
+                pct = int(100 * item.n_done / max(item.n_total, 1))
+                if pct // 10 != last_pct // 10:
+                    print(f"  {pct:3d} % {item.message}", flush=True)
+                    last_pct = pct
+            elif isinstance(item, ExperimentResult):
+                result = item
+    except (ExperimentError, StorageError) as exc:
+        return _fail(str(exc), 2)
+    if result is None:
+        return _fail("the experiment produced no result")
+    paths = write_result(result, out)
+    figure_note = ""
+    if not args.no_figures:
+        try:
+            from robota_gui.gui.figures import render_all
+        except ImportError as exc:
+            figure_note = f"figures skipped: PySide6/pyqtgraph not available ({exc})"
+        else:
+            paths += render_all(result.figures, out)
+    print(markdown(result))
+    print(f"wrote {', '.join(str(p) for p in paths)} in {time.monotonic() - t0:.1f} s")
+    if figure_note:
+        print(figure_note)
+    return 0

@@ -1,0 +1,103 @@
+"""`robota-gui demo-data`: record human sessions played by simulated volunteers (marked
+synthetic) and export them, plus the one entry point that runs any experiment by name."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from robota_gui.experiments.experiment_runs import (
+    EXPERIMENTS,
+    ExperimentConfig,
+    ExperimentError,
+    HumanSubject,
+    StopFlag,
+    human_subjects,
+)
+from robota_gui.experiments.runs_summary import ExperimentProgress, ExperimentResult
+from robota_gui.experiments.volunteers import (
+    DEFAULT_TIME_SCALE,
+    VolunteerProgress,
+    make_profiles,
+    record_volunteer_sessions,
+)
+from robota_gui.storage import SessionStore
+
+
+@dataclass(frozen=True)
+class DemoDataRequest:
+    n_subjects: int = 13
+    n_trials: int = 20
+    seed: int = 0
+    time_scale: float = DEFAULT_TIME_SCALE
+    prefix: str = "SIM"
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.n_subjects <= 200:
+            raise ExperimentError("--subjects must be between 1 and 200")
+        if not 1 <= self.n_trials <= 500:
+            raise ExperimentError("--trials must be between 1 and 500")
+        if not 1.0 <= self.time_scale <= 20.0:
+            raise ExperimentError("--time-scale must be between 1 (real time) and 20")
+
+
+def generate_demo_data(
+    store: SessionStore, request: DemoDataRequest, stop: StopFlag = None
+) -> Iterator[VolunteerProgress]:
+    """Record `request.n_subjects` synthetic human sessions in `store` (see volunteers.py)."""
+    profiles = make_profiles(request.n_subjects, request.seed, request.prefix)
+    yield from record_volunteer_sessions(
+        store, profiles, request.n_trials, seed=request.seed, time_scale=request.time_scale,
+        stop=stop,
+    )  # fmt: skip
+
+
+def demo_session_ids(store: SessionStore) -> list[str]:
+    return [s.session_id for s in store.list() if s.synthetic and s.kind == "human"]
+
+
+def run_experiment(
+    name: str,
+    config: ExperimentConfig,
+    subjects: list[HumanSubject] | None = None,
+    stop: StopFlag = None,
+) -> Iterator[ExperimentProgress | ExperimentResult]:
+    """Run experiment `name` (one of `EXPERIMENTS`); yields progress, then the result."""
+    from robota_gui.experiments import (
+        experiment_adaptation,
+        experiment_humans,
+        experiment_init,
+        experiment_unreliability,
+    )
+
+    if name == "unreliability":
+        yield from experiment_unreliability.run(config, stop=stop)
+    elif name == "init":
+        yield from experiment_init.run(config, subjects or [], stop=stop)
+    elif name == "humans":
+        yield from experiment_humans.run(config, subjects or [], stop=stop)
+    elif name == "adaptation":
+        yield from experiment_adaptation.run(config, subjects or [], stop=stop)
+    else:
+        raise ExperimentError(f"unknown experiment {name!r}; choose from {', '.join(EXPERIMENTS)}")
+
+
+NEEDS_HUMANS = ("init", "humans")
+
+
+def subjects_for(
+    name: str, store: SessionStore | None, demo_root: Path | None, stop: StopFlag = None
+) -> Iterator[VolunteerProgress | list[HumanSubject]]:
+    """The volunteers an experiment starts from: the store's human sessions; when there are
+    none and the experiment needs them, demo data recorded into `demo_root` first (yielding
+    its progress). The last item is the list of subjects."""
+    subjects = human_subjects(store) if store is not None else []
+    if subjects or name not in NEEDS_HUMANS or demo_root is None:
+        yield subjects
+        return
+    demo_root.mkdir(parents=True, exist_ok=True)
+    demo_store = SessionStore(demo_root)
+    if not human_subjects(demo_store):
+        yield from generate_demo_data(demo_store, DemoDataRequest(), stop)
+    yield human_subjects(demo_store)

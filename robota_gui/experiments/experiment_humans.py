@@ -1,0 +1,193 @@
+"""Experiment `humans` (Fig 9 of "Learning from Failed Demonstrations in Unreliable Systems",
+section III): the volunteers who reached 10 successes (judged by the Fitness Gaussian, as the
+paper does) against the MultiDonut started from their demonstrations, in 1-D and 2-D, Measures
+1 and 2; the baselines run on the same seeds and initial points."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+from robota_gui.experiments.ablations import STRATEGIES, make_strategy
+from robota_gui.experiments.experiment_runs import (
+    BOUNDS,
+    ExperimentConfig,
+    ExperimentError,
+    HumanSubject,
+    StopFlag,
+    fitness_run,
+    human_init,
+    outcome_metrics,
+    point_of,
+    table1_fg,
+)
+from robota_gui.experiments.runs_summary import (
+    Check,
+    ExperimentProgress,
+    ExperimentResult,
+    FigureSpec,
+    lookup,
+    summarise_rows,
+)
+
+NAME = "humans"
+COLUMNS = ("run", "seed", "dims", "strategy", "subject", "n_trials", "first_success", "measure1",
+           "measure2", "third_block", "after10")  # fmt: skip
+METRICS = ("measure1", "measure2", "first_success")
+
+
+def human_outcomes(subject: HumanSubject, dims: int) -> list[bool]:
+    """The volunteer's trials in order, judged by the Table I Fitness Gaussian."""
+    fg = table1_fg(dims)
+    if not subject.trials:
+        return []
+    pts = [point_of(t, dims) for t in subject.trials]
+    return [bool(x) for x in fg.is_success(pts)]
+
+
+def run(
+    config: ExperimentConfig,
+    subjects: list[HumanSubject],
+    *,
+    strategies: tuple[str, ...] = STRATEGIES,
+    stop: StopFlag = None,
+) -> Iterator[ExperimentProgress | ExperimentResult]:
+    if not subjects:
+        raise ExperimentError(
+            "there are no human sessions; record some or run `robota-gui demo-data` first"
+        )
+    rows = []
+    experts: dict[int, list[HumanSubject]] = {}
+    for dims in (1, 2):
+        experts[dims] = []
+        for s in subjects:
+            outcomes = human_outcomes(s, dims)
+            m = outcome_metrics(outcomes)
+            if m["measure1"] is None:
+                continue
+            experts[dims].append(s)
+            rows.append(
+                {"run": 0, "seed": "", "dims": f"{dims}D", "strategy": "humans",
+                 "subject": s.subject_id, **m}
+            )  # fmt: skip
+    total = config.runs * 2 * len(strategies)
+    done = 0
+    for r in range(config.runs):
+        seed = config.seed + r
+        for dims in (1, 2):
+            fg = table1_fg(dims)
+            pool = experts[dims] or [s for s in subjects if len(s.trials) >= config.n_init]
+            if not pool:
+                raise ExperimentError(f"no volunteer has {config.n_init} decided trials")
+            subject = pool[r % len(pool)]
+            init = human_init(subject, dims, config.n_init)
+            for strategy in strategies:
+                if stop is not None and stop():
+                    return
+                learner = make_strategy(strategy, BOUNDS[dims], fg, seed)
+                events = fitness_run(learner, init, config.max_trials)
+                m = outcome_metrics([bool(e.success) for e in events])
+                rows.append(
+                    {"run": r + 1, "seed": seed, "dims": f"{dims}D", "strategy": strategy,
+                     "subject": subject.subject_id, **m}
+                )  # fmt: skip
+                done += 1
+                yield ExperimentProgress(NAME, done, total, f"run {r + 1}: {dims}D {strategy}")
+    yield build_result(rows, config, strategies, subjects, experts)
+
+
+def build_result(rows, config, strategies, subjects, experts) -> ExperimentResult:
+    summary = summarise_rows(rows, ("dims", "strategy"), METRICS)
+    partial = ExperimentResult(NAME, COLUMNS, tuple(rows), tuple(summary), (), ())
+    checks = []
+    h1, h2 = (lookup(partial, f"{d} / humans", "measure1") for d in ("1D", "2D"))
+    m1, m2 = (lookup(partial, f"{d} / multidonut", "measure1") for d in ("1D", "2D"))
+    hq = [lookup(partial, f"{d} / humans", "measure2") for d in ("1D", "2D")]
+    mq = [lookup(partial, f"{d} / multidonut", "measure2") for d in ("1D", "2D")]
+    hf = [lookup(partial, f"{d} / humans", "first_success") for d in ("1D", "2D")]
+    mf = [lookup(partial, f"{d} / multidonut", "first_success") for d in ("1D", "2D")]
+    if h1.n and h2.n and m1.n and m2.n:
+        checks.append(
+            Check(
+                "humans reach success sooner than the MultiDonut (first success)",
+                all(h.median <= m.median for h, m in zip(hf, mf, strict=True) if h.n and m.n),
+                "median first success, humans vs MultiDonut: "
+                + ", ".join(
+                    f"{d} {h.median:.0f} vs {m.median:.0f}"
+                    for d, h, m in zip(("1D", "2D"), hf, mf, strict=True)
+                )
+                + ".",
+            )
+        )
+        checks.append(
+            Check(
+                "the MultiDonut is more consistent after its first success (Measure 2)",
+                all(m.mean > h.mean for h, m in zip(hq, mq, strict=True) if h.n and m.n),
+                "mean Measure 2, humans vs MultiDonut: "
+                + ", ".join(
+                    f"{d} {h.mean:.0%} vs {m.mean:.0%}"
+                    for d, h, m in zip(("1D", "2D"), hq, mq, strict=True)
+                )
+                + ".",
+            )
+        )
+        checks.append(
+            Check(
+                "humans need about as many trials for 10 successes in 1D as in 2D, while the "
+                "MultiDonut needs about twice as many in 2D",
+                abs(h2.median - h1.median) <= 0.25 * h1.median and m2.median >= 1.5 * m1.median,
+                f"median Measure 1: humans 1D {h1.median:.0f}, 2D {h2.median:.0f}; MultiDonut "
+                f"1D {m1.median:.0f}, 2D {m2.median:.0f}.",
+            )
+        )
+    else:
+        checks.append(
+            Check(
+                "humans against the MultiDonut (Fig 9)",
+                None,
+                f"volunteers with 10 successes: 1D {len(experts[1])}, 2D {len(experts[2])} of "
+                f"{len(subjects)}; Fig 9 needs some in both.",
+            )
+        )
+    figures = []
+    for metric, label in (("measure1", "trials to 10 successes"), ("measure2", "success rate")):
+        groups = []
+        for dims in ("1D", "2D"):
+            for strategy in ("humans",) + tuple(strategies):
+                vals = tuple(
+                    float(x[metric]) for x in rows
+                    if x["dims"] == dims and x["strategy"] == strategy
+                    and x[metric] is not None and x[metric] == x[metric]
+                )  # fmt: skip
+                groups.append((f"{dims} {strategy}", vals))
+        figures.append(
+            FigureSpec(
+                name=f"{NAME}_{metric}",
+                title=f"Fig 9: {'Measure 1' if metric == 'measure1' else 'Measure 2'}, "
+                "volunteers vs MultiDonut",
+                kind="groups",
+                y_label=label,
+                groups=tuple(groups),
+            )
+        )
+    return ExperimentResult(
+        name=NAME,
+        raw_columns=COLUMNS,
+        raw_rows=tuple(rows),
+        summary=tuple(summary),
+        checks=tuple(checks),
+        figures=tuple(figures),
+        settings={
+            "runs": config.runs,
+            "seed": config.seed,
+            "volunteers": len(subjects),
+            "with 10 successes (1D)": len(experts[1]),
+            "with 10 successes (2D)": len(experts[2]),
+            "synthetic": all(s.is_synthetic for s in subjects),
+        },
+        notes=(
+            "Volunteer rows have run 0: their trials are judged by the Table I Fitness "
+            "Gaussian in the order they were played (all their decided trials).",
+            "Each MultiDonut run starts from the first 5 trials of one volunteer with 10 "
+            "successes (in turn), as do the baselines of that run.",
+        ),
+    )
