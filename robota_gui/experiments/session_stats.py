@@ -137,7 +137,7 @@ def table1(trials: TrialArrays) -> list[ParameterStats]:
 class Separation:
     """How a Fitness Gaussian fitted on the hits classifies the hits and misses (Fig 6).
 
-    ``threshold`` is the fitness that misclassifies the fewest trials; ``auc`` the probability
+    ``fitness.threshold`` maximises Youden's J on these trials; ``auc`` the probability
     that a random hit has a higher fitness than a random miss (0.5 = no separation).
     """
 
@@ -191,22 +191,40 @@ def auc(scores_pos: NDArray[np.float64], scores_neg: NDArray[np.float64]) -> flo
     return float((r_pos - n1 * (n1 + 1) / 2.0) / (n1 * n0))
 
 
+def youden_threshold(f_hits: NDArray[np.float64], f_misses: NDArray[np.float64]) -> float:
+    """The fitness threshold maximising sensitivity + specificity − 1 over the trials' own
+    fitness values (ties: the highest threshold); 1 SD radius when there are no misses."""
+    from robota_gui.learning import DEFAULT_THRESHOLD
+
+    if f_misses.size == 0:
+        return float(min(DEFAULT_THRESHOLD, f_hits.min()))
+    best_t, best_j = DEFAULT_THRESHOLD, -math.inf
+    for t in np.unique(f_hits)[::-1]:
+        j = np.mean(f_hits >= t) + np.mean(f_misses < t) - 1.0
+        if j > best_j + 1e-12:
+            best_t, best_j = float(t), float(j)
+    return min(max(best_t, 1e-300), 1.0)
+
+
 #: Per-axis SD floors when the hits alone cannot define a covariance: 10 ms, 0.01 speed.
 MIN_SD = {1: (10.0,), 2: (10.0, 0.01)}
 
 
 def fitness_separation(trials: TrialArrays, dims: int) -> Separation:
     """Fit the Fitness Gaussian to the hits (ΔT in 1-D; ΔT and speed in 2-D) with the threshold
-    that best separates them from the misses, and count how it classifies every trial."""
+    that best separates them from the misses (Youden's J), and count how it classifies every
+    trial. Youden's J rather than plain accuracy: with 20 % hits, "everything is a miss" is
+    80 % accurate and would win."""
     if dims not in (1, 2):
         raise StatsError("the Fitness Gaussian is 1-D (ΔT) or 2-D (ΔT, speed)")
     if trials.n_hits < 2:
         raise StatsError(f"fitting a Fitness Gaussian needs at least 2 hits (have {trials.n_hits})")
     pts = trials.points(dims)
     hits, misses = pts[trials.is_hit], pts[~trials.is_hit]
-    fg = FitnessGaussian.fit(hits, misses if misses.size else None, min_sd=MIN_SD[dims])
-    inside = fg.is_success(pts)
+    fg = FitnessGaussian.fit(hits, min_sd=MIN_SD[dims])
     f = fg.fitness(pts)
+    fg = fg.with_threshold(youden_threshold(f[trials.is_hit], f[~trials.is_hit]))
+    inside = fg.is_success(pts)
     return Separation(
         dims=dims,
         fitness=fg,

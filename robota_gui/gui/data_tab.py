@@ -1,0 +1,442 @@
+"""The Data tab: browse recorded sessions (filter, multi-select) and analyse the selection: its
+trials, the v against ΔT scatter (Fig 4), Table I, the Fitness Gaussian in 1-D and 2-D (Fig 6),
+CSV / PNG / SVG export, a trial's samples replayed, and demo data recorded off the GUI thread."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import pyqtgraph as pg
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QCheckBox,
+    QComboBox,
+    QFileDialog,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QLineEdit,
+    QProgressBar,
+    QPushButton,
+    QSpinBox,
+    QSplitter,
+    QTableWidget,
+    QTableWidgetItem,
+    QTabWidget,
+    QVBoxLayout,
+    QWidget,
+)
+
+from robota_gui.experiments.demo_data import DemoDataRequest, generate_demo_data
+from robota_gui.experiments.session_stats import TrialArrays, decided_trials, table1
+from robota_gui.gui.figures import export_plot
+from robota_gui.gui.fitness_view import FitnessView
+from robota_gui.gui.generator_worker import GeneratorWorker
+from robota_gui.gui.stats_table import Table1View
+from robota_gui.gui.trial_replay import TrialReplay
+from robota_gui.gui.trial_table import HIT_BRUSH, MISS_BRUSH, TrialTable
+from robota_gui.storage import SessionSummary, StorageError, TrialRecord, export_csv
+
+BROWSER_COLUMNS = (
+    "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
+)  # fmt: skip
+POLL_MS = 50
+
+
+class Fig4Scatter(pg.PlotWidget):
+    """v (x) against ΔT (y) of the selected decided trials: hits blue, misses red (Fig 4)."""
+
+    def __init__(self, parent=None) -> None:
+        super().__init__(parent, background="w")
+        item = self.getPlotItem()
+        item.setTitle("v against ΔT of the selection (Fig 4)", color="k")
+        item.setLabel("bottom", "launch speed v")
+        item.setLabel("left", "ΔT (ms)")
+        item.showGrid(x=True, y=True, alpha=0.25)
+        item.addLegend(offset=(8, 8))
+        self.hits = pg.ScatterPlotItem(size=9, brush=pg.mkBrush(HIT_BRUSH), pen=None, name="hit")
+        self.misses = pg.ScatterPlotItem(
+            size=8, brush=pg.mkBrush(MISS_BRUSH), pen=None, symbol="x", name="miss"
+        )
+        item.addItem(self.misses)
+        item.addItem(self.hits)
+        self.setMinimumSize(260, 220)
+
+    def set_trials(self, t: TrialArrays) -> None:
+        self.hits.setData(t.speed[t.is_hit], t.delay_ms[t.is_hit])
+        self.misses.setData(t.speed[~t.is_hit], t.delay_ms[~t.is_hit])
+        top = max(1000.0, float(t.delay_ms.max()) * 1.05) if t.n else 1000.0
+        self.getPlotItem().setXRange(0.0, 1.0, padding=0.02)
+        self.getPlotItem().setYRange(0.0, top, padding=0.02)
+
+
+class DataTab(QWidget):
+    def __init__(self, services, parent=None) -> None:
+        super().__init__(parent)
+        self.services = services
+        self.store = services.store
+        self.summaries: list[SessionSummary] = []
+        self.selected_ids: list[str] = []
+        self.trials: tuple[TrialRecord, ...] = ()
+        self.trial_sessions: tuple[str, ...] = ()  # session id of each row of `trials`
+        self.arrays: TrialArrays = decided_trials(())
+        self.worker: GeneratorWorker | None = None
+
+        # --- browser
+        self.filter_edit = QLineEdit()
+        self.filter_edit.setPlaceholderText("filter: subject, session id or notes")
+        self.kind_combo = QComboBox()
+        self.kind_combo.addItems(["all kinds", "human", "learning", "calibration"])
+        self.synthetic_check = QCheckBox("synthetic")
+        self.synthetic_check.setChecked(True)
+        self.pilot_check = QCheckBox("pilot")
+        self.pilot_check.setChecked(True)
+        self.refresh_button = QPushButton("Refresh")
+        self.browser = QTableWidget(0, len(BROWSER_COLUMNS))
+        self.browser.setHorizontalHeaderLabels(BROWSER_COLUMNS)
+        self.browser.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        self.browser.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        self.browser.setSelectionMode(QAbstractItemView.SelectionMode.ExtendedSelection)
+        self.browser.verticalHeader().setVisible(False)
+        self.browser.horizontalHeader().setSectionResizeMode(
+            QHeaderView.ResizeMode.ResizeToContents
+        )
+        self.browser.setSortingEnabled(False)
+        self.select_all_button = QPushButton("Select all shown")
+        self.export_button = QPushButton("Export selection to CSV…")
+        self.demo_subjects = QSpinBox()
+        self.demo_subjects.setRange(1, 50)
+        self.demo_subjects.setValue(13)
+        self.demo_trials = QSpinBox()
+        self.demo_trials.setRange(1, 100)
+        self.demo_trials.setValue(20)
+        self.demo_button = QPushButton("Record demo data")
+        self.demo_progress = QProgressBar()
+        self.demo_progress.setVisible(False)
+        self.status = QLabel("")
+        self.status.setWordWrap(True)
+
+        filters = QHBoxLayout()
+        filters.addWidget(self.filter_edit, 1)
+        filters.addWidget(self.kind_combo)
+        filters.addWidget(self.synthetic_check)
+        filters.addWidget(self.pilot_check)
+        filters.addWidget(self.refresh_button)
+        demo = QHBoxLayout()
+        demo.addWidget(QLabel("Simulated volunteers:"))
+        demo.addWidget(self.demo_subjects)
+        demo.addWidget(QLabel("× trials"))
+        demo.addWidget(self.demo_trials)
+        demo.addWidget(self.demo_button)
+        demo.addWidget(self.demo_progress, 1)
+        buttons = QHBoxLayout()
+        buttons.addWidget(self.select_all_button)
+        buttons.addWidget(self.export_button)
+        buttons.addStretch(1)
+        left = QWidget()
+        lv = QVBoxLayout(left)
+        lv.setContentsMargins(0, 0, 0, 0)
+        lv.addLayout(filters)
+        lv.addWidget(self.browser, 1)
+        lv.addLayout(buttons)
+        lv.addLayout(demo)
+        lv.addWidget(self.status)
+
+        # --- analysis of the selection
+        self.summary_label = QLabel("Select one or more sessions.")
+        self.summary_label.setWordWrap(True)
+        self.trial_table = TrialTable()
+        self.replay = TrialReplay()
+        trials_page = QSplitter(Qt.Orientation.Horizontal)
+        trials_page.addWidget(self.trial_table)
+        trials_page.addWidget(self.replay)
+        trials_page.setSizes([520, 420])
+        self.scatter = Fig4Scatter()
+        self.table1 = Table1View()
+        self.fitness = FitnessView()
+        self.pages = QTabWidget()
+        self.pages.addTab(trials_page, "Trials && replay")
+        self.pages.addTab(self.scatter, "v vs ΔT (Fig 4)")
+        self.pages.addTab(self.table1, "Table I")
+        self.pages.addTab(self.fitness, "Fitness Gaussian (Fig 6)")
+        self.save_plot_button = QPushButton("Save plot as PNG/SVG…")
+        right = QWidget()
+        rv = QVBoxLayout(right)
+        rv.setContentsMargins(0, 0, 0, 0)
+        rv.addWidget(self.summary_label)
+        rv.addWidget(self.pages, 1)
+        prow = QHBoxLayout()
+        prow.addStretch(1)
+        prow.addWidget(self.save_plot_button)
+        rv.addLayout(prow)
+
+        split = QSplitter(Qt.Orientation.Horizontal)
+        split.addWidget(left)
+        split.addWidget(right)
+        split.setSizes([560, 760])
+        layout = QVBoxLayout(self)
+        layout.addWidget(split)
+
+        self.filter_edit.textChanged.connect(self._fill_browser)
+        self.kind_combo.currentIndexChanged.connect(self._fill_browser)
+        self.synthetic_check.toggled.connect(self._fill_browser)
+        self.pilot_check.toggled.connect(self._fill_browser)
+        self.refresh_button.clicked.connect(self.refresh)
+        self.select_all_button.clicked.connect(self.browser.selectAll)
+        self.browser.itemSelectionChanged.connect(self._on_selection)
+        self.trial_table.itemSelectionChanged.connect(self._on_trial_selected)
+        self.export_button.clicked.connect(self._on_export_clicked)
+        self.save_plot_button.clicked.connect(self._on_save_plot_clicked)
+        self.demo_button.clicked.connect(self._on_demo_clicked)
+        self._timer = QTimer(self)
+        self._timer.setInterval(POLL_MS)
+        self._timer.timeout.connect(self._poll_worker)
+        self.refresh()
+
+    # ------------------------------------------------------------------ browser
+    def refresh(self) -> None:
+        try:
+            self.summaries = self.store.list()
+        except StorageError as exc:
+            self.summaries = []
+            self.status.setText(f"Cannot read the sessions folder: {exc}")
+        self._fill_browser()
+
+    def visible_summaries(self) -> list[SessionSummary]:
+        text = self.filter_edit.text().strip().lower()
+        kind = self.kind_combo.currentText()
+        out = []
+        for s in self.summaries:
+            if kind != "all kinds" and s.kind != kind:
+                continue
+            if s.synthetic and not self.synthetic_check.isChecked():
+                continue
+            if s.pilot and not self.pilot_check.isChecked():
+                continue
+            if text and text not in f"{s.session_id} {s.subject_id} {s.operator}".lower():
+                continue
+            out.append(s)
+        return out
+
+    def _fill_browser(self) -> None:
+        keep = set(self.selected_ids)
+        shown = self.visible_summaries()
+        self.browser.blockSignals(True)
+        self.browser.clearSelection()
+        self.browser.setRowCount(len(shown))
+        for row, s in enumerate(shown):
+            rate = "–" if s.hit_rate is None else f"{s.hit_rate:.0%}"
+            state = "active" if s.is_active else ("open" if s.is_open else "closed")
+            cells = (
+                s.session_id, s.kind, s.subject_id, s.created_at[:16].replace("T", " "),
+                str(s.n_trials), rate, "yes" if s.pilot else "", state,
+                "synthetic" if s.synthetic else "",
+            )  # fmt: skip
+            for col, text in enumerate(cells):
+                item = QTableWidgetItem(text)
+                item.setData(Qt.ItemDataRole.UserRole, s.session_id)
+                self.browser.setItem(row, col, item)
+            if s.session_id in keep:
+                self.browser.selectRow(row)
+        self.browser.blockSignals(False)
+        self._on_selection()
+
+    def select_sessions(self, session_ids: Sequence[str]) -> None:
+        """Select these sessions in the browser (those not shown by the filters are ignored)."""
+        wanted = set(session_ids)
+        self.browser.blockSignals(True)
+        self.browser.clearSelection()
+        mode = self.browser.selectionMode()
+        self.browser.setSelectionMode(QAbstractItemView.SelectionMode.MultiSelection)
+        for row in range(self.browser.rowCount()):
+            if self.browser.item(row, 0).text() in wanted:
+                self.browser.selectRow(row)
+        self.browser.setSelectionMode(mode)
+        self.browser.blockSignals(False)
+        self._on_selection()
+
+    def _on_selection(self) -> None:
+        rows = sorted({i.row() for i in self.browser.selectedIndexes()})
+        ids = [self.browser.item(r, 0).text() for r in rows]
+        if ids == self.selected_ids and self.trials:
+            return
+        self.selected_ids = ids
+        trials: list[TrialRecord] = []
+        owners: list[str] = []
+        problems = []
+        for sid in ids:
+            try:
+                loaded = self.store.load(sid)
+            except StorageError as exc:
+                problems.append(str(exc))
+                continue
+            trials.extend(loaded.trials)
+            owners.extend([sid] * len(loaded.trials))
+        self.trials = tuple(trials)
+        self.trial_sessions = tuple(owners)
+        self.arrays = decided_trials(self.trials)
+        self._update_analysis()
+        if problems:
+            self.status.setText("; ".join(problems))
+
+    # ------------------------------------------------------------------ analysis
+    def _update_analysis(self) -> None:
+        a = self.arrays
+        if not self.selected_ids:
+            self.summary_label.setText("Select one or more sessions.")
+        else:
+            rate = "–" if not a.n else f"{a.hit_rate:.1%}"
+            self.summary_label.setText(
+                f"{len(self.selected_ids)} session(s), {len(self.trials)} trials, {a.n} decided, "
+                f"{a.n_hits} hits ({rate})."
+            )
+        self.trial_table.set_trials(self.trials)
+        self.scatter.set_trials(a)
+        self.table1.set_stats(table1(a))
+        self.fitness.set_trials(a)
+        self.replay.clear()
+
+    def _on_trial_selected(self) -> None:
+        rows = self.trial_table.selectionModel().selectedRows()
+        if not rows:
+            return
+        self.replay_trial(rows[0].row())
+
+    def replay_trial(self, row: int) -> None:
+        """Load the samples of the selection's `row`-th trial into the replay view."""
+        if not 0 <= row < len(self.trials):
+            return
+        t = self.trials[row]
+        sid = self.trial_sessions[row]
+        title = f"{sid} trial {t.trial_index} ({t.outcome})"
+        if not t.samples_file:
+            self.replay.clear(f"{title}: no samples were recorded for this trial.")
+            return
+        try:
+            samples = self.store.load_samples(sid, t.trial_index)
+        except StorageError as exc:
+            self.replay.clear(f"{title}: {exc}")
+            return
+        self.replay.set_samples(samples, title)
+
+    # ------------------------------------------------------------------ export
+    def export_selection(self, path: str | Path) -> str:
+        """Export the selected sessions to CSV (`robota-gui export` format); returns a message."""
+        if not self.selected_ids:
+            return "Select the sessions to export first."
+        try:
+            report = export_csv(self.store, self.selected_ids, path, overwrite=True)
+        except StorageError as exc:
+            return f"Export failed: {exc}"
+        if report.problems:
+            return "Export failed: " + "; ".join(report.problems)
+        return f"Exported {len(self.selected_ids)} session(s) to {path}."
+
+    def current_plot(self) -> pg.PlotWidget | None:
+        page = self.pages.currentWidget()
+        if page is self.scatter:
+            return self.scatter
+        if page is self.fitness:
+            return self.fitness.plot_2d if self.fitness.separations.get(2) else self.fitness.plot_1d
+        return None
+
+    def save_plot(self, path: str | Path, plot: pg.PlotWidget | None = None) -> str:
+        plot = plot or self.current_plot() or self.scatter
+        try:
+            export_plot(plot, path)
+        except (ValueError, OSError) as exc:
+            return f"Saving the plot failed: {exc}"
+        return f"Saved the plot to {path}."
+
+    def _on_export_clicked(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Export trials", "trials.csv", "CSV (*.csv)")
+        if path:
+            self.status.setText(self.export_selection(path))
+
+    def _on_save_plot_clicked(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Save plot", "plot.png", "PNG image (*.png);;SVG drawing (*.svg)"
+        )
+        if path:
+            self.status.setText(self.save_plot(path))
+
+    # ------------------------------------------------------------------ demo data
+    @property
+    def is_busy(self) -> bool:
+        return self.worker is not None and self.worker.isRunning()
+
+    def start_demo_data(self, request: DemoDataRequest) -> None:
+        if self.is_busy:
+            return
+        store = self.store
+
+        def factory(stop):
+            return generate_demo_data(store, request, stop)
+
+        self.worker = GeneratorWorker(factory, self)
+        self._demo_total = request.n_subjects * request.n_trials
+        self.demo_progress.setRange(0, self._demo_total)
+        self.demo_progress.setValue(0)
+        self.demo_progress.setVisible(True)
+        self.demo_button.setText("Stop")
+        self.status.setText("Recording demo data (simulated volunteers on a simulated robot)…")
+        self.worker.start()
+        self._timer.start()
+
+    def _on_demo_clicked(self) -> None:
+        if self.is_busy:
+            assert self.worker is not None
+            self.worker.request_stop()
+            self.status.setText("Stopping after the current trial…")
+            return
+        self.start_demo_data(
+            DemoDataRequest(self.demo_subjects.value(), self.demo_trials.value(),
+                            seed=int(time.time()) % 100000)
+        )  # fmt: skip
+
+    def _poll_worker(self) -> None:
+        w = self.worker
+        if w is None:
+            self._timer.stop()
+            return
+        p = w.latest()
+        if p is not None:
+            self.demo_progress.setValue(p.subject_index * p.n_trials + p.n_trials_done)
+            self.status.setText(
+                f"Volunteer {p.subject_id} ({p.subject_index + 1}/{p.n_subjects}): "
+                f"{p.n_trials_done}/{p.n_trials} trials, {p.n_hits} hits"
+            )
+        if not w.isRunning() and w.isFinished():
+            self._timer.stop()
+            self.demo_button.setText("Record demo data")
+            self.demo_progress.setVisible(False)
+            self.status.setText(
+                f"Demo data failed: {w.error}" if w.error else "Demo data recorded."
+            )
+            self.refresh()
+
+    def shutdown(self) -> None:
+        if self.worker is not None:
+            self.worker.request_stop()
+            self.worker.wait(30000)
+        self._timer.stop()
+
+
+def screenshot_states(tab: DataTab) -> Iterator[str]:
+    """States worth a screenshot; yields a file-name stem for each."""
+    tab.refresh()
+    tab.browser.selectAll()
+    for index, stem in ((0, "data_tab_trials"), (1, "data_tab_fig4"), (2, "data_tab_table1"),
+                        (3, "data_tab_fitness")):  # fmt: skip
+        tab.pages.setCurrentIndex(index)
+        if index == 0 and tab.trials:
+            for row, t in enumerate(tab.trials):
+                if t.samples_file:
+                    tab.trial_table.selectRow(row)
+                    tab.replay_trial(row)
+                    tab.replay.slider.setValue(max(tab.replay.n_frames - 4, 0))
+                    break
+        yield stem
