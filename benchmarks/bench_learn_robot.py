@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     rep_hits: list[int] = []
     rep_last: list[int] = []
     training: list[int] = []
+    n_untrained = 0
     per_trial_md = np.zeros(args.trials)
     per_trial_rep = np.zeros(args.trials)
     t0 = time.perf_counter()
@@ -62,6 +63,10 @@ def main(argv: list[str] | None = None) -> int:
             for _snapshot in session.steps():
                 pass
             robot_events = [e for e in session.run.events if e.phase is Phase.ROBOT]
+            if not robot_events:  # training never proposed a success
+                n_untrained += 1
+                md_hits.append(0)
+                continue
             outcomes = [bool(e.success) for e in robot_events]
             md_hits.append(sum(outcomes))
             per_trial_md[: len(outcomes)] += outcomes
@@ -100,9 +105,13 @@ def main(argv: list[str] | None = None) -> int:
         f"median {statistics.median(rep_hits)}, last hit at trial (mean) "
         f"{statistics.mean(rep_last):.2f}, max {max(rep_last)}"
     )
-    print(f"  training trials on the Fitness Gaussian: mean {statistics.mean(training):.1f}")
+    print(
+        f"  training trials on the Fitness Gaussian: mean {statistics.mean(training):.1f}; "
+        f"runs that never found a success: {n_untrained}"
+    )
     print("  hit rate per robot trial, MultiDonut:", np.round(per_trial_md / n, 2).tolist())
-    print("  hit rate per robot trial, repeat:    ", np.round(per_trial_rep / n, 2).tolist())
+    n_rep = max(len(rep_hits), 1)
+    print("  hit rate per robot trial, repeat:    ", np.round(per_trial_rep / n_rep, 2).tolist())
     print(f"  target mean >= 7: {'met' if statistics.mean(md_hits) >= 7 else 'MISSED'}")
     return 0
 
