@@ -30,6 +30,7 @@ from robota_gui.experiments.runs_summary import (
     ExperimentResult,
     FigureSpec,
     lookup,
+    short_name,
     summarise_rows,
 )
 from robota_gui.learning.run_loop import LearningRun, OutcomeSource, RunSettings
@@ -178,7 +179,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
             )
     groups = tuple(
         (
-            f"{i} {s}",
+            f"{i[0].upper()} {short_name(s)}",
             tuple(
                 float(r["n_successes"]) for r in rows if r["init"] == i and r["strategy"] == s
             ),
@@ -189,7 +190,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
     figures = (
         FigureSpec(
             name=f"{NAME}_successes",
-            title="Section IV: successes out of 10 on the wearing robot",
+            title="Section IV: successes of 10 on the wearing robot (R random, H human init)",
             kind="groups",
             y_label="successes of 10",
             groups=groups,

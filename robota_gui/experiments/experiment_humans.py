@@ -26,6 +26,7 @@ from robota_gui.experiments.runs_summary import (
     ExperimentResult,
     FigureSpec,
     lookup,
+    short_name,
     summarise_rows,
 )
 
@@ -158,7 +159,7 @@ def build_result(rows, config, strategies, subjects, experts) -> ExperimentResul
                     if x["dims"] == dims and x["strategy"] == strategy
                     and x[metric] is not None and x[metric] == x[metric]
                 )  # fmt: skip
-                groups.append((f"{dims} {strategy}", vals))
+                groups.append((f"{dims} {short_name(strategy)}", vals))
         figures.append(
             FigureSpec(
                 name=f"{NAME}_{metric}",

@@ -27,6 +27,7 @@ from robota_gui.experiments.runs_summary import (
     ExperimentResult,
     FigureSpec,
     lookup,
+    short_name,
     summarise_rows,
 )
 
@@ -114,12 +115,12 @@ def build_result(rows, config, strategies, subject_ids) -> ExperimentResult:
                         if x["dims"] == dims and x["init"] == init and x["strategy"] == strategy
                         and x[metric] is not None and not _isnan(x[metric])
                     )
-                    groups.append((f"{dims} {init} {_short(strategy)}", vals))
+                    groups.append((f"{dims} {init[0].upper()} {short_name(strategy)}", vals))
         figures.append(
             FigureSpec(
                 name=f"{NAME}_{metric}",
                 title=f"Fig 8: {'Measure 1' if metric == 'measure1' else 'Measure 2'}, "
-                "human vs random initialisation",
+                "H human vs R random initialisation",
                 kind="groups",
                 y_label=label,
                 groups=tuple(groups),
@@ -148,15 +149,6 @@ def build_result(rows, config, strategies, subject_ids) -> ExperimentResult:
             "missing in Measure 1.",
         ),
     )
-
-
-def _short(strategy: str) -> str:
-    return {
-        "multidonut": "MD",
-        "uniform-random": "rand",
-        "repeat-last-success": "repeat",
-        "gaussian-no-holes": "no-holes",
-    }.get(strategy, strategy)
 
 
 def _isnan(v) -> bool:

@@ -22,6 +22,7 @@ from robota_gui.experiments.runs_summary import (
     ExperimentResult,
     FigureSpec,
     Summary,
+    short_name,
     summarise_rows,
 )
 from robota_gui.learning.run_loop import InitialPoint, LearningRun, OutcomeSource, RunSettings
@@ -148,7 +149,8 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
         for r in fixed if r["run"] == 1
     )  # fmt: skip
     groups = tuple(
-        (s, tuple(float(r["n_successes"]) for r in rows if r["strategy"] == s)) for s in strategies
+        (short_name(s), tuple(float(r["n_successes"]) for r in rows if r["strategy"] == s))
+        for s in strategies
     )
     figures = (
         FigureSpec(

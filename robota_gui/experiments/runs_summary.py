@@ -12,6 +12,26 @@ from typing import Any
 
 import numpy as np
 
+#: Short strategy names for figure axes (the full names are in the CSV and the tables).
+SHORT_NAMES = {
+    "multidonut": "MD",
+    "uniform-random": "rand",
+    "repeat-last-success": "rep-last",
+    "repeat-first-success": "rep-1st",
+    "repeat-fixed": "fixed",
+    "gaussian-no-holes": "no-holes",
+    "humans": "humans",
+}
+STRATEGY_LEGEND = (
+    "MD MultiDonut · rand uniform random · rep-last / rep-1st repeat last / first success · "
+    "no-holes ablation"
+)
+
+
+def short_name(strategy: str) -> str:
+    return SHORT_NAMES.get(strategy, strategy)
+
+
 SUMMARY_COLUMNS = ("group", "metric", "n", "mean", "sd", "median", "q1", "q3", "n_missing")
 
 

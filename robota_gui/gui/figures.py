@@ -10,7 +10,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtWidgets import QApplication
 
-from robota_gui.experiments.runs_summary import FigureSpec
+from robota_gui.experiments.runs_summary import STRATEGY_LEGEND, FigureSpec
 
 HIT_COLOUR = (30, 150, 60)
 MISS_COLOUR = (200, 50, 40)
@@ -67,6 +67,7 @@ def draw_groups(plot: pg.PlotWidget, spec: FigureSpec) -> None:
         )
     plot.getAxis("bottom").setTicks([ticks])
     plot.setLabel("left", spec.y_label)
+    plot.setLabel("bottom", STRATEGY_LEGEND)
     plot.setTitle(spec.title, color="k")
     plot.setXRange(-0.6, max(len(spec.groups) - 0.4, 0.6), padding=0)
 

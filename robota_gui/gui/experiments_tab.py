@@ -1,0 +1,269 @@
+"""The Experiments tab: run one of the paper's experiments (unreliability, init, humans,
+adaptation) off the GUI thread with a progress bar, then show its summary table, the paper's
+claims checked, and its figures; the CSV, Markdown and PNG files land in the output folder."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QComboBox,
+    QFormLayout,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QLineEdit,
+    QProgressBar,
+    QPushButton,
+    QSpinBox,
+    QSplitter,
+    QTableWidget,
+    QTableWidgetItem,
+    QTabWidget,
+    QTextEdit,
+    QVBoxLayout,
+    QWidget,
+)
+
+from robota_gui.experiments.demo_data import run_experiment, subjects_for
+from robota_gui.experiments.experiment_runs import EXPERIMENTS, ExperimentConfig
+from robota_gui.experiments.runs_summary import (
+    ExperimentProgress,
+    ExperimentResult,
+    markdown,
+    write_result,
+)
+from robota_gui.experiments.volunteers import VolunteerProgress
+from robota_gui.gui.figures import figure_widget, render_figure
+from robota_gui.gui.generator_worker import GeneratorWorker
+
+DESCRIPTIONS = {
+    "unreliability": "Fig 3: 8 starting points, each repeated 7 times on the wearing robot.",
+    "init": "Fig 8: MultiDonut from human vs random initialisation, 1-D and 2-D.",
+    "humans": "Fig 9: volunteers with 10 successes vs the MultiDonut, 1-D and 2-D.",
+    "adaptation": "Fig 10 / section IV: trained MultiDonut vs repeating the first success.",
+}
+SUMMARY_COLUMNS = ("group", "metric", "n", "mean", "SD", "median", "IQR", "missing")
+POLL_MS = 50
+
+
+def _experiment_job(name: str, config: ExperimentConfig, store, out: Path):
+    """The worker's generator: volunteers (demo data if needed), the runs, the files."""
+
+    def job(stop) -> Iterator[object]:
+        subjects = []
+        for item in subjects_for(name, store, out / "demo-sessions", stop):
+            if isinstance(item, VolunteerProgress):
+                yield item
+            else:
+                subjects = item
+        for item in run_experiment(name, config, subjects, stop):
+            if isinstance(item, ExperimentResult):
+                write_result(item, out)
+            yield item
+
+    return job
+
+
+class ExperimentsTab(QWidget):
+    def __init__(self, services, parent=None) -> None:
+        super().__init__(parent)
+        self.services = services
+        self.store = services.store
+        self.worker: GeneratorWorker | None = None
+        self.result: ExperimentResult | None = None
+        self.out_dir: Path | None = None
+        self.figure_paths: list[Path] = []
+        self._t0 = 0.0
+
+        self.name_combo = QComboBox()
+        self.name_combo.addItems(EXPERIMENTS)
+        self.description = QLabel()
+        self.description.setWordWrap(True)
+        self.runs_spin = QSpinBox()
+        self.runs_spin.setRange(1, 500)
+        self.runs_spin.setValue(20)
+        self.seed_spin = QSpinBox()
+        self.seed_spin.setRange(0, 1_000_000)
+        self.out_edit = QLineEdit(str(Path(self.store.root).parent / "experiments"))
+        self.run_button = QPushButton("Run")
+        self.stop_button = QPushButton("Stop")
+        self.stop_button.setEnabled(False)
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 100)
+        self.progress.setValue(0)
+        self.status = QLabel("Choose an experiment and press Run.")
+        self.status.setWordWrap(True)
+
+        form = QFormLayout()
+        form.addRow("Experiment", self.name_combo)
+        form.addRow("", self.description)
+        form.addRow("Runs (seeds)", self.runs_spin)
+        form.addRow("First seed", self.seed_spin)
+        form.addRow("Output folder", self.out_edit)
+        buttons = QHBoxLayout()
+        buttons.addWidget(self.run_button)
+        buttons.addWidget(self.stop_button)
+        buttons.addWidget(self.progress, 1)
+        controls = QVBoxLayout()
+        controls.addLayout(form)
+        controls.addLayout(buttons)
+        controls.addWidget(self.status)
+
+        self.summary = QTableWidget(0, len(SUMMARY_COLUMNS))
+        self.summary.setHorizontalHeaderLabels(SUMMARY_COLUMNS)
+        self.summary.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        self.summary.verticalHeader().setVisible(False)
+        self.summary.horizontalHeader().setSectionResizeMode(
+            QHeaderView.ResizeMode.ResizeToContents
+        )
+        self.checks = QTextEdit()
+        self.checks.setReadOnly(True)
+        self.checks.setPlaceholderText("The paper's results, checked, appear here.")
+        left = QSplitter(Qt.Orientation.Vertical)
+        top = QWidget()
+        top.setLayout(controls)
+        left.addWidget(top)
+        left.addWidget(self.checks)
+        left.addWidget(self.summary)
+        left.setSizes([220, 220, 360])
+        self.figures = QTabWidget()
+        split = QSplitter(Qt.Orientation.Horizontal)
+        split.addWidget(left)
+        split.addWidget(self.figures)
+        split.setSizes([560, 760])
+        layout = QVBoxLayout(self)
+        layout.addWidget(split)
+
+        self.name_combo.currentTextChanged.connect(self._on_name)
+        self.run_button.clicked.connect(self._on_run)
+        self.stop_button.clicked.connect(self._on_stop)
+        self._timer = QTimer(self)
+        self._timer.setInterval(POLL_MS)
+        self._timer.timeout.connect(self._poll)
+        self._on_name(self.name_combo.currentText())
+
+    def _on_name(self, name: str) -> None:
+        self.description.setText(DESCRIPTIONS.get(name, ""))
+
+    @property
+    def is_busy(self) -> bool:
+        return self.worker is not None and self.worker.isRunning()
+
+    def start(self, name: str, config: ExperimentConfig, out_dir: str | Path) -> None:
+        """Run experiment `name` in a worker thread; results go to `out_dir`."""
+        if self.is_busy:
+            return
+        self.out_dir = Path(out_dir)
+        self.result = None
+        self.figure_paths = []
+        self.worker = GeneratorWorker(_experiment_job(name, config, self.store, self.out_dir), self)
+        self.run_button.setEnabled(False)
+        self.stop_button.setEnabled(True)
+        self.progress.setValue(0)
+        self.status.setText(f"Running {name}…")
+        self._t0 = time.monotonic()
+        self.worker.start()
+        self._timer.start()
+
+    def _on_run(self) -> None:
+        name = self.name_combo.currentText()
+        try:
+            config = ExperimentConfig(runs=self.runs_spin.value(), seed=self.seed_spin.value())
+        except ValueError as exc:
+            self.status.setText(str(exc))
+            return
+        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+        base = Path(self.out_edit.text().strip() or ".").expanduser()
+        self.start(name, config, base / f"{name}-{stamp}")
+
+    def _on_stop(self) -> None:
+        if self.worker is not None:
+            self.worker.request_stop()
+            self.status.setText("Stopping after the current run…")
+
+    def _poll(self) -> None:
+        w = self.worker
+        if w is None:
+            self._timer.stop()
+            return
+        item = w.latest()
+        if isinstance(item, ExperimentProgress):
+            self.progress.setValue(int(100 * item.n_done / max(item.n_total, 1)))
+            self.status.setText(f"{item.n_done}/{item.n_total}: {item.message}")
+        elif isinstance(item, VolunteerProgress):
+            self.status.setText(
+                f"No human sessions: recording demo volunteer {item.subject_id} "
+                f"({item.subject_index + 1}/{item.n_subjects})…"
+            )
+        if w.isFinished():
+            self._timer.stop()
+            self.run_button.setEnabled(True)
+            self.stop_button.setEnabled(False)
+            if w.error:
+                self.status.setText(f"The experiment stopped: {w.error}")
+            elif isinstance(item, ExperimentResult):
+                self.show_result(item)
+            else:
+                self.status.setText("Stopped before the end; nothing was written.")
+
+    def show_result(self, result: ExperimentResult) -> None:
+        """Show a finished experiment (GUI thread): table, checks, figures (also saved as PNG)."""
+        self.result = result
+        self.progress.setValue(100)
+        self.summary.setRowCount(len(result.summary))
+        for row, (group, metric, s) in enumerate(result.summary):
+            cells = (
+                group, metric, str(s.n), f"{s.mean:.3g}", f"{s.sd:.3g}", f"{s.median:.3g}",
+                f"{s.q1:.3g}–{s.q3:.3g}", str(s.n_missing),
+            )  # fmt: skip
+            for col, text in enumerate(cells):
+                self.summary.setItem(row, col, QTableWidgetItem(text.replace("nan", "–")))
+        self.checks.setMarkdown(markdown(result).split("## The paper's results", 1)[-1]
+                                .replace(", checked in our simulator", "## The paper's results, "
+                                         "checked in our simulator", 1))  # fmt: skip
+        while self.figures.count():
+            widget = self.figures.widget(0)
+            self.figures.removeTab(0)
+            widget.deleteLater()
+        for spec in result.figures:
+            self.figures.addTab(figure_widget(spec), spec.name)
+        if self.out_dir is not None:
+            self.figure_paths = [render_figure(s, self.out_dir / f"{s.name}.png")
+                                 for s in result.figures]  # fmt: skip
+        elapsed = time.monotonic() - self._t0 if self._t0 else 0.0
+        self.status.setText(
+            f"{result.name} done in {elapsed:.1f} s; files in {self.out_dir}."
+        )
+
+    def shutdown(self) -> None:
+        if self.worker is not None:
+            self.worker.request_stop()
+            self.worker.wait(30000)
+        self._timer.stop()
+
+
+def screenshot_states(tab: ExperimentsTab) -> Iterator[str]:
+    """Run small experiments and yield a stem for each finished state."""
+    import tempfile
+
+    from PySide6.QtWidgets import QApplication
+
+    out = Path(tempfile.mkdtemp(prefix="robota-experiments-"))
+    for name, runs in (("unreliability", 2), ("adaptation", 4)):
+        tab.name_combo.setCurrentText(name)
+        tab.runs_spin.setValue(runs)
+        tab.start(name, ExperimentConfig(runs=runs), out / name)
+        deadline = time.monotonic() + 120
+        while tab.worker is not None and not tab.worker.isFinished():
+            QApplication.processEvents()
+            if time.monotonic() > deadline:
+                break
+            time.sleep(0.01)
+        tab._poll()
+        yield f"experiments_tab_{name}"
