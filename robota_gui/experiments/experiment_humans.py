@@ -32,7 +32,7 @@ from robota_gui.experiments.runs_summary import (
 
 NAME = "humans"
 COLUMNS = ("run", "seed", "dims", "strategy", "subject", "n_trials", "first_success", "measure1",
-           "measure2", "third_block", "after10")  # fmt: skip
+           "measure2", "third_block", "after10", "outcomes")  # fmt: skip
 METRICS = ("measure1", "measure2", "first_success")
 
 

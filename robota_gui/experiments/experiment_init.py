@@ -34,7 +34,7 @@ from robota_gui.experiments.runs_summary import (
 NAME = "init"
 COLUMNS = (
     "run", "seed", "dims", "init", "strategy", "subject", "n_init_successes", "n_trials",
-    "first_success", "measure1", "measure2", "third_block", "after10",
+    "first_success", "measure1", "measure2", "third_block", "after10", "outcomes",
 )  # fmt: skip
 METRICS = ("measure1", "measure2", "after10", "first_success", "n_trials")
 

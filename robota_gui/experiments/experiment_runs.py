@@ -136,11 +136,17 @@ def fitness_run(
     return run.events
 
 
-def outcome_metrics(outcomes: Sequence[bool]) -> dict[str, float | int | None]:
+def outcome_text(outcomes: Sequence[bool | None]) -> str:
+    """Outcomes as text for the raw CSV: H hit, x miss, - aborted."""
+    return "".join("H" if o else ("x" if o is False else "-") for o in outcomes)
+
+
+def outcome_metrics(outcomes: Sequence[bool]) -> dict[str, float | int | str | None]:
     """The paper's measures (section III, Fig 7) of one run, every told trial counted."""
     arr = [bool(o) for o in outcomes]
     hits = [i + 1 for i, o in enumerate(arr) if o]
     return {
+        "outcomes": outcome_text(arr),
         "n_trials": len(arr),
         "first_success": hits[0] if hits else None,
         "measure1": measure1(arr) if arr else None,

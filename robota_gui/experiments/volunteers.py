@@ -422,3 +422,26 @@ def _identity_dict(identity) -> dict[str, object]:
     except TypeError:
         return {"name": str(identity)}
     return {k: (v if isinstance(v, str | int | float | bool) else str(v)) for k, v in data.items()}
+
+
+def physics_subjects(n_subjects: int, n_trials: int, seed: int = 0) -> list:
+    """Volunteers played on bare physics (no teleop, nothing recorded) as `HumanSubject`s:
+    for calibration, benchmarks and fast tests of the experiments. Deterministic for `seed`."""
+    from robota_gui.experiments.experiment_runs import HumanSubject
+    from robota_gui.storage import TrialRecord
+
+    out = []
+    for p in make_profiles(n_subjects, seed):
+        played = play_on_physics(
+            SimulatedVolunteer(p), RobotaPhysics(seed=p.seed, wear_per_launch=0.0), n_trials
+        )
+        decided = [t for t in played if t.outcome != "aborted"]
+        records = tuple(
+            TrialRecord(
+                i + 1, "", "", "", t.speed, t.delay_ms, t.theta1_deg, t.theta2_deg, t.outcome,
+                "sensor",
+            )
+            for i, t in enumerate(decided)
+        )
+        out.append(HumanSubject(p.subject_id, (), records, True))
+    return out

@@ -1,0 +1,38 @@
+from robota_gui.cli import main
+from robota_gui.experiments import experiment_adaptation as E
+from robota_gui.experiments.experiment_runs import ExperimentConfig
+
+
+def test_adaptation_rows_and_the_repeat_baseline():
+    result = list(E.run(ExperimentConfig(runs=2)))[-1]
+    rows = result.raw_rows
+    assert len(rows) == 2 * len(E.ADAPT_STRATEGIES)
+    for r in rows:
+        assert len(r["outcomes"]) == E.N_ROBOT_TRIALS
+        assert r["n_successes"] == r["outcomes"].count("H")
+    for run in (1, 2):
+        md = next(r for r in rows if r["run"] == run and r["strategy"] == "multidonut")
+        rep = next(r for r in rows if r["run"] == run and r["strategy"] == "repeat-first-success")
+        assert rep["start_delay_ms"] == md["start_delay_ms"]  # repeats the MultiDonut's success
+        assert md["outcomes"][0] == rep["outcomes"][0]  # same robot seed, same first launch
+    claims = " ".join(c.claim for c in result.checks)
+    assert "about 6 of 10" in claims and "about 4" in claims
+
+
+def test_experiment_command_writes_csv_summary_and_figures(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["--sessions", str(tmp_path / "s"), "experiment", "adaptation", "--runs", "1",
+                 "--out", str(out)])  # fmt: skip
+    assert code == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"adaptation_runs.csv", "adaptation_summary.csv", "adaptation_summary.md",
+            "adaptation_successes.png", "adaptation_outcomes.png"} <= names  # fmt: skip
+    assert (out / "adaptation_successes.png").read_bytes()[:4] == b"\x89PNG"
+    assert "checked in our simulator" in capsys.readouterr().out
+
+
+def test_experiment_command_refuses_bad_runs(tmp_path, capsys):
+    code = main(["--sessions", str(tmp_path / "s"), "experiment", "init", "--runs", "0",
+                 "--out", str(tmp_path / "o")])  # fmt: skip
+    assert code == 2
+    assert "--runs must be at least 1" in capsys.readouterr().err
