@@ -118,7 +118,9 @@ class DensityView(QWidget):
         self.last_line = pg.InfiniteLine(
             angle=90, pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
         )
-        self.legend = self.plot.addLegend(offset=(-10, 10), labelTextSize="8pt")
+        self.legend = self.plot.addLegend(
+            offset=(-10, 10), labelTextSize="8pt", brush=pg.mkBrush(0, 0, 0, 160)
+        )
         self.n_redraws = 0
         self.shown_values: np.ndarray | None = None
 

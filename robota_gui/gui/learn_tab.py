@@ -13,12 +13,15 @@ from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (
     QApplication,
     QCheckBox,
+    QComboBox,
     QFormLayout,
+    QFrame,
     QGroupBox,
     QHBoxLayout,
     QLabel,
     QLineEdit,
     QPushButton,
+    QScrollArea,
     QSlider,
     QSplitter,
     QVBoxLayout,
@@ -137,14 +140,24 @@ class LearnTab(QWidget):
         self.log_scale = QCheckBox("log-scale density")
         self.log_scale.toggled.connect(self._on_log_scale)
 
+        for combo in (self.dims, self.init, self.oracle):
+            # Long item texts must not widen the side panel (they show in the drop-down).
+            combo.setSizeAdjustPolicy(
+                QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
+            )
+            combo.setMinimumContentsLength(14)
         form = QFormLayout()
         form.addRow("Dimensions", self.dims)
         form.addRow("Start from", self.init)
         form.addRow("Sessions", self.init_sessions)
         form.addRow("Demonstrations", self.n_init)
         form.addRow("Outcome", self.oracle)
-        form.addRow("Stop after trials", self.n_trials)
-        form.addRow("or successes", self.n_successes)
+        stop_row = QHBoxLayout()
+        stop_row.addWidget(self.n_trials)
+        stop_row.addWidget(QLabel("trials or"))
+        stop_row.addWidget(self.n_successes)
+        stop_row.addWidget(QLabel("hits"))
+        form.addRow("Stop after", stop_row)
         form.addRow("Seed", self.seed)
         form.addRow(self.fast)
         form.addRow(self.log_scale)
@@ -209,9 +222,16 @@ class LearnTab(QWidget):
         side.addWidget(self.message)
         side.addWidget(metrics_box)
         side.addStretch(1)
-        side_widget = QWidget()
-        side_widget.setLayout(side)
-        side_widget.setMaximumWidth(380)
+        side_inner = QWidget()
+        side_inner.setLayout(side)
+        # Scrolls on small screens rather than squeezing the metrics out of sight.
+        side_widget = QScrollArea()
+        side_widget.setWidget(side_inner)
+        side_widget.setWidgetResizable(True)
+        side_widget.setFrameShape(QFrame.Shape.NoFrame)
+        side_widget.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        side_widget.setMinimumWidth(340)
+        side_widget.setMaximumWidth(400)
 
         self.view = DensityView()
         self.scrubber = QSlider(Qt.Orientation.Horizontal)

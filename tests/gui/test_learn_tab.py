@@ -86,7 +86,7 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     assert labels["holes"] == str(md.n_holes)
     assert labels["measure2"] == f"{snap.measure2:.0%}"
     assert labels["rolling"] == f"{snap.rolling_success_rate:.0%}"
-    assert labels["trials"].startswith("100 this phase, 105 told")
+    assert labels["trials"].startswith("100 this phase (105 told")
     assert labels["session"] == tab.session_id
     # Trial strips and the session on disk.
     robot_outcomes = tuple(
