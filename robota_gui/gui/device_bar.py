@@ -26,6 +26,7 @@ from robota_gui.teleop import TeleopSnapshot
 
 _LIGHT_COLOURS = {"green": "#2e7d32", "amber": "#f9a825", "red": "#c62828", "grey": "#9e9e9e"}
 _KEYBOARD = "__keyboard__"
+_OTHER = "__other__"
 
 
 def port_label(p: PortInfo) -> str:
@@ -78,9 +79,11 @@ class DeviceBar(QFrame):
         self.robot_light = QLabel()
         self.robot_light.setStyleSheet(_light("grey"))
         self.robot_words = QLabel("Disconnected")
-        self.robot_words.setMinimumWidth(220)
+        self.robot_words.setFixedWidth(300)
         self.rtt_label = QLabel("RTT –")
+        self.rtt_label.setFixedWidth(92)
         self.hz_label = QLabel("TEL – Hz")
+        self.hz_label.setFixedWidth(80)
         self.robot_error = QLabel("")
         self.robot_error.setStyleSheet("color: #b71c1c;")
         self.robot_error.setWordWrap(True)
@@ -93,8 +96,9 @@ class DeviceBar(QFrame):
         self.input_light = QLabel()
         self.input_light.setStyleSheet(_light("grey"))
         self.input_words = QLabel("")
-        self.input_words.setMinimumWidth(200)
+        self.input_words.setFixedWidth(300)
         self.age_label = QLabel("age –")
+        self.age_label.setFixedWidth(86)
         self.mapping_button = QPushButton("Mapping…")
         self.mapping_button.setToolTip("Bind axes and buttons, see them live")
         self.mapping_button.clicked.connect(self._on_mapping)
@@ -187,6 +191,8 @@ class DeviceBar(QFrame):
         if teleop is None:
             return
         key = self.input_combo.itemData(index)
+        if key == _OTHER:
+            return
         if key == _KEYBOARD:
             self.is_keyboard_chosen = True
             teleop.set_active_input(self.services.keyboard)
@@ -205,16 +211,30 @@ class DeviceBar(QFrame):
     def _refresh_devices(self) -> None:
         js = self.services.joystick
         devices = js.devices() if js is not None else ()
-        key = tuple((d.guid, d.instance_id, d.is_active) for d in devices)
+        other = self._other_input()
+        key = (tuple((d.guid, d.instance_id, d.is_active) for d in devices), id(other))
         if key == self._device_key and self.input_combo.count():
             return
         self._device_key = key
         self.input_combo.blockSignals(True)
         self.input_combo.clear()
         for d in devices:
-            self.input_combo.addItem(f"🎮 {d.name}", d.guid)
-        self.input_combo.addItem("⌨ Keyboard (arrows steer, W/S speed, Space launch)", _KEYBOARD)
+            self.input_combo.addItem(f"Joystick: {d.name}", d.guid)
+        self.input_combo.addItem("Keyboard (arrows steer, W/S speed, Space launch)", _KEYBOARD)
+        other = self._other_input()
+        if other is not None:
+            self.input_combo.addItem(f"Other: {other.name}", _OTHER)
         self.input_combo.blockSignals(False)
+
+    def _other_input(self):
+        """The active source when it is neither the pad nor the keyboard (a scripted player)."""
+        teleop = self.services.teleop
+        if teleop is None:
+            return None
+        active = teleop.active_input
+        if active is self.services.keyboard or active is self.services.joystick:
+            return None
+        return active
 
     def _auto_select_input(self, snap: TeleopSnapshot | None) -> None:
         """A pad wins over the keyboard unless the operator chose the keyboard; never switch
@@ -224,13 +244,16 @@ class DeviceBar(QFrame):
             return
         has_pad = js is not None and any(d.is_active for d in js.devices())
         active = teleop.active_input
-        if has_pad and not self.is_keyboard_chosen and active is not js:
+        # Only between the pad and the keyboard: another source (a scripted volunteer) stays.
+        if has_pad and not self.is_keyboard_chosen and active is self.services.keyboard:
             teleop.set_active_input(js)
         elif not has_pad and active is js:
             teleop.set_active_input(self.services.keyboard)
 
     def _current_input_key(self) -> str:
         teleop, js = self.services.teleop, self.services.joystick
+        if self._other_input() is not None:
+            return _OTHER
         if teleop is None or teleop.active_input is not js or js is None:
             return _KEYBOARD
         active = next((d for d in js.devices() if d.is_active), None)
@@ -249,18 +272,26 @@ class DeviceBar(QFrame):
 
     # ----- the timer
 
+    @staticmethod
+    def _set_light(label: QLabel, colour: str) -> None:
+        # setStyleSheet re-polishes the widget: only when the colour really changes.
+        if label.property("light") != colour:
+            label.setProperty("light", colour)
+            label.setStyleSheet(_light(colour))
+
     def refresh(self, link: LinkSnapshot, snap: TeleopSnapshot | None) -> None:
         ports = self.watcher.ports
         if ports and ports != self._ports:
             self._set_ports(ports)
-        self.robot_light.setStyleSheet(_light(link.light))
+        self._set_light(self.robot_light, link.light)
         self.robot_words.setText(link.words)
         self.rtt_label.setText(
             f"RTT {link.round_trip_ms:.1f} ms" if link.round_trip_ms is not None else "RTT –"
         )
         self.hz_label.setText(f"TEL {link.telemetry_hz:.0f} Hz")
-        self.robot_error.setText(link.error)
-        self.robot_error.setVisible(bool(link.error))
+        if self.robot_error.text() != link.error:
+            self.robot_error.setText(link.error)
+            self.robot_error.setVisible(bool(link.error))
         busy = link.phase == "connecting"
         self.connect_button.setEnabled(not busy)
         self.connect_button.setText(
@@ -279,9 +310,9 @@ class DeviceBar(QFrame):
             self.input_combo.setCurrentIndex(index)
         if snap is not None:
             ok = snap.is_input_ok
-            self.input_light.setStyleSheet(_light("green" if ok else "red"))
-            self.input_words.setText(
-                snap.input_name + (": ready" if ok else f": {snap.input_reason}")
-            )
+            self._set_light(self.input_light, "green" if ok else "red")
+            words = snap.input_name + (": ready" if ok else f": {snap.input_reason}")
+            self.input_words.setText(words)
+            self.input_words.setToolTip(f"{words}\n{snap.input_state}")
             age = snap.input_age_ms
             self.age_label.setText(f"age {age:.0f} ms" if age < 1e5 else "age –")

@@ -48,6 +48,14 @@ _STATE_WORDS = {
 }
 
 
+def _label_button_style(colour: str) -> str:
+    return (
+        f"QPushButton {{ background: {colour}; color: white; font-weight: bold;"
+        " border-radius: 5px; padding: 6px; }"
+        " QPushButton:disabled { background: #cfd8dc; color: #90a4ae; }"
+    )
+
+
 class HumanSessionTab(QWidget):
     """Built from `AppServices`; `refresh(snapshot)` is called by the window's timer."""
 
@@ -64,6 +72,7 @@ class HumanSessionTab(QWidget):
         self.teleop = services.teleop
         self.settings = settings or SettingsStore(None)
         self.writer: SessionWriter | None = None
+        self._is_writer_seen = False  # the loop has reported our writer's session as running
         self.last_problem = ""
         self._build()
         self._last_state = ""
@@ -112,15 +121,16 @@ class HumanSessionTab(QWidget):
         self.countdown_label = QLabel("")
         self.countdown_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.countdown_label.setStyleSheet("font-size: 26px; font-weight: bold; color: #37474f;")
+        self.countdown_label.setMinimumHeight(40)
         self.speed_label = QLabel("")
         self.speed_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.aim_label = QLabel("")
         self.aim_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.hit_button = QPushButton("Hit (H)")
-        self.hit_button.setStyleSheet("background: #1e63c6; color: white; font-weight: bold;")
+        self.hit_button.setStyleSheet(_label_button_style("#1e63c6"))
         self.hit_button.clicked.connect(lambda: self._on_label("hit"))
         self.miss_button = QPushButton("Miss (M)")
-        self.miss_button.setStyleSheet("background: #d32f2f; color: white; font-weight: bold;")
+        self.miss_button.setStyleSheet(_label_button_style("#d32f2f"))
         self.miss_button.clicked.connect(lambda: self._on_label("miss"))
         self.accept_button = QPushButton("Save now")
         self.accept_button.clicked.connect(self.teleop.accept_outcome)
@@ -343,6 +353,7 @@ class HumanSessionTab(QWidget):
 
     def _close_writer(self, *, keep_open: bool = False) -> None:
         writer, self.writer = self.writer, None
+        self._is_writer_seen = False
         if writer is None:
             return
         try:
@@ -465,7 +476,10 @@ class HumanSessionTab(QWidget):
 
     def refresh(self, snap: TeleopSnapshot) -> None:
         # The loop ended the session itself (quota met, saving failed): let go of the writer.
-        if self.writer is not None and snap.session_id is None and snap.state == "idle":
+        # Only once the loop had taken it up: a snapshot from before the start says idle too.
+        if self.writer is not None and snap.session_id == self.writer.session_id:
+            self._is_writer_seen = True
+        if self.writer is not None and self._is_writer_seen and snap.session_id is None:
             self._close_writer(keep_open=bool(snap.last_error))
             if snap.last_error:
                 self._show_problem(snap.last_error)
@@ -497,10 +511,10 @@ class HumanSessionTab(QWidget):
         self.speed_label.setText(
             f"launch speed v = <b style='color:{c.name()}'>{snap.speed:.2f}</b>"
         )
+        how = "push the stick" if snap.strike_trigger == "deflection" else "press launch again"
         self.aim_label.setText(
-            f"aim θ1 {snap.aim_theta1_deg:6.1f}°  θ2 {snap.aim_theta2_deg:6.1f}°"
-            f"   ({'push the stick' if snap.strike_trigger == 'deflection' else 'launch again'}"
-            " to strike)"
+            f"aim θ1 {snap.aim_theta1_deg:.1f}°, θ2 {snap.aim_theta2_deg:.1f}°<br>"
+            f"<span style='color:#607d8b'>{how} to strike</span>"
         )
         reviewing = snap.state == "outcome" and (
             snap.is_label_needed or snap.pending_outcome is not None

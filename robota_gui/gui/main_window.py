@@ -93,6 +93,10 @@ class MainWindow(QMainWindow):
         self.loop_label = QLabel("loop – Hz")
         self.latency_label = QLabel("latency –")
         self.owner_label = QLabel("")
+        # Fixed widths: a label that changes size at 30 Hz would re-lay out the whole window.
+        self.loop_label.setFixedWidth(150)
+        self.latency_label.setFixedWidth(170)
+        self.owner_label.setFixedWidth(200)
         status = self.statusBar()
         status.addPermanentWidget(self.owner_label)
         status.addPermanentWidget(self.loop_label)

@@ -82,7 +82,9 @@ class StopControl(QWidget):
 
     def refresh(self, snap: TeleopSnapshot) -> None:
         # A snapshot published before the loop saw the press must not un-latch the button.
-        if not snap.is_stop_latched and time.monotonic() - self._pressed_at_s < 0.5:
+        if snap.is_stop_latched:
+            self._pressed_at_s = -1.0
+        elif time.monotonic() - self._pressed_at_s < 0.5:
             return
         self._show_latched(snap.is_stop_latched)
 

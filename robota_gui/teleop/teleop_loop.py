@@ -259,6 +259,7 @@ class TeleopLoop:
         self._sweep_t0_s = clock()
         self._frozen_speed: float | None = None
         self._tick_times: collections.deque[float] = collections.deque(maxlen=400)
+        self._n_ticks = 0
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._last_sample: InputSample | None = None
         self._was_connected = False
@@ -291,6 +292,11 @@ class TeleopLoop:
     @property
     def is_running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def n_ticks(self) -> int:
+        """Control ticks run so far (for rate measurements)."""
+        return self._n_ticks
 
     # ----- requests (any thread) ------------------------------------------------------------------
 
@@ -414,6 +420,7 @@ class TeleopLoop:
     def step(self) -> TeleopSnapshot:
         """One control tick: requests, robot events, input, state machine, snapshot."""
         now = self._clock()
+        self._n_ticks += 1
         self._tick_times.append(time.monotonic())
         robot = self._slot.robot
         connected = robot is not None and robot.is_connected

@@ -1,0 +1,184 @@
+"""`python -m robota_gui.gui.screenshots DIR`: renders the main window in its main states (start,
+session armed, ball in flight, striking, trials with the scatter, STOP latched, link lost,
+dialogs) on the built-in simulator, plus the states other tabs offer via `screenshot_states`."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+
+def _wait(app, condition: Callable[[], bool], timeout_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        app.processEvents()
+        time.sleep(0.003)
+    return True
+
+
+def _settle(app, seconds: float = 0.08) -> None:
+    _wait(app, lambda: False, seconds)
+
+
+def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
+    """Render every state into `out_dir`; returns the files written."""
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    from PySide6.QtWidgets import QApplication
+
+    from robota_gui.app import build_services
+    from robota_gui.config import Config, RobotConfig, SessionsConfig
+    from robota_gui.gui.main_window import MainWindow
+    from robota_gui.gui.session_dialogs import NewSessionDialog, NewSessionRequest
+    from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
+    from robota_gui.teleop import PlannedTrial, ScriptedVolunteer
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    written: list[Path] = []
+    with tempfile.TemporaryDirectory(prefix="robota-shots-") as tmp:
+        config = Config(
+            robot=RobotConfig(port="sim", sim_seed=11, sim_wear_per_launch=0.0),
+            sessions=SessionsConfig(root=str(Path(tmp) / "sessions")),
+        )
+        services = build_services(
+            config, profile_dir=Path(tmp) / "profiles", use_joystick=with_joystick
+        )
+        pad = None
+        window = MainWindow(services)
+        try:
+            if services.joystick is not None:
+                from robota_gui.inputs import VirtualJoystick
+
+                try:
+                    pad = VirtualJoystick.attach(
+                        6,
+                        12,
+                        name="Virtual Robota pad",
+                        run_in_sdl=services.joystick.call_in_sdl_thread,
+                    )
+                except Exception:  # no virtual joystick support: the keyboard is shown
+                    pad = None
+            window.resize(1440, 920)
+            window.show()
+
+            def shot(stem: str, widget=None) -> None:
+                _settle(app)
+                window.refresh()
+                path = out_dir / f"{stem}.png"
+                (widget or window).grab().save(str(path))
+                written.append(path)
+
+            _wait(app, lambda: window.watcher.snapshot().phase == "connected")
+            shot("01-start-connected")
+
+            teleop = services.teleop
+            tab = window.human_tab
+            tab.start_new_session(
+                NewSessionRequest("S07", "ab", False, 20, "screenshot demo", "direct", "auto", 0.0)
+            )
+            hit = PlannedTrial(0.96, 230.0, HITTING_THETA1_DEG, HITTING_THETA2_DEG)
+            plan = [
+                hit,
+                PlannedTrial(0.85, 120.0, -25.0, 5.0),
+                PlannedTrial(0.93, 300.0, HITTING_THETA1_DEG, HITTING_THETA2_DEG),
+                PlannedTrial(0.72, 420.0, -60.0, -80.0),
+                PlannedTrial(0.99, 180.0, HITTING_THETA1_DEG, HITTING_THETA2_DEG),
+            ]
+            limits = services.connection.robot.identity.limits
+            volunteer = ScriptedVolunteer(plan, limits, is_repeating=True, launch_after_ms=400)
+            volunteer.bind(teleop).input.start()
+            teleop.set_active_input(volunteer.input)
+            _wait(app, lambda: teleop.snapshot().state == "armed")
+            shot("02-session-armed")
+
+            def flying() -> bool:
+                st = teleop.snapshot().robot_state
+                return st is not None and st.ball_x_m is not None and st.ball_x_m > 0.15
+
+            _wait(app, flying)
+            shot("03-ball-in-flight")
+            _wait(app, lambda: teleop.snapshot().state == "striking")
+            _settle(app, 0.15)
+            shot("04-striking")
+            _wait(app, lambda: len(teleop.snapshot().trials) >= 12, 40.0)
+            _wait(app, lambda: teleop.snapshot().state == "reset")
+            shot("05-trials-and-scatter")
+
+            window.stop_control.press("screenshot")
+            _wait(app, lambda: teleop.snapshot().is_stop_latched)
+            shot("06-stop-latched")
+            window.stop_control.reset(confirm=False)
+            _wait(app, lambda: not teleop.snapshot().is_stop_latched)
+
+            sim = services.connection.simulator
+            sim.disconnect()
+            _wait(app, lambda: window.watcher.snapshot().phase == "lost", 5.0)
+            shot("07-link-lost")
+            sim.restore()
+            _wait(app, lambda: window.watcher.snapshot().phase == "connected", 10.0)
+
+            dialog = NewSessionDialog(window, operator="ab")
+            dialog.subject.setText("S08")
+            dialog.show()
+            shot("08-new-session-dialog", dialog)
+            dialog.close()
+
+            if services.joystick is not None and pad is not None:
+                window.device_bar._on_mapping()
+                editor = window.device_bar._mapping_dialog
+                pad.set_axis(0, 0.6)
+                pad.set_button(2, True)
+                _settle(app, 0.2)
+                shot("09-mapping-editor", editor)
+                pad.set_button(2, False)
+                editor.close()
+
+            # The session left open (as after a crash) is offered for resume on start-up.
+            teleop.end_session()
+            tab._close_writer(keep_open=True)
+            box = window.offer_resume()
+            if box is not None:
+                shot("10-resume-offer", box)
+                box.close()
+
+            for i in range(1, window.tabs.count()):
+                page = window.tabs.widget(i)
+                title = window.tabs.tabText(i).lower().replace(" ", "-")
+                window.tabs.setCurrentIndex(i)
+                shot(f"tab-{title}")
+                module = sys.modules.get(type(page).__module__)
+                states = getattr(module, "screenshot_states", None)
+                if callable(states):
+                    for stem in states(page):
+                        shot(f"tab-{title}-{stem}")
+            window.tabs.setCurrentIndex(0)
+        finally:
+            window.shutdown()
+            window.close()
+            if pad is not None:
+                pad.detach()
+            services.close()
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m robota_gui.gui.screenshots")
+    parser.add_argument("out_dir", help="folder for the PNG files")
+    parser.add_argument("--no-joystick", action="store_true", help="do not start SDL")
+    args = parser.parse_args(argv)
+    files = render(Path(args.out_dir), with_joystick=not args.no_joystick)
+    for path in files:
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
