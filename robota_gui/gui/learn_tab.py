@@ -623,10 +623,10 @@ class LearnTab(QWidget):
         )
         labels["stage"].setText(snap.stage.value.replace("_", " "))
         labels["trials"].setText(
-            f"{snap.n_phase_trials} this phase, {snap.n_told} told, {snap.n_aborted} aborted"
+            f"{snap.n_phase_trials} this phase ({snap.n_told} told, {snap.n_aborted} aborted)"
         )
         labels["successes"].setText(
-            f"{snap.n_phase_successes} this phase, {snap.n_told_successes} told"
+            f"{snap.n_phase_successes} this phase ({snap.n_told_successes} told)"
         )
         labels["measure1"].setText(_fmt(snap.measure1, "{}"))
         labels["measure2"].setText(_fmt(snap.measure2, "{:.0%}"))
