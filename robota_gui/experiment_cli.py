@@ -39,7 +39,9 @@ def register(subparsers: Any) -> None:
         "section IV). Each writes NAME_runs.csv, NAME_summary.csv, NAME_summary.md and PNG "
         "figures into --out; the summary states whether the paper's results hold here.",
     )
-    exp.add_argument("name", choices=EXPERIMENT_NAMES, metavar="NAME", help=", ".join(EXPERIMENT_NAMES))
+    exp.add_argument(
+        "name", choices=EXPERIMENT_NAMES, metavar="NAME", help=", ".join(EXPERIMENT_NAMES)
+    )
     exp.add_argument("--runs", type=int, default=20, help="runs (seeds) per condition (20)")
     exp.add_argument("--seed", type=int, default=0, help="first seed (0)")
     exp.add_argument("--out", required=True, metavar="DIR", help="folder for the results")
@@ -81,15 +83,14 @@ def cmd_demo_data(args: argparse.Namespace) -> int:
     ids: list[str] = []
     t0 = time.monotonic()
     try:
-        last = None
         for p in generate_demo_data(store, request):
             if p.session_id and p.session_id not in ids:
                 ids.append(p.session_id)
-            if last is None or p.subject_id != last.subject_id or p.n_trials_done == p.n_trials:
-                if p.n_trials_done == p.n_trials:
-                    print(f"  {p.subject_id}: {p.n_trials_done} trials, {p.n_hits} hits "
-                          f"({p.session_id})", flush=True)  # fmt: skip
-            last = p
+            if p.n_trials_done == p.n_trials:
+                print(
+                    f"  {p.subject_id}: {p.n_trials_done} trials, {p.n_hits} hits ({p.session_id})",
+                    flush=True,
+                )
     except (StorageError, RuntimeError, OSError) as exc:
         return _fail(f"demo data stopped: {exc}")
     records = [t for i in ids for t in store.load(i).trials]
@@ -137,8 +138,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         for item in subjects_for(args.name, store, out / "demo-sessions"):
             if isinstance(item, VolunteerProgress):
                 if item.n_trials_done == item.n_trials:
-                    print(f"  no human sessions in {store.root}: recorded demo volunteer "
-                          f"{item.subject_id} into {out / 'demo-sessions'}", flush=True)  # fmt: skip
+                    print(
+                        f"  no human sessions in {store.root}: recorded demo volunteer "
+                        f"{item.subject_id} into {out / 'demo-sessions'}",
+                        flush=True,
+                    )
             else:
                 subjects = item
         result = None

@@ -38,8 +38,10 @@ from robota_gui.learning.run_loop import LearningRun, OutcomeSource, RunSettings
 NAME = "adaptation"
 N_ROBOT_TRIALS = 10
 #: Strategies of this experiment: the paper's two plus the common baselines.
-ADAPT_STRATEGIES = ("multidonut", "repeat-first-success") + tuple(
-    s for s in STRATEGIES if s != "multidonut"
+ADAPT_STRATEGIES = (
+    "multidonut",
+    "repeat-first-success",
+    *(s for s in STRATEGIES if s != "multidonut"),
 )
 COLUMNS = (
     "run", "seed", "init", "strategy", "start_delay_ms", "n_training", "n_successes",
@@ -180,9 +182,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
     groups = tuple(
         (
             f"{i[0].upper()} {short_name(s)}",
-            tuple(
-                float(r["n_successes"]) for r in rows if r["init"] == i and r["strategy"] == s
-            ),
+            tuple(float(r["n_successes"]) for r in rows if r["init"] == i and r["strategy"] == s),
         )
         for i in inits
         for s in strategies

@@ -153,7 +153,7 @@ def build_result(rows, config, strategies, subjects, experts) -> ExperimentResul
     for metric, label in (("measure1", "trials to 10 successes"), ("measure2", "success rate")):
         groups = []
         for dims in ("1D", "2D"):
-            for strategy in ("humans",) + tuple(strategies):
+            for strategy in ("humans", *strategies):
                 vals = tuple(
                     float(x[metric]) for x in rows
                     if x["dims"] == dims and x["strategy"] == strategy

@@ -112,8 +112,11 @@ def build_result(rows, config, strategies, subject_ids) -> ExperimentResult:
                     vals = tuple(
                         float(x[metric])
                         for x in rows
-                        if x["dims"] == dims and x["init"] == init and x["strategy"] == strategy
-                        and x[metric] is not None and not _isnan(x[metric])
+                        if x["dims"] == dims
+                        and x["init"] == init
+                        and x["strategy"] == strategy
+                        and x[metric] is not None
+                        and not _isnan(x[metric])
                     )
                     groups.append((f"{dims} {init[0].upper()} {short_name(strategy)}", vals))
         figures.append(
@@ -190,7 +193,8 @@ def _checks(result: ExperimentResult, config: ExperimentConfig) -> list[Check]:
                 + ", ".join(
                     f"{d} {i} {s.mean:.1%}"
                     for (d, i), s in zip(
-                        [(d, i) for d in ("1D", "2D") for i in ("human", "random")], after,
+                        [(d, i) for d in ("1D", "2D") for i in ("human", "random")],
+                        after,
                         strict=True,
                     )
                     if s.n

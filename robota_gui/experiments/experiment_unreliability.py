@@ -40,7 +40,7 @@ STARTS: tuple[tuple[float, float], ...] = (
     (0.70, 300.0),
     (0.60, 900.0),
 )
-UNRELIABILITY_STRATEGIES = ("repeat-fixed",) + STRATEGIES
+UNRELIABILITY_STRATEGIES = ("repeat-fixed", *STRATEGIES)
 COLUMNS = ("run", "seed", "start", "start_speed", "start_delay_ms", "strategy", "first_outcome",
            "n_successes", "last_success_trial", "hits_after_4", "outcomes")  # fmt: skip
 METRICS = ("n_successes", "last_success_trial", "hits_after_4")
@@ -100,7 +100,9 @@ def run(
                     }
                 )
                 done += 1
-                yield ExperimentProgress(NAME, done, total, f"run {r + 1}: start {j + 1} {strategy}")
+                yield ExperimentProgress(
+                    NAME, done, total, f"run {r + 1}: start {j + 1} {strategy}"
+                )
     yield build_result(rows, config, strategies, wear_per_launch)
 
 

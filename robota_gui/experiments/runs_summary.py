@@ -182,8 +182,17 @@ def write_result(result: ExperimentResult, out_dir: str | Path) -> list[Path]:
         w.writerow(SUMMARY_COLUMNS)
         for g, m, s in result.summary:
             w.writerow(
-                [g, m, s.n, _fmt(s.mean), _fmt(s.sd), _fmt(s.median), _fmt(s.q1), _fmt(s.q3),
-                 s.n_missing]
+                [
+                    g,
+                    m,
+                    s.n,
+                    _fmt(s.mean),
+                    _fmt(s.sd),
+                    _fmt(s.median),
+                    _fmt(s.q1),
+                    _fmt(s.q3),
+                    s.n_missing,
+                ]
             )
     md = out / f"{result.name}_summary.md"
     md.write_text(markdown(result), encoding="utf-8")

@@ -220,8 +220,7 @@ def fitness_separation(trials: TrialArrays, dims: int) -> Separation:
     if trials.n_hits < 2:
         raise StatsError(f"fitting a Fitness Gaussian needs at least 2 hits (have {trials.n_hits})")
     pts = trials.points(dims)
-    hits, misses = pts[trials.is_hit], pts[~trials.is_hit]
-    fg = FitnessGaussian.fit(hits, min_sd=MIN_SD[dims])
+    fg = FitnessGaussian.fit(pts[trials.is_hit], min_sd=MIN_SD[dims])
     f = fg.fitness(pts)
     fg = fg.with_threshold(youden_threshold(f[trials.is_hit], f[~trials.is_hit]))
     inside = fg.is_success(pts)
@@ -270,9 +269,7 @@ TABLE1_TOLERANCES: dict[tuple[str, str], tuple[float, str]] = {
 }
 
 
-def compare_with_paper(
-    stats: Sequence[ParameterStats], hit_rate: float
-) -> list[Table1Check]:
+def compare_with_paper(stats: Sequence[ParameterStats], hit_rate: float) -> list[Table1Check]:
     """Our Table I against the paper's, with the stated tolerances, plus the hit rate."""
     by_name = {s.name: s for s in stats}
     checks = [Table1Check("hit rate", hit_rate, PAPER_HIT_RATE, 0.07)]
@@ -289,6 +286,4 @@ def compare_with_paper(
 def hit_rate_by_block(records: Sequence[TrialRecord], block: int = 5) -> list[float]:
     """Hit rate over consecutive blocks of decided trials (does a volunteer improve?)."""
     t = decided_trials(records)
-    return [
-        float(np.mean(t.is_hit[i : i + block])) for i in range(0, t.n, block) if t.n - i > 0
-    ]
+    return [float(np.mean(t.is_hit[i : i + block])) for i in range(0, t.n, block) if t.n - i > 0]

@@ -188,7 +188,12 @@ def play_on_physics(
         )
         played.append(
             PlayedTrial(
-                len(played) + 1, plan.speed, plan.delay_ms, plan.theta1_deg, plan.theta2_deg, outcome
+                len(played) + 1,
+                plan.speed,
+                plan.delay_ms,
+                plan.theta1_deg,
+                plan.theta2_deg,
+                outcome,
             )
         )
     return played
@@ -242,7 +247,9 @@ class VolunteerInputPolicy:
             if rs is not None and rs.ball_x_m is not None:
                 self._max_ball_x = max(self._max_ball_x, rs.ball_x_m)
             if self._phase == "wait_armed":
-                if state != "armed" or (rs is not None and (rs.trial_active or rs.launch_arm != "idle")):
+                if state != "armed" or (
+                    rs is not None and (rs.trial_active or rs.launch_arm != "idle")
+                ):
                     self._t_armed_s = None
                     return ScriptedFrame(t_s, 0.0, 0.0, self._speed)
                 if self._t_armed_s is None:
@@ -358,9 +365,10 @@ def record_volunteer_sessions(
             identity = robot.identity
             limits = identity.limits if identity is not None else JointLimits()
             volunteer = SimulatedVolunteer(profile)
-            holder: dict[str, object] = {}
+            # The policy watches the loop's snapshot; the loop needs the policy's input first.
+            holder: dict[str, TeleopLoop] = {}
             policy = VolunteerInputPolicy(
-                volunteer, lambda: holder["loop"].snapshot(), limits, time_scale=scale
+                volunteer, lambda h=holder: h["loop"].snapshot(), limits, time_scale=scale
             )
             source = ScriptedInput(policy, name=f"simulated volunteer {profile.subject_id}")
             settings = TeleopSettings(
@@ -399,7 +407,12 @@ def record_volunteer_sessions(
                     )
                 n_done += sum(1 for r in got if r.outcome != "aborted")
                 yield VolunteerProgress(
-                    i, len(profiles), profile.subject_id, n_done, n_trials, volunteer.n_hits,
+                    i,
+                    len(profiles),
+                    profile.subject_id,
+                    n_done,
+                    n_trials,
+                    volunteer.n_hits,
                     writer.session_id,
                 )
                 if stop is not None and stop():
@@ -438,7 +451,15 @@ def physics_subjects(n_subjects: int, n_trials: int, seed: int = 0) -> list:
         decided = [t for t in played if t.outcome != "aborted"]
         records = tuple(
             TrialRecord(
-                i + 1, "", "", "", t.speed, t.delay_ms, t.theta1_deg, t.theta2_deg, t.outcome,
+                i + 1,
+                "",
+                "",
+                "",
+                t.speed,
+                t.delay_ms,
+                t.theta1_deg,
+                t.theta2_deg,
+                t.outcome,
                 "sensor",
             )
             for i, t in enumerate(decided)

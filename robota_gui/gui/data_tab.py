@@ -38,7 +38,13 @@ from robota_gui.gui.generator_worker import GeneratorWorker
 from robota_gui.gui.stats_table import Table1View
 from robota_gui.gui.trial_replay import TrialReplay
 from robota_gui.gui.trial_table import HIT_BRUSH, MISS_BRUSH, TrialTable
-from robota_gui.storage import SessionSummary, StorageError, TrialRecord, export_csv
+from robota_gui.storage import (
+    ExportFilters,
+    SessionSummary,
+    StorageError,
+    TrialRecord,
+    export_csv,
+)
 
 BROWSER_COLUMNS = (
     "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
@@ -328,7 +334,12 @@ class DataTab(QWidget):
         if not self.selected_ids:
             return "Select the sessions to export first."
         try:
-            report = export_csv(self.store, self.selected_ids, path, overwrite=True)
+            # The operator picked these sessions: pilots included (the CLI leaves them out
+            # unless asked, as there the selection is by filters).
+            report = export_csv(
+                self.store, self.selected_ids, path, ExportFilters(include_pilot=True),
+                overwrite=True,
+            )  # fmt: skip
         except StorageError as exc:
             return f"Export failed: {exc}"
         if report.problems:

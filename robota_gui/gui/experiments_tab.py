@@ -237,9 +237,7 @@ class ExperimentsTab(QWidget):
             self.figure_paths = [render_figure(s, self.out_dir / f"{s.name}.png")
                                  for s in result.figures]  # fmt: skip
         elapsed = time.monotonic() - self._t0 if self._t0 else 0.0
-        self.status.setText(
-            f"{result.name} done in {elapsed:.1f} s; files in {self.out_dir}."
-        )
+        self.status.setText(f"{result.name} done in {elapsed:.1f} s; files in {self.out_dir}.")
 
     def shutdown(self) -> None:
         if self.worker is not None:

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtWidgets import QApplication
+from PySide6.QtGui import QPainter
+from PySide6.QtWidgets import QApplication, QWidget
 
 from robota_gui.experiments.runs_summary import STRATEGY_LEGEND, FigureSpec
 
@@ -51,9 +52,7 @@ def draw_groups(plot: pg.PlotWidget, spec: FigureSpec) -> None:
         if vals.size == 0:
             continue
         x = i + rng.uniform(-0.18, 0.18, vals.size)
-        plot.addItem(
-            pg.ScatterPlotItem(x, vals, size=6, brush=pg.mkBrush(*POINT_COLOUR), pen=None)
-        )
+        plot.addItem(pg.ScatterPlotItem(x, vals, size=6, brush=pg.mkBrush(*POINT_COLOUR), pen=None))
         mean = float(vals.mean())
         sd = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
         plot.addItem(
@@ -118,6 +117,11 @@ def export_plot(plot: pg.PlotWidget | pg.PlotItem, path: str | Path, width_px: i
     path = Path(path)
     item = plot.getPlotItem() if isinstance(plot, pg.PlotWidget) else plot
     suffix = path.suffix.lower()
+    if suffix == ".svg" and isinstance(plot, pg.PlotWidget):
+        # pyqtgraph's SVGExporter fails on some paths (scatter symbols, legends); Qt's own SVG
+        # painter draws the widget as it is shown.
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return _render_svg(plot, path)
     if suffix == ".svg":
         exporter = exporters.SVGExporter(item)
     elif suffix == ".png":
@@ -128,6 +132,22 @@ def export_plot(plot: pg.PlotWidget | pg.PlotItem, path: str | Path, width_px: i
         raise ValueError(f"plots are saved as .png or .svg, not {suffix or 'no suffix'}")
     path.parent.mkdir(parents=True, exist_ok=True)
     exporter.export(str(path))
+    return path
+
+
+def _render_svg(widget: QWidget, path: Path) -> Path:
+    from PySide6.QtSvg import QSvgGenerator
+
+    generator = QSvgGenerator()
+    generator.setFileName(str(path))
+    generator.setSize(widget.size())
+    generator.setViewBox(widget.rect())
+    generator.setTitle(path.stem)
+    painter = QPainter(generator)
+    try:
+        widget.render(painter)
+    finally:
+        painter.end()
     return path
 
 

@@ -59,7 +59,10 @@ class FitnessView(QWidget):
         self.separations: dict[int, Separation | None] = {1: None, 2: None}
 
     def set_trials(self, trials: TrialArrays) -> None:
-        for dims, plot, label in ((1, self.plot_1d, self.label_1d), (2, self.plot_2d, self.label_2d)):
+        for dims, plot, label in (
+            (1, self.plot_1d, self.label_1d),
+            (2, self.plot_2d, self.label_2d),
+        ):
             plot.clear()
             try:
                 sep = fitness_separation(trials, dims)
@@ -80,7 +83,11 @@ class FitnessView(QWidget):
         top = max(2000.0, float(t.delay_ms.max()) * 1.05 if t.n else 2000.0)
         xs = np.linspace(0.0, top, 400)
         plot.plot(xs, fg.fitness(xs.reshape(-1, 1)), pen=pg.mkPen("k", width=2))
-        plot.addItem(pg.InfiniteLine(pos=fg.threshold, angle=0, pen=pg.mkPen("#888", style=Qt.PenStyle.DashLine)))
+        plot.addItem(
+            pg.InfiniteLine(
+                pos=fg.threshold, angle=0, pen=pg.mkPen("#888", style=Qt.PenStyle.DashLine)
+            )
+        )
         plot.addItem(
             pg.ScatterPlotItem(t.delay_ms[t.is_hit], np.full(t.n_hits, 0.04), size=8,
                                brush=pg.mkBrush(HIT), pen=None)

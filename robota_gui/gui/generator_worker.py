@@ -19,9 +19,7 @@ class GeneratorWorker(QThread):
     be immutable (frozen dataclasses): they are read by the GUI thread as they are.
     """
 
-    def __init__(
-        self, factory: Callable[[Callable[[], bool]], Iterator[Any]], parent=None
-    ) -> None:
+    def __init__(self, factory: Callable[[Callable[[], bool]], Iterator[Any]], parent=None) -> None:
         super().__init__(parent)
         self._factory = factory
         self._lock = threading.Lock()

@@ -22,8 +22,14 @@ def test_init_rows_match_their_outcomes_and_the_summary(subjects):
         if r["measure1"] is not None:
             assert r["measure2"] == pytest.approx(measure2(outcomes))
         after = success_rate_after(outcomes, 10, 10)
-        assert (r["after10"] == pytest.approx(after)) or (after != after and r["after10"] != r["after10"])
-    md = [r for r in rows if r["dims"] == "2D" and r["init"] == "human" and r["strategy"] == "multidonut"]
+        assert (r["after10"] == pytest.approx(after)) or (
+            after != after and r["after10"] != r["after10"]
+        )
+    md = [
+        r
+        for r in rows
+        if r["dims"] == "2D" and r["init"] == "human" and r["strategy"] == "multidonut"
+    ]
     s = lookup(result, "2D / human / multidonut", "measure1")
     assert s.n == len(md) and s.mean == pytest.approx(sum(r["measure1"] for r in md) / len(md))
     # every strategy of a run starts from the same initial points

@@ -69,7 +69,9 @@ def test_separation_counts_and_threshold(rng):
     # well-separated clusters: the Youden threshold separates them nearly perfectly
     assert sep.sensitivity > 0.9 and sep.specificity > 0.9 and sep.auc > 0.95
     f = sep.fitness.fitness(t.points(2))
-    j = np.mean(f[t.is_hit] >= sep.fitness.threshold) + np.mean(f[~t.is_hit] < sep.fitness.threshold)
+    j = np.mean(f[t.is_hit] >= sep.fitness.threshold) + np.mean(
+        f[~t.is_hit] < sep.fitness.threshold
+    )
     for cand in np.unique(f[t.is_hit]):
         assert np.mean(f[t.is_hit] >= cand) + np.mean(f[~t.is_hit] < cand) <= j + 1e-12
 

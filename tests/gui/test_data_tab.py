@@ -1,0 +1,129 @@
+import numpy as np
+import pytest
+
+from robota_gui.app import build_services
+from robota_gui.config import Config, SessionsConfig
+from robota_gui.experiments.demo_data import DemoDataRequest
+from robota_gui.gui.data_tab import DataTab
+from robota_gui.storage import SessionMeta, SessionStore, read_csv
+
+
+def _fill_store(root, rng):
+    store = SessionStore(root)
+    written = {}
+    for k, subject in enumerate(("S01", "S02", "S03")):
+        meta = SessionMeta(session_id=f"human-{subject}", kind="human", subject_id=subject,
+                           synthetic=(k == 2), pilot=(k == 1))  # fmt: skip
+        with store.create(meta) as w:
+            rows = []
+            for i in range(15):
+                hit = bool(rng.random() < 0.35)
+                values = dict(
+                    speed=float(rng.normal(0.92 if hit else 0.7, 0.05)),
+                    delay_ms=float(rng.normal(300 if hit else 700, 90)),
+                    theta1_deg=float(rng.normal(0, 0.1)),
+                    theta2_deg=21.27 if hit else float(rng.uniform(-10, 21.27)),
+                )
+                if i == 0:
+                    w.write_samples(1, tel_t_robot_ms=np.arange(20) * 10.0,
+                                    tel_t_host_s=np.arange(20) * 0.01,
+                                    tel_theta1_deg=np.linspace(0, 0, 20),
+                                    tel_theta2_deg=np.linspace(-60, 21.27, 20),
+                                    input_t_s=np.arange(20) * 0.01,
+                                    aim_theta1_deg=np.zeros(20),
+                                    aim_theta2_deg=np.full(20, 21.27))  # fmt: skip
+                w.append_trial(started_at="2026-12-13T06:00:00Z", ended_at="2026-12-13T06:00:01Z",
+                               outcome="hit" if hit else "miss", outcome_source="sensor",
+                               **values)  # fmt: skip
+                rows.append((values, hit))
+            w.close()
+        written[meta.session_id] = rows
+    return written
+
+
+@pytest.fixture
+def tab(qtbot, tmp_path, rng):
+    root = tmp_path / "sessions"
+    written = _fill_store(root, rng)
+    config = Config(sessions=SessionsConfig(root=str(root)))
+    services = build_services(config, profile_dir=tmp_path / "p", use_joystick=False,
+                              start_teleop=False)  # fmt: skip
+    tab = DataTab(services)
+    qtbot.addWidget(tab)
+    tab.resize(1300, 800)
+    tab.show()
+    tab.written = written
+    yield tab
+    tab.shutdown()
+    services.close()
+
+
+def test_browser_lists_filters_and_multiselects(tab):
+    assert tab.browser.rowCount() == 3
+    tab.filter_edit.setText("S02")
+    assert [s.subject_id for s in tab.visible_summaries()] == ["S02"]
+    tab.filter_edit.setText("")
+    tab.synthetic_check.setChecked(False)
+    assert tab.browser.rowCount() == 2
+    tab.synthetic_check.setChecked(True)
+    tab.select_sessions(["human-S01", "human-S03"])
+    assert tab.selected_ids == ["human-S01", "human-S03"]
+    assert len(tab.trials) == 30 and tab.trial_table.rowCount() == 30
+    texts = [tab.browser.item(r, 8).text() for r in range(3)]
+    assert texts.count("synthetic") == 1
+
+
+def test_statistics_equal_an_independent_computation(tab):
+    tab.select_sessions(["human-S01", "human-S02"])
+    rows = tab.written["human-S01"] + tab.written["human-S02"]
+    for row, name in enumerate(("speed", "delay_ms", "theta1_deg", "theta2_deg")):
+        allv = np.array([v[name] for v, _ in rows])
+        hits = np.array([v[name] for v, h in rows if h])
+        digits = 1 if name == "delay_ms" else 3
+        assert tab.table1.cell_text(row, 3) == f"{hits.mean():.{digits}f}"
+        assert tab.table1.cell_text(row, 4) == f"{allv.mean():.{digits}f}"
+        assert tab.table1.cell_text(row, 5) == f"{hits.std(ddof=1):.{digits}f}"
+        assert tab.table1.cell_text(row, 6) == f"{allv.std(ddof=1):.{digits}f}"
+    n_hits = sum(h for _, h in rows)
+    assert tab.scatter.hits.data.size == n_hits
+    assert tab.scatter.misses.data.size == len(rows) - n_hits
+    sep = tab.fitness.separations[2]
+    assert sep is not None
+    assert sep.n_true_hit + sep.n_false_miss == n_hits
+    assert "AUC" in tab.fitness.label_2d.text()
+
+
+def test_export_selection_and_plots(tab, tmp_path):
+    tab.select_sessions(["human-S02"])
+    out = tmp_path / "export" / "sel.csv"
+    out.parent.mkdir()
+    message = tab.export_selection(out)
+    assert "Exported 1 session" in message
+    rows = read_csv(out)
+    assert len(rows) == 15 and {r["session_id"] for r in rows} == {"human-S02"}
+    for suffix in ("png", "svg"):
+        path = tmp_path / f"scatter.{suffix}"
+        assert "Saved" in tab.save_plot(path, tab.scatter)
+        assert path.stat().st_size > 500
+    tab.pages.setCurrentIndex(3)
+    assert "Saved" in tab.save_plot(tmp_path / "fg.png")
+    assert "png or .svg" in tab.save_plot(tmp_path / "fg.jpg")
+
+
+def test_replay_scrubs_recorded_samples(tab):
+    tab.select_sessions(["human-S01"])
+    tab.replay_trial(0)
+    assert tab.replay.n_frames == 20
+    tab.replay.slider.setValue(19)
+    assert tab.replay.view.state.theta2_deg == pytest.approx(21.27)
+    tab.replay.slider.setValue(0)
+    assert tab.replay.view.state.theta2_deg == pytest.approx(-60.0)
+    tab.replay_trial(1)
+    assert tab.replay.n_frames == 0 and "no samples" in tab.replay.label.text()
+
+
+def test_demo_data_runs_off_the_gui_thread(tab, qtbot):
+    tab.start_demo_data(DemoDataRequest(1, 2, seed=3, time_scale=8.0))
+    assert tab.is_busy and tab.demo_progress.isVisible()
+    qtbot.waitUntil(lambda: not tab.is_busy and "recorded" in tab.status.text(), timeout=30000)
+    assert tab.browser.rowCount() == 4

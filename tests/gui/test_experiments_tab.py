@@ -1,0 +1,43 @@
+import pytest
+
+from robota_gui.app import build_services
+from robota_gui.config import Config, SessionsConfig
+from robota_gui.experiments.experiment_runs import ExperimentConfig
+from robota_gui.gui.experiments_tab import ExperimentsTab
+
+
+@pytest.fixture
+def tab(qtbot, tmp_path):
+    config = Config(sessions=SessionsConfig(root=str(tmp_path / "sessions")))
+    services = build_services(config, profile_dir=tmp_path / "p", use_joystick=False,
+                              start_teleop=False)  # fmt: skip
+    tab = ExperimentsTab(services)
+    qtbot.addWidget(tab)
+    tab.show()
+    yield tab
+    tab.shutdown()
+    services.close()
+
+
+def test_runs_an_experiment_and_shows_its_results(tab, qtbot, tmp_path):
+    out = tmp_path / "out"
+    tab.start("unreliability", ExperimentConfig(runs=1), out)
+    assert not tab.run_button.isEnabled()
+    qtbot.waitUntil(lambda: tab.result is not None, timeout=60000)
+    assert tab.progress.value() == 100 and tab.run_button.isEnabled()
+    assert tab.summary.rowCount() == len(tab.result.summary)
+    assert tab.figures.count() == len(tab.result.figures) == 2
+    assert "does NOT hold" in tab.checks.toPlainText() or "holds" in tab.checks.toPlainText()
+    names = {p.name for p in out.iterdir()}
+    assert {"unreliability_runs.csv", "unreliability_summary.md",
+            "unreliability_outcomes.png"} <= names  # fmt: skip
+
+
+def test_stop_ends_a_run_early_without_writing(tab, qtbot, tmp_path):
+    out = tmp_path / "out2"
+    tab.start("unreliability", ExperimentConfig(runs=50), out)
+    qtbot.waitUntil(lambda: tab.worker.latest() is not None, timeout=20000)
+    tab._on_stop()
+    qtbot.waitUntil(lambda: tab.run_button.isEnabled(), timeout=30000)
+    assert tab.result is None and "Stopped" in tab.status.text()
+    assert not (out / "unreliability_runs.csv").exists()
