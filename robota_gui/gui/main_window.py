@@ -119,9 +119,8 @@ class MainWindow(QMainWindow):
         state = self.settings.window_state()
         if state is not None:
             self.restoreState(state)
-        splitter = self.settings.get("window/human_splitter")
-        if splitter is not None:
-            self.human_tab.splitter.restoreState(splitter)
+        # The splitter is restored once the window is laid out (before, Qt re-divides it).
+        self._splitter_state = self.settings.get("window/human_splitter")
         self.tabs.setCurrentIndex(self.settings.int_value("window/tab", 0))
 
         self.timer = QTimer(self)
@@ -193,6 +192,12 @@ class MainWindow(QMainWindow):
                 f"STOP not reset: {self.stop_control.last_reset_error}", 8000
             )
             self.stop_control.last_reset_error = ""
+
+    def showEvent(self, event) -> None:  # Qt override
+        super().showEvent(event)
+        if self._splitter_state is not None:
+            state, self._splitter_state = self._splitter_state, None
+            QTimer.singleShot(0, lambda: self.human_tab.splitter.restoreState(state))
 
     # ----- closing
 

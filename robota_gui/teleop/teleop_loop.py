@@ -782,6 +782,9 @@ class TeleopLoop:
             trigger=self._trigger(),
         )
         self._trial = trial
+        # Input-to-command latency: until the command is issued (the link's own round trip is
+        # shown separately as RTT).
+        t_issued = time.monotonic()
         try:
             assert robot is not None
             trial.speed_sent = robot.launch(speed)
@@ -789,7 +792,7 @@ class TeleopLoop:
             self._trial = None
             self._message = f"Launch refused: {exc.message}"
             return
-        self._latencies_ms.append((time.monotonic() - ev.t_s) * 1000.0)
+        self._latencies_ms.append((t_issued - ev.t_s) * 1000.0)
         self._frozen_speed = speed if self.settings.speed_mode == "sweep" else None
         self._enter("launched", now)
         self._message = "Ball launched: strike!"
@@ -799,13 +802,13 @@ class TeleopLoop:
         if t is None or robot is None:
             return
         aim = stick_to_angles(sample.arm_x, sample.arm_y, self._limits(robot))
+        t_issued = time.monotonic()
         try:
             sent = robot.start_strike(*aim)
         except RobotError as exc:
             self._abort(f"strike refused: {exc.message}", robot, now)
             return
-        t_sent = time.monotonic()
-        self._latencies_ms.append((t_sent - sample.t_s) * 1000.0)
+        self._latencies_ms.append((t_issued - sample.t_s) * 1000.0)
         t.strike_angles = sent
         t.t_strike_host_s = now
         self._enter("striking", now)
