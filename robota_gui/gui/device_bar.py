@@ -87,6 +87,7 @@ class DeviceBar(QFrame):
         self.robot_error = QLabel("")
         self.robot_error.setStyleSheet("color: #b71c1c;")
         self.robot_error.setWordWrap(True)
+        self.robot_error.setVisible(False)
 
         # --- joystick
         self.input_combo = GuardedComboBox()

@@ -46,3 +46,23 @@ def test_robot_view_draws_states(qtbot):
     assert blues > 20
     view.set_state(RobotState(20.0, 0.0, -105.0, 0.0, "idle", "idle", True))
     assert view.grab().toImage() != image
+
+
+def test_robot_view_draws_the_aim_as_a_ghost_arm(qtbot):
+    view = RobotView()
+    qtbot.addWidget(view)
+    view.resize(480, 300)
+    view.set_state(RobotState(20.0, 0.0, -105.0, 0.0, "idle", "idle", False))
+    plain = view.grab().toImage()
+    view.set_aim((0.0, 21.27))
+    assert view.aim == (0.0, 21.3)
+    image = view.grab().toImage()
+    purple = sum(
+        1
+        for x in range(0, 480, 2)
+        for y in range(0, 300, 2)
+        if QColor(image.pixel(x, y)).name() == "#7e57c2"
+    )
+    assert purple > 10
+    view.set_aim(None)
+    assert view.grab().toImage() == plain
