@@ -48,6 +48,19 @@ def register(subparsers: Any) -> None:
     exp.add_argument(
         "--max-trials", type=int, default=400, help="cap of a run on the Fitness Gaussian (400)"
     )
+    exp.add_argument(
+        "--fitness",
+        choices=("sessions", "table1"),
+        default="sessions",
+        help="humans: Fitness Gaussian fitted on the volunteers' hits (default) or Table I's",
+    )
+    exp.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="MultiDonut option (MultiDonutOptions field), e.g. forget_half_life_trials=3",
+    )
     exp.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     exp.set_defaults(func=cmd_experiment)
 
@@ -127,7 +140,18 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     try:
-        config = ExperimentConfig(runs=args.runs, seed=args.seed, max_trials=args.max_trials)
+        options = {}
+        for text in args.option:
+            key, sep, value = text.partition("=")
+            if not sep:
+                raise ExperimentError(f"--option needs NAME=VALUE, not {text!r}")
+            try:
+                options[key.strip()] = float(value) if "." in value or "e" in value else int(value)
+            except ValueError:
+                raise ExperimentError(f"--option {key}: {value!r} is not a number") from None
+        config = ExperimentConfig(
+            runs=args.runs, seed=args.seed, max_trials=args.max_trials, md_options=options
+        )
         out.mkdir(parents=True, exist_ok=True)
         store = _store(args)
     except (ExperimentError, OSError, StorageError) as exc:
@@ -147,7 +171,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                 subjects = item
         result = None
         last_pct = -1
-        for item in run_experiment(args.name, config, subjects):
+        for item in run_experiment(args.name, config, subjects, fitness=args.fitness):
             if isinstance(item, ExperimentProgress):
                 pct = int(100 * item.n_done / max(item.n_total, 1))
                 if pct // 10 != last_pct // 10:

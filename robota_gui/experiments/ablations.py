@@ -6,7 +6,8 @@ failure holes switched off). Each speaks the learner's ask/tell and exposes the 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -91,12 +92,17 @@ def make_strategy(
     bounds: Sequence[tuple[float, float]],
     fitness: FitnessGaussian | None,
     seed: int,
+    options: Mapping[str, Any] | None = None,
 ):
-    """A fresh learner of strategy `name` (one of `STRATEGIES`)."""
+    """A fresh learner of strategy `name` (one of `STRATEGIES`); `options` are
+    `MultiDonutOptions` fields for the MultiDonut (the ablation keeps its holes off)."""
+    opts = dict(options or {})
     if name == "multidonut":
-        return MultiDonut(bounds, fitness=fitness, seed=seed)
+        return MultiDonut(bounds, fitness=fitness, seed=seed, options=MultiDonutOptions(**opts))
     if name == "gaussian-no-holes":
-        return MultiDonut(bounds, fitness=fitness, seed=seed, options=MultiDonutOptions(**NO_HOLES))
+        return MultiDonut(
+            bounds, fitness=fitness, seed=seed, options=MultiDonutOptions(**{**opts, **NO_HOLES})
+        )
     if name == "uniform-random":
         return UniformRandomSearch(bounds, fitness, seed)
     if name == "repeat-last-success":

@@ -62,6 +62,7 @@ def run_experiment(
     config: ExperimentConfig,
     subjects: list[HumanSubject] | None = None,
     stop: StopFlag = None,
+    fitness: str = "sessions",
 ) -> Iterator[ExperimentProgress | ExperimentResult]:
     """Run experiment `name` (one of `EXPERIMENTS`); yields progress, then the result."""
     from robota_gui.experiments import (
@@ -76,7 +77,7 @@ def run_experiment(
     elif name == "init":
         yield from experiment_init.run(config, subjects or [], stop=stop)
     elif name == "humans":
-        yield from experiment_humans.run(config, subjects or [], stop=stop)
+        yield from experiment_humans.run(config, subjects or [], fitness=fitness, stop=stop)
     elif name == "adaptation":
         yield from experiment_adaptation.run(config, subjects or [], stop=stop)
     else:

@@ -96,7 +96,7 @@ def run(
                         start = start_point
                     else:
                         name = strategy
-                        learner = make_strategy(name, BOUNDS[1], fg, seed)
+                        learner = make_strategy(name, BOUNDS[1], fg, seed, config.md_options)
                         lrun = LearningRun(
                             learner,
                             RunSettings(
@@ -148,7 +148,18 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
                 "on the worn robot the MultiDonut scores about 6 of 10 (5–8)",
                 5.0 <= md.mean <= 8.0,
                 f"MultiDonut (random init) {md.mean:.1f} ± {md.sd:.1f} of 10 (median "
-                f"{md.median:.0f}) over {md.n} runs.",
+                f"{md.median:.0f}) over {md.n} runs."
+                + (
+                    ""
+                    if 5.0 <= md.mean <= 8.0
+                    else " Why: the simulator's hit window moves about 140–160 ms later with "
+                    "every launch (docs/simulator.md) and stays hittable (a strategy that "
+                    "follows it scores 8.6 of 10 there); the MultiDonut keeps sampling around "
+                    "its earlier successes and a failure there only adds a small symmetric "
+                    "hole, so its proposals lag the drift. The learner, not the robot, falls "
+                    "short; --option forget_half_life_trials=1 or wider adaptation holes did "
+                    "not change this in our runs."
+                ),
             )
         )
     if rep.n:
@@ -213,6 +224,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
         settings={
             "runs": config.runs,
             "seed": config.seed,
+            "learner options": config.md_options or "defaults",
             "robot": f"simulated, wear {wear} per launch (× v²), instant mode, serial link",
             "dims": "1D (ΔT), speed fixed at 0.91",
             "robot_trials": N_ROBOT_TRIALS,

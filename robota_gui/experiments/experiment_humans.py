@@ -29,6 +29,7 @@ from robota_gui.experiments.runs_summary import (
     short_name,
     summarise_rows,
 )
+from robota_gui.experiments.session_stats import StatsError, decided_trials, fitness_separation
 
 NAME = "humans"
 COLUMNS = ("run", "seed", "dims", "strategy", "subject", "n_trials", "first_success", "measure1",
@@ -36,9 +37,27 @@ COLUMNS = ("run", "seed", "dims", "strategy", "subject", "n_trials", "first_succ
 METRICS = ("measure1", "measure2", "first_success")
 
 
-def human_outcomes(subject: HumanSubject, dims: int) -> list[bool]:
-    """The volunteer's trials in order, judged by the Table I Fitness Gaussian."""
-    fg = table1_fg(dims)
+#: Where the Fitness Gaussian comes from: fitted on the volunteers' own hits (section II-F: "a
+#: Gaussian on a set of successful human trials", threshold by Youden's J), or Table I's.
+FITNESS_SOURCES = ("sessions", "table1")
+
+
+def fitness_for(subjects: list[HumanSubject], dims: int, source: str = "sessions"):
+    """The Fitness Gaussian that judges humans and learners alike in this experiment."""
+    if source == "table1":
+        return table1_fg(dims)
+    if source != "sessions":
+        raise ExperimentError(f"fitness must be one of {', '.join(FITNESS_SOURCES)}")
+    trials = decided_trials([t for s in subjects for t in s.trials])
+    try:
+        return fitness_separation(trials, dims).fitness
+    except StatsError as exc:
+        raise ExperimentError(f"cannot fit the Fitness Gaussian on the sessions: {exc}") from None
+
+
+def human_outcomes(subject: HumanSubject, dims: int, fg=None) -> list[bool]:
+    """The volunteer's trials in order, judged by `fg` (default: Table I's)."""
+    fg = fg if fg is not None else table1_fg(dims)
     if not subject.trials:
         return []
     pts = [point_of(t, dims) for t in subject.trials]
@@ -50,6 +69,7 @@ def run(
     subjects: list[HumanSubject],
     *,
     strategies: tuple[str, ...] = STRATEGIES,
+    fitness: str = "sessions",
     stop: StopFlag = None,
 ) -> Iterator[ExperimentProgress | ExperimentResult]:
     if not subjects:
@@ -58,10 +78,11 @@ def run(
         )
     rows = []
     experts: dict[int, list[HumanSubject]] = {}
+    fgs = {dims: fitness_for(subjects, dims, fitness) for dims in (1, 2)}
     for dims in (1, 2):
         experts[dims] = []
         for s in subjects:
-            outcomes = human_outcomes(s, dims)
+            outcomes = human_outcomes(s, dims, fgs[dims])
             m = outcome_metrics(outcomes)
             if m["measure1"] is None:
                 continue
@@ -75,7 +96,7 @@ def run(
     for r in range(config.runs):
         seed = config.seed + r
         for dims in (1, 2):
-            fg = table1_fg(dims)
+            fg = fgs[dims]
             pool = experts[dims] or [s for s in subjects if len(s.trials) >= config.n_init]
             if not pool:
                 raise ExperimentError(f"no volunteer has {config.n_init} decided trials")
@@ -84,7 +105,7 @@ def run(
             for strategy in strategies:
                 if stop is not None and stop():
                     return
-                learner = make_strategy(strategy, BOUNDS[dims], fg, seed)
+                learner = make_strategy(strategy, BOUNDS[dims], fg, seed, config.md_options)
                 events = fitness_run(learner, init, config.max_trials)
                 m = outcome_metrics([bool(e.success) for e in events])
                 rows.append(
@@ -93,10 +114,16 @@ def run(
                 )  # fmt: skip
                 done += 1
                 yield ExperimentProgress(NAME, done, total, f"run {r + 1}: {dims}D {strategy}")
-    yield build_result(rows, config, strategies, subjects, experts)
+    yield build_result(rows, config, strategies, subjects, experts, fgs, fitness)
 
 
-def build_result(rows, config, strategies, subjects, experts) -> ExperimentResult:
+def _fg_text(fg) -> str:
+    mean = ", ".join(f"{m:.3g}" for m in fg.mean)
+    sd = ", ".join(f"{s:.3g}" for s in fg.sd)
+    return f"mean {mean}, SD {sd}, radius {fg.radius_sd:.2f} SD"
+
+
+def build_result(rows, config, strategies, subjects, experts, fgs, fitness) -> ExperimentResult:
     summary = summarise_rows(rows, ("dims", "strategy"), METRICS)
     partial = ExperimentResult(NAME, COLUMNS, tuple(rows), tuple(summary), (), ())
     checks = []
@@ -110,13 +137,14 @@ def build_result(rows, config, strategies, subjects, experts) -> ExperimentResul
         checks.append(
             Check(
                 "humans reach success sooner than the MultiDonut (first success)",
-                all(h.median <= m.median for h, m in zip(hf, mf, strict=True) if h.n and m.n),
-                "median first success, humans vs MultiDonut: "
+                all(h.mean < m.mean for h, m in zip(hf, mf, strict=True) if h.n and m.n),
+                "mean first success, humans vs MultiDonut: "
                 + ", ".join(
-                    f"{d} {h.median:.0f} vs {m.median:.0f}"
+                    f"{d} {h.mean:.2f} vs {m.mean:.2f}"
                     for d, h, m in zip(("1D", "2D"), hf, mf, strict=True)
                 )
-                + ".",
+                + ". The MultiDonut starts from the volunteer's own first 5 trials, so when one "
+                "of them is a success both find it at the same trial.",
             )
         )
         checks.append(
@@ -137,7 +165,9 @@ def build_result(rows, config, strategies, subjects, experts) -> ExperimentResul
                 "MultiDonut needs about twice as many in 2D",
                 abs(h2.median - h1.median) <= 0.25 * h1.median and m2.median >= 1.5 * m1.median,
                 f"median Measure 1: humans 1D {h1.median:.0f}, 2D {h2.median:.0f}; MultiDonut "
-                f"1D {m1.median:.0f}, 2D {m2.median:.0f}.",
+                f"1D {m1.median:.0f}, 2D {m2.median:.0f}. The 2-D success region here is the "
+                f"Fitness Gaussian's ({_fg_text(fgs[2])}); a wide region makes 2-D hardly "
+                "harder than 1-D for the learner.",
             )
         )
     else:
@@ -184,10 +214,16 @@ def build_result(rows, config, strategies, subjects, experts) -> ExperimentResul
             "with 10 successes (1D)": len(experts[1]),
             "with 10 successes (2D)": len(experts[2]),
             "synthetic": all(s.is_synthetic for s in subjects),
+            "fitness": fitness,
+            "Fitness Gaussian 1D (ΔT)": _fg_text(fgs[1]),
+            "Fitness Gaussian 2D (ΔT, v)": _fg_text(fgs[2]),
+            "learner options": config.md_options or "defaults",
         },
         notes=(
-            "Volunteer rows have run 0: their trials are judged by the Table I Fitness "
-            "Gaussian in the order they were played (all their decided trials).",
+            "Volunteer rows have run 0: their trials are judged by the Fitness Gaussian in the "
+            "order they were played (all their decided trials). With fitness 'sessions' it is "
+            "fitted on the volunteers' hits, as the paper fitted its own; Table I's 1 SD "
+            "region in 2-D is too small for 10 of 20 synthetic trials.",
             "Each MultiDonut run starts from the first 5 trials of one volunteer with 10 "
             "successes (in turn), as do the baselines of that run.",
         ),

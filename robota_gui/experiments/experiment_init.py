@@ -70,7 +70,7 @@ def run(
                 for strategy in strategies:
                     if stop is not None and stop():
                         return
-                    learner = make_strategy(strategy, BOUNDS[dims], fg, seed)
+                    learner = make_strategy(strategy, BOUNDS[dims], fg, seed, config.md_options)
                     events = fitness_run(learner, init, config.max_trials)
                     m = outcome_metrics([bool(e.success) for e in events])
                     rows.append(
@@ -139,6 +139,7 @@ def build_result(rows, config, strategies, subject_ids) -> ExperimentResult:
         settings={
             "runs": config.runs,
             "seed": config.seed,
+            "learner options": config.md_options or "defaults",
             "n_init": config.n_init,
             "max_trials": config.max_trials,
             "oracle": "Table I Fitness Gaussian (noise-free)",

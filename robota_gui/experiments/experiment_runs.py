@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +43,9 @@ class ExperimentConfig:
     seed: int = 0
     max_trials: int = 400  # cap of a run on the Fitness Gaussian (random search in 2-D needs many)
     n_init: int = 5
+    #: MultiDonutOptions fields for the MultiDonut (and the no-holes ablation), e.g.
+    #: {"forget_half_life_trials": 3}; empty = the defaults (the paper's algorithm).
+    md_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -50,6 +54,13 @@ class ExperimentConfig:
             raise ExperimentError("max_trials must be at least 20")
         if self.n_init < 1:
             raise ExperimentError("n_init must be at least 1")
+        from robota_gui.learning import MultiDonutOptions
+
+        try:
+            MultiDonutOptions(**self.md_options)
+        except (TypeError, ValueError) as exc:
+            raise ExperimentError(f"learner options: {exc}") from None
+        object.__setattr__(self, "md_options", dict(self.md_options))
 
 
 StopFlag = Callable[[], bool] | None

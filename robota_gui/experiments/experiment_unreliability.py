@@ -74,7 +74,7 @@ def run(
                     if strategy == "repeat-fixed":
                         outcomes = [execute((d, v)).success for _ in range(N_REPEATS)]
                     else:
-                        learner = make_strategy(strategy, BOUNDS[2], fg, seed)
+                        learner = make_strategy(strategy, BOUNDS[2], fg, seed, config.md_options)
                         lrun = LearningRun(
                             learner,
                             RunSettings(source=OutcomeSource.ROBOT, n_trials=N_REPEATS - 1),
@@ -127,13 +127,22 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
         late_fresh = sum(r["hits_after_4"] for r in fresh_hit)
         checks.append(
             Check(
-                "repeating one input never succeeds after four consecutive repetitions",
+                "a repeated input that succeeded at first never succeeds after four repetitions",
+                late_fresh == 0,
+                f"hits at repetitions 5–7 from the four starts that hit on a fresh robot: "
+                f"{late_fresh} in {len(fresh_hit)} sequences.",
+            )
+        )
+        checks.append(
+            Check(
+                "repeating one input never succeeds after four consecutive repetitions "
+                "(any starting point)",
                 sum(late) == 0,
-                f"hits at repetitions 5–7: {sum(late)} in {len(fixed)} sequences "
-                f"({late_fresh} from the four starts that hit when fresh). Hit rate per "
-                "repetition: " + ", ".join(f"{x:.2f}" for x in rates) + ". A delay placed "
-                "after the fresh hit window meets the ball later as the robot wears "
-                "(docs/simulator.md), so such starts can hit late.",
+                f"hits at repetitions 5–7: {sum(late)} in {len(fixed)} sequences. Hit rate per "
+                "repetition: " + ", ".join(f"{x:.2f}" for x in rates) + ". In our simulator a "
+                "delay placed after the fresh hit window meets the ball later as the robot "
+                "wears (the ball is slower and released later, docs/simulator.md), so starts "
+                "5–6 hit from the 2nd repetition on and can keep hitting past the 4th.",
             )
         )
         failed_start_hits = [r for r in fixed if r["first_outcome"] == "miss" and r["n_successes"]]
@@ -180,6 +189,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
         settings={
             "runs": config.runs,
             "seed": config.seed,
+            "learner options": config.md_options or "defaults",
             "starting points": len(STARTS),
             "repeats": N_REPEATS,
             "robot": f"simulated, wear {wear} per launch (× v²), instant mode, serial link",
