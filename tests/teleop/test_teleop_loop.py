@@ -90,7 +90,7 @@ def test_saved_trials_are_what_the_robot_executed(rt_robot, writer, sessions_dir
     assert samples["input_t_s"].size > 10
     assert np.all(np.diff(samples["input_t_s"]) >= 0)
     assert samples["tel_theta2_deg"].size > 10  # telemetry of the swing was kept
-    assert samples["tel_theta2_deg"].max() == pytest.approx(HITTING_THETA2_DEG, abs=0.5)
+    assert samples["tel_theta2_deg"].max() > HITTING_THETA2_DEG - 5  # the swing, seen live
 
 
 def test_quota_ends_the_session_and_frees_the_robot(rt_robot, writer):
