@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     stall = max(gaps) if gaps else float("nan")
     gaps_sorted = sorted(gaps)
     p99 = gaps_sorted[int(0.99 * (len(gaps_sorted) - 1))] if gaps else float("nan")
-    md = tab.replica
+    frame = tab.frame
     print(f"Robot learns tab, fast run, {args.dims}, oracle {args.oracle}")
     print(f"  measured {elapsed:.2f} s: {n_trials} trials drawn ({n_trials / elapsed:.0f}/s)")
     print(f"  heatmap redraws: {redraws} ({fps:.1f} per second; timer cap 30)")
@@ -88,8 +88,11 @@ def main(argv: list[str] | None = None) -> int:
         f"  event loop: longest stall {stall:.1f} ms, p99 gap {p99:.1f} ms, "
         f"median gap {statistics.median(gaps):.2f} ms over {len(gaps)} beats"
     )
-    if md is not None:
-        print(f"  learner at the end: {md.n_trials} trials, {md.n_holes} holes, stage {md.stage}")
+    if frame is not None:
+        print(
+            f"  drawn at the end: {frame.n_trials} trials, {len(frame.holes)} holes, "
+            f"stage {frame.stage}"
+        )
     print(
         f"  targets: fps >= 30 {'met' if fps >= 29.5 else 'MISSED'}; "
         f"stall <= 50 ms {'met' if stall <= 50 else 'MISSED'}"

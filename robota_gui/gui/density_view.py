@@ -15,12 +15,14 @@ from PySide6.QtCore import QRectF, Qt
 from PySide6.QtGui import QColor, QPainterPath, QPen
 from PySide6.QtWidgets import QGraphicsPathItem, QVBoxLayout, QWidget
 
+from robota_gui.gui.density_worker import (
+    LINEAR_LEVELS,
+    LOG_LEVELS,
+    DensityFrame,
+    relative_density,
+)
 from robota_gui.learning import DensityGrid, FitnessGaussian, Hole
 
-#: Fixed colour levels, so colours keep their meaning from frame to frame (no flicker):
-#: linear density relative to the current peak, or its log10 over six decades.
-LINEAR_LEVELS = (0.0, 1.0)
-LOG_LEVELS = (-6.0, 0.0)
 #: Holes are drawn in this many depth classes (one path item each: thousands stay cheap).
 N_DEPTH_CLASSES = 4
 #: Outlines (ellipses, width bars) for at most this many of the newest holes; every hole's
@@ -41,19 +43,6 @@ class ViewTrials:
 
     points: np.ndarray
     outcomes: np.ndarray
-
-
-def relative_density(values: np.ndarray, log_scale: bool) -> np.ndarray:
-    """Grid log-density (natural log) to what is drawn: exp(v − max), or log10 of it,
-    clipped to the fixed levels; cells outside the bounds (−inf) show as the lowest level."""
-    finite = np.isfinite(values)
-    if not finite.any():
-        return np.full(values.shape, LOG_LEVELS[0] if log_scale else 0.0)
-    rel = values - values[finite].max()
-    if log_scale:
-        out = np.where(finite, rel / math.log(10.0), LOG_LEVELS[0])
-        return np.clip(out, *LOG_LEVELS)
-    return np.where(finite, np.exp(rel), 0.0)
 
 
 class DensityView(QWidget):
@@ -123,6 +112,9 @@ class DensityView(QWidget):
         )
         self.n_redraws = 0
         self.shown_values: np.ndarray | None = None
+        self._generation = 0  # bumped by configure(): cached keys below go stale
+        self._hole_key: tuple | None = None
+        self._marker_key: tuple | None = None
 
     # ------------------------------------------------------------------ set-up
     def configure(
@@ -133,6 +125,7 @@ class DensityView(QWidget):
         view_axes: tuple[int, ...] = (0, 1),
     ) -> None:
         """Lay out for a learner over ``names`` (1-D curve, or a 2-D map of ``view_axes``)."""
+        self._generation += 1
         self.plot.clear()
         self.legend.clear()
         if self.colour_bar.scene() is not None:
@@ -216,17 +209,21 @@ class DensityView(QWidget):
     # ------------------------------------------------------------------ drawing
     def show_state(
         self,
-        grid: DensityGrid | None,
+        grid: DensityGrid | DensityFrame | None,
         holes: Sequence[Hole],
         trials: ViewTrials,
         next_point: Sequence[float] | None,
         last_point: Sequence[float] | None,
     ) -> None:
-        """Redraw from the grid and the learner's holes (user units)."""
+        """Redraw from a grid (or a `DensityFrame`: anything with ``values`` and
+        ``x_centres``) and the learner's holes (user units)."""
         self.n_redraws += 1
         ax = self._axes
         if grid is not None:
-            rel = relative_density(np.asarray(grid.values), self.log_scale)
+            # A frame brings both scalings ready-made (computed off the GUI thread).
+            rel = getattr(grid, "relative_log" if self.log_scale else "relative_linear", None)
+            if rel is None:
+                rel = relative_density(np.asarray(grid.values), self.log_scale)
             self.shown_values = rel
             if self._dim == 1:
                 self.curve.setData(grid.x_centres, rel)
@@ -236,8 +233,26 @@ class DensityView(QWidget):
                 levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
                 self.image.setImage(rel, levels=levels, autoLevels=False)
                 self.image.setRect(self._rect)
-        self._draw_holes(holes)
+        # Only what changed is handed to pyqtgraph: each setData costs a re-layout.
+        last_hole = holes[-1] if holes else None
+        hole_key = (
+            self._generation,
+            len(holes),
+            None if last_hole is None else (last_hole.trial_index, last_hole.height),
+        )
+        if hole_key != self._hole_key:
+            self._hole_key = hole_key
+            self._draw_holes(holes)
         pts = trials.points
+        marker_key = (
+            self._generation,
+            pts.shape[0],
+            None if next_point is None else tuple(next_point),
+            None if last_point is None else tuple(last_point),
+        )
+        if marker_key == self._marker_key:
+            return
+        self._marker_key = marker_key
         ok = trials.outcomes.astype(bool)
         if self._dim == 1:
             y_mark = self._trial_row_y()

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 
-import numpy as np
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (
     QApplication,
@@ -35,6 +34,7 @@ from robota_gui.experiments.learning_session import (
     build_learner,
 )
 from robota_gui.gui.density_view import DensityView, ViewTrials
+from robota_gui.gui.density_worker import DensityFrame, DensityWorker
 from robota_gui.gui.guarded_fields import GuardedComboBox, GuardedSpinBox
 from robota_gui.gui.learn_worker import LearnRequest, LearnWorker
 from robota_gui.gui.trial_strip import TrialStrip
@@ -86,17 +86,18 @@ class LearnTab(QWidget):
         self.services = services
         self.worker: LearnWorker | None = None
         self.baseline_worker: LearnWorker | None = None
-        self.replica: MultiDonut | None = None
-        self.grid: DensityGrid | None = None
+        self.density: DensityWorker | None = None
+        self.frame: DensityFrame | None = None  # what is on screen
+        self.fitness = None
         self.space: ParameterSpace | None = None
         self.settings: LearnSettings | None = None
         self.session_id: str | None = None
         self.events: list[TrialEvent] = []
         self.snapshot: RunSnapshot | None = None
         self._dirty = False
-        self._scrub_grid: DensityGrid | None = None
-        self._scrub_md: MultiDonut | None = None
         self._scrub_n: int | None = None
+        self._n_told = 0
+        self._frame_serial = -1
         self.n_ticks = 0
         self._worker_message = ""
         self._baseline_message = ""
@@ -105,10 +106,6 @@ class LearnTab(QWidget):
         self.timer.setInterval(int(1000 / REDRAW_HZ))
         self.timer.timeout.connect(self._on_tick)
         self.timer.start()
-        self._scrub_timer = QTimer(self)
-        self._scrub_timer.setSingleShot(True)
-        self._scrub_timer.setInterval(60)
-        self._scrub_timer.timeout.connect(self._on_scrub_settled)
         self._update_buttons()
 
     # ------------------------------------------------------------------ layout
@@ -374,10 +371,13 @@ class LearnTab(QWidget):
         if self.is_busy:
             self._on_stop()
             return
-        self.replica = None
-        self.grid = None
-        self._scrub_grid = None
+        if self.density is not None:
+            self.density.stop()
+        self.density = None
+        self.frame = None
         self._scrub_n = None
+        self._n_told = 0
+        self._frame_serial = -1
         self.space = None
         self.settings = None
         self.session_id = None
@@ -464,6 +464,8 @@ class LearnTab(QWidget):
             if worker is not None and worker.isRunning():
                 worker.control.stop()
                 worker.wait(8000)
+        if self.density is not None:
+            self.density.stop()
 
     # ------------------------------------------------------------------ pulling state
     def _on_tick(self) -> None:
@@ -500,6 +502,12 @@ class LearnTab(QWidget):
             if message and message != self._baseline_message:
                 self._baseline_message = message
                 self._show_message(message)
+        density = self.density
+        if density is not None:
+            frame = density.latest()
+            if frame is not None and frame.serial != self._frame_serial:
+                self._frame_serial = frame.serial
+                self._dirty = True
         if self._dirty:
             self._dirty = False
             self._redraw()
@@ -509,95 +517,82 @@ class LearnTab(QWidget):
         self, settings: LearnSettings, space: ParameterSpace, session_id: str | None
     ) -> None:
         self.settings, self.space, self.session_id = settings, space, session_id
-        self.replica = build_learner(settings, space)
-        self.grid = self._make_grid(self.replica)
-        self.view.configure(space.names, space.bounds, self.replica.fitness)
+        # The replica lives on the density thread: the GUI thread only draws its frames.
+        self.density = DensityWorker(build_learner(settings, space), self._make_grid)
+        self.fitness = space.fitness()
+        self.view.configure(space.names, space.bounds, self.fitness)
         self.metric_labels["session"].setText(session_id or "–")
         self._dirty = True
 
-    def _make_grid(self, md: MultiDonut, cells: int | None = None) -> DensityGrid:
-        assert self.space is not None
-        b = self.space.bounds
+    def _make_grid(self, md: MultiDonut) -> DensityGrid:
+        """Called on the density thread."""
+        space = self.space
+        assert space is not None
+        b = space.bounds
         if md.dim == 1:
-            return DensityGrid(md, b[0], shape=cells or GRID_CELLS_1D)
+            return DensityGrid(md, b[0], shape=GRID_CELLS_1D)
         fixed = None
         if md.dim > 2:
             # 4-D: the (ΔT, v) slice through the hitting pose.
-            fixed = [0.0, 0.0, self.space.theta1_deg, self.space.theta2_deg]
-        return DensityGrid(md, b[0], b[1], shape=cells or GRID_CELLS_2D, fixed=fixed)
+            fixed = [0.0, 0.0, space.theta1_deg, space.theta2_deg]
+        return DensityGrid(md, b[0], b[1], shape=GRID_CELLS_2D, fixed=fixed)
+
+    @property
+    def n_told(self) -> int:
+        return self._n_told
 
     def _add_events(self, new: list[TrialEvent]) -> None:
-        assert self.replica is not None
-        for event in new:
-            self.events.append(event)
-            if event.success is not None:
-                self.replica.tell(np.asarray(event.x), event.success)
+        assert self.density is not None
+        self.events.extend(new)
+        self._n_told += sum(1 for e in new if e.success is not None)
+        self.density.add_events(new)
         follow = self._scrub_n is None
         self.scrubber.blockSignals(True)
-        self.scrubber.setRange(0, self.replica.n_trials)
+        self.scrubber.setRange(0, self._n_told)
         if follow:
-            self.scrubber.setValue(self.replica.n_trials)
+            self.scrubber.setValue(self._n_told)
         self.scrubber.blockSignals(False)
         self._dirty = True
 
     # ------------------------------------------------------------------ scrubber
     def _on_scrub(self, value: int) -> None:
-        if self.replica is None:
+        if self.density is None:
             return
-        if value >= self.replica.n_trials:
+        if value >= self._n_told:
             self._scrub_n = None
-            self._scrub_grid = None
             self.scrub_label.setText("live")
-            self._dirty = True
-            return
-        self._scrub_n = value
-        self.scrub_label.setText(f"{value} / {self.replica.n_trials}")
-        self._scrub_timer.start()  # rebuild the grid once the slider rests
-
-    def _on_scrub_settled(self) -> None:
-        if self.replica is None or self._scrub_n is None:
-            return
-        self._scrub_md = self.replica.at_trial(self._scrub_n)
-        self._scrub_grid = self._make_grid(self._scrub_md)
+        else:
+            self._scrub_n = value
+            self.scrub_label.setText(f"{value} / {self._n_told}")
+        self.density.request_scrub(self._scrub_n)  # evaluated on the density thread
         self._dirty = True
 
     def show_trial(self, n: int | None) -> None:
         """Replay the distribution after ``n`` told trials (None: live)."""
-        if self.replica is None:
+        if self.density is None:
             return
-        value = self.replica.n_trials if n is None else n
-        self.scrubber.setValue(value)
-        if self._scrub_n is not None:
-            self._scrub_timer.stop()
-            self._on_scrub_settled()
-        self._pull()
+        self.scrubber.setValue(self._n_told if n is None else n)
 
     # ------------------------------------------------------------------ drawing
-    def shown_learner(self) -> tuple[MultiDonut | None, DensityGrid | None]:
-        """The learner and grid on screen (the replay one while scrubbing)."""
-        if self._scrub_n is not None and self._scrub_grid is not None:
-            return self._scrub_md, self._scrub_grid
-        return self.replica, self.grid
-
     def _redraw(self) -> None:
-        if self.replica is None or self.space is None:
+        density = self.density
+        if density is None or self.space is None:
             return
-        md, grid = self.shown_learner()
-        if md is None:
+        if density.error:
+            self._show_message(f"Display error: {density.error}")
+        frame = density.latest()
+        if frame is None:
             return
-        if grid is self.grid and grid is not None:
-            grid.update()
-        n = md.n_trials
-        pts = md.told_points if n else np.empty((0, md.dim))
-        trials = ViewTrials(points=pts, outcomes=md.told_successes)
+        self.frame = frame
         snap = self.snapshot
-        live = self._scrub_n is None
+        live = frame.scrub is None
         next_point = snap.next_point if (snap is not None and live and not snap.is_done) else None
-        last_point = pts[-1] if n else None
+        last_point = frame.points[-1] if frame.n_trials else None
         if live and snap is not None and snap.last_point is not None:
             last_point = snap.last_point
-        self.view.show_state(grid, md.holes, trials, next_point, last_point)
-        self._update_metrics(md)
+        trials = ViewTrials(points=frame.points, outcomes=frame.outcomes)
+        self.view.show_state(frame, frame.holes, trials, next_point, last_point)
+        self._update_metrics(frame)
         told = [e.success for e in self.events if e.success is not None]
         marks = [
             i for i, e in enumerate(e for e in self.events if e.success is not None) if e.is_init
@@ -607,7 +602,7 @@ class LearnTab(QWidget):
         robot = [e.success for e in self.events if e.phase is Phase.ROBOT and not e.is_init]
         self.robot_strip.set_outcomes(robot, show_blocks=False)
 
-    def _update_metrics(self, md: MultiDonut) -> None:
+    def _update_metrics(self, frame: DensityFrame) -> None:
         snap = self.snapshot
         labels = self.metric_labels
         if snap is None:
@@ -634,7 +629,8 @@ class LearnTab(QWidget):
         labels["acceptance"].setText(
             f"{_fmt(snap.acceptance_rate, '{:.1%}')} ({snap.last_sampler})"
         )
-        labels["holes"].setText(str(md.n_holes))
+        shown = "" if frame.scrub is None else f" (at trial {frame.n_trials})"
+        labels["holes"].setText(f"{len(frame.holes)}{shown}")
         labels["commanded"].setText(_point_words(self.space, snap.next_point))
         last = self.events[-1] if self.events else None
         if last is not None:
@@ -643,8 +639,8 @@ class LearnTab(QWidget):
 
     def _on_log_scale(self, on: bool) -> None:
         self.view.set_log_scale(on)
-        if self.space is not None and self.replica is not None:
-            self.view.configure(self.space.names, self.space.bounds, self.replica.fitness)
+        if self.space is not None:
+            self.view.configure(self.space.names, self.space.bounds, self.fitness)
         self._dirty = True
 
 

@@ -5,6 +5,7 @@ so the trial rate never drives the redraw rate.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -31,6 +32,8 @@ from robota_gui.robot.interface import RobotError, RobotEvent
 
 #: Who the arbiter sees driving the robot.
 CONTROLLER_NAME = "Robot learns"
+#: GIL switch interval during a fast run (seconds).
+FAST_SWITCH_INTERVAL_S = 0.0005
 
 
 @dataclass(frozen=True)
@@ -103,6 +106,11 @@ class LearnWorker(QThread):
         unsubscribe: Callable[[], None] | None = None
         lease_taken = False
         arbiter = self.services.arbiter
+        old_switch_s = sys.getswitchinterval()
+        # Python hands the GIL over every 5 ms by default; a fast run would then make each
+        # Qt-to-Python call of a redraw wait that long. Shorter slices keep the window fluid.
+        if self.request.fast and old_switch_s > FAST_SWITCH_INTERVAL_S:
+            sys.setswitchinterval(FAST_SWITCH_INTERVAL_S)
         try:
             req = self.request
             needs_robot = req.baseline_point is not None or self._needs_robot()
@@ -148,6 +156,8 @@ class LearnWorker(QThread):
                 sim.close()
             if lease_taken:
                 arbiter.release(CONTROLLER_NAME)
+            if sys.getswitchinterval() == FAST_SWITCH_INTERVAL_S < old_switch_s:
+                sys.setswitchinterval(old_switch_s)  # unless someone else changed it since
 
     def _needs_robot(self) -> bool:
         req = self.request

@@ -10,7 +10,7 @@ import pytest
 
 from robota_gui.config import Config, RobotConfig, SessionsConfig
 from robota_gui.experiments.learning_session import LearnSettings
-from robota_gui.gui.density_view import relative_density
+from robota_gui.gui.density_worker import relative_density
 from robota_gui.gui.learn_tab import GRID_CELLS_1D, GRID_CELLS_2D, REDRAW_HZ, LearnTab
 from robota_gui.learning import DensityGrid
 from robota_gui.learning.run_loop import Phase, RunStatus
@@ -49,7 +49,14 @@ def _finished(tab: LearnTab) -> bool:
         and tab.snapshot is not None
         and tab.snapshot.is_done
         and len(tab.events) == len(worker.events_since(0))
+        and _drawn(tab)
     )
+
+
+def _drawn(tab: LearnTab, scrub: int | None = None) -> bool:
+    """The frame on screen holds every told trial (and is the asked-for replay)."""
+    frame = tab.frame
+    return frame is not None and frame.n_live_trials == tab.n_told and frame.scrub == scrub
 
 
 def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
@@ -61,13 +68,15 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     md = tab.worker.session.md  # the worker's own learner (its thread has ended)
     snap = tab.worker.snapshot()
     assert snap.status is RunStatus.FINISHED and snap.n_phase_trials == 100
-    # The tab's replica holds exactly what the learner was told.
-    assert tab.replica.n_trials == md.n_trials == 105
-    np.testing.assert_array_equal(tab.replica.told_points, md.told_points)
+    # The tab's replica (on its density thread) holds exactly what the learner was told.
+    assert tab.density.wait_idle()
+    frame = tab.frame
+    assert tab.density.md.n_trials == md.n_trials == frame.n_trials == 105
+    np.testing.assert_array_equal(frame.points, md.told_points)
     # Heatmap: the grid and the image drawn from it match a fresh grid of the learner.
     reference = DensityGrid(md, *md.bounds.tolist(), shape=GRID_CELLS_2D)
     finite = np.isfinite(reference.values)
-    np.testing.assert_allclose(tab.grid.values[finite], reference.values[finite], atol=1e-9)
+    np.testing.assert_allclose(frame.values[finite], reference.values[finite], atol=1e-9)
     np.testing.assert_allclose(
         tab.view.image.image, relative_density(reference.values, log_scale=False), atol=1e-9
     )
@@ -84,6 +93,7 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     labels = {k: v.text() for k, v in tab.metric_labels.items()}
     assert labels["stage"] == md.stage.value.replace("_", " ")
     assert labels["holes"] == str(md.n_holes)
+    assert labels["stage"] == frame.stage.value.replace("_", " ")
     assert labels["measure2"] == f"{snap.measure2:.0%}"
     assert labels["rolling"] == f"{snap.rolling_success_rate:.0%}"
     assert labels["trials"].startswith("100 this phase (105 told")
@@ -100,14 +110,18 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
 
     # Scrubber: the distribution as it was after 30 trials.
     tab.show_trial(30)
-    shown, grid = tab.shown_learner()
+    qtbot.waitUntil(lambda: _drawn(tab, scrub=30), timeout=10000)
     past = md.at_trial(30)
-    assert shown.n_trials == 30 and grid is not tab.grid
+    shown = tab.frame
+    assert shown.n_trials == 30
     assert [tuple(h.centre) for h in shown.holes] == [tuple(h.centre) for h in past.holes]
     assert len(tab.view.hole_centres.getData()[0]) == past.n_holes
+    past_grid = DensityGrid(past, *md.bounds.tolist(), shape=GRID_CELLS_2D)
+    np.testing.assert_allclose(shown.values[finite], past_grid.values[finite], atol=1e-9)
     assert tab.scrub_label.text() == "30 / 105"
     tab.show_trial(None)
-    assert tab.shown_learner()[1] is tab.grid and tab.scrub_label.text() == "live"
+    qtbot.waitUntil(lambda: _drawn(tab, scrub=None), timeout=10000)
+    assert tab.scrub_label.text() == "live" and tab.frame.n_trials == 105
 
     # Fig 10: the baseline repeats the first robot trial's point on a fresh fast robot.
     assert tab.baseline_button.isEnabled()
@@ -136,8 +150,11 @@ def test_pause_step_and_continue_in_1d(qtbot, tab):
     assert tab.run_button.text() == "Continue" and not tab.pause_button.isEnabled()
     assert not tab.dims.isEnabled()  # settings are locked while a run exists
     # 1-D view: the curve is the grid's density; the next sample is marked.
-    md_view = tab.replica
-    reference = DensityGrid(md_view, *md_view.bounds.tolist(), shape=GRID_CELLS_1D)
+    qtbot.waitUntil(lambda: _drawn(tab), timeout=10000)
+    # The run's own learner, safe to read: its thread waits for the operator.
+    md_run = tab.worker.session.md
+    assert md_run.n_trials == tab.frame.n_trials == 10
+    reference = DensityGrid(md_run, *md_run.bounds.tolist(), shape=GRID_CELLS_1D)
     _, curve_y = tab.view.curve.getData()
     np.testing.assert_allclose(curve_y, relative_density(reference.values, False), atol=1e-9)
     assert tab.view.next_line.isVisible()
@@ -154,7 +171,7 @@ def test_pause_step_and_continue_in_1d(qtbot, tab):
     assert tab.snapshot.n_phase_trials == 30
     assert tab.reset_button.isEnabled()
     tab.reset_button.click()
-    assert tab.replica is None and tab.metric_labels["stage"].text() == "–"
+    assert tab.density is None and tab.metric_labels["stage"].text() == "–"
 
 
 def test_robot_fault_pauses_with_a_message_and_the_run_continues(qtbot, tab, services):

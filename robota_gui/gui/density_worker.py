@@ -1,0 +1,178 @@
+"""`DensityWorker`: keeps a replica of the run's learner and its `DensityGrid` on a thread of its
+own, so evaluating the density (a mixture of up to thousands of Gaussians on a 200 × 200 grid)
+never stalls the GUI thread; it publishes immutable `DensityFrame`s that the tab draws.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from robota_gui.learning import DensityGrid, Hole, MultiDonut, Stage
+from robota_gui.learning.run_loop import TrialEvent
+
+#: Fixed colour levels, so colours keep their meaning from frame to frame (no flicker):
+#: linear density relative to the current peak, or its log10 over six decades.
+LINEAR_LEVELS = (0.0, 1.0)
+LOG_LEVELS = (-6.0, 0.0)
+
+
+def relative_density(values: np.ndarray, log_scale: bool) -> np.ndarray:
+    """Grid log-density (natural log) to what is drawn: exp(v − max), or log10 of it,
+    clipped to the fixed levels; cells outside the bounds (−inf) show as the lowest level."""
+    finite = np.isfinite(values)
+    if not finite.any():
+        return np.full(values.shape, LOG_LEVELS[0] if log_scale else 0.0)
+    rel = values - values[finite].max()
+    if log_scale:
+        out = np.where(finite, rel / math.log(10.0), LOG_LEVELS[0])
+        return np.clip(out, *LOG_LEVELS)
+    return np.where(finite, np.exp(rel), 0.0)
+
+
+@dataclass(frozen=True)
+class DensityFrame:
+    """Everything drawn for one state of the learner (copies: safe on any thread).
+
+    ``scrub`` is None for the live state, else the number of told trials replayed.
+    """
+
+    serial: int
+    scrub: int | None
+    n_trials: int
+    n_live_trials: int
+    values: np.ndarray
+    x_centres: np.ndarray
+    y_centres: np.ndarray | None
+    holes: tuple[Hole, ...]
+    points: np.ndarray
+    outcomes: np.ndarray
+    stage: Stage
+    relative_linear: np.ndarray  # what is drawn: exp(values - max), see relative_density
+    relative_log: np.ndarray
+
+
+class DensityWorker:
+    """Tells a replica learner the run's outcomes and re-evaluates its grid, off the GUI thread.
+
+    The replica is told exactly what the run's learner was told (the density depends only on
+    that), so its grid is the run's distribution. Thread-safe: `add_events`, `request_scrub`,
+    `latest`, `wait_idle` and `stop` may be called from any thread.
+    """
+
+    def __init__(self, md: MultiDonut, make_grid: Callable[[MultiDonut], DensityGrid]) -> None:
+        self.md = md  # owned by the worker thread; read it only after wait_idle()
+        self._make_grid = make_grid
+        self._cond = threading.Condition()
+        self._pending: list[TrialEvent] = []
+        self._scrub: int | None = None
+        self._scrub_dirty = False
+        self._is_stopped = False
+        self._is_busy = False
+        self._frame: DensityFrame | None = None
+        self._serial = 0
+        self.error = ""
+        self._thread = threading.Thread(target=self._run, name="density", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ any thread
+    def add_events(self, events: Sequence[TrialEvent]) -> None:
+        told = [e for e in events if e.success is not None]
+        if not told:
+            return
+        with self._cond:
+            self._pending.extend(told)
+            self._cond.notify_all()
+
+    def request_scrub(self, n: int | None) -> None:
+        """Show the distribution after ``n`` told trials (None: live)."""
+        with self._cond:
+            if n != self._scrub:
+                self._scrub = n
+                self._scrub_dirty = True
+                self._cond.notify_all()
+
+    def latest(self) -> DensityFrame | None:
+        with self._cond:
+            return self._frame
+
+    def wait_idle(self, timeout_s: float = 10.0) -> bool:
+        """Block until every event given so far is in the published frame."""
+        with self._cond:
+            return self._cond.wait_for(
+                lambda: (
+                    self._is_stopped
+                    or (not self._pending and not self._scrub_dirty and not self._is_busy)
+                ),
+                timeout_s,
+            )
+
+    def stop(self) -> None:
+        with self._cond:
+            self._is_stopped = True
+            self._cond.notify_all()
+        self._thread.join(5.0)
+
+    # ------------------------------------------------------------------ worker thread
+    def _run(self) -> None:
+        grid = self._make_grid(self.md)
+        self._publish(self.md, grid, None)
+        scrub_md: MultiDonut | None = None
+        scrub_grid: DensityGrid | None = None
+        while True:
+            with self._cond:
+                self._cond.wait_for(
+                    lambda: self._is_stopped or bool(self._pending) or self._scrub_dirty
+                )
+                if self._is_stopped:
+                    return
+                new, self._pending = self._pending, []
+                scrub, scrub_dirty = self._scrub, self._scrub_dirty
+                self._scrub_dirty = False
+                self._is_busy = True
+            try:
+                for event in new:
+                    self.md.tell(np.asarray(event.x), bool(event.success))
+                if scrub is None:
+                    scrub_md = scrub_grid = None
+                    grid.update()
+                    self._publish(self.md, grid, None)
+                elif scrub_dirty or scrub_grid is None:
+                    scrub_md = self.md.at_trial(min(scrub, self.md.n_trials))
+                    scrub_grid = self._make_grid(scrub_md)
+                    self._publish(scrub_md, scrub_grid, scrub)
+                else:  # replaying the past while the run goes on: only the live count moved
+                    assert scrub_md is not None
+                    self._publish(scrub_md, scrub_grid, scrub)
+            except Exception as exc:  # reported by the tab; the run itself is unaffected
+                self.error = f"{type(exc).__name__}: {exc}"
+            finally:
+                with self._cond:
+                    self._is_busy = False
+                    self._cond.notify_all()
+
+    def _publish(self, md: MultiDonut, grid: DensityGrid, scrub: int | None) -> None:
+        n = md.n_trials
+        values = np.array(grid.values)
+        frame = DensityFrame(
+            serial=self._serial + 1,
+            scrub=scrub,
+            n_trials=n,
+            n_live_trials=self.md.n_trials,
+            values=values,
+            x_centres=grid.x_centres.copy(),
+            y_centres=None if grid.y_centres is None else grid.y_centres.copy(),
+            holes=md.holes,
+            points=md.told_points if n else np.empty((0, md.dim)),
+            outcomes=md.told_successes,
+            stage=md.stage,
+            relative_linear=relative_density(values, log_scale=False),
+            relative_log=relative_density(values, log_scale=True),
+        )
+        with self._cond:
+            self._serial += 1
+            self._frame = frame
