@@ -397,14 +397,27 @@ def record_volunteer_sessions(
             writer = store.create(meta)
             loop.start()
             loop.start_session(writer, quota=n_trials)
+            # The request is queued for the loop thread; run_trials returns at once while the
+            # snapshot still shows no session, so wait for the loop to take it first.
+            deadline = time.monotonic() + 5.0
+            while not loop.snapshot().is_session_active and time.monotonic() < deadline:
+                time.sleep(0.002)
             n_done = 0
+            last_commit_s = time.monotonic()
             while n_done < n_trials:
                 got = loop.run_trials(1, timeout_s=trial_timeout_s)
+                if (
+                    not got
+                    and loop.snapshot().is_session_active
+                    and time.monotonic() - last_commit_s < trial_timeout_s
+                ):
+                    continue  # woke without a commit (a stale snapshot): keep waiting
                 if not got:
                     raise RuntimeError(
                         f"volunteer {profile.subject_id}: no trial finished in "
                         f"{trial_timeout_s:.0f} s ({loop.snapshot().message})"
                     )
+                last_commit_s = time.monotonic()
                 n_done += sum(1 for r in got if r.outcome != "aborted")
                 yield VolunteerProgress(
                     i,
