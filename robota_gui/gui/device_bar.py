@@ -5,11 +5,14 @@ age, mapping editor). It pulls state on the window's timer; connecting runs off 
 
 from __future__ import annotations
 
+import contextlib
+
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (
     QFrame,
     QHBoxLayout,
     QLabel,
+    QMessageBox,
     QPushButton,
     QSizePolicy,
     QToolButton,
@@ -135,6 +138,7 @@ class DeviceBar(QFrame):
         self._select_port(services.connection.port)
         self._on_refresh_ports()
         self._mapping_dialog = None
+        self._is_remembered_pad_applied = False
 
     # ----- robot
 
@@ -153,6 +157,18 @@ class DeviceBar(QFrame):
 
     def _on_connect_clicked(self) -> None:
         if self.watcher.snapshot().phase in ("connected", "lost", "connecting"):
+            teleop = self.services.teleop
+            snap = teleop.snapshot() if teleop is not None else None
+            if snap is not None and snap.is_mid_trial:
+                answer = QMessageBox.question(
+                    self,
+                    "Disconnect the robot",
+                    "A trial is in progress; it will be saved as aborted. Disconnect?",
+                    QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+                    QMessageBox.StandardButton.No,
+                )
+                if answer != QMessageBox.StandardButton.Yes:
+                    return
             self.watcher.disconnect()
         else:
             self.connect_robot()
@@ -237,6 +253,20 @@ class DeviceBar(QFrame):
             return None
         return active
 
+    def _apply_remembered_pad(self) -> None:
+        """Once the remembered pad shows up, make it the active one (other pads still work
+        when it is absent)."""
+        js, guid = self.services.joystick, self.settings.joystick_guid
+        if self._is_remembered_pad_applied or js is None or not guid:
+            return
+        devices = js.devices()
+        if any(d.guid == guid for d in devices):
+            self._is_remembered_pad_applied = True
+            if not any(d.guid == guid and d.is_active for d in devices):
+                # SDL thread gone: the first pad simply stays active.
+                with contextlib.suppress(Exception):
+                    js.select_device(guid)
+
     def _auto_select_input(self, snap: TeleopSnapshot | None) -> None:
         """A pad wins over the keyboard unless the operator chose the keyboard; never switch
         during a trial."""
@@ -305,6 +335,7 @@ class DeviceBar(QFrame):
             if link.phase == "connected":
                 self._select_port(link.port)
         self._refresh_devices()
+        self._apply_remembered_pad()
         self._auto_select_input(snap)
         index = self.input_combo.findData(self._current_input_key())
         if index >= 0 and index != self.input_combo.currentIndex():

@@ -90,6 +90,7 @@ class MainWindow(QMainWindow):
         layout.addWidget(self.tabs, 1)
         self.setCentralWidget(central)
 
+        self._build_menu()
         self.loop_label = QLabel("loop – Hz")
         self.latency_label = QLabel("latency –")
         self.owner_label = QLabel("")
@@ -133,6 +134,32 @@ class MainWindow(QMainWindow):
         if connect_on_start:
             self.device_bar.connect_robot(services.connection.port)
         QTimer.singleShot(0, self.offer_resume)
+
+    def _build_menu(self) -> None:
+        menu = self.menuBar().addMenu("&File")
+        folder = menu.addAction("Sessions folder…")
+        folder.triggered.connect(self._on_sessions_folder)
+        menu.addSeparator()
+        quit_action = menu.addAction("Quit")
+        quit_action.setShortcut(QKeySequence.StandardKey.Quit)
+        quit_action.triggered.connect(self.close)
+
+    def _on_sessions_folder(self) -> None:
+        from PySide6.QtWidgets import QFileDialog
+
+        current = str(self.services.store.root)
+        chosen = QFileDialog.getExistingDirectory(self, "Sessions folder", current)
+        if chosen:
+            self.set_sessions_folder(chosen)
+
+    def set_sessions_folder(self, folder: str) -> None:
+        """Remember `folder` for the sessions; used from the next start (the open store and a
+        running session keep theirs)."""
+        self.settings.sessions_folder = folder
+        self.settings.sync()
+        self.statusBar().showMessage(
+            f"Sessions will be kept in {folder} from the next start.", 10000
+        )
 
     # ----- start-up
 

@@ -60,6 +60,7 @@ def test_settings_are_remembered(qtbot, tmp_path):
     window.device_bar.port_combo.setEditText("socket://127.0.0.1:9")
     window.device_bar.connect_robot()  # refused (nothing listens), but remembered
     window.settings.operator = "xy"
+    window.set_sessions_folder(str(tmp_path / "elsewhere"))
     window.shutdown()
     saved_geometry = window.saveGeometry()
     services.close()
@@ -73,6 +74,7 @@ def test_settings_are_remembered(qtbot, tmp_path):
     assert window2.tabs.currentIndex() == 2
     assert window2.settings.last_port == "socket://127.0.0.1:9"
     assert window2.settings.operator == "xy"
+    assert window2.settings.sessions_folder == str(tmp_path / "elsewhere")
     window2.shutdown()
     services2.close()
 
