@@ -97,6 +97,9 @@ class LearnTab(QWidget):
         self._dirty = False
         self._scrub_n: int | None = None
         self._n_told = 0
+        self._told_outcomes: list[bool] = []
+        self._init_marks: list[int] = []
+        self._robot_outcomes: list[bool | None] = []
         self._frame_serial = -1
         self.n_ticks = 0
         self._worker_message = ""
@@ -377,6 +380,9 @@ class LearnTab(QWidget):
         self.frame = None
         self._scrub_n = None
         self._n_told = 0
+        self._told_outcomes: list[bool] = []
+        self._init_marks: list[int] = []
+        self._robot_outcomes: list[bool | None] = []
         self._frame_serial = -1
         self.space = None
         self.settings = None
@@ -433,8 +439,7 @@ class LearnTab(QWidget):
         self.stop_button.setEnabled(busy)
         self.step_button.setEnabled(not busy or paused)
         self.reset_button.setEnabled(not busy and self.space is not None)
-        has_robot_phase = any(e.phase is Phase.ROBOT for e in self.events)
-        self.baseline_button.setEnabled(not busy and has_robot_phase)
+        self.baseline_button.setEnabled(not busy and bool(self._robot_outcomes))
         for field in (
             self.dims,
             self.init,
@@ -544,7 +549,14 @@ class LearnTab(QWidget):
     def _add_events(self, new: list[TrialEvent]) -> None:
         assert self.density is not None
         self.events.extend(new)
-        self._n_told += sum(1 for e in new if e.success is not None)
+        for e in new:  # kept incrementally: long runs must not cost O(n) per frame
+            if e.success is not None:
+                if e.is_init:
+                    self._init_marks.append(self._n_told)
+                self._told_outcomes.append(e.success)
+                self._n_told += 1
+            if e.phase is Phase.ROBOT and not e.is_init:
+                self._robot_outcomes.append(e.success)
         self.density.add_events(new)
         follow = self._scrub_n is None
         self.scrubber.blockSignals(True)
@@ -593,14 +605,9 @@ class LearnTab(QWidget):
         trials = ViewTrials(points=frame.points, outcomes=frame.outcomes)
         self.view.show_state(frame, frame.holes, trials, next_point, last_point)
         self._update_metrics(frame)
-        told = [e.success for e in self.events if e.success is not None]
-        marks = [
-            i for i, e in enumerate(e for e in self.events if e.success is not None) if e.is_init
-        ]
         highlight = (self._scrub_n - 1) if (self._scrub_n and self._scrub_n > 0) else None
-        self.strip.set_outcomes(told, marks=marks, highlight=highlight)
-        robot = [e.success for e in self.events if e.phase is Phase.ROBOT and not e.is_init]
-        self.robot_strip.set_outcomes(robot, show_blocks=False)
+        self.strip.set_outcomes(self._told_outcomes, marks=self._init_marks, highlight=highlight)
+        self.robot_strip.set_outcomes(self._robot_outcomes, show_blocks=False)
 
     def _update_metrics(self, frame: DensityFrame) -> None:
         snap = self.snapshot

@@ -69,6 +69,7 @@ class LearnWorker(QThread):
         self._snapshot: RunSnapshot | None = None
         self._info: tuple[LearnSettings, ParameterSpace, str | None] | None = None
         self._message = ""
+        self._alert = ""  # a robot event that paused the run, shown until it continues
         self._error = ""
         self.session: LearningSession | None = None  # read only after the thread finished
 
@@ -184,7 +185,9 @@ class LearnWorker(QThread):
                 "link_lost": "Robot link lost",
                 "watchdog": "Robot watchdog tripped",
             }[event.kind]
-            self._set_message(f"{words}: run paused; fix it, then press Run to continue.")
+            with self._lock:
+                self._alert = f"{words}: run paused; fix it, then press Continue."
+                self._message = self._alert
 
     def _run_learning(self, robot) -> None:
         req = self.request
@@ -213,10 +216,11 @@ class LearnWorker(QThread):
                 self._snapshot = snap
                 if snap.status is RunStatus.FAULT:
                     self._message = f"Robot fault, run paused: {snap.message}"
-                elif snap.status is RunStatus.PAUSED and not self._message:
-                    self._message = "Paused"
-                elif snap.status is RunStatus.RUNNING:
-                    self._message = ""
+                elif snap.status is RunStatus.PAUSED:
+                    # A robot alert (emergency stop, link lost) stays up while paused.
+                    self._message = self._alert or self._message or "Paused"
+                elif snap.status is RunStatus.RUNNING and not self.control.is_paused:
+                    self._message = self._alert = ""
                 elif snap.is_done:
                     self._message = snap.message
             if (

@@ -210,3 +210,28 @@ def test_bad_settings_give_a_message(qtbot, tab):
     tab.init_sessions.setText("")
     assert not tab.start()
     assert "session" in tab.message.text()
+
+
+def test_emergency_stop_pauses_the_run_with_a_message(qtbot, tab, services):
+    services.connection.connect()
+    robot = services.connection.robot
+    settings = LearnSettings(dims="delay", oracle="robot", n_trials=120, seed=4)
+    assert tab.start(settings, fast=False)
+    qtbot.waitUntil(lambda: len(tab.events) >= 8, timeout=20000)
+    robot.emergency_stop()
+    qtbot.waitUntil(
+        lambda: (
+            tab.worker.control.is_paused
+            and ("Emergency stop" in tab.message.text() or "Robot fault" in tab.message.text())
+        ),
+        timeout=20000,
+    )
+    qtbot.waitUntil(
+        lambda: tab.snapshot.status in (RunStatus.PAUSED, RunStatus.FAULT), timeout=20000
+    )
+    n_paused = tab.snapshot.n_phase_trials
+    assert n_paused < 120 and tab.is_running
+    robot.reset_stop()
+    tab.run_button.click()
+    qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
+    assert tab.snapshot.n_phase_trials == 120
