@@ -389,6 +389,9 @@ class DataTab(QWidget):
 
         self.worker = GeneratorWorker(factory, self)
         self._demo_total = request.n_subjects * request.n_trials
+        self._demo_subject = -1
+        self.demo_subjects.setValue(request.n_subjects)
+        self.demo_trials.setValue(request.n_trials)
         self.demo_progress.setRange(0, self._demo_total)
         self.demo_progress.setValue(0)
         self.demo_progress.setVisible(True)
@@ -414,6 +417,9 @@ class DataTab(QWidget):
             self._timer.stop()
             return
         p = w.latest()
+        if p is not None and p.subject_index != self._demo_subject:
+            self._demo_subject = p.subject_index
+            self.refresh()  # the new volunteer's session shows up while it is recorded
         if p is not None:
             self.demo_progress.setValue(p.subject_index * p.n_trials + p.n_trials_done)
             self.status.setText(
@@ -437,8 +443,19 @@ class DataTab(QWidget):
 
 
 def screenshot_states(tab: DataTab) -> Iterator[str]:
-    """States worth a screenshot; yields a file-name stem for each."""
+    """States worth a screenshot; yields a file-name stem for each. An empty sessions folder
+    first gets a small synthetic cohort (recorded in the worker, as the button does)."""
+    from PySide6.QtWidgets import QApplication
+
     tab.refresh()
+    if not tab.summaries:
+        tab.start_demo_data(DemoDataRequest(4, 10, seed=1, time_scale=8.0))
+        yield "data_tab_recording_demo_data"
+        deadline = time.monotonic() + 120.0
+        while tab.is_busy and time.monotonic() < deadline:
+            QApplication.processEvents()
+            time.sleep(0.01)
+        tab._poll_worker()
     tab.browser.selectAll()
     for index, stem in ((0, "data_tab_trials"), (1, "data_tab_fig4"), (2, "data_tab_table1"),
                         (3, "data_tab_fitness")):  # fmt: skip

@@ -52,7 +52,9 @@ SUMMARY_COLUMNS = ("group", "metric", "n", "mean", "SD", "median", "IQR", "missi
 POLL_MS = 50
 
 
-def _experiment_job(name: str, config: ExperimentConfig, store, out: Path):
+def _experiment_job(
+    name: str, config: ExperimentConfig, store, out: Path, fitness: str = "sessions"
+):
     """The worker's generator: volunteers (demo data if needed), the runs, the files."""
 
     def job(stop) -> Iterator[object]:
@@ -62,7 +64,7 @@ def _experiment_job(name: str, config: ExperimentConfig, store, out: Path):
                 yield item
             else:
                 subjects = item
-        for item in run_experiment(name, config, subjects, stop):
+        for item in run_experiment(name, config, subjects, stop, fitness=fitness):
             if isinstance(item, ExperimentResult):
                 write_result(item, out)
             yield item
@@ -90,6 +92,9 @@ class ExperimentsTab(QWidget):
         self.runs_spin.setValue(20)
         self.seed_spin = QSpinBox()
         self.seed_spin.setRange(0, 1_000_000)
+        self.fitness_combo = QComboBox()
+        self.fitness_combo.addItem("fitted on the volunteers' hits", "sessions")
+        self.fitness_combo.addItem("Table I", "table1")
         self.out_edit = QLineEdit(str(Path(self.store.root).parent / "experiments"))
         self.run_button = QPushButton("Run")
         self.stop_button = QPushButton("Stop")
@@ -105,6 +110,7 @@ class ExperimentsTab(QWidget):
         form.addRow("", self.description)
         form.addRow("Runs (seeds)", self.runs_spin)
         form.addRow("First seed", self.seed_spin)
+        form.addRow("Humans judged by", self.fitness_combo)
         form.addRow("Output folder", self.out_edit)
         buttons = QHBoxLayout()
         buttons.addWidget(self.run_button)
@@ -150,6 +156,7 @@ class ExperimentsTab(QWidget):
 
     def _on_name(self, name: str) -> None:
         self.description.setText(DESCRIPTIONS.get(name, ""))
+        self.fitness_combo.setEnabled(name == "humans")
 
     @property
     def is_busy(self) -> bool:
@@ -162,7 +169,9 @@ class ExperimentsTab(QWidget):
         self.out_dir = Path(out_dir)
         self.result = None
         self.figure_paths = []
-        self.worker = GeneratorWorker(_experiment_job(name, config, self.store, self.out_dir), self)
+        fitness = self.fitness_combo.currentData() or "sessions"
+        job = _experiment_job(name, config, self.store, self.out_dir, fitness)
+        self.worker = GeneratorWorker(job, self)
         self.run_button.setEnabled(False)
         self.stop_button.setEnabled(True)
         self.progress.setValue(0)
