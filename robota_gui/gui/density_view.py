@@ -63,6 +63,8 @@ class DensityView(QWidget):
         self.plot.showGrid(x=True, y=True, alpha=0.15)
         self.plot.setMenuEnabled(False)
         self.cmap = pg.colormap.get("viridis")
+        #: The colour map as a table, for frames coloured on the density thread.
+        self.lut = self.cmap.getLookupTable(nPts=256, alpha=True)
         self.image = pg.ImageItem(axisOrder="col-major")
         self.image.setColorMap(self.cmap)
         self.colour_bar = pg.ColorBarItem(
@@ -230,8 +232,14 @@ class DensityView(QWidget):
                 base = LOG_LEVELS[0] if self.log_scale else 0.0
                 self.fill.curves[1].setData(grid.x_centres[[0, -1]], [base, base])
             else:
-                levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
-                self.image.setImage(rel, levels=levels, autoLevels=False)
+                rgba = getattr(grid, "rgba_log" if self.log_scale else "rgba_linear", None)
+                if rgba is not None:  # coloured off the GUI thread: a plain blit here
+                    self.image.setLookupTable(None)
+                    self.image.setImage(rgba, autoLevels=False, levels=None)
+                else:
+                    levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+                    self.image.setColorMap(self.cmap)
+                    self.image.setImage(rel, levels=levels, autoLevels=False)
                 self.image.setRect(self._rect)
         # Only what changed is handed to pyqtgraph: each setData costs a re-layout.
         last_hole = holes[-1] if holes else None

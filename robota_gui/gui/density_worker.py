@@ -54,6 +54,8 @@ class DensityFrame:
     stage: Stage
     relative_linear: np.ndarray  # what is drawn: exp(values - max), see relative_density
     relative_log: np.ndarray
+    rgba_linear: np.ndarray | None = None  # 2-D only: colours ready to blit, (nx, ny, 4) uint8
+    rgba_log: np.ndarray | None = None
 
 
 class DensityWorker:
@@ -64,9 +66,15 @@ class DensityWorker:
     `latest`, `wait_idle` and `stop` may be called from any thread.
     """
 
-    def __init__(self, md: MultiDonut, make_grid: Callable[[MultiDonut], DensityGrid]) -> None:
+    def __init__(
+        self,
+        md: MultiDonut,
+        make_grid: Callable[[MultiDonut], DensityGrid],
+        lut: np.ndarray | None = None,
+    ) -> None:
         self.md = md  # owned by the worker thread; read it only after wait_idle()
         self._make_grid = make_grid
+        self._lut = lut  # (256, 4) uint8 colour map: 2-D frames come with their colours
         self._cond = threading.Condition()
         self._pending: list[TrialEvent] = []
         self._scrub: int | None = None
@@ -155,6 +163,13 @@ class DensityWorker:
                     self._is_busy = False
                     self._cond.notify_all()
 
+    def _colour(self, rel: np.ndarray, levels: tuple[float, float]) -> np.ndarray | None:
+        if self._lut is None or rel.ndim != 2:
+            return None
+        lo, hi = levels
+        idx = np.clip((rel - lo) * ((self._lut.shape[0] - 1) / (hi - lo)), 0, None)
+        return self._lut[np.minimum(idx.astype(np.intp), self._lut.shape[0] - 1)]
+
     def _publish(self, md: MultiDonut, grid: DensityGrid, scrub: int | None) -> None:
         n = md.n_trials
         values = np.array(grid.values)
@@ -170,8 +185,10 @@ class DensityWorker:
             points=md.told_points if n else np.empty((0, md.dim)),
             outcomes=md.told_successes,
             stage=md.stage,
-            relative_linear=relative_density(values, log_scale=False),
-            relative_log=relative_density(values, log_scale=True),
+            relative_linear=(linear := relative_density(values, log_scale=False)),
+            relative_log=(log := relative_density(values, log_scale=True)),
+            rgba_linear=self._colour(linear, LINEAR_LEVELS),
+            rgba_log=self._colour(log, LOG_LEVELS),
         )
         with self._cond:
             self._serial += 1

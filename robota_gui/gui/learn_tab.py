@@ -523,7 +523,9 @@ class LearnTab(QWidget):
     ) -> None:
         self.settings, self.space, self.session_id = settings, space, session_id
         # The replica lives on the density thread: the GUI thread only draws its frames.
-        self.density = DensityWorker(build_learner(settings, space), self._make_grid)
+        self.density = DensityWorker(
+            build_learner(settings, space), self._make_grid, lut=self.view.lut
+        )
         self.fitness = space.fitness()
         self.view.configure(space.names, space.bounds, self.fitness)
         self.metric_labels["session"].setText(session_id or "–")

@@ -77,9 +77,12 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     reference = DensityGrid(md, *md.bounds.tolist(), shape=GRID_CELLS_2D)
     finite = np.isfinite(reference.values)
     np.testing.assert_allclose(frame.values[finite], reference.values[finite], atol=1e-9)
-    np.testing.assert_allclose(
-        tab.view.image.image, relative_density(reference.values, log_scale=False), atol=1e-9
-    )
+    shown = relative_density(reference.values, log_scale=False)
+    np.testing.assert_allclose(tab.view.shown_values, shown, atol=1e-9)
+    # The image is that density through the colour map, at the fixed levels.
+    lut = tab.view.lut
+    expected = lut[np.minimum((shown * 255).astype(int), 255)]
+    np.testing.assert_array_equal(tab.view.image.image, expected)
     # Holes: one ellipse centre per hole, at the learner's centres.
     xs, ys = tab.view.hole_centres.getData()
     centres = np.array([h.centre for h in md.holes])
