@@ -28,7 +28,7 @@ N_DEPTH_CLASSES = 4
 #: Outlines (ellipses, width bars) for at most this many of the newest holes; every hole's
 #: centre is always marked. Hundreds of overlapping full-size ellipses cost more to stroke
 #: than the 30 frames per second budget allows and show nothing more.
-MAX_HOLE_OUTLINES = 250
+MAX_HOLE_OUTLINES = 100
 
 _SUCCESS = QColor(40, 200, 80)
 _FAILURE = QColor(230, 60, 50)
