@@ -81,6 +81,12 @@ def register(subparsers: Any) -> None:
         metavar="NAME=VALUE",
         help="learner option (MultiDonutOptions field), repeatable",
     )
+    p.add_argument(
+        "--baseline",
+        action="store_true",
+        help="afterwards, repeat the first robot trial's point as many times on the same "
+        "(serviced) robot, in its own session: the Fig 10 comparison",
+    )
     p.add_argument("--session-id", default=None, metavar="ID", help="id of the new session")
     p.add_argument("--resume", default=None, metavar="ID", help="continue an interrupted run")
     p.add_argument("--operator", default="", help="who runs the experiment")
@@ -284,6 +290,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
         print(f"measure 2 (success rate after the first): {_fmt(last.measure2)}")
         print(f"rolling success rate (last 10): {_fmt(last.rolling_success_rate)}")
         print(f"sampler acceptance rate: {_fmt(last.acceptance_rate)}")
+        if args.baseline and last.status is not RunStatus.FAULT:
+            code = _baseline(args, store, robot, session, robot_events)
+            if code:
+                return code
         if last.status is RunStatus.FAULT:
             return fail(
                 EXIT_ROBOT,
@@ -301,6 +311,37 @@ def cmd_learn(args: argparse.Namespace) -> int:
             robot.disconnect()
         if sim is not None:
             sim.close()
+
+
+def _baseline(args: argparse.Namespace, store: Any, robot: Any, session: Any, robot_events) -> int:
+    """Fig 10: repeat the point first run on the robot, as often as the learner ran there."""
+    from robota_gui.experiments.baselines import run_repeat_baseline
+    from robota_gui.robot.interface import RobotError
+    from robota_gui.storage import StorageError
+
+    if robot is None or not robot_events:
+        print("baseline: no robot trials to compare with", file=sys.stderr)
+        return 0
+    first = robot_events[0]
+    try:
+        result, baseline_id = run_repeat_baseline(
+            store, robot, session.space, first.x, len(robot_events), of_session=session.session_id
+        )
+    except (RobotError, StorageError) as exc:
+        print(f"robota-gui learn: baseline failed: {exc}", file=sys.stderr)
+        return EXIT_ROBOT if isinstance(exc, RobotError) else EXIT_SETUP
+    hits = sum(1 for e in robot_events if e.success)
+
+    def boxes(outcomes) -> str:
+        return "".join("?" if o is None else ("#" if o else ".") for o in outcomes)
+
+    print(f"baseline session: {baseline_id}")
+    print(f"MultiDonut on the robot:   {boxes([e.success for e in robot_events])} {hits} hits")
+    print(
+        f"repeat the first success: {boxes(result.outcomes)} {result.n_successes} hits "
+        f"(last hit at trial {result.last_success_trial or '-'})"
+    )
+    return 0
 
 
 def _open_robot(args: argparse.Namespace):

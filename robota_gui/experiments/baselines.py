@@ -76,3 +76,70 @@ def first_success(events: Sequence[TrialEvent]) -> TrialEvent | None:
         if e.success:
             return e
     return None
+
+
+def run_repeat_baseline(
+    store,
+    robot,
+    space,
+    x: Sequence[float],
+    n_trials: int,
+    *,
+    of_session: str = "",
+    service_first: bool = True,
+    stop: Callable[[], bool] | None = None,
+    on_event: Callable[[TrialEvent], None] | None = None,
+) -> tuple[RepeatResult, str | None]:
+    """Repeat ``x`` on ``robot`` as its own "experiment" session (Fig 10's comparison).
+
+    ``service_first`` resets the wear of a robot that supports it (the simulator), so the
+    baseline starts from the same state as the learning run did. Returns the result and the
+    session id (None when ``store`` is None).
+    """
+    from robota_gui import __version__
+    from robota_gui.experiments.learning_session import RobotExecutor, SessionRecorder
+    from robota_gui.robot.interface import RobotError
+    from robota_gui.storage import SessionMeta, new_session_id
+
+    serviced = False
+    if service_first and hasattr(robot, "maintenance"):
+        try:
+            robot.maintenance()
+            serviced = True
+        except RobotError:
+            serviced = False  # a real robot: it starts as worn as it is
+    writer = None
+    if store is not None:
+        writer = store.create(
+            SessionMeta(
+                session_id=new_session_id("experiment", "repeat-first-success"),
+                kind="experiment",
+                app_version=__version__,
+                synthetic=True,
+                notes="baseline: repeat the first success (paper, section IV, Fig 10)",
+                extra={
+                    "baseline": "repeat_first_success",
+                    "of_session": of_session,
+                    "x": [float(v) for v in x],
+                    "serviced_first": serviced,
+                    "space": {"dims": space.dims, "fixed_speed": space.fixed_speed},
+                },
+            )
+        )
+    recorder = SessionRecorder(writer, space) if writer is not None else None
+
+    def record(event: TrialEvent) -> None:
+        if recorder is not None:
+            recorder(event)
+        if on_event is not None:
+            on_event(event)
+
+    try:
+        result = repeat_point(RobotExecutor(robot, space), x, n_trials, record=record, stop=stop)
+    except BaseException:
+        if writer is not None:
+            writer.release()
+        raise
+    if writer is not None:
+        writer.close()
+    return result, None if writer is None else writer.session_id

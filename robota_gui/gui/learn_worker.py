@@ -13,16 +13,13 @@ from dataclasses import dataclass
 
 from PySide6.QtCore import QThread, Signal
 
-from robota_gui.experiments.baselines import repeat_point
+from robota_gui.experiments.baselines import run_repeat_baseline
 from robota_gui.experiments.learning_session import (
     LearningSession,
     LearnSettings,
     ParameterSpace,
-    RobotExecutor,
-    SessionRecorder,
 )
 from robota_gui.learning.run_loop import (
-    Execution,
     RunControl,
     RunSnapshot,
     RunStatus,
@@ -240,53 +237,23 @@ class LearnWorker(QThread):
         req = self.request
         space = req.baseline_space
         assert space is not None and req.baseline_point is not None
-        from robota_gui import __version__
-        from robota_gui.storage import SessionMeta, new_session_id
-
-        executor = RobotExecutor(robot, space)
-        writer = self.services.store.create(
-            SessionMeta(
-                session_id=new_session_id("experiment", "repeat-first-success"),
-                kind="experiment",
-                app_version=__version__,
-                synthetic=True,
-                notes="baseline: repeat the first success (paper, section IV, Fig 10)",
-                extra={
-                    "baseline": "repeat_first_success",
-                    "of_session": req.baseline_of,
-                    "x": list(req.baseline_point),
-                    "space": {"dims": space.dims, "fixed_speed": space.fixed_speed},
-                },
-            )
-        )
-        recorder = SessionRecorder(writer, space)
         with self._lock:
-            self._info = (
-                self.request.settings or LearnSettings(dims=space.dims),
-                space,
-                writer.session_id,
-            )
+            self._info = (req.settings or LearnSettings(dims=space.dims), space, None)
 
-        def record(event: TrialEvent) -> None:
-            recorder(event)
+        def on_event(event: TrialEvent) -> None:
             with self._lock:
                 self._events.append(event)
 
-        def execute(x) -> Execution:
-            return executor(x)
-
-        try:
-            result = repeat_point(
-                execute,
-                req.baseline_point,
-                req.n_baseline,
-                record=record,
-                stop=lambda: self.control.is_stop_requested,
-            )
-        except BaseException:
-            writer.release()
-            raise
-        writer.close()
+        result, _ = run_repeat_baseline(
+            self.services.store,
+            robot,
+            space,
+            req.baseline_point,
+            req.n_baseline,
+            of_session=req.baseline_of,
+            stop=lambda: self.control.is_stop_requested,
+            on_event=on_event,
+        )
         self._set_message(
             f"Repeat of the first success: {result.n_successes} of {len(result.outcomes)} hits"
         )

@@ -317,3 +317,32 @@ def test_resume_after_sigkill_continues_the_same_run(sessions_dir, tmp_path):
     assert killed == _points(store, "whole")
     assert [t.trial_index for t in store.load("killed").trials] == list(range(1, 606))
     assert not store.load("killed").is_open
+
+
+def test_cli_baseline_repeats_the_first_robot_point_in_its_own_session(sessions_dir, capsys):
+    code = cli_main(
+        [
+            "--sessions",
+            str(sessions_dir),
+            "learn",
+            "--fast",
+            "--seed",
+            "3",
+            "--baseline",
+            "--session-id",
+            "md",
+            "--quiet",
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "repeat the first success:" in out and "MultiDonut on the robot:" in out
+    store = SessionStore(sessions_dir)
+    baseline = next(s for s in store.list() if s.kind == "experiment")
+    loaded = store.load(baseline.session_id)
+    first_robot = next(t for t in store.load("md").trials if t.extra["phase"] == "robot")
+    assert len(loaded.trials) == 10
+    assert {tuple(t.extra["x"]) for t in loaded.trials} == {tuple(first_robot.extra["x"])}
+    assert loaded.meta.extra["of_session"] == "md" and loaded.meta.extra["serviced_first"]
+    # The serviced robot hits the first success again, then wears out of the window.
+    assert loaded.trials[-1].outcome == "miss"
