@@ -48,7 +48,6 @@ def teleop_settings(config: Config) -> TeleopSettings:
     """The teleop loop's settings from the [teleop] configuration section."""
     return TeleopSettings(
         control_hz=float(config.teleop.control_hz),
-        input_timeout_ms=float(config.teleop.input_timeout_ms),
     )
 
 

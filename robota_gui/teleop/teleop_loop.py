@@ -72,13 +72,13 @@ class TeleopSettings:
     "auto" picks "button" for the keyboard and "deflection" otherwise.
     `speed_mode`: "direct" (the input's speed level) or "sweep" (the arcade mode: the level
     sweeps 0 -> 1 -> 0 every `sweep_period_s` and the launch press freezes it).
+    Input staleness (the 100 ms timeout) is judged by each `InputSource` itself.
     `review_ms`: after a sensor outcome, the time the operator has to override it before the
     trial is saved (0 saves at once). Without a hit sensor (or with `use_hit_sensor` off) the
     operator labels every trial.
     """
 
     control_hz: float = 200.0
-    input_timeout_ms: float = 100.0
     strike_trigger: str = "auto"
     strike_threshold: float = 0.35
     settle_ms: float = 30.0

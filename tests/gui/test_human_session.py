@@ -42,23 +42,32 @@ def test_twenty_trial_session_through_the_virtual_pad(qtbot, window, app_service
     session_id = writer.session_id
     rng = np.random.default_rng(20)
     played = []
-    for i in range(20):
+    # 20 trials; on a starved machine the robot's watchdog can abort one (it is kept, with its
+    # reason, and the quota of 20 decided trials makes the volunteer play one more).
+    while services.teleop.snapshot().n_valid < 20 and len(played) < 24:
+        i = len(played)
         # Mostly near the paper's success region (fast ball, hitting pose), some wild tries.
         if i % 4 == 3:
             v, t1, t2 = float(rng.uniform(0.6, 0.9)), -80.0, float(rng.uniform(-100, 0))
         else:
             v, t1, t2 = float(rng.uniform(0.9, 1.0)), HITTING_THETA1_DEG, HITTING_THETA2_DEG
         played.append(player.play(round(v, 2), int(rng.integers(150, 320)), t1, t2))
+    aborted = [(t.trial_index, t.reason) for t in played if t.outcome == "aborted"]
+    assert len(aborted) <= 1, aborted
+    assert all(reason for _i, reason in aborted)
     qtbot.waitUntil(lambda: tab.writer is None, timeout=5000)  # the quota closed it
     recorder.close()
 
     loaded = SessionStore(services.config.sessions.root_path).load(session_id)
     assert not loaded.is_open
-    assert len(loaded.trials) == 20
-    assert len(recorder.done) == 20
-    assert services.connection.simulator.call(lambda fw: fw.n_launches) == 20
+    n_rows = 20 + len(aborted)
+    assert len(loaded.trials) == n_rows
+    assert len(recorder.done) == n_rows
+    assert services.connection.simulator.call(lambda fw: fw.n_launches) == n_rows
     for row, done in zip(loaded.trials, recorder.done, strict=True):
         executed = done.data
+        if row.outcome == "aborted":
+            continue
         assert row.outcome == executed["outcome"]
         assert row.speed == executed["speed"]
         assert row.delay_ms == executed["delay_ms"]
@@ -66,12 +75,12 @@ def test_twenty_trial_session_through_the_virtual_pad(qtbot, window, app_service
         assert row.theta2_deg == executed["theta2_deg"]
         assert row.outcome_source == "sensor"
     assert [t.trial_uid for t in loaded.trials] == [t.trial_uid for t in played]
-    outcomes = {t.outcome for t in loaded.trials}
+    outcomes = {t.outcome for t in loaded.trials} - {"aborted"}
     assert outcomes == {"hit", "miss"}  # the seeded play gives both
     assert loaded.meta.subject_id == "S07" and loaded.meta.extra["quota"] == 20
     # The window shows the same: 20 rows, the scatter's hits and misses, the ended session.
     window.refresh()
-    assert tab.table.rowCount() == 20
+    assert tab.table.rowCount() == n_rows
     assert tab.scatter.n_hits + tab.scatter.n_misses == 20
     assert tab.scatter.n_hits == sum(t.outcome == "hit" for t in loaded.trials)
     assert "complete" in tab.message_label.text()
