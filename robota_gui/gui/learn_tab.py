@@ -187,6 +187,18 @@ class LearnTab(QWidget):
         buttons.addLayout(row)
         buttons.addWidget(self.reset_button)
         buttons.addWidget(self.baseline_button)
+        # Runs left open (a crash, a fault, a stop before the end) continue exactly.
+        self.open_runs = GuardedComboBox()
+        self.open_runs.setSizeAdjustPolicy(
+            QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
+        )
+        self.open_runs.setMinimumContentsLength(14)
+        self.resume_button = QPushButton("Resume")
+        self.resume_button.clicked.connect(self._on_resume)
+        resume_row = QHBoxLayout()
+        resume_row.addWidget(self.open_runs, 1)
+        resume_row.addWidget(self.resume_button)
+        buttons.addLayout(resume_row)
 
         self.metric_labels: dict[str, QLabel] = {}
         metrics = QFormLayout()
@@ -339,7 +351,7 @@ class LearnTab(QWidget):
         )
         self.worker = LearnWorker(self.services, request)
         self.worker.run_failed.connect(self._show_message)
-        self.worker.finished.connect(self._update_buttons)
+        self.worker.finished.connect(self._on_worker_finished)
         self.worker.start()
         self._show_message("")
         self._update_buttons()
@@ -402,6 +414,37 @@ class LearnTab(QWidget):
         self._worker_message = self._baseline_message = ""
         self._update_buttons()
 
+    def refresh_open_runs(self) -> None:
+        """List the learning sessions left open, newest first (cheap: no trials are read)."""
+        try:
+            runs = [s for s in self.services.store.unclosed() if s.kind == "learning"]
+        except Exception as exc:  # an unreadable folder is a message, not a crash
+            self._show_message(f"Sessions folder: {exc}")
+            runs = []
+        current = self.open_runs.currentData()
+        self.open_runs.clear()
+        for summary in sorted(runs, key=lambda r: r.created_at, reverse=True):
+            self.open_runs.addItem(
+                f"{summary.session_id} ({summary.n_trials} trials)", summary.session_id
+            )
+        if current is not None:
+            self.open_runs.setCurrentIndex(max(self.open_runs.findData(current), 0))
+        self._update_buttons()
+
+    def _on_worker_finished(self) -> None:
+        self.refresh_open_runs()  # a run that faulted or was abandoned can be resumed
+        self._update_buttons()
+
+    def _on_resume(self) -> None:
+        session_id = self.open_runs.currentData()
+        if session_id:
+            self.start(resume_id=session_id, fast=self.fast.isChecked())
+
+    def showEvent(self, event) -> None:  # Qt override
+        super().showEvent(event)
+        if not self.is_busy:
+            self.refresh_open_runs()
+
     def _on_baseline(self) -> None:
         """Repeat the point first run on the robot (section IV's comparison, Fig 10)."""
         if self.is_busy or self.space is None:
@@ -440,6 +483,8 @@ class LearnTab(QWidget):
         self.step_button.setEnabled(not busy or paused)
         self.reset_button.setEnabled(not busy and self.space is not None)
         self.baseline_button.setEnabled(not busy and bool(self._robot_outcomes))
+        self.resume_button.setEnabled(not busy and self.open_runs.count() > 0)
+        self.open_runs.setEnabled(not busy)
         for field in (
             self.dims,
             self.init,
@@ -522,6 +567,8 @@ class LearnTab(QWidget):
         self, settings: LearnSettings, space: ParameterSpace, session_id: str | None
     ) -> None:
         self.settings, self.space, self.session_id = settings, space, session_id
+        if self.worker is not None and self.worker.request.resume_id is not None:
+            self.set_fields(settings)  # show what the resumed run was started with
         # The replica lives on the density thread: the GUI thread only draws its frames.
         self.density = DensityWorker(
             build_learner(settings, space), self._make_grid, lut=self.view.lut

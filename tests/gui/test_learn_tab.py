@@ -238,3 +238,29 @@ def test_emergency_stop_pauses_the_run_with_a_message(qtbot, tab, services):
     tab.run_button.click()
     qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
     assert tab.snapshot.n_phase_trials == 120
+
+
+def test_a_run_left_open_is_offered_and_resumed_exactly(qtbot, tab, services):
+    from robota_gui.experiments.learning_session import LearningSession
+
+    settings = LearnSettings(dims="delay,speed", oracle="fitness", n_trials=40, seed=6)
+    crashed = LearningSession.start(settings, services.store)
+    steps = crashed.steps()
+    for _ in range(15):
+        next(steps)
+    n_before = len(crashed.run.events)
+    crashed.close()  # let go without closing: as after a crash
+    whole = LearningSession.start(settings, None)
+    list(whole.steps())
+    tab.refresh_open_runs()
+    assert tab.open_runs.findData(crashed.session_id) >= 0 and tab.resume_button.isEnabled()
+    tab.open_runs.setCurrentIndex(tab.open_runs.findData(crashed.session_id))
+    tab.resume_button.click()
+    qtbot.waitUntil(lambda: _finished(tab), timeout=30000)
+    assert tab.dims.currentData() == "delay,speed" and tab.seed.value() == 6
+    assert tab.snapshot.n_phase_trials == 40
+    assert [e.x for e in tab.events] == [e.x for e in whole.run.events]
+    assert len(tab.events) > n_before
+    loaded = services.store.load(crashed.session_id)
+    assert not loaded.is_open and len(loaded.trials) == len(whole.run.events)
+    assert tab.open_runs.findData(crashed.session_id) < 0
