@@ -193,6 +193,7 @@ class LearnTab(QWidget):
             QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
         )
         self.open_runs.setMinimumContentsLength(14)
+        self.open_runs.setPlaceholderText("no learning run left open")
         self.resume_button = QPushButton("Resume")
         self.resume_button.clicked.connect(self._on_resume)
         resume_row = QHBoxLayout()
