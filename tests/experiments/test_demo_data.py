@@ -39,3 +39,22 @@ def test_bad_request_is_refused_in_words(tmp_path, capsys):
     code = main(["--sessions", str(tmp_path / "s"), "demo-data", "--trials", "0"])
     assert code == 2
     assert "--trials must be" in capsys.readouterr().err
+
+
+def test_demo_data_through_teleop_looks_like_table1(sessions_dir):
+    """A short cohort through the real teleop path (3 × 20). Its ~12 hits pin the statistics of
+    hits down only to about twice the tolerance stated for a full 13 × 20 cohort, so that is
+    the tolerance here; the full calibration of the same model (3 cohorts of 13 × 20) is in
+    test_volunteers.py and benchmarks/bench_experiments_volunteers.py."""
+    from robota_gui.experiments.session_stats import compare_with_paper, table1
+
+    store = SessionStore(sessions_dir)
+    list(generate_demo_data(store, DemoDataRequest(3, 20, seed=0, time_scale=10.0)))
+    trials = decided_trials([t for s in human_subjects(store) for t in s.trials])
+    assert trials.n == 60
+    assert 0.08 <= trials.hit_rate <= 0.35
+    checks = {c.what: c for c in compare_with_paper(table1(trials), trials.hit_rate)}
+    for what in ("speed mean_hits", "speed mean_all", "theta2_deg mean_hits",
+                 "delay_ms mean_hits", "theta2_deg mean_all"):  # fmt: skip
+        c = checks[what]
+        assert abs(c.ours - c.paper) <= 2 * c.tolerance, (what, c.ours, c.paper)

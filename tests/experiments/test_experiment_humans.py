@@ -27,6 +27,7 @@ def test_humans_rows_are_judged_by_the_fitness_gaussian(subjects):
 def test_humans_with_table1_fitness_reports_when_fig9_cannot_be_drawn(subjects):
     result = list(E.run(ExperimentConfig(runs=1, max_trials=60), subjects, fitness="table1"))[-1]
     assert result.settings["fitness"] == "table1"
-    n2 = result.settings["with 10 successes (2D)"]
-    if n2 == 0:
-        assert result.checks[0].holds is None and "needs some in both" in result.checks[0].detail
+    # Table I's 1 SD ellipse in (ΔT, v) is too small for 10 of 20 synthetic trials
+    assert result.settings["with 10 successes (2D)"] == 0
+    assert result.settings["with 10 successes (1D)"] > 0
+    assert result.checks[0].holds is None and "needs some in both" in result.checks[0].detail
