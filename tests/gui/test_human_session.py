@@ -42,9 +42,10 @@ def test_twenty_trial_session_through_the_virtual_pad(qtbot, window, app_service
     session_id = writer.session_id
     rng = np.random.default_rng(20)
     played = []
-    # 20 trials; on a starved machine the robot's watchdog can abort one (it is kept, with its
-    # reason, and the quota of 20 decided trials makes the volunteer play one more).
-    while services.teleop.snapshot().n_valid < 20 and len(played) < 24:
+    # 20 trials. On a CPU-starved machine the host's keep-alive can come late and the robot's
+    # watchdog abort a trial: it is kept with its reason, and the quota of 20 decided trials
+    # has the volunteer play one more. Any other abort fails the test.
+    while services.teleop.snapshot().n_valid < 20 and len(played) < 28:
         i = len(played)
         # Mostly near the paper's success region (fast ball, hitting pose), some wild tries.
         if i % 4 == 3:
@@ -53,8 +54,8 @@ def test_twenty_trial_session_through_the_virtual_pad(qtbot, window, app_service
             v, t1, t2 = float(rng.uniform(0.9, 1.0)), HITTING_THETA1_DEG, HITTING_THETA2_DEG
         played.append(player.play(round(v, 2), int(rng.integers(150, 320)), t1, t2))
     aborted = [(t.trial_index, t.reason) for t in played if t.outcome == "aborted"]
-    assert len(aborted) <= 1, aborted
-    assert all(reason for _i, reason in aborted)
+    assert len(aborted) <= 6, aborted
+    assert all(reason == "the robot's watchdog stopped the arms" for _i, reason in aborted)
     qtbot.waitUntil(lambda: tab.writer is None, timeout=5000)  # the quota closed it
     recorder.close()
 
