@@ -2,7 +2,14 @@
 Fitness Gaussian until a success, then 10 trials on the robot, against repeating that first
 success 10 times. Prints the successes in the 10 robot trials over many seeds.
 
-    python benchmarks/bench_learn_robot.py [--seeds 100] [--wear 0.07] [--option name=value]
+    python benchmarks/bench_learn_robot.py [--seeds 100] [--wear 0.01] [--option name=value]
+
+Why the paper's 5-8 of 10 is not reached on the default simulator: its hit window moves about
+140 ms later per launch without levelling off (docs/simulator.md, calibrated so a repeated
+strategy dies after about four launches, Fig 3), while the MultiDonut samples symmetrically
+around successes weighted by the Fitness Gaussian (Table I, mean 298 ms) and digs wide holes at
+failures outside its success region, i.e. where the window is going. Compare `--wear 0.005`
+(70 ms per launch) and the options printed in the closing report.
 """
 
 from __future__ import annotations
