@@ -500,7 +500,7 @@ class TeleopLoop:
             (source,) = args
             if source not in self._inputs:
                 self._inputs.append(source)
-            if source is not self._active and self._state in _TRIAL_STATES:
+            if source is not self._active and self._is_in_flight():
                 self._abort("the input device was changed during the trial", robot, now)
             self._active = source
         elif kind == "settings":
@@ -510,7 +510,19 @@ class TeleopLoop:
         elif kind == "shutdown":
             self._finish_session(robot, now, "the application closed")
 
+    def _is_in_flight(self) -> bool:
+        """A ball launched and its outcome not known yet: the only time faults abort."""
+        t = self._trial
+        return self._state in ("launched", "striking") and t is not None and t.outcome is None
+
+    def _keep_sensor_outcome(self) -> None:
+        """A decided trial under review keeps the sensor's outcome whatever happens next."""
+        t = self._trial
+        if self._state == "outcome" and t is not None and t.outcome is None and t.pending:
+            t.outcome, t.outcome_source = t.pending, "sensor"
+
     def _finish_session(self, robot: Robot | None, now: float, why: str) -> None:
+        self._keep_sensor_outcome()
         if self._state in _TRIAL_STATES:
             self._abort(f"aborted: {why}", robot, now)
             if self._trial is not None and self._trial.outcome is not None:
@@ -552,8 +564,10 @@ class TeleopLoop:
     def _latch(self, reason: str, robot: Robot | None, now: float) -> None:
         self._stop_latched = True
         self._stop_reason = reason
-        if self._state in _TRIAL_STATES:
+        if self._is_in_flight():
             self._abort(f"emergency stop: {reason}", robot, now)
+        else:
+            self._keep_sensor_outcome()  # the STOP does not change what already happened
         self._message = f"STOPPED ({reason}). Reset the STOP to continue."
 
     def _stop_motion_safe(self) -> None:
@@ -573,13 +587,13 @@ class TeleopLoop:
                 why = str(ev.data.get("reason", "robot"))
                 self._latch(f"the robot's emergency stop ({why})", robot, now)
             return
-        if kind == "watchdog" and self._state in _TRIAL_STATES and t and t.outcome is None:
+        if kind == "watchdog" and self._is_in_flight():
             self._abort("the robot's watchdog stopped the arms", robot, now)
             return
         if kind == "link_lost":
             self._on_link_lost(robot, now)
             return
-        if kind == "error" and ev.data.get("wire") == "BOOT" and self._state in _TRIAL_STATES:
+        if kind == "error" and ev.data.get("wire") == "BOOT" and self._is_in_flight():
             self._abort("the robot rebooted during the trial", robot, now)
             return
         if t is None or ev.trial_id is not None:
@@ -605,7 +619,7 @@ class TeleopLoop:
                 t.transitions[i] = replace(tr, t_robot_ms=t_robot_ms)
 
     def _on_link_lost(self, robot: Robot | None, now: float) -> None:
-        if self._state in _TRIAL_STATES and self._trial and self._trial.outcome is None:
+        if self._is_in_flight():
             self._abort("the robot link was lost during the trial", robot, now)
         self._message = "The robot link is lost; reconnect it (device bar)."
 
@@ -653,9 +667,8 @@ class TeleopLoop:
         elif (
             ev.kind == "device_removed"
             and ev.data.get("was_active")
-            and self._state in _TRIAL_STATES
-            and self._trial
-            and self._trial.outcome is None
+            and hasattr(self._active, "devices")  # the pad is what steers (not the keyboard)
+            and self._is_in_flight()
         ):
             self._stop_motion_safe()
             self._abort(f"the joystick was unplugged ({ev.data.get('name', '')})", robot, now)

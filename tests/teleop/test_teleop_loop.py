@@ -331,3 +331,20 @@ def test_bad_requests_are_refused_in_words(rt_robot):
     with pytest.raises(ValueError, match="strike_trigger"):
         TeleopSettings(strike_trigger="sometimes")
     loop.stop()
+
+
+def test_a_stop_during_the_review_keeps_the_sensor_outcome(rt_sim, rt_robot, writer, wait_until):
+    volunteer = ScriptedVolunteer([HIT], rt_robot.identity.limits)
+    loop = _loop(rt_robot, volunteer.input, review_ms=60_000.0)
+    volunteer.bind(loop).input.start()
+    loop.start()
+    try:
+        loop.start_session(writer, quota=2)
+        wait_until(lambda: loop.snapshot().pending_outcome is not None, 5.0)
+        sensor = loop.snapshot().pending_outcome
+        rt_sim.press_estop_button()
+        (record,) = loop.run_trials(1, timeout_s=3)
+        assert (record.outcome, record.outcome_source) == (sensor, "sensor")
+        wait_until(lambda: loop.snapshot().is_stop_latched, 2.0)
+    finally:
+        loop.stop()
