@@ -106,6 +106,7 @@ class LearnTab(QWidget):
         self._baseline_message = ""
         self._build()
         self.timer = QTimer(self)
+        self.timer.setTimerType(Qt.TimerType.PreciseTimer)  # coarse timers slip 5 %
         self.timer.setInterval(int(1000 / REDRAW_HZ))
         self.timer.timeout.connect(self._on_tick)
         self.timer.start()

@@ -31,6 +31,8 @@ from robota_gui.robot.interface import RobotError, RobotEvent
 CONTROLLER_NAME = "Robot learns"
 #: GIL switch interval during a fast run (seconds).
 FAST_SWITCH_INTERVAL_S = 0.0005
+#: Telemetry rate of the fast mode's private simulator (the heartbeat keeps the link alive).
+FAST_TELEMETRY_HZ = 10
 
 
 @dataclass(frozen=True)
@@ -123,7 +125,8 @@ class LearnWorker(QThread):
                         realtime=False,
                         wear_per_launch=req.sim_wear_per_launch,
                     )
-                    own_robot = SerialRobot(sim.url)
+                    # Nothing here shows telemetry: a low rate leaves the GIL to the window.
+                    own_robot = SerialRobot(sim.url, telemetry_hz=FAST_TELEMETRY_HZ)
                     own_robot.connect()
                     robot = own_robot
                     unsubscribe = robot.subscribe(self._on_robot_event)
