@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -19,6 +20,8 @@ from robota_gui.learning.run_loop import TrialEvent
 #: linear density relative to the current peak, or its log10 over six decades.
 LINEAR_LEVELS = (0.0, 1.0)
 LOG_LEVELS = (-6.0, 0.0)
+#: Frames are not made faster than the window redraws (30 per second).
+MIN_FRAME_INTERVAL_S = 1.0 / 30.0
 
 
 def relative_density(values: np.ndarray, log_scale: bool) -> np.ndarray:
@@ -131,11 +134,17 @@ class DensityWorker:
         self._publish(self.md, grid, None)
         scrub_md: MultiDonut | None = None
         scrub_grid: DensityGrid | None = None
+        last_publish_s = 0.0
         while True:
             with self._cond:
                 self._cond.wait_for(
                     lambda: self._is_stopped or bool(self._pending) or self._scrub_dirty
                 )
+                # No more frames than the window draws: trials arriving meanwhile are told
+                # in one batch (and the GIL stays free for the GUI thread).
+                rest_s = last_publish_s + MIN_FRAME_INTERVAL_S - time.monotonic()
+                if rest_s > 0 and not self._scrub_dirty:
+                    self._cond.wait_for(lambda: self._is_stopped or self._scrub_dirty, rest_s)
                 if self._is_stopped:
                     return
                 new, self._pending = self._pending, []
@@ -159,6 +168,7 @@ class DensityWorker:
             except Exception as exc:  # reported by the tab; the run itself is unaffected
                 self.error = f"{type(exc).__name__}: {exc}"
             finally:
+                last_publish_s = time.monotonic()
                 with self._cond:
                     self._is_busy = False
                     self._cond.notify_all()
