@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
-    from robota_gui.app import build_services
+    from robota_gui.app import build_services, freeze_startup_objects
     from robota_gui.config import Config, RobotConfig, SessionsConfig
     from robota_gui.gui.main_window import MainWindow
     from robota_gui.gui.session_dialogs import NewSessionRequest
@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     pad = VirtualJoystick.attach(6, 12, name="Bench pad", run_in_sdl=js.call_in_sdl_thread)
     pump_until(lambda: js.profile is not None and services.teleop.active_input is js)
     js.set_profile(replace(js.profile, speed_axis=2), save=False)
+    freeze_startup_objects()  # as run_gui does
     window.human_tab.start_new_session(
         NewSessionRequest("B01", "bench", True, args.trials, "", "direct", "auto", 0.0)
     )
@@ -185,6 +186,11 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"GUI event loop: longest stall {max(gaps):.1f} ms (2 ms probe timer, "
         f"p99 gap {_pct(gaps, 0.99):.1f} ms, n={len(gaps)})  target ≤ 50 ms"
+    )
+    worst = sorted(range(len(gaps)), key=gaps.__getitem__)[-3:]
+    print(
+        "  the three longest, at (s into the run): "
+        + ", ".join(f"{gaps[i]:.0f} ms @ {ticks[i] - t0:.1f} s" for i in reversed(worst))
     )
     print(
         f"control loop: min {min(rates):.1f} Hz, mean {statistics.fmean(rates):.1f} Hz over "

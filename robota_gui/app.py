@@ -107,6 +107,16 @@ def build_services(
     )
 
 
+def freeze_startup_objects() -> None:
+    """Move everything built at start-up out of the garbage collector's view. A full collection
+    over the Qt/pyqtgraph/numpy start-up objects takes tens of ms and, holding the GIL, stalls
+    the GUI and the control loop; the objects live as long as the app anyway."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
 def effective_config(args: argparse.Namespace) -> Config:
     config = load_config(getattr(args, "config", None))
     if getattr(args, "port", None):
@@ -140,6 +150,7 @@ def run_gui(args: argparse.Namespace) -> int:
     try:
         window = MainWindow(services)
         window.show()
+        freeze_startup_objects()
         return app.exec()
     finally:
         services.close()

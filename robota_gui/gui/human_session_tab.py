@@ -9,6 +9,7 @@ The teleop loop does the work on its own thread; this tab only sends requests an
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import asdict, replace
 from datetime import UTC, datetime
 
@@ -73,6 +74,8 @@ class HumanSessionTab(QWidget):
         self.settings = settings or SettingsStore(None)
         self.writer: SessionWriter | None = None
         self._is_writer_seen = False  # the loop has reported our writer's session as running
+        self._closing: list[threading.Thread] = []
+        self._thread_problem = ""
         self.last_problem = ""
         self._build()
         self._last_state = ""
@@ -347,31 +350,50 @@ class HumanSessionTab(QWidget):
             )
             if answer != QMessageBox.StandardButton.Yes:
                 return False
-        self.teleop.end_session()
-        self._close_writer()
+        self._close_writer(end_loop_session=True, wait=False)
         return True
 
-    def _close_writer(self, *, keep_open: bool = False) -> None:
+    def _close_writer(
+        self, *, keep_open: bool = False, end_loop_session: bool = False, wait: bool = True
+    ) -> None:
+        """Let go of the session's writer. With `wait=False` the saving (waiting for the last
+        trial, appending the close record, fsync) runs on a thread: the GUI never blocks on it."""
         writer, self.writer = self.writer, None
         self._is_writer_seen = False
-        if writer is None:
+        # Queued now, on this thread, so a session started next is not the one ended.
+        ended = self.teleop.end_session(wait=False) if end_loop_session else None
+
+        def finish() -> None:
+            if ended is not None:
+                ended.wait(5.0)
+            if writer is None:
+                return
+            try:
+                if keep_open:
+                    writer.release()
+                else:
+                    writer.close()
+            except StorageError as exc:
+                self._thread_problem = f"Closing the session failed: {exc}"
+
+        if wait:
+            finish()
+            if self._thread_problem:
+                self._show_problem(self._thread_problem)
+                self._thread_problem = ""
             return
-        try:
-            if keep_open:
-                writer.release()
-            else:
-                writer.close()
-        except StorageError as exc:
-            self._show_problem(f"Closing the session failed: {exc}")
+        thread = threading.Thread(target=finish, name="session-close")
+        self._closing.append(thread)
+        thread.start()
 
     def shutdown(self) -> None:
         """The window is closing: save what is in progress; the session stays open if its quota
         is not met (so it is offered for resume), else it is closed."""
+        for thread in self._closing:
+            thread.join(10.0)
         snap = self.teleop.snapshot()
         done = snap.quota and snap.n_valid >= snap.quota
-        if snap.is_session_active:
-            self.teleop.end_session()
-        self._close_writer(keep_open=not done)
+        self._close_writer(keep_open=not done, end_loop_session=snap.is_session_active)
 
     # ----- labels, discards
 
@@ -480,9 +502,12 @@ class HumanSessionTab(QWidget):
         if self.writer is not None and snap.session_id == self.writer.session_id:
             self._is_writer_seen = True
         if self.writer is not None and self._is_writer_seen and snap.session_id is None:
-            self._close_writer(keep_open=bool(snap.last_error))
+            self._close_writer(keep_open=bool(snap.last_error), wait=False)
             if snap.last_error:
                 self._show_problem(snap.last_error)
+        if self._thread_problem:
+            self._show_problem(self._thread_problem)
+            self._thread_problem = ""
         self.robot_view.set_state(snap.robot_state)
         show_aim = snap.is_session_active and snap.state in ("armed", "launched")
         self.robot_view.set_aim((snap.aim_theta1_deg, snap.aim_theta2_deg) if show_aim else None)

@@ -319,13 +319,16 @@ class TeleopLoop:
             self._arbiter.acquire(TELEOP_OWNER)
         self._requests.put(("start_session", (writer, int(quota), tuple(previous))))
 
-    def end_session(self, timeout_s: float = 5.0) -> None:
-        """End the session: a trial in progress is aborted and saved; waits for saving."""
+    def end_session(self, timeout_s: float = 5.0, *, wait: bool = True) -> threading.Event:
+        """End the session: a trial in progress is aborted and saved. Waits for the saving
+        unless `wait` is False; the returned event is set once it is done."""
         done = threading.Event()
         self._requests.put(("end_session", (done,)))
         if not self.is_running:
             self.step()
-        done.wait(timeout_s)
+        if wait:
+            done.wait(timeout_s)
+        return done
 
     def label(self, outcome: str, reason: str = "") -> None:
         """The operator's Hit/Miss for the trial under review (with a reason when it overrides
@@ -454,6 +457,14 @@ class TeleopLoop:
             writer, quota, previous = args
             if self._state != "idle" or self._writer is not None or self._is_practice:
                 self._finish_session(robot, now, "a new session was started")
+            if self._arbiter is not None:
+                # Again here: an end_session queued before this request released the lease.
+                try:
+                    self._arbiter.acquire(TELEOP_OWNER)
+                except RobotError as exc:
+                    self._message = exc.message
+                    self._last_error = exc.message
+                    return
             self._writer = writer
             self._is_practice = writer is None
             self._quota = quota
