@@ -270,6 +270,14 @@ def cmd_learn(args: argparse.Namespace) -> int:
         except StorageError as exc:
             progress.end()
             return fail(EXIT_SETUP, f"{exc}; the session {session.session_id} stays open")
+        except KeyboardInterrupt:
+            progress.end()
+            print(
+                f"robota-gui learn: interrupted; every finished trial is saved. Continue with: "
+                f"robota-gui learn --resume {session.session_id}",
+                file=sys.stderr,
+            )
+            raise
         progress.end()
         assert last is not None
         events = session.run.events
