@@ -22,7 +22,11 @@ import time
 import numpy as np
 
 from robota_gui.experiments.baselines import repeat_point
-from robota_gui.experiments.learning_session import LearningSession, LearnSettings
+from robota_gui.experiments.learning_session import (
+    ADAPT_TO_WEAR_OPTIONS,
+    LearningSession,
+    LearnSettings,
+)
 from robota_gui.learning.run_loop import Phase
 from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.robot.sim_link import start_embedded_simulator
@@ -41,8 +45,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--init", choices=("random",), default="random")
     parser.add_argument("--wear", type=float, default=None, help="wear per launch (sim default)")
     parser.add_argument("--option", type=_option, action="append", default=[])
+    parser.add_argument(
+        "--adapt", action="store_true", help="start from ADAPT_TO_WEAR_OPTIONS (then --option)"
+    )
     parser.add_argument("--verbose", action="store_true")
     args = parser.parse_args(argv)
+    options = {**(ADAPT_TO_WEAR_OPTIONS if args.adapt else {}), **dict(args.option)}
 
     handle = start_embedded_simulator(seed=1234, realtime=False, wear_per_launch=args.wear)
     robot = SerialRobot(handle.url, timeout_s=0.5)
@@ -63,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
                 oracle="fitness-then-robot",
                 n_trials=args.trials,
                 seed=seed,
-                options=dict(args.option),
+                options=options,
             )
             robot.maintenance()  # every run starts on a freshly serviced robot
             session = LearningSession.start(settings, None, robot)
@@ -100,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     n = len(md_hits)
     print(f"section IV, 1-D, {n} seeds, {args.trials} robot trials each ({elapsed:.1f} s)")
     print(
-        f"  options: {dict(args.option) or 'defaults'}; wear/launch: {args.wear or 'sim default'}"
+        f"  options: {options or 'defaults'}; wear/launch: {args.wear or 'sim default'}"
     )
     print(
         f"  MultiDonut successes in {args.trials}: mean {statistics.mean(md_hits):.2f}, "

@@ -87,6 +87,11 @@ def register(subparsers: Any) -> None:
         help="afterwards, repeat the first robot trial's point as many times on the same "
         "(serviced) robot, in its own session: the Fig 10 comparison",
     )
+    p.add_argument(
+        "--adapt",
+        action="store_true",
+        help="learner options tuned for a wearing robot (beyond the paper; --option overrides)",
+    )
     p.add_argument("--session-id", default=None, metavar="ID", help="id of the new session")
     p.add_argument("--resume", default=None, metavar="ID", help="continue an interrupted run")
     p.add_argument("--operator", default="", help="who runs the experiment")
@@ -191,8 +196,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
     config = load_config(getattr(args, "config", None))
     root = args.sessions if getattr(args, "sessions", None) else config.sessions.root_path
     store = SessionStore(root)
+    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+
     try:
-        options = _parse_options(args.option)
+        options = {**(ADAPT_TO_WEAR_OPTIONS if args.adapt else {}), **_parse_options(args.option)}
         init_kind, init_ids = _parse_init(args.init)
     except ValueError as exc:
         return fail(2, str(exc))

@@ -60,6 +60,18 @@ THETA_SD_DEG = 1.0
 
 META_KEY = "learning"  # key of the learner settings inside SessionMeta.extra
 
+#: Learner options for a robot that wears (section IV), found by benchmarks/bench_learn_robot.py
+#: (`--adapt` there and in `robota-gui learn`). Beyond the paper: outcomes halve in weight every
+#: 2 trials, and a failure near an earlier success digs a deep, wide hole (0.9, 0.15 of the ΔT
+#: range) instead of the paper's small one, so the sampler leaves a strategy the wear has just
+#: broken; successes spread a little wider (0.2 × Σ_all).
+ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
+    "forget_half_life_trials": 2.0,
+    "adaptation_hole_sd": 0.15,
+    "adaptation_hole_height": 0.9,
+    "few_successes_cov_scale": 0.2,
+}
+
 
 class LearningSetupError(ValueError):
     """Settings or initial data that cannot start a run, explained in words."""
@@ -588,6 +600,7 @@ def _identity_dict(identity: Any) -> dict[str, Any]:
 
 
 __all__ = [
+    "ADAPT_TO_WEAR_OPTIONS",
     "DIMS_CHOICES",
     "INIT_CHOICES",
     "LearnSettings",
