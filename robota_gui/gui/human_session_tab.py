@@ -528,8 +528,11 @@ class HumanSessionTab(QWidget):
             self.state_label.setStyleSheet(self._state_style(colour))
             self._last_state = snap.state
         self.message_label.setText(snap.message)
-        if snap.countdown_s is not None and math.isfinite(snap.countdown_s):
-            self.countdown_label.setText(f"{snap.countdown_s:0.1f} s")
+        if snap.state in ("launched", "striking") and snap.since_launch_s is not None:
+            # The clock the volunteer plays against: ΔT is the time from launch to the strike.
+            self.countdown_label.setText(f"+{snap.since_launch_s * 1000:.0f} ms")
+        elif snap.countdown_s is not None and math.isfinite(snap.countdown_s):
+            self.countdown_label.setText(f"saving in {snap.countdown_s:0.1f} s")
         else:
             self.countdown_label.setText("")
         c = speed_colour(snap.speed)

@@ -146,6 +146,7 @@ class TeleopSnapshot:
     last_error: str
     owner: str | None
     transitions: tuple[Transition, ...] = ()
+    since_launch_s: float | None = None  # host time since the launch, during the trial
 
     @property
     def is_session_active(self) -> bool:
@@ -1110,6 +1111,7 @@ class TeleopLoop:
             last_error=self._last_error,
             owner=self._arbiter.owner if self._arbiter is not None else None,
             transitions=tuple(t.transitions) if t is not None else (),
+            since_launch_s=(now - t.t_launch_host_s) if t is not None else None,
         )
 
     def _trials_tuple(self) -> tuple[TrialRecord, ...]:

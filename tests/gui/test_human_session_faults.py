@@ -78,6 +78,8 @@ def test_robot_estop_mid_trial_latches_until_reset(qtbot, window, app_services):
     player.plug()
     writer = window.human_tab.start_new_session(request(quota=3))
     player.launch(0.97)
+    # The trial clock runs for the volunteer while the ball flies.
+    qtbot.waitUntil(lambda: window.human_tab.countdown_label.text().startswith("+"), timeout=500)
     sim.press_estop_button()
     qtbot.waitUntil(lambda: len(player.snap.trials) == 1, timeout=3000)
     row = _rows(services, writer.session_id)[0]
