@@ -17,9 +17,10 @@ from scipy.special import ndtr
 HITTING_THETA1_DEG = 0.0
 HITTING_THETA2_DEG = 21.27
 
-#: Per-launch wear of the paper-like robot (fraction of launch speed lost per launch at
-#: full commanded speed): with it one repeated strategy stops hitting after about four
-#: launches (Fig. 3), while a strategy that shifts its delay keeps hitting for a while.
+#: Per-launch wear of the paper-like robot (fraction of launch speed lost by the first
+#: launch at full commanded speed; later launches add less as wear levels off at
+#: `PhysicsParams.worn_wear`): one repeated strategy stops hitting after about four
+#: launches (Fig. 3), while a strategy that moves its delay can find the worn robot's window.
 DEFAULT_WEAR_PER_LAUNCH = 0.01
 
 #: Wear never exceeds this (a motor that lost half its speed would be repaired first).
@@ -42,9 +43,13 @@ class PhysicsParams:
     apex_height_m: float = 0.25
     # From the launch command until the ball leaves the catapult, on a fresh robot.
     launch_latency_ms: float = 70.0
-    # The worn launching motor also takes up growing slack before it moves, so the ball
-    # leaves later: extra release delay per unit of wear (0.01 wear -> 165 ms).
-    release_delay_ms_per_wear: float = 16500.0
+    # The worn launching motor also takes up slack before it moves, so the ball leaves
+    # later: extra release delay per unit of wear (the worn state 0.03 -> 780 ms).
+    release_delay_ms_per_wear: float = 26000.0
+    # Wear levels off at this worn state: each launch closes part of the remaining gap
+    # (wear_after), so the motor settles into a worn regime within a handful of launches
+    # (about 26 % of the gap per launch at v = 0.91 with the default wear rate).
+    worn_wear: float = 0.03
     # Ball path noise: arrival-time jitter, and a sideways deviation (seen from the
     # shoulder) that grows with flight time: sd = hypot(base, rate * flight_s).
     arrival_jitter_ms: float = 70.0
@@ -83,8 +88,9 @@ class BallFlight:
 class RobotaPhysics:
     """Deterministic for a seed. Not thread-safe: one firmware thread owns it.
 
-    `wear` is the fraction of launch speed the catapult motor has lost; every launch adds
-    `wear_per_launch * v**2` (harder launches wear more) and `maintenance()` resets it.
+    `wear` is the fraction of launch speed the catapult motor has lost; each launch wears it
+    further (`wear_after`: about `wear_per_launch * v**2` at first, harder launches wear more,
+    levelling off at the worn state `params.worn_wear`) and `maintenance()` resets it.
     """
 
     def __init__(
@@ -98,6 +104,8 @@ class RobotaPhysics:
             raise ValueError(f"wear_per_launch must be a number >= 0, not {wear_per_launch}")
         self._rng = np.random.default_rng(seed)
         self.params = params if params is not None else PhysicsParams()
+        if not self.params.worn_wear > 0:
+            raise ValueError(f"worn_wear must be a number > 0, not {self.params.worn_wear}")
         self.wear_per_launch = float(wear_per_launch)
         self.wear = 0.0
         self.n_launches = 0
@@ -105,9 +113,17 @@ class RobotaPhysics:
     # --- catapult and flight -------------------------------------------------------------
 
     def wear_after(self, wear: float, speed: float) -> float:
-        """Wear after one more launch at commanded `speed` (no randomness)."""
+        """Wear after one more launch at commanded `speed` (no randomness).
+
+        The first launches add about `wear_per_launch * v**2` each; then wear levels off
+        towards the worn state `params.worn_wear` (each launch closes the fraction
+        ``1 - exp(-wear_per_launch * v**2 / worn_wear)`` of the remaining gap).
+        """
         v = _clip01(speed)
-        return min(MAX_WEAR, wear + self.wear_per_launch * v * v)
+        worn = min(self.params.worn_wear, MAX_WEAR)
+        if self.wear_per_launch == 0.0 or wear >= worn:
+            return min(wear, MAX_WEAR)
+        return worn - (worn - wear) * math.exp(-self.wear_per_launch * v * v / worn)
 
     def release_ms_at(self, wear: float) -> float:
         """When the ball leaves the catapult after the launch command, at this wear."""

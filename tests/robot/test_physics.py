@@ -15,6 +15,7 @@ from robota_gui.robot.physics import (
     HITTING_THETA1_DEG,
     HITTING_THETA2_DEG,
     BallFlight,
+    PhysicsParams,
     RobotaPhysics,
 )
 
@@ -125,10 +126,13 @@ def test_one_strategy_repeated_stops_hitting_after_about_four_repeats() -> None:
                 hits[i, r, k] = robot.play_trial(v, d, *POSE)
     # The fresh best strategies do start by hitting...
     assert hits[[0, 2, 4], :, 0].mean() > 0.7
-    # ...but those that started as successes no longer hit on repeats 6 and 7...
-    assert hits[:7, :, 5:].mean() <= 0.02
-    # ...and for any starting point a run of five hits is uncommon, of seven never (the
-    # worst-placed delay still makes five in a row about one time in five: docs/simulator.md).
+    # ...but those that started as successes (almost) no longer hit on repeats 6 and 7, and
+    # the fresh best delays not after the 4th repeat; a delay 200 ms after the best rides
+    # the moving window longest (docs/simulator.md)...
+    assert hits[:7, :, 5:].mean() <= 0.04
+    assert hits[:7, :, 6].mean() <= 0.03
+    assert hits[[0, 2, 4, 6], :, 4:].mean() <= 0.02
+    # ...and for any starting point a run of five hits is uncommon, of seven never.
     runs = []
     for seq in hits.reshape(-1, 7):
         run = longest = 0
@@ -137,51 +141,71 @@ def test_one_strategy_repeated_stops_hitting_after_about_four_repeats() -> None:
             longest = max(longest, run)
         runs.append(longest)
     assert max(runs) <= 6
-    assert np.mean(np.array(runs) >= 5) <= 0.1
-    # A starting point that failed at first can succeed later (as in Fig 3).
-    assert hits[7, :, 0].mean() < 0.1 and hits[7, :, 2:5].mean() > 0.5
+    assert np.mean(np.array(runs) >= 5) <= 0.15
+    # A starting point that failed at first can succeed later (as in Fig 3); this one lies in
+    # the worn robot's window, so it keeps hitting once the robot is worn (a deviation).
+    assert hits[7, :, 0].mean() < 0.1 and hits[7, :, 2:].mean() > 0.6
 
 
-def test_adaptive_delay_keeps_hitting_on_the_worn_robot() -> None:
-    """1D adaptation (paper section IV): v fixed, the best dT for the current wear."""
-    n_runs, scores, fixed_scores = 20, [], []
+def miss_then_later(robot: RobotaPhysics, speed: float, delay_ms: float, n: int, step_ms: float):
+    """An adaptive strategy that learns from outcomes only: after a miss, strike later."""
+    outcomes = []
+    for _ in range(n):
+        hit = robot.play_trial(speed, delay_ms, *POSE)
+        outcomes.append(hit)
+        if not hit:
+            delay_ms = min(delay_ms + step_ms, 2000.0)
+    return outcomes
+
+
+def test_an_adaptive_strategy_keeps_hitting_on_the_wearing_robot() -> None:
+    """Section IV: a strategy that moves its delay on failures keeps hitting, repetition not.
+
+    No oracle: the strategy knows nothing of the wear, it only strikes 300 ms later after
+    each miss, starting from the fresh robot's best delay (v = 0.91, the 1-D learner's speed).
+    """
     robot = RobotaPhysics(7)
-    for _ in range(n_runs):
+    d0, _ = best_delay(robot, 0.91, 0.0)
+    adaptive, repeated = [], []
+    for _ in range(60):
         robot.maintenance()
-        for _ in range(3):  # a few launches before the ten scored trials
-            robot.launch(0.92)
-        d_first, _ = best_delay(robot, 0.92, robot.wear)
-        n_hits = 0
-        for _ in range(10):
-            d, _ = best_delay(robot, 0.92, robot.wear)
-            n_hits += robot.play_trial(0.92, d, *POSE)
-        scores.append(n_hits)
+        adaptive.append(sum(miss_then_later(robot, 0.91, d0, 10, 300.0)))
         robot.maintenance()
-        for _ in range(3):
-            robot.launch(0.92)
-        fixed_scores.append(sum(robot.play_trial(0.92, d_first, *POSE) for _ in range(10)))
-    assert np.mean(scores) >= 7.5
-    assert np.mean(np.array(scores) >= 7) >= 0.8
-    assert np.mean(fixed_scores) <= 4.5  # repeating one strategy does much worse
+        repeated.append(sum(robot.play_trial(0.91, d0, *POSE) for _ in range(10)))
+    assert np.mean(adaptive) >= 6.3  # measured 7.0 (benchmark, 400 runs)
+    assert np.mean(np.array(adaptive) >= 7) >= 0.4
+    assert np.mean(repeated) <= 3.0  # repeating the fresh best: about 2.5
 
 
-def test_the_hit_region_moves_to_later_delays_rather_than_vanishing() -> None:
+def test_wear_levels_off_so_the_worn_robot_has_a_fixed_hit_window() -> None:
     robot = RobotaPhysics(8)
-    wear, delays, probs = 0.0, [], []
-    for _ in range(13):
+    wear, delays, probs, wears = 0.0, [], [], []
+    for _ in range(15):
         d, p = best_delay(robot, 0.92, wear)
         delays.append(d)
         probs.append(p)
+        wears.append(wear)
         wear = robot.wear_after(wear, 0.92)
-    # The best delay moves later by 100-200 ms a launch until the robot's 2 s limit...
-    steps = np.diff(delays)[:-1]  # the last step may be cut short by the limit
-    assert np.all((steps >= 100.0) & (steps <= 200.0)), steps
-    assert delays[-1] <= 2000.0
-    # ...while staying about as hittable as on the fresh robot, 13 launches in.
-    assert min(probs) >= 0.75
+    steps = np.diff(delays)
+    # The best delay moves later fast at first (about 200 ms on the first launch)...
+    assert 140.0 <= steps[0] <= 260.0
+    assert np.all(steps >= 0.0)
+    # ...then settles: after 8 launches it moves less than 50 ms a launch, and the worn
+    # robot's window stays inside the robot's 2 s delay range.
+    assert np.all(steps[8:] <= 50.0), steps
+    assert 600.0 <= delays[-1] - delays[0] <= 900.0
+    assert delays[-1] <= 1500.0
+    # Wear approaches the worn state and never passes it.
+    worn = robot.params.worn_wear
+    assert wears[-1] == pytest.approx(worn, rel=0.05) and max(wears) <= worn
+    # The worn robot is about as hittable as the fresh one.
+    assert min(probs) >= 0.8
+    # The first launch adds about wear_per_launch * v^2 (harder launches wear more).
+    assert robot.wear_after(0.0, 1.0) == pytest.approx(DEFAULT_WEAR_PER_LAUNCH, rel=0.2)
+    assert robot.wear_after(0.0, 0.6) < 0.5 * robot.wear_after(0.0, 1.0)
     # A higher speed also compensates: the ball arrives earlier than at the same wear and v 0.9.
-    worn = robot.wear_after(robot.wear_after(0.0, 0.92), 0.92)
-    assert best_delay(robot, 1.0, worn)[0] < best_delay(robot, 0.9, worn)[0]
+    worn2 = robot.wear_after(robot.wear_after(0.0, 0.92), 0.92)
+    assert best_delay(robot, 1.0, worn2)[0] < best_delay(robot, 0.9, worn2)[0]
 
 
 def test_maintenance_resets_wear_and_the_fresh_behaviour_returns() -> None:
@@ -190,10 +214,12 @@ def test_maintenance_resets_wear_and_the_fresh_behaviour_returns() -> None:
     fresh = robot.launch(0.95).arrival_ms
     for _ in range(8):
         robot.launch(0.95)
-    assert robot.wear == pytest.approx(9 * DEFAULT_WEAR_PER_LAUNCH * 0.95**2)
+    worn_state = robot.params.worn_wear
+    rate = DEFAULT_WEAR_PER_LAUNCH * 0.95**2 / worn_state
+    assert robot.wear == pytest.approx(worn_state * (1.0 - math.exp(-9 * rate)))
     worn = robot.launch(0.95)
-    assert worn.arrival_ms > fresh + 1000.0
-    assert worn.effective_speed < 0.95 * 0.95
+    assert worn.arrival_ms > fresh + 600.0
+    assert worn.effective_speed < 0.95 * 0.99
     robot.maintenance()
     assert robot.wear == 0.0
     assert abs(robot.launch(0.95).arrival_ms - fresh) < 100.0
@@ -207,13 +233,20 @@ def test_a_robot_without_wear_never_wears() -> None:
     assert robot.n_launches == 200
 
 
+def test_a_faster_wear_rate_still_levels_off_at_the_worn_state() -> None:
+    robot = RobotaPhysics(10, wear_per_launch=0.5)
+    for _ in range(20):
+        robot.launch(1.0)
+    assert 0.0 < robot.wear <= robot.params.worn_wear
+
+
 @pytest.mark.parametrize(
     ("speed", "delay_ms", "theta", "wear"),
     [
         (0.92, 300.0, POSE, 0.0),  # near the best
         (0.95, 560.0, POSE, 0.0),  # the late edge of the window
         (0.80, 400.0, POSE, 0.0),  # slow ball near the reach limit
-        (0.92, 900.0, POSE, 0.04),  # worn robot, later delay
+        (0.92, 900.0, POSE, 0.02),  # worn robot, later delay
         (0.95, 260.0, (0.0, 20.5), 0.0),  # slightly off the pose
     ],
 )
@@ -270,3 +303,5 @@ def test_bad_wear_rate_is_refused_in_words() -> None:
         RobotaPhysics(0, wear_per_launch=-0.1)
     with pytest.raises(ValueError, match="wear_per_launch"):
         RobotaPhysics(0, wear_per_launch=float("nan"))
+    with pytest.raises(ValueError, match="worn_wear"):
+        RobotaPhysics(0, params=PhysicsParams(worn_wear=0.0))
