@@ -103,6 +103,18 @@ class MultiDonutOptions:
     #: Option beyond the paper: outcomes lose weight with age (hole heights and success weights
     #: halve every this many trials). None = off (paper).
     forget_half_life_trials: float | None = None
+    #: Options beyond the paper for a robot that wears (section IV; docs/learning.md), all off
+    #: by default. Successes alone lose weight with age (their weights halve every this many
+    #: trials; holes keep their height). None = off.
+    success_half_life_trials: float | None = None
+    #: A failure within ``adaptation_hole_sd`` of an earlier success (the robot changed: that
+    #: success is stale) multiplies the weight of those successes by this factor. 1.0 = off.
+    adaptation_retract: float = 1.0
+    #: A success inside an earlier ordinary hole (within ``success_fills_holes_sd`` of its
+    #: SDs) multiplies that hole's height by this factor: the robot contradicts a failure the
+    #: model judged. 1.0 = off.
+    success_fills_holes: float = 1.0
+    success_fills_holes_sd: float = 1.0
     #: Rejection sampling budget per ask before switching to the exact fallback.
     rejection_max_proposals: int = 4096
     #: In 1-D and 2-D, below this smoothed acceptance rate (over 100 proposals per sample)
@@ -145,6 +157,14 @@ class MultiDonutOptions:
             raise ValueError("n_successes_to_fit must be >= 1")
         if self.forget_half_life_trials is not None and not self.forget_half_life_trials > 0:
             raise ValueError("forget_half_life_trials must be > 0 or None")
+        if self.success_half_life_trials is not None and not self.success_half_life_trials > 0:
+            raise ValueError("success_half_life_trials must be > 0 or None")
+        if not 0.0 < self.adaptation_retract <= 1.0:
+            raise ValueError("adaptation_retract must be in (0, 1]")
+        if not 0.0 <= self.success_fills_holes <= 1.0:
+            raise ValueError("success_fills_holes must be in [0, 1]")
+        if not self.success_fills_holes_sd > 0:
+            raise ValueError("success_fills_holes_sd must be > 0")
 
 
 class _Rows:
@@ -349,19 +369,30 @@ class MultiDonut:
         success = bool(success)
         u = (xa - self._lo) / self._width
         index = self.n_trials
+        o = self.options
+        retracted = False
         if success:
-            f = 1.0 if self._fitness is None else float(self._fitness.fitness(xa)[0])
-            self._told.weight.append(max(f, self.options.min_weight))
+            f = 1.0
+            if self._fitness is not None:
+                f = float(self._fitness.fitness(xa)[0])
+            self._told.weight.append(max(f, o.min_weight))
             self._success_idx.append(index)
+            if o.success_fills_holes < 1.0:
+                self._fill_holes(u)
         else:
             self._told.weight.append(0.0)
-            self._add_hole(xa, u, index)
+            retracted = self._add_hole(xa, u, index)
         self._told.u.append(u)
         self._told.x.append(xa)
         self._told.success.append(success)
         # In the FITTED stage the positive part depends on the successes only (forgetting
         # scales all their weights alike), so a failure leaves it, and cached grids, alone.
-        if success or self.stage is not Stage.FITTED:
+        if (
+            success
+            or retracted
+            or self.stage is not Stage.FITTED
+            or o.success_half_life_trials is not None
+        ):
             self._positive_version += 1
         if self.options.forget_half_life_trials is not None:
             self._hole_epoch += 1  # every height decays by one more trial
@@ -437,13 +468,22 @@ class MultiDonut:
         return md
 
     # ------------------------------------------------------------------ internals
-    def _add_hole(self, x: NDArray[np.float64], u: NDArray[np.float64], index: int) -> None:
+    def _add_hole(self, x: NDArray[np.float64], u: NDArray[np.float64], index: int) -> bool:
+        """Adds the hole of a failure; True if it retracted earlier successes' weights."""
         o = self.options
         fg = self._fitness
         near_success = False
+        retracted = False
         if self._success_idx:
             su = self._told.u.view[self._success_idx]
-            near_success = bool(np.min(np.linalg.norm(su - u, axis=1)) <= o.adaptation_hole_sd)
+            near = np.linalg.norm(su - u, axis=1) <= o.adaptation_hole_sd
+            near_success = bool(near.any())
+            if near_success and o.adaptation_retract < 1.0:
+                for i in np.asarray(self._success_idx)[near]:
+                    self._told.weight[i] = max(
+                        self._told.weight[i] * o.adaptation_retract, o.min_weight * 1e-6
+                    )
+                retracted = True
         if (fg is not None and bool(fg.is_success(x)[0])) or near_success:
             h, s, adapt = o.adaptation_hole_height, o.adaptation_hole_sd, True
         elif fg is None:
@@ -459,6 +499,20 @@ class MultiDonut:
         self._hole_h0.append(h)
         self._hole_trial.append(index)
         self._hole_adapt.append(adapt)
+        return retracted
+
+    def _fill_holes(self, u: NDArray[np.float64]) -> None:
+        """Shrink the ordinary holes whose reach covers a new success (option)."""
+        o = self.options
+        if not self._hole_h0:
+            return
+        c, sd = self._hole_c.view, self._hole_sd.view
+        z = np.sqrt(np.sum(((u - c) / sd) ** 2, axis=1))
+        hit = (z <= o.success_fills_holes_sd) & ~np.asarray(self._hole_adapt, dtype=bool)
+        if hit.any():
+            for k in np.flatnonzero(hit):
+                self._hole_h0[k] *= o.success_fills_holes
+            self._hole_epoch += 1  # heights changed: grids re-evaluate every hole
 
     def _decay(self, trial_indices: NDArray[np.int64]) -> NDArray[np.float64]:
         hl = self.options.forget_half_life_trials
@@ -499,6 +553,9 @@ class MultiDonut:
         idx = np.asarray(self._success_idx)
         means = u_all[idx]
         weights = np.asarray(self._told.weight)[idx] * self._decay(idx)
+        if o.success_half_life_trials is not None:
+            age = (self.n_trials - 1) - idx
+            weights = weights * np.maximum(np.exp2(-age / o.success_half_life_trials), 1e-280)
         if stage is Stage.FEW_SUCCESSES:
             cov = o.few_successes_cov_scale * _cov(u_all, None, d)
         else:

@@ -44,12 +44,12 @@ class PhysicsParams:
     # From the launch command until the ball leaves the catapult, on a fresh robot.
     launch_latency_ms: float = 70.0
     # The worn launching motor also takes up slack before it moves, so the ball leaves
-    # later: extra release delay per unit of wear (the worn state 0.03 -> 780 ms).
-    release_delay_ms_per_wear: float = 26000.0
+    # later: extra release delay per unit of wear (the worn state 0.025 -> 800 ms).
+    release_delay_ms_per_wear: float = 32000.0
     # Wear levels off at this worn state: each launch closes part of the remaining gap
     # (wear_after), so the motor settles into a worn regime within a handful of launches
-    # (about 26 % of the gap per launch at v = 0.91 with the default wear rate).
-    worn_wear: float = 0.03
+    # (about 28 % of the gap per launch at v = 0.91 with the default wear rate).
+    worn_wear: float = 0.025
     # Ball path noise: arrival-time jitter, and a sideways deviation (seen from the
     # shoulder) that grows with flight time: sd = hypot(base, rate * flight_s).
     arrival_jitter_ms: float = 70.0
