@@ -28,6 +28,7 @@ from PySide6.QtWidgets import (
 )
 
 from robota_gui.experiments.learning_session import (
+    ADAPT_TO_WEAR_OPTIONS,
     LearningSetupError,
     LearnSettings,
     ParameterSpace,
@@ -138,6 +139,11 @@ class LearnTab(QWidget):
         self.seed = GuardedSpinBox()
         self.seed.setRange(0, 2**31 - 1)
         self.fast = QCheckBox("fast mode (private simulator, instant)")
+        self.adapt = QCheckBox("adapt to wear (options beyond the paper)")
+        self.adapt.setToolTip(
+            "Forgetting and deeper holes where a success stopped working: "
+            + ", ".join(f"{k}={v}" for k, v in ADAPT_TO_WEAR_OPTIONS.items())
+        )
         self.log_scale = QCheckBox("log-scale density")
         self.log_scale.toggled.connect(self._on_log_scale)
 
@@ -161,6 +167,7 @@ class LearnTab(QWidget):
         form.addRow("Stop after", stop_row)
         form.addRow("Seed", self.seed)
         form.addRow(self.fast)
+        form.addRow(self.adapt)
         form.addRow(self.log_scale)
         settings_box = QGroupBox("Settings")
         settings_box.setLayout(form)
@@ -294,6 +301,7 @@ class LearnTab(QWidget):
             n_trials=n_trials,
             n_successes=n_successes,
             seed=self.seed.value(),
+            options=dict(ADAPT_TO_WEAR_OPTIONS) if self.adapt.isChecked() else {},
         )
 
     def set_fields(self, settings: LearnSettings, fast: bool | None = None) -> None:
@@ -309,6 +317,7 @@ class LearnTab(QWidget):
         self.n_trials.setValue(settings.n_trials or 0)
         self.n_successes.setValue(settings.n_successes or 0)
         self.seed.setValue(settings.seed)
+        self.adapt.setChecked(dict(settings.options) == ADAPT_TO_WEAR_OPTIONS)
         if fast is not None:
             self.fast.setChecked(fast)
 
@@ -497,6 +506,7 @@ class LearnTab(QWidget):
             self.n_successes,
             self.seed,
             self.fast,
+            self.adapt,
         ):
             field.setEnabled(not busy)
 

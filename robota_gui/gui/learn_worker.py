@@ -215,7 +215,8 @@ class LearnWorker(QThread):
                 self._events.extend(new)
                 self._snapshot = snap
                 if snap.status is RunStatus.FAULT:
-                    self._message = f"Robot fault, run paused: {snap.message}"
+                    fault = f"Robot fault, run paused: {snap.message}"
+                    self._message = f"{self._alert} ({snap.message})" if self._alert else fault
                 elif snap.status is RunStatus.PAUSED:
                     # A robot alert (emergency stop, link lost) stays up while paused.
                     self._message = self._alert or self._message or "Paused"

@@ -222,13 +222,12 @@ def test_emergency_stop_pauses_the_run_with_a_message(qtbot, tab, services):
     assert tab.start(settings, fast=False)
     qtbot.waitUntil(lambda: len(tab.events) >= 8, timeout=20000)
     robot.emergency_stop()
+    # Wait for the robot's estop event itself (an aborted trial may pause the run first).
     qtbot.waitUntil(
-        lambda: (
-            tab.worker.control.is_paused
-            and ("Emergency stop" in tab.message.text() or "Robot fault" in tab.message.text())
-        ),
+        lambda: tab.worker.control.is_paused and "Emergency stop" in tab.worker.message,
         timeout=20000,
     )
+    qtbot.waitUntil(lambda: "Emergency stop" in tab.message.text(), timeout=5000)
     qtbot.waitUntil(
         lambda: tab.snapshot.status in (RunStatus.PAUSED, RunStatus.FAULT), timeout=20000
     )
