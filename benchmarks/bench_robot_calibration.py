@@ -72,7 +72,7 @@ def repeated_strategy(seed: int, n_runs: int) -> tuple[float, float, float, int]
 
 
 def oracle_adaptive(seed: int, speed: float, n_warmup: int, n_trials: int, n_runs: int):
-    """Best dT for the current wear (from the ground truth), v fixed: hits in n_trials."""
+    """Upper bound: the best dT for the current wear (from the ground truth), v fixed."""
     scores = []
     robot = RobotaPhysics(seed)
     for _ in range(n_runs):
@@ -85,6 +85,43 @@ def oracle_adaptive(seed: int, speed: float, n_warmup: int, n_trials: int, n_run
             n_hits += robot.play_trial(speed, d, *POSE)
         scores.append(n_hits)
     return float(np.mean(scores)), int(np.min(scores)), float(np.mean(np.array(scores) >= 7))
+
+
+def outcome_adaptive(seed: int, speed: float, step_ms: float, n_trials: int, n_runs: int):
+    """Realistic: from the fresh best dT, strike `step_ms` later after each miss (no wear
+    knowledge); against repeating the fresh best. Mean hits, P(>= 7), repetition's mean."""
+    robot = RobotaPhysics(seed)
+    d0, _ = best_delay_ms(robot, speed, 0.0)
+    scores, repeated = [], []
+    for _ in range(n_runs):
+        robot.maintenance()
+        d, n_hits = d0, 0
+        for _ in range(n_trials):
+            hit = robot.play_trial(speed, d, *POSE)
+            n_hits += hit
+            if not hit:
+                d = min(d + step_ms, 2000.0)
+        scores.append(n_hits)
+        robot.maintenance()
+        repeated.append(sum(robot.play_trial(speed, d0, *POSE) for _ in range(n_trials)))
+    return (
+        float(np.mean(scores)),
+        float(np.mean(np.array(scores) >= 7)),
+        float(np.mean(repeated)),
+    )
+
+
+def wear_track(speed: float, n: int) -> tuple[list[float], list[float], list[float]]:
+    """Wear, best dT and its P(hit) before each of n launches at one speed."""
+    robot = RobotaPhysics(0)
+    wear, wears, delays, probs = 0.0, [], [], []
+    for _ in range(n):
+        d, p = best_delay_ms(robot, speed, wear)
+        wears.append(wear)
+        delays.append(d)
+        probs.append(p)
+        wear = robot.wear_after(wear, speed)
+    return wears, delays, probs
 
 
 def main() -> None:
@@ -131,21 +168,37 @@ def main() -> None:
     rows.append(
         ("  runs of >= 5 hits (all starts)", "none", f"{frac5:.3f} of runs; longest {longest}")
     )
-    for sp in (0.9, 0.92, 0.95):
-        mean, lo, frac = oracle_adaptive(5, sp, 3, 10, 40)
+    for step in (200.0, 300.0):
+        mean, frac, rep = outcome_adaptive(5, 0.91, step, 10, 400)
         rows.append(
             (
-                f"adaptive (oracle dT, v {sp}), 10 trials after 3 launches",
+                f"adaptive (after a miss +{step:.0f} ms, v 0.91), 10 from fresh",
                 ">= 7 of 10 (paper 5-8)",
-                f"mean {mean:.1f}, min {lo}, P(>=7) {frac:.2f}",
+                f"mean {mean:.2f}, P(>=7) {frac:.2f}; repeating the fresh best {rep:.2f}",
             )
         )
-    mean, lo, frac = oracle_adaptive(5, 0.92, 0, 15, 40)
+    mean, lo, frac = oracle_adaptive(5, 0.91, 0, 10, 100)
     rows.append(
         (
-            "adaptive (oracle dT, v 0.92), 15 trials from fresh",
-            "keeps hitting",
-            f"mean {mean:.1f} of 15, min {lo}",
+            "  upper bound: oracle dT for the wear, 10 from fresh",
+            "-",
+            f"mean {mean:.2f}, min {lo}, P(>=7) {frac:.2f}",
+        )
+    )
+    wears, delays, probs = wear_track(0.92, 15)
+    steps = np.diff(delays)
+    rows.append(
+        (
+            "wear levels off (v 0.92): best dT steps, ms",
+            "worn regime in a handful",
+            " ".join(f"{x:.0f}" for x in steps[:10]) + f" ... {steps[-1]:.0f}",
+        )
+    )
+    rows.append(
+        (
+            "  wear before launches 1, 5, 15; best P min",
+            "-",
+            f"{wears[0]:.4f}, {wears[4]:.4f}, {wears[-1]:.4f}; {min(probs):.3f}",
         )
     )
     robot = RobotaPhysics(6)

@@ -259,3 +259,79 @@ def test_works_without_a_fitness_model():
     md.tell([0.2, 0.2], True)
     assert md.holes[0].height == md.options.plain_hole_height
     assert np.all((md.ask() >= 0) & (md.ask() <= 1))
+
+
+# --- options for a wearing robot (section IV; off by default) ------------------------------
+
+
+def test_success_half_life_makes_the_newest_success_dominate_and_keeps_holes():
+    fg = table1_fitness(1)
+    opts = MultiDonutOptions(success_half_life_trials=1.0)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0, options=opts)
+    plain = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0)
+    for m in (md, plain):
+        m.tell([1500.0], False)
+        m.tell([298.0], True)  # fitness 1
+        m.tell([400.0], True)  # lower fitness, but newer
+    w, w_plain = md.positive.weights, plain.positive.weights
+    f = fg.fitness(np.array([[298.0], [400.0]]))
+    # Each success weighs fitness x 2^(-age): the older one halves once.
+    assert w[1] / w[0] == pytest.approx(f[1] / (0.5 * f[0]), rel=1e-9)
+    assert w_plain[1] / w_plain[0] == pytest.approx(f[1] / f[0], rel=1e-9)
+    # Holes keep their height (unlike forget_half_life_trials).
+    assert md.holes[0].height == plain.holes[0].height
+
+
+def test_adaptation_retract_drops_a_success_the_robot_no_longer_confirms():
+    fg = table1_fitness(1)
+    opts = MultiDonutOptions(adaptation_retract=0.01)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0, options=opts)
+    md.tell([250.0], True)
+    md.tell([500.0], True)
+    before = md.positive.weights.copy()
+    md.tell([251.0], False)  # the same strategy fails now: the robot changed
+    after = md.positive.weights
+    assert md.holes[-1].is_adaptation
+    assert (after[0] / after[1]) == pytest.approx(0.01 * before[0] / before[1], rel=1e-9)
+    # The density follows: the stale success's neighbourhood lost most of its mass.
+    assert md.log_density(np.array([[240.0]]))[0] < md.log_density(np.array([[510.0]]))[0]
+    # A failure far from every success retracts nothing.
+    w = md.positive.weights.copy()
+    md.tell([1800.0], False)
+    assert np.allclose(md.positive.weights, w)
+
+
+def test_success_fills_holes_shrinks_ordinary_holes_it_lands_in_and_grids_follow():
+    from robota_gui.learning import DensityGrid
+
+    fg = table1_fitness(1)
+    opts = MultiDonutOptions(success_fills_holes=0.0, success_fills_holes_sd=2.0)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0, options=opts)
+    md.tell([1000.0], False)  # outside the Fitness Gaussian: a deep, wide hole
+    md.tell([300.0], True)
+    md.tell([310.0], False)  # adaptation hole: never filled
+    grid = DensityGrid(md, (0.0, 2000.0), shape=64)
+    far, adapt = md.holes[0], md.holes[1]
+    assert far.height > 0.8 and adapt.is_adaptation
+    md.tell([1100.0], True)  # the robot hits where the model expected failure
+    assert md.holes[0].height == 0.0
+    assert md.holes[1].height == adapt.height
+    assert grid.update()
+    assert np.allclose(grid.values, md.log_density(grid.x_centres.reshape(-1, 1)))
+    # Replay (the scrubber) reproduces the filled state exactly.
+    again = md.at_trial(md.n_trials)
+    assert [h.height for h in again.holes] == [h.height for h in md.holes]
+
+
+def test_wear_options_are_off_by_default_and_checked():
+    o = MultiDonutOptions()
+    assert o.success_half_life_trials is None
+    assert o.adaptation_retract == 1.0 and o.success_fills_holes == 1.0
+    for bad in (
+        {"success_half_life_trials": 0.0},
+        {"adaptation_retract": 0.0},
+        {"success_fills_holes": 1.5},
+        {"success_fills_holes_sd": -1.0},
+    ):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            MultiDonutOptions(**bad)

@@ -177,6 +177,63 @@ def test_an_adaptive_strategy_keeps_hitting_on_the_wearing_robot() -> None:
     assert np.mean(repeated) <= 3.0  # repeating the fresh best: about 2.5
 
 
+#: The MultiDonut options for the section IV runs on the wearing robot (docs/learning.md).
+SECTION_IV_OPTIONS = {
+    "success_half_life_trials": 0.5,
+    "adaptation_retract": 0.01,
+    "few_successes_cov_scale": 0.2,
+    "adaptation_hole_sd": 0.1,
+    "adaptation_hole_height": 0.97,
+    "success_fills_holes": 0.0,
+    "success_fills_holes_sd": 3.0,
+}
+
+
+def section_iv(seed: int, options: dict) -> tuple[int, int]:
+    """Section IV on bare physics: 1-D MultiDonut trained on the Fitness Gaussian until a
+    success, then 10 robot trials; and repeating that first success on a serviced robot."""
+    from robota_gui.learning import MultiDonut, MultiDonutOptions, table1_fitness
+    from robota_gui.learning.run_loop import (
+        Execution,
+        InitialPoint,
+        LearningRun,
+        OutcomeSource,
+        Phase,
+        RunSettings,
+    )
+
+    robot = RobotaPhysics(seed + 1000)
+    rng = np.random.default_rng([seed, 5])
+    init = [InitialPoint(x=(float(rng.random() * 2000.0),)) for _ in range(5)]
+    md = MultiDonut(
+        [(0.0, 2000.0)], table1_fitness(1), seed=seed, options=MultiDonutOptions(**options)
+    )
+    run = LearningRun(
+        md,
+        RunSettings(source=OutcomeSource.FITNESS_THEN_ROBOT, n_trials=10),
+        execute=lambda x: Execution(robot.play_trial(0.91, float(x[0]), *POSE)),
+        init=init,
+    )
+    run.run()
+    robot_trials = [e for e in run.events if e.phase is Phase.ROBOT]
+    robot.maintenance()
+    first = robot_trials[0].x[0]
+    repeated = sum(robot.play_trial(0.91, first, *POSE) for _ in range(10))
+    return sum(bool(e.success) for e in robot_trials), repeated
+
+
+def test_the_multidonut_adapts_to_the_wearing_robot_with_its_wear_options() -> None:
+    """Section IV: with the wear options the learner follows the worn robot's window; with
+    the paper's defaults it does about as badly as repeating its first success."""
+    seeds = range(40)
+    tuned = np.array([section_iv(s, SECTION_IV_OPTIONS) for s in seeds])
+    plain = np.array([section_iv(s, {})[0] for s in seeds])
+    assert tuned[:, 0].mean() >= 5.0  # measured 5.9 over 300 seeds (docs/simulator.md)
+    assert tuned[:, 1].mean() <= 3.0  # repetition: 1.9
+    assert tuned[:, 0].mean() >= tuned[:, 1].mean() + 2.5
+    assert plain.mean() <= 3.0  # the defaults: 2.0
+
+
 def test_wear_levels_off_so_the_worn_robot_has_a_fixed_hit_window() -> None:
     robot = RobotaPhysics(8)
     wear, delays, probs, wears = 0.0, [], [], []
