@@ -69,8 +69,8 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
             window.resize(1440, 920)
             window.show()
 
-            def shot(stem: str, widget=None) -> None:
-                _settle(app)
+            def shot(stem: str, widget=None, settle_s: float = 0.08) -> None:
+                _settle(app, settle_s)
                 window.refresh()
                 path = out_dir / f"{stem}.png"
                 (widget or window).grab().save(str(path))
@@ -105,9 +105,14 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
 
             _wait(app, flying)
             shot("03-ball-in-flight")
-            _wait(app, lambda: teleop.snapshot().state == "striking")
-            _settle(app, 0.15)
-            shot("04-striking")
+
+            def swinging() -> bool:
+                snap = teleop.snapshot()
+                st = snap.robot_state
+                return snap.state == "striking" and st is not None and st.theta2_deg > -20
+
+            _wait(app, swinging)
+            shot("04-striking", settle_s=0.0)
             _wait(app, lambda: len(teleop.snapshot().trials) >= 12, 40.0)
             _wait(app, lambda: teleop.snapshot().state == "reset")
             shot("05-trials-and-scatter")
