@@ -251,8 +251,10 @@ class LearnTab(QWidget):
         side_widget.setWidgetResizable(True)
         side_widget.setFrameShape(QFrame.Shape.NoFrame)
         side_widget.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
-        side_widget.setMinimumWidth(340)
-        side_widget.setMaximumWidth(400)
+        # Wide enough for the panel and a vertical scroll bar, so nothing is cut on the right.
+        bar_px = side_widget.verticalScrollBar().sizeHint().width()
+        side_widget.setMinimumWidth(side_inner.minimumSizeHint().width() + bar_px + 4)
+        side_widget.setMaximumWidth(max(420, side_widget.minimumWidth()))
 
         self.view = DensityView()
         self.scrubber = QSlider(Qt.Orientation.Horizontal)
