@@ -4,12 +4,12 @@ success 10 times. Prints the successes in the 10 robot trials over many seeds.
 
     python benchmarks/bench_learn_robot.py [--seeds 100] [--wear 0.01] [--option name=value]
 
-Why the paper's 5-8 of 10 is not reached on the default simulator: its hit window moves about
-140 ms later per launch without levelling off (docs/simulator.md, calibrated so a repeated
-strategy dies after about four launches, Fig 3), while the MultiDonut samples symmetrically
-around successes weighted by the Fitness Gaussian (Table I, mean 298 ms) and digs wide holes at
-failures outside its success region, i.e. where the window is going. Compare `--wear 0.005`
-(70 ms per launch) and the options printed in the closing report.
+Why the paper's 5-8 of 10 is hard to reach on the simulator: its hit window moves about
+800 ms later within a handful of launches before it settles (docs/simulator.md, calibrated so a
+repeated strategy dies by about the fifth launch, Fig 3), while the paper's MultiDonut samples
+symmetrically around successes weighted by the Fitness Gaussian (Table I, mean 298 ms) and digs
+wide holes at failures outside its success region, i.e. where the window is going. `--adapt`
+uses the learner options for a wearing robot (ADAPT_TO_WEAR_OPTIONS, docs/learning.md).
 """
 
 from __future__ import annotations
@@ -107,9 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     n = len(md_hits)
     print(f"section IV, 1-D, {n} seeds, {args.trials} robot trials each ({elapsed:.1f} s)")
-    print(
-        f"  options: {options or 'defaults'}; wear/launch: {args.wear or 'sim default'}"
-    )
+    print(f"  options: {options or 'defaults'}; wear/launch: {args.wear or 'sim default'}")
     print(
         f"  MultiDonut successes in {args.trials}: mean {statistics.mean(md_hits):.2f}, "
         f"median {statistics.median(md_hits)}, sd {statistics.pstdev(md_hits):.2f}, "

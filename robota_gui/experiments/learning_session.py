@@ -60,16 +60,19 @@ THETA_SD_DEG = 1.0
 
 META_KEY = "learning"  # key of the learner settings inside SessionMeta.extra
 
-#: Learner options for a robot that wears (section IV), found by benchmarks/bench_learn_robot.py
-#: (`--adapt` there and in `robota-gui learn`). Beyond the paper: outcomes halve in weight every
-#: 2 trials, and a failure near an earlier success digs a deep, wide hole (0.9, 0.15 of the ΔT
-#: range) instead of the paper's small one, so the sampler leaves a strategy the wear has just
-#: broken; successes spread a little wider (0.2 × Σ_all).
+#: Learner options for a robot that wears (section IV), as docs/learning.md ("Options for a
+#: wearing robot") gives them; `--adapt` in `robota-gui learn` and the benchmark, "adapt to
+#: wear" in the tab. Beyond the paper: the newest success leads, a success that fails again is
+#: dropped, a failure near a success digs a wide deep hole, and a hit erases the training hole
+#: it falls in. benchmarks/bench_learn_robot.py (200 seeds): 5.6 of 10 against 2.0 without.
 ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
-    "forget_half_life_trials": 2.0,
-    "adaptation_hole_sd": 0.15,
-    "adaptation_hole_height": 0.9,
+    "success_half_life_trials": 0.5,
+    "adaptation_retract": 0.01,
     "few_successes_cov_scale": 0.2,
+    "adaptation_hole_sd": 0.1,
+    "adaptation_hole_height": 0.97,
+    "success_fills_holes": 0.0,
+    "success_fills_holes_sd": 3.0,
 }
 
 
