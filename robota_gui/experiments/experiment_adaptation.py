@@ -23,7 +23,11 @@ from robota_gui.experiments.experiment_runs import (
     simulated_robot,
     table1_fg,
 )
-from robota_gui.experiments.learning_session import ParameterSpace, RobotExecutor
+from robota_gui.experiments.learning_session import (
+    ADAPT_TO_WEAR_OPTIONS,
+    ParameterSpace,
+    RobotExecutor,
+)
 from robota_gui.experiments.runs_summary import (
     Check,
     ExperimentProgress,
@@ -37,10 +41,14 @@ from robota_gui.learning.run_loop import LearningRun, OutcomeSource, RunSettings
 
 NAME = "adaptation"
 N_ROBOT_TRIALS = 10
-#: Strategies of this experiment: the paper's two plus the common baselines.
+#: The MultiDonut with the options for a wearing robot (learning_session.ADAPT_TO_WEAR_OPTIONS,
+#: beyond the paper): it runs beside the paper's algorithm, never instead of it.
+ADAPTED = "multidonut-adapt"
+#: Strategies of this experiment: the paper's two, the adapted learner and the baselines.
 ADAPT_STRATEGIES = (
     "multidonut",
     "repeat-first-success",
+    ADAPTED,
     *(s for s in STRATEGIES if s != "multidonut"),
 )
 COLUMNS = (
@@ -95,8 +103,11 @@ def run(
                             n_training = n_training_md
                         start = start_point
                     else:
-                        name = strategy
-                        learner = make_strategy(name, BOUNDS[1], fg, seed, config.md_options)
+                        name, options = strategy, config.md_options
+                        if strategy == ADAPTED:
+                            name = "multidonut"
+                            options = {**ADAPT_TO_WEAR_OPTIONS, **config.md_options}
+                        learner = make_strategy(name, BOUNDS[1], fg, seed, options)
                         lrun = LearningRun(
                             learner,
                             RunSettings(
@@ -141,25 +152,28 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
     rep = lookup(partial, "random / repeat-first-success", "n_successes")
     rep_last = lookup(partial, "random / repeat-first-success", "last_success_trial")
     rep_after = lookup(partial, "random / repeat-first-success", "hits_after_4")
+    adapted = lookup(partial, f"random / {ADAPTED}", "n_successes")
     checks = []
-    if md.n:
+    for label, res in (("the paper's MultiDonut", md), ("the MultiDonut adapted to wear", adapted)):
+        if not res.n:
+            continue
+        holds = 5.0 <= res.mean <= 8.0
+        why = ""
+        if not holds and res is md:
+            why = (
+                " Why: the worn robot's hit window lies 600–800 ms later than the fresh one "
+                "(docs/simulator.md), outside the Fitness Gaussian's success region where "
+                "training dug deep holes, and the paper's learner keeps weighting its old "
+                "successes; the adapted options (docs/learning.md: successes lose weight with "
+                "age, a miss near them retracts them, a hit fills the hole it falls in) let it "
+                "follow the drift."
+            )
         checks.append(
             Check(
-                "on the worn robot the MultiDonut scores about 6 of 10 (5–8)",
-                5.0 <= md.mean <= 8.0,
-                f"MultiDonut (random init) {md.mean:.1f} ± {md.sd:.1f} of 10 (median "
-                f"{md.median:.0f}) over {md.n} runs."
-                + (
-                    ""
-                    if 5.0 <= md.mean <= 8.0
-                    else " Why: the simulator's hit window moves about 140–160 ms later with "
-                    "every launch (docs/simulator.md) and stays hittable (a strategy that "
-                    "follows it scores 8.6 of 10 there); the MultiDonut keeps sampling around "
-                    "its earlier successes and a failure there only adds a small symmetric "
-                    "hole, so its proposals lag the drift. The learner, not the robot, falls "
-                    "short; --option forget_half_life_trials=1 or wider adaptation holes did "
-                    "not change this in our runs."
-                ),
+                f"on the worn robot {label} scores about 6 of 10 (5–8)",
+                holds,
+                f"{res.mean:.1f} ± {res.sd:.1f} of 10 (median {res.median:.0f}) over "
+                f"{res.n} runs, random initialisation.{why}",
             )
         )
     if rep.n:
@@ -183,7 +197,11 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
     inits = sorted({r["init"] for r in rows})
     rows_fig = []
     for r in rows[: 8 * len(strategies) * len(inits)]:
-        if r["init"] == "random" and r["strategy"] in ("multidonut", "repeat-first-success"):
+        if r["init"] == "random" and r["strategy"] in (
+            "multidonut",
+            ADAPTED,
+            "repeat-first-success",
+        ):
             rows_fig.append(
                 (
                     f"run {r['run']} {r['strategy']}",
@@ -213,7 +231,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
             rows=tuple(rows_fig),
         ),
     )
-    wear = 0.01 if wear_per_launch is None else wear_per_launch
+    wear = "the paper-like default" if wear_per_launch is None else wear_per_launch
     return ExperimentResult(
         name=NAME,
         raw_columns=COLUMNS,
@@ -224,8 +242,10 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
         settings={
             "runs": config.runs,
             "seed": config.seed,
-            "learner options": config.md_options or "defaults",
-            "robot": f"simulated, wear {wear} per launch (× v²), instant mode, serial link",
+            "learner options": config.md_options or "defaults (the paper's algorithm)",
+            f"{ADAPTED} options": {**ADAPT_TO_WEAR_OPTIONS, **config.md_options},
+            "robot": f"simulated, wearing ({wear}; levels off at a worn state), instant mode, "
+            "serial link",
             "dims": "1D (ΔT), speed fixed at 0.91",
             "robot_trials": N_ROBOT_TRIALS,
         },

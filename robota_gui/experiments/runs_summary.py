@@ -15,6 +15,7 @@ import numpy as np
 #: Short strategy names for figure axes (the full names are in the CSV and the tables).
 SHORT_NAMES = {
     "multidonut": "MD",
+    "multidonut-adapt": "MD-adapt",
     "uniform-random": "rand",
     "repeat-last-success": "rep-last",
     "repeat-first-success": "rep-1st",
@@ -23,7 +24,8 @@ SHORT_NAMES = {
     "humans": "humans",
 }
 STRATEGY_LEGEND = (
-    "MD MultiDonut · rand uniform random · rep-last / rep-1st repeat last / first success · "
+    "MD MultiDonut · MD-adapt MultiDonut with the wear options · "
+    "rand uniform random · rep-last / rep-1st repeat last / first success · "
     "no-holes ablation"
 )
 
