@@ -1,3 +1,5 @@
+import importlib.util
+
 from robota_gui.cli import main
 from robota_gui.experiments import experiment_adaptation as E
 from robota_gui.experiments.experiment_runs import ExperimentConfig
@@ -25,10 +27,16 @@ def test_experiment_command_writes_csv_summary_and_figures(tmp_path, capsys):
                  "--out", str(out)])  # fmt: skip
     assert code == 0
     names = {p.name for p in out.iterdir()}
-    assert {"adaptation_runs.csv", "adaptation_summary.csv", "adaptation_summary.md",
-            "adaptation_successes.png", "adaptation_outcomes.png"} <= names  # fmt: skip
-    assert (out / "adaptation_successes.png").read_bytes()[:4] == b"\x89PNG"
-    assert "checked in our simulator" in capsys.readouterr().out
+    assert {"adaptation_runs.csv", "adaptation_summary.csv", "adaptation_summary.md"} <= names
+    printed = capsys.readouterr().out
+    assert "checked in our simulator" in printed
+    if importlib.util.find_spec("PySide6") is None:
+        # The headless install: data and summary are written, figures skipped with a reason.
+        assert not any(name.endswith(".png") for name in names)
+        assert "figures skipped" in printed
+    else:
+        assert {"adaptation_successes.png", "adaptation_outcomes.png"} <= names
+        assert (out / "adaptation_successes.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_experiment_command_refuses_bad_runs(tmp_path, capsys):
