@@ -5,9 +5,12 @@ it: the volunteer picks a launch speed on the colour bar and presses the switch;
 hits the catapult; the stick then starts the left arm's constant-speed swing towards the angles
 it points at. ΔT (launch to strike onset) is measured on the robot clock. States:
 idle -> armed -> launched -> striking -> outcome -> reset -> armed ... (or idle when the quota is
-met). The loop polls the input at `control_hz`, owns every robot motion command of a human
-session (holding the `ControlArbiter` lease), and publishes an immutable `TeleopSnapshot` the
-GUI pulls on a timer. Requests from other threads are queued; nothing here blocks the caller
+met). A volunteer who strikes too late made a failed demonstration with a long ΔT (section II-B,
+Fig 4), not a fault: once the robot says the ball passed unstruck, the trial stays in "launched"
+for a late strike until ΔT reaches the robot's `delay_max_ms`, and such a strike is a miss.
+The loop polls the input at `control_hz`, owns every robot motion command of a human session
+(holding the `ControlArbiter` lease), and publishes an immutable `TeleopSnapshot` the GUI
+pulls on a timer. Requests from other threads are queued; nothing here blocks the caller
 on robot I/O except `run_trials`.
 """
 
@@ -33,6 +36,9 @@ from robota_gui.teleop.stick_mapping import deflection, stick_to_angles
 
 #: The arbiter name of a human session (shown to another controller that is refused).
 TELEOP_OWNER = "Human session"
+
+#: The reason of a trial saved as aborted because no strike came before ΔT reached the limit.
+NO_STRIKE_REASON = "no strike: the ball passed before the stick moved"
 
 #: Trial states, in the order a trial passes through them.
 STATES = ("idle", "armed", "launched", "striking", "outcome", "reset")
@@ -147,6 +153,7 @@ class TeleopSnapshot:
     owner: str | None
     transitions: tuple[Transition, ...] = ()
     since_launch_s: float | None = None  # host time since the launch, during the trial
+    is_ball_passed: bool = False  # the ball passed unstruck; a late strike still ends the trial
 
     @property
     def is_session_active(self) -> bool:
@@ -184,6 +191,11 @@ class _Trial:
     last_tel_ms: float | None = None
     input_name: str = ""
     trigger: str = ""
+    # The robot decided the ball passed with no strike of its own (TRIAL_DONE without dt): the
+    # trial waits for a late strike, timed on the robot clock.
+    is_ball_passed: bool = False
+    t_passed_ms: float | None = None
+    t_strike_event_host_s: float | None = None  # time.monotonic when STRIKE_STARTED came in
 
 
 def _utc_now() -> datetime:
@@ -264,6 +276,8 @@ class TeleopLoop:
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._last_sample: InputSample | None = None
         self._was_connected = False
+        # The freshest robot-clock stamp from an event: (t_robot_ms, time.monotonic on arrival).
+        self._robot_stamp: tuple[float, float] | None = None
         self._snapshot = self._build_snapshot(clock(), None)
 
     # ----- lifecycle ----------------------------------------------------------------------------
@@ -594,6 +608,8 @@ class TeleopLoop:
     def _on_robot_event(self, ev: RobotEvent, robot: Robot | None, now: float) -> None:
         t = self._trial
         kind = ev.kind
+        if ev.t_robot_ms is not None and math.isfinite(ev.t_robot_ms):
+            self._robot_stamp = (ev.t_robot_ms, ev.t_host_s)
         if kind == "estop":
             if not self._stop_latched:
                 why = str(ev.data.get("reason", "robot"))
@@ -615,6 +631,7 @@ class TeleopLoop:
             self._stamp_robot("launched", ev.t_robot_ms)
         elif kind == "strike_started" and t.t_strike_ms is None and t.strike_angles is not None:
             t.t_strike_ms = ev.t_robot_ms
+            t.t_strike_event_host_s = ev.t_host_s
             self._stamp_robot("striking", ev.t_robot_ms)
         elif kind == "trial_done" and t.robot_result is None:
             t.robot_result = dict(ev.data)
@@ -643,11 +660,21 @@ class TeleopLoop:
                 f"the robot aborted the trial ({result.get('reason') or 'no reason'})", robot, now
             )
             return
-        if t.strike_angles is None or not _finite(result.get("delay_ms")):
-            self._abort("no strike: the ball passed before the stick moved", robot, now)
+        if not _finite(result.get("delay_ms")):
+            self._on_ball_passed(t, robot, now)
             return
+        if t.strike_angles is None:
+            self._abort(NO_STRIKE_REASON, robot, now)  # a strike the host never sent
+            return
+        self._decide(t, out, robot, now, t.t_done_ms)
+
+    def _decide(
+        self, t: _Trial, out: str, robot: Robot | None, now: float, t_robot_ms: float | None
+    ) -> None:
+        """The outcome is known to the robot: the sensor's, under review, or the operator's."""
         identity = robot.identity if robot is not None else None
-        self._enter("outcome", now, t.t_done_ms)
+        self._enter("outcome", now, t_robot_ms)
+        late = "Struck after the ball passed. " if t.is_ball_passed else ""
         if identity is not None and identity.has_hit_sensor and self.settings.use_hit_sensor:
             t.pending = out
             if self.settings.review_ms <= 0:
@@ -655,10 +682,81 @@ class TeleopLoop:
                 self._commit(robot, now)
             else:
                 t.review_until_s = now + self.settings.review_ms / 1000.0
-                self._message = f"The sensor says {out.upper()}. Saving soon; override if wrong."
+                self._message = (
+                    f"{late}The sensor says {out.upper()}. Saving soon; override if wrong."
+                )
         else:
             t.is_label_needed = True
-            self._message = "No hit sensor: label the trial Hit (H) or Miss (M)."
+            self._message = f"{late}No hit sensor: label the trial Hit (H) or Miss (M)."
+
+    def _on_ball_passed(self, t: _Trial, robot: Robot | None, now: float) -> None:
+        """The robot decided the ball passed with no strike of its own. Striking too late is a
+        failed demonstration with a long ΔT (the paper, section II-B), not a fault: the trial
+        stays open for a late strike until ΔT reaches the robot's `delay_max_ms`."""
+        t.is_ball_passed = True
+        t.t_passed_ms = t.t_done_ms
+        if self._t_launch_ms(t) is None:
+            # No robot-clock launch time: a late strike's ΔT could not be measured honestly.
+            self._abort(NO_STRIKE_REASON, robot, now)
+            return
+        if self._state == "launched":
+            self._message = "Ball passed – strike to finish the trial."
+        else:
+            # The STRIKE reached the robot just after it had decided: a late strike too.
+            self._message = "Striking after the ball passed..."
+
+    def _t_launch_ms(self, t: _Trial) -> float | None:
+        """The launch on the robot clock: the LAUNCHED event's, else the robot's result's."""
+        if t.t_launch_ms is not None:
+            return t.t_launch_ms
+        value = (t.robot_result or {}).get("t_launch_ms")
+        return float(value) if _finite(value) else None
+
+    def _robot_now_ms(self, robot: Robot | None) -> float | None:
+        """The robot clock now: its freshest stamp (telemetry or an event) carried on by the
+        host clock since that stamp arrived (fresh telemetry keeps the carry-on short)."""
+        best = self._robot_stamp
+        st = robot.latest_state() if robot is not None else None
+        if st is not None and (best is None or st.t_host_s >= best[1]):
+            best = (st.t_robot_ms, st.t_host_s)
+        if best is None:
+            return None
+        return best[0] + max(time.monotonic() - best[1], 0.0) * 1000.0
+
+    def _late_window_left_ms(self, t: _Trial, robot: Robot | None, now: float) -> float:
+        """Robot ms left for a late strike (until ΔT reaches the robot's `delay_max_ms`)."""
+        limit_ms = self._limits(robot).delay_max_ms
+        t_launch = self._t_launch_ms(t)
+        robot_now = self._robot_now_ms(robot)
+        if t_launch is None or robot_now is None:
+            return limit_ms - (now - t.t_launch_host_s) * 1000.0
+        return limit_ms - (robot_now - t_launch)
+
+    def _advance_late_strike(self, t: _Trial, robot: Robot | None, now: float) -> None:
+        """A strike after the ball passed, its onset known on the robot clock: a miss (the
+        robot saw no contact) once the swing has ended; past the ΔT limit, no strike in time."""
+        t_launch = self._t_launch_ms(t)
+        assert t_launch is not None and t.t_strike_ms is not None  # see _on_ball_passed
+        limit_ms = self._limits(robot).delay_max_ms
+        delay_ms = t.t_strike_ms - t_launch
+        if delay_ms >= limit_ms:
+            self._abort(
+                f"{NO_STRIKE_REASON} in time (it moved {delay_ms:.0f} ms after the launch; "
+                f"the robot's limit is {limit_ms:.0f} ms)",
+                robot,
+                now,
+            )
+            return
+        st = robot.latest_state() if robot is not None else None
+        has_swung = st is not None and st.t_robot_ms > t.t_strike_ms and st.strike_arm != "striking"
+        # Without telemetry the end of the swing is never seen: decide after the result timeout.
+        waited_ms = (time.monotonic() - (t.t_strike_event_host_s or time.monotonic())) * 1000.0
+        if has_swung or waited_ms > self.settings.result_timeout_ms:
+            # The robot's word on the ball stands: no contact ("miss"; "unknown" without a
+            # hit sensor, so the operator labels).
+            result = t.robot_result or {}
+            out = str(result.get("outcome", result.get("out", "miss")))
+            self._decide(t, out, robot, now, st.t_robot_ms if has_swung and st else None)
 
     # ----- input
 
@@ -837,7 +935,7 @@ class TeleopLoop:
         t.strike_angles = sent
         t.t_strike_host_s = now
         self._enter("striking", now)
-        self._message = "Striking..."
+        self._message = "Striking after the ball passed..." if t.is_ball_passed else "Striking..."
 
     def _advance(self, sample: InputSample, robot: Robot | None, now: float) -> None:
         state, t = self._state, self._trial
@@ -854,14 +952,19 @@ class TeleopLoop:
                 else:
                     t.crossing_t_s = None
                 t.last_deflection = d
-            if (
+            if self._state == "launched" and t.is_ball_passed:
+                if self._late_window_left_ms(t, robot, now) <= 0.0:
+                    self._abort(NO_STRIKE_REASON, robot, now)
+            elif (
                 self._state == "launched"
                 and (now - t.t_launch_host_s) * 1000.0 > self.settings.result_timeout_ms
             ):
                 self._abort("no result from the robot after the launch", robot, now)
         elif state == "striking" and t is not None and t.outcome is None:
             since = now - (t.t_strike_host_s or now)
-            if since * 1000.0 > self.settings.result_timeout_ms:
+            if t.is_ball_passed and t.t_strike_ms is not None:
+                self._advance_late_strike(t, robot, now)
+            elif since * 1000.0 > self.settings.result_timeout_ms:
                 self._abort("no result from the robot after the strike", robot, now)
         elif state == "outcome" and t is not None and t.outcome is None:
             if (
@@ -943,22 +1046,32 @@ class TeleopLoop:
         speed = result.get("speed")
         speed = float(speed) if _finite(speed) else t.speed_sent
         delay = result.get("delay_ms")
+        t_launch_ms = self._t_launch_ms(t)
         if not _finite(delay):
-            if t.t_strike_ms is not None and t.t_launch_ms is not None:
-                delay = t.t_strike_ms - t.t_launch_ms
+            # Robot clock only (onset - launch), as the robot's own dt: never host time.
+            if t.t_strike_ms is not None and t_launch_ms is not None:
+                delay = t.t_strike_ms - t_launch_ms
             else:
                 delay = 0.0  # no strike happened; only an aborted trial can lack one
         angles = t.strike_angles or (math.nan, math.nan)
-        theta1 = result.get("theta1_deg") if _finite(result.get("theta1_deg")) else angles[0]
-        theta2 = result.get("theta2_deg") if _finite(result.get("theta2_deg")) else angles[1]
+        is_late_strike = t.is_ball_passed and t.t_strike_ms is not None
+        if is_late_strike:
+            # The robot's result holds the pose at the launch; the strike's end angles count.
+            theta1, theta2 = angles
+        else:
+            theta1 = result.get("theta1_deg") if _finite(result.get("theta1_deg")) else angles[0]
+            theta2 = result.get("theta2_deg") if _finite(result.get("theta2_deg")) else angles[1]
         if not (_finite(theta1) and _finite(theta2)):
             aim = stick_to_angles(*self._last_arm(), self._limits(robot))
             theta1, theta2 = aim
         extra = {
-            "t_launch_ms": t.t_launch_ms,
+            "t_launch_ms": t_launch_ms,
             "t_strike_ms": t.t_strike_ms,
             "t_done_ms": t.t_done_ms,
             "is_struck": t.strike_angles is not None,
+            "is_ball_passed": t.is_ball_passed,
+            "is_late_strike": is_late_strike,
+            "t_ball_passed_ms": t.t_passed_ms,
             "robot_outcome": result.get("outcome", result.get("out")),
             "input": t.input_name,
             "strike_trigger": t.trigger,
@@ -966,6 +1079,8 @@ class TeleopLoop:
             "transitions": [[tr.state, tr.t_host_s, tr.t_robot_ms] for tr in t.transitions],
             "practice": self._is_practice,
         }
+        if is_late_strike:
+            extra["note"] = "struck after the ball passed: the robot saw no contact"
         values = dict(
             started_at=t.started_at,
             ended_at=_utc_now(),
@@ -1066,6 +1181,8 @@ class TeleopLoop:
         countdown = None
         if t is not None and self._state == "outcome" and t.review_until_s is not None:
             countdown = None if t.is_review_held else max(t.review_until_s - now, 0.0)
+        elif t is not None and self._state == "launched" and t.is_ball_passed:
+            countdown = max(self._late_window_left_ms(t, robot, now) / 1000.0, 0.0)
         elif t is not None and self._state == "launched":
             countdown = max(self.settings.result_timeout_ms / 1000.0 - (now - t.t_launch_host_s), 0)
         identity = robot.identity if robot is not None else None
@@ -1112,6 +1229,7 @@ class TeleopLoop:
             owner=self._arbiter.owner if self._arbiter is not None else None,
             transitions=tuple(t.transitions) if t is not None else (),
             since_launch_s=(now - t.t_launch_host_s) if t is not None else None,
+            is_ball_passed=bool(t is not None and t.is_ball_passed and t.outcome is None),
         )
 
     def _trials_tuple(self) -> tuple[TrialRecord, ...]:
