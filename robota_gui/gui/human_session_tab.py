@@ -515,6 +515,9 @@ class HumanSessionTab(QWidget):
         words, colour = _STATE_WORDS.get(snap.state, (snap.state, "#607d8b"))
         if snap.is_stop_latched:
             words, colour = "STOPPED", "#b71c1c"
+        elif snap.state == "launched" and snap.is_ball_passed:
+            # Striking too late still makes a (failed) demonstration: invite the strike.
+            words, colour = "BALL PASSED – strike!", "#ad1457"
         elif snap.state == "outcome" and snap.is_label_needed:
             words = "LABEL: HIT or MISS?"
         elif snap.state == "outcome" and snap.pending_outcome:
