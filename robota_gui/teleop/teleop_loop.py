@@ -741,8 +741,8 @@ class TeleopLoop:
         delay_ms = t.t_strike_ms - t_launch
         if delay_ms >= limit_ms:
             self._abort(
-                f"{NO_STRIKE_REASON} in time (it moved {delay_ms:.0f} ms after the launch; "
-                f"the robot's limit is {limit_ms:.0f} ms)",
+                f"no strike in time: the stick moved {delay_ms:.0f} ms after the launch, "
+                f"at or past the robot's ΔT limit of {limit_ms:.0f} ms",
                 robot,
                 now,
             )

@@ -215,3 +215,37 @@ def test_without_a_hit_sensor_the_operator_labels_a_late_strike(writer, wait_unt
     assert record.extra["robot_outcome"] == "unknown"
     assert record.delay_ms == strike.t_robot_ms - launched.t_robot_ms
     assert record.extra["is_late_strike"] is True
+
+
+def test_a_strike_past_the_robot_limit_is_no_strike_in_time(writer):
+    """No telemetry and a robot clock 4× the host's: the host's guess of the robot clock lags,
+    so the stick moves when the robot's ΔT is already past 2000 ms. The robot's stamps decide:
+    no strike in time, aborted (not a miss with an out-of-range ΔT)."""
+    scale = 4.0
+    sim = start_embedded_simulator(
+        seed=3,
+        realtime=True,
+        wear_per_launch=0.0,
+        clock_ms=lambda: time.monotonic() * 1000.0 * scale,
+        watchdog_ms=int(250 * scale),
+    )
+    robot = SerialRobot(sim.url, timeout_s=0.5, telemetry_hz=0)
+    robot.connect()
+    events = _recorder(robot, ("launched", "strike_started"))
+    volunteer = _LateVolunteer(robot.identity.limits, strikes=True, late_by_ms=450.0)
+    loop = _play_one(robot, volunteer, writer)
+    try:
+        loop.start_session(writer, quota=3)
+        (record,) = loop.run_trials(1, timeout_s=6)
+    finally:
+        loop.stop()
+        robot.disconnect()
+        sim.close()
+    (launched,) = events["launched"]
+    (strike,) = events["strike_started"]
+    robot_delay_ms = strike.t_robot_ms - launched.t_robot_ms
+    assert robot_delay_ms >= 2000.0
+    assert record.outcome == "aborted"
+    assert record.reason.startswith("no strike in time")
+    assert f"{robot_delay_ms:.0f} ms" in record.reason
+    assert record.extra["is_struck"] is True
