@@ -251,8 +251,8 @@ class Table1Check:
 
 
 #: Tolerances for synthetic data against Table I (docs/simulator.md explains the ΔT ones: the
-#: simulator's hit window in ΔT is narrower than the paper's spread, and the teleop loop aborts
-#: a strike after the ball passed, so recorded ΔT overall is cut at about 1 s).
+#: simulator's hit window in ΔT is narrower than the paper's spread, and a strike later than
+#: the robot's ΔT limit of 2 s is not a trial, so recorded ΔT overall has a shorter tail).
 TABLE1_TOLERANCES: dict[tuple[str, str], tuple[float, str]] = {
     ("speed", "mean_hits"): (0.04, ""),
     ("speed", "sd_hits"): (0.04, ""),
@@ -260,8 +260,8 @@ TABLE1_TOLERANCES: dict[tuple[str, str], tuple[float, str]] = {
     ("speed", "sd_all"): (0.08, ""),
     ("delay_ms", "mean_hits"): (100.0, ""),
     ("delay_ms", "sd_hits"): (200.0, "hit window in ΔT narrower than the paper's spread"),
-    ("delay_ms", "mean_all"): (400.0, "late strikes are aborted, not recorded as misses"),
-    ("delay_ms", "sd_all"): (500.0, "late strikes are aborted, not recorded as misses"),
+    ("delay_ms", "mean_all"): (250.0, "no strike later than the robot's 2 s ΔT limit"),
+    ("delay_ms", "sd_all"): (400.0, "no strike later than the robot's 2 s ΔT limit"),
     ("theta1_deg", "mean_hits"): (0.3, ""),
     ("theta2_deg", "mean_hits"): (0.3, ""),
     ("theta2_deg", "mean_all"): (4.0, ""),

@@ -125,10 +125,17 @@ class SimulatedVolunteer:
         return PlannedTrial(speed, delay, theta1, theta2)
 
     def observe(
-        self, planned: PlannedTrial, outcome: str, *, fell_short: bool | None, delay_ms: float
+        self,
+        planned: PlannedTrial,
+        outcome: str,
+        *,
+        fell_short: bool | None,
+        delay_ms: float,
+        is_late: bool = False,
     ) -> None:
-        """Learn from a trial: ``outcome`` hit / miss / aborted (a strike after the ball passed
-        is aborted by the teleop loop); ``delay_ms`` is the ΔT the robot measured."""
+        """Learn from a trial: ``outcome`` hit / miss / aborted; ``is_late`` when the strike came
+        after the ball had passed (a miss with a long ΔT, or aborted if never struck in time):
+        the volunteer then strikes earlier. ``delay_ms`` is the ΔT the robot measured."""
         p, rng = self.profile, self._rng
         self.n_played += 1
         if outcome == "hit":
@@ -139,7 +146,7 @@ class SimulatedVolunteer:
             self.delay_mean_ms += a * (measured - self.delay_mean_ms)
         elif fell_short:
             self.speed_mean = min(1.0, self.speed_mean + p.speed_step * (0.5 + rng.random()))
-        elif outcome == "aborted":
+        elif outcome == "aborted" or is_late:
             self.delay_mean_ms = max(60.0, self.delay_mean_ms - p.late_step_ms)
         else:
             # A miss with no visible cause: a small random change of habit.
@@ -176,15 +183,21 @@ def play_on_physics(
             if flight.reaches_racket and math.isfinite(flight.arrival_ms)
             else 900.0
         )
-        if plan.delay_ms >= pass_ms:
+        is_late = plan.delay_ms >= pass_ms
+        if is_late:
             physics.is_hit(flight, plan.delay_ms, plan.theta1_deg, plan.theta2_deg)  # draws
-            outcome = "aborted"
+            outcome = "aborted" if plan.delay_ms >= 2000.0 else "miss"
+            n_decided += outcome == "miss"
         else:
             hit = physics.is_hit(flight, plan.delay_ms, plan.theta1_deg, plan.theta2_deg)
             outcome = "hit" if hit else "miss"
             n_decided += 1
         volunteer.observe(
-            plan, outcome, fell_short=not flight.reaches_racket, delay_ms=plan.delay_ms
+            plan,
+            outcome,
+            fell_short=not flight.reaches_racket,
+            delay_ms=plan.delay_ms,
+            is_late=is_late,
         )
         played.append(
             PlayedTrial(
@@ -289,12 +302,16 @@ class VolunteerInputPolicy:
             if plan is None:
                 continue
             fell_short = None if self._max_ball_x < 0 else self._max_ball_x < SHORT_BALL_X_M
+            extra = record.extra or {}
             self.volunteer.observe(
-                plan, record.outcome, fell_short=fell_short, delay_ms=float(record.delay_ms)
+                plan,
+                record.outcome,
+                fell_short=fell_short,
+                delay_ms=float(record.delay_ms),
+                is_late=bool(extra.get("is_ball_passed")),
             )
             self._plan = None
-        # Whatever the stick was doing, this trial is over (a late strike is aborted by the
-        # loop before the volunteer moved): wait for the robot to be armed again.
+        # Whatever the stick was doing, this trial is over: wait for the robot to be armed again.
         self._phase = "wait_armed"
         self._t_armed_s = None
 
