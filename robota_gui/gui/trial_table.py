@@ -54,6 +54,8 @@ class TrialTable(QTableWidget):
         for row, t in enumerate(trials):
             outcome = t.outcome + (" (discarded)" if t.discarded else "")
             note = t.discard_reason if t.discarded else t.reason
+            if not note and (t.extra or {}).get("is_late_strike"):
+                note = "late strike: after the ball passed"
             cells = (
                 str(t.trial_index),
                 f"{t.speed:.3f}",

@@ -66,3 +66,28 @@ def test_robot_view_draws_the_aim_as_a_ghost_arm(qtbot):
     assert purple > 10
     view.set_aim(None)
     assert view.grab().toImage() == plain
+
+
+def test_trial_table_colours_outcomes_and_marks_late_strikes(qtbot):
+    from robota_gui.gui.trial_table import TrialTable
+    from robota_gui.storage import TrialRecord
+
+    def record(index, outcome, extra, reason=""):
+        return TrialRecord(
+            index, f"uid{index}", "2026-12-13T05:00:00.000Z", "2026-12-13T05:00:01.000Z",
+            0.9, 300.0 + index, 0.0, 21.27, outcome, "sensor", None, reason, "", extra,
+            False, "",
+        )  # fmt: skip
+
+    table = TrialTable()
+    qtbot.addWidget(table)
+    table.set_trials(
+        [
+            record(1, "hit", {}),
+            record(2, "miss", {"is_late_strike": True}),
+            record(3, "aborted", {}, reason="link lost"),
+        ]
+    )
+    notes = [table.item(row, 7).text() for row in range(3)]
+    assert notes == ["", "late strike: after the ball passed", "link lost"]
+    assert table.item(0, 5).background().color() != table.item(1, 5).background().color()
