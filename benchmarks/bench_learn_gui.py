@@ -25,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)
 
-    from PySide6.QtCore import QElapsedTimer, Qt, QTimer
+    from PySide6.QtCore import QElapsedTimer, QEvent, QObject, Qt, QTimer
     from PySide6.QtWidgets import QApplication
 
     from robota_gui.app import build_services
@@ -56,6 +56,27 @@ def main(argv: list[str] | None = None) -> int:
     probe.setInterval(1)
     probe.timeout.connect(beat)
 
+    class PaintCounter(QObject):
+        """Counts the heatmap's paints that show something new (not timer ticks): a paint
+        of the plot after the tab handed it a new state, and the density frames shown."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.n_painted = 0
+            self.serials: set[int] = set()
+            self._redraws_seen = tab.view.n_redraws
+
+        def eventFilter(self, obj, event) -> bool:  # Qt override
+            if event.type() == QEvent.Type.Paint and tab.view.n_redraws != self._redraws_seen:
+                self._redraws_seen = tab.view.n_redraws
+                self.n_painted += 1
+                if tab.frame is not None:
+                    self.serials.add(tab.frame.serial)
+            return False
+
+    counter = PaintCounter()
+    tab.view.plot_widget.viewport().installEventFilter(counter)
+
     settings = LearnSettings(
         dims=args.dims, oracle=args.oracle, n_trials=args.trials, seed=args.seed
     )
@@ -65,29 +86,45 @@ def main(argv: list[str] | None = None) -> int:
     while not tab.events and time.monotonic() < deadline:
         app.processEvents()
         time.sleep(0.001)
-    redraws0, events0 = tab.view.n_redraws, len(tab.events)
+    painted0, serials0 = counter.n_painted, set(counter.serials)
+    redraws0 = tab.view.n_redraws
+    events0 = len(tab.events)
     t0 = time.monotonic()
     last[0] = clock.nsecsElapsed()
     probe.start()
-    while time.monotonic() - t0 < args.seconds and tab.is_busy:
-        app.processEvents()
-        time.sleep(0.0005)
+
+    # The window's own event loop (as in the app), left when the time is up or the run ends.
+    def check_end() -> None:
+        if time.monotonic() - t0 >= args.seconds or not tab.is_busy:
+            app.quit()
+
+    ender = QTimer()
+    ender.setInterval(50)
+    ender.timeout.connect(check_end)
+    ender.start()
+    app.exec()
+    ender.stop()
     probe.stop()
     elapsed = time.monotonic() - t0
-    redraws = tab.view.n_redraws - redraws0
+    painted = counter.n_painted - painted0
+    n_frames = len(counter.serials - serials0)
     n_trials = len(tab.events) - events0
-    fps = redraws / elapsed
+    fps = painted / elapsed
     stall = max(gaps) if gaps else float("nan")
     gaps_sorted = sorted(gaps)
     p99 = gaps_sorted[int(0.99 * (len(gaps_sorted) - 1))] if gaps else float("nan")
-    frame = tab.frame
     print(f"Robot learns tab, fast run, {args.dims}, oracle {args.oracle}")
     print(f"  measured {elapsed:.2f} s: {n_trials} trials drawn ({n_trials / elapsed:.0f}/s)")
-    print(f"  heatmap redraws: {redraws} ({fps:.1f} per second; timer cap 30)")
+    print(
+        f"  heatmap painted with a new state: {painted} ({fps:.1f} per second; timer cap 30), "
+        f"{n_frames} distinct density frames ({n_frames / elapsed:.1f} per second); "
+        f"{tab.view.n_redraws - redraws0} states handed to the view"
+    )
     print(
         f"  event loop: longest stall {stall:.1f} ms, p99 gap {p99:.1f} ms, "
         f"median gap {statistics.median(gaps):.2f} ms over {len(gaps)} beats"
     )
+    frame = tab.frame
     if frame is not None:
         print(
             f"  drawn at the end: {frame.n_trials} trials, {len(frame.holes)} holes, "

@@ -5,15 +5,17 @@ success region; 1-D: the density curve with the holes on the axis (the paper's F
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pyqtgraph as pg
+from pyqtgraph.graphicsItems.ScatterPlotItem import Symbols
 from PySide6.QtCore import QRectF, Qt
-from PySide6.QtGui import QColor, QPainterPath, QPen
-from PySide6.QtWidgets import QGraphicsPathItem, QVBoxLayout, QWidget
+from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QVBoxLayout, QWidget
 
 from robota_gui.gui.density_worker import (
     LINEAR_LEVELS,
@@ -45,6 +47,24 @@ class ViewTrials:
     outcomes: np.ndarray
 
 
+class _PlotWidget(pg.GraphicsLayoutWidget):
+    """The plot canvas; tells its `DensityView` when a frame is painted."""
+
+    def __init__(self, view: DensityView) -> None:
+        super().__init__()
+        self._view = view
+
+    def paintEvent(self, event) -> None:  # Qt override
+        try:
+            super().paintEvent(event)
+        finally:
+            callback = self._view.on_painted
+            if callback is not None:
+                # An exception escaping paintEvent crashes PySide6.
+                with contextlib.suppress(Exception):
+                    callback()
+
+
 class DensityView(QWidget):
     """Draws a `DensityGrid` and the learner's holes; call `show_state` on the GUI thread."""
 
@@ -56,11 +76,12 @@ class DensityView(QWidget):
         self._bounds: tuple[tuple[float, float], ...] = ()
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
-        self.plot_widget = pg.GraphicsLayoutWidget()
+        #: Called (no arguments) each time the plot has been painted.
+        self.on_painted: Callable[[], None] | None = None
+        self.plot_widget = _PlotWidget(self)
         self.plot_widget.setBackground("k")
         layout.addWidget(self.plot_widget)
         self.plot: pg.PlotItem = self.plot_widget.addPlot(row=0, col=0)
-        self.plot.showGrid(x=True, y=True, alpha=0.15)
         self.plot.setMenuEnabled(False)
         self.cmap = pg.colormap.get("viridis")
         #: The colour map as a table, for frames coloured on the density thread.
@@ -99,12 +120,17 @@ class DensityView(QWidget):
         self.failures = pg.ScatterPlotItem(
             size=7, symbol="x", pen=pg.mkPen(_FAILURE, width=1), brush=pg.mkBrush(_FAILURE)
         )
-        self.next_marker = pg.ScatterPlotItem(
+        # The next and last points are single markers: plain Qt path items (drawn without a
+        # call into Python, unlike a scatter item), kept at their pixel size. The scatter items
+        # only stand for them in the legend.
+        self._next_sample = pg.ScatterPlotItem(
             size=18, symbol="star", pen=pg.mkPen("k", width=1), brush=pg.mkBrush(_NEXT)
         )
-        self.last_marker = pg.ScatterPlotItem(
+        self._last_sample = pg.ScatterPlotItem(
             size=16, symbol="o", pen=pg.mkPen(_LAST, width=2.5), brush=pg.mkBrush(None)
         )
+        self.next_marker = _pixel_marker("star", 18, _cosmetic(QColor("black"), 1.0), _NEXT)
+        self.last_marker = _pixel_marker("o", 16, _cosmetic(_LAST, 2.5), None)
         self.next_line = pg.InfiniteLine(angle=90, pen=pg.mkPen(_NEXT, width=1.5))
         self.last_line = pg.InfiniteLine(
             angle=90, pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
@@ -136,6 +162,9 @@ class DensityView(QWidget):
         self._bounds = tuple((float(a), float(b)) for a, b in bounds)
         self._axes = view_axes if len(names) > 1 else (0,)
         self._dim = 1 if len(names) == 1 else 2
+        # Grid lines only over the curve: over the heatmap they add little, and the axes that
+        # draw them would be repainted with every new image.
+        self.plot.showGrid(x=self._dim == 1, y=self._dim == 1, alpha=0.15)
         ax = self._axes
         self.plot.setLabel("bottom", _label(self._names[ax[0]]))
         x_lo, x_hi = self._bounds[ax[0]]
@@ -200,10 +229,16 @@ class DensityView(QWidget):
             self.legend.addItem(self._fg_proxy, "Fitness Gaussian success")
             self.legend.addItem(self.successes, "success")
             self.legend.addItem(self.failures, "failure")
-            self.legend.addItem(self.next_marker, "next sample")
-            self.legend.addItem(self.last_marker, "last commanded")
+            self.legend.addItem(self._next_sample, "next sample")
+            self.legend.addItem(self._last_sample, "last commanded")
+            for marker in (self.next_marker, self.last_marker):
+                marker.setVisible(False)
         self.legend.addItem(self.hole_centres, "hole (width, depth)")
         self.legend.addItem(self._adapt_proxy, "adaptation hole (section IV)")
+        # The legend does not change during a run, but it lies over the image: cached, it is
+        # blitted rather than repainted (in Python) with every frame.
+        for item in (self.legend, *self.legend.childItems()):
+            item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
 
     def set_log_scale(self, on: bool) -> None:
         self.log_scale = bool(on)
@@ -274,10 +309,9 @@ class DensityView(QWidget):
             self.successes.setData(pts[ok, ax[0]], pts[ok, ax[1]])
             self.failures.setData(pts[~ok, ax[0]], pts[~ok, ax[1]])
             for marker, p in ((self.next_marker, next_point), (self.last_marker, last_point)):
-                if p is None:
-                    marker.setData([], [])
-                else:
-                    marker.setData([float(p[ax[0]])], [float(p[ax[1]])])
+                marker.setVisible(p is not None)
+                if p is not None:
+                    marker.setPos(float(p[ax[0]]), float(p[ax[1]]))
 
     def _axis_y(self) -> float:
         """1-D: the row under the curve where the holes sit (Fig 5)."""
@@ -333,6 +367,18 @@ def _cosmetic(colour: QColor, width: float, style: Qt.PenStyle = Qt.PenStyle.Sol
     pen.setStyle(style)
     pen.setCosmetic(True)  # width in pixels whatever the data scale (ms vs 0..1)
     return pen
+
+
+def _pixel_marker(
+    symbol: str, size_px: float, pen: QPen, colour: QColor | None
+) -> QGraphicsPathItem:
+    """One marker of pyqtgraph's ``symbol`` shape, ``size_px`` across whatever the zoom."""
+    item = QGraphicsPathItem(QTransform.fromScale(size_px, size_px).map(Symbols[symbol]))
+    item.setPen(pen)
+    item.setBrush(QBrush(colour) if colour is not None else QBrush(Qt.BrushStyle.NoBrush))
+    item.setFlag(QGraphicsItem.GraphicsItemFlag.ItemIgnoresTransformations)
+    item.setVisible(False)
+    return item
 
 
 def _add_fg_ellipse(path: QPainterPath, fitness: FitnessGaussian, axes: tuple[int, ...]) -> None:

@@ -10,11 +10,15 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from robota_gui.learning import DensityGrid, Hole, MultiDonut, Stage
 from robota_gui.learning.run_loop import TrialEvent
+
+if TYPE_CHECKING:
+    from robota_gui.gui.learn_worker import FrameGate
 
 #: Fixed colour levels, so colours keep their meaning from frame to frame (no flicker):
 #: linear density relative to the current peak, or its log10 over six decades.
@@ -58,6 +62,7 @@ class DensityFrame:
     relative_linear: np.ndarray  # what is drawn: exp(values - max), see relative_density
     relative_log: np.ndarray
     rgba_linear: np.ndarray | None = None  # 2-D only: colours ready to blit, (nx, ny, 4) uint8
+    # (a view whose (y, x) order is contiguous)
     rgba_log: np.ndarray | None = None
 
 
@@ -74,10 +79,12 @@ class DensityWorker:
         md: MultiDonut,
         make_grid: Callable[[MultiDonut], DensityGrid],
         lut: np.ndarray | None = None,
+        gate: FrameGate | None = None,
     ) -> None:
         self.md = md  # owned by the worker thread; read it only after wait_idle()
         self._make_grid = make_grid
         self._lut = lut  # (256, 4) uint8 colour map: 2-D frames come with their colours
+        self._gate = gate  # the window's frame: new frames are made between its paints
         self._cond = threading.Condition()
         self._pending: list[TrialEvent] = []
         self._scrub: int | None = None
@@ -151,6 +158,10 @@ class DensityWorker:
                 scrub, scrub_dirty = self._scrub, self._scrub_dirty
                 self._scrub_dirty = False
                 self._is_busy = True
+            # Paced from the start of each frame's work, so its cost does not lower the rate.
+            last_publish_s = time.monotonic()
+            if self._gate is not None:
+                self._gate.wait()
             try:
                 for event in new:
                     self.md.tell(np.asarray(event.x), bool(event.success))
@@ -168,7 +179,6 @@ class DensityWorker:
             except Exception as exc:  # reported by the tab; the run itself is unaffected
                 self.error = f"{type(exc).__name__}: {exc}"
             finally:
-                last_publish_s = time.monotonic()
                 with self._cond:
                     self._is_busy = False
                     self._cond.notify_all()
@@ -177,8 +187,11 @@ class DensityWorker:
         if self._lut is None or rel.ndim != 2:
             return None
         lo, hi = levels
-        idx = np.clip((rel - lo) * ((self._lut.shape[0] - 1) / (hi - lo)), 0, None)
-        return self._lut[np.minimum(idx.astype(np.intp), self._lut.shape[0] - 1)]
+        # Coloured in (y, x) memory order and handed out as an (x, y) view: the image item
+        # swaps the axes back and finds rows it can blit, instead of copying 160 kB per frame.
+        idx = np.clip((rel.T - lo) * ((self._lut.shape[0] - 1) / (hi - lo)), 0, None)
+        rgba = self._lut[np.minimum(idx.astype(np.intp), self._lut.shape[0] - 1)]
+        return rgba.swapaxes(0, 1)
 
     def _publish(self, md: MultiDonut, grid: DensityGrid, scrub: int | None) -> None:
         n = md.n_trials

@@ -37,7 +37,7 @@ from robota_gui.experiments.learning_session import (
 from robota_gui.gui.density_view import DensityView, ViewTrials
 from robota_gui.gui.density_worker import DensityFrame, DensityWorker
 from robota_gui.gui.guarded_fields import GuardedComboBox, GuardedSpinBox
-from robota_gui.gui.learn_worker import LearnRequest, LearnWorker
+from robota_gui.gui.learn_worker import FrameGate, LearnRequest, LearnWorker
 from robota_gui.gui.trial_strip import TrialStrip
 from robota_gui.learning import DensityGrid, MultiDonut
 from robota_gui.learning.run_loop import Phase, RunSnapshot, RunStatus, TrialEvent
@@ -105,7 +105,10 @@ class LearnTab(QWidget):
         self.n_ticks = 0
         self._worker_message = ""
         self._baseline_message = ""
+        #: Closed while a frame is drawn: a fast run's threads then leave the GIL to the window.
+        self.gate = FrameGate()
         self._build()
+        self.view.on_painted = self.gate.open
         self.timer = QTimer(self)
         self.timer.setTimerType(Qt.TimerType.PreciseTimer)  # coarse timers slip 5 %
         self.timer.setInterval(int(1000 / REDRAW_HZ))
@@ -362,7 +365,7 @@ class LearnTab(QWidget):
             sim_seed=settings.seed if settings is not None else 0,
             pause_at_trial=pause_at_trial,
         )
-        self.worker = LearnWorker(self.services, request)
+        self.worker = LearnWorker(self.services, request, gate=self.gate)
         self.worker.run_failed.connect(self._show_message)
         self.worker.finished.connect(self._on_worker_finished)
         self.worker.start()
@@ -479,7 +482,7 @@ class LearnTab(QWidget):
             n_baseline=n,
             baseline_of=self.session_id or "",
         )
-        self.baseline_worker = LearnWorker(self.services, request)
+        self.baseline_worker = LearnWorker(self.services, request, gate=self.gate)
         self.baseline_worker.run_failed.connect(self._show_message)
         self.baseline_worker.finished.connect(self._update_buttons)
         self.baseline_worker.start()
@@ -524,6 +527,7 @@ class LearnTab(QWidget):
     def shutdown(self) -> None:
         """Called by the window on close: stop the run between trials and wait for it."""
         self.timer.stop()
+        self.gate.open()
         for worker in (self.worker, self.baseline_worker):
             if worker is not None and worker.isRunning():
                 worker.control.stop()
@@ -534,6 +538,7 @@ class LearnTab(QWidget):
     # ------------------------------------------------------------------ pulling state
     def _on_tick(self) -> None:
         self.n_ticks += 1
+        self.gate.open()  # never held past one tick (e.g. a frame that painted nothing)
         try:
             self._pull()
         except Exception as exc:  # never let a timer slot take the window down
@@ -574,6 +579,8 @@ class LearnTab(QWidget):
                 self._dirty = True
         if self._dirty:
             self._dirty = False
+            if self.view.isVisible() and not self.window().isMinimized():
+                self.gate.close()  # opened when the plot is painted
             self._redraw()
             self._update_buttons()
 
@@ -585,7 +592,7 @@ class LearnTab(QWidget):
             self.set_fields(settings)  # show what the resumed run was started with
         # The replica lives on the density thread: the GUI thread only draws its frames.
         self.density = DensityWorker(
-            build_learner(settings, space), self._make_grid, lut=self.view.lut
+            build_learner(settings, space), self._make_grid, lut=self.view.lut, gate=self.gate
         )
         self.fitness = space.fitness()
         self.view.configure(space.names, space.bounds, self.fitness)
@@ -674,7 +681,6 @@ class LearnTab(QWidget):
 
     def _update_metrics(self, frame: DensityFrame) -> None:
         snap = self.snapshot
-        labels = self.metric_labels
         if snap is None:
             return
         status = snap.status.value
@@ -682,30 +688,37 @@ class LearnTab(QWidget):
         if snap.status is RunStatus.RUNNING and worker is not None and worker.control.is_paused:
             status = "pausing after this trial"
         detail = f" – {snap.message}" if snap.message and snap.message != status else ""
-        labels["status"].setText(status + detail)
-        labels["phase"].setText(
-            "Fitness Gaussian (training)" if snap.phase is Phase.FITNESS else "robot"
+        self._set_label("status", status + detail)
+        self._set_label(
+            "phase", "Fitness Gaussian (training)" if snap.phase is Phase.FITNESS else "robot"
         )
-        labels["stage"].setText(snap.stage.value.replace("_", " "))
-        labels["trials"].setText(
-            f"{snap.n_phase_trials} this phase ({snap.n_told} told, {snap.n_aborted} aborted)"
+        self._set_label("stage", snap.stage.value.replace("_", " "))
+        self._set_label(
+            "trials",
+            f"{snap.n_phase_trials} this phase ({snap.n_told} told, {snap.n_aborted} aborted)",
         )
-        labels["successes"].setText(
-            f"{snap.n_phase_successes} this phase ({snap.n_told_successes} told)"
+        self._set_label(
+            "successes", f"{snap.n_phase_successes} this phase ({snap.n_told_successes} told)"
         )
-        labels["measure1"].setText(_fmt(snap.measure1, "{}"))
-        labels["measure2"].setText(_fmt(snap.measure2, "{:.0%}"))
-        labels["rolling"].setText(_fmt(snap.rolling_success_rate, "{:.0%}"))
-        labels["acceptance"].setText(
-            f"{_fmt(snap.acceptance_rate, '{:.1%}')} ({snap.last_sampler})"
+        self._set_label("measure1", _fmt(snap.measure1, "{}"))
+        self._set_label("measure2", _fmt(snap.measure2, "{:.0%}"))
+        self._set_label("rolling", _fmt(snap.rolling_success_rate, "{:.0%}"))
+        self._set_label(
+            "acceptance", f"{_fmt(snap.acceptance_rate, '{:.1%}')} ({snap.last_sampler})"
         )
         shown = "" if frame.scrub is None else f" (at trial {frame.n_trials})"
-        labels["holes"].setText(f"{len(frame.holes)}{shown}")
-        labels["commanded"].setText(_point_words(self.space, snap.next_point))
+        self._set_label("holes", f"{len(frame.holes)}{shown}")
+        self._set_label("commanded", _point_words(self.space, snap.next_point))
         last = self.events[-1] if self.events else None
         if last is not None:
             outcome = "aborted" if last.success is None else ("hit" if last.success else "miss")
-            labels["last"].setText(f"#{last.index} {_point_words(self.space, last.x)}: {outcome}")
+            self._set_label("last", f"#{last.index} {_point_words(self.space, last.x)}: {outcome}")
+
+    def _set_label(self, key: str, text: str) -> None:
+        # Only changed texts: each setText of a word-wrapped label re-lays out the side panel.
+        label = self.metric_labels[key]
+        if label.text() != text:
+            label.setText(text)
 
     def _on_log_scale(self, on: bool) -> None:
         self.view.set_log_scale(on)

@@ -5,6 +5,7 @@ so the trial rate never drives the redraw rate.
 
 from __future__ import annotations
 
+import ctypes
 import sys
 import threading
 import time
@@ -33,6 +34,107 @@ CONTROLLER_NAME = "Robot learns"
 FAST_SWITCH_INTERVAL_S = 0.0005
 #: Telemetry rate of the fast mode's private simulator (the heartbeat keeps the link alive).
 FAST_TELEMETRY_HZ = 10
+#: OpenBLAS entry points of numpy's and scipy's bundled libraries: (set, get) per library.
+_BLAS_THREAD_CALLS = (
+    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+    ("openblas_set_num_threads", "openblas_get_num_threads"),
+)
+
+
+class _SingleThreadedBlas:
+    """One BLAS thread while any fast run is going (reference counted across workers).
+
+    Measured in the GUI benchmark: the learner's and the density grid's matrix products are
+    small, yet OpenBLAS hands them to its worker thread, which then spins waiting for more
+    work and took half a core of a 2-core machine from the window (4 s of CPU in 8 s).
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._users = 0
+        self._saved: list[tuple[Callable[[int], None], int]] = []
+
+    @staticmethod
+    def _libraries() -> list[ctypes.CDLL]:
+        try:
+            with open("/proc/self/maps", encoding="ascii", errors="replace") as maps:
+                paths = {line.split()[-1] for line in maps if "openblas" in line.lower()}
+        except OSError:  # not Linux: leave BLAS as it is
+            return []
+        libs = []
+        for path in sorted(paths):
+            try:
+                libs.append(ctypes.CDLL(path))
+            except OSError:
+                continue
+        return libs
+
+    def acquire(self) -> None:
+        with self._lock:
+            self._users += 1
+            if self._users > 1:
+                return
+            self._saved = []
+            for lib in self._libraries():
+                for set_name, get_name in _BLAS_THREAD_CALLS:
+                    setter = getattr(lib, set_name, None)
+                    getter = getattr(lib, get_name, None)
+                    if setter is None or getter is None:
+                        continue
+                    setter.argtypes = [ctypes.c_int]
+                    previous = int(getter())
+                    if previous > 1:
+                        setter(1)
+                        self._saved.append((setter, previous))
+                    break
+
+    def release(self) -> None:
+        with self._lock:
+            self._users -= 1
+            if self._users > 0:
+                return
+            for setter, previous in self._saved:
+                setter(previous)
+            self._saved = []
+
+
+_single_threaded_blas = _SingleThreadedBlas()
+
+#: Longest a fast run's threads hold back for one frame of the window (a hidden window paints
+#: nothing, so the gate must never hold them for good).
+FRAME_GATE_MAX_WAIT_S = 0.03
+
+
+class FrameGate:
+    """Closed while the window draws a frame: a fast run's threads wait at their next pause
+    point (between trials, before a density update) until it is painted.
+
+    Measured in the GUI benchmark: a frame costs the GUI thread about 6 ms of CPU in some
+    fifty calls into Python, and each waits for the GIL while the learner, the simulator and
+    the density thread run, so a frame took 50 to 120 ms. Held back for those few
+    milliseconds, they leave the GIL to the window. Thread-safe.
+    """
+
+    def __init__(self) -> None:
+        self._open = threading.Event()
+        self._open.set()
+
+    def close(self) -> None:
+        """GUI thread: a frame begins."""
+        self._open.clear()
+
+    def open(self) -> None:
+        """GUI thread: the frame is painted (or will not be)."""
+        self._open.set()
+
+    @property
+    def is_open(self) -> bool:
+        return self._open.is_set()
+
+    def wait(self, timeout_s: float = FRAME_GATE_MAX_WAIT_S) -> None:
+        """Any thread: return once the gate is open, or after ``timeout_s``."""
+        self._open.wait(timeout_s)
 
 
 @dataclass(frozen=True)
@@ -58,10 +160,14 @@ class LearnWorker(QThread):
 
     run_failed = Signal(str)
 
-    def __init__(self, services, request: LearnRequest, parent=None) -> None:
+    def __init__(
+        self, services, request: LearnRequest, parent=None, gate: FrameGate | None = None
+    ) -> None:
         super().__init__(parent)
         self.services = services
         self.request = request
+        #: Fast runs wait at this gate between trials while the window draws.
+        self.gate = gate if (gate is not None and request.fast) else None
         self.control = RunControl()
         self._lock = threading.Lock()
         self._events: list[TrialEvent] = []
@@ -111,6 +217,8 @@ class LearnWorker(QThread):
         # Qt-to-Python call of a redraw wait that long. Shorter slices keep the window fluid.
         if self.request.fast and old_switch_s > FAST_SWITCH_INTERVAL_S:
             sys.setswitchinterval(FAST_SWITCH_INTERVAL_S)
+        if self.request.fast:
+            _single_threaded_blas.acquire()
         try:
             req = self.request
             needs_robot = req.baseline_point is not None or self._needs_robot()
@@ -159,6 +267,8 @@ class LearnWorker(QThread):
                 arbiter.release(CONTROLLER_NAME)
             if sys.getswitchinterval() == FAST_SWITCH_INTERVAL_S < old_switch_s:
                 sys.setswitchinterval(old_switch_s)  # unless someone else changed it since
+            if self.request.fast:
+                _single_threaded_blas.release()
 
     def _needs_robot(self) -> bool:
         req = self.request
@@ -234,6 +344,8 @@ class LearnWorker(QThread):
             if snap.status in (RunStatus.PAUSED, RunStatus.FAULT):
                 while not self.control.wait_runnable(0.25):
                     pass
+            elif self.gate is not None:
+                self.gate.wait()  # the window is drawing: let it have the GIL
             else:
                 time.sleep(0)  # hand the GIL to the GUI thread between trials
 
@@ -247,6 +359,8 @@ class LearnWorker(QThread):
         def on_event(event: TrialEvent) -> None:
             with self._lock:
                 self._events.append(event)
+            if self.gate is not None:
+                self.gate.wait()
 
         result, _ = run_repeat_baseline(
             self.services.store,

@@ -36,6 +36,11 @@ class TrialStrip(QWidget):
         super().__init__(parent)
         self.title = title
         self._outcomes: tuple[bool | None, ...] = ()
+        self._codes = np.zeros(0, dtype=np.uint8)  # _PALETTE index per trial
+        self._image_key: tuple | None = None
+        self._image_codes: np.ndarray | None = None
+        self._image: QImage | None = None
+        self._pixels: np.ndarray | None = None  # the QImage's memory: kept alive with it
         self._marks: frozenset[int] = frozenset()
         self._show_blocks = True
         self._highlight: int | None = None
@@ -64,6 +69,12 @@ class TrialStrip(QWidget):
             self._show_blocks,
             self._highlight,
         ):
+            old = self._outcomes
+            if len(new) >= len(old) and new[: len(old)] == old:  # a run growing: code the tail
+                tail = _codes(new[len(old) :])
+                self._codes = np.concatenate([self._codes, tail]) if old else tail
+            elif new != old:
+                self._codes = _codes(new)
             self._outcomes, self._marks = new, marks_f
             self._show_blocks, self._highlight = show_blocks, highlight
             self.update()
@@ -85,6 +96,32 @@ class TrialStrip(QWidget):
         per_row = max(int(w // size), 1)
         return size, per_row, max(int(h // size), 1)
 
+    def _boxes_image(self, first: int, size: float, per_row: int, rows_used: int) -> QImage:
+        """The boxes at screen resolution, gaps included: one blit for thousands of trials
+        (a fillRect or line per box or gap would cost milliseconds per frame)."""
+        base = self.palette().base().color()
+        key = (len(self._outcomes), first, size, per_row, rows_used, base.rgba())
+        if self._image is not None and key == self._image_key and self._image_codes is self._codes:
+            return self._image
+        cells = np.zeros(rows_used * per_row, dtype=np.uint8)
+        shown = self._codes[first:]
+        cells[: shown.size] = shown
+        palette = _PALETTE.copy()
+        px = int(size)
+        grid = cells.reshape(rows_used, per_row)
+        pixels = np.repeat(np.repeat(grid, px, axis=0), px, axis=1)
+        if px >= 6:  # a one-pixel gap, in the background colour, after each box
+            gap = np.uint8(_PALETTE.shape[0])
+            palette = np.vstack([palette, [[base.red(), base.green(), base.blue(), 255]]])
+            pixels[px - 1 :: px, :] = gap
+            pixels[:, px - 1 :: px] = gap
+        rgba = np.ascontiguousarray(palette.astype(np.uint8)[pixels])
+        h, w = rgba.shape[:2]
+        self._pixels = rgba
+        self._image = QImage(rgba.data, w, h, w * 4, QImage.Format.Format_RGBA8888)
+        self._image_key, self._image_codes = key, self._codes
+        return self._image
+
     def paintEvent(self, event) -> None:  # Qt override
         p = QPainter(self)
         try:
@@ -99,8 +136,8 @@ class TrialStrip(QWidget):
         top = 2.0
         if self.title:
             p.setPen(self.palette().text().color())
-            hits = sum(1 for o in self._outcomes if o)
-            decided = sum(1 for o in self._outcomes if o is not None)
+            hits = int(np.count_nonzero(self._codes == 1))
+            decided = hits + int(np.count_nonzero(self._codes == 2))
             p.drawText(4, 12, f"{self.title}: {hits} of {decided} successes")
             top = 16.0
         if not self._outcomes:
@@ -109,23 +146,8 @@ class TrialStrip(QWidget):
         first = max(0, len(self._outcomes) - per_row * max_rows)  # oldest rows scroll off
         shown = self._outcomes[first:]
         rows_used = math.ceil(len(shown) / per_row)
-        # One pixel per trial in an image, scaled up without smoothing: one draw call for
-        # thousands of boxes (a fillRect each would cost milliseconds per frame).
-        codes = np.array([3 if o is None else (1 if o else 2) for o in shown], dtype=np.uint8)
-        cells = np.zeros(rows_used * per_row, dtype=np.uint8)
-        cells[: codes.size] = codes
-        rgba = _PALETTE[cells].reshape(rows_used, per_row, 4)
-        image = QImage(rgba.data, per_row, rows_used, per_row * 4, QImage.Format.Format_RGBA8888)
-        target = QRectF(4, top, per_row * size, rows_used * size)
-        p.drawImage(target, image)
-        if size >= 6:  # gaps between boxes, in the background colour
-            p.setPen(QPen(self.palette().base().color(), 1))
-            for c in range(1, per_row + 1):
-                x = int(4 + c * size - 1)
-                p.drawLine(x, int(top), x, int(top + rows_used * size))
-            for r in range(1, rows_used + 1):
-                y = int(top + r * size - 1)
-                p.drawLine(4, y, int(4 + per_row * size), y)
+        image = self._boxes_image(first, size, per_row, rows_used)
+        p.drawImage(4, int(top), image)
         for i in self._marks:
             j = i - first
             if j < 0 or j >= len(shown) or size < 6:
@@ -143,11 +165,11 @@ class TrialStrip(QWidget):
             p.drawRect(rect.adjusted(-1, -1, 1, 1))
         if not self._show_blocks:
             return
-        told = [bool(o) for o in self._outcomes if o is not None]
-        index_of_told = [i for i, o in enumerate(self._outcomes) if o is not None]
-        if not told:
+        codes = self._codes
+        index_of_told = np.flatnonzero(codes != 3)
+        if index_of_told.size == 0:
             return
-        blocks = fig7_blocks(told)
+        blocks = fig7_blocks(codes[index_of_told] == 1)
         starts = blocks.starts
         sizes = (blocks.first.size, blocks.second.size, blocks.third.size)
         y = top + rows_used * size + 3
@@ -173,3 +195,10 @@ class TrialStrip(QWidget):
                 p.drawText(
                     QRectF(x0, y + 1, x1 - x0, 12), Qt.AlignmentFlag.AlignCenter, _BLOCK_NAMES[k]
                 )
+
+
+def _codes(outcomes: Sequence[bool | None]) -> np.ndarray:
+    """Palette index per outcome: 1 success, 2 failure, 3 aborted."""
+    return np.fromiter(
+        (3 if o is None else (1 if o else 2) for o in outcomes), dtype=np.uint8, count=len(outcomes)
+    )
