@@ -114,13 +114,18 @@ def _text(value: str) -> str:
     return value
 
 
+#: `json.dumps(value, separators=(",", ":"), sort_keys=True)`, built once rather than per row.
+_EXTRA_JSON = json.JSONEncoder(separators=(",", ":"), sort_keys=True).encode
+
+
 def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
     """The CSV lines of one session's trials.
 
     Formatted with one f-string per row rather than csv.writer: for a million rows that is
     several times faster, and floats use repr() exactly like csv.writer, so they round-trip.
     Text that could need quoting goes through `_text`; the rest (numbers, ids, fixed words
-    checked on load) cannot contain a comma, a quote or a newline.
+    checked on load) cannot contain a comma, a quote or a newline. Most of the time left is
+    repr() of the floats, which the output needs as it is.
     """
     meta = session.meta
     assert meta is not None
@@ -136,8 +141,7 @@ def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
     )
     tail = f"{_text(meta.created_at)}"
     version = CSV_SCHEMA_VERSION
-    special = _NEEDS_QUOTING.search
-    dumps = json.dumps
+    dumps = _EXTRA_JSON
     lines = []
     for row in raw:
         (
@@ -158,8 +162,10 @@ def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
             discarded,
             discard_reason,
         ) = row
-        extra_text = dumps(extra, separators=(",", ":"), sort_keys=True) if extra else ""
-        if special(uid + started + ended + reason + discard_reason):
+        extra_text = dumps(extra) if extra else ""
+        # Four `in` tests of the joined text: a third of the time of the regular expression.
+        text = uid + started + ended + reason + discard_reason
+        if "," in text or '"' in text or "\n" in text or "\r" in text:
             uid, started, ended = _text(uid), _text(started), _text(ended)
             reason, discard_reason = _text(reason), _text(discard_reason)
         if extra_text:

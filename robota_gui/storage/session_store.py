@@ -174,15 +174,17 @@ def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
     body = data[:good_len]
     if not body:
         return [], [], tail, good_len
-    lines = body.split(b"\n")
-    lines.pop()  # the empty string after the final newline
     try:
-        # One parse of the whole log is several times faster than a parse per line.
-        records = json.loads(b"[" + b",".join(lines) + b"]")
-        if len(records) == len(lines) and all(type(r) in _RECORD_TYPES for r in records):
+        # One parse of the whole log, its newlines turned into the commas of one JSON array,
+        # is several times faster than a parse per line. A line that is empty, broken or holds
+        # two values fails or changes the count; the parse line by line below says which.
+        records = json.loads(b"[" + body[:-1].replace(b"\n", b",") + b"]")
+        if len(records) == body.count(b"\n") and set(map(type, records)) <= _RECORD_TYPES:
             return records, [], tail, good_len
     except ValueError:
         pass
+    lines = body.split(b"\n")
+    lines.pop()  # the empty string after the final newline
     records, problems = [], []
     for number, line in enumerate(lines, 1):
         try:
@@ -203,6 +205,7 @@ _SOURCE_SET = frozenset(OUTCOME_SOURCES)
 _NUMBER_TYPES = frozenset((int, float))  # exact types: a JSON true is not a speed
 
 
+_NOT_DISCARDED = (False, "")
 _TRIAL_DEFAULTS: dict[str, Any] = {"fitness": None, "reason": "", "samples_file": "", "extra": {}}
 _N_LOG_COLUMNS = len(LOG_TRIAL_COLUMNS)
 
@@ -362,8 +365,7 @@ def scan_records(
         if uid in seen_uids:
             problems.append(f"trial {index}: duplicate trial_uid {uid}")
         seen_uids.add(uid)
-        row.append(False)  # discarded
-        row.append("")  # discard_reason
+        row += _NOT_DISCARDED  # discarded, discard_reason (set below from the discards)
         trials.append(row)
     if discards:
         by_index = {t[0]: t for t in trials}

@@ -1,0 +1,133 @@
+"""The CSV export's exact bytes for tricky values, pinned: the CSV is a contract.
+
+The expected text was produced by the export before it was sped up; any change to quoting,
+float text or column order fails here.
+"""
+
+from __future__ import annotations
+
+import json
+
+from robota_gui.storage import SessionMeta, SessionStore, export_csv, read_csv
+from robota_gui.storage.session_store import LOG_FILE, parse_log
+
+# Rows in the log's column order (docs/data-format.md): ints where floats belong, -0.0,
+# 1e16, the smallest float, text with commas, quotes and a newline, nested extras.
+_ROWS = [
+    [
+        1,
+        "u01",
+        "2026-12-13T05:00:00.000Z",
+        "2026-12-13T05:00:01.250Z",
+        0.8,
+        312.0,
+        -10.5,
+        21.27,
+        "hit",
+        "sensor",
+        0.25,
+        "",
+        "",
+        {},
+    ],
+    [
+        2,
+        "u02",
+        "2026-12-13T05:00:02.000Z",
+        "2026-12-13T05:00:03.000Z",
+        1,
+        250,
+        -0.0,
+        1e16,
+        "miss",
+        "operator",
+        None,
+        'sensor said "hit", operator saw a miss',
+        "",
+        {"t_launch_ms": 10231.5, "a": [1, None, True]},
+    ],
+    [
+        3,
+        "u03",
+        "2026-12-13T05:00:04.000Z",
+        "2026-12-13T05:00:05.000Z",
+        5e-324,
+        0.1,
+        123456789.123,
+        -1e-05,
+        "aborted",
+        "none",
+        None,
+        "robot\ntimeout",
+        "",
+        {"note": 'ü,"x"'},
+    ],
+    [
+        4,
+        "u04",
+        "2026-12-13T05:00:06.000Z",
+        "2026-12-13T05:00:07.000Z",
+        0.30000000000000004,
+        299.99999999999994,
+        1.5,
+        2,
+        "hit",
+        "fitness",
+        7,
+        "",
+        "",
+        {},
+    ],
+]
+
+_EXPECTED = (
+    "session_id,subject_id,operator,kind,pilot,synthetic,trial_index,trial_uid,started_at,ended_at,speed,delay_ms,theta1_deg,theta2_deg,outcome,outcome_source,fitness,discarded,reason,discard_reason,session_created_at,extra,schema_version\n"
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,1,u01,2026-12-13T05:00:00.000Z,2026-12-13T05:00:01.250Z,0.8,312.0,-10.5,21.27,hit,sensor,0.25,false,,,2026-12-13T04:59:00.000Z,,1\n'
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,2,u02,2026-12-13T05:00:02.000Z,2026-12-13T05:00:03.000Z,1,250,-0.0,1e+16,miss,operator,,true,"sensor said ""hit"", operator saw a miss","wrong ball, re-do",2026-12-13T04:59:00.000Z,"{""a"":[1,null,true],""t_launch_ms"":10231.5}",1\n'
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,3,u03,2026-12-13T05:00:04.000Z,2026-12-13T05:00:05.000Z,5e-324,0.1,123456789.123,-1e-05,aborted,none,,false,"robot\n'
+    'timeout",,2026-12-13T04:59:00.000Z,"{""note"":""\\u00fc,\\""x\\""""}",1\n'
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,4,u04,2026-12-13T05:00:06.000Z,2026-12-13T05:00:07.000Z,0.30000000000000004,299.99999999999994,1.5,2,hit,fitness,7,false,,,2026-12-13T04:59:00.000Z,,1\n'
+)
+
+
+def _store_with_rows(root) -> SessionStore:
+    store = SessionStore(root)
+    meta = SessionMeta(
+        session_id="g1",
+        kind="human",
+        operator='Dr. "Q", lab 2',
+        subject_id="S,07",
+        created_at="2026-12-13T04:59:00.000Z",
+        synthetic=True,
+    )
+    store.create(meta).release()
+    lines = [json.dumps(row, separators=(",", ":")) for row in _ROWS]
+    discard = {"type": "discard", "trial_index": 2, "reason": "wrong ball, re-do", "at": "x"}
+    lines.append(json.dumps(discard))
+    with open(root / "g1" / LOG_FILE, "a", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return store
+
+
+def test_export_bytes_are_exactly_the_contract(tmp_path):
+    store = _store_with_rows(tmp_path / "sessions")
+    out = tmp_path / "out.csv"
+    report = export_csv(store, None, out)
+    assert report.ok, report.problems
+    assert out.read_bytes() == _EXPECTED.encode("utf-8")
+    rows = read_csv(out)
+    assert [r["theta2_deg"] for r in rows] == [21.27, 1e16, -1e-05, 2.0]
+    assert rows[1]["discarded"] and rows[1]["discard_reason"] == "wrong ball, re-do"
+
+
+def test_log_parse_falls_back_line_by_line_and_names_the_bad_lines():
+    good = json.dumps(_ROWS[0], separators=(",", ":")).encode()
+    # An empty line and a line with two values both parse as part of one big JSON array
+    # (an empty element is an error, two values add one); each must be reported by number.
+    data = b'{"type":"header"}\n' + good + b"\n\n" + good + b"," + good + b"\n" + good + b"\n"
+    records, problems, tail, good_len = parse_log(data)
+    assert len(records) == 3 and tail == b"" and good_len == len(data)
+    assert [p.split(" is ")[0] for p in problems] == [
+        f"{LOG_FILE} line 3",
+        f"{LOG_FILE} line 4",
+    ]
