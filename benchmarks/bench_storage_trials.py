@@ -94,14 +94,16 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(1, 10):
             _fill_log(store, f"big-{k}", n_load)
         out = Path(tmp) / "export.csv"
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         report = export_csv(store, None, out, ExportFilters(kinds=("learning",)))
         export_s = time.perf_counter() - t0
+        export_cpu_s = time.process_time() - cpu0  # shows how much other programs slowed it
         assert report.ok, report.problems
         size_mb = out.stat().st_size / 1e6
         print(
             f"export {report.n_rows} rows from {len(report.session_ids)} sessions "
-            f"(load + validate + write, {size_mb:.0f} MB): {export_s:.3f} s"
+            f"(load + validate + write, {size_mb:.0f} MB): {export_s:.3f} s "
+            f"(CPU {export_cpu_s:.3f} s)"
         )
         t0 = time.perf_counter()
         for sid in report.session_ids:

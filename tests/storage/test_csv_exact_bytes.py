@@ -81,12 +81,24 @@ _ROWS = [
 ]
 
 _EXPECTED = (
-    "session_id,subject_id,operator,kind,pilot,synthetic,trial_index,trial_uid,started_at,ended_at,speed,delay_ms,theta1_deg,theta2_deg,outcome,outcome_source,fitness,discarded,reason,discard_reason,session_created_at,extra,schema_version\n"
-    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,1,u01,2026-12-13T05:00:00.000Z,2026-12-13T05:00:01.250Z,0.8,312.0,-10.5,21.27,hit,sensor,0.25,false,,,2026-12-13T04:59:00.000Z,,1\n'
-    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,2,u02,2026-12-13T05:00:02.000Z,2026-12-13T05:00:03.000Z,1,250,-0.0,1e+16,miss,operator,,true,"sensor said ""hit"", operator saw a miss","wrong ball, re-do",2026-12-13T04:59:00.000Z,"{""a"":[1,null,true],""t_launch_ms"":10231.5}",1\n'
-    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,3,u03,2026-12-13T05:00:04.000Z,2026-12-13T05:00:05.000Z,5e-324,0.1,123456789.123,-1e-05,aborted,none,,false,"robot\n'
+    "session_id,subject_id,operator,kind,pilot,synthetic,trial_index,trial_ui"
+    "d,started_at,ended_at,speed,delay_ms,theta1_deg,theta2_deg,outcome,outco"
+    "me_source,fitness,discarded,reason,discard_reason,session_created_at,ext"
+    "ra,schema_version\n"
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,1,u01,2026-12-13T05:00:00.'
+    "000Z,2026-12-13T05:00:01.250Z,0.8,312.0,-10.5,21.27,hit,sensor,0.25,fals"
+    "e,,,2026-12-13T04:59:00.000Z,,1\n"
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,2,u02,2026-12-13T05:00:02.'
+    '000Z,2026-12-13T05:00:03.000Z,1,250,-0.0,1e+16,miss,operator,,true,"sens'
+    'or said ""hit"", operator saw a miss","wrong ball, re-do",2026-12-13T04:'
+    '59:00.000Z,"{""a"":[1,null,true],""t_launch_ms"":10231.5}",1\n'
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,3,u03,2026-12-13T05:00:04.'
+    "000Z,2026-12-13T05:00:05.000Z,5e-324,0.1,123456789.123,-1e-05,aborted,no"
+    'ne,,false,"robot\n'
     'timeout",,2026-12-13T04:59:00.000Z,"{""note"":""\\u00fc,\\""x\\""""}",1\n'
-    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,4,u04,2026-12-13T05:00:06.000Z,2026-12-13T05:00:07.000Z,0.30000000000000004,299.99999999999994,1.5,2,hit,fitness,7,false,,,2026-12-13T04:59:00.000Z,,1\n'
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,4,u04,2026-12-13T05:00:06.'
+    "000Z,2026-12-13T05:00:07.000Z,0.30000000000000004,299.99999999999994,1.5"
+    ",2,hit,fitness,7,false,,,2026-12-13T04:59:00.000Z,,1\n"
 )
 
 
