@@ -12,7 +12,17 @@ import os
 import statistics
 import sys
 import tempfile
+import threading
 import time
+
+
+def _runqueue_wait_s() -> float:
+    """Time the calling thread has waited for a CPU (Linux schedstat; nan elsewhere)."""
+    try:
+        with open(f"/proc/self/task/{threading.get_native_id()}/schedstat") as f:
+            return int(f.read().split()[1]) / 1e9
+    except (OSError, IndexError, ValueError):
+        return float("nan")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,12 +54,17 @@ def main(argv: list[str] | None = None) -> int:
     clock = QElapsedTimer()
     clock.start()
     gaps: list[float] = []
+    gap_cpu: list[float] = []  # the GUI thread's own CPU time within each gap
     last = [clock.nsecsElapsed()]
+    last_cpu = [time.thread_time()]
 
     def beat() -> None:
         now = clock.nsecsElapsed()
+        cpu = time.thread_time()
         gaps.append((now - last[0]) / 1e6)
+        gap_cpu.append((cpu - last_cpu[0]) * 1e3)
         last[0] = now
+        last_cpu[0] = cpu
 
     probe = QTimer()
     probe.setTimerType(Qt.TimerType.PreciseTimer)
@@ -91,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     events0 = len(tab.events)
     t0 = time.monotonic()
     last[0] = clock.nsecsElapsed()
+    last_cpu[0] = time.thread_time()
+    cpu0, wait0 = time.thread_time(), _runqueue_wait_s()
     probe.start()
 
     # The window's own event loop (as in the app), left when the time is up or the run ends.
@@ -106,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     ender.stop()
     probe.stop()
     elapsed = time.monotonic() - t0
+    gui_cpu_s, gui_wait_s = time.thread_time() - cpu0, _runqueue_wait_s() - wait0
     painted = counter.n_painted - painted0
     n_frames = len(counter.serials - serials0)
     n_trials = len(tab.events) - events0
@@ -125,6 +143,17 @@ def main(argv: list[str] | None = None) -> int:
         f"median gap {statistics.median(gaps):.2f} ms over {len(gaps)} beats"
     )
     frame = tab.frame
+    print(
+        f"  GUI thread: {gui_cpu_s:.2f} s of CPU, {gui_wait_s:.2f} s waiting for a CPU "
+        f"(the rest of the time idle or waiting for the GIL)"
+    )
+    worst = sorted(range(len(gaps)), key=gaps.__getitem__, reverse=True)[:3]
+    print(
+        "  longest stalls (ms, of which GUI-thread CPU): "
+        + ", ".join(f"{gaps[i]:.1f} ({gap_cpu[i]:.1f})" for i in worst)
+    )
+    if tab.message.text():
+        print(f"  tab message: {tab.message.text()}")
     if frame is not None:
         print(
             f"  drawn at the end: {frame.n_trials} trials, {len(frame.holes)} holes, "

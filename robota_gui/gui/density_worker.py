@@ -6,6 +6,7 @@ never stalls the GUI thread; it publishes immutable `DensityFrame`s that the tab
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -26,6 +27,27 @@ LINEAR_LEVELS = (0.0, 1.0)
 LOG_LEVELS = (-6.0, 0.0)
 #: Frames are not made faster than the window redraws (30 per second).
 MIN_FRAME_INTERVAL_S = 1.0 / 30.0
+
+
+#: Niceness of the threads that only feed the window (density frames, fast runs): the GUI
+#: thread, at the default 0, then gets a CPU first when the machine is busy.
+BACKGROUND_NICE = 10
+
+
+def lower_thread_priority(nice: int = BACKGROUND_NICE) -> None:
+    """Make the calling thread (and threads it starts later, which inherit it) yield the CPU
+    to the GUI thread. Measured in the GUI benchmark: on a busy 2-core machine the GUI
+    thread spent 3.5 s of 8 s waiting for a CPU behind the run's own threads. No-op where
+    per-thread priorities are not available."""
+    if not hasattr(os, "setpriority"):
+        return
+    try:
+        tid = threading.get_native_id()
+        current = os.getpriority(os.PRIO_PROCESS, tid)
+        if current < nice:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)  # on Linux: this thread only
+    except OSError:
+        pass
 
 
 def relative_density(values: np.ndarray, log_scale: bool) -> np.ndarray:
@@ -137,6 +159,7 @@ class DensityWorker:
 
     # ------------------------------------------------------------------ worker thread
     def _run(self) -> None:
+        lower_thread_priority()
         grid = self._make_grid(self.md)
         self._publish(self.md, grid, None)
         scrub_md: MultiDonut | None = None

@@ -6,6 +6,7 @@ holes, trials, metrics, a scrubber to replay any past trial, and the Fig 10 comp
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 
 from PySide6.QtCore import Qt, QTimer
@@ -107,13 +108,17 @@ class LearnTab(QWidget):
         self._baseline_message = ""
         #: Closed while a frame is drawn: a fast run's threads then leave the GIL to the window.
         self.gate = FrameGate()
+        self._n_redraws_seen = 0
         self._build()
-        self.view.on_painted = self.gate.open
+        self.view.on_painted = self._on_plot_painted
+        # Re-armed by each tick to keep a steady 1/REDRAW_HZ cadence: a plain 33 ms repeating
+        # timer restarts from the moment it fires, so every late tick was a frame lost.
         self.timer = QTimer(self)
         self.timer.setTimerType(Qt.TimerType.PreciseTimer)  # coarse timers slip 5 %
-        self.timer.setInterval(int(1000 / REDRAW_HZ))
+        self.timer.setSingleShot(True)
         self.timer.timeout.connect(self._on_tick)
-        self.timer.start()
+        self._next_tick_s = time.monotonic() + 1.0 / REDRAW_HZ
+        self.timer.start(int(1000 / REDRAW_HZ))
         self._update_buttons()
 
     # ------------------------------------------------------------------ layout
@@ -535,14 +540,34 @@ class LearnTab(QWidget):
         if self.density is not None:
             self.density.stop()
 
+    def _on_plot_painted(self) -> None:
+        # Opened once the rest of this window flush (trial strips, metrics) is painted too.
+        if not self.gate.is_open:
+            QTimer.singleShot(0, self.gate.open)
+
     # ------------------------------------------------------------------ pulling state
     def _on_tick(self) -> None:
         self.n_ticks += 1
-        self.gate.open()  # never held past one tick (e.g. a frame that painted nothing)
+        period_s = 1.0 / REDRAW_HZ
+        now = time.monotonic()
+        self._next_tick_s += period_s
+        if self._next_tick_s < now:  # more than a period late: start afresh, no burst
+            self._next_tick_s = now + period_s
+        self.timer.start(max(0, round((self._next_tick_s - now) * 1000)))
+        # The run's threads hold back from here until the frame is painted (or, with nothing
+        # to draw, until the end of this tick): never longer than one tick.
+        drawing = self.is_busy and self.view.isVisible() and not self.window().isMinimized()
+        if drawing:
+            self.gate.close()
+        else:
+            self.gate.open()
         try:
             self._pull()
         except Exception as exc:  # never let a timer slot take the window down
             self._show_message(f"Display error: {type(exc).__name__}: {exc}")
+        if drawing and self._n_redraws_seen == self.view.n_redraws:
+            self.gate.open()  # nothing new was drawn: no paint to wait for
+        self._n_redraws_seen = self.view.n_redraws
 
     def _pull(self) -> None:
         worker = self.worker
@@ -579,8 +604,6 @@ class LearnTab(QWidget):
                 self._dirty = True
         if self._dirty:
             self._dirty = False
-            if self.view.isVisible() and not self.window().isMinimized():
-                self.gate.close()  # opened when the plot is painted
             self._redraw()
             self._update_buttons()
 
@@ -729,8 +752,6 @@ class LearnTab(QWidget):
 
 def wait_until(predicate, timeout_s: float = 20.0) -> bool:
     """Process Qt events until ``predicate()`` is true (screenshots and benchmarks)."""
-    import time
-
     app = QApplication.instance()
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

@@ -20,6 +20,7 @@ from robota_gui.experiments.learning_session import (
     LearnSettings,
     ParameterSpace,
 )
+from robota_gui.gui.density_worker import lower_thread_priority
 from robota_gui.learning.run_loop import (
     RunControl,
     RunSnapshot,
@@ -31,7 +32,7 @@ from robota_gui.robot.interface import RobotError, RobotEvent
 #: Who the arbiter sees driving the robot.
 CONTROLLER_NAME = "Robot learns"
 #: GIL switch interval during a fast run (seconds).
-FAST_SWITCH_INTERVAL_S = 0.0005
+FAST_SWITCH_INTERVAL_S = 0.0002
 #: Telemetry rate of the fast mode's private simulator (the heartbeat keeps the link alive).
 FAST_TELEMETRY_HZ = 10
 #: OpenBLAS entry points of numpy's and scipy's bundled libraries: (set, get) per library.
@@ -219,6 +220,8 @@ class LearnWorker(QThread):
             sys.setswitchinterval(FAST_SWITCH_INTERVAL_S)
         if self.request.fast:
             _single_threaded_blas.acquire()
+            # Before the private simulator and the serial reader start: they inherit it.
+            lower_thread_priority()
         try:
             req = self.request
             needs_robot = req.baseline_point is not None or self._needs_robot()

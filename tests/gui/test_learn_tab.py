@@ -263,3 +263,76 @@ def test_a_run_left_open_is_offered_and_resumed_exactly(qtbot, tab, services):
     loaded = services.store.load(crashed.session_id)
     assert not loaded.is_open and len(loaded.trials) == len(whole.run.events)
     assert tab.open_runs.findData(crashed.session_id) < 0
+
+
+def test_2d_next_and_last_markers_sit_at_the_snapshots_points(qtbot, tab):
+    settings = LearnSettings(dims="delay,speed", oracle="fitness", n_trials=40, seed=5)
+    assert tab.start(settings, fast=True, pause_at_trial=8)
+    qtbot.waitUntil(
+        lambda: tab.snapshot is not None and tab.snapshot.status is RunStatus.PAUSED, timeout=20000
+    )
+    qtbot.waitUntil(lambda: _drawn(tab), timeout=10000)
+    snap = tab.snapshot
+    view = tab.view
+    qtbot.waitUntil(lambda: view.next_marker.isVisible(), timeout=5000)
+    assert (view.next_marker.pos().x(), view.next_marker.pos().y()) == pytest.approx(
+        snap.next_point[:2]
+    )
+    assert view.last_marker.isVisible()
+    assert (view.last_marker.pos().x(), view.last_marker.pos().y()) == pytest.approx(
+        snap.last_point[:2]
+    )
+    # The image is blitted as it comes: rows in (y, x) order, no copy per frame.
+    assert view.image.image.swapaxes(0, 1).flags.c_contiguous
+    # While paused nothing is drawn, so the run's threads are never held back.
+    qtbot.waitUntil(lambda: tab.gate.is_open, timeout=2000)
+
+
+def test_frame_gate_holds_waiters_until_opened_and_never_for_good():
+    import threading
+
+    from robota_gui.gui.learn_worker import FrameGate
+
+    gate = FrameGate()
+    t0 = time.monotonic()
+    gate.wait(5.0)  # open: no wait
+    assert time.monotonic() - t0 < 0.5
+    gate.close()
+    t0 = time.monotonic()
+    gate.wait(0.05)  # closed and never opened: the timeout ends the wait
+    assert 0.04 <= time.monotonic() - t0 < 2.0
+    done = threading.Event()
+    waiter = threading.Thread(target=lambda: (gate.wait(10.0), done.set()))
+    waiter.start()
+    assert not done.wait(0.1)  # held while the frame is drawn
+    gate.open()
+    assert done.wait(5.0)
+    waiter.join(5.0)
+
+
+def test_trial_strip_draws_each_outcome_in_its_colour(qtbot):
+    from robota_gui.gui.trial_strip import TrialStrip
+
+    strip = TrialStrip("")
+    qtbot.addWidget(strip)
+    strip.resize(300, 64)
+    strip.set_outcomes([True, False, None])
+    strip.set_outcomes([True, False, None, True])  # grows: only the tail is coded
+    image = strip.grab().toImage()
+    size = strip._layout()[0]
+
+    def colour_of_box(i: int) -> tuple[int, int, int]:
+        c = image.pixelColor(int(4 + i * size + size / 2), int(2 + size / 2))
+        return c.red(), c.green(), c.blue()
+
+    assert colour_of_box(0) == (60, 190, 90)
+    assert colour_of_box(1) == (215, 65, 55)
+    assert colour_of_box(2) == (140, 140, 140)
+    assert colour_of_box(3) == (60, 190, 90)
+    base = strip.palette().base().color()
+    gap = image.pixelColor(int(4 + size - 1), int(2 + size / 2))
+    assert (gap.red(), gap.green(), gap.blue()) == (base.red(), base.green(), base.blue())
+    strip.set_outcomes([False])  # a new run: coded afresh
+    strip.grab()
+    assert strip.outcomes == (False,)
+    assert strip._codes.tolist() == [2]
