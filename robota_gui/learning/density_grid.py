@@ -16,6 +16,13 @@ if TYPE_CHECKING:
     from robota_gui.learning.multi_donut import MultiDonut
 
 
+#: A hole whose window covers at least this fraction of a 2-D grid is "wide" (see _add_wide_holes).
+_WIDE_HOLE_FRACTION = 0.25
+#: Wide holes multiplied per matrix product: rank 2**3 = 8 keeps the product small enough that
+#: BLAS runs it on one thread (threads only lose on a busy 2-core machine).
+_GROUP_HOLES = 3
+
+
 def _cell_centres(lo: float, hi: float, n: int) -> NDArray[np.float64]:
     edges = np.linspace(lo, hi, n + 1)
     return 0.5 * (edges[:-1] + edges[1:])
@@ -262,11 +269,23 @@ class DensityGrid:
             profiles.append(np.exp(-0.5 * z * z))
             los.append(np.searchsorted(cu, centres[:, a] - reach * sds[:, a], side="left"))
             his.append(np.searchsorted(cu, centres[:, a] + reach * sds[:, a], side="right"))
+        one_d = len(profiles) == 1
+        if not one_d:
+            # Holes that cover most of the grid (far failures: deep and wide) go through the
+            # grouped product below; the rest are added window by window.
+            area = (his[0] - los[0]) * (his[1] - los[1])
+            wide = area >= _WIDE_HOLE_FRACTION * self._shape[0] * self._shape[1]
+            if np.count_nonzero(wide) >= _GROUP_HOLES:
+                self._add_wide_holes(profiles[0][wide], profiles[1][wide], h[wide])
+                keep = ~wide
+                profiles = [profiles[0][keep], profiles[1][keep]]
+                los = [los[0][keep], los[1][keep]]
+                his = [his[0][keep], his[1][keep]]
+                h = h[keep]
         product = np.ones(self._shape)
         log_floor = 0.0
         tmp = np.empty(self._shape)
         log1m_h = np.log1p(-h)
-        one_d = len(profiles) == 1
         for k in range(h.size):
             x0, x1 = los[0][k], his[0][k]
             if x1 <= x0:
@@ -283,6 +302,34 @@ class DensityGrid:
                 product[x0:x1, y0:y1] *= block
             # Each factor is at least 1 - h; flush to logs well before 1e-300.
             log_floor += log1m_h[k]
+            if log_floor < -600.0:
+                self._holes += np.log(product)
+                product.fill(1.0)
+                log_floor = 0.0
+        self._holes += np.log(product)
+
+    def _add_wide_holes(self, fx: NDArray, fy: NDArray, h: NDArray) -> None:
+        """Holes covering the whole grid, `_GROUP_HOLES` at a time, with one matrix product each.
+
+        A hole's factor 1 - h f(x) g(y) is a rank-2 matrix, so the product of m of them expands
+        exactly into a rank-2^m one: A(x)ᵀ B(y) with A, B built by doubling (A <- [A, -h f A]).
+        One small BLAS product then replaces m passes of elementwise work over the grid. Every
+        factor lies in [1 - h, 1], so the expansion's value is at least Π(1 - h) and no
+        cancellation below that can occur beyond float64 rounding.
+        """
+        gx, gy = self._shape
+        product = np.ones(self._shape)
+        log_floor = 0.0
+        log1m_h = np.log1p(-h)
+        for g0 in range(0, h.size, _GROUP_HOLES):
+            idx = range(g0, min(g0 + _GROUP_HOLES, h.size))
+            a = np.ones((1, gx))
+            b = np.ones((1, gy))
+            for k in idx:
+                a = np.concatenate((a, -h[k] * fx[k] * a))
+                b = np.concatenate((b, fy[k] * b))
+            product *= a.T @ b
+            log_floor += float(log1m_h[g0 : g0 + _GROUP_HOLES].sum())
             if log_floor < -600.0:
                 self._holes += np.log(product)
                 product.fill(1.0)
