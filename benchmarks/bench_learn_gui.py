@@ -1,5 +1,6 @@
-"""Heatmap frames per second of the "Robot learns" tab during a fast run, and the longest stall
-of the GUI event loop (targets: >= 30 fps, stall <= 50 ms).
+"""Heatmap frames per second of the "Robot learns" tab during a fast run (paints of the plot
+showing a new state, not timer ticks), and the longest stall of the window's own event loop
+(targets: >= 30 fps, stall <= 50 ms). Also the GUI thread's CPU and run-queue wait.
 
     QT_QPA_PLATFORM=offscreen python benchmarks/bench_learn_gui.py [--dims delay,speed]
         [--oracle robot] [--trials 1500] [--seconds 8]
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         app.processEvents()
         time.sleep(0.001)
     painted0, serials0 = counter.n_painted, set(counter.serials)
-    redraws0 = tab.view.n_redraws
+    redraws0, ticks0 = tab.view.n_redraws, tab.n_ticks
     events0 = len(tab.events)
     t0 = time.monotonic()
     last[0] = clock.nsecsElapsed()
@@ -136,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  heatmap painted with a new state: {painted} ({fps:.1f} per second; timer cap 30), "
         f"{n_frames} distinct density frames ({n_frames / elapsed:.1f} per second); "
-        f"{tab.view.n_redraws - redraws0} states handed to the view"
+        f"{tab.view.n_redraws - redraws0} states handed to the view in "
+        f"{tab.n_ticks - ticks0} timer ticks"
     )
     print(
         f"  event loop: longest stall {stall:.1f} ms, p99 gap {p99:.1f} ms, "
