@@ -46,7 +46,8 @@ def draw_groups(plot: pg.PlotWidget, spec: FigureSpec) -> None:
     rng = np.random.default_rng(0)  # fixed jitter: the same figure every time
     ticks = []
     for i, (label, values) in enumerate(spec.groups):
-        ticks.append((i, label))
+        # Two lines ("H" over "MD-adapt") so a dozen groups' labels do not run together.
+        ticks.append((i, label.replace(" ", "\n", 1)))
         vals = np.asarray(values, dtype=float)
         vals = vals[np.isfinite(vals)]
         if vals.size == 0:
@@ -64,9 +65,14 @@ def draw_groups(plot: pg.PlotWidget, spec: FigureSpec) -> None:
         plot.addItem(
             pg.ScatterPlotItem([i], [mean], size=11, symbol="d", brush=pg.mkBrush(0, 0, 0))
         )
-    plot.getAxis("bottom").setTicks([ticks])
+    bottom = plot.getAxis("bottom")
+    bottom.setTicks([ticks])
+    # Room for the two-line tick labels and the two-line legend under them.
+    bottom.setHeight(88)
     plot.setLabel("left", spec.y_label)
-    plot.setLabel("bottom", STRATEGY_LEGEND)
+    parts = STRATEGY_LEGEND.split(" · ")
+    half = (len(parts) + 1) // 2
+    plot.setLabel("bottom", " · ".join(parts[:half]) + "<br>" + " · ".join(parts[half:]))
     plot.setTitle(spec.title, color="k")
     plot.setXRange(-0.6, max(len(spec.groups) - 0.4, 0.6), padding=0)
 
