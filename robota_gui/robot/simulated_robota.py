@@ -162,20 +162,11 @@ class SimulatedRobota:
 
     def next_deadline_ms(self) -> float:
         """Robot-clock time of the next scheduled action (for a precise sleep)."""
-        deadlines = [math.inf]
+        deadlines = [self._busy_deadline()]
         if self.telemetry_hz > 0:
             deadlines.append(self._next_tel_ms)
         if not self._watchdog_fired:
             deadlines.append(self._last_rx_ms + self.watchdog_ms)
-        f = self._flight
-        if f is not None:
-            if f.t_strike_ms is None and f.delay_ms is not None:
-                deadlines.append(f.t_launch_ms + f.delay_ms)
-            deadlines.append(f.t_decide_ms)
-        if self.launch_arm != "idle":
-            deadlines.append(self._launch_arm_until_ms)
-        if self.strike_arm == "striking":
-            deadlines.append(self._strike_t0_ms + self._strike_duration_ms)
         return min(deadlines)
 
     def advance(self) -> None:
