@@ -13,12 +13,15 @@ import io
 import json
 import os
 import re
+import sys
 import uuid
-from collections.abc import Sequence
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import date
+from itertools import islice
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from robota_gui.storage.records import (
     SESSION_KINDS,
@@ -27,7 +30,10 @@ from robota_gui.storage.records import (
     StorageError,
     parse_utc,
 )
-from robota_gui.storage.session_store import SessionStore, _fsync_dir, _storage_error
+from robota_gui.storage.session_store import LOG_FILE, SessionStore, _fsync_dir, _storage_error
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
 
 #: Version of the CSV layout; also written in the `schema_version` column of every row.
 CSV_SCHEMA_VERSION = 1
@@ -181,20 +187,160 @@ def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
     return lines
 
 
-def export_csv(
+#: Above this many bytes of trial logs in all (and with several sessions and CPUs), `export_csv`
+#: checks and formats the sessions in worker processes; below it the ~0.1 s of starting them
+#: costs more than it saves.
+PARALLEL_MIN_LOG_BYTES = 16 * 1024 * 1024
+
+
+@dataclass(frozen=True)
+class ExportProgress:
+    """How far an export is: sessions looked at (exported or skipped) and rows written."""
+
+    n_sessions_done: int
+    n_sessions: int
+    n_rows_done: int
+
+
+class _SessionPart(NamedTuple):
+    """One session's share of an export, as a worker process sends it back (picklable)."""
+
+    session_id: str
+    is_chosen: bool  # passed the filters (its problems still block the export)
+    skipped_why: str  # non-empty: filtered out for this reason
+    problems: tuple[str, ...]
+    warnings: tuple[str, ...]
+    data: bytes  # its CSV lines, UTF-8; empty if not formatted
+    n_rows: int
+
+
+def _session_part(
+    store: SessionStore, sid: str, filters: ExportFilters, do_format: bool
+) -> _SessionPart:
+    """Read, check and (if `do_format` and it is sound) format one session: the one code path
+    of both the in-process export and its worker processes."""
+    try:
+        session, raw = store.read_raw(sid)
+    except StorageError as exc:
+        return _SessionPart(sid, False, "", (str(exc),), (), b"", 0)
+    if session.meta is None:
+        return _SessionPart(sid, False, "", (f"{sid}: " + "; ".join(session.problems),), (), b"", 0)
+    why = filters.excludes(session.meta)
+    if why:
+        return _SessionPart(sid, False, why, (), (), b"", 0)
+    problems = tuple(f"{sid}: {p}" for p in session.problems)
+    warnings = tuple(f"{sid}: {w}" for w in session.warnings)
+    data = b""
+    if do_format and not problems:
+        try:
+            data = "".join(_session_lines(session, raw)).encode("utf-8")
+        except UnicodeEncodeError as exc:  # hand-edited logs only: the writer refuses such text
+            problems = (f"{sid}: text that cannot be written as UTF-8 in the data: {exc}",)
+    return _SessionPart(sid, True, "", problems, warnings, data, len(raw))
+
+
+def _session_part_in_worker(root: str, sid: str, filters: ExportFilters) -> _SessionPart:
+    """`_session_part` in a spawned worker process (module level: spawn pickles it by name)."""
+    gc.disable()  # as in the main process: the parsed rows hold no cycles
+    try:
+        return _session_part(SessionStore(root), sid, filters, True)
+    finally:
+        gc.enable()
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))  # the CPUs this process may run on
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
+
+
+def _n_export_workers(store: SessionStore, ids: Sequence[str], workers: int | None) -> int:
+    """How many worker processes to use; 1 means in this process."""
+    if workers is not None:
+        return max(1, min(workers, len(ids)))
+    n_cpus = _usable_cpus()
+    # A subclass may read differently from what SessionStore(root) in a worker would.
+    if n_cpus < 2 or len(ids) < 2 or type(store) is not SessionStore:
+        return 1
+    n_bytes = 0
+    for sid in ids:
+        try:
+            n_bytes += (store.folder(sid) / LOG_FILE).stat().st_size
+        except (OSError, StorageError):
+            continue  # the export itself reports it
+    return min(n_cpus, len(ids)) if n_bytes >= PARALLEL_MIN_LOG_BYTES else 1
+
+
+def _parts_from_pool(
+    store: SessionStore,
+    ids: Sequence[str],
+    filters: ExportFilters,
+    n_workers: int,
+    notes: list[str],
+) -> Iterator[_SessionPart]:
+    """The parts of `ids` in order, formatted by `n_workers` spawned processes.
+
+    Spawn, not fork: the GUI runs Qt threads, and a forked child of a threaded process can hang
+    on a lock some other thread held. A few sessions are queued ahead of the one being written,
+    so the workers stay busy while memory holds only a few sessions' CSV. If the pool cannot
+    start or a worker fails, the remaining sessions are done in this process (same bytes) and
+    `notes` says why.
+    """
+    # Imported here: the command line and the GUI import this module, most runs never need it.
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    root = str(store.root)
+    n_done = 0
+    pool = None
+    try:
+        pool = ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("spawn"))
+        pending: deque[Future[_SessionPart]] = deque()
+        queue = iter(ids)
+        for sid in islice(queue, 2 * n_workers):
+            pending.append(pool.submit(_session_part_in_worker, root, sid, filters))
+        while pending:
+            part = pending.popleft().result()
+            for sid in islice(queue, 1):
+                pending.append(pool.submit(_session_part_in_worker, root, sid, filters))
+            n_done += 1
+            yield part
+    except Exception as exc:  # a worker died or the pool could not start: finish here
+        notes.append(
+            f"the export could not use worker processes ({type(exc).__name__}: "
+            f"{' '.join(str(exc).split())[:160]}); "
+            f"{len(ids) - n_done} session(s) were exported in the main process instead (a "
+            'script that exports should start the export under `if __name__ == "__main__":`)'
+        )
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+    for sid in ids[n_done:]:
+        yield _session_part(store, sid, filters, True)
+
+
+def iter_export_csv(
     store: SessionStore,
     session_ids: Sequence[str] | None,
     out_path: str | Path,
     filters: ExportFilters | None = None,
     *,
     overwrite: bool = False,
-) -> ExportReport:
-    """Export the trials of the named sessions (None: all sessions) that pass `filters`.
-
-    Every selected session is checked first (readable metadata, contiguous indices, required
-    fields); any problem means no file is written and the report lists the problems. The file
-    appears atomically (temporary file + rename), so readers never see half an export.
-    """
+    workers: int | None = None,
+) -> Iterator[ExportProgress | ExportReport]:
+    """`export_csv` as a generator: an `ExportProgress` after each session, then the
+    `ExportReport` as the last item. Closing it early deletes the temporary file and writes
+    nothing (that is how a stop flag cancels an export)."""
+    mp = sys.modules.get("multiprocessing")
+    if mp is not None and getattr(mp.current_process(), "_inheriting", False):
+        # A spawned worker is re-running, as it starts, a main script that exports at import
+        # time (the test multiprocessing itself makes): failing here stops it doing the whole
+        # export again; the parent notices the lost worker and finishes the export alone.
+        raise StorageError(
+            "an export worker process re-ran the main script; a script that exports should "
+            'start the export under `if __name__ == "__main__":`'
+        )
     filters = filters or ExportFilters()
     out = Path(out_path).expanduser().resolve()
     problems: list[str] = []
@@ -214,7 +360,9 @@ def export_csv(
     ids = list(dict.fromkeys(session_ids)) if session_ids is not None else store.session_ids()
     chosen: list[str] = []
     n_rows = 0
+    notes: list[str] = []
     tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp")
+    is_renamed = False
     # One pass, session by session, so a million rows never sit in memory at once: rows go to
     # a hidden temporary file while the data is checked, and the file is only renamed into
     # place if every selected session passed. Any problem deletes it instead.
@@ -224,28 +372,29 @@ def export_csv(
         with contextlib.ExitStack() as stack:
             fh = None
             if not problems:
-                fh = stack.enter_context(open(tmp, "w", encoding="utf-8", newline=""))
-                fh.write(",".join(CSV_COLUMNS) + "\n")
-            for sid in ids:
-                try:
-                    session, raw = store.read_raw(sid)
-                except StorageError as exc:
-                    problems.append(str(exc))
-                    continue
-                if session.meta is None:
-                    problems.append(f"{sid}: " + "; ".join(session.problems))
-                    continue
-                why = filters.excludes(session.meta)
-                if why:
-                    skipped.append((sid, why))
-                    continue
-                problems.extend(f"{sid}: {p}" for p in session.problems)
-                warnings.extend(f"{sid}: {w}" for w in session.warnings)
-                chosen.append(sid)
+                fh = stack.enter_context(open(tmp, "wb"))
+                fh.write((",".join(CSV_COLUMNS) + "\n").encode("utf-8"))
+            n_workers = _n_export_workers(store, ids, workers) if fh is not None else 1
+            if n_workers > 1:
+                parts = _parts_from_pool(store, ids, filters, n_workers, notes)
+            else:  # formatting stops at the first problem: the file will not be kept anyway
+                parts = (
+                    _session_part(store, sid, filters, fh is not None and not problems)
+                    for sid in ids
+                )
+            stack.callback(parts.close)  # an early close shuts the pool down too
+            for n_done, part in enumerate(parts, 1):
+                if part.skipped_why:
+                    skipped.append((part.session_id, part.skipped_why))
+                problems.extend(part.problems)
+                warnings.extend(part.warnings)
+                if part.is_chosen:
+                    chosen.append(part.session_id)
                 if fh is not None and not problems:
-                    fh.write("".join(_session_lines(session, raw)))
-                    n_rows += len(raw)
-                del raw
+                    fh.write(part.data)
+                    n_rows += part.n_rows
+                yield ExportProgress(n_done, len(ids), n_rows)
+            warnings.extend(notes)
             if not chosen and not problems:
                 problems.append("no session matches the selection and filters")
             if fh is not None and not problems:
@@ -253,21 +402,54 @@ def export_csv(
                 os.fsync(fh.fileno())
         if not problems:
             os.replace(tmp, out)
+            is_renamed = True
             _fsync_dir(out.parent)
     except OSError as exc:
         problems.append(str(_storage_error("write", out, exc)))
-    except UnicodeEncodeError as exc:  # hand-edited logs only: the writer refuses such text
-        problems.append(f"text that cannot be written as UTF-8 in the data: {exc}")
     finally:
         if gc_was_enabled:
             gc.enable()
-        if problems:
+        if not is_renamed:
             tmp.unlink(missing_ok=True)
     if problems:
-        return ExportReport(
+        yield ExportReport(
             False, None, tuple(chosen), 0, tuple(problems), tuple(warnings), tuple(skipped)
         )
-    return ExportReport(True, out, tuple(chosen), n_rows, (), tuple(warnings), tuple(skipped))
+        return
+    yield ExportReport(True, out, tuple(chosen), n_rows, (), tuple(warnings), tuple(skipped))
+
+
+def export_csv(
+    store: SessionStore,
+    session_ids: Sequence[str] | None,
+    out_path: str | Path,
+    filters: ExportFilters | None = None,
+    *,
+    overwrite: bool = False,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ExportReport:
+    """Export the trials of the named sessions (None: all sessions) that pass `filters`.
+
+    Every selected session is checked first (readable metadata, contiguous indices, required
+    fields); any problem means no file is written and the report lists the problems. The file
+    appears atomically (temporary file + rename), so readers never see half an export.
+
+    `workers`: None picks the number of processes (several only for big exports of several
+    sessions on several CPUs), 1 keeps everything in this process; the file is the same byte
+    for byte either way. `progress(n_sessions_done, n_sessions)` is called from the calling
+    thread after each session.
+    """
+    report = None
+    for item in iter_export_csv(
+        store, session_ids, out_path, filters, overwrite=overwrite, workers=workers
+    ):
+        if isinstance(item, ExportReport):
+            report = item
+        elif progress is not None:
+            progress(item.n_sessions_done, item.n_sessions)
+    assert report is not None  # the generator always ends with its report
+    return report
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
