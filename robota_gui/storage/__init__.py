@@ -19,8 +19,11 @@ Layout and columns: docs/data-format.md. The API others use::
   `store.resume(id)` recovers and returns a writer that continues the indices;
   `store.close_session(id)` recovers and closes; `store.discard(id, index, reason)` flags a
   trial of a session without a live writer; `store.load_samples(id, index)` reads arrays.
-- `export_csv(store, ids_or_None, out_path, ExportFilters(...))` -> `ExportReport`;
-  `read_csv(path)` reads an export back with typed values.
+- `export_csv(store, ids_or_None, out_path, ExportFilters(...), workers=None, progress=None)`
+  -> `ExportReport`; big exports run in worker processes (same bytes), `progress(n_done,
+  n_sessions)` follows it; `iter_export_csv(...)` is the same as a generator of
+  `ExportProgress` ending with the report (for a GUI worker). `read_csv(path)` reads an
+  export back with typed values.
 - Ids: `new_session_id(kind, subject_id)` makes a fresh one; `sanitize_session_id(text)` turns
   user text into a safe id; `create` refuses an existing id.
 - `outcome` is "hit" / "miss" / "aborted"; `outcome_source` is "sensor" / "operator" /
@@ -39,8 +42,10 @@ from robota_gui.storage.csv_export import (
     CSV_COLUMNS,
     CSV_SCHEMA_VERSION,
     ExportFilters,
+    ExportProgress,
     ExportReport,
     export_csv,
+    iter_export_csv,
     read_csv,
 )
 from robota_gui.storage.records import (
@@ -63,6 +68,7 @@ __all__ = [
     "CSV_SCHEMA_VERSION",
     "SCHEMA_VERSION",
     "ExportFilters",
+    "ExportProgress",
     "ExportReport",
     "LoadedSession",
     "SessionMeta",
@@ -74,6 +80,7 @@ __all__ = [
     "check_session_id",
     "export_csv",
     "format_utc",
+    "iter_export_csv",
     "new_session_id",
     "read_csv",
     "sanitize_session_id",
