@@ -1,4 +1,5 @@
-"""Benchmarks of the session store: append+fsync latency, 100k-trial load, 1M-row CSV export.
+"""Benchmarks of the session store: append+fsync latency, 100k-trial load, 1M-row CSV export
+(the automatic choice, worker processes for an export this big, beside workers=1).
 
 Run: `python benchmarks/bench_storage_trials.py [--quick]`; prints the measured figures.
 """
@@ -7,15 +8,26 @@ from __future__ import annotations
 
 import argparse
 import gc
+import hashlib
 import json
+import os
+import resource
 import statistics
 import sys
 import tempfile
 import time
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
 
-from robota_gui.storage import ExportFilters, SessionMeta, SessionStore, export_csv
+from robota_gui.storage import (
+    ExportFilters,
+    ExportReport,
+    SessionMeta,
+    SessionStore,
+    csv_export,
+    export_csv,
+)
 from robota_gui.storage.session_store import LOG_FILE
 
 
@@ -69,6 +81,50 @@ def bench_append(store: SessionStore, n: int) -> tuple[float, float]:
     return q[49], q[98]
 
 
+def _load_average() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # worker processes, once reaped
+    return usage.ru_utime + usage.ru_stime
+
+
+@dataclass(frozen=True)
+class ExportRun:
+    report: ExportReport
+    how: str
+    wall_s: float
+    cpu_s: float  # this process
+    workers_cpu_s: float  # the worker processes
+    size_mb: float
+
+    def __str__(self) -> str:
+        return (
+            f"{self.report.n_rows} rows from {len(self.report.session_ids)} sessions "
+            f"(load + validate + write, {self.size_mb:.0f} MB): {self.wall_s:.3f} s wall, "
+            f"CPU {self.cpu_s:.3f} s here + {self.workers_cpu_s:.3f} s in workers"
+        )
+
+
+def _bench_export(store: SessionStore, out: Path, workers: int | None) -> ExportRun:
+    ids = store.session_ids()
+    n_workers = csv_export._n_export_workers(store, ids, workers)
+    how = "in this process" if n_workers == 1 else f"{n_workers} worker processes"
+    gc.collect()
+    children0 = _children_cpu_s()
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    report = export_csv(
+        store, None, out, ExportFilters(kinds=("learning",)), overwrite=True, workers=workers
+    )
+    wall_s = time.perf_counter() - t0
+    cpu_s = time.process_time() - cpu0  # beside the wall time: shows how much others slowed it
+    assert report.ok, report.problems
+    assert not report.warnings, report.warnings
+    size_mb = out.stat().st_size / 1e6
+    return ExportRun(report, how, wall_s, cpu_s, _children_cpu_s() - children0, size_mb)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="10x smaller sizes")
@@ -94,24 +150,25 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(1, 10):
             _fill_log(store, f"big-{k}", n_load)
         out = Path(tmp) / "export.csv"
-        t0, cpu0 = time.perf_counter(), time.process_time()
-        report = export_csv(store, None, out, ExportFilters(kinds=("learning",)))
-        export_s = time.perf_counter() - t0
-        export_cpu_s = time.process_time() - cpu0  # shows how much other programs slowed it
-        assert report.ok, report.problems
-        size_mb = out.stat().st_size / 1e6
+        print(f"load average before the exports: {_load_average()}")
+        auto = _bench_export(store, out, None)
+        print(f"export, auto ({auto.how}): {auto}")
+        auto_digest = hashlib.sha256(out.read_bytes()).digest()
+        serial = _bench_export(store, out, 1)
+        print(f"export, workers=1 ({serial.how}): {serial}")
+        assert hashlib.sha256(out.read_bytes()).digest() == auto_digest, "the exports differ"
         print(
-            f"export {report.n_rows} rows from {len(report.session_ids)} sessions "
-            f"(load + validate + write, {size_mb:.0f} MB): {export_s:.3f} s "
-            f"(CPU {export_cpu_s:.3f} s)"
+            f"  auto / workers=1 wall time: {auto.wall_s / serial.wall_s:.2f} "
+            f"(load average after: {_load_average()})"
         )
+        report = auto.report
         t0 = time.perf_counter()
         for sid in report.session_ids:
             store.read_raw(sid)
         read_s = time.perf_counter() - t0
         print(
-            f"  of which reading + checking the logs alone takes {read_s:.3f} s; "
-            f"formatting + writing the CSV about {export_s - read_s:.3f} s"
+            f"  in one process, reading + checking the logs alone takes {read_s:.3f} s; "
+            f"formatting + writing the CSV about {serial.wall_s - read_s:.3f} s"
         )
     return 0
 

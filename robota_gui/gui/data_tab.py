@@ -1,6 +1,7 @@
 """The Data tab: browse recorded sessions (filter, multi-select) and analyse the selection: its
 trials, the v against ΔT scatter (Fig 4), Table I, the Fitness Gaussian in 1-D and 2-D (Fig 6),
-CSV / PNG / SVG export, a trial's samples replayed, and demo data recorded off the GUI thread."""
+CSV / PNG / SVG export, a trial's samples replayed; CSV export and demo data run off the GUI
+thread."""
 
 from __future__ import annotations
 
@@ -40,10 +41,13 @@ from robota_gui.gui.trial_replay import TrialReplay
 from robota_gui.gui.trial_table import HIT_BRUSH, MISS_BRUSH, TrialTable
 from robota_gui.storage import (
     ExportFilters,
+    ExportProgress,
+    ExportReport,
     SessionSummary,
     StorageError,
     TrialRecord,
     export_csv,
+    iter_export_csv,
 )
 
 BROWSER_COLUMNS = (
@@ -90,6 +94,8 @@ class DataTab(QWidget):
         self.trial_sessions: tuple[str, ...] = ()  # session id of each row of `trials`
         self.arrays: TrialArrays = decided_trials(())
         self.worker: GeneratorWorker | None = None
+        self.export_worker: GeneratorWorker | None = None
+        self._export_path = ""
 
         # --- browser
         self.filter_edit = QLineEdit()
@@ -113,6 +119,8 @@ class DataTab(QWidget):
         self.browser.setSortingEnabled(False)
         self.select_all_button = QPushButton("Select all shown")
         self.export_button = QPushButton("Export selection to CSV…")
+        self.export_progress = QProgressBar()
+        self.export_progress.setVisible(False)
         self.demo_subjects = QSpinBox()
         self.demo_subjects.setRange(1, 50)
         self.demo_subjects.setValue(13)
@@ -141,6 +149,7 @@ class DataTab(QWidget):
         buttons = QHBoxLayout()
         buttons.addWidget(self.select_all_button)
         buttons.addWidget(self.export_button)
+        buttons.addWidget(self.export_progress, 1)
         buttons.addStretch(1)
         left = QWidget()
         lv = QVBoxLayout(left)
@@ -200,6 +209,9 @@ class DataTab(QWidget):
         self._timer = QTimer(self)
         self._timer.setInterval(POLL_MS)
         self._timer.timeout.connect(self._poll_worker)
+        self._export_timer = QTimer(self)
+        self._export_timer.setInterval(POLL_MS)
+        self._export_timer.timeout.connect(self._poll_export)
         self.refresh()
 
     # ------------------------------------------------------------------ browser
@@ -329,22 +341,76 @@ class DataTab(QWidget):
         self.replay.set_samples(samples, title)
 
     # ------------------------------------------------------------------ export
+    # The operator picked these sessions: pilots included (the CLI leaves them out unless
+    # asked, as there the selection is by filters).
+    _EXPORT_FILTERS = ExportFilters(include_pilot=True)
+
     def export_selection(self, path: str | Path) -> str:
-        """Export the selected sessions to CSV (`robota-gui export` format); returns a message."""
+        """Export the selected sessions to CSV (`robota-gui export` format) on the calling
+        thread and return a message; the button uses `start_export` instead."""
         if not self.selected_ids:
             return "Select the sessions to export first."
         try:
-            # The operator picked these sessions: pilots included (the CLI leaves them out
-            # unless asked, as there the selection is by filters).
             report = export_csv(
-                self.store, self.selected_ids, path, ExportFilters(include_pilot=True),
-                overwrite=True,
-            )  # fmt: skip
+                self.store, self.selected_ids, path, self._EXPORT_FILTERS, overwrite=True
+            )
         except StorageError as exc:
             return f"Export failed: {exc}"
-        if report.problems:
-            return "Export failed: " + "; ".join(report.problems)
-        return f"Exported {len(self.selected_ids)} session(s) to {path}."
+        return _export_message(report, path)
+
+    @property
+    def is_exporting(self) -> bool:
+        return self.export_worker is not None and self.export_worker.isRunning()
+
+    def start_export(self, path: str | Path) -> None:
+        """Export the selection to CSV in a worker thread (a big export takes seconds): the
+        button is disabled meanwhile, a bar shows the sessions done, the status says how it
+        ended."""
+        if self.is_exporting:
+            return
+        if not self.selected_ids:
+            self.status.setText("Select the sessions to export first.")
+            return
+        store, ids, filters = self.store, tuple(self.selected_ids), self._EXPORT_FILTERS
+
+        def factory(stop):
+            # Closing the generator (the worker does so on a stop) deletes its temporary file.
+            return iter_export_csv(store, ids, path, filters, overwrite=True)
+
+        self._export_path = str(path)
+        self.export_worker = GeneratorWorker(factory, self)
+        self.export_button.setEnabled(False)
+        self.export_progress.setRange(0, len(ids))
+        self.export_progress.setValue(0)
+        self.export_progress.setFormat("%v of %m sessions")
+        self.export_progress.setVisible(True)
+        self.status.setText(f"Exporting… 0 of {len(ids)} sessions")
+        self.export_worker.start()
+        self._export_timer.start()
+
+    def _poll_export(self) -> None:
+        w = self.export_worker
+        if w is None:
+            self._export_timer.stop()
+            return
+        item = w.latest()
+        if isinstance(item, ExportProgress):
+            self.export_progress.setValue(item.n_sessions_done)
+            self.status.setText(
+                f"Exporting… {item.n_sessions_done} of {item.n_sessions} sessions "
+                f"({item.n_rows_done} trials so far)"
+            )
+        if w.isRunning() or not w.isFinished():
+            return
+        self._export_timer.stop()
+        self.export_button.setEnabled(True)
+        self.export_progress.setVisible(False)
+        if w.error:
+            self.status.setText(f"Export failed: {w.error}")
+        elif isinstance(item, ExportReport):
+            self.status.setText(_export_message(item, self._export_path))
+        else:
+            self.status.setText("Export stopped; no file was written.")
 
     def current_plot(self) -> pg.PlotWidget | None:
         page = self.pages.currentWidget()
@@ -365,7 +431,7 @@ class DataTab(QWidget):
     def _on_export_clicked(self) -> None:
         path, _ = QFileDialog.getSaveFileName(self, "Export trials", "trials.csv", "CSV (*.csv)")
         if path:
-            self.status.setText(self.export_selection(path))
+            self.start_export(path)
 
     def _on_save_plot_clicked(self) -> None:
         path, _ = QFileDialog.getSaveFileName(
@@ -436,10 +502,21 @@ class DataTab(QWidget):
             self.refresh()
 
     def shutdown(self) -> None:
-        if self.worker is not None:
-            self.worker.request_stop()
-            self.worker.wait(30000)
+        for worker in (self.worker, self.export_worker):
+            if worker is not None:
+                worker.request_stop()
+                worker.wait(30000)
         self._timer.stop()
+        self._export_timer.stop()
+
+
+def _export_message(report: ExportReport, path: str | Path) -> str:
+    if report.problems:
+        return "Export failed: " + "; ".join(report.problems)
+    text = f"Exported {len(report.session_ids)} session(s), {report.n_rows} trials, to {path}."
+    if report.warnings:
+        text += " Warnings: " + "; ".join(report.warnings)
+    return text
 
 
 def screenshot_states(tab: DataTab) -> Iterator[str]:

@@ -127,3 +127,29 @@ def test_demo_data_runs_off_the_gui_thread(tab, qtbot):
     assert tab.is_busy and tab.demo_progress.isVisible()
     qtbot.waitUntil(lambda: not tab.is_busy and "recorded" in tab.status.text(), timeout=30000)
     assert tab.browser.rowCount() == 4
+
+
+def test_export_runs_off_the_gui_thread_and_reports(tab, qtbot, tmp_path):
+    tab.select_sessions(["human-S01", "human-S03"])
+    out = tmp_path / "export" / "bg.csv"
+    out.parent.mkdir()
+    tab.start_export(out)
+    # Until the worker's end is polled the button stays disabled and the bar shows.
+    assert tab.is_exporting or tab.export_worker.isFinished()
+    assert not tab.export_button.isEnabled() and tab.export_progress.isVisible()
+    assert tab.status.text().startswith("Exporting… 0 of 2 sessions")
+    qtbot.waitUntil(lambda: tab.export_button.isEnabled(), timeout=30000)
+    assert tab.status.text() == f"Exported 2 session(s), 30 trials, to {out}."
+    assert not tab.export_progress.isVisible()
+    rows = read_csv(out)
+    assert [r["session_id"] for r in rows] == ["human-S01"] * 15 + ["human-S03"] * 15
+
+    # a problem in the data: nothing written, the problem in words
+    log = tab.store.folder("human-S03") / "trials.jsonl"
+    lines = log.read_text().splitlines(keepends=True)
+    log.write_text("".join(lines[:3] + lines[4:]))  # a trial row vanished (hand edit)
+    again = tmp_path / "export" / "again.csv"
+    tab.start_export(again)
+    qtbot.waitUntil(lambda: tab.export_button.isEnabled(), timeout=30000)
+    assert tab.status.text().startswith("Export failed: human-S03: trial index")
+    assert not again.exists() and sorted(p.name for p in out.parent.iterdir()) == ["bg.csv"]
