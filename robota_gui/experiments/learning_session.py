@@ -63,16 +63,21 @@ META_KEY = "learning"  # key of the learner settings inside SessionMeta.extra
 #: Learner options for a robot that wears (section IV), as docs/learning.md ("Options for a
 #: wearing robot") gives them; `--adapt` in `robota-gui learn` and the benchmark, "adapt to
 #: wear" in the tab. Beyond the paper: the newest success leads, a success that fails again is
-#: dropped, a failure near a success digs a wide deep hole, and a hit erases the training hole
-#: it falls in. benchmarks/bench_learn_robot.py (200 seeds): 5.6 of 10 against 2.0 without.
+#: dropped and looked for later (the direction of the wear), a failure near a success digs a
+#: wide hole, and a hit erases the training hole it falls in. benchmarks/bench_learn_robot.py
+#: (200 seeds): 6.5 of 10 against 2.0 without.
 ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
     "success_half_life_trials": 0.5,
     "adaptation_retract": 0.01,
-    "few_successes_cov_scale": 0.2,
+    "few_successes_cov_scale": 0.05,
     "adaptation_hole_sd": 0.1,
-    "adaptation_hole_height": 0.97,
+    "adaptation_hole_height": 0.8,
     "success_fills_holes": 0.0,
     "success_fills_holes_sd": 3.0,
+    # Section IV: the worn motors launch slower, so a strategy that stopped hitting needs a
+    # later strike: a success that fails again is looked for 200 ms later (ΔT is axis 0).
+    "drift_step": 0.1,
+    "drift_axis": 0,
 }
 
 

@@ -115,6 +115,13 @@ class MultiDonutOptions:
     #: model judged. 1.0 = off.
     success_fills_holes: float = 1.0
     success_fills_holes_sd: float = 1.0
+    #: Option beyond the paper: the deterioration has a known direction (section IV: the
+    #: motors' errors make the launch slower, so a strategy needs a later strike). A failure
+    #: within ``adaptation_hole_sd`` of a success moves that success, as the positive part
+    #: sees it, by ``drift_step`` (standardised units, signed) along parameter
+    #: ``drift_axis``: the next samples look where the success region went. 0.0 = off.
+    drift_step: float = 0.0
+    drift_axis: int = 0
     #: Rejection sampling budget per ask before switching to the exact fallback.
     rejection_max_proposals: int = 4096
     #: In 1-D and 2-D, below this smoothed acceptance rate (over 100 proposals per sample)
@@ -165,6 +172,13 @@ class MultiDonutOptions:
             raise ValueError("success_fills_holes must be in [0, 1]")
         if not self.success_fills_holes_sd > 0:
             raise ValueError("success_fills_holes_sd must be > 0")
+        if not (math.isfinite(self.drift_step) and abs(self.drift_step) <= 1.0):
+            raise ValueError("drift_step must be a number between -1 and 1 (parameter ranges)")
+        axis = self.drift_axis
+        if isinstance(axis, float) and axis.is_integer():  # `--option drift_axis=0` gives 0.0
+            object.__setattr__(self, "drift_axis", int(axis))
+        if not (isinstance(self.drift_axis, int) and self.drift_axis >= 0):
+            raise ValueError("drift_axis must be a parameter index >= 0")
 
 
 class _Rows:
@@ -191,6 +205,7 @@ class _Told:
     x: _Rows
     success: list[bool] = field(default_factory=list)
     weight: list[float] = field(default_factory=list)  # fitness weight of successes
+    shift: list[float] = field(default_factory=list)  # drift option: moved along drift_axis
 
 
 class MultiDonut:
@@ -226,6 +241,10 @@ class MultiDonut:
         self._rng = np.random.default_rng(seed)
         self.options = options if options is not None else MultiDonutOptions()
         d = b.shape[0]
+        if self.options.drift_step and self.options.drift_axis >= d:
+            raise ValueError(
+                f"drift_axis {self.options.drift_axis} names no parameter of a {d}-D learner"
+            )
         self._told = _Told(u=_Rows(d), x=_Rows(d))
         self._hole_c = _Rows(d)
         self._hole_sd = _Rows(d)
@@ -385,6 +404,7 @@ class MultiDonut:
         self._told.u.append(u)
         self._told.x.append(xa)
         self._told.success.append(success)
+        self._told.shift.append(0.0)
         # In the FITTED stage the positive part depends on the successes only (forgetting
         # scales all their weights alike), so a failure leaves it, and cached grids, alone.
         if (
@@ -475,9 +495,13 @@ class MultiDonut:
         near_success = False
         retracted = False
         if self._success_idx:
-            su = self._told.u.view[self._success_idx]
+            su = self._success_means()
             near = np.linalg.norm(su - u, axis=1) <= o.adaptation_hole_sd
             near_success = bool(near.any())
+            if near_success and o.drift_step:
+                for i in np.asarray(self._success_idx)[near]:
+                    self._told.shift[i] += o.drift_step
+                retracted = True  # the positive part moved
             if near_success and o.adaptation_retract < 1.0:
                 for i in np.asarray(self._success_idx)[near]:
                     self._told.weight[i] = max(
@@ -500,6 +524,15 @@ class MultiDonut:
         self._hole_trial.append(index)
         self._hole_adapt.append(adapt)
         return retracted
+
+    def _success_means(self) -> NDArray[np.float64]:
+        """(n_successes, d) the successes as the positive part sees them (drift option)."""
+        means = self._told.u.view[self._success_idx]
+        if self.options.drift_step:
+            shift = np.asarray(self._told.shift)[self._success_idx]
+            means = means.copy()
+            means[:, self.options.drift_axis] += shift
+        return means
 
     def _fill_holes(self, u: NDArray[np.float64]) -> None:
         """Shrink the ordinary holes whose reach covers a new success (option)."""
@@ -551,7 +584,7 @@ class MultiDonut:
             cov = _floor_sd(cov, o.no_success_min_sd)
             return np.ones(1), mean, np.linalg.cholesky(cov)
         idx = np.asarray(self._success_idx)
-        means = u_all[idx]
+        means = self._success_means()
         weights = np.asarray(self._told.weight)[idx] * self._decay(idx)
         if o.success_half_life_trials is not None:
             age = (self.n_trials - 1) - idx

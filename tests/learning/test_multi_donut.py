@@ -301,6 +301,46 @@ def test_adaptation_retract_drops_a_success_the_robot_no_longer_confirms():
     assert np.allclose(md.positive.weights, w)
 
 
+def test_drift_step_moves_a_success_that_fails_again_along_its_axis():
+    fg = table1_fitness(1)
+    opts = MultiDonutOptions(drift_step=0.1, adaptation_hole_sd=0.05)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0, options=opts)
+    plain = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0)
+    for m in (md, plain):
+        m.tell([300.0], True)
+        m.tell([1500.0], False)  # far from the success: moves nothing
+    assert md.positive.means[0, 0] == pytest.approx(300.0)
+    for m in (md, plain):
+        m.tell([310.0], False)  # the success fails again: the robot wore
+    # 0.1 of the 0..2000 ms range later; the told data itself is unchanged.
+    assert md.positive.means[0, 0] == pytest.approx(500.0)
+    assert plain.positive.means[0, 0] == pytest.approx(300.0)
+    assert md.told_points[0, 0] == 300.0
+    # The shifted success is what a later failure is compared with: a failure at the new
+    # place moves it again, one back at the old place (now 200 ms away) does not.
+    md.tell([300.0], False)
+    assert md.positive.means[0, 0] == pytest.approx(500.0)
+    md.tell([505.0], False)
+    assert md.positive.means[0, 0] == pytest.approx(700.0)
+    # Samples follow: most now fall later than the stale success.
+    draws = np.array([md.ask()[0] for _ in range(200)])
+    assert np.mean(draws > 400.0) > 0.8
+    # Replay (the scrubber, resume) reproduces the moved state exactly.
+    again = md.at_trial(md.n_trials)
+    assert np.allclose(again.positive.means, md.positive.means)
+
+
+def test_drift_step_moves_only_its_axis_in_2d():
+    opts = MultiDonutOptions(drift_step=-0.2, drift_axis=1.0, adaptation_hole_sd=0.05)
+    md = MultiDonut(bounds=[(0.0, 2000.0), (0.0, 1.0)], seed=0, options=opts)
+    assert md.options.drift_axis == 1  # a float from the command line is taken as an index
+    md.tell([300.0, 0.9], True)
+    md.tell([310.0, 0.9], False)
+    assert md.positive.means[0] == pytest.approx([300.0, 0.7])
+    with pytest.raises(ValueError, match="drift_axis 2"):
+        MultiDonut(bounds=[(0.0, 1.0)] * 2, options=MultiDonutOptions(drift_step=0.1, drift_axis=2))
+
+
 def test_success_fills_holes_shrinks_ordinary_holes_it_lands_in_and_grids_follow():
     from robota_gui.learning import DensityGrid
 
@@ -327,11 +367,14 @@ def test_wear_options_are_off_by_default_and_checked():
     o = MultiDonutOptions()
     assert o.success_half_life_trials is None
     assert o.adaptation_retract == 1.0 and o.success_fills_holes == 1.0
+    assert o.drift_step == 0.0
     for bad in (
         {"success_half_life_trials": 0.0},
         {"adaptation_retract": 0.0},
         {"success_fills_holes": 1.5},
         {"success_fills_holes_sd": -1.0},
+        {"drift_step": 2.0},
+        {"drift_axis": -1},
     ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             MultiDonutOptions(**bad)
