@@ -120,6 +120,7 @@ class DataTab(QWidget):
         self.select_all_button = QPushButton("Select all shown")
         self.export_button = QPushButton("Export selection to CSV…")
         self.export_progress = QProgressBar()
+        self.export_progress.setMinimumWidth(180)  # room for "n of m sessions"
         self.export_progress.setVisible(False)
         self.demo_subjects = QSpinBox()
         self.demo_subjects.setRange(1, 50)
