@@ -165,8 +165,8 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
                 "(docs/simulator.md), outside the Fitness Gaussian's success region where "
                 "training dug deep holes, and the paper's learner keeps weighting its old "
                 "successes; the adapted options (docs/learning.md: successes lose weight with "
-                "age, a miss near them retracts them, a hit fills the hole it falls in) let it "
-                "follow the drift."
+                "age, a miss near them retracts them and looks for them later, a hit fills the "
+                "hole it falls in) let it follow the drift."
             )
         checks.append(
             Check(
