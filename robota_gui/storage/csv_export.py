@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import gc
 import io
 import json
 import os
 import re
+import shutil
 import sys
 import uuid
 from collections import deque
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 from datetime import date
 from itertools import islice
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
 
 from robota_gui.storage.records import (
     SESSION_KINDS,
@@ -210,8 +212,9 @@ class _SessionPart(NamedTuple):
     skipped_why: str  # non-empty: filtered out for this reason
     problems: tuple[str, ...]
     warnings: tuple[str, ...]
-    data: bytes  # its CSV lines, UTF-8; empty if not formatted
+    data: bytes  # its CSV lines, UTF-8; empty if not formatted or in `part_file`
     n_rows: int
+    part_file: str = ""  # a worker's CSV lines, in a file beside the output
 
 
 def _session_part(
@@ -239,13 +242,41 @@ def _session_part(
     return _SessionPart(sid, True, "", problems, warnings, data, len(raw))
 
 
-def _session_part_in_worker(root: str, sid: str, filters: ExportFilters) -> _SessionPart:
-    """`_session_part` in a spawned worker process (module level: spawn pickles it by name)."""
+def _session_part_in_worker(
+    root: str, sid: str, filters: ExportFilters, part_file: str
+) -> _SessionPart:
+    """`_session_part` in a spawned worker process (module level: spawn pickles it by name).
+
+    The CSV goes to `part_file` rather than back through the result pipe: the main process
+    then appends it with an in-kernel copy instead of unpickling ~20 MB per 100k rows (that
+    took it about 0.5 s of CPU per million rows, which the workers needed).
+    """
     gc.disable()  # as in the main process: the parsed rows hold no cycles
     try:
-        return _session_part(SessionStore(root), sid, filters, True)
+        part = _session_part(SessionStore(root), sid, filters, True)
+        if part.data:
+            with open(part_file, "wb") as fh:
+                fh.write(part.data)
+            part = part._replace(data=b"", part_file=part_file)
+        return part
     finally:
         gc.enable()
+
+
+def _append_file(fh: BinaryIO, path: str) -> None:
+    """Append the file at `path` to `fh`, copied inside the kernel where it can be."""
+    fh.flush()
+    with open(path, "rb") as src:
+        copy_range = getattr(os, "copy_file_range", None)  # Linux only
+        if copy_range is not None:
+            try:
+                while copy_range(src.fileno(), fh.fileno(), 1 << 30):
+                    pass
+                return
+            except OSError as exc:
+                if exc.errno not in (errno.EXDEV, errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+                    raise
+        shutil.copyfileobj(src, fh)  # from where the kernel copy stopped, if it started
 
 
 def _usable_cpus() -> int:
@@ -277,9 +308,11 @@ def _parts_from_pool(
     ids: Sequence[str],
     filters: ExportFilters,
     n_workers: int,
+    part_stem: Path,
     notes: list[str],
 ) -> Iterator[_SessionPart]:
-    """The parts of `ids` in order, formatted by `n_workers` spawned processes.
+    """The parts of `ids` in order, formatted by `n_workers` spawned processes into files
+    named after `part_stem`; the caller deletes each part file once it has appended it.
 
     Spawn, not fork: the GUI runs Qt threads, and a forked child of a threaded process can hang
     on a lock some other thread held. A few sessions are queued ahead of the one being written,
@@ -292,18 +325,21 @@ def _parts_from_pool(
     from concurrent.futures import ProcessPoolExecutor
 
     root = str(store.root)
+    part_files = [f"{part_stem}.{i}.part" for i in range(len(ids))]
     n_done = 0
     pool = None
     try:
         pool = ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("spawn"))
         pending: deque[Future[_SessionPart]] = deque()
-        queue = iter(ids)
-        for sid in islice(queue, 2 * n_workers):
-            pending.append(pool.submit(_session_part_in_worker, root, sid, filters))
+        queue = iter(enumerate(ids))
+        for i, sid in islice(queue, 2 * n_workers):
+            pending.append(pool.submit(_session_part_in_worker, root, sid, filters, part_files[i]))
         while pending:
             part = pending.popleft().result()
-            for sid in islice(queue, 1):
-                pending.append(pool.submit(_session_part_in_worker, root, sid, filters))
+            for i, sid in islice(queue, 1):
+                pending.append(
+                    pool.submit(_session_part_in_worker, root, sid, filters, part_files[i])
+                )
             n_done += 1
             yield part
     except Exception as exc:  # a worker died or the pool could not start: finish here
@@ -316,6 +352,8 @@ def _parts_from_pool(
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
+        for name in part_files[n_done:]:  # sessions not handed on: a failure or a cancel
+            Path(name).unlink(missing_ok=True)
     for sid in ids[n_done:]:
         yield _session_part(store, sid, filters, True)
 
@@ -376,7 +414,7 @@ def iter_export_csv(
                 fh.write((",".join(CSV_COLUMNS) + "\n").encode("utf-8"))
             n_workers = _n_export_workers(store, ids, workers) if fh is not None else 1
             if n_workers > 1:
-                parts = _parts_from_pool(store, ids, filters, n_workers, notes)
+                parts = _parts_from_pool(store, ids, filters, n_workers, tmp, notes)
             else:  # formatting stops at the first problem: the file will not be kept anyway
                 parts = (
                     _session_part(store, sid, filters, fh is not None and not problems)
@@ -390,9 +428,16 @@ def iter_export_csv(
                 warnings.extend(part.warnings)
                 if part.is_chosen:
                     chosen.append(part.session_id)
-                if fh is not None and not problems:
-                    fh.write(part.data)
-                    n_rows += part.n_rows
+                try:
+                    if fh is not None and not problems:
+                        if part.part_file:
+                            _append_file(fh, part.part_file)
+                        else:
+                            fh.write(part.data)
+                        n_rows += part.n_rows
+                finally:
+                    if part.part_file:
+                        Path(part.part_file).unlink(missing_ok=True)
                 yield ExportProgress(n_done, len(ids), n_rows)
             warnings.extend(notes)
             if not chosen and not problems:
