@@ -15,10 +15,12 @@ from hypothesis import strategies as st
 from robota_gui.storage import (
     CSV_COLUMNS,
     ExportFilters,
+    ExportReport,
     SessionMeta,
     SessionStore,
     StorageError,
     export_csv,
+    iter_export_csv,
     read_csv,
 )
 from robota_gui.storage.records import LOG_TRIAL_COLUMNS
@@ -276,3 +278,14 @@ def test_any_text_and_float_survive_the_round_trip(
         with open(out, newline="", encoding="utf-8") as fh:
             (plain,) = list(csv.DictReader(fh))
         assert plain["reason"] == reason and plain["operator"] == operator
+
+
+def test_progress_follows_the_sessions_in_one_process(two_sessions, tmp_path):
+    calls: list[tuple[int, int]] = []
+    report = export_csv(two_sessions, ["b", "p", "a"], tmp_path / "x.csv", workers=1,
+                        progress=lambda done, total: calls.append((done, total)))  # fmt: skip
+    assert report.ok and report.skipped == (("p", "pilot session (use --include-pilot)"),)
+    assert calls == [(1, 3), (2, 3), (3, 3)]
+    steps = list(iter_export_csv(two_sessions, ["b", "a"], tmp_path / "y.csv"))
+    assert [(s.n_sessions_done, s.n_rows_done) for s in steps[:-1]] == [(1, 4), (2, 7)]
+    assert steps[-1] == ExportReport(True, tmp_path / "y.csv", ("b", "a"), 7)
