@@ -44,17 +44,22 @@ _BLAS_THREAD_CALLS = (
 
 
 class _SingleThreadedBlas:
-    """One BLAS thread while any fast run is going (reference counted across workers).
+    """OpenBLAS limited to one thread for the rest of the process, set once.
 
     Measured in the GUI benchmark: the learner's and the density grid's matrix products are
     small, yet OpenBLAS hands them to its worker thread, which then spins waiting for more
     work and took half a core of a 2-core machine from the window (4 s of CPU in 8 s).
+
+    Set once, never restored: changing OpenBLAS's thread count while another thread is inside
+    a BLAS call is not safe (it can deadlock inside the library, which no timeout can
+    interrupt), and the window always has the density thread, the learner or an experiment
+    running. The first call comes from the GUI thread when the "Robot learns" tab is built,
+    before any of them start; later calls do nothing.
     """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._users = 0
-        self._saved: list[tuple[Callable[[int], None], int]] = []
+        self._done = False
 
     @staticmethod
     def _libraries() -> list[ctypes.CDLL]:
@@ -71,12 +76,11 @@ class _SingleThreadedBlas:
                 continue
         return libs
 
-    def acquire(self) -> None:
+    def limit(self) -> None:
         with self._lock:
-            self._users += 1
-            if self._users > 1:
+            if self._done:
                 return
-            self._saved = []
+            self._done = True
             for lib in self._libraries():
                 for set_name, get_name in _BLAS_THREAD_CALLS:
                     setter = getattr(lib, set_name, None)
@@ -84,23 +88,18 @@ class _SingleThreadedBlas:
                     if setter is None or getter is None:
                         continue
                     setter.argtypes = [ctypes.c_int]
-                    previous = int(getter())
-                    if previous > 1:
+                    if int(getter()) > 1:
                         setter(1)
-                        self._saved.append((setter, previous))
                     break
-
-    def release(self) -> None:
-        with self._lock:
-            self._users -= 1
-            if self._users > 0:
-                return
-            for setter, previous in self._saved:
-                setter(previous)
-            self._saved = []
 
 
 _single_threaded_blas = _SingleThreadedBlas()
+
+
+def limit_blas_threads() -> None:
+    """One OpenBLAS thread from now on (idempotent); call from the GUI thread at start-up."""
+    _single_threaded_blas.limit()
+
 
 #: Longest a fast run's threads hold back for one frame of the window (a hidden window paints
 #: nothing, so the gate must never hold them for good).
@@ -219,7 +218,7 @@ class LearnWorker(QThread):
         if self.request.fast and old_switch_s > FAST_SWITCH_INTERVAL_S:
             sys.setswitchinterval(FAST_SWITCH_INTERVAL_S)
         if self.request.fast:
-            _single_threaded_blas.acquire()
+            limit_blas_threads()  # done already when the tab was built: then a no-op
             # Before the private simulator and the serial reader start: they inherit it.
             lower_thread_priority()
         try:
@@ -270,8 +269,6 @@ class LearnWorker(QThread):
                 arbiter.release(CONTROLLER_NAME)
             if sys.getswitchinterval() == FAST_SWITCH_INTERVAL_S < old_switch_s:
                 sys.setswitchinterval(old_switch_s)  # unless someone else changed it since
-            if self.request.fast:
-                _single_threaded_blas.release()
 
     def _needs_robot(self) -> bool:
         req = self.request

@@ -336,3 +336,29 @@ def test_trial_strip_draws_each_outcome_in_its_colour(qtbot):
     strip.grab()
     assert strip.outcomes == (False,)
     assert strip._codes.tolist() == [2]
+
+
+def _openblas_threads() -> list[int]:
+    from robota_gui.gui.learn_worker import _BLAS_THREAD_CALLS, _single_threaded_blas
+
+    counts = []
+    for lib in _single_threaded_blas._libraries():
+        for _, get_name in _BLAS_THREAD_CALLS:
+            getter = getattr(lib, get_name, None)
+            if getter is not None:
+                counts.append(int(getter()))
+                break
+    return counts
+
+
+def test_openblas_is_limited_when_the_tab_is_built_and_stays_so_after_a_run(qtbot, tab):
+    # Changing the count while another thread is inside BLAS can deadlock the library, so
+    # it is set once, before any thread starts, and a run's end must not restore it.
+    counts = _openblas_threads()
+    if not counts:
+        pytest.skip("numpy is not using OpenBLAS here")
+    assert counts and all(c == 1 for c in counts)
+    settings = LearnSettings(dims="delay", oracle="fitness", n_trials=20, seed=2)
+    assert tab.start(settings, fast=True)
+    qtbot.waitUntil(lambda: _finished(tab), timeout=30000)
+    assert all(c == 1 for c in _openblas_threads())
