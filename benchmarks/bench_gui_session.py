@@ -58,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     from robota_gui.teleop import angles_to_stick
 
     app = QApplication(sys.argv[:1])
+    from robota_gui.gui.gui_gc import GuiThreadCollector
+
+    _collector = GuiThreadCollector(app)  # as the app does (robota_gui.app.run_gui)
     tmp = tempfile.TemporaryDirectory(prefix="robota-bench-")
     config = Config(
         robot=RobotConfig(port="sim", sim_seed=4, sim_wear_per_launch=0.0, telemetry_hz=200),

@@ -45,6 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     from robota_gui.gui.learn_tab import LearnTab
 
     app = QApplication.instance() or QApplication([])
+    from robota_gui.gui.gui_gc import GuiThreadCollector
+
+    _collector = GuiThreadCollector(app)  # as the app does (robota_gui.app.run_gui)
     root = tempfile.mkdtemp(prefix="bench-learn-gui-")
     services = build_services(Config(sessions=SessionsConfig(root=root)), use_joystick=False)
     tab = LearnTab(services)

@@ -139,6 +139,10 @@ def run_gui(args: argparse.Namespace) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("Robota Workbench")
     app.setOrganizationName("RobotaLab")
+    from robota_gui.gui.gui_gc import GuiThreadCollector
+
+    # Before any thread starts: cycles are then only ever collected on the GUI thread.
+    collector = GuiThreadCollector(app)
     settings_path = default_settings_path()
     remembered = SettingsStore(settings_path)
     # Remembered choices apply unless the command line names them.
@@ -154,3 +158,4 @@ def run_gui(args: argparse.Namespace) -> int:
         return app.exec()
     finally:
         services.close()
+        collector.stop()

@@ -42,6 +42,9 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
 
     out_dir.mkdir(parents=True, exist_ok=True)
     app = QApplication.instance() or QApplication(sys.argv[:1])
+    from robota_gui.gui.gui_gc import GuiThreadCollector
+
+    _collector = GuiThreadCollector(app)  # as the app does: workers run while it renders
     written: list[Path] = []
     with tempfile.TemporaryDirectory(prefix="robota-shots-") as tmp:
         config = Config(
