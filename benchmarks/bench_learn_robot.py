@@ -43,6 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--init", choices=("random",), default="random")
+    parser.add_argument("--dims", choices=("delay", "delay,speed"), default="delay")
     parser.add_argument("--wear", type=float, default=None, help="wear per launch (sim default)")
     parser.add_argument("--option", type=_option, action="append", default=[])
     parser.add_argument(
@@ -66,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             settings = LearnSettings(
-                dims="delay",
+                dims=args.dims,
                 init=args.init,
                 oracle="fitness-then-robot",
                 n_trials=args.trials,
@@ -106,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         handle.close()
     elapsed = time.perf_counter() - t0
     n = len(md_hits)
-    print(f"section IV, 1-D, {n} seeds, {args.trials} robot trials each ({elapsed:.1f} s)")
+    print(f"section IV, {args.dims}, {n} seeds, {args.trials} robot trials each ({elapsed:.1f} s)")
     print(f"  options: {options or 'defaults'}; wear/launch: {args.wear or 'sim default'}")
     print(
         f"  MultiDonut successes in {args.trials}: mean {statistics.mean(md_hits):.2f}, "
