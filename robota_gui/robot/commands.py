@@ -28,12 +28,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument(
         "--duration-s", type=float, default=None, help=argparse.SUPPRESS
     )  # for tests: stop after this long
+    sim.add_argument(
+        "--parent-pid", type=int, default=None, help=argparse.SUPPRESS
+    )  # started by the app (start_simulator_process): stop once that process is gone
     sim.set_defaults(func=run_sim)
     ports = subparsers.add_parser("ports", help="list serial ports a Robota could be on")
     ports.set_defaults(func=run_ports)
 
 
 def run_sim(args: argparse.Namespace) -> int:
+    import os
     import time
 
     from robota_gui.robot.sim_link import parse_faults, start_embedded_simulator
@@ -62,6 +66,8 @@ def run_sim(args: argparse.Namespace) -> int:
         )
         end = None if args.duration_s is None else time.monotonic() + args.duration_s
         while end is None or time.monotonic() < end:
+            if args.parent_pid is not None and os.getppid() != args.parent_pid:
+                break  # the app that started us died: never leave an orphan robot behind
             time.sleep(0.2)
     finally:
         handle.close()

@@ -489,3 +489,79 @@ def start_embedded_simulator(
     if faults.is_disconnected:
         transport.close()
     return SimulatorHandle(firmware, transport, faults, seed)
+
+
+class SimulatorProcess:
+    """A simulated Robota running in a child process (`robota-gui sim`), reached over its pty.
+
+    The same serial path as `start_embedded_simulator`, but the firmware's Python work runs
+    on its own interpreter: a fast learning run then shares the window's GIL only with the
+    learner and the serial reader. `.url`, `.close()`; the child also stops by itself once
+    this process is gone.
+    """
+
+    def __init__(
+        self,
+        seed: int = 0,
+        realtime: bool = True,
+        wear_per_launch: float | None = None,
+        start_timeout_s: float = 20.0,
+    ) -> None:
+        import subprocess
+
+        cmd = [sys.executable, "-m", "robota_gui", "sim", "--seed", str(int(seed))]
+        cmd += ["--parent-pid", str(os.getpid())]
+        if not realtime:
+            cmd.append("--instant")
+        if wear_per_launch is not None:
+            cmd += ["--wear-per-launch", repr(float(wear_per_launch))]
+        self._errors = tempfile.TemporaryFile()  # noqa: SIM115 (kept open for the child, closed in close())
+        try:
+            self._proc = subprocess.Popen(
+                cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._errors
+            )
+        except OSError as exc:
+            self._errors.close()
+            raise OSError(f"cannot start the simulated robot process: {exc}") from None
+        assert self._proc.stdout is not None
+        line = b""
+        deadline = time.monotonic() + start_timeout_s
+        fd = self._proc.stdout.fileno()
+        while not line.endswith(b"\n"):
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([fd], [], [], max(left, 0.0))
+            chunk = os.read(fd, 4096) if ready else b""
+            if not chunk:  # timed out, or the child ended
+                self._errors.seek(0)
+                why = self._errors.read().decode(errors="replace").strip().splitlines()
+                self.close()
+                reason = why[-1] if why else "no answer in time"
+                raise OSError(f"the simulated robot process did not start: {reason}")
+            line += chunk
+        self.url = line.split(b"\n", 1)[0].decode().strip()
+
+    @property
+    def is_running(self) -> bool:
+        return self._proc.poll() is None
+
+    def close(self) -> None:
+        """Stop the child (SIGINT, so it removes its pty link; SIGKILL after 5 s); idempotent."""
+        import signal
+        import subprocess
+
+        if self._proc.poll() is None:
+            self._proc.send_signal(signal.SIGINT)
+            try:
+                self._proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait(5.0)
+        if self._proc.stdout is not None:
+            self._proc.stdout.close()
+        self._errors.close()
+
+    def __enter__(self) -> SimulatorProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

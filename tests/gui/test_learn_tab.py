@@ -3,6 +3,7 @@ run whose heatmap, holes and metrics match the learner, pause/step/continue, fau
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -362,3 +363,35 @@ def test_openblas_is_limited_when_the_tab_is_built_and_stays_so_after_a_run(qtbo
     assert tab.start(settings, fast=True)
     qtbot.waitUntil(lambda: _finished(tab), timeout=30000)
     assert all(c == 1 for c in _openblas_threads())
+
+
+def _child_simulators() -> list[int]:
+    """Pids of `robota-gui sim` processes this test process started."""
+    me = os.getpid()
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().split(")")[-1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                args = f.read().split(b"\0")
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == me and b"robota_gui" in args and b"sim" in args:
+            found.append(int(entry))
+    return found
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_a_fast_robot_run_plays_on_a_simulator_in_its_own_process(qtbot, tab):
+    settings = LearnSettings(dims="delay", oracle="robot", n_trials=40, seed=4)
+    assert tab.start(settings, fast=True, pause_at_trial=5)
+    qtbot.waitUntil(
+        lambda: tab.snapshot is not None and tab.snapshot.status is RunStatus.PAUSED, timeout=20000
+    )
+    assert len(_child_simulators()) == 1  # the firmware's work is off the window's GIL
+    tab.stop_button.click()
+    qtbot.waitUntil(lambda: not tab.worker.isRunning(), timeout=10000)
+    qtbot.waitUntil(lambda: not _child_simulators(), timeout=10000)  # and it is stopped
