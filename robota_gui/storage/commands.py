@@ -237,13 +237,29 @@ def cmd_export(args: argparse.Namespace) -> int:
         since=args.since,
         until=args.until,
     )
+    show = sys.stderr.isatty()  # a progress line on a terminal; scripts' logs stay clean
+
+    def progress(n_done: int, n_total: int) -> None:
+        if show:
+            sys.stderr.write(f"\rexporting: {n_done} of {n_total} session(s)")
+            sys.stderr.flush()
+
     try:
         store = _store(args)
         report = export_csv(
-            store, args.session_ids or None, args.out, filters, overwrite=args.force
+            store,
+            args.session_ids or None,
+            args.out,
+            filters,
+            overwrite=args.force,
+            progress=progress,
         )
     except StorageError as exc:
         return _fail(str(exc))
+    finally:
+        if show:
+            sys.stderr.write("\r\033[K")  # the progress line gives way to the result
+            sys.stderr.flush()
     for sid, why in report.skipped:
         print(f"skipped {sid}: {why}", file=sys.stderr)
     for w in report.warnings:

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 
 from robota_gui.cli import main
@@ -88,6 +92,7 @@ def test_export_with_filters(filled, tmp_path, capsys):
     captured = capsys.readouterr()
     assert "wrote 5 trial(s) from 2 session(s)" in captured.out
     assert "skipped p1: pilot session" in captured.err
+    assert "exporting:" not in captured.err  # no progress line off a terminal
     assert {r["session_id"] for r in read_csv(out)} == {"h1", "l1"}
 
     args = ["--sessions", root, "export", "--out", str(out), "--force", "--include-pilot"]
@@ -100,6 +105,35 @@ def test_export_with_filters(filled, tmp_path, capsys):
     assert {r["session_id"] for r in read_csv(out)} == {"h1"}
     assert main([*args, "--since", "2026-12-02", "h1", "p1"]) == 0
     assert {r["session_id"] for r in read_csv(out)} == {"p1"}
+
+
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pty")
+def test_export_shows_progress_on_a_terminal(filled, tmp_path):
+    master, slave = os.openpty()  # a real terminal for the command's stderr
+    out = tmp_path / "out.csv"
+    cmd = [sys.executable, "-m", "robota_gui", "--sessions", str(filled.root), "export"]
+    try:
+        proc = subprocess.run(
+            [*cmd, "--out", str(out)], stderr=slave, capture_output=False, timeout=60,
+            stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+    finally:
+        os.close(slave)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the terminal's other end is closed and drained
+            break
+        if not chunk:
+            break
+        seen += chunk
+    os.close(master)
+    assert proc.returncode == 0 and "wrote 5 trial(s)" in proc.stdout
+    text = seen.decode(errors="replace")
+    # Every session looked at counts, the skipped pilot too; then the line is cleared.
+    assert "exporting: 1 of 3 session(s)" in text and "exporting: 3 of 3 session(s)" in text
+    assert text.index("3 of 3") < text.index("\x1b[K") < text.index("skipped p1")
 
 
 def test_export_refuses_and_explains(filled, tmp_path, capsys):
