@@ -198,11 +198,15 @@ def youden_threshold(f_hits: NDArray[np.float64], f_misses: NDArray[np.float64])
 
     if f_misses.size == 0:
         return float(min(DEFAULT_THRESHOLD, f_hits.min()))
-    best_t, best_j = DEFAULT_THRESHOLD, -math.inf
-    for t in np.unique(f_hits)[::-1]:
-        j = np.mean(f_hits >= t) + np.mean(f_misses < t) - 1.0
-        if j > best_j + 1e-12:
-            best_t, best_j = float(t), float(j)
+    # Every candidate at once (sorted counts instead of a pass over the trials per threshold:
+    # 50 000 trials took 0.3 s that way, on the GUI thread of the Data tab).
+    thresholds = np.unique(f_hits)[::-1]
+    hits, misses = np.sort(f_hits), np.sort(f_misses)
+    sensitivity = (hits.size - np.searchsorted(hits, thresholds, side="left")) / hits.size
+    specificity = np.searchsorted(misses, thresholds, side="left") / misses.size
+    j = sensitivity + specificity - 1.0
+    # The highest threshold whose J is the best (to rounding).
+    best_t = float(thresholds[int(np.argmax(j >= j.max() - 1e-12))])
     return min(max(best_t, 1e-300), 1.0)
 
 

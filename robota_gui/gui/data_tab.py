@@ -6,8 +6,9 @@ thread."""
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer
@@ -33,7 +34,7 @@ from PySide6.QtWidgets import (
 
 from robota_gui.experiments.demo_data import DemoDataRequest, generate_demo_data
 from robota_gui.experiments.session_stats import TrialArrays, decided_trials, table1
-from robota_gui.gui.figures import export_plot
+from robota_gui.gui.figures import export_plot, thin
 from robota_gui.gui.fitness_view import FitnessView
 from robota_gui.gui.generator_worker import GeneratorWorker
 from robota_gui.gui.stats_table import Table1View
@@ -43,6 +44,7 @@ from robota_gui.storage import (
     ExportFilters,
     ExportProgress,
     ExportReport,
+    SessionStore,
     SessionSummary,
     StorageError,
     TrialRecord,
@@ -54,6 +56,8 @@ BROWSER_COLUMNS = (
     "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
 )  # fmt: skip
 POLL_MS = 50
+#: Selections with more trials than this load in a worker thread (about 0.3 s per 100 000).
+LOAD_IN_THREAD_ABOVE_TRIALS = 20_000
 
 
 class Fig4Scatter(pg.PlotWidget):
@@ -76,8 +80,13 @@ class Fig4Scatter(pg.PlotWidget):
         self.setMinimumSize(260, 220)
 
     def set_trials(self, t: TrialArrays) -> None:
-        self.hits.setData(t.speed[t.is_hit], t.delay_ms[t.is_hit])
-        self.misses.setData(t.speed[~t.is_hit], t.delay_ms[~t.is_hit])
+        hits, misses = thin(t.is_hit), thin(~t.is_hit)
+        self.hits.setData(t.speed[hits], t.delay_ms[hits])
+        self.misses.setData(t.speed[misses], t.delay_ms[misses])
+        title = "v against ΔT of the selection (Fig 4)"
+        if hits.size + misses.size < t.n:
+            title += f": {hits.size + misses.size} of {t.n} trials drawn, evenly spread"
+        self.getPlotItem().setTitle(title, color="k")
         top = max(1000.0, float(t.delay_ms.max()) * 1.05) if t.n else 1000.0
         self.getPlotItem().setXRange(0.0, 1.0, padding=0.02)
         self.getPlotItem().setYRange(0.0, top, padding=0.02)
@@ -95,6 +104,9 @@ class DataTab(QWidget):
         self.arrays: TrialArrays = decided_trials(())
         self.worker: GeneratorWorker | None = None
         self.export_worker: GeneratorWorker | None = None
+        self.load_worker: GeneratorWorker | None = None
+        #: Selections with more trials than this load in a worker thread.
+        self.load_in_thread_above_trials = LOAD_IN_THREAD_ABOVE_TRIALS
         self._export_path = ""
 
         # --- browser
@@ -203,7 +215,9 @@ class DataTab(QWidget):
         self.refresh_button.clicked.connect(self.refresh)
         self.select_all_button.clicked.connect(self.browser.selectAll)
         self.browser.itemSelectionChanged.connect(self._on_selection)
-        self.trial_table.itemSelectionChanged.connect(self._on_trial_selected)
+        self.trial_table.selectionModel().selectionChanged.connect(
+            lambda *_: self._on_trial_selected()
+        )
         self.export_button.clicked.connect(self._on_export_clicked)
         self.save_plot_button.clicked.connect(self._on_save_plot_clicked)
         self.demo_button.clicked.connect(self._on_demo_clicked)
@@ -212,6 +226,9 @@ class DataTab(QWidget):
         self._timer.timeout.connect(self._poll_worker)
         self._export_timer = QTimer(self)
         self._export_timer.setInterval(POLL_MS)
+        self._load_timer = QTimer(self)
+        self._load_timer.setInterval(POLL_MS)
+        self._load_timer.timeout.connect(self._poll_load)
         self._export_timer.timeout.connect(self._poll_export)
         self.refresh()
 
@@ -280,26 +297,59 @@ class DataTab(QWidget):
     def _on_selection(self) -> None:
         rows = sorted({i.row() for i in self.browser.selectedIndexes()})
         ids = [self.browser.item(r, 0).text() for r in rows]
-        if ids == self.selected_ids and self.trials:
+        if ids == self.selected_ids and (self.trials or self.is_loading):
             return
         self.selected_ids = ids
-        trials: list[TrialRecord] = []
-        owners: list[str] = []
-        problems = []
-        for sid in ids:
-            try:
-                loaded = self.store.load(sid)
-            except StorageError as exc:
-                problems.append(str(exc))
-                continue
-            trials.extend(loaded.trials)
-            owners.extend([sid] * len(loaded.trials))
-        self.trials = tuple(trials)
-        self.trial_sessions = tuple(owners)
-        self.arrays = decided_trials(self.trials)
+        if self.load_worker is not None:
+            self.load_worker.request_stop()  # its result is for an older selection
+        wanted = set(ids)
+        n_trials = sum(s.n_trials for s in self.summaries if s.session_id in wanted)
+        if n_trials <= self.load_in_thread_above_trials:
+            self._show_selection(_load_sessions(self.store, ids, lambda: False))
+            return
+        # Big selections load in a worker thread (about 0.3 s per 100 000 trials): the window
+        # stays responsive and says what it is doing; the analysis follows when it is done.
+        store, chosen = self.store, tuple(ids)
+
+        def factory(stop):
+            yield from _iter_load_sessions(store, chosen, stop)
+
+        self.load_worker = GeneratorWorker(factory, self)
+        self.summary_label.setText(f"Loading {len(ids)} session(s), {n_trials} trials…")
+        self.load_worker.start()
+        self._load_timer.start()
+
+    @property
+    def is_loading(self) -> bool:
+        return self.load_worker is not None and self.load_worker.isRunning()
+
+    def _poll_load(self) -> None:
+        w = self.load_worker
+        if w is None:
+            self._load_timer.stop()
+            return
+        item = w.latest()
+        if w.isRunning() or not w.isFinished():
+            if isinstance(item, tuple) and len(item) == 2:
+                done, total = item
+                self.summary_label.setText(f"Loading… {done} of {total} session(s)")
+            return
+        self._load_timer.stop()
+        self.load_worker = None
+        if w.is_stop_requested:
+            return  # superseded by a newer selection, already shown
+        if w.error:
+            self.status.setText(f"Loading the sessions failed: {w.error}")
+        elif isinstance(item, _Loaded):
+            self._show_selection(item)
+
+    def _show_selection(self, loaded: _Loaded) -> None:
+        self.trials = loaded.trials
+        self.trial_sessions = loaded.owners
+        self.arrays = loaded.arrays
         self._update_analysis()
-        if problems:
-            self.status.setText("; ".join(problems))
+        if loaded.problems:
+            self.status.setText("; ".join(loaded.problems))
 
     # ------------------------------------------------------------------ analysis
     def _update_analysis(self) -> None:
@@ -503,12 +553,50 @@ class DataTab(QWidget):
             self.refresh()
 
     def shutdown(self) -> None:
-        for worker in (self.worker, self.export_worker):
+        for worker in (self.worker, self.export_worker, self.load_worker):
             if worker is not None:
                 worker.request_stop()
                 worker.wait(30000)
         self._timer.stop()
         self._export_timer.stop()
+        self._load_timer.stop()
+
+
+class _Loaded(NamedTuple):
+    """The trials of a selection, each with its session id, and what could not be read."""
+
+    trials: tuple[TrialRecord, ...]
+    owners: tuple[str, ...]
+    problems: tuple[str, ...]
+    arrays: TrialArrays  # the decided trials as arrays, built where the loading ran
+
+
+def _iter_load_sessions(
+    store: SessionStore, ids: Sequence[str], stop: Callable[[], bool]
+) -> Iterator[tuple[int, int] | _Loaded]:
+    """Load the sessions one by one, yielding (done, total) after each, then the `_Loaded`."""
+    trials: list[TrialRecord] = []
+    owners: list[str] = []
+    problems: list[str] = []
+    for n, sid in enumerate(ids, 1):
+        if stop():
+            return
+        try:
+            loaded = store.load(sid)
+        except StorageError as exc:
+            problems.append(str(exc))
+        else:
+            trials.extend(loaded.trials)
+            owners.extend([sid] * len(loaded.trials))
+        yield (n, len(ids))
+    yield _Loaded(tuple(trials), tuple(owners), tuple(problems), decided_trials(trials))
+
+
+def _load_sessions(store: SessionStore, ids: Sequence[str], stop: Callable[[], bool]) -> _Loaded:
+    last: Any = _Loaded((), (), (), decided_trials(()))
+    for last in _iter_load_sessions(store, ids, stop):  # noqa: B007 (the final item is the result)
+        pass
+    return last
 
 
 def _export_message(report: ExportReport, path: str | Path) -> str:

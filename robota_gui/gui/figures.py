@@ -19,6 +19,20 @@ NONE_COLOUR = (150, 150, 150)
 POINT_COLOUR = (40, 90, 200, 150)
 
 
+#: A scatter draws at most this many points; beyond, an even subset (pyqtgraph builds every
+#: spot on the GUI thread: about 7 µs each, so 400 000 trials froze the Data tab for 3 s).
+MAX_SCATTER_POINTS = 20_000
+
+
+def thin(mask: np.ndarray, limit: int = MAX_SCATTER_POINTS) -> np.ndarray:
+    """Indices of the True entries of `mask`, evenly thinned to at most `limit` (in order,
+    deterministic: the same data always draws the same points)."""
+    idx = np.flatnonzero(mask)
+    if idx.size <= limit:
+        return idx
+    return idx[np.linspace(0, idx.size - 1, limit).round().astype(np.int64)]
+
+
 def ensure_app() -> QApplication:
     """The running QApplication, or a new offscreen one (headless figure rendering)."""
     app = QApplication.instance()

@@ -14,6 +14,7 @@ from robota_gui.experiments.session_stats import (
     TrialArrays,
     fitness_separation,
 )
+from robota_gui.gui.figures import thin
 
 HIT = "#1e63c6"
 MISS = "#d32f2f"
@@ -88,12 +89,13 @@ class FitnessView(QWidget):
                 pos=fg.threshold, angle=0, pen=pg.mkPen("#888", style=Qt.PenStyle.DashLine)
             )
         )
+        hits, misses = thin(t.is_hit), thin(~t.is_hit)
         plot.addItem(
-            pg.ScatterPlotItem(t.delay_ms[t.is_hit], np.full(t.n_hits, 0.04), size=8,
+            pg.ScatterPlotItem(t.delay_ms[hits], np.full(hits.size, 0.04), size=8,
                                brush=pg.mkBrush(HIT), pen=None)
         )  # fmt: skip
         plot.addItem(
-            pg.ScatterPlotItem(t.delay_ms[~t.is_hit], np.full(t.n - t.n_hits, -0.04), size=7,
+            pg.ScatterPlotItem(t.delay_ms[misses], np.full(misses.size, -0.04), size=7,
                                brush=pg.mkBrush(MISS), pen=None, symbol="x")
         )  # fmt: skip
         plot.setYRange(-0.1, 1.05, padding=0)
@@ -116,12 +118,13 @@ class FitnessView(QWidget):
         circle = np.column_stack([np.cos(ang), np.sin(ang)]) * fg.radius_sd
         ellipse = fg.mean + circle @ (v * np.sqrt(w)).T
         plot.plot(ellipse[:, 0], ellipse[:, 1], pen=pg.mkPen("k", width=2))
+        hits, misses = thin(t.is_hit), thin(~t.is_hit)
         plot.addItem(
-            pg.ScatterPlotItem(t.delay_ms[t.is_hit], t.speed[t.is_hit], size=8,
+            pg.ScatterPlotItem(t.delay_ms[hits], t.speed[hits], size=8,
                                brush=pg.mkBrush("#2e9d3a"), pen=pg.mkPen("k"))
         )  # fmt: skip
         plot.addItem(
-            pg.ScatterPlotItem(t.delay_ms[~t.is_hit], t.speed[~t.is_hit], size=6,
+            pg.ScatterPlotItem(t.delay_ms[misses], t.speed[misses], size=6,
                                brush=pg.mkBrush(MISS), pen=None, symbol="x")
         )  # fmt: skip
         plot.setXRange(0.0, x_top, padding=0)

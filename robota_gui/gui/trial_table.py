@@ -7,9 +7,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import pyqtgraph as pg
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QAbstractTableModel, QModelIndex, Qt
 from PySide6.QtGui import QColor
-from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableWidget, QTableWidgetItem
+from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableView
 
 from robota_gui.storage import TrialRecord
 
@@ -19,73 +19,133 @@ OUTCOME_COLOURS = {"hit": "#c9dcf5", "miss": "#f6cfcf", "aborted": "#e4e4e4"}
 HIT_BRUSH, MISS_BRUSH = "#1e63c6", "#d32f2f"
 
 COLUMNS = ("#", "v", "ΔT ms", "θ1°", "θ2°", "outcome", "by", "note")
+_ROOT = QModelIndex()
 
 
-class TrialTable(QTableWidget):
-    """Read-only table of a session's trials; `set_trials` rebuilds it when they change."""
+def _cells(t: TrialRecord) -> tuple[str, ...]:
+    outcome = t.outcome + (" (discarded)" if t.discarded else "")
+    note = t.discard_reason if t.discarded else t.reason
+    if not note and (t.extra or {}).get("is_late_strike"):
+        note = "late strike: after the ball passed"
+    return (
+        str(t.trial_index),
+        f"{t.speed:.3f}",
+        f"{t.delay_ms:.1f}" if t.outcome != "aborted" or t.delay_ms else "–",
+        f"{t.theta1_deg:.2f}",
+        f"{t.theta2_deg:.2f}",
+        outcome,
+        t.outcome_source,
+        note,
+    )
+
+
+_RIGHT = Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter
+_BACKGROUNDS = {k: QColor(v) for k, v in OUTCOME_COLOURS.items()}
+_WHITE, _GREY = QColor("#ffffff"), QColor("#888888")
+
+
+class TrialModel(QAbstractTableModel):
+    """The trials as a read-only table model: cells are formatted only when the view shows
+    them, so a selection of 100 000 trials costs the window nothing until it scrolls there
+    (a table of items took about 80 µs per trial to build on the GUI thread)."""
 
     def __init__(self, parent=None) -> None:
-        super().__init__(0, len(COLUMNS), parent)
-        self.setHorizontalHeaderLabels(COLUMNS)
+        super().__init__(parent)
+        self.trials: tuple[TrialRecord, ...] = ()
+
+    def set_trials(self, trials: tuple[TrialRecord, ...]) -> None:
+        self.beginResetModel()
+        self.trials = trials
+        self.endResetModel()
+
+    def rowCount(self, parent: QModelIndex = _ROOT) -> int:
+        return 0 if parent.isValid() else len(self.trials)
+
+    def columnCount(self, parent: QModelIndex = _ROOT) -> int:
+        return 0 if parent.isValid() else len(COLUMNS)
+
+    def headerData(self, section: int, orientation, role: int = Qt.ItemDataRole.DisplayRole):
+        if role == Qt.ItemDataRole.DisplayRole and orientation == Qt.Orientation.Horizontal:
+            return COLUMNS[section] if 0 <= section < len(COLUMNS) else None
+        return None
+
+    def data(self, index: QModelIndex, role: int = Qt.ItemDataRole.DisplayRole):
+        row, col = index.row(), index.column()
+        if not (index.isValid() and 0 <= row < len(self.trials)):
+            return None
+        t = self.trials[row]
+        if role == Qt.ItemDataRole.DisplayRole:
+            return _cells(t)[col]
+        if role == Qt.ItemDataRole.BackgroundRole:
+            return _BACKGROUNDS.get(t.outcome, _WHITE)
+        if role == Qt.ItemDataRole.ForegroundRole and t.discarded:
+            return _GREY
+        if role == Qt.ItemDataRole.TextAlignmentRole and col < 5:
+            return _RIGHT
+        return None
+
+
+class TrialTable(QTableView):
+    """Read-only table of a session's trials; `set_trials` shows new ones (kept at the bottom
+    while the operator has not scrolled up)."""
+
+    def __init__(self, parent=None) -> None:
+        super().__init__(parent)
+        self.model_ = TrialModel(self)
+        self.setModel(self.model_)
         self.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
         self.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
         self.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
         self.verticalHeader().setVisible(False)
+        # Fixed row heights: the view never measures the rows it does not show.
+        self.verticalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Fixed)
         header = self.horizontalHeader()
-        for i in range(len(COLUMNS) - 1):
+        for i in range(1, len(COLUMNS) - 1):
             header.setSectionResizeMode(i, QHeaderView.ResizeMode.ResizeToContents)
+        # The index column is sized for the largest index (set_trials): measured from the
+        # rows on screen it would cut "100000" short further down.
+        header.setSectionResizeMode(0, QHeaderView.ResizeMode.Fixed)
+        self._size_index_column(0)
         header.setStretchLastSection(True)
+        # Column widths from the rows on screen and a few around them, not from every row.
+        header.setResizeContentsPrecision(64)
         self.setAlternatingRowColors(False)
-        self._trials: tuple[TrialRecord, ...] = ()
 
     @property
     def trials(self) -> tuple[TrialRecord, ...]:
-        return self._trials
+        return self.model_.trials
+
+    def rowCount(self) -> int:
+        return self.model_.rowCount()
+
+    def cell_text(self, row: int, column: int) -> str:
+        return str(self.model_.data(self.model_.index(row, column)) or "")
+
+    def cell_background(self, row: int, column: int) -> QColor:
+        return self.model_.data(self.model_.index(row, column), Qt.ItemDataRole.BackgroundRole)
 
     def set_trials(self, trials: Sequence[TrialRecord]) -> None:
         trials = tuple(trials)
-        if trials == self._trials:
+        if trials == self.model_.trials:
             return
-        was_at_end = self.rowCount() == 0 or self.verticalScrollBar().value() >= (
-            self.verticalScrollBar().maximum() - 2
-        )
-        self._trials = trials
-        self.setRowCount(len(trials))
-        for row, t in enumerate(trials):
-            outcome = t.outcome + (" (discarded)" if t.discarded else "")
-            note = t.discard_reason if t.discarded else t.reason
-            if not note and (t.extra or {}).get("is_late_strike"):
-                note = "late strike: after the ball passed"
-            cells = (
-                str(t.trial_index),
-                f"{t.speed:.3f}",
-                f"{t.delay_ms:.1f}" if t.outcome != "aborted" or t.delay_ms else "–",
-                f"{t.theta1_deg:.2f}",
-                f"{t.theta2_deg:.2f}",
-                outcome,
-                t.outcome_source,
-                note,
-            )
-            colour = QColor(OUTCOME_COLOURS.get(t.outcome, "#ffffff"))
-            for col, text in enumerate(cells):
-                item = QTableWidgetItem(text)
-                if col < 5:
-                    item.setTextAlignment(
-                        Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter
-                    )
-                item.setBackground(colour)
-                if t.discarded:
-                    item.setForeground(QColor("#888888"))
-                self.setItem(row, col, item)
+        bar = self.verticalScrollBar()
+        was_at_end = self.rowCount() == 0 or bar.value() >= bar.maximum() - 2
+        self.model_.set_trials(trials)
+        self._size_index_column(max((t.trial_index for t in trials), default=0))
         if was_at_end:
             self.scrollToBottom()
+
+    def _size_index_column(self, largest: int) -> None:
+        digits = max(len(str(largest)), len(COLUMNS[0]), 2)
+        self.setColumnWidth(0, self.fontMetrics().horizontalAdvance("8" * digits) + 14)
 
     def selected_trial(self) -> TrialRecord | None:
         rows = self.selectionModel().selectedRows()
         if not rows:
             return None
         row = rows[0].row()
-        return self._trials[row] if 0 <= row < len(self._trials) else None
+        trials = self.model_.trials
+        return trials[row] if 0 <= row < len(trials) else None
 
 
 class SessionScatter(pg.PlotWidget):

@@ -95,3 +95,23 @@ def test_compare_with_paper_flags_values_outside_tolerance(rng):
     checks = {c.what: c for c in compare_with_paper(stats, 0.5)}
     assert not checks["hit rate"].is_within
     assert checks["theta2_deg mean_hits"].is_within
+
+
+def _youden_by_scanning(f_hits, f_misses):
+    """The definition, one pass per candidate threshold (highest first; ties keep it)."""
+    best_t, best_j = None, -np.inf
+    for t in np.unique(f_hits)[::-1]:
+        j = np.mean(f_hits >= t) + np.mean(f_misses < t) - 1.0
+        if j > best_j + 1e-12:
+            best_t, best_j = float(t), float(j)
+    return best_t
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_youden_threshold_equals_the_scan_over_every_candidate(seed):
+    rng = np.random.default_rng(seed)
+    n_hits, n_misses = rng.integers(2, 300, size=2)
+    # Rounded values make ties between hits and misses common, the hard case.
+    hits = np.round(rng.beta(4, 2, n_hits), 2)
+    misses = np.round(rng.beta(2, 4, n_misses), 2)
+    assert youden_threshold(hits, misses) == _youden_by_scanning(hits, misses)

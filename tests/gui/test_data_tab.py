@@ -153,3 +153,25 @@ def test_export_runs_off_the_gui_thread_and_reports(tab, qtbot, tmp_path):
     qtbot.waitUntil(lambda: tab.export_button.isEnabled(), timeout=30000)
     assert tab.status.text().startswith("Export failed: human-S03: trial index")
     assert not again.exists() and sorted(p.name for p in out.parent.iterdir()) == ["bg.csv"]
+
+
+def test_a_big_selection_loads_off_the_gui_thread_and_a_newer_one_wins(qtbot, tab):
+    tab.load_in_thread_above_trials = 20  # these sessions hold 15 trials each
+    tab.select_sessions(["human-S01", "human-S02"])
+    # Not loaded on the GUI thread: the tab says so, and the old (empty) selection stays.
+    assert tab.is_loading or tab.load_worker is not None
+    assert tab.summary_label.text().startswith("Loading")
+    assert len(tab.trials) == 0
+    qtbot.waitUntil(lambda: len(tab.trials) == 30, timeout=10000)
+    assert tab.trial_table.rowCount() == 30 and tab.load_worker is None
+    assert tab.summary_label.text().startswith("2 session(s), 30 trials")
+    assert set(tab.trial_sessions) == {"human-S01", "human-S02"}
+    # A big load, superseded at once by a small selection: the small one is what stays.
+    tab.select_sessions(["human-S01", "human-S02", "human-S03"])
+    old = tab.load_worker
+    assert old is not None
+    tab.select_sessions(["human-S03"])  # 15 trials: loads at once
+    assert len(tab.trials) == 15 and set(tab.trial_sessions) == {"human-S03"}
+    # The tab polls the old worker to its end and drops its result.
+    qtbot.waitUntil(lambda: old.isFinished() and tab.load_worker is None, timeout=10000)
+    assert set(tab.trial_sessions) == {"human-S03"} and len(tab.trials) == 15

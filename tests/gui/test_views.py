@@ -88,6 +88,21 @@ def test_trial_table_colours_outcomes_and_marks_late_strikes(qtbot):
             record(3, "aborted", {}, reason="link lost"),
         ]
     )
-    notes = [table.item(row, 7).text() for row in range(3)]
+    notes = [table.cell_text(row, 7) for row in range(3)]
     assert notes == ["", "late strike: after the ball passed", "link lost"]
-    assert table.item(0, 5).background().color() != table.item(1, 5).background().color()
+    assert table.cell_background(0, 5) != table.cell_background(1, 5)
+
+
+def test_thin_keeps_small_sets_and_spreads_big_ones_evenly():
+    import numpy as np
+
+    from robota_gui.gui.figures import thin
+
+    mask = np.zeros(1000, dtype=bool)
+    mask[::3] = True
+    assert np.array_equal(thin(mask, limit=500), np.flatnonzero(mask))  # 334 fit: all kept
+    kept = thin(mask, limit=100)
+    assert kept.size == 100 and mask[kept].all()
+    assert kept[0] == 0 and kept[-1] == 999  # from the first to the last
+    gaps = np.diff(kept)
+    assert gaps.min() >= 9 and gaps.max() <= 12  # even: no clump, no hole
