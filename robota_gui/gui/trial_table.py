@@ -54,9 +54,25 @@ class TrialModel(QAbstractTableModel):
         self.trials: tuple[TrialRecord, ...] = ()
 
     def set_trials(self, trials: tuple[TrialRecord, ...]) -> None:
-        self.beginResetModel()
-        self.trials = trials
-        self.endResetModel()
+        old = self.trials
+        n_old, n_new = len(old), len(trials)
+        if n_old < n_new and trials[:n_old] == old:
+            # A session's new trials: only they are laid out (a reset re-measured every
+            # column and cost the human-session window 17 ms per trial instead of 6).
+            self.beginInsertRows(_ROOT, n_old, n_new - 1)
+            self.trials = trials
+            self.endInsertRows()
+        elif n_old == n_new and n_new:
+            changed = [i for i, (a, b) in enumerate(zip(old, trials, strict=True)) if a != b]
+            self.trials = trials
+            if changed:  # e.g. a trial discarded: repaint those rows
+                self.dataChanged.emit(
+                    self.index(changed[0], 0), self.index(changed[-1], len(COLUMNS) - 1)
+                )
+        else:
+            self.beginResetModel()
+            self.trials = trials
+            self.endResetModel()
 
     def rowCount(self, parent: QModelIndex = _ROOT) -> int:
         return 0 if parent.isValid() else len(self.trials)

@@ -106,3 +106,32 @@ def test_thin_keeps_small_sets_and_spreads_big_ones_evenly():
     assert kept[0] == 0 and kept[-1] == 999  # from the first to the last
     gaps = np.diff(kept)
     assert gaps.min() >= 9 and gaps.max() <= 12  # even: no clump, no hole
+
+
+def test_trial_table_appends_and_updates_rows_without_resetting(qtbot):
+    from robota_gui.gui.trial_table import TrialTable
+    from robota_gui.storage import TrialRecord
+
+    def record(index, outcome="miss", discarded=False):
+        return TrialRecord(
+            index, f"uid{index}", "2026-12-13T05:00:00.000Z", "2026-12-13T05:00:01.000Z",
+            0.9, 300.0 + index, 0.0, 21.27, outcome, "sensor", None, "", "", {},
+            discarded, "sneezed" if discarded else "",
+        )  # fmt: skip
+
+    table = TrialTable()
+    qtbot.addWidget(table)
+    model = table.model()
+    seen: list[str] = []
+    model.modelReset.connect(lambda: seen.append("reset"))
+    model.rowsInserted.connect(lambda _p, first, last: seen.append(f"insert {first}-{last}"))
+    model.dataChanged.connect(lambda a, b, *_: seen.append(f"changed {a.row()}-{b.row()}"))
+    trials = [record(i) for i in range(1, 4)]
+    table.set_trials(trials)
+    table.set_trials([*trials, record(4, "hit")])  # a session's next trial
+    assert table.rowCount() == 4 and table.cell_text(3, 5) == "hit"
+    table.set_trials([trials[0], record(2, discarded=True), trials[2], record(4, "hit")])
+    assert "discarded" in table.cell_text(1, 5) and table.cell_text(1, 7) == "sneezed"
+    table.set_trials([record(9)])  # another session
+    assert table.rowCount() == 1 and table.cell_text(0, 0) == "9"
+    assert seen == ["insert 0-2", "insert 3-3", "changed 1-1", "reset"]
