@@ -39,9 +39,14 @@ def test_cycles_made_in_a_worker_thread_die_on_the_gui_thread(qtbot):
         worker.join(10)
         assert not worker.is_alive()
         assert "churn" not in _Cycle.died_in
-        qtbot.waitUntil(lambda: len(_Cycle.died_in) >= 20 * threshold0, timeout=10000)
-        assert set(_Cycle.died_in) == {threading.main_thread().name}
+        # The timer collects them on the GUI thread...
+        qtbot.waitUntil(lambda: len(_Cycle.died_in) >= threshold0, timeout=10000)
         assert collector.n_collections >= 1
+        # ...but one being built while a collection ran moved to an older generation,
+        # which the thresholds may leave for later: collect the rest here, then count.
+        gc.collect()
+        assert len(_Cycle.died_in) == 20 * threshold0
+        assert set(_Cycle.died_in) == {threading.main_thread().name}, set(_Cycle.died_in)
     finally:
         collector.stop()
     assert not gc.isenabled()  # the session's collector is still on: it stays off
