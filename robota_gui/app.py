@@ -130,7 +130,23 @@ def run_gui(args: argparse.Namespace) -> int:
     """Open the main window, connecting to the configured robot (the built-in simulator unless
     told otherwise); returns the Qt exit code."""
     config = effective_config(args)
+    import signal
 
+    # Ctrl-C in the terminal (or a SIGTERM) closes the window as its close button does, so
+    # every tab saves and stops; left to Python it raised KeyboardInterrupt inside whichever
+    # Qt callback was running, printed a traceback and left the window open.
+    window_box: list = []
+    signalled: list[int] = []
+
+    def close_on_signal(signum: int, _frame: object) -> None:
+        signalled.append(signum)
+        if window_box:
+            QTimer.singleShot(0, window_box[0].close)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, close_on_signal)
+
+    from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
     from robota_gui.gui.main_window import MainWindow
@@ -153,8 +169,12 @@ def run_gui(args: argparse.Namespace) -> int:
     services = build_services(config, settings_path=settings_path)
     try:
         window = MainWindow(services)
+        window_box.append(window)
         window.show()
         freeze_startup_objects()
+        if signalled:  # asked to stop while starting up
+            QTimer.singleShot(0, window.close)
+        print("robota-gui: window open (closing it, or Ctrl-C here, ends the app)", file=sys.stderr)
         return app.exec()
     finally:
         services.close()
