@@ -3,7 +3,7 @@ showing a new state, not timer ticks), and the longest stall of the window's own
 (targets: >= 30 fps, stall <= 50 ms). Also the GUI thread's CPU and run-queue wait.
 
     QT_QPA_PLATFORM=offscreen python benchmarks/bench_learn_gui.py [--dims delay,speed]
-        [--oracle robot] [--trials 1500] [--seconds 8]
+        [--oracle robot] [--trials 1500] [--seconds 8] [--adapt]
 """
 
 from __future__ import annotations
@@ -34,6 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trials", type=int, default=3000)
     parser.add_argument("--seconds", type=float, default=8.0, help="measure at most this long")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--adapt", action="store_true", help="the learner options for a wearing robot"
+    )
     args = parser.parse_args(argv)
 
     from PySide6.QtCore import QElapsedTimer, QEvent, QObject, Qt, QTimer
@@ -96,8 +99,14 @@ def main(argv: list[str] | None = None) -> int:
     counter = PaintCounter()
     tab.view.plot_widget.viewport().installEventFilter(counter)
 
+    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+
     settings = LearnSettings(
-        dims=args.dims, oracle=args.oracle, n_trials=args.trials, seed=args.seed
+        dims=args.dims,
+        oracle=args.oracle,
+        n_trials=args.trials,
+        seed=args.seed,
+        options=dict(ADAPT_TO_WEAR_OPTIONS) if args.adapt else {},
     )
     tab.start(settings, fast=True)
     # Measure from the first drawn trial, so the simulator's start-up is not counted.

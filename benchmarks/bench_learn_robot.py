@@ -4,12 +4,12 @@ success 10 times. Prints the successes in the 10 robot trials over many seeds.
 
     python benchmarks/bench_learn_robot.py [--seeds 100] [--wear 0.01] [--option name=value]
 
-Why the paper's 5-8 of 10 is hard to reach on the simulator: its hit window moves about
-800 ms later within a handful of launches before it settles (docs/simulator.md, calibrated so a
-repeated strategy dies by about the fifth launch, Fig 3), while the paper's MultiDonut samples
-symmetrically around successes weighted by the Fitness Gaussian (Table I, mean 298 ms) and digs
-wide holes at failures outside its success region, i.e. where the window is going. `--adapt`
-uses the learner options for a wearing robot (ADAPT_TO_WEAR_OPTIONS, docs/learning.md).
+Why the paper's defaults score about 2 here: the simulator's hit window moves about 800 ms later
+within a handful of launches before it settles (docs/simulator.md, calibrated so a repeated
+strategy dies by about the fifth launch, Fig 3), while the paper's MultiDonut samples around its
+old successes and digs wide holes where the window is going. `--adapt` uses the options for a
+wearing robot (ADAPT_TO_WEAR_OPTIONS: a wear tracker moves the learner's frame with the window,
+docs/learning.md). `--wear 0` shows what the preset costs on a robot that does not wear.
 """
 
 from __future__ import annotations

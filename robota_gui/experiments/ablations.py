@@ -54,7 +54,8 @@ class _Baseline:
         lo = self.bounds[:, 0]
         return lo + self._rng.random(lo.size) * self.bounds_width
 
-    def tell(self, x: ArrayLike, success: bool) -> None:
+    def tell(self, x: ArrayLike, success: bool, *, wearing: bool = False) -> None:
+        # `wearing` (MultiDonut.tell's robot-outcome flag) changes nothing here.
         self.n_trials += 1
         self.n_successes += int(bool(success))
 
@@ -76,8 +77,8 @@ class RepeatLastSuccess(_Baseline):
         super().__init__(*args, **kwargs)
         self._last_success: NDArray[np.float64] | None = None
 
-    def tell(self, x: ArrayLike, success: bool) -> None:
-        super().tell(x, success)
+    def tell(self, x: ArrayLike, success: bool, *, wearing: bool = False) -> None:
+        super().tell(x, success, wearing=wearing)
         if success:
             self._last_success = np.asarray(x, dtype=float).copy()
 

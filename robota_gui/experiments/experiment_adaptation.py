@@ -164,9 +164,9 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
                 " Why: the worn robot's hit window lies 600–800 ms later than the fresh one "
                 "(docs/simulator.md), outside the Fitness Gaussian's success region where "
                 "training dug deep holes, and the paper's learner keeps weighting its old "
-                "successes; the adapted options (docs/learning.md: successes lose weight with "
-                "age, a miss near them retracts them and looks for them later, a hit fills the "
-                "hole it falls in) let it follow the drift."
+                "successes; the adapted options (docs/learning.md: a wear tracker follows "
+                "how far the hit window has moved from the robot's outcomes, and the "
+                "MultiDonut searches in a frame that moves with it) let it follow the drift."
             )
         checks.append(
             Check(

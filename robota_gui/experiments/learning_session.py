@@ -62,22 +62,19 @@ META_KEY = "learning"  # key of the learner settings inside SessionMeta.extra
 
 #: Learner options for a robot that wears (section IV), as docs/learning.md ("Options for a
 #: wearing robot") gives them; `--adapt` in `robota-gui learn` and the benchmark, "adapt to
-#: wear" in the tab. Beyond the paper: the newest success leads, a success that fails again is
-#: dropped and looked for later (the direction of the wear), a failure near a success digs a
-#: wide hole, and a hit erases the training hole it falls in. benchmarks/bench_learn_robot.py
-#: (200 seeds): 6.5 of 10 against 2.0 without.
+#: wear" in the tab. Beyond the paper: a `WearTracker` follows how far the region of good
+#: strike delays (ΔT, axis 0) has moved from the robot's outcomes, and the MultiDonut searches
+#: in a frame that moves with it. benchmarks/bench_learn_robot.py (200 seeds): 7.6-7.7 of 10
+#: against 2.0 without; on a robot that does not wear it costs hits (3.2 against 8.0).
 ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
-    "success_half_life_trials": 0.5,
-    "adaptation_retract": 0.01,
-    "few_successes_cov_scale": 0.05,
-    "adaptation_hole_sd": 0.1,
-    "adaptation_hole_height": 0.8,
-    "success_fills_holes": 0.0,
-    "success_fills_holes_sd": 3.0,
-    # Section IV: the worn motors launch slower, so a strategy that stopped hitting needs a
-    # later strike: a success that fails again is looked for 200 ms later (ΔT is axis 0).
-    "drift_step": 0.1,
+    "track_wear": 0.25,  # up to 500 ms per trial, later (the worn motors launch slower)
     "drift_axis": 0,
+    # The tracker moves every success and hole after each robot trial, so a collapsed sampler
+    # re-evaluates its whole fallback grid per ask: coarser grids (2 ms of ΔT in 1-D, 128²
+    # cells in 2-D) keep that to a few ms (1-D 45 -> 108, 2-D 57 -> 180 robot trials per
+    # second headless) and score the same (1-D 7.6, 2-D 7.3 of 10).
+    "fallback_cells_1d": 1024,
+    "fallback_cells_2d": 128,
 }
 
 

@@ -86,6 +86,8 @@ class DensityFrame:
     rgba_linear: np.ndarray | None = None  # 2-D only: colours ready to blit, (nx, ny, 4) uint8
     # (a view whose (y, x) order is contiguous)
     rgba_log: np.ndarray | None = None
+    wear_moved: float | None = None  # MultiDonut.wear_moved (the wear tracker's estimate)
+    wear_axis: int = 0  # the parameter it moved along
 
 
 class DensityWorker:
@@ -187,7 +189,7 @@ class DensityWorker:
                 self._gate.wait()
             try:
                 for event in new:
-                    self.md.tell(np.asarray(event.x), bool(event.success))
+                    self.md.tell(np.asarray(event.x), bool(event.success), wearing=event.shows_wear)
                 if scrub is None:
                     scrub_md = scrub_grid = None
                     grid.update()
@@ -235,6 +237,8 @@ class DensityWorker:
             relative_log=(log := relative_density(values, log_scale=True)),
             rgba_linear=self._colour(linear, LINEAR_LEVELS),
             rgba_log=self._colour(log, LOG_LEVELS),
+            wear_moved=md.wear_moved,
+            wear_axis=md.options.drift_axis,
         )
         with self._cond:
             self._serial += 1

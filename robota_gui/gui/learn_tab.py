@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (
@@ -156,7 +156,9 @@ class LearnTab(QWidget):
         self.fast = QCheckBox("fast mode (private simulator, instant)")
         self.adapt = QCheckBox("adapt to wear (options beyond the paper)")
         self.adapt.setToolTip(
-            "Forgetting and deeper holes where a success stopped working: "
+            "A wear tracker follows how far the hit window has moved later from the robot's "
+            "hits and misses, and the MultiDonut searches where it went. For a robot that "
+            "wears; on one that does not it costs hits (docs/learning.md). "
             + ", ".join(f"{k}={v}" for k, v in ADAPT_TO_WEAR_OPTIONS.items())
         )
         self.log_scale = QCheckBox("log-scale density")
@@ -237,6 +239,7 @@ class LearnTab(QWidget):
             ("rolling", "Rolling success (10)"),
             ("acceptance", "Sampler acceptance"),
             ("holes", "Holes"),
+            ("wear", "Hit window moved"),
             ("commanded", "Commanded next"),
             ("last", "Last trial"),
             ("session", "Session"),
@@ -738,6 +741,8 @@ class LearnTab(QWidget):
         )
         shown = "" if frame.scrub is None else f" (at trial {frame.n_trials})"
         self._set_label("holes", f"{len(frame.holes)}{shown}")
+        names = self.space.names if self.space is not None else ()
+        self._set_label("wear", _wear_words(frame.wear_moved, names, frame.wear_axis))
         self._set_label("commanded", _point_words(self.space, snap.next_point))
         last = self.events[-1] if self.events else None
         if last is not None:
@@ -755,6 +760,15 @@ class LearnTab(QWidget):
         if self.space is not None:
             self.view.configure(self.space.names, self.space.bounds, self.fitness)
         self._dirty = True
+
+
+def _wear_words(moved: float | None, names: Sequence[str], axis: int) -> str:
+    """The wear tracker's estimate for the metrics panel."""
+    if moved is None:
+        return "off"
+    name = names[axis] if axis < len(names) else f"parameter {axis}"
+    amount = f"{moved:+.0f} ms" if name == "delay_ms" else f"{moved:+.3g} in {name}"
+    return f"{amount} since the first robot trial"
 
 
 def wait_until(predicate, timeout_s: float = 20.0) -> bool:
@@ -782,6 +796,17 @@ def screenshot_states(tab: LearnTab) -> Iterator[str]:
             "learn_tab_2d_mid_run",
             LearnSettings(dims="delay,speed", oracle="fitness", n_trials=120, seed=2),
             25,
+        ),
+        (
+            "learn_tab_1d_adapt_to_wear",
+            LearnSettings(
+                dims="delay",
+                oracle="fitness-then-robot",
+                n_trials=40,
+                seed=4,
+                options=dict(ADAPT_TO_WEAR_OPTIONS),
+            ),
+            14,
         ),
     )
     for stem, settings, pause_at in runs:

@@ -98,6 +98,8 @@ class DensityGrid:
         self._n_holes_seen = 0
         self._hole_epoch_seen = -1
         self._positive_version_seen = -1
+        self._tilt = np.zeros(shape_t)
+        self._tilt_version_seen = 0
         self.update()
 
     @property
@@ -138,8 +140,14 @@ class DensityGrid:
             self._positive = self._evaluate_positive()
             self._positive_version_seen = md._positive_version
             changed = True
+        if md._tilt_version != self._tilt_version_seen:
+            tilt = md._tilt_log(self._cell_points_u())
+            self._tilt = np.zeros(self._shape) if tilt is None else tilt.reshape(self._shape)
+            self._tilt_version_seen = md._tilt_version
+            changed = True
         if changed:
             np.add(self._positive, self._holes, out=self._values)
+            self._values += self._tilt
             self._values[self._outside] = -np.inf
         return changed
 
@@ -147,6 +155,7 @@ class DensityGrid:
         """Evaluate everything from scratch (what `update` does after a forgetting step)."""
         self._hole_epoch_seen = -1
         self._positive_version_seen = -1
+        self._tilt_version_seen = -1
         self.update()
 
     def _cell_points_u(self) -> NDArray[np.float64]:

@@ -24,6 +24,7 @@ from robota_gui.learning.density import (
     positive_sample,
 )
 from robota_gui.learning.fitness_gaussian import FitnessGaussian
+from robota_gui.learning.wear_tracker import WearTracker
 
 
 class Stage(enum.StrEnum):
@@ -122,6 +123,24 @@ class MultiDonutOptions:
     #: ``drift_axis``: the next samples look where the success region went. 0.0 = off.
     drift_step: float = 0.0
     drift_axis: int = 0
+    #: Option beyond the paper: a `WearTracker` follows where the success region has moved
+    #: along ``drift_axis`` from the outcomes told with ``wearing=True`` (trials on the robot),
+    #: and every success and hole is seen shifted by the region's estimated move since its
+    #: trial, so the MultiDonut searches in a frame that moves with the wear. The value is the
+    #: largest move per trial considered (standardised, signed: the direction of the wear).
+    #: 0.0 = off. ``track_hit_rate``: the best hit rate the robot allows; ``track_edge_sd``:
+    #: how soft the region's edges are (timing noise), standardised.
+    track_wear: float = 0.0
+    track_hit_rate: float = 0.8
+    track_edge_sd: float = 0.035
+    #: With ``track_wear``, the density is also multiplied by the tracker's predicted hit
+    #: probability (relative to its best) to this power: samples go where the moved region
+    #: most likely is now. 0 = the frame shift alone.
+    track_sharpness: float = 5.0
+    #: With ``track_wear``, the prior probability that the region does not move at all. 0.0
+    #: = it wears (section IV); higher values cost hits on a wearing robot and save them on
+    #: one that does not wear (docs/learning.md gives both figures).
+    track_still_prior: float = 0.0
     #: Rejection sampling budget per ask before switching to the exact fallback.
     rejection_max_proposals: int = 4096
     #: In 1-D and 2-D, below this smoothed acceptance rate (over 100 proposals per sample)
@@ -179,6 +198,16 @@ class MultiDonutOptions:
             object.__setattr__(self, "drift_axis", int(axis))
         if not (isinstance(self.drift_axis, int) and self.drift_axis >= 0):
             raise ValueError("drift_axis must be a parameter index >= 0")
+        if not (math.isfinite(self.track_wear) and abs(self.track_wear) <= 1.0):
+            raise ValueError("track_wear must be a number between -1 and 1 (parameter ranges)")
+        if not 0.0 < self.track_hit_rate <= 1.0:
+            raise ValueError("track_hit_rate must be in (0, 1]")
+        if not self.track_edge_sd > 0:
+            raise ValueError("track_edge_sd must be > 0")
+        if not (math.isfinite(self.track_sharpness) and self.track_sharpness >= 0):
+            raise ValueError("track_sharpness must be a number >= 0")
+        if not 0.0 <= self.track_still_prior < 1.0:
+            raise ValueError("track_still_prior must be in [0, 1)")
 
 
 class _Rows:
@@ -206,6 +235,7 @@ class _Told:
     success: list[bool] = field(default_factory=list)
     weight: list[float] = field(default_factory=list)  # fitness weight of successes
     shift: list[float] = field(default_factory=list)  # drift option: moved along drift_axis
+    wearing: list[bool] = field(default_factory=list)  # told with wearing=True
 
 
 class MultiDonut:
@@ -241,7 +271,7 @@ class MultiDonut:
         self._rng = np.random.default_rng(seed)
         self.options = options if options is not None else MultiDonutOptions()
         d = b.shape[0]
-        if self.options.drift_step and self.options.drift_axis >= d:
+        if (self.options.drift_step or self.options.track_wear) and self.options.drift_axis >= d:
             raise ValueError(
                 f"drift_axis {self.options.drift_axis} names no parameter of a {d}-D learner"
             )
@@ -270,6 +300,10 @@ class MultiDonut:
         self.n_asks = 0
         if fitness is not None:
             self._fg_mean_u = (fitness.mean - self._lo) / self._width
+        self._tracker: WearTracker | None = None
+        self._tilt_version = 0  # bumped whenever the tracker's factor on the density changes
+        #: Per told trial: how far the success region moved since it (track_wear option).
+        self._frame = np.zeros(0)
 
     # ------------------------------------------------------------------ state, read-only
     @property
@@ -369,6 +403,16 @@ class MultiDonut:
             covariance=scale @ cov_u @ scale,
         )
 
+    @property
+    def wear_moved(self) -> float | None:
+        """How far (user units, along ``drift_axis``) the wear tracker estimates the success
+        region has moved since the first robot outcome; None while nothing is tracked."""
+        tr = self._tracker
+        if tr is None:
+            return None
+        ax = self.options.drift_axis
+        return float((tr.centre - tr.centre_at(0)) * self._width[ax])
+
     def __repr__(self) -> str:
         return (
             f"MultiDonut(dim={self.dim}, stage={self.stage.value}, n_trials={self.n_trials}, "
@@ -376,8 +420,13 @@ class MultiDonut:
         )
 
     # ------------------------------------------------------------------ ask / tell
-    def tell(self, x: ArrayLike, success: bool) -> None:
-        """Record a trial at ``x`` (user units, shape (d,)) and its binary outcome."""
+    def tell(self, x: ArrayLike, success: bool, *, wearing: bool = False) -> None:
+        """Record a trial at ``x`` (user units, shape (d,)) and its binary outcome.
+
+        ``wearing``: the outcome came from the (wearing) robot just now, so the ``track_wear``
+        option may learn from it how the success region moves; demonstrations, recorded
+        trials and Fitness Gaussian judgements are told without it.
+        """
         xa = np.asarray(x, dtype=float).reshape(-1)
         if xa.size != self.dim:
             raise ValueError(f"x must have {self.dim} values (one per bound), got {xa.size}")
@@ -390,21 +439,33 @@ class MultiDonut:
         index = self.n_trials
         o = self.options
         retracted = False
+        # track_wear: the Fitness Gaussian describes the fresh robot, so a robot trial is judged
+        # where it lies relative to the region that has since moved (the model moved with it).
+        x_fg = xa
+        if wearing and self._tracker is not None:
+            x_fg = xa.copy()
+            x_fg[o.drift_axis] -= (self._tracker.centre - self._tracker.centre_at(0)) * float(
+                self._width[o.drift_axis]
+            )
         if success:
             f = 1.0
             if self._fitness is not None:
-                f = float(self._fitness.fitness(xa)[0])
+                f = float(self._fitness.fitness(x_fg)[0])
             self._told.weight.append(max(f, o.min_weight))
             self._success_idx.append(index)
             if o.success_fills_holes < 1.0:
                 self._fill_holes(u)
         else:
             self._told.weight.append(0.0)
-            retracted = self._add_hole(xa, u, index)
+            retracted = self._add_hole(x_fg, u, index)
         self._told.u.append(u)
         self._told.x.append(xa)
         self._told.success.append(success)
         self._told.shift.append(0.0)
+        self._told.wearing.append(bool(wearing))
+        self._frame = np.append(self._frame, 0.0)
+        if wearing and o.track_wear:
+            self._track(float(u[o.drift_axis]), success)
         # In the FITTED stage the positive part depends on the successes only (forgetting
         # scales all their weights alike), so a failure leaves it, and cached grids, alone.
         if (
@@ -461,6 +522,7 @@ class MultiDonut:
         return MultiDonut.replay(
             self._told.x.view[:n],
             self._told.success[:n],
+            wearing=self._told.wearing[:n],
             bounds=self._bounds,
             fitness=self._fitness,
             seed=self._seed,
@@ -476,15 +538,20 @@ class MultiDonut:
         fitness: FitnessGaussian | None = None,
         seed: int | None = None,
         options: MultiDonutOptions | None = None,
+        wearing: Sequence[bool] | ArrayLike | None = None,
     ) -> MultiDonut:
-        """A learner told ``points`` (n, d) with ``outcomes`` (n,) in order."""
+        """A learner told ``points`` (n, d) with ``outcomes`` (n,) in order (and, per trial,
+        ``wearing`` flags as `tell` takes them; default all False)."""
         md = cls(bounds=bounds, fitness=fitness, seed=seed, options=options)
         pts = np.asarray(points, dtype=float).reshape(-1, md.dim)
         outs = np.asarray(outcomes, dtype=bool).reshape(-1)
         if pts.shape[0] != outs.size:
             raise ValueError(f"{pts.shape[0]} points but {outs.size} outcomes")
-        for p, s in zip(pts, outs, strict=True):
-            md.tell(p, bool(s))
+        wear = np.zeros(outs.size, bool) if wearing is None else np.asarray(wearing, bool)
+        if wear.shape != outs.shape:
+            raise ValueError(f"{outs.size} outcomes but {wear.size} wearing flags")
+        for p, s, w in zip(pts, outs, wear, strict=True):
+            md.tell(p, bool(s), wearing=bool(w))
         return md
 
     # ------------------------------------------------------------------ internals
@@ -515,7 +582,7 @@ class MultiDonut:
         else:
             badness = 1.0 - float(fg.fitness(x)[0]) / fg.threshold
             h = o.hole_height_near + (o.hole_height_far - o.hole_height_near) * badness
-            dist = float(np.linalg.norm(u - self._fg_mean_u))
+            dist = float(np.linalg.norm((x - self._lo) / self._width - self._fg_mean_u))
             s = min(max(o.hole_sd_per_distance * dist, o.hole_sd_min), o.hole_sd_max)
             adapt = False
         self._hole_c.append(u)
@@ -526,20 +593,55 @@ class MultiDonut:
         return retracted
 
     def _success_means(self) -> NDArray[np.float64]:
-        """(n_successes, d) the successes as the positive part sees them (drift option)."""
+        """(n_successes, d) the successes as the positive part sees them (drift options)."""
         means = self._told.u.view[self._success_idx]
-        if self.options.drift_step:
-            shift = np.asarray(self._told.shift)[self._success_idx]
+        if self.options.drift_step or self._tracker is not None:
+            shift = (np.asarray(self._told.shift) + self._frame)[self._success_idx]
             means = means.copy()
             means[:, self.options.drift_axis] += shift
         return means
+
+    def _track(self, u_axis: float, success: bool) -> None:
+        """Feed a robot outcome to the wear tracker and move the frame (track_wear option)."""
+        o = self.options
+        if self._tracker is None:
+            ax = o.drift_axis
+            fg = self._fitness
+            if fg is not None:
+                centre = float(self._fg_mean_u[ax])
+                sd = float(fg.sd[ax] / self._width[ax])
+                half = fg.radius_sd * sd
+            else:  # no model: the region is somewhere in the box, about a tenth of it wide
+                centre, sd, half = 0.5, 0.5, 0.1
+            self._tracker = WearTracker(
+                centre,
+                max(sd, 1e-3),
+                max(half, 1e-3),
+                max_step=o.track_wear,
+                hit_rate=o.track_hit_rate,
+                edge_sd=o.track_edge_sd,
+                still_prior=o.track_still_prior,
+            )
+            self._first_tracked = self.n_trials - 1
+        tr = self._tracker
+        tr.tell(u_axis, success)
+        # Where the region was at each told trial: tracked ones have their own estimate;
+        # trials told before tracking began saw the region as the first tracked trial did.
+        ref = np.full(self.n_trials, tr.centre_at(0))
+        wearing = np.asarray(self._told.wearing, dtype=bool)
+        ref[wearing] = [tr.centre_at(i) for i in range(tr.n_told)]
+        self._frame = tr.centre - ref
+        self._tilt_version += 1
+        self._positive_version += 1
+        self._hole_epoch += 1
+        self._coeff_cache = None
 
     def _fill_holes(self, u: NDArray[np.float64]) -> None:
         """Shrink the ordinary holes whose reach covers a new success (option)."""
         o = self.options
         if not self._hole_h0:
             return
-        c, sd = self._hole_c.view, self._hole_sd.view
+        c, sd, _ = self._hole_arrays()
         z = np.sqrt(np.sum(((u - c) / sd) ** 2, axis=1))
         hit = (z <= o.success_fills_holes_sd) & ~np.asarray(self._hole_adapt, dtype=bool)
         if hit.any():
@@ -556,11 +658,26 @@ class MultiDonut:
         # log would be -inf, and all-forgotten weights still normalise.
         return np.maximum(np.exp2(-age / hl), 1e-280)
 
+    def _tilt_log(self, u: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """(n,) log of the tracker's factor on the density at (n, d) points; None if off."""
+        tr = self._tracker
+        k = self.options.track_sharpness
+        if tr is None or k == 0.0:
+            return None
+        ax = self.options.drift_axis
+        best = float(np.max(tr.hit_probability(np.linspace(0.0, 1.0, 201))))
+        p = tr.hit_probability(u[:, ax]) / max(best, 1e-300)
+        return k * np.log(np.clip(p, 1e-300, 1.0))
+
     def _hole_arrays(self) -> tuple[NDArray, NDArray, NDArray]:
         h = np.asarray(self._hole_h0, dtype=float)
         if self.options.forget_half_life_trials is not None and h.size:
             h = h * self._decay(np.asarray(self._hole_trial))
-        return self._hole_c.view, self._hole_sd.view, h
+        c = self._hole_c.view
+        if self._tracker is not None and h.size:
+            c = c.copy()
+            c[:, self.options.drift_axis] += self._frame[np.asarray(self._hole_trial)]
+        return c, self._hole_sd.view, h
 
     def _positive_unit(self) -> tuple[NDArray, NDArray, NDArray] | None:
         """(weights, means, chol of the shared covariance) in standardised units, cached."""
@@ -601,6 +718,9 @@ class MultiDonut:
         out = np.zeros(u.shape[0]) if pos is None else log_positive(u, *pos)
         c, s, h = self._hole_arrays()
         out += log_holes(u, c, s, h, self._coefficients())
+        tilt = self._tilt_log(u)
+        if tilt is not None:
+            out += tilt
         inside = np.all((u >= 0.0) & (u <= 1.0), axis=1)
         out[~inside] = -np.inf
         return out
@@ -636,7 +756,11 @@ class MultiDonut:
                 proposed += n
                 cand = cand[np.all((cand >= 0.0) & (cand <= 1.0), axis=1)]
                 if cand.shape[0]:
-                    ok = self._rng.random(cand.shape[0]) < hole_factor(cand, h, coeffs)
+                    factor = hole_factor(cand, h, coeffs)
+                    tilt = self._tilt_log(cand)
+                    if tilt is not None:
+                        factor = factor * np.exp(tilt)
+                    ok = self._rng.random(cand.shape[0]) < factor
                     n_ok = int(ok.sum())
                     if n_ok:
                         accepted += n_ok
@@ -706,6 +830,9 @@ class MultiDonut:
         log_ratio = log_pos - log_q
         # The linear-space hole product is cheaper than the log1p sum; only if it underflows
         # for every draw are the logs needed to rank them.
+        tilt = self._tilt_log(draws)
+        if tilt is not None:
+            log_ratio = log_ratio + tilt
         w = np.exp(log_ratio - np.max(log_ratio)) * hole_factor(draws, h, coeffs)
         if not np.any(w > 0.0):
             log_w = log_ratio + log_holes(draws, c, s, h, coeffs)

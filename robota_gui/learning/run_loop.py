@@ -90,6 +90,12 @@ class TrialEvent:
     label: str = ""
     info: Mapping[str, Any] = field(default_factory=dict)
 
+    @property
+    def shows_wear(self) -> bool:
+        """An outcome the robot gave during the run, so it shows the robot's wear (what
+        `MultiDonut.tell` takes as ``wearing``); judgements and initial points do not."""
+        return self.phase is Phase.ROBOT and not self.is_init
+
 
 @dataclass(frozen=True)
 class RunSettings:
@@ -460,7 +466,7 @@ class LearningRun:
 
     def _tell(self, event: TrialEvent) -> None:
         assert event.success is not None
-        self.md.tell(np.asarray(event.x), event.success)
+        self.md.tell(np.asarray(event.x), event.success, wearing=event.shows_wear)
         self._outcomes.append(event.success)
 
     def _after_outcome(self, event: TrialEvent) -> None:

@@ -346,3 +346,42 @@ def test_cli_baseline_repeats_the_first_robot_point_in_its_own_session(sessions_
     assert loaded.meta.extra["of_session"] == "md" and loaded.meta.extra["serviced_first"]
     # The serviced robot hits the first success again, then wears out of the window.
     assert loaded.trials[-1].outcome == "miss"
+
+
+def test_an_adapt_to_wear_run_resumes_with_the_same_tracked_learner(sim_robot, sessions_dir):
+    """The wear tracker's state is rebuilt from the session's trials alone (their phases say
+    which outcomes showed wear), so a resumed run continues with exactly the same learner."""
+    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+
+    store = SessionStore(sessions_dir)
+    settings = LearnSettings(
+        dims="delay",
+        oracle="fitness-then-robot",
+        n_trials=10,
+        seed=5,
+        options=dict(ADAPT_TO_WEAR_OPTIONS),
+    )
+    session = LearningSession.start(settings, store, sim_robot, session_id="adapt")
+    steps = session.steps()
+    for _snap in steps:
+        if sum(1 for e in session.run.events if e.shows_wear) >= 4:
+            break
+    steps.close()  # interrupted: the session stays open
+    md = session.run.md
+    assert store.load("adapt").is_open
+    resumed = LearningSession.resume(store, "adapt", sim_robot)
+    again = resumed.steps()
+    for snap in again:
+        if snap.message.startswith("resumed"):
+            break
+    rmd = resumed.run.md
+    assert md._tracker is not None and md._tracker.n_told == 4
+    assert rmd._tracker is not None and rmd._tracker.n_told == 4
+    assert rmd.wear_moved == md.wear_moved and md.wear_moved > 0.0
+    grid = np.linspace(0.0, 2000.0, 201).reshape(-1, 1)
+    np.testing.assert_array_equal(rmd.log_density(grid), md.log_density(grid))
+    for _snap in again:
+        pass
+    loaded = store.load("adapt")
+    assert not loaded.is_open
+    assert sum(1 for e in resumed.run.events if e.shows_wear) == 10

@@ -102,6 +102,7 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     assert labels["rolling"] == f"{snap.rolling_success_rate:.0%}"
     assert labels["trials"].startswith("100 this phase (105 told")
     assert labels["session"] == tab.session_id
+    assert labels["wear"] == "off"  # the paper's learner tracks no wear
     # Trial strips and the session on disk.
     robot_outcomes = tuple(
         e.success for e in tab.events if e.phase is Phase.ROBOT and not e.is_init
@@ -395,3 +396,38 @@ def test_a_fast_robot_run_plays_on_a_simulator_in_its_own_process(qtbot, tab):
     tab.stop_button.click()
     qtbot.waitUntil(lambda: not tab.worker.isRunning(), timeout=10000)
     qtbot.waitUntil(lambda: not _child_simulators(), timeout=10000)  # and it is stopped
+
+
+def test_adapt_to_wear_run_shows_the_tracked_density(qtbot, tab):
+    """With "adapt to wear" the learner's density moves with its wear tracker; the tab's
+    replica must be told the same robot outcomes as such, or it would draw a stale density."""
+    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+
+    settings = LearnSettings(
+        dims="delay",
+        oracle="fitness-then-robot",
+        n_trials=12,
+        seed=4,
+        options=dict(ADAPT_TO_WEAR_OPTIONS),
+    )
+    tab.adapt.setChecked(True)
+    assert tab.start(settings, fast=True)
+    qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
+    md = tab.worker.session.md
+    assert tab.density.wait_idle()
+    n_robot = sum(1 for e in tab.events if e.shows_wear and e.success is not None)
+    assert n_robot == 12
+    assert md._tracker is not None and md._tracker.n_told == n_robot
+    assert tab.density.md._tracker.n_told == n_robot
+    reference = DensityGrid(md, *md.bounds.tolist(), shape=GRID_CELLS_1D)
+    finite = np.isfinite(reference.values)
+    np.testing.assert_allclose(tab.frame.values[finite], reference.values[finite], atol=1e-9)
+    # The peak is where the worn robot's window went, later than the fresh success region.
+    peak = reference.x_centres[np.argmax(reference.values)]
+    assert peak > md.fitness.mean[0] + 200.0
+    xs, _ = tab.view.hole_centres.getData()
+    np.testing.assert_allclose(np.sort(xs), np.sort([h.centre[0] for h in md.holes]))
+    # The metrics say how far the tracker thinks the window moved.
+    moved = md.wear_moved
+    assert moved is not None and moved > 200.0
+    assert tab.metric_labels["wear"].text() == (f"{moved:+.0f} ms since the first robot trial")

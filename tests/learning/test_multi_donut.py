@@ -8,7 +8,7 @@ import pytest
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
-from robota_gui.learning import MultiDonut, MultiDonutOptions, Stage, table1_fitness
+from robota_gui.learning import DensityGrid, MultiDonut, MultiDonutOptions, Stage, table1_fitness
 from robota_gui.learning.oracles import TABLE1_BOUNDS_1D, TABLE1_BOUNDS_2D
 
 
@@ -342,7 +342,6 @@ def test_drift_step_moves_only_its_axis_in_2d():
 
 
 def test_success_fills_holes_shrinks_ordinary_holes_it_lands_in_and_grids_follow():
-    from robota_gui.learning import DensityGrid
 
     fg = table1_fitness(1)
     opts = MultiDonutOptions(success_fills_holes=0.0, success_fills_holes_sd=2.0)
@@ -375,6 +374,68 @@ def test_wear_options_are_off_by_default_and_checked():
         {"success_fills_holes_sd": -1.0},
         {"drift_step": 2.0},
         {"drift_axis": -1},
+    ):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            MultiDonutOptions(**bad)
+
+
+def test_track_wear_moves_successes_and_holes_with_the_tracked_region():
+    fg = table1_fitness(1)
+    opts = MultiDonutOptions(track_wear=0.25)
+    md = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0, options=opts)
+    plain = MultiDonut(bounds=TABLE1_BOUNDS_1D, fitness=fg, seed=0)
+    for m in (md, plain):
+        m.tell([1500.0], False)  # a Fitness Gaussian judgement: not a robot outcome
+        m.tell([300.0], True)
+    # Nothing told from the robot yet: exactly the paper's learner.
+    assert md.positive.means[0, 0] == pytest.approx(300.0)
+    assert [m.ask()[0] for m in (md.copy(), plain.copy())] == [plain.copy().ask()[0]] * 2
+    md.tell([300.0], True, wearing=True)
+    md.tell([450.0], False, wearing=True)
+    tr = md._tracker
+    assert tr is not None and tr.n_told == 2
+    # Every success and hole is seen where the region has moved since its trial (later);
+    # the told data itself is unchanged.
+    moved_by = [(tr.centre - tr.centre_at(i)) * 2000.0 for i in (0, 0, 0, 1)]
+    assert min(moved_by) > 0.0
+    assert md.positive.means[:, 0] == pytest.approx([300.0 + moved_by[1], 300.0 + moved_by[2]])
+    assert [h.centre[0] for h in md.holes] == pytest.approx(
+        [1500.0 + moved_by[0], 450.0 + moved_by[3]]
+    )
+    assert md.told_points[:, 0].tolist() == [1500.0, 300.0, 300.0, 450.0]
+    # The density carries the tracker's factor: the grid, the formula and the draws agree.
+    grid = DensityGrid(md, (0.0, 2000.0), shape=256)
+    assert np.allclose(grid.values, md.log_density(grid.x_centres.reshape(-1, 1)))
+    draws = np.array([md.ask()[0] for _ in range(300)])
+    best = grid.x_centres[np.argmax(grid.values)]
+    assert abs(np.median(draws) - best) < 200.0
+    assert np.median(draws) > 450.0  # looking later than the stale success and the miss
+    # Replay (the scrubber, resume) reproduces the moved state exactly, flags included.
+    again = md.at_trial(md.n_trials)
+    assert np.allclose(again.positive.means, md.positive.means)
+    assert np.allclose(again.log_density(grid.x_centres.reshape(-1, 1)), grid.values)
+    before = md.at_trial(2)
+    assert before._tracker is None
+
+
+def test_track_wear_in_2d_moves_only_its_axis_and_is_checked():
+    opts = MultiDonutOptions(track_wear=0.2, drift_axis=0)
+    md = MultiDonut(bounds=[(0.0, 2000.0), (0.0, 1.0)], seed=0, options=opts)
+    md.tell([300.0, 0.9], True, wearing=True)
+    md.tell([320.0, 0.9], False, wearing=True)
+    means = md.positive.means
+    assert means[0, 1] == pytest.approx(0.9)
+    assert means[0, 0] > 300.0
+    with pytest.raises(ValueError, match="wearing flags"):
+        MultiDonut.replay([[1.0, 0.5]], [True], bounds=[(0, 2), (0, 1)], wearing=[True, False])
+    with pytest.raises(ValueError, match="drift_axis 2"):
+        MultiDonut(bounds=[(0.0, 1.0)] * 2, options=MultiDonutOptions(track_wear=0.1, drift_axis=2))
+    for bad in (
+        {"track_wear": 1.5},
+        {"track_hit_rate": 0.0},
+        {"track_edge_sd": 0.0},
+        {"track_sharpness": -1.0},
+        {"track_still_prior": 1.0},
     ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             MultiDonutOptions(**bad)

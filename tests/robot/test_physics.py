@@ -234,6 +234,18 @@ def test_the_multidonut_adapts_to_the_wearing_robot_with_its_wear_options() -> N
     assert plain.mean() <= 3.0  # the defaults: 2.0
 
 
+def test_the_multidonut_with_the_wear_tracker_keeps_hitting_on_the_wearing_robot() -> None:
+    """Section IV with the "adapt to wear" preset (a WearTracker moves the MultiDonut's frame):
+    the issue's target of at least 7 of 10, where repeating the first success gets about 2."""
+    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+
+    runs = np.array([section_iv(s, ADAPT_TO_WEAR_OPTIONS) for s in range(40)])
+    assert runs[:, 0].mean() >= 6.8  # measured 7.3 here, 7.6 over 200 seeds
+    assert np.mean(runs[:, 0] >= 7) >= 0.6  # measured 0.78
+    assert runs[:, 1].mean() <= 3.0  # repetition: 1.9
+    assert runs[:, 0].mean() >= runs[:, 1].mean() + 4.0
+
+
 def test_wear_levels_off_so_the_worn_robot_has_a_fixed_hit_window() -> None:
     robot = RobotaPhysics(8)
     wear, delays, probs, wears = 0.0, [], [], []
