@@ -305,6 +305,13 @@ def cmd_learn(args: argparse.Namespace) -> int:
         print(f"measure 2 (success rate after the first): {_fmt(last.measure2)}")
         print(f"rolling success rate (last 10): {_fmt(last.rolling_success_rate)}")
         print(f"sampler acceptance rate: {_fmt(last.acceptance_rate)}")
+        moved = session.run.md.wear_moved
+        if moved is not None:
+            name = session.space.names[session.run.md.options.drift_axis]
+            unit = " ms" if name == "delay_ms" else f" ({name})"
+            print(
+                f"wear tracker: the hit window moved {moved:+.4g}{unit} since the first robot trial"
+            )
         if args.baseline and last.status is not RunStatus.FAULT:
             code = _baseline(args, store, robot, session, robot_events)
             if code:

@@ -385,3 +385,15 @@ def test_an_adapt_to_wear_run_resumes_with_the_same_tracked_learner(sim_robot, s
     loaded = store.load("adapt")
     assert not loaded.is_open
     assert sum(1 for e in resumed.run.events if e.shows_wear) == 10
+
+
+def test_cli_adapt_reports_how_far_the_tracker_saw_the_window_move(sessions_dir, capsys):
+    common = ["--sessions", str(sessions_dir), "learn", "--fast", "--seed", "2", "--quiet"]
+    assert cli_main([*common, "--adapt", "--session-id", "adapt"]) == 0
+    out = capsys.readouterr().out
+    line = next(s for s in out.splitlines() if s.startswith("wear tracker:"))
+    moved_ms = float(line.split("moved ")[1].split(" ms")[0])
+    # The simulated robot's window moves 600-800 ms later as it wears (docs/simulator.md).
+    assert 300.0 < moved_ms < 1200.0
+    assert cli_main([*common, "--session-id", "plain"]) == 0
+    assert "wear tracker" not in capsys.readouterr().out
