@@ -6,6 +6,7 @@ seeds (each strategy gets a fresh robot with the same seed)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 
 import numpy as np
@@ -186,12 +187,19 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
                 f"trial {rep_after.mean:.2f} per run.",
             )
         )
-    if md.n and rep.n:
+    for label, res in (("the paper's MultiDonut", md), ("the MultiDonut adapted to wear", adapted)):
+        if not (res.n and rep.n):
+            continue
+        # Beats it by more than twice the standard error of the difference of the means.
+        se = math.sqrt(res.sd**2 / res.n + rep.sd**2 / rep.n)
+        if not math.isfinite(se):  # a single run has no spread to judge by
+            se = 0.0
         checks.append(
             Check(
-                "the MultiDonut beats repetition on the worn robot",
-                md.mean > rep.mean,
-                f"{md.mean:.1f} vs {rep.mean:.1f} successes of 10.",
+                f"{label} beats repetition on the worn robot",
+                res.mean - rep.mean > 2.0 * se,
+                f"{res.mean:.1f} vs {rep.mean:.1f} successes of 10 (difference "
+                f"{res.mean - rep.mean:+.1f}, standard error {se:.2f}).",
             )
         )
     inits = sorted({r["init"] for r in rows})

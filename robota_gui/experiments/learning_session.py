@@ -64,15 +64,16 @@ META_KEY = "learning"  # key of the learner settings inside SessionMeta.extra
 #: wearing robot") gives them; `--adapt` in `robota-gui learn` and the benchmark, "adapt to
 #: wear" in the tab. Beyond the paper: a `WearTracker` follows how far the region of good
 #: strike delays (ΔT, axis 0) has moved from the robot's outcomes, and the MultiDonut searches
-#: in a frame that moves with it. benchmarks/bench_learn_robot.py (200 seeds): 7.6-7.7 of 10
-#: against 2.0 without; on a robot that does not wear it costs hits (3.2 against 8.0).
+#: in a frame that moves with it. benchmarks/bench_learn_robot.py (200 seeds): 7.6 of 10
+#: (7.5 in 2-D) against 2.0 without; on a robot that does not wear it costs hits (3.1
+#: against 8.0).
 ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
     "track_wear": 0.25,  # up to 500 ms per trial, later (the worn motors launch slower)
     "drift_axis": 0,
-    # The tracker moves every success and hole after each robot trial, so a collapsed sampler
-    # re-evaluates its whole fallback grid per ask: coarser grids (2 ms of ΔT in 1-D, 128²
-    # cells in 2-D) keep that to a few ms (1-D 45 -> 108, 2-D 57 -> 180 robot trials per
-    # second headless) and score the same (1-D 7.6, 2-D 7.3 of 10).
+    # The collapsed sampler's grid lies in the moving frame and reaches 1.5 ranges beyond the
+    # box on each side of ΔT (4 ranges in all), so the defaults' cell width would cost 4x
+    # per success: cells of 2 ms of ΔT in 1-D and 128 per range in 2-D keep the grid at the
+    # defaults' size and score the same (1-D 7.6, 2-D 7.5 of 10).
     "fallback_cells_1d": 1024,
     "fallback_cells_2d": 128,
 }

@@ -53,8 +53,14 @@ class DensityGrid:
         shape: int | Sequence[int] = 256,
         axes: Sequence[int] = (0, 1),
         fixed: ArrayLike | None = None,
+        *,
+        frame: bool = False,
     ) -> None:
+        # frame=True (the learner's own sampler, with track_wear): the density in the frame
+        # that moves with the wear, without the tracker's factor and without the box (the
+        # ranges are frame coordinates, the box moves through them).
         self._md = md
+        self._frame = bool(frame)
         dim = md.dim
         n_axes = 1 if dim == 1 else 2
         if n_axes == 2 and y_range is None:
@@ -91,15 +97,15 @@ class DensityGrid:
             out_side = np.logical_not(np.logical_and.outer(inside[0], inside[1]))
         if self._other and np.any((fixed_u[self._other] < 0) | (fixed_u[self._other] > 1)):
             out_side = np.ones(shape_t, bool)
-        self._outside = out_side
+        self._outside = np.zeros(shape_t, bool) if frame else out_side
         self._holes = np.zeros(shape_t)
         self._positive = np.zeros(shape_t)
         self._values = np.zeros(shape_t)
         self._n_holes_seen = 0
-        self._hole_epoch_seen = -1
-        self._positive_version_seen = -1
+        self._hole_epoch_seen: tuple | None = None
+        self._positive_version_seen: tuple | None = None
         self._tilt = np.zeros(shape_t)
-        self._tilt_version_seen = 0
+        self._shift_version_seen = 0
         self.update()
 
     @property
@@ -121,14 +127,17 @@ class DensityGrid:
         """Bring the grid up to date with the learner; True if anything changed."""
         md = self._md
         changed = False
-        if md._hole_epoch != self._hole_epoch_seen:
+        # In the world, a move of the learner's frame (track_wear) moves every hole and the
+        # positive part; in the frame itself it moves nothing.
+        moved = () if self._frame else (md._shift_version,)
+        if (md._hole_epoch, *moved) != self._hole_epoch_seen:
             self._holes[...] = 0.0
             self._n_holes_seen = 0
-            self._hole_epoch_seen = md._hole_epoch
+            self._hole_epoch_seen = (md._hole_epoch, *moved)
             changed = True
         n_holes = md.n_holes
         if n_holes > self._n_holes_seen:
-            centres, sds, heights = md._hole_arrays()
+            centres, sds, heights = md._hole_arrays(frame=self._frame)
             new = slice(self._n_holes_seen, n_holes)
             if n_holes - self._n_holes_seen == 1:
                 self._add_hole(centres[new][0], sds[new][0], float(heights[new][0]))
@@ -136,14 +145,14 @@ class DensityGrid:
                 self._add_holes(centres[new], sds[new], heights[new])
             self._n_holes_seen = n_holes
             changed = True
-        if md._positive_version != self._positive_version_seen:
+        if (md._positive_version, *moved) != self._positive_version_seen:
             self._positive = self._evaluate_positive()
-            self._positive_version_seen = md._positive_version
+            self._positive_version_seen = (md._positive_version, *moved)
             changed = True
-        if md._tilt_version != self._tilt_version_seen:
+        if not self._frame and md._shift_version != self._shift_version_seen:
             tilt = md._tilt_log(self._cell_points_u())
             self._tilt = np.zeros(self._shape) if tilt is None else tilt.reshape(self._shape)
-            self._tilt_version_seen = md._tilt_version
+            self._shift_version_seen = md._shift_version
             changed = True
         if changed:
             np.add(self._positive, self._holes, out=self._values)
@@ -153,9 +162,9 @@ class DensityGrid:
 
     def recompute(self) -> None:
         """Evaluate everything from scratch (what `update` does after a forgetting step)."""
-        self._hole_epoch_seen = -1
-        self._positive_version_seen = -1
-        self._tilt_version_seen = -1
+        self._hole_epoch_seen = None
+        self._positive_version_seen = None
+        self._shift_version_seen = -1
         self.update()
 
     def _cell_points_u(self) -> NDArray[np.float64]:
@@ -171,7 +180,7 @@ class DensityGrid:
         return pts
 
     def _evaluate_positive(self) -> NDArray[np.float64]:
-        pos = self._md._positive_unit()
+        pos = self._md._positive_unit(frame=self._frame)
         if pos is None:
             return np.zeros(self._shape)
         weights, means, chol = pos

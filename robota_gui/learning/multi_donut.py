@@ -300,10 +300,17 @@ class MultiDonut:
         self.n_asks = 0
         if fitness is not None:
             self._fg_mean_u = (fitness.mean - self._lo) / self._width
+        # track_wear: the learner keeps every told trial in a frame that moves with the wear.
+        # A trial's frame position is its position plus ``_off`` (minus where the tracker put
+        # the region at that trial, fixed once told); the world is the frame plus ``_shift``
+        # (where the region is now). A robot outcome moves ``_shift`` alone, so what is
+        # cached in frame coordinates (positive part, hole coefficients, the sampler's grid)
+        # stays valid; ``_shift_version`` tells world-coordinate grids to re-evaluate.
         self._tracker: WearTracker | None = None
-        self._tilt_version = 0  # bumped whenever the tracker's factor on the density changes
-        #: Per told trial: how far the success region moved since it (track_wear option).
-        self._frame = np.zeros(0)
+        self._off = np.zeros(0)
+        self._shift = 0.0
+        self._shift_version = 0
+        self._frame_grid = None
 
     # ------------------------------------------------------------------ state, read-only
     @property
@@ -463,7 +470,7 @@ class MultiDonut:
         self._told.success.append(success)
         self._told.shift.append(0.0)
         self._told.wearing.append(bool(wearing))
-        self._frame = np.append(self._frame, 0.0)
+        self._off = np.append(self._off, 0.0)
         if wearing and o.track_wear:
             self._track(float(u[o.drift_axis]), success)
         # In the FITTED stage the positive part depends on the successes only (forgetting
@@ -481,7 +488,7 @@ class MultiDonut:
     def ask(self) -> NDArray[np.float64]:
         """Next parameters to try: ndarray (d,), inside the bounds."""
         self.n_asks += 1
-        pos = self._positive_unit()
+        pos = self._positive_unit(frame=True)
         if pos is None:
             u = self._rng.random(self.dim)
             self.acceptance_rate = 1.0
@@ -592,14 +599,33 @@ class MultiDonut:
         self._hole_adapt.append(adapt)
         return retracted
 
-    def _success_means(self) -> NDArray[np.float64]:
-        """(n_successes, d) the successes as the positive part sees them (drift options)."""
+    def _success_means(self, frame: bool = False) -> NDArray[np.float64]:
+        """(n_successes, d) the successes as the positive part sees them (drift options), in
+        the world (default) or in the frame that moves with the wear."""
         means = self._told.u.view[self._success_idx]
         if self.options.drift_step or self._tracker is not None:
-            shift = (np.asarray(self._told.shift) + self._frame)[self._success_idx]
+            shift = (np.asarray(self._told.shift) + self._off)[self._success_idx]
+            if not frame:
+                shift = shift + self._shift
             means = means.copy()
             means[:, self.options.drift_axis] += shift
         return means
+
+    def _to_frame(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """World points (n, d) in the frame that moves with the wear (a copy if it moved)."""
+        if self._shift == 0.0:
+            return u
+        v = u.copy()
+        v[:, self.options.drift_axis] -= self._shift
+        return v
+
+    def _to_world(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Frame points (n, d) in the world (a copy if the frame moved)."""
+        if self._shift == 0.0:
+            return v
+        u = v.copy()
+        u[:, self.options.drift_axis] += self._shift
+        return u
 
     def _track(self, u_axis: float, success: bool) -> None:
         """Feed a robot outcome to the wear tracker and move the frame (track_wear option)."""
@@ -622,19 +648,22 @@ class MultiDonut:
                 edge_sd=o.track_edge_sd,
                 still_prior=o.track_still_prior,
             )
-            self._first_tracked = self.n_trials - 1
         tr = self._tracker
         tr.tell(u_axis, success)
         # Where the region was at each told trial: tracked ones have their own estimate;
         # trials told before tracking began saw the region as the first tracked trial did.
-        ref = np.full(self.n_trials, tr.centre_at(0))
-        wearing = np.asarray(self._told.wearing, dtype=bool)
-        ref[wearing] = [tr.centre_at(i) for i in range(tr.n_told)]
-        self._frame = tr.centre - ref
-        self._tilt_version += 1
-        self._positive_version += 1
-        self._hole_epoch += 1
-        self._coeff_cache = None
+        # Estimates are final once made, so only the first tracked trial re-frames old ones.
+        if tr.n_told == 1:
+            self._off = np.full(self.n_trials, -tr.centre_at(0))
+            self._positive_version += 1
+            self._hole_epoch += 1
+            self._coeff_cache = None
+        else:
+            # Only this trial's own frame position is new: `tell` has already marked what it
+            # changes, and every cache is rebuilt lazily, after this.
+            self._off[-1] = -tr.centre_at(tr.n_told - 1)
+        self._shift = tr.centre
+        self._shift_version += 1
 
     def _fill_holes(self, u: NDArray[np.float64]) -> None:
         """Shrink the ordinary holes whose reach covers a new success (option)."""
@@ -659,33 +688,44 @@ class MultiDonut:
         return np.maximum(np.exp2(-age / hl), 1e-280)
 
     def _tilt_log(self, u: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        """(n,) log of the tracker's factor on the density at (n, d) points; None if off."""
+        """(n,) log of the tracker's factor on the density at (n, d) world points; None if
+        off: (predicted hit probability / its best in the box) ** track_sharpness."""
+        return self._tilt_axis(u[:, self.options.drift_axis])
+
+    def _tilt_axis(self, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
         tr = self._tracker
         k = self.options.track_sharpness
         if tr is None or k == 0.0:
             return None
-        ax = self.options.drift_axis
         best = float(np.max(tr.hit_probability(np.linspace(0.0, 1.0, 201))))
-        p = tr.hit_probability(u[:, ax]) / max(best, 1e-300)
+        p = tr.hit_probability(x) / max(best, 1e-300)
         return k * np.log(np.clip(p, 1e-300, 1.0))
 
-    def _hole_arrays(self) -> tuple[NDArray, NDArray, NDArray]:
+    def _hole_arrays(self, frame: bool = False) -> tuple[NDArray, NDArray, NDArray]:
+        """(centres, sds, heights) of the holes, standardised, in the world or the frame."""
         h = np.asarray(self._hole_h0, dtype=float)
         if self.options.forget_half_life_trials is not None and h.size:
             h = h * self._decay(np.asarray(self._hole_trial))
         c = self._hole_c.view
         if self._tracker is not None and h.size:
             c = c.copy()
-            c[:, self.options.drift_axis] += self._frame[np.asarray(self._hole_trial)]
+            moved = self._off[np.asarray(self._hole_trial)]
+            c[:, self.options.drift_axis] += moved if frame else moved + self._shift
         return c, self._hole_sd.view, h
 
-    def _positive_unit(self) -> tuple[NDArray, NDArray, NDArray] | None:
-        """(weights, means, chol of the shared covariance) in standardised units, cached."""
-        if self._positive_cache_version == self._positive_version:
-            return self._positive_cache
-        self._positive_cache = self._build_positive()
-        self._positive_cache_version = self._positive_version
-        return self._positive_cache
+    def _positive_unit(self, frame: bool = False) -> tuple[NDArray, NDArray, NDArray] | None:
+        """(weights, means, chol of the shared covariance) in standardised units, cached in
+        the frame; in the world (default) the means are moved by the current shift."""
+        if self._positive_cache_version != self._positive_version:
+            self._positive_cache = self._build_positive()
+            self._positive_cache_version = self._positive_version
+        pos = self._positive_cache
+        if frame or pos is None or self._shift == 0.0:
+            return pos
+        w, m, chol = pos
+        m = m.copy()
+        m[:, self.options.drift_axis] += self._shift
+        return w, m, chol
 
     def _build_positive(self) -> tuple[NDArray, NDArray, NDArray] | None:
         o = self.options
@@ -694,6 +734,9 @@ class MultiDonut:
         if stage is Stage.EMPTY:
             return None
         u_all = self._told.u.view
+        if self._tracker is not None:  # every trial where it sits in the moving frame
+            u_all = u_all.copy()
+            u_all[:, o.drift_axis] += self._off
         if stage is Stage.NO_SUCCESS:
             pts = u_all
             mean = pts.mean(axis=0, keepdims=True)
@@ -701,7 +744,7 @@ class MultiDonut:
             cov = _floor_sd(cov, o.no_success_min_sd)
             return np.ones(1), mean, np.linalg.cholesky(cov)
         idx = np.asarray(self._success_idx)
-        means = self._success_means()
+        means = self._success_means(frame=True)
         weights = np.asarray(self._told.weight)[idx] * self._decay(idx)
         if o.success_half_life_trials is not None:
             age = (self.n_trials - 1) - idx
@@ -714,10 +757,11 @@ class MultiDonut:
         return weights, means, np.linalg.cholesky(cov)
 
     def _log_density_unit(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
-        pos = self._positive_unit()
-        out = np.zeros(u.shape[0]) if pos is None else log_positive(u, *pos)
-        c, s, h = self._hole_arrays()
-        out += log_holes(u, c, s, h, self._coefficients())
+        v = self._to_frame(u)
+        pos = self._positive_unit(frame=True)
+        out = np.zeros(u.shape[0]) if pos is None else log_positive(v, *pos)
+        c, s, h = self._hole_arrays(frame=True)
+        out += log_holes(v, c, s, h, self._coefficients())
         tilt = self._tilt_log(u)
         if tilt is not None:
             out += tilt
@@ -746,17 +790,21 @@ class MultiDonut:
         if budget:
             self._asks_since_probe = 0
             self._probe_stage = self.stage
-            _, _, h = self._hole_arrays()
+            _, _, h = self._hole_arrays(frame=True)
             coeffs = self._coefficients()
             # One batch of about 1/acceptance usually suffices; grow if it does not.
             batch = int(min(max(16, math.ceil(1.0 / max(self._acc_estimate, 1e-9))), 1024))
             while proposed < budget and first is None:
                 n = min(batch, budget - proposed)
-                cand = positive_sample(self._rng, n, *pos)
+                # Proposed in the moving frame (where the positive part and holes are
+                # cached), kept if inside the box in the world.
+                cand_v = positive_sample(self._rng, n, *pos)
                 proposed += n
-                cand = cand[np.all((cand >= 0.0) & (cand <= 1.0), axis=1)]
+                cand = self._to_world(cand_v)
+                inside = np.all((cand >= 0.0) & (cand <= 1.0), axis=1)
+                cand, cand_v = cand[inside], cand_v[inside]
                 if cand.shape[0]:
-                    factor = hole_factor(cand, h, coeffs)
+                    factor = hole_factor(cand_v, h, coeffs)
                     tilt = self._tilt_log(cand)
                     if tilt is not None:
                         factor = factor * np.exp(tilt)
@@ -780,8 +828,9 @@ class MultiDonut:
         return self._sample_resample(pos)
 
     def _coefficients(self) -> tuple:
+        """Hole coefficients in frame coordinates (cached: they move only when re-framed)."""
         if self._coeff_cache is None or self._coeff_cache[0] != self.n_holes:
-            c, s, _ = self._hole_arrays()
+            c, s, _ = self._hole_arrays(frame=True)
             self._coeff_cache = (self.n_holes, hole_coefficients(c, s))
         return self._coeff_cache[1]
 
@@ -790,6 +839,8 @@ class MultiDonut:
         from robota_gui.learning.density_grid import DensityGrid
 
         o = self.options
+        if self._tracker is not None:
+            return self._sample_frame_grid()
         if self._fallback_grid is None:
             shape = o.fallback_cells_1d if self.dim == 1 else o.fallback_cells_2d
             self._fallback_grid = DensityGrid(
@@ -811,6 +862,54 @@ class MultiDonut:
         offset = self._rng.random(self.dim)
         return np.array([(idx[j] + offset[j]) / shape[j] for j in range(self.dim)])
 
+    def _sample_frame_grid(self) -> NDArray[np.float64]:
+        """`_sample_grid` for a learner that tracks wear: the grid lies in the moving frame and
+        reaches 1.5 ranges beyond the box along the drift axis, so a move of the frame only
+        changes which of its cells are inside the box (and the tracker's factor on them),
+        and the grid itself is updated as cheaply as without tracking."""
+        from robota_gui.learning.density_grid import DensityGrid
+
+        o = self.options
+        ax = o.drift_axis
+        n = o.fallback_cells_1d if self.dim == 1 else o.fallback_cells_2d
+        margin = 1.5
+        if self._frame_grid is None:
+            ranges, shape = [], []
+            for j, (lo, w) in enumerate(zip(self._lo, self._width, strict=True)):
+                if j == ax:
+                    ranges.append((float(lo - margin * w), float(lo + (1 + margin) * w)))
+                    shape.append(round(n * (1 + 2 * margin)))
+                else:
+                    ranges.append((float(lo), float(lo + w)))
+                    shape.append(n)
+            self._frame_grid = DensityGrid(self, *ranges, shape=shape, frame=True)
+        grid = self._frame_grid
+        grid.update()
+        values = grid.values
+        n_ax = values.shape[ax]
+        cell = (1.0 + 2 * margin) / n_ax  # standardised width of a cell along the axis
+        edges = -margin + cell * np.arange(n_ax)  # frame coordinate of each cell's low edge
+        world_mid = edges + 0.5 * cell + self._shift
+        inside = np.flatnonzero((world_mid >= 0.0) & (world_mid <= 1.0))
+        sub = np.take(values, inside, axis=ax)
+        tilt = self._tilt_axis(world_mid[inside])
+        if tilt is not None:
+            sub = sub + (tilt if self.dim == 1 else np.expand_dims(tilt, 1 - ax))
+        p = np.exp(sub - np.max(sub)).ravel()
+        cdf = np.cumsum(p)
+        i = min(int(np.searchsorted(cdf, self._rng.random() * cdf[-1], side="right")), p.size - 1)
+        idx = np.unravel_index(i, sub.shape)
+        other = [j for j in range(self.dim) if j != ax]
+        for _ in range(16):  # a cell at the box's edge lies partly outside: draw again there
+            offset = self._rng.random(self.dim)
+            u = np.empty(self.dim)
+            u[ax] = edges[inside[idx[ax]]] + offset[ax] * cell + self._shift
+            for j in other:
+                u[j] = (idx[j] + offset[j]) / sub.shape[j]
+            if 0.0 <= u[ax] <= 1.0:
+                return u
+        return np.clip(u, 0.0, 1.0)
+
     def _sample_resample(self, pos: tuple[NDArray, NDArray, NDArray]) -> NDArray[np.float64]:
         """Importance resampling (3-D and up): approximate, error shrinking like 1/draws.
 
@@ -819,13 +918,18 @@ class MultiDonut:
         """
         n = self.options.resample_draws
         n_pos = int(self._rng.binomial(n, 0.5))
+        # ``pos`` is in the moving frame; the uniform half and the box are in the world.
         draws = np.concatenate(
-            [positive_sample(self._rng, n_pos, *pos), self._rng.random((n - n_pos, self.dim))]
+            [
+                self._to_world(positive_sample(self._rng, n_pos, *pos)),
+                self._rng.random((n - n_pos, self.dim)),
+            ]
         )
         draws = draws[np.all((draws >= 0.0) & (draws <= 1.0), axis=1)]
-        log_pos = log_positive(draws, *pos)
+        v = self._to_frame(draws)
+        log_pos = log_positive(v, *pos)
         log_q = np.logaddexp(log_pos, 0.0) + np.log(0.5)
-        c, s, h = self._hole_arrays()
+        c, s, h = self._hole_arrays(frame=True)
         coeffs = self._coefficients()
         log_ratio = log_pos - log_q
         # The linear-space hole product is cheaper than the log1p sum; only if it underflows
@@ -833,9 +937,9 @@ class MultiDonut:
         tilt = self._tilt_log(draws)
         if tilt is not None:
             log_ratio = log_ratio + tilt
-        w = np.exp(log_ratio - np.max(log_ratio)) * hole_factor(draws, h, coeffs)
+        w = np.exp(log_ratio - np.max(log_ratio)) * hole_factor(v, h, coeffs)
         if not np.any(w > 0.0):
-            log_w = log_ratio + log_holes(draws, c, s, h, coeffs)
+            log_w = log_ratio + log_holes(v, c, s, h, coeffs)
             w = np.exp(log_w - np.max(log_w))
         i = int(self._rng.choice(draws.shape[0], p=w / w.sum()))
         return draws[i]

@@ -439,3 +439,39 @@ def test_track_wear_in_2d_moves_only_its_axis_and_is_checked():
     ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             MultiDonutOptions(**bad)
+
+
+@pytest.mark.parametrize("dims", [1, 2])
+def test_the_moving_frame_sampler_draws_the_tracked_density(dims):
+    """With track_wear the collapsed sampler works on a grid in the moving frame; its draws
+    must follow the density the learner reports in the world (holes, box and tilt included)."""
+    rng = np.random.default_rng(11)
+    bounds = [(0.0, 2000.0)] if dims == 1 else [(0.0, 2000.0), (0.0, 1.0)]
+    fg = table1_fitness(dims)
+    md = MultiDonut(bounds=bounds, fitness=fg, seed=3, options=MultiDonutOptions(track_wear=0.25))
+    for i in range(12):
+        x = [300.0 + 60.0 * i] + ([0.9] if dims == 2 else [])
+        md.tell(x, bool(rng.random() < 0.6), wearing=True)
+    assert md.wear_moved is not None and md.wear_moved > 0.0
+    draws = np.array([md._sample_frame_grid() for _ in range(4000)])
+    assert np.all((draws >= 0.0) & (draws <= 1.0))
+    n_bins = 40
+    edges = np.linspace(0.0, 2000.0, n_bins + 1)
+    seen = np.histogram(draws[:, 0] * 2000.0, bins=edges)[0] / len(draws)
+    # The world density integrated over each bin (marginal over speed in 2-D).
+    xs = np.linspace(0.0, 2000.0, 801)[:-1] + 1.25
+    if dims == 1:
+        logp = md.log_density(xs.reshape(-1, 1))
+        p = np.exp(logp - logp.max())
+    else:
+        vs = np.linspace(0.0, 1.0, 51)[:-1] + 0.01
+        pts = np.array([[x, v] for x in xs for v in vs])
+        logp = md.log_density(pts).reshape(xs.size, vs.size)
+        p = np.exp(logp - logp.max()).sum(axis=1)
+    expected = np.histogram(xs, bins=edges, weights=p)[0]
+    expected /= expected.sum()
+    # Total variation distance: measured 0.017 (1-D) and 0.012 (2-D); a sampler that left
+    # out the tracker's factor gives 0.04-0.05, one that forgot the frame's move 1.0.
+    assert 0.5 * np.abs(seen - expected).sum() < 0.03
+    # And the draws sit where the tracked window went, later than the Fitness Gaussian.
+    assert np.median(draws[:, 0]) * 2000.0 > fg.mean[0] + 0.5 * md.wear_moved

@@ -240,7 +240,7 @@ def test_the_multidonut_with_the_wear_tracker_keeps_hitting_on_the_wearing_robot
     from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
 
     runs = np.array([section_iv(s, ADAPT_TO_WEAR_OPTIONS) for s in range(40)])
-    assert runs[:, 0].mean() >= 6.8  # measured 7.3 here, 7.6 over 200 seeds
+    assert runs[:, 0].mean() >= 6.8  # measured 7.35 here, 7.6 over 200 more seeds
     assert np.mean(runs[:, 0] >= 7) >= 0.6  # measured 0.78
     assert runs[:, 1].mean() <= 3.0  # repetition: 1.9
     assert runs[:, 0].mean() >= runs[:, 1].mean() + 4.0
