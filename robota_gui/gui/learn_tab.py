@@ -808,6 +808,17 @@ def screenshot_states(tab: LearnTab) -> Iterator[str]:
             ),
             14,
         ),
+        (
+            "learn_tab_2d_adapt_to_wear",
+            LearnSettings(
+                dims="delay,speed",
+                oracle="fitness-then-robot",
+                n_trials=40,
+                seed=4,
+                options=dict(ADAPT_TO_WEAR_OPTIONS),
+            ),
+            24,
+        ),
     )
     for stem, settings, pause_at in runs:
         tab.start(settings, fast=True, pause_at_trial=pause_at)
