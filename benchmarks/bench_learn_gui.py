@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     from PySide6.QtCore import QElapsedTimer, QEvent, QObject, Qt, QTimer
     from PySide6.QtWidgets import QApplication
 
-    from robota_gui.app import build_services
+    from robota_gui.app import build_services, freeze_startup_objects
     from robota_gui.config import Config, SessionsConfig
     from robota_gui.experiments.learning_session import LearnSettings
     from robota_gui.gui.learn_tab import LearnTab
@@ -56,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     tab = LearnTab(services)
     tab.resize(1400, 900)
     tab.show()
+    freeze_startup_objects()  # as run_gui does
 
     # A 1 ms precise timer: any gap well beyond 1 ms is the event loop being blocked.
     clock = QElapsedTimer()

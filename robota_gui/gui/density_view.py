@@ -95,6 +95,7 @@ class DensityView(QWidget):
         self.fill = pg.FillBetweenItem(
             self.curve, pg.PlotDataItem([0, 1], [0, 0]), brush=QColor(120, 200, 255, 50)
         )
+        self._fill_base: tuple[float, float, float] | None = None
         self.region = pg.LinearRegionItem(
             movable=False, brush=QColor(255, 255, 255, 28), pen=pg.mkPen(None)
         )
@@ -265,7 +266,10 @@ class DensityView(QWidget):
             if self._dim == 1:
                 self.curve.setData(grid.x_centres, rel)
                 base = LOG_LEVELS[0] if self.log_scale else 0.0
-                self.fill.curves[1].setData(grid.x_centres[[0, -1]], [base, base])
+                key = (base, float(grid.x_centres[0]), float(grid.x_centres[-1]))
+                if key != self._fill_base:  # each setData re-builds the fill's whole path
+                    self._fill_base = key
+                    self.fill.curves[1].setData(grid.x_centres[[0, -1]], [base, base])
             else:
                 rgba = getattr(grid, "rgba_log" if self.log_scale else "rgba_linear", None)
                 if rgba is not None:  # coloured off the GUI thread: a plain blit here
