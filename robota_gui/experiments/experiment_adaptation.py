@@ -34,6 +34,7 @@ from robota_gui.experiments.runs_summary import (
     ExperimentProgress,
     ExperimentResult,
     FigureSpec,
+    Summary,
     lookup,
     short_name,
     summarise_rows,
@@ -188,20 +189,8 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
             )
         )
     for label, res in (("the paper's MultiDonut", md), ("the MultiDonut adapted to wear", adapted)):
-        if not (res.n and rep.n):
-            continue
-        # Beats it by more than twice the standard error of the difference of the means.
-        se = math.sqrt(res.sd**2 / res.n + rep.sd**2 / rep.n)
-        if not math.isfinite(se):  # a single run has no spread to judge by
-            se = 0.0
-        checks.append(
-            Check(
-                f"{label} beats repetition on the worn robot",
-                res.mean - rep.mean > 2.0 * se,
-                f"{res.mean:.1f} vs {rep.mean:.1f} successes of 10 (difference "
-                f"{res.mean - rep.mean:+.1f}, standard error {se:.2f}).",
-            )
-        )
+        if res.n and rep.n:
+            checks.append(beats_repetition(label, res, rep))
     inits = sorted({r["init"] for r in rows})
     rows_fig = []
     for r in rows[: 8 * len(strategies) * len(inits)]:
@@ -273,3 +262,17 @@ def success_counts(result: ExperimentResult, strategy: str, init: str = "random"
         [r["n_successes"] for r in result.raw_rows if r["strategy"] == strategy
          and r["init"] == init]
     )  # fmt: skip
+
+
+def beats_repetition(label: str, res: Summary, rep: Summary) -> Check:
+    """Holds when the learner's mean beats repetition's by more than twice the standard
+    error of the difference (a single run each has no spread: then any margin counts)."""
+    se = math.sqrt(res.sd**2 / res.n + rep.sd**2 / rep.n)
+    if not math.isfinite(se):
+        se = 0.0
+    return Check(
+        f"{label} beats repetition on the worn robot",
+        res.mean - rep.mean > 2.0 * se,
+        f"{res.mean:.1f} vs {rep.mean:.1f} successes of 10 (difference "
+        f"{res.mean - rep.mean:+.1f}, standard error {se:.2f}).",
+    )

@@ -797,27 +797,19 @@ def screenshot_states(tab: LearnTab) -> Iterator[str]:
             LearnSettings(dims="delay,speed", oracle="fitness", n_trials=120, seed=2),
             25,
         ),
-        (
-            "learn_tab_1d_adapt_to_wear",
-            LearnSettings(
-                dims="delay",
-                oracle="fitness-then-robot",
-                n_trials=40,
-                seed=4,
-                options=dict(ADAPT_TO_WEAR_OPTIONS),
-            ),
-            14,
-        ),
-        (
-            "learn_tab_2d_adapt_to_wear",
-            LearnSettings(
-                dims="delay,speed",
-                oracle="fitness-then-robot",
-                n_trials=40,
-                seed=4,
-                options=dict(ADAPT_TO_WEAR_OPTIONS),
-            ),
-            24,
+        *(
+            (
+                f"learn_tab_{name}_adapt_to_wear",
+                LearnSettings(
+                    dims=dims,
+                    oracle="fitness-then-robot",
+                    n_trials=40,
+                    seed=4,
+                    options=dict(ADAPT_TO_WEAR_OPTIONS),
+                ),
+                pause_at,
+            )
+            for name, dims, pause_at in (("1d", "delay", 14), ("2d", "delay,speed", 24))
         ),
     )
     for stem, settings, pause_at in runs:

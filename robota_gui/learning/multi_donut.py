@@ -308,7 +308,6 @@ class MultiDonut:
         # stays valid; ``_shift_version`` tells world-coordinate grids to re-evaluate.
         self._tracker: WearTracker | None = None
         self._off = np.zeros(0)
-        self._shift = 0.0
         self._shift_version = 0
         self._frame_grid = None
 
@@ -451,9 +450,7 @@ class MultiDonut:
         x_fg = xa
         if wearing and self._tracker is not None:
             x_fg = xa.copy()
-            x_fg[o.drift_axis] -= (self._tracker.centre - self._tracker.centre_at(0)) * float(
-                self._width[o.drift_axis]
-            )
+            x_fg[o.drift_axis] -= self.wear_moved or 0.0
         if success:
             f = 1.0
             if self._fitness is not None:
@@ -611,6 +608,11 @@ class MultiDonut:
             means[:, self.options.drift_axis] += shift
         return means
 
+    @property
+    def _shift(self) -> float:
+        """Where the moving frame is now (standardised): the tracker's centre; 0 untracked."""
+        return 0.0 if self._tracker is None else self._tracker.centre
+
     def _to_frame(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """World points (n, d) in the frame that moves with the wear (a copy if it moved)."""
         if self._shift == 0.0:
@@ -662,7 +664,6 @@ class MultiDonut:
             # Only this trial's own frame position is new: `tell` has already marked what it
             # changes, and every cache is rebuilt lazily, after this.
             self._off[-1] = -tr.centre_at(tr.n_told - 1)
-        self._shift = tr.centre
         self._shift_version += 1
 
     def _fill_holes(self, u: NDArray[np.float64]) -> None:

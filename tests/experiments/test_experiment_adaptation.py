@@ -1,5 +1,7 @@
 import importlib.util
 
+import numpy as np
+
 from robota_gui.cli import main
 from robota_gui.experiments import experiment_adaptation as E
 from robota_gui.experiments.experiment_runs import ExperimentConfig
@@ -44,3 +46,15 @@ def test_experiment_command_refuses_bad_runs(tmp_path, capsys):
                  "--out", str(tmp_path / "o")])  # fmt: skip
     assert code == 2
     assert "--runs must be at least 1" in capsys.readouterr().err
+
+
+def test_beats_repetition_needs_more_than_noise():
+    from robota_gui.experiments.runs_summary import Summary
+
+    rng = np.random.default_rng(7)
+    rep = Summary.of(rng.binomial(10, 0.19, 100).astype(float))
+    close = Summary.of(rng.binomial(10, 0.20, 100).astype(float))
+    far = Summary.of(rng.binomial(10, 0.76, 100).astype(float))
+    assert not E.beats_repetition("close", close, rep).holds  # within the noise
+    assert E.beats_repetition("far", far, rep).holds
+    assert "standard error" in E.beats_repetition("far", far, rep).detail
