@@ -19,13 +19,16 @@ class _Cycle:
         _Cycle.died_in.append(threading.current_thread().name)
 
 
-def test_cycles_made_in_a_worker_thread_die_on_the_gui_thread(qtbot):
+def test_cycles_made_in_a_worker_thread_die_on_the_gui_thread(qtbot, _collect_on_the_gui_thread):
     from robota_gui.gui.gui_gc import GuiThreadCollector
 
+    session_collector = _collect_on_the_gui_thread
     collector = GuiThreadCollector(interval_ms=20)
     try:
         # The session fixture already runs one; either way automatic collection is off.
         assert not gc.isenabled()
+        # Either timer may be first to see the counts pass the threshold: count both.
+        collections_before = session_collector.n_collections + collector.n_collections
         _Cycle.died_in.clear()
         threshold0 = gc.get_threshold()[0]
 
@@ -41,7 +44,7 @@ def test_cycles_made_in_a_worker_thread_die_on_the_gui_thread(qtbot):
         assert "churn" not in _Cycle.died_in
         # The timer collects them on the GUI thread...
         qtbot.waitUntil(lambda: len(_Cycle.died_in) >= threshold0, timeout=10000)
-        assert collector.n_collections >= 1
+        assert session_collector.n_collections + collector.n_collections > collections_before
         # ...but one being built while a collection ran moved to an older generation,
         # which the thresholds may leave for later: collect the rest here, then count.
         gc.collect()
