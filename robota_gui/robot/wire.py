@@ -19,7 +19,9 @@ _KEY_RE = re.compile(r"[a-z][a-z0-9_]{0,11}\Z")
 _VALUE_RE = re.compile(r"[!-~]{1,64}\Z")
 _FORBIDDEN_IN_VALUE = frozenset("$*=")
 _SEQ_RE = re.compile(r"[0-9]{1,5}\Z")
-_CRC_RE = re.compile(rb"[0-9A-Fa-f]{4}\Z")
+# Upper case only: a byte with its case bit flipped (0x20, a common single-bit error) turns a
+# valid hex digit into another spelling of the same digit, which the CRC itself cannot see.
+_CRC_RE = re.compile(rb"[0-9A-F]{4}\Z")
 
 
 def _make_crc_table() -> tuple[int, ...]:

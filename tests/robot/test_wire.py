@@ -53,6 +53,19 @@ def test_parser_resynchronises_after_garbage_and_partial_frames():
     assert parser.n_discarded_bytes == 7
 
 
+def test_a_check_with_a_flipped_case_bit_is_refused():
+    # "*D097" -> "*d097" is one corrupted byte (bit 0x20) that leaves the hex value as it was.
+    data = encode(10469, "TEL", {"id": 10469, "v": 0.5})
+    star = data.rindex(b"*")
+    letters = [i for i in range(star + 1, len(data) - 1) if data[i : i + 1].isalpha()]
+    assert letters, data
+    for i in letters:
+        flipped = bytearray(data)
+        flipped[i] ^= 0x20
+        assert decode_frame(bytes(flipped)) is None, bytes(flipped)
+    assert decode_frame(data) is not None
+
+
 def test_parser_accepts_frames_split_byte_by_byte_and_crlf():
     data = encode(42, "TELEM", {"hz": 500}).replace(b"\n", b"\r\n") * 3
     parser = FrameParser()
