@@ -9,6 +9,7 @@ showing a new state, not timer ticks), and the longest stall of the window's own
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import statistics
 import sys
@@ -62,15 +63,34 @@ def main(argv: list[str] | None = None) -> int:
     clock = QElapsedTimer()
     clock.start()
     gaps: list[float] = []
+    gap_end: list[float] = []  # when each gap ended, s into the measurement
     gap_cpu: list[float] = []  # the GUI thread's own CPU time within each gap
     last = [clock.nsecsElapsed()]
+    clock0 = [last[0]]
     last_cpu = [time.thread_time()]
+
+    gap_gc: list[float] = []  # garbage collection (any thread) within each gap, ms
+    gc_ms = [0.0]  # collected since the last beat
+    gc_longest: dict[int, float] = {0: 0.0, 1: 0.0, 2: 0.0}
+    gc_started = [0.0]
+
+    def on_gc(phase: str, info: dict) -> None:
+        if phase == "start":
+            gc_started[0] = time.perf_counter()
+        else:
+            took = (time.perf_counter() - gc_started[0]) * 1e3
+            gc_ms[0] += took
+            generation = info["generation"]
+            gc_longest[generation] = max(gc_longest[generation], took)
 
     def beat() -> None:
         now = clock.nsecsElapsed()
         cpu = time.thread_time()
         gaps.append((now - last[0]) / 1e6)
+        gap_end.append((now - clock0[0]) / 1e9)
         gap_cpu.append((cpu - last_cpu[0]) * 1e3)
+        gap_gc.append(gc_ms[0])
+        gc_ms[0] = 0.0
         last[0] = now
         last_cpu[0] = cpu
 
@@ -119,9 +139,10 @@ def main(argv: list[str] | None = None) -> int:
     redraws0, ticks0 = tab.view.n_redraws, tab.n_ticks
     events0 = len(tab.events)
     t0 = time.monotonic()
-    last[0] = clock.nsecsElapsed()
+    last[0] = clock0[0] = clock.nsecsElapsed()
     last_cpu[0] = time.thread_time()
     cpu0, wait0 = time.thread_time(), _runqueue_wait_s()
+    gc.callbacks.append(on_gc)
     probe.start()
 
     # The window's own event loop (as in the app), left when the time is up or the run ends.
@@ -136,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     app.exec()
     ender.stop()
     probe.stop()
+    gc.callbacks.remove(on_gc)
     elapsed = time.monotonic() - t0
     gui_cpu_s, gui_wait_s = time.thread_time() - cpu0, _runqueue_wait_s() - wait0
     painted = counter.n_painted - painted0
@@ -164,8 +186,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     worst = sorted(range(len(gaps)), key=gaps.__getitem__, reverse=True)[:3]
     print(
-        "  longest stalls (ms, of which GUI-thread CPU): "
-        + ", ".join(f"{gaps[i]:.1f} ({gap_cpu[i]:.1f})" for i in worst)
+        "  longest stalls (ms, of which GUI-thread CPU / garbage collection; when it ended): "
+        + ", ".join(
+            f"{gaps[i]:.1f} ({gap_cpu[i]:.1f} / {gap_gc[i]:.1f}) at {gap_end[i]:.2f} s"
+            for i in worst
+        )
+    )
+    print(
+        "  longest collection by generation (ms): "
+        + ", ".join(f"{g}: {gc_longest[g]:.1f}" for g in range(3))
     )
     if tab.message.text():
         print(f"  tab message: {tab.message.text()}")
