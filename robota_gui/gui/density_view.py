@@ -31,6 +31,9 @@ N_DEPTH_CLASSES = 4
 #: centre is always marked. Hundreds of overlapping full-size ellipses cost more to stroke
 #: than the 30 frames per second budget allows and show nothing more.
 MAX_HOLE_OUTLINES = 100
+FG_NAME = "Fitness Gaussian success"
+#: Entries per row of the legend above the plot (8 entries: two rows).
+LEGEND_COLUMNS = 4
 
 _SUCCESS = QColor(40, 200, 80)
 _FAILURE = QColor(230, 60, 50)
@@ -81,7 +84,11 @@ class DensityView(QWidget):
         self.plot_widget = _PlotWidget(self)
         self.plot_widget.setBackground("k")
         layout.addWidget(self.plot_widget)
-        self.plot: pg.PlotItem = self.plot_widget.addPlot(row=0, col=0)
+        # The legend has a row of its own above the plot: laid over it, it hid the very corner
+        # the learner moves to when the robot wears (later strikes, to the right).
+        self.legend = pg.LegendItem(labelTextSize="8pt", colCount=LEGEND_COLUMNS)
+        self.plot_widget.addItem(self.legend, row=0, col=0, colspan=2)
+        self.plot: pg.PlotItem = self.plot_widget.addPlot(row=1, col=0)
         self.plot.setMenuEnabled(False)
         self.cmap = pg.colormap.get("viridis")
         #: The colour map as a table, for frames coloured on the density thread.
@@ -105,6 +112,9 @@ class DensityView(QWidget):
             pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
         )
         self._adapt_proxy = pg.PlotDataItem(pen=pg.mkPen(_ADAPT, width=1.5))
+        self._fg_proxy = pg.PlotDataItem(
+            pen=_cosmetic(QColor(255, 255, 255, 200), 1.5, Qt.PenStyle.DashLine)
+        )
         self.fg_outline = QGraphicsPathItem()
         self.fg_outline.setPen(_cosmetic(QColor(255, 255, 255, 200), 1.5, Qt.PenStyle.DashLine))
         self.hole_items = [QGraphicsPathItem() for _ in range(N_DEPTH_CLASSES)]
@@ -136,9 +146,8 @@ class DensityView(QWidget):
         self.last_line = pg.InfiniteLine(
             angle=90, pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
         )
-        self.legend = self.plot.addLegend(
-            offset=(-10, 10), labelTextSize="8pt", brush=pg.mkBrush(0, 0, 0, 160)
-        )
+        self._legend_dim = 0
+        self._fill_legend(1)  # the tab opens on 1-D: the legend row has its height already
         self.n_redraws = 0
         self.shown_values: np.ndarray | None = None
         self._generation = 0  # bumped by configure(): cached keys below go stale
@@ -156,7 +165,6 @@ class DensityView(QWidget):
         """Lay out for a learner over ``names`` (1-D curve, or a 2-D map of ``view_axes``)."""
         self._generation += 1
         self.plot.clear()
-        self.legend.clear()
         if self.colour_bar.scene() is not None:
             self.plot_widget.removeItem(self.colour_bar)
         self._names = tuple(names)
@@ -191,13 +199,6 @@ class DensityView(QWidget):
                 r = fitness.radius_sd * fitness.sd[0]
                 m = fitness.mean[0]
                 self.region.setRegion((max(m - r, x_lo), min(m + r, x_hi)))
-            self.legend.addItem(self.curve, "MultiDonut density")
-            self.legend.addItem(self.successes, "success")
-            self.legend.addItem(self.failures, "failure")
-            self.legend.addItem(self._next_proxy, "next sample")
-            self.legend.addItem(self._last_proxy, "last commanded")
-            # A legend entry needs a data item; this proxy stands for the shaded region.
-            self.legend.addItem(self._region_proxy, "Fitness Gaussian success")
         else:
             y_lo, y_hi = self._bounds[ax[1]]
             self.plot.setLabel("left", _label(self._names[ax[1]]))
@@ -219,25 +220,44 @@ class DensityView(QWidget):
             self.colour_bar.axis.setLabel(
                 "log10 density / peak" if self.log_scale else "density / peak"
             )
-            self.plot_widget.addItem(self.colour_bar, row=0, col=1)
+            self.plot_widget.addItem(self.colour_bar, row=1, col=1)
             path = QPainterPath()
             if fitness is not None:
                 _add_fg_ellipse(path, fitness, ax)
             self.fg_outline.setPath(path)
-            self._fg_proxy = pg.PlotDataItem(
-                pen=_cosmetic(QColor(255, 255, 255, 200), 1.5, Qt.PenStyle.DashLine)
-            )
-            self.legend.addItem(self._fg_proxy, "Fitness Gaussian success")
-            self.legend.addItem(self.successes, "success")
-            self.legend.addItem(self.failures, "failure")
-            self.legend.addItem(self._next_sample, "next sample")
-            self.legend.addItem(self._last_sample, "last commanded")
             for marker in (self.next_marker, self.last_marker):
                 marker.setVisible(False)
-        self.legend.addItem(self.hole_centres, "hole (width, depth)")
-        self.legend.addItem(self._adapt_proxy, "adaptation hole (section IV)")
-        # The legend does not change during a run, but it lies over the image: cached, it is
-        # blitted rather than repainted (in Python) with every frame.
+        self._fill_legend(self._dim)
+
+    def _fill_legend(self, dim: int) -> None:
+        """The legend's entries for a 1-D curve or a 2-D map. Both have as many entries, so
+        the legend's row keeps its height and the plot is not laid out again (which, at the
+        start of a run, cost a long frame); rebuilt only when the dimension changes."""
+        if dim == self._legend_dim:
+            return
+        self._legend_dim = dim
+        self.legend.clear()
+        # A legend entry needs a data item: proxies stand for what is drawn otherwise (the
+        # shaded region, the lines, the ellipse).
+        if dim == 1:
+            head = [(self.curve, "MultiDonut density"), (self._region_proxy, FG_NAME)]
+            next_item, last_item = self._next_proxy, self._last_proxy
+        else:
+            head = [(self._fg_proxy, FG_NAME)]
+            next_item, last_item = self._next_sample, self._last_sample
+        entries = [
+            *head,
+            (self.successes, "success"),
+            (self.failures, "failure"),
+            (next_item, "next sample"),
+            (last_item, "last commanded"),
+            (self.hole_centres, "hole (width, depth)"),
+            (self._adapt_proxy, "adaptation hole (section IV)"),
+        ]
+        for item, name in entries:
+            self.legend.addItem(item, name)
+        # The legend does not change during a run: cached, it is blitted rather than
+        # repainted (in Python) with every frame.
         for item in (self.legend, *self.legend.childItems()):
             item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
 

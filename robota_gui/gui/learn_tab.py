@@ -249,6 +249,10 @@ class LearnTab(QWidget):
             label.setWordWrap(True)
             self.metric_labels[key] = label
             metrics.addRow(title, label)
+        self.metric_labels["wear"].setToolTip(
+            "How far the wear tracker (adapt to wear) estimates the region of good strikes has "
+            "moved since the first robot trial; 'off' for the paper's learner"
+        )
         metrics_box = QGroupBox("Metrics")
         metrics_box.setLayout(metrics)
         self.message = QLabel("")
@@ -763,12 +767,12 @@ class LearnTab(QWidget):
 
 
 def _wear_words(moved: float | None, names: Sequence[str], axis: int) -> str:
-    """The wear tracker's estimate for the metrics panel."""
+    """The wear tracker's estimate for the metrics panel (since the first robot trial: the
+    label's tooltip says so, so the value fits on one line)."""
     if moved is None:
         return "off"
     name = names[axis] if axis < len(names) else f"parameter {axis}"
-    amount = f"{moved:+.0f} ms" if name == "delay_ms" else f"{moved:+.3g} in {name}"
-    return f"{amount} since the first robot trial"
+    return f"{moved:+.0f} ms" if name == "delay_ms" else f"{moved:+.3g} in {name}"
 
 
 def wait_until(predicate, timeout_s: float = 20.0) -> bool:

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from PySide6.QtCore import QRectF, QSize, Qt
-from PySide6.QtGui import QColor, QImage, QPainter, QPen
+from PySide6.QtGui import QColor, QFontMetrics, QImage, QPainter, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from robota_gui.learning import fig7_blocks
@@ -24,6 +24,7 @@ _PALETTE = np.array(
 )
 _BLOCK_COLOURS = (QColor(215, 65, 55), QColor(230, 170, 40), QColor(60, 190, 90))
 _BLOCK_NAMES = ("learning (no success yet)", "to 10 successes", "to 20 successes")
+_SHORT_BLOCK_NAMES = ("learning", "to 10", "to 20")  # when the long one does not fit
 
 
 class TrialStrip(QWidget):
@@ -191,10 +192,18 @@ class TrialStrip(QWidget):
             p.drawLine(int(x0), int(y), int(x1), int(y))
             p.drawLine(int(x0), int(y - 3), int(x0), int(y))
             p.drawLine(int(x1), int(y - 3), int(x1), int(y))
-            if x1 - x0 > 60:
-                p.drawText(
-                    QRectF(x0, y + 1, x1 - x0, 12), Qt.AlignmentFlag.AlignCenter, _BLOCK_NAMES[k]
-                )
+            name = _block_label(p.fontMetrics(), k, int(x1 - x0))
+            if name:
+                p.drawText(QRectF(x0, y + 1, x1 - x0, 12), Qt.AlignmentFlag.AlignCenter, name)
+
+
+def _block_label(metrics: QFontMetrics, k: int, width: int) -> str:
+    """Block ``k``'s name as it fits under a bracket ``width`` pixels wide: the long name, the
+    short one, or nothing (never a name cut off at the strip's edge)."""
+    for name in (_BLOCK_NAMES[k], _SHORT_BLOCK_NAMES[k]):
+        if metrics.horizontalAdvance(name) + 4 <= width:
+            return name
+    return ""
 
 
 def _codes(outcomes: Sequence[bool | None]) -> np.ndarray:

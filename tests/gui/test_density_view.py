@@ -34,3 +34,29 @@ def test_the_fill_baseline_follows_the_scale_and_the_range(qtbot):
     assert baseline(grid)[1] == [0.0, 0.0]
     narrow = DensityGrid(md, (200.0, 800.0), shape=50)
     assert baseline(narrow)[0] == [narrow.x_centres[0], narrow.x_centres[-1]]
+
+
+def test_the_legend_sits_above_the_plot_and_keeps_its_place(qtbot):
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.resize(950, 540)
+    view.show()
+    qtbot.waitExposed(view)
+
+    def settled() -> tuple[float, float, float]:
+        qtbot.wait(0)  # let the layout run
+        legend, plot = view.legend.geometry(), view.plot.geometry()
+        return legend.bottom(), plot.top(), plot.height()
+
+    before = settled()
+    view.configure(("delay_ms",), [(0.0, 2000.0)], table1_fitness(1))
+    one_d = settled()
+    labels_1d = [label.text for _, label in view.legend.items]
+    view.configure(("delay_ms", "speed"), [(0.0, 2000.0), (0.0, 1.0)], table1_fitness(2))
+    two_d = settled()
+    labels_2d = [label.text for _, label in view.legend.items]
+    # Never over the data: the legend ends above the plot, and a new run does not move it.
+    assert all(legend_bottom <= plot_top for legend_bottom, plot_top, _ in (before, one_d, two_d))
+    assert before[1:] == one_d[1:] == two_d[1:]
+    assert "MultiDonut density" in labels_1d and "MultiDonut density" not in labels_2d
+    assert "adaptation hole (section IV)" in labels_1d and "success" in labels_2d

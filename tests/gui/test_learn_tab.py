@@ -340,6 +340,22 @@ def test_trial_strip_draws_each_outcome_in_its_colour(qtbot):
     assert strip._codes.tolist() == [2]
 
 
+def test_block_names_fit_under_their_brackets(qtbot):
+    from PySide6.QtGui import QFontMetrics
+
+    from robota_gui.gui.trial_strip import TrialStrip, _block_label
+
+    strip = TrialStrip("")
+    qtbot.addWidget(strip)
+    metrics = QFontMetrics(strip.font())
+    long_w = metrics.horizontalAdvance("learning (no success yet)")
+    short_w = metrics.horizontalAdvance("learning")
+    assert _block_label(metrics, 0, long_w + 10) == "learning (no success yet)"
+    assert _block_label(metrics, 0, long_w - 1) == "learning"  # cut off before: now short
+    assert _block_label(metrics, 0, short_w - 1) == ""
+    assert _block_label(metrics, 2, 2000) == "to 20 successes"
+
+
 def _openblas_threads() -> list[int]:
     from robota_gui.gui.learn_worker import _BLAS_THREAD_CALLS, _single_threaded_blas
 
@@ -430,4 +446,4 @@ def test_adapt_to_wear_run_shows_the_tracked_density(qtbot, tab):
     # The metrics say how far the tracker thinks the window moved.
     moved = md.wear_moved
     assert moved is not None and moved > 200.0
-    assert tab.metric_labels["wear"].text() == (f"{moved:+.0f} ms since the first robot trial")
+    assert tab.metric_labels["wear"].text() == f"{moved:+.0f} ms"
