@@ -15,7 +15,13 @@ import pyqtgraph as pg
 from pyqtgraph.graphicsItems.ScatterPlotItem import Symbols
 from PySide6.QtCore import QRectF, Qt
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
-from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (
+    QGraphicsItem,
+    QGraphicsPathItem,
+    QGraphicsWidget,
+    QVBoxLayout,
+    QWidget,
+)
 
 from robota_gui.gui.density_worker import (
     LINEAR_LEVELS,
@@ -86,8 +92,16 @@ class DensityView(QWidget):
         layout.addWidget(self.plot_widget)
         # The legend has a row of its own above the plot: laid over it, it hid the very corner
         # the learner moves to when the robot wears (later strikes, to the right).
-        self.legend = pg.LegendItem(labelTextSize="8pt", colCount=LEGEND_COLUMNS)
-        self.plot_widget.addItem(self.legend, row=0, col=0, colspan=2)
+        # One legend per dimension, both in that row: a new run shows one and hides the other
+        # (filling a legend anew, with the learner running, took 15 ms of a frame).
+        self._legend_row = QGraphicsWidget()
+        self.plot_widget.addItem(self._legend_row, row=0, col=0, colspan=2)
+        self._legends = {
+            dim: pg.LegendItem(labelTextSize="8pt", colCount=LEGEND_COLUMNS) for dim in (1, 2)
+        }
+        for legend in self._legends.values():
+            legend.setParentItem(self._legend_row)
+        self.legend = self._legends[1]
         self.plot: pg.PlotItem = self.plot_widget.addPlot(row=1, col=0)
         self.plot.setMenuEnabled(False)
         self.cmap = pg.colormap.get("viridis")
@@ -146,8 +160,12 @@ class DensityView(QWidget):
         self.last_line = pg.InfiniteLine(
             angle=90, pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
         )
-        self._legend_dim = 0
-        self._fill_legend(1)  # the tab opens on 1-D: the legend row has its height already
+        for dim in self._legends:
+            self._fill_legend(dim)
+        height = max(legend.boundingRect().height() for legend in self._legends.values())
+        self._legend_row.setMinimumHeight(height)
+        self._legend_row.setMaximumHeight(height)
+        self._show_legend(1)  # the tab opens on 1-D
         self.n_redraws = 0
         self.shown_values: np.ndarray | None = None
         self._generation = 0  # bumped by configure(): cached keys below go stale
@@ -227,16 +245,12 @@ class DensityView(QWidget):
             self.fg_outline.setPath(path)
             for marker in (self.next_marker, self.last_marker):
                 marker.setVisible(False)
-        self._fill_legend(self._dim)
+        self._show_legend(self._dim)
 
     def _fill_legend(self, dim: int) -> None:
-        """The legend's entries for a 1-D curve or a 2-D map. Both have as many entries, so
-        the legend's row keeps its height and the plot is not laid out again (which, at the
-        start of a run, cost a long frame); rebuilt only when the dimension changes."""
-        if dim == self._legend_dim:
-            return
-        self._legend_dim = dim
-        self.legend.clear()
+        """Fill the legend for a 1-D curve or a 2-D map (at construction: once each). Both have
+        two rows, so the plot keeps its place when a run of the other dimension starts."""
+        legend = self._legends[dim]
         # A legend entry needs a data item: proxies stand for what is drawn otherwise (the
         # shaded region, the lines, the ellipse).
         if dim == 1:
@@ -255,11 +269,16 @@ class DensityView(QWidget):
             (self._adapt_proxy, "adaptation hole (section IV)"),
         ]
         for item, name in entries:
-            self.legend.addItem(item, name)
+            legend.addItem(item, name)
         # The legend does not change during a run: cached, it is blitted rather than
         # repainted (in Python) with every frame.
-        for item in (self.legend, *self.legend.childItems()):
+        for item in (legend, *legend.childItems()):
             item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
+
+    def _show_legend(self, dim: int) -> None:
+        self.legend = self._legends[dim]
+        for d, legend in self._legends.items():
+            legend.setVisible(d == dim)
 
     def set_log_scale(self, on: bool) -> None:
         self.log_scale = bool(on)

@@ -45,7 +45,8 @@ def test_the_legend_sits_above_the_plot_and_keeps_its_place(qtbot):
 
     def settled() -> tuple[float, float, float]:
         qtbot.wait(0)  # let the layout run
-        legend, plot = view.legend.geometry(), view.plot.geometry()
+        assert view.legend.isVisible()  # the one legend shown is the one for this dimension
+        legend, plot = view.legend.sceneBoundingRect(), view.plot.sceneBoundingRect()
         return legend.bottom(), plot.top(), plot.height()
 
     before = settled()
