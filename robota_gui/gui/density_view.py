@@ -104,6 +104,10 @@ class DensityView(QWidget):
         self.legend = self._legends[1]
         self.plot: pg.PlotItem = self.plot_widget.addPlot(row=1, col=0)
         self.plot.setMenuEnabled(False)
+        # The axes (with the 1-D grid lines across the plot) change only when the range or a
+        # label does: cached, each frame blits them instead of replaying every tick and line.
+        for name in ("left", "bottom", "top", "right"):
+            self.plot.getAxis(name).setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         self.cmap = pg.colormap.get("viridis")
         #: The colour map as a table, for frames coloured on the density thread.
         self.lut = self.cmap.getLookupTable(nPts=256, alpha=True)
@@ -112,11 +116,14 @@ class DensityView(QWidget):
         self.colour_bar = pg.ColorBarItem(
             values=LINEAR_LEVELS, colorMap=self.cmap, interactive=False
         )
-        self.curve = pg.PlotDataItem(pen=pg.mkPen(QColor(120, 200, 255), width=2))
-        self.fill = pg.FillBetweenItem(
-            self.curve, pg.PlotDataItem([0, 1], [0, 0]), brush=QColor(120, 200, 255, 50)
+        # Filled down to the scale's floor by the curve itself: its fill path comes with the
+        # curve's, where a separate fill item rebuilt a path from two curves in every frame.
+        self.curve = pg.PlotDataItem(
+            pen=pg.mkPen(QColor(120, 200, 255), width=2),
+            fillLevel=LINEAR_LEVELS[0],
+            brush=QColor(120, 200, 255, 50),
         )
-        self._fill_base: tuple[float, float, float] | None = None
+        self._curve_proxy = pg.PlotDataItem(pen=pg.mkPen(QColor(120, 200, 255), width=2))
         self.region = pg.LinearRegionItem(
             movable=False, brush=QColor(255, 255, 255, 28), pen=pg.mkPen(None)
         )
@@ -200,7 +207,6 @@ class DensityView(QWidget):
                 "left", "density (log10, relative)" if self.log_scale else "P / peak"
             )
             self.plot.addItem(self.region)
-            self.plot.addItem(self.fill)
             self.plot.addItem(self.curve)
             self.plot.addItem(self.hole_centres)
             for item in (*self.hole_items, self.adapt_item):
@@ -254,7 +260,7 @@ class DensityView(QWidget):
         # A legend entry needs a data item: proxies stand for what is drawn otherwise (the
         # shaded region, the lines, the ellipse).
         if dim == 1:
-            head = [(self.curve, "MultiDonut density"), (self._region_proxy, FG_NAME)]
+            head = [(self._curve_proxy, "MultiDonut density"), (self._region_proxy, FG_NAME)]
             next_item, last_item = self._next_proxy, self._last_proxy
         else:
             head = [(self._fg_proxy, FG_NAME)]
@@ -303,12 +309,10 @@ class DensityView(QWidget):
                 rel = relative_density(np.asarray(grid.values), self.log_scale)
             self.shown_values = rel
             if self._dim == 1:
+                floor = (LOG_LEVELS if self.log_scale else LINEAR_LEVELS)[0]
+                if self.curve.opts["fillLevel"] != floor:
+                    self.curve.setFillLevel(floor)
                 self.curve.setData(grid.x_centres, rel)
-                base = LOG_LEVELS[0] if self.log_scale else 0.0
-                key = (base, float(grid.x_centres[0]), float(grid.x_centres[-1]))
-                if key != self._fill_base:  # each setData re-builds the fill's whole path
-                    self._fill_base = key
-                    self.fill.curves[1].setData(grid.x_centres[[0, -1]], [base, base])
             else:
                 rgba = getattr(grid, "rgba_log" if self.log_scale else "rgba_linear", None)
                 if rgba is not None:  # coloured off the GUI thread: a plain blit here

@@ -1,4 +1,4 @@
-"""`DensityView` in 1-D: the filled density curve's baseline follows the scale."""
+"""`DensityView`: the 1-D curve's fill follows the scale; the legend stays off the data."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from robota_gui.learning import DensityGrid, MultiDonut, table1_fitness
 pytestmark = pytest.mark.gui
 
 
-def test_the_fill_baseline_follows_the_scale_and_the_range(qtbot):
+def test_the_fill_reaches_down_to_the_floor_of_the_scale(qtbot):
     view = DensityView()
     qtbot.addWidget(view)
     fg = table1_fitness(1)
@@ -20,20 +20,21 @@ def test_the_fill_baseline_follows_the_scale_and_the_range(qtbot):
     md.tell([300.0], True)
     no_trials = ViewTrials(points=np.empty((0, 1)), outcomes=np.empty(0, bool))
 
-    def baseline(grid: DensityGrid) -> tuple[list[float], list[float]]:
+    def fill_floor(grid: DensityGrid) -> float:
         view.show_state(grid, md.holes, no_trials, None, None)
-        xs, ys = view.fill.curves[1].getData()
-        return list(xs), list(ys)
+        xs, _ = view.curve.getData()
+        np.testing.assert_array_equal(xs, grid.x_centres)  # the fill spans the curve
+        assert view.curve.opts["fillBrush"] is not None
+        return view.curve.opts["fillLevel"]
 
     grid = DensityGrid(md, (0.0, 2000.0), shape=100)
-    xs, ys = baseline(grid)
-    assert ys == [0.0, 0.0] and xs == [grid.x_centres[0], grid.x_centres[-1]]
+    assert fill_floor(grid) == 0.0
     view.set_log_scale(True)
-    assert baseline(grid)[1] == [LOG_LEVELS[0]] * 2
+    assert fill_floor(grid) == LOG_LEVELS[0]
     view.set_log_scale(False)
-    assert baseline(grid)[1] == [0.0, 0.0]
+    assert fill_floor(grid) == 0.0
     narrow = DensityGrid(md, (200.0, 800.0), shape=50)
-    assert baseline(narrow)[0] == [narrow.x_centres[0], narrow.x_centres[-1]]
+    assert fill_floor(narrow) == 0.0
 
 
 def test_the_legend_sits_above_the_plot_and_keeps_its_place(qtbot):
