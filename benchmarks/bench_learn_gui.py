@@ -1,6 +1,7 @@
 """Heatmap frames per second of the "Robot learns" tab during a fast run (paints of the plot
-showing a new state, not timer ticks), and the longest stall of the window's own event loop
-(targets: >= 30 fps, stall <= 50 ms). Also the GUI thread's CPU and run-queue wait.
+showing a new state, not timer ticks), and the longest stall of the window's own event loop from
+the press of "run" on (targets: >= 30 fps, stall <= 50 ms). Also the GUI thread's CPU and
+run-queue wait.
 
     QT_QPA_PLATFORM=offscreen python benchmarks/bench_learn_gui.py [--dims delay,speed]
         [--oracle robot] [--trials 1500] [--seconds 8] [--adapt]
@@ -129,8 +130,14 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         options=dict(ADAPT_TO_WEAR_OPTIONS) if args.adapt else {},
     )
+    # Stalls count from the press of "run": laying the view out for the run is part of it.
+    last[0] = clock0[0] = clock.nsecsElapsed()
+    last_cpu[0] = time.thread_time()
+    gc.callbacks.append(on_gc)
+    probe.start()
     tab.start(settings, fast=True)
-    # Measure from the first drawn trial, so the simulator's start-up is not counted.
+    # Frames and trials count from the first drawn trial, so the simulator's start-up is not
+    # counted in the rates.
     deadline = time.monotonic() + 20.0
     while not tab.events and time.monotonic() < deadline:
         app.processEvents()
@@ -139,11 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     redraws0, ticks0 = tab.view.n_redraws, tab.n_ticks
     events0 = len(tab.events)
     t0 = time.monotonic()
-    last[0] = clock0[0] = clock.nsecsElapsed()
-    last_cpu[0] = time.thread_time()
     cpu0, wait0 = time.thread_time(), _runqueue_wait_s()
-    gc.callbacks.append(on_gc)
-    probe.start()
 
     # The window's own event loop (as in the app), left when the time is up or the run ends.
     def check_end() -> None:

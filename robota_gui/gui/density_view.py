@@ -14,7 +14,7 @@ import numpy as np
 import pyqtgraph as pg
 from pyqtgraph.graphicsItems.ScatterPlotItem import Symbols
 from PySide6.QtCore import QRectF, Qt
-from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
+from PySide6.QtGui import QBrush, QColor, QFontMetrics, QPainterPath, QPen, QTransform
 from PySide6.QtWidgets import (
     QGraphicsItem,
     QGraphicsPathItem,
@@ -108,6 +108,13 @@ class DensityView(QWidget):
         # label does: cached, each frame blits them instead of replaying every tick and line.
         for name in ("left", "bottom", "top", "right"):
             self.plot.getAxis(name).setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
+        # Axes of one size whatever the run: sized to their tick text, an axis grew when a run
+        # started (a "-0.2" tick, a label) and the whole plot was laid out again in that frame.
+        tick_width = QFontMetrics(self.font()).horizontalAdvance("-0.25") + 4
+        self.plot.getAxis("left").setStyle(autoExpandTextSpace=False, tickTextWidth=tick_width)
+        self.plot.getAxis("bottom").setStyle(autoExpandTextSpace=False)
+        self.plot.setLabel("left", " ")  # the labels' room is kept from the start
+        self.plot.setLabel("bottom", " ")
         self.cmap = pg.colormap.get("viridis")
         #: The colour map as a table, for frames coloured on the density thread.
         self.lut = self.cmap.getLookupTable(nPts=256, alpha=True)

@@ -37,7 +37,7 @@ def test_the_fill_reaches_down_to_the_floor_of_the_scale(qtbot):
     assert fill_floor(narrow) == 0.0
 
 
-def test_the_legend_sits_above_the_plot_and_keeps_its_place(qtbot):
+def test_the_legend_and_the_axes_keep_their_place_when_a_run_starts(qtbot):
     view = DensityView()
     qtbot.addWidget(view)
     view.resize(950, 540)
@@ -48,7 +48,8 @@ def test_the_legend_sits_above_the_plot_and_keeps_its_place(qtbot):
         qtbot.wait(0)  # let the layout run
         assert view.legend.isVisible()  # the one legend shown is the one for this dimension
         legend, plot = view.legend.sceneBoundingRect(), view.plot.sceneBoundingRect()
-        return legend.bottom(), plot.top(), plot.height()
+        box = view.plot.vb.sceneBoundingRect()  # the data area: the axes keep their size
+        return legend.bottom(), plot.top(), plot.height(), box.left(), box.top(), box.bottom()
 
     before = settled()
     view.configure(("delay_ms",), [(0.0, 2000.0)], table1_fitness(1))
@@ -58,7 +59,7 @@ def test_the_legend_sits_above_the_plot_and_keeps_its_place(qtbot):
     two_d = settled()
     labels_2d = [label.text for _, label in view.legend.items]
     # Never over the data: the legend ends above the plot, and a new run does not move it.
-    assert all(legend_bottom <= plot_top for legend_bottom, plot_top, _ in (before, one_d, two_d))
+    assert all(state[0] <= state[1] for state in (before, one_d, two_d))
     assert before[1:] == one_d[1:] == two_d[1:]
     assert "MultiDonut density" in labels_1d and "MultiDonut density" not in labels_2d
     assert "adaptation hole (section IV)" in labels_1d and "success" in labels_2d
