@@ -517,8 +517,15 @@ class SimulatorProcess:
             cmd += ["--wear-per-launch", repr(float(wear_per_launch))]
         self._errors = tempfile.TemporaryFile()  # noqa: SIM115 (kept open for the child, closed in close())
         try:
+            # One BLAS thread: the simulator does no linear algebra, and numpy's import would
+            # otherwise start a pool of spinning threads that compete with the window.
+            env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
             self._proc = subprocess.Popen(
-                cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._errors
+                cmd,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=self._errors,
+                env=env,
             )
         except OSError as exc:
             self._errors.close()

@@ -56,6 +56,18 @@ def test_a_child_simulator_plays_instant_trials_over_serial_and_stops_on_close()
     assert not os.path.exists(url)  # it stopped cleanly (SIGINT) and removed its pty link
 
 
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux /proc")
+def test_the_child_runs_numpy_with_one_blas_thread():
+    # A pool of BLAS threads in the simulator competed with the window for the CPUs.
+    with SimulatorProcess(seed=1, realtime=False) as sim:
+        pid = sim._proc.pid
+        with open(f"/proc/{pid}/environ", "rb") as f:
+            env = dict(item.split(b"=", 1) for item in f.read().split(b"\0") if b"=" in item)
+        assert env[b"OPENBLAS_NUM_THREADS"] == b"1"
+        assert env[b"OMP_NUM_THREADS"] == b"1"
+        assert len(os.listdir(f"/proc/{pid}/task")) <= 3  # no pool besides its own threads
+
+
 def test_the_same_seed_gives_the_same_outcomes_in_a_child_and_in_process():
     from robota_gui.robot.sim_link import start_embedded_simulator
 
