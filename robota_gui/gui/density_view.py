@@ -37,8 +37,8 @@ N_DEPTH_CLASSES = 4
 #: centre is always marked. Hundreds of overlapping full-size ellipses cost more to stroke
 #: than the 30 frames per second budget allows and show nothing more.
 MAX_HOLE_OUTLINES = 100
-FG_NAME = "Fitness Gaussian success"
-#: Entries per row of the legend above the plot (8 entries: two rows).
+_FG_NAME = "Fitness Gaussian success"
+#: Entries per row of the legend above the plot (7 or 8 entries: two rows either way).
 LEGEND_COLUMNS = 4
 
 _SUCCESS = QColor(40, 200, 80)
@@ -267,10 +267,10 @@ class DensityView(QWidget):
         # A legend entry needs a data item: proxies stand for what is drawn otherwise (the
         # shaded region, the lines, the ellipse).
         if dim == 1:
-            head = [(self._curve_proxy, "MultiDonut density"), (self._region_proxy, FG_NAME)]
+            head = [(self._curve_proxy, "MultiDonut density"), (self._region_proxy, _FG_NAME)]
             next_item, last_item = self._next_proxy, self._last_proxy
         else:
-            head = [(self._fg_proxy, FG_NAME)]
+            head = [(self._fg_proxy, _FG_NAME)]
             next_item, last_item = self._next_sample, self._last_sample
         entries = [
             *head,
