@@ -10,7 +10,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtr
 
 #: The arm pose at which the racket crosses the ball's path (Table I of the paper:
 #: every success had theta1 ~ 0 deg and theta2 at its workspace limit 21.27 deg).
@@ -258,6 +257,10 @@ class RobotaPhysics:
         (theta1, theta2) hits, at the given wear (default: the current wear). It integrates
         the same noise that `launch` and `is_hit` draw, so it matches their long-run frequency.
         """
+        # Imported here: the simulator process never needs it, and scipy.special was 40% of
+        # that process's start (which a fast run waits for).
+        from scipy.special import ndtr
+
         p = self.params
         w = self.wear if wear is None else float(wear)
         v = _clip01(speed)
