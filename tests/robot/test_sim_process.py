@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import textwrap
@@ -66,6 +67,21 @@ def test_the_child_runs_numpy_with_one_blas_thread():
         assert env[b"OPENBLAS_NUM_THREADS"] == b"1"
         assert env[b"OMP_NUM_THREADS"] == b"1"
         assert len(os.listdir(f"/proc/{pid}/task")) <= 3  # no pool besides its own threads
+
+
+def test_the_child_starts_without_importing_scipy():
+    # What a fast run waits for: scipy.special alone was 40% of the child's start.
+    cmd = [sys.executable, "-X", "importtime", "-m", "robota_gui", "sim", "--instant"]
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        url = child.stdout.readline().decode().strip()
+        assert url, "the simulator printed no address"
+    finally:
+        child.send_signal(signal.SIGINT)
+        _, err = child.communicate(timeout=10)
+    imported = {line.rsplit("|", 1)[-1].strip() for line in err.decode().splitlines()}
+    assert "numpy" in imported  # the log is read right
+    assert not {name for name in imported if name.split(".")[0] == "scipy"}
 
 
 def test_the_same_seed_gives_the_same_outcomes_in_a_child_and_in_process():
