@@ -44,12 +44,22 @@ def test_the_legend_and_the_axes_keep_their_place_when_a_run_starts(qtbot):
     view.show()
     qtbot.waitExposed(view)
 
-    def settled() -> tuple[float, float, float]:
-        qtbot.wait(0)  # let the layout run
-        assert view.legend.isVisible()  # the one legend shown is the one for this dimension
+    def place() -> tuple[float, ...]:
         legend, plot = view.legend.sceneBoundingRect(), view.plot.sceneBoundingRect()
         box = view.plot.vb.sceneBoundingRect()  # the data area: the axes keep their size
         return legend.bottom(), plot.top(), plot.height(), box.left(), box.top(), box.bottom()
+
+    def settled() -> tuple[float, ...]:
+        # Painted (axes size their text when they paint) and laid out until nothing moves.
+        def still() -> bool:
+            view.grab()
+            now = place()
+            qtbot.wait(1)
+            return place() == now
+
+        qtbot.waitUntil(still, timeout=5000)
+        assert view.legend.isVisible()  # the one legend shown is the one for this dimension
+        return place()
 
     before = settled()
     view.configure(("delay_ms",), [(0.0, 2000.0)], table1_fitness(1))
