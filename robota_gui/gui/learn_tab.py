@@ -590,9 +590,6 @@ class LearnTab(QWidget):
                 info = worker.session_info()
                 if info is not None:
                     self._configure(*info)
-                    # The first state is drawn on the next tick: laying the view out and
-                    # drawing in one go made the longest frame of a run.
-                    return
             if self.space is not None:
                 new = worker.events_since(len(self.events))
                 if new:
