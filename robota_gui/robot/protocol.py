@@ -10,7 +10,7 @@ from robota_gui.robot.interface import JointLimits, RobotEvent, RobotIdentity, R
 from robota_gui.robot.wire import Frame
 
 #: "major.minor": a host accepts any robot with the same major number.
-PROTOCOL_VERSION = "1.0"
+PROTOCOL_VERSION = "1.1"
 PROTOCOL_MAJOR = 1
 ROBOT_MODEL = "Robota"
 

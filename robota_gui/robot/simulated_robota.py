@@ -70,7 +70,7 @@ class SimulatedRobota:
         clock_ms: Callable[[], float] | None = None,
         *,
         serial_number: str = "SIM-0001",
-        firmware_version: str = "sim-1.0.0",
+        firmware_version: str = "sim-1.1.0",
         protocol_version: str = PROTOCOL_VERSION,
         model: str = ROBOT_MODEL,
         limits: JointLimits | None = None,
@@ -370,6 +370,7 @@ class SimulatedRobota:
             caps=("hit_sensor," if self.has_hit_sensor else "") + "trial,telemetry,maintenance",
             wdog=self.watchdog_ms,
             telmax=self.max_telemetry_hz,
+            sspd=f"{self.physics.params.strike_speed_deg_per_s:.0f}",
             t=now,
         )
 

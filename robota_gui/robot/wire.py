@@ -9,8 +9,10 @@ import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-#: Longest frame accepted, from `$` to `\n` inclusive. Longer input is discarded.
-MAX_FRAME_BYTES = 250
+#: Longest frame accepted, from `$` to `\n` inclusive (protocol 1.1). Longer input is discarded.
+MAX_FRAME_BYTES = 512
+#: Longest frame a 1.0 peer accepts: a robot keeps within it when the host says `proto=1.0`.
+MAX_FRAME_BYTES_1_0 = 250
 MAX_SEQ = 65535
 
 _VERB_RE = re.compile(r"[A-Z][A-Z_]{0,11}\Z")
@@ -173,6 +175,10 @@ class FrameParser:
         buf = bytes(self._pending) + bytes(data)
         self._pending.clear()
         i, n = 0, len(buf)
+        # Searches are bounded so that any input parses in linear time: the next newline is
+        # looked up once and reused until parsing passes it, and a `$` is searched for only
+        # up to that newline (or one frame length on).
+        newline = -1
         while i < n:
             if buf[i] != 0x24:  # "$"
                 start = buf.find(b"$", i)
@@ -180,20 +186,29 @@ class FrameParser:
                 self.n_discarded_bytes += _count_noise(buf, i, stop)
                 i = stop
                 continue
-            newline = buf.find(b"\n", i + 1)
-            dollar = buf.find(b"$", i + 1)
-            if dollar >= 0 and (newline < 0 or dollar < newline):
+            if newline <= i:
+                newline = buf.find(b"\n", i + 1)
+                if newline < 0:
+                    newline = n  # none before the end: remember that, do not search again
+            end = min(newline, i + MAX_FRAME_BYTES)
+            dollar = buf.find(b"$", i + 1, end)
+            if dollar >= 0:
                 # A new frame begins before this one ended: the link lost bytes.
                 self.n_bad_frames += 1
                 i = dollar
                 continue
-            if newline < 0:
+            if newline >= n:  # no end of frame yet
                 if n - i >= MAX_FRAME_BYTES:
                     self.n_bad_frames += 1
                     self.n_discarded_bytes += n - i
                 else:
                     self._pending.extend(buf[i:])
                 break
+            if newline - i + 1 > MAX_FRAME_BYTES:
+                # Over-long: drop it whole; parsing resumes at the next `$` after it.
+                self.n_bad_frames += 1
+                i = newline + 1
+                continue
             frame = decode_frame(buf[i : newline + 1])
             if frame is None:
                 self.n_bad_frames += 1

@@ -21,7 +21,7 @@ from robota_gui.robot.wire import FrameParser, encode
 def test_handshake_gives_identity_and_telemetry(sim, sim_robot):
     assert isinstance(sim_robot, Robot)
     ident = sim_robot.identity
-    assert ident.model == "Robota" and ident.protocol_version == "1.0"
+    assert ident.model == "Robota" and ident.protocol_version == "1.1"
     assert ident.has_hit_sensor and ident.watchdog_ms == 250
     assert ident.limits.theta2_max_deg == pytest.approx(21.27)
     state = wait_until(sim_robot.latest_state)
@@ -92,7 +92,7 @@ def test_wrong_protocol_version_is_refused_in_words():
         with pytest.raises(RobotError) as info:
             robot.connect()
     assert info.value.code == "version"
-    assert "2.3" in info.value.message and "1.0" in info.value.message
+    assert "2.3" in info.value.message and "1.1" in info.value.message
     assert not robot.is_connected
 
 

@@ -55,7 +55,7 @@ def test_hello_reports_identity_and_commands_need_a_session():
     (err,) = [f for f in b.send("LAUNCH", {"v": 0.9}) if f.verb == "ERR"]
     assert err.get("code") == "NO_SESSION"
     ack = hello(b)
-    assert ack.get("model") == "Robota" and ack.get("proto") == "1.0"
+    assert ack.get("model") == "Robota" and ack.get("proto") == "1.1"
     assert ack.get("t1") == "-105.00:21.27" and "hit_sensor" in ack.get("caps")
     assert ack.get("wdog") == "250"
 
