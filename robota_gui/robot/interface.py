@@ -123,10 +123,12 @@ class RobotError(Exception):
     ("port_busy", "permission", "no_reply", "not_robota", "version", "link_lost", "estop",
     "rejected", "timeout")."""
 
-    def __init__(self, code: str, message: str) -> None:
+    def __init__(self, code: str, message: str, *, refusal: str = "") -> None:
         super().__init__(message)
         self.code = code
         self.message = message
+        #: The robot's ERR code when the robot answered with a refusal (it then did nothing).
+        self.refusal = refusal
 
 
 @runtime_checkable

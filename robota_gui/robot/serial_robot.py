@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import logging
 import math
+import os
+import random
 import statistics
-import sys
 import threading
 import time
 from collections import deque
@@ -41,12 +43,32 @@ from robota_gui.robot.protocol import (
 )
 from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 
+_log = logging.getLogger(__name__)
 _READ_TIMEOUT_S = 0.01
 #: Telemetry samples kept for `recent_states` (2 s at 1000 Hz).
 N_HISTORY = 2000
 #: How often a waiting run_trial asks for the result when telemetry gives no hint.
 _RESULT_POLL_S = 0.5
 _BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
+#: HELLO is resent (identical bytes) this many times in all before "no reply": a retried HELLO
+#: is answered from the robot's memory, so extra tries only help through a noisy line.
+N_HELLO_TRIES = 6
+#: Section 9: a command refused with BUSY did nothing; send it again after `retry` ms (bounded),
+#: as a new command, for at most this long.
+BUSY_GIVE_UP_S = 5.0
+_BUSY_WAIT_S = (0.02, 0.5)
+_BUSY_WAIT_DEFAULT_S = 0.05
+#: Commands worth waiting for when the robot is busy. Not STRIKE or SET: a teleoperated swing
+#: that cannot start now must not start late.
+_BUSY_RETRIED = ("LAUNCH", "TRIAL", "HOME", "MAINT")
+#: A request's timeout is stretched up to this factor while the host is still reading a backlog
+#: of robot frames: a late host is not a silent robot (section 4).
+_BACKLOG_STRETCH = 4.0
+#: How long a trial cut by a lost link waits for the reconnect to ask the robot what happened.
+_RECONCILE_WAIT_S = 3.0
+#: Section 6: on a UART the host asks for at most half of the line's frames (10 bits a byte,
+#: about 80 bytes a telemetry frame).
+_UART_TEL_BYTES = 160
 #: ERR codes that map to their own RobotError code; the rest are "rejected".
 #: Commands the robot accepts without a session (so they need not wait for a re-HELLO).
 _SESSIONLESS = ("HELLO", "PING", "STATE", "ESTOP")
@@ -68,10 +90,29 @@ class _TrialWait:
     event: threading.Event = field(default_factory=threading.Event)
     done: Frame | None = None
     abort_reason: str = ""
+    #: The abort is the robot's own word (it rebooted): nothing left to reconcile.
+    is_final: bool = False
+    #: The robot said LAUNCHED for this trial: it ran, whatever happens to the replies.
+    is_launched: bool = False
 
 
 def _host_now() -> float:
     return time.monotonic()
+
+
+def _new_nonce() -> str:
+    return f"{random.getrandbits(32):08X}"
+
+
+def is_uart(url: str) -> bool:
+    """A real serial line (baud-limited), not a pty, a socket or another pyserial URL."""
+    if "://" in url:
+        return False
+    try:
+        real = os.path.realpath(url)
+    except OSError:
+        return True
+    return not (real.startswith("/dev/pts/") or real.startswith("/dev/pty"))
 
 
 def open_error(url: str, exc: BaseException) -> RobotError:
@@ -140,7 +181,9 @@ class SerialRobot:
         self._subscribers: list[Callable[[RobotEvent], None]] = []
         self._latest: RobotState | None = None
         self._seq = 0
-        self._trial_id = 0
+        # Section 4: trial ids start at a random value, so that RESULT never finds another
+        # host's trial in the robot's records.
+        self._trial_id = random.randint(1, 900_000_000)
         self._parser = FrameParser()
         self._n_bad_frames_before = 0
         self._n_timeouts = 0
@@ -160,6 +203,9 @@ class SerialRobot:
         self._needs_hello = False
         self._session_id: str | None = None
         self._session_ready = threading.Event()  # cleared from a reboot until the re-HELLO
+        self._rehello: tuple[int, bytes] | None = None  # the link thread's HELLO, for retries
+        self._rehello_sent_s = 0.0
+        self._drained_s = 0.0  # when the link thread last found nothing left to read
 
     # ----- connection
 
@@ -186,9 +232,28 @@ class SerialRobot:
         self._running = True
         self._thread = threading.Thread(target=self._link_loop, name="robota-link", daemon=True)
         self._thread.start()
-        if self.telemetry_hz:
-            self.set_telemetry_rate(self.telemetry_hz)
+        hz = self._telemetry_request_hz()
+        if hz:
+            try:
+                self._apply_telemetry_rate(hz)
+            except RobotError as exc:
+                # Telemetry is optional (section 7): carry on without it, and say so.
+                _log.warning("%s: no telemetry (%s)", self.url, exc.message)
+                self._last_error = f"no telemetry: {exc.message}"
         return identity
+
+    def _telemetry_request_hz(self) -> int:
+        """The rate to ask for: the wanted one, within the robot's `telmax` and, on a UART, half
+        of what the line carries (section 6); 0 for a robot without telemetry."""
+        if not self.telemetry_hz or "telemetry" not in self._caps:
+            return 0
+        hz = self.telemetry_hz
+        ident = self._identity
+        if ident is not None and ident.max_telemetry_hz > 0:
+            hz = min(hz, ident.max_telemetry_hz)
+        if is_uart(self.url):
+            hz = min(hz, max(self.baudrate // 10 // _UART_TEL_BYTES, 1))
+        return hz
 
     def disconnect(self) -> None:
         self._running = False
@@ -228,14 +293,25 @@ class SerialRobot:
             self._seq = self._seq % MAX_SEQ + 1
             return self._seq
 
+    def _hello_bytes(self) -> tuple[int, bytes]:
+        """A HELLO for a new connection: a random starting seq and a fresh nonce (section 4),
+        so no robot can answer it, or the frames after it, from another host's memory."""
+        with self._lock:
+            self._seq = random.randint(1, MAX_SEQ)
+            seq = self._seq
+        fields = {"proto": PROTOCOL_VERSION, "host": "robota-gui", "nonce": _new_nonce()}
+        return seq, encode(seq, "HELLO", fields)
+
     def _handshake(self, ser: serial.SerialBase) -> RobotIdentity:
-        """HELLO on this thread, before the link thread owns the port."""
+        """HELLO on this thread, before the link thread owns the port. Retries resend the
+        identical bytes, and a late reply to any try is taken (section 4)."""
         parser = FrameParser()
         n_bytes = 0
-        for _ in range(1 + self.n_retries):
-            seq = self._next_seq()
+        seq, hello = self._hello_bytes()
+        tries = max(N_HELLO_TRIES, 1 + self.n_retries)
+        for _ in range(tries):
             try:
-                ser.write(encode(seq, "HELLO", {"proto": PROTOCOL_VERSION, "host": "robota-gui"}))
+                ser.write(hello)
             except (serial.SerialException, OSError) as exc:
                 raise RobotError("link_lost", f"Could not write to {self.url}: {exc}") from None
             deadline = _host_now() + self.timeout_s
@@ -246,7 +322,9 @@ class SerialRobot:
                     raise RobotError("link_lost", f"{self.url} failed: {exc}") from None
                 n_bytes += len(data)
                 for frame in parser.feed(data):
-                    if frame.seq == seq and frame.verb in ("ACK", "ERR"):
+                    is_reply = frame.verb in ("ACK", "ERR") and frame.get("cmd") in (None, "HELLO")
+                    if frame.seq == seq and is_reply:
+                        self._n_bad_frames_before += parser.n_bad_frames
                         return self._check_hello(frame)
         self._n_bad_frames_before += parser.n_bad_frames
         if n_bytes and parser.n_frames == 0:
@@ -255,10 +333,17 @@ class SerialRobot:
                 f"The device at {self.url} sends data but does not speak the Robota protocol "
                 "(wrong port, or wrong baud rate?).",
             )
+        if parser.n_frames or parser.n_bad_frames:
+            raise RobotError(
+                "no_reply",
+                f"{self.url} sends Robota frames but never answered HELLO ({tries} tries of "
+                f"{self.timeout_s:.1f} s; {parser.n_bad_frames} damaged frames): the line is "
+                "noisy or the robot is busy. Check the cable, then try again.",
+            )
         raise RobotError(
             "no_reply",
-            f"No reply from {self.url} within {self.timeout_s:.1f} s ({1 + self.n_retries} "
-            f"tries). Is the robot powered, and is the baud rate {self.baudrate}?",
+            f"No reply from {self.url} within {self.timeout_s:.1f} s ({tries} tries). Is the "
+            f"robot powered, and is the baud rate {self.baudrate}?",
         )
 
     def _check_hello(self, frame: Frame) -> RobotIdentity:
@@ -328,41 +413,70 @@ class SerialRobot:
     # ----- link thread
 
     def _link_loop(self) -> None:
+        # Nothing may end this thread but disconnect(): a dead link thread would leave the
+        # window saying "connected" with no heartbeat, no telemetry and no reconnect.
         while self._running:
-            ser = self._ser
-            if ser is None:
-                if not self.reconnect:
-                    self._running = False
-                    return
-                self._reconnect_with_backoff()
-                continue
             try:
-                data = ser.read(ser.in_waiting or 1)
-                if data and ser.in_waiting:  # the rest of the frame that woke us
-                    data += ser.read(ser.in_waiting)
-            except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
-                # TypeError/AttributeError: pyserial racing with close() on another thread.
-                if self._running:
-                    self._drop_link(f"link lost: {exc}")
-                continue
-            now = _host_now()
-            if data:
-                self._last_rx_s = now
-                with self._lock:
-                    frames = self._parser.feed(data)
-                for frame in frames:
-                    self._dispatch(frame, now)
-            if now - self._last_rx_s > self.link_silence_s:
-                self._drop_link(
-                    f"link lost: the robot has been silent for {self.link_silence_s:.1f} s"
-                )
-                continue
-            if self._needs_hello:
-                self._needs_hello = False
-                self._send_nowait("HELLO", {"proto": PROTOCOL_VERSION, "host": "robota-gui"})
-            if now - self._last_tx_s >= self.heartbeat_s:
-                self._send_nowait("PING", {})
-            self._prune_pending(now)
+                self._link_step()
+            except Exception as exc:
+                if not self._running:
+                    return
+                _log.warning("%s: link error: %r", self.url, exc, exc_info=True)
+                self._drop_link(f"link lost: {exc}")
+
+    def _link_step(self) -> None:
+        ser = self._ser
+        if ser is None:
+            if not self.reconnect:
+                self._running = False
+                return
+            self._reconnect_with_backoff()
+            return
+        try:
+            # Read everything waiting in one go: at a high telemetry rate on a busy machine,
+            # reading a frame at a time lets the backlog (and the replies behind it) grow.
+            data = ser.read(ser.in_waiting or 1)
+            if data and ser.in_waiting:  # the rest of the frame that woke us
+                data += ser.read(ser.in_waiting)
+            backlog = ser.in_waiting
+        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            # TypeError/AttributeError: pyserial racing with close() on another thread.
+            if self._running:
+                self._drop_link(f"link lost: {exc}")
+            return
+        now = _host_now()
+        if data:
+            self._last_rx_s = now
+            with self._lock:
+                frames = self._parser.feed(data)
+            for frame in frames:
+                self._dispatch(frame, now)
+        if not backlog:
+            self._drained_s = now
+        if now - self._last_rx_s > self.link_silence_s:
+            self._drop_link(f"link lost: the robot has been silent for {self.link_silence_s:.1f} s")
+            return
+        if self._needs_hello:
+            self._needs_hello = False
+            self._rehello = self._hello_bytes()
+            self._send_hello_again(now)
+        elif (
+            self._rehello is not None
+            and not self._session_ready.is_set()
+            and now - self._rehello_sent_s > self.timeout_s
+        ):
+            self._send_hello_again(now)  # the same bytes: a retry (section 4)
+        if now - self._last_tx_s >= self.heartbeat_s:
+            self._send_nowait("PING", {})
+        self._prune_pending(now)
+
+    def _send_hello_again(self, now: float) -> None:
+        assert self._rehello is not None
+        seq, data = self._rehello
+        with self._lock:
+            self._pending.setdefault(seq, _Pending("HELLO", now, is_waited=False))
+        self._rehello_sent_s = now
+        self._write(data)
 
     def _reconnect_with_backoff(self) -> None:
         for delay_s in (*_BACKOFF_S, *([_BACKOFF_S[-1]] * 10_000)):
@@ -383,8 +497,9 @@ class SerialRobot:
                 continue
             self._attach(ser, identity)
             self._n_reconnects += 1
-            if self.telemetry_hz:
-                self._send_nowait("TELEM", {"hz": self.telemetry_hz})
+            hz = self._telemetry_request_hz()
+            if hz:
+                self._send_nowait("TELEM", {"hz": hz})
             self._emit("link_restored", None, None, {"message": f"reconnected to {self.url}"})
             return
 
@@ -410,10 +525,15 @@ class SerialRobot:
             return
         if verb not in ("TEL", "EVT"):
             return
+        is_boot = verb == "EVT" and frame.get("ev") == "BOOT"
         with self._lock:
             last = self._last_unsolicited_seq
-            if last is not None:
-                self._n_lost += (frame.seq - last - 1) % (MAX_SEQ + 1)
+            if last is not None and not is_boot:
+                gap = (frame.seq - last - 1) % (MAX_SEQ + 1)
+                # More than half the counter is a restart of it we did not see (a lost BOOT),
+                # not tens of thousands of lost frames: the link would have been declared lost.
+                if gap <= MAX_SEQ // 2:
+                    self._n_lost += gap
             self._last_unsolicited_seq = frame.seq
         try:
             if verb == "TEL":
@@ -445,13 +565,17 @@ class SerialRobot:
             except RobotError as exc:
                 self._drop_link(exc.message)
                 return
+            self._rehello = None
             self._session_ready.set()
-            if self.telemetry_hz:
-                self._send_nowait("TELEM", {"hz": self.telemetry_hz})
+            hz = self._telemetry_request_hz()
+            if hz:
+                self._send_nowait("TELEM", {"hz": hz})
         elif frame.verb == "ERR" and not p.is_waited:
             code = frame.get("code") or "?"
             if code == "NO_SESSION":
                 self._session_lost()
+            if code == "UNSUPPORTED" and p.verb == "TELEM":
+                return  # optional capability (section 7)
             self._emit("error", None, None, {"message": f"{p.verb} refused: {_err_words(frame)}"})
 
     def _on_event(self, frame: Frame, now: float) -> None:
@@ -461,9 +585,13 @@ class SerialRobot:
             # Everything the robot knew is gone, including a trial and our session.
             self._session_lost()
             self._session_id = "lost"  # launches tagged with it are refused until HELLO
-            self._abort_trials("the robot rebooted during the trial")
+            self._abort_trials("the robot rebooted during the trial", is_final=True)
+        elif wire == "LAUNCHED":
+            trial = frame.get("id")
             with self._lock:
-                self._last_unsolicited_seq = frame.seq
+                wait = self._trials.get(int(trial)) if trial and trial.isdigit() else None
+            if wait is not None:
+                wait.is_launched = True
         elif wire == "TRIAL_DONE":
             trial = frame.get("id")
             with self._lock:
@@ -486,12 +614,13 @@ class SerialRobot:
         self._session_ready.clear()
         self._needs_hello = True
 
-    def _abort_trials(self, reason: str) -> None:
+    def _abort_trials(self, reason: str, *, is_final: bool = False) -> None:
         with self._lock:
             trials = list(self._trials.values())
         for t in trials:
             if t.done is None:
                 t.abort_reason = reason
+                t.is_final = t.is_final or is_final
                 t.event.set()
 
     # ----- events
@@ -518,8 +647,8 @@ class SerialRobot:
         for callback in subscribers:
             try:
                 callback(event)
-            except Exception as exc:  # a broken subscriber must not kill the link thread
-                print(f"robota-gui: event subscriber failed: {exc!r}", file=sys.stderr)
+            except Exception:  # a broken subscriber must not kill the link thread
+                _log.exception("robot event subscriber %r failed", callback)
 
     # ----- requests
 
@@ -532,6 +661,10 @@ class SerialRobot:
                 ser.write(data)
                 self._last_tx_s = _host_now()
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            # An I/O error on write loses the link as one on read does (section 10): the link
+            # thread reconnects.
+            if self._running and self._ser is ser:
+                self._drop_link(f"link lost: could not write: {exc}")
             raise RobotError("link_lost", f"Could not write to {self.url}: {exc}") from None
 
     def _not_connected_words(self) -> str:
@@ -555,7 +688,32 @@ class SerialRobot:
         self, verb: str, fields: Mapping[str, object], n_retries: int | None = None
     ) -> Frame:
         """Send and wait for ACK; retries reuse the sequence number, so the robot never acts
-        twice. Raises RobotError for ERR, no reply, or a lost link."""
+        twice. A BUSY refusal did nothing, so it is sent again as a new command after the
+        robot's `retry` hint (section 9). Raises RobotError for ERR, no reply, or a lost link."""
+        give_up_s = _host_now() + BUSY_GIVE_UP_S
+        while True:
+            frame = self._request_once(verb, fields, n_retries)
+            if (
+                frame.verb == "ERR"
+                and frame.get("code") == "BUSY"
+                and verb in _BUSY_RETRIED
+                and _host_now() < give_up_s
+            ):
+                self._sleep_while_running(_busy_wait_s(frame))
+                continue
+            break
+        if frame.verb == "ERR":
+            code = frame.get("code") or "?"
+            if code == "NO_SESSION":
+                self._session_lost()
+            raise RobotError(
+                _ERR_TO_CODE.get(code, "rejected"), f"{verb}: {_err_words(frame)}", refusal=code
+            )
+        return frame
+
+    def _request_once(
+        self, verb: str, fields: Mapping[str, object], n_retries: int | None
+    ) -> Frame:
         if not self._is_connected:
             raise RobotError("link_lost", self._not_connected_words())
         if verb not in _SESSIONLESS and not self._session_ready.wait(
@@ -575,7 +733,7 @@ class SerialRobot:
             tries = 1 + (self.n_retries if n_retries is None else n_retries)
             for _ in range(tries):
                 self._write(data)
-                if p.event.wait(self.timeout_s):
+                if self._wait_reply(p):
                     break
                 with self._lock:
                     self._n_timeouts += 1
@@ -591,12 +749,21 @@ class SerialRobot:
                 self._pending.pop(seq, None)
         if p.frame is None:
             raise RobotError("link_lost", f"{verb} not confirmed: {p.failure}")
-        if p.frame.verb == "ERR":
-            code = p.frame.get("code") or "?"
-            if code == "NO_SESSION":
-                self._session_lost()
-            raise RobotError(_ERR_TO_CODE.get(code, "rejected"), f"{verb}: {_err_words(p.frame)}")
         return p.frame
+
+    def _wait_reply(self, p: _Pending) -> bool:
+        """Wait one timeout for the reply, longer while the link thread has not yet read what
+        arrived before the timeout ran out (a busy host, not a silent robot)."""
+        start = _host_now()
+        if p.event.wait(self.timeout_s):
+            return True
+        while _host_now() - start < self.timeout_s * _BACKLOG_STRETCH:
+            deadline = start + self.timeout_s
+            if self._drained_s >= deadline or not self._is_connected:
+                return p.event.is_set()
+            if p.event.wait(0.01):
+                return True
+        return p.event.is_set()
 
     # ----- state
 
@@ -622,10 +789,17 @@ class SerialRobot:
         return state
 
     def set_telemetry_rate(self, hz: int) -> int:
+        """Ask for `hz` samples/s (kept as the wanted rate across reconnects); returns the rate
+        applied, which the robot's `telmax` and a UART's bandwidth may lower (section 6)."""
+        self.telemetry_hz = max(int(hz), 0)
+        return self._apply_telemetry_rate(self._telemetry_request_hz() if hz else 0)
+
+    def _apply_telemetry_rate(self, hz: int) -> int:
         frame = self._request("TELEM", {"hz": int(hz)})
-        actual = int(frame.get("hz") or "0")
-        self.telemetry_hz = actual
-        return actual
+        try:
+            return int(frame.get("hz") or "0")
+        except ValueError:
+            return 0
 
     def stats(self) -> LinkStats:
         now = _host_now()
@@ -737,9 +911,25 @@ class SerialRobot:
         try:
             ack = self._request("TRIAL", fields)
         except RobotError as exc:
-            # Not retried under a new number: the robot may have launched already.
-            return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {exc.message}")
-        t_ack_ms = _num(ack, "t", math.inf)
+            if exc.refusal:
+                # The robot refused it: nothing was launched.
+                return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {exc.message}")
+            # No reply, or the link went: the robot may have launched. Ask it (section 6,
+            # "Late results"), never guess.
+            return self._reconcile(wait, trial_id, v, dt, t1, t2, timeout_s, exc.message)
+        return self._await_trial(wait, trial_id, v, dt, t1, t2, timeout_s, _num(ack, "t", math.inf))
+
+    def _await_trial(
+        self,
+        wait: _TrialWait,
+        trial_id: int,
+        v: float,
+        dt: float,
+        t1: float,
+        t2: float,
+        timeout_s: float,
+        t_ack_ms: float,
+    ) -> TrialResult:
         deadline = _host_now() + timeout_s
         next_poll_s = _host_now() + _RESULT_POLL_S
         while True:
@@ -747,7 +937,9 @@ class SerialRobot:
             if wait.event.wait(slice_s):
                 if wait.done is not None:
                     return self._trial_from_frame(wait.done, v, dt, t1, t2)
-                return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
+                if wait.is_final:
+                    return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
+                return self._reconcile(wait, trial_id, v, dt, t1, t2, timeout_s, wait.abort_reason)
             now = _host_now()
             state = self.latest_state()
             # Telemetry says the trial is over but TRIAL_DONE has not come (lost on a noisy
@@ -771,6 +963,46 @@ class SerialRobot:
                 return self._trial_from_frame(frame, v, dt, t1, t2)
             if _host_now() >= deadline:
                 return _aborted(trial_id, v, dt, t1, t2, f"no result within {timeout_s:.1f} s")
+
+    def _reconcile(
+        self,
+        wait: _TrialWait,
+        trial_id: int,
+        v: float,
+        dt: float,
+        t1: float,
+        t2: float,
+        timeout_s: float,
+        reason: str,
+    ) -> TrialResult:
+        """What became of a trial whose TRIAL got no reply or whose link was cut: its events,
+        or the robot's record after a reconnect (records survive a new HELLO), decide."""
+        if wait.done is not None:
+            return self._trial_from_frame(wait.done, v, dt, t1, t2)
+        end_s = _host_now() + _RECONCILE_WAIT_S
+        while not self._session_ready.is_set() and self._running and _host_now() < end_s:
+            if wait.is_final:
+                return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
+            self._session_ready.wait(0.05)
+        if wait.done is not None:
+            return self._trial_from_frame(wait.done, v, dt, t1, t2)
+        if wait.is_final:
+            return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
+        try:
+            frame = self._request("RESULT", {"id": trial_id})
+        except RobotError as exc:
+            if exc.refusal == "UNKNOWN_TRIAL" and not wait.is_launched:
+                return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {reason}")
+            what = "launched" if wait.is_launched else "may have launched"
+            return _aborted(
+                trial_id, v, dt, t1, t2, f"{reason}; the robot {what} (no result: {exc.message})"
+            )
+        if frame.get("state") == "done":
+            return self._trial_from_frame(frame, v, dt, t1, t2)
+        # It is running: wait for it as for any trial (a fresh wait, the link may be new).
+        wait.event.clear()
+        wait.abort_reason = ""
+        return self._await_trial(wait, trial_id, v, dt, t1, t2, timeout_s, -math.inf)
 
     def _trial_from_frame(
         self, frame: Frame, v: float, dt: float, t1: float, t2: float
@@ -814,6 +1046,18 @@ def _finite(x: float) -> float:
     if not math.isfinite(value):
         raise ValueError(f"{x!r} is not a finite number")
     return value
+
+
+def _busy_wait_s(frame: Frame) -> float:
+    """How long to wait before resending a command refused with BUSY."""
+    try:
+        retry_s = float(frame.get("retry") or "nan") / 1000.0
+    except ValueError:
+        retry_s = math.nan
+    if not math.isfinite(retry_s) or retry_s <= 0:
+        return _BUSY_WAIT_DEFAULT_S
+    low, high = _BUSY_WAIT_S
+    return min(max(retry_s, low), high)
 
 
 def _err_words(frame: Frame) -> str:
