@@ -233,14 +233,23 @@ def cmd_learn(args: argparse.Namespace) -> int:
             return fail(EXIT_SETUP, str(exc))
         stored = (loaded.meta.extra.get("learning") or {}) if loaded.meta else {}
         oracle = (stored.get("settings") or {}).get("oracle", oracle)
+        resumed_robot = ((loaded.meta.config or {}).get("robot") or {}) if loaded.meta else {}
 
     robot = sim = None
     needs_robot = OutcomeSource(oracle) is not OutcomeSource.FITNESS
+    sim_setup = _sim_setup(args, resumed_robot if args.resume is not None else None)
+    run_config = config.as_dict()
+    run_config["robot"].update(port=args.robot)
+    if args.robot == "sim":
+        run_config["robot"].update(sim_setup)
     if needs_robot:
         try:
-            robot, sim = _open_robot(args)
+            robot, sim = _open_robot(args, config, sim_setup)
         except RobotError as exc:
             return fail(EXIT_ROBOT, f"cannot reach the robot: {exc.message}")
+        if sim is not None and args.resume is not None:
+            note = _restore_simulator(sim, store.load(args.resume), resumed_robot)
+            print(f"robota-gui learn: {note}", file=sys.stderr)
     session = None
     progress = None
     try:
@@ -261,7 +270,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
                     robot,
                     session_id=args.session_id,
                     operator=args.operator,
-                    config=config.as_dict(),
+                    config=run_config,
                 )
         except (LearningSetupError, ReplayMismatch, StorageError) as exc:
             return fail(EXIT_SETUP, str(exc))
@@ -366,20 +375,39 @@ def _baseline(args: argparse.Namespace, store: Any, robot: Any, session: Any, ro
     return 0
 
 
-def _open_robot(args: argparse.Namespace):
-    """Connect the robot named by --robot; returns (robot, simulator handle or None)."""
-    from robota_gui.robot.serial_robot import SerialRobot
-    from robota_gui.robot.sim_link import start_embedded_simulator
+#: Headless runs draw nothing: a few samples a second are enough for the driver's hints, and
+#: a slow rate keeps a loaded machine from falling behind the robot's telemetry.
+LEARN_TELEMETRY_HZ = 20
 
-    sim = None
-    url = args.robot
-    if url == "sim":
-        seed = args.seed if args.sim_seed is None else args.sim_seed
-        sim = start_embedded_simulator(
-            seed=seed, realtime=not args.fast, wear_per_launch=args.sim_wear
-        )
-        url = sim.url
-    robot = SerialRobot(url)
+
+def _sim_setup(args: argparse.Namespace, resumed: dict | None) -> dict:
+    """The built-in simulator's seed, wear and mode: a resumed run's own (from its session's
+    config), otherwise from the arguments."""
+    if resumed and resumed.get("port") == "sim" and "sim_seed" in resumed:
+        return {
+            "sim_seed": int(resumed["sim_seed"]),
+            "sim_wear_per_launch": resumed.get("sim_wear_per_launch"),
+            "sim_realtime": bool(resumed.get("sim_realtime", True)),
+        }
+    return {
+        "sim_seed": args.seed if args.sim_seed is None else args.sim_seed,
+        "sim_wear_per_launch": args.sim_wear,
+        "sim_realtime": not args.fast,
+    }
+
+
+def _open_robot(args: argparse.Namespace, config: Any, sim_setup: dict):
+    """Connect the robot named by --robot through the app's one opening path; returns
+    (robot, simulator handle or None)."""
+    from robota_gui.robot.connect import open_robot
+
+    robot, sim = open_robot(
+        args.robot,
+        baudrate=config.robot.baudrate,
+        timeout_s=config.robot.command_timeout_s,
+        telemetry_hz=LEARN_TELEMETRY_HZ,
+        **sim_setup,
+    )
     try:
         robot.connect()
     except BaseException:
@@ -388,3 +416,32 @@ def _open_robot(args: argparse.Namespace):
             sim.close()
         raise
     return robot, sim
+
+
+def _restore_simulator(sim: Any, loaded: Any, resumed: dict) -> str:
+    """Bring a fresh built-in simulator to where the interrupted run left it: same seed (set
+    when it started), then every launch and strike of the recorded robot trials replayed on its
+    physics, in order, so wear and noise continue as if never interrupted."""
+    if not (resumed.get("port") == "sim" and "sim_seed" in resumed):
+        return (
+            "this session did not record the simulator's seed and wear: the run continues on "
+            "a fresh simulated robot, so it is not the run it continues"
+        )
+    launches = [
+        t
+        for t in loaded.trials
+        if t.extra.get("phase") == "robot" and t.extra.get("t_launch_ms") is not None
+    ]
+
+    def replay(fw: Any) -> None:
+        physics = fw.physics
+        for t in launches:
+            flight = physics.launch(t.speed)
+            if t.extra.get("t_strike_ms") is not None:
+                physics.is_hit(flight, t.delay_ms, t.theta1_deg, t.theta2_deg)
+
+    sim.call(replay)
+    return (
+        f"simulator restored: seed {resumed['sim_seed']}, {len(launches)} recorded launches "
+        "replayed (wear and noise continue where the run stopped)"
+    )

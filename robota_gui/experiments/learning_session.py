@@ -8,6 +8,7 @@ initial points, so a run interrupted by a crash resumes exactly (`LearningSessio
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
@@ -46,6 +47,10 @@ from robota_gui.storage import (
     new_session_id,
     utc_now_iso,
 )
+
+#: How long a trial waits for a cut link to come back before it runs (and is aborted).
+RECONNECT_WAIT_S = 10.0
+NO_SENSOR_WORDS = "the robot cannot tell hit from miss (no hit sensor): not recorded as a miss"
 
 #: Dimension choices: the paper's 1-D (ΔT, v fixed) and 2-D (ΔT, v), and 4-D beyond the paper.
 DIMS_CHOICES = ("delay", "delay,speed", "all")
@@ -323,14 +328,29 @@ def build_learner(settings: LearnSettings, space: ParameterSpace) -> MultiDonut:
 class RobotExecutor:
     """Runs a learner's point as a scripted trial on a robot (`Robot.run_trial`)."""
 
-    def __init__(self, robot: Robot, space: ParameterSpace, timeout_s: float = 5.0) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        space: ParameterSpace,
+        timeout_s: float = 5.0,
+        reconnect_wait_s: float = RECONNECT_WAIT_S,
+    ) -> None:
         self.robot = robot
         self.space = space
         self.timeout_s = timeout_s
+        self.reconnect_wait_s = reconnect_wait_s
         self.last_result: TrialResult | None = None
+
+    def _wait_for_link(self) -> None:
+        """After a cut the driver reconnects by itself: give it the time to, rather than
+        spending the run's retries on a link that is coming back."""
+        end = time.monotonic() + self.reconnect_wait_s
+        while not getattr(self.robot, "is_connected", True) and time.monotonic() < end:
+            time.sleep(0.05)
 
     def __call__(self, x: np.ndarray) -> Execution:
         speed, delay_ms, theta1, theta2 = self.space.to_trial(x)
+        self._wait_for_link()
         started = utc_now_iso()
         try:
             result = self.robot.run_trial(speed, delay_ms, theta1, theta2, self.timeout_s)
@@ -352,6 +372,9 @@ class RobotExecutor:
         }
         if result.outcome == "aborted":
             return Execution(None, result.reason or "the robot aborted the trial", info)
+        if result.outcome == "unknown":
+            # No hit sensor: the robot cannot judge the trial, and it is not a miss.
+            return Execution(None, NO_SENSOR_WORDS, info)
         return Execution(result.outcome == "hit", result.reason, info)
 
 
@@ -384,9 +407,18 @@ class SessionRecorder:
         }
         if event.label:
             extra["label"] = event.label
-        for key in ("measured_delay_ms", "t_launch_ms", "t_strike_ms", "robot_trial_id"):
+        for key in ("t_launch_ms", "t_strike_ms", "robot_trial_id"):
             if info.get(key) is not None:
                 extra[key] = info[key]
+        # delay_ms is the ΔT the robot executed (its own clock) when it reported one; what the
+        # learner asked for stays beside it (docs/data-format.md).
+        # Without a strike (the ball passed first) nothing was executed: delay_ms keeps the
+        # commanded value and `t_strike_ms` is absent.
+        if "robot_trial_id" in info:
+            extra["commanded_delay_ms"] = delay_ms
+        measured = info.get("measured_delay_ms")
+        if measured is not None:
+            delay_ms = float(measured)
         self.writer.append_trial(
             started_at=info.get("started_at", now),
             ended_at=info.get("ended_at", now),
@@ -453,6 +485,13 @@ class LearningSession:
         needs_robot = settings.source is not OutcomeSource.FITNESS
         if needs_robot and robot is None:
             raise LearningSetupError(f"oracle {settings.oracle} needs a robot")
+        identity = robot.identity if robot is not None else None
+        if needs_robot and identity is not None and not identity.has_hit_sensor:
+            raise LearningSetupError(
+                f"oracle {settings.oracle} needs the robot to judge its trials, but this robot "
+                "has no hit sensor (its caps lack hit_sensor). Use --oracle fitness, or fit "
+                "the sensor."
+            )
         self.md = build_learner(settings, space)
         self.run = LearningRun(
             self.md,
@@ -485,8 +524,12 @@ class LearningSession:
         notes: str = "",
         config: Mapping[str, Any] | None = None,
         control: RunControl | None = None,
+        synthetic: bool | None = None,
     ) -> LearningSession:
-        """Plan the run and create its session (None ``store``: run without recording)."""
+        """Plan the run and create its session (None ``store``: run without recording).
+
+        ``synthetic`` marks data that no real robot produced; by default a run is synthetic
+        when no robot judged it or the robot says it is a simulator (`is_simulated_robot`)."""
         space, init = plan(settings, store)
         if robot is not None and robot.identity is not None:
             space = replace(space, limits=robot.identity.limits)
@@ -508,7 +551,13 @@ class LearningSession:
                 robot=_identity_dict(identity),
                 config=dict(config or {}),
                 rng_seed=settings.seed,
-                synthetic=True,
+                synthetic=(
+                    synthetic
+                    if synthetic is not None
+                    else settings.source is OutcomeSource.FITNESS
+                    or identity is None
+                    or is_simulated_robot(identity)
+                ),
                 extra={
                     META_KEY: {
                         "settings": settings.to_json(),
@@ -596,6 +645,14 @@ def run_status_words(snapshot: RunSnapshot) -> str:
     if snapshot.message:
         parts.append(snapshot.message)
     return ", ".join(parts)
+
+
+def is_simulated_robot(identity: Any) -> bool:
+    """The built-in simulator and the reference firmware's host build say so in their
+    identity (serial `SIM-...`, firmware `sim-...`/`posix-...`)."""
+    serial = str(getattr(identity, "serial_number", ""))
+    firmware = str(getattr(identity, "firmware_version", ""))
+    return serial.upper().startswith("SIM-") or firmware.startswith(("sim-", "posix-"))
 
 
 def _identity_dict(identity: Any) -> dict[str, Any]:

@@ -112,6 +112,10 @@ class RunSettings:
     n_successes: int | None = None
     max_training_trials: int = 2000
     rolling_window: int = 10
+    #: Aborted trials in a row that are recorded and run again before the run pauses with a
+    #: fault (0: pause at the first). Transient faults (a link cut, a watchdog trip on a busy
+    #: machine) then cost a recorded abort, not the run.
+    n_abort_retries: int = 3
 
     def __post_init__(self) -> None:
         if not isinstance(self.source, OutcomeSource):
@@ -124,6 +128,8 @@ class RunSettings:
                 raise ValueError(f"{name} must be at least 1, not {value}")
         if self.max_training_trials < 1 or self.rolling_window < 1:
             raise ValueError("max_training_trials and rolling_window must be at least 1")
+        if self.n_abort_retries < 0:
+            raise ValueError(f"n_abort_retries must be at least 0, not {self.n_abort_retries}")
 
 
 @dataclass(frozen=True)
@@ -266,6 +272,7 @@ class LearningRun:
         self._phase = Phase.ROBOT if settings.source is OutcomeSource.ROBOT else Phase.FITNESS
         self._events: list[TrialEvent] = []
         self._outcomes: list[bool] = []
+        self._n_aborts_in_row = 0
         self._n_phase_trials = 0
         self._n_phase_successes = 0
         self._n_training_trials = 0
@@ -347,10 +354,11 @@ class LearningRun:
             assert self._pending is not None
             event = self._run_point(self._pending, self._pending_stage, is_init=False)
             if event.success is None:
-                # The robot never gave an outcome: pause; the same point is retried on resume.
-                self.control.pause()
-                yield self.snapshot(RunStatus.FAULT, f"trial aborted: {event.reason}")
+                # The robot gave no outcome: the same point runs again (after a pause, once
+                # aborts keep coming).
+                yield from self._after_abort(event)
                 continue
+            self._n_aborts_in_row = 0
             self._pending = None
             self._after_outcome(event)
             message = self._finished_message()
@@ -372,6 +380,19 @@ class LearningRun:
         return last
 
     # ------------------------------------------------------------------ internals
+    def _after_abort(self, event: TrialEvent) -> Iterator[RunSnapshot]:
+        """An aborted trial is on record; run its point again, or pause once too many aborts
+        came in a row."""
+        self._n_aborts_in_row += 1
+        if self._n_aborts_in_row > self.settings.n_abort_retries:
+            self._n_aborts_in_row = 0
+            self.control.pause()
+            yield self.snapshot(RunStatus.FAULT, f"trial aborted: {event.reason}")
+        else:
+            yield self.snapshot(
+                RunStatus.RUNNING, f"trial aborted ({event.reason}); running it again"
+            )
+
     def _ask(self) -> None:
         self._pending_stage = self.md.stage
         self._pending = self.md.ask()
@@ -405,9 +426,9 @@ class LearningRun:
                         return
                     event = self._run_point(x, self.md.stage, is_init=True, label=point.label)
                     if event.success is not None:
+                        self._n_aborts_in_row = 0
                         break
-                    self.control.pause()
-                    yield self.snapshot(RunStatus.FAULT, f"trial aborted: {event.reason}")
+                    yield from self._after_abort(event)
                 self._init_point = None
             self._tell(event)
         if self._init[n_done:]:

@@ -58,7 +58,12 @@ def test_run_reaches_its_stop_and_writes_a_complete_session(
     for row, event in zip(loaded.trials, session.run.events, strict=True):
         assert tuple(row.extra["x"]) == event.x
         speed, delay_ms, t1, t2 = space.to_trial(event.x)
-        assert row.delay_ms == pytest.approx(delay_ms)
+        if event.phase is Phase.FITNESS:
+            assert row.delay_ms == pytest.approx(delay_ms)
+        else:
+            # The ΔT the robot executed, to its 3 decimals; the learner's value beside it.
+            assert row.delay_ms == pytest.approx(delay_ms, abs=1e-3)
+            assert row.extra["commanded_delay_ms"] == pytest.approx(delay_ms)
         assert row.speed == pytest.approx(speed, abs=1e-3)  # the robot rounds to 3 decimals
         assert (row.theta1_deg, row.theta2_deg) == pytest.approx((t1, t2), abs=1e-3)
         expected_source = "fitness" if event.phase is Phase.FITNESS else "sensor"
@@ -146,9 +151,15 @@ def test_fault_pauses_the_run_and_the_session_stays_resumable(sim, sim_robot, se
     session = LearningSession.start(settings, store, sim_robot)
     steps = session.steps()
     assert next(steps).message == "initialised"
-    sim.set_faults(reboot_mid_trial_rate=1.0)  # the robot reboots at the next launch
-    fault = next(steps)
-    assert fault.status is RunStatus.FAULT and fault.message.startswith("trial aborted")
+    sim.set_faults(reboot_mid_trial_rate=1.0)  # the robot reboots at every launch
+    retries = []
+    for fault in steps:
+        if fault.status is RunStatus.FAULT:
+            break
+        retries.append(fault.message)
+    # Each abort is recorded and its point run again; after 3 retries in a row the run pauses.
+    assert len(retries) == 3 and all("running it again" in m for m in retries)
+    assert fault.message.startswith("trial aborted")
     steps.close()
     loaded = store.load(session.session_id)
     assert loaded.is_open and loaded.trials[-1].outcome == "aborted"
@@ -160,9 +171,9 @@ def test_fault_pauses_the_run_and_the_session_stays_resumable(sim, sim_robot, se
     final = store.load(session.session_id)
     assert not final.is_open
     aborted = [t for t in final.trials if t.outcome == "aborted"]
-    assert len(aborted) == 1
-    retry = final.trials[aborted[0].trial_index]  # the row after the aborted one
-    assert retry.extra["x"] == aborted[0].extra["x"]
+    assert len(aborted) == 4
+    retry = final.trials[aborted[-1].trial_index]  # the row after the last aborted one
+    assert retry.extra["x"] == aborted[0].extra["x"] == aborted[-1].extra["x"]
 
 
 def test_repeat_baseline_runs_one_point_on_the_robot(sim_robot):
@@ -397,3 +408,105 @@ def test_cli_adapt_reports_how_far_the_tracker_saw_the_window_move(sessions_dir,
     assert 300.0 < moved_ms < 1200.0
     assert cli_main([*common, "--session-id", "plain"]) == 0
     assert "wear tracker" not in capsys.readouterr().out
+
+
+def test_resume_on_the_built_in_simulator_restores_its_seed_and_wear(sessions_dir):
+    """Killed mid-run and resumed, a run on the wearing built-in simulator gives exactly the
+    outcomes of an uninterrupted run: the simulator comes back with its seed, wear and noise."""
+    kill_after = int(np.random.default_rng(17).integers(8, 20))
+    args = ["learn", "--fast", "--oracle", "robot", "--trials", "30", "--seed", "4", "--quiet"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    base = [sys.executable, "-m", "robota_gui", "--sessions", str(sessions_dir)]
+    proc = subprocess.Popen(
+        [*base, *args, "--sim-seed", "12", "--session-id", "killed"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    log = sessions_dir / "killed" / "trials.jsonl"
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline:
+            if log.exists() and log.read_bytes().count(b"\n") > kill_after:
+                break
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.002)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(10)
+        proc.stderr.close()
+    resumed = subprocess.run(
+        [*base, "learn", "--resume", "killed", "--quiet"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert "simulator restored: seed 12" in resumed.stderr
+    whole = subprocess.run(
+        [*base, *args, "--sim-seed", "12", "--session-id", "whole"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert whole.returncode == 0, whole.stderr
+    store = SessionStore(sessions_dir)
+    assert _points(store, "killed") == _points(store, "whole")
+    meta = store.load("killed").meta
+    assert meta.config["robot"]["port"] == "sim" and meta.config["robot"]["sim_seed"] == 12
+    assert meta.synthetic
+
+
+def test_a_learning_run_on_a_robot_without_hit_sensor_is_refused_not_recorded_as_misses(
+    sessions_dir,
+):
+    from robota_gui.robot.serial_robot import SerialRobot
+    from robota_gui.robot.sim_link import start_embedded_simulator
+
+    with start_embedded_simulator(seed=0, realtime=False, has_hit_sensor=False) as handle:
+        robot = SerialRobot(handle.url)
+        robot.connect()
+        try:
+            settings = LearnSettings(dims="delay", oracle="robot", n_trials=3, seed=1)
+            with pytest.raises(LearningSetupError, match="no hit sensor"):
+                LearningSession.start(settings, SessionStore(sessions_dir), robot)
+            # Outcomes it cannot judge are never misses, whoever runs the trial.
+            from robota_gui.experiments.learning_session import RobotExecutor
+
+            space = ParameterSpace("delay", fixed_speed=0.91)
+            execution = RobotExecutor(robot, space)((300.0,))
+        finally:
+            robot.disconnect()
+    assert execution.success is None and "no hit sensor" in execution.reason
+
+
+def test_a_learning_session_on_an_external_robot_says_which_robot_it_ran_on(sessions_dir):
+    from robota_gui.robot.sim_link import start_embedded_simulator
+
+    # A robot of the lab's own (its identity is not a simulator's), reached by URL.
+    with start_embedded_simulator(
+        seed=0, realtime=False, serial_number="RB-0007", firmware_version="robota-2.4.1"
+    ) as handle:
+        code = cli_main(
+            [
+                "--sessions",
+                str(sessions_dir),
+                "learn",
+                "--oracle",
+                "robot",
+                "--robot",
+                handle.url,
+                "--trials",
+                "3",
+                "--session-id",
+                "external",
+                "--quiet",
+            ]
+        )
+    assert code == 0
+    loaded = SessionStore(sessions_dir).load("external")
+    assert loaded.meta.config["robot"]["port"] == handle.url
+    assert loaded.meta.robot["serial_number"] == "RB-0007"
+    assert not loaded.meta.synthetic

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -121,7 +123,7 @@ def test_aborted_trial_pauses_and_retries_the_same_point():
     recorded = []
     run = LearningRun(
         _learner(),
-        RunSettings(source="robot", n_trials=4),
+        RunSettings(source="robot", n_trials=4, n_abort_retries=0),
         init=[InitialPoint((250.0,), success=True)],
         execute=robot,
         record=recorded.append,
@@ -140,6 +142,38 @@ def test_aborted_trial_pauses_and_retries_the_same_point():
     assert recorded[1].success is None and recorded[1].reason == "link lost"
     assert run.md.n_trials == len(recorded) - 1  # the aborted trial is not told
     assert rest[-1].n_aborted == 1
+
+
+def test_a_few_aborts_in_a_row_are_recorded_and_run_again_without_pausing():
+    robot = _Window()
+    robot.abort_next = 3
+    recorded = []
+    run = LearningRun(
+        _learner(),
+        RunSettings(source="robot", n_trials=4, n_abort_retries=3),
+        init=[InitialPoint((250.0,), success=True)],
+        execute=robot,
+        record=recorded.append,
+    )
+    snaps = list(run.steps())
+    assert all(s.status is not RunStatus.FAULT for s in snaps)
+    assert snaps[-1].status is RunStatus.FINISHED and snaps[-1].n_aborted == 3
+    assert robot.calls[0] == robot.calls[1] == robot.calls[2] == robot.calls[3]
+    assert [r.success for r in recorded[1:4]] == [None, None, None]
+
+
+def test_more_aborts_in_a_row_than_allowed_pause_the_run():
+    robot = _Window()
+    robot.abort_next = 3
+    run = LearningRun(
+        _learner(),
+        RunSettings(source="robot", n_trials=4, n_abort_retries=2),
+        init=[InitialPoint((250.0,), success=True)],
+        execute=robot,
+    )
+    statuses = [s.status for s in itertools.islice(run.steps(), 5)]
+    assert statuses[:4] == [RunStatus.RUNNING] * 3 + [RunStatus.FAULT]
+    assert run.control.is_paused
 
 
 def test_pause_step_and_stop():
@@ -183,7 +217,7 @@ def test_replay_of_a_robot_run_with_faults_continues_exactly():
         robot = _Window(drift_ms=40.0)
         return robot
 
-    settings = RunSettings(source="fitness-then-robot", n_trials=8)
+    settings = RunSettings(source="fitness-then-robot", n_trials=8, n_abort_retries=0)
     robot = make_robot()
     run = LearningRun(_learner(), settings, init=_init(), execute=robot)
     steps = run.steps()
