@@ -510,3 +510,40 @@ def test_a_learning_session_on_an_external_robot_says_which_robot_it_ran_on(sess
     assert loaded.meta.config["robot"]["port"] == handle.url
     assert loaded.meta.robot["serial_number"] == "RB-0007"
     assert not loaded.meta.synthetic
+
+
+def test_a_learning_run_rides_out_a_link_cut(sessions_dir):
+    """The cable is pulled while a trial is in flight and plugged back in: the run reconnects,
+    records the cut trial as aborted with its reason, runs that point again and finishes."""
+    import threading
+
+    from robota_gui.robot.serial_robot import SerialRobot
+    from robota_gui.robot.sim_link import start_embedded_simulator
+
+    with start_embedded_simulator(seed=2, realtime=True) as handle:
+        robot = SerialRobot(handle.url)
+        robot.connect()
+        n_launched = []
+
+        def on_event(event) -> None:
+            if event.kind == "launched":
+                n_launched.append(event)
+                if len(n_launched) == 2:  # the second trial: pull the cable, back in 0.4 s
+                    handle.disconnect()
+                    threading.Timer(0.4, handle.restore).start()
+
+        robot.subscribe(on_event)
+        try:
+            settings = LearnSettings(dims="delay", oracle="robot", n_trials=4, seed=3)
+            session = LearningSession.start(settings, SessionStore(sessions_dir), robot)
+            last = list(session.steps())[-1]
+            session.close()
+        finally:
+            robot.disconnect()
+    assert last.status is RunStatus.FINISHED and last.n_phase_trials == 4
+    assert robot.stats().n_reconnects >= 1
+    trials = SessionStore(sessions_dir).load(session.session_id).trials
+    aborted = [t for t in trials if t.outcome == "aborted"]
+    assert len(aborted) == 1 and aborted[0].reason
+    after = trials[aborted[0].trial_index]  # the next row runs the same point again
+    assert after.extra["x"] == aborted[0].extra["x"] and after.outcome in ("hit", "miss")

@@ -219,3 +219,64 @@ def test_reboots_are_not_counted_as_lost_frames(sim):
         assert robot.stats().n_unsolicited_lost < 100
     finally:
         robot.disconnect()
+
+
+def test_a_host_behind_its_telemetry_waits_for_the_reply_instead_of_timing_out(sim):
+    """The link thread is held up (a stalled process) while the reply sits unread: the request
+    is answered once the backlog is read, not declared unanswered."""
+    robot = SerialRobot(sim.url, timeout_s=0.2, telemetry_hz=1000)
+    robot.connect()
+    release = threading.Event()
+    stalled = threading.Event()
+
+    def stall_on_launch(event) -> None:
+        if event.kind == "launched" and not stalled.is_set():
+            stalled.set()
+            release.wait(0.5)  # the link thread stalls for longer than the reply timeout
+
+    robot.subscribe(stall_on_launch)
+    try:
+        result = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        assert stalled.is_set()
+        assert result.outcome in ("hit", "miss"), result.reason
+        assert robot.stats().n_timeouts == 0
+    finally:
+        release.set()
+        robot.disconnect()
+
+
+@pytest.mark.parametrize(
+    ("url", "expected"),
+    [("socket://localhost:7000", False), ("/dev/pts/4", False), ("/dev/ttyUSB0", True)],
+)
+def test_only_a_uart_limits_the_telemetry_asked_for(url, expected):
+    from robota_gui.robot.serial_robot import is_uart
+
+    assert is_uart(url) is expected
+
+
+def test_the_telemetry_asked_for_fits_a_115200_baud_line():
+    robot = SerialRobot("/dev/ttyUSB0", baudrate=115200, telemetry_hz=200)
+    robot._caps = frozenset({"telemetry"})
+    assert robot._telemetry_request_hz() == 72  # half of what the line carries
+    robot._caps = frozenset()
+    assert robot._telemetry_request_hz() == 0  # no telemetry capability: never asked
+
+
+class _Chatty(SimulatedRobota):
+    """Writes a 100 KB line of noise (no `$`) just before each TRIAL_DONE."""
+
+    def _finish(self, f, outcome: str, why: str, t: float) -> None:
+        self._out.append(b"x" * 100_000 + b"\n")
+        super()._finish(f, outcome, why, t)
+
+
+def test_a_long_line_of_noise_does_not_cost_an_outcome():
+    with serve(_Chatty(seed=3, instant=True)) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3)
+        robot.connect()
+        try:
+            results = [robot.run_trial(0.9, 300.0, 0.0, 21.27) for _ in range(3)]
+        finally:
+            robot.disconnect()
+    assert [r.outcome in ("hit", "miss") for r in results] == [True] * 3

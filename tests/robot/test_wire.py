@@ -145,3 +145,24 @@ def test_the_docs_handshake_transcript_is_what_the_firmware_says():
             fw.advance()
             said += [f"< {x}" for x in fw.take_output().decode().splitlines()]
     assert said == block
+
+
+@pytest.mark.timeout(60)
+def test_a_flood_of_frame_starts_parses_in_linear_time():
+    # 3 MB of `$` then a frame: a parser that searched for the newline from every `$` needs
+    # minutes for it (quadratic), far beyond the timeout; a linear one a second or two.
+    parser = FrameParser()
+    good = encode(9, "PING")
+    assert parser.feed(b"$" * 3_000_000 + good) == [decode_frame(good)]
+    assert parser.n_bad_frames == 3_000_000
+
+
+def test_a_frame_of_512_bytes_is_accepted_and_one_over_it_is_dropped():
+    body_fields = {f"k{i}": "v" * 60 for i in range(7)}
+    frame = encode(1, "ACK", body_fields)
+    assert len(frame) <= 512
+    assert FrameParser().feed(frame)
+    body = frame[1:-6] + b" x=" + b"e" * (513 - len(frame) - 3)
+    over = b"$" + body + f"*{crc16_ccitt(body):04X}\n".encode()
+    assert len(over) == 513 and decode_frame(over[:-1]) is None
+    assert FrameParser().feed(over + frame) == [decode_frame(frame)]
