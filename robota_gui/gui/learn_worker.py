@@ -299,15 +299,21 @@ class LearnWorker(QThread):
 
     def _on_robot_event(self, event: RobotEvent) -> None:
         # Reader thread: only flags and words here.
-        if event.kind in ("estop", "link_lost", "watchdog"):
+        if event.kind == "estop":
             self.control.pause()
+            with self._lock:
+                self._alert = "Emergency stop: run paused; reset STOP, then press Continue."
+                self._message = self._alert
+        elif event.kind in ("link_lost", "watchdog"):
+            # Transient: the driver reconnects by itself and the run loop records the trial in
+            # flight as aborted and runs its point again; it pauses only if aborts keep coming.
             words = {
-                "estop": "Emergency stop",
-                "link_lost": "Robot link lost",
-                "watchdog": "Robot watchdog tripped",
+                "link_lost": "Robot link lost; reconnecting",
+                "watchdog": "The robot stopped because this computer sent nothing for too long "
+                "(busy?)",
             }[event.kind]
             with self._lock:
-                self._alert = f"{words}: run paused; fix it, then press Continue."
+                self._alert = f"{words}: the trial in flight is recorded as aborted and run again."
                 self._message = self._alert
 
     def _run_learning(self, robot) -> None:
@@ -317,12 +323,10 @@ class LearnWorker(QThread):
             session = LearningSession.resume(store, req.resume_id, robot, control=self.control)
         else:
             assert req.settings is not None
+            config = self.services.config.as_dict()
+            config["robot"]["port"] = self.services.connection.port  # the robot it runs on
             session = LearningSession.start(
-                req.settings,
-                store,
-                robot,
-                config=self.services.config.as_dict(),
-                control=self.control,
+                req.settings, store, robot, config=config, control=self.control
             )
         self.session = session
         with self._lock:
