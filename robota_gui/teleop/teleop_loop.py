@@ -675,7 +675,14 @@ class TeleopLoop:
         identity = robot.identity if robot is not None else None
         self._enter("outcome", now, t_robot_ms)
         late = "Struck after the ball passed. " if t.is_ball_passed else ""
-        if identity is not None and identity.has_hit_sensor and self.settings.use_hit_sensor:
+        # A sensor that could not tell (`out=unknown`) leaves the call to the operator too.
+        is_sensed = out in ("hit", "miss")
+        if (
+            identity is not None
+            and identity.has_hit_sensor
+            and self.settings.use_hit_sensor
+            and is_sensed
+        ):
             t.pending = out
             if self.settings.review_ms <= 0:
                 t.outcome, t.outcome_source = out, "sensor"
@@ -687,7 +694,9 @@ class TeleopLoop:
                 )
         else:
             t.is_label_needed = True
-            self._message = f"{late}No hit sensor: label the trial Hit (H) or Miss (M)."
+            has_sensor = identity is not None and identity.has_hit_sensor
+            why = "The sensor could not tell" if has_sensor and not is_sensed else "No hit sensor"
+            self._message = f"{late}{why}: label the trial Hit (H) or Miss (M)."
 
     def _on_ball_passed(self, t: _Trial, robot: Robot | None, now: float) -> None:
         """The robot decided the ball passed with no strike of its own. Striking too late is a

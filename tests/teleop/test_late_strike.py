@@ -249,3 +249,36 @@ def test_a_strike_past_the_robot_limit_is_no_strike_in_time(writer):
     assert record.reason.startswith("no strike in time")
     assert f"{robot_delay_ms:.0f} ms" in record.reason
     assert record.extra["is_struck"] is True
+
+
+def test_a_sensor_that_cannot_tell_leaves_the_call_to_the_operator(writer, wait_until):
+    """A robot that has `hit_sensor` in its caps but reports `out=unknown` for a trial: the
+    trial is the operator's to label, never saved as the sensor's miss."""
+    from robota_gui.robot.sim_link import SimFaults, SimulatorHandle, _PtyEnd
+    from robota_gui.robot.simulated_robota import SimulatedRobota
+    from robota_gui.robot.wire import crc16_ccitt
+
+    class _SensorCannotTell(SimulatedRobota):
+        def _cmd_hello(self, frame, now):
+            reply = super()._cmd_hello(frame, now).replace(b"caps=", b"caps=hit_sensor,")
+            body = reply[1 : reply.rindex(b"*")]
+            return b"$" + body + b"*" + f"{crc16_ccitt(body):04X}".encode() + b"\n"
+
+    firmware = _SensorCannotTell(seed=3, wear_per_launch=0.0, has_hit_sensor=False)
+    sim = SimulatorHandle(firmware, _PtyEnd(), SimFaults(), seed=3)
+    robot = SerialRobot(sim.url, timeout_s=0.5)
+    robot.connect()
+    assert robot.identity.has_hit_sensor
+    volunteer = _LateVolunteer(robot.identity.limits, strikes=True)
+    loop = _play_one(robot, volunteer, writer)
+    try:
+        loop.start_session(writer, quota=3)
+        wait_until(lambda: loop.snapshot().is_label_needed, 4.0)
+        assert "could not tell" in loop.snapshot().message
+        loop.label("hit")
+        (record,) = loop.run_trials(1, timeout_s=2)
+    finally:
+        loop.stop()
+        robot.disconnect()
+        sim.close()
+    assert (record.outcome, record.outcome_source) == ("hit", "operator")
