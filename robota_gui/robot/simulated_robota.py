@@ -6,15 +6,25 @@ bytes out (the pty/TCP transport and link faults live in `sim_link.py`).
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections import OrderedDict, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from enum import StrEnum
 
 from robota_gui.robot.interface import JointLimits
 from robota_gui.robot.physics import BallFlight, RobotaPhysics
 from robota_gui.robot.protocol import PROTOCOL_VERSION, ROBOT_MODEL, limits_fields
-from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode, frame_body
+from robota_gui.robot.wire import (
+    MAX_FRAME_BYTES,
+    MAX_FRAME_BYTES_1_0,
+    MAX_SEQ,
+    Frame,
+    FrameParser,
+    encode,
+    frame_body,
+)
 
 #: Strike-arm speed when tracking teleoperation setpoints (degrees per millisecond).
 TRACK_DEG_PER_MS = 0.5
@@ -30,6 +40,53 @@ MAX_TRIAL_ID = 999_999_999
 
 #: A ball that never reaches the racket has landed on the table by then (ms after launch).
 FALL_SHORT_MS = 900.0
+# docs/protocol.md section 2, "Number formats": no exponent, no sign but "-", no inf or nan.
+_NUMBER_RE = re.compile(r"-?[0-9]+(\.[0-9]+)?\Z")
+_INTEGER_RE = re.compile(r"-?[0-9]+\Z")
+
+
+class Capability(StrEnum):
+    """What a Robota may offer in the `caps` of its handshake (docs/protocol.md section 7)."""
+
+    HIT_SENSOR = "hit_sensor"
+    TRIAL = "trial"
+    TELEMETRY = "telemetry"
+    MAINTENANCE = "maintenance"
+
+
+class ErrorCode(StrEnum):
+    """`ERR code=` values (docs/protocol.md section 9). Defined here as well as in the host's
+    `protocol.ERROR_CODES` text table so that the firmware's refusals form a closed set."""
+
+    UNKNOWN_CMD = "UNKNOWN_CMD"
+    UNSUPPORTED = "UNSUPPORTED"
+    NO_SESSION = "NO_SESSION"
+    BAD_ARG = "BAD_ARG"
+    ESTOP = "ESTOP"
+    RANGE = "RANGE"
+    BUSY = "BUSY"
+    VERSION = "VERSION"
+    UNKNOWN_TRIAL = "UNKNOWN_TRIAL"
+
+
+ALL_CAPABILITIES = frozenset(Capability)
+#: Verbs that exist only with a capability: without it they get UNSUPPORTED (section 5).
+VERB_CAPABILITY = {
+    "TRIAL": Capability.TRIAL,
+    "TELEM": Capability.TELEMETRY,
+    "MAINT": Capability.MAINTENANCE,
+}
+#: Verbs a robot without a session still executes (section 4).
+SESSIONLESS_VERBS = frozenset({"HELLO", "PING", "STATE", "ESTOP"})
+
+
+class _Refused(Exception):
+    """A command refused with `ERR code=...` (raised inside a handler)."""
+
+    def __init__(self, code: ErrorCode, **fields: object) -> None:
+        super().__init__(code)
+        self.code = code
+        self.fields = fields
 
 
 def _pass_ms(flight: BallFlight) -> float:
@@ -77,6 +134,7 @@ class SimulatedRobota:
         watchdog_ms: int = 250,
         max_telemetry_hz: int = 1000,
         has_hit_sensor: bool = True,
+        caps: Iterable[str] | None = None,
     ) -> None:
         kwargs = {} if wear_per_launch is None else {"wear_per_launch": wear_per_launch}
         self.physics = RobotaPhysics(seed=seed, **kwargs)
@@ -90,8 +148,14 @@ class SimulatedRobota:
         self.watchdog_ms = watchdog_ms
         self.max_telemetry_hz = max_telemetry_hz
         # Without a racket sensor the robot cannot tell a hit: it reports `out=unknown` and the
-        # operator labels the trial (as on a Robota with no sensor fitted).
-        self.has_hit_sensor = has_hit_sensor
+        # operator labels the trial (as on a Robota with no sensor fitted). A robot built
+        # without `trial`, `telemetry` or `maintenance` answers those verbs UNSUPPORTED, as
+        # a minimal firmware would (tests and the conformance checker need one).
+        chosen = ALL_CAPABILITIES if caps is None else frozenset(Capability(c) for c in caps)
+        if not has_hit_sensor:
+            chosen -= {Capability.HIT_SENSOR}
+        self.caps: frozenset[Capability] = chosen
+        self.has_hit_sensor = Capability.HIT_SENSOR in chosen
         self.n_launches = 0
         self.n_watchdog_trips = 0
         self.n_boots = 0
@@ -116,6 +180,10 @@ class SimulatedRobota:
         self._n_hellos = 0
         self.session_id = 0
         self._replies: OrderedDict[int, tuple[bytes, bytes]] = OrderedDict()
+        # The HELLO that opened the current session and its reply: a retry of it (same seq
+        # and body) is answered from here, any other HELLO opens a new session (section 4).
+        self._session_hello: tuple[bytes, bytes] | None = None
+        self._frame_limit = MAX_FRAME_BYTES_1_0
         self._results: OrderedDict[int, dict[str, object]] = OrderedDict()
         self._last_rx_ms = 0.0
         self._watchdog_fired = True  # unarmed until the host says HELLO
@@ -145,6 +213,10 @@ class SimulatedRobota:
         """Bytes from the host."""
         for frame in self._parser.feed(data):
             self._on_frame(frame)
+
+    def reset_parser(self) -> None:
+        """Forget a partial frame (a new client on the link: its bytes start afresh)."""
+        self._parser.reset()
 
     def take_output(self) -> bytes:
         out = b"".join(self._out)
@@ -307,72 +379,159 @@ class SimulatedRobota:
         if self._has_session:
             self._watchdog_fired = False
         body = frame_body(frame)
-        remembered = self._replies.get(frame.seq)
-        if frame.seq and remembered is not None and remembered[0] == body:
-            # A retry of a command already executed: answer again, never act twice.
-            self._out.append(remembered[1])
-            return
-        handler = getattr(self, f"_cmd_{frame.verb.lower()}", None)
-        if handler is None:
-            reply = self._err(frame, "UNKNOWN_CMD")
-        elif not self._has_session and frame.verb not in ("HELLO", "PING", "STATE", "ESTOP"):
-            reply = self._err(frame, "NO_SESSION")
+        if frame.verb == "HELLO":
+            opening = self._session_hello
+            if frame.seq and opening is not None and opening[0] == body:
+                self._out.append(opening[1])  # a retry of the session's own HELLO
+                return
+            # A new host (or a new connection): nothing it sends may be answered from an
+            # older session's memory, and it starts with telemetry off (section 4).
+            self._replies.clear()
+            self._session_hello = None
+            self.telemetry_hz = 0
         else:
-            try:
-                reply = handler(frame, now)
-            except (ValueError, TypeError):
-                reply = self._err(frame, "BAD_ARG")
+            remembered = self._replies.get(frame.seq)
+            if frame.seq and remembered is not None and remembered[0] == body:
+                # A retry of a command already executed: answer again, never act twice.
+                self._out.append(remembered[1])
+                return
+        n_sessions = self._n_hellos
+        reply = self._execute(frame, now)
         self._out.append(reply)
-        if frame.seq:
+        if self._n_hellos != n_sessions:  # this HELLO opened a session
+            self._session_hello = (body, reply)
+        elif frame.seq:
             self._replies[frame.seq] = (body, reply)
             while len(self._replies) > N_REMEMBERED_REPLIES:
                 self._replies.popitem(last=False)
 
+    def _execute(self, frame: Frame, now: float) -> bytes:
+        """The reply to one new command, refusals checked in the order of section 5."""
+        handler = getattr(self, f"_cmd_{frame.verb.lower()}", None)
+        if handler is None:
+            return self._err(frame, ErrorCode.UNKNOWN_CMD)
+        needed = VERB_CAPABILITY.get(frame.verb)
+        if needed is not None and needed not in self.caps:
+            return self._err(frame, ErrorCode.UNSUPPORTED)
+        if not self._has_session and frame.verb not in SESSIONLESS_VERBS:
+            return self._err(frame, ErrorCode.NO_SESSION)
+        sid = frame.get("sid")
+        if frame.verb in ("LAUNCH", "TRIAL") and sid is not None and sid != str(self.session_id):
+            return self._err(frame, ErrorCode.NO_SESSION)
+        try:
+            return handler(frame, now)
+        except _Refused as refusal:
+            return self._err(frame, refusal.code, **refusal.fields)
+        except (ValueError, TypeError):
+            return self._err(frame, ErrorCode.BAD_ARG)
+
     def _ack(self, frame: Frame, **fields: object) -> bytes:
         return encode(frame.seq, "ACK", {"cmd": frame.verb, **fields})
 
-    def _err(self, frame: Frame, code: str, **fields: object) -> bytes:
-        return encode(frame.seq, "ERR", {"cmd": frame.verb, "code": code, **fields})
+    def _err(self, frame: Frame, code: ErrorCode, **fields: object) -> bytes:
+        return encode(frame.seq, "ERR", {"cmd": frame.verb, "code": code.value, **fields})
 
     def _float(self, frame: Frame, key: str) -> float:
-        value = float(frame.get(key) or "")
-        if not math.isfinite(value):
+        text = frame.get(key)
+        if text is None or not _NUMBER_RE.match(text):
             raise ValueError(key)
-        return value
+        return float(text)
 
-    def _angles(self, frame: Frame) -> tuple[float, float] | None:
-        t1, t2 = self._float(frame, "t1"), self._float(frame, "t2")
+    def _int(self, frame: Frame, key: str, default: str | None = None) -> int:
+        text = frame.get(key, default)
+        if text is None or not _INTEGER_RE.match(text):
+            raise ValueError(key)
+        return int(text)
+
+    def _angle_args(self, frame: Frame) -> tuple[float, float]:
+        return self._float(frame, "t1"), self._float(frame, "t2")
+
+    def _check_angles(self, angles: tuple[float, float]) -> None:
+        t1, t2 = angles
         lim = self.limits
-        if not (lim.theta1_min_deg <= t1 <= lim.theta1_max_deg):
-            return None
-        if not (lim.theta2_min_deg <= t2 <= lim.theta2_max_deg):
-            return None
-        return t1, t2
+        if not (lim.theta1_min_deg <= t1 <= lim.theta1_max_deg) or not (
+            lim.theta2_min_deg <= t2 <= lim.theta2_max_deg
+        ):
+            raise _Refused(ErrorCode.RANGE)
+
+    def _check_speed(self, v: float) -> None:
+        if not self.limits.speed_min <= v <= self.limits.speed_max:
+            raise _Refused(ErrorCode.RANGE)
+
+    def _check_estop(self) -> None:
+        """Motion commands (HOME SET LAUNCH STRIKE TRIAL) are refused while latched."""
+        if self.is_estopped:
+            raise _Refused(ErrorCode.ESTOP)
+
+    def _busy(self, until_ms: float, now: float) -> _Refused:
+        # `retry` (section 5): when the command could succeed, as the robot sees it now.
+        wait_ms = until_ms - now if math.isfinite(until_ms) else 0.0
+        return _Refused(ErrorCode.BUSY, retry=max(math.ceil(wait_ms), 0))
+
+    def _launcher_free_ms(self) -> float:
+        """Robot time when a LAUNCH or TRIAL could go: ball decided, launch arm back."""
+        times = [0.0]
+        if self._flight is not None:
+            times.append(self._flight.t_decide_ms)
+        if self.launch_arm == "launching":
+            times.append(self._launch_arm_until_ms + LAUNCH_RETURN_MS)
+        elif self.launch_arm == "returning":
+            times.append(self._launch_arm_until_ms)
+        return max(times)
+
+    def _check_arm_free(self, now: float) -> None:
+        """STRIKE, SET and HOME wait for a swing and for a scripted trial's own strike."""
+        if not self._is_arm_owned():
+            return
+        times = [0.0]
+        if self.strike_arm == "striking":
+            times.append(self._strike_t0_ms + self._strike_duration_ms)
+        f = self._flight
+        if f is not None and f.delay_ms is not None:
+            t_strike = f.t_strike_ms if f.t_strike_ms is not None else f.t_launch_ms + f.delay_ms
+            swing = self.physics.strike_duration_ms(f.theta1_deg, f.theta2_deg)
+            times += [f.t_decide_ms, t_strike + swing]
+        raise self._busy(max(times), now)
+
+    def _hello_limit(self, host_proto: str) -> int:
+        return MAX_FRAME_BYTES_1_0 if host_proto == "1.0" else MAX_FRAME_BYTES
 
     def _cmd_hello(self, frame: Frame, now: float) -> bytes:
         host_proto = frame.get("proto") or ""
         if host_proto.partition(".")[0] != self.protocol_version.partition(".")[0]:
-            return self._err(frame, "VERSION", proto=self.protocol_version)
+            return self._err(frame, ErrorCode.VERSION, proto=self.protocol_version)
+        self._frame_limit = self._hello_limit(host_proto)
         self._has_session = True
         self._watchdog_fired = False
-        self._replies.clear()
         # A new id per session (and per boot): a launch tagged with an old one is refused.
         self._n_hellos += 1
         self.session_id = (self.n_boots * 7919 + self._n_hellos) % MAX_SEQ + 1
-        return self._ack(
-            frame,
-            sid=self.session_id,
-            model=self.model,
-            serial=self.serial_number,
-            fw=self.firmware_version,
-            proto=self.protocol_version,
+        fields: dict[str, object] = {
+            "sid": self.session_id,
+            "model": self.model,
+            "serial": self.serial_number,
+            "fw": self.firmware_version,
+            "proto": self.protocol_version,
             **limits_fields(self.limits),
-            caps=("hit_sensor," if self.has_hit_sensor else "") + "trial,telemetry,maintenance",
-            wdog=self.watchdog_ms,
-            telmax=self.max_telemetry_hz,
-            sspd=f"{self.physics.params.strike_speed_deg_per_s:.0f}",
-            t=now,
-        )
+            "caps": ",".join(c.value for c in Capability if c in self.caps) or "-",
+            "wdog": self.watchdog_ms,
+            "telmax": self.max_telemetry_hz,
+            "sspd": f"{self.physics.params.strike_speed_deg_per_s:.0f}",
+            "t": now,
+        }
+        reply = self._ack(frame, **fields)
+        # A 1.0 host drops frames over 250 bytes (section 2): leave out the 1.1 field first,
+        # then shorten the free-text identity fields rather than be unreachable.
+        if len(reply) > self._frame_limit:
+            fields.pop("sspd")
+            reply = self._ack(frame, **fields)
+        for key in ("serial", "fw"):
+            excess = len(reply) - self._frame_limit
+            if excess > 0:
+                text = str(fields[key])
+                fields[key] = text[: max(len(text) - excess, 1)]
+                reply = self._ack(frame, **fields)
+        return reply
 
     def _cmd_ping(self, frame: Frame, now: float) -> bytes:
         return self._ack(frame, t=now)
@@ -382,7 +541,7 @@ class SimulatedRobota:
         return self._ack(frame, **self._state_fields(now))
 
     def _cmd_telem(self, frame: Frame, now: float) -> bytes:
-        hz = int(frame.get("hz") or "")
+        hz = self._int(frame, "hz")
         self.telemetry_hz = min(max(hz, 0), self.max_telemetry_hz)
         self._next_tel_ms = now
         return self._ack(frame, hz=self.telemetry_hz)
@@ -396,10 +555,11 @@ class SimulatedRobota:
         self._latch_estop(self.now_ms(), "button")
 
     def _latch_estop(self, now: float, why: str) -> None:
+        if self.is_estopped:
+            return  # already latched: acknowledged, nothing changes (section 8)
         self._halt_arms(now)
-        if not self.is_estopped:
-            self.is_estopped = True
-            self._event("ESTOP", why=why)
+        self.is_estopped = True
+        self._event("ESTOP", why=why)
         if self._flight is not None:
             self._abort(self._flight, now, "estop")
 
@@ -415,31 +575,19 @@ class SimulatedRobota:
         f = self._flight
         return self.strike_arm == "striking" or (f is not None and f.delay_ms is not None)
 
-    def _motion_refusal(self, frame: Frame) -> bytes | None:
-        if self.is_estopped:
-            return self._err(frame, "ESTOP")
-        return None
-
     def _cmd_home(self, frame: Frame, now: float) -> bytes:
-        refusal = self._motion_refusal(frame)
-        if refusal:
-            return refusal
-        if self._is_arm_owned():
-            return self._err(frame, "BUSY")
+        self._check_estop()
+        self._check_arm_free(now)
         self._move_arm(now)
         self._target = HOME_DEG
         self.strike_arm = "tracking"
         return self._ack(frame, t1=HOME_DEG[0], t2=HOME_DEG[1])
 
     def _cmd_set(self, frame: Frame, now: float) -> bytes:
-        refusal = self._motion_refusal(frame)
-        if refusal:
-            return refusal
-        angles = self._angles(frame)
-        if angles is None:
-            return self._err(frame, "RANGE")
-        if self._is_arm_owned():
-            return self._err(frame, "BUSY")
+        angles = self._angle_args(frame)
+        self._check_estop()
+        self._check_angles(angles)
+        self._check_arm_free(now)
         self._move_arm(now)
         self._target = angles
         self.strike_arm = "tracking"
@@ -454,72 +602,60 @@ class SimulatedRobota:
 
     def _cmd_maint(self, frame: Frame, now: float) -> bytes:
         if self._flight is not None:
-            return self._err(frame, "BUSY")
+            raise self._busy(self._flight.t_decide_ms, now)
         self.physics.maintenance()
         return self._ack(frame)
 
-    def _speed(self, frame: Frame) -> float | None:
-        v = self._float(frame, "v")
-        return v if self.limits.speed_min <= v <= self.limits.speed_max else None
-
-    def _launch_refusal(self, frame: Frame) -> bytes | None:
-        sid = frame.get("sid")
-        if sid is not None and sid != str(self.session_id):
-            return self._err(frame, "NO_SESSION")
-        refusal = self._motion_refusal(frame)
-        if refusal:
-            return refusal
+    def _check_launcher_free(self, now: float) -> None:
         if self._flight is not None or self.launch_arm != "idle":
-            return self._err(frame, "BUSY")
-        return None
+            raise self._busy(self._launcher_free_ms(), now)
 
     def _cmd_launch(self, frame: Frame, now: float) -> bytes:
-        refusal = self._launch_refusal(frame)
-        if refusal:
-            return refusal
-        v = self._speed(frame)
-        if v is None:
-            return self._err(frame, "RANGE")
-        trial_id = int(frame.get("id") or "0")
+        v = self._float(frame, "v")
+        trial_id = self._int(frame, "id", "0")
+        if not 0 <= trial_id <= MAX_TRIAL_ID:
+            raise ValueError("id")
+        self._check_estop()
+        self._check_speed(v)
+        self._check_launcher_free(now)
         self._launch(trial_id, v, None, self.theta1_deg, self.theta2_deg, now)
         return self._ack(frame, id=trial_id, v=v, t=now)
 
     def _cmd_trial(self, frame: Frame, now: float) -> bytes:
-        refusal = self._launch_refusal(frame)
-        if refusal:
-            return refusal
-        trial_id = int(frame.get("id") or "")
-        v = self._speed(frame)
+        trial_id = self._int(frame, "id")
+        v = self._float(frame, "v")
         dt = self._float(frame, "dt")
-        angles = self._angles(frame)
+        angles = self._angle_args(frame)
         if not 0 < trial_id <= MAX_TRIAL_ID:
-            return self._err(frame, "BAD_ARG")
-        if v is None or angles is None or not 0.0 <= dt <= self.limits.delay_max_ms:
-            return self._err(frame, "RANGE")
+            raise ValueError("id")
+        self._check_estop()
+        self._check_speed(v)
+        self._check_angles(angles)
+        if not 0.0 <= dt <= self.limits.delay_max_ms:
+            raise _Refused(ErrorCode.RANGE)
+        self._check_launcher_free(now)
         if self.strike_arm == "striking":
-            return self._err(frame, "BUSY")
+            raise self._busy(self._strike_t0_ms + self._strike_duration_ms, now)
         self._launch(trial_id, v, dt, angles[0], angles[1], now)
         return self._ack(frame, id=trial_id, t=now)
 
     def _cmd_strike(self, frame: Frame, now: float) -> bytes:
-        refusal = self._motion_refusal(frame)
-        if refusal:
-            return refusal
-        angles = self._angles(frame)
-        if angles is None:
-            return self._err(frame, "RANGE")
-        if self._is_arm_owned():
-            return self._err(frame, "BUSY")
+        angles = self._angle_args(frame)
+        self._check_estop()
+        self._check_angles(angles)
+        self._check_arm_free(now)
         self._start_strike(angles[0], angles[1], now)
         return self._ack(frame, t1=angles[0], t2=angles[1], t=now)
 
     def _cmd_result(self, frame: Frame, now: float) -> bytes:
-        trial_id = int(frame.get("id") or "")
+        trial_id = self._int(frame, "id")
+        if not 0 < trial_id <= MAX_TRIAL_ID:
+            raise ValueError("id")  # id=0 is a teleoperated launch, never kept (section 5)
         if trial_id in self._results:
             return self._ack(frame, state="done", **self._results[trial_id])
         if self._flight is not None and self._flight.trial_id == trial_id:
-            return self._ack(frame, id=trial_id, state="pending")
-        return self._err(frame, "UNKNOWN_TRIAL", id=trial_id)
+            return self._ack(frame, state="pending", id=trial_id)
+        return self._err(frame, ErrorCode.UNKNOWN_TRIAL, id=trial_id)
 
     # ----- trial mechanics
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -223,3 +224,204 @@ def test_a_scripted_trial_owns_the_strike_arm():
         assert err.get("code") == "BUSY"
     (err,) = [f for f in b.send("LAUNCH", {"v": 0.5}) if f.verb == "ERR"]
     assert err.get("code") == "BUSY"
+
+
+# ----- protocol 1.1 (docs/protocol.md sections 4-8)
+
+
+def replies(frames):
+    return [f for f in frames if f.verb in ("ACK", "ERR")]
+
+
+def code_of(frames):
+    (reply,) = replies(frames)
+    return reply.get("code")
+
+
+TRIAL_FIELDS = {"id": 1, "v": 0.9, "dt": 300.0, "t1": 0.0, "t2": 21.27}
+
+
+def test_a_retried_opening_hello_is_answered_from_memory_even_after_many_commands():
+    b = Bench()
+    hello_fields = {"proto": "1.1", "host": "a", "nonce": "0000000A"}
+    (first,) = replies(b.send("HELLO", hello_fields, seq=100))
+    for i in range(80):  # more than the 64 remembered replies
+        b.send("PING", seq=200 + i)
+    (again,) = replies(b.send("HELLO", hello_fields, seq=100))
+    assert again == first and again.get("sid") == first.get("sid")
+
+
+def test_another_hello_forgets_every_reply_and_turns_telemetry_off():
+    b = Bench(instant=True)
+    b.send("HELLO", {"proto": "1.1", "host": "a", "nonce": "0000000A"}, seq=1)
+    b.send("TELEM", {"hz": 50}, seq=2)
+    b.send("LAUNCH", {"v": 0.5}, seq=3)
+    assert b.fw.telemetry_hz == 50 and b.fw.n_launches == 1
+    b.send("HELLO", {"proto": "1.1", "host": "b", "nonce": "0000000B"}, seq=1)
+    assert b.fw.telemetry_hz == 0
+    assert not [f for f in b.run(100.0) if f.verb == "TEL"]
+    # The same bytes as the old host's LAUNCH are a new command for the new session.
+    b.send("LAUNCH", {"v": 0.5}, seq=3)
+    assert b.fw.n_launches == 2
+
+
+def test_a_refused_hello_also_clears_the_memory():
+    b = Bench(instant=True, protocol_version="1.1")
+    hello(b)
+    b.send("LAUNCH", {"v": 0.5}, seq=30)
+    assert code_of(b.send("HELLO", {"proto": "2.0"}, seq=31)) == "VERSION"
+    b.send("LAUNCH", {"v": 0.5}, seq=30)
+    assert b.fw.n_launches == 2
+
+
+def test_busy_carries_the_time_until_the_robot_is_free():
+    b = Bench()
+    hello(b)
+    b.send("LAUNCH", {"v": 0.5})
+    (err,) = replies(b.send("LAUNCH", {"v": 0.5}))
+    retry_ms = int(err.get("retry"))
+    assert err.get("code") == "BUSY" and retry_ms > 300  # the ball is still in the air
+    b.run(retry_ms - 2.0)
+    assert code_of(b.send("LAUNCH", {"v": 0.5})) == "BUSY"
+    b.run(2.0)
+    assert [f.verb for f in replies(b.send("LAUNCH", {"v": 0.5}))] == ["ACK"]
+
+
+def test_busy_for_the_strike_arm_carries_retry_too():
+    b = Bench()
+    hello(b)
+    b.send("STRIKE", {"t1": -100.0, "t2": -100.0})
+    (err,) = replies(b.send("SET", {"t1": 0.0, "t2": 0.0}))
+    assert err.get("code") == "BUSY" and int(err.get("retry")) > 0
+    b.run(float(err.get("retry")))
+    assert [f.verb for f in replies(b.send("SET", {"t1": 0.0, "t2": 0.0}))] == ["ACK"]
+
+
+def _latched(b):
+    hello(b)
+    b.send("ESTOP")
+
+
+def _in_flight(b):
+    hello(b)
+    b.send("LAUNCH", {"v": 0.9})
+
+
+@pytest.mark.parametrize(
+    ("setup", "verb", "fields", "code"),
+    [
+        (None, "FLY", None, "UNKNOWN_CMD"),  # UNKNOWN_CMD before NO_SESSION
+        (None, "LAUNCH", {"v": "fast"}, "NO_SESSION"),  # NO_SESSION before BAD_ARG
+        (hello, "TRIAL", {**TRIAL_FIELDS, "sid": 9, "v": "x"}, "NO_SESSION"),
+        (_latched, "LAUNCH", {"v": "fast"}, "BAD_ARG"),  # BAD_ARG before ESTOP
+        (_latched, "SET", {"t1": "x", "t2": 0}, "BAD_ARG"),
+        (_latched, "STRIKE", {"t1": 0}, "BAD_ARG"),
+        (_latched, "TRIAL", {"id": 1}, "BAD_ARG"),
+        (_latched, "LAUNCH", {"v": 1.5}, "ESTOP"),  # ESTOP before RANGE
+        (_latched, "SET", {"t1": 50, "t2": 0}, "ESTOP"),
+        (_latched, "TRIAL", {**TRIAL_FIELDS, "dt": 5000.0}, "ESTOP"),
+        (_in_flight, "LAUNCH", {"v": 1.5}, "RANGE"),  # RANGE before BUSY
+        (_in_flight, "TRIAL", {**TRIAL_FIELDS, "t1": 90.0}, "RANGE"),
+        (_in_flight, "TRIAL", {"id": 2, "v": 0.9}, "BAD_ARG"),  # BAD_ARG before BUSY
+        (_in_flight, "LAUNCH", {"v": 0.9, "id": -3}, "BAD_ARG"),
+        (_in_flight, "MAINT", None, "BUSY"),
+        (hello, "RESULT", {"id": 0}, "BAD_ARG"),
+        (hello, "RESULT", None, "BAD_ARG"),
+        (hello, "RESULT", {"id": 77}, "UNKNOWN_TRIAL"),
+        (hello, "TELEM", {"hz": "1e3"}, "BAD_ARG"),  # no exponents (section 2)
+        (hello, "LAUNCH", {"v": "nan"}, "BAD_ARG"),
+    ],
+)
+def test_refusals_follow_the_order_of_checks(setup, verb, fields, code):
+    b = Bench()
+    if setup is not None:
+        setup(b)
+    assert code_of(b.send(verb, fields)) == code
+
+
+@pytest.mark.parametrize(
+    ("verb", "fields", "cap"),
+    [
+        ("TRIAL", TRIAL_FIELDS, "trial"),
+        ("TELEM", {"hz": 5}, "telemetry"),
+        ("MAINT", None, "maintenance"),
+    ],
+)
+def test_a_known_verb_without_its_capability_is_unsupported(verb, fields, cap):
+    caps = {"hit_sensor", "trial", "telemetry", "maintenance"} - {cap}
+    b = Bench(caps=caps)
+    assert code_of(b.send(verb, fields)) == "UNSUPPORTED"  # even before a session
+    ack = hello(b)
+    assert cap not in ack.get("caps").split(",")
+    assert code_of(b.send(verb, fields)) == "UNSUPPORTED"
+
+
+def test_frames_fit_250_bytes_towards_a_1_0_host():
+    long_serial = "SIM-" + "X" * 60
+    b = Bench(serial_number=long_serial)
+    (new_host,) = replies(b.send("HELLO", {"proto": "1.1", "host": "h", "nonce": "00000001"}))
+    b2 = Bench(serial_number=long_serial)
+    b2.fw.receive(encode(1, "HELLO", {"proto": "1.0", "host": "h"}))
+    b2.fw.advance()
+    raw = b2.fw.take_output().split(b"\n")[-2] + b"\n"
+    assert len(raw) <= 250
+    (old_host,) = FrameParser().feed(raw)
+    assert old_host.get("model") == "Robota" and old_host.get("sid")
+    assert len(encode(1, "ACK", new_host.as_dict())) > 250  # a 1.1 host gets it all
+    assert new_host.get("serial") == long_serial
+
+
+def _order(frames):
+    return [f.get("ev") or f.verb for f in frames]
+
+
+def test_frame_order_of_a_launch_a_strike_and_an_outcome():
+    b = Bench()
+    hello(b)
+    b.send("TELEM", {"hz": 1})
+    b.run(10.0)
+    assert _order(b.send("LAUNCH", {"v": 0.9, "id": 4})) == ["LAUNCHED", "ACK"]
+    assert _order(b.send("STRIKE", {"t1": 0.0, "t2": 21.27})) == ["STRIKE_STARTED", "ACK"]
+    frames = b.run(1500.0)
+    decided = [f for f in frames if f.get("ev") in ("HIT", "MISS")]
+    i = frames.index(decided[0])
+    assert _order(frames[i - 1 : i + 2])[0] == "TEL"
+    assert _order(frames[i + 1 : i + 2]) == ["TRIAL_DONE"]
+    assert frames[i - 1].get("t") == decided[0].get("t")  # the sample of that instant
+
+
+def test_frame_order_of_estop_and_watchdog_during_a_launch():
+    b = Bench()
+    hello(b)
+    b.send("TRIAL", TRIAL_FIELDS)
+    assert _order(b.send("ESTOP")) == ["ESTOP", "TRIAL_DONE", "ACK"]
+    b.send("RESET")
+    b.run(400.0)
+    b.send("TRIAL", {**TRIAL_FIELDS, "id": 2})
+    frames = b.run(300.0, heartbeat=False)
+    assert _order(events(frames)) == ["WATCHDOG", "TRIAL_DONE"]
+    (done,) = events(frames, "TRIAL_DONE")
+    assert done.get("why") == "watchdog"
+
+
+def test_estop_while_latched_and_reset_while_free_change_nothing():
+    b = Bench()
+    hello(b)
+    assert _order(b.send("RESET")) == ["ACK"]
+    assert _order(b.send("ESTOP")) == ["ESTOP", "ACK"]
+    assert _order(b.send("ESTOP")) == ["ACK"]
+    assert b.fw.is_estopped
+    assert _order(b.send("RESET")) == ["ESTOP_RESET", "ACK"]
+    assert _order(b.send("RESET")) == ["ACK"]
+    assert not b.fw.is_estopped
+
+
+def test_watchdog_trips_once_per_silence_even_when_idle_and_does_not_latch():
+    b = Bench()
+    hello(b)
+    assert len(events(b.run(2000.0, heartbeat=False), "WATCHDOG")) == 1
+    b.send("PING")
+    assert len(events(b.run(2000.0, heartbeat=False), "WATCHDOG")) == 1
+    assert _order(b.send("SET", {"t1": -10.0, "t2": 0.0})) == ["ACK"]
+    b.run(100.0)
+    assert b.fw.theta1_deg == -10.0
