@@ -22,8 +22,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="inject a fault, e.g. garble_rate=0.01, drop_rate=0.001, latency_ms=5, "
-        "jitter_ms=2, reboot_mid_trial_rate=0.1, is_stalled (repeatable)",
+        help="inject a fault, e.g. garble_rate=0.01, drop_rate=0.001, dup_rate=0.01, "
+        "corrupt_rate=0.01, latency_ms=5, jitter_ms=2, reboot_mid_trial_rate=0.1, "
+        "is_stalled (repeatable)",
     )
     sim.add_argument(
         "--duration-s", type=float, default=None, help=argparse.SUPPRESS

@@ -38,24 +38,33 @@ TX_BUFFER_BYTES = 64 * 1024
 class SimFaults:
     """Faults injected between the simulated firmware and the host.
 
-    Rates are probabilities: `drop_rate` per byte, `garble_rate` per frame (one byte of the
-    frame is corrupted), both applied in both directions; `latency_ms` (+ uniform
-    `jitter_ms`) delays every byte in each direction, keeping order. A stalled link passes
-    nothing (the firmware's watchdog then trips); a disconnected one looks unplugged: the pty
-    closes (the host sees an I/O error) and its path disappears until restored.
+    Rates are probabilities: `drop_rate` per byte (the byte is lost), `dup_rate` per byte (it
+    arrives twice), `corrupt_rate` per byte (one of its bits is flipped), `garble_rate` per
+    frame (one byte of the frame is replaced), all applied in both directions; `latency_ms`
+    (+ uniform `jitter_ms`) delays every byte in each direction, keeping order. A stalled link
+    passes nothing (the firmware's watchdog then trips); a disconnected one looks unplugged:
+    the pty closes (the host sees an I/O error) and its path disappears until restored.
     `reboot_mid_trial_rate` is the chance that the robot reboots right after a launch.
     """
 
     latency_ms: float = 0.0
     jitter_ms: float = 0.0
     drop_rate: float = 0.0
+    dup_rate: float = 0.0
+    corrupt_rate: float = 0.0
     garble_rate: float = 0.0
     is_stalled: bool = False
     is_disconnected: bool = False
     reboot_mid_trial_rate: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("drop_rate", "garble_rate", "reboot_mid_trial_rate"):
+        for name in (
+            "drop_rate",
+            "dup_rate",
+            "corrupt_rate",
+            "garble_rate",
+            "reboot_mid_trial_rate",
+        ):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be between 0 and 1, not {value}")
@@ -151,6 +160,9 @@ class _TcpEnd:
         self._listener: socket.socket | None = None
         self._client: socket.socket | None = None
         self.fd: int | None = None
+        #: Incremented whenever a client connects or goes away: the handle then drops what
+        #: it queued for the previous one (a returning host must never get stale bytes).
+        self.n_client_changes = 0
         self.open()
         self.url = f"socket://{host}:{self._port}"
 
@@ -175,6 +187,11 @@ class _TcpEnd:
         if self._client is not None:
             self._client.close()
         self._client = client
+        self.n_client_changes += 1
+
+    @property
+    def has_client(self) -> bool:
+        return self._client is not None
 
     def wait_fds(self) -> list[int]:
         fds = [self._listener.fileno()] if self._listener else []
@@ -195,6 +212,7 @@ class _TcpEnd:
         if not data:
             self._client.close()
             self._client = None
+            self.n_client_changes += 1
         return data
 
     def write(self, data: bytes) -> int:
@@ -202,7 +220,12 @@ class _TcpEnd:
             return 0
         try:
             return self._client.send(data)
-        except (BlockingIOError, OSError):
+        except BlockingIOError:
+            return 0
+        except OSError:  # the client went away while we wrote: as if it had closed
+            self._client.close()
+            self._client = None
+            self.n_client_changes += 1
             return 0
 
     def close(self) -> None:
@@ -246,6 +269,8 @@ class SimLinkStats:
     n_frames_garbled: int
     n_bytes_dropped: int
     n_reboots_injected: int
+    n_bytes_duplicated: int = 0
+    n_bytes_corrupted: int = 0
 
 
 class SimulatorHandle:
@@ -270,7 +295,11 @@ class SimulatorHandle:
         self._inbound: deque[tuple[float, bytes]] = deque()
         self._outbound: deque[tuple[float, bytes]] = deque()
         self._last_due = {"in": 0.0, "out": 0.0}
-        self._counts = dict.fromkeys(("in", "out", "overflow", "garbled", "dropped", "reboots"), 0)
+        self._counts = dict.fromkeys(
+            ("in", "out", "overflow", "garbled", "dropped", "reboots", "duplicated", "corrupted"),
+            0,
+        )
+        self._n_client_changes = getattr(transport, "n_client_changes", 0)
         # Python hands the GIL over every 5 ms by default, longer than the 1 ms the strike
         # timing allows; a real-time simulator in the host's process needs a finer interval.
         if not firmware.instant:
@@ -326,7 +355,14 @@ class SimulatorHandle:
     def stats(self) -> SimLinkStats:
         c = self._counts
         return SimLinkStats(
-            c["in"], c["out"], c["overflow"], c["garbled"], c["dropped"], c["reboots"]
+            c["in"],
+            c["out"],
+            c["overflow"],
+            c["garbled"],
+            c["dropped"],
+            c["reboots"],
+            c["duplicated"],
+            c["corrupted"],
         )
 
     def close(self) -> None:
@@ -356,7 +392,7 @@ class SimulatorHandle:
 
     def _corrupt(self, data: bytes) -> bytes:
         f = self._faults
-        if not (f.garble_rate or f.drop_rate) or not data:
+        if not (f.garble_rate or f.drop_rate or f.dup_rate or f.corrupt_rate) or not data:
             return data
         out = bytearray()
         for segment in data.split(b"\n"):
@@ -367,15 +403,25 @@ class SimulatorHandle:
                 self._counts["garbled"] += 1
             out += seg + b"\n"
         out = out[:-1]  # split() added one newline too many
-        if f.drop_rate:
-            kept = bytearray()
-            for b in out:
-                if self._rng.random() < f.drop_rate:
-                    self._counts["dropped"] += 1
-                else:
-                    kept.append(b)
-            out = kept
+        if f.drop_rate or f.dup_rate or f.corrupt_rate:
+            out = self._per_byte_faults(out, f)
         return bytes(out)
+
+    def _per_byte_faults(self, data: bytearray, f: SimFaults) -> bytearray:
+        rng = self._rng
+        kept = bytearray()
+        for b in data:
+            if f.drop_rate and rng.random() < f.drop_rate:
+                self._counts["dropped"] += 1
+                continue
+            if f.corrupt_rate and rng.random() < f.corrupt_rate:
+                b ^= 1 << rng.randrange(8)
+                self._counts["corrupted"] += 1
+            kept.append(b)
+            if f.dup_rate and rng.random() < f.dup_rate:
+                kept.append(b)
+                self._counts["duplicated"] += 1
+        return kept
 
     def _delay_s(self, direction: str) -> float:
         f = self._faults
@@ -423,14 +469,31 @@ class SimulatorHandle:
                     print(f"robota-sim: transport error: {exc!r}", file=sys.stderr)
                     time.sleep(0.01)
 
+    def _on_client_change(self, fw: SimulatedRobota) -> None:
+        """A TCP client came or went: what was queued for the last one is stale, and nobody
+        asked the next one for telemetry. A socket, unlike a UART, tells the robot that the
+        host changed, so it forgets that host's replies too (a host that reuses its opening
+        bytes is then not answered from another's memory)."""
+        self._inbound.clear()
+        self._outbound.clear()
+        self._last_due = {"in": 0.0, "out": 0.0}
+        fw.take_output()
+        fw.link_changed()
+
     def _pump(self, fw: SimulatedRobota) -> None:
         f = self._faults
-        plugged = self._transport.fd is not None and not f.is_disconnected
-        if plugged and not f.is_stalled:
-            data = self._transport.read()
-            if data:
-                self._counts["in"] += len(data)
-                self._inbound.append((self._delay_s("in"), self._corrupt(data)))
+        transport = self._transport
+        plugged = transport.fd is not None and not f.is_disconnected
+        data = transport.read() if plugged and not f.is_stalled else b""
+        if isinstance(transport, _TcpEnd):
+            if transport.n_client_changes != self._n_client_changes:
+                self._n_client_changes = transport.n_client_changes
+                self._on_client_change(fw)
+                data = data if transport.has_client else b""
+            plugged = plugged and transport.has_client
+        if plugged and not f.is_stalled and data:
+            self._counts["in"] += len(data)
+            self._inbound.append((self._delay_s("in"), self._corrupt(data)))
         now_s = time.monotonic()
         fw.advance()
         while self._inbound and self._inbound[0][0] <= now_s:

@@ -214,9 +214,14 @@ class SimulatedRobota:
         for frame in self._parser.feed(data):
             self._on_frame(frame)
 
-    def reset_parser(self) -> None:
-        """Forget a partial frame (a new client on the link: its bytes start afresh)."""
+    def link_changed(self) -> None:
+        """A new host is on the link (a TCP client came or went), without a reboot: forget a
+        partial frame, the remembered replies and the session's HELLO, and stop telemetry,
+        as the HELLO the next host sends would. Trial records and the session stay."""
         self._parser.reset()
+        self._replies.clear()
+        self._session_hello = None
+        self.telemetry_hz = 0
 
     def take_output(self) -> bytes:
         out = b"".join(self._out)
@@ -651,10 +656,10 @@ class SimulatedRobota:
         trial_id = self._int(frame, "id")
         if not 0 < trial_id <= MAX_TRIAL_ID:
             raise ValueError("id")  # id=0 is a teleoperated launch, never kept (section 5)
-        if trial_id in self._results:
-            return self._ack(frame, state="done", **self._results[trial_id])
         if self._flight is not None and self._flight.trial_id == trial_id:
             return self._ack(frame, state="pending", id=trial_id)
+        if trial_id in self._results:
+            return self._ack(frame, state="done", **self._results[trial_id])
         return self._err(frame, ErrorCode.UNKNOWN_TRIAL, id=trial_id)
 
     # ----- trial mechanics
@@ -670,6 +675,9 @@ class SimulatedRobota:
     ) -> None:
         flight = self.physics.launch(speed)
         self.n_launches += 1
+        # A host that reuses an id (a 1.0 host counts from 1 on every connection) asks about
+        # this launch from now on, never about the older one of that id.
+        self._results.pop(trial_id, None)
         f = _Flight(trial_id, speed, flight, now, delay_ms, theta1_deg, theta2_deg)
         # With no strike, the ball has passed (or fallen short) once its window is over.
         f.t_decide_ms = now + _pass_ms(flight)

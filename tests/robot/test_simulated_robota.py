@@ -425,3 +425,15 @@ def test_watchdog_trips_once_per_silence_even_when_idle_and_does_not_latch():
     assert _order(b.send("SET", {"t1": -10.0, "t2": 0.0})) == ["ACK"]
     b.run(100.0)
     assert b.fw.theta1_deg == -10.0
+
+
+def test_result_describes_the_latest_launch_of_a_reused_id():
+    b = Bench()
+    hello(b)
+    b.send("TRIAL", TRIAL_FIELDS)
+    b.run(1500.0)
+    (done,) = replies(b.send("RESULT", {"id": 1}))
+    assert done.get("state") == "done"
+    b.send("TRIAL", TRIAL_FIELDS)  # the same id again, e.g. from a host that restarted
+    (pending,) = replies(b.send("RESULT", {"id": 1}))
+    assert pending.get("state") == "pending"

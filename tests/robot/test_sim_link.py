@@ -1,0 +1,149 @@
+"""The simulator's transport (`sim_link.py`): a TCP robot serving a sequence of clients, and
+the byte-level link faults, over real sockets and ptys with pyserial."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+import serial
+
+from robota_gui.robot import SerialRobot
+from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
+from robota_gui.robot.sim_link import SimFaults, parse_faults, start_embedded_simulator
+from robota_gui.robot.wire import Frame, FrameParser, encode
+
+
+def _read_frames_until(port, parser, predicate, timeout_s: float = 3.0) -> list[Frame]:
+    frames: list[Frame] = []
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        frames += parser.feed(port.read(4096))
+        if any(predicate(f) for f in frames):
+            return frames
+    raise AssertionError(f"no matching frame within {timeout_s} s; got {frames[-5:]}")
+
+
+def _is_reply(seq):
+    return lambda f: f.verb in ("ACK", "ERR") and f.seq == seq
+
+
+def test_a_returning_tcp_client_gets_no_stale_bytes():
+    with start_embedded_simulator(seed=1, realtime=True, tcp_port=0) as sim:
+        first = serial.serial_for_url(sim.url, timeout=0.05)
+        first.write(encode(1, "HELLO", {"proto": "1.1", "host": "a", "nonce": "0000000A"}))
+        first.write(encode(2, "TELEM", {"hz": 1000}))
+        parser = FrameParser()
+        _read_frames_until(first, parser, lambda f: f.verb == "TEL")
+        # Leave without reading: the robot keeps producing 1000 samples a second for nobody.
+        first.close()
+        second = serial.serial_for_url(sim.url, timeout=0.05)
+        try:
+            second.write(encode(777, "PING"))
+            frames = _read_frames_until(second, FrameParser(), _is_reply(777))
+        finally:
+            second.close()
+    assert [f.verb for f in frames] == ["ACK"], "stale telemetry reached the new client"
+
+
+def test_a_new_tcp_client_is_not_answered_from_the_last_ones_memory():
+    with start_embedded_simulator(seed=1, realtime=False, tcp_port=0) as sim:
+        hello = encode(1, "HELLO", {"proto": "1.1", "host": "same"})
+        sids = []
+        for _ in range(2):
+            port = serial.serial_for_url(sim.url, timeout=0.05)
+            try:
+                port.write(hello)
+                frames = _read_frames_until(port, FrameParser(), _is_reply(1))
+                (ack,) = [f for f in frames if _is_reply(1)(f)]
+                sids.append(ack.get("sid"))
+            finally:
+                port.close()
+        assert sids[0] != sids[1]
+
+
+@pytest.fixture
+def sim_tcp_process():
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "robota_gui", "sim", "--tcp", "0", "--seed", "4"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
+    try:
+        assert proc.stdout is not None
+        url = proc.stdout.readline().decode().strip()  # printed once it listens
+        assert url.startswith("socket://"), url
+        yield url
+    finally:
+        proc.terminate()
+        proc.wait(10.0)
+
+
+def test_one_sim_tcp_process_serves_six_hosts_in_a_row(sim_tcp_process):
+    results = []
+    for _ in range(6):
+        robot = SerialRobot(sim_tcp_process, timeout_s=0.5)
+        robot.connect()
+        try:
+            results.append(
+                robot.run_trial(0.91, 300.0, HITTING_THETA1_DEG, HITTING_THETA2_DEG, 5.0)
+            )
+        finally:
+            robot.disconnect()
+    assert all(r.outcome in ("hit", "miss") for r in results), results
+    # Each host's trial is a new launch, never another host's remembered result.
+    launch_times_ms = [r.t_launch_ms for r in results]
+    assert all(b > a for a, b in itertools.pairwise(launch_times_ms))
+
+
+def test_byte_faults_are_parsed_and_validated():
+    faults = parse_faults(["dup_rate=0.01", "corrupt_rate=0.02", "drop_rate=0.001"])
+    assert (faults.dup_rate, faults.corrupt_rate, faults.drop_rate) == (0.01, 0.02, 0.001)
+    with pytest.raises(ValueError, match="dup_rate"):
+        SimFaults(dup_rate=1.5)
+    with pytest.raises(ValueError, match="corrupt_rate"):
+        parse_faults(["corrupt_rate=-1"])
+
+
+def _pings_through(faults: dict, n: int = 80) -> tuple[bytes, list[Frame], object]:
+    """Send `n` PINGs one at a time through a faulty link; return what came back."""
+    with start_embedded_simulator(seed=3, realtime=False, faults=faults) as sim:
+        port = serial.serial_for_url(sim.url, timeout=0.02)
+        raw = bytearray()
+        parser = FrameParser()
+        frames: list[Frame] = []
+        try:
+            for seq in range(1, n + 1):
+                port.write(encode(seq, "PING"))
+                end = time.monotonic() + 0.1
+                while time.monotonic() < end:
+                    chunk = port.read(4096)
+                    raw += chunk
+                    frames += parser.feed(chunk)
+                    if frames and frames[-1].seq == seq:
+                        break
+        finally:
+            port.close()
+        return bytes(raw), frames, sim.stats()
+
+
+def test_dup_rate_sends_bytes_twice_and_the_check_catches_it():
+    raw, frames, stats = _pings_through({"dup_rate": 0.01})
+    assert stats.n_bytes_duplicated > 0
+    doubled = sum(1 for a, b in itertools.pairwise(raw) if a == b and a in b"$*")
+    assert doubled > 0  # a '$' or '*' arrived twice somewhere
+    frames = [f for f in frames if f.verb != "EVT"]  # the BOOT event
+    assert all(f.verb == "ACK" and f.get("cmd") == "PING" for f in frames)
+    assert 0 < len(frames) < 80
+
+
+def test_corrupt_rate_flips_one_bit_and_no_corrupted_frame_is_accepted():
+    _raw, frames, stats = _pings_through({"corrupt_rate": 0.01})
+    assert stats.n_bytes_corrupted > 0
+    frames = [f for f in frames if f.verb != "EVT"]  # the BOOT event
+    assert all(f.verb == "ACK" and f.get("cmd") == "PING" for f in frames)
+    assert 0 < len(frames) < 80
+    seqs = [f.seq for f in frames]
+    assert seqs == sorted(set(seqs))  # each reply is a real one, never a misread seq
