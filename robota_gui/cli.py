@@ -16,6 +16,7 @@ from robota_gui import __version__
 #: Modules exposing `register(subparsers)`; each adds its sub-commands with a `func` default.
 COMMAND_MODULES = (
     "robota_gui.robot.commands",
+    "robota_gui.robot.check_robot_cli",
     "robota_gui.inputs.commands",
     "robota_gui.storage.commands",
     # Top-level like this module: they glue learning, robot, storage and (for figures) gui.

@@ -1,0 +1,62 @@
+"""`robota-gui check-robot URL`: run the conformance checker of `conformance.py` on a robot
+(a device path, a pyserial URL, or `sim` for the built-in simulator) and print its table."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "check-robot",
+        help="check a robot against docs/protocol.md (moves the arms, launches balls)",
+        description="Drives a robot through every rule of docs/protocol.md and prints one "
+        "PASS/FAIL line per rule with its section, then the reply latency and telemetry "
+        "figures. Exit status: 0 all pass, 1 a rule failed, 2 the robot could not be opened.",
+    )
+    parser.add_argument("url", help="'sim', a device path, or a pyserial URL (socket://h:p)")
+    parser.add_argument("--baud", type=int, default=115200, help="UART speed (default 115200)")
+    parser.add_argument(
+        "--timeout-s", type=float, default=0.5, help="reply timeout per command (default 0.5)"
+    )
+    parser.add_argument("--seed", type=int, default=None, help="seed for seq, ids and nonces")
+    parser.set_defaults(func=run_check_robot)
+
+
+def run_check_robot(args: argparse.Namespace) -> int:
+    import serial
+
+    from robota_gui.robot.conformance import Checker
+    from robota_gui.robot.ports import SIMULATOR_PORT
+
+    if not args.timeout_s > 0:
+        print("robota-gui check-robot: --timeout-s must be positive", file=sys.stderr)
+        return 2
+    sim = None
+    url = args.url
+    try:
+        if url == SIMULATOR_PORT:
+            from robota_gui.robot.sim_link import start_embedded_simulator
+
+            sim = start_embedded_simulator(seed=0, realtime=True)
+            url = sim.url
+        port = serial.serial_for_url(url, baudrate=args.baud, timeout=0.05)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        if sim is not None:
+            sim.close()
+        print(f"robota-gui check-robot: cannot open {args.url}: {exc}", file=sys.stderr)
+        return 2
+    try:
+        checker = Checker(port, reply_timeout_s=args.timeout_s, seed=args.seed)
+        report = checker.run(progress=lambda result: print(result.line(), flush=True))
+        for line in report.lines()[len(report.results) :]:
+            print(line)
+    except (serial.SerialException, OSError) as exc:
+        print(f"robota-gui check-robot: link to {args.url} failed: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        port.close()
+        if sim is not None:
+            sim.close()
+    return 0 if report.is_conforming else 1

@@ -1,0 +1,934 @@
+"""`robota-gui check-robot`: checks a robot against docs/protocol.md over a raw pyserial port.
+
+Pure checking logic: it writes raw (and deliberately broken) bytes and reads frames itself,
+never through `SerialRobot`, whose retries and reconnects would hide a robot's faults.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import logging
+import math
+import random
+import statistics
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Protocol
+
+from robota_gui.robot.wire import MAX_FRAME_BYTES, Frame, FrameParser, crc16_ccitt, encode
+
+log = logging.getLogger(__name__)
+
+#: Longest frame a 1.0 host accepts (docs/protocol.md section 2); the lead's wire.py has the
+#: same constant, restated so this checker reads as a transcription of the document.
+MAX_FRAME_BYTES_1_0 = 250
+#: Robot reply bound (section 4).
+REPLY_BOUND_MS = 20.0
+#: Scripted strike onset tolerance on the robot clock (section 10).
+STRIKE_TOLERANCE_MS = 1.0
+HOST_NAME = "robota-check"
+
+
+class Verdict(StrEnum):
+    PASS = "PASS"
+    FAIL = "FAIL"
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """One rule of docs/protocol.md and how the robot did on it."""
+
+    verdict: Verdict
+    section: str
+    rule: str
+    detail: str = ""
+
+    def line(self) -> str:
+        text = f"{self.verdict.value}  section {self.section:<3} {self.rule}"
+        return f"{text}: {self.detail}" if self.detail else text
+
+
+@dataclass(frozen=True)
+class LatencyFigures:
+    """Reply latency seen by the host: last byte written to the reply's last byte read."""
+
+    n_replies: int
+    p50_ms: float
+    p99_ms: float
+    max_ms: float
+    telemetry_hz: int
+
+
+@dataclass(frozen=True)
+class TelemetryFigures:
+    requested_hz: int
+    applied_hz: int
+    n_samples: int
+    robot_clock_hz: float
+    arrival_hz: float
+
+
+@dataclass(frozen=True)
+class ConformanceReport:
+    results: tuple[CheckResult, ...]
+    latency: LatencyFigures | None
+    telemetry: TelemetryFigures | None
+    duration_s: float
+
+    @property
+    def n_failed(self) -> int:
+        return sum(r.verdict is Verdict.FAIL for r in self.results)
+
+    @property
+    def is_conforming(self) -> bool:
+        return self.n_failed == 0
+
+    def failed_rules(self) -> list[str]:
+        return [r.rule for r in self.results if r.verdict is Verdict.FAIL]
+
+    def lines(self) -> list[str]:
+        out = [r.line() for r in self.results]
+        if self.latency is not None:
+            lat = self.latency
+            out.append(
+                f"reply latency: p50 {lat.p50_ms:.2f} ms, p99 {lat.p99_ms:.2f} ms, "
+                f"max {lat.max_ms:.2f} ms over {lat.n_replies} PINGs "
+                f"(telemetry at {lat.telemetry_hz} Hz)"
+            )
+        if self.telemetry is not None:
+            tel = self.telemetry
+            out.append(
+                f"telemetry: asked {tel.requested_hz} Hz, applied {tel.applied_hz} Hz, "
+                f"{tel.n_samples} samples at {tel.robot_clock_hz:.1f} Hz on the robot clock, "
+                f"{tel.arrival_hz:.1f} Hz on arrival"
+            )
+        n = len(self.results)
+        out.append(
+            f"{n - self.n_failed} of {n} rules pass ({self.duration_s:.1f} s)"
+            + ("" if self.is_conforming else f"; {self.n_failed} FAIL")
+        )
+        return out
+
+
+class SerialPort(Protocol):
+    """What the checker needs of a pyserial port (`serial.serial_for_url(url, timeout=...)`)."""
+
+    timeout: float | None
+
+    def write(self, data: bytes) -> int | None: ...
+    def flush(self) -> None: ...
+    def read(self, size: int = 1) -> bytes: ...
+    @property
+    def in_waiting(self) -> int: ...
+
+
+class CheckFailed(Exception):
+    """A rule the robot broke; the message says how, in words."""
+
+
+@dataclass(frozen=True)
+class Received:
+    frame: Frame
+    t_s: float  # host monotonic time its last byte was read
+
+
+def _frame_len(frame: Frame) -> int:
+    """Bytes of the frame on the wire: `$`, body, `*`, 4 hex digits, `\\n`."""
+    body = " ".join([str(frame.seq), frame.verb, *(f"{k}={v}" for k, v in frame.fields)])
+    return len(body) + 7
+
+
+def _with_check(body: bytes, check: bytes | None = None) -> bytes:
+    crc = f"{crc16_ccitt(body):04X}".encode() if check is None else check
+    return b"$" + body + b"*" + crc + b"\n"
+
+
+def _num(frame: Frame, key: str) -> float:
+    text = frame.get(key)
+    try:
+        value = float(text) if text is not None else math.nan
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise CheckFailed(
+            f"{frame.verb} {frame.get('cmd') or frame.get('ev') or ''} has no "
+            f"number in '{key}' ({text!r})"
+        )
+    return value
+
+
+class _Link:
+    """The checker's end of the port: raw writes, and every frame read, stamped on arrival."""
+
+    def __init__(self, port: SerialPort, reply_timeout_s: float, rng: random.Random) -> None:
+        self.port = port
+        self.reply_timeout_s = reply_timeout_s
+        self.parser = FrameParser()
+        self.log: list[Received] = []
+        self._seq = rng.randrange(1, 60000)
+
+    def next_seq(self) -> int:
+        self._seq = self._seq % 65535 + 1
+        return self._seq
+
+    def write(self, data: bytes) -> float:
+        self.port.write(data)
+        self.port.flush()
+        return time.monotonic()
+
+    def pump(self, until_s: float) -> None:
+        """Read what arrives until `until_s` (at least one short read)."""
+        while True:
+            left = until_s - time.monotonic()
+            self.port.timeout = min(max(left, 0.0), 0.05)
+            data = self.port.read(1)
+            if data:
+                waiting = self.port.in_waiting
+                if waiting:
+                    data += self.port.read(waiting)
+                t = time.monotonic()
+                self.log += [Received(f, t) for f in self.parser.feed(data)]
+            if time.monotonic() >= until_s:
+                return
+
+    def wait_for(
+        self, predicate: Callable[[Frame], bool], timeout_s: float, start: int
+    ) -> Received | None:
+        """The first frame from log index `start` on that matches, reading up to `timeout_s`."""
+        end = time.monotonic() + timeout_s
+        i = start
+        while True:
+            while i < len(self.log):
+                if predicate(self.log[i].frame):
+                    return self.log[i]
+                i += 1
+            if time.monotonic() >= end:
+                return None
+            self.pump(min(end, time.monotonic() + 0.01))
+
+    def since(self, start: int) -> list[Frame]:
+        return [r.frame for r in self.log[start:]]
+
+    def send(
+        self, verb: str, fields: dict[str, object] | None = None, *, seq: int | None = None
+    ) -> tuple[Frame | None, int, float]:
+        """Send a command; return (its reply or None, log index at sending, latency s)."""
+        seq = self.next_seq() if seq is None else seq
+        return self.send_raw(encode(seq, verb, fields), seq)
+
+    def send_raw(
+        self, data: bytes, seq: int, timeout_s: float | None = None
+    ) -> tuple[Frame | None, int, float]:
+        start = len(self.log)
+        t_sent = self.write(data)
+        got = self.wait_for(
+            lambda f: f.verb in ("ACK", "ERR") and f.seq == seq,
+            self.reply_timeout_s if timeout_s is None else timeout_s,
+            start,
+        )
+        if got is None:
+            return None, start, math.inf
+        return got.frame, start, got.t_s - t_sent
+
+    def request(
+        self, verb: str, fields: dict[str, object] | None = None, *, seq: int | None = None
+    ) -> Frame:
+        reply, _, _ = self.send(verb, fields, seq=seq)
+        if reply is None:
+            raise CheckFailed(f"no reply to {verb} within {self.reply_timeout_s:.2f} s")
+        return reply
+
+    def quiet(self, duration_s: float) -> list[Frame]:
+        """Say nothing for `duration_s`; return what the robot sent meanwhile."""
+        start = len(self.log)
+        self.pump(time.monotonic() + duration_s)
+        return self.since(start)
+
+
+def _expect_ack(reply: Frame, verb: str) -> Frame:
+    if reply.verb != "ACK" or reply.get("cmd") != verb:
+        raise CheckFailed(
+            f"{verb} got {reply.verb} cmd={reply.get('cmd')} code={reply.get('code')}"
+        )
+    return reply
+
+
+def _expect_err(reply: Frame, verb: str, code: str) -> None:
+    if reply.verb != "ERR" or reply.get("code") != code:
+        got = reply.get("code") if reply.verb == "ERR" else "ACK"
+        raise CheckFailed(f"{verb} answered {got}, expected ERR code={code}")
+    if reply.get("cmd") != verb:
+        raise CheckFailed(f"ERR code={code} names cmd={reply.get('cmd')}, not {verb}")
+
+
+def _events(frames: list[Frame], name: str | None = None) -> list[Frame]:
+    return [f for f in frames if f.verb == "EVT" and (name is None or f.get("ev") == name)]
+
+
+def _kinds(frames: list[Frame]) -> list[str]:
+    return [f.get("ev") or f.verb for f in frames if f.verb in ("ACK", "ERR", "EVT", "TEL")]
+
+
+@dataclass
+class _Robot:
+    """What the handshake said, with the defaults of Robota 1 until it has said it."""
+
+    sid: str = "0"
+    caps: frozenset[str] = frozenset()
+    wdog_ms: float = 250.0
+    telmax_hz: int = 1000
+    v_range: tuple[float, float] = (0.0, 1.0)
+    t1_range: tuple[float, float] = (-105.0, 21.27)
+    t2_range: tuple[float, float] = (-105.0, 21.27)
+    dtmax_ms: float = 2000.0
+    next_trial_id: int = field(default_factory=lambda: random.randrange(1, 10**8))
+
+    def trial_id(self) -> int:
+        self.next_trial_id += 1
+        return self.next_trial_id
+
+
+def _range(frame: Frame, key: str) -> tuple[float, float]:
+    lo, sep, hi = (frame.get(key) or "").partition(":")
+    try:
+        low, high = float(lo), float(hi)
+    except ValueError:
+        low = high = math.nan
+    if not sep or not (math.isfinite(low) and math.isfinite(high) and low <= high):
+        raise CheckFailed(f"HELLO ACK range {key}={frame.get(key)!r} is not min:max")
+    return low, high
+
+
+_Check = Callable[["Checker"], None]
+_CHECKS: list[tuple[str, str, _Check]] = []
+
+
+def _rule(section: str, rule: str) -> Callable[[_Check], _Check]:
+    def register(fn: _Check) -> _Check:
+        _CHECKS.append((section, rule, fn))
+        return fn
+
+    return register
+
+
+class Checker:
+    """Runs every rule in turn against one robot; a failing rule never stops the run."""
+
+    def __init__(
+        self,
+        port: SerialPort,
+        *,
+        reply_timeout_s: float = 0.5,
+        seed: int | None = None,
+        telemetry_hz: int = 50,
+        n_latency_pings: int = 60,
+    ) -> None:
+        self.rng = random.Random(seed)
+        self.link = _Link(port, reply_timeout_s, self.rng)
+        self.robot = _Robot(next_trial_id=self.rng.randrange(1, 10**8))
+        self.telemetry_hz = telemetry_hz
+        self.n_latency_pings = n_latency_pings
+        self.latency: LatencyFigures | None = None
+        self.telemetry: TelemetryFigures | None = None
+
+    def run(self, progress: Callable[[CheckResult], None] | None = None) -> ConformanceReport:
+        t0 = time.monotonic()
+        results = []
+        for section, rule, fn in _CHECKS:
+            try:
+                fn(self)
+                result = CheckResult(Verdict.PASS, section, rule)
+            except CheckFailed as exc:
+                result = CheckResult(Verdict.FAIL, section, rule, str(exc))
+            except (OSError, ValueError) as exc:
+                log.warning("check %r stopped on %r", rule, exc)
+                result = CheckResult(Verdict.FAIL, section, rule, f"link error: {exc}")
+            results.append(result)
+            if progress is not None:
+                progress(result)
+            self._settle()
+        return ConformanceReport(
+            tuple(results), self.latency, self.telemetry, time.monotonic() - t0
+        )
+
+    # ----- helpers shared by the rules
+
+    def _settle(self) -> None:
+        """Between rules: telemetry off, e-stop released, no ball in flight, arm still."""
+        with contextlib.suppress(CheckFailed, OSError):
+            if self.has("telemetry"):
+                self.link.request("TELEM", {"hz": 0})
+            self.link.request("RESET")
+            self.wait_until_free()
+
+    def hello(self, proto: str = "1.1", nonce: str | None = None) -> Frame:
+        nonce = nonce or f"{self.rng.getrandbits(32):08X}"
+        ack = _expect_ack(
+            self.link.request("HELLO", {"proto": proto, "host": HOST_NAME, "nonce": nonce}),
+            "HELLO",
+        )
+        self.robot.sid = ack.get("sid") or "0"
+        return ack
+
+    def wait_until_free(self, timeout_s: float = 5.0) -> None:
+        """Poll STATE until no ball is in flight and both arms are still."""
+        end = time.monotonic() + timeout_s
+        while True:
+            state = self.link.request("STATE")
+            if (
+                state.get("tr") == "0"
+                and state.get("la") == "idle"
+                and (state.get("sa") != "striking")
+            ):
+                return
+            if time.monotonic() >= end:
+                raise CheckFailed(f"the robot stayed busy for {timeout_s:.0f} s")
+            self.link.quiet(0.02)
+
+    def wait_keeping_alive(
+        self, predicate: Callable[[Frame], bool], timeout_s: float, start: int
+    ) -> Received | None:
+        """`wait_for`, sending PING every 100 ms so the watchdog stays quiet."""
+        end = time.monotonic() + timeout_s
+        while True:
+            got = self.link.wait_for(predicate, min(0.1, max(end - time.monotonic(), 0.0)), start)
+            if got is not None or time.monotonic() >= end:
+                return got
+            self.link.write(encode(self.link.next_seq(), "PING"))
+
+    def keep_alive_for(self, duration_s: float) -> list[Frame]:
+        """Wait while sending PING every 100 ms, as a host does (section 8)."""
+        start = len(self.link.log)
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            self.link.write(encode(self.link.next_seq(), "PING"))
+            self.link.pump(min(end, time.monotonic() + 0.1))
+        return self.link.since(start)
+
+    def launch_fields(self, v: float | None = None, **extra: object) -> dict[str, object]:
+        lo, hi = self.robot.v_range
+        speed = v if v is not None else round(lo + 0.9 * (hi - lo), 3)
+        return {"v": speed, "sid": self.robot.sid, **extra}
+
+    def trial_fields(self, dt_ms: float = 300.0) -> dict[str, object]:
+        (a1, b1), (a2, b2) = self.robot.t1_range, self.robot.t2_range
+        return {
+            "id": self.robot.trial_id(),
+            **self.launch_fields(),
+            "dt": min(dt_ms, self.robot.dtmax_ms),
+            "t1": round((a1 + b1) / 2, 3),
+            "t2": round(b2 - 0.1 * (b2 - a2), 3),
+        }
+
+    def has(self, cap: str) -> bool:
+        return cap in self.robot.caps
+
+
+# ----- the rules, in the order they run (each names its section of docs/protocol.md)
+
+
+_HELLO_KEYS = ("sid", "model", "serial", "fw", "proto", "v", "t1", "t2", "dtmax", "caps")
+_HELLO_KEYS += ("wdog", "telmax", "t")
+
+
+@_rule("7", "HELLO is answered with the identity")
+def _handshake(c: Checker) -> None:
+    ack = c.hello()
+    missing = [k for k in _HELLO_KEYS if k not in ack.as_dict()]
+    if missing:
+        raise CheckFailed(f"HELLO ACK lacks {', '.join(missing)}")
+    if ack.get("model") != "Robota":
+        raise CheckFailed(f"model={ack.get('model')}, must be Robota")
+    if (ack.get("proto") or "").partition(".")[0] != "1":
+        raise CheckFailed(f"proto={ack.get('proto')} is not a 1.x version")
+    r = c.robot
+    r.caps = frozenset(x for x in (ack.get("caps") or "").split(",") if x and x != "-")
+    r.v_range, r.t1_range, r.t2_range = (_range(ack, k) for k in ("v", "t1", "t2"))
+    r.dtmax_ms = _num(ack, "dtmax")
+    r.wdog_ms = _num(ack, "wdog")
+    r.telmax_hz = int(_num(ack, "telmax"))
+    if not 1 <= int(_num(ack, "sid")) <= 65535:
+        raise CheckFailed(f"sid={ack.get('sid')} is outside 1..65535")
+
+
+@_rule("4", "a retried HELLO (same seq and body) is answered from memory")
+def _hello_retry(c: Checker) -> None:
+    seq = c.link.next_seq()
+    data = encode(seq, "HELLO", {"proto": "1.1", "host": HOST_NAME, "nonce": "C0FFEE01"})
+    first, _, _ = c.link.send_raw(data, seq)
+    c.link.quiet(0.005)  # a robot that re-executes would answer with a later `t`
+    again, _, _ = c.link.send_raw(data, seq)
+    if first is None or again is None:
+        raise CheckFailed("no reply to HELLO")
+    _expect_ack(first, "HELLO")
+    if again != first:
+        raise CheckFailed(
+            f"the retry was executed again (sid {first.get('sid')} -> {again.get('sid')}, "
+            f"t {first.get('t')} -> {again.get('t')})"
+        )
+    c.robot.sid = first.get("sid") or "0"
+
+
+@_rule("4", "a new HELLO clears the reply memory and turns telemetry off")
+def _memory_across_hello(c: Checker) -> None:
+    c.hello()
+    seq = c.link.next_seq()
+    ping = encode(seq, "PING")
+    first, _, _ = c.link.send_raw(ping, seq)
+    c.link.quiet(0.005)
+    retry, _, _ = c.link.send_raw(ping, seq)
+    if first is None or retry is None:
+        raise CheckFailed("no reply to PING")
+    if retry != first:
+        raise CheckFailed("a retried PING (same seq) was executed again, not answered from memory")
+    if c.has("telemetry"):
+        c.link.request("TELEM", {"hz": min(20, c.robot.telmax_hz)})
+    old_sid = c.robot.sid
+    ack = c.hello()
+    if ack.get("sid") == old_sid:
+        raise CheckFailed(f"the new session kept sid {old_sid}")
+    c.link.quiet(0.005)
+    after, _, _ = c.link.send_raw(ping, seq)
+    if after is None:
+        raise CheckFailed("no reply to PING after HELLO")
+    if after == first:
+        raise CheckFailed("after a new HELLO, an old PING's reply came back from memory")
+    if c.has("telemetry"):
+        tel = [f for f in c.link.quiet(0.25) if f.verb == "TEL"]
+        if tel:
+            raise CheckFailed(f"{len(tel)} TEL frames in 0.25 s after a new HELLO (rate not reset)")
+
+
+@_rule("2", "a frame ending in \\r\\n is accepted")
+def _crlf(c: Checker) -> None:
+    seq = c.link.next_seq()
+    reply, _, _ = c.link.send_raw(encode(seq, "PING")[:-1] + b"\r\n", seq)
+    if reply is None:
+        raise CheckFailed("no reply to a PING ending in \\r\\n")
+
+
+def _refused_silently(c: Checker, data: bytes, seq: int, what: str) -> None:
+    # A reply is due within 20 ms (section 4): a few times that is long enough to be sure.
+    reply, _, _ = c.link.send_raw(data, seq, timeout_s=min(c.link.reply_timeout_s, 0.15))
+    if reply is not None:
+        raise CheckFailed(f"{what} was answered ({reply.verb} cmd={reply.get('cmd')})")
+    follow = c.link.next_seq()
+    if c.link.send_raw(encode(follow, "PING"), follow)[0] is None:
+        raise CheckFailed(f"after {what}, a good PING got no reply")
+
+
+@_rule("2", "a frame with a bad check gets no reply")
+def _bad_check(c: Checker) -> None:
+    seq = c.link.next_seq()
+    body = f"{seq} PING".encode()
+    wrong = f"{crc16_ccitt(body) ^ 0x0101:04X}".encode()
+    _refused_silently(c, _with_check(body, wrong), seq, "a PING with a wrong check")
+
+
+@_rule("2", "a check in lower-case hex gets no reply")
+def _lower_case_hex(c: Checker) -> None:
+    # A body whose check has a letter in it: lower-casing must change the text.
+    while True:
+        seq = c.link.next_seq()
+        body = f"{seq} PING".encode()
+        check = f"{crc16_ccitt(body):04X}"
+        if any(ch in "ABCDEF" for ch in check):
+            break
+    data = _with_check(body, check.lower().encode())
+    _refused_silently(c, data, seq, f"a PING with check {check.lower()}")
+
+
+def _padded_ping(seq: int, n_bytes: int) -> bytes:
+    """A valid PING of exactly `n_bytes` (unknown keys pad it; receivers ignore them)."""
+    head = f"{seq} PING"
+    pads: list[str] = []
+    remaining = n_bytes - 7 - len(head)  # `$`, `*`, the check and `\n` take 7
+    while remaining > 0:
+        key = f"x{len(pads)}"
+        overhead = len(key) + 2  # the space before it and the `=`
+        if remaining - overhead <= 64:
+            value_len = remaining - overhead
+        else:  # leave enough for one more field rather than a stub too short to hold one
+            value_len = min(64, remaining - overhead - 8)
+        pads.append(f"{key}={'p' * value_len}")
+        remaining -= overhead + value_len
+    return _with_check(" ".join([head, *pads]).encode())
+
+
+@_rule("2", "a valid 512-byte frame is accepted")
+def _frame_at_limit(c: Checker) -> None:
+    seq = c.link.next_seq()
+    if c.link.send_raw(_padded_ping(seq, MAX_FRAME_BYTES), seq)[0] is None:
+        raise CheckFailed(f"no reply to a valid {MAX_FRAME_BYTES}-byte PING")
+
+
+@_rule("2", "a frame over 512 bytes gets no reply")
+def _frame_over_limit(c: Checker) -> None:
+    seq = c.link.next_seq()
+    data = _padded_ping(seq, MAX_FRAME_BYTES + 40)
+    _refused_silently(c, data, seq, f"a {len(data)}-byte PING")
+
+
+@_rule("2", "the robot resynchronises after noise and a cut frame")
+def _resync(c: Checker) -> None:
+    noise = bytes(c.rng.randrange(256) for _ in range(200)).replace(b"$", b"#")
+    seq = c.link.next_seq()
+    cut = f"${c.link.next_seq()} SET t1=0.0".encode()  # a frame cut off by the next `$`
+    reply, _, _ = c.link.send_raw(noise + b"\n" + cut + encode(seq, "PING"), seq)
+    if reply is None:
+        raise CheckFailed("no reply to a PING after noise and a cut frame")
+    seq = c.link.next_seq()
+    start = len(c.link.log)
+    for byte in encode(seq, "PING"):  # one byte at a time, as a slow UART delivers it
+        c.link.write(bytes([byte]))
+    if c.link.wait_for(lambda f: f.seq == seq and f.verb == "ACK", 0.5, start) is None:
+        raise CheckFailed("no reply to a PING sent one byte at a time")
+
+
+@_rule("5", "PING, STATE, HOME, SET, STOP acknowledge with their fields")
+def _basic_commands(c: Checker) -> None:
+    _num(_expect_ack(c.link.request("PING"), "PING"), "t")
+    state = _expect_ack(c.link.request("STATE"), "STATE")
+    for key in ("t", "t1", "t2"):
+        _num(state, key)
+    if state.get("la") not in ("idle", "launching", "returning"):
+        raise CheckFailed(f"STATE la={state.get('la')}")
+    if state.get("sa") not in ("idle", "tracking", "striking", "stopped"):
+        raise CheckFailed(f"STATE sa={state.get('sa')}")
+    if state.get("es") not in ("0", "1") or state.get("tr") not in ("0", "1"):
+        raise CheckFailed(f"STATE es={state.get('es')} tr={state.get('tr')}")
+    home = _expect_ack(c.link.request("HOME"), "HOME")
+    if (_num(home, "t1"), _num(home, "t2")) != (0.0, 0.0):
+        raise CheckFailed(f"HOME ACK t1={home.get('t1')} t2={home.get('t2')}, not the target 0 0")
+    t1 = round(c.robot.t1_range[0] / 4, 3)
+    sset = _expect_ack(c.link.request("SET", {"t1": t1, "t2": 0.0}), "SET")
+    if abs(_num(sset, "t1") - t1) > 1e-3:
+        raise CheckFailed(f"SET ACK t1={sset.get('t1')}, sent {t1}")
+    stop = _expect_ack(c.link.request("STOP"), "STOP")
+    _num(stop, "t1"), _num(stop, "t2")
+
+
+@_rule("6", "STRIKE: EVT STRIKE_STARTED, then the ACK with t1 t2 t")
+def _strike(c: Checker) -> None:
+    reply, start, _ = c.link.send("STRIKE", {"t1": 0.0, "t2": 0.0})
+    if reply is None:
+        raise CheckFailed("no reply to STRIKE")
+    _expect_ack(reply, "STRIKE")
+    _num(reply, "t")
+    order = _kinds(c.link.since(start))
+    if order[:2] != ["STRIKE_STARTED", "ACK"]:
+        raise CheckFailed(f"frames after STRIKE: {order[:3]}")
+
+
+@_rule("5", "UNKNOWN_CMD for an unknown verb, UNSUPPORTED for a missing capability")
+def _unknown_and_unsupported(c: Checker) -> None:
+    _expect_err(c.link.request("FLY"), "FLY", "UNKNOWN_CMD")
+    for verb, cap, fields in (
+        ("MAINT", "maintenance", None),
+        ("TELEM", "telemetry", {"hz": 0}),
+    ):
+        reply = c.link.request(verb, fields)
+        if c.has(cap):
+            _expect_ack(reply, verb)
+        else:
+            _expect_err(reply, verb, "UNSUPPORTED")
+    if not c.has("trial"):
+        _expect_err(c.link.request("TRIAL", c.trial_fields()), "TRIAL", "UNSUPPORTED")
+
+
+@_rule("9", "RANGE, BAD_ARG and NO_SESSION refusals, in the order of section 5")
+def _refusals(c: Checker) -> None:
+    hi = c.robot.t1_range[1]
+    _expect_err(c.link.request("SET", {"t1": hi + 50.0, "t2": 0.0}), "SET", "RANGE")
+    _expect_err(c.link.request("SET", {"t1": "abc", "t2": 0.0}), "SET", "BAD_ARG")
+    _expect_err(c.link.request("SET", {"t1": "1e1", "t2": 0.0}), "SET", "BAD_ARG")
+    _expect_err(c.link.request("LAUNCH", {"sid": c.robot.sid}), "LAUNCH", "BAD_ARG")
+    v_hi = c.robot.v_range[1]
+    _expect_err(c.link.request("LAUNCH", c.launch_fields(v_hi + 1.0)), "LAUNCH", "RANGE")
+    wrong_sid = int(c.robot.sid) % 65535 + 1
+    reply = c.link.request("LAUNCH", {"v": "abc", "sid": wrong_sid})
+    _expect_err(reply, "LAUNCH", "NO_SESSION")  # NO_SESSION is checked before BAD_ARG
+
+
+@_rule("5", "RESULT: UNKNOWN_TRIAL for an unknown id, BAD_ARG for id=0")
+def _result_refusals(c: Checker) -> None:
+    unknown = c.robot.trial_id() + 500_000_000
+    reply = c.link.request("RESULT", {"id": unknown})
+    _expect_err(reply, "RESULT", "UNKNOWN_TRIAL")
+    if reply.get("id") != str(unknown):
+        raise CheckFailed(f"UNKNOWN_TRIAL carries id={reply.get('id')}, not {unknown}")
+    _expect_err(c.link.request("RESULT", {"id": 0}), "RESULT", "BAD_ARG")
+
+
+@_rule("4", "a retried LAUNCH is answered again and launches one ball")
+def _launch_retry(c: Checker) -> None:
+    seq = c.link.next_seq()
+    data = encode(seq, "LAUNCH", c.launch_fields(id=c.robot.trial_id()))
+    first, start, _ = c.link.send_raw(data, seq)
+    if first is None:
+        raise CheckFailed("no reply to LAUNCH")
+    _expect_ack(first, "LAUNCH")
+    again, _, _ = c.link.send_raw(data, seq)
+    if again != first:
+        raise CheckFailed(f"the retry got {again}, not the first reply again")
+    c.link.quiet(0.05)
+    n = len(_events(c.link.since(start), "LAUNCHED"))
+    if n != 1:
+        raise CheckFailed(f"{n} LAUNCHED events for one LAUNCH sent twice")
+    order = _kinds(c.link.since(start))
+    if order[:2] != ["LAUNCHED", "ACK"]:
+        raise CheckFailed(f"frames after LAUNCH: {order[:3]} (section 6: LAUNCHED, then ACK)")
+
+
+@_rule("9", "BUSY carries retry, and the command succeeds once it has passed")
+def _busy(c: Checker) -> None:
+    c.wait_until_free()
+    c.link.request("LAUNCH", c.launch_fields())
+    # RANGE is checked before BUSY (section 5).
+    v_hi = c.robot.v_range[1]
+    _expect_err(c.link.request("LAUNCH", c.launch_fields(v_hi + 1.0)), "LAUNCH", "RANGE")
+    reply = c.link.request("LAUNCH", c.launch_fields())
+    _expect_err(reply, "LAUNCH", "BUSY")
+    retry_ms = _num(reply, "retry")
+    wait_s = min(max(retry_ms, 20.0), 5000.0) / 1000.0
+    c.keep_alive_for(wait_s)
+    # `retry` is an estimate: allow some lateness, more when the robot could not tell (0).
+    end = time.monotonic() + (0.5 if retry_ms > 0 else 5.0)
+    while True:
+        reply = c.link.request("LAUNCH", c.launch_fields())
+        if reply.verb == "ACK":
+            return
+        if reply.get("code") != "BUSY" or time.monotonic() >= end:
+            raise CheckFailed(
+                f"LAUNCH {retry_ms:.0f} ms after BUSY retry={reply.get('retry')} "
+                f"was {reply.verb} {reply.get('code')}"
+            )
+        c.keep_alive_for(0.02)
+
+
+@_rule("5", "TRIAL: strike onset dt after the launch; RESULT pending, then done")
+def _trial_and_result(c: Checker) -> None:
+    if not c.has("trial"):
+        return
+    c.wait_until_free()
+    if c.has("telemetry"):
+        c.link.request("TELEM", {"hz": min(10, c.robot.telmax_hz)})
+    fields = c.trial_fields(dt_ms=300.0)
+    reply, start, _ = c.link.send("TRIAL", fields)
+    if reply is None:
+        raise CheckFailed("no reply to TRIAL")
+    _expect_ack(reply, "TRIAL")
+    trial_id = fields["id"]
+    pending = _expect_ack(c.link.request("RESULT", {"id": trial_id}), "RESULT")
+    if pending.get("state") != "pending":
+        raise CheckFailed(f"RESULT of a trial in flight says state={pending.get('state')}")
+    got = c.wait_keeping_alive(
+        lambda f: f.get("ev") == "TRIAL_DONE" and f.get("id") == str(trial_id), 3.0, start
+    )
+    if got is None:
+        raise CheckFailed("no TRIAL_DONE within 3 s")
+    # The keep-alive PINGs' replies may come between; the order rules are about the rest.
+    frames = [f for f in c.link.since(start) if f.get("cmd") not in ("PING", "RESULT")]
+    order = [k for k in _kinds(frames) if k != "TEL"]
+    if order[:2] != ["LAUNCHED", "ACK"]:
+        raise CheckFailed(f"frames after TRIAL: {order[:3]} (section 6: LAUNCHED, then ACK)")
+    (launched,) = _events(frames, "LAUNCHED")[:1] or [None]
+    strikes = [f for f in _events(frames, "STRIKE_STARTED") if f.get("id") == str(trial_id)]
+    if launched is None or not strikes:
+        raise CheckFailed("no LAUNCHED or no STRIKE_STARTED with the trial's id")
+    onset_ms = _num(strikes[0], "t") - _num(launched, "t")
+    if abs(onset_ms - float(fields["dt"])) > STRIKE_TOLERANCE_MS:
+        raise CheckFailed(f"strike onset {onset_ms:.3f} ms after the launch, asked {fields['dt']}")
+    done = got.frame
+    if abs(_num(done, "dt") - (_num(done, "ts") - _num(done, "tl"))) > 1e-3:
+        raise CheckFailed("TRIAL_DONE dt is not ts - tl")
+    i = frames.index(done)
+    decided = frames[i - 1] if i else None
+    if c.has("hit_sensor"):
+        if decided is None or decided.get("ev") not in ("HIT", "MISS"):
+            raise CheckFailed("no HIT or MISS just before TRIAL_DONE")
+        if c.has("telemetry") and (i < 2 or frames[i - 2].verb != "TEL"):
+            raise CheckFailed("no TEL sample just before the HIT/MISS (section 6)")
+    elif done.get("out") != "unknown":
+        raise CheckFailed(f"a robot without hit_sensor says out={done.get('out')}")
+    result = _expect_ack(c.link.request("RESULT", {"id": trial_id}), "RESULT")
+    expected = {k: v for k, v in done.fields if k not in ("ev", "t")}
+    got_fields = {k: v for k, v in result.fields if k not in ("cmd", "state")}
+    if result.get("state") != "done" or got_fields != expected:
+        raise CheckFailed(f"RESULT {result.fields} does not match TRIAL_DONE {done.fields}")
+
+
+@_rule("8", "ESTOP latches, aborts a trial, refuses motion; ESTOP and RESET are idempotent")
+def _estop(c: Checker) -> None:
+    c.wait_until_free()
+    trial = c.has("trial")
+    if trial:
+        c.link.request("TRIAL", c.trial_fields(dt_ms=1000.0))
+    else:
+        c.link.request("LAUNCH", c.launch_fields(id=c.robot.trial_id()))
+    reply, start, _ = c.link.send("ESTOP")
+    if reply is None:
+        raise CheckFailed("no reply to ESTOP")
+    _expect_ack(reply, "ESTOP")
+    order = [k for k in _kinds(c.link.since(start)) if k != "TEL"]
+    if order[:3] != ["ESTOP", "TRIAL_DONE", "ACK"]:
+        raise CheckFailed(f"frames after ESTOP during a trial: {order[:4]}")
+    done = _events(c.link.since(start), "TRIAL_DONE")[0]
+    if (done.get("out"), done.get("why")) != ("aborted", "estop"):
+        raise CheckFailed(f"TRIAL_DONE out={done.get('out')} why={done.get('why')}")
+    motions = {
+        "HOME": None,
+        "SET": {"t1": 0.0, "t2": 0.0},
+        "STRIKE": {"t1": 0.0, "t2": 0.0},
+        "LAUNCH": c.launch_fields(),
+    }
+    if trial:
+        motions["TRIAL"] = c.trial_fields()
+    for verb, fields in motions.items():
+        _expect_err(c.link.request(verb, fields), verb, "ESTOP")
+    # BAD_ARG comes before ESTOP, ESTOP before RANGE (section 5).
+    _expect_err(c.link.request("SET", {"t1": "x", "t2": 0.0}), "SET", "BAD_ARG")
+    _expect_err(c.link.request("SET", {"t1": 999.0, "t2": 0.0}), "SET", "ESTOP")
+    if c.link.request("STATE").get("es") != "1":
+        raise CheckFailed("STATE es is not 1 while latched")
+    reply, start, _ = c.link.send("ESTOP")
+    if reply is None or _kinds(c.link.since(start))[:1] != ["ACK"]:
+        raise CheckFailed(f"ESTOP while latched: {_kinds(c.link.since(start))[:2]}, not an ACK")
+    reply, start, _ = c.link.send("RESET")
+    if reply is None or [k for k in _kinds(c.link.since(start)) if k != "TEL"][:2] != [
+        "ESTOP_RESET",
+        "ACK",
+    ]:
+        raise CheckFailed(f"RESET: {_kinds(c.link.since(start))[:2]}")
+    reply, start, _ = c.link.send("RESET")
+    if reply is None or _events(c.link.since(start), "ESTOP_RESET"):
+        raise CheckFailed("RESET while not latched sent ESTOP_RESET again")
+    _expect_ack(c.link.request("SET", {"t1": 0.0, "t2": 0.0}), "SET")
+
+
+@_rule("8", "the watchdog trips once per silence, also when idle")
+def _watchdog_idle(c: Checker) -> None:
+    c.link.request("PING")
+    frames = c.link.quiet(3.0 * c.robot.wdog_ms / 1000.0 + 0.05)
+    trips = _events(frames, "WATCHDOG")
+    if len(trips) != 1:
+        raise CheckFailed(
+            f"{len(trips)} WATCHDOG events in one silence of {3 * c.robot.wdog_ms:.0f} ms"
+        )
+    silent = _num(trips[0], "silent")
+    if silent < c.robot.wdog_ms:
+        raise CheckFailed(f"WATCHDOG silent={silent:.0f} ms, less than wdog")
+    c.link.request("PING")
+    again = _events(c.link.quiet(1.5 * c.robot.wdog_ms / 1000.0 + 0.05), "WATCHDOG")
+    if len(again) != 1:
+        raise CheckFailed(f"{len(again)} WATCHDOG events in the next silence (re-armed?)")
+
+
+@_rule("8", "the watchdog aborts a trial and does not latch")
+def _watchdog_trial(c: Checker) -> None:
+    c.wait_until_free()
+    if c.has("trial"):
+        reply = c.link.request("TRIAL", c.trial_fields(dt_ms=1000.0))
+    else:
+        reply = c.link.request("LAUNCH", c.launch_fields(id=c.robot.trial_id()))
+    _expect_ack(reply, "TRIAL" if c.has("trial") else "LAUNCH")
+    start = len(c.link.log)
+    frames = c.link.quiet(1.6 * c.robot.wdog_ms / 1000.0 + 0.05)
+    order = [k for k in _kinds(frames) if k in ("WATCHDOG", "TRIAL_DONE")]
+    if order[:2] != ["WATCHDOG", "TRIAL_DONE"]:
+        raise CheckFailed(f"after a silence during a trial: {order[:2]}")
+    done = _events(c.link.since(start), "TRIAL_DONE")[0]
+    if (done.get("out"), done.get("why")) != ("aborted", "watchdog"):
+        raise CheckFailed(f"TRIAL_DONE out={done.get('out')} why={done.get('why')}")
+    _expect_ack(c.link.request("SET", {"t1": 0.0, "t2": 0.0}), "SET")
+
+
+@_rule("6", "telemetry comes at the rate asked, on the robot clock and on arrival")
+def _telemetry_rate(c: Checker) -> None:
+    if not c.has("telemetry"):
+        return
+    asked = min(c.telemetry_hz, c.robot.telmax_hz)
+    ack = _expect_ack(c.link.request("TELEM", {"hz": asked}), "TELEM")
+    applied = int(_num(ack, "hz"))
+    if applied != asked:
+        raise CheckFailed(f"TELEM hz={asked} applied hz={applied}")
+    start = len(c.link.log)
+    t0 = time.monotonic()
+    c.keep_alive_for(1.0)
+    received = [r for r in c.link.log[start:] if r.frame.verb == "TEL"]
+    duration_s = time.monotonic() - t0
+    if len(received) < 3:
+        raise CheckFailed(f"{len(received)} TEL frames in 1 s at hz={asked}")
+    robot_t = [_num(r.frame, "t") for r in received]
+    periods = [b - a for a, b in itertools.pairwise(robot_t)]
+    robot_hz = (
+        1000.0 * len(periods) / (robot_t[-1] - robot_t[0]) if robot_t[-1] > robot_t[0] else 0.0
+    )
+    arrival_hz = len(received) / duration_s
+    c.telemetry = TelemetryFigures(asked, applied, len(received), robot_hz, arrival_hz)
+    period_ms = 1000.0 / asked
+    if abs(robot_hz - asked) > 0.05 * asked:
+        raise CheckFailed(f"{robot_hz:.1f} Hz on the robot clock, asked {asked}")
+    if max(periods) > 2.0 * period_ms + 1.0:
+        raise CheckFailed(f"a gap of {max(periods):.1f} ms between samples (period {period_ms} ms)")
+    if abs(arrival_hz - asked) > 0.3 * asked:
+        raise CheckFailed(f"{arrival_hz:.1f} Hz on arrival, asked {asked}")
+    over = _expect_ack(c.link.request("TELEM", {"hz": c.robot.telmax_hz + 1}), "TELEM")
+    if int(_num(over, "hz")) != c.robot.telmax_hz:
+        raise CheckFailed(
+            f"TELEM above telmax applied hz={over.get('hz')}, not {c.robot.telmax_hz}"
+        )
+
+
+@_rule("4", "replies come within 20 ms (median; p50 and p99 printed)")
+def _latency(c: Checker) -> None:
+    hz = 0
+    if c.has("telemetry"):
+        hz = min(c.telemetry_hz, c.robot.telmax_hz)
+        c.link.request("TELEM", {"hz": hz})
+    latencies_ms = []
+    for _ in range(c.n_latency_pings):
+        reply, _, latency_s = c.link.send("PING")
+        if reply is None:
+            raise CheckFailed("a PING got no reply")
+        latencies_ms.append(latency_s * 1000.0)
+        c.link.quiet(0.002)
+    latencies_ms.sort()
+    p99 = latencies_ms[min(len(latencies_ms) - 1, math.ceil(0.99 * len(latencies_ms)) - 1)]
+    c.latency = LatencyFigures(
+        len(latencies_ms), statistics.median(latencies_ms), p99, latencies_ms[-1], hz
+    )
+    if c.latency.p50_ms > REPLY_BOUND_MS:
+        raise CheckFailed(f"median reply latency {c.latency.p50_ms:.1f} ms")
+
+
+@_rule("2", "towards a proto=1.0 host every frame fits 250 bytes")
+def _old_host(c: Checker) -> None:
+    reply = c.link.request("HELLO", {"proto": "1.0", "host": HOST_NAME})
+    _expect_ack(reply, "HELLO")
+    if _frame_len(reply) > MAX_FRAME_BYTES_1_0:
+        raise CheckFailed(f"the HELLO ACK to a 1.0 host is {_frame_len(reply)} bytes")
+    c.hello()
+
+
+@_rule("6", "TEL and EVT count up by one, and every robot frame is valid")
+def _unsolicited_seq(c: Checker) -> None:
+    seqs = [r.frame.seq for r in c.link.log if r.frame.verb in ("TEL", "EVT")]
+    gaps = sum(1 for a, b in itertools.pairwise(seqs) if b != (a + 1) % 65536 and b != 0)
+    if gaps:
+        raise CheckFailed(f"{gaps} gaps in the TEL/EVT sequence numbers on a clean link")
+    if c.link.parser.n_bad_frames:
+        raise CheckFailed(f"{c.link.parser.n_bad_frames} invalid frames from the robot")
+
+
+def rules() -> Iterator[tuple[str, str]]:
+    """(section, rule) of every check, in the order they run."""
+    return ((section, rule) for section, rule, _ in _CHECKS)
+
+
+def check_robot(port: SerialPort, **options: object) -> ConformanceReport:
+    """Run every rule against the robot on `port` (see `Checker` for the options)."""
+    return Checker(port, **options).run()  # type: ignore[arg-type]
