@@ -21,17 +21,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--timeout-s", type=float, default=0.5, help="reply timeout per command (default 0.5)"
     )
     parser.add_argument("--seed", type=int, default=None, help="seed for seq, ids and nonces")
+    parser.add_argument(
+        "--only",
+        action="append",
+        metavar="RULE",
+        help="run only this rule (after the handshake); repeatable; --only list names them",
+    )
     parser.set_defaults(func=run_check_robot)
 
 
 def run_check_robot(args: argparse.Namespace) -> int:
     import serial
 
-    from robota_gui.robot.conformance import Checker
+    from robota_gui.robot.conformance import Checker, rule_keys
     from robota_gui.robot.ports import SIMULATOR_PORT
 
-    if not args.timeout_s > 0:
-        print("robota-gui check-robot: --timeout-s must be positive", file=sys.stderr)
+    if args.only == ["list"]:
+        print("\n".join(rule_keys()))
+        return 0
+    unknown = set(args.only or ()) - set(rule_keys())
+    if unknown or not args.timeout_s > 0:
+        why = f"unknown rule {', '.join(sorted(unknown))} (--only list names them)"
+        print(
+            f"robota-gui check-robot: {why if unknown else '--timeout-s must be positive'}",
+            file=sys.stderr,
+        )
         return 2
     sim = None
     url = args.url
@@ -49,7 +63,9 @@ def run_check_robot(args: argparse.Namespace) -> int:
         return 2
     try:
         checker = Checker(port, reply_timeout_s=args.timeout_s, seed=args.seed)
-        report = checker.run(progress=lambda result: print(result.line(), flush=True))
+        report = checker.run(
+            progress=lambda result: print(result.line(), flush=True), only=args.only
+        )
         for line in report.lines()[len(report.results) :]:
             print(line)
     except (serial.SerialException, OSError) as exc:

@@ -13,7 +13,7 @@ import math
 import random
 import statistics
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Protocol
@@ -35,6 +35,7 @@ HOST_NAME = "robota-check"
 class Verdict(StrEnum):
     PASS = "PASS"
     FAIL = "FAIL"
+    SKIP = "SKIP"  # the rule is about a capability the robot says it lacks
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,7 @@ class CheckResult:
     section: str
     rule: str
     detail: str = ""
+    key: str = ""  # short name, for `check-robot --only KEY`
 
     def line(self) -> str:
         text = f"{self.verdict.value}  section {self.section:<3} {self.rule}"
@@ -91,6 +93,7 @@ class ConformanceReport:
 
     def lines(self) -> list[str]:
         out = [r.line() for r in self.results]
+        n_skipped = sum(r.verdict is Verdict.SKIP for r in self.results)
         if self.latency is not None:
             lat = self.latency
             out.append(
@@ -105,10 +108,11 @@ class ConformanceReport:
                 f"{tel.n_samples} samples at {tel.robot_clock_hz:.1f} Hz on the robot clock, "
                 f"{tel.arrival_hz:.1f} Hz on arrival"
             )
-        n = len(self.results)
+        n = len(self.results) - n_skipped
         out.append(
             f"{n - self.n_failed} of {n} rules pass ({self.duration_s:.1f} s)"
             + ("" if self.is_conforming else f"; {self.n_failed} FAIL")
+            + (f"; {n_skipped} skipped (capability not offered)" if n_skipped else "")
         )
         return out
 
@@ -127,6 +131,10 @@ class SerialPort(Protocol):
 
 class CheckFailed(Exception):
     """A rule the robot broke; the message says how, in words."""
+
+
+class NotApplicable(Exception):
+    """The rule is about an optional capability the robot does not list in `caps`."""
 
 
 @dataclass(frozen=True)
@@ -304,6 +312,12 @@ def _range(frame: Frame, key: str) -> tuple[float, float]:
 
 _Check = Callable[["Checker"], None]
 _CHECKS: list[tuple[str, str, _Check]] = []
+#: Runs first even when only some rules are asked for: the others need its session.
+HANDSHAKE_KEY = "handshake"
+
+
+def _key(fn: _Check) -> str:
+    return fn.__name__.lstrip("_")
 
 
 def _rule(section: str, rule: str) -> Callable[[_Check], _Check]:
@@ -333,19 +347,36 @@ class Checker:
         self.n_latency_pings = n_latency_pings
         self.latency: LatencyFigures | None = None
         self.telemetry: TelemetryFigures | None = None
+        self.has_identity = False
 
-    def run(self, progress: Callable[[CheckResult], None] | None = None) -> ConformanceReport:
+    def run(
+        self,
+        progress: Callable[[CheckResult], None] | None = None,
+        only: Collection[str] | None = None,
+    ) -> ConformanceReport:
+        """Every rule in turn (or the handshake and the rules whose keys are in `only`)."""
+        if only is not None:
+            unknown = set(only) - set(rule_keys())
+            if unknown:
+                raise ValueError(
+                    f"unknown rule {', '.join(sorted(unknown))}; known: {', '.join(rule_keys())}"
+                )
         t0 = time.monotonic()
         results = []
         for section, rule, fn in _CHECKS:
+            key = _key(fn)
+            if only is not None and key not in only and key != HANDSHAKE_KEY:
+                continue
             try:
                 fn(self)
-                result = CheckResult(Verdict.PASS, section, rule)
+                result = CheckResult(Verdict.PASS, section, rule, key=key)
             except CheckFailed as exc:
-                result = CheckResult(Verdict.FAIL, section, rule, str(exc))
+                result = CheckResult(Verdict.FAIL, section, rule, str(exc), key=key)
+            except NotApplicable as exc:
+                result = CheckResult(Verdict.SKIP, section, rule, str(exc), key=key)
             except (OSError, ValueError) as exc:
                 log.warning("check %r stopped on %r", rule, exc)
-                result = CheckResult(Verdict.FAIL, section, rule, f"link error: {exc}")
+                result = CheckResult(Verdict.FAIL, section, rule, f"link error: {exc}", key=key)
             results.append(result)
             if progress is not None:
                 progress(result)
@@ -426,6 +457,13 @@ class Checker:
     def has(self, cap: str) -> bool:
         return cap in self.robot.caps
 
+    def require(self, cap: str) -> None:
+        """Skip a rule about an optional capability the robot says it does not have."""
+        if not self.has_identity:
+            raise CheckFailed("the robot never completed a handshake")
+        if not self.has(cap):
+            raise NotApplicable(f"no '{cap}' in caps")
+
 
 # ----- the rules, in the order they run (each names its section of docs/protocol.md)
 
@@ -452,6 +490,7 @@ def _handshake(c: Checker) -> None:
     r.telmax_hz = int(_num(ack, "telmax"))
     if not 1 <= int(_num(ack, "sid")) <= 65535:
         raise CheckFailed(f"sid={ack.get('sid')} is outside 1..65535")
+    c.has_identity = True
 
 
 @_rule("4", "a retried HELLO (same seq and body) is answered from memory")
@@ -711,8 +750,7 @@ def _busy(c: Checker) -> None:
 
 @_rule("5", "TRIAL: strike onset dt after the launch; RESULT pending, then done")
 def _trial_and_result(c: Checker) -> None:
-    if not c.has("trial"):
-        return
+    c.require("trial")
     c.wait_until_free()
     if c.has("telemetry"):
         c.link.request("TELEM", {"hz": min(10, c.robot.telmax_hz)})
@@ -848,8 +886,7 @@ def _watchdog_trial(c: Checker) -> None:
 
 @_rule("6", "telemetry comes at the rate asked, on the robot clock and on arrival")
 def _telemetry_rate(c: Checker) -> None:
-    if not c.has("telemetry"):
-        return
+    c.require("telemetry")
     asked = min(c.telemetry_hz, c.robot.telmax_hz)
     ack = _expect_ack(c.link.request("TELEM", {"hz": asked}), "TELEM")
     applied = int(_num(ack, "hz"))
@@ -917,6 +954,8 @@ def _old_host(c: Checker) -> None:
 @_rule("6", "TEL and EVT count up by one, and every robot frame is valid")
 def _unsolicited_seq(c: Checker) -> None:
     seqs = [r.frame.seq for r in c.link.log if r.frame.verb in ("TEL", "EVT")]
+    if not seqs:
+        raise CheckFailed("the robot sent no TEL or EVT frame during the whole run")
     gaps = sum(1 for a, b in itertools.pairwise(seqs) if b != (a + 1) % 65536 and b != 0)
     if gaps:
         raise CheckFailed(f"{gaps} gaps in the TEL/EVT sequence numbers on a clean link")
@@ -924,9 +963,9 @@ def _unsolicited_seq(c: Checker) -> None:
         raise CheckFailed(f"{c.link.parser.n_bad_frames} invalid frames from the robot")
 
 
-def rules() -> Iterator[tuple[str, str]]:
-    """(section, rule) of every check, in the order they run."""
-    return ((section, rule) for section, rule, _ in _CHECKS)
+def rule_keys() -> list[str]:
+    """The short name of every rule, in the order they run."""
+    return [_key(fn) for _, _, fn in _CHECKS]
 
 
 def check_robot(port: SerialPort, **options: object) -> ConformanceReport:

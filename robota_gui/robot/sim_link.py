@@ -533,17 +533,19 @@ def start_embedded_simulator(
     wear_per_launch: float | None = None,
     faults: SimFaults | Mapping[str, Any] | None = None,
     tcp_port: int | None = None,
+    firmware_class: type[SimulatedRobota] = SimulatedRobota,
     **firmware_options: Any,
 ) -> SimulatorHandle:
     """Start a simulated Robota in this process and return its handle (`.url`, `.close()`).
 
     On a pty by default (POSIX), or on TCP `tcp_port` (0 picks a free port; also the fallback
     where there are no ptys). `realtime=False` is the instant mode. `firmware_options` go to
-    `SimulatedRobota` (e.g. `protocol_version="2.0"` to test refusal).
+    `SimulatedRobota` (e.g. `protocol_version="2.0"` to test refusal); `firmware_class` is
+    for tests that plant a fault in a subclass of it.
     """
     if isinstance(faults, Mapping):
         faults = SimFaults(**faults)
-    firmware = SimulatedRobota(
+    firmware = firmware_class(
         seed=seed, wear_per_launch=wear_per_launch, instant=not realtime, **firmware_options
     )
     transport: _PtyEnd | _TcpEnd

@@ -1,0 +1,230 @@
+"""`robota-gui check-robot`: it passes the built-in simulator on a real pty, and each fault
+planted in a subclass of the simulator makes exactly the rule it breaks FAIL."""
+
+from __future__ import annotations
+
+import os
+import re
+
+import pytest
+import serial
+
+from robota_gui.cli import main
+from robota_gui.robot.conformance import Checker, Verdict, rule_keys
+from robota_gui.robot.sim_link import start_embedded_simulator
+from robota_gui.robot.simulated_robota import (
+    VERB_CAPABILITY,
+    ErrorCode,
+    SimulatedRobota,
+    _Refused,
+)
+from robota_gui.robot.wire import crc16_ccitt
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pty")
+
+_CHECKED = re.compile(rb"\$([^$*\n]*)\*([0-9A-Fa-f]{4})")
+
+
+def _check(firmware_class=SimulatedRobota, only=None, **firmware_options):
+    with start_embedded_simulator(
+        seed=2, realtime=True, firmware_class=firmware_class, **firmware_options
+    ) as sim:
+        port = serial.serial_for_url(sim.url, timeout=0.05)
+        try:
+            return Checker(port, seed=9).run(only=only)
+        finally:
+            port.close()
+
+
+def test_the_builtin_simulator_passes_every_rule():
+    report = _check()
+    assert [r.key for r in report.results] == rule_keys()
+    assert report.is_conforming, "\n".join(report.lines())
+    assert report.latency is not None and report.latency.n_replies == 60
+    assert report.latency.p50_ms <= report.latency.p99_ms <= report.latency.max_ms
+    tel = report.telemetry
+    assert tel is not None and abs(tel.robot_clock_hz - 50.0) < 2.5
+
+
+def test_a_minimal_robot_passes_with_its_optional_rules_skipped():
+    # No trial, telemetry or maintenance: those verbs must be UNSUPPORTED, and no sensor.
+    report = _check(
+        caps=[],
+        only=[
+            "unknown_and_unsupported",
+            "trial_and_result",
+            "telemetry_rate",
+            "estop",
+            "watchdog_trial",
+        ],
+    )
+    verdicts = {r.key: r.verdict for r in report.results}
+    assert verdicts == {
+        "handshake": Verdict.PASS,
+        "unknown_and_unsupported": Verdict.PASS,
+        "trial_and_result": Verdict.SKIP,
+        "telemetry_rate": Verdict.SKIP,
+        "estop": Verdict.PASS,
+        "watchdog_trial": Verdict.PASS,
+    }, "\n".join(report.lines())
+    assert report.is_conforming
+
+
+class UnsupportedAnsweredUnknown(SimulatedRobota):
+    """A robot that calls a known verb it lacks UNKNOWN_CMD (section 5 says UNSUPPORTED)."""
+
+    def _execute(self, frame, now: float) -> bytes:
+        needed = VERB_CAPABILITY.get(frame.verb)
+        if needed is not None and needed not in self.caps:
+            return self._err(frame, ErrorCode.UNKNOWN_CMD)
+        return super()._execute(frame, now)
+
+
+def test_unknown_cmd_for_a_missing_capability_fails():
+    report = _check(UnsupportedAnsweredUnknown, caps=[], only=["unknown_and_unsupported"])
+    assert [r.verdict for r in report.results] == [Verdict.PASS, Verdict.FAIL]
+    assert "expected ERR code=UNSUPPORTED" in report.results[1].detail
+
+
+# ----- planted faults: each a small subclass of the simulator, not a copy of it
+
+
+class LowerCaseHexAccepted(SimulatedRobota):
+    def receive(self, data: bytes) -> None:
+        super().receive(_CHECKED.sub(lambda m: b"$" + m[1] + b"*" + m[2].upper(), data))
+
+
+class BadCheckAnswered(SimulatedRobota):
+    def receive(self, data: bytes) -> None:
+        def recheck(m: re.Match[bytes]) -> bytes:
+            return b"$" + m[1] + b"*" + f"{crc16_ccitt(m[1]):04X}".encode()
+
+        super().receive(_CHECKED.sub(recheck, data))
+
+
+class MemoryKeptAcrossHello(SimulatedRobota):
+    """A 1.0-style robot: its reply memory survives a new HELLO."""
+
+    def _on_frame(self, frame) -> None:
+        kept = dict(self._replies)
+        super()._on_frame(frame)
+        if frame.verb == "HELLO":
+            for seq, pair in kept.items():
+                self._replies.setdefault(seq, pair)
+
+
+class HelloRetryExecuted(SimulatedRobota):
+    def _on_frame(self, frame) -> None:
+        self._session_hello = None  # every HELLO opens a new session, retries too
+        super()._on_frame(frame)
+
+
+class NoWatchdog(SimulatedRobota):
+    def _trip_watchdog_at(self, t: float) -> None:
+        self._watchdog_fired = True  # never acts
+
+
+class WatchdogFiresRepeatedly(SimulatedRobota):
+    def _trip_watchdog_at(self, t: float) -> None:
+        super()._trip_watchdog_at(t)
+        self._watchdog_fired = False  # re-armed at once: it trips again every wdog ms
+        self._last_rx_ms = t
+
+
+class EstopNotLatched(SimulatedRobota):
+    def _check_estop(self) -> None:
+        pass
+
+
+class NoBusy(SimulatedRobota):
+    def _check_launcher_free(self, now: float) -> None:
+        pass
+
+
+class BusyWithoutHonestRetry(SimulatedRobota):
+    def _busy(self, until_ms: float, now: float) -> _Refused:
+        return _Refused(ErrorCode.BUSY, retry=1)  # "try again in 1 ms", while it is 900
+
+
+class UnknownTrialAnsweredDone(SimulatedRobota):
+    def _cmd_result(self, frame, now: float) -> bytes:
+        reply = super()._cmd_result(frame, now)
+        if b"UNKNOWN_TRIAL" in reply:
+            return self._ack(frame, state="done", id=frame.get("id"), out="miss")
+        return reply
+
+
+class TelemetryAtHalfRate(SimulatedRobota):
+    def _cmd_telem(self, frame, now: float) -> bytes:
+        reply = super()._cmd_telem(frame, now)
+        self.telemetry_hz //= 2
+        return reply
+
+
+class LateStrike(SimulatedRobota):
+    def _launch(self, trial_id, speed, delay_ms, theta1_deg, theta2_deg, now) -> None:
+        late = None if delay_ms is None else delay_ms + 4.0
+        super()._launch(trial_id, speed, late, theta1_deg, theta2_deg, now)
+
+
+class EstopBeforeBadArg(SimulatedRobota):
+    def _angle_args(self, frame):
+        self._check_estop()
+        return super()._angle_args(frame)
+
+
+@pytest.mark.parametrize(
+    ("firmware_class", "rules"),
+    [
+        (LowerCaseHexAccepted, ["lower_case_hex"]),
+        (BadCheckAnswered, ["bad_check"]),
+        (MemoryKeptAcrossHello, ["memory_across_hello"]),
+        (HelloRetryExecuted, ["hello_retry"]),
+        (NoWatchdog, ["watchdog_idle", "watchdog_trial"]),
+        (WatchdogFiresRepeatedly, ["watchdog_idle"]),
+        (EstopNotLatched, ["estop"]),
+        (EstopBeforeBadArg, ["estop"]),
+        (NoBusy, ["busy"]),
+        (BusyWithoutHonestRetry, ["busy"]),
+        (UnknownTrialAnsweredDone, ["result_refusals"]),
+        (TelemetryAtHalfRate, ["telemetry_rate"]),
+        (LateStrike, ["trial_and_result"]),
+    ],
+    ids=lambda value: value.__name__ if isinstance(value, type) else "",
+)
+def test_a_planted_fault_fails_its_rule(firmware_class, rules):
+    report = _check(firmware_class, only=rules)
+    verdicts = {r.key: r.verdict for r in report.results}
+    assert verdicts == {"handshake": Verdict.PASS, **dict.fromkeys(rules, Verdict.FAIL)}, "\n".join(
+        report.lines()
+    )
+    assert all(r.detail for r in report.results if r.verdict is Verdict.FAIL)
+
+
+def test_a_robot_that_never_answers_fails_every_rule_and_the_run_goes_on():
+    with start_embedded_simulator(seed=2, realtime=True, faults={"is_stalled": True}) as sim:
+        port = serial.serial_for_url(sim.url, timeout=0.05)
+        try:
+            report = Checker(port, reply_timeout_s=0.05, seed=1).run()
+        finally:
+            port.close()
+    assert [r.key for r in report.results] == rule_keys()
+    assert all(r.verdict is Verdict.FAIL for r in report.results)
+    assert "no reply" in report.results[0].detail
+
+
+def test_cli_exit_status_and_table(capsys):
+    with start_embedded_simulator(seed=2, firmware_class=LowerCaseHexAccepted) as sim:
+        assert main(["check-robot", sim.url, "--only", "lower_case_hex"]) == 1
+        out = capsys.readouterr().out
+        assert re.search(r"^FAIL  section 2 .*lower-case hex", out, re.M), out
+        assert main(["check-robot", sim.url, "--only", "crlf"]) == 0
+        assert re.search(r"^PASS  section 2 .*\\r\\n", capsys.readouterr().out, re.M)
+
+
+def test_cli_reports_a_port_it_cannot_open_in_one_line(capsys, tmp_path):
+    assert main(["check-robot", str(tmp_path / "ttyNOPE")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("robota-gui check-robot: cannot open") and "\n" not in err
+    assert main(["check-robot", "sim", "--only", "nonsense"]) == 2
+    assert "unknown rule nonsense" in capsys.readouterr().err
