@@ -187,8 +187,9 @@ class _Link:
         self.port.flush()
         return time.monotonic()
 
-    def pump(self, until_s: float) -> None:
-        """Read what arrives until `until_s` (at least one short read)."""
+    def pump(self, until_s: float, *, is_done_on_data: bool = False) -> None:
+        """Read what arrives until `until_s` (at least one short read), or only until the
+        first bytes arrive with `is_done_on_data` (so a reply is seen as soon as it comes)."""
         while True:
             left = until_s - time.monotonic()
             self.port.timeout = min(max(left, 0.0), 0.05)
@@ -199,6 +200,8 @@ class _Link:
                     data += self.port.read(waiting)
                 t = time.monotonic()
                 self.log += [Received(f, t) for f in self.parser.feed(data)]
+                if is_done_on_data:
+                    return
             if time.monotonic() >= until_s:
                 return
 
@@ -215,7 +218,7 @@ class _Link:
                 i += 1
             if time.monotonic() >= end:
                 return None
-            self.pump(min(end, time.monotonic() + 0.01))
+            self.pump(end, is_done_on_data=True)
 
     def since(self, start: int) -> list[Frame]:
         return [r.frame for r in self.log[start:]]
@@ -388,12 +391,12 @@ class Checker:
     # ----- helpers shared by the rules
 
     def _settle(self) -> None:
-        """Between rules: telemetry off, e-stop released, no ball in flight, arm still."""
+        """Between rules: telemetry off, e-stop released. A ball may still be in flight: the
+        rules that need a free robot wait for it themselves (`wait_until_free`)."""
         with contextlib.suppress(CheckFailed, OSError):
             if self.has("telemetry"):
                 self.link.request("TELEM", {"hz": 0})
             self.link.request("RESET")
-            self.wait_until_free()
 
     def hello(self, proto: str = "1.1", nonce: str | None = None) -> Frame:
         nonce = nonce or f"{self.rng.getrandbits(32):08X}"
@@ -664,6 +667,7 @@ def _strike(c: Checker) -> None:
 
 @_rule("5", "UNKNOWN_CMD for an unknown verb, UNSUPPORTED for a missing capability")
 def _unknown_and_unsupported(c: Checker) -> None:
+    c.wait_until_free()  # MAINT waits for a ball in flight
     _expect_err(c.link.request("FLY"), "FLY", "UNKNOWN_CMD")
     for verb, cap, fields in (
         ("MAINT", "maintenance", None),
@@ -704,6 +708,7 @@ def _result_refusals(c: Checker) -> None:
 
 @_rule("4", "a retried LAUNCH is answered again and launches one ball")
 def _launch_retry(c: Checker) -> None:
+    c.wait_until_free()
     seq = c.link.next_seq()
     data = encode(seq, "LAUNCH", c.launch_fields(id=c.robot.trial_id()))
     first, start, _ = c.link.send_raw(data, seq)
@@ -724,8 +729,10 @@ def _launch_retry(c: Checker) -> None:
 
 @_rule("9", "BUSY carries retry, and the command succeeds once it has passed")
 def _busy(c: Checker) -> None:
-    c.wait_until_free()
-    c.link.request("LAUNCH", c.launch_fields())
+    # The ball of the LAUNCH retry rule may still be in the air: no need for another.
+    state = c.link.request("STATE")
+    if state.get("tr") != "1":
+        c.link.request("LAUNCH", c.launch_fields())
     # RANGE is checked before BUSY (section 5).
     v_hi = c.robot.v_range[1]
     _expect_err(c.link.request("LAUNCH", c.launch_fields(v_hi + 1.0)), "LAUNCH", "RANGE")
@@ -850,17 +857,16 @@ def _estop(c: Checker) -> None:
 @_rule("8", "the watchdog trips once per silence, also when idle")
 def _watchdog_idle(c: Checker) -> None:
     c.link.request("PING")
-    frames = c.link.quiet(3.0 * c.robot.wdog_ms / 1000.0 + 0.05)
+    silence_ms = 2.5 * c.robot.wdog_ms
+    frames = c.link.quiet(silence_ms / 1000.0)
     trips = _events(frames, "WATCHDOG")
     if len(trips) != 1:
-        raise CheckFailed(
-            f"{len(trips)} WATCHDOG events in one silence of {3 * c.robot.wdog_ms:.0f} ms"
-        )
+        raise CheckFailed(f"{len(trips)} WATCHDOG events in one silence of {silence_ms:.0f} ms")
     silent = _num(trips[0], "silent")
     if silent < c.robot.wdog_ms:
         raise CheckFailed(f"WATCHDOG silent={silent:.0f} ms, less than wdog")
     c.link.request("PING")
-    again = _events(c.link.quiet(1.5 * c.robot.wdog_ms / 1000.0 + 0.05), "WATCHDOG")
+    again = _events(c.link.quiet(1.4 * c.robot.wdog_ms / 1000.0), "WATCHDOG")
     if len(again) != 1:
         raise CheckFailed(f"{len(again)} WATCHDOG events in the next silence (re-armed?)")
 
@@ -894,11 +900,11 @@ def _telemetry_rate(c: Checker) -> None:
         raise CheckFailed(f"TELEM hz={asked} applied hz={applied}")
     start = len(c.link.log)
     t0 = time.monotonic()
-    c.keep_alive_for(1.0)
+    c.keep_alive_for(0.6)
     received = [r for r in c.link.log[start:] if r.frame.verb == "TEL"]
     duration_s = time.monotonic() - t0
     if len(received) < 3:
-        raise CheckFailed(f"{len(received)} TEL frames in 1 s at hz={asked}")
+        raise CheckFailed(f"{len(received)} TEL frames in 0.6 s at hz={asked}")
     robot_t = [_num(r.frame, "t") for r in received]
     periods = [b - a for a, b in itertools.pairwise(robot_t)]
     robot_hz = (
