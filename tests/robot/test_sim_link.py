@@ -47,7 +47,10 @@ def test_a_returning_tcp_client_gets_no_stale_bytes():
             frames = _read_frames_until(second, FrameParser(), _is_reply(777))
         finally:
             second.close()
-    assert [f.verb for f in frames] == ["ACK"], "stale telemetry reached the new client"
+    # (A WATCHDOG event may come first on a loaded machine: news, not a stale byte.)
+    assert [f.verb for f in frames if f.get("ev") != "WATCHDOG"] == ["ACK"], (
+        "stale telemetry reached the new client"
+    )
 
 
 def test_a_new_tcp_client_is_not_answered_from_the_last_ones_memory():
