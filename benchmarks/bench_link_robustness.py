@@ -191,9 +191,12 @@ def main() -> None:
     n_rtt = 150 if args.quick else 500
     n_connects = 10 if args.quick else 30
     n_trials = 20 if args.quick else 60
-    print(f"machine: {os.cpu_count()} cores; python {sys.version.split()[0]}")
-    print(f"\nreply latency (STATE round trip, telemetry asked at 200 Hz), n={n_rtt}")
-    print(f"{'load':<10} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'TEL Hz':>8} {'no reply':>9}")
+    print(f"machine: {os.cpu_count()} cores; python {sys.version.split()[0]}", flush=True)
+    print(f"\nreply latency (STATE round trip, telemetry asked at 200 Hz), n={n_rtt}", flush=True)
+    print(
+        f"{'load':<10} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'TEL Hz':>8} {'no reply':>9}",
+        flush=True,
+    )
     for loaded in (False, True):
         with cpu_load(loaded):
             p50, p99, worst, hz, n_failed = reply_latency(n_rtt)
@@ -203,7 +206,9 @@ def main() -> None:
         f"\nthrough a 1 % byte-fault proxy: {n_connects} new hosts connect, "
         f"{n_trials} scripted trials"
     )
-    print(f"{'load':<10} {'fault':<8} {'connects':>9} {'median s':>9} {'trials done':>12}")
+    print(
+        f"{'load':<10} {'fault':<8} {'connects':>9} {'median s':>9} {'trials done':>12}", flush=True
+    )
     for loaded in (False, True):
         with cpu_load(loaded):
             for i, fault in enumerate(FAULTS):
