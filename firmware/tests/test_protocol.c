@@ -1,0 +1,519 @@
+#define _POSIX_C_SOURCE 200809L
+/* Unit tests of the protocol core (protocol.c) on the scripted board: CRC, framing edge cases,
+ * the reply memory, the order of checks, safety, and a replay of every byte-for-byte frame of
+ * docs/protocol.md (the Makefile extracts them into build/; nothing here retypes them). */
+#include "../protocol.h"
+#include "test_board.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static robota r;
+static int n_checks, n_failed;
+static char got[65536];
+
+#define CHECK(cond, ...)                                                                     \
+    do {                                                                                     \
+        n_checks++;                                                                          \
+        if (!(cond)) {                                                                       \
+            n_failed++;                                                                      \
+            printf("FAIL %s:%d: ", __FILE__, __LINE__);                                      \
+            printf(__VA_ARGS__);                                                             \
+            printf("\n");                                                                    \
+        }                                                                                    \
+    } while (0)
+
+/* Everything the robot sent since the last call, as one string. */
+static const char *drain(void)
+{
+    const uint8_t *p;
+    size_t n, len = 0;
+    while ((n = robota_tx_peek(&r, &p, sizeof got - 1 - len)) > 0) {
+        memcpy(got + len, p, n);
+        len += n;
+        robota_tx_consume(&r, n);
+    }
+    got[len] = 0;
+    return got;
+}
+
+static void feed(const char *s) { robota_feed(&r, (const uint8_t *)s, strlen(s)); }
+
+static const char *frame_of(const char *body)
+{
+    static char f[1024];
+    uint16_t crc = robota_crc16((const uint8_t *)body, strlen(body));
+    snprintf(f, sizeof f, "$%s*%04X\n", body, crc);
+    return f;
+}
+
+/* Send one command, return the robot's output. */
+static const char *cmd(const char *body)
+{
+    drain();
+    feed(frame_of(body));
+    return drain();
+}
+
+static void boot(unsigned caps)
+{
+    memset(&tb, 0, sizeof tb);
+    tb.caps = caps;
+    tb.entropy = 7921;
+    tb.gone_after_ms = 900;
+    robota_init(&r);
+    drain();
+}
+
+/* Robot time passes with the host keeping the link alive (a PING every 100 ms). */
+static void advance_alive(uint32_t ms)
+{
+    uint32_t i;
+    for (i = 0; i < ms; i++) {
+        if (i % 100 == 99)
+            feed(frame_of("60000 PING"));
+        tb.now_ms++;
+        robota_tick(&r);
+    }
+}
+
+static void advance(uint32_t ms)
+{
+    uint32_t i;
+    for (i = 0; i < ms; i++) {
+        tb.now_ms++;
+        robota_tick(&r);
+    }
+}
+
+#define ALL_CAPS (BOARD_CAP_HIT_SENSOR | BOARD_CAP_TRIAL | BOARD_CAP_TELEMETRY | BOARD_CAP_MAINTENANCE)
+
+static void hello(void) { cmd("1 HELLO proto=1.1 host=t nonce=00000001"); }
+
+static void test_crc(void)
+{
+    CHECK(robota_crc16((const uint8_t *)"123456789", 9) == 0x29B1, "CRC check value");
+    CHECK(robota_crc16((const uint8_t *)"", 0) == 0xFFFF, "CRC of nothing is the initial value");
+}
+
+static void test_framing(void)
+{
+    char big[700];
+    size_t i, n_bad;
+    boot(ALL_CAPS);
+    CHECK(strstr(cmd("2 PING"), "$2 ACK cmd=PING") != NULL, "PING answered");
+    /* \r\n */
+    drain();
+    feed("$3 PING*");
+    {
+        char f[64];
+        snprintf(f, sizeof f, "%04X\r\n", robota_crc16((const uint8_t *)"3 PING", 6));
+        feed(f);
+    }
+    CHECK(strstr(drain(), "$3 ACK cmd=PING") != NULL, "\\r\\n accepted");
+    /* lower-case hex refused (0xF164 is STATE's check in the doc example, seq 3) */
+    drain();
+    n_bad = r.n_bad_frames;
+    feed("$3 STATE*f164\n");
+    CHECK(drain()[0] == 0 && r.n_bad_frames == n_bad + 1, "lower-case hex refused silently");
+    feed("$3 STATE*F164\n");
+    CHECK(strstr(drain(), "$3 ACK cmd=STATE") != NULL, "upper-case accepted");
+    /* bad check: silent */
+    feed("$4 PING*0000\n");
+    CHECK(drain()[0] == 0, "bad check dropped without a reply");
+    /* resync: noise, then a `$` inside a partial frame */
+    feed("garbage\n$5 PIN$");
+    feed(frame_of("6 PING") + 1);
+    CHECK(strstr(drain(), "$6 ACK cmd=PING") != NULL && !strstr(got, "$5"), "resync on `$`");
+    /* a frame of exactly 512 bytes is accepted, 513 refused, and the next one parses */
+    {
+        const char *head = "7 PING pad=";
+        size_t pad = 512 - 1 - strlen(head) - 6; /* `$` + body + `*XXXX\n` */
+        char body[600];
+        strcpy(body, head);
+        /* values are at most 64 chars: pad with several keys */
+        (void)pad;
+        strcpy(body, "7 PING");
+        while (strlen(body) + 1 + 6 < 512 - 70)
+            strcat(body, " k" "=0123456789012345678901234567890123456789012345678901234567890123");
+        /* k repeated would be a duplicate key: rename them */
+        {
+            char *p = body;
+            char c = 'a';
+            while ((p = strstr(p, " k=")) != NULL) {
+                p[1] = c++;
+                p += 3;
+            }
+        }
+        while (strlen(body) + 7 < 512) {
+            size_t l = strlen(body);
+            if (l + 7 + 4 > 512)
+                break;
+            strcat(body, " z=");
+            while (strlen(body) + 7 < 512)
+                strcat(body, "1");
+        }
+        CHECK(strlen(frame_of(body)) == 512, "test frame is 512 bytes (%zu)", strlen(frame_of(body)));
+        CHECK(strstr(cmd(body), "$7 ACK cmd=PING") != NULL, "512-byte frame accepted");
+        body[0] = '8';
+        strcat(body, "1");
+        CHECK(strlen(frame_of(body)) == 513, "test frame is 513 bytes");
+        CHECK(cmd(body)[0] == 0, "513-byte frame dropped");
+        CHECK(strstr(cmd("9 PING"), "$9 ACK") != NULL, "parses again after an overlong frame");
+    }
+    /* duplicate key, bad grammar */
+    CHECK(cmd("10 SET t1=1 t1=2")[0] == 0, "duplicate key dropped");
+    CHECK(cmd("11 ping")[0] == 0, "lower-case verb dropped");
+    CHECK(cmd("65536 PING")[0] == 0, "seq over 65535 dropped");
+    CHECK(cmd("12 PING k=")[0] == 0, "empty value dropped");
+    /* byte by byte equals one chunk */
+    {
+        const char *f = frame_of("13 STATE");
+        char one[4096];
+        drain();
+        for (i = 0; f[i]; i++)
+            robota_feed(&r, (const uint8_t *)f + i, 1);
+        strcpy(one, drain());
+        feed(frame_of("13 STATE"));
+        CHECK(strcmp(one, drain()) == 0, "byte-by-byte feed answers like a chunk (from memory)");
+    }
+    /* a long run of `$` and of bytes without `$`: parsed, nothing answered */
+    memset(big, '$', sizeof big - 1);
+    big[sizeof big - 1] = 0;
+    for (i = 0; i < 200; i++)
+        feed(big);
+    memset(big, 'x', sizeof big - 1);
+    for (i = 0; i < 200; i++)
+        feed(big);
+    CHECK(drain()[0] == 0, "noise answered with nothing");
+    CHECK(strstr(cmd("14 PING"), "$14 ACK") != NULL, "still parses after noise");
+}
+
+static void test_memory(void)
+{
+    const char *out;
+    char first[512];
+    int i;
+    boot(ALL_CAPS);
+    hello();
+    strcpy(first, cmd("2 LAUNCH v=0.900 id=5"));
+    CHECK(tb.n_launches == 1 && strstr(first, "EVT ev=LAUNCHED"), "launched once");
+    out = cmd("2 LAUNCH v=0.900 id=5");
+    CHECK(tb.n_launches == 1, "a retry does not launch again");
+    CHECK(strcmp(out, strstr(first, "$2 ACK")) == 0, "retry answered byte for byte");
+    /* same seq, other body: executed (BUSY: a ball is in flight) */
+    CHECK(strstr(cmd("2 LAUNCH v=0.800 id=6"), "code=BUSY retry=") != NULL, "same seq, new body");
+    /* the memory holds 64: the 65th command later forgets the first */
+    cmd("100 PING");
+    for (i = 0; i < 64; i++) {
+        char b[32];
+        snprintf(b, sizeof b, "%d STATE", 200 + i);
+        cmd(b);
+    }
+    tb.now_ms += 5;
+    out = cmd("100 PING");
+    CHECK(strstr(out, "t=5.000") != NULL, "forgotten after 64 others: executed again (%s)", out);
+    /* HELLO: a retry answers from memory with the same sid; a new one clears memory */
+    {
+        char h[512], h2[512];
+        boot(ALL_CAPS);
+        strcpy(h, cmd("1 HELLO proto=1.1 host=t nonce=AAAAAAAA"));
+        cmd("2 TELEM hz=10");
+        tb.now_ms += 3;
+        strcpy(h2, cmd("1 HELLO proto=1.1 host=t nonce=AAAAAAAA"));
+        CHECK(strcmp(h, h2) == 0 && r.tel_hz == 10, "HELLO retry from memory");
+        cmd("3 PING");
+        out = cmd("1 HELLO proto=1.1 host=t nonce=BBBBBBBB");
+        CHECK(strstr(out, "sid=7922") != NULL && strstr(h, "sid=7921") != NULL, "new sid");
+        CHECK(r.tel_hz == 0, "new HELLO sets telemetry to 0");
+        tb.now_ms += 4;
+        out = cmd("3 PING");
+        CHECK(strstr(out, "t=7.000") != NULL, "new HELLO forgot the replies (%s)", out);
+        CHECK(strstr(cmd("4 HELLO proto=2.0 host=t nonce=1"), "code=VERSION proto=1.1") != NULL,
+              "major mismatch");
+    }
+}
+
+static void test_checks(void)
+{
+    boot(BOARD_CAP_HIT_SENSOR); /* no trial, telemetry, maintenance */
+    CHECK(strstr(cmd("2 FLY"), "code=UNKNOWN_CMD") != NULL, "unknown verb first");
+    CHECK(strstr(cmd("3 TRIAL"), "code=UNSUPPORTED") != NULL, "UNSUPPORTED before NO_SESSION");
+    CHECK(strstr(cmd("4 MAINT"), "code=UNSUPPORTED") != NULL, "MAINT without maintenance");
+    CHECK(strstr(cmd("5 LAUNCH"), "code=NO_SESSION") != NULL, "NO_SESSION before BAD_ARG");
+    CHECK(strstr(cmd("6 STATE"), "$6 ACK") != NULL, "STATE without a session");
+    CHECK(strstr(cmd("7 ESTOP"), "EVT ev=ESTOP why=host") != NULL, "ESTOP without a session");
+    hello();
+    CHECK(strstr(cmd("8 LAUNCH sid=1"), "code=NO_SESSION") != NULL, "wrong sid");
+    CHECK(strstr(cmd("9 LAUNCH"), "code=BAD_ARG") != NULL, "BAD_ARG before ESTOP");
+    CHECK(strstr(cmd("10 LAUNCH v=2"), "code=ESTOP") != NULL, "ESTOP before RANGE");
+    CHECK(strstr(cmd("11 STOP"), "$11 ACK cmd=STOP") != NULL, "STOP while latched");
+    CHECK(strstr(cmd("12 RESET"), "EVT ev=ESTOP_RESET") != NULL, "RESET releases");
+    CHECK(strstr(cmd("13 RESET"), "ESTOP_RESET") == NULL, "RESET unlatched: no event");
+    CHECK(strstr(cmd("14 LAUNCH v=1.0001"), "code=RANGE") != NULL, "RANGE past 1.000");
+    CHECK(strstr(cmd("15 SET t1=21.271 t2=0"), "code=RANGE") != NULL, "RANGE past 21.27");
+    CHECK(strstr(cmd("16 SET t1=21.27 t2=-105"), "ACK cmd=SET t1=21.270 t2=-105.000") != NULL,
+          "limits accepted");
+    CHECK(strstr(cmd("17 SET t1=1e3 t2=0"), "code=BAD_ARG") != NULL, "no exponent");
+    CHECK(strstr(cmd("18 LAUNCH v=0.5"), "$18 ACK") != NULL, "launch");
+    CHECK(strstr(cmd("19 LAUNCH v=0.5"), "code=BUSY retry=") != NULL, "BUSY with retry");
+    CHECK(strstr(cmd("20 RESULT"), "code=BAD_ARG") != NULL, "RESULT without id");
+    CHECK(strstr(cmd("21 RESULT id=77"), "code=UNKNOWN_TRIAL id=77") != NULL, "unknown trial");
+}
+
+static void test_trial_and_safety(void)
+{
+    const char *out;
+    boot(ALL_CAPS);
+    hello();
+    tb.hit_at_ms = 700;
+    out = cmd("2 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27 sid=7921");
+    CHECK(strstr(out, "EVT ev=LAUNCHED id=9") < strstr(out, "$2 ACK cmd=TRIAL id=9 t=0.000"),
+          "LAUNCHED before the ACK");
+    CHECK(strstr(cmd("3 RESULT id=9"), "state=pending id=9") != NULL, "pending");
+    CHECK(strstr(cmd("4 STRIKE t1=0 t2=0"), "code=BUSY") != NULL, "the trial owns the arm");
+    drain();
+    advance_alive(299);
+    CHECK(strstr(drain(), "STRIKE_STARTED") == NULL, "no strike before dt");
+    advance(1);
+    drain();
+    CHECK(strstr(got, "STRIKE_STARTED t=300.000 t1=0.000 t2=21.270 id=9 dt=300.000") != NULL,
+          "onset exactly at dt: %s", got);
+    advance_alive(400);
+    out = drain();
+    CHECK(strstr(out, "EVT ev=HIT id=9 t=700.000") != NULL, "hit %s", out);
+    CHECK(strstr(out, "out=hit v=0.900 dt=300.000 t1=0.000 t2=21.270 tl=0.000 ts=300.000") != NULL,
+          "TRIAL_DONE %s", out);
+    CHECK(strstr(cmd("8 RESULT id=9"), "state=done id=9 out=hit") != NULL, "done");
+    /* watchdog: once per silence, aborts a launch in progress */
+    advance_alive(400);
+    cmd("9 LAUNCH v=0.5 id=10");
+    drain();
+    advance(250);
+    CHECK(drain()[0] == 0, "no trip at exactly wdog");
+    advance(1);
+    out = drain();
+    CHECK(strstr(out, "EVT ev=WATCHDOG silent=251") != NULL, "tripped");
+    CHECK(strstr(out, "out=aborted") && strstr(out, "why=watchdog"), "aborted by watchdog %s", out);
+    CHECK(strstr(out, "WATCHDOG") < strstr(out, "TRIAL_DONE"), "WATCHDOG before TRIAL_DONE");
+    advance(2000);
+    CHECK(strstr(drain(), "WATCHDOG") == NULL, "once per silence");
+    CHECK(strstr(cmd("10 STATE"), "sa=stopped") != NULL, "sa=stopped");
+    advance(251);
+    CHECK(strstr(drain(), "WATCHDOG") != NULL, "re-armed by a valid frame");
+    /* e-stop button during a launch */
+    cmd("11 PING");
+    advance(400);
+    cmd("12 LAUNCH v=0.5 id=11");
+    tb.is_button_pressed = true;
+    advance(1);
+    out = drain();
+    CHECK(strstr(out, "ev=ESTOP why=button") && strstr(out, "why=estop"), "button %s", out);
+    CHECK(strstr(cmd("13 RESET"), "ESTOP_RESET") != NULL, "reset");
+    advance(1);
+    CHECK(strstr(cmd("14 STATE"), "es=1") != NULL, "a held button latches again");
+    tb.is_button_pressed = false;
+}
+
+static void test_telemetry(void)
+{
+    const char *out;
+    int n = 0;
+    boot(ALL_CAPS);
+    hello();
+    CHECK(strstr(cmd("2 TELEM hz=5000"), "hz=1000") != NULL, "clamped to telmax");
+    cmd("3 TELEM hz=50");
+    advance(99);
+    out = drain();
+    for (; (out = strstr(out, " TEL ")) != NULL; out++)
+        n++;
+    CHECK(n == 5, "50 Hz over 100 ms gives 5 samples (%d)", n);
+}
+
+static void test_sizes(void)
+{
+    printf("sizeof(robota) = %zu bytes (rx %d, tx %d, reply pool %d, memory %zu, results %zu)\n",
+           sizeof(robota), ROBOTA_FRAME_MAX, ROBOTA_TX_BUF, ROBOTA_MEMORY_POOL,
+           sizeof r.memory, sizeof r.results);
+}
+
+/* Every frame shown in docs/protocol.md: its check is right and the parser accepts it. */
+static void test_doc_frames(const char *path)
+{
+    FILE *f = fopen(path, "r");
+    char line[1024];
+    int n = 0;
+    CHECK(f != NULL, "open %s", path);
+    if (!f)
+        return;
+    boot(ALL_CAPS);
+    while (fgets(line, sizeof line, f)) {
+        char *star = strrchr(line, '*');
+        unsigned shown;
+        uint32_t bad = r.n_bad_frames, ok = r.n_frames;
+        line[strcspn(line, "\n")] = 0;
+        if (!star || sscanf(star + 1, "%4X", &shown) != 1)
+            continue;
+        CHECK(robota_crc16((const uint8_t *)line + 1, (size_t)(star - line - 1)) == shown,
+              "check of %s", line);
+        feed(line);
+        feed("\n");
+        CHECK(r.n_bad_frames == bad && r.n_frames == ok + 1, "parser accepts %s", line);
+        n++;
+    }
+    fclose(f);
+    CHECK(n >= 40, "found the doc's frames (%d)", n);
+    printf("doc frames checked: %d\n", n);
+}
+
+/* Section 11 replayed: host lines are fed at the robot time their reply shows, robot lines are
+ * compared byte for byte; where the doc's time has a fraction (a ms clock cannot produce it)
+ * the frame is compared without its `t`, `silent` and check. */
+static void strip_times(const char *in, char *out)
+{
+    const char *p = in;
+    while (*p && *p != '*') {
+        if (p[0] == ' ' && ((p[1] == 't' && p[2] == '=') || !strncmp(p + 1, "silent=", 7))) {
+            p++;
+            while (*p && *p != ' ' && *p != '*')
+                p++;
+            continue;
+        }
+        *out++ = *p++;
+    }
+    *out = 0;
+}
+
+static double time_of(const char *line)
+{
+    const char *t = strstr(line, " t=");
+    return t ? atof(t + 3) : -1.0;
+}
+
+static int has_fraction(const char *line)
+{
+    double t = time_of(line);
+    return t >= 0 && t != (double)(long)t;
+}
+
+static void compare_frame(const char *want, const char *have)
+{
+    if (has_fraction(want)) {
+        char a[512], b[512];
+        strip_times(want, a);
+        strip_times(have, b);
+        CHECK(strcmp(a, b) == 0, "\n  want %s\n  have %s", want, have);
+    } else {
+        CHECK(strcmp(want, have) == 0, "\n  want %s\n  have %s", want, have);
+    }
+}
+
+static void test_doc_session(const char *path)
+{
+    static char lines[200][512];
+    int n = 0, i, j, n_compared = 0;
+    uint32_t last_host_ms = 0;
+    FILE *f = fopen(path, "r");
+    CHECK(f != NULL, "open %s", path);
+    if (!f)
+        return;
+    while (n < 200 && fgets(lines[n], sizeof lines[n], f)) {
+        lines[n][strcspn(lines[n], "\n")] = 0;
+        n++;
+    }
+    fclose(f);
+    memset(&tb, 0, sizeof tb);
+    tb.caps = ALL_CAPS;
+    tb.entropy = 7921;
+    tb.gone_after_ms = 900;
+    robota_init(&r);
+    compare_frame(lines[0] + 2, strtok(strcpy(got, drain()), "\n"));
+    for (i = 1; i < n; i++) {
+        if (lines[i][0] == '>') {
+            /* The host's time: that of the first robot frame after it that has one. */
+            double t = -1;
+            char out[4096], *save = NULL, *fr;
+            for (j = i + 1; j < n && lines[j][0] == '<' && t < 0; j++)
+                t = time_of(lines[j]);
+            if (t >= 0)
+                while (tb.now_ms < (uint32_t)t) {
+                    /* the listing leaves out the host's keep-alives */
+                    if (tb.now_ms - last_host_ms >= 100) {
+                        feed(frame_of("60000 PING"));
+                        feed(frame_of("60001 PING"));
+                        last_host_ms = tb.now_ms;
+                    }
+                    advance(1);
+                    drain();
+                }
+            feed(lines[i] + 2);
+            feed("\n");
+            last_host_ms = tb.now_ms;
+            strcpy(out, drain());
+            for (fr = strtok_r(out, "\n", &save); fr; fr = strtok_r(NULL, "\n", &save)) {
+                i++;
+                CHECK(i < n && lines[i][0] == '<', "extra frame %s", fr);
+                if (i < n) {
+                    compare_frame(lines[i] + 2, fr);
+                    n_compared++;
+                }
+            }
+        } else {
+            /* A frame from the robot's own timers: tick until it comes. */
+            double t = time_of(lines[i]);
+            int is_silence_expected = 0;
+            const char *fr;
+            for (j = i; j < n && lines[j][0] == '<'; j++)
+                if (strstr(lines[j], "WATCHDOG"))
+                    is_silence_expected = 1;
+            if (strstr(lines[i], "ev=HIT"))
+                tb.hit_at_ms = (uint32_t)t;
+            for (;;) {
+                robota_tick(&r);
+                fr = drain();
+                if (*fr || tb.now_ms >= (uint32_t)t + 2)
+                    break;
+                if (!is_silence_expected && tb.now_ms - last_host_ms >= 100) {
+                    feed(frame_of("60000 PING"));
+                    feed(frame_of("60001 PING"));
+                    drain();
+                    last_host_ms = tb.now_ms;
+                }
+                tb.now_ms++;
+            }
+            {
+                char out[4096], *save = NULL, *one;
+                strcpy(out, fr);
+                for (one = strtok_r(out, "\n", &save); one; one = strtok_r(NULL, "\n", &save)) {
+                    CHECK(i < n && lines[i][0] == '<', "extra frame %s", one);
+                    if (i < n)
+                        compare_frame(lines[i] + 2, one);
+                    n_compared++;
+                    i++;
+                }
+                i--;
+            }
+        }
+    }
+    printf("doc session frames compared: %d\n", n_compared);
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 3) {
+        fprintf(stderr, "usage: test_protocol DOC_FRAMES DOC_SESSION\n");
+        return 2;
+    }
+    test_crc();
+    test_framing();
+    test_memory();
+    test_checks();
+    test_trial_and_safety();
+    test_telemetry();
+    test_sizes();
+    test_doc_frames(argv[1]);
+    test_doc_session(argv[2]);
+    printf("%d checks, %d failed\n", n_checks, n_failed);
+    return n_failed ? 1 : 0;
+}
