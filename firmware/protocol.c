@@ -627,16 +627,25 @@ static void do_launch(robota *r, uint32_t id, uint16_t v_milli)
     send_out(r);
 }
 
-static void do_strike(robota *r, int32_t t1, int32_t t2)
+/* A swing whose onset is `onset_ms` (now, or a scheduled instant this tick came late for). The
+ * drive starts moving 20 ms after the onset; a tick late by up to that latency still starts the
+ * motion on time by shortening the wait, so the onset is stamped as scheduled. Later than
+ * that, the onset is what the motion implies: 20 ms before it starts. */
+static void do_strike(robota *r, int32_t t1, int32_t t2, uint32_t onset_ms)
 {
     bool is_launch_strike = r->has_trial && !r->trial.has_strike;
-    board_arm_move(t1, t2, ROBOTA_SSPD_DPS, ROBOTA_DRIVE_LATENCY_MS);
+    uint32_t late_ms = r->now_ms - onset_ms;
+    if (late_ms > ROBOTA_DRIVE_LATENCY_MS) {
+        onset_ms = r->now_ms - ROBOTA_DRIVE_LATENCY_MS;
+        late_ms = ROBOTA_DRIVE_LATENCY_MS;
+    }
+    board_arm_move(t1, t2, ROBOTA_SSPD_DPS, (uint16_t)(ROBOTA_DRIVE_LATENCY_MS - late_ms));
     r->sa = SA_STRIKING;
     r->target_t1_mdeg = t1;
     r->target_t2_mdeg = t2;
     evt_begin(r, "STRIKE_STARTED");
     out_key(r, "t");
-    out_ms(r, r->now_ms);
+    out_ms(r, onset_ms);
     out_key(r, "t1");
     out_milli(r, t1, 3);
     out_key(r, "t2");
@@ -644,13 +653,13 @@ static void do_strike(robota *r, int32_t t1, int32_t t2)
     if (is_launch_strike) {
         /* Section 5, "Which strike counts": the first swing after the launch. */
         r->trial.has_strike = 1;
-        r->trial.ts_ms = r->now_ms;
+        r->trial.ts_ms = onset_ms;
         r->trial.t1_mdeg = t1;
         r->trial.t2_mdeg = t2;
         out_key(r, "id");
         out_u32(r, r->trial.id);
         out_key(r, "dt");
-        out_ms(r, r->now_ms - r->trial.tl_ms);
+        out_ms(r, onset_ms - r->trial.tl_ms);
     }
     send_out(r);
 }
@@ -954,7 +963,7 @@ static void cmd_strike(robota *r, const frame *f, const request *q)
     int32_t t1, t2;
     if (!session_open(r, q) || !angles_ok(r, f, q, &t1, &t2))
         return;
-    do_strike(r, t1, t2);
+    do_strike(r, t1, t2, r->now_ms);
     ack_begin(r, q);
     out_key(r, "t1");
     out_milli(r, t1, 3);
@@ -1275,7 +1284,7 @@ void robota_tick(robota *r)
 
     if (r->is_strike_scheduled && (int32_t)(r->now_ms - r->strike_at_ms) >= 0) {
         r->is_strike_scheduled = false;
-        do_strike(r, r->strike_t1_mdeg, r->strike_t2_mdeg);
+        do_strike(r, r->strike_t1_mdeg, r->strike_t2_mdeg, r->strike_at_ms);
     }
     if (r->sa == SA_STRIKING && !board_arm_is_moving()) {
         r->sa = SA_IDLE;

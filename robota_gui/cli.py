@@ -32,7 +32,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"robota-gui {__version__}")
     parser.add_argument("--config", help="TOML file with settings (see resources/)")
-    parser.add_argument("--port", help="robot port: 'sim', a device path or a pyserial URL")
+    parser.add_argument(
+        "--port",
+        help="robot port: 'sim', 'firmware' (the reference firmware in C, built on first use), "
+        "a device path or a pyserial URL",
+    )
     parser.add_argument("--sessions", help="sessions folder (default ./sessions)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
@@ -56,6 +60,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from robota_gui.app import run_gui
 
             return run_gui(args)
+        if args.command == "learn" and getattr(args, "robot", None) == "firmware":
+            return _learn_on_firmware(args)
         return int(args.func(args) or 0)
     except ConfigError as exc:
         print(f"robota-gui: {exc}", file=sys.stderr)
@@ -63,3 +69,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("robota-gui: interrupted", file=sys.stderr)
         return 130
+
+
+def _learn_on_firmware(args: argparse.Namespace) -> int:
+    """`learn --robot firmware`: the reference firmware on a pty stands in for the robot."""
+    from robota_gui.robot.firmware_process import FirmwareError, start_firmware
+
+    try:
+        firmware = start_firmware(
+            seed=args.seed if args.sim_seed is None else args.sim_seed,
+            wear_per_launch=args.sim_wear,
+        )
+    except FirmwareError as exc:
+        print(f"robota-gui learn: {exc.message}", file=sys.stderr)
+        return 3
+    with firmware:
+        args.robot = firmware.url
+        return int(args.func(args) or 0)

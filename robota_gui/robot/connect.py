@@ -1,8 +1,10 @@
-"""Opening "the robot" the app is configured for: the embedded simulator or a real port."""
+"""Opening "the robot" the app is configured for: the embedded simulator, the reference
+firmware (C, on a pty) or a real port."""
 
 from __future__ import annotations
 
-from robota_gui.robot.ports import SIMULATOR_PORT
+from robota_gui.robot.firmware_process import FirmwareProcess, start_firmware
+from robota_gui.robot.ports import FIRMWARE_PORT, SIMULATOR_PORT
 from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.robot.sim_link import SimulatorHandle, start_embedded_simulator
 
@@ -17,10 +19,17 @@ def open_robot(
     sim_wear_per_launch: float | None = None,
     sim_realtime: bool = True,
     sim_has_hit_sensor: bool = True,
-) -> tuple[SerialRobot, SimulatorHandle | None]:
+) -> tuple[SerialRobot, SimulatorHandle | FirmwareProcess | None]:
     """A (not yet connected) SerialRobot for `port`, plus the simulator handle when `port` is
-    "sim" (the caller closes it after disconnecting the robot). Same code path either way."""
-    sim = None
+    "sim" or the firmware process when it is "firmware" (the caller closes it after
+    disconnecting the robot). Same code path either way. "firmware" builds the C firmware on
+    first use and raises FirmwareError (a RobotError) when it cannot."""
+    sim: SimulatorHandle | FirmwareProcess | None = None
+    if port == FIRMWARE_PORT:
+        sim = start_firmware(
+            seed=sim_seed, wear_per_launch=sim_wear_per_launch, has_hit_sensor=sim_has_hit_sensor
+        )
+        port = sim.url
     if port == SIMULATOR_PORT:
         sim = start_embedded_simulator(
             seed=sim_seed,

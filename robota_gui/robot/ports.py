@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 #: The `port` value that means "start the built-in simulated Robota".
 SIMULATOR_PORT = "sim"
+#: The `port` value that means "build and start the reference firmware (C) on a pty".
+FIRMWARE_PORT = "firmware"
 
 
 @dataclass(frozen=True)
