@@ -484,15 +484,18 @@ static void test_doc_session(const char *path)
             }
             {
                 char out[4096], *save = NULL, *one;
+                int n_got = 0;
                 strcpy(out, fr);
                 for (one = strtok_r(out, "\n", &save); one; one = strtok_r(NULL, "\n", &save)) {
-                    CHECK(i < n && lines[i][0] == '<', "extra frame %s", one);
-                    if (i < n)
-                        compare_frame(lines[i] + 2, one);
+                    CHECK(i + n_got < n && lines[i + n_got][0] == '<', "extra frame %s", one);
+                    if (i + n_got < n)
+                        compare_frame(lines[i + n_got] + 2, one);
                     n_compared++;
-                    i++;
+                    n_got++;
                 }
-                i--;
+                CHECK(n_got > 0, "no frame by t=%.3f for %s", t + 2, lines[i]);
+                if (n_got > 0)
+                    i += n_got - 1;
             }
         }
     }
@@ -501,6 +504,7 @@ static void test_doc_session(const char *path)
 
 int main(int argc, char **argv)
 {
+    setvbuf(stdout, NULL, _IONBF, 0);
     if (argc < 3) {
         fprintf(stderr, "usage: test_protocol DOC_FRAMES DOC_SESSION\n");
         return 2;
