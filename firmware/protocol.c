@@ -1250,21 +1250,26 @@ void robota_feed(robota *r, const uint8_t *data, size_t n)
 
 /* ---- Timers ------------------------------------------------------------------------------------ */
 
+/* Section 6: a sample every 1000/hz ms of robot time. A tick that came late sends the samples
+ * it owes one after another (at most 20 periods' worth); further behind than that, the link
+ * stalled and the backlog is skipped rather than sent as a burst. */
+static uint32_t tel_due_ms(const robota *r)
+{
+    return r->tel_start_ms + (uint32_t)(((uint64_t)r->tel_k * 1000u) / r->tel_hz);
+}
+
 static void tick_telemetry(robota *r)
 {
-    uint32_t due, period_ms;
-    if (!r->tel_hz)
-        return;
-    due = r->tel_start_ms + (uint32_t)(((uint64_t)r->tel_k * 1000u) / r->tel_hz);
-    if ((int32_t)(r->now_ms - due) < 0)
+    uint32_t period_ms;
+    if (!r->tel_hz || (int32_t)(r->now_ms - tel_due_ms(r)) < 0)
         return;
     period_ms = 1000u / r->tel_hz;
-    if (r->now_ms - due > 20u * (period_ms ? period_ms : 1u)) {
-        /* A stalled link: skip the backlog instead of a burst (section 6). */
+    if (r->now_ms - tel_due_ms(r) > 20u * (period_ms ? period_ms : 1u))
         r->tel_k = (uint32_t)(((uint64_t)(r->now_ms - r->tel_start_ms) * r->tel_hz) / 1000u);
+    while ((int32_t)(r->now_ms - tel_due_ms(r)) >= 0) {
+        send_tel(r);
+        r->tel_k++;
     }
-    send_tel(r);
-    r->tel_k++;
 }
 
 void robota_tick(robota *r)

@@ -329,6 +329,22 @@ static void test_telemetry(void)
     for (; (out = strstr(out, " TEL ")) != NULL; out++)
         n++;
     CHECK(n == 5, "50 Hz over 100 ms gives 5 samples (%d)", n);
+    /* A late tick owes the samples it missed; a stalled link skips its backlog. */
+    cmd("4 TELEM hz=1000");
+    robota_tick(&r);
+    drain();
+    tb.now_ms += 10;
+    robota_tick(&r);
+    out = drain();
+    for (n = 0; (out = strstr(out, " TEL ")) != NULL; out++)
+        n++;
+    CHECK(n == 10, "10 ms late at 1000 Hz: the 10 samples owed (%d)", n);
+    tb.now_ms += 30;
+    robota_tick(&r);
+    out = drain();
+    for (n = 0; (out = strstr(out, " TEL ")) != NULL; out++)
+        n++;
+    CHECK(n == 1, "30 periods behind: the backlog skipped (%d)", n);
 }
 
 static void test_sizes(void)
