@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import gc
 import hashlib
-import json
 import os
 import resource
 import statistics
@@ -29,6 +28,7 @@ from robota_gui.storage import (
     export_csv,
 )
 from robota_gui.storage.session_store import LOG_FILE
+from robota_gui.storage.trial_log import encode_log_line
 
 
 def _fill_log(store: SessionStore, session_id: str, n_trials: int) -> None:
@@ -53,8 +53,8 @@ def _fill_log(store: SessionStore, session_id: str, n_trials: int) -> None:
             "",
             {"stage": "explore"} if i % 10 == 0 else {},
         ]
-        lines.append(json.dumps(row, separators=(",", ":")) + "\n")
-    with open(store.folder(session_id) / LOG_FILE, "a", encoding="utf-8") as fh:
+        lines.append(encode_log_line(row))
+    with open(store.folder(session_id) / LOG_FILE, "ab") as fh:
         fh.writelines(lines)
     store.close_session(session_id)
 

@@ -15,7 +15,7 @@ from robota_gui.inputs import KeyboardInput, ProfileStore, PygameJoystick
 from robota_gui.inputs.mapping import default_profile_dir
 from robota_gui.robot.connection import RobotConnection
 from robota_gui.robot.control_arbiter import ControlArbiter
-from robota_gui.storage import SessionStore
+from robota_gui.storage import SessionStore, StorageError
 from robota_gui.teleop import TeleopLoop, TeleopSettings
 
 
@@ -65,6 +65,10 @@ def build_services(
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     problems: list[str] = []
     store = SessionStore(config.sessions.root_path)
+    try:
+        store.remove_leftovers()  # a crash while creating a session leaves a hidden folder
+    except StorageError as exc:
+        problems.append(f"Could not tidy the sessions folder: {exc}")
     rc = config.robot
     connection = RobotConnection(
         rc.port,

@@ -586,6 +586,9 @@ def _iter_load_sessions(
         except StorageError as exc:
             problems.append(str(exc))
         else:
+            # Damage found while reading is said on the status line: a duplicated or skipped
+            # row changes the hit rate shown, and the operator must know why.
+            problems.extend(f"{sid}: {p}" for p in loaded.problems)
             trials.extend(loaded.trials)
             owners.extend([sid] * len(loaded.trials))
         yield (n, len(ids))

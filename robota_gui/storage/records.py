@@ -15,8 +15,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Literal, NamedTuple
 
-#: Version of the on-disk session layout (session.json, trials.jsonl, samples/).
-SCHEMA_VERSION = 1
+#: Version of the on-disk session layout (session.json, trials.jsonl, samples/); 2 added a
+#: CRC32 check to every log line.
+SCHEMA_VERSION = 2
 
 SessionKind = Literal["human", "learning", "experiment"]
 TrialOutcome = Literal["hit", "miss", "aborted"]
@@ -36,6 +37,19 @@ class StorageError(Exception):
     """A session cannot be read or written; the message says why in words."""
 
 
+# Names Windows reserves for devices, with or without an extension ("CON", "nul.txt"): such a
+# folder cannot be created or copied there, so a session made on Linux would be lost on a
+# lab laptop.
+_WINDOWS_RESERVED = frozenset(
+    ["CON", "PRN", "AUX", "NUL"]
+    + [f"{p}{n}" for p in ("COM", "LPT") for n in (*"123456789", "¹", "²", "³")]
+)
+
+
+def _is_windows_reserved(name: str) -> bool:
+    return name.split(".", 1)[0].upper() in _WINDOWS_RESERVED
+
+
 def sanitize_session_id(text: str) -> str:
     """Turn user text (a subject name, a label) into a safe session id.
 
@@ -45,6 +59,10 @@ def sanitize_session_id(text: str) -> str:
     """
     cleaned = _ID_BAD_CHARS.sub("-", text.strip())
     cleaned = re.sub(r"\.{2,}", ".", cleaned).lstrip(".-_")[:120].rstrip(".-")
+    if _is_windows_reserved(cleaned):
+        cleaned = f"{cleaned[:118]}_"  # 'CON' -> 'CON_', a name Windows can store
+        if "." in cleaned:
+            cleaned = cleaned.replace(".", "_", 1)
     if not cleaned or not _ID_RE.match(cleaned):
         raise StorageError(f"cannot build a session id from {text!r}: use letters and digits")
     return cleaned
@@ -62,6 +80,15 @@ def check_session_id(session_id: str) -> str:
         raise StorageError(
             f"invalid session id {session_id!r}: use 1-120 letters, digits, '.', '_' or '-', "
             "starting with a letter or digit (sanitize_session_id() makes one from any text)"
+        )
+    if session_id.endswith("."):
+        raise StorageError(
+            f"invalid session id {session_id!r}: Windows cannot store a name ending in '.'"
+        )
+    if _is_windows_reserved(session_id):
+        raise StorageError(
+            f"invalid session id {session_id!r}: Windows reserves that name for a device "
+            "(CON, PRN, AUX, NUL, COM1-9, LPT1-9)"
         )
     return session_id
 

@@ -1,19 +1,19 @@
 """Sessions on disk: `SessionStore` (create, list, load, recover) and `SessionWriter`.
 
-The trial log is append-only JSON lines; one fsynced append is the commit point of a trial.
-See docs/data-format.md for the files and their fields.
+The trial log is append-only JSON lines (format in `trial_log`); one fsynced append is the
+commit point of a trial. See docs/data-format.md for the files and their fields.
 """
 
 from __future__ import annotations
 
-import errno
 import gc
 import io
 import json
-import math
+import logging
 import os
 import re
 import threading
+import time
 import uuid
 from collections.abc import Mapping
 from dataclasses import replace
@@ -21,12 +21,19 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from robota_gui.storage.durable_files import (
+    LOCK_FILE,
+    SessionLock,
+    append_durably,
+    fsync_dir,
+    is_locked,
+    remove_tree,
+    storage_error,
+    sync_data,
+    write_all,
+    write_file_durably,
+)
 from robota_gui.storage.records import (
-    LOG_TRIAL_COLUMNS,
-    OUTCOME_SOURCES,
-    OUTCOMES,
-    REQUIRED_TRIAL_FIELDS,
-    SCHEMA_VERSION,
     LoadedSession,
     SessionMeta,
     SessionSummary,
@@ -39,343 +46,35 @@ from robota_gui.storage.records import (
     is_clean_text,
     utc_now_iso,
 )
+from robota_gui.storage.trial_log import (
+    LOG_FILE,
+    TrialColumn,
+    encode_log_line,
+    is_checked_log,
+    log_header_bytes,
+    parse_log,
+    scan_records,
+)
 
-try:  # POSIX: a lock file tells a live writer apart from a crashed one.
-    import fcntl
-except ImportError:  # pragma: no cover - Windows: no cross-process writer detection
-    fcntl = None  # type: ignore[assignment]
+# csv_export used these under their private names; they now live in durable_files.
+_fsync_dir = fsync_dir
+_storage_error = storage_error
+
+log = logging.getLogger(__name__)
 
 META_FILE = "session.json"
-LOG_FILE = "trials.jsonl"
 SAMPLES_DIR = "samples"
 RECOVERED_DIR = "recovered"
-LOCK_FILE = ".lock"
+CREATING_PREFIX = ".creating-"
+_CREATED_ENTRIES = {META_FILE, LOG_FILE, SAMPLES_DIR}  # what `create` builds, with its .tmp files
 _KNOWN_ENTRIES = {META_FILE, LOG_FILE, SAMPLES_DIR, RECOVERED_DIR, LOCK_FILE}
 _SAMPLES_RE = re.compile(r"^trial_(\d+)\.npz$")
-_DISK_FULL_ERRNOS = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
 
 
 def samples_name(trial_index: int) -> str:
     """Samples file of a trial, relative to the session folder."""
     return f"{SAMPLES_DIR}/trial_{trial_index:06d}.npz"
-
-
-def _storage_error(verb: str, path: Path, exc: OSError) -> StorageError:
-    if exc.errno in _DISK_FULL_ERRNOS:
-        return StorageError(
-            f"disk full: could not {verb} {path}; free some space (trials saved before are intact)"
-        )
-    return StorageError(f"could not {verb} {path}: {exc.strerror or exc}")
-
-
-def _fsync_dir(path: Path) -> None:
-    # A rename or a new file is durable only once its directory entry is on disk.
-    if os.name != "posix":  # pragma: no cover
-        return
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _sync_data(fd: int) -> None:
-    if hasattr(fcntl, "F_FULLFSYNC"):  # macOS: plain fsync does not flush the drive cache
-        try:
-            fcntl.fcntl(fd, fcntl.F_FULLFSYNC)
-            return
-        except OSError:
-            pass
-    if hasattr(os, "fdatasync"):
-        os.fdatasync(fd)  # the file size is flushed too, which is all an append needs
-    else:  # pragma: no cover
-        os.fsync(fd)
-
-
-def _write_all(fd: int, data: bytes) -> None:
-    view = memoryview(data)
-    while view:
-        n = os.write(fd, view)
-        view = view[n:]
-
-
-def _write_file_durably(path: Path, data: bytes) -> None:
-    """Write a new file via a temporary name + fsync + rename, so it is whole or absent."""
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        try:
-            _write_all(fd, data)
-            _sync_data(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise _storage_error("write", path, exc) from None
-
-
-class _SessionLock:
-    """An exclusive flock on the session's .lock file, held by the one live writer."""
-
-    def __init__(self, folder: Path) -> None:
-        self._fd: int | None = None
-        if fcntl is None:  # pragma: no cover
-            return
-        try:
-            fd = os.open(folder / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise _storage_error("open the lock of", folder, exc) from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise StorageError(
-                f"session {folder.name} is being written by another window or process; "
-                "finish or close it there first"
-            ) from None
-        self._fd = fd
-
-    def release(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)  # closing the descriptor drops the flock
-            self._fd = None
-
-
-def _is_locked(folder: Path) -> bool:
-    if fcntl is None:  # pragma: no cover
-        return False
-    try:
-        fd = os.open(folder / LOCK_FILE, os.O_RDONLY)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        return True
-    finally:
-        os.close(fd)
-    return False
-
-
-_RECORD_TYPES = frozenset((dict, list))  # a list is a trial row, an object any other record
-
-
-def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
-    """Split raw log bytes into records, problems, the unfinished tail and the good length.
-
-    Only a last line without its newline counts as torn: every append ends in a newline, so
-    anything after the last one was never committed.
-    """
-    good_len = data.rfind(b"\n") + 1
-    tail = data[good_len:]
-    body = data[:good_len]
-    if not body:
-        return [], [], tail, good_len
-    try:
-        # One parse of the whole log, its newlines turned into the commas of one JSON array,
-        # is several times faster than a parse per line. A line that is empty, broken or holds
-        # two values fails or changes the count; the parse line by line below says which.
-        records = json.loads(b"[" + body[:-1].replace(b"\n", b",") + b"]")
-        if len(records) == body.count(b"\n") and set(map(type, records)) <= _RECORD_TYPES:
-            return records, [], tail, good_len
-    except ValueError:
-        pass
-    lines = body.split(b"\n")
-    lines.pop()  # the empty string after the final newline
-    records, problems = [], []
-    for number, line in enumerate(lines, 1):
-        try:
-            record = json.loads(line)
-        except ValueError:
-            record = None
-        if type(record) not in _RECORD_TYPES:
-            problems.append(
-                f"{LOG_FILE} line {number} is not a valid record and was skipped: {line[:60]!r}"
-            )
-            continue
-        records.append(record)
-    return records, problems, tail, good_len
-
-
-_OUTCOME_SET = frozenset(OUTCOMES)
-_SOURCE_SET = frozenset(OUTCOME_SOURCES)
-_NUMBER_TYPES = frozenset((int, float))  # exact types: a JSON true is not a speed
-
-
-_NOT_DISCARDED = (False, "")
-_TRIAL_DEFAULTS: dict[str, Any] = {"fitness": None, "reason": "", "samples_file": "", "extra": {}}
-_N_LOG_COLUMNS = len(LOG_TRIAL_COLUMNS)
-
-
-def _row_from_mapping(rec: dict[str, Any], number: int, problems: list[str]) -> list[Any] | None:
-    """A trial given as an object (hand-made files, other column orders) as a standard row."""
-    missing = [k for k in REQUIRED_TRIAL_FIELDS if k not in rec]
-    if missing:
-        problems.append(f"trial record #{number} lacks required field(s) {', '.join(missing)}")
-        return None
-    return [rec[c] if c in rec else _TRIAL_DEFAULTS[c] for c in LOG_TRIAL_COLUMNS]
-
-
-def scan_records(
-    records: list[Any],
-) -> tuple[list[list[Any]], list[str], bool, str | None]:
-    """Check log records; return the trial rows, problems, is_open and closed_at.
-
-    Each returned row holds the values of `TrialRecord._fields` in order (the 14 logged
-    columns, then `discarded` and `discard_reason` from the discard annotations). Hot path for
-    100 000-trial logs: a cheap combined test per row, the wordy check only when that fails.
-    """
-    trials: list[list[Any]] = []
-    problems: list[str] = []
-    discards: dict[Any, str] = {}
-    is_open, closed_at = True, None
-    columns: tuple[str, ...] = LOG_TRIAL_COLUMNS
-    expected = 1
-    seen_uids: set[Any] = set()
-    isfinite = math.isfinite
-    numbers = _NUMBER_TYPES
-    for number, rec in enumerate(records, 1):
-        if type(rec) is list:
-            if columns is LOG_TRIAL_COLUMNS:
-                if len(rec) != _N_LOG_COLUMNS:
-                    problems.append(
-                        f"trial row #{number} has {len(rec)} values, expected {_N_LOG_COLUMNS}"
-                    )
-                    continue
-                row = rec
-            else:
-                if len(rec) != len(columns):
-                    problems.append(
-                        f"trial row #{number} has {len(rec)} values, expected {len(columns)}"
-                    )
-                    continue
-                row = _row_from_mapping(dict(zip(columns, rec, strict=True)), number, problems)
-                if row is None:
-                    continue
-        elif type(rec) is dict:
-            kind = rec.get("type")
-            if kind == "trial":
-                row = _row_from_mapping(rec, number, problems)
-                if row is None:
-                    continue
-            elif kind == "discard":
-                discards[rec.get("trial_index")] = str(rec.get("reason", ""))
-                continue
-            elif kind == "close":
-                is_open, closed_at = False, rec.get("at")
-                continue
-            elif kind == "resume":
-                is_open, closed_at = True, None
-                continue
-            elif kind == "header":
-                declared = rec.get("trial_columns")
-                version = rec.get("schema_version")
-                if isinstance(version, int) and version > SCHEMA_VERSION:
-                    problems.append(
-                        f"{LOG_FILE} has schema version {version}; this program reads up to "
-                        f"{SCHEMA_VERSION} (update robota-gui)"
-                    )
-                if not isinstance(declared, list) or not set(REQUIRED_TRIAL_FIELDS) <= set(
-                    declared
-                ):
-                    problems.append(f"log header #{number} does not name the trial columns")
-                elif tuple(declared) != LOG_TRIAL_COLUMNS:
-                    columns = tuple(declared)
-                continue
-            else:
-                problems.append(f"log record #{number} has unknown type {kind!r}")
-                continue
-        else:
-            problems.append(f"log record #{number} is neither a row nor an object")
-            continue
-        (
-            index,
-            uid,
-            started,
-            ended,
-            speed,
-            delay_ms,
-            theta1_deg,
-            theta2_deg,
-            outcome,
-            source,
-            fitness,
-            reason,
-            samples,
-            extra,
-        ) = row
-        try:
-            is_valid = (
-                type(speed) in numbers
-                and type(delay_ms) in numbers
-                and type(theta1_deg) in numbers
-                and type(theta2_deg) in numbers
-                and isfinite(speed)
-                and isfinite(delay_ms)
-                and isfinite(theta1_deg)
-                and isfinite(theta2_deg)
-                and (fitness is None or (type(fitness) in numbers and isfinite(fitness)))
-                and outcome in _OUTCOME_SET
-                and source in _SOURCE_SET
-                and (source != "none" or outcome == "aborted")
-                and type(reason) is str
-                and (outcome != "aborted" or bool(reason))
-                and type(started) is str
-                and type(ended) is str
-                and type(uid) is str
-                and type(samples) is str
-                and type(extra) is dict
-            )
-        except TypeError:
-            is_valid = False
-        if not is_valid:
-            bad = check_trial_fields(
-                speed=speed,
-                delay_ms=delay_ms,
-                theta1_deg=theta1_deg,
-                theta2_deg=theta2_deg,
-                outcome=outcome,
-                outcome_source=source,
-                fitness=fitness,
-                reason=reason,
-            )
-            for name, value in (
-                ("trial_uid", uid),
-                ("started_at", started),
-                ("ended_at", ended),
-                ("samples_file", samples),
-            ):
-                if type(value) is not str:
-                    bad.append(f"{name} must be text")
-            if type(extra) is not dict:
-                bad.append("extra must be a JSON object")
-            problems.append(f"trial {index!r}: {'; '.join(bad) or 'invalid values'}")
-            continue
-        if type(index) is not int or index != expected:
-            problems.append(
-                f"trial index {index!r} where {expected} was expected (indices must be "
-                "contiguous from 1)"
-            )
-            if type(index) is not int:
-                continue
-        expected = index + 1
-        if uid in seen_uids:
-            problems.append(f"trial {index}: duplicate trial_uid {uid}")
-        seen_uids.add(uid)
-        row += _NOT_DISCARDED  # discarded, discard_reason (set below from the discards)
-        trials.append(row)
-    if discards:
-        by_index = {t[0]: t for t in trials}
-        for index, reason in discards.items():
-            if index not in by_index:
-                problems.append(f"a discard names trial {index!r}, which does not exist")
-                continue
-            by_index[index][14] = True
-            by_index[index][15] = reason
-    return trials, problems, is_open, closed_at
 
 
 _to_trial = TrialRecord._make
@@ -390,7 +89,7 @@ class SessionWriter:
     """
 
     def __init__(
-        self, folder: Path, meta: SessionMeta, trials: list[TrialRecord], lock: _SessionLock
+        self, folder: Path, meta: SessionMeta, trials: list[TrialRecord], lock: SessionLock
     ) -> None:
         self._folder = folder
         self._meta = meta
@@ -403,11 +102,14 @@ class SessionWriter:
         self._is_broken = False
         log = folder / LOG_FILE
         try:
+            # Appends follow the log's own schema, so a resumed schema 1 log stays readable.
+            with open(log, "rb") as fh:
+                self._is_checked = is_checked_log(fh.readline(65536))
             self._fd: int | None = os.open(log, os.O_WRONLY | os.O_APPEND)
             self._size = os.fstat(self._fd).st_size
         except OSError as exc:
             lock.release()
-            raise _storage_error("open", log, exc) from None
+            raise storage_error("open", log, exc) from None
 
     @property
     def session_id(self) -> str:
@@ -456,7 +158,7 @@ class SessionWriter:
             buffer = io.BytesIO()
             np.savez(buffer, **clean)
             name = samples_name(trial_index)
-            _write_file_durably(self._folder / name, buffer.getvalue())
+            write_file_durably(self._folder / name, buffer.getvalue())
             self._pending_samples = name
             return name
 
@@ -578,10 +280,10 @@ class SessionWriter:
 
     def _append(self, record: dict[str, Any] | list[Any]) -> None:
         assert self._fd is not None
-        line = (json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n").encode()
+        line = encode_log_line(record, checked=self._is_checked)
         log = self._folder / LOG_FILE
         try:
-            _write_all(self._fd, line)
+            write_all(self._fd, line)
         except OSError as exc:
             # A short write (e.g. at a file-size limit) leaves a partial line: cut it off so the
             # log again ends at the last committed record.
@@ -589,13 +291,13 @@ class SessionWriter:
                 os.ftruncate(self._fd, self._size)
             except OSError:
                 self._is_broken = True
-            raise _storage_error("append to", log, exc) from None
+            raise storage_error("append to", log, exc) from None
         try:
-            _sync_data(self._fd)
+            sync_data(self._fd)
         except OSError as exc:
             # After a failed fsync the kernel may have dropped the data; do not pretend.
             self._is_broken = True
-            raise _storage_error("sync", log, exc) from None
+            raise storage_error("sync", log, exc) from None
         self._size += len(line)
 
 
@@ -638,29 +340,29 @@ class SessionStore:
         try:
             self.root.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise _storage_error("create", self.root, exc) from None
+            raise storage_error("create", self.root, exc) from None
         # Build the folder under a hidden name and rename it into place, so a session folder
         # never exists without its metadata.
-        tmp = self.root / f".creating-{meta.session_id}-{uuid.uuid4().hex[:8]}"
+        tmp = self.root / f"{CREATING_PREFIX}{meta.session_id}-{uuid.uuid4().hex[:8]}"
         try:
             tmp.mkdir()
             (tmp / SAMPLES_DIR).mkdir()
-            _write_file_durably(tmp / META_FILE, _meta_bytes(meta))
-            _write_file_durably(tmp / LOG_FILE, _log_header_bytes())
-            _fsync_dir(tmp)
+            write_file_durably(tmp / META_FILE, _meta_bytes(meta))
+            write_file_durably(tmp / LOG_FILE, log_header_bytes())
+            fsync_dir(tmp)
             os.rename(tmp, target)
-            _fsync_dir(self.root)
+            fsync_dir(self.root)
         except OSError as exc:
-            _remove_tree(tmp)
+            remove_tree(tmp)
             if target.exists():
                 raise StorageError(
                     f"session {meta.session_id} already exists; choose another id"
                 ) from None
-            raise _storage_error("create", target, exc) from None
+            raise storage_error("create", target, exc) from None
         except StorageError:
-            _remove_tree(tmp)
+            remove_tree(tmp)
             raise
-        return SessionWriter(target, meta, [], _SessionLock(target))
+        return SessionWriter(target, meta, [], SessionLock(target))
 
     def session_ids(self) -> list[str]:
         """Ids of the session folders under the root, sorted."""
@@ -678,10 +380,56 @@ class SessionStore:
         return sorted(ids)
 
     def list(self) -> list[SessionSummary]:
-        """Summaries of all sessions, oldest first; broken sessions are listed with problems."""
-        summaries = [_summarise(*self.read_raw(sid)) for sid in self.session_ids()]
+        """Summaries of all sessions, oldest first; broken sessions are listed with problems.
+
+        One session that cannot be read at all is a row with its problem, never a failed list.
+        """
+        summaries = []
+        for sid in self.session_ids():
+            try:
+                summaries.append(_summarise(*self.read_raw(sid)))
+            except (StorageError, OSError) as exc:
+                log.warning("session %s cannot be listed: %s", sid, exc)
+                summaries.append(_unreadable_summary(self.folder(sid), exc))
         summaries.sort(key=lambda s: (s.created_at, s.session_id))
         return summaries
+
+    def remove_leftovers(self, *, min_age_s: float = 60.0) -> list[str]:
+        """Delete the hidden half-built folders a crash during `create` left behind.
+
+        They never held a trial (a session is published by renaming its finished folder), so
+        nothing is lost. Only folders older than `min_age_s` are touched: a younger one may be
+        another process's `create` at work. Returns the names removed; a folder holding files
+        `create` never writes is left alone and logged.
+        """
+        removed: list[str] = []
+        try:
+            entries = list(os.scandir(self.root))
+        except FileNotFoundError:
+            return removed
+        except OSError as exc:
+            raise storage_error("read", self.root, exc) from None
+        now = time.time()
+        for entry in entries:
+            if not entry.name.startswith(CREATING_PREFIX):
+                continue
+            path = Path(entry.path)
+            try:
+                if not entry.is_dir(follow_symlinks=False):
+                    continue
+                if now - entry.stat(follow_symlinks=False).st_mtime < min_age_s:
+                    continue
+                names = [p.name for p in path.rglob("*")]
+                if any(n not in _CREATED_ENTRIES and not n.endswith(".tmp") for n in names):
+                    log.warning("left %s in place: it holds files a session never has", path)
+                    continue
+                remove_tree(path)
+            except OSError as exc:
+                log.warning("could not remove the leftover %s: %s", path, exc)
+                continue
+            log.info("removed %s, left by a crash while a session was being created", path)
+            removed.append(entry.name)
+        return removed
 
     def unclosed(self) -> list[SessionSummary]:
         """Sessions that were never closed and have no live writer: crashed, to recover."""
@@ -709,7 +457,7 @@ class SessionStore:
         if not folder.is_dir():
             raise StorageError(f"there is no session {session_id} in {self.root}")
         # While recovering we hold the lock ourselves; nobody else can be appending.
-        is_active = False if _holding_lock else _is_locked(folder)
+        is_active = False if _holding_lock else is_locked(folder)
         problems: list[str] = []
         warnings: list[str] = []
         meta = _read_meta(folder, problems)
@@ -752,13 +500,21 @@ class SessionStore:
                 f"samples and row): {', '.join(orphans)}"
             )
         torn_files: list[str] = []
-        for entry in sorted(os.listdir(folder)):
+        try:
+            entries = sorted(os.listdir(folder))
+        except OSError as exc:
+            problems.append(f"the session folder cannot be read: {exc.strerror or exc}")
+            entries = []
+        for entry in entries:
             if entry == RECOVERED_DIR:
-                torn_files = sorted(
-                    f"{RECOVERED_DIR}/{n}"
-                    for n in os.listdir(folder / RECOVERED_DIR)
-                    if n.startswith("torn-")
-                )
+                try:
+                    torn_files = sorted(
+                        f"{RECOVERED_DIR}/{n}"
+                        for n in os.listdir(folder / RECOVERED_DIR)
+                        if n.startswith("torn-")
+                    )
+                except OSError as exc:
+                    warnings.append(f"{RECOVERED_DIR}/ cannot be read: {exc.strerror or exc}")
             elif entry not in _KNOWN_ENTRIES and not entry.startswith("."):
                 warnings.append(f"unexpected file {entry!r} in the session folder (ignored)")
         session = LoadedSession(
@@ -801,7 +557,7 @@ class SessionStore:
         folder = self.folder(session_id)
         if not folder.is_dir():
             raise StorageError(f"there is no session {session_id} in {self.root}")
-        lock = _SessionLock(folder)
+        lock = SessionLock(folder)
         try:
             session, recovered = self._recover(session_id)
             if session.meta is None:
@@ -825,7 +581,7 @@ class SessionStore:
         folder = self.folder(session_id)
         if not folder.is_dir():
             raise StorageError(f"there is no session {session_id} in {self.root}")
-        lock = _SessionLock(folder)
+        lock = SessionLock(folder)
         try:
             session, recovered = self._recover(session_id)
             if session.is_open:
@@ -838,7 +594,7 @@ class SessionStore:
     def discard(self, session_id: str, trial_index: int, reason: str) -> None:
         """Flag a trial of a session with no live writer as discarded (appended annotation)."""
         folder = self.folder(session_id)
-        lock = _SessionLock(folder)
+        lock = SessionLock(folder)
         try:
             session, _ = self._recover(session_id)
             indices = {t.trial_index for t in session.trials}
@@ -864,10 +620,10 @@ class SessionStore:
             try:
                 (folder / RECOVERED_DIR).mkdir(exist_ok=True)
             except OSError as exc:
-                raise _storage_error("create", folder / RECOVERED_DIR, exc) from None
+                raise storage_error("create", folder / RECOVERED_DIR, exc) from None
         if session.torn_tail:
             side = folder / RECOVERED_DIR / f"torn-{stamp}.jsonl.part"
-            _write_file_durably(side, session.torn_tail)
+            write_file_durably(side, session.torn_tail)
             log = folder / LOG_FILE
             try:
                 fd = os.open(log, os.O_WRONLY)
@@ -877,7 +633,7 @@ class SessionStore:
                 finally:
                     os.close(fd)
             except OSError as exc:
-                raise _storage_error("trim", log, exc) from None
+                raise storage_error("trim", log, exc) from None
             recovered["torn_file"] = f"{RECOVERED_DIR}/{side.name}"
         moved = []
         for name in session.orphan_samples:
@@ -886,11 +642,11 @@ class SessionStore:
             try:
                 os.rename(src, dst)
             except OSError as exc:
-                raise _storage_error("move aside", src, exc) from None
+                raise storage_error("move aside", src, exc) from None
             moved.append(f"{RECOVERED_DIR}/{dst.name}")
         if moved:
-            _fsync_dir(folder / SAMPLES_DIR)
-            _fsync_dir(folder / RECOVERED_DIR)
+            fsync_dir(folder / SAMPLES_DIR)
+            fsync_dir(folder / RECOVERED_DIR)
             recovered["orphan_samples"] = moved
         if recovered:
             session = self.load(session_id, _holding_lock=True)
@@ -899,8 +655,23 @@ class SessionStore:
 
 def _summarise(session: LoadedSession, raw: list[list[Any]]) -> SessionSummary:
     """`session.summary()` computed from raw rows: no TrialRecords, so long logs list fast."""
-    stand_in = [_SummaryRow(row[0], row[8], row[14]) for row in raw]
+    index, outcome, discarded = TrialColumn.TRIAL_INDEX, TrialColumn.OUTCOME, TrialColumn.DISCARDED
+    stand_in = [_SummaryRow(row[index], row[outcome], row[discarded]) for row in raw]
     return replace(session, trials=tuple(stand_in)).summary()  # type: ignore[arg-type]
+
+
+def _unreadable_summary(folder: Path, exc: Exception) -> SessionSummary:
+    session = LoadedSession(
+        session_id=folder.name,
+        path=folder,
+        meta=None,
+        trials=(),
+        is_open=False,
+        is_active=False,
+        problems=(f"the session cannot be read: {exc}",),
+        warnings=(),
+    )
+    return session.summary()
 
 
 class _SummaryRow(NamedTuple):
@@ -909,31 +680,14 @@ class _SummaryRow(NamedTuple):
     discarded: bool
 
 
-def _append_once(log: Path, record: dict[str, Any]) -> None:
-    line = (json.dumps(record, separators=(",", ":")) + "\n").encode()
+def _append_once(path: Path, record: dict[str, Any]) -> None:
+    """Append one record to a log without a live writer (closing or discarding after a crash)."""
     try:
-        fd = os.open(log, os.O_WRONLY | os.O_APPEND)
-        try:
-            size = os.fstat(fd).st_size
-            try:
-                _write_all(fd, line)
-            except OSError:
-                os.ftruncate(fd, size)
-                raise
-            _sync_data(fd)
-        finally:
-            os.close(fd)
+        with open(path, "rb") as fh:
+            is_checked = is_checked_log(fh.readline(65536))
     except OSError as exc:
-        raise _storage_error("append to", log, exc) from None
-
-
-def _log_header_bytes() -> bytes:
-    header = {
-        "type": "header",
-        "schema_version": SCHEMA_VERSION,
-        "trial_columns": list(LOG_TRIAL_COLUMNS),
-    }
-    return (json.dumps(header, separators=(",", ":")) + "\n").encode()
+        raise storage_error("read", path, exc) from None
+    append_durably(path, encode_log_line(record, checked=is_checked))
 
 
 def _meta_bytes(meta: SessionMeta) -> bytes:
@@ -950,7 +704,7 @@ def _read_meta(folder: Path, problems: list[str]) -> SessionMeta | None:
     except OSError as exc:
         problems.append(f"{META_FILE} cannot be read: {exc.strerror or exc}")
         return None
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # RecursionError: absurdly nested brackets
         problems.append(f"{META_FILE} is not valid JSON: {exc}")
         return None
     try:
@@ -967,8 +721,8 @@ def _orphan_samples(folder: Path, trials: list[list[Any]], is_active: bool) -> l
         return []
     if not names:
         return []
-    referenced = {t[12] for t in trials}
-    next_index = (trials[-1][0] + 1) if trials else 1
+    referenced = {t[TrialColumn.SAMPLES_FILE] for t in trials}
+    next_index = (trials[-1][TrialColumn.TRIAL_INDEX] + 1) if trials else 1
     orphans = []
     for name in names:
         rel = f"{SAMPLES_DIR}/{name}"
@@ -979,15 +733,3 @@ def _orphan_samples(folder: Path, trials: list[list[Any]], is_active: bool) -> l
             continue  # the live writer's samples for the coming trial, or its temp file
         orphans.append(rel)
     return orphans
-
-
-def _remove_tree(path: Path) -> None:
-    """Remove a half-built, never-published session folder (our own temporary files only)."""
-    if not path.exists():
-        return
-    for child in sorted(path.rglob("*"), reverse=True):
-        if child.is_dir():
-            child.rmdir()
-        else:
-            child.unlink()
-    path.rmdir()

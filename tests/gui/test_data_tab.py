@@ -175,3 +175,21 @@ def test_a_big_selection_loads_off_the_gui_thread_and_a_newer_one_wins(qtbot, ta
     # The tab polls the old worker to its end and drops its result.
     qtbot.waitUntil(lambda: old.isFinished() and tab.load_worker is None, timeout=10000)
     assert set(tab.trial_sessions) == {"human-S03"} and len(tab.trials) == 15
+
+
+def test_a_damaged_session_is_listed_and_its_problems_are_on_the_status_line(tab, qtbot):
+    from robota_gui.storage.session_store import LOG_FILE
+
+    log = tab.store.folder("human-S01") / LOG_FILE
+    lines = log.read_bytes().splitlines(keepends=True)
+    log.write_bytes(b"".join([*lines[:3], lines[2], *lines[3:]]))  # a row copied by hand
+    broken = tab.store.root / "human-S09"
+    broken.mkdir()
+    (broken / "session.json").write_bytes(b"[" * 200_000)  # absurd nesting, no log
+    tab.refresh()
+    assert tab.browser.rowCount() == 4
+    tab.select_sessions(["human-S01"])
+    qtbot.waitUntil(lambda: "duplicate trial_uid" in tab.status.text(), timeout=5000)
+    assert tab.status.text().startswith("human-S01: ")
+    tab.select_sessions(["human-S09"])
+    qtbot.waitUntil(lambda: "human-S09: trials.jsonl is missing" in tab.status.text(), timeout=5000)

@@ -9,7 +9,8 @@ from __future__ import annotations
 import json
 
 from robota_gui.storage import SessionMeta, SessionStore, export_csv, read_csv
-from robota_gui.storage.session_store import LOG_FILE, parse_log
+from robota_gui.storage.session_store import LOG_FILE
+from robota_gui.storage.trial_log import encode_log_line, parse_log
 
 # Rows in the log's column order (docs/data-format.md): ints where floats belong, -0.0,
 # 1e16, the smallest float, text with commas, quotes and a newline, nested extras.
@@ -113,11 +114,11 @@ def _store_with_rows(root) -> SessionStore:
         synthetic=True,
     )
     store.create(meta).release()
-    lines = [json.dumps(row, separators=(",", ":")) for row in _ROWS]
+    lines = [encode_log_line(row) for row in _ROWS]
     discard = {"type": "discard", "trial_index": 2, "reason": "wrong ball, re-do", "at": "x"}
-    lines.append(json.dumps(discard))
-    with open(root / "g1" / LOG_FILE, "a", encoding="utf-8") as fh:
-        fh.write("\n".join(lines) + "\n")
+    lines.append(encode_log_line(discard))
+    with open(root / "g1" / LOG_FILE, "ab") as fh:
+        fh.write(b"".join(lines))
     return store
 
 

@@ -25,6 +25,7 @@ from robota_gui.storage import (
 )
 from robota_gui.storage.records import LOG_TRIAL_COLUMNS
 from robota_gui.storage.session_store import LOG_FILE
+from robota_gui.storage.trial_log import encode_log_line, parse_log
 
 ISSUE_COLUMNS = [
     "session_id",
@@ -178,11 +179,11 @@ def test_gap_in_indices_blocks_the_export(two_sessions, tmp_path):
 
 def test_missing_required_field_blocks_the_export(two_sessions, tmp_path):
     log = two_sessions.folder("a") / LOG_FILE
-    records = [json.loads(line) for line in log.read_text().splitlines()]
+    records = parse_log(log.read_bytes())[0]
     # trial 1 rewritten by hand as an object without its start time
     records[1] = {"type": "trial", **dict(zip(LOG_TRIAL_COLUMNS, records[1], strict=True))}
     del records[1]["started_at"]
-    log.write_text("".join(json.dumps(r) + "\n" for r in records))
+    log.write_bytes(b"".join(map(encode_log_line, records)))
     report = export_csv(two_sessions, ["a"], tmp_path / "x.csv")
     assert not report.ok and not (tmp_path / "x.csv").exists()
     assert "lacks required field(s) started_at" in report.problems[0]

@@ -17,6 +17,7 @@ from robota_gui.storage import (
 )
 from robota_gui.storage.records import LOG_TRIAL_COLUMNS
 from robota_gui.storage.session_store import LOG_FILE
+from robota_gui.storage.trial_log import encode_log_line, parse_log
 
 
 def test_trials_round_trip_with_gap_free_indices(store, make_meta, add_trial):
@@ -321,7 +322,7 @@ def test_truncated_and_corrupt_log_lines(store, make_meta, add_trial):
     session = store.load("s1")
     assert [t.trial_index for t in session.trials] == [1, 3, 4]
     text = " ".join(session.problems)
-    assert "line 3 is not a valid record" in text
+    assert "line 3 fails its check" in text
     assert "trial index 3 where 2 was expected" in text
 
 
@@ -331,7 +332,7 @@ def test_missing_fields_and_gaps_are_problems(store, make_meta, add_trial):
         add_trial(writer, i)
     writer.close()
     log = store.folder("s1") / LOG_FILE
-    records = [json.loads(line) for line in log.read_text().splitlines()]
+    records = parse_log(log.read_bytes())[0]
     assert records[0]["type"] == "header" and records[0]["trial_columns"][0] == "trial_index"
     as_object = {"type": "trial", **dict(zip(LOG_TRIAL_COLUMNS, records[1], strict=True))}
     del as_object["outcome"]
@@ -339,7 +340,7 @@ def test_missing_fields_and_gaps_are_problems(store, make_meta, add_trial):
     records[2] = records[2][:-1]  # a row missing its last value
     records[3][0] = 7
     records.append({"type": "surprise"})
-    log.write_text("".join(json.dumps(r) + "\n" for r in records))
+    log.write_bytes(b"".join(map(encode_log_line, records)))
     problems = " ".join(store.load("s1").problems)
     assert "trial record #2 lacks required field(s) outcome" in problems
     assert "trial row #3 has 13 values, expected 14" in problems
@@ -374,9 +375,9 @@ def test_a_header_with_other_columns_is_followed(store, make_meta, add_trial):
     session = store.load("s1")
     assert session.problems == ()
     assert session.trials[0].trial_uid == "u1" and session.trials[0].speed == 0.5
-    header["schema_version"] = 2
-    log.write_text(json.dumps(header) + "\n")
-    assert "schema version 2" in store.load("s1").problems[0]
+    header["schema_version"] = 3
+    log.write_bytes(encode_log_line(header))
+    assert "schema version 3" in store.load("s1").problems[0]
 
 
 def test_foreign_files_are_warned_about_and_ignored(store, make_meta, add_trial):

@@ -1,0 +1,379 @@
+"""The trial log's format: one JSON value per line, each line ending in its own CRC32 check.
+
+Pure bytes <-> records code (no file I/O): encoding a line, splitting a log into records, and
+checking trial rows by named column. Schema 1 logs (written before lines carried a check) are
+still read. docs/data-format.md describes the lines; `SessionWriter` is the one writer.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zlib
+from enum import IntEnum
+from typing import Any
+
+from robota_gui.storage.records import (
+    LOG_TRIAL_COLUMNS,
+    OUTCOME_SOURCES,
+    OUTCOMES,
+    REQUIRED_TRIAL_FIELDS,
+    SCHEMA_VERSION,
+    check_trial_fields,
+)
+
+LOG_FILE = "trials.jsonl"
+#: The first log schema whose lines each end in a CRC32 check.
+FIRST_CHECKED_SCHEMA = 2
+
+
+class TrialColumn(IntEnum):
+    """Positions of the values in a trial row (`TrialRecord._fields` order): rows are lists on
+    the hot path of a 100 000-trial load, so they are read by these names, not bare numbers."""
+
+    TRIAL_INDEX = 0
+    TRIAL_UID = 1
+    STARTED_AT = 2
+    ENDED_AT = 3
+    SPEED = 4
+    DELAY_MS = 5
+    THETA1_DEG = 6
+    THETA2_DEG = 7
+    OUTCOME = 8
+    OUTCOME_SOURCE = 9
+    FITNESS = 10
+    REASON = 11
+    SAMPLES_FILE = 12
+    EXTRA = 13
+    DISCARDED = 14
+    DISCARD_REASON = 15
+
+
+# A checked line is the JSON text of the record with its check added as the last element:
+# `[...,"1a2b3c4d"]` for a row, `{...,"crc":"1a2b3c4d"}` for any other record. The CRC32 covers
+# the line's bytes before that element, so the check is tested without parsing the JSON.
+_ROW_CHECK_LEN = len(b',"12345678"]')
+_OBJECT_CHECK_LEN = len(b',"crc":"12345678"}')
+
+
+def encode_log_line(record: dict[str, Any] | list[Any], *, checked: bool = True) -> bytes:
+    """One log line for `record` (a non-empty row or object), with its check unless told not
+    to (a schema 1 log). Raises ValueError for NaN, infinities or values JSON cannot hold."""
+    text = json.dumps(record, separators=(",", ":"), allow_nan=False).encode()
+    if not checked:
+        return text + b"\n"
+    if not record:
+        raise ValueError("an empty record cannot carry a check")
+    body = text[:-1]
+    crc = b"%08x" % zlib.crc32(body)
+    if isinstance(record, list):
+        return body + b',"' + crc + b'"]\n'
+    return body + b',"crc":"' + crc + b'"}\n'
+
+
+def _without_check(line: bytes) -> bytes | None:
+    """The line's JSON without its check element if the check matches, else None."""
+    if line.endswith(b'"]') and line[-_ROW_CHECK_LEN:-10] == b',"':
+        body, close = line[:-_ROW_CHECK_LEN], b"]"
+    elif line.endswith(b'"}') and line[-_OBJECT_CHECK_LEN:-10] == b',"crc":"':
+        body, close = line[:-_OBJECT_CHECK_LEN], b"}"
+    else:
+        return None
+    if b"%08x" % zlib.crc32(body) != line[-10:-2]:
+        return None
+    return body + close
+
+
+def log_header_bytes(*, checked: bool = True) -> bytes:
+    """The first line of a new log: the schema and the trial columns in row order."""
+    header: dict[str, Any] = {
+        "type": "header",
+        "schema_version": SCHEMA_VERSION if checked else 1,
+        "trial_columns": list(LOG_TRIAL_COLUMNS),
+    }
+    if checked:
+        header["line_check"] = "crc32"
+    return encode_log_line(header, checked=checked)
+
+
+def is_checked_log(data: bytes) -> bool:
+    """True when the log's header (its first line) declares lines with checks (schema >= 2)."""
+    end = data.find(b"\n")
+    first = data if end < 0 else data[:end]
+    try:
+        header = json.loads(_without_check(first) or first)
+    except (ValueError, RecursionError):
+        return False
+    version = header.get("schema_version") if type(header) is dict else None
+    return type(version) is int and version >= FIRST_CHECKED_SCHEMA
+
+
+_RECORD_TYPES = frozenset((dict, list))  # a list is a trial row, an object any other record
+
+
+class _NonFiniteError(ValueError):
+    pass
+
+
+def _refuse_constant(name: str) -> Any:
+    # The writer never logs NaN or infinities (JSON has no such values, and an export would
+    # carry them into files other tools cannot read): a line holding one was not written by it.
+    raise _NonFiniteError(name)
+
+
+_decoder = json.JSONDecoder(parse_constant=_refuse_constant)
+
+
+def _fast_parse(joined: bytes, n_lines: int) -> list[Any] | None:
+    """All lines at once as one JSON array, or None if a line is broken or holds two values."""
+    try:
+        records = _decoder.decode(joined.decode("utf-8"))
+    except (ValueError, RecursionError):
+        return None
+    if len(records) == n_lines and set(map(type, records)) <= _RECORD_TYPES:
+        return records
+    return None
+
+
+def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
+    """Split raw log bytes into records, problems, the unfinished tail and the good length.
+
+    Only a last line without its newline counts as torn: every append ends in a newline, so
+    anything after the last one was never committed. In a checked log a line whose check fails
+    (edited, damaged, or two lines run together) is a problem and is not loaded.
+    """
+    good_len = data.rfind(b"\n") + 1
+    tail = data[good_len:]
+    body = data[:good_len]
+    if not body:
+        return [], [], tail, good_len
+    lines = body.split(b"\n")
+    lines.pop()  # the empty string after the final newline
+    problems: list[str] = []
+    numbered: list[tuple[int, bytes]]
+    if is_checked_log(body):
+        numbered = []
+        for number, line in enumerate(lines, 1):
+            plain = _without_check(line)
+            if plain is None:
+                problems.append(
+                    f"{LOG_FILE} line {number} fails its check (changed by hand, damaged, or "
+                    f"two lines run together) and was skipped: {line[:60]!r}"
+                )
+            else:
+                numbered.append((number, plain))
+        records = _fast_parse(b"[" + b",".join(p for _, p in numbered) + b"]", len(numbered))
+    else:
+        numbered = list(enumerate(lines, 1))
+        # One parse of the whole log, its newlines turned into the commas of one JSON array,
+        # is several times faster than a parse per line. A line that is empty, broken or holds
+        # two values fails or changes the count; the parse line by line below says which.
+        records = _fast_parse(b"[" + body[:-1].replace(b"\n", b",") + b"]", len(lines))
+    if records is not None:
+        return records, problems, tail, good_len
+    records = []
+    for number, line in numbered:
+        try:
+            record = _decoder.decode(line.decode("utf-8"))
+        except _NonFiniteError as exc:
+            problems.append(
+                f"{LOG_FILE} line {number} holds {exc}, which no saved value can be; skipped"
+            )
+            continue
+        except (ValueError, RecursionError):  # RecursionError: absurdly nested brackets
+            record = None
+        if type(record) not in _RECORD_TYPES:
+            problems.append(
+                f"{LOG_FILE} line {number} is not a valid record and was skipped: {line[:60]!r}"
+            )
+            continue
+        records.append(record)
+    return records, problems, tail, good_len
+
+
+_OUTCOME_SET = frozenset(OUTCOMES)
+_SOURCE_SET = frozenset(OUTCOME_SOURCES)
+_NUMBER_TYPES = frozenset((int, float))  # exact types: a JSON true is not a speed
+
+
+_NOT_DISCARDED = (False, "")
+_TRIAL_DEFAULTS: dict[str, Any] = {"fitness": None, "reason": "", "samples_file": "", "extra": {}}
+_N_LOG_COLUMNS = len(LOG_TRIAL_COLUMNS)
+
+
+def _row_from_mapping(rec: dict[str, Any], number: int, problems: list[str]) -> list[Any] | None:
+    """A trial given as an object (hand-made files, other column orders) as a standard row."""
+    missing = [k for k in REQUIRED_TRIAL_FIELDS if k not in rec]
+    if missing:
+        problems.append(f"trial record #{number} lacks required field(s) {', '.join(missing)}")
+        return None
+    return [rec[c] if c in rec else _TRIAL_DEFAULTS[c] for c in LOG_TRIAL_COLUMNS]
+
+
+def scan_records(
+    records: list[Any],
+) -> tuple[list[list[Any]], list[str], bool, str | None]:
+    """Check log records; return the trial rows, problems, is_open and closed_at.
+
+    Each returned row holds the values of `TrialRecord._fields` in order (the 14 logged
+    columns, then `discarded` and `discard_reason` from the discard annotations). Hot path for
+    100 000-trial logs: a cheap combined test per row, the wordy check only when that fails.
+    """
+    trials: list[list[Any]] = []
+    problems: list[str] = []
+    discards: dict[Any, str] = {}
+    is_open, closed_at = True, None
+    columns: tuple[str, ...] = LOG_TRIAL_COLUMNS
+    expected = 1
+    seen_uids: set[Any] = set()
+    isfinite = math.isfinite
+    numbers = _NUMBER_TYPES
+    if not records:
+        problems.append(f"{LOG_FILE} is empty: its header line is missing (emptied by hand?)")
+    elif type(records[0]) is not dict or records[0].get("type") != "header":
+        problems.append(f"{LOG_FILE} does not start with its header line (cut at the front?)")
+    for number, rec in enumerate(records, 1):
+        if type(rec) is list:
+            if columns is LOG_TRIAL_COLUMNS:
+                if len(rec) != _N_LOG_COLUMNS:
+                    problems.append(
+                        f"trial row #{number} has {len(rec)} values, expected {_N_LOG_COLUMNS}"
+                    )
+                    continue
+                row = rec
+            else:
+                if len(rec) != len(columns):
+                    problems.append(
+                        f"trial row #{number} has {len(rec)} values, expected {len(columns)}"
+                    )
+                    continue
+                row = _row_from_mapping(dict(zip(columns, rec, strict=True)), number, problems)
+                if row is None:
+                    continue
+        elif type(rec) is dict:
+            kind = rec.get("type")
+            if kind == "trial":
+                row = _row_from_mapping(rec, number, problems)
+                if row is None:
+                    continue
+            elif kind == "discard":
+                target = rec.get("trial_index")
+                if type(target) is not int:
+                    problems.append(f"discard record #{number} names no trial index: {target!r}")
+                else:
+                    discards[target] = str(rec.get("reason", ""))
+                continue
+            elif kind == "close":
+                is_open, closed_at = False, rec.get("at")
+                continue
+            elif kind == "resume":
+                is_open, closed_at = True, None
+                continue
+            elif kind == "header":
+                declared = rec.get("trial_columns")
+                version = rec.get("schema_version")
+                if isinstance(version, int) and version > SCHEMA_VERSION:
+                    problems.append(
+                        f"{LOG_FILE} has schema version {version}; this program reads up to "
+                        f"{SCHEMA_VERSION} (update robota-gui)"
+                    )
+                if (
+                    type(declared) is not list
+                    or not all(type(c) is str for c in declared)
+                    or not set(REQUIRED_TRIAL_FIELDS) <= set(declared)
+                ):
+                    problems.append(f"log header #{number} does not name the trial columns")
+                elif tuple(declared) != LOG_TRIAL_COLUMNS:
+                    columns = tuple(declared)
+                continue
+            else:
+                problems.append(f"log record #{number} has unknown type {kind!r}")
+                continue
+        else:
+            problems.append(f"log record #{number} is neither a row nor an object")
+            continue
+        (
+            index,
+            uid,
+            started,
+            ended,
+            speed,
+            delay_ms,
+            theta1_deg,
+            theta2_deg,
+            outcome,
+            source,
+            fitness,
+            reason,
+            samples,
+            extra,
+        ) = row
+        try:
+            is_valid = (
+                type(speed) in numbers
+                and type(delay_ms) in numbers
+                and type(theta1_deg) in numbers
+                and type(theta2_deg) in numbers
+                and isfinite(speed)
+                and isfinite(delay_ms)
+                and isfinite(theta1_deg)
+                and isfinite(theta2_deg)
+                and (fitness is None or (type(fitness) in numbers and isfinite(fitness)))
+                and outcome in _OUTCOME_SET
+                and source in _SOURCE_SET
+                and (source != "none" or outcome == "aborted")
+                and type(reason) is str
+                and (outcome != "aborted" or bool(reason))
+                and type(started) is str
+                and type(ended) is str
+                and type(uid) is str
+                and type(samples) is str
+                and type(extra) is dict
+            )
+        except TypeError:
+            is_valid = False
+        if not is_valid:
+            bad = check_trial_fields(
+                speed=speed,
+                delay_ms=delay_ms,
+                theta1_deg=theta1_deg,
+                theta2_deg=theta2_deg,
+                outcome=outcome,
+                outcome_source=source,
+                fitness=fitness,
+                reason=reason,
+            )
+            for name, value in (
+                ("trial_uid", uid),
+                ("started_at", started),
+                ("ended_at", ended),
+                ("samples_file", samples),
+            ):
+                if type(value) is not str:
+                    bad.append(f"{name} must be text")
+            if type(extra) is not dict:
+                bad.append("extra must be a JSON object")
+            problems.append(f"trial {index!r}: {'; '.join(bad) or 'invalid values'}")
+            continue
+        if type(index) is not int or index != expected:
+            problems.append(
+                f"trial index {index!r} where {expected} was expected (indices must be "
+                "contiguous from 1)"
+            )
+            if type(index) is not int:
+                continue
+        expected = index + 1
+        if uid in seen_uids:
+            problems.append(f"trial {index}: duplicate trial_uid {uid}")
+        seen_uids.add(uid)
+        row += _NOT_DISCARDED  # discarded, discard_reason (set below from the discards)
+        trials.append(row)
+    if discards:
+        by_index = {t[0]: t for t in trials}
+        for index, reason in discards.items():
+            if index not in by_index:
+                problems.append(f"a discard names trial {index!r}, which does not exist")
+                continue
+            by_index[index][TrialColumn.DISCARDED] = True
+            by_index[index][TrialColumn.DISCARD_REASON] = reason
+    return trials, problems, is_open, closed_at
