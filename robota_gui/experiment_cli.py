@@ -5,10 +5,12 @@ and (for PNG figures, lazily) `robota_gui.gui.figures`."""
 from __future__ import annotations
 
 import argparse
-import sys
+import logging
 import time
 from pathlib import Path
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 EXPERIMENT_NAMES = ("unreliability", "init", "humans", "adaptation")
 
@@ -73,12 +75,13 @@ def _store(args: argparse.Namespace):
         from robota_gui.config import load_config
 
         root = load_config(getattr(args, "config", None)).sessions.root_path
-    Path(root).mkdir(parents=True, exist_ok=True)
-    return SessionStore(Path(root))
+    store = SessionStore(Path(root))  # says so in words if the path is a file
+    store.root.mkdir(parents=True, exist_ok=True)
+    return store
 
 
 def _fail(message: str, code: int = 1) -> int:
-    print(f"robota-gui: {message}", file=sys.stderr)
+    log.error("%s", message)
     return code
 
 

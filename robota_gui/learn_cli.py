@@ -7,9 +7,12 @@ Cheap to import: the learner, robot and storage are imported inside the handler.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 EXIT_SETUP = 1  # bad settings, missing sessions, storage problems
 EXIT_ROBOT = 3  # the robot could not be reached or faulted during the run
@@ -190,7 +193,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
     from robota_gui.storage import SessionStore, StorageError
 
     def fail(code: int, message: str) -> int:
-        print(f"robota-gui learn: {message}", file=sys.stderr)
+        log.error("learn: %s", message)
         return code
 
     config = load_config(getattr(args, "config", None))
@@ -350,7 +353,7 @@ def _baseline(args: argparse.Namespace, store: Any, robot: Any, session: Any, ro
             store, robot, session.space, first.x, len(robot_events), of_session=session.session_id
         )
     except (RobotError, StorageError) as exc:
-        print(f"robota-gui learn: baseline failed: {exc}", file=sys.stderr)
+        log.error("learn: baseline failed: %s", exc)
         return EXIT_ROBOT if isinstance(exc, RobotError) else EXIT_SETUP
     hits = sum(1 for e in robot_events if e.success)
 

@@ -21,6 +21,17 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _log_file_in_a_temporary_folder(tmp_path_factory):
+    """Commands run by tests (and the processes they start) log here, not in the user's log."""
+    from robota_gui.logging_setup import LOG_FILE_ENV
+
+    path = tmp_path_factory.mktemp("log") / "robota-gui.log"
+    os.environ[LOG_FILE_ENV] = str(path)
+    yield path
+    os.environ.pop(LOG_FILE_ENV, None)
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

@@ -8,6 +8,7 @@ may define `shutdown()`, called when the window closes.
 from __future__ import annotations
 
 import importlib
+import logging
 
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QCloseEvent, QKeySequence, QShortcut
@@ -26,10 +27,14 @@ from robota_gui.app import AppServices
 from robota_gui.gui.device_bar import DeviceBar
 from robota_gui.gui.human_session_tab import HumanSessionTab
 from robota_gui.gui.keyboard_filter import KeyboardFilter
+from robota_gui.gui.log_view import LogView, QtLogHandler
 from robota_gui.gui.robot_watcher import RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.stop_control import StopControl
+from robota_gui.logging_setup import installed_log_path
 from robota_gui.teleop import TeleopLoop
+
+log = logging.getLogger(__name__)
 
 #: Tabs written by other areas: (title, module, class). Each is built as cls(services).
 OTHER_TABS = (
@@ -57,6 +62,7 @@ def build_tab(services: AppServices, title: str, module_name: str, class_name: s
 class MainWindow(QMainWindow):
     def __init__(self, services: AppServices, *, connect_on_start: bool = True) -> None:
         super().__init__()
+        self._is_closed = False
         self.services = services
         if services.teleop is None:
             services.teleop = TeleopLoop(
@@ -90,6 +96,11 @@ class MainWindow(QMainWindow):
         layout.addWidget(self.tabs, 1)
         self.setCentralWidget(central)
 
+        # Records from every thread reach the window; errors are raised to the status bar.
+        self.log_handler = QtLogHandler()
+        self.log_handler.relay.record_logged.connect(self._on_record_logged)
+        self.log_handler.install()
+        self.log_view: LogView | None = None
         self._build_menu()
         self.loop_label = QLabel("loop – Hz")
         self.latency_label = QLabel("latency –")
@@ -129,7 +140,6 @@ class MainWindow(QMainWindow):
         self.timer.timeout.connect(self.refresh)
         self.timer.start()
         self.resume_box: QMessageBox | None = None
-        self._is_closed = False
         self.n_refreshes = 0  # timer ticks served (shows the GUI thread is alive)
         if connect_on_start:
             self.device_bar.connect_robot(services.connection.port)
@@ -143,6 +153,41 @@ class MainWindow(QMainWindow):
         quit_action = menu.addAction("Quit")
         quit_action.setShortcut(QKeySequence.StandardKey.Quit)
         quit_action.triggered.connect(self.close)
+        help_menu = self.menuBar().addMenu("&Help")
+        help_menu.addAction("Show log").triggered.connect(self.show_log)
+        help_menu.addAction("About Robota Workbench").triggered.connect(self.show_about)
+
+    def about_text(self) -> str:
+        from robota_gui import __version__
+
+        path = installed_log_path()
+        where = str(path) if path else "none (the log file could not be opened)"
+        return (
+            f"<b>Robota Workbench</b> {__version__}<br>Teleoperation, MultiDonut learning and "
+            "analysis for the Robota set-up (<i>Learning from Failed Demonstrations in "
+            f"Unreliable Systems</i>).<br><br>Log file: {where}<br>"
+            f"Sessions folder: {self.services.store.root}"
+        )
+
+    def show_about(self) -> QMessageBox:
+        box = QMessageBox(QMessageBox.Icon.Information, "About Robota Workbench", "", parent=self)
+        box.setTextFormat(Qt.TextFormat.RichText)
+        box.setText(self.about_text())
+        box.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        box.open()
+        return box
+
+    def show_log(self) -> LogView:
+        if self.log_view is None:
+            self.log_view = LogView(self.log_handler, installed_log_path(), self)
+        self.log_view.show()
+        self.log_view.raise_()
+        return self.log_view
+
+    def _on_record_logged(self, level: int, _line: str, message: str) -> None:
+        if level >= logging.ERROR and not self._is_closed:
+            first = message.splitlines()[0] if message else ""
+            self.statusBar().showMessage(f"Error: {first} (Help > Show log)", 30000)
 
     def _on_sessions_folder(self) -> None:
         from PySide6.QtWidgets import QFileDialog
@@ -249,7 +294,8 @@ class MainWindow(QMainWindow):
             if callable(stop):
                 try:
                     stop()
-                except Exception as exc:  # one tab's failure must not keep data of others
-                    print(f"robota-gui: {self.tabs.tabText(i)} shutdown failed: {exc!r}")
+                except Exception:  # one tab's failure must not keep data of others
+                    log.exception("%s tab: shutdown failed", self.tabs.tabText(i))
         self.keyboard_filter.uninstall()
+        self.log_handler.remove()
         self.watcher.close()

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
+import logging
 import time
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers: Any) -> None:
@@ -34,7 +36,7 @@ def cmd_joystick(args: argparse.Namespace) -> int:
     try:
         joystick.start()
     except InputError as exc:
-        print(f"robota-gui joystick: {exc}", file=sys.stderr)
+        log.error("joystick: %s", exc)
         return 1
     try:
         print(f"Profiles in {store.directory}")

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from datetime import date
 from pathlib import Path
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 
 def register(subparsers: Any) -> None:
@@ -81,7 +84,7 @@ def _store(args: argparse.Namespace) -> Any:
 
 
 def _fail(message: str) -> int:
-    print(f"robota-gui: {message}", file=sys.stderr)
+    log.error("%s", message)
     return 1
 
 
@@ -263,11 +266,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     for sid, why in report.skipped:
         print(f"skipped {sid}: {why}", file=sys.stderr)
     for w in report.warnings:
-        print(f"warning: {w}", file=sys.stderr)
+        log.warning("%s", w)
     if not report.ok:
-        print("robota-gui: nothing was exported:", file=sys.stderr)
-        for p in report.problems:
-            print(f"  - {p}", file=sys.stderr)
+        log.error("nothing was exported:\n%s", "\n".join(f"  - {p}" for p in report.problems))
         return 1
     print(
         f"wrote {report.n_rows} trial(s) from {len(report.session_ids)} session(s) to "
