@@ -5,18 +5,22 @@ they receive `AppServices`, which is also how tests hand in a simulator or a tem
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import Any
 
-from robota_gui.config import Config, load_config
+from robota_gui.config import Config, RobotConfig, load_config_reporting
 from robota_gui.inputs import KeyboardInput, ProfileStore, PygameJoystick
 from robota_gui.inputs.mapping import default_profile_dir
 from robota_gui.robot.connection import RobotConnection
 from robota_gui.robot.control_arbiter import ControlArbiter
 from robota_gui.storage import SessionStore, StorageError
 from robota_gui.teleop import TeleopLoop, TeleopSettings
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -51,6 +55,14 @@ def teleop_settings(config: Config) -> TeleopSettings:
     )
 
 
+def connection_options(robot: RobotConfig) -> dict[str, Any]:
+    """RobotConnection's keyword arguments: the whole [robot] section, each field once (a
+    field RobotConnection does not take fails loudly at start instead of being dropped)."""
+    options = {f.name: getattr(robot, f.name) for f in fields(robot) if f.name != "port"}
+    options["timeout_s"] = options.pop("command_timeout_s")
+    return options
+
+
 def build_services(
     config: Config,
     *,
@@ -69,16 +81,7 @@ def build_services(
         store.remove_leftovers()  # a crash while creating a session leaves a hidden folder
     except StorageError as exc:
         problems.append(f"Could not tidy the sessions folder: {exc}")
-    rc = config.robot
-    connection = RobotConnection(
-        rc.port,
-        baudrate=rc.baudrate,
-        timeout_s=rc.command_timeout_s,
-        telemetry_hz=rc.telemetry_hz,
-        sim_seed=rc.sim_seed,
-        sim_wear_per_launch=rc.sim_wear_per_launch,
-        sim_realtime=rc.sim_realtime,
-    )
+    connection = RobotConnection(config.robot.port, **connection_options(config.robot))
     profiles = ProfileStore(profile_dir or default_profile_dir())
     keyboard = KeyboardInput(timeout_ms=config.teleop.input_timeout_ms)
     joystick = None
@@ -122,18 +125,34 @@ def freeze_startup_objects() -> None:
 
 
 def effective_config(args: argparse.Namespace) -> Config:
-    config = load_config(getattr(args, "config", None))
+    """The configuration with the command line's --port and --sessions on top; unknown
+    settings are refused (ConfigError)."""
+    config, notes = effective_config_reporting(args)
+    if notes:
+        from robota_gui.config import ConfigError
+
+        raise ConfigError("; ".join(notes))
+    return config
+
+
+def effective_config_reporting(args: argparse.Namespace) -> tuple[Config, list[str]]:
+    """Like `effective_config`, but unknown settings come back as notes for the window."""
+    config, notes = load_config_reporting(getattr(args, "config", None))
     if getattr(args, "port", None):
         config = replace(config, robot=replace(config.robot, port=args.port))
     if getattr(args, "sessions", None):
         config = replace(config, sessions=replace(config.sessions, root=args.sessions))
-    return config
+    return config, notes
 
 
 def run_gui(args: argparse.Namespace) -> int:
     """Open the main window, connecting to the configured robot (the built-in simulator unless
     told otherwise); returns the Qt exit code."""
-    config = effective_config(args)
+    # An unknown setting (a typo, or a file from a newer version) must not keep the window
+    # shut: it opens, and says so on its status bar and in the log.
+    config, config_notes = effective_config_reporting(args)
+    for note in config_notes:
+        log.warning("%s", note)
     import signal
 
     # Ctrl-C in the terminal (or a SIGTERM) closes the window as its close button does, so
@@ -171,6 +190,7 @@ def run_gui(args: argparse.Namespace) -> int:
     if not getattr(args, "port", None) and remembered.last_port:
         config = replace(config, robot=replace(config.robot, port=remembered.last_port))
     services = build_services(config, settings_path=settings_path)
+    services.problems.extend(f"Settings: {note}." for note in config_notes)
     try:
         window = MainWindow(services)
         window_box.append(window)

@@ -65,7 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
         f"{LOG_FILE_ENV} environment variable).",
     )
     parser.add_argument("--version", action="version", version=f"robota-gui {__version__}")
-    parser.add_argument("--config", help="TOML file with settings (see resources/)")
+    parser.add_argument(
+        "--config", help="TOML file with settings (see robota_gui/default_config.toml)"
+    )
     parser.add_argument("--port", help="robot port: 'sim', a device path or a pyserial URL")
     parser.add_argument("--sessions", help="sessions folder (default ./sessions)")
     _add_log_options(parser, is_top=True)

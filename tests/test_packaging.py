@@ -1,0 +1,50 @@
+"""The wheel carries what an installed app needs: the shipped default config, one version."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import robota_gui
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    # Built from a copy, so the build leaves nothing (build/, *.egg-info) in the checkout.
+    src = tmp_path_factory.mktemp("src")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, src / name)
+    shutil.copytree(REPO / "robota_gui", src / "robota_gui",
+                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
+    out = tmp_path_factory.mktemp("wheel")
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+         "-w", str(out), str(src)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    if build.returncode != 0 and "No module named" in build.stderr:
+        pytest.skip(f"cannot build a wheel here: {build.stderr.strip()[-200:]}")
+    assert build.returncode == 0, build.stderr
+    (path,) = out.glob("robota_gui-*.whl")
+    return path
+
+
+def test_the_wheel_ships_the_default_config_and_one_version(wheel):
+    with zipfile.ZipFile(wheel) as zf:
+        names = set(zf.namelist())
+        assert "robota_gui/default_config.toml" in names
+        shipped = zf.read("robota_gui/default_config.toml").decode("utf-8")
+        (metadata,) = [n for n in names if n.endswith(".dist-info/METADATA")]
+        version_line = next(
+            line for line in zf.read(metadata).decode().splitlines() if line.startswith("Version:")
+        )
+    assert shipped == (REPO / "robota_gui" / "default_config.toml").read_text(encoding="utf-8")
+    assert version_line == f"Version: {robota_gui.__version__}"
+    assert wheel.name.startswith(f"robota_gui-{robota_gui.__version__}-")
