@@ -9,12 +9,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import math
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, NoReturn
 
 from robota_gui import __version__
-from robota_gui.logging_setup import LOG_FILE_ENV, LogLevel, configure_logging, default_log_path
+from robota_gui.logging_setup import (
+    LOG_FILE_ENV,
+    LogLevel,
+    configure_logging,
+    default_log_path,
+    installed_log_path,
+)
 
 log = logging.getLogger(__name__)
 
@@ -27,6 +35,48 @@ COMMAND_MODULES = (
     "robota_gui.learn_cli",
     "robota_gui.experiment_cli",
 )
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (its usage block buried the reason), exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+#: Allowed values of numeric options, by destination name, for every sub-command that has
+#: one: a seed numpy refuses, a TCP port past 65535 or a wear the simulator cannot model is
+#: then a one-line error before any work starts (not a traceback from deep inside).
+OPTION_RANGES: dict[str, tuple[float, float]] = {
+    "seed": (0, 2**32 - 1),
+    "sim_seed": (0, 2**32 - 1),
+    "tcp": (0, 65535),
+    "sim_wear": (0.0, 0.5),
+    "wear_per_launch": (0.0, 0.5),
+    # Past a thousand random initial points the run spends minutes before its first trial.
+    "n_init": (1, 1000),
+}  # counts such as --trials and --runs are checked, in words, by the commands themselves
+
+
+def _bounded(kind: type, low: float, high: float) -> Callable[[str], Any]:
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f"{text!r} is outside {low} to {high}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def _bound_numeric_options(parser: argparse.ArgumentParser) -> None:
+    for action in parser._actions:
+        limits = OPTION_RANGES.get(action.dest)
+        if limits is not None and action.type in (int, float):
+            action.type = _bounded(action.type, *limits)  # type: ignore[arg-type]
 
 
 def _add_log_options(parser: argparse.ArgumentParser, *, is_top: bool) -> None:
@@ -57,7 +107,7 @@ def _sub_parsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentP
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="robota-gui",
         description="Robota Workbench. Without a sub-command, opens the window connected to "
         "the built-in simulated robot.",
@@ -82,12 +132,17 @@ def build_parser() -> argparse.ArgumentParser:
         module.register(sub)
     for child in _sub_parsers(parser):
         _add_log_options(child, is_top=False)
+        _bound_numeric_options(child)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    for dest in OPTION_RANGES:
+        # argparse drops a value of '--' ('--seed=--') and leaves an empty list behind.
+        if isinstance(getattr(args, dest, None), list):
+            parser.error(f"argument --{dest.replace('_', '-')}: expected a number")
     configure_logging(args.log_level, args.log_file)
     from robota_gui.config import ConfigError
     from robota_gui.storage.records import StorageError
@@ -115,3 +170,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except Exception as exc:
+        # A fault no command foresaw: the traceback goes to the log file, the terminal gets
+        # one line saying where it is.
+        logging.getLogger("robota_gui.errors").error(
+            "unexpected error: %s: %s (the details are in %s)",
+            type(exc).__name__,
+            exc,
+            installed_log_path() or "no log file",
+            exc_info=True,
+        )
+        return 1

@@ -52,14 +52,13 @@ def default_log_path() -> Path:
 
 
 class _StderrFormatter(logging.Formatter):
-    """'robota-gui: message' as the commands always printed, with 'warning:' for warnings."""
+    """'robota-gui: message' as the commands always printed, with 'warning:' for warnings.
+    Tracebacks go to the log file only: the terminal gets the sentence."""
 
     def format(self, record: logging.LogRecord) -> str:
         text = record.getMessage()
         if record.levelno == logging.WARNING:
             text = f"warning: {text}"
-        if record.exc_info and record.levelno >= logging.ERROR:
-            text += "\n" + self.formatException(record.exc_info)
         return f"robota-gui: {text}"
 
 

@@ -217,9 +217,16 @@ class LearnSettings:
 
     def learner_options(self) -> MultiDonutOptions:
         try:
-            return MultiDonutOptions(**self.options)
+            options = MultiDonutOptions(**self.options)
         except (TypeError, ValueError) as exc:
             raise LearningSetupError(f"learner options: {exc}") from None
+        n_dims = self.dims.count(",") + 1 if self.dims != "all" else 4
+        if options.drift_axis >= n_dims:
+            raise LearningSetupError(
+                f"learner options: drift_axis {options.drift_axis} names no parameter of "
+                f"--dims {self.dims} (use 0 to {n_dims - 1})"
+            )
+        return options
 
     def run_settings(self) -> RunSettings:
         return RunSettings(
