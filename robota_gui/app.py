@@ -22,6 +22,9 @@ from robota_gui.teleop import TeleopLoop, TeleopSettings
 
 log = logging.getLogger(__name__)
 
+#: The window's icon, shipped in the package (the .desktop file names it without extension).
+ICON_NAME = "robota-workbench.svg"
+
 
 @dataclass
 class AppServices:
@@ -124,19 +127,9 @@ def freeze_startup_objects() -> None:
     gc.freeze()
 
 
-def effective_config(args: argparse.Namespace) -> Config:
-    """The configuration with the command line's --port and --sessions on top; unknown
-    settings are refused (ConfigError)."""
-    config, notes = effective_config_reporting(args)
-    if notes:
-        from robota_gui.config import ConfigError
-
-        raise ConfigError("; ".join(notes))
-    return config
-
-
 def effective_config_reporting(args: argparse.Namespace) -> tuple[Config, list[str]]:
-    """Like `effective_config`, but unknown settings come back as notes for the window."""
+    """The configuration with the command line's --port and --sessions on top, and the
+    unknown settings as notes for the window (bad values raise ConfigError)."""
     config, notes = load_config_reporting(getattr(args, "config", None))
     if getattr(args, "port", None):
         config = replace(config, robot=replace(config.robot, port=args.port))
@@ -178,6 +171,13 @@ def run_gui(args: argparse.Namespace) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("Robota Workbench")
     app.setOrganizationName("RobotaLab")
+    app.setDesktopFileName("robota-workbench")  # matches resources/linux/*.desktop
+    from importlib import resources
+
+    from PySide6.QtGui import QIcon
+
+    with resources.as_file(resources.files("robota_gui") / "icons" / ICON_NAME) as icon_path:
+        app.setWindowIcon(QIcon(str(icon_path)))
     from robota_gui.gui.gui_gc import GuiThreadCollector
 
     # Before any thread starts: cycles are then only ever collected on the GUI thread.

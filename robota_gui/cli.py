@@ -76,25 +76,25 @@ def _bound_numeric_options(parser: argparse.ArgumentParser) -> None:
     for action in parser._actions:
         limits = OPTION_RANGES.get(action.dest)
         if limits is not None and action.type in (int, float):
-            action.type = _bounded(action.type, *limits)  # type: ignore[arg-type]
+            action.type = _bounded(action.type, *limits)
 
 
 def _add_log_options(parser: argparse.ArgumentParser, *, is_top: bool) -> None:
     # On the sub-commands too, so `robota-gui sessions list --log-level debug` works; there
     # the default is SUPPRESS, so an option given before the sub-command is not reset.
-    default = {} if is_top else {"default": argparse.SUPPRESS}
+    suppress = argparse.SUPPRESS
     parser.add_argument(
         "--log-level",
         type=str.lower,
         choices=[level.value for level in LogLevel],
+        default=LogLevel.WARNING.value if is_top else suppress,
         help="least severe messages to log (default: warning; the log file keeps info too)",
-        **({"default": LogLevel.WARNING.value} if is_top else default),
     )
     parser.add_argument(
         "--log-file",
         metavar="FILE",
+        default=None if is_top else suppress,
         help=f"log file (default: {default_log_path()})",
-        **({"default": None} if is_top else default),
     )
 
 

@@ -14,6 +14,7 @@ import threading
 from enum import StrEnum
 from pathlib import Path
 from types import TracebackType
+from typing import TextIO
 
 log = logging.getLogger(__name__)
 
@@ -62,15 +63,15 @@ class _StderrFormatter(logging.Formatter):
         return f"robota-gui: {text}"
 
 
-class _CurrentStderrHandler(logging.StreamHandler):  # type: ignore[type-arg]
+class _CurrentStderrHandler(logging.StreamHandler[TextIO]):
     """Writes to whatever sys.stderr is at the time of the message (pytest's capture, or a
     stream replaced after start-up), as logging's own last-resort handler does."""
 
     def __init__(self) -> None:
         super().__init__(sys.stderr)
 
-    @property  # type: ignore[override]
-    def stream(self):  # type: ignore[no-untyped-def]
+    @property
+    def stream(self) -> TextIO:
         return sys.stderr
 
     @stream.setter
@@ -100,6 +101,7 @@ def configure_logging(
     _installed.append(stderr)
     path = Path(log_file).expanduser() if log_file else default_log_path()
     opened: Path | None = path
+    problem = ""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         to_file = logging.handlers.RotatingFileHandler(
@@ -107,7 +109,6 @@ def configure_logging(
         )
     except OSError as exc:
         opened = None
-        to_file = None
         problem = f"cannot write the log file {path}: {exc.strerror or exc}"
     else:
         to_file.setLevel(min(threshold, logging.INFO))

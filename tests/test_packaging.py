@@ -48,3 +48,23 @@ def test_the_wheel_ships_the_default_config_and_one_version(wheel):
     assert shipped == (REPO / "robota_gui" / "default_config.toml").read_text(encoding="utf-8")
     assert version_line == f"Version: {robota_gui.__version__}"
     assert wheel.name.startswith(f"robota_gui-{robota_gui.__version__}-")
+
+
+def test_the_wheel_ships_the_icon_and_the_desktop_entry_names_real_things(wheel):
+    import configparser
+    import tomllib
+
+    from robota_gui.app import ICON_NAME
+
+    with zipfile.ZipFile(wheel) as zf:
+        assert f"robota_gui/icons/{ICON_NAME}" in zf.namelist()
+        (entry_points,) = [n for n in zf.namelist() if n.endswith(".dist-info/entry_points.txt")]
+        points = zf.read(entry_points).decode()
+    assert "[gui_scripts]\nrobota-workbench = robota_gui.cli:main" in points
+    desktop = configparser.ConfigParser(interpolation=None)
+    desktop.read(REPO / "resources" / "linux" / "robota-workbench.desktop", encoding="utf-8")
+    entry = desktop["Desktop Entry"]
+    assert entry["Type"] == "Application" and entry["Terminal"] == "false"
+    project = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    assert entry["Exec"].split()[0] in project["gui-scripts"]
+    assert f"{entry['Icon']}.svg" == ICON_NAME

@@ -9,8 +9,6 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 
-import numpy as np
-
 from robota_gui.experiments.ablations import STRATEGIES, make_strategy
 from robota_gui.experiments.baselines import repeat_point
 from robota_gui.experiments.experiment_runs import (
@@ -255,13 +253,6 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
             "outcomes: H hit, x miss, - aborted.",
         ),
     )
-
-
-def success_counts(result: ExperimentResult, strategy: str, init: str = "random") -> np.ndarray:
-    return np.array(
-        [r["n_successes"] for r in result.raw_rows if r["strategy"] == strategy
-         and r["init"] == init]
-    )  # fmt: skip
 
 
 def beats_repetition(label: str, res: Summary, rep: Summary) -> Check:

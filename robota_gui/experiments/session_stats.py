@@ -285,9 +285,3 @@ def compare_with_paper(stats: Sequence[ParameterStats], hit_rate: float) -> list
         paper = PAPER_TABLE1[name][order.index(field_name)]
         checks.append(Table1Check(f"{name} {field_name}", getattr(s, field_name), paper, tol, why))
     return checks
-
-
-def hit_rate_by_block(records: Sequence[TrialRecord], block: int = 5) -> list[float]:
-    """Hit rate over consecutive blocks of decided trials (does a volunteer improve?)."""
-    t = decided_trials(records)
-    return [float(np.mean(t.is_hit[i : i + block])) for i in range(0, t.n, block) if t.n - i > 0]

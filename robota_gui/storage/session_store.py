@@ -6,6 +6,7 @@ commit point of a trial. See docs/data-format.md for the files and their fields.
 
 from __future__ import annotations
 
+import builtins  # SessionStore.list shadows the type in the class's annotations
 import gc
 import io
 import json
@@ -394,7 +395,7 @@ class SessionStore:
         summaries.sort(key=lambda s: (s.created_at, s.session_id))
         return summaries
 
-    def remove_leftovers(self, *, min_age_s: float = 60.0) -> list[str]:
+    def remove_leftovers(self, *, min_age_s: float = 60.0) -> builtins.list[str]:
         """Delete the hidden half-built folders a crash during `create` left behind.
 
         They never held a trial (a session is published by renaming its finished folder), so
@@ -431,7 +432,7 @@ class SessionStore:
             removed.append(entry.name)
         return removed
 
-    def unclosed(self) -> list[SessionSummary]:
+    def unclosed(self) -> builtins.list[SessionSummary]:
         """Sessions that were never closed and have no live writer: crashed, to recover."""
         return [s for s in self.list() if s.is_open and not s.is_active]
 
@@ -450,7 +451,7 @@ class SessionStore:
 
     def read_raw(
         self, session_id: str, *, _holding_lock: bool = False
-    ) -> tuple[LoadedSession, list[list[Any]]]:
+    ) -> tuple[LoadedSession, builtins.list[builtins.list[Any]]]:
         """Like `load` but the trials come as checked rows of `TrialRecord._fields` values
         (for fast export and listing); the returned LoadedSession has no trials."""
         folder = self.folder(session_id)

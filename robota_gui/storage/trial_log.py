@@ -151,6 +151,7 @@ def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
     lines.pop()  # the empty string after the final newline
     problems: list[str] = []
     numbered: list[tuple[int, bytes]]
+    records: list[Any] | None
     if is_checked_log(body):
         numbered = []
         for number, line in enumerate(lines, 1):
@@ -171,7 +172,7 @@ def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
         records = _fast_parse(b"[" + body[:-1].replace(b"\n", b",") + b"]", len(lines))
     if records is not None:
         return records, problems, tail, good_len
-    records = []
+    parsed: list[Any] = []
     for number, line in numbered:
         try:
             record = _decoder.decode(line.decode("utf-8"))
@@ -187,8 +188,8 @@ def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
                 f"{LOG_FILE} line {number} is not a valid record and was skipped: {line[:60]!r}"
             )
             continue
-        records.append(record)
-    return records, problems, tail, good_len
+        parsed.append(record)
+    return parsed, problems, tail, good_len
 
 
 _OUTCOME_SET = frozenset(OUTCOMES)
@@ -232,6 +233,7 @@ def scan_records(
         problems.append(f"{LOG_FILE} is empty: its header line is missing (emptied by hand?)")
     elif type(records[0]) is not dict or records[0].get("type") != "header":
         problems.append(f"{LOG_FILE} does not start with its header line (cut at the front?)")
+    row: list[Any] | None
     for number, rec in enumerate(records, 1):
         if type(rec) is list:
             if columns is LOG_TRIAL_COLUMNS:
