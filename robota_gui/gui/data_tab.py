@@ -99,6 +99,7 @@ class DataTab(QWidget):
         self.store = services.store
         self.summaries: list[SessionSummary] = []
         self.selected_ids: list[str] = []
+        self._problems_shown = ""  # the status text that lists the selection's problems
         self.trials: tuple[TrialRecord, ...] = ()
         self.trial_sessions: tuple[str, ...] = ()  # session id of each row of `trials`
         self.arrays: TrialArrays = decided_trials(())
@@ -348,8 +349,11 @@ class DataTab(QWidget):
         self.trial_sessions = loaded.owners
         self.arrays = loaded.arrays
         self._update_analysis()
-        if loaded.problems:
-            self.status.setText("; ".join(loaded.problems))
+        shown = _problems_line(loaded.problems)
+        if shown or self.status.text() == self._problems_shown:
+            self.status.setText(shown)  # a healthy selection clears the last one's problems
+            self.status.setToolTip("\n".join(loaded.problems))
+        self._problems_shown = shown
 
     # ------------------------------------------------------------------ analysis
     def _update_analysis(self) -> None:
@@ -560,6 +564,17 @@ class DataTab(QWidget):
         self._timer.stop()
         self._export_timer.stop()
         self._load_timer.stop()
+
+
+def _problems_line(problems: Sequence[str], max_chars: int = 80) -> str:
+    """The first problem, cut to one line of the status (the status row has room for one;
+    the label's tooltip lists them all)."""
+    if not problems:
+        return ""
+    more = f" (+{len(problems) - 1} more: hover to read)" if len(problems) > 1 else ""
+    room = max_chars - len(more)
+    first = problems[0] if len(problems[0]) <= room else problems[0][: room - 1] + "…"
+    return first + more
 
 
 class _Loaded(NamedTuple):

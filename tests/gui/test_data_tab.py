@@ -189,7 +189,13 @@ def test_a_damaged_session_is_listed_and_its_problems_are_on_the_status_line(tab
     tab.refresh()
     assert tab.browser.rowCount() == 4
     tab.select_sessions(["human-S01"])
-    qtbot.waitUntil(lambda: "duplicate trial_uid" in tab.status.text(), timeout=5000)
-    assert tab.status.text().startswith("human-S01: ")
+    qtbot.waitUntil(lambda: "duplicate trial_uid" in tab.status.toolTip(), timeout=5000)
+    assert tab.status.text().startswith("human-S01: trial index 2 where 3 was expected")
+    assert tab.status.text().endswith("(+1 more: hover to read)")
     tab.select_sessions(["human-S09"])
-    qtbot.waitUntil(lambda: "human-S09: trials.jsonl is missing" in tab.status.text(), timeout=5000)
+    qtbot.waitUntil(
+        lambda: "human-S09: trials.jsonl is missing" in tab.status.toolTip(), timeout=5000
+    )
+    tab.grab().save(str(tab.store.root.parent / "data_tab_problems.png"))
+    tab.select_sessions(["human-S02"])  # a healthy session: the problems are no longer shown
+    qtbot.waitUntil(lambda: tab.status.text() == "", timeout=5000)

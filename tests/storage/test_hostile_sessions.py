@@ -240,3 +240,11 @@ def test_the_app_removes_leftovers_at_start(sessions_dir, tmp_path):
     )
     services.close()
     assert not old.exists() and services.problems == []
+
+
+def test_trial_columns_name_the_record_fields():
+    from robota_gui.storage import TrialRecord
+    from robota_gui.storage.trial_log import TrialColumn
+
+    assert [c.name.lower() for c in TrialColumn] == list(TrialRecord._fields)
+    assert [c.value for c in TrialColumn] == list(range(len(TrialRecord._fields)))
