@@ -17,6 +17,11 @@ REPO = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    import setuptools
+
+    major, minor = (int(p) for p in setuptools.__version__.split(".")[:2])
+    if (major, minor) < (70, 1):  # the test extras require it; an older one has no bdist_wheel
+        pytest.skip(f"setuptools {setuptools.__version__} cannot build a wheel offline")
     # Built from a copy, so the build leaves nothing (build/, *.egg-info) in the checkout.
     src = tmp_path_factory.mktemp("src")
     for name in ("pyproject.toml", "README.md"):
@@ -29,8 +34,6 @@ def wheel(tmp_path_factory) -> Path:
          "-w", str(out), str(src)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
-    if build.returncode != 0 and "No module named" in build.stderr:
-        pytest.skip(f"cannot build a wheel here: {build.stderr.strip()[-200:]}")
     assert build.returncode == 0, build.stderr
     (path,) = out.glob("robota_gui-*.whl")
     return path
