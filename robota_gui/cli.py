@@ -8,10 +8,23 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
+import math
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, NoReturn
 
 from robota_gui import __version__
+from robota_gui.logging_setup import (
+    LOG_FILE_ENV,
+    LogLevel,
+    configure_logging,
+    default_log_path,
+    installed_log_path,
+)
+
+log = logging.getLogger(__name__)
 
 #: Modules exposing `register(subparsers)`; each adds its sub-commands with a `func` default.
 COMMAND_MODULES = (
@@ -25,20 +38,94 @@ COMMAND_MODULES = (
 )
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (its usage block buried the reason), exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+#: Allowed values of numeric options, by destination name, for every sub-command that has
+#: one: a seed numpy refuses, a TCP port past 65535 or a wear the simulator cannot model is
+#: then a one-line error before any work starts (not a traceback from deep inside).
+OPTION_RANGES: dict[str, tuple[float, float]] = {
+    "seed": (0, 2**32 - 1),
+    "sim_seed": (0, 2**32 - 1),
+    "tcp": (0, 65535),
+    "sim_wear": (0.0, 0.5),
+    "wear_per_launch": (0.0, 0.5),
+    # Past a thousand random initial points the run spends minutes before its first trial.
+    "n_init": (1, 1000),
+}  # counts such as --trials and --runs are checked, in words, by the commands themselves
+
+
+def _bounded(kind: type, low: float, high: float) -> Callable[[str], Any]:
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f"{text!r} is outside {low} to {high}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def _bound_numeric_options(parser: argparse.ArgumentParser) -> None:
+    for action in parser._actions:
+        limits = OPTION_RANGES.get(action.dest)
+        if limits is not None and action.type in (int, float):
+            action.type = _bounded(action.type, *limits)
+
+
+def _add_log_options(parser: argparse.ArgumentParser, *, is_top: bool) -> None:
+    # On the sub-commands too, so `robota-gui sessions list --log-level debug` works; there
+    # the default is SUPPRESS, so an option given before the sub-command is not reset.
+    suppress = argparse.SUPPRESS
+    parser.add_argument(
+        "--log-level",
+        type=str.lower,
+        choices=[level.value for level in LogLevel],
+        default=LogLevel.WARNING.value if is_top else suppress,
+        help="least severe messages to log (default: warning; the log file keeps info too)",
+    )
+    parser.add_argument(
+        "--log-file",
+        metavar="FILE",
+        default=None if is_top else suppress,
+        help=f"log file (default: {default_log_path()})",
+    )
+
+
+def _sub_parsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in dict.fromkeys(action.choices.values()):
+                yield child
+                yield from _sub_parsers(child)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="robota-gui",
         description="Robota Workbench. Without a sub-command, opens the window connected to "
         "the built-in simulated robot.",
+        epilog=f"Log file: {default_log_path()} (change it with --log-file, or with the "
+        f"{LOG_FILE_ENV} environment variable).",
     )
     parser.add_argument("--version", action="version", version=f"robota-gui {__version__}")
-    parser.add_argument("--config", help="TOML file with settings (see resources/)")
+    parser.add_argument(
+        "--config", help="TOML file with settings (see robota_gui/default_config.toml)"
+    )
     parser.add_argument(
         "--port",
         help="robot port: 'sim', 'firmware' (the reference firmware in C, built on first use), "
         "a device path or a pyserial URL",
     )
     parser.add_argument("--sessions", help="sessions folder (default ./sessions)")
+    _add_log_options(parser, is_top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
@@ -48,42 +135,54 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         module.register(sub)
+    for child in _sub_parsers(parser):
+        _add_log_options(child, is_top=False)
+        _bound_numeric_options(child)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    for dest in OPTION_RANGES:
+        # argparse drops a value of '--' ('--seed=--') and leaves an empty list behind.
+        if isinstance(getattr(args, dest, None), list):
+            parser.error(f"argument --{dest.replace('_', '-')}: expected a number")
+    configure_logging(args.log_level, args.log_file)
     from robota_gui.config import ConfigError
+    from robota_gui.storage.records import StorageError
 
     try:
         if args.command is None:
             from robota_gui.app import run_gui
 
             return run_gui(args)
-        if args.command == "learn" and getattr(args, "robot", None) == "firmware":
-            return _learn_on_firmware(args)
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # inside the try: a closed pipe is met here for short outputs
+        return code
     except ConfigError as exc:
-        print(f"robota-gui: {exc}", file=sys.stderr)
+        log.error("%s", exc)
+        return 2
+    except StorageError as exc:  # e.g. --sessions naming a file: a bad argument, in words
+        log.error("%s", exc)
         return 2
     except KeyboardInterrupt:
         print("robota-gui: interrupted", file=sys.stderr)
         return 130
-
-
-def _learn_on_firmware(args: argparse.Namespace) -> int:
-    """`learn --robot firmware`: the reference firmware on a pty stands in for the robot."""
-    from robota_gui.robot.firmware_process import FirmwareError, start_firmware
-
-    try:
-        firmware = start_firmware(
-            seed=args.seed if args.sim_seed is None else args.sim_seed,
-            wear_per_launch=args.sim_wear,
+    except BrokenPipeError:
+        # The reader went away (`robota-gui sessions list | head`): stop quietly, as other
+        # command-line tools do, and keep Python from complaining again at exit.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    except Exception as exc:
+        # A fault no command foresaw: the traceback goes to the log file, the terminal gets
+        # one line saying where it is.
+        logging.getLogger("robota_gui.errors").error(
+            "unexpected error: %s: %s (the details are in %s)",
+            type(exc).__name__,
+            exc,
+            installed_log_path() or "no log file",
+            exc_info=True,
         )
-    except FirmwareError as exc:
-        print(f"robota-gui learn: {exc.message}", file=sys.stderr)
-        return 3
-    with firmware:
-        args.robot = firmware.url
-        return int(args.func(args) or 0)
+        return 1
