@@ -30,8 +30,9 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--robot",
         default="sim",
-        metavar="sim|URL",
-        help="'sim' (built-in simulated, wearing robot; default) or a port / pyserial URL",
+        metavar="sim|firmware|URL",
+        help="'sim' (built-in simulated, wearing robot; default), 'firmware' (the reference C "
+        "firmware on a pty), or a port / pyserial URL",
     )
     p.add_argument(
         "--dims",
