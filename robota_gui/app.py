@@ -141,7 +141,7 @@ def run_gui(args: argparse.Namespace) -> int:
     def close_on_signal(signum: int, _frame: object) -> None:
         signalled.append(signum)
         if window_box:
-            QTimer.singleShot(0, window_box[0].close)
+            QTimer.singleShot(0, window_box[0].close_without_asking)
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, close_on_signal)
@@ -173,7 +173,7 @@ def run_gui(args: argparse.Namespace) -> int:
         window.show()
         freeze_startup_objects()
         if signalled:  # asked to stop while starting up
-            QTimer.singleShot(0, window.close)
+            QTimer.singleShot(0, window.close_without_asking)
         print("robota-gui: window open (closing it, or Ctrl-C here, ends the app)", file=sys.stderr)
         return app.exec()
     finally:

@@ -37,7 +37,7 @@ from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.speed_bar import SpeedBar, speed_colour
 from robota_gui.gui.trial_table import SessionScatter, TrialTable
 from robota_gui.storage import SessionMeta, SessionWriter, StorageError, sanitize_session_id
-from robota_gui.teleop import TELEOP_OWNER, TeleopSnapshot
+from robota_gui.teleop import TELEOP_OWNER, SessionEndCause, TeleopSnapshot
 
 _STATE_WORDS = {
     "idle": ("No session", "#607d8b"),
@@ -354,14 +354,19 @@ class HumanSessionTab(QWidget):
         return True
 
     def _close_writer(
-        self, *, keep_open: bool = False, end_loop_session: bool = False, wait: bool = True
+        self,
+        *,
+        keep_open: bool = False,
+        end_loop_session: bool = False,
+        wait: bool = True,
+        cause: SessionEndCause = SessionEndCause.OPERATOR,
     ) -> None:
         """Let go of the session's writer. With `wait=False` the saving (waiting for the last
         trial, appending the close record, fsync) runs on a thread: the GUI never blocks on it."""
         writer, self.writer = self.writer, None
         self._is_writer_seen = False
         # Queued now, on this thread, so a session started next is not the one ended.
-        ended = self.teleop.end_session(wait=False) if end_loop_session else None
+        ended = self.teleop.end_session(wait=False, cause=cause) if end_loop_session else None
 
         def finish() -> None:
             if ended is not None:
@@ -386,14 +391,39 @@ class HumanSessionTab(QWidget):
         self._closing.append(thread)
         thread.start()
 
-    def shutdown(self) -> None:
-        """The window is closing: save what is in progress; the session stays open if its quota
-        is not met (so it is offered for resume), else it is closed."""
+    def running_work(self) -> list[str]:
+        """What closing the window would end, in words for its confirmation ([] for nothing)."""
+        snap = self.teleop.snapshot()
+        if self.writer is None or not snap.is_session_active:
+            return []
+        meta = self.writer.meta
+        text = (
+            f"The session {meta.session_id} (volunteer {meta.subject_id or '?'}) is running: "
+            f"{snap.n_valid} of {snap.quota} trials played"
+        )
+        left = max(snap.quota - snap.n_valid, 0)
+        if left:
+            text += f", {left} trial(s) of the quota are still to play"
+        work = [text + "."]
+        if snap.is_mid_trial:
+            work.append("A trial is in progress: it will be saved as aborted (window closed).")
+        return work
+
+    def shutdown(self, *, keep_session_open: bool = False) -> None:
+        """The window is closing: the trial in progress is saved as aborted because the window
+        closed, and the session is closed cleanly, unless `keep_session_open` (the operator
+        chose to resume it later), which leaves it open for the resume offer."""
+        # First, before anything else can hold the GUI thread: a late end would let the
+        # keyboard's heartbeat lapse and record the trial as an input fault instead.
+        snap = self.teleop.snapshot()
+        if snap.is_session_active or self.writer is not None:
+            self._close_writer(
+                keep_open=keep_session_open,
+                end_loop_session=snap.is_session_active,
+                cause=SessionEndCause.WINDOW_CLOSED,
+            )
         for thread in self._closing:
             thread.join(10.0)
-        snap = self.teleop.snapshot()
-        done = snap.quota and snap.n_valid >= snap.quota
-        self._close_writer(keep_open=not done, end_loop_session=snap.is_session_active)
 
     # ----- labels, discards
 

@@ -7,7 +7,9 @@ may define `shutdown()`, called when the window closes.
 
 from __future__ import annotations
 
+import enum
 import importlib
+import logging
 
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QCloseEvent, QKeySequence, QShortcut
@@ -38,6 +40,17 @@ OTHER_TABS = (
     ("Experiments", "robota_gui.gui.experiments_tab", "ExperimentsTab"),
 )
 REFRESH_HZ = 30
+
+log = logging.getLogger(__name__)
+
+
+class CloseChoice(enum.StrEnum):
+    """The operator's answer to the close confirmation."""
+
+    END_AND_QUIT = "End session and quit"
+    QUIT_RESUME_LATER = "Quit, resume later"
+    QUIT = "Quit"
+    CANCEL = "Cancel"
 
 
 def build_tab(services: AppServices, title: str, module_name: str, class_name: str) -> QWidget:
@@ -130,6 +143,8 @@ class MainWindow(QMainWindow):
         self.timer.start()
         self.resume_box: QMessageBox | None = None
         self._is_closed = False
+        #: False: close without the confirmation (a signal; a test harness closing its windows).
+        self.is_close_asked = True
         self.n_refreshes = 0  # timer ticks served (shows the GUI thread is alive)
         if connect_on_start:
             self.device_bar.connect_robot(services.connection.port)
@@ -228,16 +243,90 @@ class MainWindow(QMainWindow):
 
     # ----- closing
 
+    def running_work(self) -> list[str]:
+        """What is running that closing the window would end, one sentence each: a tab's own
+        `running_work()`, else a tab that says it `is_busy`."""
+        work: list[str] = []
+        for i in range(self.tabs.count()):
+            tab = self.tabs.widget(i)
+            describe = getattr(tab, "running_work", None)
+            if callable(describe):
+                work.extend(describe())
+            elif getattr(tab, "is_busy", False):
+                work.append(f"{self.tabs.tabText(i)}: a run is in progress; it will be stopped.")
+        return work
+
+    def ask_close(self, work: list[str]) -> CloseChoice:
+        """The close confirmation, naming what is running (modal: the window is going away)."""
+        box, buttons = self.close_box(work)
+        box.exec()
+        return buttons.get(box.clickedButton(), CloseChoice.CANCEL)
+
+    def close_box(self, work: list[str]) -> tuple[QMessageBox, dict]:
+        """The confirmation's box (not shown) and its buttons' choices."""
+        box = QMessageBox(self)
+        box.setIcon(QMessageBox.Icon.Warning)
+        box.setWindowTitle("Quit Robota Workbench?")
+        box.setText("Quit while work is running?")
+        box.setInformativeText("\n".join(work))
+        is_session = self.human_tab.writer is not None
+        choices = (
+            (CloseChoice.END_AND_QUIT, CloseChoice.QUIT_RESUME_LATER, CloseChoice.CANCEL)
+            if is_session
+            else (CloseChoice.QUIT, CloseChoice.CANCEL)
+        )
+        tips = {
+            CloseChoice.END_AND_QUIT: "The session is closed cleanly; a trial in flight is "
+            "saved as aborted because the window closed.",
+            CloseChoice.QUIT_RESUME_LATER: "The session stays open and is offered for resume "
+            "at the next start.",
+        }
+        buttons = {}
+        for choice in choices:
+            role = (
+                QMessageBox.ButtonRole.RejectRole
+                if choice == CloseChoice.CANCEL
+                else QMessageBox.ButtonRole.AcceptRole
+            )
+            button = box.addButton(str(choice), role)
+            button.setToolTip(tips.get(choice, ""))
+            buttons[button] = choice
+        cancel = next(b for b, c in buttons.items() if c == CloseChoice.CANCEL)
+        box.setDefaultButton(cancel)
+        box.setEscapeButton(cancel)
+        return box, buttons
+
+    def close_without_asking(self) -> None:
+        """Close as the close button does, but without the confirmation (Ctrl-C, SIGTERM):
+        a running session is closed cleanly."""
+        self.is_close_asked = False
+        self.close()
+
     def closeEvent(self, event: QCloseEvent) -> None:  # Qt override
-        if not self._is_closed:
-            self.shutdown()
+        if self._is_closed:
+            super().closeEvent(event)
+            return
+        choice = CloseChoice.END_AND_QUIT
+        work = self.running_work() if self.is_close_asked else []
+        if work:
+            choice = self.ask_close(work)
+        if choice == CloseChoice.CANCEL:
+            event.ignore()
+            return
+        self.shutdown(keep_session_open=choice == CloseChoice.QUIT_RESUME_LATER)
         super().closeEvent(event)
 
-    def shutdown(self) -> None:
-        """Save layout, let every tab finish, stop watching (idempotent)."""
+    def shutdown(self, *, keep_session_open: bool = False) -> None:
+        """End the human session (cleanly, unless `keep_session_open`), save the layout, let
+        every tab finish, stop watching (idempotent)."""
         if self._is_closed:
             return
         self._is_closed = True
+        # The session first: its trial in flight is saved as ended by the closing window.
+        try:
+            self.human_tab.shutdown(keep_session_open=keep_session_open)
+        except Exception:  # the other tabs' data must still be saved
+            log.exception("the Human session tab failed to shut down")
         self.timer.stop()
         self.settings.save_layout(self.saveGeometry(), self.saveState())
         self.settings.set("window/human_splitter", self.human_tab.splitter.saveState())
@@ -246,10 +335,10 @@ class MainWindow(QMainWindow):
         for i in range(self.tabs.count()):
             tab = self.tabs.widget(i)
             stop = getattr(tab, "shutdown", None)
-            if callable(stop):
+            if tab is not self.human_tab and callable(stop):
                 try:
                     stop()
-                except Exception as exc:  # one tab's failure must not keep data of others
-                    print(f"robota-gui: {self.tabs.tabText(i)} shutdown failed: {exc!r}")
+                except Exception:  # one tab's failure must not keep data of others
+                    log.exception("the %s tab failed to shut down", self.tabs.tabText(i))
         self.keyboard_filter.uninstall()
         self.watcher.close()

@@ -119,6 +119,10 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
             _wait(app, lambda: len(teleop.snapshot().trials) >= 12, 40.0)
             _wait(app, lambda: teleop.snapshot().state == "reset")
             shot("05-trials-and-scatter")
+            close_box, _ = window.close_box(window.running_work())
+            close_box.show()
+            shot("05b-close-confirmation", close_box)
+            close_box.close()
 
             window.stop_control.press("screenshot")
             _wait(app, lambda: teleop.snapshot().is_stop_latched)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import enum
 import math
 import queue
 import threading
@@ -39,6 +40,14 @@ TELEOP_OWNER = "Human session"
 
 #: The reason of a trial saved as aborted because no strike came before ΔT reached the limit.
 NO_STRIKE_REASON = "no strike: the ball passed before the stick moved"
+
+
+class SessionEndCause(enum.StrEnum):
+    """Why a session ended early; the words become an aborted trial's reason."""
+
+    OPERATOR = "the operator ended the session"
+    WINDOW_CLOSED = "the window was closed"
+
 
 #: Trial states, in the order a trial passes through them.
 STATES = ("idle", "armed", "launched", "striking", "outcome", "reset")
@@ -334,11 +343,18 @@ class TeleopLoop:
             self._arbiter.acquire(TELEOP_OWNER)
         self._requests.put(("start_session", (writer, int(quota), tuple(previous))))
 
-    def end_session(self, timeout_s: float = 5.0, *, wait: bool = True) -> threading.Event:
-        """End the session: a trial in progress is aborted and saved. Waits for the saving
-        unless `wait` is False; the returned event is set once it is done."""
+    def end_session(
+        self,
+        timeout_s: float = 5.0,
+        *,
+        wait: bool = True,
+        cause: SessionEndCause = SessionEndCause.OPERATOR,
+    ) -> threading.Event:
+        """End the session: a trial in progress is aborted (with `cause` as its reason) and
+        saved. Waits for the saving unless `wait` is False; the returned event is set once it
+        is done."""
         done = threading.Event()
-        self._requests.put(("end_session", (done,)))
+        self._requests.put(("end_session", (done, cause)))
         if not self.is_running:
             self.step()
         if wait:
@@ -491,8 +507,8 @@ class TeleopLoop:
             self._enter("armed", now)
             self._message = self._armed_message()
         elif kind == "end_session":
-            (done,) = args
-            self._finish_session(robot, now, "the operator ended the session")
+            done, cause = args
+            self._finish_session(robot, now, str(cause))
             pending = self._pending_commit
             if pending is not None:
                 pending.add_done_callback(lambda _f: done.set())

@@ -37,6 +37,7 @@ def app_services(tmp_path):
 @pytest.fixture
 def window(qtbot, app_services):
     w = MainWindow(app_services)
+    w.is_close_asked = False  # pytest-qt closes the window before this fixture's shutdown
     qtbot.addWidget(w)
     w.show()
     qtbot.waitUntil(lambda: w.watcher.snapshot().phase == "connected", timeout=5000)

@@ -76,10 +76,10 @@ def test_killed_mid_session_then_resumed(qtbot, tmp_path, app_services):
     player.plug()
     row = player.play(0.97, 200, HITTING_THETA1_DEG, HITTING_THETA2_DEG)
     assert row.trial_index == len(committed) + 1
-    w.shutdown()
+    w.shutdown(keep_session_open=True)  # the close confirmation's "Quit, resume later"
     reloaded = store.load(session_id)
     assert [t.trial_uid for t in reloaded.trials][: len(committed)] == committed
-    assert reloaded.is_open  # quota (50) not met: left open to resume, not closed
+    assert reloaded.is_open  # left open to resume, not closed
 
 
 def test_discard_and_rerecord_append_never_rewrite(qtbot, window, app_services):
