@@ -51,11 +51,14 @@ from robota_gui.storage import (
     export_csv,
     iter_export_csv,
 )
+from robota_gui.storage.folder_signature import FolderSignature, folder_signature
 
 BROWSER_COLUMNS = (
     "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
 )  # fmt: skip
 POLL_MS = 50
+#: How often the shown tab looks for sessions added, grown or closed on disk (a stat per file).
+FOLDER_POLL_MS = 1000
 #: Selections with more trials than this load in a worker thread (about 0.3 s per 100 000).
 LOAD_IN_THREAD_ABOVE_TRIALS = 20_000
 
@@ -108,6 +111,7 @@ class DataTab(QWidget):
         #: Selections with more trials than this load in a worker thread.
         self.load_in_thread_above_trials = LOAD_IN_THREAD_ABOVE_TRIALS
         self._export_path = ""
+        self._dialog_dir = ""  # the folder of the last export or plot saved
 
         # --- browser
         self.filter_edit = QLineEdit()
@@ -230,10 +234,40 @@ class DataTab(QWidget):
         self._load_timer.setInterval(POLL_MS)
         self._load_timer.timeout.connect(self._poll_load)
         self._export_timer.timeout.connect(self._poll_export)
+        # The browser follows the sessions folder by itself (sessions recorded in the Human
+        # session tab, by `robota-gui demo-data` or by another machine on a shared folder).
+        self._folder_signature: FolderSignature = ()
+        self._is_selection_stale = False
+        self._folder_timer = QTimer(self)
+        self._folder_timer.setInterval(FOLDER_POLL_MS)
+        self._folder_timer.timeout.connect(self.follow_folder)
         self.refresh()
+
+    def showEvent(self, event) -> None:  # Qt override
+        super().showEvent(event)
+        self.follow_folder()
+        self._folder_timer.start()
+
+    def hideEvent(self, event) -> None:  # Qt override
+        super().hideEvent(event)
+        self._folder_timer.stop()
+
+    def follow_folder(self) -> bool:
+        """List the sessions again if the folder changed since the last listing; True if so.
+        A selected session that changed is loaded again."""
+        signature = folder_signature(self.store.root)
+        if signature == self._folder_signature:
+            return False
+        before = {entry[0]: entry for entry in self._folder_signature}
+        now = {entry[0]: entry for entry in signature}
+        # A selected session that changed is loaded again, with its new trials.
+        self._is_selection_stale = any(before.get(i) != now.get(i) for i in self.selected_ids)
+        self.refresh()
+        return True
 
     # ------------------------------------------------------------------ browser
     def refresh(self) -> None:
+        self._folder_signature = folder_signature(self.store.root)
         try:
             self.summaries = self.store.list()
         except StorageError as exc:
@@ -297,8 +331,10 @@ class DataTab(QWidget):
     def _on_selection(self) -> None:
         rows = sorted({i.row() for i in self.browser.selectedIndexes()})
         ids = [self.browser.item(r, 0).text() for r in rows]
-        if ids == self.selected_ids and (self.trials or self.is_loading):
+        is_shown = ids == self.selected_ids and (self.trials or self.is_loading)
+        if is_shown and not self._is_selection_stale:
             return
+        self._is_selection_stale = False
         self.selected_ids = ids
         if self.load_worker is not None:
             self.load_worker.request_stop()  # its result is for an older selection
@@ -480,15 +516,27 @@ class DataTab(QWidget):
         return f"Saved the plot to {path}."
 
     def _on_export_clicked(self) -> None:
-        path, _ = QFileDialog.getSaveFileName(self, "Export trials", "trials.csv", "CSV (*.csv)")
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Export trials", self.dialog_path("trials.csv"), "CSV (*.csv)"
+        )
         if path:
+            self._dialog_dir = str(Path(path).parent)
             self.start_export(path)
+
+    def dialog_path(self, file_name: str) -> str:
+        """Where a save dialog opens: the folder last saved to, else the sessions folder (never
+        the folder the app happened to start in)."""
+        return str(Path(self._dialog_dir or self.store.root) / file_name)
 
     def _on_save_plot_clicked(self) -> None:
         path, _ = QFileDialog.getSaveFileName(
-            self, "Save plot", "plot.png", "PNG image (*.png);;SVG drawing (*.svg)"
+            self,
+            "Save plot",
+            self.dialog_path("plot.png"),
+            "PNG image (*.png);;SVG drawing (*.svg)",
         )
         if path:
+            self._dialog_dir = str(Path(path).parent)
             self.status.setText(self.save_plot(path))
 
     # ------------------------------------------------------------------ demo data
@@ -560,6 +608,7 @@ class DataTab(QWidget):
         self._timer.stop()
         self._export_timer.stop()
         self._load_timer.stop()
+        self._folder_timer.stop()
 
 
 class _Loaded(NamedTuple):

@@ -4,7 +4,7 @@ import pytest
 from robota_gui.app import build_services
 from robota_gui.config import Config, SessionsConfig
 from robota_gui.experiments.demo_data import DemoDataRequest
-from robota_gui.gui.data_tab import DataTab
+from robota_gui.gui.data_tab import BROWSER_COLUMNS, DataTab
 from robota_gui.storage import SessionMeta, SessionStore, read_csv
 
 
@@ -175,3 +175,34 @@ def test_a_big_selection_loads_off_the_gui_thread_and_a_newer_one_wins(qtbot, ta
     # The tab polls the old worker to its end and drops its result.
     qtbot.waitUntil(lambda: old.isFinished() and tab.load_worker is None, timeout=10000)
     assert set(tab.trial_sessions) == {"human-S03"} and len(tab.trials) == 15
+
+
+def test_the_browser_follows_the_sessions_folder_by_itself(tab, qtbot, rng):
+    """A session recorded elsewhere (another tab, `robota-gui demo-data`) shows up without
+    Refresh, and a selected session that grows is loaded again with its new trials."""
+    assert tab.browser.rowCount() == 3
+    store = SessionStore(tab.store.root)
+    writer = store.create(SessionMeta(session_id="human-S09", kind="human", subject_id="S09"))
+    qtbot.waitUntil(lambda: tab.browser.rowCount() == 4, timeout=5000)
+    tab.select_sessions(["human-S09"])
+    assert len(tab.trials) == 0
+    writer.append_trial(started_at="2026-12-13T06:00:00Z", ended_at="2026-12-13T06:00:01Z",
+                        speed=0.9, delay_ms=250.0, theta1_deg=0.0, theta2_deg=21.27,
+                        outcome="hit", outcome_source="sensor")  # fmt: skip
+    qtbot.waitUntil(lambda: len(tab.trials) == 1, timeout=5000)
+    assert tab.selected_ids == ["human-S09"]
+    writer.close()
+    state_col = BROWSER_COLUMNS.index("state")
+
+    def state_of_s09() -> str:
+        rows = range(tab.browser.rowCount())
+        (row,) = [r for r in rows if tab.browser.item(r, 0).text() == "human-S09"]
+        return tab.browser.item(row, state_col).text()
+
+    assert state_of_s09() == "active"
+    qtbot.waitUntil(lambda: state_of_s09() == "closed", timeout=5000)
+    assert tab.follow_folder() is False  # nothing changed since: nothing listed again
+
+
+def test_save_dialogs_open_in_the_sessions_folder(tab, tmp_path):
+    assert tab.dialog_path("trials.csv") == str(tab.store.root / "trials.csv")
