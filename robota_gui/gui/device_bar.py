@@ -152,7 +152,6 @@ class DeviceBar(QFrame):
 
     def connect_robot(self, port: str | None = None) -> None:
         port = port or self.chosen_port()
-        self.settings.last_port = port
         self.watcher.connect(port)
 
     def _on_connect_clicked(self) -> None:
@@ -334,6 +333,10 @@ class DeviceBar(QFrame):
             self._last_phase = link.phase
             if link.phase == "connected":
                 self._select_port(link.port)
+                # Only a port that answered is opened at the next start: a remembered port that
+                # failed would open the window disconnected on it.
+                self.settings.last_port = link.port
+                self.settings.sync()
         self._refresh_devices()
         self._apply_remembered_pad()
         self._auto_select_input(snap)

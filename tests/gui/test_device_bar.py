@@ -40,6 +40,7 @@ def test_simulator_first_then_a_bad_port_in_words_then_back(qtbot, window):
     qtbot.waitUntil(lambda: bar.robot_error.isVisible(), timeout=1000)
     assert "There is no port /dev/robota-does-not-exist" in bar.robot_error.text()
     assert "Traceback" not in bar.robot_error.text()
+    assert window.settings.last_port == "sim"  # a port that never connected is not remembered
     bar.port_combo.setCurrentIndex(0)
     bar.connect_button.click()
     qtbot.waitUntil(lambda: window.watcher.snapshot().phase == "connected", timeout=5000)

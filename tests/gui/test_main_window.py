@@ -58,7 +58,7 @@ def test_settings_are_remembered(qtbot, tmp_path):
     saved_split = splitter.saveState()
     window.tabs.setCurrentIndex(2)
     window.device_bar.port_combo.setEditText("socket://127.0.0.1:9")
-    window.device_bar.connect_robot()  # refused (nothing listens), but remembered
+    window.device_bar.connect_robot()  # refused (nothing listens): not remembered
     window.settings.operator = "xy"
     window.set_sessions_folder(str(tmp_path / "elsewhere"))
     window.shutdown()
@@ -72,7 +72,7 @@ def test_settings_are_remembered(qtbot, tmp_path):
     assert window2.settings.geometry() == saved_geometry
     assert window2.settings.get("window/human_splitter") == saved_split
     assert window2.tabs.currentIndex() == 2
-    assert window2.settings.last_port == "socket://127.0.0.1:9"
+    assert window2.settings.last_port == ""  # only a port that connected is (test_device_bar)
     assert window2.settings.operator == "xy"
     assert window2.settings.sessions_folder == str(tmp_path / "elsewhere")
     window2.shutdown()
