@@ -19,12 +19,20 @@ OUTCOME_COLOURS = {"hit": "#c9dcf5", "miss": "#f6cfcf", "aborted": "#e4e4e4"}
 HIT_BRUSH, MISS_BRUSH = "#1e63c6", "#d32f2f"
 
 COLUMNS = ("#", "v", "ΔT ms", "θ1°", "θ2°", "outcome", "by", "note")
+#: The widest text each column can hold (None: sized otherwise). Widths come from these, not
+#: from the rows: Qt measures "resize to contents" columns when the model resets, not when
+#: rows are inserted, so the first trials' cells were cut to "…".
+_WIDEST_CELLS = (None, "0.000", "99999.9", "-180.00", "-180.00", "(aborted)", "operator",
+                 None)  # fmt: skip
+#: Room for a cell's margins and the grid line, in pixels.
+_CELL_PADDING_PX = 14
 _ROOT = QModelIndex()
 
 
 def _cells(t: TrialRecord) -> tuple[str, ...]:
-    outcome = t.outcome + (" (discarded)" if t.discarded else "")
-    note = t.discard_reason if t.discarded else t.reason
+    # A discarded trial's outcome is bracketed (and greyed); the note says why it was dropped.
+    outcome = f"({t.outcome})" if t.discarded else t.outcome
+    note = f"discarded: {t.discard_reason}" if t.discarded else t.reason
     if not note and (t.extra or {}).get("is_late_strike"):
         note = "late strike: after the ball passed"
     return (
@@ -116,15 +124,22 @@ class TrialTable(QTableView):
         # Fixed row heights: the view never measures the rows it does not show.
         self.verticalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Fixed)
         header = self.horizontalHeader()
-        for i in range(1, len(COLUMNS) - 1):
-            header.setSectionResizeMode(i, QHeaderView.ResizeMode.ResizeToContents)
+        cell_metrics, header_metrics = self.fontMetrics(), header.fontMetrics()
+        for i, widest in enumerate(_WIDEST_CELLS):
+            if widest is None:
+                continue
+            width = max(
+                cell_metrics.horizontalAdvance(widest),
+                header_metrics.horizontalAdvance(COLUMNS[i]),
+            )
+            # Interactive: the operator may still widen or narrow a column.
+            header.setSectionResizeMode(i, QHeaderView.ResizeMode.Interactive)
+            self.setColumnWidth(i, width + _CELL_PADDING_PX)
         # The index column is sized for the largest index (set_trials): measured from the
         # rows on screen it would cut "100000" short further down.
         header.setSectionResizeMode(0, QHeaderView.ResizeMode.Fixed)
         self._size_index_column(0)
         header.setStretchLastSection(True)
-        # Column widths from the rows on screen and a few around them, not from every row.
-        header.setResizeContentsPrecision(64)
         self.setAlternatingRowColors(False)
 
     @property

@@ -97,7 +97,7 @@ def test_discard_and_rerecord_append_never_rewrite(qtbot, window, app_services):
     assert log.read_bytes()[:size_before] == head  # appended only
 
     def shown_discarded() -> bool:
-        return tab.table.rowCount() > 0 and "discarded" in tab.table.cell_text(0, 5)
+        return tab.table.rowCount() > 0 and "discarded" in tab.table.cell_text(0, 7)
 
     qtbot.waitUntil(shown_discarded, timeout=1000)
     assert app_services.teleop.snapshot().n_valid == 0  # the discarded trial is re-played

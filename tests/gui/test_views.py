@@ -131,7 +131,8 @@ def test_trial_table_appends_and_updates_rows_without_resetting(qtbot):
     table.set_trials([*trials, record(4, "hit")])  # a session's next trial
     assert table.rowCount() == 4 and table.cell_text(3, 5) == "hit"
     table.set_trials([trials[0], record(2, discarded=True), trials[2], record(4, "hit")])
-    assert "discarded" in table.cell_text(1, 5) and table.cell_text(1, 7) == "sneezed"
+    # Bracketed outcome (a column sized for "(aborted)"), the reason in the note.
+    assert table.cell_text(1, 5) == "(miss)" and table.cell_text(1, 7) == "discarded: sneezed"
     table.set_trials([record(9)])  # another session
     assert table.rowCount() == 1 and table.cell_text(0, 0) == "9"
     assert seen == ["insert 0-2", "insert 3-3", "changed 1-1", "reset"]
