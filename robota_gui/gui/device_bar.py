@@ -107,6 +107,12 @@ class DeviceBar(QFrame):
         self.mapping_button.setToolTip("Bind axes and buttons, see them live")
         self.mapping_button.clicked.connect(self._on_mapping)
         self.mapping_button.setEnabled(services.joystick is not None)
+        self.keys_button = QPushButton("Keys…")
+        self.keys_button.setToolTip("Choose which keyboard keys aim, set the speed and launch")
+        self.keys_button.clicked.connect(self.open_key_editor)
+        #: The window's keyboard filter, paused while the keys are edited (set by the window).
+        self.keyboard_filter = None
+        self._keys_dialog = None
 
         robot_row = QHBoxLayout()
         robot_row.addWidget(QLabel("<b>Robot</b>"))
@@ -121,6 +127,7 @@ class DeviceBar(QFrame):
         input_row.addWidget(QLabel("<b>Input</b>"))
         input_row.addWidget(self.input_combo, 1)
         input_row.addWidget(self.mapping_button)
+        input_row.addWidget(self.keys_button)
         input_row.addWidget(self.input_light)
         input_row.addWidget(self.input_words)
         input_row.addWidget(self.age_label)
@@ -228,7 +235,12 @@ class DeviceBar(QFrame):
         js = self.services.joystick
         devices = js.devices() if js is not None else ()
         other = self._other_input()
-        key = (tuple((d.guid, d.instance_id, d.is_active) for d in devices), id(other))
+        b = self.services.keyboard.bindings
+        key = (
+            tuple((d.guid, d.instance_id, d.is_active) for d in devices),
+            id(other),
+            (b.arm_left, b.speed_up, b.speed_down, b.launch),
+        )
         if key == self._device_key and self.input_combo.count():
             return
         self._device_key = key
@@ -236,7 +248,11 @@ class DeviceBar(QFrame):
         self.input_combo.clear()
         for d in devices:
             self.input_combo.addItem(f"Joystick: {d.name}", d.guid)
-        self.input_combo.addItem("Keyboard (arrows steer, W/S speed, Space launch)", _KEYBOARD)
+        speed = f"{b.speed_up[0] if b.speed_up else '–'}/{b.speed_down[0] if b.speed_down else '–'}"
+        launch = b.launch[0] if b.launch else "–"
+        self.input_combo.addItem(
+            f"Keyboard (arrows steer, {speed} speed, {launch} launch)", _KEYBOARD
+        )
         other = self._other_input()
         if other is not None:
             self.input_combo.addItem(f"Other: {other.name}", _OTHER)
@@ -299,6 +315,34 @@ class DeviceBar(QFrame):
             self._mapping_dialog = MappingEditor(js, self)
         self._mapping_dialog.show()
         self._mapping_dialog.raise_()
+
+    def open_key_editor(self):
+        """The keyboard bindings editor (non-modal); keys pressed while it is open edit the
+        bindings instead of steering the robot."""
+        from robota_gui.gui.key_bindings_editor import (
+            SETTINGS_KEY,
+            KeyBindingsEditor,
+            bindings_to_text,
+        )
+
+        if self._keys_dialog is None:
+            dialog = KeyBindingsEditor(self.services.keyboard, self)
+
+            def on_finished(result: int) -> None:
+                if self.keyboard_filter is not None:
+                    self.keyboard_filter.set_paused(False)
+                if result == dialog.DialogCode.Accepted:
+                    self.settings.set(SETTINGS_KEY, bindings_to_text(dialog.bindings))
+                    self.settings.sync()
+                self._keys_dialog = None
+
+            dialog.finished.connect(on_finished)
+            self._keys_dialog = dialog
+        if self.keyboard_filter is not None:
+            self.keyboard_filter.set_paused(True)
+        self._keys_dialog.show()
+        self._keys_dialog.raise_()
+        return self._keys_dialog
 
     # ----- the timer
 

@@ -526,6 +526,16 @@ class HumanSessionTab(QWidget):
 
     # ----- the timer
 
+    def how_to_strike(self, snap: TeleopSnapshot) -> str:
+        """The strike in the words of the device in hand (the README says the same)."""
+        if snap.strike_trigger == "deflection":
+            return "push the stick to strike"
+        keyboard = self.services.keyboard
+        if self.teleop.active_input is keyboard:
+            launch = " or ".join(keyboard.bindings.launch) or "launch"
+            return f"press {launch} again to strike (the arrows only aim)"
+        return "press the launch button again to strike"
+
     def refresh(self, snap: TeleopSnapshot) -> None:
         # The loop ended the session itself (quota met, saving failed): let go of the writer.
         # Only once the loop had taken it up: a snapshot from before the start says idle too.
@@ -572,10 +582,9 @@ class HumanSessionTab(QWidget):
         self.speed_label.setText(
             f"launch speed v = <b style='color:{c.name()}'>{snap.speed:.2f}</b>"
         )
-        how = "push the stick" if snap.strike_trigger == "deflection" else "press launch again"
         self.aim_label.setText(
             f"aim θ1 {snap.aim_theta1_deg:.1f}°, θ2 {snap.aim_theta2_deg:.1f}°<br>"
-            f"<span style='color:#607d8b'>{how} to strike</span>"
+            f"<span style='color:#607d8b'>{self.how_to_strike(snap)}</span>"
         )
         reviewing = snap.state == "outcome" and (
             snap.is_label_needed or snap.pending_outcome is not None

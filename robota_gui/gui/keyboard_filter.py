@@ -75,6 +75,8 @@ class KeyboardFilter(QObject):
         self.is_consuming_bound_keys = is_consuming_bound_keys
         self._targets: list[QObject] = []
         self._is_watching_app_state = False
+        #: While paused (the key bindings editor is open) keys go to the widgets, not the robot.
+        self.is_paused = False
         # The heartbeat proves the GUI thread is alive, so a held key's release is not stuck.
         self._timer = QTimer(self)
         self._timer.setInterval(heartbeat_ms)
@@ -101,7 +103,7 @@ class KeyboardFilter(QObject):
         kind = event.type()
         if kind in (QEvent.Type.KeyPress, QEvent.Type.KeyRelease, QEvent.Type.ShortcutOverride):
             assert isinstance(event, QKeyEvent)
-            if self._is_typing():
+            if self.is_paused or self._is_typing():
                 return False
             name = key_name(event.key())
             is_bound = bool(name) and self.keyboard.bindings.action_for(name) is not None
@@ -125,6 +127,12 @@ class KeyboardFilter(QObject):
         ):
             self.keyboard.release_all()
         return False
+
+    def set_paused(self, is_paused: bool) -> None:
+        """Stop (or resume) feeding keys to the keyboard input; the heartbeat goes on, held
+        keys are released."""
+        self.is_paused = is_paused
+        self.keyboard.release_all()
 
     @staticmethod
     def _is_typing() -> bool:

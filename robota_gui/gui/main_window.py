@@ -27,6 +27,8 @@ from PySide6.QtWidgets import (
 from robota_gui.app import AppServices
 from robota_gui.gui.device_bar import DeviceBar
 from robota_gui.gui.human_session_tab import HumanSessionTab
+from robota_gui.gui.key_bindings_editor import SETTINGS_KEY as KEY_BINDINGS_SETTING
+from robota_gui.gui.key_bindings_editor import bindings_from_text
 from robota_gui.gui.keyboard_filter import KeyboardFilter
 from robota_gui.gui.robot_watcher import RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
@@ -122,6 +124,10 @@ class MainWindow(QMainWindow):
         self.keyboard_filter = KeyboardFilter(services.keyboard, self)
         app = QApplication.instance()
         self.keyboard_filter.install(app if app is not None else self)
+        self.device_bar.keyboard_filter = self.keyboard_filter
+        services.keyboard.bindings = bindings_from_text(
+            self.settings.text_value(KEY_BINDINGS_SETTING), services.keyboard.bindings
+        )
         # While a text field has focus the filter lets Esc through; the STOP must still work.
         self.stop_shortcut = QShortcut(QKeySequence(Qt.Key.Key_Escape), self)
         self.stop_shortcut.setContext(Qt.ShortcutContext.ApplicationShortcut)

@@ -153,6 +153,11 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
                 pad.set_button(2, False)
                 editor.close()
 
+            keys = window.device_bar.open_key_editor()
+            keys.start_binding("launch")
+            shot("09b-key-bindings-editor", keys)
+            keys.reject()
+
             # The session left open (as after a crash) is offered for resume on start-up.
             teleop.end_session()
             tab._close_writer(keep_open=True)
