@@ -77,6 +77,8 @@ class HumanSessionTab(QWidget):
         self._closing: list[threading.Thread] = []
         self._thread_problem = ""
         self.last_problem = ""
+        #: Shown once the loop ended the session itself (its quota met), until the next one.
+        self.ended_notice = ""
         self._build()
         self._last_state = ""
 
@@ -288,6 +290,7 @@ class HumanSessionTab(QWidget):
             self._show_problem(str(exc))
             return None
         self.writer = writer
+        self.ended_notice = ""
         self.settings.operator = request.operator
         self._show_problem("")
         return writer
@@ -317,6 +320,7 @@ class HumanSessionTab(QWidget):
             self._show_problem(str(exc))
             return None
         self.writer = writer
+        self.ended_notice = ""
         self._show_problem("")
         return writer
 
@@ -328,6 +332,7 @@ class HumanSessionTab(QWidget):
         except Exception as exc:
             self._show_problem(str(exc))
             return
+        self.ended_notice = ""
         self._show_problem("")
 
     def end_session(self, *, confirm: bool = True) -> bool:
@@ -542,9 +547,17 @@ class HumanSessionTab(QWidget):
         if self.writer is not None and snap.session_id == self.writer.session_id:
             self._is_writer_seen = True
         if self.writer is not None and self._is_writer_seen and snap.session_id is None:
+            meta = self.writer.meta
             self._close_writer(keep_open=bool(snap.last_error), wait=False)
             if snap.last_error:
                 self._show_problem(snap.last_error)
+            elif snap.quota and snap.n_valid >= snap.quota:
+                n_hits = sum(1 for t in snap.trials if t.outcome == "hit" and not t.discarded)
+                self.ended_notice = (
+                    f"<b>Session {meta.session_id} complete</b>: the quota of {snap.quota} "
+                    f"trials is reached ({n_hits} hits). It is closed and saved; start a new "
+                    "session for the next volunteer."
+                )
         if self._thread_problem:
             self._show_problem(self._thread_problem)
             self._thread_problem = ""
@@ -607,6 +620,8 @@ class HumanSessionTab(QWidget):
             )
         elif snap.is_practice:
             self.session_label.setText("<b>Practice</b>: trials are not saved.")
+        elif self.ended_notice:
+            self.session_label.setText(self.ended_notice)
         elif snap.trials:
             self.session_label.setText("Session ended. Start a new one, or resume.")
         else:

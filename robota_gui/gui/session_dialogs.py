@@ -6,6 +6,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from PySide6.QtCore import QTimer
+from PySide6.QtGui import QFocusEvent
 from PySide6.QtWidgets import (
     QCheckBox,
     QDialog,
@@ -43,8 +45,21 @@ def check_subject_id(text: str) -> str:
     if not text:
         return "Enter the volunteer's pseudonymous code (e.g. S07), never their name."
     if not _SUBJECT_RE.match(text):
-        return "Use up to 32 letters, digits, '-' or '_' for the code (e.g. S07)."
+        return (
+            "Use up to 32 of A–Z, a–z, 0–9, '-' and '_' for the code (e.g. S07): no spaces, "
+            "no accented letters."
+        )
     return ""
+
+
+class SelectAllLineEdit(QLineEdit):
+    """A pre-filled field whose text is selected when it gains focus, so clicking and typing
+    replaces it ("NC" typed over a remembered "NC" stayed "NCNC")."""
+
+    def focusInEvent(self, event: QFocusEvent) -> None:  # Qt override
+        super().focusInEvent(event)
+        # After the click's own cursor placement, which would clear a selection made now.
+        QTimer.singleShot(0, self, self.selectAll)
 
 
 class NewSessionDialog(QDialog):
@@ -57,7 +72,8 @@ class NewSessionDialog(QDialog):
         self.setWindowTitle("New human session")
         self.subject = QLineEdit()
         self.subject.setPlaceholderText("pseudonymous code, e.g. S07 (never a name)")
-        self.operator = QLineEdit(operator)
+        self.subject.setToolTip("A–Z, a–z, 0–9, '-' and '_', up to 32 characters")
+        self.operator = SelectAllLineEdit(operator)
         self.operator.setPlaceholderText("your initials")
         self.pilot = QCheckBox("Pilot (a try-out; left out of exports unless asked)")
         self.quota = GuardedSpinBox()
