@@ -191,9 +191,13 @@ class DataTab(QWidget):
         self.fitness = FitnessView()
         self.pages = QTabWidget()
         self.pages.addTab(trials_page, "Trials && replay")
-        self.pages.addTab(self.scatter, "v vs ΔT (Fig 4)")
-        self.pages.addTab(self.table1, "Table I")
-        self.pages.addTab(self.fitness, "Fitness Gaussian (Fig 6)")
+        for page, title, term in (
+            (self.scatter, "Speed against timing", "v against ΔT, as Fig 4 of the paper"),
+            (self.table1, "Hits and misses in numbers", "Table I of the paper"),
+            (self.fitness, "Where the hits lie", "The Fitness Gaussian (section II-F, Fig 6)"),
+        ):
+            self.pages.addTab(page, title)
+            self.pages.setTabToolTip(self.pages.count() - 1, term)
         self.save_plot_button = QPushButton("Save plot as PNG/SVG…")
         right = QWidget()
         rv = QVBoxLayout(right)

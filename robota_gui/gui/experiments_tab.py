@@ -42,11 +42,26 @@ from robota_gui.experiments.volunteers import VolunteerProgress
 from robota_gui.gui.figures import figure_widget, render_figure
 from robota_gui.gui.generator_worker import GeneratorWorker
 
+#: Each experiment in words, and (tooltip) the paper's figure it reproduces.
 DESCRIPTIONS = {
-    "unreliability": "Fig 3: 8 starting points, each repeated 7 times on the wearing robot.",
-    "init": "Fig 8: MultiDonut from human vs random initialisation, 1-D and 2-D.",
-    "humans": "Fig 9: volunteers with 10 successes vs the MultiDonut, 1-D and 2-D.",
-    "adaptation": "Fig 10 / section IV: trained MultiDonut vs repeating the first success.",
+    "unreliability": (
+        "How unreliable the robot is: 8 starting points, each repeated 7 times on the wearing "
+        "robot.",
+        "Fig 3 of the paper",
+    ),
+    "init": (
+        "Does starting from human trials help? The learner from human against random starting "
+        "points, 1-D and 2-D.",
+        "Fig 8 of the paper (MultiDonut initialisation)",
+    ),
+    "humans": (
+        "Learner against volunteers: trials to 10 successes, 1-D and 2-D.",
+        "Fig 9 of the paper (Measures 1 and 2)",
+    ),
+    "adaptation": (
+        "On the wearing robot: the trained learner against repeating the first success.",
+        "Fig 10 of the paper, section IV",
+    ),
 }
 SUMMARY_COLUMNS = ("group", "metric", "n", "mean", "SD", "median", "IQR", "missing")
 POLL_MS = 50
@@ -94,7 +109,8 @@ class ExperimentsTab(QWidget):
         self.seed_spin.setRange(0, 1_000_000)
         self.fitness_combo = QComboBox()
         self.fitness_combo.addItem("fitted on the volunteers' hits", "sessions")
-        self.fitness_combo.addItem("Table I", "table1")
+        self.fitness_combo.addItem("the paper's published values", "table1")
+        self.fitness_combo.setItemData(1, "Table I of the paper", Qt.ItemDataRole.ToolTipRole)
         self.out_edit = QLineEdit(str(Path(self.store.root).parent / "experiments"))
         self.run_button = QPushButton("Run")
         self.stop_button = QPushButton("Stop")
@@ -155,7 +171,9 @@ class ExperimentsTab(QWidget):
         self._on_name(self.name_combo.currentText())
 
     def _on_name(self, name: str) -> None:
-        self.description.setText(DESCRIPTIONS.get(name, ""))
+        words, term = DESCRIPTIONS.get(name, ("", ""))
+        self.description.setText(words)
+        self.description.setToolTip(term)
         self.fitness_combo.setEnabled(name == "humans")
 
     @property
@@ -241,7 +259,8 @@ class ExperimentsTab(QWidget):
             self.figures.removeTab(0)
             widget.deleteLater()
         for spec in result.figures:
-            self.figures.addTab(figure_widget(spec), spec.name)
+            self.figures.addTab(figure_widget(spec), figure_tab_title(spec.name))
+            self.figures.setTabToolTip(self.figures.count() - 1, spec.title)
         if self.out_dir is not None:
             self.figure_paths = [render_figure(s, self.out_dir / f"{s.name}.png")
                                  for s in result.figures]  # fmt: skip
@@ -253,6 +272,13 @@ class ExperimentsTab(QWidget):
             self.worker.request_stop()
             self.worker.wait(30000)
         self._timer.stop()
+
+
+def figure_tab_title(name: str) -> str:
+    """A figure's file name as words for its tab ("unreliability_outcomes" -> "Unreliability
+    outcomes")."""
+    words = name.replace("_", " ").replace("-", " ").strip()
+    return words[:1].upper() + words[1:]
 
 
 def screenshot_states(tab: ExperimentsTab) -> Iterator[str]:

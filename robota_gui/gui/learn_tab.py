@@ -54,6 +54,17 @@ REDRAW_HZ = 30
 GRID_CELLS_1D = 600
 GRID_CELLS_2D = 200
 
+#: The paper's terms behind the plain words on screen (tooltips).
+_ORACLE_TERMS = {
+    "fitness-then-robot": "The Fitness Gaussian (section II-F) gives the outcomes until the "
+    "learner succeeds, then the robot does (section IV)",
+    "fitness": "Outcomes from the Fitness Gaussian fitted to human hits (section II-F)",
+}
+_METRIC_TERMS = {
+    "measure1": "Measure 1 of the paper (section III): trials needed to reach 10 successes",
+    "measure2": "Measure 2 of the paper (section III): success rate after the first success",
+}
+
 _DIMS = (("1-D: ΔT (speed fixed)", "delay"), ("2-D: ΔT and speed", "delay,speed"))
 _DIMS_ALL = ("4-D: ΔT, speed, θ1, θ2 (beyond the paper)", "all")
 _INIT = (
@@ -62,8 +73,8 @@ _INIT = (
     ("all trials of sessions", "sessions"),
 )
 _ORACLE = (
-    ("Fitness Gaussian, then the robot (section IV)", "fitness-then-robot"),
-    ("Fitness Gaussian only (noise-free)", "fitness"),
+    ("Model of human hits first, then the robot", "fitness-then-robot"),
+    ("Model of human hits only (noise-free)", "fitness"),
     ("Robot only", "robot"),
 )
 
@@ -144,6 +155,8 @@ class LearnTab(QWidget):
         self.oracle = GuardedComboBox()
         for text, value in _ORACLE:
             self.oracle.addItem(text, value)
+            tip = _ORACLE_TERMS.get(value, "")
+            self.oracle.setItemData(self.oracle.count() - 1, tip, Qt.ItemDataRole.ToolTipRole)
         self.n_trials = GuardedSpinBox()
         self.n_trials.setRange(0, 100000)
         self.n_trials.setValue(10)
@@ -234,8 +247,8 @@ class LearnTab(QWidget):
             ("stage", "Stage"),
             ("trials", "Trials"),
             ("successes", "Successes"),
-            ("measure1", "Measure 1 (trials to 10)"),
-            ("measure2", "Measure 2 (after 1st)"),
+            ("measure1", "Trials to 10 successes"),
+            ("measure2", "Success after the first"),
             ("rolling", "Rolling success (10)"),
             ("acceptance", "Sampler acceptance"),
             ("holes", "Holes"),
@@ -249,6 +262,9 @@ class LearnTab(QWidget):
             label.setWordWrap(True)
             self.metric_labels[key] = label
             metrics.addRow(title, label)
+        for key, tip in _METRIC_TERMS.items():
+            metrics.labelForField(self.metric_labels[key]).setToolTip(tip)
+            self.metric_labels[key].setToolTip(tip)
         self.metric_labels["wear"].setToolTip(
             "How far the wear tracker (adapt to wear) estimates the region of good strikes has "
             "moved since the first robot trial; 'off' for the paper's learner"
@@ -287,8 +303,13 @@ class LearnTab(QWidget):
         scrub_row.addWidget(QLabel("Replay at trial"))
         scrub_row.addWidget(self.scrubber, 1)
         scrub_row.addWidget(self.scrub_label)
-        self.strip = TrialStrip("All trials (Fig 7 blocks)")
-        self.robot_strip = TrialStrip("MultiDonut on the robot")
+        self.strip = TrialStrip("All trials: before the 1st success, to the 10th, after")
+        self.strip.setToolTip(
+            "The blocks of Fig 7 of the paper: trials before the first success, up to the "
+            "tenth, and after it"
+        )
+        self.robot_strip = TrialStrip("The learner on the robot")
+        self.robot_strip.setToolTip("The MultiDonut search (section II-D), as in Fig 10")
         self.baseline_strip = TrialStrip("Repeat the first success")
         fig10 = QHBoxLayout()
         fig10.addWidget(self.robot_strip)
@@ -732,10 +753,12 @@ class LearnTab(QWidget):
         self._set_label("stage", snap.stage.value.replace("_", " "))
         self._set_label(
             "trials",
-            f"{snap.n_phase_trials} this phase ({snap.n_told} told, {snap.n_aborted} aborted)",
+            f"{snap.n_phase_trials} this phase ({snap.n_told} learned from, "
+            f"{snap.n_aborted} aborted)",
         )
         self._set_label(
-            "successes", f"{snap.n_phase_successes} this phase ({snap.n_told_successes} told)"
+            "successes",
+            f"{snap.n_phase_successes} this phase ({snap.n_told_successes} learned from)",
         )
         self._set_label("measure1", _fmt(snap.measure1, "{}"))
         self._set_label("measure2", _fmt(snap.measure2, "{:.0%}"))

@@ -100,7 +100,7 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     assert labels["stage"] == frame.stage.value.replace("_", " ")
     assert labels["measure2"] == f"{snap.measure2:.0%}"
     assert labels["rolling"] == f"{snap.rolling_success_rate:.0%}"
-    assert labels["trials"].startswith("100 this phase (105 told")
+    assert labels["trials"].startswith("100 this phase (105 learned from")
     assert labels["session"] == tab.session_id
     assert labels["wear"] == "off"  # the paper's learner tracks no wear
     # Trial strips and the session on disk.
