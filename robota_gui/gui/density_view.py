@@ -1,6 +1,7 @@
-"""`DensityView`: the MultiDonut distribution drawn live. 2-D: a heatmap with a colour bar, holes
-as ellipses (their width) shaded by depth, trials, the next sample and the Fitness Gaussian's
-success region; 1-D: the density curve with the holes on the axis (the paper's Fig 5).
+"""`DensityView`: the MultiDonut distribution drawn live. 2-D: a heatmap with a colour bar (of
+the distribution, or of the holes alone), holes as ellipses (their width) coloured by depth,
+trials, the next sample and the Fitness Gaussian's success region; 1-D: the density curve, the
+holes' factor as a curve of its own, and the holes on the axis (the paper's Fig 5).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from PySide6.QtWidgets import (
 )
 
 from robota_gui.gui.density_worker import (
+    HOLE_LEVELS,
     LINEAR_LEVELS,
     LOG_LEVELS,
     DensityFrame,
@@ -38,12 +40,22 @@ N_DEPTH_CLASSES = 4
 #: than the 30 frames per second budget allows and show nothing more.
 MAX_HOLE_OUTLINES = 100
 _FG_NAME = "Fitness Gaussian success"
-#: Entries per row of the legend above the plot (7 or 8 entries: two rows either way).
-LEGEND_COLUMNS = 4
+#: Entries per row of the legend above the plot (7 to 10 entries: two rows whatever is shown).
+LEGEND_COLUMNS = 5
+#: Hole outlines from shallow (light yellow) to deep (crimson): depth reads as colour, and no
+#: class is the orange of the adaptation holes.
+_DEPTH_COLOURS = (
+    QColor(255, 236, 140),
+    QColor(255, 180, 90),
+    QColor(240, 90, 80),
+    QColor(200, 20, 110),
+)
+#: The words under the 2-D colour bar, and above the 1-D hole curve.
+HOLE_MAP_LABEL = "holes alone: Π(1 − h·e)"
 
 _SUCCESS = QColor(40, 200, 80)
 _FAILURE = QColor(230, 60, 50)
-_ADAPT = QColor(255, 150, 30)
+_ADAPT = QColor(190, 130, 255)
 _NEXT = QColor(255, 255, 255)
 _LAST = QColor(0, 220, 255)
 
@@ -80,6 +92,9 @@ class DensityView(QWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.log_scale = False
+        #: 2-D: the map shows the holes alone (their factor) instead of the distribution.
+        self.is_hole_map = False
+        self._has_adaptation = False
         self._dim = 0
         self._names: tuple[str, ...] = ()
         self._bounds: tuple[tuple[float, float], ...] = ()
@@ -96,12 +111,16 @@ class DensityView(QWidget):
         # (filling a legend anew, with the learner running, took 15 ms of a frame).
         self._legend_row = QGraphicsWidget()
         self.plot_widget.addItem(self._legend_row, row=0, col=0, colspan=2)
+        # Keyed by (dimension, adaptation holes drawn): the entry for those holes is there
+        # only when some are.
         self._legends = {
-            dim: pg.LegendItem(labelTextSize="8pt", colCount=LEGEND_COLUMNS) for dim in (1, 2)
+            (dim, adapt): pg.LegendItem(labelTextSize="8pt", colCount=LEGEND_COLUMNS)
+            for dim in (1, 2)
+            for adapt in (False, True)
         }
         for legend in self._legends.values():
             legend.setParentItem(self._legend_row)
-        self.legend = self._legends[1]
+        self.legend = self._legends[1, False]
         self.plot: pg.PlotItem = self.plot_widget.addPlot(row=1, col=0)
         self.plot.setMenuEnabled(False)
         # The axes (with the 1-D grid lines across the plot) change only when the range or a
@@ -120,6 +139,10 @@ class DensityView(QWidget):
         self.lut = self.cmap.getLookupTable(nPts=256, alpha=True)
         self.image = pg.ImageItem(axisOrder="col-major")
         self.image.setColorMap(self.cmap)
+        # The holes alone get a map of their own (dark = carved out), so the two maps are never
+        # taken for one another.
+        self.hole_cmap = pg.colormap.get("inferno")
+        self.hole_lut = self.hole_cmap.getLookupTable(nPts=256, alpha=True)
         self.colour_bar = pg.ColorBarItem(
             values=LINEAR_LEVELS, colorMap=self.cmap, interactive=False
         )
@@ -131,6 +154,9 @@ class DensityView(QWidget):
             brush=QColor(120, 200, 255, 50),
         )
         self._curve_proxy = pg.PlotDataItem(pen=pg.mkPen(QColor(120, 200, 255), width=2))
+        self.hole_curve = pg.PlotDataItem(
+            pen=pg.mkPen(_DEPTH_COLOURS[2], width=1.5, style=Qt.PenStyle.DashLine)
+        )
         self.region = pg.LinearRegionItem(
             movable=False, brush=QColor(255, 255, 255, 28), pen=pg.mkPen(None)
         )
@@ -147,12 +173,16 @@ class DensityView(QWidget):
         self.fg_outline.setPen(_cosmetic(QColor(255, 255, 255, 200), 1.5, Qt.PenStyle.DashLine))
         self.hole_items = [QGraphicsPathItem() for _ in range(N_DEPTH_CLASSES)]
         self.adapt_item = QGraphicsPathItem()
-        self.adapt_item.setPen(_cosmetic(_ADAPT, 1.0))
-        for k, item in enumerate(self.hole_items):
-            alpha = int(70 + 185 * (k + 1) / N_DEPTH_CLASSES)
-            # Depth as opacity; one-pixel pens, since wide strokes of big ellipses are slow.
-            item.setPen(_cosmetic(QColor(255, 80, 70, alpha), 1.0))
-        self.hole_centres = pg.ScatterPlotItem(size=6, pen=None, brush=pg.mkBrush(_FAILURE))
+        self.adapt_item.setPen(_cosmetic(_ADAPT, 1.5, Qt.PenStyle.DashLine))
+        for item, colour in zip(self.hole_items, _DEPTH_COLOURS, strict=True):
+            # One-pixel pens: wide strokes of big ellipses are slow.
+            item.setPen(_cosmetic(colour, 1.0))
+        # Legend stand-ins for the shallowest and deepest outlines.
+        self._shallow_proxy = pg.PlotDataItem(pen=pg.mkPen(_DEPTH_COLOURS[0], width=2))
+        self._deep_proxy = pg.PlotDataItem(pen=pg.mkPen(_DEPTH_COLOURS[-1], width=2))
+        self._depth_brushes = [pg.mkBrush(c) for c in _DEPTH_COLOURS]
+        self._adapt_brush = pg.mkBrush(_ADAPT)
+        self.hole_centres = pg.ScatterPlotItem(size=6, pen=None, brush=self._depth_brushes[-1])
         self.successes = pg.ScatterPlotItem(
             size=9, symbol="o", pen=pg.mkPen(_SUCCESS, width=1.5), brush=pg.mkBrush(None)
         )
@@ -174,12 +204,12 @@ class DensityView(QWidget):
         self.last_line = pg.InfiniteLine(
             angle=90, pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
         )
-        for dim in self._legends:
-            self._fill_legend(dim)
+        for dim, adapt in self._legends:
+            self._fill_legend(dim, adapt)
         height = max(legend.boundingRect().height() for legend in self._legends.values())
         self._legend_row.setMinimumHeight(height)
         self._legend_row.setMaximumHeight(height)
-        self._show_legend(1)  # the tab opens on 1-D
+        self._show_legend(1, False)  # the tab opens on 1-D
         self.n_redraws = 0
         self.shown_values: np.ndarray | None = None
         self._generation = 0  # bumped by configure(): cached keys below go stale
@@ -215,6 +245,7 @@ class DensityView(QWidget):
             )
             self.plot.addItem(self.region)
             self.plot.addItem(self.curve)
+            self.plot.addItem(self.hole_curve)
             self.plot.addItem(self.hole_centres)
             for item in (*self.hole_items, self.adapt_item):
                 self.plot.addItem(item)
@@ -246,11 +277,7 @@ class DensityView(QWidget):
             self.plot.addItem(self.next_marker)
             self.plot.setXRange(x_lo, x_hi, padding=0)
             self.plot.setYRange(y_lo, y_hi, padding=0)
-            levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
-            self.colour_bar.setLevels(levels)
-            self.colour_bar.axis.setLabel(
-                "log10 density / peak" if self.log_scale else "density / peak"
-            )
+            self._set_colour_bar()
             self.plot_widget.addItem(self.colour_bar, row=1, col=1)
             path = QPainterPath()
             if fitness is not None:
@@ -258,16 +285,34 @@ class DensityView(QWidget):
             self.fg_outline.setPath(path)
             for marker in (self.next_marker, self.last_marker):
                 marker.setVisible(False)
-        self._show_legend(self._dim)
+        self._has_adaptation = False
+        self._show_legend(self._dim, False)
 
-    def _fill_legend(self, dim: int) -> None:
-        """Fill the legend for a 1-D curve or a 2-D map (at construction: once each). Both have
-        two rows, so the plot keeps its place when a run of the other dimension starts."""
-        legend = self._legends[dim]
+    def _set_colour_bar(self) -> None:
+        if self.is_hole_map:
+            self.colour_bar.setColorMap(self.hole_cmap)
+            self.colour_bar.setLevels(HOLE_LEVELS)
+            self.colour_bar.axis.setLabel(HOLE_MAP_LABEL + "  (0 = carved out)")
+            return
+        self.colour_bar.setColorMap(self.cmap)
+        self.colour_bar.setLevels(LOG_LEVELS if self.log_scale else LINEAR_LEVELS)
+        self.colour_bar.axis.setLabel(
+            "log10 density / peak" if self.log_scale else "density / peak"
+        )
+
+    def _fill_legend(self, dim: int, has_adaptation: bool) -> None:
+        """Fill the legend for a 1-D curve or a 2-D map, with or without adaptation holes (at
+        construction: once each). All have two rows, so the plot keeps its place when a run
+        of the other dimension starts or the first adaptation hole appears."""
+        legend = self._legends[dim, has_adaptation]
         # A legend entry needs a data item: proxies stand for what is drawn otherwise (the
         # shaded region, the lines, the ellipse).
         if dim == 1:
-            head = [(self._curve_proxy, "MultiDonut density"), (self._region_proxy, _FG_NAME)]
+            head = [
+                (self._curve_proxy, "MultiDonut density"),
+                (self.hole_curve, HOLE_MAP_LABEL),
+                (self._region_proxy, _FG_NAME),
+            ]
             next_item, last_item = self._next_proxy, self._last_proxy
         else:
             head = [(self._fg_proxy, _FG_NAME)]
@@ -278,9 +323,11 @@ class DensityView(QWidget):
             (self.failures, "failure"),
             (next_item, "next sample"),
             (last_item, "last commanded"),
-            (self.hole_centres, "hole (width, depth)"),
-            (self._adapt_proxy, "adaptation hole (section IV)"),
+            (self._shallow_proxy, "shallow hole (outline: width)"),
+            (self._deep_proxy, "deep hole"),
         ]
+        if has_adaptation:
+            entries.append((self._adapt_proxy, "hole for wear (a surprise failure)"))
         for item, name in entries:
             legend.addItem(item, name)
         # The legend does not change during a run: cached, it is blitted rather than
@@ -288,13 +335,20 @@ class DensityView(QWidget):
         for item in (legend, *legend.childItems()):
             item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
 
-    def _show_legend(self, dim: int) -> None:
-        self.legend = self._legends[dim]
-        for d, legend in self._legends.items():
-            legend.setVisible(d == dim)
+    def _show_legend(self, dim: int, has_adaptation: bool) -> None:
+        self.legend = self._legends[dim, has_adaptation]
+        for key, legend in self._legends.items():
+            legend.setVisible(key == (dim, has_adaptation))
 
     def set_log_scale(self, on: bool) -> None:
         self.log_scale = bool(on)
+
+    def set_hole_map(self, on: bool) -> None:
+        """2-D: show the holes alone (their factor) instead of the distribution; takes effect
+        from the next `show_state`."""
+        self.is_hole_map = bool(on)
+        if self._dim == 2:
+            self._set_colour_bar()
 
     # ------------------------------------------------------------------ drawing
     def show_state(
@@ -315,11 +369,26 @@ class DensityView(QWidget):
             if rel is None:
                 rel = relative_density(np.asarray(grid.values), self.log_scale)
             self.shown_values = rel
+            factor = _hole_factor(grid)
             if self._dim == 1:
                 floor = (LOG_LEVELS if self.log_scale else LINEAR_LEVELS)[0]
                 if self.curve.opts["fillLevel"] != floor:
                     self.curve.setFillLevel(floor)
                 self.curve.setData(grid.x_centres, rel)
+                if self.log_scale:
+                    with np.errstate(divide="ignore"):
+                        factor = np.clip(np.log10(factor), *LOG_LEVELS)
+                self.hole_curve.setData(grid.x_centres, factor)
+            elif self.is_hole_map:
+                self.shown_values = factor
+                rgba = getattr(grid, "rgba_holes", None)
+                if rgba is not None:
+                    self.image.setLookupTable(None)
+                    self.image.setImage(rgba, autoLevels=False, levels=None)
+                else:
+                    self.image.setColorMap(self.hole_cmap)
+                    self.image.setImage(factor, levels=HOLE_LEVELS, autoLevels=False)
+                self.image.setRect(self._rect)
             else:
                 rgba = getattr(grid, "rgba_log" if self.log_scale else "rgba_linear", None)
                 if rgba is not None:  # coloured off the GUI thread: a plain blit here
@@ -340,6 +409,10 @@ class DensityView(QWidget):
         if hole_key != self._hole_key:
             self._hole_key = hole_key
             self._draw_holes(holes)
+            has_adaptation = any(h.is_adaptation for h in holes)
+            if has_adaptation != self._has_adaptation:
+                self._has_adaptation = has_adaptation
+                self._show_legend(self._dim, has_adaptation)
         pts = trials.points
         marker_key = (
             self._generation,
@@ -383,6 +456,7 @@ class DensityView(QWidget):
         adapt = QPainterPath()
         xs: list[float] = []
         ys: list[float] = []
+        brushes: list = []
         y_axis = self._axis_y()
         first_outline = max(0, len(holes) - MAX_HOLE_OUTLINES)
         for i, h in enumerate(holes):
@@ -390,6 +464,7 @@ class DensityView(QWidget):
             sx = math.sqrt(float(h.covariance[ax[0], ax[0]]))
             k = min(int(h.height * N_DEPTH_CLASSES), N_DEPTH_CLASSES - 1)
             path = adapt if h.is_adaptation else paths[k]
+            brushes.append(self._adapt_brush if h.is_adaptation else self._depth_brushes[k])
             if i < first_outline:
                 xs.append(cx)
                 ys.append(y_axis if self._dim == 1 else float(h.centre[ax[1]]))
@@ -412,7 +487,15 @@ class DensityView(QWidget):
         for item, path in zip(self.hole_items, paths, strict=True):
             item.setPath(path)
         self.adapt_item.setPath(adapt)
-        self.hole_centres.setData(xs, ys)
+        self.hole_centres.setData(xs, ys, brush=brushes)
+
+
+def _hole_factor(grid: DensityGrid | DensityFrame) -> np.ndarray:
+    """The holes alone, Π(1 − h·e) per cell, from a frame (made off the GUI thread) or a grid."""
+    factor = getattr(grid, "hole_factor", None)
+    if factor is None:
+        factor = np.exp(np.asarray(grid.hole_log_factor))
+    return factor
 
 
 def _cosmetic(colour: QColor, width: float, style: Qt.PenStyle = Qt.PenStyle.SolidLine) -> QPen:

@@ -25,6 +25,8 @@ if TYPE_CHECKING:
 #: linear density relative to the current peak, or its log10 over six decades.
 LINEAR_LEVELS = (0.0, 1.0)
 LOG_LEVELS = (-6.0, 0.0)
+#: The map of the holes alone: their factor Π(1 − h·e), 0 (carved out) to 1 (untouched).
+HOLE_LEVELS = (0.0, 1.0)
 #: Frames are not made faster than the window redraws (30 per second).
 MIN_FRAME_INTERVAL_S = 1.0 / 30.0
 
@@ -88,6 +90,9 @@ class DensityFrame:
     rgba_log: np.ndarray | None = None
     wear_moved: float | None = None  # MultiDonut.wear_moved (the wear tracker's estimate)
     wear_axis: int = 0  # the parameter it moved along
+    #: The holes alone: Π(1 − h·e) per cell, 1 where nothing is carved (section II-D).
+    hole_factor: np.ndarray | None = None
+    rgba_holes: np.ndarray | None = None  # 2-D: the hole factor coloured, as rgba_linear
 
 
 class DensityWorker:
@@ -104,10 +109,12 @@ class DensityWorker:
         make_grid: Callable[[MultiDonut], DensityGrid],
         lut: np.ndarray | None = None,
         gate: FrameGate | None = None,
+        hole_lut: np.ndarray | None = None,
     ) -> None:
         self.md = md  # owned by the worker thread; read it only after wait_idle()
         self._make_grid = make_grid
         self._lut = lut  # (256, 4) uint8 colour map: 2-D frames come with their colours
+        self._hole_lut = hole_lut  # the same for the map of the holes alone
         self._gate = gate  # the window's frame: new frames are made between its paints
         self._cond = threading.Condition()
         self._pending: list[TrialEvent] = []
@@ -208,19 +215,23 @@ class DensityWorker:
                     self._is_busy = False
                     self._cond.notify_all()
 
-    def _colour(self, rel: np.ndarray, levels: tuple[float, float]) -> np.ndarray | None:
-        if self._lut is None or rel.ndim != 2:
+    def _colour(
+        self, rel: np.ndarray, levels: tuple[float, float], lut: np.ndarray | None = None
+    ) -> np.ndarray | None:
+        lut = self._lut if lut is None else lut
+        if lut is None or rel.ndim != 2:
             return None
         lo, hi = levels
         # Coloured in (y, x) memory order and handed out as an (x, y) view: the image item
         # swaps the axes back and finds rows it can blit, instead of copying 160 kB per frame.
-        idx = np.clip((rel.T - lo) * ((self._lut.shape[0] - 1) / (hi - lo)), 0, None)
-        rgba = self._lut[np.minimum(idx.astype(np.intp), self._lut.shape[0] - 1)]
+        idx = np.clip((rel.T - lo) * ((lut.shape[0] - 1) / (hi - lo)), 0, None)
+        rgba = lut[np.minimum(idx.astype(np.intp), lut.shape[0] - 1)]
         return rgba.swapaxes(0, 1)
 
     def _publish(self, md: MultiDonut, grid: DensityGrid, scrub: int | None) -> None:
         n = md.n_trials
         values = np.array(grid.values)
+        hole_factor = np.exp(grid.hole_log_factor)
         frame = DensityFrame(
             serial=self._serial + 1,
             scrub=scrub,
@@ -239,6 +250,12 @@ class DensityWorker:
             rgba_log=self._colour(log, LOG_LEVELS),
             wear_moved=md.wear_moved,
             wear_axis=md.options.drift_axis,
+            hole_factor=hole_factor,
+            rgba_holes=(
+                None
+                if self._hole_lut is None
+                else self._colour(hole_factor, HOLE_LEVELS, self._hole_lut)
+            ),
         )
         with self._cond:
             self._serial += 1

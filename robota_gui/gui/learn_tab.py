@@ -176,6 +176,13 @@ class LearnTab(QWidget):
         )
         self.log_scale = QCheckBox("log-scale density")
         self.log_scale.toggled.connect(self._on_log_scale)
+        self.hole_map = QCheckBox("2-D map: the holes alone")
+        self.hole_map.setToolTip(
+            "Colour the map by the holes' factor Π(1 − h·e) (section II-D): 1 where the "
+            "failures carved nothing, dark where they carved the density out, whatever the "
+            "distribution's scale"
+        )
+        self.hole_map.toggled.connect(self._on_hole_map)
 
         for combo in (self.dims, self.init, self.oracle):
             # Long item texts must not widen the side panel (they show in the drop-down).
@@ -199,6 +206,7 @@ class LearnTab(QWidget):
         form.addRow(self.fast)
         form.addRow(self.adapt)
         form.addRow(self.log_scale)
+        form.addRow(self.hole_map)
         settings_box = QGroupBox("Settings")
         settings_box.setLayout(form)
 
@@ -650,7 +658,11 @@ class LearnTab(QWidget):
             self.set_fields(settings)  # show what the resumed run was started with
         # The replica lives on the density thread: the GUI thread only draws its frames.
         self.density = DensityWorker(
-            build_learner(settings, space), self._make_grid, lut=self.view.lut, gate=self.gate
+            build_learner(settings, space),
+            self._make_grid,
+            lut=self.view.lut,
+            gate=self.gate,
+            hole_lut=self.view.hole_lut,
         )
         self.fitness = space.fitness()
         self.view.configure(space.names, space.bounds, self.fitness)
@@ -782,6 +794,10 @@ class LearnTab(QWidget):
         if label.text() != text:
             label.setText(text)
 
+    def _on_hole_map(self, on: bool) -> None:
+        self.view.set_hole_map(on)
+        self._dirty = True
+
     def _on_log_scale(self, on: bool) -> None:
         self.view.set_log_scale(on)
         if self.space is not None:
@@ -853,6 +869,11 @@ def screenshot_states(tab: LearnTab) -> Iterator[str]:
         wait_until(paused, 30.0)
         wait_until(lambda: False, 0.2)  # a few redraw ticks
         yield stem
+        if stem.startswith("learn_tab_2d"):
+            tab.hole_map.setChecked(True)  # the same state, the map of the holes alone
+            wait_until(lambda: False, 0.2)
+            yield f"{stem}_holes_alone"
+            tab.hole_map.setChecked(False)
         tab._on_stop()
         if tab.worker is not None:
             tab.worker.wait(10000)

@@ -123,6 +123,14 @@ class DensityGrid:
         view.flags.writeable = False
         return view
 
+    @property
+    def hole_log_factor(self) -> NDArray[np.float64]:
+        """log Π_k (1 − h_k·e_k) per cell: the holes alone, without the positive part (0 where
+        nothing is carved). Read-only view; kept current by ``update()``."""
+        view = self._holes.view()
+        view.flags.writeable = False
+        return view
+
     def update(self) -> bool:
         """Bring the grid up to date with the learner; True if anything changed."""
         md = self._md

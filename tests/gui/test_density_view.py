@@ -1,4 +1,6 @@
-"""`DensityView`: the 1-D curve's fill follows the scale; the legend stays off the data."""
+"""`DensityView`: the 1-D curve's fill follows the scale; the legend stays off the data and
+matches what is drawn; the holes alone, as a 2-D map and a 1-D curve, with outlines coloured by
+depth."""
 
 from __future__ import annotations
 
@@ -72,4 +74,87 @@ def test_the_legend_and_the_axes_keep_their_place_when_a_run_starts(qtbot):
     assert all(state[0] <= state[1] for state in (before, one_d, two_d))
     assert before[1:] == one_d[1:] == two_d[1:]
     assert "MultiDonut density" in labels_1d and "MultiDonut density" not in labels_2d
-    assert "adaptation hole (section IV)" in labels_1d and "success" in labels_2d
+    assert "deep hole" in labels_1d and "success" in labels_2d
+    # No adaptation holes drawn, so none in the legend (the learner has made none yet).
+    assert not any("wear" in text for text in labels_1d + labels_2d)
+
+
+def _learner_with_holes(dim: int) -> tuple[MultiDonut, list]:
+    fg = table1_fitness(dim)
+    bounds = [(0.0, 2000.0), (0.0, 1.0)][:dim]
+    md = MultiDonut(bounds, fitness=fg, seed=3)
+    md.tell([300.0, 0.9][:dim], True)
+    for x in ([1500.0, 0.2], [1200.0, 0.5], [900.0, 0.3]):
+        md.tell(x[:dim], False)
+    return md, bounds
+
+
+def test_the_hole_map_shows_the_product_of_the_hole_factors(qtbot):
+    md, bounds = _learner_with_holes(2)
+    grid = DensityGrid(md, bounds[0], bounds[1], shape=(80, 60))
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.configure(("delay_ms", "speed"), bounds, table1_fitness(2))
+    no_trials = ViewTrials(points=np.empty((0, 2)), outcomes=np.empty(0, bool))
+    view.show_state(grid, md.holes, no_trials, None, None)
+    distribution = view.shown_values.copy()
+    view.set_hole_map(True)
+    view.show_state(grid, md.holes, no_trials, None, None)
+    factor = view.shown_values
+    # Π(1 − h·e) of every hole, evaluated here directly at the cell centres.
+    gx, gy = np.meshgrid(grid.x_centres, grid.y_centres, indexing="ij")
+    expected = np.ones(gx.shape)
+    for h in md.holes:
+        d = np.stack([gx - h.centre[0], gy - h.centre[1]], axis=-1)
+        q = np.einsum("...i,ij,...j->...", d, np.linalg.inv(h.covariance), d)
+        expected *= 1.0 - h.height * np.exp(-0.5 * q)
+    np.testing.assert_allclose(factor, expected, atol=1e-9)
+    assert factor.min() < 0.1 and factor.max() > 0.9  # carved deep somewhere, barely elsewhere
+    assert not np.allclose(factor, distribution)
+    assert "holes alone" in view.colour_bar.axis.labelText
+
+
+def test_the_1d_view_draws_the_hole_factor_as_its_own_curve(qtbot):
+    md, bounds = _learner_with_holes(1)
+    grid = DensityGrid(md, bounds[0], shape=200)
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.configure(("delay_ms",), bounds, table1_fitness(1))
+    no_trials = ViewTrials(points=np.empty((0, 1)), outcomes=np.empty(0, bool))
+    view.show_state(grid, md.holes, no_trials, None, None)
+    xs, ys = view.hole_curve.getData()
+    np.testing.assert_array_equal(xs, grid.x_centres)
+    np.testing.assert_allclose(ys, np.exp(grid.hole_log_factor))
+    deepest = xs[np.argmin(ys)]
+    assert min(abs(deepest - h.centre[0]) for h in md.holes) < 100.0  # dips at a hole
+    view.set_log_scale(True)
+    view.configure(("delay_ms",), bounds, table1_fitness(1))
+    view.show_state(grid, md.holes, no_trials, None, None)
+    _, log_ys = view.hole_curve.getData()
+    np.testing.assert_allclose(log_ys, np.clip(grid.hole_log_factor / np.log(10), -6, 0))
+
+
+def test_outlines_are_coloured_by_depth_and_adaptation_holes_join_the_legend(qtbot):
+    from robota_gui.learning import Hole
+
+    view = DensityView()
+    qtbot.addWidget(view)
+    bounds = [(0.0, 2000.0), (0.0, 1.0)]
+    view.configure(("delay_ms", "speed"), bounds, table1_fitness(2))
+    cov = np.diag([100.0**2, 0.05**2])
+    shallow = Hole(np.array([500.0, 0.5]), cov, 0.1, 1, False)
+    deep = Hole(np.array([1500.0, 0.5]), cov, 0.95, 2, False)
+    no_trials = ViewTrials(points=np.empty((0, 2)), outcomes=np.empty(0, bool))
+    view.show_state(None, [shallow, deep], no_trials, None, None)
+    drawn = [not item.path().isEmpty() for item in view.hole_items]
+    assert drawn == [True, False, False, True]  # the shallowest and the deepest class
+    colours = [item.pen().color().name() for item in view.hole_items]
+    assert len(set(colours)) == len(colours)  # depth reads as colour
+    assert view.adapt_item.path().isEmpty()
+    labels = [label.text for _, label in view.legend.items]
+    assert not any("wear" in text for text in labels)
+    surprise = Hole(np.array([1000.0, 0.5]), cov, 0.5, 3, True)
+    view.show_state(None, [shallow, deep, surprise], no_trials, None, None)
+    assert not view.adapt_item.path().isEmpty()
+    labels = [label.text for _, label in view.legend.items]
+    assert any("wear" in text for text in labels) and view.legend.isVisible()
