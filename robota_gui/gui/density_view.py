@@ -214,6 +214,7 @@ class DensityView(QWidget):
         self.shown_values: np.ndarray | None = None
         self._generation = 0  # bumped by configure(): cached keys below go stale
         self._hole_key: tuple | None = None
+        self._hole_curve_data: np.ndarray | None = None
         self._marker_key: tuple | None = None
 
     # ------------------------------------------------------------------ set-up
@@ -226,6 +227,7 @@ class DensityView(QWidget):
     ) -> None:
         """Lay out for a learner over ``names`` (1-D curve, or a 2-D map of ``view_axes``)."""
         self._generation += 1
+        self._hole_curve_data = None
         self.plot.clear()
         if self.colour_bar.scene() is not None:
             self.plot_widget.removeItem(self.colour_bar)
@@ -378,7 +380,12 @@ class DensityView(QWidget):
                 if self.log_scale:
                     with np.errstate(divide="ignore"):
                         factor = np.clip(np.log10(factor), *LOG_LEVELS)
-                self.hole_curve.setData(grid.x_centres, factor)
+                # The holes change with failures, not with every frame: a curve handed the same
+                # data is laid out again all the same.
+                last = self._hole_curve_data
+                if last is None or last.shape != factor.shape or not np.array_equal(last, factor):
+                    self._hole_curve_data = factor
+                    self.hole_curve.setData(grid.x_centres, factor)
             elif self.is_hole_map:
                 self.shown_values = factor
                 rgba = getattr(grid, "rgba_holes", None)

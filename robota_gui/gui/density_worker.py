@@ -115,6 +115,8 @@ class DensityWorker:
         self._make_grid = make_grid
         self._lut = lut  # (256, 4) uint8 colour map: 2-D frames come with their colours
         self._hole_lut = hole_lut  # the same for the map of the holes alone
+        #: Colour the holes' map too (the view shows it); set from the GUI thread, read here.
+        self.is_hole_map_wanted = False
         self._gate = gate  # the window's frame: new frames are made between its paints
         self._cond = threading.Condition()
         self._pending: list[TrialEvent] = []
@@ -252,9 +254,9 @@ class DensityWorker:
             wear_axis=md.options.drift_axis,
             hole_factor=hole_factor,
             rgba_holes=(
-                None
-                if self._hole_lut is None
-                else self._colour(hole_factor, HOLE_LEVELS, self._hole_lut)
+                self._colour(hole_factor, HOLE_LEVELS, self._hole_lut)
+                if self._hole_lut is not None and self.is_hole_map_wanted
+                else None
             ),
         )
         with self._cond:

@@ -664,6 +664,7 @@ class LearnTab(QWidget):
             gate=self.gate,
             hole_lut=self.view.hole_lut,
         )
+        self.density.is_hole_map_wanted = self.hole_map.isChecked()
         self.fitness = space.fitness()
         self.view.configure(space.names, space.bounds, self.fitness)
         self.metric_labels["session"].setText(session_id or "–")
@@ -796,6 +797,9 @@ class LearnTab(QWidget):
 
     def _on_hole_map(self, on: bool) -> None:
         self.view.set_hole_map(on)
+        if self.density is not None:
+            # Frames from now on bring the map's colours; until then the view colours it.
+            self.density.is_hole_map_wanted = on
         self._dirty = True
 
     def _on_log_scale(self, on: bool) -> None:

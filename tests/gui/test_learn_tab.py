@@ -447,3 +447,21 @@ def test_adapt_to_wear_run_shows_the_tracked_density(qtbot, tab):
     moved = md.wear_moved
     assert moved is not None and moved > 200.0
     assert tab.metric_labels["wear"].text() == f"{moved:+.0f} ms"
+
+
+def test_the_hole_map_switch_shows_the_learners_holes_alone(qtbot, tab):
+    settings = LearnSettings(dims="delay,speed", oracle="fitness", n_trials=30, seed=2)
+    assert tab.start(settings, fast=True)
+    qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
+    md = tab.worker.session.md
+    reference = DensityGrid(md, *md.bounds.tolist(), shape=GRID_CELLS_2D)
+    factor = np.exp(reference.hole_log_factor)
+    tab.hole_map.setChecked(True)
+    qtbot.waitUntil(
+        lambda: tab.view.shown_values is not None and tab.view.shown_values.shape == factor.shape
+        and np.allclose(tab.view.shown_values, factor, atol=1e-9), timeout=5000
+    )  # fmt: skip
+    assert factor.min() < 0.5  # the failures carved something out
+    assert "holes alone" in tab.view.colour_bar.axis.labelText
+    tab.hole_map.setChecked(False)
+    qtbot.waitUntil(lambda: not np.allclose(tab.view.shown_values, factor), timeout=5000)
