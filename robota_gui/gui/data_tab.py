@@ -135,6 +135,12 @@ class DataTab(QWidget):
         self.browser.setSortingEnabled(False)
         self.select_all_button = QPushButton("Select all shown")
         self.export_button = QPushButton("Export selection to CSV…")
+        self.raw_text_check = QCheckBox("formulas as typed")
+        self.raw_text_check.setToolTip(
+            "Write text that starts with =, +, - or @ as it is. Off (the default), such text "
+            "gets a leading ' so a spreadsheet shows it instead of running it as a formula; "
+            "read_csv() takes the ' off again."
+        )
         self.export_progress = QProgressBar()
         self.export_progress.setMinimumWidth(180)  # room for "n of m sessions"
         self.export_progress.setVisible(False)
@@ -166,6 +172,7 @@ class DataTab(QWidget):
         buttons = QHBoxLayout()
         buttons.addWidget(self.select_all_button)
         buttons.addWidget(self.export_button)
+        buttons.addWidget(self.raw_text_check)
         buttons.addWidget(self.export_progress, 1)
         buttons.addStretch(1)
         left = QWidget()
@@ -443,7 +450,12 @@ class DataTab(QWidget):
             return "Select the sessions to export first."
         try:
             report = export_csv(
-                self.store, self.selected_ids, path, self._EXPORT_FILTERS, overwrite=True
+                self.store,
+                self.selected_ids,
+                path,
+                self._EXPORT_FILTERS,
+                overwrite=True,
+                is_text_raw=self.raw_text_check.isChecked(),
             )
         except StorageError as exc:
             return f"Export failed: {exc}"
@@ -463,12 +475,16 @@ class DataTab(QWidget):
             self.status.setText("Select the sessions to export first.")
             return
         store, ids, filters = self.store, tuple(self.selected_ids), self._EXPORT_FILTERS
+        is_text_raw = self.raw_text_check.isChecked()
 
         def factory(stop):
             # Closing the generator (the worker does so on a stop) deletes its temporary file.
-            return iter_export_csv(store, ids, path, filters, overwrite=True)
+            return iter_export_csv(
+                store, ids, path, filters, overwrite=True, is_text_raw=is_text_raw
+            )
 
         self._export_path = str(path)
+        self.status.setStyleSheet("")
         self.export_worker = GeneratorWorker(factory, self)
         self.export_button.setEnabled(False)
         self.export_progress.setRange(0, len(ids))
@@ -500,6 +516,8 @@ class DataTab(QWidget):
             self.status.setText(f"Export failed: {w.error}")
         elif isinstance(item, ExportReport):
             self.status.setText(_export_message(item, self._export_path))
+            if item.ok and item.warnings:
+                self.status.setStyleSheet(_WARNING_STYLE)
         else:
             self.status.setText("Export stopped; no file was written.")
 
@@ -652,12 +670,16 @@ def _load_sessions(store: SessionStore, ids: Sequence[str], stop: Callable[[], b
     return last
 
 
+#: The status line after an export that needs the operator's attention (a session not closed).
+_WARNING_STYLE = "color: #e65100; font-weight: bold;"
+
+
 def _export_message(report: ExportReport, path: str | Path) -> str:
     if report.problems:
         return "Export failed: " + "; ".join(report.problems)
     text = f"Exported {len(report.session_ids)} session(s), {report.n_rows} trials, to {path}."
     if report.warnings:
-        text += " Warnings: " + "; ".join(report.warnings)
+        text += " ⚠ Warnings: " + "; ".join(report.warnings)
     return text
 
 

@@ -48,6 +48,12 @@ def register(subparsers: Any) -> None:
         help="only this kind of session",
     )
     export.add_argument("--include-pilot", action="store_true", help="include pilot sessions")
+    export.add_argument(
+        "--raw-text",
+        action="store_true",
+        help="write text starting with = + - @ as it is (default: a leading ' keeps "
+        "spreadsheets from running it)",
+    )
     export.add_argument("--since", type=_date, metavar="DATE", help="created on/after YYYY-MM-DD")
     export.add_argument("--until", type=_date, metavar="DATE", help="created on/before DATE")
     export.add_argument("--force", action="store_true", help="replace FILE if it exists")
@@ -253,6 +259,7 @@ def cmd_export(args: argparse.Namespace) -> int:
             filters,
             overwrite=args.force,
             progress=progress,
+            is_text_raw=getattr(args, "raw_text", False),
         )
     except StorageError as exc:
         return _fail(str(exc))

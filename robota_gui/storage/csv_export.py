@@ -38,7 +38,18 @@ if TYPE_CHECKING:
     from concurrent.futures import Future
 
 #: Version of the CSV layout; also written in the `schema_version` column of every row.
-CSV_SCHEMA_VERSION = 1
+#: 2: numbers at the robot's resolution (`CSV_DECIMALS`), an empty `delay_ms` for an aborted
+#: trial that never struck, formula-like text guarded with a leading `'`.
+CSV_SCHEMA_VERSION = 2
+
+#: Decimals written per number column: the robot reports speeds and times with 3 and joint
+#: angles with 2 (docs/protocol.md, section 3), written with exactly that many; a fitness is a
+#: model value, rounded to 6 and written in its shortest form.
+CSV_DECIMALS = {"speed": 3, "delay_ms": 3, "theta1_deg": 2, "theta2_deg": 2, "fitness": 6}
+
+#: A text cell starting with one of these is run as a formula by spreadsheets (and tab or
+#: carriage return can smuggle one in), so it is written with a leading `'`.
+FORMULA_CHARS = ("=", "+", "-", "@", "\t", "\r")
 
 CSV_COLUMNS: tuple[str, ...] = (
     "session_id",
@@ -68,7 +79,11 @@ CSV_COLUMNS: tuple[str, ...] = (
 
 _BOOL_TEXT = {True: "true", False: "false"}
 _INT_COLUMNS = ("trial_index", "schema_version")
-_FLOAT_COLUMNS = ("speed", "delay_ms", "theta1_deg", "theta2_deg")
+_FLOAT_COLUMNS = ("speed", "theta1_deg", "theta2_deg")
+_OPTIONAL_FLOAT_COLUMNS = ("delay_ms", "fitness")  # empty: the value does not exist
+#: Text columns that may carry a guard against formulas (`guard_formula`).
+_GUARDED_COLUMNS = ("session_id", "subject_id", "operator", "trial_uid", "reason",
+                    "discard_reason")  # fmt: skip
 _BOOL_COLUMNS = ("pilot", "synthetic", "discarded")
 
 
@@ -113,6 +128,27 @@ class ExportReport:
 
 
 _NEEDS_QUOTING = re.compile(r'[,"\r\n]')
+#: A number cell of only zeros after a minus sign (f"{-1e-9:.2f}" is "-0.00").
+_NEGATIVE_ZERO = re.compile(r"(?<![^,])-(0\.0+)(?![^,])")
+#: First characters of text that may need the formula guard ("" never does).
+_GUARD_FIRST = frozenset("=+-@\t\r'")
+
+
+def _is_formula_like(text: str) -> bool:
+    """True if `text`, after any leading quotes, starts like a formula: such text gets one more
+    leading quote, so stripping one quote on reading is never ambiguous."""
+    return text.lstrip("'").startswith(FORMULA_CHARS)
+
+
+def guard_formula(text: str) -> str:
+    """`text` made safe to open in a spreadsheet: a leading `'` before formula-like text (and
+    before text that already looks guarded, so `unguard_formula` undoes exactly this)."""
+    return "'" + text if text and _is_formula_like(text) else text
+
+
+def unguard_formula(text: str) -> str:
+    """The text `guard_formula` was given."""
+    return text[1:] if text.startswith("'") and _is_formula_like(text[1:]) else text
 
 
 def _text(value: str) -> str:
@@ -126,22 +162,24 @@ def _text(value: str) -> str:
 _EXTRA_JSON = json.JSONEncoder(separators=(",", ":"), sort_keys=True).encode
 
 
-def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
+def _session_lines(
+    session: LoadedSession, raw: list[list[Any]], *, is_text_raw: bool = False
+) -> list[str]:
     """The CSV lines of one session's trials.
 
     Formatted with one f-string per row rather than csv.writer: for a million rows that is
-    several times faster, and floats use repr() exactly like csv.writer, so they round-trip.
-    Text that could need quoting goes through `_text`; the rest (numbers, ids, fixed words
-    checked on load) cannot contain a comma, a quote or a newline. Most of the time left is
-    repr() of the floats, which the output needs as it is.
+    several times faster. Numbers are written at `CSV_DECIMALS`. Text that could need quoting
+    goes through `_text`; the rest (numbers, ids, fixed words checked on load) cannot contain a
+    comma, a quote or a newline. Formula-like text is guarded unless `is_text_raw`.
     """
     meta = session.meta
     assert meta is not None
+    guard = (lambda text: text) if is_text_raw else guard_formula
     head = ",".join(
         (
-            _text(session.session_id),
-            _text(meta.subject_id),
-            _text(meta.operator),
+            _text(guard(session.session_id)),
+            _text(guard(meta.subject_id)),
+            _text(guard(meta.operator)),
             meta.kind,
             _BOOL_TEXT[meta.pilot],
             _BOOL_TEXT[meta.synthetic],
@@ -150,6 +188,9 @@ def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
     tail = f"{_text(meta.created_at)}"
     version = CSV_SCHEMA_VERSION
     dumps = _EXTRA_JSON
+    d_speed, d_ms, d_deg1, d_deg2, d_fitness = (
+        CSV_DECIMALS[c] for c in ("speed", "delay_ms", "theta1_deg", "theta2_deg", "fitness")
+    )
     lines = []
     for row in raw:
         (
@@ -171,6 +212,15 @@ def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
             discard_reason,
         ) = row
         extra_text = dumps(extra) if extra else ""
+        # Text is guarded only when its first character could start a formula (most reasons
+        # are empty).
+        if not is_text_raw:
+            if uid[:1] in _GUARD_FIRST:
+                uid = guard(uid)
+            if reason[:1] in _GUARD_FIRST:
+                reason = guard(reason)
+            if discard_reason[:1] in _GUARD_FIRST:
+                discard_reason = guard(discard_reason)
         # Four `in` tests of the joined text: a third of the time of the regular expression.
         text = uid + started + ended + reason + discard_reason
         if "," in text or '"' in text or "\n" in text or "\r" in text:
@@ -178,11 +228,18 @@ def _session_lines(session: LoadedSession, raw: list[list[Any]]) -> list[str]:
             reason, discard_reason = _text(reason), _text(discard_reason)
         if extra_text:
             extra_text = _text(extra_text)
-        # Values were checked to be finite numbers on load; repr() of an int reads back as
-        # the same float.
+        # Values were checked to be finite numbers on load. An aborted trial that never struck
+        # has no ΔT: its 0 is not a measurement (the window shows "–" too).
+        numbers = (
+            f"{speed:.{d_speed}f},"
+            f"{'' if outcome == 'aborted' and not delay_ms else f'{delay_ms:.{d_ms}f}'},"
+            f"{theta1_deg:.{d_deg1}f},{theta2_deg:.{d_deg2}f}"
+        )
+        if "-0." in numbers:  # rare: a value that rounds to zero is "0.00", not "-0.00"
+            numbers = _NEGATIVE_ZERO.sub(r"\1", numbers)
         lines.append(
-            f"{head},{index},{uid},{started},{ended},{speed!r},{delay_ms!r},{theta1_deg!r},"
-            f"{theta2_deg!r},{outcome},{source},{'' if fitness is None else repr(fitness)},"
+            f"{head},{index},{uid},{started},{ended},{numbers},{outcome},{source},"
+            f"{'' if fitness is None else repr(round(fitness, d_fitness) + 0.0)},"
             f"{'true' if discarded else 'false'},{reason},{discard_reason},"
             f"{tail},{extra_text},{version}\n"
         )
@@ -218,7 +275,11 @@ class _SessionPart(NamedTuple):
 
 
 def _session_part(
-    store: SessionStore, sid: str, filters: ExportFilters, do_format: bool
+    store: SessionStore,
+    sid: str,
+    filters: ExportFilters,
+    do_format: bool,
+    is_text_raw: bool = False,
 ) -> _SessionPart:
     """Read, check and (if `do_format` and it is sound) format one session: the one code path
     of both the in-process export and its worker processes."""
@@ -233,17 +294,22 @@ def _session_part(
         return _SessionPart(sid, False, why, (), (), b"", 0)
     problems = tuple(f"{sid}: {p}" for p in session.problems)
     warnings = tuple(f"{sid}: {w}" for w in session.warnings)
+    if session.is_open:
+        warnings += (
+            f"{sid}: the session is not closed (still recording, or left open by a crash): "
+            "trials played after this export are not in it",
+        )
     data = b""
     if do_format and not problems:
         try:
-            data = "".join(_session_lines(session, raw)).encode("utf-8")
+            data = "".join(_session_lines(session, raw, is_text_raw=is_text_raw)).encode("utf-8")
         except UnicodeEncodeError as exc:  # hand-edited logs only: the writer refuses such text
             problems = (f"{sid}: text that cannot be written as UTF-8 in the data: {exc}",)
     return _SessionPart(sid, True, "", problems, warnings, data, len(raw))
 
 
 def _session_part_in_worker(
-    root: str, sid: str, filters: ExportFilters, part_file: str
+    root: str, sid: str, filters: ExportFilters, part_file: str, is_text_raw: bool = False
 ) -> _SessionPart:
     """`_session_part` in a spawned worker process (module level: spawn pickles it by name).
 
@@ -253,7 +319,7 @@ def _session_part_in_worker(
     """
     gc.disable()  # as in the main process: the parsed rows hold no cycles
     try:
-        part = _session_part(SessionStore(root), sid, filters, True)
+        part = _session_part(SessionStore(root), sid, filters, True, is_text_raw)
         if part.data:
             with open(part_file, "wb") as fh:
                 fh.write(part.data)
@@ -310,6 +376,7 @@ def _parts_from_pool(
     n_workers: int,
     part_stem: Path,
     notes: list[str],
+    is_text_raw: bool = False,
 ) -> Iterator[_SessionPart]:
     """The parts of `ids` in order, formatted by `n_workers` spawned processes into files
     named after `part_stem`; the caller deletes each part file once it has appended it.
@@ -333,12 +400,16 @@ def _parts_from_pool(
         pending: deque[Future[_SessionPart]] = deque()
         queue = iter(enumerate(ids))
         for i, sid in islice(queue, 2 * n_workers):
-            pending.append(pool.submit(_session_part_in_worker, root, sid, filters, part_files[i]))
+            pending.append(
+                pool.submit(_session_part_in_worker, root, sid, filters, part_files[i], is_text_raw)
+            )
         while pending:
             part = pending.popleft().result()
             for i, sid in islice(queue, 1):
                 pending.append(
-                    pool.submit(_session_part_in_worker, root, sid, filters, part_files[i])
+                    pool.submit(
+                        _session_part_in_worker, root, sid, filters, part_files[i], is_text_raw
+                    )
                 )
             n_done += 1
             yield part
@@ -355,7 +426,7 @@ def _parts_from_pool(
         for name in part_files[n_done:]:  # sessions not handed on: a failure or a cancel
             Path(name).unlink(missing_ok=True)
     for sid in ids[n_done:]:
-        yield _session_part(store, sid, filters, True)
+        yield _session_part(store, sid, filters, True, is_text_raw)
 
 
 def iter_export_csv(
@@ -366,6 +437,7 @@ def iter_export_csv(
     *,
     overwrite: bool = False,
     workers: int | None = None,
+    is_text_raw: bool = False,
 ) -> Iterator[ExportProgress | ExportReport]:
     """`export_csv` as a generator: an `ExportProgress` after each session, then the
     `ExportReport` as the last item. Closing it early deletes the temporary file and writes
@@ -414,10 +486,10 @@ def iter_export_csv(
                 fh.write((",".join(CSV_COLUMNS) + "\n").encode("utf-8"))
             n_workers = _n_export_workers(store, ids, workers) if fh is not None else 1
             if n_workers > 1:
-                parts = _parts_from_pool(store, ids, filters, n_workers, tmp, notes)
+                parts = _parts_from_pool(store, ids, filters, n_workers, tmp, notes, is_text_raw)
             else:  # formatting stops at the first problem: the file will not be kept anyway
                 parts = (
-                    _session_part(store, sid, filters, fh is not None and not problems)
+                    _session_part(store, sid, filters, fh is not None and not problems, is_text_raw)
                     for sid in ids
                 )
             stack.callback(parts.close)  # an early close shuts the pool down too
@@ -473,6 +545,7 @@ def export_csv(
     overwrite: bool = False,
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    is_text_raw: bool = False,
 ) -> ExportReport:
     """Export the trials of the named sessions (None: all sessions) that pass `filters`.
 
@@ -484,10 +557,21 @@ def export_csv(
     sessions on several CPUs), 1 keeps everything in this process; the file is the same byte
     for byte either way. `progress(n_sessions_done, n_sessions)` is called from the calling
     thread after each session.
+
+    Numbers are written at the robot's resolution (`CSV_DECIMALS`). Text cells that a
+    spreadsheet would run as a formula get a leading `'` (`guard_formula`) unless
+    `is_text_raw`; `read_csv` takes it off again. A session that is not closed is exported
+    with a warning.
     """
     report = None
     for item in iter_export_csv(
-        store, session_ids, out_path, filters, overwrite=overwrite, workers=workers
+        store,
+        session_ids,
+        out_path,
+        filters,
+        overwrite=overwrite,
+        workers=workers,
+        is_text_raw=is_text_raw,
     ):
         if isinstance(item, ExportReport):
             report = item
@@ -498,7 +582,9 @@ def export_csv(
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
-    """Read an export back with typed values (int, float, bool, None, dict for `extra`).
+    """Read an export back with typed values (int, float, bool, None, dict for `extra`):
+    None for an empty `delay_ms` or `fitness`; text cells with the formula guard taken off.
+    Fields of any size are read (the csv module's own limit is 128 KB).
 
     Raises StorageError if the file is not a robota-gui export of a known schema version.
     """
@@ -510,6 +596,16 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
         raise _storage_error("read", path, exc) from None
     except UnicodeDecodeError:
         raise StorageError(f"{path} is not a UTF-8 text file") from None
+    # No field can be longer than the file; the limit is process-wide, so it is put back.
+    old_limit = csv.field_size_limit()
+    csv.field_size_limit(max(old_limit, len(text) + 1))
+    try:
+        return _read_rows(path, text)
+    finally:
+        csv.field_size_limit(old_limit)
+
+
+def _read_rows(path: Path, text: str) -> list[dict[str, Any]]:
     reader = csv.reader(io.StringIO(text, newline=""))
     header = next(reader, None)
     if header is None or tuple(header[: len(CSV_COLUMNS)]) != CSV_COLUMNS:
@@ -527,7 +623,11 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
                 row[name] = int(row[name])
             for name in _FLOAT_COLUMNS:
                 row[name] = float(row[name])
-            row["fitness"] = None if row["fitness"] == "" else float(row["fitness"])
+            for name in _OPTIONAL_FLOAT_COLUMNS:
+                row[name] = None if row[name] == "" else float(row[name])
+            if row["schema_version"] >= 2:
+                for name in _GUARDED_COLUMNS:
+                    row[name] = unguard_formula(row[name])
             for name in _BOOL_COLUMNS:
                 if row[name] not in ("true", "false"):
                     raise ValueError(f"{name} must be true or false, not {row[name]!r}")

@@ -206,3 +206,27 @@ def test_the_browser_follows_the_sessions_folder_by_itself(tab, qtbot, rng):
 
 def test_save_dialogs_open_in_the_sessions_folder(tab, tmp_path):
     assert tab.dialog_path("trials.csv") == str(tab.store.root / "trials.csv")
+
+
+def test_exporting_an_unclosed_session_warns_on_screen(tab, qtbot, tmp_path):
+    store = SessionStore(tab.store.root)
+    writer = store.create(SessionMeta(session_id="human-S10", kind="human", subject_id="S10",
+                                      operator="=1+1"))  # fmt: skip
+    writer.append_trial(started_at="2026-12-13T06:00:00Z", ended_at="2026-12-13T06:00:01Z",
+                        speed=0.9, delay_ms=250.0, theta1_deg=0.0, theta2_deg=21.27,
+                        outcome="hit", outcome_source="sensor")  # fmt: skip
+    writer.release()  # left open
+    tab.refresh()
+    tab.select_sessions(["human-S10"])
+    out = tmp_path / "open.csv"
+    tab.start_export(out)
+    qtbot.waitUntil(lambda: tab.export_button.isEnabled(), timeout=30000)
+    assert "⚠ Warnings: human-S10: the session is not closed" in tab.status.text()
+    assert "e65100" in tab.status.styleSheet()
+    assert read_csv(out)[0]["operator"] == "=1+1"
+    assert "'=1+1" in out.read_text()  # neutralised in the file
+    tab.raw_text_check.setChecked(True)
+    raw = tmp_path / "raw.csv"
+    tab.start_export(raw)
+    qtbot.waitUntil(lambda: tab.export_button.isEnabled(), timeout=30000)
+    assert ",=1+1," in raw.read_text()

@@ -1,7 +1,8 @@
 """The CSV export's exact bytes for tricky values, pinned: the CSV is a contract.
 
-The expected text was produced by the export before it was sped up; any change to quoting,
-float text or column order fails here.
+The expected text was produced by the export before it was sped up, and again for CSV schema
+2 (numbers at the robot's resolution); any change to quoting, number text or column order
+fails here.
 """
 
 from __future__ import annotations
@@ -84,21 +85,19 @@ _EXPECTED = (
     "session_id,subject_id,operator,kind,pilot,synthetic,trial_index,trial_ui"
     "d,started_at,ended_at,speed,delay_ms,theta1_deg,theta2_deg,outcome,outco"
     "me_source,fitness,discarded,reason,discard_reason,session_created_at,ext"
-    "ra,schema_version\n"
-    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,1,u01,2026-12-13T05:00:00.'
-    "000Z,2026-12-13T05:00:01.250Z,0.8,312.0,-10.5,21.27,hit,sensor,0.25,fals"
-    "e,,,2026-12-13T04:59:00.000Z,,1\n"
-    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,2,u02,2026-12-13T05:00:02.'
-    '000Z,2026-12-13T05:00:03.000Z,1,250,-0.0,1e+16,miss,operator,,true,"sens'
-    'or said ""hit"", operator saw a miss","wrong ball, re-do",2026-12-13T04:'
-    '59:00.000Z,"{""a"":[1,null,true],""t_launch_ms"":10231.5}",1\n'
-    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,3,u03,2026-12-13T05:00:04.'
-    "000Z,2026-12-13T05:00:05.000Z,5e-324,0.1,123456789.123,-1e-05,aborted,no"
-    'ne,,false,"robot\n'
-    'timeout",,2026-12-13T04:59:00.000Z,"{""note"":""\\u00fc,\\""x\\""""}",1\n'
-    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,4,u04,2026-12-13T05:00:06.'
-    "000Z,2026-12-13T05:00:07.000Z,0.30000000000000004,299.99999999999994,1.5"
-    ",2,hit,fitness,7,false,,,2026-12-13T04:59:00.000Z,,1\n"
+    'ra,schema_version\ng1,"S,07","Dr. ""Q"", lab 2",human,false,true,1,u01,20'
+    "26-12-13T05:00:00.000Z,2026-12-13T05:00:01.250Z,0.800,312.000,-10.50,21."
+    '27,hit,sensor,0.25,false,,,2026-12-13T04:59:00.000Z,,2\ng1,"S,07","Dr. ""'
+    'Q"", lab 2",human,false,true,2,u02,2026-12-13T05:00:02.000Z,2026-12-13T0'
+    "5:00:03.000Z,1.000,250.000,0.00,10000000000000000.00,miss,operator,,true"
+    ',"sensor said ""hit"", operator saw a miss","wrong ball, re-do",2026-12-'
+    '13T04:59:00.000Z,"{""a"":[1,null,true],""t_launch_ms"":10231.5}",2\ng1,"S'
+    ',07","Dr. ""Q"", lab 2",human,false,true,3,u03,2026-12-13T05:00:04.000Z,'
+    "2026-12-13T05:00:05.000Z,0.000,0.100,123456789.12,0.00,aborted,none,,fal"
+    'se,"robot\ntimeout",,2026-12-13T04:59:00.000Z,"{""note"":""\\u00fc,\\""x\\""'
+    '""}",2\ng1,"S,07","Dr. ""Q"", lab 2",human,false,true,4,u04,2026-12-13T05'
+    ":00:06.000Z,2026-12-13T05:00:07.000Z,0.300,300.000,1.50,2.00,hit,fitness"
+    ",7.0,false,,,2026-12-13T04:59:00.000Z,,2\n"
 )
 
 
@@ -128,7 +127,7 @@ def test_export_bytes_are_exactly_the_contract(tmp_path):
     assert report.ok, report.problems
     assert out.read_bytes() == _EXPECTED.encode("utf-8")
     rows = read_csv(out)
-    assert [r["theta2_deg"] for r in rows] == [21.27, 1e16, -1e-05, 2.0]
+    assert [r["theta2_deg"] for r in rows] == [21.27, 1e16, 0.0, 2.0]  # at 0.01°
     assert rows[1]["discarded"] and rows[1]["discard_reason"] == "wrong ball, re-do"
 
 

@@ -23,6 +23,7 @@ from robota_gui.storage import (
     iter_export_csv,
     read_csv,
 )
+from robota_gui.storage.csv_export import CSV_DECIMALS, FORMULA_CHARS, guard_formula
 from robota_gui.storage.records import LOG_TRIAL_COLUMNS
 from robota_gui.storage.session_store import LOG_FILE
 
@@ -82,6 +83,17 @@ def two_sessions(store, make_meta, add_trial):
     return store
 
 
+def _at_resolution(t, name: str):
+    """What the CSV holds for `t.name`: numbers rounded as CSV_DECIMALS says, nothing for an
+    aborted trial's ΔT when it never struck."""
+    value = getattr(t, name)
+    if name not in CSV_DECIMALS or value is None:
+        return value
+    if name == "delay_ms" and t.outcome == "aborted" and not value:
+        return None
+    return round(value, CSV_DECIMALS[name]) + 0.0
+
+
 def test_round_trip_reads_back_the_same_values(two_sessions, tmp_path):
     store = two_sessions
     out = tmp_path / "all.csv"
@@ -117,12 +129,12 @@ def test_round_trip_reads_back_the_same_values(two_sessions, tmp_path):
                 "reason",
                 "discard_reason",
             ):
-                assert row[name] == getattr(t, name), name
+                assert row[name] == _at_resolution(t, name), name
             assert row["extra"] == dict(t.extra)
     a2 = by_uid[store.load("a").trials[1].trial_uid]
     assert a2["reason"] == "ball jammed,\nrobot reset" and a2["fitness"] is None
     a1 = by_uid[store.load("a").trials[0].trial_uid]
-    assert a1["speed"] == 0.1 + 0.2 and a1["fitness"] == 1 / 3  # exact floats
+    assert a1["speed"] == 0.3 and a1["fitness"] == 0.333333  # 0.1 + 0.2 and 1 / 3, rounded
 
 
 def test_file_is_standard_csv_with_the_contract_columns(two_sessions, tmp_path):
@@ -271,13 +283,18 @@ def test_any_text_and_float_survive_the_round_trip(
         assert row["operator"] == operator and row["subject_id"] == subject
         assert row["reason"] == reason and row["discard_reason"] == discard_reason
         assert row["extra"] == {"note": note, note: [note]}
-        assert row["speed"] == speed and row["fitness"] == fitness
-        assert (row["delay_ms"], row["theta1_deg"]) == (0.0, 1e-300)
-        assert row["theta2_deg"] == record.theta2_deg
-        # and the file agrees with Python's own csv module, field by field
+        # Numbers at the robot's resolution; an aborted trial's ΔT of 0 does not exist.
+        assert row["speed"] == round(speed, 3) + 0.0
+        assert row["fitness"] == (None if fitness is None else round(fitness, 6) + 0.0)
+        assert (row["delay_ms"], row["theta1_deg"]) == (None, 0.0)
+        assert row["theta2_deg"] == round(record.theta2_deg, 2)
+        # and the file agrees with Python's own csv module, field by field, but for the
+        # guard that keeps a spreadsheet from running formula-like text
         with open(out, newline="", encoding="utf-8") as fh:
             (plain,) = list(csv.DictReader(fh))
-        assert plain["reason"] == reason and plain["operator"] == operator
+        assert plain["reason"] == guard_formula(reason)
+        assert plain["operator"] == guard_formula(operator)
+        assert not plain["operator"].startswith(FORMULA_CHARS)
 
 
 def test_progress_follows_the_sessions_in_one_process(two_sessions, tmp_path):
