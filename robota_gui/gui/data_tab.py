@@ -562,6 +562,11 @@ class DataTab(QWidget):
             self.status.setText(self.save_plot(path))
 
     # ------------------------------------------------------------------ demo data
+    def set_read_only(self, reason: str) -> None:
+        """Another window records into this sessions folder: browse and export only."""
+        self.demo_button.setEnabled(False)
+        self.demo_button.setToolTip(reason)
+
     @property
     def is_busy(self) -> bool:
         return self.worker is not None and self.worker.isRunning()

@@ -79,6 +79,8 @@ class HumanSessionTab(QWidget):
         self.last_problem = ""
         #: Shown once the loop ended the session itself (its quota met), until the next one.
         self.ended_notice = ""
+        #: Set when another window records into the sessions folder (see `set_read_only`).
+        self.read_only_reason = ""
         self._build()
         self._last_state = ""
 
@@ -234,7 +236,16 @@ class HumanSessionTab(QWidget):
         identity = robot.identity if robot is not None else None
         return asdict(identity) if identity is not None else {}
 
-    def _check_can_start(self) -> bool:
+    def set_read_only(self, reason: str) -> None:
+        """Another window records into this sessions folder: no session can be started or
+        resumed here (practice, which saves nothing, still can)."""
+        self.read_only_reason = reason
+        self._show_problem(reason)
+
+    def _check_can_start(self, *, is_saved: bool = True) -> bool:
+        if is_saved and self.read_only_reason:
+            self._show_problem(self.read_only_reason)
+            return False
         owner = self.services.arbiter.owner
         if owner is not None and owner != TELEOP_OWNER:
             self._show_problem(f"The robot is being driven by {owner}; stop it there first.")
@@ -325,7 +336,7 @@ class HumanSessionTab(QWidget):
         return writer
 
     def start_practice(self) -> None:
-        if not self._check_can_start():
+        if not self._check_can_start(is_saved=False):
             return
         try:
             self.teleop.start_session(None, self.services.config.teleop.trial_quota)
@@ -509,6 +520,8 @@ class HumanSessionTab(QWidget):
             self.start_new_session(dialog.request())
 
     def resumable(self) -> list:
+        if self.read_only_reason:
+            return []
         try:
             return [
                 s for s in self.services.store.unclosed() if s.kind == "human" and not s.is_active
@@ -606,8 +619,8 @@ class HumanSessionTab(QWidget):
         self.miss_button.setEnabled(reviewing)
         self.accept_button.setEnabled(snap.pending_outcome is not None and reviewing)
         active = snap.is_session_active
-        self.new_button.setEnabled(not active)
-        self.resume_button.setEnabled(not active)
+        self.new_button.setEnabled(not active and not self.read_only_reason)
+        self.resume_button.setEnabled(not active and not self.read_only_reason)
         self.practice_button.setEnabled(not active)
         self.end_button.setEnabled(active or self.writer is not None)
         self.discard_button.setEnabled(self.writer is not None)

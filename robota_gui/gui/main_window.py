@@ -33,6 +33,7 @@ from robota_gui.gui.keyboard_filter import KeyboardFilter
 from robota_gui.gui.robot_watcher import RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.stop_control import StopControl
+from robota_gui.storage.folder_claim import SessionsFolderClaim
 from robota_gui.teleop import TeleopLoop
 
 #: Tabs written by other areas: (title, module, class). Each is built as cls(services).
@@ -81,6 +82,16 @@ class MainWindow(QMainWindow):
             )
             services.teleop.start()
         self.teleop = services.teleop
+        # One window records into a sessions folder at a time; a second one is for viewing.
+        self.folder_claim = SessionsFolderClaim.try_claim(services.store.root)
+        #: Why this window only views the sessions ("" when it records).
+        self.read_only_reason = ""
+        if self.folder_claim is None:
+            holder = SessionsFolderClaim.holder(services.store.root)
+            self.read_only_reason = (
+                f"Another Robota Workbench ({holder.words()}) is using the sessions folder "
+                f"{services.store.root}."
+            )
         self.settings = SettingsStore(services.settings_path)
         self.watcher = RobotWatcher(services.connection)
         self.setWindowTitle("Robota Workbench")
@@ -147,6 +158,9 @@ class MainWindow(QMainWindow):
         self.timer.setInterval(int(1000 / REFRESH_HZ))
         self.timer.timeout.connect(self.refresh)
         self.timer.start()
+        self.read_only_box: QMessageBox | None = None
+        if self.read_only_reason:
+            self._go_read_only()
         self.resume_box: QMessageBox | None = None
         self._is_closed = False
         #: False: close without the confirmation (a signal; a test harness closing its windows).
@@ -184,9 +198,53 @@ class MainWindow(QMainWindow):
 
     # ----- start-up
 
+    def _go_read_only(self) -> None:
+        """Another window records into this folder: this one views and exports, and says so
+        (non-modal, with a way out)."""
+        words = self.read_only_reason + (
+            " This window only views and exports sessions: recording, resuming, demo data, "
+            "learning runs and experiments are off here, so the two windows never write the "
+            "same sessions."
+        )
+        self.human_tab.set_read_only(words)
+        for i in range(self.tabs.count()):
+            tab = self.tabs.widget(i)
+            set_read_only = getattr(tab, "set_read_only", None)
+            if tab is self.human_tab:
+                continue
+            if callable(set_read_only):
+                set_read_only(words)
+            elif self.tabs.tabText(i) in ("Robot learns", "Experiments"):
+                # Their runs write sessions: shown, but nothing can be started.
+                tab.setEnabled(False)
+                self.tabs.setTabToolTip(i, words)
+        self.setWindowTitle("Robota Workbench – read-only (another window records)")
+        self.statusBar().showMessage("Read-only: another window records into this sessions folder.")
+        box = QMessageBox(self)
+        box.setIcon(QMessageBox.Icon.Information)
+        box.setWindowTitle("Sessions folder in use")
+        box.setText(self.read_only_reason)
+        box.setInformativeText(
+            "Open it read-only here to view and export sessions, or quit and use the other "
+            "window (or choose another sessions folder in File › Sessions folder…)."
+        )
+        box.addButton("View read-only", QMessageBox.ButtonRole.AcceptRole)
+        quit_button = box.addButton("Quit", QMessageBox.ButtonRole.RejectRole)
+
+        def on_click(button) -> None:
+            if button is quit_button:
+                QTimer.singleShot(0, self.close)
+            self.read_only_box = None
+
+        box.buttonClicked.connect(on_click)
+        self.read_only_box = box
+        QTimer.singleShot(0, lambda: box.open() if self.read_only_box is box else None)
+
     def offer_resume(self) -> QMessageBox | None:
         """Offer the newest unclosed human session for resume (a crash or a kill left it
         open). Non-modal: the operator may ignore it."""
+        if self.read_only_reason:
+            return None  # the sessions belong to the other window
         options = self.human_tab.resumable()
         if not options or self._is_closed:
             return None
@@ -348,3 +406,5 @@ class MainWindow(QMainWindow):
                     log.exception("the %s tab failed to shut down", self.tabs.tabText(i))
         self.keyboard_filter.uninstall()
         self.watcher.close()
+        if self.folder_claim is not None:
+            self.folder_claim.release()

@@ -183,7 +183,40 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
             if pad is not None:
                 pad.detach()
             services.close()
+        written.extend(_render_read_only(app, Path(tmp) / "sessions", out_dir))
     return written
+
+
+def _render_read_only(app, root: Path, out_dir: Path) -> list[Path]:
+    """A second window on a sessions folder another app holds: told, and read-only."""
+    from robota_gui.app import build_services
+    from robota_gui.config import Config, SessionsConfig
+    from robota_gui.gui.main_window import MainWindow
+    from robota_gui.storage.folder_claim import SessionsFolderClaim
+
+    claim = SessionsFolderClaim.try_claim(root)  # stands for the other app
+    services = build_services(
+        Config(sessions=SessionsConfig(root=str(root))),
+        profile_dir=root.parent / "profiles",
+        use_joystick=False,
+    )
+    window = MainWindow(services)
+    paths = [out_dir / "11-second-window-read-only.png", out_dir / "11b-folder-in-use.png"]
+    try:
+        window.resize(1440, 920)
+        window.show()
+        _wait(app, lambda: window.read_only_box is not None and window.read_only_box.isVisible())
+        _settle(app, 0.2)
+        window.grab().save(str(paths[0]))
+        if window.read_only_box is not None:
+            window.read_only_box.grab().save(str(paths[1]))
+    finally:
+        window.shutdown()
+        window.close()
+        services.close()
+        if claim is not None:
+            claim.release()
+    return paths
 
 
 def main(argv: list[str] | None = None) -> int:

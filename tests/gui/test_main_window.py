@@ -133,7 +133,8 @@ def test_a_keyboard_only_trial(qtbot, tmp_path):
     assert trial.theta2_deg == HITTING_THETA2_DEG
     assert trial.extra["practice"] is True and trial.trial_uid == ""
     sessions = tmp_path / "sessions"
-    assert not sessions.exists() or not any(sessions.iterdir())  # practice is never saved
+    # Practice is never saved: no session folder (the window's claim file is not a session).
+    assert not sessions.exists() or not any(p.is_dir() for p in sessions.iterdir())
     window.shutdown()
     services.close()
 
