@@ -150,8 +150,16 @@ def run_gui(args: argparse.Namespace) -> int:
     from PySide6.QtWidgets import QApplication
 
     from robota_gui.gui.main_window import MainWindow
+    from robota_gui.gui.platform_check import (
+        desktop_libraries_message,
+        missing_desktop_libraries,
+    )
     from robota_gui.gui.settings_store import SettingsStore, default_settings_path
 
+    missing = [] if QApplication.instance() is not None else missing_desktop_libraries()
+    if missing:  # Qt would abort the process with a message that names no package
+        print(desktop_libraries_message(missing), file=sys.stderr)
+        return 2
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("Robota Workbench")
     app.setOrganizationName("RobotaLab")
