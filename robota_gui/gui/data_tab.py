@@ -714,3 +714,15 @@ def screenshot_states(tab: DataTab) -> Iterator[str]:
                     tab.replay.slider.setValue(max(tab.replay.n_frames - 4, 0))
                     break
         yield stem
+    # An export of the selection: with a session not closed, the status line warns.
+    import tempfile
+
+    out = Path(tempfile.mkdtemp(prefix="robota-export-")) / "trials.csv"
+    tab.start_export(out)
+    deadline = time.monotonic() + 60.0
+    while tab.is_exporting and time.monotonic() < deadline:
+        QApplication.processEvents()
+        time.sleep(0.01)
+    tab._poll_export()
+    tab.pages.setCurrentIndex(0)
+    yield "data_tab_exported"

@@ -166,6 +166,13 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
                 shot("10-resume-offer", box)
                 box.close()
 
+            # A session that reaches its quota says so (two trials of the volunteer's plan).
+            tab.start_new_session(
+                NewSessionRequest("S09", "ab", False, 2, "quota demo", "direct", "auto", 0.0)
+            )
+            _wait(app, lambda: "complete" in tab.session_label.text(), 40.0)
+            shot("10b-quota-reached")
+
             for i in range(1, window.tabs.count()):
                 page = window.tabs.widget(i)
                 title = window.tabs.tabText(i).lower().replace(" ", "-")
