@@ -57,6 +57,8 @@ BROWSER_COLUMNS = (
     "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
 )  # fmt: skip
 POLL_MS = 50
+#: The folder beside the sessions folder where export and plot dialogs open first.
+EXPORTS_FOLDER = "exports"
 #: How often the shown tab looks for sessions added, grown or closed on disk (a stat per file).
 FOLDER_POLL_MS = 1000
 #: Selections with more trials than this load in a worker thread (about 0.3 s per 100 000).
@@ -546,9 +548,18 @@ class DataTab(QWidget):
             self.start_export(path)
 
     def dialog_path(self, file_name: str) -> str:
-        """Where a save dialog opens: the folder last saved to, else the sessions folder (never
-        the folder the app happened to start in)."""
-        return str(Path(self._dialog_dir or self.store.root) / file_name)
+        """Where a save dialog opens: the folder last saved to, else `exports/` beside the
+        sessions folder (made if need be), never the folder the app happened to start in.
+        Not the sessions folder itself: an export is refused there, so a file in it is never
+        taken for a session."""
+        if self._dialog_dir:
+            return str(Path(self._dialog_dir) / file_name)
+        exports = Path(self.store.root).parent / EXPORTS_FOLDER
+        try:
+            exports.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            exports = Path(self.store.root).parent
+        return str(exports / file_name)
 
     def _on_save_plot_clicked(self) -> None:
         path, _ = QFileDialog.getSaveFileName(

@@ -2,7 +2,9 @@
 / Data / Experiments tabs, and a status bar with the control-loop rate and latency.
 
 Tabs are built from `AppServices`; a tab whose module is not there yet is a placeholder. A tab
-may define `shutdown()`, called when the window closes.
+may define `shutdown()`, called when the window closes, and `running_work()` (or `is_busy`),
+named by the close confirmation. The window claims its sessions folder; a second window on a
+held folder opens read-only.
 """
 
 from __future__ import annotations
@@ -238,7 +240,7 @@ class MainWindow(QMainWindow):
 
         box.buttonClicked.connect(on_click)
         self.read_only_box = box
-        QTimer.singleShot(0, lambda: box.open() if self.read_only_box is box else None)
+        QTimer.singleShot(0, box, box.open)  # once the window is up (never for a deleted box)
 
     def offer_resume(self) -> QMessageBox | None:
         """Offer the newest unclosed human session for resume (a crash or a kill left it

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -204,8 +206,11 @@ def test_the_browser_follows_the_sessions_folder_by_itself(tab, qtbot, rng):
     assert tab.follow_folder() is False  # nothing changed since: nothing listed again
 
 
-def test_save_dialogs_open_in_the_sessions_folder(tab, tmp_path):
-    assert tab.dialog_path("trials.csv") == str(tab.store.root / "trials.csv")
+def test_save_dialogs_open_beside_the_sessions_folder_and_the_export_works(tab, tmp_path):
+    path = Path(tab.dialog_path("trials.csv"))
+    assert path == tab.store.root.parent / "exports" / "trials.csv" and path.parent.is_dir()
+    tab.select_sessions(["human-S01"])
+    assert tab.export_selection(path).startswith("Exported 1 session(s)")
 
 
 def test_exporting_an_unclosed_session_warns_on_screen(tab, qtbot, tmp_path):
