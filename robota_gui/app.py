@@ -157,7 +157,7 @@ def run_gui(args: argparse.Namespace) -> int:
     def close_on_signal(signum: int, _frame: object) -> None:
         signalled.append(signum)
         if window_box:
-            QTimer.singleShot(0, window_box[0].close)
+            QTimer.singleShot(0, window_box[0].close_without_asking)
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, close_on_signal)
@@ -166,8 +166,16 @@ def run_gui(args: argparse.Namespace) -> int:
     from PySide6.QtWidgets import QApplication
 
     from robota_gui.gui.main_window import MainWindow
+    from robota_gui.gui.platform_check import (
+        desktop_libraries_message,
+        missing_desktop_libraries,
+    )
     from robota_gui.gui.settings_store import SettingsStore, default_settings_path
 
+    missing = [] if QApplication.instance() is not None else missing_desktop_libraries()
+    if missing:  # Qt would abort the process with a message that names no package
+        print(desktop_libraries_message(missing), file=sys.stderr)
+        return 2
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("Robota Workbench")
     app.setOrganizationName("RobotaLab")
@@ -197,7 +205,7 @@ def run_gui(args: argparse.Namespace) -> int:
         window.show()
         freeze_startup_objects()
         if signalled:  # asked to stop while starting up
-            QTimer.singleShot(0, window.close)
+            QTimer.singleShot(0, window.close_without_asking)
         print("robota-gui: window open (closing it, or Ctrl-C here, ends the app)", file=sys.stderr)
         return app.exec()
     finally:

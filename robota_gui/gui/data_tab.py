@@ -51,11 +51,16 @@ from robota_gui.storage import (
     export_csv,
     iter_export_csv,
 )
+from robota_gui.storage.folder_signature import FolderSignature, folder_signature
 
 BROWSER_COLUMNS = (
     "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
 )  # fmt: skip
 POLL_MS = 50
+#: The folder beside the sessions folder where export and plot dialogs open first.
+EXPORTS_FOLDER = "exports"
+#: How often the shown tab looks for sessions added, grown or closed on disk (a stat per file).
+FOLDER_POLL_MS = 1000
 #: Selections with more trials than this load in a worker thread (about 0.3 s per 100 000).
 LOAD_IN_THREAD_ABOVE_TRIALS = 20_000
 
@@ -109,6 +114,7 @@ class DataTab(QWidget):
         #: Selections with more trials than this load in a worker thread.
         self.load_in_thread_above_trials = LOAD_IN_THREAD_ABOVE_TRIALS
         self._export_path = ""
+        self._dialog_dir = ""  # the folder of the last export or plot saved
 
         # --- browser
         self.filter_edit = QLineEdit()
@@ -132,6 +138,12 @@ class DataTab(QWidget):
         self.browser.setSortingEnabled(False)
         self.select_all_button = QPushButton("Select all shown")
         self.export_button = QPushButton("Export selection to CSV…")
+        self.raw_text_check = QCheckBox("formulas as typed")
+        self.raw_text_check.setToolTip(
+            "Write text that starts with =, +, - or @ as it is. Off (the default), such text "
+            "gets a leading ' so a spreadsheet shows it instead of running it as a formula; "
+            "read_csv() takes the ' off again."
+        )
         self.export_progress = QProgressBar()
         self.export_progress.setMinimumWidth(180)  # room for "n of m sessions"
         self.export_progress.setVisible(False)
@@ -163,6 +175,7 @@ class DataTab(QWidget):
         buttons = QHBoxLayout()
         buttons.addWidget(self.select_all_button)
         buttons.addWidget(self.export_button)
+        buttons.addWidget(self.raw_text_check)
         buttons.addWidget(self.export_progress, 1)
         buttons.addStretch(1)
         left = QWidget()
@@ -188,9 +201,13 @@ class DataTab(QWidget):
         self.fitness = FitnessView()
         self.pages = QTabWidget()
         self.pages.addTab(trials_page, "Trials && replay")
-        self.pages.addTab(self.scatter, "v vs ΔT (Fig 4)")
-        self.pages.addTab(self.table1, "Table I")
-        self.pages.addTab(self.fitness, "Fitness Gaussian (Fig 6)")
+        for page, title, term in (
+            (self.scatter, "Speed against timing", "v against ΔT, as Fig 4 of the paper"),
+            (self.table1, "Hits and misses in numbers", "Table I of the paper"),
+            (self.fitness, "Where the hits lie", "The Fitness Gaussian (section II-F, Fig 6)"),
+        ):
+            self.pages.addTab(page, title)
+            self.pages.setTabToolTip(self.pages.count() - 1, term)
         self.save_plot_button = QPushButton("Save plot as PNG/SVG…")
         right = QWidget()
         rv = QVBoxLayout(right)
@@ -231,10 +248,40 @@ class DataTab(QWidget):
         self._load_timer.setInterval(POLL_MS)
         self._load_timer.timeout.connect(self._poll_load)
         self._export_timer.timeout.connect(self._poll_export)
+        # The browser follows the sessions folder by itself (sessions recorded in the Human
+        # session tab, by `robota-gui demo-data` or by another machine on a shared folder).
+        self._folder_signature: FolderSignature = ()
+        self._is_selection_stale = False
+        self._folder_timer = QTimer(self)
+        self._folder_timer.setInterval(FOLDER_POLL_MS)
+        self._folder_timer.timeout.connect(self.follow_folder)
         self.refresh()
+
+    def showEvent(self, event) -> None:  # Qt override
+        super().showEvent(event)
+        self.follow_folder()
+        self._folder_timer.start()
+
+    def hideEvent(self, event) -> None:  # Qt override
+        super().hideEvent(event)
+        self._folder_timer.stop()
+
+    def follow_folder(self) -> bool:
+        """List the sessions again if the folder changed since the last listing; True if so.
+        A selected session that changed is loaded again."""
+        signature = folder_signature(self.store.root)
+        if signature == self._folder_signature:
+            return False
+        before = {entry[0]: entry for entry in self._folder_signature}
+        now = {entry[0]: entry for entry in signature}
+        # A selected session that changed is loaded again, with its new trials.
+        self._is_selection_stale = any(before.get(i) != now.get(i) for i in self.selected_ids)
+        self.refresh()
+        return True
 
     # ------------------------------------------------------------------ browser
     def refresh(self) -> None:
+        self._folder_signature = folder_signature(self.store.root)
         try:
             self.summaries = self.store.list()
         except StorageError as exc:
@@ -298,8 +345,10 @@ class DataTab(QWidget):
     def _on_selection(self) -> None:
         rows = sorted({i.row() for i in self.browser.selectedIndexes()})
         ids = [self.browser.item(r, 0).text() for r in rows]
-        if ids == self.selected_ids and (self.trials or self.is_loading):
+        is_shown = ids == self.selected_ids and (self.trials or self.is_loading)
+        if is_shown and not self._is_selection_stale:
             return
+        self._is_selection_stale = False
         self.selected_ids = ids
         if self.load_worker is not None:
             self.load_worker.request_stop()  # its result is for an older selection
@@ -407,7 +456,12 @@ class DataTab(QWidget):
             return "Select the sessions to export first."
         try:
             report = export_csv(
-                self.store, self.selected_ids, path, self._EXPORT_FILTERS, overwrite=True
+                self.store,
+                self.selected_ids,
+                path,
+                self._EXPORT_FILTERS,
+                overwrite=True,
+                is_text_raw=self.raw_text_check.isChecked(),
             )
         except StorageError as exc:
             return f"Export failed: {exc}"
@@ -427,12 +481,16 @@ class DataTab(QWidget):
             self.status.setText("Select the sessions to export first.")
             return
         store, ids, filters = self.store, tuple(self.selected_ids), self._EXPORT_FILTERS
+        is_text_raw = self.raw_text_check.isChecked()
 
         def factory(stop):
             # Closing the generator (the worker does so on a stop) deletes its temporary file.
-            return iter_export_csv(store, ids, path, filters, overwrite=True)
+            return iter_export_csv(
+                store, ids, path, filters, overwrite=True, is_text_raw=is_text_raw
+            )
 
         self._export_path = str(path)
+        self.status.setStyleSheet("")
         self.export_worker = GeneratorWorker(factory, self)
         self.export_button.setEnabled(False)
         self.export_progress.setRange(0, len(ids))
@@ -464,6 +522,8 @@ class DataTab(QWidget):
             self.status.setText(f"Export failed: {w.error}")
         elif isinstance(item, ExportReport):
             self.status.setText(_export_message(item, self._export_path))
+            if item.ok and item.warnings:
+                self.status.setStyleSheet(_WARNING_STYLE)
         else:
             self.status.setText("Export stopped; no file was written.")
 
@@ -484,18 +544,44 @@ class DataTab(QWidget):
         return f"Saved the plot to {path}."
 
     def _on_export_clicked(self) -> None:
-        path, _ = QFileDialog.getSaveFileName(self, "Export trials", "trials.csv", "CSV (*.csv)")
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Export trials", self.dialog_path("trials.csv"), "CSV (*.csv)"
+        )
         if path:
+            self._dialog_dir = str(Path(path).parent)
             self.start_export(path)
+
+    def dialog_path(self, file_name: str) -> str:
+        """Where a save dialog opens: the folder last saved to, else `exports/` beside the
+        sessions folder (made if need be), never the folder the app happened to start in.
+        Not the sessions folder itself: an export is refused there, so a file in it is never
+        taken for a session."""
+        if self._dialog_dir:
+            return str(Path(self._dialog_dir) / file_name)
+        exports = Path(self.store.root).parent / EXPORTS_FOLDER
+        try:
+            exports.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            exports = Path(self.store.root).parent
+        return str(exports / file_name)
 
     def _on_save_plot_clicked(self) -> None:
         path, _ = QFileDialog.getSaveFileName(
-            self, "Save plot", "plot.png", "PNG image (*.png);;SVG drawing (*.svg)"
+            self,
+            "Save plot",
+            self.dialog_path("plot.png"),
+            "PNG image (*.png);;SVG drawing (*.svg)",
         )
         if path:
+            self._dialog_dir = str(Path(path).parent)
             self.status.setText(self.save_plot(path))
 
     # ------------------------------------------------------------------ demo data
+    def set_read_only(self, reason: str) -> None:
+        """Another window records into this sessions folder: browse and export only."""
+        self.demo_button.setEnabled(False)
+        self.demo_button.setToolTip(reason)
+
     @property
     def is_busy(self) -> bool:
         return self.worker is not None and self.worker.isRunning()
@@ -564,6 +650,7 @@ class DataTab(QWidget):
         self._timer.stop()
         self._export_timer.stop()
         self._load_timer.stop()
+        self._folder_timer.stop()
 
 
 def _problems_line(problems: Sequence[str], max_chars: int = 80) -> str:
@@ -617,12 +704,16 @@ def _load_sessions(store: SessionStore, ids: Sequence[str], stop: Callable[[], b
     return last
 
 
+#: The status line after an export that needs the operator's attention (a session not closed).
+_WARNING_STYLE = "color: #e65100; font-weight: bold;"
+
+
 def _export_message(report: ExportReport, path: str | Path) -> str:
     if report.problems:
         return "Export failed: " + "; ".join(report.problems)
     text = f"Exported {len(report.session_ids)} session(s), {report.n_rows} trials, to {path}."
     if report.warnings:
-        text += " Warnings: " + "; ".join(report.warnings)
+        text += " ⚠ Warnings: " + "; ".join(report.warnings)
     return text
 
 
@@ -652,3 +743,15 @@ def screenshot_states(tab: DataTab) -> Iterator[str]:
                     tab.replay.slider.setValue(max(tab.replay.n_frames - 4, 0))
                     break
         yield stem
+    # An export of the selection: with a session not closed, the status line warns.
+    import tempfile
+
+    out = Path(tempfile.mkdtemp(prefix="robota-export-")) / "trials.csv"
+    tab.start_export(out)
+    deadline = time.monotonic() + 60.0
+    while tab.is_exporting and time.monotonic() < deadline:
+        QApplication.processEvents()
+        time.sleep(0.01)
+    tab._poll_export()
+    tab.pages.setCurrentIndex(0)
+    yield "data_tab_exported"

@@ -37,7 +37,7 @@ from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.speed_bar import SpeedBar, speed_colour
 from robota_gui.gui.trial_table import SessionScatter, TrialTable
 from robota_gui.storage import SessionMeta, SessionWriter, StorageError, sanitize_session_id
-from robota_gui.teleop import TELEOP_OWNER, TeleopSnapshot
+from robota_gui.teleop import TELEOP_OWNER, SessionEndCause, TeleopSnapshot
 
 _STATE_WORDS = {
     "idle": ("No session", "#607d8b"),
@@ -77,6 +77,10 @@ class HumanSessionTab(QWidget):
         self._closing: list[threading.Thread] = []
         self._thread_problem = ""
         self.last_problem = ""
+        #: Shown once the loop ended the session itself (its quota met), until the next one.
+        self.ended_notice = ""
+        #: Set when another window records into the sessions folder (see `set_read_only`).
+        self.read_only_reason = ""
         self._build()
         self._last_state = ""
 
@@ -232,7 +236,16 @@ class HumanSessionTab(QWidget):
         identity = robot.identity if robot is not None else None
         return asdict(identity) if identity is not None else {}
 
-    def _check_can_start(self) -> bool:
+    def set_read_only(self, reason: str) -> None:
+        """Another window records into this sessions folder: no session can be started or
+        resumed here (practice, which saves nothing, still can)."""
+        self.read_only_reason = reason
+        self._show_problem(reason)
+
+    def _check_can_start(self, *, is_saved: bool = True) -> bool:
+        if is_saved and self.read_only_reason:
+            self._show_problem(self.read_only_reason)
+            return False
         owner = self.services.arbiter.owner
         if owner is not None and owner != TELEOP_OWNER:
             self._show_problem(f"The robot is being driven by {owner}; stop it there first.")
@@ -288,6 +301,7 @@ class HumanSessionTab(QWidget):
             self._show_problem(str(exc))
             return None
         self.writer = writer
+        self.ended_notice = ""
         self.settings.operator = request.operator
         self._show_problem("")
         return writer
@@ -317,17 +331,19 @@ class HumanSessionTab(QWidget):
             self._show_problem(str(exc))
             return None
         self.writer = writer
+        self.ended_notice = ""
         self._show_problem("")
         return writer
 
     def start_practice(self) -> None:
-        if not self._check_can_start():
+        if not self._check_can_start(is_saved=False):
             return
         try:
             self.teleop.start_session(None, self.services.config.teleop.trial_quota)
         except Exception as exc:
             self._show_problem(str(exc))
             return
+        self.ended_notice = ""
         self._show_problem("")
 
     def end_session(self, *, confirm: bool = True) -> bool:
@@ -354,14 +370,19 @@ class HumanSessionTab(QWidget):
         return True
 
     def _close_writer(
-        self, *, keep_open: bool = False, end_loop_session: bool = False, wait: bool = True
+        self,
+        *,
+        keep_open: bool = False,
+        end_loop_session: bool = False,
+        wait: bool = True,
+        cause: SessionEndCause = SessionEndCause.OPERATOR,
     ) -> None:
         """Let go of the session's writer. With `wait=False` the saving (waiting for the last
         trial, appending the close record, fsync) runs on a thread: the GUI never blocks on it."""
         writer, self.writer = self.writer, None
         self._is_writer_seen = False
         # Queued now, on this thread, so a session started next is not the one ended.
-        ended = self.teleop.end_session(wait=False) if end_loop_session else None
+        ended = self.teleop.end_session(wait=False, cause=cause) if end_loop_session else None
 
         def finish() -> None:
             if ended is not None:
@@ -386,14 +407,39 @@ class HumanSessionTab(QWidget):
         self._closing.append(thread)
         thread.start()
 
-    def shutdown(self) -> None:
-        """The window is closing: save what is in progress; the session stays open if its quota
-        is not met (so it is offered for resume), else it is closed."""
+    def running_work(self) -> list[str]:
+        """What closing the window would end, in words for its confirmation ([] for nothing)."""
+        snap = self.teleop.snapshot()
+        if self.writer is None or not snap.is_session_active:
+            return []
+        meta = self.writer.meta
+        text = (
+            f"The session {meta.session_id} (volunteer {meta.subject_id or '?'}) is running: "
+            f"{snap.n_valid} of {snap.quota} trials played"
+        )
+        left = max(snap.quota - snap.n_valid, 0)
+        if left:
+            text += f", {left} trial(s) of the quota are still to play"
+        work = [text + "."]
+        if snap.is_mid_trial:
+            work.append("A trial is in progress: it will be saved as aborted (window closed).")
+        return work
+
+    def shutdown(self, *, keep_session_open: bool = False) -> None:
+        """The window is closing: the trial in progress is saved as aborted because the window
+        closed, and the session is closed cleanly, unless `keep_session_open` (the operator
+        chose to resume it later), which leaves it open for the resume offer."""
+        # First, before anything else can hold the GUI thread: a late end would let the
+        # keyboard's heartbeat lapse and record the trial as an input fault instead.
+        snap = self.teleop.snapshot()
+        if snap.is_session_active or self.writer is not None:
+            self._close_writer(
+                keep_open=keep_session_open,
+                end_loop_session=snap.is_session_active,
+                cause=SessionEndCause.WINDOW_CLOSED,
+            )
         for thread in self._closing:
             thread.join(10.0)
-        snap = self.teleop.snapshot()
-        done = snap.quota and snap.n_valid >= snap.quota
-        self._close_writer(keep_open=not done, end_loop_session=snap.is_session_active)
 
     # ----- labels, discards
 
@@ -474,6 +520,8 @@ class HumanSessionTab(QWidget):
             self.start_new_session(dialog.request())
 
     def resumable(self) -> list:
+        if self.read_only_reason:
+            return []
         try:
             return [
                 s for s in self.services.store.unclosed() if s.kind == "human" and not s.is_active
@@ -496,15 +544,33 @@ class HumanSessionTab(QWidget):
 
     # ----- the timer
 
+    def how_to_strike(self, snap: TeleopSnapshot) -> str:
+        """The strike in the words of the device in hand (the README says the same)."""
+        if snap.strike_trigger == "deflection":
+            return "push the stick to strike"
+        keyboard = self.services.keyboard
+        if self.teleop.active_input is keyboard:
+            launch = " or ".join(keyboard.bindings.launch) or "launch"
+            return f"press {launch} again to strike (the arrows only aim)"
+        return "press the launch button again to strike"
+
     def refresh(self, snap: TeleopSnapshot) -> None:
         # The loop ended the session itself (quota met, saving failed): let go of the writer.
         # Only once the loop had taken it up: a snapshot from before the start says idle too.
         if self.writer is not None and snap.session_id == self.writer.session_id:
             self._is_writer_seen = True
         if self.writer is not None and self._is_writer_seen and snap.session_id is None:
+            meta = self.writer.meta
             self._close_writer(keep_open=bool(snap.last_error), wait=False)
             if snap.last_error:
                 self._show_problem(snap.last_error)
+            elif snap.quota and snap.n_valid >= snap.quota:
+                n_hits = sum(1 for t in snap.trials if t.outcome == "hit" and not t.discarded)
+                self.ended_notice = (
+                    f"<b>Session {meta.session_id} complete</b>: the quota of {snap.quota} "
+                    f"trials is reached ({n_hits} hits). It is closed and saved; start a new "
+                    "session for the next volunteer."
+                )
         if self._thread_problem:
             self._show_problem(self._thread_problem)
             self._thread_problem = ""
@@ -542,10 +608,9 @@ class HumanSessionTab(QWidget):
         self.speed_label.setText(
             f"launch speed v = <b style='color:{c.name()}'>{snap.speed:.2f}</b>"
         )
-        how = "push the stick" if snap.strike_trigger == "deflection" else "press launch again"
         self.aim_label.setText(
             f"aim θ1 {snap.aim_theta1_deg:.1f}°, θ2 {snap.aim_theta2_deg:.1f}°<br>"
-            f"<span style='color:#607d8b'>{how} to strike</span>"
+            f"<span style='color:#607d8b'>{self.how_to_strike(snap)}</span>"
         )
         reviewing = snap.state == "outcome" and (
             snap.is_label_needed or snap.pending_outcome is not None
@@ -554,8 +619,8 @@ class HumanSessionTab(QWidget):
         self.miss_button.setEnabled(reviewing)
         self.accept_button.setEnabled(snap.pending_outcome is not None and reviewing)
         active = snap.is_session_active
-        self.new_button.setEnabled(not active)
-        self.resume_button.setEnabled(not active)
+        self.new_button.setEnabled(not active and not self.read_only_reason)
+        self.resume_button.setEnabled(not active and not self.read_only_reason)
         self.practice_button.setEnabled(not active)
         self.end_button.setEnabled(active or self.writer is not None)
         self.discard_button.setEnabled(self.writer is not None)
@@ -568,6 +633,8 @@ class HumanSessionTab(QWidget):
             )
         elif snap.is_practice:
             self.session_label.setText("<b>Practice</b>: trials are not saved.")
+        elif self.ended_notice:
+            self.session_label.setText(self.ended_notice)
         elif snap.trials:
             self.session_label.setText("Session ended. Start a new one, or resume.")
         else:

@@ -2,11 +2,14 @@
 / Data / Experiments tabs, and a status bar with the control-loop rate and latency.
 
 Tabs are built from `AppServices`; a tab whose module is not there yet is a placeholder. A tab
-may define `shutdown()`, called when the window closes.
+may define `shutdown()`, called when the window closes, and `running_work()` (or `is_busy`),
+named by the close confirmation. The window claims its sessions folder; a second window on a
+held folder opens read-only.
 """
 
 from __future__ import annotations
 
+import enum
 import importlib
 import logging
 
@@ -26,12 +29,15 @@ from PySide6.QtWidgets import (
 from robota_gui.app import AppServices
 from robota_gui.gui.device_bar import DeviceBar
 from robota_gui.gui.human_session_tab import HumanSessionTab
+from robota_gui.gui.key_bindings_editor import SETTINGS_KEY as KEY_BINDINGS_SETTING
+from robota_gui.gui.key_bindings_editor import bindings_from_text
 from robota_gui.gui.keyboard_filter import KeyboardFilter
 from robota_gui.gui.log_view import LogView, QtLogHandler
 from robota_gui.gui.robot_watcher import RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.stop_control import StopControl
 from robota_gui.logging_setup import installed_log_path
+from robota_gui.storage.folder_claim import SessionsFolderClaim
 from robota_gui.teleop import TeleopLoop
 
 log = logging.getLogger(__name__)
@@ -43,6 +49,15 @@ OTHER_TABS = (
     ("Experiments", "robota_gui.gui.experiments_tab", "ExperimentsTab"),
 )
 REFRESH_HZ = 30
+
+
+class CloseChoice(enum.StrEnum):
+    """The operator's answer to the close confirmation."""
+
+    END_AND_QUIT = "End session and quit"
+    QUIT_RESUME_LATER = "Quit, resume later"
+    QUIT = "Quit"
+    CANCEL = "Cancel"
 
 
 def build_tab(services: AppServices, title: str, module_name: str, class_name: str) -> QWidget:
@@ -72,6 +87,16 @@ class MainWindow(QMainWindow):
             )
             services.teleop.start()
         self.teleop = services.teleop
+        # One window records into a sessions folder at a time; a second one is for viewing.
+        self.folder_claim = SessionsFolderClaim.try_claim(services.store.root)
+        #: Why this window only views the sessions ("" when it records).
+        self.read_only_reason = ""
+        if self.folder_claim is None:
+            holder = SessionsFolderClaim.holder(services.store.root)
+            self.read_only_reason = (
+                f"Another Robota Workbench ({holder.words()}) is using the sessions folder "
+                f"{services.store.root}."
+            )
         self.settings = SettingsStore(services.settings_path)
         self.watcher = RobotWatcher(services.connection)
         self.setWindowTitle("Robota Workbench")
@@ -120,6 +145,10 @@ class MainWindow(QMainWindow):
         self.keyboard_filter = KeyboardFilter(services.keyboard, self)
         app = QApplication.instance()
         self.keyboard_filter.install(app if app is not None else self)
+        self.device_bar.keyboard_filter = self.keyboard_filter
+        services.keyboard.bindings = bindings_from_text(
+            self.settings.text_value(KEY_BINDINGS_SETTING), services.keyboard.bindings
+        )
         # While a text field has focus the filter lets Esc through; the STOP must still work.
         self.stop_shortcut = QShortcut(QKeySequence(Qt.Key.Key_Escape), self)
         self.stop_shortcut.setContext(Qt.ShortcutContext.ApplicationShortcut)
@@ -139,7 +168,13 @@ class MainWindow(QMainWindow):
         self.timer.setInterval(int(1000 / REFRESH_HZ))
         self.timer.timeout.connect(self.refresh)
         self.timer.start()
+        self.read_only_box: QMessageBox | None = None
+        if self.read_only_reason:
+            self._go_read_only()
         self.resume_box: QMessageBox | None = None
+        self._is_closed = False
+        #: False: close without the confirmation (a signal; a test harness closing its windows).
+        self.is_close_asked = True
         self.n_refreshes = 0  # timer ticks served (shows the GUI thread is alive)
         if connect_on_start:
             self.device_bar.connect_robot(services.connection.port)
@@ -208,9 +243,53 @@ class MainWindow(QMainWindow):
 
     # ----- start-up
 
+    def _go_read_only(self) -> None:
+        """Another window records into this folder: this one views and exports, and says so
+        (non-modal, with a way out)."""
+        words = self.read_only_reason + (
+            " This window only views and exports sessions: recording, resuming, demo data, "
+            "learning runs and experiments are off here, so the two windows never write the "
+            "same sessions."
+        )
+        self.human_tab.set_read_only(words)
+        for i in range(self.tabs.count()):
+            tab = self.tabs.widget(i)
+            set_read_only = getattr(tab, "set_read_only", None)
+            if tab is self.human_tab:
+                continue
+            if callable(set_read_only):
+                set_read_only(words)
+            elif self.tabs.tabText(i) in ("Robot learns", "Experiments"):
+                # Their runs write sessions: shown, but nothing can be started.
+                tab.setEnabled(False)
+                self.tabs.setTabToolTip(i, words)
+        self.setWindowTitle("Robota Workbench – read-only (another window records)")
+        self.statusBar().showMessage("Read-only: another window records into this sessions folder.")
+        box = QMessageBox(self)
+        box.setIcon(QMessageBox.Icon.Information)
+        box.setWindowTitle("Sessions folder in use")
+        box.setText(self.read_only_reason)
+        box.setInformativeText(
+            "Open it read-only here to view and export sessions, or quit and use the other "
+            "window (or choose another sessions folder in File › Sessions folder…)."
+        )
+        box.addButton("View read-only", QMessageBox.ButtonRole.AcceptRole)
+        quit_button = box.addButton("Quit", QMessageBox.ButtonRole.RejectRole)
+
+        def on_click(button) -> None:
+            if button is quit_button:
+                QTimer.singleShot(0, self.close)
+            self.read_only_box = None
+
+        box.buttonClicked.connect(on_click)
+        self.read_only_box = box
+        QTimer.singleShot(0, box, box.open)  # once the window is up (never for a deleted box)
+
     def offer_resume(self) -> QMessageBox | None:
         """Offer the newest unclosed human session for resume (a crash or a kill left it
         open). Non-modal: the operator may ignore it."""
+        if self.read_only_reason:
+            return None  # the sessions belong to the other window
         options = self.human_tab.resumable()
         if not options or self._is_closed:
             return None
@@ -273,16 +352,90 @@ class MainWindow(QMainWindow):
 
     # ----- closing
 
+    def running_work(self) -> list[str]:
+        """What is running that closing the window would end, one sentence each: a tab's own
+        `running_work()`, else a tab that says it `is_busy`."""
+        work: list[str] = []
+        for i in range(self.tabs.count()):
+            tab = self.tabs.widget(i)
+            describe = getattr(tab, "running_work", None)
+            if callable(describe):
+                work.extend(describe())
+            elif getattr(tab, "is_busy", False):
+                work.append(f"{self.tabs.tabText(i)}: a run is in progress; it will be stopped.")
+        return work
+
+    def ask_close(self, work: list[str]) -> CloseChoice:
+        """The close confirmation, naming what is running (modal: the window is going away)."""
+        box, buttons = self.close_box(work)
+        box.exec()
+        return buttons.get(box.clickedButton(), CloseChoice.CANCEL)
+
+    def close_box(self, work: list[str]) -> tuple[QMessageBox, dict]:
+        """The confirmation's box (not shown) and its buttons' choices."""
+        box = QMessageBox(self)
+        box.setIcon(QMessageBox.Icon.Warning)
+        box.setWindowTitle("Quit Robota Workbench?")
+        box.setText("Quit while work is running?")
+        box.setInformativeText("\n".join(work))
+        is_session = self.human_tab.writer is not None
+        choices = (
+            (CloseChoice.END_AND_QUIT, CloseChoice.QUIT_RESUME_LATER, CloseChoice.CANCEL)
+            if is_session
+            else (CloseChoice.QUIT, CloseChoice.CANCEL)
+        )
+        tips = {
+            CloseChoice.END_AND_QUIT: "The session is closed cleanly; a trial in flight is "
+            "saved as aborted because the window closed.",
+            CloseChoice.QUIT_RESUME_LATER: "The session stays open and is offered for resume "
+            "at the next start.",
+        }
+        buttons = {}
+        for choice in choices:
+            role = (
+                QMessageBox.ButtonRole.RejectRole
+                if choice == CloseChoice.CANCEL
+                else QMessageBox.ButtonRole.AcceptRole
+            )
+            button = box.addButton(str(choice), role)
+            button.setToolTip(tips.get(choice, ""))
+            buttons[button] = choice
+        cancel = next(b for b, c in buttons.items() if c == CloseChoice.CANCEL)
+        box.setDefaultButton(cancel)
+        box.setEscapeButton(cancel)
+        return box, buttons
+
+    def close_without_asking(self) -> None:
+        """Close as the close button does, but without the confirmation (Ctrl-C, SIGTERM):
+        a running session is closed cleanly."""
+        self.is_close_asked = False
+        self.close()
+
     def closeEvent(self, event: QCloseEvent) -> None:  # Qt override
-        if not self._is_closed:
-            self.shutdown()
+        if self._is_closed:
+            super().closeEvent(event)
+            return
+        choice = CloseChoice.END_AND_QUIT
+        work = self.running_work() if self.is_close_asked else []
+        if work:
+            choice = self.ask_close(work)
+        if choice == CloseChoice.CANCEL:
+            event.ignore()
+            return
+        self.shutdown(keep_session_open=choice == CloseChoice.QUIT_RESUME_LATER)
         super().closeEvent(event)
 
-    def shutdown(self) -> None:
-        """Save layout, let every tab finish, stop watching (idempotent)."""
+    def shutdown(self, *, keep_session_open: bool = False) -> None:
+        """End the human session (cleanly, unless `keep_session_open`), save the layout, let
+        every tab finish, stop watching (idempotent)."""
         if self._is_closed:
             return
         self._is_closed = True
+        # The session first: its trial in flight is saved as ended by the closing window.
+        try:
+            self.human_tab.shutdown(keep_session_open=keep_session_open)
+        except Exception:  # the other tabs' data must still be saved
+            log.exception("the Human session tab failed to shut down")
         self.timer.stop()
         self.settings.save_layout(self.saveGeometry(), self.saveState())
         self.settings.set("window/human_splitter", self.human_tab.splitter.saveState())
@@ -291,7 +444,7 @@ class MainWindow(QMainWindow):
         for i in range(self.tabs.count()):
             tab = self.tabs.widget(i)
             stop = getattr(tab, "shutdown", None)
-            if callable(stop):
+            if tab is not self.human_tab and callable(stop):
                 try:
                     stop()
                 except Exception:  # one tab's failure must not keep data of others
@@ -299,3 +452,5 @@ class MainWindow(QMainWindow):
         self.keyboard_filter.uninstall()
         self.log_handler.remove()
         self.watcher.close()
+        if self.folder_claim is not None:
+            self.folder_claim.release()

@@ -119,6 +119,10 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
             _wait(app, lambda: len(teleop.snapshot().trials) >= 12, 40.0)
             _wait(app, lambda: teleop.snapshot().state == "reset")
             shot("05-trials-and-scatter")
+            close_box, _ = window.close_box(window.running_work())
+            close_box.show()
+            shot("05b-close-confirmation", close_box)
+            close_box.close()
 
             window.stop_control.press("screenshot")
             _wait(app, lambda: teleop.snapshot().is_stop_latched)
@@ -149,6 +153,11 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
                 pad.set_button(2, False)
                 editor.close()
 
+            keys = window.device_bar.open_key_editor()
+            keys.start_binding("launch")
+            shot("09b-key-bindings-editor", keys)
+            keys.reject()
+
             # The session left open (as after a crash) is offered for resume on start-up.
             teleop.end_session()
             tab._close_writer(keep_open=True)
@@ -156,6 +165,13 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
             if box is not None:
                 shot("10-resume-offer", box)
                 box.close()
+
+            # A session that reaches its quota says so (two trials of the volunteer's plan).
+            tab.start_new_session(
+                NewSessionRequest("S09", "ab", False, 2, "quota demo", "direct", "auto", 0.0)
+            )
+            _wait(app, lambda: "complete" in tab.session_label.text(), 40.0)
+            shot("10b-quota-reached")
 
             for i in range(1, window.tabs.count()):
                 page = window.tabs.widget(i)
@@ -174,7 +190,40 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
             if pad is not None:
                 pad.detach()
             services.close()
+        written.extend(_render_read_only(app, Path(tmp) / "sessions", out_dir))
     return written
+
+
+def _render_read_only(app, root: Path, out_dir: Path) -> list[Path]:
+    """A second window on a sessions folder another app holds: told, and read-only."""
+    from robota_gui.app import build_services
+    from robota_gui.config import Config, SessionsConfig
+    from robota_gui.gui.main_window import MainWindow
+    from robota_gui.storage.folder_claim import SessionsFolderClaim
+
+    claim = SessionsFolderClaim.try_claim(root)  # stands for the other app
+    services = build_services(
+        Config(sessions=SessionsConfig(root=str(root))),
+        profile_dir=root.parent / "profiles",
+        use_joystick=False,
+    )
+    window = MainWindow(services)
+    paths = [out_dir / "11-second-window-read-only.png", out_dir / "11b-folder-in-use.png"]
+    try:
+        window.resize(1440, 920)
+        window.show()
+        _wait(app, lambda: window.read_only_box is not None and window.read_only_box.isVisible())
+        _settle(app, 0.2)
+        window.grab().save(str(paths[0]))
+        if window.read_only_box is not None:
+            window.read_only_box.grab().save(str(paths[1]))
+    finally:
+        window.shutdown()
+        window.close()
+        services.close()
+        if claim is not None:
+            claim.release()
+    return paths
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,10 +1,12 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from robota_gui.app import build_services
 from robota_gui.config import Config, SessionsConfig
 from robota_gui.experiments.demo_data import DemoDataRequest
-from robota_gui.gui.data_tab import DataTab
+from robota_gui.gui.data_tab import BROWSER_COLUMNS, DataTab
 from robota_gui.storage import SessionMeta, SessionStore, read_csv
 
 
@@ -199,3 +201,61 @@ def test_a_damaged_session_is_listed_and_its_problems_are_on_the_status_line(tab
     tab.grab().save(str(tab.store.root.parent / "data_tab_problems.png"))
     tab.select_sessions(["human-S02"])  # a healthy session: the problems are no longer shown
     qtbot.waitUntil(lambda: tab.status.text() == "", timeout=5000)
+
+
+def test_the_browser_follows_the_sessions_folder_by_itself(tab, qtbot, rng):
+    """A session recorded elsewhere (another tab, `robota-gui demo-data`) shows up without
+    Refresh, and a selected session that grows is loaded again with its new trials."""
+    assert tab.browser.rowCount() == 3
+    store = SessionStore(tab.store.root)
+    writer = store.create(SessionMeta(session_id="human-S09", kind="human", subject_id="S09"))
+    qtbot.waitUntil(lambda: tab.browser.rowCount() == 4, timeout=5000)
+    tab.select_sessions(["human-S09"])
+    assert len(tab.trials) == 0
+    writer.append_trial(started_at="2026-12-13T06:00:00Z", ended_at="2026-12-13T06:00:01Z",
+                        speed=0.9, delay_ms=250.0, theta1_deg=0.0, theta2_deg=21.27,
+                        outcome="hit", outcome_source="sensor")  # fmt: skip
+    qtbot.waitUntil(lambda: len(tab.trials) == 1, timeout=5000)
+    assert tab.selected_ids == ["human-S09"]
+    writer.close()
+    state_col = BROWSER_COLUMNS.index("state")
+
+    def state_of_s09() -> str:
+        rows = range(tab.browser.rowCount())
+        (row,) = [r for r in rows if tab.browser.item(r, 0).text() == "human-S09"]
+        return tab.browser.item(row, state_col).text()
+
+    assert state_of_s09() == "active"
+    qtbot.waitUntil(lambda: state_of_s09() == "closed", timeout=5000)
+    assert tab.follow_folder() is False  # nothing changed since: nothing listed again
+
+
+def test_save_dialogs_open_beside_the_sessions_folder_and_the_export_works(tab, tmp_path):
+    path = Path(tab.dialog_path("trials.csv"))
+    assert path == tab.store.root.parent / "exports" / "trials.csv" and path.parent.is_dir()
+    tab.select_sessions(["human-S01"])
+    assert tab.export_selection(path).startswith("Exported 1 session(s)")
+
+
+def test_exporting_an_unclosed_session_warns_on_screen(tab, qtbot, tmp_path):
+    store = SessionStore(tab.store.root)
+    writer = store.create(SessionMeta(session_id="human-S10", kind="human", subject_id="S10",
+                                      operator="=1+1"))  # fmt: skip
+    writer.append_trial(started_at="2026-12-13T06:00:00Z", ended_at="2026-12-13T06:00:01Z",
+                        speed=0.9, delay_ms=250.0, theta1_deg=0.0, theta2_deg=21.27,
+                        outcome="hit", outcome_source="sensor")  # fmt: skip
+    writer.release()  # left open
+    tab.refresh()
+    tab.select_sessions(["human-S10"])
+    out = tmp_path / "open.csv"
+    tab.start_export(out)
+    qtbot.waitUntil(lambda: tab.export_button.isEnabled(), timeout=30000)
+    assert "⚠ Warnings: human-S10: the session is not closed" in tab.status.text()
+    assert "e65100" in tab.status.styleSheet()
+    assert read_csv(out)[0]["operator"] == "=1+1"
+    assert "'=1+1" in out.read_text()  # neutralised in the file
+    tab.raw_text_check.setChecked(True)
+    raw = tmp_path / "raw.csv"
+    tab.start_export(raw)
+    qtbot.waitUntil(lambda: tab.export_button.isEnabled(), timeout=30000)
+    assert ",=1+1," in raw.read_text()
