@@ -1,6 +1,9 @@
 """Sessions on disk: a crash-safe trial log per session, recovery after a crash, CSV export.
 
-Layout and columns: docs/data-format.md. The API others use::
+Layout and columns: docs/data-format.md. Modules by job: `durable_files` (fsynced writes and
+appends, the writer lock), `trial_log` (the line format with its CRC32 checks, parsing and
+checking rows by named `TrialColumn`), `session_store` (the store and its writer), `records`
+(value types), `csv_export`. The API others use::
 
     store = SessionStore(root)                      # root: the sessions folder
     writer = store.create(SessionMeta(session_id=new_session_id("human", "S07"), kind="human",
@@ -28,14 +31,18 @@ Layout and columns: docs/data-format.md. The API others use::
   user text into a safe id; `create` refuses an existing id.
 - `outcome` is "hit" / "miss" / "aborted"; `outcome_source` is "sensor" / "operator" /
   "fitness", or "none" for an aborted trial; an aborted trial needs a `reason`.
-- One live writer per session (an flock on `.lock`; a second `create`/`resume` is refused).
+- One live writer per session (a lock on `.lock`: flock on POSIX, msvcrt on Windows; a
+  second `create`/`resume` is refused).
   `SessionWriter` is thread-safe. `close()` marks the session closed, `release()` lets it go
   but leaves it open to be resumed. Used as a context manager it closes on success and
   releases on an exception.
 - `load`/`list` never change files and are safe while a writer appends (e.g. a data tab).
   `SessionSummary.is_active` means a live writer holds it; `is_open and not is_active` means a
   crash left it open (these are what `unclosed()` returns).
-- Every failure is a `StorageError` whose message is meant for the operator.
+- Every failure is a `StorageError` whose message is meant for the operator. A damaged or
+  crafted session is a problem of that session (in `problems`), never an exception out of
+  `list`, `load` or an export. `store.remove_leftovers()` deletes what a crash during
+  `create` left (the window calls it at start).
 """
 
 from robota_gui.storage.csv_export import (
