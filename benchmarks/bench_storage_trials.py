@@ -28,7 +28,7 @@ from robota_gui.storage import (
     export_csv,
 )
 from robota_gui.storage.session_store import LOG_FILE
-from robota_gui.storage.trial_log import encode_log_line
+from robota_gui.storage.trial_log import encode_log_line, parse_log, scan_records
 
 
 def _fill_log(store: SessionStore, session_id: str, n_trials: int) -> None:
@@ -57,6 +57,28 @@ def _fill_log(store: SessionStore, session_id: str, n_trials: int) -> None:
     with open(store.folder(session_id) / LOG_FILE, "ab") as fh:
         fh.writelines(lines)
     store.close_session(session_id)
+
+
+def bench_line_check(log: Path, repeats: int = 3) -> tuple[float, float]:
+    """Best-of time to parse and check the same log with a CRC32 per line (schema 2) and as
+    schema 1 (no checks): what the line check costs a load."""
+    checked = log.read_bytes()
+    records = parse_log(checked)[0]
+    records[0] = {**records[0], "schema_version": 1}
+    records[0].pop("line_check", None)
+    plain = b"".join(encode_log_line(r, checked=False) for r in records)
+    times = []
+    for data in (checked, plain):
+        best = float("inf")
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            parsed, line_problems, _, _ = parse_log(data)
+            rows, problems, _, _ = scan_records(parsed)
+            best = min(best, time.perf_counter() - t0)
+            problems += line_problems
+            assert not problems and len(rows) == len(records) - 2, problems[:3]  # header, close
+        times.append(best)
+    return times[0], times[1]
 
 
 def bench_append(store: SessionStore, n: int) -> tuple[float, float]:
@@ -144,6 +166,11 @@ def main(argv: list[str] | None = None) -> int:
         load_s = time.perf_counter() - t0
         assert len(session.trials) == n_load and not session.problems, session.problems[:3]
         print(f"load a {n_load}-trial session: {load_s:.3f} s")
+        checked_s, plain_s = bench_line_check(store.folder("big-0") / LOG_FILE)
+        print(
+            f"parse + check the {n_load}-trial log: {checked_s:.3f} s with a CRC32 per line, "
+            f"{plain_s:.3f} s as schema 1 (no checks); ratio {checked_s / plain_s:.2f}"
+        )
         del session  # measure the export as the CLI runs it, without 100k records alive
         gc.collect()
 
