@@ -346,7 +346,6 @@ class RobotExecutor:
         self.space = space
         self.timeout_s = timeout_s
         self.reconnect_wait_s = reconnect_wait_s
-        self.last_result: TrialResult | None = None
 
     def _wait_for_link(self) -> None:
         """After a cut the driver reconnects by itself: give it the time to, rather than
@@ -363,7 +362,6 @@ class RobotExecutor:
             result = self.robot.run_trial(speed, delay_ms, theta1, theta2, self.timeout_s)
         except RobotError as exc:  # run_trial reports faults as aborted; be safe anyway
             result = TrialResult(0, speed, math.nan, theta1, theta2, "aborted", "none", exc.message)
-        self.last_result = result
         info = {
             "started_at": started,
             "ended_at": utc_now_iso(),
@@ -638,20 +636,6 @@ class LearningSession:
         """Let go of the session without finishing it (stays open, resumable)."""
         if self.writer is not None and not self.writer.is_closed:
             self.writer.release()
-
-
-def run_status_words(snapshot: RunSnapshot) -> str:
-    """One line for a progress display or a log."""
-    parts = [
-        f"{snapshot.status.value}",
-        f"phase {snapshot.phase.value}",
-        f"stage {snapshot.stage.value}",
-        f"trials {snapshot.n_phase_trials}",
-        f"successes {snapshot.n_phase_successes}",
-    ]
-    if snapshot.message:
-        parts.append(snapshot.message)
-    return ", ".join(parts)
 
 
 def is_simulated_robot(identity: Any) -> bool:

@@ -31,9 +31,6 @@ COMMANDS = (
     "TELEM",
     "MAINT",
 )
-#: Robot -> host frames.
-REPLIES = ("ACK", "ERR", "TEL", "EVT")
-
 #: ERR codes and what they mean in words (docs/protocol.md, "Errors").
 ERROR_CODES = {
     "UNKNOWN_CMD": "the robot does not know this command",

@@ -817,11 +817,6 @@ class SerialRobot:
                 n_reconnects=self._n_reconnects,
             )
 
-    def round_trips_ms(self) -> list[float]:
-        """Recent command round-trip times (for benchmarks and the link panel)."""
-        with self._lock:
-            return list(self._rtts_ms)
-
     # ----- commands
 
     def _limits(self) -> JointLimits:

@@ -6,7 +6,7 @@ No I/O and no threads here; the grammar is documented in docs/protocol.md ("Fram
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 #: Longest frame accepted, from `$` to `\n` inclusive (protocol 1.1). Longer input is discarded.
@@ -226,7 +226,3 @@ class FrameParser:
 def _count_noise(buf: bytes, start: int, stop: int) -> int:
     # Line ends between frames are normal (a terminal may add "\r"); anything else is noise.
     return sum(1 for b in buf[start:stop] if b not in (0x0A, 0x0D))
-
-
-def encode_many(frames: Iterable[Frame]) -> bytes:
-    return b"".join(encode_frame(f) for f in frames)
