@@ -102,7 +102,7 @@ def run_repeat_baseline(
     from robota_gui.storage import SessionMeta, new_session_id
 
     serviced = False
-    if service_first and hasattr(robot, "maintenance"):
+    if service_first:
         try:
             robot.maintenance()
             serviced = True

@@ -351,7 +351,7 @@ class RobotExecutor:
         """After a cut the driver reconnects by itself: give it the time to, rather than
         spending the run's retries on a link that is coming back."""
         end = time.monotonic() + self.reconnect_wait_s
-        while not getattr(self.robot, "is_connected", True) and time.monotonic() < end:
+        while not self.robot.is_connected and time.monotonic() < end:
             time.sleep(0.05)
 
     def __call__(self, x: np.ndarray) -> Execution:

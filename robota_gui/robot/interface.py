@@ -191,3 +191,9 @@ class Robot(Protocol):
     def set_telemetry_rate(self, hz: int) -> int: ...
 
     def stats(self) -> LinkStats: ...
+
+    def maintenance(self) -> None:
+        """Re-tighten the catapult remotely (resets wear; protocol `MAINT`). Raises RobotError
+        ("rejected") on a robot without the `maintenance` capability: a real one is serviced
+        by hand."""
+        ...
