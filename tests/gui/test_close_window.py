@@ -4,16 +4,20 @@ close keeps everything running."""
 
 from __future__ import annotations
 
+import time
+
 import pytest
 import session_play
-from PySide6.QtCore import Qt, QTimer
+from PySide6.QtCore import QTimer
 from PySide6.QtWidgets import QApplication, QMessageBox
+from session_play import PadPlayer
 from test_human_session import request
 
 from robota_gui.gui.main_window import MainWindow
 from robota_gui.storage import SessionStore
 
 app_services = session_play.app_services
+CLOSE_TITLE = "Quit Robota Workbench?"
 
 
 @pytest.fixture
@@ -27,38 +31,49 @@ def window(qtbot, app_services):
 
 
 def _answer_close_box(qtbot, button_text: str, seen: list[str]) -> None:
-    """Press `button_text` in the close confirmation once it is up, keeping its text."""
+    """Press `button_text` in the close confirmation once it is up, keeping its text. If it
+    never shows (or lacks the button), every box is rejected so the test fails, not hangs."""
+    deadline = time.monotonic() + 20.0
 
     def answer() -> None:
-        box = QApplication.activeModalWidget()
-        if not isinstance(box, QMessageBox):
+        boxes = [
+            w
+            for w in QApplication.topLevelWidgets()
+            if isinstance(w, QMessageBox) and w.isVisible() and w.windowTitle() == CLOSE_TITLE
+        ]
+        for box in boxes:
+            for button in box.buttons():
+                if button.text() == button_text:
+                    seen.append(box.text() + "\n" + box.informativeText())
+                    button.click()
+                    return
+        if time.monotonic() < deadline:
             QTimer.singleShot(10, answer)
             return
-        seen.append(box.text() + "\n" + box.informativeText())
-        for button in box.buttons():
-            if button.text() == button_text:
-                button.click()
-                return
-        raise AssertionError(f"no {button_text!r} in {[b.text() for b in box.buttons()]}")
+        for w in QApplication.topLevelWidgets():
+            if isinstance(w, QMessageBox) and w.isVisible():
+                w.reject()
 
     QTimer.singleShot(0, answer)
 
 
-def _launch(qtbot, window, services) -> None:
-    teleop = services.teleop
-    window.activateWindow()
-    qtbot.waitUntil(lambda: teleop.snapshot().state == "armed", timeout=3000)
-    qtbot.keyClick(window.human_tab, Qt.Key.Key_Space)
-    qtbot.waitUntil(lambda: teleop.snapshot().state == "launched", timeout=3000)
+def _launch(qtbot, app_services) -> None:
+    """A ball in flight, launched from the virtual pad: its input stays fresh whatever the
+    GUI thread does (the keyboard's depends on the window's heartbeat, which a loaded machine
+    can delay)."""
+    player = PadPlayer(qtbot, app_services)
+    player.plug()
+    player.launch(0.5)
+    qtbot.waitUntil(lambda: app_services.teleop.snapshot().state == "launched", timeout=5000)
 
 
 def test_closing_mid_trial_asks_and_closes_the_session_cleanly(
     qtbot, tmp_path, window, app_services
 ):
     services = app_services
-    writer = window.human_tab.start_new_session(request(strike_trigger="button"))
+    writer = window.human_tab.start_new_session(request(strike_trigger="deflection"))
     assert writer is not None
-    _launch(qtbot, window, services)
+    _launch(qtbot, app_services)
     seen: list[str] = []
     _answer_close_box(qtbot, "End session and quit", seen)
     assert window.close()
