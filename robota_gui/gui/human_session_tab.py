@@ -568,8 +568,8 @@ class HumanSessionTab(QWidget):
                 n_hits = sum(1 for t in snap.trials if t.outcome == "hit" and not t.discarded)
                 self.ended_notice = (
                     f"<b>Session {meta.session_id} complete</b>: the quota of {snap.quota} "
-                    f"trials is reached ({n_hits} hits). It is closed and saved; start a new "
-                    "session for the next volunteer."
+                    f"trials is reached ({n_hits} hit{'' if n_hits == 1 else 's'}). It is closed "
+                    "and saved; start a new session for the next volunteer."
                 )
         if self._thread_problem:
             self._show_problem(self._thread_problem)
