@@ -133,6 +133,7 @@ class HumanSessionTab(QWidget):
         self.speed_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.aim_label = QLabel("")
         self.aim_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.aim_label.setWordWrap(True)  # the strike words are longer than the panel is wide
         self.hit_button = QPushButton("Hit (H)")
         self.hit_button.setStyleSheet(_label_button_style("#1e63c6"))
         self.hit_button.clicked.connect(lambda: self._on_label("hit"))
