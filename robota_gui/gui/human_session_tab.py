@@ -133,6 +133,7 @@ class HumanSessionTab(QWidget):
         self.speed_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.aim_label = QLabel("")
         self.aim_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.aim_label.setWordWrap(True)  # the strike words are longer than the panel is wide
         self.hit_button = QPushButton("Hit (H)")
         self.hit_button.setStyleSheet(_label_button_style("#1e63c6"))
         self.hit_button.clicked.connect(lambda: self._on_label("hit"))
@@ -568,8 +569,8 @@ class HumanSessionTab(QWidget):
                 n_hits = sum(1 for t in snap.trials if t.outcome == "hit" and not t.discarded)
                 self.ended_notice = (
                     f"<b>Session {meta.session_id} complete</b>: the quota of {snap.quota} "
-                    f"trials is reached ({n_hits} hits). It is closed and saved; start a new "
-                    "session for the next volunteer."
+                    f"trials is reached ({n_hits} hit{'' if n_hits == 1 else 's'}). It is closed "
+                    "and saved; start a new session for the next volunteer."
                 )
         if self._thread_problem:
             self._show_problem(self._thread_problem)
