@@ -39,7 +39,7 @@ from robota_gui.teleop.stick_mapping import deflection, stick_to_angles
 TELEOP_OWNER = "Human session"
 
 #: The reason of a trial saved as aborted because no strike came before ΔT reached the limit.
-NO_STRIKE_REASON = "no strike: the ball passed before the stick moved"
+NO_STRIKE_REASON = "no strike: the ball passed before the strike began"
 
 
 class SessionEndCause(enum.StrEnum):
@@ -766,7 +766,7 @@ class TeleopLoop:
         delay_ms = t.t_strike_ms - t_launch
         if delay_ms >= limit_ms:
             self._abort(
-                f"no strike in time: the stick moved {delay_ms:.0f} ms after the launch, "
+                f"no strike in time: the strike came {delay_ms:.0f} ms after the launch, "
                 f"at or past the robot's ΔT limit of {limit_ms:.0f} ms",
                 robot,
                 now,
@@ -886,7 +886,7 @@ class TeleopLoop:
         if self._stop_latched:
             return f"STOPPED ({self._stop_reason}). Reset the STOP to continue."
         how = (
-            "press launch again to strike"
+            "press launch again to strike (the stick or arrows only aim)"
             if self._trigger() == "button"
             else "then push the stick to strike"
         )
