@@ -370,6 +370,7 @@ class Checker:
             key = _key(fn)
             if only is not None and key not in only and key != HANDSHAKE_KEY:
                 continue
+            n_frames_before = len(self.link.log)
             try:
                 fn(self)
                 result = CheckResult(Verdict.PASS, section, rule, key=key)
@@ -383,7 +384,8 @@ class Checker:
             results.append(result)
             if progress is not None:
                 progress(result)
-            self._settle()
+            if len(self.link.log) > n_frames_before:  # a robot that said nothing: no settling
+                self._settle()
         return ConformanceReport(
             tuple(results), self.latency, self.telemetry, time.monotonic() - t0
         )

@@ -183,7 +183,6 @@ class SimulatedRobota:
         # The HELLO that opened the current session and its reply: a retry of it (same seq
         # and body) is answered from here, any other HELLO opens a new session (section 4).
         self._session_hello: tuple[bytes, bytes] | None = None
-        self._frame_limit = MAX_FRAME_BYTES_1_0
         self._results: OrderedDict[int, dict[str, object]] = OrderedDict()
         self._last_rx_ms = 0.0
         self._watchdog_fired = True  # unarmed until the host says HELLO
@@ -498,14 +497,11 @@ class SimulatedRobota:
             times += [f.t_decide_ms, t_strike + swing]
         raise self._busy(max(times), now)
 
-    def _hello_limit(self, host_proto: str) -> int:
-        return MAX_FRAME_BYTES_1_0 if host_proto == "1.0" else MAX_FRAME_BYTES
-
     def _cmd_hello(self, frame: Frame, now: float) -> bytes:
         host_proto = frame.get("proto") or ""
         if host_proto.partition(".")[0] != self.protocol_version.partition(".")[0]:
             return self._err(frame, ErrorCode.VERSION, proto=self.protocol_version)
-        self._frame_limit = self._hello_limit(host_proto)
+        limit = MAX_FRAME_BYTES_1_0 if host_proto == "1.0" else MAX_FRAME_BYTES
         self._has_session = True
         self._watchdog_fired = False
         # A new id per session (and per boot): a launch tagged with an old one is refused.
@@ -527,11 +523,11 @@ class SimulatedRobota:
         reply = self._ack(frame, **fields)
         # A 1.0 host drops frames over 250 bytes (section 2): leave out the 1.1 field first,
         # then shorten the free-text identity fields rather than be unreachable.
-        if len(reply) > self._frame_limit:
+        if len(reply) > limit:
             fields.pop("sspd")
             reply = self._ack(frame, **fields)
         for key in ("serial", "fw"):
-            excess = len(reply) - self._frame_limit
+            excess = len(reply) - limit
             if excess > 0:
                 text = str(fields[key])
                 fields[key] = text[: max(len(text) - excess, 1)]
