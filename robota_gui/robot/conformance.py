@@ -919,7 +919,7 @@ def _telemetry_rate(c: Checker) -> None:
         raise CheckFailed(f"{robot_hz:.1f} Hz on the robot clock, asked {asked}")
     if max(periods) > 2.0 * period_ms + 1.0:
         raise CheckFailed(f"a gap of {max(periods):.1f} ms between samples (period {period_ms} ms)")
-    if abs(arrival_hz - asked) > 0.3 * asked:
+    if abs(arrival_hz - asked) > 0.5 * asked:  # host-side figure: the OS adds its share
         raise CheckFailed(f"{arrival_hz:.1f} Hz on arrival, asked {asked}")
     over = _expect_ack(c.link.request("TELEM", {"hz": c.robot.telmax_hz + 1}), "TELEM")
     if int(_num(over, "hz")) != c.robot.telmax_hz:

@@ -352,7 +352,10 @@ class SimulatedRobota:
     def _telemetry(self, now: float) -> None:
         if self.telemetry_hz <= 0 or now < self._next_tel_ms:
             return
-        self._emit_unsolicited("TEL", self._state_fields(now))
+        # Stamped with its scheduled instant, as an MCU timer would (section 6: a sample every
+        # 1000/hz ms of robot time): a late thread delays the frame, not its stamp. The pose
+        # is the latest one, as late as the thread is (under a millisecond unless starved).
+        self._emit_unsolicited("TEL", self._state_fields(self._next_tel_ms))
         period = 1000.0 / self.telemetry_hz
         self._next_tel_ms += period
         # Briefly late (host scheduling): keep the schedule, catching up one sample per step.

@@ -437,3 +437,16 @@ def test_result_describes_the_latest_launch_of_a_reused_id():
     b.send("TRIAL", TRIAL_FIELDS)  # the same id again, e.g. from a host that restarted
     (pending,) = replies(b.send("RESULT", {"id": 1}))
     assert pending.get("state") == "pending"
+
+
+def test_telemetry_keeps_its_schedule_on_the_robot_clock_when_the_thread_runs_late():
+    b = Bench()
+    hello(b)
+    b.send("TELEM", {"hz": 50})
+    frames = []
+    for late_ms in (0.0, 7.0, 13.0, 3.0, 19.0, 0.5, 11.0):  # a host OS waking the thread late
+        frames += b.run(20.0 + late_ms, step_ms=20.0 + late_ms, heartbeat=False)
+    stamps = [float(f.get("t")) for f in frames if f.verb == "TEL"]
+    assert len(stamps) >= 6
+    assert all(t % 20.0 == 0.0 for t in stamps), stamps  # on the 20 ms grid, never late
+    assert stamps == sorted(set(stamps))
