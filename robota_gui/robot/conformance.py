@@ -14,7 +14,7 @@ import random
 import statistics
 import time
 from collections.abc import Callable, Collection
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
 
@@ -295,7 +295,7 @@ class _Robot:
     t1_range: tuple[float, float] = (-105.0, 21.27)
     t2_range: tuple[float, float] = (-105.0, 21.27)
     dtmax_ms: float = 2000.0
-    next_trial_id: int = field(default_factory=lambda: random.randrange(1, 10**8))
+    next_trial_id: int = 1  # the checker starts it at a random value (section 4)
 
     def trial_id(self) -> int:
         self.next_trial_id += 1
@@ -652,7 +652,8 @@ def _basic_commands(c: Checker) -> None:
     if abs(_num(sset, "t1") - t1) > 1e-3:
         raise CheckFailed(f"SET ACK t1={sset.get('t1')}, sent {t1}")
     stop = _expect_ack(c.link.request("STOP"), "STOP")
-    _num(stop, "t1"), _num(stop, "t2")
+    for key in ("t1", "t2"):
+        _num(stop, key)  # where it stopped
 
 
 @_rule("6", "STRIKE: EVT STRIKE_STARTED, then the ACK with t1 t2 t")
