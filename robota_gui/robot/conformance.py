@@ -960,6 +960,15 @@ def _old_host(c: Checker) -> None:
     c.hello()
 
 
+@_rule("7", "HELLO of another major version: ERR code=VERSION with the robot's proto")
+def _version_refused(c: Checker) -> None:
+    reply = c.link.request("HELLO", {"proto": "9.0", "host": HOST_NAME, "nonce": "0000A9A9"})
+    _expect_err(reply, "HELLO", "VERSION")
+    if (reply.get("proto") or "").partition(".")[0] != "1":
+        raise CheckFailed(f"ERR code=VERSION says proto={reply.get('proto')}, not 1.x")
+    c.hello()
+
+
 @_rule("6", "TEL and EVT count up by one, and every robot frame is valid")
 def _unsolicited_seq(c: Checker) -> None:
     seqs = [r.frame.seq for r in c.link.log if r.frame.verb in ("TEL", "EVT")]

@@ -173,6 +173,12 @@ class EstopBeforeBadArg(SimulatedRobota):
         return super()._angle_args(frame)
 
 
+class AnyVersionAccepted(SimulatedRobota):
+    def _cmd_hello(self, frame, now: float) -> bytes:
+        fields = {**frame.as_dict(), "proto": self.protocol_version}
+        return super()._cmd_hello(type(frame)(frame.seq, frame.verb, tuple(fields.items())), now)
+
+
 @pytest.mark.parametrize(
     ("firmware_class", "rules"),
     [
@@ -189,6 +195,7 @@ class EstopBeforeBadArg(SimulatedRobota):
         (UnknownTrialAnsweredDone, ["result_refusals"]),
         (TelemetryAtHalfRate, ["telemetry_rate"]),
         (LateStrike, ["trial_and_result"]),
+        (AnyVersionAccepted, ["version_refused"]),
     ],
     ids=lambda value: value.__name__ if isinstance(value, type) else "",
 )
