@@ -11,6 +11,7 @@ import time
 
 import pytest
 import serial
+from robot_test_helpers import wait_until
 
 from robota_gui.robot import SerialRobot
 from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
@@ -132,21 +133,52 @@ def _pings_through(faults: dict, n: int = 80) -> tuple[bytes, list[Frame], objec
         return bytes(raw), frames, sim.stats()
 
 
-def test_dup_rate_sends_bytes_twice_and_the_check_catches_it():
-    raw, frames, stats = _pings_through({"dup_rate": 0.01})
-    assert stats.n_bytes_duplicated > 0
-    doubled = sum(1 for a, b in itertools.pairwise(raw) if a == b and a in b"$*")
-    assert doubled > 0  # a '$' or '*' arrived twice somewhere
-    frames = [f for f in frames if f.verb != "EVT"]  # the BOOT event
-    assert all(f.verb == "ACK" and f.get("cmd") == "PING" for f in frames)
-    assert 0 < len(frames) < 80
+#: The robot's own e-stop button, pressed after its BOOT event: the text before the time.
+ESTOP_PREFIX = b"$1 EVT ev=ESTOP why=button t="
 
 
-def test_corrupt_rate_flips_one_bit_and_no_corrupted_frame_is_accepted():
-    _raw, frames, stats = _pings_through({"corrupt_rate": 0.01})
-    assert stats.n_bytes_corrupted > 0
-    frames = [f for f in frames if f.verb != "EVT"]  # the BOOT event
-    assert all(f.verb == "ACK" and f.get("cmd") == "PING" for f in frames)
-    assert 0 < len(frames) < 80
-    seqs = [f.seq for f in frames]
-    assert seqs == sorted(set(seqs))  # each reply is a real one, never a misread seq
+def _estop_event_through(faults: dict) -> bytes:
+    """The bytes of one EVT ESTOP (the robot's own button) through a faulty link."""
+    with start_embedded_simulator(seed=3, realtime=False, faults=faults) as sim:
+        # The BOOT event goes into the pty first; opening the port flushes it (pyserial
+        # resets the input buffer), so the e-stop event is all the host reads.
+        wait_until(lambda: sim.stats().n_bytes_out > 0)
+        port = serial.serial_for_url(sim.url, timeout=0.05)
+        try:
+            sim.press_estop_button()
+            raw = bytearray()
+            end = time.monotonic() + 3.0
+            while time.monotonic() < end:
+                chunk = port.read(4096)
+                raw += chunk
+                if raw and not chunk:
+                    break
+        finally:
+            port.close()
+        return bytes(raw)
+
+
+def test_dup_rate_one_sends_every_byte_twice():
+    raw = _estop_event_through({"dup_rate": 1.0})
+    assert raw[::2] == raw[1::2]
+    (frame,) = FrameParser().feed(raw[::2])
+    assert frame.get("ev") == "ESTOP" and frame.seq == 1
+
+
+def test_corrupt_rate_one_flips_exactly_one_bit_of_every_byte():
+    raw = _estop_event_through({"corrupt_rate": 1.0})
+    assert len(raw) > len(ESTOP_PREFIX)
+    flips = [bin(a ^ b).count("1") for a, b in zip(raw, ESTOP_PREFIX, strict=False)]
+    assert flips == [1] * len(ESTOP_PREFIX)
+    assert FrameParser().feed(raw) == []
+
+
+def test_moderate_dup_and_corrupt_rates_lose_some_frames_and_never_misread_one():
+    for faults in ({"dup_rate": 0.01}, {"corrupt_rate": 0.01}):
+        _raw, frames, stats = _pings_through(faults)
+        assert stats.n_bytes_duplicated + stats.n_bytes_corrupted > 0
+        frames = [f for f in frames if f.verb != "EVT"]  # the BOOT event
+        assert all(f.verb == "ACK" and f.get("cmd") == "PING" for f in frames)
+        assert 0 < len(frames) < 80
+        seqs = [f.seq for f in frames]
+        assert seqs == sorted(set(seqs))  # each reply is a real one, never a misread seq
