@@ -495,7 +495,8 @@ class SimulatorHandle:
             self._counts["in"] += len(data)
             self._inbound.append((self._delay_s("in"), self._corrupt(data)))
         now_s = time.monotonic()
-        fw.advance()
+        # Bytes that arrived while this thread was not running are not host silence.
+        fw.advance(is_host_data_pending=bool(self._inbound and self._inbound[0][0] <= now_s))
         while self._inbound and self._inbound[0][0] <= now_s:
             n_launches = fw.n_launches
             fw.receive(self._inbound.popleft()[1])

@@ -186,6 +186,7 @@ class SimulatedRobota:
         self._results: OrderedDict[int, dict[str, object]] = OrderedDict()
         self._last_rx_ms = 0.0
         self._watchdog_fired = True  # unarmed until the host says HELLO
+        self._is_watchdog_held = False
         self.theta1_deg, self.theta2_deg = HOME_DEG
         self.strike_arm = "idle"
         self._target = HOME_DEG
@@ -245,8 +246,19 @@ class SimulatedRobota:
             deadlines.append(self._last_rx_ms + self.watchdog_ms)
         return min(deadlines)
 
-    def advance(self) -> None:
-        """Run everything due by now: scripted strike, hit decision, watchdog, telemetry."""
+    def advance(self, is_host_data_pending: bool = False) -> None:
+        """Run everything due by now: scripted strike, hit decision, watchdog, telemetry.
+
+        `is_host_data_pending`: bytes from the host are waiting to be received (the transport
+        thread was starved). The watchdog then waits for them, as an MCU's UART interrupt
+        would have seen them arrive; everything else runs."""
+        self._is_watchdog_held = is_host_data_pending
+        try:
+            self._advance()
+        finally:
+            self._is_watchdog_held = False
+
+    def _advance(self) -> None:
         now = self.now_ms()
         if self.instant:
             # Jump over the dead time of a launch so the trial completes now.
@@ -313,7 +325,11 @@ class SimulatedRobota:
 
     def _next_due(self, now: float) -> tuple[float, str] | None:
         candidates: list[tuple[float, str]] = []
-        if not self._watchdog_fired and now - self._last_rx_ms > self.watchdog_ms:
+        if (
+            not self._watchdog_fired
+            and not self._is_watchdog_held
+            and now - self._last_rx_ms > self.watchdog_ms
+        ):
             candidates.append((self._last_rx_ms + self.watchdog_ms, "watchdog"))
         f = self._flight
         if f is not None:

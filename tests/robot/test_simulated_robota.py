@@ -450,3 +450,18 @@ def test_telemetry_keeps_its_schedule_on_the_robot_clock_when_the_thread_runs_la
     assert len(stamps) >= 6
     assert all(t % 20.0 == 0.0 for t in stamps), stamps  # on the 20 ms grid, never late
     assert stamps == sorted(set(stamps))
+
+
+def test_bytes_waiting_for_a_starved_thread_are_not_host_silence():
+    b = Bench()
+    hello(b)
+    b.run(100.0)
+    b.t_ms += 400.0  # the transport thread slept 400 ms; the host's PING came meanwhile
+    b.fw.advance(is_host_data_pending=True)
+    b.fw.receive(encode(0, "PING"))
+    b.fw.advance()
+    assert not events(b.parser.feed(b.fw.take_output()), "WATCHDOG")
+    assert b.fw.n_watchdog_trips == 0
+    b.t_ms += 400.0  # a real silence still trips it
+    b.fw.advance()
+    assert b.fw.n_watchdog_trips == 1
