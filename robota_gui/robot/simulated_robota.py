@@ -200,6 +200,7 @@ class SimulatedRobota:
         self._flight: _Flight | None = None
         self.telemetry_hz = 0
         self._next_tel_ms = 0.0
+        self._last_tel_ms = -math.inf  # stamp of the latest TEL sent
         self.n_boots += 1
         self._event("BOOT", fw=self.firmware_version)
 
@@ -368,11 +369,17 @@ class SimulatedRobota:
     def _telemetry(self, now: float) -> None:
         if self.telemetry_hz <= 0 or now < self._next_tel_ms:
             return
+        period = 1000.0 / self.telemetry_hz
+        while self._next_tel_ms <= self._last_tel_ms:
+            # A late thread already sent the sample of a decided outcome, of a later instant:
+            # the stream stays in time order, each instant once.
+            self._next_tel_ms += period
+        if now < self._next_tel_ms:
+            return
         # Stamped with its scheduled instant, as an MCU timer would (section 6: a sample every
         # 1000/hz ms of robot time): a late thread delays the frame, not its stamp. The pose
         # is the latest one, as late as the thread is (under a millisecond unless starved).
-        self._emit_unsolicited("TEL", self._state_fields(self._next_tel_ms))
-        period = 1000.0 / self.telemetry_hz
+        self._emit_tel(self._next_tel_ms)
         self._next_tel_ms += period
         # Briefly late (host scheduling): keep the schedule, catching up one sample per step.
         # Far behind (a stall): drop the backlog rather than burst.
@@ -727,7 +734,7 @@ class SimulatedRobota:
         outcome = "hit" if f.is_hit else "miss"
         if self.telemetry_hz > 0:
             # The pose at contact (or at the pass) matters to the host: sample it exactly.
-            self._emit_unsolicited("TEL", self._state_fields(f.t_decide_ms))
+            self._emit_tel(f.t_decide_ms)
         if not self.has_hit_sensor:
             outcome = "unknown"
         else:
@@ -784,6 +791,10 @@ class SimulatedRobota:
                 if math.isfinite(x) and math.isfinite(y):
                     fields.update(bx=float(x), by=float(y))
         return fields
+
+    def _emit_tel(self, t_ms: float) -> None:
+        self._emit_unsolicited("TEL", self._state_fields(t_ms))
+        self._last_tel_ms = t_ms
 
     def _event(self, name: str, **fields: object) -> None:
         fields.setdefault("t", self.now_ms())

@@ -465,3 +465,17 @@ def test_bytes_waiting_for_a_starved_thread_are_not_host_silence():
     b.t_ms += 400.0  # a real silence still trips it
     b.fw.advance()
     assert b.fw.n_watchdog_trips == 1
+
+
+def test_a_late_thread_keeps_telemetry_in_time_order_around_an_outcome_sample():
+    b = Bench()
+    hello(b)
+    b.send("TELEM", {"hz": 200})
+    b.send("LAUNCH", {"v": 0.9})
+    frames = b.run(400.0, step_ms=0.5)
+    b.send("STRIKE", {"t1": 0.0, "t2": 21.27})
+    # The thread wakes 30 ms late, past the outcome: its sample and the schedule's meet.
+    frames += b.run(1500.0, step_ms=30.0)
+    stamps = [float(f.get("t")) for f in frames if f.verb == "TEL"]
+    assert events(frames, "TRIAL_DONE")
+    assert stamps == sorted(set(stamps))
