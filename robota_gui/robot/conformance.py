@@ -556,12 +556,14 @@ def _crlf(c: Checker) -> None:
 
 def _refused_silently(c: Checker, data: bytes, seq: int, what: str) -> None:
     # A reply is due within 20 ms (section 4): a few times that is long enough to be sure.
-    reply, _, _ = c.link.send_raw(data, seq, timeout_s=min(c.link.reply_timeout_s, 0.15))
-    if reply is not None:
-        raise CheckFailed(f"{what} was answered ({reply.verb} cmd={reply.get('cmd')})")
+    reply, start, _ = c.link.send_raw(data, seq, timeout_s=min(c.link.reply_timeout_s, 0.15))
     follow = c.link.next_seq()
-    if c.link.send_raw(encode(follow, "PING"), follow)[0] is None:
+    if reply is None and c.link.send_raw(encode(follow, "PING"), follow)[0] is None:
         raise CheckFailed(f"after {what}, a good PING got no reply")
+    # A late answer to the bad frame, come in while waiting for the PING's, counts too.
+    answers = [f for f in c.link.since(start) if f.seq == seq and f.verb in ("ACK", "ERR")]
+    if answers:
+        raise CheckFailed(f"{what} was answered ({answers[0].verb} cmd={answers[0].get('cmd')})")
 
 
 @_rule("2", "a frame with a bad check gets no reply")

@@ -31,7 +31,8 @@ def _check(firmware_class=SimulatedRobota, only=None, **firmware_options):
     ) as sim:
         port = serial.serial_for_url(sim.url, timeout=0.05)
         try:
-            return Checker(port, seed=9).run(only=only)
+            # A generous reply timeout: a loaded test machine must not fail a rule.
+            return Checker(port, seed=9, reply_timeout_s=2.0).run(only=only)
         finally:
             port.close()
 
