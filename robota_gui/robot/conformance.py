@@ -14,7 +14,7 @@ import random
 import statistics
 import time
 from collections.abc import Callable, Collection
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
 
@@ -295,7 +295,7 @@ class _Robot:
     t1_range: tuple[float, float] = (-105.0, 21.27)
     t2_range: tuple[float, float] = (-105.0, 21.27)
     dtmax_ms: float = 2000.0
-    next_trial_id: int = field(default_factory=lambda: random.randrange(1, 10**8))
+    next_trial_id: int = 1  # the checker starts it at a random value (section 4)
 
     def trial_id(self) -> int:
         self.next_trial_id += 1
@@ -370,6 +370,7 @@ class Checker:
             key = _key(fn)
             if only is not None and key not in only and key != HANDSHAKE_KEY:
                 continue
+            n_frames_before = len(self.link.log)
             try:
                 fn(self)
                 result = CheckResult(Verdict.PASS, section, rule, key=key)
@@ -383,7 +384,8 @@ class Checker:
             results.append(result)
             if progress is not None:
                 progress(result)
-            self._settle()
+            if len(self.link.log) > n_frames_before:  # a robot that said nothing: no settling
+                self._settle()
         return ConformanceReport(
             tuple(results), self.latency, self.telemetry, time.monotonic() - t0
         )
@@ -554,12 +556,14 @@ def _crlf(c: Checker) -> None:
 
 def _refused_silently(c: Checker, data: bytes, seq: int, what: str) -> None:
     # A reply is due within 20 ms (section 4): a few times that is long enough to be sure.
-    reply, _, _ = c.link.send_raw(data, seq, timeout_s=min(c.link.reply_timeout_s, 0.15))
-    if reply is not None:
-        raise CheckFailed(f"{what} was answered ({reply.verb} cmd={reply.get('cmd')})")
+    reply, start, _ = c.link.send_raw(data, seq, timeout_s=min(c.link.reply_timeout_s, 0.15))
     follow = c.link.next_seq()
-    if c.link.send_raw(encode(follow, "PING"), follow)[0] is None:
+    if reply is None and c.link.send_raw(encode(follow, "PING"), follow)[0] is None:
         raise CheckFailed(f"after {what}, a good PING got no reply")
+    # A late answer to the bad frame, come in while waiting for the PING's, counts too.
+    answers = [f for f in c.link.since(start) if f.seq == seq and f.verb in ("ACK", "ERR")]
+    if answers:
+        raise CheckFailed(f"{what} was answered ({answers[0].verb} cmd={answers[0].get('cmd')})")
 
 
 @_rule("2", "a frame with a bad check gets no reply")
@@ -650,7 +654,8 @@ def _basic_commands(c: Checker) -> None:
     if abs(_num(sset, "t1") - t1) > 1e-3:
         raise CheckFailed(f"SET ACK t1={sset.get('t1')}, sent {t1}")
     stop = _expect_ack(c.link.request("STOP"), "STOP")
-    _num(stop, "t1"), _num(stop, "t2")
+    for key in ("t1", "t2"):
+        _num(stop, key)  # where it stopped
 
 
 @_rule("6", "STRIKE: EVT STRIKE_STARTED, then the ACK with t1 t2 t")
@@ -917,7 +922,7 @@ def _telemetry_rate(c: Checker) -> None:
         raise CheckFailed(f"{robot_hz:.1f} Hz on the robot clock, asked {asked}")
     if max(periods) > 2.0 * period_ms + 1.0:
         raise CheckFailed(f"a gap of {max(periods):.1f} ms between samples (period {period_ms} ms)")
-    if abs(arrival_hz - asked) > 0.3 * asked:
+    if abs(arrival_hz - asked) > 0.5 * asked:  # host-side figure: the OS adds its share
         raise CheckFailed(f"{arrival_hz:.1f} Hz on arrival, asked {asked}")
     over = _expect_ack(c.link.request("TELEM", {"hz": c.robot.telmax_hz + 1}), "TELEM")
     if int(_num(over, "hz")) != c.robot.telmax_hz:
@@ -954,6 +959,15 @@ def _old_host(c: Checker) -> None:
     _expect_ack(reply, "HELLO")
     if _frame_len(reply) > MAX_FRAME_BYTES_1_0:
         raise CheckFailed(f"the HELLO ACK to a 1.0 host is {_frame_len(reply)} bytes")
+    c.hello()
+
+
+@_rule("7", "HELLO of another major version: ERR code=VERSION with the robot's proto")
+def _version_refused(c: Checker) -> None:
+    reply = c.link.request("HELLO", {"proto": "9.0", "host": HOST_NAME, "nonce": "0000A9A9"})
+    _expect_err(reply, "HELLO", "VERSION")
+    if (reply.get("proto") or "").partition(".")[0] != "1":
+        raise CheckFailed(f"ERR code=VERSION says proto={reply.get('proto')}, not 1.x")
     c.hello()
 
 

@@ -183,10 +183,10 @@ class SimulatedRobota:
         # The HELLO that opened the current session and its reply: a retry of it (same seq
         # and body) is answered from here, any other HELLO opens a new session (section 4).
         self._session_hello: tuple[bytes, bytes] | None = None
-        self._frame_limit = MAX_FRAME_BYTES_1_0
         self._results: OrderedDict[int, dict[str, object]] = OrderedDict()
         self._last_rx_ms = 0.0
         self._watchdog_fired = True  # unarmed until the host says HELLO
+        self._is_watchdog_held = False
         self.theta1_deg, self.theta2_deg = HOME_DEG
         self.strike_arm = "idle"
         self._target = HOME_DEG
@@ -200,6 +200,7 @@ class SimulatedRobota:
         self._flight: _Flight | None = None
         self.telemetry_hz = 0
         self._next_tel_ms = 0.0
+        self._last_tel_ms = -math.inf  # stamp of the latest TEL sent
         self.n_boots += 1
         self._event("BOOT", fw=self.firmware_version)
 
@@ -246,8 +247,19 @@ class SimulatedRobota:
             deadlines.append(self._last_rx_ms + self.watchdog_ms)
         return min(deadlines)
 
-    def advance(self) -> None:
-        """Run everything due by now: scripted strike, hit decision, watchdog, telemetry."""
+    def advance(self, is_host_data_pending: bool = False) -> None:
+        """Run everything due by now: scripted strike, hit decision, watchdog, telemetry.
+
+        `is_host_data_pending`: bytes from the host are waiting to be received (the transport
+        thread was starved). The watchdog then waits for them, as an MCU's UART interrupt
+        would have seen them arrive; everything else runs."""
+        self._is_watchdog_held = is_host_data_pending
+        try:
+            self._advance()
+        finally:
+            self._is_watchdog_held = False
+
+    def _advance(self) -> None:
         now = self.now_ms()
         if self.instant:
             # Jump over the dead time of a launch so the trial completes now.
@@ -314,7 +326,11 @@ class SimulatedRobota:
 
     def _next_due(self, now: float) -> tuple[float, str] | None:
         candidates: list[tuple[float, str]] = []
-        if not self._watchdog_fired and now - self._last_rx_ms > self.watchdog_ms:
+        if (
+            not self._watchdog_fired
+            and not self._is_watchdog_held
+            and now - self._last_rx_ms > self.watchdog_ms
+        ):
             candidates.append((self._last_rx_ms + self.watchdog_ms, "watchdog"))
         f = self._flight
         if f is not None:
@@ -353,8 +369,17 @@ class SimulatedRobota:
     def _telemetry(self, now: float) -> None:
         if self.telemetry_hz <= 0 or now < self._next_tel_ms:
             return
-        self._emit_unsolicited("TEL", self._state_fields(now))
         period = 1000.0 / self.telemetry_hz
+        while self._next_tel_ms <= self._last_tel_ms:
+            # A late thread already sent the sample of a decided outcome, of a later instant:
+            # the stream stays in time order, each instant once.
+            self._next_tel_ms += period
+        if now < self._next_tel_ms:
+            return
+        # Stamped with its scheduled instant, as an MCU timer would (section 6: a sample every
+        # 1000/hz ms of robot time): a late thread delays the frame, not its stamp. The pose
+        # is the latest one, as late as the thread is (under a millisecond unless starved).
+        self._emit_tel(self._next_tel_ms)
         self._next_tel_ms += period
         # Briefly late (host scheduling): keep the schedule, catching up one sample per step.
         # Far behind (a stall): drop the backlog rather than burst.
@@ -498,14 +523,11 @@ class SimulatedRobota:
             times += [f.t_decide_ms, t_strike + swing]
         raise self._busy(max(times), now)
 
-    def _hello_limit(self, host_proto: str) -> int:
-        return MAX_FRAME_BYTES_1_0 if host_proto == "1.0" else MAX_FRAME_BYTES
-
     def _cmd_hello(self, frame: Frame, now: float) -> bytes:
         host_proto = frame.get("proto") or ""
         if host_proto.partition(".")[0] != self.protocol_version.partition(".")[0]:
             return self._err(frame, ErrorCode.VERSION, proto=self.protocol_version)
-        self._frame_limit = self._hello_limit(host_proto)
+        limit = MAX_FRAME_BYTES_1_0 if host_proto == "1.0" else MAX_FRAME_BYTES
         self._has_session = True
         self._watchdog_fired = False
         # A new id per session (and per boot): a launch tagged with an old one is refused.
@@ -527,11 +549,11 @@ class SimulatedRobota:
         reply = self._ack(frame, **fields)
         # A 1.0 host drops frames over 250 bytes (section 2): leave out the 1.1 field first,
         # then shorten the free-text identity fields rather than be unreachable.
-        if len(reply) > self._frame_limit:
+        if len(reply) > limit:
             fields.pop("sspd")
             reply = self._ack(frame, **fields)
         for key in ("serial", "fw"):
-            excess = len(reply) - self._frame_limit
+            excess = len(reply) - limit
             if excess > 0:
                 text = str(fields[key])
                 fields[key] = text[: max(len(text) - excess, 1)]
@@ -712,7 +734,7 @@ class SimulatedRobota:
         outcome = "hit" if f.is_hit else "miss"
         if self.telemetry_hz > 0:
             # The pose at contact (or at the pass) matters to the host: sample it exactly.
-            self._emit_unsolicited("TEL", self._state_fields(f.t_decide_ms))
+            self._emit_tel(f.t_decide_ms)
         if not self.has_hit_sensor:
             outcome = "unknown"
         else:
@@ -769,6 +791,10 @@ class SimulatedRobota:
                 if math.isfinite(x) and math.isfinite(y):
                     fields.update(bx=float(x), by=float(y))
         return fields
+
+    def _emit_tel(self, t_ms: float) -> None:
+        self._emit_unsolicited("TEL", self._state_fields(t_ms))
+        self._last_tel_ms = t_ms
 
     def _event(self, name: str, **fields: object) -> None:
         fields.setdefault("t", self.now_ms())

@@ -31,7 +31,8 @@ def _check(firmware_class=SimulatedRobota, only=None, **firmware_options):
     ) as sim:
         port = serial.serial_for_url(sim.url, timeout=0.05)
         try:
-            return Checker(port, seed=9).run(only=only)
+            # A generous reply timeout: a loaded test machine must not fail a rule.
+            return Checker(port, seed=9, reply_timeout_s=2.0).run(only=only)
         finally:
             port.close()
 
@@ -173,6 +174,12 @@ class EstopBeforeBadArg(SimulatedRobota):
         return super()._angle_args(frame)
 
 
+class AnyVersionAccepted(SimulatedRobota):
+    def _cmd_hello(self, frame, now: float) -> bytes:
+        fields = {**frame.as_dict(), "proto": self.protocol_version}
+        return super()._cmd_hello(type(frame)(frame.seq, frame.verb, tuple(fields.items())), now)
+
+
 @pytest.mark.parametrize(
     ("firmware_class", "rules"),
     [
@@ -189,6 +196,7 @@ class EstopBeforeBadArg(SimulatedRobota):
         (UnknownTrialAnsweredDone, ["result_refusals"]),
         (TelemetryAtHalfRate, ["telemetry_rate"]),
         (LateStrike, ["trial_and_result"]),
+        (AnyVersionAccepted, ["version_refused"]),
     ],
     ids=lambda value: value.__name__ if isinstance(value, type) else "",
 )

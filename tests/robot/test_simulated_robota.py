@@ -437,3 +437,45 @@ def test_result_describes_the_latest_launch_of_a_reused_id():
     b.send("TRIAL", TRIAL_FIELDS)  # the same id again, e.g. from a host that restarted
     (pending,) = replies(b.send("RESULT", {"id": 1}))
     assert pending.get("state") == "pending"
+
+
+def test_telemetry_keeps_its_schedule_on_the_robot_clock_when_the_thread_runs_late():
+    b = Bench()
+    hello(b)
+    b.send("TELEM", {"hz": 50})
+    frames = []
+    for late_ms in (0.0, 7.0, 13.0, 3.0, 19.0, 0.5, 11.0):  # a host OS waking the thread late
+        frames += b.run(20.0 + late_ms, step_ms=20.0 + late_ms, heartbeat=False)
+    stamps = [float(f.get("t")) for f in frames if f.verb == "TEL"]
+    assert len(stamps) >= 6
+    assert all(t % 20.0 == 0.0 for t in stamps), stamps  # on the 20 ms grid, never late
+    assert stamps == sorted(set(stamps))
+
+
+def test_bytes_waiting_for_a_starved_thread_are_not_host_silence():
+    b = Bench()
+    hello(b)
+    b.run(100.0)
+    b.t_ms += 400.0  # the transport thread slept 400 ms; the host's PING came meanwhile
+    b.fw.advance(is_host_data_pending=True)
+    b.fw.receive(encode(0, "PING"))
+    b.fw.advance()
+    assert not events(b.parser.feed(b.fw.take_output()), "WATCHDOG")
+    assert b.fw.n_watchdog_trips == 0
+    b.t_ms += 400.0  # a real silence still trips it
+    b.fw.advance()
+    assert b.fw.n_watchdog_trips == 1
+
+
+def test_a_late_thread_keeps_telemetry_in_time_order_around_an_outcome_sample():
+    b = Bench()
+    hello(b)
+    b.send("TELEM", {"hz": 200})
+    b.send("LAUNCH", {"v": 0.9})
+    frames = b.run(400.0, step_ms=0.5)
+    b.send("STRIKE", {"t1": 0.0, "t2": 21.27})
+    # The thread wakes 30 ms late, past the outcome: its sample and the schedule's meet.
+    frames += b.run(1500.0, step_ms=30.0)
+    stamps = [float(f.get("t")) for f in frames if f.verb == "TEL"]
+    assert events(frames, "TRIAL_DONE")
+    assert stamps == sorted(set(stamps))
