@@ -13,9 +13,9 @@ unsigned board_caps(void) { return BOARD_CAP_HIT_SENSOR | BOARD_CAP_TRIAL | BOAR
 void board_catapult_drive(uint16_t v_milli) { uart_byte = (uint8_t)v_milli; }
 void board_catapult_abort(void) { uart_byte = 0; }
 void board_catapult_maintain(void) {}
-void board_arm_move(int32_t t1, int32_t t2, uint16_t speed_dps, uint16_t latency_ms)
+void board_arm_move(int32_t t1, int32_t t2, uint16_t speed_dps, uint32_t start_ms)
 {
-    uart_byte = (uint8_t)(t1 + t2 + (int32_t)speed_dps + (int32_t)latency_ms);
+    uart_byte = (uint8_t)(t1 + t2 + (int32_t)speed_dps + (int32_t)start_ms);
 }
 void board_arm_hold(void) {}
 void board_arm_read(int32_t *t1, int32_t *t2) { *t1 = *t2 = 0; }

@@ -37,10 +37,12 @@ void board_catapult_abort(void);
 /* MAINT: re-tighten the catapult (only called when BOARD_CAP_MAINTENANCE is set). */
 void board_catapult_maintain(void);
 
-/* Strike arm (left arm, racket). Angles in millidegrees. `move` starts a move of both joints
- * to (t1, t2) after `latency_ms`, at `speed_dps` deg/s on the joint that travels further, the
- * other scaled so both arrive together (docs/protocol.md section 3, "The swing"). */
-void board_arm_move(int32_t t1_mdeg, int32_t t2_mdeg, uint16_t speed_dps, uint16_t latency_ms);
+/* Strike arm (left arm, racket). Angles in millidegrees. `move` moves both joints to (t1, t2)
+ * from `start_ms` on (board clock), at `speed_dps` deg/s on the joint that travels further, the
+ * other scaled so both arrive together (docs/protocol.md section 3, "The swing"). `start_ms`
+ * is in the past when a scheduled strike's tick ran late: the move counts from then, as if a
+ * hardware timer had started it on time. */
+void board_arm_move(int32_t t1_mdeg, int32_t t2_mdeg, uint16_t speed_dps, uint32_t start_ms);
 /* Hold the pose the arm has now (STOP, e-stop, watchdog). */
 void board_arm_hold(void);
 /* Where the joints are now (encoder or servo readback). */

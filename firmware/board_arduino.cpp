@@ -109,16 +109,17 @@ void board_catapult_abort(void) {
 
 void board_catapult_maintain(void) {}
 
-void board_arm_move(int32_t t1, int32_t t2, uint16_t speed_dps, uint16_t latency_ms) {
+void board_arm_move(int32_t t1, int32_t t2, uint16_t speed_dps, uint32_t start_ms) {
   uint32_t now = millis();
   int32_t d1, d2, far;
+  // The loop is never late by more than a tick here, so the pose now is the start pose.
   pose_at(now, &from1, &from2);
   to1 = t1;
   to2 = t2;
   d1 = labs(to1 - from1);
   d2 = labs(to2 - from2);
   far = d1 > d2 ? d1 : d2;
-  move_start_ms = now + latency_ms;
+  move_start_ms = start_ms;
   move_end_ms = move_start_ms + (uint32_t)(far / speed_dps);
 }
 

@@ -1,7 +1,7 @@
 /* A host board: the reference firmware as an ordinary process on a pseudo-terminal it creates
  * (or one TCP client at a time), with the simple ball physics of docs/simulator.md, seeded.
  * Usage: robota-fw [--tcp PORT] [--seed N] [--wear W] [--no-hit-sensor] [--no-maintenance]
- *                  [--serial S] [--watch-stdin]
+ *                  [--serial S] [--wdog-ms MS] [--watch-stdin]
  * It prints "PTY <path>" or "TCP <port>" on stdout once it listens. SIGUSR1 presses the
  * e-stop button; SIGTERM or SIGINT stops it; --watch-stdin stops it when stdin closes (so it
  * dies with the process that started it). */
@@ -83,7 +83,14 @@ static double now_ms_f(void)
 }
 
 uint32_t board_clock_ms(void) { return (uint32_t)now_ms_f(); }
-uint16_t board_entropy(void) { return (uint16_t)(uniform01() * 65535.0); }
+/* Session ids must differ between boots even for one seed: from the wall clock and the pid,
+ * never from the ball model's generator. */
+uint16_t board_entropy(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_REALTIME, &t);
+    return (uint16_t)((uint32_t)t.tv_nsec ^ (uint32_t)t.tv_sec ^ ((uint32_t)getpid() << 3));
+}
 const char *board_serial(void) { return b.serial; }
 unsigned board_caps(void) { return b.caps; }
 
@@ -126,16 +133,17 @@ static void arm_at(double t_ms, double *t1, double *t2)
     *t2 = b.from2 + (b.to2 - b.from2) * f;
 }
 
-void board_arm_move(int32_t t1_mdeg, int32_t t2_mdeg, uint16_t speed_dps, uint16_t latency_ms)
+void board_arm_move(int32_t t1_mdeg, int32_t t2_mdeg, uint16_t speed_dps, uint32_t start_ms)
 {
-    double now = now_ms_f(), d1, d2, far;
-    arm_at(now, &b.from1, &b.from2);
+    double now = now_ms_f(), start = (double)start_ms, d1, d2, far;
+    /* The pose the move starts from: where the arm was at its start (a late tick's past). */
+    arm_at(start < now ? start : now, &b.from1, &b.from2);
     b.to1 = t1_mdeg / 1000.0;
     b.to2 = t2_mdeg / 1000.0;
     d1 = fabs(b.to1 - b.from1);
     d2 = fabs(b.to2 - b.from2);
     far = d1 > d2 ? d1 : d2;
-    b.start_ms = now + latency_ms;
+    b.start_ms = start;
     b.end_ms = b.start_ms + far * 1000.0 / speed_dps;
 }
 
@@ -268,7 +276,7 @@ static int open_listener(int port)
 static void usage(void)
 {
     fprintf(stderr, "usage: robota-fw [--tcp PORT] [--seed N] [--wear W] [--no-hit-sensor] "
-                    "[--no-maintenance] [--serial S] [--watch-stdin]\n");
+                    "[--no-maintenance] [--serial S] [--wdog-ms MS] [--watch-stdin]\n");
     exit(2);
 }
 
@@ -277,6 +285,7 @@ int main(int argc, char **argv)
     static robota r; /* static: its size is the firmware's RAM, not stack */
     int i, tcp_port = -1, fd, listener = -1, slave = -1;
     bool watch_stdin = false;
+    long wdog_ms = ROBOTA_WDOG_MS;
     unsigned long seed = 0;
     struct sigaction sa;
 
@@ -296,6 +305,8 @@ int main(int argc, char **argv)
             b.caps &= ~(unsigned)BOARD_CAP_HIT_SENSOR;
         else if (!strcmp(argv[i], "--no-maintenance"))
             b.caps &= ~(unsigned)BOARD_CAP_MAINTENANCE;
+        else if (!strcmp(argv[i], "--wdog-ms") && i + 1 < argc)
+            wdog_ms = atol(argv[++i]);
         else if (!strcmp(argv[i], "--watch-stdin"))
             watch_stdin = true;
         else
@@ -330,6 +341,10 @@ int main(int argc, char **argv)
     }
     fflush(stdout);
     robota_init(&r);
+    /* A longer watchdog for hosts that cannot promise a keep-alive every 250 ms (a test run
+     * on an overloaded machine); the handshake reports it. */
+    if (wdog_ms > 0 && wdog_ms <= 60000)
+        r.wdog_ms = (uint16_t)wdog_ms;
 
     while (!b.is_stopping) {
         struct pollfd p[2];

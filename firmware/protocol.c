@@ -627,19 +627,13 @@ static void do_launch(robota *r, uint32_t id, uint16_t v_milli)
     send_out(r);
 }
 
-/* A swing whose onset is `onset_ms` (now, or a scheduled instant this tick came late for). The
- * drive starts moving 20 ms after the onset; a tick late by up to that latency still starts the
- * motion on time by shortening the wait, so the onset is stamped as scheduled. Later than
- * that, the onset is what the motion implies: 20 ms before it starts. */
+/* A swing whose onset is `onset_ms`: now, or the scheduled instant of a TRIAL's strike, which
+ * the board starts from that instant even when this tick came late (section 10: the onset is
+ * dt after the launch on the robot clock, +-1 ms). The joints move 20 ms after the onset. */
 static void do_strike(robota *r, int32_t t1, int32_t t2, uint32_t onset_ms)
 {
     bool is_launch_strike = r->has_trial && !r->trial.has_strike;
-    uint32_t late_ms = r->now_ms - onset_ms;
-    if (late_ms > ROBOTA_DRIVE_LATENCY_MS) {
-        onset_ms = r->now_ms - ROBOTA_DRIVE_LATENCY_MS;
-        late_ms = ROBOTA_DRIVE_LATENCY_MS;
-    }
-    board_arm_move(t1, t2, ROBOTA_SSPD_DPS, (uint16_t)(ROBOTA_DRIVE_LATENCY_MS - late_ms));
+    board_arm_move(t1, t2, ROBOTA_SSPD_DPS, onset_ms + ROBOTA_DRIVE_LATENCY_MS);
     r->sa = SA_STRIKING;
     r->target_t1_mdeg = t1;
     r->target_t2_mdeg = t2;
@@ -760,7 +754,7 @@ static bool session_open(robota *r, const request *q)
 static void cmd_hello(robota *r, const frame *f, const request *q)
 {
     size_t n, i, major_digits = 0;
-    uint32_t major = 0, minor = 0;
+    uint32_t major = 0;
     const char *proto = field(f, "proto", &n);
     unsigned caps = board_caps();
     bool first = true;
@@ -770,8 +764,6 @@ static void cmd_hello(robota *r, const frame *f, const request *q)
         err(r, q, "BAD_ARG");
         return;
     }
-    for (i++; i < n && is_digit(proto[i]) && minor < 10000u; i++)
-        minor = minor * 10u + (uint32_t)(proto[i] - '0');
     if (major != ROBOTA_PROTO_MAJOR) {
         err_begin(r, q, "VERSION");
         out_key(r, "proto");
@@ -779,7 +771,6 @@ static void cmd_hello(robota *r, const frame *f, const request *q)
         reply_end(r, q);
         return;
     }
-    r->is_legacy_host = minor == 0;
     r->sid = r->next_sid;
     r->next_sid = (uint16_t)(r->next_sid + 1u);
     if (r->next_sid == 0)
@@ -791,7 +782,13 @@ static void cmd_hello(robota *r, const frame *f, const request *q)
     out_u32(r, r->sid);
     out_str(r, " model=Robota");
     out_key(r, "serial");
-    out_str(r, board_serial());
+    {
+        /* At most 16 characters: every frame then stays within the 250 bytes a 1.0 host
+         * accepts (section 2), the HELLO ACK included, so no frame depends on the version. */
+        const char *serial = board_serial();
+        for (i = 0; i < 16 && serial[i]; i++)
+            out_char(r, serial[i]);
+    }
     out_str(r, " fw=" ROBOTA_FW_VERSION " proto=1.1 v=0.000:1.000");
     out_key(r, "t1");
     out_milli(r, ROBOTA_THETA_MIN_MDEG, 2);
@@ -818,7 +815,7 @@ static void cmd_hello(robota *r, const frame *f, const request *q)
             out_char(r, '-');
     }
     out_key(r, "wdog");
-    out_u32(r, ROBOTA_WDOG_MS);
+    out_u32(r, r->wdog_ms);
     out_key(r, "telmax");
     out_u32(r, ROBOTA_TELMAX_HZ);
     out_key(r, "sspd");
@@ -873,7 +870,7 @@ static void cmd_telem(robota *r, const frame *f, const request *q)
 
 static void track_to(robota *r, int32_t t1, int32_t t2)
 {
-    board_arm_move(t1, t2, ROBOTA_TRACK_DPS, 0);
+    board_arm_move(t1, t2, ROBOTA_TRACK_DPS, r->now_ms);
     r->sa = SA_TRACKING;
     r->target_t1_mdeg = t1;
     r->target_t2_mdeg = t2;
@@ -1309,7 +1306,7 @@ void robota_tick(robota *r)
     }
 
 #ifndef FAULT_NO_WATCHDOG
-    if (r->is_watchdog_armed && r->now_ms - r->last_rx_ms > ROBOTA_WDOG_MS) {
+    if (r->is_watchdog_armed && r->now_ms - r->last_rx_ms > r->wdog_ms) {
         /* Section 8: once per silence (disarmed until the next valid frame). */
         uint32_t silent_ms = r->now_ms - r->last_rx_ms;
         r->is_watchdog_armed = false;
@@ -1334,6 +1331,7 @@ void robota_init(robota *r)
     memset(r, 0, sizeof *r);
     r->now_ms = board_clock_ms();
     r->next_sid = (uint16_t)(board_entropy() | 1u);
+    r->wdog_ms = ROBOTA_WDOG_MS;
     evt_begin(r, "BOOT");
     out_str(r, " fw=" ROBOTA_FW_VERSION);
     out_key(r, "t");

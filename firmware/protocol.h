@@ -105,9 +105,9 @@ typedef struct {
     uint32_t now_ms;
     uint16_t sid; /* 0: no session */
     uint16_t next_sid;
-    bool is_legacy_host; /* proto=1.0: keep frames within 250 bytes */
     uint16_t unsolicited_seq;
     uint32_t last_rx_ms;
+    uint16_t wdog_ms; /* ROBOTA_WDOG_MS unless the board sets another after robota_init */
     bool is_watchdog_armed;
     bool is_estop_latched;
     bool was_button_pressed;

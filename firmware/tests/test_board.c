@@ -24,7 +24,7 @@ static void arm_at(uint32_t t, int32_t *a, int32_t *b)
 
 uint32_t board_clock_ms(void) { return tb.now_ms; }
 uint16_t board_entropy(void) { return tb.entropy; }
-const char *board_serial(void) { return "SIM-0001"; }
+const char *board_serial(void) { return tb.serial ? tb.serial : "SIM-0001"; }
 unsigned board_caps(void) { return tb.caps; }
 void board_catapult_drive(uint16_t v_milli)
 {
@@ -35,16 +35,16 @@ void board_catapult_drive(uint16_t v_milli)
 }
 void board_catapult_abort(void) { tb.has_ball = 0; }
 void board_catapult_maintain(void) { tb.n_maint++; }
-void board_arm_move(int32_t t1, int32_t t2, uint16_t speed_dps, uint16_t latency_ms)
+void board_arm_move(int32_t t1, int32_t t2, uint16_t speed_dps, uint32_t start_ms)
 {
     int32_t d1, d2, far;
-    arm_at(tb.now_ms, &tb.from1, &tb.from2);
+    arm_at(start_ms < tb.now_ms ? start_ms : tb.now_ms, &tb.from1, &tb.from2);
     tb.to1 = t1;
     tb.to2 = t2;
     d1 = labs((long)(t1 - tb.from1));
     d2 = labs((long)(t2 - tb.from2));
     far = d1 > d2 ? d1 : d2;
-    tb.start_ms = tb.now_ms + latency_ms;
+    tb.start_ms = start_ms;
     tb.end_ms = tb.start_ms + (uint32_t)(far / speed_dps);
 }
 void board_arm_hold(void)

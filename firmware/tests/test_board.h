@@ -15,6 +15,7 @@ struct test_board {
     int32_t from1, from2, to1, to2;
     uint32_t start_ms, end_ms;
     bool is_button_pressed;
+    const char *serial; /* NULL: the document's SIM-0001 */
 };
 
 extern struct test_board tb;

@@ -347,6 +347,21 @@ static void test_telemetry(void)
     CHECK(n == 1, "30 periods behind: the backlog skipped (%d)", n);
 }
 
+static void test_longest_frame_fits_a_1_0_host(void)
+{
+    const char *out;
+    boot(ALL_CAPS);
+    tb.serial = "A-SERIAL-NUMBER-LONGER-THAN-SIXTEEN";
+    tb.entropy = 65535;
+    robota_init(&r);
+    tb.now_ms = 4294967295u;
+    out = cmd("65535 HELLO proto=1.0 host=old");
+    CHECK(strstr(out, "serial=A-SERIAL-NUMBER- ") != NULL, "serial cut to 16: %s", out);
+    CHECK(strlen(out) <= 250, "HELLO ACK within 250 bytes (%zu)", strlen(out));
+    printf("longest HELLO ACK: %zu bytes\n", strlen(out));
+    tb.serial = NULL;
+}
+
 static void test_sizes(void)
 {
     printf("sizeof(robota) = %zu bytes (rx %d, tx %d, reply pool %d, memory %zu, results %zu)\n",
@@ -531,6 +546,7 @@ int main(int argc, char **argv)
     test_checks();
     test_trial_and_safety();
     test_telemetry();
+    test_longest_frame_fits_a_1_0_host();
     test_sizes();
     test_doc_frames(argv[1]);
     test_doc_session(argv[2]);

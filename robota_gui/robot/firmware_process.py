@@ -133,12 +133,16 @@ def start_firmware(
     wear_per_launch: float | None = None,
     has_hit_sensor: bool = True,
     tcp_port: int | None = None,
+    watchdog_ms: int | None = None,
     faults: Sequence[str] = (),
     binary: Path | None = None,
     build_dir: Path | None = None,
 ) -> FirmwareProcess:
     """Build (if needed) and start the host-board firmware on a new pty, or on TCP
-    `tcp_port` (0: any free port) on 127.0.0.1. Returns once it listens. Raises FirmwareError."""
+    `tcp_port` (0: any free port) on 127.0.0.1. Returns once it listens. Raises FirmwareError.
+
+    `watchdog_ms` replaces the protocol's 250 ms (the handshake reports it): for hosts that
+    cannot promise a keep-alive that often, such as tests on an overloaded machine."""
     if binary is None:
         binary = build_firmware(build_dir, faults=faults)
     cmd = [str(binary), "--seed", str(int(seed)), "--watch-stdin"]
@@ -148,6 +152,8 @@ def start_firmware(
         cmd.append("--no-hit-sensor")
     if tcp_port is not None:
         cmd += ["--tcp", str(int(tcp_port))]
+    if watchdog_ms is not None:
+        cmd += ["--wdog-ms", str(int(watchdog_ms))]
     try:
         proc = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE

@@ -39,15 +39,26 @@ def firmware_binary(firmware_build_dir) -> Path:
 
 @pytest.fixture
 def firmware(firmware_binary) -> Iterator[FirmwareProcess]:
-    """The firmware on a pty, seed 3, a robot that does not wear (outcomes repeatable)."""
+    """The firmware on a pty, seed 3, a robot that does not wear; the protocol's 250 ms
+    watchdog (the tests of the raw protocol)."""
     fw = start_firmware(binary=firmware_binary, seed=3, wear_per_launch=0.0)
     yield fw
     fw.close()
 
 
 @pytest.fixture
-def fw_robot(firmware) -> Iterator[SerialRobot]:
-    robot = SerialRobot(firmware.url, timeout_s=0.5)
+def tolerant_firmware(firmware_binary) -> Iterator[FirmwareProcess]:
+    """As `firmware`, with a 2 s watchdog: the host's keep-alive thread shares 2 cores with the
+    whole test run, and a robot in another process trips on a starved host's 250 ms silence
+    (tests of other features must not fail by machine load; the watchdog has its own tests)."""
+    fw = start_firmware(binary=firmware_binary, seed=3, wear_per_launch=0.0, watchdog_ms=2000)
+    yield fw
+    fw.close()
+
+
+@pytest.fixture
+def fw_robot(tolerant_firmware) -> Iterator[SerialRobot]:
+    robot = SerialRobot(tolerant_firmware.url, timeout_s=0.5)
     robot.connect()
     yield robot
     robot.disconnect()

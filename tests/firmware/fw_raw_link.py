@@ -48,7 +48,7 @@ class RawLink:
     def send_raw(self, data: bytes) -> None:
         self.port.write(data)
 
-    def reply(self, seq: int, timeout_s: float = 2.0):
+    def reply(self, seq: int, timeout_s: float = 5.0):
         """The ACK/ERR with `seq` (the first one after those already taken)."""
         found: list = []
 

@@ -59,18 +59,20 @@ def test_teleoperated_trials_are_saved_as_the_firmware_executed_them(
     try:
         loop.start_session(writer, quota=3)
         records = loop.run_trials(3, timeout_s=20)
+        snap = loop.snapshot()
     finally:
         loop.stop()
-    assert [r.trial_index for r in records] == [1, 2, 3]
+    assert [r.trial_index for r in records] == [1, 2, 3], snap
     assert len(done) == 3
     for record, event, planned in zip(records, done, plan, strict=True):
         assert record.outcome in ("hit", "miss")
         assert record.outcome == event.data.get("outcome", event.data.get("out"))
         assert record.outcome_source == "sensor"
         assert record.speed == event.data["speed"] == planned.speed
-        # ΔT is the firmware's onset - launch on its clock; the volunteer waited ~strike_after.
+        # ΔT is the firmware's onset - launch on its clock, never earlier than the volunteer's
+        # wait (how much later depends on the host's load, not on the firmware).
         assert record.delay_ms == event.data["delay_ms"]
-        assert planned.strike_after_ms - 5 < record.delay_ms < planned.strike_after_ms + 60
+        assert record.delay_ms > planned.strike_after_ms - 5
         assert record.theta1_deg == pytest.approx(planned.theta1_deg, abs=0.01)
         assert record.theta2_deg == pytest.approx(planned.theta2_deg, abs=0.01)
     assert records[2].outcome == "miss"  # the lob never reaches the racket

@@ -17,8 +17,8 @@ def _robot_trials(out: str) -> int:
     return int(m.group(1))
 
 
-def test_learn_runs_on_the_firmware_pty(firmware, sessions_dir, capsys):
-    argv = ["--sessions", str(sessions_dir), "learn", "--robot", firmware.url]
+def test_learn_runs_on_the_firmware_pty(tolerant_firmware, sessions_dir, capsys):
+    argv = ["--sessions", str(sessions_dir), "learn", "--robot", tolerant_firmware.url]
     rc = main([*argv, "--trials", "3", "--seed", "1"])
     out = capsys.readouterr().out
     assert rc == 0, out

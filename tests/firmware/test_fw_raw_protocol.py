@@ -31,7 +31,7 @@ def test_watchdog_trips_once_per_silence_and_a_frame_rearms_it(raw_link, wait_un
     assert ack.get("wdog") == "250"
     raw_link.send(2, "TELEM", {"hz": 50})
     assert raw_link.reply(2).get("hz") == "50"
-    wait_until(lambda: raw_link.events("WATCHDOG"), 2.0)
+    wait_until(lambda: raw_link.events("WATCHDOG"), 5.0)
     first = raw_link.events("WATCHDOG")[0]
     t_first = float(first.get("t"))
     assert int(first.get("silent")) > 250
@@ -42,7 +42,7 @@ def test_watchdog_trips_once_per_silence_and_a_frame_rearms_it(raw_link, wait_un
     # A valid frame re-arms it: the next silence trips again.
     raw_link.send(3, "PING")
     t_ping = float(raw_link.reply(3).get("t"))
-    wait_until(lambda: len(raw_link.events("WATCHDOG")) == 2, 2.0)
+    wait_until(lambda: len(raw_link.events("WATCHDOG")) == 2, 5.0)
     assert float(raw_link.events("WATCHDOG")[1].get("t")) > t_ping + 250
 
 

@@ -17,7 +17,7 @@ def test_handshake_reports_the_firmware(fw_robot):
     assert ident.firmware_version == "ref-1.1.0"
     assert ident.protocol_version == "1.1"
     assert ident.has_hit_sensor
-    assert ident.watchdog_ms == 250
+    assert ident.watchdog_ms == 2000  # the tolerant fixture's; 250 by default (raw tests)
     lim = ident.limits
     assert (lim.theta1_min_deg, lim.theta1_max_deg) == (-105.0, 21.27)
     assert (lim.speed_min, lim.speed_max, lim.delay_max_ms) == (0.0, 1.0, 2000.0)
@@ -57,15 +57,17 @@ def test_estop_latches_until_reset(fw_robot, wait_until):
     assert fw_robot.launch(0.5) is not None
 
 
-def test_the_robots_own_button_latches_the_stop(firmware, fw_robot, wait_until):
-    firmware.press_estop_button()
+def test_the_robots_own_button_latches_the_stop(tolerant_firmware, fw_robot, wait_until):
+    tolerant_firmware.press_estop_button()
     wait_until(lambda: fw_robot.query_state().is_estopped, 2.0)
     fw_robot.reset_stop()
     assert not fw_robot.query_state().is_estopped
 
 
 def test_a_robot_without_a_sensor_reports_unknown_never_miss(firmware_binary):
-    fw = start_firmware(binary=firmware_binary, seed=1, wear_per_launch=0.0, has_hit_sensor=False)
+    fw = start_firmware(
+        binary=firmware_binary, seed=1, wear_per_launch=0.0, has_hit_sensor=False, watchdog_ms=2000
+    )
     robot = SerialRobot(fw.url, timeout_s=0.5)
     try:
         robot.connect()
