@@ -24,6 +24,8 @@ FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware"
 FAULT_FLAGS = ("FAULT_NO_WATCHDOG", "FAULT_LOWERCASE_HEX")
 #: Environment variable naming the folder the default builds go to (default: `firmware/`).
 BUILD_DIR_ENV = "ROBOTA_FIRMWARE_BUILD"
+#: Environment variable with the watchdog (ms) of a firmware started without `watchdog_ms`.
+WATCHDOG_ENV = "ROBOTA_FIRMWARE_WDOG_MS"
 _START_TIMEOUT_S = 5.0
 _BUILD_TIMEOUT_S = 120.0
 
@@ -141,8 +143,9 @@ def start_firmware(
     """Build (if needed) and start the host-board firmware on a new pty, or on TCP
     `tcp_port` (0: any free port) on 127.0.0.1. Returns once it listens. Raises FirmwareError.
 
-    `watchdog_ms` replaces the protocol's 250 ms (the handshake reports it): for hosts that
-    cannot promise a keep-alive that often, such as tests on an overloaded machine."""
+    `watchdog_ms` (default: ROBOTA_FIRMWARE_WDOG_MS, else the protocol's 250 ms; the handshake
+    reports it) is for hosts that cannot promise a keep-alive that often, such as tests on an
+    overloaded machine."""
     if binary is None:
         binary = build_firmware(build_dir, faults=faults)
     cmd = [str(binary), "--seed", str(int(seed)), "--watch-stdin"]
@@ -152,6 +155,11 @@ def start_firmware(
         cmd.append("--no-hit-sensor")
     if tcp_port is not None:
         cmd += ["--tcp", str(int(tcp_port))]
+    if watchdog_ms is None and os.environ.get(WATCHDOG_ENV):
+        try:
+            watchdog_ms = int(os.environ[WATCHDOG_ENV])
+        except ValueError as exc:
+            raise FirmwareError(f"{WATCHDOG_ENV} must be a whole number of ms") from exc
     if watchdog_ms is not None:
         cmd += ["--wdog-ms", str(int(watchdog_ms))]
     try:

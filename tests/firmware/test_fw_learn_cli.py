@@ -7,7 +7,7 @@ import re
 
 from robota_gui.cli import main
 from robota_gui.robot.connect import open_robot
-from robota_gui.robot.firmware_process import BUILD_DIR_ENV
+from robota_gui.robot.firmware_process import BUILD_DIR_ENV, WATCHDOG_ENV
 from robota_gui.storage import SessionStore
 
 
@@ -35,6 +35,7 @@ def test_learn_robot_firmware_builds_and_starts_it(
     firmware_build_dir, sessions_dir, capsys, monkeypatch
 ):
     monkeypatch.setenv(BUILD_DIR_ENV, str(firmware_build_dir / "default"))
+    monkeypatch.setenv(WATCHDOG_ENV, "2000")  # see conftest's tolerant_firmware
     argv = ["--sessions", str(sessions_dir), "learn", "--robot", "firmware", "--trials", "2"]
     rc = main(argv)
     out = capsys.readouterr().out
@@ -45,10 +46,13 @@ def test_learn_robot_firmware_builds_and_starts_it(
 
 def test_port_firmware_opens_the_c_robot(firmware_build_dir, monkeypatch):
     monkeypatch.setenv(BUILD_DIR_ENV, str(firmware_build_dir / "default"))
+    monkeypatch.setenv(WATCHDOG_ENV, "2000")
     robot, process = open_robot("firmware", sim_seed=2)
     try:
         assert process is not None and process.is_running
-        assert robot.connect().firmware_version == "ref-1.1.0"
+        identity = robot.connect()
+        assert identity.firmware_version == "ref-1.1.0"
+        assert identity.watchdog_ms == 2000  # the environment reached the firmware
     finally:
         robot.disconnect()
         process.close()
