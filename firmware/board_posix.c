@@ -349,7 +349,7 @@ int main(int argc, char **argv)
     while (!b.is_stopping) {
         struct pollfd p[2];
         int n = 0, stdin_at = -1;
-        uint8_t buf[256];
+        uint8_t buf[4096]; /* a whole pty buffer per wake-up: a late loop catches up at once */
         const uint8_t *out;
         size_t k;
         if (fd >= 0) {
