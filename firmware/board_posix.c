@@ -13,6 +13,7 @@
 #include <fcntl.h>
 #include <math.h>
 #include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <poll.h>
 #include <signal.h>
 #include <stdio.h>
@@ -377,8 +378,13 @@ int main(int argc, char **argv)
         }
         if (fd < 0 && (p[0].revents & POLLIN)) {
             fd = accept(listener, NULL, NULL);
-            if (fd >= 0)
+            if (fd >= 0) {
+                /* Replies are small frames: without this, Nagle's algorithm holds one back
+                 * until the host's delayed ACK (40 ms), far past the 20 ms reply bound. */
+                int one = 1;
+                setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
                 set_nonblocking(fd);
+            }
         }
         if (fd >= 0) {
             ssize_t got = read(fd, buf, sizeof buf);
