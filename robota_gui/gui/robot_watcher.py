@@ -116,7 +116,8 @@ class RobotWatcher:
         identity = robot.identity if robot is not None else None
         if phase == "connected":
             light = "green"
-            name = "built-in simulator" if conn.simulator is not None else conn.port
+            names = {"sim": "built-in simulator", "firmware": "reference firmware (C)"}
+            name = names.get(conn.port, conn.port)
             words = f"Connected to {identity.serial_number if identity else '?'} on {name}"
         elif phase == "connecting":
             light, words = "amber", f"Connecting to {conn.port}..."

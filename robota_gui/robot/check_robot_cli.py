@@ -1,5 +1,6 @@
 """`robota-gui check-robot URL`: run the conformance checker of `conformance.py` on a robot
-(a device path, a pyserial URL, or `sim` for the built-in simulator) and print its table."""
+(a device path, a pyserial URL, `sim` for the built-in simulator, or `firmware` for the reference
+firmware built from `firmware/`) and print its table."""
 
 from __future__ import annotations
 
@@ -15,7 +16,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "PASS/FAIL line per rule with its section, then the reply latency and telemetry "
         "figures. Exit status: 0 all pass, 1 a rule failed, 2 the robot could not be opened.",
     )
-    parser.add_argument("url", help="'sim', a device path, or a pyserial URL (socket://h:p)")
+    parser.add_argument(
+        "url",
+        help="'sim', 'firmware' (the reference C firmware, built on first use), a device path, "
+        "or a pyserial URL (socket://h:p)",
+    )
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="FLAG",
+        help="with 'firmware': build it with a planted fault (FAULT_NO_WATCHDOG, "
+        "FAULT_LOWERCASE_HEX), to see the checker catch it",
+    )
     parser.add_argument("--baud", type=int, default=115200, help="UART speed (default 115200)")
     parser.add_argument(
         "--timeout-s", type=float, default=0.5, help="reply timeout per command (default 0.5)"
@@ -34,7 +47,8 @@ def run_check_robot(args: argparse.Namespace) -> int:
     import serial
 
     from robota_gui.robot.conformance import Checker, rule_keys
-    from robota_gui.robot.ports import SIMULATOR_PORT
+    from robota_gui.robot.interface import RobotError
+    from robota_gui.robot.ports import FIRMWARE_PORT, SIMULATOR_PORT
 
     if args.only == ["list"]:
         print("\n".join(rule_keys()))
@@ -55,7 +69,15 @@ def run_check_robot(args: argparse.Namespace) -> int:
 
             sim = start_embedded_simulator(seed=0, realtime=True)
             url = sim.url
+        elif url == FIRMWARE_PORT:
+            from robota_gui.robot.firmware_process import start_firmware
+
+            sim = start_firmware(seed=0, faults=args.fault)
+            url = sim.url
         port = serial.serial_for_url(url, baudrate=args.baud, timeout=0.05)
+    except RobotError as exc:  # the firmware could not be built or started
+        print(f"robota-gui check-robot: {exc.message}", file=sys.stderr)
+        return 2
     except (serial.SerialException, OSError, ValueError) as exc:
         if sim is not None:
             sim.close()
