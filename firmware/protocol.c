@@ -1028,7 +1028,8 @@ static void cmd_trial(robota *r, const frame *f, const request *q)
     uint32_t id;
     int64_t v, dt, a, b;
     int32_t dt_ms;
-    if (!session_ok(r, f, q, true))
+    /* sid is optional on TRIAL as on LAUNCH (section 4: 1.0 hosts); a wrong one is refused. */
+    if (!session_ok(r, f, q, false))
         return;
     if (!launch_id_ok(f, true, &id) || number_field(f, "v", &v) != NUM_OK ||
         number_field(f, "dt", &dt) != NUM_OK || number_field(f, "t1", &a) != NUM_OK ||

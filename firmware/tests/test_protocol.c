@@ -262,6 +262,14 @@ static void test_checks(void)
     CHECK(strstr(cmd("21 RESULT id=77"), "code=UNKNOWN_TRIAL id=77") != NULL, "unknown trial");
 }
 
+static void test_trial_without_sid(void)
+{
+    boot(ALL_CAPS);
+    hello();
+    CHECK(strstr(cmd("2 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27"), "ACK cmd=TRIAL id=9") != NULL,
+          "TRIAL without sid (a 1.0 host) is accepted");
+}
+
 static void test_trial_and_safety(void)
 {
     const char *out;
@@ -544,6 +552,7 @@ int main(int argc, char **argv)
     test_framing();
     test_memory();
     test_checks();
+    test_trial_without_sid();
     test_trial_and_safety();
     test_telemetry();
     test_longest_frame_fits_a_1_0_host();

@@ -622,6 +622,11 @@ class SimulatedRobota:
 
     def _cmd_stop(self, frame: Frame, now: float) -> bytes:
         self._move_arm(now)
+        f = self._flight
+        if f is not None and f.delay_ms is not None and f.t_strike_ms is None:
+            # STOP holds the arm, also against a scripted strike still to come (section 5):
+            # the trial then ends without a strike.
+            f.delay_ms = None
         if self.strike_arm in ("tracking", "striking"):
             self._target = (self.theta1_deg, self.theta2_deg)
             self.strike_arm = "idle"

@@ -479,3 +479,15 @@ def test_a_late_thread_keeps_telemetry_in_time_order_around_an_outcome_sample():
     stamps = [float(f.get("t")) for f in frames if f.verb == "TEL"]
     assert events(frames, "TRIAL_DONE")
     assert stamps == sorted(set(stamps))
+
+
+def test_stop_before_a_scripted_strike_cancels_it():
+    b = Bench()
+    hello(b)
+    frames = b.send("TRIAL", {"id": 3, "v": 0.9, "dt": 300.0, "t1": 0.0, "t2": 21.27})
+    frames += b.run(100.0)
+    frames += b.send("STOP")
+    frames += b.run(2000.0)
+    assert events(frames, "STRIKE_STARTED") == []
+    (done,) = events(frames, "TRIAL_DONE")
+    assert done.get("out") == "miss" and done.get("dt") == "-" and done.get("ts") == "-"
