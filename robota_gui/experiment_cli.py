@@ -10,6 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from robota_gui.robot.wear_models import WEAR_MODEL_NAMES
+
 EXPERIMENT_NAMES = ("unreliability", "init", "humans", "adaptation")
 
 
@@ -60,6 +62,16 @@ def register(subparsers: Any) -> None:
         default=[],
         metavar="NAME=VALUE",
         help="MultiDonut option (MultiDonutOptions field), e.g. forget_half_life_trials=3",
+    )
+    exp.add_argument(
+        "--wear-model",
+        default="slower-launches",
+        choices=WEAR_MODEL_NAMES,
+        metavar="NAME",
+        help="how the simulated robot wears (docs/simulator.md): " + ", ".join(WEAR_MODEL_NAMES),
+    )
+    exp.add_argument(
+        "--workers", type=int, default=1, metavar="N", help="local worker processes (1)"
     )
     exp.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     exp.set_defaults(func=cmd_experiment)
@@ -150,7 +162,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             except ValueError:
                 raise ExperimentError(f"--option {key}: {value!r} is not a number") from None
         config = ExperimentConfig(
-            runs=args.runs, seed=args.seed, max_trials=args.max_trials, md_options=options
+            runs=args.runs,
+            seed=args.seed,
+            max_trials=args.max_trials,
+            md_options=options,
+            wear_model=args.wear_model,
+            workers=args.workers,
         )
         out.mkdir(parents=True, exist_ok=True)
         store = _store(args)

@@ -11,6 +11,8 @@ import math
 import sys
 from typing import Any
 
+from robota_gui.robot.wear_models import WEAR_MODEL_NAMES
+
 EXIT_SETUP = 1  # bad settings, missing sessions, storage problems
 EXIT_ROBOT = 3  # the robot could not be reached or faulted during the run
 
@@ -72,6 +74,13 @@ def register(subparsers: Any) -> None:
         default=None,
         metavar="W",
         help="built-in simulator: wear per launch (default: the simulator's wearing robot)",
+    )
+    p.add_argument(
+        "--wear-model",
+        default=None,
+        choices=WEAR_MODEL_NAMES,
+        metavar="NAME",
+        help="built-in simulator: how it wears (docs/simulator.md; default slower-launches)",
     )
     p.add_argument("--sim-seed", type=int, default=None, help="simulator seed (default: --seed)")
     p.add_argument(
@@ -375,8 +384,9 @@ def _open_robot(args: argparse.Namespace):
     url = args.robot
     if url == "sim":
         seed = args.seed if args.sim_seed is None else args.sim_seed
+        model = {} if args.wear_model is None else {"wear_model": args.wear_model}
         sim = start_embedded_simulator(
-            seed=seed, realtime=not args.fast, wear_per_launch=args.sim_wear
+            seed=seed, realtime=not args.fast, wear_per_launch=args.sim_wear, **model
         )
         url = sim.url
     robot = SerialRobot(url)

@@ -93,7 +93,7 @@ def run(
             for strategy in strategies:
                 if stop is not None and stop():
                     return
-                with simulated_robot(seed, wear_per_launch) as robot:
+                with simulated_robot(seed, wear_per_launch, config.wear_model) as robot:
                     execute = RobotExecutor(robot, space)
                     if strategy == "repeat-first-success":
                         if start_point is None:

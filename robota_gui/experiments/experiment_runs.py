@@ -46,10 +46,22 @@ class ExperimentConfig:
     #: MultiDonutOptions fields for the MultiDonut (and the no-holes ablation), e.g.
     #: {"forget_half_life_trials": 3}; empty = the defaults (the paper's algorithm).
     md_options: Mapping[str, Any] = field(default_factory=dict)
+    #: How the simulated robot wears (robota_gui.robot.physics.WearModel; docs/simulator.md).
+    wear_model: str = "slower-launches"
+    #: Local worker processes for the experiments that run their cells in parallel (1: here).
+    workers: int = 1
 
     def __post_init__(self) -> None:
         if self.runs < 1:
             raise ExperimentError("--runs must be at least 1")
+        if self.workers < 1:
+            raise ExperimentError("--workers must be at least 1")
+        from robota_gui.robot.physics import parse_wear_model
+
+        try:
+            object.__setattr__(self, "wear_model", parse_wear_model(self.wear_model).value)
+        except ValueError as exc:
+            raise ExperimentError(f"--wear-model: {exc}") from None
         if self.max_trials < 20:
             raise ExperimentError("max_trials must be at least 20")
         if self.n_init < 1:
@@ -172,12 +184,16 @@ def table1_fg(dims: int):
 
 
 @contextlib.contextmanager
-def simulated_robot(seed: int, wear_per_launch: float | None = None) -> Iterator[object]:
+def simulated_robot(
+    seed: int, wear_per_launch: float | None = None, wear_model: str = "slower-launches"
+) -> Iterator[object]:
     """A `SerialRobot` talking over a real pty to an instant-mode simulated Robota."""
     from robota_gui.robot.serial_robot import SerialRobot
     from robota_gui.robot.sim_link import start_embedded_simulator
 
-    sim = start_embedded_simulator(seed=seed, realtime=False, wear_per_launch=wear_per_launch)
+    sim = start_embedded_simulator(
+        seed=seed, realtime=False, wear_per_launch=wear_per_launch, wear_model=wear_model
+    )
     robot = SerialRobot(sim.url, timeout_s=1.0)
     try:
         robot.connect()

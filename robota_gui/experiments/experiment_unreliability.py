@@ -69,7 +69,7 @@ def run(
             for strategy in strategies:
                 if stop is not None and stop():
                     return
-                with simulated_robot(seed, wear_per_launch) as robot:
+                with simulated_robot(seed, wear_per_launch, config.wear_model) as robot:
                     execute = RobotExecutor(robot, space)
                     if strategy == "repeat-fixed":
                         outcomes = [execute((d, v)).success for _ in range(N_REPEATS)]

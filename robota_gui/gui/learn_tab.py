@@ -47,6 +47,7 @@ from robota_gui.gui.learn_worker import (
 from robota_gui.gui.trial_strip import TrialStrip
 from robota_gui.learning import DensityGrid, MultiDonut
 from robota_gui.learning.run_loop import Phase, RunSnapshot, RunStatus, TrialEvent
+from robota_gui.robot.wear_models import WEAR_MODELS, WearModel
 
 #: Redraw timer: at most this many redraws per second, whatever the trial rate.
 REDRAW_HZ = 30
@@ -161,10 +162,17 @@ class LearnTab(QWidget):
             "wears; on one that does not it costs hits (docs/learning.md). "
             + ", ".join(f"{k}={v}" for k, v in ADAPT_TO_WEAR_OPTIONS.items())
         )
+        self.wear_model = GuardedComboBox()
+        for info in WEAR_MODELS.values():
+            self.wear_model.addItem(f"{info.model.value}: {info.summary}", info.model.value)
+        self.wear_model.setCurrentIndex(self.wear_model.findData(WearModel.SLOWER_LAUNCHES.value))
+        self.wear_model.setToolTip(
+            "How fast mode's private simulator wears (docs/simulator.md, 'Wear models')"
+        )
         self.log_scale = QCheckBox("log-scale density")
         self.log_scale.toggled.connect(self._on_log_scale)
 
-        for combo in (self.dims, self.init, self.oracle):
+        for combo in (self.dims, self.init, self.oracle, self.wear_model):
             # Long item texts must not widen the side panel (they show in the drop-down).
             combo.setSizeAdjustPolicy(
                 QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
@@ -184,6 +192,7 @@ class LearnTab(QWidget):
         form.addRow("Stop after", stop_row)
         form.addRow("Seed", self.seed)
         form.addRow(self.fast)
+        form.addRow("Simulator wears", self.wear_model)
         form.addRow(self.adapt)
         form.addRow(self.log_scale)
         settings_box = QGroupBox("Settings")
@@ -382,6 +391,7 @@ class LearnTab(QWidget):
             resume_id=resume_id,
             fast=fast,
             sim_seed=settings.seed if settings is not None else 0,
+            sim_wear_model=self.wear_model.currentData(),
             pause_at_trial=pause_at_trial,
         )
         self.worker = LearnWorker(self.services, request, gate=self.gate)
@@ -496,6 +506,11 @@ class LearnTab(QWidget):
             settings=self.settings,
             fast=fast,
             sim_seed=self.settings.seed if self.settings else 0,
+            sim_wear_model=(
+                self.worker.request.sim_wear_model
+                if self.worker is not None
+                else self.wear_model.currentData()
+            ),
             baseline_point=first.x,
             baseline_space=self.space,
             n_baseline=n,
@@ -530,6 +545,7 @@ class LearnTab(QWidget):
             self.n_successes,
             self.seed,
             self.fast,
+            self.wear_model,
             self.adapt,
         ):
             field.setEnabled(not busy)

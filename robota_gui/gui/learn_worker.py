@@ -147,6 +147,7 @@ class LearnRequest:
     fast: bool = False
     sim_seed: int = 0
     sim_wear_per_launch: float | None = None
+    sim_wear_model: str = "slower-launches"
     pause_at_trial: int | None = None  # pause once this many phase trials are done
     baseline_point: tuple[float, ...] | None = None
     baseline_space: ParameterSpace | None = None
@@ -239,12 +240,14 @@ class LearnWorker(QThread):
                             seed=req.sim_seed,
                             realtime=False,
                             wear_per_launch=req.sim_wear_per_launch,
+                            wear_model=req.sim_wear_model,
                         )
                     except OSError:
                         sim = start_embedded_simulator(
                             seed=req.sim_seed,
                             realtime=False,
                             wear_per_launch=req.sim_wear_per_launch,
+                            wear_model=req.sim_wear_model,
                         )
                     # Nothing here shows telemetry: a low rate leaves the GIL to the window.
                     own_robot = SerialRobot(sim.url, telemetry_hz=FAST_TELEMETRY_HZ)

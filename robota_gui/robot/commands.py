@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from robota_gui.robot.wear_models import WEAR_MODEL_NAMES
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     sim = subparsers.add_parser(
@@ -16,6 +18,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--tcp", type=int, metavar="PORT", help="listen on TCP PORT (0: any free)")
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sim.add_argument("--wear-per-launch", type=float, default=None, metavar="X")
+    sim.add_argument(
+        "--wear-model",
+        default=None,
+        choices=WEAR_MODEL_NAMES,
+        metavar="NAME",
+        help="how the robot wears (docs/simulator.md): " + ", ".join(WEAR_MODEL_NAMES),
+    )
     sim.add_argument("--instant", action="store_true", help="instant mode (no real-time waits)")
     sim.add_argument(
         "--fault",
@@ -52,6 +61,7 @@ def run_sim(args: argparse.Namespace) -> int:
             wear_per_launch=args.wear_per_launch,
             faults=faults,
             tcp_port=args.tcp,
+            **({} if args.wear_model is None else {"wear_model": args.wear_model}),
         )
     except (ValueError, OSError) as exc:
         print(f"robota-gui sim: {exc}", file=sys.stderr)

@@ -506,6 +506,7 @@ class SimulatorProcess:
         realtime: bool = True,
         wear_per_launch: float | None = None,
         start_timeout_s: float = 20.0,
+        wear_model: str | None = None,
     ) -> None:
         import subprocess
 
@@ -515,6 +516,8 @@ class SimulatorProcess:
             cmd.append("--instant")
         if wear_per_launch is not None:
             cmd += ["--wear-per-launch", repr(float(wear_per_launch))]
+        if wear_model is not None:
+            cmd += ["--wear-model", str(wear_model)]
         self._errors = tempfile.TemporaryFile()  # noqa: SIM115 (kept open for the child, closed in close())
         try:
             # One BLAS thread: the simulator does no linear algebra, and numpy's import would

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from robota_gui.robot.interface import JointLimits
-from robota_gui.robot.physics import BallFlight, RobotaPhysics
+from robota_gui.robot.physics import BallFlight, RobotaPhysics, WearModel
 from robota_gui.robot.protocol import PROTOCOL_VERSION, ROBOT_MODEL, limits_fields
 from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode, frame_body
 
@@ -77,9 +77,10 @@ class SimulatedRobota:
         watchdog_ms: int = 250,
         max_telemetry_hz: int = 1000,
         has_hit_sensor: bool = True,
+        wear_model: WearModel | str = WearModel.SLOWER_LAUNCHES,
     ) -> None:
         kwargs = {} if wear_per_launch is None else {"wear_per_launch": wear_per_launch}
-        self.physics = RobotaPhysics(seed=seed, **kwargs)
+        self.physics = RobotaPhysics(seed=seed, wear_model=wear_model, **kwargs)
         self.instant = instant
         self._clock = clock_ms or (lambda: time.monotonic() * 1000.0)
         self.serial_number = serial_number

@@ -447,3 +447,20 @@ def test_adapt_to_wear_run_shows_the_tracked_density(qtbot, tab):
     moved = md.wear_moved
     assert moved is not None and moved > 200.0
     assert tab.metric_labels["wear"].text() == f"{moved:+.0f} ms"
+
+
+def test_the_wear_model_chosen_in_the_tab_runs_the_fast_simulator(qtbot, tab):
+    """"Simulator wears" names the fast mode's robot; the choice is locked during a run and
+    every wear model is offered by its name."""
+    from robota_gui.robot.wear_models import WearModel
+
+    offered = {tab.wear_model.itemData(i) for i in range(tab.wear_model.count())}
+    assert offered == {m.value for m in WearModel}
+    assert tab.wear_model.currentData() == "slower-launches"  # the simulator's default
+    tab.wear_model.setCurrentIndex(tab.wear_model.findData("sudden-break"))
+    settings = LearnSettings(dims="delay", oracle="robot", n_trials=8, seed=4)
+    assert tab.start(settings, fast=True)
+    assert tab.worker.request.sim_wear_model == "sudden-break"
+    assert not tab.wear_model.isEnabled()
+    qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
+    assert tab.wear_model.isEnabled()
