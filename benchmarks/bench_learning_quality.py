@@ -1,86 +1,213 @@
-"""Learning quality on the noise-free Table I oracle: Measure 1 (trials to 10 successes) and the
-success rate of the 10 trials after the 10th success, MultiDonut vs uniform random search.
+"""Learning quality, two parts, every learner and peer on the same seeds in one run.
 
-Run: python benchmarks/bench_learning_quality.py [--seeds 200] [--dims 1 2]
+1. The noise-free Table I oracle (section III): Measure 1 (trials to 10 successes) and the
+   success rate of the 10 trials after the 10th success.
+2. Section IV on every wear model of the simulator (docs/simulator.md): train on the Fitness
+   Gaussian until a proposed success, then 10 trials on the wearing robot (bare physics);
+   successes of 10, mean ± standard error, the tuned and the held-out wear models in separate
+   tables, and the issue-16 targets for the robust adaptive mode with how far each is missed.
+
+Run: python benchmarks/bench_learning_quality.py [--seeds 200] [--part oracle wear]
+     [--workers 2] [--dask tcp://HOST:PORT] [--models ...] [--learners ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import time
 
 import numpy as np
 
+from robota_gui.experiments.peers import Peer, make_peer
+from robota_gui.experiments.sweep_executor import map_cells
+from robota_gui.experiments.wear_sweep import (
+    PEERS,
+    ROBUST_ADAPT_OPTIONS,
+    Learner,
+    paired_margin,
+    scores,
+    sweep,
+)
 from robota_gui.learning import MultiDonut, MultiDonutOptions, measure1, measure2, table1_fitness
 from robota_gui.learning.metrics import success_rate_after
 from robota_gui.learning.oracles import TABLE1_BOUNDS_1D, TABLE1_BOUNDS_2D
+from robota_gui.robot.physics import HELD_OUT_WEAR_MODELS, TUNED_WEAR_MODELS, WearModel
 
 N_INITIAL = 5
 MAX_TRIALS = 2000
+#: Learners of the Table I part (the robust mode only differs from the defaults on a robot's
+#: outcomes, so on the oracle it is the defaults; it is listed to say so).
+ORACLE_LEARNERS = (
+    "multidonut",
+    "multidonut-robust",
+    "uniform-random",
+    Peer.GRID_THOMPSON.value,
+    Peer.GP_THOMPSON.value,
+    Peer.GP_EXPECTED.value,
+)
+#: Issue-16 targets for the robust mode.
+TARGET_WEARING = 7.0
+TARGET_NOT_WEARING = 7.5
+TARGET_M1_RATIO = 1.3
+TARGET_AFTER_10TH = 0.9
 
 
-def run_multidonut(dims: int, seed: int, options: MultiDonutOptions | None = None) -> np.ndarray:
-    """Outcomes of one run: 5 uniform random points, then MultiDonut until 10 trials after
-    the 10th success (or MAX_TRIALS)."""
+def _oracle_learner(name: str, dims: int, seed: int):
     fg = table1_fitness(dims)
     bounds = TABLE1_BOUNDS_1D if dims == 1 else TABLE1_BOUNDS_2D
-    md = MultiDonut(bounds=bounds, fitness=fg, seed=seed, options=options)
-    init_rng = np.random.default_rng(10_000 + seed)
+    if name == "multidonut":
+        return MultiDonut(bounds=bounds, fitness=fg, seed=seed)
+    if name == "multidonut-robust":
+        return MultiDonut(
+            bounds=bounds, fitness=fg, seed=seed, options=MultiDonutOptions(**ROBUST_ADAPT_OPTIONS)
+        )
+    return make_peer(name, bounds, fg, seed)
+
+
+def oracle_run(cell: tuple[str, int, int]) -> np.ndarray:
+    """Outcomes of one run: 5 uniform random points, then the learner until 10 trials after
+    the 10th success (or MAX_TRIALS)."""
+    name, dims, seed = cell
+    fg = table1_fitness(dims)
+    bounds = TABLE1_BOUNDS_1D if dims == 1 else TABLE1_BOUNDS_2D
     lo, hi = np.array(bounds).T
+    if name == "uniform-random":
+        rng = np.random.default_rng(20_000 + seed)
+        return fg.is_success(lo + rng.random((MAX_TRIALS, dims)) * (hi - lo))
+    learner = _oracle_learner(name, dims, seed)
+    init_rng = np.random.default_rng(10_000 + seed)
     outcomes: list[bool] = []
+    n_successes = 0
     tenth_at = None
     for t in range(MAX_TRIALS):
-        x = lo + init_rng.random(dims) * (hi - lo) if t < N_INITIAL else md.ask()
+        x = lo + init_rng.random(dims) * (hi - lo) if t < N_INITIAL else learner.ask()
         ok = bool(fg.is_success(x)[0])
-        md.tell(x, ok)
+        learner.tell(x, ok)
         outcomes.append(ok)
-        if tenth_at is None and md.n_successes == 10:
+        n_successes += ok
+        if tenth_at is None and n_successes == 10:
             tenth_at = t
         if tenth_at is not None and t >= tenth_at + 10:
             break
     return np.array(outcomes)
 
 
-def run_random(dims: int, seed: int) -> np.ndarray:
-    fg = table1_fitness(dims)
-    bounds = TABLE1_BOUNDS_1D if dims == 1 else TABLE1_BOUNDS_2D
-    lo, hi = np.array(bounds).T
-    rng = np.random.default_rng(20_000 + seed)
-    pts = lo + rng.random((MAX_TRIALS, dims)) * (hi - lo)
-    return fg.is_success(pts)
-
-
-def summarise(name: str, runs: list[np.ndarray]) -> None:
+def summarise_oracle(name: str, runs: list[np.ndarray]) -> float:
     m1 = np.array([np.nan if (m := measure1(r)) is None else m for r in runs], dtype=float)
     after = np.array([success_rate_after(r, 10, 10) for r in runs])
     m2 = np.array([measure2(r) for r in runs])
     q1, med, q3 = np.nanpercentile(m1, [25, 50, 75])
     print(
-        f"  {name:<12} Measure 1 median {med:6.1f}  IQR [{q1:.1f}, {q3:.1f}]  "
+        f"  {name:<20} Measure 1 median {med:6.1f}  IQR [{q1:.1f}, {q3:.1f}]  "
         f"mean {np.nanmean(m1):6.1f}  never {int(np.isnan(m1).sum())}/{len(runs)}  "
-        f"success after 10th (10 trials) {100 * np.nanmean(after):5.1f} %  "
-        f"runs >= 90 %: {100 * np.nanmean(after >= 0.9):5.1f} %  "
-        f"Measure 2 mean {100 * np.nanmean(m2):5.1f} %"
+        f"after 10th {100 * np.nanmean(after):5.1f} %  "
+        f"Measure 2 {100 * np.nanmean(m2):5.1f} %"
+    )
+    return float(med)
+
+
+def part_oracle(args: argparse.Namespace) -> None:
+    print(
+        f"\n## Table I oracle (noise-free), {N_INITIAL} uniform random initial points counted "
+        f"as trials, {args.seeds} seeds"
+    )
+    for dims in (1, 2):
+        t0 = time.perf_counter()
+        cells = [(n, dims, s) for n in ORACLE_LEARNERS for s in range(args.seeds)]
+        runs = list(map_cells(oracle_run, cells, workers=args.workers, dask=args.dask))
+        print(f"{dims}-D ({time.perf_counter() - t0:.1f} s)")
+        medians = {}
+        for i, name in enumerate(ORACLE_LEARNERS):
+            medians[name] = summarise_oracle(name, runs[i * args.seeds : (i + 1) * args.seeds])
+        robust_after = np.nanmean(
+            [
+                success_rate_after(r, 10, 10)
+                for r in runs[args.seeds : 2 * args.seeds]  # multidonut-robust
+            ]
+        )
+        best_peer = min(v for k, v in medians.items() if k not in ("multidonut-robust",))
+        ratio = medians["multidonut-robust"] / best_peer
+        verdict = "met" if ratio <= TARGET_M1_RATIO else f"missed by {ratio - TARGET_M1_RATIO:.2f}"
+        print(
+            f"  target: robust Measure 1 within {TARGET_M1_RATIO}x of the best peer's "
+            f"({best_peer:.1f}): {ratio:.2f}x, {verdict}; success after the 10th "
+            f"{robust_after:.3f} (target {TARGET_AFTER_10TH}: "
+            f"{'met' if robust_after >= TARGET_AFTER_10TH else 'missed'})"
+        )
+
+
+def part_wear(args: argparse.Namespace) -> None:
+    learners = args.learners or [m.value for m in Learner]
+    models = args.models or [m.value for m in WearModel]
+    seeds = range(args.seed0, args.seed0 + args.seeds)
+    t0 = time.perf_counter()
+    results = list(sweep(models, learners, seeds, workers=args.workers, dask=args.dask))
+    elapsed = time.perf_counter() - t0
+    sc = scores(results)
+    print(
+        f"\n## Section IV on every wear model: successes in the 10 robot trials after "
+        f"training, mean ± standard error, seeds {seeds.start}-{seeds.stop - 1} "
+        f"({len(results)} cells, {elapsed:.0f} s, {args.workers} worker(s))"
+    )
+    for title, subset in (("tuned", TUNED_WEAR_MODELS), ("held out", HELD_OUT_WEAR_MODELS)):
+        shown = [m for m in subset if m.value in models]
+        if not shown:
+            continue
+        print(f"\n### {title} wear models\n")
+        print("| learner | " + " | ".join(m.value for m in shown) + " |")
+        print("| --- |" + " --- |" * len(shown))
+        for lrn in learners:
+            cells = [sc.get((m.value, lrn)) for m in shown]
+            text = [f"{c.mean:.2f} ± {c.se:.2f}" if c else "–" for c in cells]
+            print(f"| {lrn} | " + " | ".join(text) + " |")
+        if Learner.ROBUST.value not in learners:
+            continue
+        print(f"\nTargets for {Learner.ROBUST.value} ({title}):\n")
+        for m in shown:
+            _print_targets(results, sc, m, learners)
+
+
+def _print_targets(results, sc, model: WearModel, learners) -> None:
+    robust = sc[(model.value, Learner.ROBUST.value)]
+    target = TARGET_NOT_WEARING if model is WearModel.NONE else TARGET_WEARING
+    gap = robust.mean - target
+    level = "met" if gap >= 0 else f"missed by {-gap:.2f}"
+    peers = [p.value for p in PEERS if p.value in learners]
+    if not peers:
+        print(f"- {model.value}: {robust.mean:.2f} (target ≥ {target}: {level})")
+        return
+    best = max(peers, key=lambda p: sc[(model.value, p)].mean)
+    margin, se = paired_margin(results, model.value, Learner.ROBUST.value, best)
+    ahead = (
+        "ahead by more than 2 SE"
+        if margin > 2 * se
+        else f"NOT ahead by 2 SE (short by {2 * se - margin:.2f})"
+    )
+    if not math.isfinite(se):
+        ahead = "one seed: no standard error"
+    print(
+        f"- {model.value}: {robust.mean:.2f} (target ≥ {target}: {level}); best peer "
+        f"{best} {sc[(model.value, best)].mean:.2f}; paired margin {margin:+.2f} "
+        f"(SE {se:.2f}): {ahead}"
     )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=200)
-    parser.add_argument("--dims", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--seed0", type=int, default=0, help="first seed of the wear part")
+    parser.add_argument("--part", nargs="+", default=["oracle", "wear"])
+    parser.add_argument("--models", nargs="+", default=None)
+    parser.add_argument("--learners", nargs="+", default=None)
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--dask", default=None, metavar="tcp://HOST:PORT")
     args = parser.parse_args()
-    print(
-        f"Noise-free Table I oracle, {N_INITIAL} uniform random initial points counted as "
-        f"trials, {args.seeds} seeds"
-    )
-    for dims in args.dims:
-        t0 = time.perf_counter()
-        md_runs = [run_multidonut(dims, s) for s in range(args.seeds)]
-        elapsed = time.perf_counter() - t0
-        rnd_runs = [run_random(dims, s) for s in range(args.seeds)]
-        print(f"{dims}-D ({elapsed:.1f} s for the MultiDonut runs)")
-        summarise("MultiDonut", md_runs)
-        summarise("random", rnd_runs)
+    if "oracle" in args.part:
+        part_oracle(args)
+    if "wear" in args.part:
+        part_wear(args)
 
 
 if __name__ == "__main__":

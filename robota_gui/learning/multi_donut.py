@@ -141,6 +141,12 @@ class MultiDonutOptions:
     #: = it wears (section IV); higher values cost hits on a wearing robot and save them on
     #: one that does not wear (docs/learning.md gives both figures).
     track_still_prior: float = 0.0
+    #: With ``track_wear``, the region may move either way along ``drift_axis`` (the sign of
+    #: ``track_wear`` is then ignored): for a robot whose direction of wear is unknown.
+    track_both_ways: bool = False
+    #: With ``track_wear``, candidate decay factors of the tracker's drift rate per trial
+    #: (None: `wear_tracker.DEFAULT_DECAYS`); 1.0 allows a drift that never levels off.
+    track_decays: tuple[float, ...] | None = None
     #: Rejection sampling budget per ask before switching to the exact fallback.
     rejection_max_proposals: int = 4096
     #: In 1-D and 2-D, below this smoothed acceptance rate (over 100 proposals per sample)
@@ -649,6 +655,8 @@ class MultiDonut:
                 hit_rate=o.track_hit_rate,
                 edge_sd=o.track_edge_sd,
                 still_prior=o.track_still_prior,
+                both_ways=bool(o.track_both_ways),
+                **({} if o.track_decays is None else {"decays": o.track_decays}),
             )
         tr = self._tracker
         tr.tell(u_axis, success)

@@ -12,7 +12,9 @@ The model, all in standardised units (1 = the parameter's range):
 * the region is an interval of half-width ``half_width`` centred at ``c``; a trial at ``x``
   hits with probability ``hit_rate · P(|x − c + e| ≤ half_width)``, ``e ~ N(0, edge_sd²)``;
 * after each trial ``c`` moves by a step ``s ~ N(λ, (step_sd·λ)²)`` truncated at 0, in the
-  drift direction; the rate ``λ`` then shrinks to ``r·λ`` (wear levelling off);
+  drift direction (or, with ``both_ways``, in either direction with equal odds, for a robot
+  whose direction of wear nobody knows); the rate ``λ`` then shrinks to ``r·λ`` (wear
+  levelling off);
 * ``λ`` (between 0 and ``max_step``) and ``r`` (one of ``decays``) are unknown: the filter holds
   a joint posterior over (r, λ, c) on a grid and updates it exactly after each outcome.
 
@@ -51,6 +53,7 @@ class WearTracker:
         n_rates: int = 16,
         cell: float = 0.01,
         still_prior: float = 0.0,
+        both_ways: bool = False,
     ) -> None:
         if not (max_step != 0.0 and abs(max_step) <= 1.0):
             raise ValueError("max_step must be non-zero and within [-1, 1]")
@@ -61,6 +64,7 @@ class WearTracker:
         if not (half_width > 0 and edge_sd > 0 and centre_sd > 0 and step_sd > 0):
             raise ValueError("half_width, edge_sd, centre_sd and step_sd must be > 0")
         self.direction = 1.0 if max_step > 0 else -1.0
+        self.both_ways = bool(both_ways)
         self.half_width = float(half_width)
         self.hit_rate = float(hit_rate)
         self.edge_sd = float(edge_sd)
@@ -85,10 +89,19 @@ class WearTracker:
             w = np.exp(-0.5 * ((k - lam) / sd) ** 2)
             kernels.append(w / w.sum())
         n = self._c.size
-        self._n_fft = int(2 ** np.ceil(np.log2(n + max(k.size for k in kernels))))
+        # Both ways: each kernel is mirrored about 0 (half the mass each side) and the
+        # convolution is read from K cells in, K being the longest one-sided reach.
+        self._reach = max(k.size for k in kernels) - 1 if self.both_ways else 0
+        span = 2 * self._reach + 1 if self.both_ways else max(k.size for k in kernels)
+        self._n_fft = int(2 ** np.ceil(np.log2(n + span)))
         padded = np.zeros((self._rates.size, self._n_fft))
         for i, w in enumerate(kernels):
-            padded[i, : w.size] = w
+            if self.both_ways:
+                r = self._reach
+                padded[i, r : r + w.size] += 0.5 * w
+                padded[i, r - w.size + 1 : r + 1] += 0.5 * w[::-1]
+            else:
+                padded[i, : w.size] = w
         self._kernel_fft = np.fft.rfft(padded, axis=1)
         # Where each rate goes after one decay (linear interpolation on the rate grid), as
         # one (rates x rates) matrix per decay factor.
@@ -152,12 +165,16 @@ class WearTracker:
 
     def _predict(self, post: NDArray[np.float64]) -> NDArray[np.float64]:
         n = self._c.size
-        rows = post[..., ::-1] if self.direction < 0 else post
+        r = self._reach
+        flip = self.direction < 0 and not self.both_ways
+        rows = post[..., ::-1] if flip else post
         f = np.fft.rfft(rows, n=self._n_fft, axis=-1) * self._kernel_fft[None, :, :]
         full = np.fft.irfft(f, n=self._n_fft, axis=-1)
-        moved = np.maximum(full[..., :n], 0.0)
-        moved[..., -1] += np.maximum(full[..., n:], 0.0).sum(axis=-1)
-        if self.direction < 0:
+        moved = np.maximum(full[..., r : r + n], 0.0)
+        moved[..., -1] += np.maximum(full[..., r + n :], 0.0).sum(axis=-1)
+        if r:
+            moved[..., 0] += np.maximum(full[..., :r], 0.0).sum(axis=-1)
+        if flip:
             moved = moved[..., ::-1]
         decayed = np.matmul(self._decay_mats, moved)
         return decayed / decayed.sum()

@@ -450,7 +450,7 @@ def test_adapt_to_wear_run_shows_the_tracked_density(qtbot, tab):
 
 
 def test_the_wear_model_chosen_in_the_tab_runs_the_fast_simulator(qtbot, tab):
-    """"Simulator wears" names the fast mode's robot; the choice is locked during a run and
+    """The "Simulator wears" choice names the fast mode's robot; the choice is locked during a run and
     every wear model is offered by its name."""
     from robota_gui.robot.wear_models import WearModel
 
