@@ -47,6 +47,10 @@ ORACLE_LEARNERS = (
     Peer.GP_THOMPSON.value,
     Peer.GP_EXPECTED.value,
 )
+#: Wear models left out unless named with --models: in the 4-D space pose-drift needs, no
+#: learner finds a success on the Fitness Gaussian (θ SD 1° over the joints' whole range) within
+#: the 400 training trials, so there are no robot trials to score, at 20 s a cell.
+NOT_SCORED = (WearModel.POSE_DRIFT,)
 #: Issue-16 targets for the robust mode.
 TARGET_WEARING = 7.0
 TARGET_NOT_WEARING = 7.5
@@ -140,7 +144,7 @@ def part_oracle(args: argparse.Namespace) -> None:
 
 def part_wear(args: argparse.Namespace) -> None:
     learners = args.learners or [m.value for m in Learner]
-    models = args.models or [m.value for m in WearModel]
+    models = args.models or [m.value for m in WearModel if m not in NOT_SCORED]
     seeds = range(args.seed0, args.seed0 + args.seeds)
     t0 = time.perf_counter()
     results = list(sweep(models, learners, seeds, workers=args.workers, dask=args.dask))

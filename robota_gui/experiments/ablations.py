@@ -95,7 +95,7 @@ def make_strategy(
     seed: int,
     options: Mapping[str, Any] | None = None,
 ):
-    """A fresh learner of strategy `name` (one of `STRATEGIES`); `options` are
+    """A fresh learner of strategy `name` (one of `STRATEGIES` or `peers.Peer`); `options` are
     `MultiDonutOptions` fields for the MultiDonut (the ablation keeps its holes off)."""
     opts = dict(options or {})
     if name == "multidonut":
@@ -108,4 +108,9 @@ def make_strategy(
         return UniformRandomSearch(bounds, fitness, seed)
     if name == "repeat-last-success":
         return RepeatLastSuccess(bounds, fitness, seed)
-    raise ValueError(f"unknown strategy {name!r}; choose from {', '.join(STRATEGIES)}")
+    from robota_gui.experiments.peers import Peer, make_peer  # peers build on _Baseline
+
+    if name in {p.value for p in Peer}:
+        return make_peer(name, bounds, fitness, seed)
+    names = ", ".join((*STRATEGIES, *(p.value for p in Peer)))
+    raise ValueError(f"unknown strategy {name!r}; choose from {names}")

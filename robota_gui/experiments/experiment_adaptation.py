@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,6 +30,7 @@ from robota_gui.experiments.learning_session import (
     ParameterSpace,
     RobotExecutor,
 )
+from robota_gui.experiments.peers import Peer
 from robota_gui.experiments.runs_summary import (
     Check,
     ExperimentProgress,
@@ -39,19 +41,22 @@ from robota_gui.experiments.runs_summary import (
     short_name,
     summarise_rows,
 )
+from robota_gui.experiments.sweep_executor import map_cells
 from robota_gui.learning.run_loop import LearningRun, OutcomeSource, RunSettings
 
 NAME = "adaptation"
 N_ROBOT_TRIALS = 10
-#: The MultiDonut with the options for a wearing robot (learning_session.ADAPT_TO_WEAR_OPTIONS,
-#: beyond the paper): it runs beside the paper's algorithm, never instead of it.
+#: The MultiDonut in its robust adaptive mode (learning_session.ADAPT_TO_WEAR_OPTIONS, beyond
+#: the paper): it runs beside the paper's algorithm, never instead of it.
 ADAPTED = "multidonut-adapt"
-#: Strategies of this experiment: the paper's two, the adapted learner and the baselines.
+#: Strategies of this experiment: the paper's two, the adapted learner, the baselines and the
+#: honest peers of issue 16 (experiments/peers.py), all on the same robot seeds.
 ADAPT_STRATEGIES = (
     "multidonut",
     "repeat-first-success",
     ADAPTED,
     *(s for s in STRATEGIES if s != "multidonut"),
+    *(p.value for p in Peer),
 )
 COLUMNS = (
     "run", "seed", "init", "strategy", "start_delay_ms", "n_training", "n_successes",
@@ -72,79 +77,118 @@ def run(
     wear_per_launch: float | None = None,
     stop: StopFlag = None,
 ) -> Iterator[ExperimentProgress | ExperimentResult]:
-    """``wear_per_launch`` None is the paper-like wear of `RobotaPhysics` (0.01)."""
-    fg = table1_fg(1)
-    space = ParameterSpace("delay", fixed_speed=FIXED_SPEED_1D)
+    """``wear_per_launch`` None is the paper-like wear of `RobotaPhysics` (0.01). Each (run,
+    initialisation) is one cell of every strategy, run through `map_cells` on
+    ``config.workers`` local processes; rows come back in the same order whatever the count."""
     usable = [s for s in (subjects or []) if len(s.trials) >= config.n_init]
     inits = ["random"] + (["human"] if usable else [])
+    cells = [
+        _SeedCell(
+            r,
+            init_name,
+            None if init_name == "random" else usable[r % len(usable)],
+            config,
+            tuple(strategies),
+            wear_per_launch,
+        )
+        for r in range(config.runs)
+        for init_name in inits
+    ]
     rows = []
     total = config.runs * len(inits) * len(strategies)
     done = 0
-    for r in range(config.runs):
-        seed = config.seed + r
-        for init_name in inits:
-            init = (
-                random_init(1, seed, config.n_init)
-                if init_name == "random"
-                else human_init(usable[r % len(usable)], 1, config.n_init)
-            )
-            start_point: tuple[float, ...] | None = None
-            n_training_md = 0
-            for strategy in strategies:
-                if stop is not None and stop():
-                    return
-                with simulated_robot(seed, wear_per_launch, config.wear_model) as robot:
-                    execute = RobotExecutor(robot, space)
-                    if strategy == "repeat-first-success":
-                        if start_point is None:
-                            outcomes: list[bool | None] = []
-                            n_training = 0
-                        else:
-                            res = repeat_point(execute, start_point, N_ROBOT_TRIALS)
-                            outcomes = list(res.outcomes)
-                            n_training = n_training_md
-                        start = start_point
-                    else:
-                        name, options = strategy, config.md_options
-                        if strategy == ADAPTED:
-                            name = "multidonut"
-                            options = {**ADAPT_TO_WEAR_OPTIONS, **config.md_options}
-                        learner = make_strategy(name, BOUNDS[1], fg, seed, options)
-                        lrun = LearningRun(
-                            learner,
-                            RunSettings(
-                                source=OutcomeSource.FITNESS_THEN_ROBOT,
-                                n_trials=N_ROBOT_TRIALS,
-                                max_training_trials=config.max_trials,
-                            ),
-                            execute=execute,
-                            init=init,
-                        )
-                        lrun.run()
-                        robot_events = [e for e in lrun.events if e.phase.value == "robot"]
-                        outcomes = [e.success for e in robot_events]
-                        n_training = len(lrun.events) - len(robot_events)
-                        start = robot_events[0].x if robot_events else None
-                        if strategy == "multidonut":
-                            start_point, n_training_md = start, n_training
-                hits = [i + 1 for i, o in enumerate(outcomes) if o]
-                rows.append(
-                    {
-                        "run": r + 1,
-                        "seed": seed,
-                        "init": init_name,
-                        "strategy": strategy,
-                        "start_delay_ms": None if start is None else float(start[0]),
-                        "n_training": n_training,
-                        "n_successes": len(hits),
-                        "last_success_trial": hits[-1] if hits else 0,
-                        "hits_after_4": sum(1 for h in hits if h > 4),
-                        "outcomes": _outcome_text(outcomes),
-                    }
-                )
-                done += 1
-                yield ExperimentProgress(NAME, done, total, f"run {r + 1}: {init_name} {strategy}")
+    if config.workers > 1:
+        results = map_cells(_run_seed_cell, cells, workers=config.workers)
+    else:  # here, one strategy at a time, so a stop request is seen between strategies
+        results = (_run_seed_cell(c, stop) for c in cells)
+    for cell, cell_rows in zip(cells, results, strict=False):
+        if (stop is not None and stop()) or cell_rows is None:
+            return
+        rows.extend(cell_rows)
+        done += len(cell_rows)
+        yield ExperimentProgress(NAME, done, total, f"run {cell.r + 1}: {cell.init_name}")
     yield build_result(rows, config, strategies, wear_per_launch)
+
+
+@dataclass(frozen=True)
+class _SeedCell:
+    r: int
+    init_name: str
+    subject: HumanSubject | None
+    config: ExperimentConfig
+    strategies: tuple[str, ...]
+    wear_per_launch: float | None
+
+
+def _run_seed_cell(cell: _SeedCell, stop: StopFlag = None) -> list[dict] | None:
+    """Every strategy of one run and initialisation, each on a fresh robot with the run's
+    seed; None if ``stop`` asked to end."""
+    config, r, init_name = cell.config, cell.r, cell.init_name
+    strategies, wear_per_launch = cell.strategies, cell.wear_per_launch
+    fg = table1_fg(1)
+    space = ParameterSpace("delay", fixed_speed=FIXED_SPEED_1D)
+    seed = config.seed + r
+    init = (
+        random_init(1, seed, config.n_init)
+        if cell.subject is None
+        else human_init(cell.subject, 1, config.n_init)
+    )
+    rows: list[dict] = []
+    start_point: tuple[float, ...] | None = None
+    n_training_md = 0
+    for strategy in strategies:
+        if stop is not None and stop():
+            return None
+        with simulated_robot(seed, wear_per_launch, config.wear_model) as robot:
+            execute = RobotExecutor(robot, space)
+            if strategy == "repeat-first-success":
+                if start_point is None:
+                    outcomes: list[bool | None] = []
+                    n_training = 0
+                else:
+                    res = repeat_point(execute, start_point, N_ROBOT_TRIALS)
+                    outcomes = list(res.outcomes)
+                    n_training = n_training_md
+                start = start_point
+            else:
+                name, options = strategy, config.md_options
+                if strategy == ADAPTED:
+                    name = "multidonut"
+                    options = {**ADAPT_TO_WEAR_OPTIONS, **config.md_options}
+                learner = make_strategy(name, BOUNDS[1], fg, seed, options)
+                lrun = LearningRun(
+                    learner,
+                    RunSettings(
+                        source=OutcomeSource.FITNESS_THEN_ROBOT,
+                        n_trials=N_ROBOT_TRIALS,
+                        max_training_trials=config.max_trials,
+                    ),
+                    execute=execute,
+                    init=init,
+                )
+                lrun.run()
+                robot_events = [e for e in lrun.events if e.phase.value == "robot"]
+                outcomes = [e.success for e in robot_events]
+                n_training = len(lrun.events) - len(robot_events)
+                start = robot_events[0].x if robot_events else None
+                if strategy == "multidonut":
+                    start_point, n_training_md = start, n_training
+        hits = [i + 1 for i, o in enumerate(outcomes) if o]
+        rows.append(
+            {
+                "run": r + 1,
+                "seed": seed,
+                "init": init_name,
+                "strategy": strategy,
+                "start_delay_ms": None if start is None else float(start[0]),
+                "n_training": n_training,
+                "n_successes": len(hits),
+                "last_success_trial": hits[-1] if hits else 0,
+                "hits_after_4": sum(1 for h in hits if h > 4),
+                "outcomes": _outcome_text(outcomes),
+            }
+        )
+    return rows
 
 
 def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
@@ -241,7 +285,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
             "seed": config.seed,
             "learner options": config.md_options or "defaults (the paper's algorithm)",
             f"{ADAPTED} options": {**ADAPT_TO_WEAR_OPTIONS, **config.md_options},
-            "robot": f"simulated, wearing ({wear}; levels off at a worn state), instant mode, "
+            "robot": f"simulated, wear model {config.wear_model} (rate {wear}), instant mode, "
             "serial link",
             "dims": "1D (ΔT), speed fixed at 0.91",
             "robot_trials": N_ROBOT_TRIALS,

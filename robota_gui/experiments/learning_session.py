@@ -60,20 +60,22 @@ THETA_SD_DEG = 1.0
 
 META_KEY = "learning"  # key of the learner settings inside SessionMeta.extra
 
-#: Learner options for a robot that wears (section IV), as docs/learning.md ("Options for a
-#: wearing robot") gives them; `--adapt` in `robota-gui learn` and the benchmark, "adapt to
-#: wear" in the tab. Beyond the paper: a `WearTracker` follows how far the region of good
-#: strike delays (ΔT, axis 0) has moved from the robot's outcomes, and the MultiDonut searches
-#: in a frame that moves with it. benchmarks/bench_learn_robot.py (200 seeds): 7.6 of 10
-#: (7.5 in 2-D) against 2.0 without; on a robot that does not wear it costs hits (3.1
-#: against 8.0).
+#: Learner options for a robot that wears (section IV) in a way nobody told us: `--adapt` in
+#: `robota-gui learn`, "adapt to wear" in the tab (docs/learning.md, "The robust adaptive
+#: mode"). Beyond the paper: a `WearMixture` follows where the region of good strike delays
+#: (ΔT, axis 0) has moved, weighing "later", "earlier" and "not at all" by how well each
+#: predicted the robot's hits and misses, and the MultiDonut searches in a frame that moves
+#: with it. No direction, rate or wear model from the operator; chosen on the tuned wear
+#: models only (benchmarks/bench_learning_quality.py has every figure).
 ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
-    "track_wear": 0.25,  # up to 500 ms per trial, later (the worn motors launch slower)
+    "track_wear": 0.25,  # the largest move per trial it considers: 500 ms of ΔT, either way
     "drift_axis": 0,
+    "track_unknown_direction": 0.15,  # prior probability that the robot does not wear
+    "track_sharpness": 50.0,  # sample where the mixture predicts hits, nearly greedily
     # The collapsed sampler's grid lies in the moving frame and reaches 1.5 ranges beyond the
     # box on each side of ΔT (4 ranges in all), so the defaults' cell width would cost 4x
     # per success: cells of 2 ms of ΔT in 1-D and 128 per range in 2-D keep the grid at the
-    # defaults' size and score the same (1-D 7.6, 2-D 7.5 of 10).
+    # defaults' size.
     "fallback_cells_1d": 1024,
     "fallback_cells_2d": 128,
 }

@@ -113,7 +113,7 @@ GP_NOISE_SD = 1.0
 #: With forgetting, an outcome's noise variance doubles every this many trials of age.
 GP_FORGET_HALF_LIFE_TRIALS = 2.0
 GP_CANDIDATES_1D = 201
-GP_CANDIDATES = 512
+GP_CANDIDATES = 256
 
 
 class ProbitGP(_Baseline):

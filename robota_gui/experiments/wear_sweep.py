@@ -30,8 +30,8 @@ from robota_gui.learning.run_loop import (
 )
 from robota_gui.robot.physics import WEAR_MODELS, RobotaPhysics, WearModel
 
-#: The earlier "adapt to wear" preset: a wear tracker told the direction (later ΔT), the axis
-#: and the largest move per trial, tuned on `slower-launches` alone (docs/learning.md).
+#: The earlier "adapt to wear" preset: a wear tracker told the direction (later ΔT), tuned on
+#: `slower-launches` alone (docs/learning.md); kept as a peer.
 ONE_WAY_PRESET_OPTIONS: dict[str, float] = {
     "track_wear": 0.25,
     "drift_axis": 0,
@@ -139,7 +139,9 @@ def _clairvoyant(cell: Cell) -> list[bool | None]:
     space = space_for(cell.model)
     robot = _robot(cell.model, cell.seed)
     delays = np.arange(0.0, 2001.0, 20.0)
-    speeds = (FIXED_SPEED_1D,) if space.dim == 1 else np.arange(0.80, 1.0001, 0.01)
+    # Every hittable speed lies in 0.85-1.0 (docs/simulator.md); a coarse grid there is enough
+    # for a bound and keeps the ground truth's cost (601 nodes a call) to seconds a run.
+    speeds = (FIXED_SPEED_1D,) if space.dim == 1 else np.arange(0.85, 1.0001, 0.025)
     outcomes: list[bool | None] = []
     for _ in range(N_ROBOT_TRIALS):
         st = robot.wear_state

@@ -24,7 +24,7 @@ from robota_gui.learning.density import (
     positive_sample,
 )
 from robota_gui.learning.fitness_gaussian import FitnessGaussian
-from robota_gui.learning.wear_tracker import WearTracker
+from robota_gui.learning.wear_tracker import WearMixture, WearTracker
 
 
 class Stage(enum.StrEnum):
@@ -141,12 +141,11 @@ class MultiDonutOptions:
     #: = it wears (section IV); higher values cost hits on a wearing robot and save them on
     #: one that does not wear (docs/learning.md gives both figures).
     track_still_prior: float = 0.0
-    #: With ``track_wear``, the region may move either way along ``drift_axis`` (the sign of
-    #: ``track_wear`` is then ignored): for a robot whose direction of wear is unknown.
-    track_both_ways: bool = False
-    #: With ``track_wear``, candidate decay factors of the tracker's drift rate per trial
-    #: (None: `wear_tracker.DEFAULT_DECAYS`); 1.0 allows a drift that never levels off.
-    track_decays: tuple[float, ...] | None = None
+    #: With ``track_wear``, nobody knows the direction (or whether it wears at all): a
+    #: `WearMixture` weighs "moves up", "moves down" and "stays" by how well each predicted
+    #: the outcomes; the sign of ``track_wear`` is then ignored, and this is the prior
+    #: probability of "stays". 0.0 = off (one direction, the sign's).
+    track_unknown_direction: float = 0.0
     #: Rejection sampling budget per ask before switching to the exact fallback.
     rejection_max_proposals: int = 4096
     #: In 1-D and 2-D, below this smoothed acceptance rate (over 100 proposals per sample)
@@ -212,6 +211,8 @@ class MultiDonutOptions:
             raise ValueError("track_edge_sd must be > 0")
         if not (math.isfinite(self.track_sharpness) and self.track_sharpness >= 0):
             raise ValueError("track_sharpness must be a number >= 0")
+        if not 0.0 <= self.track_unknown_direction < 1.0:
+            raise ValueError("track_unknown_direction must be in [0, 1)")
         if not 0.0 <= self.track_still_prior < 1.0:
             raise ValueError("track_still_prior must be in [0, 1)")
 
@@ -312,7 +313,7 @@ class MultiDonut:
         # (where the region is now). A robot outcome moves ``_shift`` alone, so what is
         # cached in frame coordinates (positive part, hole coefficients, the sampler's grid)
         # stays valid; ``_shift_version`` tells world-coordinate grids to re-evaluate.
-        self._tracker: WearTracker | None = None
+        self._tracker: WearTracker | WearMixture | None = None
         self._off = np.zeros(0)
         self._shift_version = 0
         self._frame_grid = None
@@ -647,17 +648,15 @@ class MultiDonut:
                 half = fg.radius_sd * sd
             else:  # no model: the region is somewhere in the box, about a tenth of it wide
                 centre, sd, half = 0.5, 0.5, 0.1
-            self._tracker = WearTracker(
-                centre,
-                max(sd, 1e-3),
-                max(half, 1e-3),
-                max_step=o.track_wear,
-                hit_rate=o.track_hit_rate,
-                edge_sd=o.track_edge_sd,
-                still_prior=o.track_still_prior,
-                both_ways=bool(o.track_both_ways),
-                **({} if o.track_decays is None else {"decays": o.track_decays}),
-            )
+            region = (centre, max(sd, 1e-3), max(half, 1e-3))
+            common = {"max_step": o.track_wear, "hit_rate": o.track_hit_rate,
+                      "edge_sd": o.track_edge_sd}  # fmt: skip
+            if o.track_unknown_direction:
+                self._tracker = WearMixture(
+                    *region, still_weight=o.track_unknown_direction, **common
+                )
+            else:
+                self._tracker = WearTracker(*region, still_prior=o.track_still_prior, **common)
         tr = self._tracker
         tr.tell(u_axis, success)
         # Where the region was at each told trial: tracked ones have their own estimate;

@@ -12,9 +12,7 @@ The model, all in standardised units (1 = the parameter's range):
 * the region is an interval of half-width ``half_width`` centred at ``c``; a trial at ``x``
   hits with probability ``hit_rate · P(|x − c + e| ≤ half_width)``, ``e ~ N(0, edge_sd²)``;
 * after each trial ``c`` moves by a step ``s ~ N(λ, (step_sd·λ)²)`` truncated at 0, in the
-  drift direction (or, with ``both_ways``, in either direction with equal odds, for a robot
-  whose direction of wear nobody knows); the rate ``λ`` then shrinks to ``r·λ`` (wear
-  levelling off);
+  drift direction; the rate ``λ`` then shrinks to ``r·λ`` (wear levelling off);
 * ``λ`` (between 0 and ``max_step``) and ``r`` (one of ``decays``) are unknown: the filter holds
   a joint posterior over (r, λ, c) on a grid and updates it exactly after each outcome.
 
@@ -23,6 +21,7 @@ Deterministic, no randomness, a few hundred microseconds per trial.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -36,7 +35,27 @@ from scipy.special import ndtr
 DEFAULT_DECAYS = (0.5, 0.6, 0.7, 0.8, 0.9)
 
 
-class WearTracker:
+class _Estimates:
+    """Where a tracker put the region at each told trial and where it expects it next."""
+
+    _estimates: list[float]
+    _next: float
+
+    @property
+    def n_told(self) -> int:
+        return len(self._estimates)
+
+    @property
+    def centre(self) -> float:
+        """Expected centre of the region at the next trial."""
+        return self._next
+
+    def centre_at(self, i: int) -> float:
+        """Expected centre when told trial ``i`` ran, from the outcomes up to that trial."""
+        return self._estimates[i]
+
+
+class WearTracker(_Estimates):
     """Grid Bayes filter of a drifting success interval along one axis (standardised units)."""
 
     def __init__(
@@ -53,7 +72,6 @@ class WearTracker:
         n_rates: int = 16,
         cell: float = 0.01,
         still_prior: float = 0.0,
-        both_ways: bool = False,
     ) -> None:
         if not (max_step != 0.0 and abs(max_step) <= 1.0):
             raise ValueError("max_step must be non-zero and within [-1, 1]")
@@ -64,7 +82,6 @@ class WearTracker:
         if not (half_width > 0 and edge_sd > 0 and centre_sd > 0 and step_sd > 0):
             raise ValueError("half_width, edge_sd, centre_sd and step_sd must be > 0")
         self.direction = 1.0 if max_step > 0 else -1.0
-        self.both_ways = bool(both_ways)
         self.half_width = float(half_width)
         self.hit_rate = float(hit_rate)
         self.edge_sd = float(edge_sd)
@@ -89,19 +106,10 @@ class WearTracker:
             w = np.exp(-0.5 * ((k - lam) / sd) ** 2)
             kernels.append(w / w.sum())
         n = self._c.size
-        # Both ways: each kernel is mirrored about 0 (half the mass each side) and the
-        # convolution is read from K cells in, K being the longest one-sided reach.
-        self._reach = max(k.size for k in kernels) - 1 if self.both_ways else 0
-        span = 2 * self._reach + 1 if self.both_ways else max(k.size for k in kernels)
-        self._n_fft = int(2 ** np.ceil(np.log2(n + span)))
+        self._n_fft = int(2 ** np.ceil(np.log2(n + max(k.size for k in kernels))))
         padded = np.zeros((self._rates.size, self._n_fft))
         for i, w in enumerate(kernels):
-            if self.both_ways:
-                r = self._reach
-                padded[i, r : r + w.size] += 0.5 * w
-                padded[i, r - w.size + 1 : r + 1] += 0.5 * w[::-1]
-            else:
-                padded[i, : w.size] = w
+            padded[i, : w.size] = w
         self._kernel_fft = np.fft.rfft(padded, axis=1)
         # Where each rate goes after one decay (linear interpolation on the rate grid), as
         # one (rates x rates) matrix per decay factor.
@@ -121,19 +129,6 @@ class WearTracker:
         self._q: NDArray[np.float64] | None = None  # likelihood of a hit, (x cell, centre cell)
 
     # ------------------------------------------------------------------ read-only
-    @property
-    def n_told(self) -> int:
-        return len(self._estimates)
-
-    @property
-    def centre(self) -> float:
-        """Expected centre of the region at the next trial."""
-        return self._next
-
-    def centre_at(self, i: int) -> float:
-        """Expected centre when told trial ``i`` ran, from the outcomes up to that trial."""
-        return self._estimates[i]
-
     def hit_probability(self, x: ArrayLike) -> NDArray[np.float64]:
         """Predicted hit probability of the next trial at each of ``x`` (standardised),
         interpolated from a table on the filter's cells (exact at cell centres)."""
@@ -165,16 +160,12 @@ class WearTracker:
 
     def _predict(self, post: NDArray[np.float64]) -> NDArray[np.float64]:
         n = self._c.size
-        r = self._reach
-        flip = self.direction < 0 and not self.both_ways
-        rows = post[..., ::-1] if flip else post
+        rows = post[..., ::-1] if self.direction < 0 else post
         f = np.fft.rfft(rows, n=self._n_fft, axis=-1) * self._kernel_fft[None, :, :]
         full = np.fft.irfft(f, n=self._n_fft, axis=-1)
-        moved = np.maximum(full[..., r : r + n], 0.0)
-        moved[..., -1] += np.maximum(full[..., r + n :], 0.0).sum(axis=-1)
-        if r:
-            moved[..., 0] += np.maximum(full[..., :r], 0.0).sum(axis=-1)
-        if flip:
+        moved = np.maximum(full[..., :n], 0.0)
+        moved[..., -1] += np.maximum(full[..., n:], 0.0).sum(axis=-1)
+        if self.direction < 0:
             moved = moved[..., ::-1]
         decayed = np.matmul(self._decay_mats, moved)
         return decayed / decayed.sum()
@@ -184,3 +175,60 @@ class WearTracker:
 
     def _mean(self) -> float:
         return self._mean_of(self._post)
+
+
+class WearMixture(_Estimates):
+    """Bayesian model averaging over the direction of wear, for a robot nobody has told us
+    about: one `WearTracker` for "the region moves to higher values", one for "to lower
+    values" and one for "it stays", weighted by how well each predicted the outcomes so far.
+
+    The same interface as `WearTracker`. The predicted hit probability is the weighted mixture
+    of the three; the estimated centre is the most probable model's (a mean over "moved up"
+    and "moved down" would lie where neither puts the region).
+    """
+
+    def __init__(
+        self,
+        centre: float,
+        centre_sd: float,
+        half_width: float,
+        *,
+        max_step: float,
+        still_weight: float = 1.0 / 3.0,
+        **options,
+    ) -> None:
+        if not 0.0 < still_weight < 1.0:
+            raise ValueError("still_weight must be in (0, 1)")
+        step = abs(max_step)
+        common = dict(options, still_prior=0.0)
+        self._models = (
+            WearTracker(centre, centre_sd, half_width, max_step=step, **common),
+            WearTracker(centre, centre_sd, half_width, max_step=-step, **common),
+            # "It stays": steps of at most a tenth of a cell, i.e. none.
+            WearTracker(centre, centre_sd, half_width, max_step=1e-3, **common),
+        )
+        moving = 0.5 * (1.0 - still_weight)
+        self._log_w = np.log(np.array([moving, moving, still_weight]))
+        self._estimates: list[float] = []
+        self._next = centre
+
+    @property
+    def weights(self) -> NDArray[np.float64]:
+        """Posterior probabilities of (up, down, still)."""
+        w = np.exp(self._log_w - self._log_w.max())
+        return w / w.sum()
+
+    def hit_probability(self, x: ArrayLike) -> NDArray[np.float64]:
+        w = self.weights
+        return sum(wk * m.hit_probability(x) for wk, m in zip(w, self._models, strict=True))
+
+    def tell(self, x: float, success: bool) -> None:
+        for k, m in enumerate(self._models):
+            p = float(np.clip(m.hit_probability(np.array([x]))[0], 1e-9, 1.0 - 1e-9))
+            self._log_w[k] += math.log(p if success else 1.0 - p)
+        # Each model's estimate of where the region was at this trial, from its own filter.
+        for m in self._models:
+            m.tell(x, success)
+        best = int(np.argmax(self._log_w))
+        self._estimates.append(self._models[best].centre_at(self.n_told))
+        self._next = self._models[best].centre

@@ -58,3 +58,27 @@ def test_beats_repetition_needs_more_than_noise():
     assert not E.beats_repetition("close", close, rep).holds  # within the noise
     assert E.beats_repetition("far", far, rep).holds
     assert "standard error" in E.beats_repetition("far", far, rep).detail
+
+
+def test_local_workers_give_the_same_rows_in_the_same_order():
+    """Each (run, initialisation) is a cell; processes must not change a byte of the rows."""
+    strategies = ("multidonut", "repeat-first-success", "gp-expected", "grid-thompson")
+    one = list(E.run(ExperimentConfig(runs=2), strategies=strategies))[-1]
+    two = list(E.run(ExperimentConfig(runs=2, workers=2), strategies=strategies))[-1]
+    assert repr(one.raw_rows) == repr(two.raw_rows)
+    assert [r["strategy"] for r in one.raw_rows[:4]] == list(strategies)
+
+
+def test_experiment_command_takes_a_wear_model_and_refuses_unknown_ones(tmp_path, capsys):
+    out = tmp_path / "res"
+    args = ["experiment", "adaptation", "--runs", "1", "--out", str(out), "--no-figures"]
+    assert main([*args, "--wear-model", "none"]) == 0
+    summary = (out / "adaptation_summary.md").read_text()
+    assert "wear model none" in summary
+    rows = (out / "adaptation_runs.csv").read_text()
+    assert all(p.value in rows for p in E.Peer)  # the peers ran beside the MultiDonut
+    try:
+        main([*args, "--wear-model", "rusty"])
+    except SystemExit as exc:
+        assert exc.code == 2
+    assert "invalid choice: 'rusty'" in capsys.readouterr().err

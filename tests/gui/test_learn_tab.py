@@ -450,8 +450,8 @@ def test_adapt_to_wear_run_shows_the_tracked_density(qtbot, tab):
 
 
 def test_the_wear_model_chosen_in_the_tab_runs_the_fast_simulator(qtbot, tab):
-    """The "Simulator wears" choice names the fast mode's robot; the choice is locked during a run and
-    every wear model is offered by its name."""
+    """The "Simulator wears" choice names the fast mode's robot; it is locked during a run,
+    and every wear model is offered by its name."""
     from robota_gui.robot.wear_models import WearModel
 
     offered = {tab.wear_model.itemData(i) for i in range(tab.wear_model.count())}

@@ -235,11 +235,11 @@ def test_the_multidonut_adapts_to_the_wearing_robot_with_its_wear_options() -> N
 
 
 def test_the_multidonut_with_the_wear_tracker_keeps_hitting_on_the_wearing_robot() -> None:
-    """Section IV with the "adapt to wear" preset (a WearTracker moves the MultiDonut's frame):
-    the issue's target of at least 7 of 10, where repeating the first success gets about 2."""
-    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+    """Section IV with the one-way preset (a WearTracker told "later" moves the MultiDonut's
+    frame): at least 7 of 10, where repeating the first success gets about 2."""
+    from robota_gui.experiments.wear_sweep import ONE_WAY_PRESET_OPTIONS
 
-    runs = np.array([section_iv(s, ADAPT_TO_WEAR_OPTIONS) for s in range(40)])
+    runs = np.array([section_iv(s, ONE_WAY_PRESET_OPTIONS) for s in range(40)])
     assert runs[:, 0].mean() >= 6.8  # measured 7.35 here, 7.6 over 200 more seeds
     assert np.mean(runs[:, 0] >= 7) >= 0.6  # measured 0.78
     assert runs[:, 1].mean() <= 3.0  # repetition: 1.9

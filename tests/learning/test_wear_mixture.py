@@ -1,0 +1,79 @@
+"""`WearMixture`: the wear tracker for a robot whose direction of wear nobody knows, and the
+robust adaptive mode built on it (seeded; bare physics for the section IV checks)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robota_gui.learning import MultiDonutOptions
+from robota_gui.learning.wear_tracker import WearMixture
+
+HALF = 0.16  # the Table I region's half-width along ΔT, standardised
+
+
+def _mixture(still: float = 0.15) -> WearMixture:
+    return WearMixture(0.15, 0.16, HALF, max_step=0.25, still_weight=still)
+
+
+def _play(tr: WearMixture, centre_of_trial, n: int, rng: np.random.Generator) -> None:
+    """Probe where the mixture predicts the most hits; outcomes from a true region."""
+    grid = np.linspace(0.0, 1.0, 201)
+    for i in range(n):
+        x = float(grid[np.argmax(tr.hit_probability(grid))])
+        c = centre_of_trial(i)
+        tr.tell(x, bool(abs(x - c) <= HALF and rng.random() < 0.85))
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_it_learns_the_direction_from_outcomes_alone(direction: float) -> None:
+    rng = np.random.default_rng(3)
+    start = 0.5  # mid-box, so either way is possible
+    tr = WearMixture(start, 0.05, HALF, max_step=0.25, still_weight=0.15)
+    _play(tr, lambda i: start + direction * min(0.05 * i, 0.3), 12, rng)
+    up, down, _still = tr.weights
+    assert (up if direction > 0 else down) > 0.8
+    assert np.sign(tr.centre - start) == direction and abs(tr.centre - start) > 0.15
+
+
+def test_a_robot_that_does_not_wear_keeps_its_region() -> None:
+    """Its probes stay inside the region that does not move (the estimate of where the region
+    is may wander within it: hits only say the probe was inside)."""
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        tr = _mixture()
+        probes: list[float] = []
+        grid = np.linspace(0.0, 1.0, 201)
+        for _ in range(12):
+            x = float(grid[np.argmax(tr.hit_probability(grid))])
+            probes.append(x)
+            tr.tell(x, bool(abs(x - 0.15) <= HALF and rng.random() < 0.85))
+        inside = np.abs(np.array(probes[2:]) - 0.15) <= HALF
+        assert inside.mean() >= 0.8, (seed, probes)
+
+
+def test_bad_still_weight_is_refused() -> None:
+    with pytest.raises(ValueError, match="still_weight"):
+        WearMixture(0.1, 0.1, 0.1, max_step=0.2, still_weight=1.0)
+    with pytest.raises(ValueError, match="track_unknown_direction"):
+        MultiDonutOptions(track_wear=0.2, track_unknown_direction=1.0)
+
+
+def _section_iv(model: str, learner: str, seeds) -> np.ndarray:
+    from robota_gui.experiments.wear_sweep import Cell, run_cell
+
+    return np.array([run_cell(Cell(model, learner, s)).n_successes for s in seeds])
+
+
+def test_the_robust_mode_adapts_without_being_told_and_costs_little_when_nothing_wears() -> None:
+    """The tab's and --adapt's mode: far above repetition on the default wear, and within
+    noise of the paper's defaults on a robot that does not wear (the one-way preset is not)."""
+    seeds = range(30)
+    robust = _section_iv("slower-launches", "multidonut-robust", seeds)
+    repeat = _section_iv("slower-launches", "repeat-first-success", seeds)
+    assert robust.mean() >= repeat.mean() + 3.0  # measured 6.5 vs 1.9 over more seeds
+    still = _section_iv("none", "multidonut-robust", seeds)
+    defaults = _section_iv("none", "multidonut", seeds)
+    one_way = _section_iv("none", "multidonut-wear-preset", seeds)
+    assert still.mean() >= defaults.mean() - 1.0
+    assert still.mean() >= one_way.mean() + 3.0
