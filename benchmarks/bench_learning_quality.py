@@ -166,11 +166,54 @@ def part_wear(args: argparse.Namespace) -> None:
             cells = [sc.get((m.value, lrn)) for m in shown]
             text = [f"{c.mean:.2f} ± {c.se:.2f}" if c else "–" for c in cells]
             print(f"| {lrn} | " + " | ".join(text) + " |")
-        if Learner.ROBUST.value not in learners:
-            continue
-        print(f"\nTargets for {Learner.ROBUST.value} ({title}):\n")
-        for m in shown:
-            _print_targets(results, sc, m, learners)
+        if Learner.ROBUST.value in learners:
+            print(f"\nTargets for {Learner.ROBUST.value} ({title}):\n")
+            for m in shown:
+                _print_targets(results, sc, m, learners)
+        _print_claims(results, sc, shown, learners)
+    if args.csv:
+        with open(args.csv, "w", encoding="utf-8") as f:
+            f.write("model,learner,seed,n_successes,n_training,outcomes\n")
+            for r in results:
+                f.write(
+                    f"{r.model},{r.learner},{r.seed},{r.n_successes},{r.n_training},{r.outcomes}\n"
+                )
+        print(f"\ncells written to {args.csv}")
+
+
+def _print_claims(results, sc, shown, learners) -> None:
+    """Section IV's claims, holds / does not hold, per wear model."""
+    need = (Learner.DEFAULTS.value, Learner.REPEAT_FIRST.value)
+    if not all(n in learners for n in need):
+        return
+    md_names = [n for n in (Learner.DEFAULTS.value, Learner.ROBUST.value) if n in learners]
+    print("\nSection IV claims (holds / does not hold):\n")
+    print("| wear model | claim | learner | holds | figures |")
+    print("| --- | --- | --- | --- | --- |")
+    for m in shown:
+        rep = sc[(m.value, Learner.REPEAT_FIRST.value)]
+        reps = [r for r in results if r.model == m.value and r.learner == Learner.REPEAT_FIRST]
+        after4 = float(np.mean([r.outcomes[4:].count("H") for r in reps]))
+        print(
+            f"| {m.value} | repeating the first success stops hitting after about 4 "
+            f"| repeat-first-success | {'holds' if after4 <= 0.5 else 'does not hold'} "
+            f"| {after4:.2f} hits per run after the 4th trial; {rep.mean:.2f} of 10 |"
+        )
+        for name in md_names:
+            s_ = sc[(m.value, name)]
+            in_range = 5.0 <= s_.mean <= 8.0
+            print(
+                f"| {m.value} | scores about 6 of 10 (5–8) | {name} "
+                f"| {'holds' if in_range else 'does not hold'} "
+                f"| {s_.mean:.2f} ± {s_.se:.2f} |"
+            )
+            margin, se = paired_margin(results, m.value, name, Learner.REPEAT_FIRST.value)
+            beats = margin > 2 * se
+            print(
+                f"| {m.value} | beats repeating the first success | {name} "
+                f"| {'holds' if beats else 'does not hold'} "
+                f"| {margin:+.2f} (paired SE {se:.2f}) |"
+            )
 
 
 def _print_targets(results, sc, model: WearModel, learners) -> None:
@@ -207,6 +250,7 @@ def main() -> None:
     parser.add_argument("--learners", nargs="+", default=None)
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--dask", default=None, metavar="tcp://HOST:PORT")
+    parser.add_argument("--csv", default=None, metavar="PATH", help="write every cell here")
     args = parser.parse_args()
     if "oracle" in args.part:
         part_oracle(args)

@@ -99,7 +99,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--adapt",
         action="store_true",
-        help="learner options tuned for a wearing robot (beyond the paper; --option overrides)",
+        help="the robust adaptive mode for a robot that may wear, in any direction (beyond the "
+        "paper; docs/learning.md; --option overrides)",
     )
     p.add_argument("--session-id", default=None, metavar="ID", help="id of the new session")
     p.add_argument("--resume", default=None, metavar="ID", help="continue an interrupted run")

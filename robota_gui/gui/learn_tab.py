@@ -157,10 +157,10 @@ class LearnTab(QWidget):
         self.fast = QCheckBox("fast mode (private simulator, instant)")
         self.adapt = QCheckBox("adapt to wear (options beyond the paper)")
         self.adapt.setToolTip(
-            "A wear tracker follows how far the hit window has moved later from the robot's "
-            "hits and misses, and the MultiDonut searches where it went. For a robot that "
-            "wears; on one that does not it costs hits (docs/learning.md). "
-            + ", ".join(f"{k}={v}" for k, v in ADAPT_TO_WEAR_OPTIONS.items())
+            "Weighs 'the hit window moves later', 'earlier' and 'stays' by the robot's hits "
+            "and misses, and the MultiDonut searches where it most likely went. Needs no "
+            "direction or rate; on a robot that does not wear it costs about 0.25 of 10 "
+            "(docs/learning.md). " + ", ".join(f"{k}={v}" for k, v in ADAPT_TO_WEAR_OPTIONS.items())
         )
         self.wear_model = GuardedComboBox()
         for info in WEAR_MODELS.values():
