@@ -73,6 +73,12 @@ def register(subparsers: Any) -> None:
     exp.add_argument(
         "--workers", type=int, default=1, metavar="N", help="local worker processes (1)"
     )
+    exp.add_argument(
+        "--dask",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run the cells on this Dask cluster (pip install 'robota-gui[dask]')",
+    )
     exp.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     exp.set_defaults(func=cmd_experiment)
 
@@ -147,6 +153,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         markdown,
         write_result,
     )
+    from robota_gui.experiments.sweep_executor import DaskUnavailable
     from robota_gui.experiments.volunteers import VolunteerProgress
     from robota_gui.storage import StorageError
 
@@ -168,6 +175,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             md_options=options,
             wear_model=args.wear_model,
             workers=args.workers,
+            dask=args.dask,
         )
         out.mkdir(parents=True, exist_ok=True)
         store = _store(args)
@@ -196,7 +204,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                     last_pct = pct
             elif isinstance(item, ExperimentResult):
                 result = item
-    except (ExperimentError, StorageError) as exc:
+    except (ExperimentError, StorageError, DaskUnavailable) as exc:
         return _fail(str(exc), 2)
     if result is None:
         return _fail("the experiment produced no result")

@@ -97,8 +97,8 @@ def run(
     rows = []
     total = config.runs * len(inits) * len(strategies)
     done = 0
-    if config.workers > 1:
-        results = map_cells(_run_seed_cell, cells, workers=config.workers)
+    if config.workers > 1 or config.dask is not None:
+        results = map_cells(_run_seed_cell, cells, workers=config.workers, dask=config.dask)
     else:  # here, one strategy at a time, so a stop request is seen between strategies
         results = (_run_seed_cell(c, stop) for c in cells)
     for cell, cell_rows in zip(cells, results, strict=False):

@@ -50,6 +50,8 @@ class ExperimentConfig:
     wear_model: str = "slower-launches"
     #: Local worker processes for the experiments that run their cells in parallel (1: here).
     workers: int = 1
+    #: Or an existing Dask cluster's scheduler address (optional extra ``dask``).
+    dask: str | None = None
 
     def __post_init__(self) -> None:
         if self.runs < 1:
