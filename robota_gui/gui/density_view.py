@@ -335,7 +335,10 @@ class DensityView(QWidget):
         hole_key = (
             self._generation,
             len(holes),
-            None if last_hole is None else (last_hole.trial_index, last_hole.height),
+            # The centre too: a wear tracker's frame moves every hole without adding one.
+            None
+            if last_hole is None
+            else (last_hole.trial_index, last_hole.height, tuple(last_hole.centre)),
         )
         if hole_key != self._hole_key:
             self._hole_key = hole_key
