@@ -242,3 +242,12 @@ def test_the_simulator_process_takes_the_wear_model() -> None:
     broken = repeated_on(SimulatorProcess(seed=21, realtime=False, wear_model="sudden-break"))
     fresh = repeated_on(SimulatorProcess(seed=21, realtime=False, wear_model="none"))
     assert "hit" not in broken[3:] and fresh[3:].count("hit") >= 3
+
+
+def test_learn_command_offers_the_wear_models_by_name(capsys) -> None:
+    from robota_gui.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["learn", "--wear-model", "rusty"])
+    err = capsys.readouterr().err
+    assert "invalid choice: 'rusty'" in err and "narrowing-window" in err
