@@ -12,6 +12,8 @@ import math
 import sys
 from typing import Any
 
+from robota_gui.robot.wear_models import WEAR_MODEL_NAMES
+
 log = logging.getLogger(__name__)
 
 EXIT_SETUP = 1  # bad settings, missing sessions, storage problems
@@ -77,6 +79,13 @@ def register(subparsers: Any) -> None:
         metavar="W",
         help="built-in simulator: wear per launch (default: the simulator's wearing robot)",
     )
+    p.add_argument(
+        "--wear-model",
+        default=None,
+        choices=WEAR_MODEL_NAMES,
+        metavar="NAME",
+        help="built-in simulator: how it wears (docs/simulator.md; default slower-launches)",
+    )
     p.add_argument("--sim-seed", type=int, default=None, help="simulator seed (default: --seed)")
     p.add_argument(
         "--option",
@@ -94,7 +103,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--adapt",
         action="store_true",
-        help="learner options tuned for a wearing robot (beyond the paper; --option overrides)",
+        help="the robust adaptive mode for a robot that may wear, in any direction (beyond the "
+        "paper; docs/learning.md; --option overrides)",
     )
     p.add_argument("--session-id", default=None, metavar="ID", help="id of the new session")
     p.add_argument("--resume", default=None, metavar="ID", help="continue an interrupted run")
@@ -392,11 +402,13 @@ def _sim_setup(args: argparse.Namespace, resumed: dict | None) -> dict:
             "sim_seed": int(resumed["sim_seed"]),
             "sim_wear_per_launch": resumed.get("sim_wear_per_launch"),
             "sim_realtime": bool(resumed.get("sim_realtime", True)),
+            "sim_wear_model": resumed.get("sim_wear_model"),
         }
     return {
         "sim_seed": args.seed if args.sim_seed is None else args.sim_seed,
         "sim_wear_per_launch": args.sim_wear,
         "sim_realtime": not args.fast,
+        "sim_wear_model": args.wear_model,
     }
 
 

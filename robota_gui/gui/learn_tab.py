@@ -47,6 +47,7 @@ from robota_gui.gui.learn_worker import (
 from robota_gui.gui.trial_strip import TrialStrip
 from robota_gui.learning import DensityGrid, MultiDonut
 from robota_gui.learning.run_loop import Phase, RunSnapshot, RunStatus, TrialEvent
+from robota_gui.robot.wear_models import WEAR_MODELS, WearModel
 
 #: Redraw timer: at most this many redraws per second, whatever the trial rate.
 REDRAW_HZ = 30
@@ -169,10 +170,17 @@ class LearnTab(QWidget):
         self.fast = QCheckBox("fast mode (private simulator, instant)")
         self.adapt = QCheckBox("adapt to wear (options beyond the paper)")
         self.adapt.setToolTip(
-            "A wear tracker follows how far the hit window has moved later from the robot's "
-            "hits and misses, and the MultiDonut searches where it went. For a robot that "
-            "wears; on one that does not it costs hits (docs/learning.md). "
-            + ", ".join(f"{k}={v}" for k, v in ADAPT_TO_WEAR_OPTIONS.items())
+            "Weighs 'the hit window moves later', 'earlier' and 'stays' by the robot's hits "
+            "and misses, and the MultiDonut searches where it most likely went. Needs no "
+            "direction or rate; on a robot that does not wear it costs about 0.25 of 10 "
+            "(docs/learning.md). " + ", ".join(f"{k}={v}" for k, v in ADAPT_TO_WEAR_OPTIONS.items())
+        )
+        self.wear_model = GuardedComboBox()
+        for info in WEAR_MODELS.values():
+            self.wear_model.addItem(f"{info.model.value}: {info.summary}", info.model.value)
+        self.wear_model.setCurrentIndex(self.wear_model.findData(WearModel.SLOWER_LAUNCHES.value))
+        self.wear_model.setToolTip(
+            "How fast mode's private simulator wears (docs/simulator.md, 'Wear models')"
         )
         self.log_scale = QCheckBox("log-scale density")
         self.log_scale.toggled.connect(self._on_log_scale)
@@ -184,7 +192,7 @@ class LearnTab(QWidget):
         )
         self.hole_map.toggled.connect(self._on_hole_map)
 
-        for combo in (self.dims, self.init, self.oracle):
+        for combo in (self.dims, self.init, self.oracle, self.wear_model):
             # Long item texts must not widen the side panel (they show in the drop-down).
             combo.setSizeAdjustPolicy(
                 QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
@@ -204,6 +212,7 @@ class LearnTab(QWidget):
         form.addRow("Stop after", stop_row)
         form.addRow("Seed", self.seed)
         form.addRow(self.fast)
+        form.addRow("Simulator wears", self.wear_model)
         form.addRow(self.adapt)
         form.addRow(self.log_scale)
         form.addRow(self.hole_map)
@@ -411,6 +420,7 @@ class LearnTab(QWidget):
             resume_id=resume_id,
             fast=fast,
             sim_seed=settings.seed if settings is not None else 0,
+            sim_wear_model=self.wear_model.currentData(),
             pause_at_trial=pause_at_trial,
         )
         self.worker = LearnWorker(self.services, request, gate=self.gate)
@@ -525,6 +535,11 @@ class LearnTab(QWidget):
             settings=self.settings,
             fast=fast,
             sim_seed=self.settings.seed if self.settings else 0,
+            sim_wear_model=(
+                self.worker.request.sim_wear_model
+                if self.worker is not None
+                else self.wear_model.currentData()
+            ),
             baseline_point=first.x,
             baseline_space=self.space,
             n_baseline=n,
@@ -559,6 +574,7 @@ class LearnTab(QWidget):
             self.n_successes,
             self.seed,
             self.fast,
+            self.wear_model,
             self.adapt,
         ):
             field.setEnabled(not busy)

@@ -21,6 +21,7 @@ Deterministic, no randomness, a few hundred microseconds per trial.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -34,7 +35,27 @@ from scipy.special import ndtr
 DEFAULT_DECAYS = (0.5, 0.6, 0.7, 0.8, 0.9)
 
 
-class WearTracker:
+class _Estimates:
+    """Where a tracker put the region at each told trial and where it expects it next."""
+
+    _estimates: list[float]
+    _next: float
+
+    @property
+    def n_told(self) -> int:
+        return len(self._estimates)
+
+    @property
+    def centre(self) -> float:
+        """Expected centre of the region at the next trial."""
+        return self._next
+
+    def centre_at(self, i: int) -> float:
+        """Expected centre when told trial ``i`` ran, from the outcomes up to that trial."""
+        return self._estimates[i]
+
+
+class WearTracker(_Estimates):
     """Grid Bayes filter of a drifting success interval along one axis (standardised units)."""
 
     def __init__(
@@ -108,19 +129,6 @@ class WearTracker:
         self._q: NDArray[np.float64] | None = None  # likelihood of a hit, (x cell, centre cell)
 
     # ------------------------------------------------------------------ read-only
-    @property
-    def n_told(self) -> int:
-        return len(self._estimates)
-
-    @property
-    def centre(self) -> float:
-        """Expected centre of the region at the next trial."""
-        return self._next
-
-    def centre_at(self, i: int) -> float:
-        """Expected centre when told trial ``i`` ran, from the outcomes up to that trial."""
-        return self._estimates[i]
-
     def hit_probability(self, x: ArrayLike) -> NDArray[np.float64]:
         """Predicted hit probability of the next trial at each of ``x`` (standardised),
         interpolated from a table on the filter's cells (exact at cell centres)."""
@@ -167,3 +175,60 @@ class WearTracker:
 
     def _mean(self) -> float:
         return self._mean_of(self._post)
+
+
+class WearMixture(_Estimates):
+    """Bayesian model averaging over the direction of wear, for a robot nobody has told us
+    about: one `WearTracker` for "the region moves to higher values", one for "to lower
+    values" and one for "it stays", weighted by how well each predicted the outcomes so far.
+
+    The same interface as `WearTracker`. The predicted hit probability is the weighted mixture
+    of the three; the estimated centre is the most probable model's (a mean over "moved up"
+    and "moved down" would lie where neither puts the region).
+    """
+
+    def __init__(
+        self,
+        centre: float,
+        centre_sd: float,
+        half_width: float,
+        *,
+        max_step: float,
+        still_weight: float = 1.0 / 3.0,
+        **options,
+    ) -> None:
+        if not 0.0 < still_weight < 1.0:
+            raise ValueError("still_weight must be in (0, 1)")
+        step = abs(max_step)
+        common = dict(options, still_prior=0.0)
+        self._models = (
+            WearTracker(centre, centre_sd, half_width, max_step=step, **common),
+            WearTracker(centre, centre_sd, half_width, max_step=-step, **common),
+            # "It stays": steps of at most a tenth of a cell, i.e. none.
+            WearTracker(centre, centre_sd, half_width, max_step=1e-3, **common),
+        )
+        moving = 0.5 * (1.0 - still_weight)
+        self._log_w = np.log(np.array([moving, moving, still_weight]))
+        self._estimates: list[float] = []
+        self._next = centre
+
+    @property
+    def weights(self) -> NDArray[np.float64]:
+        """Posterior probabilities of (up, down, still)."""
+        w = np.exp(self._log_w - self._log_w.max())
+        return w / w.sum()
+
+    def hit_probability(self, x: ArrayLike) -> NDArray[np.float64]:
+        w = self.weights
+        return sum(wk * m.hit_probability(x) for wk, m in zip(w, self._models, strict=True))
+
+    def tell(self, x: float, success: bool) -> None:
+        for k, m in enumerate(self._models):
+            p = float(np.clip(m.hit_probability(np.array([x]))[0], 1e-9, 1.0 - 1e-9))
+            self._log_w[k] += math.log(p if success else 1.0 - p)
+        # Each model's estimate of where the region was at this trial, from its own filter.
+        for m in self._models:
+            m.tell(x, success)
+        best = int(np.argmax(self._log_w))
+        self._estimates.append(self._models[best].centre_at(self.n_told))
+        self._next = self._models[best].centre

@@ -19,6 +19,7 @@ def open_robot(
     sim_wear_per_launch: float | None = None,
     sim_realtime: bool = True,
     sim_has_hit_sensor: bool = True,
+    sim_wear_model: str | None = None,
 ) -> tuple[SerialRobot, SimulatorHandle | FirmwareProcess | None]:
     """A (not yet connected) SerialRobot for `port`, plus the simulator handle when `port` is
     "sim" or the firmware process when it is "firmware" (the caller closes it after
@@ -36,6 +37,7 @@ def open_robot(
             realtime=sim_realtime,
             wear_per_launch=sim_wear_per_launch,
             has_hit_sensor=sim_has_hit_sensor,
+            **({} if sim_wear_model is None else {"wear_model": sim_wear_model}),
         )
         port = sim.url
     robot = SerialRobot(port, baudrate=baudrate, timeout_s=timeout_s, telemetry_hz=telemetry_hz)

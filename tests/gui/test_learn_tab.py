@@ -465,3 +465,20 @@ def test_the_hole_map_switch_shows_the_learners_holes_alone(qtbot, tab):
     assert "holes alone" in tab.view.colour_bar.axis.labelText
     tab.hole_map.setChecked(False)
     qtbot.waitUntil(lambda: not np.allclose(tab.view.shown_values, factor), timeout=5000)
+
+
+def test_the_wear_model_chosen_in_the_tab_runs_the_fast_simulator(qtbot, tab):
+    """The "Simulator wears" choice names the fast mode's robot; it is locked during a run,
+    and every wear model is offered by its name."""
+    from robota_gui.robot.wear_models import WearModel
+
+    offered = {tab.wear_model.itemData(i) for i in range(tab.wear_model.count())}
+    assert offered == {m.value for m in WearModel}
+    assert tab.wear_model.currentData() == "slower-launches"  # the simulator's default
+    tab.wear_model.setCurrentIndex(tab.wear_model.findData("sudden-break"))
+    settings = LearnSettings(dims="delay", oracle="robot", n_trials=8, seed=4)
+    assert tab.start(settings, fast=True)
+    assert tab.worker.request.sim_wear_model == "sudden-break"
+    assert not tab.wear_model.isEnabled()
+    qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
+    assert tab.wear_model.isEnabled()
