@@ -53,6 +53,9 @@ _BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 #: HELLO is resent (identical bytes) this many times in all before "no reply": a retried HELLO
 #: is answered from the robot's memory, so extra tries only help through a noisy line.
 N_HELLO_TRIES = 6
+#: ... and up to this many while damaged frames show a robot is there behind a noisy line: each
+#: try is a fresh chance for the reply (about 230 bytes) to arrive whole.
+N_HELLO_TRIES_NOISY = 20
 #: Section 9: a command refused with BUSY did nothing; send it again after `retry` ms (bounded),
 #: as a new command, for at most this long.
 BUSY_GIVE_UP_S = 5.0
@@ -64,6 +67,9 @@ _BUSY_RETRIED = ("LAUNCH", "TRIAL", "HOME", "MAINT")
 #: A request's timeout is stretched up to this factor while the host is still reading a backlog
 #: of robot frames: a late host is not a silent robot (section 4).
 _BACKLOG_STRETCH = 4.0
+#: A TRIAL proven never to have run (no reply, then UNKNOWN_TRIAL) is sent again this often.
+_N_TRIAL_RESENDS = 2
+_NOT_STARTED = "trial not started"
 #: How long a trial cut by a lost link waits for the reconnect to ask the robot what happened.
 _RECONCILE_WAIT_S = 3.0
 #: Section 6: on a UART the host asks for at most half of the line's frames (10 bits a byte,
@@ -309,7 +315,9 @@ class SerialRobot:
         n_bytes = 0
         seq, hello = self._hello_bytes()
         tries = max(N_HELLO_TRIES, 1 + self.n_retries)
-        for _ in range(tries):
+        n_tries = 0
+        while n_tries < tries or (n_tries < N_HELLO_TRIES_NOISY and parser.n_bad_frames):
+            n_tries += 1
             try:
                 ser.write(hello)
             except (serial.SerialException, OSError) as exc:
@@ -336,7 +344,7 @@ class SerialRobot:
         if parser.n_frames or parser.n_bad_frames:
             raise RobotError(
                 "no_reply",
-                f"{self.url} sends Robota frames but never answered HELLO ({tries} tries of "
+                f"{self.url} sends Robota frames but never answered HELLO ({n_tries} tries of "
                 f"{self.timeout_s:.1f} s; {parser.n_bad_frames} damaged frames): the line is "
                 "noisy or the robot is busy. Check the cable, then try again.",
             )
@@ -903,16 +911,26 @@ class SerialRobot:
     ) -> TrialResult:
         # _request adds the session id: a retry reaching a rebooted robot is refused.
         fields = {"id": trial_id, "v": v, "dt": dt, "t1": t1, "t2": t2}
-        try:
-            ack = self._request("TRIAL", fields)
-        except RobotError as exc:
-            if exc.refusal:
-                # The robot refused it: nothing was launched.
-                return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {exc.message}")
-            # No reply, or the link went: the robot may have launched. Ask it (section 6,
-            # "Late results"), never guess.
-            return self._reconcile(wait, trial_id, v, dt, t1, t2, timeout_s, exc.message)
-        return self._await_trial(wait, trial_id, v, dt, t1, t2, timeout_s, _num(ack, "t", math.inf))
+        for attempt in range(1 + _N_TRIAL_RESENDS):
+            try:
+                ack = self._request("TRIAL", fields)
+            except RobotError as exc:
+                if exc.refusal:
+                    # The robot refused it: nothing was launched.
+                    return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {exc.message}")
+                # No reply, or the link went: the robot may have launched. Ask it (section 6,
+                # "Late results"), never guess.
+                result = self._reconcile(wait, trial_id, v, dt, t1, t2, timeout_s, exc.message)
+                # Proven never to have run (UNKNOWN_TRIAL after every copy): send it again as
+                # a new command, which cannot launch a second ball.
+                if result.reason.startswith(_NOT_STARTED) and attempt < _N_TRIAL_RESENDS:
+                    wait.event.clear()
+                    wait.abort_reason = ""
+                    continue
+                return result
+            t_ack_ms = _num(ack, "t", math.inf)
+            return self._await_trial(wait, trial_id, v, dt, t1, t2, timeout_s, t_ack_ms)
+        raise AssertionError("unreachable")
 
     def _await_trial(
         self,
@@ -926,6 +944,9 @@ class SerialRobot:
         t_ack_ms: float,
     ) -> TrialResult:
         deadline = _host_now() + timeout_s
+        # A noisy line may eat the replies to RESULT too: keep asking a while longer, as long
+        # as the robot is there (only "no reply" extends it).
+        noisy_deadline = deadline + 2 * timeout_s
         next_poll_s = _host_now() + _RESULT_POLL_S
         while True:
             slice_s = min(0.02, max(deadline - _host_now(), 0.0))
@@ -951,13 +972,25 @@ class SerialRobot:
                     return _aborted(trial_id, v, dt, t1, t2, "the robot lost the trial")
                 if wait.event.is_set():
                     continue
-                if _host_now() >= deadline:
+                limit = noisy_deadline if exc.code == "no_reply" else deadline
+                if _host_now() >= limit:
                     return _aborted(trial_id, v, dt, t1, t2, f"no result: {exc.message}")
                 continue
             if frame.get("state") == "done":
                 return self._trial_from_frame(frame, v, dt, t1, t2)
             if _host_now() >= deadline:
                 return _aborted(trial_id, v, dt, t1, t2, f"no result within {timeout_s:.1f} s")
+
+    def _result_through_noise(self, trial_id: int, timeout_s: float) -> Frame:
+        """RESULT, asked again while the link is up but the replies do not get through (a
+        noisy line), for up to `timeout_s`; a refusal or a lost link ends it at once."""
+        end_s = _host_now() + timeout_s
+        while True:
+            try:
+                return self._request("RESULT", {"id": trial_id})
+            except RobotError as exc:
+                if exc.refusal or exc.code != "no_reply" or _host_now() >= end_s:
+                    raise
 
     def _reconcile(
         self,
@@ -984,10 +1017,10 @@ class SerialRobot:
         if wait.is_final:
             return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
         try:
-            frame = self._request("RESULT", {"id": trial_id})
+            frame = self._result_through_noise(trial_id, timeout_s)
         except RobotError as exc:
             if exc.refusal == "UNKNOWN_TRIAL" and not wait.is_launched:
-                return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {reason}")
+                return _aborted(trial_id, v, dt, t1, t2, f"{_NOT_STARTED}: {reason}")
             what = "launched" if wait.is_launched else "may have launched"
             return _aborted(
                 trial_id, v, dt, t1, t2, f"{reason}; the robot {what} (no result: {exc.message})"

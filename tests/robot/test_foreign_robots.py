@@ -280,3 +280,29 @@ def test_a_long_line_of_noise_does_not_cost_an_outcome():
         finally:
             robot.disconnect()
     assert [r.outcome in ("hit", "miss") for r in results] == [True] * 3
+
+
+class _LosesFirstTrial(SimulatedRobota):
+    """Every copy of the first TRIAL is lost on the line (RESULT gets through)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.lost_seq: int | None = None
+
+    def _on_frame(self, frame: Frame) -> None:
+        if frame.verb == "TRIAL" and self.lost_seq in (None, frame.seq):
+            self.lost_seq = frame.seq
+            return
+        super()._on_frame(frame)
+
+
+def test_a_trial_proven_never_to_have_run_is_sent_again_and_runs_once():
+    with serve(_LosesFirstTrial(seed=3, instant=True)) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.2)
+        robot.connect()
+        try:
+            result = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        finally:
+            robot.disconnect()
+        assert handle.firmware.n_launches == 1
+    assert result.outcome in ("hit", "miss"), result.reason
