@@ -357,7 +357,7 @@ class RobotExecutor:
             time.sleep(0.05)
 
     def __call__(self, x: np.ndarray) -> Execution:
-        speed, delay_ms, theta1, theta2 = self.space.to_trial(x)
+        speed, delay_ms, theta1, theta2 = self.space.to_trial(x.tolist())
         self._wait_for_link()
         started = utc_now_iso()
         try:
@@ -405,7 +405,7 @@ class SessionRecorder:
             source = "none"
         elif source == "none":
             source = "sensor"
-        extra = {
+        extra: dict[str, Any] = {
             "x": list(event.x),
             "phase": event.phase.value,
             "is_init": event.is_init,

@@ -125,7 +125,7 @@ def _learn(cell: Cell, name: str) -> tuple[list[bool | None], int, tuple[float, 
             n_trials=N_ROBOT_TRIALS,
             max_training_trials=MAX_TRAINING_TRIALS,
         ),
-        execute=lambda x: Execution(robot.play_trial(*space.to_trial(x))),
+        execute=lambda x: Execution(robot.play_trial(*space.to_trial(x.tolist()))),
         init=_init(space, cell.seed),
     )
     run.run()
@@ -166,7 +166,9 @@ def run_cell(cell: Cell) -> CellResult:
         if first is not None:
             robot = _robot(cell.model, cell.seed)
             res = repeat_point(
-                lambda x: Execution(robot.play_trial(*space.to_trial(x))), first, N_ROBOT_TRIALS
+                lambda x: Execution(robot.play_trial(*space.to_trial(list(x)))),
+                first,
+                N_ROBOT_TRIALS,
             )
             outcomes = list(res.outcomes)
     else:

@@ -12,6 +12,7 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -649,7 +650,7 @@ class MultiDonut:
             else:  # no model: the region is somewhere in the box, about a tenth of it wide
                 centre, sd, half = 0.5, 0.5, 0.1
             region = (centre, max(sd, 1e-3), max(half, 1e-3))
-            common = {"max_step": o.track_wear, "hit_rate": o.track_hit_rate,
+            common: dict[str, Any] = {"max_step": o.track_wear, "hit_rate": o.track_hit_rate,
                       "edge_sd": o.track_edge_sd}  # fmt: skip
             if o.track_unknown_direction:
                 self._tracker = WearMixture(

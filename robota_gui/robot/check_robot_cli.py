@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -61,7 +62,7 @@ def run_check_robot(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    sim = None
+    sim: Any = None  # the built-in simulator or the firmware process, closed at the end
     url = args.url
     try:
         if url == SIMULATOR_PORT:

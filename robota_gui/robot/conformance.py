@@ -13,7 +13,7 @@ import math
 import random
 import statistics
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
@@ -224,7 +224,7 @@ class _Link:
         return [r.frame for r in self.log[start:]]
 
     def send(
-        self, verb: str, fields: dict[str, object] | None = None, *, seq: int | None = None
+        self, verb: str, fields: Mapping[str, object] | None = None, *, seq: int | None = None
     ) -> tuple[Frame | None, int, float]:
         """Send a command; return (its reply or None, log index at sending, latency s)."""
         seq = self.next_seq() if seq is None else seq
@@ -245,7 +245,7 @@ class _Link:
         return got.frame, start, got.t_s - t_sent
 
     def request(
-        self, verb: str, fields: dict[str, object] | None = None, *, seq: int | None = None
+        self, verb: str, fields: Mapping[str, object] | None = None, *, seq: int | None = None
     ) -> Frame:
         reply, _, _ = self.send(verb, fields, seq=seq)
         if reply is None:
@@ -473,8 +473,10 @@ class Checker:
 # ----- the rules, in the order they run (each names its section of docs/protocol.md)
 
 
-_HELLO_KEYS = ("sid", "model", "serial", "fw", "proto", "v", "t1", "t2", "dtmax", "caps")
-_HELLO_KEYS += ("wdog", "telmax", "t")
+_HELLO_KEYS: tuple[str, ...] = (
+    *("sid", "model", "serial", "fw", "proto", "v", "t1", "t2", "dtmax", "caps"),
+    *("wdog", "telmax", "t"),
+)
 
 
 @_rule("7", "HELLO is answered with the identity")
@@ -785,12 +787,12 @@ def _trial_and_result(c: Checker) -> None:
     order = [k for k in _kinds(frames) if k != "TEL"]
     if order[:2] != ["LAUNCHED", "ACK"]:
         raise CheckFailed(f"frames after TRIAL: {order[:3]} (section 6: LAUNCHED, then ACK)")
-    (launched,) = _events(frames, "LAUNCHED")[:1] or [None]
+    launched: Frame | None = next(iter(_events(frames, "LAUNCHED")), None)
     strikes = [f for f in _events(frames, "STRIKE_STARTED") if f.get("id") == str(trial_id)]
     if launched is None or not strikes:
         raise CheckFailed("no LAUNCHED or no STRIKE_STARTED with the trial's id")
     onset_ms = _num(strikes[0], "t") - _num(launched, "t")
-    if abs(onset_ms - float(fields["dt"])) > STRIKE_TOLERANCE_MS:
+    if abs(onset_ms - float(str(fields["dt"]))) > STRIKE_TOLERANCE_MS:
         raise CheckFailed(f"strike onset {onset_ms:.3f} ms after the launch, asked {fields['dt']}")
     done = got.frame
     if abs(_num(done, "dt") - (_num(done, "ts") - _num(done, "tl"))) > 1e-3:
@@ -986,8 +988,3 @@ def _unsolicited_seq(c: Checker) -> None:
 def rule_keys() -> list[str]:
     """The short name of every rule, in the order they run."""
     return [_key(fn) for _, _, fn in _CHECKS]
-
-
-def check_robot(port: SerialPort, **options: object) -> ConformanceReport:
-    """Run every rule against the robot on `port` (see `Checker` for the options)."""
-    return Checker(port, **options).run()  # type: ignore[arg-type]

@@ -3,6 +3,8 @@ firmware (C, on a pty) or a real port."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from robota_gui.robot.firmware_process import FirmwareProcess, start_firmware
 from robota_gui.robot.ports import FIRMWARE_PORT, SIMULATOR_PORT
 from robota_gui.robot.serial_robot import SerialRobot
@@ -32,12 +34,13 @@ def open_robot(
         )
         port = sim.url
     if port == SIMULATOR_PORT:
+        model: dict[str, Any] = {} if sim_wear_model is None else {"wear_model": sim_wear_model}
         sim = start_embedded_simulator(
             seed=sim_seed,
             realtime=sim_realtime,
             wear_per_launch=sim_wear_per_launch,
             has_hit_sensor=sim_has_hit_sensor,
-            **({} if sim_wear_model is None else {"wear_model": sim_wear_model}),
+            **model,
         )
         port = sim.url
     robot = SerialRobot(port, baudrate=baudrate, timeout_s=timeout_s, telemetry_hz=telemetry_hz)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from typing import Any
 
 from robota_gui.robot.interface import RobotError, RobotEvent, RobotIdentity
 from robota_gui.robot.ports import SIMULATOR_PORT
@@ -31,7 +32,7 @@ class RobotConnection:
         sim_has_hit_sensor: bool = True,
     ) -> None:
         self.port = port
-        self._options = dict(
+        self._options: dict[str, Any] = dict(
             baudrate=baudrate,
             timeout_s=timeout_s,
             telemetry_hz=telemetry_hz,
@@ -41,8 +42,8 @@ class RobotConnection:
             sim_has_hit_sensor=sim_has_hit_sensor,
         )
         self._lock = threading.RLock()
-        self._robot = None
-        self._sim = None
+        self._robot: Any = None
+        self._sim: Any = None
         self._unsubscribe: Callable[[], None] | None = None
         self._subscribers: list[Callable[[RobotEvent], None]] = []
 

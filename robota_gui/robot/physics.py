@@ -238,10 +238,6 @@ class RobotaPhysics:
             return min(wear, MAX_WEAR) if m is WearModel.SLOWER_LAUNCHES else wear
         return worn - (worn - wear) * math.exp(-k * v * v)
 
-    def release_ms_at(self, wear: float) -> float:
-        """When the ball leaves the catapult after the launch command, at this wear."""
-        return max(0.0, self.params.launch_latency_ms + self.state_at(wear).release_extra_ms)
-
     def flight_ms_for(self, effective_speed: float, reach_speed_rise: float = 0.0) -> float:
         """Release-to-racket flight time of a ball of this effective speed (inf if short)."""
         p = self.params
@@ -323,11 +319,6 @@ class RobotaPhysics:
         p = self.params
         travel_deg = max(abs(theta1_deg - p.rest_theta1_deg), abs(theta2_deg - p.rest_theta2_deg))
         return p.strike_latency_ms + 1000.0 * travel_deg / p.strike_speed_deg_per_s
-
-    @staticmethod
-    def pose_offset_deg(theta1_deg: float, theta2_deg: float) -> float:
-        """Angular distance of the arm's end pose from the hitting pose."""
-        return math.hypot(theta1_deg - HITTING_THETA1_DEG, theta2_deg - HITTING_THETA2_DEG)
 
     def is_hit(
         self, flight: BallFlight, strike_onset_ms: float, theta1_deg: float, theta2_deg: float

@@ -12,6 +12,7 @@ from collections import OrderedDict, deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Any
 
 from robota_gui.robot.interface import JointLimits
 from robota_gui.robot.physics import BallFlight, RobotaPhysics, WearModel
@@ -137,7 +138,9 @@ class SimulatedRobota:
         caps: Iterable[str] | None = None,
         wear_model: WearModel | str = WearModel.SLOWER_LAUNCHES,
     ) -> None:
-        kwargs = {} if wear_per_launch is None else {"wear_per_launch": wear_per_launch}
+        kwargs: dict[str, Any] = (
+            {} if wear_per_launch is None else {"wear_per_launch": wear_per_launch}
+        )
         self.physics = RobotaPhysics(seed=seed, wear_model=wear_model, **kwargs)
         self.instant = instant
         self._clock = clock_ms or (lambda: time.monotonic() * 1000.0)
