@@ -416,6 +416,7 @@ class SerialRobot:
             t.abort_reason = reason
             t.event.set()
         if emit and was_connected:
+            _log.warning("%s: %s", self.url, reason)
             self._emit("link_lost", None, None, {"message": reason})
 
     # ----- link thread
@@ -426,10 +427,15 @@ class SerialRobot:
         while self._running:
             try:
                 self._link_step()
+            except RobotError as exc:  # a failed write: the link is already dropped and logged
+                if self._running:
+                    self._drop_link(f"link lost: {exc.message}")
             except Exception as exc:
                 if not self._running:
                     return
-                _log.warning("%s: link error: %r", self.url, exc, exc_info=True)
+                # Not an I/O fault: a bug, or a robot we do not understand. It goes to the log
+                # file and the window's status bar; the link is dropped and reconnects.
+                _log.error("%s: link error: %r", self.url, exc, exc_info=True)
                 self._drop_link(f"link lost: {exc}")
 
     def _link_step(self) -> None:

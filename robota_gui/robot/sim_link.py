@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import logging
 import os
 import random
 import select
@@ -24,6 +25,7 @@ from typing import Any, TypeVar
 from robota_gui.robot.physics import RobotaPhysics
 from robota_gui.robot.simulated_robota import SimulatedRobota
 
+_log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 #: Longest the transport thread sleeps between firmware steps (the firmware "tick").
@@ -465,8 +467,8 @@ class SimulatorHandle:
             with self._lock:
                 try:
                     self._pump(fw)
-                except Exception as exc:  # keep the robot alive; report like firmware would
-                    print(f"robota-sim: transport error: {exc!r}", file=sys.stderr)
+                except Exception:  # keep the robot alive; report like firmware would
+                    _log.exception("simulated robot: transport error")
                     time.sleep(0.01)
 
     def _on_client_change(self, fw: SimulatedRobota) -> None:

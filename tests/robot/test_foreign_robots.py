@@ -194,7 +194,7 @@ class _CutRobot(SerialRobot):
         return _FlakyWrites(super()._open(), self.armed)
 
 
-def test_the_link_thread_survives_a_failed_heartbeat_write_and_reconnects(sim):
+def test_the_link_thread_survives_a_failed_heartbeat_write_and_reconnects(sim, caplog):
     robot = _CutRobot(sim.url, telemetry_hz=20)
     robot.connect()
     try:
@@ -204,6 +204,8 @@ def test_the_link_thread_survives_a_failed_heartbeat_write_and_reconnects(sim):
         assert thread is not None and thread.is_alive()
         assert robot.is_connected
         assert robot.run_trial(0.9, 300.0, 0.0, 21.27).outcome in ("hit", "miss")
+        # The cut is on record for the operator (the log file, and the window's status bar).
+        assert any("Broken pipe" in r.getMessage() for r in caplog.records)
     finally:
         robot.disconnect()
 
