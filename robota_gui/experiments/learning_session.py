@@ -357,7 +357,7 @@ class RobotExecutor:
             time.sleep(0.05)
 
     def __call__(self, x: np.ndarray) -> Execution:
-        speed, delay_ms, theta1, theta2 = self.space.to_trial(x.tolist())
+        speed, delay_ms, theta1, theta2 = self.space.to_trial(list(x))
         self._wait_for_link()
         started = utc_now_iso()
         try:

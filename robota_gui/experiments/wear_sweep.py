@@ -125,7 +125,7 @@ def _learn(cell: Cell, name: str) -> tuple[list[bool | None], int, tuple[float, 
             n_trials=N_ROBOT_TRIALS,
             max_training_trials=MAX_TRAINING_TRIALS,
         ),
-        execute=lambda x: Execution(robot.play_trial(*space.to_trial(x.tolist()))),
+        execute=lambda x: Execution(robot.play_trial(*space.to_trial(list(x)))),
         init=_init(space, cell.seed),
     )
     run.run()
