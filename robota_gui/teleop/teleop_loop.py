@@ -627,8 +627,11 @@ class TeleopLoop:
         if ev.t_robot_ms is not None and math.isfinite(ev.t_robot_ms):
             self._robot_stamp = (ev.t_robot_ms, ev.t_host_s)
         if kind == "estop":
-            if not self._stop_latched:
-                why = str(ev.data.get("reason", "robot"))
+            why = str(ev.data.get("reason", "robot"))
+            # why=host is the echo of our own STOP, latched when it was sent. Its event can
+            # reach this loop after the STOP was reset (the reset's request overtakes it), and
+            # must not latch it again.
+            if not self._stop_latched and why != "host":
                 self._latch(f"the robot's emergency stop ({why})", robot, now)
             return
         if kind == "watchdog" and self._is_in_flight():
