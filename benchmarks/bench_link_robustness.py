@@ -187,10 +187,12 @@ def connect_and_trials(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument("--connects", type=int, default=None, help="new hosts per fault")
+    parser.add_argument("--trials", type=int, default=None, help="scripted trials per fault")
     args = parser.parse_args()
     n_rtt = 150 if args.quick else 500
-    n_connects = 10 if args.quick else 30
-    n_trials = 20 if args.quick else 60
+    n_connects = args.connects or (10 if args.quick else 30)
+    n_trials = args.trials or (20 if args.quick else 60)
     print(f"machine: {os.cpu_count()} cores; python {sys.version.split()[0]}", flush=True)
     print(f"\nreply latency (STATE round trip, telemetry asked at 200 Hz), n={n_rtt}", flush=True)
     print(
