@@ -8,19 +8,25 @@ import argparse
 import logging
 import os
 import sys
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from robota_gui.config import Config, RobotConfig, load_config_reporting
-from robota_gui.inputs import KeyboardInput, ProfileStore, PygameJoystick
+from robota_gui.config import Config, load_config_reporting
+from robota_gui.core.control_core import (
+    ControlCore,
+    CoreOptions,
+    teleop_settings,
+)
+from robota_gui.core.core_client import CoreProcess, lower_gui_thread_priority
+from robota_gui.inputs import KeyboardInput, ProfileStore
 from robota_gui.inputs.mapping import default_profile_dir
-from robota_gui.robot.connection import RobotConnection
-from robota_gui.robot.control_arbiter import ControlArbiter
-from robota_gui.storage import SessionStore, StorageError
-from robota_gui.teleop import TeleopLoop, TeleopSettings
+from robota_gui.storage import SessionStore
 
 log = logging.getLogger(__name__)
+
+#: Set to 1 to build the services with the control core in its own process by default.
+SEPARATE_CORE_ENV = "ROBOTA_SEPARATE_CORE"
 
 #: The window's icon, shipped in the package (the .desktop file names it without extension).
 ICON_NAME = "robota-workbench.svg"
@@ -28,42 +34,43 @@ ICON_NAME = "robota-workbench.svg"
 
 @dataclass
 class AppServices:
-    """Everything the window works with, built once and closed once."""
+    """Everything the window works with, built once and closed once. With a separate control
+    core (`core` set) the devices are facades of the core's objects (robota_gui.core)."""
 
     config: Config
     store: SessionStore
-    connection: RobotConnection
-    arbiter: ControlArbiter
+    connection: Any  # RobotConnection, or RemoteConnection with a separate core
+    arbiter: Any  # ControlArbiter or RemoteArbiter
     keyboard: KeyboardInput
-    joystick: PygameJoystick | None
+    joystick: Any  # PygameJoystick, RemoteJoystick or None
     profiles: ProfileStore
     problems: list[str] = field(default_factory=list)  # start-up problems to show the operator
-    teleop: TeleopLoop | None = None  # the human-session control loop (runs while the app runs)
+    teleop: Any = None  # TeleopLoop or RemoteTeleop: the human-session control loop
     #: Where the window keeps its remembered settings (INI file); None keeps them in memory only
     #: (tests), so a test never touches the operator's settings.
     settings_path: Path | None = None
+    #: Opens human-session writers (`create(meta)`, `resume(id)`): the store itself, or the
+    #: core, which then holds them.
+    session_writers: Any = None
+    core: CoreProcess | None = None  # the control core process, when it runs apart
+    inline_core: ControlCore | None = None
+
+    def __post_init__(self) -> None:
+        if self.session_writers is None:
+            self.session_writers = self.store
 
     def close(self) -> None:
+        if self.core is not None:
+            self.core.close()
+            return
+        if self.inline_core is not None:
+            self.inline_core.close()
+            return
         if self.teleop is not None:
             self.teleop.stop()
         if self.joystick is not None:
             self.joystick.stop()
         self.connection.disconnect()
-
-
-def teleop_settings(config: Config) -> TeleopSettings:
-    """The teleop loop's settings from the [teleop] configuration section."""
-    return TeleopSettings(
-        control_hz=float(config.teleop.control_hz),
-    )
-
-
-def connection_options(robot: RobotConfig) -> dict[str, Any]:
-    """RobotConnection's keyword arguments: the whole [robot] section, each field once (a
-    field RobotConnection does not take fails loudly at start instead of being dropped)."""
-    options = {f.name: getattr(robot, f.name) for f in fields(robot) if f.name != "port"}
-    options["timeout_s"] = options.pop("command_timeout_s")
-    return options
 
 
 def build_services(
@@ -73,47 +80,62 @@ def build_services(
     use_joystick: bool = True,
     settings_path: Path | None = None,
     start_teleop: bool = True,
+    separate_core: bool | None = None,
 ) -> AppServices:
     """Build the devices and the store (nothing connects yet: the window does that off the GUI
-    thread). A joystick layer that cannot start is a problem in words, not a crash."""
-    os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    problems: list[str] = []
-    store = SessionStore(config.sessions.root_path)
-    try:
-        store.remove_leftovers()  # a crash while creating a session leaves a hidden folder
-    except StorageError as exc:
-        problems.append(f"Could not tidy the sessions folder: {exc}")
-    connection = RobotConnection(config.robot.port, **connection_options(config.robot))
-    profiles = ProfileStore(profile_dir or default_profile_dir())
-    keyboard = KeyboardInput(timeout_ms=config.teleop.input_timeout_ms)
-    joystick = None
-    if use_joystick:
-        joystick = PygameJoystick(profiles, timeout_ms=config.teleop.input_timeout_ms)
-        try:
-            joystick.start()
-        except Exception as exc:  # SDL missing or refusing: play on with the keyboard
-            problems.append(f"Joysticks are unavailable ({exc}); the keyboard still works.")
-            joystick = None
-    arbiter = ControlArbiter()
+    thread). `separate_core` runs the robot link, the control loop and the human-session
+    writers in their own process (the app's way); otherwise in this one (tests, tools). None
+    reads `ROBOTA_SEPARATE_CORE` (1: apart), so a test suite can run either way."""
+    if separate_core is None:
+        separate_core = os.environ.get(SEPARATE_CORE_ENV, "") == "1"
+    options = CoreOptions(
+        config=config,
+        profile_dir=profile_dir,
+        use_joystick=use_joystick,
+        start_teleop=start_teleop,
+    )
+    if not separate_core:
+        core = ControlCore(options)
+        return AppServices(
+            config=config,
+            store=core.store,
+            connection=core.connection,
+            arbiter=core.arbiter,
+            keyboard=core.keyboard,
+            joystick=core.joystick,
+            profiles=core.profiles,
+            problems=list(core.problems),
+            teleop=core.teleop,
+            settings_path=settings_path,
+            inline_core=core,
+        )
+    from robota_gui.core.remote_devices import (
+        RemoteArbiter,
+        RemoteConnection,
+        RemoteJoystick,
+        RemoteKeyboard,
+        RemoteTeleop,
+        RemoteWriters,
+    )
+
+    link = CoreProcess(options)
+    keyboard = RemoteKeyboard(link, timeout_ms=config.teleop.input_timeout_ms)
     keyboard.start()
-    inputs = [joystick, keyboard] if joystick is not None else [keyboard]
-    teleop = TeleopLoop(connection, inputs, arbiter=arbiter, settings=teleop_settings(config))
-    if not (joystick is not None and joystick.devices()):
-        teleop.set_active_input(keyboard)
-    if start_teleop:
-        teleop.start()
+    joystick = RemoteJoystick(link) if link.status and link.status.joystick else None
+    teleop = RemoteTeleop(link, teleop_settings(config), keyboard, joystick)
     return AppServices(
         config=config,
-        store=store,
-        connection=connection,
-        arbiter=arbiter,
+        store=SessionStore(config.sessions.root_path),
+        connection=RemoteConnection(link, config.robot.port),
+        arbiter=RemoteArbiter(link),
         keyboard=keyboard,
         joystick=joystick,
-        profiles=profiles,
-        problems=problems,
+        profiles=ProfileStore(profile_dir or default_profile_dir()),
+        problems=list(link.problems),
         teleop=teleop,
         settings_path=settings_path,
+        session_writers=RemoteWriters(link),
+        core=link,
     )
 
 
@@ -197,7 +219,10 @@ def run_gui(args: argparse.Namespace) -> int:
         config = replace(config, sessions=replace(config.sessions, root=remembered.sessions_folder))
     if not getattr(args, "port", None) and remembered.last_port:
         config = replace(config, robot=replace(config.robot, port=remembered.last_port))
-    services = build_services(config, settings_path=settings_path)
+    services = build_services(config, settings_path=settings_path, separate_core=True)
+    # The core (started above, from a thread of normal priority) keeps the robot safe and the
+    # trials whole; on a busy machine the window's painting is what should wait.
+    lower_gui_thread_priority()
     services.problems.extend(f"Settings: {note}." for note in config_notes)
     try:
         window = MainWindow(services)

@@ -3,7 +3,6 @@ from dataclasses import fields
 
 import pytest
 
-from robota_gui.app import connection_options
 from robota_gui.config import (
     SECTIONS,
     Config,
@@ -15,6 +14,7 @@ from robota_gui.config import (
     load_config,
     load_config_reporting,
 )
+from robota_gui.core.control_core import connection_options
 from robota_gui.robot.connection import RobotConnection
 
 

@@ -290,7 +290,7 @@ class HumanSessionTab(QWidget):
                     "control_hz": self.teleop.settings.control_hz,
                 },
             )
-            writer = self.services.store.create(meta)
+            writer = self.services.session_writers.create(meta)
         except StorageError as exc:
             self._show_problem(f"The session could not be created: {exc}")
             return None
@@ -313,7 +313,7 @@ class HumanSessionTab(QWidget):
             return None
         store = self.services.store
         try:
-            writer = store.resume(session_id)
+            writer = self.services.session_writers.resume(session_id)
             loaded = store.load(session_id)
         except StorageError as exc:
             self._show_problem(f"The session could not be resumed: {exc}")

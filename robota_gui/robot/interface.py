@@ -130,6 +130,14 @@ class RobotError(Exception):
         #: The robot's ERR code when the robot answered with a refusal (it then did nothing).
         self.refusal = refusal
 
+    def __reduce__(self) -> tuple:
+        # Crosses to the window from the control core process: keep the code and the refusal.
+        return (_robot_error, (self.code, self.message, self.refusal))
+
+
+def _robot_error(code: str, message: str, refusal: str) -> RobotError:
+    return RobotError(code, message, refusal=refusal)
+
 
 @runtime_checkable
 class Robot(Protocol):

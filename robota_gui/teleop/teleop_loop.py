@@ -47,6 +47,7 @@ class SessionEndCause(enum.StrEnum):
 
     OPERATOR = "the operator ended the session"
     WINDOW_CLOSED = "the window was closed"
+    WINDOW_LOST = "the window went away (crashed or killed) during the trial"
 
 
 #: Trial states, in the order a trial passes through them.

@@ -1,0 +1,11 @@
+"""The control core: the robot link, the teleop loop, the safety policy and the trial writers,
+in a process of their own that a stalled window cannot starve (docs/architecture.md).
+
+`ControlCore` builds them; `CoreProcess` runs them in their own process and `remote_devices`
+gives the window facades with the same surface as the in-process objects. No Qt here.
+"""
+
+from robota_gui.core.control_core import ControlCore, CoreOptions
+from robota_gui.core.core_wire import CoreGone
+
+__all__ = ["ControlCore", "CoreGone", "CoreOptions"]

@@ -1,0 +1,151 @@
+"""`ControlCore`: the objects that keep the robot safe and the data whole (the robot link, the
+teleop control loop with its safety policy, the trial writers, the controller arbiter and the
+input devices), built and closed together. No Qt here.
+
+The window uses it either in its own process (`robota_gui.core.core_client`, the app's way:
+a stalled window cannot starve it) or, for tests and tools, in the same process.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import os
+import threading
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from robota_gui.config import Config, RobotConfig
+from robota_gui.inputs import KeyboardInput, ProfileStore, PygameJoystick
+from robota_gui.inputs.mapping import default_profile_dir
+from robota_gui.robot.connection import RobotConnection
+from robota_gui.robot.control_arbiter import ControlArbiter
+from robota_gui.storage import SessionMeta, SessionStore, SessionWriter, StorageError
+from robota_gui.teleop import TeleopLoop, TeleopSettings
+
+log = logging.getLogger(__name__)
+
+
+def teleop_settings(config: Config) -> TeleopSettings:
+    """The teleop loop's settings from the [teleop] configuration section."""
+    return TeleopSettings(control_hz=float(config.teleop.control_hz))
+
+
+def connection_options(robot: RobotConfig) -> dict[str, Any]:
+    """RobotConnection's keyword arguments: the whole [robot] section, each field once (a
+    field RobotConnection does not take fails loudly at start instead of being dropped)."""
+    options = {f.name: getattr(robot, f.name) for f in fields(robot) if f.name != "port"}
+    options["timeout_s"] = options.pop("command_timeout_s")
+    return options
+
+
+@dataclass(frozen=True)
+class CoreOptions:
+    """How a core is built (picklable: it is handed to the core process)."""
+
+    config: Config
+    profile_dir: Path | None = None
+    use_joystick: bool = True
+    start_teleop: bool = True
+
+
+class ControlCore:
+    """Builds the devices, the store and the teleop loop (nothing connects yet: connecting
+    blocks, so the window asks for it off its GUI thread). A joystick layer that cannot start
+    is a problem in words, not a crash."""
+
+    def __init__(self, options: CoreOptions) -> None:
+        config = options.config
+        self.config = config
+        os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        self.problems: list[str] = []
+        self.store = SessionStore(config.sessions.root_path)
+        try:
+            self.store.remove_leftovers()  # a crash while creating a session leaves a hidden folder
+        except StorageError as exc:
+            self.problems.append(f"Could not tidy the sessions folder: {exc}")
+        self.connection = RobotConnection(config.robot.port, **connection_options(config.robot))
+        self.profiles = ProfileStore(options.profile_dir or default_profile_dir())
+        self.keyboard = KeyboardInput(timeout_ms=config.teleop.input_timeout_ms)
+        self.joystick: PygameJoystick | None = None
+        if options.use_joystick:
+            joystick = PygameJoystick(self.profiles, timeout_ms=config.teleop.input_timeout_ms)
+            try:
+                joystick.start()
+                self.joystick = joystick
+            except Exception as exc:  # SDL missing or refusing: play on with the keyboard
+                self.problems.append(
+                    f"Joysticks are unavailable ({exc}); the keyboard still works."
+                )
+        self.arbiter = ControlArbiter()
+        self.keyboard.start()
+        inputs = [self.joystick, self.keyboard] if self.joystick is not None else [self.keyboard]
+        self.teleop = TeleopLoop(
+            self.connection, inputs, arbiter=self.arbiter, settings=teleop_settings(config)
+        )
+        if not (self.joystick is not None and self.joystick.devices()):
+            self.teleop.set_active_input(self.keyboard)
+        if options.start_teleop:
+            self.teleop.start()
+        self.writers = WriterTable(self.store)
+
+    def close(self) -> None:
+        """Stop the loop (a trial in flight is saved first), the pad and the link."""
+        self.teleop.stop()
+        if self.joystick is not None:
+            self.joystick.stop()
+        self.writers.release_all()
+        self.connection.disconnect()
+
+
+class WriterTable:
+    """The session writers a core holds for its client, by handle (a client names a writer by
+    its handle; the `SessionWriter` with its lock and open file never leaves the core)."""
+
+    def __init__(self, store: SessionStore) -> None:
+        self.store = store
+        self._lock = threading.Lock()
+        self._writers: dict[int, SessionWriter] = {}
+        self._ids = itertools.count(1)
+
+    def create(self, meta: SessionMeta) -> tuple[int, SessionMeta, Path]:
+        return self._add(self.store.create(meta))
+
+    def resume(self, session_id: str) -> tuple[int, SessionMeta, Path]:
+        return self._add(self.store.resume(session_id))
+
+    def get(self, handle: int) -> SessionWriter:
+        with self._lock:
+            writer = self._writers.get(handle)
+        if writer is None:
+            raise StorageError(f"no open session writer {handle} (the control core restarted?)")
+        return writer
+
+    def finish(self, handle: int, *, keep_open: bool) -> None:
+        """Close the session (or let go of it, `keep_open`, to be resumed later)."""
+        with self._lock:
+            writer = self._writers.pop(handle, None)
+        if writer is None:
+            return
+        if keep_open:
+            writer.release()
+        else:
+            writer.close()
+
+    def release_all(self) -> None:
+        """Let go of every writer without closing its session (it stays open to resume)."""
+        with self._lock:
+            writers, self._writers = list(self._writers.values()), {}
+        for writer in writers:
+            try:
+                writer.release()
+            except StorageError as exc:
+                log.error("releasing session %s failed: %s", writer.session_id, exc)
+
+    def _add(self, writer: SessionWriter) -> tuple[int, SessionMeta, Path]:
+        with self._lock:
+            handle = next(self._ids)
+            self._writers[handle] = writer
+        return handle, writer.meta, writer.path

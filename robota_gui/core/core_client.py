@@ -1,0 +1,336 @@
+"""`CoreProcess`: the window's end of the control core. It starts the core as its own process
+(`python -m robota_gui.core`), calls it, keeps the latest state it pushes, and starts it again
+if it dies. The device facades the window uses are in `remote_devices.py`.
+
+Niceness: the core is started from this module's link thread, which keeps the priority the
+app started with, so the core keeps normal priority after the window's GUI thread lowers its own
+(`lower_gui_thread_priority`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import logging
+import os
+import pickle
+import secrets
+import select
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from multiprocessing.connection import Client
+from typing import Any
+
+from robota_gui.core.control_core import CoreOptions
+from robota_gui.core.core_server import CoreStatus
+from robota_gui.core.core_wire import CoreGone, PushKind, Target
+from robota_gui.robot.interface import RobotEvent
+
+log = logging.getLogger(__name__)
+
+#: The environment variable the core reads its link key from (never on its command line).
+KEY_ENV = "ROBOTA_CORE_KEY"
+
+
+class CoreProcess:
+    """Thread-safe. `call` blocks until the core answers; `call_async` returns a Future;
+    `cast` sends and forgets. Raises `CoreGone` (a RobotError) when the core is not there."""
+
+    def __init__(
+        self,
+        options: CoreOptions,
+        *,
+        start_timeout_s: float = 60.0,
+        max_restarts: int = 5,
+    ) -> None:
+        self._options = options
+        self._start_timeout_s = start_timeout_s
+        self._max_restarts = max_restarts
+        self._lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)
+        self._pending: dict[int, Future[Any]] = {}
+        self._ids = itertools.count(1)
+        self._event_subscribers: list[Callable[[RobotEvent], None]] = []
+        self._problem_subscribers: list[Callable[[str], None]] = []
+        self._conn: Any = None
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._is_closing = False
+        self.status: CoreStatus | None = None
+        self.teleop_snapshot: Any = None
+        self.trials: tuple = ()
+        self.n_restarts = 0
+        self.problems: list[str] = []
+        started: Future[None] = Future()
+        self._thread = threading.Thread(
+            target=self._run, args=(started,), name="core-link", daemon=True
+        )
+        self._thread.start()
+        started.result(timeout=start_timeout_s + 5.0)  # raises what the first start raised
+        pid = self.pid
+        if not self.wait_status(lambda s: s.pid == pid, start_timeout_s):
+            self.close()
+            raise CoreGone("The control core started but sent no state.")
+        with contextlib.suppress(CoreGone):
+            self.problems = list(self.call(Target.CORE, "problems", timeout_s=10.0))
+
+    # ----- calls -------------------------------------------------------------------------------
+    def call(self, target: Target, method: str, *args: Any, timeout_s: float = 30.0, **kw: Any):
+        future = self.call_async(target, method, *args, **kw)
+        try:
+            return future.result(timeout=timeout_s)
+        except TimeoutError:
+            raise CoreGone(f"The control core did not answer {target}.{method} in time.") from None
+
+    def call_async(self, target: Target, method: str, *args: Any, **kwargs: Any) -> Future[Any]:
+        future: Future[Any] = Future()
+        call_id = next(self._ids)
+        with self._lock:
+            conn = self._conn
+            if conn is None:
+                future.set_exception(CoreGone())
+                return future
+            self._pending[call_id] = future
+        try:
+            with self._send_lock:
+                conn.send(("call", call_id, str(target), method, args, kwargs))
+        except (OSError, ValueError, pickle.PicklingError) as exc:
+            with self._lock:
+                self._pending.pop(call_id, None)
+            if isinstance(exc, pickle.PicklingError):
+                future.set_exception(exc)
+            else:
+                future.set_exception(CoreGone())
+        return future
+
+    def cast(self, target: Target, method: str, *args: Any, **kwargs: Any) -> None:
+        with self._lock:
+            conn = self._conn
+        if conn is None:
+            return
+        try:
+            with self._send_lock:
+                conn.send(("cast", 0, str(target), method, args, kwargs))
+        except (OSError, ValueError):
+            pass  # the link thread sees the core go and starts it again
+
+    def subscribe_events(self, callback: Callable[[RobotEvent], None]) -> Callable[[], None]:
+        """Robot events as the core saw them (called on the link thread; must not block)."""
+        with self._lock:
+            self._event_subscribers.append(callback)
+
+        def unsubscribe() -> None:
+            with self._lock:
+                if callback in self._event_subscribers:
+                    self._event_subscribers.remove(callback)
+
+        return unsubscribe
+
+    def subscribe_problems(self, callback: Callable[[str], None]) -> None:
+        with self._lock:
+            self._problem_subscribers.append(callback)
+
+    def wait_status(self, predicate: Callable[[CoreStatus], bool], timeout_s: float = 5.0) -> bool:
+        """Wait for a pushed status that satisfies `predicate` (a fresh one after a call)."""
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while True:
+                status = self.status
+                if status is not None and predicate(status):
+                    return True
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._changed.wait(left)
+
+    @property
+    def pid(self) -> int | None:
+        proc = self._proc
+        return proc.pid if proc is not None else None
+
+    @property
+    def is_alive(self) -> bool:
+        proc = self._proc
+        return proc is not None and proc.poll() is None and self._conn is not None
+
+    def close(self, timeout_s: float = 15.0) -> None:
+        """Ask the core to end its work and exit (a trial in flight is saved), then reap it."""
+        with self._lock:
+            self._is_closing = True
+        try:
+            self.call(Target.CORE, "shutdown", timeout_s=5.0)
+        except Exception as exc:  # gone already
+            log.info("the control core did not take the shutdown request: %s", exc)
+        proc = self._proc
+        if proc is not None:
+            try:
+                proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                log.error("the control core did not exit within %.0f s; killing it", timeout_s)
+                proc.kill()
+                proc.wait(timeout=5.0)
+        self._thread.join(timeout=5.0)
+
+    # ----- the link thread -----------------------------------------------------------------------
+    def _run(self, started: Future[None]) -> None:
+        first = True
+        while True:
+            try:
+                self._spawn()
+            except Exception as exc:
+                if first:
+                    started.set_exception(exc)
+                    return
+                self._problem(f"The control core could not be started again: {exc}")
+                return
+            if first:
+                started.set_result(None)
+                first = False
+            self._read_until_gone()
+            with self._lock:
+                closing = self._is_closing
+            if closing:
+                return
+            code = self._proc.wait() if self._proc is not None else None
+            if self.n_restarts >= self._max_restarts:
+                self._problem(
+                    f"The control core stopped (exit code {code}) {self.n_restarts + 1} times; "
+                    "it is not started again. Save your work and restart the app."
+                )
+                return
+            self.n_restarts += 1
+            self._problem(
+                f"The control core stopped (exit code {code}) and was started again; a session "
+                "that was running stays open on disk: resume it from the Human session tab."
+            )
+            time.sleep(min(0.2 * self.n_restarts, 2.0))  # a core dying at start must not spin
+
+    def _spawn(self) -> None:
+        key = secrets.token_bytes(32)
+        env = dict(os.environ, **{KEY_ENV: key.hex()})
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "robota_gui.core"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+        )
+        assert proc.stdin is not None and proc.stdout is not None
+        try:
+            proc.stdin.write(pickle.dumps(self._options))
+            proc.stdin.close()
+            address = self._read_ready(proc)
+            conn = Client(address, family="AF_UNIX", authkey=key)
+        except Exception:
+            proc.kill()
+            proc.wait()
+            raise
+        finally:
+            proc.stdout.close()
+        with self._lock:
+            self._proc, self._conn = proc, conn
+
+    def _read_ready(self, proc: subprocess.Popen[bytes]) -> str:
+        assert proc.stdout is not None
+        deadline = time.monotonic() + self._start_timeout_s
+        line = b""
+        while not line.endswith(b"\n"):
+            left = deadline - time.monotonic()
+            if left <= 0 or proc.poll() is not None:
+                raise CoreGone(
+                    f"The control core did not start (exit code {proc.poll()}); see the log."
+                )
+            ready, _, _ = select.select([proc.stdout], [], [], min(left, 0.5))
+            if ready:
+                chunk = os.read(proc.stdout.fileno(), 4096)
+                if not chunk:
+                    continue
+                line += chunk
+        word, _, address = line.decode().strip().partition(" ")
+        if word != "READY" or not address:
+            raise CoreGone(f"The control core said {line[:200]!r} instead of READY.")
+        return address
+
+    def _read_until_gone(self) -> None:
+        conn = self._conn
+        while True:
+            try:
+                message = conn.recv()
+            except (EOFError, OSError):
+                break
+            except Exception:  # a message that does not unpickle: say so, keep reading
+                log.exception("a message from the control core could not be read")
+                continue
+            try:
+                self._on_message(message)
+            except Exception:
+                log.exception("handling a message from the control core failed")
+        with self._lock:
+            self._conn = None
+            pending, self._pending = self._pending, {}
+        for future in pending.values():
+            if not future.done():
+                future.set_exception(CoreGone())
+        conn.close()
+
+    def _on_message(self, message: tuple) -> None:
+        if message[0] == "reply":
+            _, call_id, ok, value = message
+            with self._lock:
+                future = self._pending.pop(call_id, None)
+            if future is not None and not future.done():
+                if ok:
+                    future.set_result(value)
+                else:
+                    future.set_exception(value)
+            return
+        _, kind, payload = message
+        if kind == PushKind.EVENTS:
+            with self._lock:
+                subscribers = list(self._event_subscribers)
+            for event in payload:
+                for callback in subscribers:
+                    try:
+                        callback(event)
+                    except Exception:
+                        log.exception("a robot event subscriber failed")
+            return
+        if kind == PushKind.PROBLEM:
+            self._problem(payload)
+            return
+        with self._changed:
+            if kind == PushKind.STATUS:
+                self.status = payload
+            elif kind == PushKind.TELEOP:
+                self.teleop_snapshot = payload
+            elif kind == PushKind.TRIALS:
+                self.trials = payload
+            self._changed.notify_all()
+
+    def _problem(self, text: str) -> None:
+        log.error("%s", text)
+        with self._lock:
+            subscribers = list(self._problem_subscribers)
+        for callback in subscribers:
+            try:
+                callback(text)
+            except Exception:
+                log.exception("a problem subscriber failed")
+
+
+def lower_gui_thread_priority(increment: int = 5) -> bool:
+    """Lower the calling thread's CPU priority (Linux: niceness is per thread), so the control
+    core and its robot link win the CPU over the window's painting on a busy machine. Threads
+    started afterwards from this thread inherit it; the core's link thread does not."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + increment)
+        return True
+    except (OSError, AttributeError) as exc:
+        log.info("could not lower the window's priority: %s", exc)
+        return False
