@@ -249,7 +249,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
         oracle = (stored.get("settings") or {}).get("oracle", oracle)
         resumed_robot = ((loaded.meta.config or {}).get("robot") or {}) if loaded.meta else {}
 
-    robot = sim = None
+    robot = sim = core = None
     needs_robot = OutcomeSource(oracle) is not OutcomeSource.FITNESS
     sim_setup = _sim_setup(args, resumed_robot if args.resume is not None else None)
     run_config = config.as_dict()
@@ -258,7 +258,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
         run_config["robot"].update(sim_setup)
     if needs_robot:
         try:
-            robot, sim = _open_robot(args, config, sim_setup)
+            robot, sim, core = _open_robot(args, config, sim_setup)
         except RobotError as exc:
             return fail(EXIT_ROBOT, f"cannot reach the robot: {exc.message}")
         if args.robot == "sim" and args.resume is not None:
@@ -352,10 +352,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
             progress.end()
         if session is not None:
             session.close()
-        if robot is not None:
-            robot.disconnect()
-        if sim is not None:
-            sim.close()
+        if core is not None:
+            core.close()  # disconnects the robot and closes the simulator
 
 
 def _baseline(args: argparse.Namespace, store: Any, robot: Any, session: Any, robot_events) -> int:
@@ -413,25 +411,32 @@ def _sim_setup(args: argparse.Namespace, resumed: dict | None) -> dict:
 
 
 def _open_robot(args: argparse.Namespace, config: Any, sim_setup: dict):
-    """Connect the robot named by --robot through the app's one opening path; returns
-    (robot, simulator handle or None)."""
-    from robota_gui.robot.connect import open_robot
+    """Connect the robot named by --robot through the control core, in a process of its own
+    (docs/architecture.md): the learner's arithmetic here then cannot hold up the robot link's
+    keep-alive. Returns (robot, simulator or None, the core)."""
+    from dataclasses import replace
 
-    robot, sim = open_robot(
-        args.robot,
-        baudrate=config.robot.baudrate,
-        timeout_s=config.robot.command_timeout_s,
-        telemetry_hz=LEARN_TELEMETRY_HZ,
-        **sim_setup,
+    from robota_gui.core.control_core import CoreOptions
+    from robota_gui.core.core_client import CoreProcess, lower_gui_thread_priority
+    from robota_gui.core.remote_devices import RemoteConnection
+
+    robot_config = replace(config.robot, port=args.robot, telemetry_hz=LEARN_TELEMETRY_HZ)
+    options = CoreOptions(
+        config=replace(config, robot=robot_config),
+        use_joystick=False,
+        start_teleop=False,
+        robot_options=tuple(sim_setup.items()),
     )
+    core = CoreProcess(options)
     try:
-        robot.connect()
+        connection = RemoteConnection(core, args.robot)
+        connection.connect()
     except BaseException:
-        robot.disconnect()
-        if sim is not None:
-            sim.close()
+        core.close()
         raise
-    return robot, sim
+    # The learner (this thread) yields the CPU to the core on a busy machine.
+    lower_gui_thread_priority()
+    return connection.robot, connection.simulator, core
 
 
 def _restore_simulator(sim: Any, loaded: Any, resumed: dict) -> str:
@@ -449,14 +454,17 @@ def _restore_simulator(sim: Any, loaded: Any, resumed: dict) -> str:
         if t.extra.get("phase") == "robot" and t.extra.get("t_launch_ms") is not None
     ]
 
-    def replay(fw: Any) -> None:
-        physics = fw.physics
-        for t in launches:
-            flight = physics.launch(t.speed)
-            if t.extra.get("t_strike_ms") is not None:
-                physics.is_hit(flight, t.delay_ms, t.theta1_deg, t.theta2_deg)
-
-    sim.call(replay)
+    sim.replay_launches(
+        [
+            (
+                t.speed,
+                (t.delay_ms, t.theta1_deg, t.theta2_deg)
+                if t.extra.get("t_strike_ms") is not None
+                else None,
+            )
+            for t in launches
+        ]
+    )
     return (
         f"simulator restored: seed {resumed['sim_seed']}, {len(launches)} recorded launches "
         "replayed (wear and noise continue where the run stopped)"

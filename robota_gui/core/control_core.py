@@ -48,6 +48,9 @@ class CoreOptions:
     profile_dir: Path | None = None
     use_joystick: bool = True
     start_teleop: bool = True
+    #: RobotConnection options over the [robot] section's (headless runs: the simulator's
+    #: wear model, a telemetry rate of their own).
+    robot_options: tuple[tuple[str, Any], ...] = ()
 
 
 class ControlCore:
@@ -66,7 +69,9 @@ class ControlCore:
             self.store.remove_leftovers()  # a crash while creating a session leaves a hidden folder
         except StorageError as exc:
             self.problems.append(f"Could not tidy the sessions folder: {exc}")
-        self.connection = RobotConnection(config.robot.port, **connection_options(config.robot))
+        self.connection = RobotConnection(
+            config.robot.port, **{**connection_options(config.robot), **dict(options.robot_options)}
+        )
         self.profiles = ProfileStore(options.profile_dir or default_profile_dir())
         self.keyboard = KeyboardInput(timeout_ms=config.teleop.input_timeout_ms)
         self.joystick: PygameJoystick | None = None

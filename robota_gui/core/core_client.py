@@ -217,6 +217,11 @@ class CoreProcess:
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             env=env,
+            # Its own session: Linux's scheduler then shares the CPU between it and the
+            # window's session as two groups (autogroup), so however many threads the
+            # window or programs started from the same terminal run, the core keeps a share.
+            # The terminal's Ctrl-C does not reach it either; the window stops it.
+            start_new_session=sys.platform != "win32",
         )
         assert proc.stdin is not None and proc.stdout is not None
         try:

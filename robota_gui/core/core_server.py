@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import itertools
 import logging
 import threading
 import time
@@ -33,7 +34,14 @@ _IMMEDIATE = {
     (Target.CORE, "shutdown"),
 }
 #: Calls kept in the order they were sent (one worker): what a tab asks of a session.
-_ORDERED = {Target.TELEOP, Target.KEYBOARD, Target.ARBITER, Target.WRITERS, Target.JOYSTICK}
+_ORDERED = {
+    Target.TELEOP,
+    Target.KEYBOARD,
+    Target.ARBITER,
+    Target.WRITERS,
+    Target.JOYSTICK,
+    Target.VIRTUAL_PAD,
+}
 
 
 @dataclass(frozen=True)
@@ -78,6 +86,8 @@ class CoreServer:
         self._ordered = ThreadPoolExecutor(1, thread_name_prefix="core-ordered")
         self._stop = threading.Event()
         self._is_shutdown_asked = False
+        self._pads: dict[int, Any] = {}
+        self._pad_ids = itertools.count(1)
         self._publisher = threading.Thread(target=self._publish_loop, name="core-push", daemon=True)
 
     # ----- the reader --------------------------------------------------------------------------
@@ -147,6 +157,8 @@ class CoreServer:
             return None
         if target is Target.WRITERS:
             return getattr(core.writers, method)(*args, **kwargs)
+        if target is Target.VIRTUAL_PAD:
+            return self._virtual_pad_call(method, args, kwargs)
         obj = {
             Target.CONNECTION: core.connection,
             Target.ROBOT: core.connection.robot,
@@ -163,6 +175,23 @@ class CoreServer:
         if target is Target.CONNECTION and method == "connect":
             return value  # RobotIdentity
         return value
+
+    def _virtual_pad_call(self, method: str, args: tuple, kwargs: dict) -> Any:
+        from robota_gui.inputs.virtual_joystick import VirtualJoystick
+
+        pad_layer = self.core.joystick
+        if pad_layer is None:
+            raise ValueError("no joystick layer in the control core to plug a pad into")
+        if method == "attach":
+            pad = VirtualJoystick.attach(*args, run_in_sdl=pad_layer.call_in_sdl_thread, **kwargs)
+            handle = next(self._pad_ids)
+            self._pads[handle] = pad
+            return handle, pad.instance_id
+        handle, *rest = args
+        pad = self._pads[handle]
+        if method == "detach":
+            del self._pads[handle]
+        return getattr(pad, method)(*rest, **kwargs)
 
     def _teleop_call(self, method: str, args: tuple, kwargs: dict) -> Any:
         teleop = self.core.teleop

@@ -31,6 +31,7 @@ class Target(enum.StrEnum):
     JOYSTICK = "joystick"
     ARBITER = "arbiter"
     WRITERS = "writers"
+    VIRTUAL_PAD = "virtual_pad"  # an SDL virtual pad plugged into the core's joystick layer
 
 
 class PushKind(enum.StrEnum):
@@ -64,7 +65,15 @@ ALLOWED_CALLS: dict[Target, frozenset[str]] = {
         }
     ),
     Target.SIMULATOR: frozenset(
-        {"reboot", "trip_watchdog", "press_estop_button", "maintenance", "set_faults", "stats"}
+        {
+            "reboot",
+            "trip_watchdog",
+            "press_estop_button",
+            "maintenance",
+            "set_faults",
+            "stats",
+            "replay_launches",
+        }
     ),
     Target.TELEOP: frozenset(
         {
@@ -84,6 +93,7 @@ ALLOWED_CALLS: dict[Target, frozenset[str]] = {
     Target.JOYSTICK: frozenset({"select_device", "set_profile", "calibrate_neutral"}),
     Target.ARBITER: frozenset({"acquire", "release"}),
     Target.WRITERS: frozenset({"create", "resume", "finish"}),
+    Target.VIRTUAL_PAD: frozenset({"attach", "set_axis", "set_button", "set_hat", "detach"}),
 }
 
 

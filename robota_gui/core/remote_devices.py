@@ -150,6 +150,9 @@ class RemoteSimulator:
     def set_faults(self, faults: Any = None, **changes: Any) -> Any:
         return self._link.call(Target.SIMULATOR, "set_faults", faults, **changes)
 
+    def replay_launches(self, trials: Any) -> None:
+        self._link.call(Target.SIMULATOR, "replay_launches", list(trials), timeout_s=120.0)
+
 
 class RemoteConnection:
     """The core's `RobotConnection`. `robot` is None while the core has none."""
@@ -291,6 +294,12 @@ class RemoteJoystick:
     def stop(self) -> None:
         pass
 
+    def attach_virtual_pad(
+        self, n_axes: int = 6, n_buttons: int = 12, **kwargs: Any
+    ) -> RemoteVirtualPad:
+        """Plug an SDL virtual pad into the core's joystick layer (see `VirtualJoystick`)."""
+        return RemoteVirtualPad(self._link, n_axes, n_buttons, **kwargs)
+
     def select_device(self, guid: str | None) -> None:
         self._link.call(Target.JOYSTICK, "select_device", guid)
 
@@ -299,6 +308,37 @@ class RemoteJoystick:
 
     def calibrate_neutral(self, *, save: bool = True) -> Any:
         return self._link.call(Target.JOYSTICK, "calibrate_neutral", save=save)
+
+
+class RemoteVirtualPad:
+    """An SDL virtual pad plugged into the core's joystick layer (tests, demos, benchmarks):
+    the surface of `VirtualJoystick`."""
+
+    def __init__(self, link: CoreProcess, n_axes: int, n_buttons: int, **kwargs: Any) -> None:
+        self._link = link
+        self.n_axes, self.n_buttons = n_axes, n_buttons
+        self._handle: int | None
+        self._handle, self.instance_id = link.call(
+            Target.VIRTUAL_PAD, "attach", n_axes, n_buttons, **kwargs
+        )
+
+    @property
+    def is_attached(self) -> bool:
+        return self._handle is not None
+
+    def set_axis(self, axis: int, value: float) -> None:
+        self._link.call(Target.VIRTUAL_PAD, "set_axis", self._handle, axis, value)
+
+    def set_button(self, button: int, is_pressed: bool) -> None:
+        self._link.call(Target.VIRTUAL_PAD, "set_button", self._handle, button, is_pressed)
+
+    def set_hat(self, hat: int, x: int, y: int) -> None:
+        self._link.call(Target.VIRTUAL_PAD, "set_hat", self._handle, hat, x, y)
+
+    def detach(self) -> None:
+        handle, self._handle = self._handle, None
+        if handle is not None:
+            self._link.call(Target.VIRTUAL_PAD, "detach", handle)
 
 
 class RemoteArbiter:

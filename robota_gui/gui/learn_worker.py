@@ -155,6 +155,28 @@ class LearnRequest:
     baseline_of: str = ""
 
 
+def fault_advice(message: str) -> str:
+    """What paused a run, and what to do, in words (`message` is the run loop's, e.g.
+    "trial aborted: watchdog")."""
+    reason = message.removeprefix("trial aborted: ")
+    head = f"Robot fault, run paused: {message}."
+    if "watchdog" in reason:
+        return (
+            f"{head} The robot stopped its arms because this computer sent it nothing for "
+            "longer than its watchdog allows, several trials in a row: the computer is too "
+            "busy. Close other heavy programs (or lower their priority), then press Continue; "
+            "the same point is run again."
+        )
+    if "estop" in reason or "emergency" in reason:
+        return f"{head} Release the emergency stop (Reset STOP), then press Continue."
+    if "link" in reason or "no result" in reason or "not started" in reason:
+        return (
+            f"{head} The robot link dropped several times in a row: check the cable and the "
+            "robot's power (the status bar shows the link), then press Continue."
+        )
+    return f"{head} Check the robot, then press Continue; the same point is run again."
+
+
 class LearnWorker(QThread):
     """Runs one `LearnRequest`. Thread-safe accessors: `snapshot()`, `events_since(n)`,
     `session_info()`, `message`, `error`. Control it through `control` (a `RunControl`)."""
@@ -343,8 +365,7 @@ class LearnWorker(QThread):
                 self._events.extend(new)
                 self._snapshot = snap
                 if snap.status is RunStatus.FAULT:
-                    fault = f"Robot fault, run paused: {snap.message}"
-                    self._message = f"{self._alert} ({snap.message})" if self._alert else fault
+                    self._message = fault_advice(snap.message)
                 elif snap.status is RunStatus.PAUSED:
                     # A robot alert (emergency stop, link lost) stays up while paused.
                     self._message = self._alert or self._message or "Paused"

@@ -259,6 +259,14 @@ class PygameJoystick:
 
         return self.set_profile(self.call_in_sdl_thread(do), save=save)
 
+    def attach_virtual_pad(self, n_axes: int = 6, n_buttons: int = 12, **kwargs: Any) -> Any:
+        """Plug an SDL virtual pad into this layer (tests, demos; see `VirtualJoystick`)."""
+        from robota_gui.inputs.virtual_joystick import VirtualJoystick
+
+        return VirtualJoystick.attach(
+            n_axes, n_buttons, run_in_sdl=self.call_in_sdl_thread, **kwargs
+        )
+
     def call_in_sdl_thread(self, fn: Callable[[], T], timeout_s: float = 5.0) -> T:
         """Run `fn` on the thread that owns SDL and return its result (or raise its error).
 

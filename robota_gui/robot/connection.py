@@ -30,6 +30,7 @@ class RobotConnection:
         sim_wear_per_launch: float | None = None,
         sim_realtime: bool = True,
         sim_has_hit_sensor: bool = True,
+        sim_wear_model: str | None = None,
     ) -> None:
         self.port = port
         self._options: dict[str, Any] = dict(
@@ -40,6 +41,7 @@ class RobotConnection:
             sim_wear_per_launch=sim_wear_per_launch,
             sim_realtime=sim_realtime,
             sim_has_hit_sensor=sim_has_hit_sensor,
+            sim_wear_model=sim_wear_model,
         )
         self._lock = threading.RLock()
         self._robot: Any = None

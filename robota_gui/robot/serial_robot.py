@@ -45,6 +45,14 @@ from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 
 _log = logging.getLogger(__name__)
 _READ_TIMEOUT_S = 0.01
+#: Keep-alive after this much silence. The protocol allows up to 100 ms; half of it leaves a
+#: 250 ms robot watchdog 200 ms of host stall (a busy machine) instead of 150.
+KEEPALIVE_MS = 50.0
+#: A write that makes no progress for this long means a wedged port. pyserial measures its
+#: write timeout from the start of the call, so a process stalled that long by the OS after
+#: the bytes went out also "timed out"; the link was then dropped for a write that succeeded.
+#: It must therefore be far longer than the worst stall of a busy machine.
+_WRITE_STALL_S = 5.0
 #: Telemetry samples kept for `recent_states` (2 s at 1000 Hz).
 N_HISTORY = 2000
 #: How often a waiting run_trial asks for the result when telemetry gives no hint.
@@ -165,7 +173,7 @@ class SerialRobot:
         reconnect: bool = True,
         *,
         telemetry_hz: int = 200,
-        heartbeat_ms: float = 100.0,
+        heartbeat_ms: float = KEEPALIVE_MS,
         n_retries: int = 2,
         link_silence_s: float = 1.0,
     ) -> None:
@@ -280,7 +288,7 @@ class SerialRobot:
         kwargs: dict[str, object] = {
             "baudrate": self.baudrate,
             "timeout": _READ_TIMEOUT_S,
-            "write_timeout": self.timeout_s,
+            "write_timeout": _WRITE_STALL_S,
         }
         if "://" not in self.url:
             kwargs["exclusive"] = True  # a second program must not share the robot

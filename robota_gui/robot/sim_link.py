@@ -18,7 +18,7 @@ import tempfile
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any, TypeVar
 
@@ -353,6 +353,20 @@ class SimulatorHandle:
 
     def maintenance(self) -> None:
         self.call(lambda fw: fw.physics.maintenance())
+
+    def replay_launches(self, trials: Sequence[tuple[float, tuple[float, float, float] | None]]):
+        """Replay recorded trials on the physics, in order: each `(speed, strike)` launches at
+        `speed` and, when `strike` is `(delay_ms, theta1_deg, theta2_deg)`, strikes, so wear
+        and noise continue as after those trials (resuming a run on a fresh simulator)."""
+
+        def replay(fw: SimulatedRobota) -> None:
+            physics = fw.physics
+            for speed, strike in trials:
+                flight = physics.launch(speed)
+                if strike is not None:
+                    physics.is_hit(flight, *strike)
+
+        self.call(replay)
 
     def stats(self) -> SimLinkStats:
         c = self._counts

@@ -543,7 +543,9 @@ def test_a_learning_run_rides_out_a_link_cut(sessions_dir):
     assert last.status is RunStatus.FINISHED and last.n_phase_trials == 4
     assert robot.stats().n_reconnects >= 1
     trials = SessionStore(sessions_dir).load(session.session_id).trials
-    aborted = [t for t in trials if t.outcome == "aborted"]
+    # A starved host can also trip the robot's watchdog on a loaded machine; those aborts are
+    # the load's, each run again like the cut one. The cut itself costs exactly one trial.
+    aborted = [t for t in trials if t.outcome == "aborted" and t.reason != "watchdog"]
     assert len(aborted) == 1 and aborted[0].reason
     after = trials[aborted[0].trial_index]  # the next row runs the same point again
     assert after.extra["x"] == aborted[0].extra["x"] and after.outcome in ("hit", "miss")

@@ -73,7 +73,7 @@ class PadPlayer:
 
     def plug(self) -> VirtualJoystick:
         js = self.js
-        pad = VirtualJoystick.attach(6, 12, run_in_sdl=js.call_in_sdl_thread)
+        pad = js.attach_virtual_pad(6, 12)
         self.pad = pad
         self.qtbot.waitUntil(
             lambda: js.profile is not None and any(d.is_active for d in js.devices()),

@@ -186,6 +186,7 @@ def test_robot_fault_pauses_with_a_message_and_the_run_continues(qtbot, tab, ser
     settings = LearnSettings(dims="delay", oracle="robot", n_trials=5, seed=2)
     assert tab.start(settings, fast=False)
     qtbot.waitUntil(lambda: "Robot fault" in tab.message.text(), timeout=20000)
+    assert "then press Continue" in tab.message.text()  # what to do, not only what happened
     assert services.arbiter.owner == "Robot learns"
     assert tab.snapshot.status is RunStatus.FAULT
     # The point that failed to run is still shown as the commanded one.
@@ -482,3 +483,13 @@ def test_the_wear_model_chosen_in_the_tab_runs_the_fast_simulator(qtbot, tab):
     assert not tab.wear_model.isEnabled()
     qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
     assert tab.wear_model.isEnabled()
+
+
+def test_a_watchdog_pause_says_what_happened_and_what_to_do():
+    from robota_gui.gui.learn_worker import fault_advice
+
+    words = fault_advice("trial aborted: watchdog")
+    assert "sent it nothing" in words and "too busy" in words
+    assert "Close other heavy programs" in words and "press Continue" in words
+    assert "Reset STOP" in fault_advice("trial aborted: estop")
+    assert "cable" in fault_advice("trial aborted: link lost")
