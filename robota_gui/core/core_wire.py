@@ -73,6 +73,8 @@ ALLOWED_CALLS: dict[Target, frozenset[str]] = {
             "set_faults",
             "stats",
             "replay_launches",
+            "disconnect",
+            "restore",
         }
     ),
     Target.TELEOP: frozenset(

@@ -34,6 +34,17 @@ log = logging.getLogger(__name__)
 
 #: A handshake may take several retries on a noisy link (docs/protocol.md section 4).
 CONNECT_TIMEOUT_S = 60.0
+#: The simulator's fault buttons the core offers (no arguments).
+_SIMULATOR_BUTTONS = (
+    "reboot",
+    "trip_watchdog",
+    "press_estop_button",
+    "maintenance",
+    "disconnect",
+    "restore",
+)
+#: How long a facade waits for the core's pushed state to show a change it just made.
+_STATUS_WAIT_S = 2.0
 #: How long after choosing an input the core's state may still show the old one.
 _SETTLE_S = 0.1
 
@@ -143,7 +154,7 @@ class RemoteSimulator:
         self._link = link
 
     def __getattr__(self, name: str) -> Callable[..., Any]:
-        if name not in ("reboot", "trip_watchdog", "press_estop_button", "maintenance"):
+        if name not in _SIMULATOR_BUTTONS:
             raise AttributeError(f"the simulator in the control core has no {name!r} here")
         return lambda: self._link.call(Target.SIMULATOR, name)
 
@@ -304,10 +315,17 @@ class RemoteJoystick:
         self._link.call(Target.JOYSTICK, "select_device", guid)
 
     def set_profile(self, profile: Any, *, save: bool = True) -> Any:
-        return self._link.call(Target.JOYSTICK, "set_profile", profile, save=save)
+        return self._shown(self._link.call(Target.JOYSTICK, "set_profile", profile, save=save))
 
     def calibrate_neutral(self, *, save: bool = True) -> Any:
-        return self._link.call(Target.JOYSTICK, "calibrate_neutral", save=save)
+        return self._shown(self._link.call(Target.JOYSTICK, "calibrate_neutral", save=save))
+
+    def _shown(self, profile: Any) -> Any:
+        """Wait until the pushed state shows `profile`, so `profile` reads it back."""
+        self._link.wait_status(
+            lambda s: s.joystick is not None and s.joystick.profile == profile, _STATUS_WAIT_S
+        )
+        return profile
 
 
 class RemoteVirtualPad:
@@ -354,9 +372,12 @@ class RemoteArbiter:
 
     def acquire(self, who: str) -> None:
         self._link.call(Target.ARBITER, "acquire", who)
+        self._link.wait_status(lambda s: s.owner == who, _STATUS_WAIT_S)
 
     def release(self, who: str) -> None:
         self._link.call(Target.ARBITER, "release", who)
+        # Reads come from the pushed state: wait for one that shows the release.
+        self._link.wait_status(lambda s: s.owner != who, _STATUS_WAIT_S)
 
 
 class RemoteSessionWriter:
