@@ -18,6 +18,7 @@ from typing import Any
 
 from robota_gui.config import Config, RobotConfig
 from robota_gui.inputs import KeyboardInput, ProfileStore, PygameJoystick
+from robota_gui.inputs.interface import InputSource
 from robota_gui.inputs.mapping import default_profile_dir
 from robota_gui.robot.connection import RobotConnection
 from robota_gui.robot.control_arbiter import ControlArbiter
@@ -86,7 +87,9 @@ class ControlCore:
                 )
         self.arbiter = ControlArbiter()
         self.keyboard.start()
-        inputs = [self.joystick, self.keyboard] if self.joystick is not None else [self.keyboard]
+        inputs: list[InputSource] = [self.keyboard]
+        if self.joystick is not None:
+            inputs.insert(0, self.joystick)
         self.teleop = TeleopLoop(
             self.connection, inputs, arbiter=self.arbiter, settings=teleop_settings(config)
         )

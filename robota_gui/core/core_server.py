@@ -68,7 +68,6 @@ class CoreStatus:
     has_simulator: bool
     owner: str | None
     active_input: str  # "keyboard" or "joystick"
-    keyboard_state: str
     joystick: JoystickStatus | None
     pid: int
 
@@ -276,7 +275,6 @@ class CoreServer:
             has_simulator=conn.simulator is not None,
             owner=core.arbiter.owner,
             active_input=active,
-            keyboard_state=core.keyboard.state,
             joystick=pad_status,
             pid=os.getpid(),
         )

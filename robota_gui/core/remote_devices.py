@@ -220,7 +220,7 @@ class RemoteKeyboard(KeyboardInput):
         super().__init__(**kwargs)
         self._link = link
 
-    @property  # type: ignore[override]
+    @property
     def bindings(self) -> KeyBindings:
         return self._bindings
 
@@ -523,7 +523,7 @@ class RemoteTeleop:
     @property
     def active_input(self) -> Any:
         status = self._link.status
-        in_core = self._keyboard
+        in_core: Any = self._keyboard
         if status is not None and status.active_input == "joystick" and self._joystick:
             in_core = self._joystick
         chosen = self._chosen
