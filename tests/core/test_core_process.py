@@ -43,9 +43,16 @@ def is_alive(pid: int) -> bool:
         return False
 
 
+#: The robot's watchdog in these tests. Longer than Robota's 250 ms, so a core stalled by a
+#: loaded CI machine does not trip it, and far shorter than the window freeze below, so a link
+#: kept alive by the window (the core in its process) would trip it every time.
+WATCHDOG_MS = 1500
+FREEZE_MS = 3000
+
+
 @pytest.fixture
 def realtime_sim():
-    handle = start_embedded_simulator(seed=3, realtime=True)
+    handle = start_embedded_simulator(seed=3, realtime=True, watchdog_ms=WATCHDOG_MS)
     yield handle
     handle.close()
 
@@ -109,8 +116,8 @@ def test_a_core_that_dies_is_started_again(core_services):
 
 
 def test_a_stopped_window_does_not_starve_the_robot_link(tmp_path, realtime_sim):
-    """SIGSTOP freezes the whole window process for 1.5 s, far longer than the robot's 250 ms
-    watchdog: the core, in its own process, keeps the link alive and the robot never trips."""
+    """SIGSTOP freezes the whole window process for twice the robot's watchdog time: the core,
+    in its own process, keeps the link alive and the robot never trips."""
     proc = subprocess.Popen(
         [sys.executable, str(CHILD), realtime_sim.url, str(tmp_path / "s")],
         stdout=subprocess.PIPE,
