@@ -2,10 +2,15 @@
 here (one worker), local processes (``workers`` > 1), or an existing Dask cluster (``dask`` =
 its scheduler address; needs the optional ``dask`` extra). Results come back in cell order, so
 every path gives the same results byte for byte.
+
+Local cells run with BLAS on one thread: a cell's matrices are small (a few hundred rows), and
+on a shared 2-core machine OpenBLAS's threads cost more in hand-offs than they give, more so
+with one process per core (docs/experiments.md, "Sweep speed"). The results do not change.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -33,6 +38,22 @@ def dask_client(address: str) -> Any:
     return Client(address)
 
 
+def single_thread_blas() -> contextlib.AbstractContextManager[Any]:
+    """A context in which numpy's and scipy's BLAS/LAPACK run on one thread (threadpoolctl);
+    without threadpoolctl, a context that changes nothing (and says so in the log)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        log.info("threadpoolctl is not installed: sweep cells keep BLAS's own thread count")
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _init_worker() -> None:
+    # The limit lasts for the worker's life: the context is entered and never left.
+    single_thread_blas().__enter__()
+
+
 def map_cells(
     fn: Callable[[T], R],
     cells: Iterable[T],
@@ -58,8 +79,10 @@ def map_cells(
         raise ValueError("workers must be at least 1")
     if workers == 1:
         for item in items:
-            yield fn(item)
+            with single_thread_blas():
+                result = fn(item)
+            yield result
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
         # Chunks of a few cells: a cell is milliseconds to seconds, pickling is microseconds.
         yield from pool.map(fn, items, chunksize=max(1, len(items) // (8 * workers)))

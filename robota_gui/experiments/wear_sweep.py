@@ -141,13 +141,20 @@ def _clairvoyant(cell: Cell) -> list[bool | None]:
     delays = np.arange(0.0, 2001.0, 20.0)
     # Every hittable speed lies in 0.85-1.0 (docs/simulator.md); a coarse grid there is enough
     # for a bound and keeps the ground truth's cost (601 nodes a call) to seconds a run.
-    speeds = (FIXED_SPEED_1D,) if space.dim == 1 else np.arange(0.85, 1.0001, 0.025)
+    speeds = [FIXED_SPEED_1D] if space.dim == 1 else np.arange(0.85, 1.0001, 0.025).tolist()
     outcomes: list[bool | None] = []
     for _ in range(N_ROBOT_TRIALS):
         st = robot.wear_state
         t1 = space.theta1_deg + (st.theta1_offset_deg if space.dim == 4 else 0.0)
         t2 = space.theta2_deg + (st.theta2_offset_deg if space.dim == 4 else 0.0)
-        _, d, v = max((robot.hit_probability(v, d, t1, t2), d, v) for v in speeds for d in delays)
+        grid = robot.hit_probability_grid(speeds, delays, t1, t2)
+        # max over (probability, delay, speed) tuples: ties go to the later delay, then the
+        # higher speed, as the scalar search this replaces (tests/experiments/test_peers.py).
+        _, d, v = max(
+            (p, d, v)
+            for v, row in zip(speeds, grid.tolist(), strict=True)
+            for d, p in zip(delays.tolist(), row, strict=True)
+        )
         outcomes.append(robot.play_trial(float(v), float(d), t1, t2))
     return outcomes
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -384,31 +385,71 @@ class RobotaPhysics:
         (theta1, theta2) hits, at the given wear (default: the current wear). It integrates
         the same noise that `launch` and `is_hit` draw, so it matches their long-run frequency.
         """
-        # Imported here: the simulator process never needs it, and scipy.special was 40% of
-        # that process's start (which a fast run waits for).
-        from scipy.special import ndtr
-
-        p = self.params
         st = self.state_at(self.wear if wear is None else float(wear))
-        v = _clip01(speed)
-        u = v * (1.0 - st.speed_loss) + p.speed_noise_sd * _NOISE_NODES
-        reaches = u > p.reach_speed + st.reach_speed_rise
-        if not reaches.any():
+        terms = self._launch_terms(speed, theta1_deg, theta2_deg, st)
+        if terms is None:
             return 0.0
-        s = p.ball_speed_full_mps * (np.where(reaches, u, 1.0) - p.catapult_dead_zone)
-        flight_ms = 1000.0 * p.flight_distance_m * (1.0 - p.catapult_dead_zone) / s
-        arrival = max(0.0, p.launch_latency_ms + st.release_extra_ms) + flight_ms
+        ndtr, weighted, arrival = terms
+        p = self.params
         # lag = meet - (arrival + jitter) must lie in [-hold, linger].
         c = delay_ms + self.strike_duration_ms(theta1_deg, theta2_deg) - arrival
         sd_t = p.arrival_jitter_ms
         hold, linger = p.racket_hold_ms * st.window_scale, p.ball_linger_ms * st.window_scale
         timing_p = ndtr((c + hold) / sd_t) - ndtr((c - linger) / sd_t)
+        return float(np.sum(weighted[0] * timing_p * weighted[1]))
+
+    def hit_probability_grid(
+        self,
+        speeds: np.ndarray,
+        delays_ms: np.ndarray,
+        theta1_deg: float,
+        theta2_deg: float,
+    ) -> np.ndarray:
+        """`hit_probability` at the current wear on every (speed, delay) pair: shape
+        (len(speeds), len(delays_ms)), each value equal to the scalar call's bit for bit (the
+        same operations in the same order, the delays broadcast), at a small part of its cost.
+        Ground truth for evaluation only (the clairvoyant bound of the wear sweep)."""
+        st = self.wear_state
+        p = self.params
+        delays = np.asarray(delays_ms, dtype=float)
+        out = np.zeros((len(speeds), delays.size))
+        meet = delays + self.strike_duration_ms(theta1_deg, theta2_deg)
+        sd_t = p.arrival_jitter_ms
+        hold, linger = p.racket_hold_ms * st.window_scale, p.ball_linger_ms * st.window_scale
+        for i, speed in enumerate(speeds):
+            terms = self._launch_terms(float(speed), theta1_deg, theta2_deg, st)
+            if terms is None:
+                continue
+            ndtr, weighted, arrival = terms
+            c = meet[:, None] - arrival[None, :]
+            timing_p = ndtr((c + hold) / sd_t) - ndtr((c - linger) / sd_t)
+            out[i] = np.sum(weighted[0] * timing_p * weighted[1], axis=1)
+        return out
+
+    def _launch_terms(
+        self, speed: float, theta1_deg: float, theta2_deg: float, st: WearState
+    ) -> tuple[Any, tuple[np.ndarray, np.ndarray], np.ndarray] | None:
+        """What `hit_probability` needs of one commanded speed, over the speed-noise nodes:
+        (ndtr, (node weight × reaches, pose probability), arrival ms); None if no node reaches."""
+        # Imported here: the simulator process never needs it, and scipy.special was 40% of
+        # that process's start (which a fast run waits for).
+        from scipy.special import ndtr
+
+        p = self.params
+        v = _clip01(speed)
+        u = v * (1.0 - st.speed_loss) + p.speed_noise_sd * _NOISE_NODES
+        reaches = u > p.reach_speed + st.reach_speed_rise
+        if not reaches.any():
+            return None
+        s = p.ball_speed_full_mps * (np.where(reaches, u, 1.0) - p.catapult_dead_zone)
+        flight_ms = 1000.0 * p.flight_distance_m * (1.0 - p.catapult_dead_zone) / s
+        arrival = max(0.0, p.launch_latency_ms + st.release_extra_ms) + flight_ms
         # |offset - deviation| <= half-width, deviation ~ N(0, sd(flight)).
         sd_deg = np.hypot(p.path_deviation_base_deg, p.path_deviation_deg_per_s * flight_ms / 1e3)
         offset = _worn_pose_offset_deg(theta1_deg, theta2_deg, st)
         half = p.racket_half_width_deg
         pose_p = ndtr((offset + half) / sd_deg) - ndtr((offset - half) / sd_deg)
-        return float(np.sum(_NOISE_WEIGHTS * reaches * timing_p * pose_p))
+        return ndtr, (_NOISE_WEIGHTS * reaches, pose_p), arrival
 
     def maintenance(self) -> None:
         """Resets wear, like re-tightening the catapult and re-zeroing the motors."""
