@@ -8,7 +8,11 @@
    tables, and the issue-16 targets for the robust adaptive mode with how far each is missed.
 
 Run: python benchmarks/bench_learning_quality.py [--seeds 200] [--part oracle wear]
-     [--workers 2] [--dask tcp://HOST:PORT] [--models ...] [--learners ...]
+     [--workers 2] [--dask tcp://HOST:PORT] [--models ...] [--learners ...] [--csv PATH]
+     python benchmarks/bench_learning_quality.py --part wear --from-csv A.csv B.csv
+       (the tables of cells written before with --csv; a later file's cell replaces an earlier
+       one's with the same model, learner and seed: every cell is deterministic, so a learner
+       re-run alone on the same seeds joins the others' cells)
 """
 
 from __future__ import annotations
@@ -23,10 +27,12 @@ import numpy as np
 from robota_gui.experiments.peers import Peer, make_peer
 from robota_gui.experiments.sweep_executor import map_cells
 from robota_gui.experiments.wear_sweep import (
-    PEERS,
     ROBUST_ADAPT_OPTIONS,
+    UNTOLD_PEERS,
+    CellResult,
     Learner,
     paired_margin,
+    read_results,
     scores,
     sweep,
 )
@@ -143,17 +149,30 @@ def part_oracle(args: argparse.Namespace) -> None:
 
 
 def part_wear(args: argparse.Namespace) -> None:
-    learners = args.learners or [m.value for m in Learner]
-    models = args.models or [m.value for m in WearModel if m not in NOT_SCORED]
-    seeds = range(args.seed0, args.seed0 + args.seeds)
-    t0 = time.perf_counter()
-    results = list(sweep(models, learners, seeds, workers=args.workers, dask=args.dask))
-    elapsed = time.perf_counter() - t0
+    if args.from_csv:
+        merged: dict[tuple[str, str, int], CellResult] = {}
+        for path in args.from_csv:
+            merged.update({(r.model, r.learner, r.seed): r for r in read_results(path)})
+        results = list(merged.values())
+        learners = args.learners or [
+            m.value for m in Learner if any(r.learner == m for r in results)
+        ]
+        models = args.models or [m.value for m in WearModel if any(r.model == m for r in results)]
+        results = [r for r in results if r.learner in learners and r.model in models]
+        all_seeds = sorted({r.seed for r in results})
+        source = f"{len(results)} cells read from {', '.join(args.from_csv)}"
+        seeds = range(all_seeds[0], all_seeds[-1] + 1)
+    else:
+        learners = args.learners or [m.value for m in Learner]
+        models = args.models or [m.value for m in WearModel if m not in NOT_SCORED]
+        seeds = range(args.seed0, args.seed0 + args.seeds)
+        t0 = time.perf_counter()
+        results = list(sweep(models, learners, seeds, workers=args.workers, dask=args.dask))
+        source = f"{len(results)} cells, {time.perf_counter() - t0:.0f} s, {args.workers} worker(s)"
     sc = scores(results)
     print(
         f"\n## Section IV on every wear model: successes in the 10 robot trials after "
-        f"training, mean ± standard error, seeds {seeds.start}-{seeds.stop - 1} "
-        f"({len(results)} cells, {elapsed:.0f} s, {args.workers} worker(s))"
+        f"training, mean ± standard error, seeds {seeds.start}-{seeds.stop - 1} ({source})"
     )
     for title, subset in (("tuned", TUNED_WEAR_MODELS), ("held out", HELD_OUT_WEAR_MODELS)):
         shown = [m for m in subset if m.value in models]
@@ -171,7 +190,7 @@ def part_wear(args: argparse.Namespace) -> None:
             for m in shown:
                 _print_targets(results, sc, m, learners)
         _print_claims(results, sc, shown, learners)
-    if args.csv:
+    if args.csv and not args.from_csv:
         with open(args.csv, "w", encoding="utf-8") as f:
             f.write("model,learner,seed,n_successes,n_training,outcomes\n")
             for r in results:
@@ -221,24 +240,28 @@ def _print_targets(results, sc, model: WearModel, learners) -> None:
     target = TARGET_NOT_WEARING if model is WearModel.NONE else TARGET_WEARING
     gap = robust.mean - target
     level = "met" if gap >= 0 else f"missed by {-gap:.2f}"
-    peers = [p.value for p in PEERS if p.value in learners]
-    if not peers:
-        print(f"- {model.value}: {robust.mean:.2f} (target ≥ {target}: {level})")
-        return
-    best = max(peers, key=lambda p: sc[(model.value, p)].mean)
-    margin, se = paired_margin(results, model.value, Learner.ROBUST.value, best)
-    ahead = (
+    peers = [p.value for p in UNTOLD_PEERS if p.value in learners]
+    line = f"- {model.value}: {robust.mean:.2f} (target ≥ {target}: {level})"
+    if peers:
+        best = max(peers, key=lambda p: sc[(model.value, p)].mean)
+        line += f"; best peer {best} {sc[(model.value, best)].mean:.2f}, " + _ahead(
+            results, model, best
+        )
+    if Learner.PRESET.value in learners:
+        line += "; over the preset told the direction, " + _ahead(results, model, Learner.PRESET)
+    print(line)
+
+
+def _ahead(results, model: WearModel, peer: str) -> str:
+    margin, se = paired_margin(results, model.value, Learner.ROBUST.value, peer)
+    if not math.isfinite(se):
+        return f"paired margin {margin:+.2f} (one seed: no standard error)"
+    verdict = (
         "ahead by more than 2 SE"
         if margin > 2 * se
         else f"NOT ahead by 2 SE (short by {2 * se - margin:.2f})"
     )
-    if not math.isfinite(se):
-        ahead = "one seed: no standard error"
-    print(
-        f"- {model.value}: {robust.mean:.2f} (target ≥ {target}: {level}); best peer "
-        f"{best} {sc[(model.value, best)].mean:.2f}; paired margin {margin:+.2f} "
-        f"(SE {se:.2f}): {ahead}"
-    )
+    return f"paired margin {margin:+.2f} (SE {se:.2f}): {verdict}"
 
 
 def main() -> None:
@@ -251,6 +274,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--dask", default=None, metavar="tcp://HOST:PORT")
     parser.add_argument("--csv", default=None, metavar="PATH", help="write every cell here")
+    parser.add_argument(
+        "--from-csv", nargs="+", default=None, metavar="PATH", help="tables of cells written before"
+    )
     args = parser.parse_args()
     if "oracle" in args.part:
         part_oracle(args)

@@ -62,6 +62,9 @@ class Learner(StrEnum):
 
 #: The learners a target is measured against (the clairvoyant is a bound, not a peer).
 PEERS = tuple(m for m in Learner if m not in (Learner.ROBUST, Learner.CLAIRVOYANT))
+#: The peers that are told nothing the robust mode is not told: the one-way preset is told the
+#: direction of the wear, so tables report the margin over it apart.
+UNTOLD_PEERS = tuple(m for m in PEERS if m is not Learner.PRESET)
 
 
 @dataclass(frozen=True)
@@ -220,6 +223,24 @@ class Score:
         a = np.asarray(values, dtype=float)
         se = float(a.std(ddof=1) / math.sqrt(a.size)) if a.size > 1 else math.nan
         return cls(int(a.size), float(a.mean()) if a.size else math.nan, se)
+
+
+def read_results(path: str) -> list[CellResult]:
+    """The cells a sweep wrote with ``--csv`` (bench_learning_quality.py), in file order."""
+    import csv
+
+    with open(path, encoding="utf-8", newline="") as f:
+        return [
+            CellResult(
+                model=r["model"],
+                learner=r["learner"],
+                seed=int(r["seed"]),
+                n_successes=int(r["n_successes"]),
+                n_training=int(r["n_training"]),
+                outcomes=r["outcomes"],
+            )
+            for r in csv.DictReader(f)
+        ]
 
 
 def scores(results: Iterable[CellResult]) -> dict[tuple[str, str], Score]:
