@@ -83,6 +83,9 @@ ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
     # defaults' size.
     "fallback_cells_1d": 1024,
     "fallback_cells_2d": 128,
+    # Until the first success, sample the Fitness Gaussian itself (as the peers are seeded
+    # from it): on the 2-D Table I task, Measure 1 falls from a median of 23 to 17.
+    "fitness_prior_cov_scale": 1.0,
 }
 
 

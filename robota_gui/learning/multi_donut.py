@@ -147,6 +147,11 @@ class MultiDonutOptions:
     #: the outcomes; the sign of ``track_wear`` is then ignored, and this is the prior
     #: probability of "stays". 0.0 = off (one direction, the sign's).
     track_unknown_direction: float = 0.0
+    #: Option beyond the paper: until the first success, the positive part is the Fitness
+    #: Gaussian itself, its covariance scaled by this, instead of a Gaussian over the failures
+    #: (the peers are seeded from the Fitness Gaussian too; docs/learning.md). Only while no
+    #: wear is tracked. 0.0 = off (paper).
+    fitness_prior_cov_scale: float = 0.0
     #: Rejection sampling budget per ask before switching to the exact fallback.
     rejection_max_proposals: int = 4096
     #: In 1-D and 2-D, below this smoothed acceptance rate (over 100 proposals per sample)
@@ -216,6 +221,8 @@ class MultiDonutOptions:
             raise ValueError("track_unknown_direction must be in [0, 1)")
         if not 0.0 <= self.track_still_prior < 1.0:
             raise ValueError("track_still_prior must be in [0, 1)")
+        if not (math.isfinite(self.fitness_prior_cov_scale) and self.fitness_prior_cov_scale >= 0):
+            raise ValueError("fitness_prior_cov_scale must be a number >= 0")
 
 
 class _Rows:
@@ -746,6 +753,17 @@ class MultiDonut:
         if self._tracker is not None:  # every trial where it sits in the moving frame
             u_all = u_all.copy()
             u_all[:, o.drift_axis] += self._off
+        fg = self._fitness
+        if (
+            stage is Stage.NO_SUCCESS
+            and o.fitness_prior_cov_scale
+            and fg is not None
+            and self._tracker is None
+        ):
+            # The Fitness Gaussian in standardised units: where a success is expected.
+            cov = o.fitness_prior_cov_scale * fg.cov / np.outer(self._width, self._width)
+            mean = self._fg_mean_u[None, :]
+            return np.ones(1), mean, np.linalg.cholesky(_floor_sd(cov, o.min_sd))
         if stage is Stage.NO_SUCCESS:
             pts = u_all
             mean = pts.mean(axis=0, keepdims=True)

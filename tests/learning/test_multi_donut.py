@@ -475,3 +475,32 @@ def test_the_moving_frame_sampler_draws_the_tracked_density(dims):
     assert 0.5 * np.abs(seen - expected).sum() < 0.03
     # And the draws sit where the tracked window went, later than the Fitness Gaussian.
     assert np.median(draws[:, 0]) * 2000.0 > fg.mean[0] + 0.5 * md.wear_moved
+
+
+def test_fitness_prior_samples_the_fitness_gaussian_until_the_first_success() -> None:
+    fg = table1_fitness(2)
+    far = [[1800.0, 0.1], [1500.0, 0.3], [1900.0, 0.05]]  # failures far from the region
+
+    def learner(scale: float) -> MultiDonut:
+        md = MultiDonut(bounds=TABLE1_BOUNDS_2D, fitness=fg, seed=4,
+                        options=MultiDonutOptions(fitness_prior_cov_scale=scale))  # fmt: skip
+        for x in far:
+            md.tell(x, False)
+        return md
+
+    seeded, paper = learner(1.0), learner(0.0)
+    asks = np.array([seeded.ask() for _ in range(200)])
+    hit_rate = float(np.mean(fg.is_success(asks)))
+    # Inside the 1 SD radius of a 2-D Gaussian: 39 % of its draws, more once the box cuts
+    # off the speeds above 1 (the mean is 0.91, 1.1 SD from the edge).
+    assert 0.3 < hit_rate < 0.7
+    assert np.mean(fg.is_success(np.array([paper.ask() for _ in range(200)]))) < 0.1
+    pos = seeded.positive
+    assert pos is not None and np.allclose(pos.means[0], fg.mean)
+    assert np.allclose(pos.covariance, fg.cov, rtol=1e-3)
+    seeded.tell(fg.mean, True)  # from the first success on, the paper's mixture
+    assert seeded.stage is Stage.FEW_SUCCESSES
+    assert np.allclose(seeded.positive.means[0], fg.mean)
+    assert not np.allclose(seeded.positive.covariance, fg.cov, rtol=0.5)
+    with pytest.raises(ValueError, match="fitness_prior_cov_scale"):
+        MultiDonutOptions(fitness_prior_cov_scale=-1.0)
