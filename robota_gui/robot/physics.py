@@ -9,6 +9,7 @@ docs/simulator.md.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -400,8 +401,8 @@ class RobotaPhysics:
 
     def hit_probability_grid(
         self,
-        speeds: np.ndarray,
-        delays_ms: np.ndarray,
+        speeds: Sequence[float] | np.ndarray,
+        delays_ms: Sequence[float] | np.ndarray,
         theta1_deg: float,
         theta2_deg: float,
     ) -> np.ndarray:
