@@ -62,6 +62,9 @@ class Learner(StrEnum):
 
 #: The learners a target is measured against (the clairvoyant is a bound, not a peer).
 PEERS = tuple(m for m in Learner if m not in (Learner.ROBUST, Learner.CLAIRVOYANT))
+#: The peers that are told nothing the robust mode is not told: the one-way preset is told the
+#: direction of the wear, so tables report the margin over it apart.
+UNTOLD_PEERS = tuple(m for m in PEERS if m is not Learner.PRESET)
 
 
 @dataclass(frozen=True)
@@ -141,13 +144,20 @@ def _clairvoyant(cell: Cell) -> list[bool | None]:
     delays = np.arange(0.0, 2001.0, 20.0)
     # Every hittable speed lies in 0.85-1.0 (docs/simulator.md); a coarse grid there is enough
     # for a bound and keeps the ground truth's cost (601 nodes a call) to seconds a run.
-    speeds = (FIXED_SPEED_1D,) if space.dim == 1 else np.arange(0.85, 1.0001, 0.025)
+    speeds = [FIXED_SPEED_1D] if space.dim == 1 else np.arange(0.85, 1.0001, 0.025).tolist()
     outcomes: list[bool | None] = []
     for _ in range(N_ROBOT_TRIALS):
         st = robot.wear_state
         t1 = space.theta1_deg + (st.theta1_offset_deg if space.dim == 4 else 0.0)
         t2 = space.theta2_deg + (st.theta2_offset_deg if space.dim == 4 else 0.0)
-        _, d, v = max((robot.hit_probability(v, d, t1, t2), d, v) for v in speeds for d in delays)
+        grid = robot.hit_probability_grid(speeds, delays, t1, t2)
+        # max over (probability, delay, speed) tuples: ties go to the later delay, then the
+        # higher speed, as the scalar search this replaces (tests/experiments/test_peers.py).
+        _, d, v = max(
+            (p, d, v)
+            for v, row in zip(speeds, grid.tolist(), strict=True)
+            for d, p in zip(delays.tolist(), row, strict=True)
+        )
         outcomes.append(robot.play_trial(float(v), float(d), t1, t2))
     return outcomes
 
@@ -213,6 +223,24 @@ class Score:
         a = np.asarray(values, dtype=float)
         se = float(a.std(ddof=1) / math.sqrt(a.size)) if a.size > 1 else math.nan
         return cls(int(a.size), float(a.mean()) if a.size else math.nan, se)
+
+
+def read_results(path: str) -> list[CellResult]:
+    """The cells a sweep wrote with ``--csv`` (bench_learning_quality.py), in file order."""
+    import csv
+
+    with open(path, encoding="utf-8", newline="") as f:
+        return [
+            CellResult(
+                model=r["model"],
+                learner=r["learner"],
+                seed=int(r["seed"]),
+                n_successes=int(r["n_successes"]),
+                n_training=int(r["n_training"]),
+                outcomes=r["outcomes"],
+            )
+            for r in csv.DictReader(f)
+        ]
 
 
 def scores(results: Iterable[CellResult]) -> dict[tuple[str, str], Score]:
