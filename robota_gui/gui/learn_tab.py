@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import (
@@ -94,6 +94,18 @@ def _point_words(space: ParameterSpace | None, x) -> str:
     if space.dims == "all":
         text += f", θ1 {t1:.2f}°, θ2 {t2:.2f}°"
     return text
+
+
+#: Options the "adapt to wear" preset gained after sessions were saved with it: a session
+#: saved with the preset as it was then still reloads with the box ticked.
+_ADAPT_KEYS_ADDED_LATER = ("fitness_prior_cov_scale",)
+
+
+def is_adapt_preset(options: Mapping[str, object]) -> bool:
+    """Whether a run's learner options are the "adapt to wear" preset, now or as it was."""
+    current = dict(ADAPT_TO_WEAR_OPTIONS)
+    older = {k: v for k, v in current.items() if k not in _ADAPT_KEYS_ADDED_LATER}
+    return dict(options) in (current, older)
 
 
 class LearnTab(QWidget):
@@ -379,7 +391,7 @@ class LearnTab(QWidget):
         self.n_trials.setValue(settings.n_trials or 0)
         self.n_successes.setValue(settings.n_successes or 0)
         self.seed.setValue(settings.seed)
-        self.adapt.setChecked(dict(settings.options) == ADAPT_TO_WEAR_OPTIONS)
+        self.adapt.setChecked(is_adapt_preset(settings.options))
         if fast is not None:
             self.fast.setChecked(fast)
 

@@ -493,3 +493,12 @@ def test_a_watchdog_pause_says_what_happened_and_what_to_do():
     assert "Close other heavy programs" in words and "press Continue" in words
     assert "Reset STOP" in fault_advice("trial aborted: estop")
     assert "cable" in fault_advice("trial aborted: link lost")
+
+
+def test_a_session_saved_with_an_older_adapt_preset_reloads_as_adaptive():
+    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+    from robota_gui.gui.learn_tab import is_adapt_preset
+
+    older = {k: v for k, v in ADAPT_TO_WEAR_OPTIONS.items() if k != "fitness_prior_cov_scale"}
+    assert is_adapt_preset(ADAPT_TO_WEAR_OPTIONS) and is_adapt_preset(older)
+    assert not is_adapt_preset({}) and not is_adapt_preset({**older, "track_wear": 0.5})
