@@ -10,6 +10,7 @@ from robota_gui.inputs.interface import (
     InputEvent,
     InputSample,
     InputSource,
+    StrikeTrigger,
 )
 from robota_gui.inputs.keyboard_input import KeyBindings, KeyboardInput
 from robota_gui.inputs.mapping import MappingProfile, ProfileError, ProfileStore, default_profile
@@ -34,6 +35,7 @@ __all__ = [
     "PygameJoystick",
     "ScriptedFrame",
     "ScriptedInput",
+    "StrikeTrigger",
     "VirtualJoystick",
     "default_profile",
 ]

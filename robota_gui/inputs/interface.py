@@ -6,6 +6,7 @@ teleop loop polls any of them the same way.
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -20,6 +21,14 @@ EVENT_KINDS = (
     "device_removed",  # data: name, guid, instance_id, was_active
     "profile_error",  # a mapping profile file could not be used; data: message
 )
+
+
+class StrikeTrigger(enum.StrEnum):
+    """How a source's volunteer starts the strike best (`InputSource.preferred_trigger`)."""
+
+    DEFLECTION = "deflection"  # push the stick: the strike starts towards where it points
+    BUTTON = "button"  # aim, then press launch again (keys cannot push a stick smoothly)
+
 
 #: Default age after which input counts as lost (the issue's 100 ms; TeleopConfig.input_timeout_ms).
 DEFAULT_TIMEOUT_MS = 100.0
@@ -93,6 +102,10 @@ class InputSource(Protocol):
     @property
     def state(self) -> str:
         """One line for the status bar: what is connected, what is wrong."""
+
+    @property
+    def preferred_trigger(self) -> StrikeTrigger:
+        """How the strike starts when the teleop setting is "auto" (a constant per source)."""
 
     def start(self) -> None:
         """Begin gathering input. Idempotent."""

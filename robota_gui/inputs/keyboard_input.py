@@ -11,7 +11,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from robota_gui.inputs.interface import DEFAULT_TIMEOUT_MS, InputEvent, InputSample
+from robota_gui.inputs.interface import (
+    DEFAULT_TIMEOUT_MS,
+    InputEvent,
+    InputSample,
+    StrikeTrigger,
+)
 
 
 @dataclass(frozen=True)
@@ -111,6 +116,10 @@ class KeyboardInput:
     @property
     def name(self) -> str:
         return self._name
+
+    @property
+    def preferred_trigger(self) -> StrikeTrigger:
+        return StrikeTrigger.BUTTON  # keys aim a held position; a second press strikes
 
     @property
     def state(self) -> str:

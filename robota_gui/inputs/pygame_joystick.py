@@ -17,7 +17,13 @@ from concurrent.futures import Future
 from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
-from robota_gui.inputs.interface import DEFAULT_TIMEOUT_MS, InputError, InputEvent, InputSample
+from robota_gui.inputs.interface import (
+    DEFAULT_TIMEOUT_MS,
+    InputError,
+    InputEvent,
+    InputSample,
+    StrikeTrigger,
+)
 from robota_gui.inputs.mapping import (
     MOVED_THRESHOLD,
     MappingProfile,
@@ -120,6 +126,10 @@ class PygameJoystick:
     def name(self) -> str:
         active = next((d for d in self._device_list if d.is_active), None)
         return active.name if active else "Joystick"
+
+    @property
+    def preferred_trigger(self) -> StrikeTrigger:
+        return StrikeTrigger.DEFLECTION
 
     @property
     def state(self) -> str:

@@ -19,6 +19,7 @@ from robota_gui.inputs.interface import (
     InputError,
     InputEvent,
     InputSample,
+    StrikeTrigger,
 )
 
 
@@ -141,6 +142,10 @@ class ScriptedInput:
     @property
     def name(self) -> str:
         return self._name
+
+    @property
+    def preferred_trigger(self) -> StrikeTrigger:
+        return StrikeTrigger.DEFLECTION
 
     @property
     def state(self) -> str:

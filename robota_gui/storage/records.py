@@ -5,6 +5,7 @@ Pure data and validation only; no file I/O lives here.
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 import re
@@ -27,6 +28,38 @@ SESSION_KINDS: tuple[str, ...] = ("human", "learning", "experiment")
 OUTCOMES: tuple[str, ...] = ("hit", "miss", "aborted")
 #: "none" is only for aborted trials, where nobody decided an outcome (the robot reports it so).
 OUTCOME_SOURCES: tuple[str, ...] = ("sensor", "operator", "fitness", "none")
+
+
+class AbortedBy(enum.StrEnum):
+    """Who decided that a trial was aborted (`extra["aborted_by"]`, docs/data-format.md)."""
+
+    SYSTEM = "system"  # a rule of this program: input lost past its limit, no strike in time
+    ROBOT = "robot"  # the robot's word: its watchdog, its own abort, its emergency stop
+    OPERATOR = "operator"  # a person: the STOP, ending the session, closing the window
+    UNKNOWN = "unknown"  # recorded before these keys existed
+
+
+class AbortCause(enum.StrEnum):
+    """Why a trial was aborted, as a closed set (`extra["abort_cause"]`; `reason` has words)."""
+
+    INPUT_LOST = "input_lost"  # input gap past the limit, or the ball passed during it
+    INPUT_LOST_IN_SWING = "input_lost_in_swing"  # the swing was stopped: input lost in it
+    INPUT_UNPLUGGED = "input_unplugged"  # the active pad was unplugged during the swing
+    INPUT_CHANGED = "input_changed"  # the operator switched the input during the trial
+    NO_STRIKE = "no_strike"  # the ball passed and no strike came before ΔT reached the limit
+    NO_RESULT = "no_result"  # the robot reported no result in time
+    STRIKE_REFUSED = "strike_refused"  # the robot refused the strike command
+    STOP_PRESSED = "stop_pressed"  # the operator's STOP (window, Esc, the pad's button)
+    ROBOT_ESTOP = "robot_estop"  # the robot latched its emergency stop (its button)
+    ROBOT_WATCHDOG = "robot_watchdog"  # the robot's watchdog stopped the arms
+    ROBOT_ABORTED = "robot_aborted"  # the robot ended the trial as aborted
+    ROBOT_REBOOTED = "robot_rebooted"  # the robot restarted during the trial
+    LINK_LOST = "link_lost"  # the serial link to the robot was lost
+    SESSION_ENDED = "session_ended"  # the operator ended the session (or started a new one)
+    WINDOW_CLOSED = "window_closed"  # the window was closed during the trial
+    APP_CLOSED = "app_closed"  # the program shut its control loop down
+    UNKNOWN = "unknown"  # recorded before these keys existed
+
 
 _EMPTY: Mapping[str, Any] = MappingProxyType({})
 _ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,119}$")
@@ -270,6 +303,28 @@ class TrialRecord(NamedTuple):
     extra: Mapping[str, Any] = _EMPTY
     discarded: bool = False
     discard_reason: str = ""
+
+    @property
+    def abort_cause(self) -> AbortCause | None:
+        """Why an aborted trial was aborted (None for a hit or miss); UNKNOWN for rows written
+        before `extra["abort_cause"]` existed or with a value this version does not know."""
+        if self.outcome != "aborted":
+            return None
+        return _enum_or_unknown(AbortCause, self.extra.get("abort_cause"))
+
+    @property
+    def aborted_by(self) -> AbortedBy | None:
+        """Who decided an aborted trial (None for a hit or miss), UNKNOWN as for abort_cause."""
+        if self.outcome != "aborted":
+            return None
+        return _enum_or_unknown(AbortedBy, self.extra.get("aborted_by"))
+
+
+def _enum_or_unknown(kind: type[AbortCause] | type[AbortedBy], value: Any) -> Any:
+    try:
+        return kind(value)
+    except ValueError:
+        return kind.UNKNOWN
 
 
 #: The values of a trial row in trials.jsonl, in order (the first 14 TrialRecord fields).

@@ -1,5 +1,7 @@
 """Human trials (teleoperation): the trial state machine and its control loop, Qt-free.
 
+`trial_machine` holds the states and transitions as data (`TrialState`, `TrialEvent`,
+`TRANSITIONS`), `trial_records` the mapping of a finished trial to its row, and
 `TeleopLoop(slot, inputs, arbiter=..., settings=TeleopSettings(...))` polls an `InputSource`,
 commands the robot and saves each trial through a `SessionWriter`; the GUI pulls
 `TeleopLoop.snapshot()`. `stick_to_angles` maps the stick onto the joint ranges;
@@ -12,26 +14,35 @@ from robota_gui.teleop.teleop_loop import (
     STATES,
     TELEOP_OWNER,
     FixedRobot,
+    RequestKind,
     RobotSlot,
     SessionEndCause,
+    SwingStop,
     TeleopLoop,
     TeleopSettings,
     TeleopSnapshot,
     Transition,
 )
+from robota_gui.teleop.trial_machine import TRANSITIONS, TrialEvent, TrialMachine, TrialState
 
 __all__ = [
     "STATES",
     "TELEOP_OWNER",
+    "TRANSITIONS",
     "FixedRobot",
     "PlannedTrial",
+    "RequestKind",
     "RobotSlot",
     "ScriptedVolunteer",
     "SessionEndCause",
+    "SwingStop",
     "TeleopLoop",
     "TeleopSettings",
     "TeleopSnapshot",
     "Transition",
+    "TrialEvent",
+    "TrialMachine",
+    "TrialState",
     "angles_to_stick",
     "deflection",
     "stick_to_angles",

@@ -1,17 +1,25 @@
-"""`TeleopLoop`: the human trial state machine and its control-loop thread (no Qt here).
+"""`TeleopLoop`: the control-loop thread of a human session (no Qt here).
 
 A trial as "Learning from Failed Demonstrations in Unreliable Systems" (section I-A) describes
 it: the volunteer picks a launch speed on the colour bar and presses the switch; the right arm
 hits the catapult; the stick then starts the left arm's constant-speed swing towards the angles
-it points at. ΔT (launch to strike onset) is measured on the robot clock. States:
-idle -> armed -> launched -> striking -> outcome -> reset -> armed ... (or idle when the quota is
-met). A volunteer who strikes too late made a failed demonstration with a long ΔT (section II-B,
+it points at. ΔT (launch to strike onset) is measured on the robot clock. The states and their
+transitions are data in `trial_machine`; the row a trial becomes is `trial_records`' job. This
+module is the thread: it polls the input at `control_hz`, drains robot events and requests
+(dispatched by `RequestKind`), feeds them to the machine, carries out what it decides (it owns
+every robot motion command of a human session, holding the `ControlArbiter` lease), and
+publishes an immutable `TeleopSnapshot` the GUI pulls on a timer. Nothing here blocks the
+caller on robot I/O except `run_trials`.
+
+Input loss (docs/data-format.md, "Input loss"): a gap in input (stale samples, an unplugged
+pad, a busy window) holds the arm and play resumes when the input returns; a ball in flight
+is given up only when the gap outlasts `input_loss_abort_ms` or the ball passed during it;
+a swing in progress is stopped on the control tick the loss is seen. Every abort names its
+cause (`AbortCause`) and who decided it (`AbortedBy`).
+
+A volunteer who strikes too late made a failed demonstration with a long ΔT (section II-B,
 Fig 4), not a fault: once the robot says the ball passed unstruck, the trial stays in "launched"
 for a late strike until ΔT reaches the robot's `delay_max_ms`, and such a strike is a miss.
-The loop polls the input at `control_hz`, owns every robot motion command of a human session
-(holding the `ControlArbiter` lease), and publishes an immutable `TeleopSnapshot` the GUI
-pulls on a timer. Requests from other threads are queued; nothing here blocks the caller
-on robot I/O except `run_trials`.
 """
 
 from __future__ import annotations
@@ -19,21 +27,36 @@ from __future__ import annotations
 import collections
 import contextlib
 import enum
+import logging
 import math
 import queue
 import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from typing import Any, Protocol
 
-from robota_gui.inputs.interface import InputEvent, InputSample, InputSource
-from robota_gui.inputs.keyboard_input import KeyboardInput
+from robota_gui.inputs.interface import InputEvent, InputSample, InputSource, StrikeTrigger
 from robota_gui.robot.interface import JointLimits, Robot, RobotError, RobotEvent, RobotState
 from robota_gui.storage import SessionWriter, StorageError, TrialRecord
+from robota_gui.storage.records import AbortCause, AbortedBy
 from robota_gui.teleop.stick_mapping import deflection, stick_to_angles
+from robota_gui.teleop.trial_machine import (
+    TRIAL_STATES,
+    InputVerdict,
+    TrialData,
+    TrialEvent,
+    TrialMachine,
+    TrialState,
+    is_deflection_strike_due,
+    judge_input,
+)
+from robota_gui.teleop.trial_machine import Transition as Transition
+from robota_gui.teleop.trial_records import finite, robot_launch_ms, trial_values
+
+log = logging.getLogger(__name__)
 
 #: The arbiter name of a human session (shown to another controller that is refused).
 TELEOP_OWNER = "Human session"
@@ -49,9 +72,31 @@ class SessionEndCause(enum.StrEnum):
     WINDOW_CLOSED = "the window was closed"
 
 
+_END_CAUSES = {
+    SessionEndCause.OPERATOR: AbortCause.SESSION_ENDED,
+    SessionEndCause.WINDOW_CLOSED: AbortCause.WINDOW_CLOSED,
+}
+
 #: Trial states, in the order a trial passes through them.
-STATES = ("idle", "armed", "launched", "striking", "outcome", "reset")
-_TRIAL_STATES = ("launched", "striking", "outcome")
+STATES = tuple(state.value for state in TrialState)
+
+
+class RequestKind(enum.StrEnum):
+    """What another thread asks of the loop (queued, carried out on the loop thread)."""
+
+    START_SESSION = "start_session"
+    END_SESSION = "end_session"
+    LABEL = "label"
+    HOLD_REVIEW = "hold_review"
+    ACCEPT = "accept"
+    DISCARD = "discard"
+    ESTOP = "estop"
+    RESET_STOP = "reset_stop"
+    RESET_DONE = "reset_done"
+    SET_INPUT = "set_input"
+    SETTINGS = "settings"
+    ERROR = "error"
+    SHUTDOWN = "shutdown"
 
 
 class RobotSlot(Protocol):
@@ -84,10 +129,11 @@ class TeleopSettings:
     `strike_trigger`: "deflection" starts the strike when the stick leaves its centre by
     `strike_threshold` (and has settled or reached its rim), towards the angles it then points
     at; "button" starts it on a second launch press towards the held aim (the keyboard way);
-    "auto" picks "button" for the keyboard and "deflection" otherwise.
+    "auto" takes the active input's `preferred_trigger`.
     `speed_mode`: "direct" (the input's speed level) or "sweep" (the arcade mode: the level
     sweeps 0 -> 1 -> 0 every `sweep_period_s` and the launch press freezes it).
-    Input staleness (the 100 ms timeout) is judged by each `InputSource` itself.
+    Input staleness (the 100 ms timeout) is judged by each `InputSource` itself; a ball in
+    flight survives an input gap up to `input_loss_abort_ms` (the arm is held meanwhile).
     `review_ms`: after a sensor outcome, the time the operator has to override it before the
     trial is saved (0 saves at once). Without a hit sensor (or with `use_hit_sensor` off) the
     operator labels every trial.
@@ -104,6 +150,10 @@ class TeleopSettings:
     reset_timeout_ms: float = 3000.0
     home_after_trial: bool = True
     use_hit_sensor: bool = True  # False: the operator labels every trial (sensor not trusted)
+    # Longer than any window stall seen on a loaded 2-core machine (100-185 ms, issue 15) by
+    # five times; and the ball has passed (≤ ~1 s) before it runs out for most trials, so a
+    # long gap usually ends the trial through "ball passed" first.
+    input_loss_abort_ms: float = 1000.0
 
     def __post_init__(self) -> None:
         if self.strike_trigger not in ("auto", "deflection", "button"):
@@ -114,15 +164,20 @@ class TeleopSettings:
             raise ValueError("control_hz must be within 20..2000")
         if not 0.05 <= self.strike_threshold <= 0.95:
             raise ValueError("strike_threshold must be within 0.05..0.95")
+        if not 100.0 <= self.input_loss_abort_ms <= 10_000.0:
+            raise ValueError("input_loss_abort_ms must be within 100..10000")
 
 
 @dataclass(frozen=True)
-class Transition:
-    """One state change: host monotonic time and, where the robot reported it, robot time."""
+class SwingStop:
+    """A swing stopped because the input was lost: the control ticks (`TeleopLoop.n_ticks`
+    numbering) at which the loss was seen and the STOP was sent, and what the loss was."""
 
-    state: str
-    t_host_s: float
-    t_robot_ms: float | None = None
+    tick_loss_seen: int
+    tick_stop_sent: int
+    cause: AbortCause
+    reason: str
+    n_attempts: int = 1  # > 1 when the robot did not acknowledge the first STOP
 
 
 @dataclass(frozen=True)
@@ -163,6 +218,11 @@ class TeleopSnapshot:
     transitions: tuple[Transition, ...] = ()
     since_launch_s: float | None = None  # host time since the launch, during the trial
     is_ball_passed: bool = False  # the ball passed unstruck; a late strike still ends the trial
+    # p99 of how late control ticks started against their schedule (None: no loop thread).
+    loop_jitter_p99_ms: float | None = None
+    input_gap_ms: float = 0.0  # how long the input has been lost (0 while it is fresh)
+    is_arm_held: bool = False  # an input gap holds the arm: no new motion until it returns
+    n_swing_stops: int = 0  # swings stopped because the input was lost (since the start)
 
     @property
     def is_session_active(self) -> bool:
@@ -170,45 +230,16 @@ class TeleopSnapshot:
 
     @property
     def is_mid_trial(self) -> bool:
-        return self.state in _TRIAL_STATES
-
-
-@dataclass
-class _Trial:
-    """The trial in progress (loop thread only)."""
-
-    started_at: datetime
-    t_launch_host_s: float
-    speed_sent: float
-    transitions: list[Transition]
-    t_launch_ms: float | None = None
-    t_strike_ms: float | None = None
-    t_done_ms: float | None = None
-    strike_angles: tuple[float, float] | None = None
-    t_strike_host_s: float | None = None
-    robot_result: dict[str, Any] | None = None
-    outcome: str | None = None  # final
-    outcome_source: str = "operator"
-    reason: str = ""
-    pending: str | None = None  # sensor outcome under review
-    review_until_s: float | None = None
-    is_label_needed: bool = False
-    is_review_held: bool = False
-    crossing_t_s: float | None = None
-    last_deflection: float = 0.0
-    samples: dict[str, list[float]] = field(default_factory=lambda: collections.defaultdict(list))
-    last_tel_ms: float | None = None
-    input_name: str = ""
-    trigger: str = ""
-    # The robot decided the ball passed with no strike of its own (TRIAL_DONE without dt): the
-    # trial waits for a late strike, timed on the robot clock.
-    is_ball_passed: bool = False
-    t_passed_ms: float | None = None
-    t_strike_event_host_s: float | None = None  # time.monotonic when STRIKE_STARTED came in
+        return self.state in TRIAL_STATES
 
 
 def _utc_now() -> datetime:
     return datetime.now(UTC)
+
+
+def _p99(values: Sequence[float]) -> float | None:
+    ordered = sorted(values)
+    return ordered[min(int(0.99 * len(ordered)), len(ordered) - 1)] if ordered else None
 
 
 class TeleopLoop:
@@ -249,7 +280,22 @@ class TeleopLoop:
         self._limits_override = limits
         self._clock = clock
         self._on_trial = on_trial
-        self._requests: queue.SimpleQueue[tuple[str, tuple[Any, ...]]] = queue.SimpleQueue()
+        self._requests: queue.SimpleQueue[tuple[RequestKind, tuple[Any, ...]]] = queue.SimpleQueue()
+        self._handlers: dict[RequestKind, Callable[..., None]] = {
+            RequestKind.START_SESSION: self._on_start_session,
+            RequestKind.END_SESSION: self._on_end_session,
+            RequestKind.LABEL: self._on_label_request,
+            RequestKind.HOLD_REVIEW: self._on_hold_review,
+            RequestKind.ACCEPT: self._on_accept,
+            RequestKind.DISCARD: self._on_discard,
+            RequestKind.ESTOP: self._on_estop_request,
+            RequestKind.RESET_STOP: self._on_reset_stop,
+            RequestKind.RESET_DONE: self._on_reset_done,
+            RequestKind.SET_INPUT: self._on_set_input,
+            RequestKind.SETTINGS: self._on_settings,
+            RequestKind.ERROR: self._on_error,
+            RequestKind.SHUTDOWN: self._on_shutdown,
+        }
         self._robot_events: collections.deque[RobotEvent] = collections.deque(maxlen=10_000)
         self._unsubscribe = slot.subscribe(self._robot_events.append)
         self._thread: threading.Thread | None = None
@@ -263,9 +309,8 @@ class TeleopLoop:
         self._trials_cache: tuple[TrialRecord, ...] = ()
         self._trials_dirty = False
         # loop-thread state
-        self._state = "idle"
+        self._m = TrialMachine()
         self._message = "Start a session to play."
-        self._trial: _Trial | None = None
         self._writer: SessionWriter | None = None
         self._is_practice = False
         self._quota = 0
@@ -278,9 +323,14 @@ class TeleopLoop:
         self._stop_reason = ""
         self._last_error = ""
         self._was_motion_allowed = False
+        self._gap_since_s: float | None = None  # loop clock when the input was lost
+        self._gap_tick = 0  # the tick on which it was seen
+        self._message_before_gap = ""
+        self._swing_stops: list[SwingStop] = []
         self._sweep_t0_s = clock()
         self._frozen_speed: float | None = None
         self._tick_times: collections.deque[float] = collections.deque(maxlen=400)
+        self._lateness_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._n_ticks = 0
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._last_sample: InputSample | None = None
@@ -303,7 +353,7 @@ class TeleopLoop:
         """Stop the loop thread (a trial in progress is aborted and saved first)."""
         thread = self._thread
         if thread is not None:
-            self._requests.put(("shutdown", ()))
+            self._requests.put((RequestKind.SHUTDOWN, ()))
             self._stop_flag.set()
             if thread is not threading.current_thread():
                 thread.join(timeout=5.0)
@@ -341,7 +391,7 @@ class TeleopLoop:
             raise ValueError("the trial quota must be at least 1")
         if self._arbiter is not None:
             self._arbiter.acquire(TELEOP_OWNER)
-        self._requests.put(("start_session", (writer, int(quota), tuple(previous))))
+        self._requests.put((RequestKind.START_SESSION, (writer, int(quota), tuple(previous))))
 
     def end_session(
         self,
@@ -354,7 +404,7 @@ class TeleopLoop:
         saved. Waits for the saving unless `wait` is False; the returned event is set once it
         is done."""
         done = threading.Event()
-        self._requests.put(("end_session", (done, cause)))
+        self._requests.put((RequestKind.END_SESSION, (done, cause)))
         if not self.is_running:
             self.step()
         if wait:
@@ -366,37 +416,37 @@ class TeleopLoop:
         the sensor)."""
         if outcome not in ("hit", "miss"):
             raise ValueError("label must be hit or miss")
-        self._requests.put(("label", (outcome, reason, "operator")))
+        self._requests.put((RequestKind.LABEL, (outcome, reason, "operator")))
 
     def hold_review(self) -> None:
         """Pause the review countdown (the operator is typing an override reason)."""
-        self._requests.put(("hold_review", ()))
+        self._requests.put((RequestKind.HOLD_REVIEW, ()))
 
     def accept_outcome(self) -> None:
         """Save the sensor outcome under review now."""
-        self._requests.put(("accept", ()))
+        self._requests.put((RequestKind.ACCEPT, ()))
 
     def discard(self, trial_index: int, reason: str) -> Future[None]:
         """Flag a committed trial as discarded (appended, never rewritten)."""
         future: Future[None] = Future()
-        self._requests.put(("discard", (trial_index, reason, future)))
+        self._requests.put((RequestKind.DISCARD, (trial_index, reason, future)))
         return future
 
     def emergency_stop(self, reason: str = "STOP pressed") -> None:
         """Latch the STOP: the robot's emergency stop is sent at once (own thread), a trial in
         progress ends aborted, nothing moves until `reset_stop`."""
         self._send_estop()
-        self._requests.put(("estop", (reason,)))
+        self._requests.put((RequestKind.ESTOP, (reason,)))
 
     def reset_stop(self) -> Future[None]:
         """Release the latched STOP (sends RESET); the future fails with RobotError."""
         future: Future[None] = Future()
-        self._requests.put(("reset_stop", (future,)))
+        self._requests.put((RequestKind.RESET_STOP, (future,)))
         return future
 
     def set_active_input(self, source: InputSource) -> None:
         """Take motion from `source` (added to the polled sources if new)."""
-        self._requests.put(("set_input", (source,)))
+        self._requests.put((RequestKind.SET_INPUT, (source,)))
 
     @property
     def active_input(self) -> InputSource:
@@ -408,7 +458,7 @@ class TeleopLoop:
         return tuple(self._inputs)
 
     def set_settings(self, settings: TeleopSettings) -> None:
-        self._requests.put(("settings", (settings,)))
+        self._requests.put((RequestKind.SETTINGS, (settings,)))
 
     def run_trials(self, n: int, timeout_s: float = 60.0) -> list[TrialRecord]:
         """Block until `n` more trials are committed (or the session ends, or the timeout);
@@ -431,19 +481,24 @@ class TeleopLoop:
         with self._committed:
             return self._committed_records[start : start + n]
 
+    def swing_stops(self) -> list[SwingStop]:
+        """Every swing stopped because the input was lost, oldest first (tests, benchmarks)."""
+        return list(self._swing_stops)
+
     # ----- the loop thread ------------------------------------------------------------------------
 
     def _run(self) -> None:
-        period = 1.0 / self.settings.control_hz
         next_t = time.monotonic()
         while not self._stop_flag.is_set():
+            # How late this tick starts against its schedule: the loop's jitter.
+            self._lateness_ms.append(max(time.monotonic() - next_t, 0.0) * 1000.0)
             try:
                 self.step()
             except Exception as exc:  # the loop must survive anything and say what happened
+                log.exception("teleop control loop error")
                 self._last_error = f"control loop error: {exc!r}"
                 self._stop_motion_safe()
-            period = 1.0 / self.settings.control_hz
-            next_t += period
+            next_t += 1.0 / self.settings.control_hz
             delay = next_t - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
@@ -471,108 +526,134 @@ class TeleopLoop:
         self._was_connected = connected
         sample = self._active.latest()
         self._last_sample = sample
-        events: list[InputEvent] = []
+        events: list[tuple[InputSource, InputEvent]] = []
         for source in self._inputs:
-            events.extend(source.drain_events())
-        for event in events:
-            self._on_input_event(event, sample, robot, now)
+            events.extend((source, event) for event in source.drain_events())
+        for source, event in events:
+            self._on_input_event(event, source, sample, robot, now)
         self._on_input(sample, robot, now)
         self._advance(sample, robot, now)
         self._snapshot = self._build_snapshot(now, robot)
         return self._snapshot
 
-    # ----- requests
+    # ----- requests (dispatched by kind)
 
-    def _handle_request(self, kind: str, args: tuple[Any, ...], robot: Robot | None, now: float):
-        if kind == "start_session":
-            writer, quota, previous = args
-            if self._state != "idle" or self._writer is not None or self._is_practice:
-                self._finish_session(robot, now, "a new session was started")
-            if self._arbiter is not None:
-                # Again here: an end_session queued before this request released the lease.
-                try:
-                    self._arbiter.acquire(TELEOP_OWNER)
-                except RobotError as exc:
-                    self._message = exc.message
-                    self._last_error = exc.message
-                    return
-            self._writer = writer
-            self._is_practice = writer is None
-            self._quota = quota
-            with self._trials_lock:
-                self._trials = list(previous)
-                self._trials_dirty = True
-            self._n_practice = 0
-            self._last_error = ""
-            self._enter("armed", now)
+    def _handle_request(
+        self, kind: RequestKind, args: tuple[Any, ...], robot: Robot | None, now: float
+    ) -> None:
+        self._handlers[kind](robot, now, *args)
+
+    def _on_start_session(
+        self, robot: Robot | None, now: float, writer, quota: int, previous
+    ) -> None:
+        if self._m.state != TrialState.IDLE or self._writer is not None or self._is_practice:
+            self._finish_session(robot, now, "a new session was started", AbortCause.SESSION_ENDED)
+        if self._arbiter is not None:
+            # Again here: an end_session queued before this request released the lease.
+            try:
+                self._arbiter.acquire(TELEOP_OWNER)
+            except RobotError as exc:
+                self._message = exc.message
+                self._last_error = exc.message
+                return
+        self._writer = writer
+        self._is_practice = writer is None
+        self._quota = quota
+        with self._trials_lock:
+            self._trials = list(previous)
+            self._trials_dirty = True
+        self._n_practice = 0
+        self._last_error = ""
+        self._m.fire(TrialEvent.SESSION_STARTED, now)
+        self._message = self._armed_message()
+
+    def _on_end_session(
+        self, robot: Robot | None, now: float, done: threading.Event, cause: SessionEndCause
+    ) -> None:
+        self._finish_session(robot, now, str(cause), _END_CAUSES[SessionEndCause(cause)])
+        pending = self._pending_commit
+        if pending is not None:
+            pending.add_done_callback(lambda _f: done.set())
+        else:
+            done.set()
+
+    def _on_label_request(
+        self, robot: Robot | None, now: float, outcome: str, reason: str, source: str
+    ) -> None:
+        self._on_label(outcome, reason, source, now=now)
+
+    def _on_hold_review(self, robot: Robot | None, now: float) -> None:
+        t = self._m.trial
+        if t is not None and t.pending is not None:
+            t.is_review_held = True
+
+    def _on_accept(self, robot: Robot | None, now: float) -> None:
+        t = self._m.trial
+        if self._m.state == TrialState.OUTCOME and t is not None and t.pending is not None:
+            t.outcome, t.outcome_source = t.pending, "sensor"
+            self._commit(robot, now)
+
+    def _on_discard(
+        self, robot: Robot | None, now: float, index: int, reason: str, future: Future[None]
+    ) -> None:
+        self._discard(index, reason, future)
+
+    def _on_estop_request(self, robot: Robot | None, now: float, reason: str) -> None:
+        self._latch(reason, robot, now, AbortCause.STOP_PRESSED, AbortedBy.OPERATOR)
+
+    def _on_reset_stop(self, robot: Robot | None, now: float, future: Future[None]) -> None:
+        self._safety.submit(self._do_reset_stop, future)
+
+    def _on_reset_done(self, robot: Robot | None, now: float) -> None:
+        self._stop_latched = False
+        self._stop_reason = ""
+        if self._m.state == TrialState.ARMED:
             self._message = self._armed_message()
-        elif kind == "end_session":
-            done, cause = args
-            self._finish_session(robot, now, str(cause))
-            pending = self._pending_commit
-            if pending is not None:
-                pending.add_done_callback(lambda _f: done.set())
-            else:
-                done.set()
-        elif kind == "label":
-            self._on_label(*args, now=now)
-        elif kind == "hold_review":
-            if self._trial is not None and self._trial.pending is not None:
-                self._trial.is_review_held = True
-        elif kind == "accept":
-            t = self._trial
-            if self._state == "outcome" and t is not None and t.pending is not None:
-                t.outcome, t.outcome_source = t.pending, "sensor"
-                self._commit(robot, now)
-        elif kind == "discard":
-            index, reason, future = args
-            self._discard(index, reason, future)
-        elif kind == "estop":
-            (reason,) = args
-            self._latch(reason, robot, now)
-        elif kind == "reset_stop":
-            (future,) = args
-            self._safety.submit(self._do_reset_stop, future)
-        elif kind == "reset_done":
-            self._stop_latched = False
-            self._stop_reason = ""
-            if self._state == "armed":
-                self._message = self._armed_message()
-        elif kind == "set_input":
-            (source,) = args
-            if source not in self._inputs:
-                self._inputs.append(source)
-            if source is not self._active and self._is_in_flight():
-                self._abort("the input device was changed during the trial", robot, now)
-            self._active = source
-        elif kind == "settings":
-            (self.settings,) = args
-        elif kind == "error":
-            (self._last_error,) = args
-        elif kind == "shutdown":
-            self._finish_session(robot, now, "the application closed")
 
-    def _is_in_flight(self) -> bool:
-        """A ball launched and its outcome not known yet: the only time faults abort."""
-        t = self._trial
-        return self._state in ("launched", "striking") and t is not None and t.outcome is None
+    def _on_set_input(self, robot: Robot | None, now: float, source: InputSource) -> None:
+        if source not in self._inputs:
+            self._inputs.append(source)
+        if source is not self._active and self._m.is_in_flight:
+            self._abort(
+                "the input device was changed during the trial",
+                AbortCause.INPUT_CHANGED,
+                AbortedBy.OPERATOR,
+                robot,
+                now,
+            )
+        self._active = source
+
+    def _on_settings(self, robot: Robot | None, now: float, settings: TeleopSettings) -> None:
+        self.settings = settings
+
+    def _on_error(self, robot: Robot | None, now: float, message: str) -> None:
+        self._last_error = message
+
+    def _on_shutdown(self, robot: Robot | None, now: float) -> None:
+        self._finish_session(robot, now, "the application closed", AbortCause.APP_CLOSED)
 
     def _keep_sensor_outcome(self) -> None:
         """A decided trial under review keeps the sensor's outcome whatever happens next."""
-        t = self._trial
-        if self._state == "outcome" and t is not None and t.outcome is None and t.pending:
+        t = self._m.trial
+        if (
+            self._m.state == TrialState.OUTCOME
+            and t is not None
+            and t.outcome is None
+            and t.pending
+        ):
             t.outcome, t.outcome_source = t.pending, "sensor"
 
-    def _finish_session(self, robot: Robot | None, now: float, why: str) -> None:
+    def _finish_session(self, robot: Robot | None, now: float, why: str, cause: AbortCause) -> None:
         self._keep_sensor_outcome()
-        if self._state in _TRIAL_STATES:
-            self._abort(f"aborted: {why}", robot, now)
-            if self._trial is not None and self._trial.outcome is not None:
+        if self._m.is_mid_trial:
+            by = AbortedBy.SYSTEM if cause is AbortCause.APP_CLOSED else AbortedBy.OPERATOR
+            self._abort(f"aborted: {why}", cause, by, robot, now)
+            if self._m.trial is not None and self._m.trial.outcome is not None:
                 self._commit(robot, now)
-        self._trial = None
+        self._m.trial = None
         self._writer = None
         self._is_practice = False
-        self._enter("idle", now)
+        self._m.fire(TrialEvent.SESSION_ENDED, now)
         self._message = "Start a session to play."
         if self._arbiter is not None:
             self._arbiter.release(TELEOP_OWNER)
@@ -587,7 +668,10 @@ class TeleopLoop:
             try:
                 robot.emergency_stop()
             except RobotError as exc:
-                self._requests.put(("error", (f"STOP not confirmed by the robot: {exc}",)))
+                log.warning("STOP not confirmed by the robot: %s", exc)
+                self._requests.put(
+                    (RequestKind.ERROR, (f"STOP not confirmed by the robot: {exc}",))
+                )
 
         with contextlib.suppress(RuntimeError):  # executor shut down: the app is closing
             self._safety.submit(send)
@@ -600,29 +684,64 @@ class TeleopLoop:
         except RobotError as exc:
             future.set_exception(exc)
             return
-        self._requests.put(("reset_done", ()))
+        self._requests.put((RequestKind.RESET_DONE, ()))
         future.set_result(None)
 
-    def _latch(self, reason: str, robot: Robot | None, now: float) -> None:
+    def _latch(
+        self, reason: str, robot: Robot | None, now: float, cause: AbortCause, by: AbortedBy
+    ) -> None:
         self._stop_latched = True
         self._stop_reason = reason
-        if self._is_in_flight():
-            self._abort(f"emergency stop: {reason}", robot, now)
+        if self._m.is_in_flight:
+            self._abort(f"emergency stop: {reason}", cause, by, robot, now)
         else:
             self._keep_sensor_outcome()  # the STOP does not change what already happened
         self._message = f"STOPPED ({reason}). Reset the STOP to continue."
 
-    def _stop_motion_safe(self) -> None:
+    def _stop_motion_safe(self) -> bool:
+        """Send STOP; True when the robot acknowledged it."""
         robot = self._slot.robot
         if robot is None or not robot.is_connected:
-            return
-        with contextlib.suppress(RobotError):
+            return False
+        try:
             robot.stop_motion()
+        except RobotError as exc:
+            log.warning("STOP (hold the arm) not acknowledged: %s", exc)
+            return False
+        return True
+
+    def _is_swinging(self, robot: Robot | None) -> bool:
+        """A strike of this trial is (or may still be) in motion: it was sent, no STOP of ours
+        halted it, and the robot has not reported the strike arm out of its swing since."""
+        t = self._m.trial
+        if t is None or t.strike_angles is None or t.is_swing_stopped:
+            return False
+        if self._m.state not in (TrialState.STRIKING, TrialState.OUTCOME):
+            return False  # in "reset" the robot is homing: that motion is not the swing
+        st = robot.latest_state() if robot is not None else None
+        if st is None or t.t_strike_ms is None or st.t_robot_ms <= t.t_strike_ms:
+            return True  # nothing heard since the onset: assume it still swings
+        return st.strike_arm == "striking"
+
+    def _stop_swing(self, cause: AbortCause, reason: str) -> None:
+        """STOP the swing now (retried on every tick until the robot acknowledges it)."""
+        t = self._m.trial
+        assert t is not None
+        if not self._holds_lease():
+            return
+        first = not self._swing_stops or self._swing_stops[-1].tick_loss_seen != self._gap_tick
+        is_stopped = self._stop_motion_safe()
+        if first:
+            self._swing_stops.append(SwingStop(self._gap_tick, self._n_ticks, cause, reason))
+        else:
+            last = self._swing_stops[-1]
+            self._swing_stops[-1] = replace(last, n_attempts=last.n_attempts + 1)
+        t.is_swing_stopped = is_stopped
 
     # ----- robot events (reader thread -> queue -> here)
 
     def _on_robot_event(self, ev: RobotEvent, robot: Robot | None, now: float) -> None:
-        t = self._trial
+        t = self._m.trial
         kind = ev.kind
         if ev.t_robot_ms is not None and math.isfinite(ev.t_robot_ms):
             self._robot_stamp = (ev.t_robot_ms, ev.t_host_s)
@@ -632,34 +751,52 @@ class TeleopLoop:
             # reach this loop after the STOP was reset (the reset's request overtakes it), and
             # must not latch it again.
             if not self._stop_latched and why != "host":
-                self._latch(f"the robot's emergency stop ({why})", robot, now)
+                self._latch(
+                    f"the robot's emergency stop ({why})",
+                    robot,
+                    now,
+                    AbortCause.ROBOT_ESTOP,
+                    AbortedBy.ROBOT,
+                )
             return
-        if kind == "watchdog" and self._is_in_flight():
-            self._abort("the robot's watchdog stopped the arms", robot, now)
+        if kind == "watchdog" and self._m.is_in_flight:
+            self._abort(
+                "the robot's watchdog stopped the arms",
+                AbortCause.ROBOT_WATCHDOG,
+                AbortedBy.ROBOT,
+                robot,
+                now,
+            )
             return
         if kind == "link_lost":
             self._on_link_lost(robot, now)
             return
-        if kind == "error" and ev.data.get("wire") == "BOOT" and self._is_in_flight():
-            self._abort("the robot rebooted during the trial", robot, now)
+        if kind == "error" and ev.data.get("wire") == "BOOT" and self._m.is_in_flight:
+            self._abort(
+                "the robot rebooted during the trial",
+                AbortCause.ROBOT_REBOOTED,
+                AbortedBy.ROBOT,
+                robot,
+                now,
+            )
             return
         if t is None or ev.trial_id is not None:
             return  # not a teleoperated trial (scripted trials carry an id)
         if kind == "launched" and t.t_launch_ms is None:
             t.t_launch_ms = ev.t_robot_ms
-            self._stamp_robot("launched", ev.t_robot_ms)
+            self._stamp_robot(TrialState.LAUNCHED, ev.t_robot_ms)
         elif kind == "strike_started" and t.t_strike_ms is None and t.strike_angles is not None:
             t.t_strike_ms = ev.t_robot_ms
             t.t_strike_event_host_s = ev.t_host_s
-            self._stamp_robot("striking", ev.t_robot_ms)
+            self._stamp_robot(TrialState.STRIKING, ev.t_robot_ms)
         elif kind == "trial_done" and t.robot_result is None:
             t.robot_result = dict(ev.data)
             t.t_done_ms = ev.t_robot_ms
             if t.outcome is None:
                 self._on_robot_result(t, robot, now)
 
-    def _stamp_robot(self, state: str, t_robot_ms: float | None) -> None:
-        t = self._trial
+    def _stamp_robot(self, state: TrialState, t_robot_ms: float | None) -> None:
+        t = self._m.trial
         if t is None:
             return
         for i, tr in enumerate(t.transitions):
@@ -667,32 +804,43 @@ class TeleopLoop:
                 t.transitions[i] = replace(tr, t_robot_ms=t_robot_ms)
 
     def _on_link_lost(self, robot: Robot | None, now: float) -> None:
-        if self._is_in_flight():
-            self._abort("the robot link was lost during the trial", robot, now)
+        if self._m.is_in_flight:
+            self._abort(
+                "the robot link was lost during the trial",
+                AbortCause.LINK_LOST,
+                AbortedBy.SYSTEM,
+                robot,
+                now,
+            )
         self._message = "The robot link is lost; reconnect it (device bar)."
 
-    def _on_robot_result(self, t: _Trial, robot: Robot | None, now: float) -> None:
+    def _on_robot_result(self, t: TrialData, robot: Robot | None, now: float) -> None:
         result = t.robot_result or {}
         out = str(result.get("outcome", result.get("out", "aborted")))
         if out == "aborted":
             self._abort(
-                f"the robot aborted the trial ({result.get('reason') or 'no reason'})", robot, now
+                f"the robot aborted the trial ({result.get('reason') or 'no reason'})",
+                AbortCause.ROBOT_ABORTED,
+                AbortedBy.ROBOT,
+                robot,
+                now,
             )
             return
-        if not _finite(result.get("delay_ms")):
+        if not finite(result.get("delay_ms")):
             self._on_ball_passed(t, robot, now)
             return
         if t.strike_angles is None:
-            self._abort(NO_STRIKE_REASON, robot, now)  # a strike the host never sent
+            # A strike the host never sent.
+            self._abort(NO_STRIKE_REASON, AbortCause.NO_STRIKE, AbortedBy.SYSTEM, robot, now)
             return
         self._decide(t, out, robot, now, t.t_done_ms)
 
     def _decide(
-        self, t: _Trial, out: str, robot: Robot | None, now: float, t_robot_ms: float | None
+        self, t: TrialData, out: str, robot: Robot | None, now: float, t_robot_ms: float | None
     ) -> None:
         """The outcome is known to the robot: the sensor's, under review, or the operator's."""
         identity = robot.identity if robot is not None else None
-        self._enter("outcome", now, t_robot_ms)
+        self._m.fire(TrialEvent.DECIDED, now, t_robot_ms)
         late = "Struck after the ball passed. " if t.is_ball_passed else ""
         # A sensor that could not tell (`out=unknown`) leaves the call to the operator too.
         is_sensed = out in ("hit", "miss")
@@ -717,28 +865,21 @@ class TeleopLoop:
             why = "The sensor could not tell" if has_sensor and not is_sensed else "No hit sensor"
             self._message = f"{late}{why}: label the trial Hit (H) or Miss (M)."
 
-    def _on_ball_passed(self, t: _Trial, robot: Robot | None, now: float) -> None:
+    def _on_ball_passed(self, t: TrialData, robot: Robot | None, now: float) -> None:
         """The robot decided the ball passed with no strike of its own. Striking too late is a
         failed demonstration with a long ΔT (the paper, section II-B), not a fault: the trial
         stays open for a late strike until ΔT reaches the robot's `delay_max_ms`."""
         t.is_ball_passed = True
         t.t_passed_ms = t.t_done_ms
-        if self._t_launch_ms(t) is None:
+        if robot_launch_ms(t) is None:
             # No robot-clock launch time: a late strike's ΔT could not be measured honestly.
-            self._abort(NO_STRIKE_REASON, robot, now)
+            self._abort(NO_STRIKE_REASON, AbortCause.NO_STRIKE, AbortedBy.SYSTEM, robot, now)
             return
-        if self._state == "launched":
+        if self._m.state == TrialState.LAUNCHED:
             self._message = "Ball passed – strike to finish the trial."
         else:
             # The STRIKE reached the robot just after it had decided: a late strike too.
             self._message = "Striking after the ball passed..."
-
-    def _t_launch_ms(self, t: _Trial) -> float | None:
-        """The launch on the robot clock: the LAUNCHED event's, else the robot's result's."""
-        if t.t_launch_ms is not None:
-            return t.t_launch_ms
-        value = (t.robot_result or {}).get("t_launch_ms")
-        return float(value) if _finite(value) else None
 
     def _robot_now_ms(self, robot: Robot | None) -> float | None:
         """The robot clock now: its freshest stamp (telemetry or an event) carried on by the
@@ -751,19 +892,19 @@ class TeleopLoop:
             return None
         return best[0] + max(time.monotonic() - best[1], 0.0) * 1000.0
 
-    def _late_window_left_ms(self, t: _Trial, robot: Robot | None, now: float) -> float:
+    def _late_window_left_ms(self, t: TrialData, robot: Robot | None, now: float) -> float:
         """Robot ms left for a late strike (until ΔT reaches the robot's `delay_max_ms`)."""
         limit_ms = self._limits(robot).delay_max_ms
-        t_launch = self._t_launch_ms(t)
+        t_launch = robot_launch_ms(t)
         robot_now = self._robot_now_ms(robot)
         if t_launch is None or robot_now is None:
             return limit_ms - (now - t.t_launch_host_s) * 1000.0
         return limit_ms - (robot_now - t_launch)
 
-    def _advance_late_strike(self, t: _Trial, robot: Robot | None, now: float) -> None:
+    def _advance_late_strike(self, t: TrialData, robot: Robot | None, now: float) -> None:
         """A strike after the ball passed, its onset known on the robot clock: a miss (the
         robot saw no contact) once the swing has ended; past the ΔT limit, no strike in time."""
-        t_launch = self._t_launch_ms(t)
+        t_launch = robot_launch_ms(t)
         assert t_launch is not None and t.t_strike_ms is not None  # see _on_ball_passed
         limit_ms = self._limits(robot).delay_max_ms
         delay_ms = t.t_strike_ms - t_launch
@@ -771,6 +912,8 @@ class TeleopLoop:
             self._abort(
                 f"no strike in time: the strike came {delay_ms:.0f} ms after the launch, "
                 f"at or past the robot's ΔT limit of {limit_ms:.0f} ms",
+                AbortCause.NO_STRIKE,
+                AbortedBy.SYSTEM,
                 robot,
                 now,
             )
@@ -789,40 +932,103 @@ class TeleopLoop:
     # ----- input
 
     def _on_input_event(
-        self, ev: InputEvent, sample: InputSample, robot: Robot | None, now: float
+        self,
+        ev: InputEvent,
+        source: InputSource,
+        sample: InputSample,
+        robot: Robot | None,
+        now: float,
     ) -> None:
+        state = self._m.state
         if ev.kind == "stop":
             self._send_estop()
-            self._latch(f"STOP pressed on the {ev.source or 'input'}", robot, now)
+            self._latch(
+                f"STOP pressed on the {ev.source or 'input'}",
+                robot,
+                now,
+                AbortCause.STOP_PRESSED,
+                AbortedBy.OPERATOR,
+            )
         elif ev.kind == "launch":
-            if self._state == "armed":
+            if not sample.is_motion_allowed:
+                # The press itself is fresh input: a sample read just before it may be stale.
+                sample = self._active.latest()
+            if state == TrialState.ARMED:
                 self._try_launch(ev, sample, robot, now)
-            elif self._state == "launched" and self._trigger() == "button":
-                self._strike(sample, robot, now)
+            elif state == TrialState.LAUNCHED and self._trigger() == StrikeTrigger.BUTTON:
+                if sample.is_motion_allowed:
+                    self._strike(sample, robot, now)
+                else:
+                    self._message = f"Input not ready: {sample.reason}. Holding the arm."
         elif ev.kind in ("label_hit", "label_miss"):
             outcome = "hit" if ev.kind == "label_hit" else "miss"
             self._on_label(outcome, "", f"operator ({ev.source or 'input'})", now=now)
         elif (
             ev.kind == "device_removed"
             and ev.data.get("was_active")
-            and hasattr(self._active, "devices")  # the pad is what steers (not the keyboard)
-            and self._is_in_flight()
+            and source is self._active
+            and self._is_swinging(robot)
         ):
-            self._stop_motion_safe()
-            self._abort(f"the joystick was unplugged ({ev.data.get('name', '')})", robot, now)
+            # The pad that steers is gone mid-swing: stop on this tick, without waiting for
+            # the sample that says so.
+            if self._gap_since_s is None:
+                self._gap_since_s, self._gap_tick = now, self._n_ticks
+                self._message_before_gap = self._message
+            reason = f"the joystick was unplugged ({ev.data.get('name', '')}) during the swing"
+            self._stop_swing(AbortCause.INPUT_UNPLUGGED, reason)
+            self._abort(reason, AbortCause.INPUT_UNPLUGGED, AbortedBy.SYSTEM, robot, now)
 
     def _on_input(self, sample: InputSample, robot: Robot | None, now: float) -> None:
         allowed = sample.is_motion_allowed
-        if self._was_motion_allowed and not allowed:
-            # Input lost: hold the arm at once, whatever the state.
+        m = self._m
+        t = m.trial
+        if not allowed and self._gap_since_s is None:
+            self._gap_since_s, self._gap_tick = now, self._n_ticks
+            self._message_before_gap = self._message
+        gap_ms = (now - self._gap_since_s) * 1000.0 if self._gap_since_s is not None else 0.0
+        if t is not None and m.is_mid_trial:
+            t.input_gap_ms_max = max(t.input_gap_ms_max, gap_ms)
+        verdict = judge_input(
+            is_input_ok=allowed,
+            gap_ms=gap_ms,
+            abort_after_ms=self.settings.input_loss_abort_ms,
+            is_swinging=self._is_swinging(robot),
+            is_in_flight=m.is_in_flight,
+            is_ball_passed=bool(t is not None and t.is_ball_passed),
+        )
+        if verdict is InputVerdict.STOP_SWING:
+            self._stop_swing(AbortCause.INPUT_LOST_IN_SWING, f"input lost: {sample.reason}")
+            self._abort(
+                f"input lost: {sample.reason} (the swing was stopped)",
+                AbortCause.INPUT_LOST_IN_SWING,
+                AbortedBy.SYSTEM,
+                robot,
+                now,
+            )
+        elif verdict is InputVerdict.ABORT:
+            passed = t is not None and t.is_ball_passed
+            self._abort(
+                f"input lost: {sample.reason}; the ball passed during the gap"
+                if passed
+                else f"input lost: {sample.reason} for {gap_ms:.0f} ms, longer than the "
+                f"limit of {self.settings.input_loss_abort_ms:.0f} ms",
+                AbortCause.INPUT_LOST,
+                AbortedBy.SYSTEM,
+                robot,
+                now,
+            )
+        elif verdict is InputVerdict.HOLD and self._was_motion_allowed:
+            # The gap begins: hold the arm at once, whatever the state.
             if self._holds_lease():
                 self._stop_motion_safe()
-            t = self._trial
-            if self._state in ("launched", "striking") and t is not None and t.outcome is None:
-                self._abort(f"input lost: {sample.reason}", robot, now)
+            if m.is_in_flight:
+                self._message = f"Input lost: {sample.reason}. Holding; play on when it returns."
+        elif verdict is InputVerdict.PLAY and self._gap_since_s is not None:
+            self._gap_since_s = None
+            if m.is_in_flight:
+                self._message = self._message_before_gap or self._message
         self._was_motion_allowed = allowed
-        t = self._trial
-        if t is not None and self._state in ("launched", "striking"):
+        if t is not None and m.state in (TrialState.LAUNCHED, TrialState.STRIKING):
             s = t.samples
             s["input_t_s"].append(sample.t_s)
             s["input_arm_x"].append(sample.arm_x)
@@ -839,8 +1045,8 @@ class TeleopLoop:
                 s["tel_theta2_deg"].append(st.theta2_deg)
 
     def _on_label(self, outcome: str, reason: str, source: str, *, now: float) -> None:
-        t = self._trial
-        if self._state != "outcome" or t is None or t.outcome is not None:
+        t = self._m.trial
+        if self._m.state != TrialState.OUTCOME or t is None or t.outcome is not None:
             return
         robot = self._slot.robot
         if t.is_label_needed:
@@ -855,12 +1061,12 @@ class TeleopLoop:
             return
         self._commit(robot, now)
 
-    # ----- the state machine
+    # ----- carrying out the machine's decisions
 
     def _trigger(self) -> str:
         mode = self.settings.strike_trigger
         if mode == "auto":
-            return "button" if isinstance(self._active, KeyboardInput) else "deflection"
+            return str(getattr(self._active, "preferred_trigger", StrikeTrigger.DEFLECTION))
         return mode
 
     def _speed_now(self, sample: InputSample, now: float) -> float:
@@ -880,17 +1086,12 @@ class TeleopLoop:
     def _holds_lease(self) -> bool:
         return self._arbiter is None or self._arbiter.owner == TELEOP_OWNER
 
-    def _enter(self, state: str, now: float, t_robot_ms: float | None = None) -> None:
-        self._state = state
-        if self._trial is not None:
-            self._trial.transitions.append(Transition(state, now, t_robot_ms))
-
     def _armed_message(self) -> str:
         if self._stop_latched:
             return f"STOPPED ({self._stop_reason}). Reset the STOP to continue."
         how = (
             "press launch again to strike (the stick or arrows only aim)"
-            if self._trigger() == "button"
+            if self._trigger() == StrikeTrigger.BUTTON
             else "then push the stick to strike"
         )
         return f"Set the speed and press launch; {how}."
@@ -908,7 +1109,7 @@ class TeleopLoop:
         elif not sample.is_motion_allowed:
             why = f"Input not ready: {sample.reason}."
         elif (
-            self._trigger() == "deflection"
+            self._trigger() == StrikeTrigger.DEFLECTION
             and deflection(sample.arm_x, sample.arm_y) >= self.settings.strike_threshold
         ):
             why = "Centre the stick, then launch."
@@ -924,15 +1125,15 @@ class TeleopLoop:
         else:
             value = ev.data.get("speed") if ev.source == sample.source else None
             speed = float(value) if isinstance(value, int | float) else sample.speed
-        trial = _Trial(
+        trial = TrialData(
             started_at=_utc_now(),
             t_launch_host_s=now,
             speed_sent=speed,
-            transitions=[Transition("armed", now)],
+            transitions=[Transition(TrialState.ARMED, now)],
             input_name=sample.source,
             trigger=self._trigger(),
         )
-        self._trial = trial
+        self._m.begin(trial)
         # Input-to-command latency: until the command is issued (the link's own round trip is
         # shown separately as RTT).
         t_issued = time.monotonic()
@@ -940,16 +1141,16 @@ class TeleopLoop:
             assert robot is not None
             trial.speed_sent = robot.launch(speed)
         except RobotError as exc:
-            self._trial = None
+            self._m.trial = None
             self._message = f"Launch refused: {exc.message}"
             return
         self._latencies_ms.append((t_issued - ev.t_s) * 1000.0)
         self._frozen_speed = speed if self.settings.speed_mode == "sweep" else None
-        self._enter("launched", now)
+        self._m.fire(TrialEvent.LAUNCH_SENT, now)
         self._message = "Ball launched: strike!"
 
     def _strike(self, sample: InputSample, robot: Robot | None, now: float) -> None:
-        t = self._trial
+        t = self._m.trial
         if t is None or robot is None:
             return
         aim = stick_to_angles(sample.arm_x, sample.arm_y, self._limits(robot))
@@ -957,44 +1158,65 @@ class TeleopLoop:
         try:
             sent = robot.start_strike(*aim)
         except RobotError as exc:
-            self._abort(f"strike refused: {exc.message}", robot, now)
+            self._abort(
+                f"strike refused: {exc.message}",
+                AbortCause.STRIKE_REFUSED,
+                AbortedBy.ROBOT,
+                robot,
+                now,
+            )
             return
         self._latencies_ms.append((t_issued - sample.t_s) * 1000.0)
         t.strike_angles = sent
         t.t_strike_host_s = now
-        self._enter("striking", now)
+        self._m.fire(TrialEvent.STRIKE_SENT, now)
         self._message = "Striking after the ball passed..." if t.is_ball_passed else "Striking..."
 
     def _advance(self, sample: InputSample, robot: Robot | None, now: float) -> None:
-        state, t = self._state, self._trial
-        if state == "launched" and t is not None and t.outcome is None:
-            if self._trigger() == "deflection" and sample.is_motion_allowed:
-                d = deflection(sample.arm_x, sample.arm_y)
-                if d >= self.settings.strike_threshold:
-                    if t.crossing_t_s is None:
-                        t.crossing_t_s = now
-                    settled = abs(d - t.last_deflection) < 0.01
-                    waited = (now - t.crossing_t_s) * 1000.0 >= self.settings.settle_ms
-                    if d >= 0.97 or settled or waited:
-                        self._strike(sample, robot, now)
-                else:
-                    t.crossing_t_s = None
-                t.last_deflection = d
-            if self._state == "launched" and t.is_ball_passed:
+        m = self._m
+        state, t = m.state, m.trial
+        if state == TrialState.LAUNCHED and t is not None and t.outcome is None:
+            if (
+                self._trigger() == StrikeTrigger.DEFLECTION
+                and sample.is_motion_allowed
+                and is_deflection_strike_due(
+                    t,
+                    deflection(sample.arm_x, sample.arm_y),
+                    threshold=self.settings.strike_threshold,
+                    settle_ms=self.settings.settle_ms,
+                    now_s=now,
+                )
+            ):
+                self._strike(sample, robot, now)
+            if m.state == TrialState.LAUNCHED and t.is_ball_passed:
                 if self._late_window_left_ms(t, robot, now) <= 0.0:
-                    self._abort(NO_STRIKE_REASON, robot, now)
+                    self._abort(
+                        NO_STRIKE_REASON, AbortCause.NO_STRIKE, AbortedBy.SYSTEM, robot, now
+                    )
             elif (
-                self._state == "launched"
+                m.state == TrialState.LAUNCHED
                 and (now - t.t_launch_host_s) * 1000.0 > self.settings.result_timeout_ms
             ):
-                self._abort("no result from the robot after the launch", robot, now)
-        elif state == "striking" and t is not None and t.outcome is None:
+                self._abort(
+                    "no result from the robot after the launch",
+                    AbortCause.NO_RESULT,
+                    AbortedBy.SYSTEM,
+                    robot,
+                    now,
+                )
+        elif state == TrialState.STRIKING and t is not None and t.outcome is None:
             since = now - (t.t_strike_host_s or now)
             if t.is_ball_passed and t.t_strike_ms is not None:
                 self._advance_late_strike(t, robot, now)
             elif since * 1000.0 > self.settings.result_timeout_ms:
-                self._abort("no result from the robot after the strike", robot, now)
-        elif state == "outcome" and t is not None and t.outcome is None:
+                self._abort(
+                    "no result from the robot after the strike",
+                    AbortCause.NO_RESULT,
+                    AbortedBy.SYSTEM,
+                    robot,
+                    now,
+                )
+        elif state == TrialState.OUTCOME and t is not None and t.outcome is None:
             if (
                 t.pending is not None
                 and not t.is_review_held
@@ -1003,9 +1225,9 @@ class TeleopLoop:
             ):
                 t.outcome, t.outcome_source = t.pending, "sensor"
                 self._commit(robot, now)
-        elif state == "reset":
+        elif state == TrialState.RESET:
             self._advance_reset(robot, now)
-        if t is not None and t.outcome is not None and self._state in _TRIAL_STATES:
+        if t is not None and t.outcome is not None and m.is_mid_trial:
             self._commit(robot, now)
 
     def _advance_reset(self, robot: Robot | None, now: float) -> None:
@@ -1036,28 +1258,34 @@ class TeleopLoop:
         if saved and (robot_ready or timed_out or is_unreachable):
             if commit is not None and commit.exception() is not None:
                 self._last_error = str(commit.exception())
-                self._finish_session(robot, now, "saving failed")
+                log.error("saving a trial failed: %s", self._last_error)
+                self._finish_session(robot, now, "saving failed", AbortCause.APP_CLOSED)
                 self._message = f"Saving failed: {self._last_error}. Session paused."
                 return
             self._pending_commit = None
-            self._trial = None
+            self._m.trial = None
             if self._n_valid() >= self._quota:
                 done = self._n_valid()
-                self._finish_session(robot, now, "quota reached")
+                self._finish_session(robot, now, "quota reached", AbortCause.SESSION_ENDED)
                 self._message = f"Session complete: {done} trials. Well played!"
             else:
-                self._enter("armed", now)
+                self._m.fire(TrialEvent.READY, now)
                 self._message = self._armed_message()
 
-    def _abort(self, reason: str, robot: Robot | None, now: float) -> None:
-        t = self._trial
+    def _abort(
+        self,
+        reason: str,
+        cause: AbortCause,
+        by: AbortedBy,
+        robot: Robot | None,
+        now: float,
+    ) -> None:
+        t = self._m.trial
         if t is None or t.outcome is not None:
             return
-        if self._holds_lease():
+        if self._holds_lease() and not t.is_swing_stopped:
             self._stop_motion_safe()
-        t.outcome, t.outcome_source, t.reason = "aborted", "operator", reason
-        if self._state != "outcome":
-            self._enter("outcome", now)
+        self._m.abort(cause, by, reason, now)
         self._message = f"Trial aborted: {reason}"
 
     def _n_valid(self) -> int:
@@ -1067,63 +1295,19 @@ class TeleopLoop:
     # ----- saving
 
     def _commit(self, robot: Robot | None, now: float) -> None:
-        t = self._trial
-        if t is None or t.outcome is None or self._state == "reset":
+        t = self._m.trial
+        if t is None or t.outcome is None or self._m.state != TrialState.OUTCOME:
             return
-        result = t.robot_result or {}
-        speed = result.get("speed")
-        speed = float(speed) if _finite(speed) else t.speed_sent
-        delay = result.get("delay_ms")
-        t_launch_ms = self._t_launch_ms(t)
-        if not _finite(delay):
-            # Robot clock only (onset - launch), as the robot's own dt: never host time.
-            if t.t_strike_ms is not None and t_launch_ms is not None:
-                delay = t.t_strike_ms - t_launch_ms
-            else:
-                delay = 0.0  # no strike happened; only an aborted trial can lack one
-        angles = t.strike_angles or (math.nan, math.nan)
-        is_late_strike = t.is_ball_passed and t.t_strike_ms is not None
-        if is_late_strike:
-            # The robot's result holds the pose at the launch; the strike's end angles count.
-            theta1, theta2 = angles
-        else:
-            theta1 = result.get("theta1_deg") if _finite(result.get("theta1_deg")) else angles[0]
-            theta2 = result.get("theta2_deg") if _finite(result.get("theta2_deg")) else angles[1]
-        if not (_finite(theta1) and _finite(theta2)):
-            aim = stick_to_angles(*self._last_arm(), self._limits(robot))
-            theta1, theta2 = aim
-        extra = {
-            "t_launch_ms": t_launch_ms,
-            "t_strike_ms": t.t_strike_ms,
-            "t_done_ms": t.t_done_ms,
-            "is_struck": t.strike_angles is not None,
-            "is_ball_passed": t.is_ball_passed,
-            "is_late_strike": is_late_strike,
-            "t_ball_passed_ms": t.t_passed_ms,
-            "robot_outcome": result.get("outcome", result.get("out")),
-            "input": t.input_name,
-            "strike_trigger": t.trigger,
-            "speed_mode": self.settings.speed_mode,
-            "transitions": [[tr.state, tr.t_host_s, tr.t_robot_ms] for tr in t.transitions],
-            "practice": self._is_practice,
-        }
-        if is_late_strike:
-            extra["note"] = "struck after the ball passed: the robot saw no contact"
-        values = dict(
-            started_at=t.started_at,
+        values = trial_values(
+            t,
             ended_at=_utc_now(),
-            speed=float(speed),
-            delay_ms=float(delay),
-            theta1_deg=float(theta1),
-            theta2_deg=float(theta2),
-            outcome=t.outcome,
-            outcome_source=t.outcome_source,
-            reason=t.reason,
-            extra=extra,
+            fallback_aim=stick_to_angles(*self._last_arm(), self._limits(robot)),
+            speed_mode=self.settings.speed_mode,
+            is_practice=self._is_practice,
         )
         samples = {k: list(v) for k, v in t.samples.items() if v}
         writer = self._writer
-        self._enter("reset", now)
+        self._m.fire(TrialEvent.SAVED, now)
         self._reset_until_s = now + self.settings.reset_timeout_ms / 1000.0
         self._is_home_sent = False
         self._frozen_speed = None
@@ -1190,7 +1374,7 @@ class TeleopLoop:
                 kind, args = self._requests.get_nowait()
             except queue.Empty:
                 break
-            if kind in ("shutdown", "estop"):
+            if kind in (RequestKind.SHUTDOWN, RequestKind.ESTOP):
                 self._handle_request(kind, args, robot, now)
         pending = self._pending_commit
         if pending is not None:
@@ -1202,16 +1386,17 @@ class TeleopLoop:
 
     def _build_snapshot(self, now: float, robot: Robot | None) -> TeleopSnapshot:
         sample = self._last_sample
-        t = self._trial
+        t = self._m.trial
+        state = self._m.state
         limits = self._limits(robot)
         arm_x, arm_y = (sample.arm_x, sample.arm_y) if sample else (0.0, 0.0)
         aim = stick_to_angles(arm_x, arm_y, limits)
         countdown = None
-        if t is not None and self._state == "outcome" and t.review_until_s is not None:
+        if t is not None and state == TrialState.OUTCOME and t.review_until_s is not None:
             countdown = None if t.is_review_held else max(t.review_until_s - now, 0.0)
-        elif t is not None and self._state == "launched" and t.is_ball_passed:
+        elif t is not None and state == TrialState.LAUNCHED and t.is_ball_passed:
             countdown = max(self._late_window_left_ms(t, robot, now) / 1000.0, 0.0)
-        elif t is not None and self._state == "launched":
+        elif t is not None and state == TrialState.LAUNCHED:
             countdown = max(self.settings.result_timeout_ms / 1000.0 - (now - t.t_launch_host_s), 0)
         identity = robot.identity if robot is not None else None
         ticks = self._tick_times
@@ -1220,12 +1405,12 @@ class TeleopLoop:
             if len(ticks) > 2 and ticks[-1] > ticks[0]
             else 0.0
         )
-        lat = sorted(self._latencies_ms)
-        p99 = lat[min(int(0.99 * len(lat)), len(lat) - 1)] if lat else None
         writer = self._writer
+        gap = self._gap_since_s
+        gap_ms = (now - gap) * 1000.0 if gap is not None else 0.0
         return TeleopSnapshot(
             t_s=now,
-            state=self._state,
+            state=state,
             message=self._message,
             speed=self._speed_now(sample, now) if sample else 0.5,
             arm_x=arm_x,
@@ -1252,12 +1437,16 @@ class TeleopLoop:
             n_valid=self._n_valid(),
             trials=self._trials_tuple(),
             loop_hz=hz,
-            command_latency_p99_ms=p99,
+            command_latency_p99_ms=_p99(self._latencies_ms),
             last_error=self._last_error,
             owner=self._arbiter.owner if self._arbiter is not None else None,
             transitions=tuple(t.transitions) if t is not None else (),
             since_launch_s=(now - t.t_launch_host_s) if t is not None else None,
             is_ball_passed=bool(t is not None and t.is_ball_passed and t.outcome is None),
+            loop_jitter_p99_ms=_p99(self._lateness_ms),
+            input_gap_ms=gap_ms,
+            is_arm_held=self._gap_since_s is not None,
+            n_swing_stops=len(self._swing_stops),
         )
 
     def _trials_tuple(self) -> tuple[TrialRecord, ...]:
@@ -1270,7 +1459,3 @@ class TeleopLoop:
     def command_latencies_ms(self) -> list[float]:
         """Input-to-command latencies of launches and strikes (for benchmarks)."""
         return list(self._latencies_ms)
-
-
-def _finite(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
