@@ -716,8 +716,11 @@ class TeleopLoop:
         t = self._m.trial
         if t is None or t.strike_angles is None or t.is_swing_stopped:
             return False
-        if self._m.state not in (TrialState.STRIKING, TrialState.OUTCOME):
-            return False  # in "reset" the robot is homing: that motion is not the swing
+        state = self._m.state
+        if state == TrialState.RESET and self._is_home_sent:
+            return False  # homing (sent only once the swing had ended) is not the swing
+        if state not in (TrialState.STRIKING, TrialState.OUTCOME, TrialState.RESET):
+            return False
         st = robot.latest_state() if robot is not None else None
         if st is None or t.t_strike_ms is None or st.t_robot_ms <= t.t_strike_ms:
             return True  # nothing heard since the onset: assume it still swings

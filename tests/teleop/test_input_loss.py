@@ -1,0 +1,199 @@
+"""The input-loss policy against the real-time simulated Robota over a pty: a gap holds the arm
+and play resumes; a gap past the limit aborts, decided by the system; an SDL virtual pad
+unplugged mid-swing stops the swing on the tick the loss is seen, every time.
+
+Assertions are structural (which tick sent the STOP, what the robot reported), never on
+wall-clock milliseconds, so a busy machine cannot make them pass or fail."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from robota_gui.inputs import (
+    ProfileStore,
+    PygameJoystick,
+    ScriptedFrame,
+    ScriptedInput,
+    VirtualJoystick,
+)
+from robota_gui.robot.control_arbiter import ControlArbiter
+from robota_gui.storage.records import AbortCause, AbortedBy
+from robota_gui.teleop import FixedRobot, TeleopLoop, TeleopSettings, angles_to_stick
+
+SPEED = 0.97
+#: A long swing from home (0, 0): about 100° at the robot's swing speed, some 200 ms.
+FAR_AIM_DEG = (-100.0, -90.0)
+
+
+class _GapVolunteer:
+    """Launches, then follows `after_launch(ms) -> ScriptedFrame`; notes what the loop showed."""
+
+    def __init__(self, after_launch) -> None:
+        self.loop: TeleopLoop | None = None
+        self.after_launch = after_launch
+        self.launched_at: float | None = None
+        self.was_held = False
+        self._pressed = False
+        self.input = ScriptedInput(self, name="gap volunteer")
+
+    def __call__(self, elapsed_s: float) -> ScriptedFrame:
+        snap = self.loop.snapshot() if self.loop is not None else None
+        if snap is None:
+            return ScriptedFrame(0, 0, 0, SPEED)
+        if snap.state == "armed" and not self._pressed:
+            self._pressed = True
+            return ScriptedFrame(0, 0, 0, SPEED, events=("launch",))
+        if self.launched_at is None and snap.state != "armed" and self._pressed:
+            self.launched_at = time.monotonic()
+        if self.launched_at is None:
+            return ScriptedFrame(0, 0, 0, SPEED)
+        self.was_held = self.was_held or snap.is_arm_held
+        return self.after_launch((time.monotonic() - self.launched_at) * 1000.0)
+
+
+def _start(robot, source, **settings) -> TeleopLoop:
+    options = {"review_ms": 0.0, "strike_trigger": "deflection", **settings}
+    loop = TeleopLoop(
+        FixedRobot(robot), [source], arbiter=ControlArbiter(), settings=TeleopSettings(**options)
+    )
+    loop.start()
+    return loop
+
+
+def test_a_gap_before_the_strike_holds_the_arm_and_play_resumes(rt_robot, writer):
+    aim = angles_to_stick(*FAR_AIM_DEG, rt_robot.identity.limits)
+
+    def after_launch(ms: float) -> ScriptedFrame:
+        if ms < 60:
+            return ScriptedFrame(0, 0, 0, SPEED)
+        if ms < 400:
+            # The device stalls; from 250 ms its (stale) stick is pushed: no strike may start.
+            x, y = aim if ms >= 250 else (0.0, 0.0)
+            return ScriptedFrame(0, x, y, SPEED, is_fresh=False)
+        return ScriptedFrame(0, aim[0], aim[1], SPEED)  # fresh again: the strike starts now
+
+    volunteer = _GapVolunteer(after_launch)
+    loop = _start(rt_robot, volunteer.input)
+    volunteer.loop = loop
+    volunteer.input.start()
+    try:
+        loop.start_session(writer, quota=3)
+        (record,) = loop.run_trials(1, timeout_s=10)
+    finally:
+        loop.stop()
+    assert record.outcome in ("hit", "miss"), record.reason
+    assert volunteer.was_held  # the window was told the arm was held
+    assert record.extra["input_gap_ms_max"] >= 100.0  # a real gap (past the source's timeout)
+    # The strike began after the input came back (400 ms after the launch, host time), never
+    # during the gap: its robot-clock onset is later than the gap's start could allow.
+    assert record.extra["is_struck"] is True
+    assert record.delay_ms > 250.0
+
+
+def test_a_gap_past_the_limit_aborts_as_the_systems_decision(rt_robot, writer):
+    def after_launch(ms: float) -> ScriptedFrame:
+        return ScriptedFrame(0, 0, 0, SPEED, is_fresh=ms < 30)  # the device stalls for good
+
+    volunteer = _GapVolunteer(after_launch)
+    loop = _start(rt_robot, volunteer.input, input_loss_abort_ms=200.0)
+    volunteer.loop = loop
+    volunteer.input.start()
+    try:
+        loop.start_session(writer, quota=3)
+        (record,) = loop.run_trials(1, timeout_s=10)
+    finally:
+        loop.stop()
+    assert record.outcome == "aborted"
+    assert record.reason.startswith("input lost: no fresh scripted input")
+    assert (record.abort_cause, record.aborted_by) == (AbortCause.INPUT_LOST, AbortedBy.SYSTEM)
+    assert record.outcome_source == "none"  # nobody decided an outcome
+    assert record.extra["is_struck"] is False
+
+
+@pytest.fixture
+def joystick(tmp_path):
+    js = PygameJoystick(ProfileStore(tmp_path / "profiles"))
+    js.start()
+    yield js
+    js.stop()
+
+
+def _wait(predicate, timeout_s: float = 5.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{what} not met within {timeout_s} s")
+        time.sleep(0.001)
+
+
+def test_a_pad_unplugged_mid_swing_stops_the_swing_20_times_in_20(rt_robot, writer, joystick):
+    """The issue's failure: 3 swings in 10 ran on after the unplug. Each of 20 unplugs comes at
+    a different point of the swing (seeded); every swing must stop, the STOP sent on the very
+    control tick that saw the loss, and the robot must report its strike arm halted short of
+    the aim."""
+    rng = np.random.default_rng(2026)
+    limits = rt_robot.identity.limits
+    aim = angles_to_stick(*FAR_AIM_DEG, limits)
+    operator = ScriptedInput([ScriptedFrame(0.0)], is_held_at_end=True, name="operator")
+    operator.start()
+    loop = TeleopLoop(
+        FixedRobot(rt_robot),
+        [joystick, operator],
+        arbiter=ControlArbiter(),
+        settings=TeleopSettings(review_ms=0.0, strike_trigger="deflection"),
+    )
+    committed: list = []
+    lock = threading.Lock()
+
+    def telemetry():
+        return rt_robot.latest_state()
+
+    loop.start()
+    try:
+        loop.start_session(writer, quota=100)
+        for attempt in range(20):
+            pad = VirtualJoystick.attach(4, 8, run_in_sdl=joystick.call_in_sdl_thread)
+            _wait(lambda: joystick.latest().is_motion_allowed, what="pad ready")
+            _wait(lambda: loop.snapshot().state == "armed", what="armed")
+            _wait(lambda: not telemetry().trial_active and telemetry().launch_arm == "idle")
+            n_stops = len(loop.swing_stops())
+            n_trials = len(loop.snapshot().trials)
+            operator.emit("launch")
+            _wait(lambda: loop.snapshot().state == "launched", what="launched")
+            # Push the stick to the far aim (raw axes: deadzone 0.1, y inverted).
+            pad.set_axis(0, (0.1 + abs(aim[0]) * 0.9) * np.sign(aim[0]))
+            pad.set_axis(1, -(0.1 + abs(aim[1]) * 0.9) * np.sign(aim[1]))
+            fraction = rng.uniform(0.1, 0.6)
+            _wait(
+                lambda f=fraction: (
+                    telemetry().strike_arm == "striking"
+                    and telemetry().theta1_deg < FAR_AIM_DEG[0] * f
+                ),
+                what="mid-swing",
+            )
+            pad.detach()
+            _wait(lambda n=n_stops: len(loop.swing_stops()) > n, what="swing stop")
+            stop = loop.swing_stops()[-1]
+            assert stop.tick_stop_sent == stop.tick_loss_seen, (attempt, stop)
+            assert stop.cause in (AbortCause.INPUT_UNPLUGGED, AbortCause.INPUT_LOST_IN_SWING)
+            # The robot's own report: the strike arm out of its swing, short of the aim.
+            _wait(lambda: telemetry().strike_arm != "striking", what="arm halted")
+            assert telemetry().theta1_deg > FAR_AIM_DEG[0] + 2.0, (attempt, fraction)
+            _wait(lambda n=n_trials: len(loop.snapshot().trials) > n, what="trial saved")
+            record = loop.snapshot().trials[-1]
+            with lock:
+                committed.append(record)
+            if record.outcome == "aborted":
+                assert record.aborted_by is AbortedBy.SYSTEM
+                assert record.abort_cause in (
+                    AbortCause.INPUT_UNPLUGGED,
+                    AbortCause.INPUT_LOST_IN_SWING,
+                )
+    finally:
+        loop.stop()
+    assert len(committed) == 20
+    assert len(loop.swing_stops()) == 20
