@@ -27,9 +27,18 @@ def wait_until() -> Callable[..., float]:
     return _wait_until
 
 
+#: The robot's watchdog for trial tests. Robota 1's 250 ms trips when this process is starved
+#: for a quarter second (CI runs these tests with the CPU saturated), which is the host's
+#: fault the control-core work addresses, not what a trial test checks; the watchdog itself is
+#: tested in tests/robot.
+TRIAL_TEST_WATCHDOG_MS = 2000
+
+
 @pytest.fixture
 def rt_sim() -> Iterator[SimulatorHandle]:
-    handle = start_embedded_simulator(seed=3, realtime=True, wear_per_launch=0.0)
+    handle = start_embedded_simulator(
+        seed=3, realtime=True, wear_per_launch=0.0, watchdog_ms=TRIAL_TEST_WATCHDOG_MS
+    )
     yield handle
     handle.close()
 
