@@ -699,9 +699,10 @@ class TeleopLoop:
         self._message = f"STOPPED ({reason}). Reset the STOP to continue."
 
     def _stop_motion_safe(self) -> bool:
-        """Send STOP; True when the robot acknowledged it."""
+        """Send STOP; True when the robot acknowledged it. Tried even when the link looks
+        down (a link that reconnects must still hear it); a failure is only logged."""
         robot = self._slot.robot
-        if robot is None or not robot.is_connected:
+        if robot is None:
             return False
         try:
             robot.stop_motion()

@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable, Iterator
 
 import pytest
+from teleop_test_helpers import TRIAL_TEST_TIMEOUT_S, TRIAL_TEST_WATCHDOG_MS
 
 from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.robot.sim_link import SimulatorHandle, start_embedded_simulator
@@ -27,13 +28,6 @@ def wait_until() -> Callable[..., float]:
     return _wait_until
 
 
-#: The robot's watchdog for trial tests. Robota 1's 250 ms trips when this process is starved
-#: for a quarter second (CI runs these tests with the CPU saturated), which is the host's
-#: fault the control-core work addresses, not what a trial test checks; the watchdog itself is
-#: tested in tests/robot.
-TRIAL_TEST_WATCHDOG_MS = 2000
-
-
 @pytest.fixture
 def rt_sim() -> Iterator[SimulatorHandle]:
     handle = start_embedded_simulator(
@@ -45,7 +39,7 @@ def rt_sim() -> Iterator[SimulatorHandle]:
 
 @pytest.fixture
 def rt_robot(rt_sim) -> Iterator[SerialRobot]:
-    robot = SerialRobot(rt_sim.url, timeout_s=0.5)
+    robot = SerialRobot(rt_sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S)
     robot.connect()
     yield robot
     robot.disconnect()

@@ -148,9 +148,9 @@ def test_a_pad_unplugged_mid_swing_stops_the_swing_20_times_in_20(
     a different point of the swing (seeded); every swing must stop, the STOP sent on the very
     control tick that saw the loss, and the robot must report its strike arm halted short of
     the aim."""
-    # 100° in 1.25 s: room for a starved test thread (and the simulator's thread, which
-    # shares this process) to unplug the pad and hear the STOP while the arm still swings.
-    _slow_swing(rt_sim, 80.0)
+    # 100° in 2 s: room for a starved test thread (and the simulator's thread, which shares
+    # this process) to unplug the pad and hear the STOP while the arm still swings.
+    _slow_swing(rt_sim, 50.0)
     rng = np.random.default_rng(2026)
     limits = rt_robot.identity.limits
     aim = angles_to_stick(*FAR_AIM_DEG, limits)

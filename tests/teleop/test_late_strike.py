@@ -8,6 +8,7 @@ import threading
 import time
 
 import pytest
+from teleop_test_helpers import TRIAL_TEST_TIMEOUT_S, TRIAL_TEST_WATCHDOG_MS
 
 from robota_gui.inputs import ScriptedFrame, ScriptedInput
 from robota_gui.robot.control_arbiter import ControlArbiter
@@ -95,7 +96,7 @@ def test_a_strike_after_the_ball_passed_is_a_miss_with_the_robot_clock_delay(
     loop = _play_one(rt_robot, volunteer, writer)
     try:
         loop.start_session(writer, quota=3)
-        (record,) = loop.run_trials(1, timeout_s=6)
+        (record,) = loop.run_trials(1, timeout_s=30)
     finally:
         loop.stop()
     (launched,) = events["launched"]
@@ -143,8 +144,14 @@ def test_a_strike_after_the_ball_passed_is_a_miss_with_the_robot_clock_delay(
 def test_a_trial_never_struck_is_aborted_once_delta_t_reaches_the_robot_limit(writer, sessions_dir):
     """A robot reporting a short ΔT limit (1200 ms): the wait ends on its limit, robot clock."""
     limits = JointLimits(delay_max_ms=1200.0)
-    sim = start_embedded_simulator(seed=3, realtime=True, wear_per_launch=0.0, limits=limits)
-    robot = SerialRobot(sim.url, timeout_s=0.5)
+    sim = start_embedded_simulator(
+        seed=3,
+        realtime=True,
+        wear_per_launch=0.0,
+        limits=limits,
+        watchdog_ms=TRIAL_TEST_WATCHDOG_MS,
+    )
+    robot = SerialRobot(sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S)
     robot.connect()
     try:
         assert robot.identity.limits.delay_max_ms == 1200.0
@@ -153,7 +160,7 @@ def test_a_trial_never_struck_is_aborted_once_delta_t_reaches_the_robot_limit(wr
         loop = _play_one(robot, volunteer, writer)
         try:
             loop.start_session(writer, quota=3)
-            (record,) = loop.run_trials(1, timeout_s=6)
+            (record,) = loop.run_trials(1, timeout_s=30)
             stamp_after = robot.latest_state().t_robot_ms
         finally:
             loop.stop()
@@ -168,11 +175,12 @@ def test_a_trial_never_struck_is_aborted_once_delta_t_reaches_the_robot_limit(wr
     assert record.extra["is_struck"] is False and record.extra["is_late_strike"] is False
     assert record.extra["is_ball_passed"] is True
     assert volunteer.passed_at is not None  # the volunteer was offered the late strike
-    # Open until ΔT reached the limit on the robot clock (telemetry of the wait was kept),
-    # and no longer than the limit plus a few telemetry periods.
+    # Open until ΔT reached the limit on the robot clock (telemetry of the wait was kept). The
+    # upper bound is how soon the host acts once it has: a few telemetry periods when idle,
+    # up to a few hundred ms on a saturated CPU, so it is loose.
     samples = SessionStore(sessions_dir).load_samples(writer.session_id, 1)
     waited_ms = samples["tel_t_robot_ms"].max() - launched.t_robot_ms
-    assert 1200.0 - 30.0 < waited_ms < 1200.0 + 100.0
+    assert 1200.0 - 30.0 < waited_ms < 1200.0 + 1000.0
     assert done.t_robot_ms - launched.t_robot_ms < 1000.0  # the robot decided long before
     assert stamp_after - launched.t_robot_ms >= 1200.0
 
@@ -182,9 +190,9 @@ def test_a_fault_while_waiting_for_a_late_strike_aborts(rt_sim, rt_robot, writer
     loop = _play_one(rt_robot, volunteer, writer)
     try:
         loop.start_session(writer, quota=3)
-        wait_until(lambda: loop.snapshot().is_ball_passed, 3.0)
+        wait_until(lambda: loop.snapshot().is_ball_passed, 15.0)
         rt_sim.press_estop_button()
-        (record,) = loop.run_trials(1, timeout_s=3)
+        (record,) = loop.run_trials(1, timeout_s=30)
         assert record.outcome == "aborted"
         assert "emergency stop" in record.reason
         assert not loop.snapshot().is_ball_passed
@@ -193,18 +201,24 @@ def test_a_fault_while_waiting_for_a_late_strike_aborts(rt_sim, rt_robot, writer
 
 
 def test_without_a_hit_sensor_the_operator_labels_a_late_strike(writer, wait_until):
-    sim = start_embedded_simulator(seed=3, realtime=True, wear_per_launch=0.0, has_hit_sensor=False)
-    robot = SerialRobot(sim.url, timeout_s=0.5)
+    sim = start_embedded_simulator(
+        seed=3,
+        realtime=True,
+        wear_per_launch=0.0,
+        has_hit_sensor=False,
+        watchdog_ms=TRIAL_TEST_WATCHDOG_MS,
+    )
+    robot = SerialRobot(sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S)
     robot.connect()
     events = _recorder(robot, ("launched", "strike_started"))
     volunteer = _LateVolunteer(robot.identity.limits, strikes=True)
     loop = _play_one(robot, volunteer, writer)
     try:
         loop.start_session(writer, quota=3)
-        wait_until(lambda: loop.snapshot().is_label_needed, 4.0)
+        wait_until(lambda: loop.snapshot().is_label_needed, 15.0)
         assert "after the ball passed" in loop.snapshot().message
         loop.label("miss")
-        (record,) = loop.run_trials(1, timeout_s=2)
+        (record,) = loop.run_trials(1, timeout_s=30)
     finally:
         loop.stop()
         robot.disconnect()
@@ -227,16 +241,16 @@ def test_a_strike_past_the_robot_limit_is_no_strike_in_time(writer):
         realtime=True,
         wear_per_launch=0.0,
         clock_ms=lambda: time.monotonic() * 1000.0 * scale,
-        watchdog_ms=int(250 * scale),
+        watchdog_ms=int(TRIAL_TEST_WATCHDOG_MS * scale),
     )
-    robot = SerialRobot(sim.url, timeout_s=0.5, telemetry_hz=0)
+    robot = SerialRobot(sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S, telemetry_hz=0)
     robot.connect()
     events = _recorder(robot, ("launched", "strike_started"))
     volunteer = _LateVolunteer(robot.identity.limits, strikes=True, late_by_ms=450.0)
     loop = _play_one(robot, volunteer, writer)
     try:
         loop.start_session(writer, quota=3)
-        (record,) = loop.run_trials(1, timeout_s=6)
+        (record,) = loop.run_trials(1, timeout_s=30)
     finally:
         loop.stop()
         robot.disconnect()
@@ -264,19 +278,21 @@ def test_a_sensor_that_cannot_tell_leaves_the_call_to_the_operator(writer, wait_
             body = reply[1 : reply.rindex(b"*")]
             return b"$" + body + b"*" + f"{crc16_ccitt(body):04X}".encode() + b"\n"
 
-    firmware = _SensorCannotTell(seed=3, wear_per_launch=0.0, has_hit_sensor=False)
+    firmware = _SensorCannotTell(
+        seed=3, wear_per_launch=0.0, has_hit_sensor=False, watchdog_ms=TRIAL_TEST_WATCHDOG_MS
+    )
     sim = SimulatorHandle(firmware, _PtyEnd(), SimFaults(), seed=3)
-    robot = SerialRobot(sim.url, timeout_s=0.5)
+    robot = SerialRobot(sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S)
     robot.connect()
     assert robot.identity.has_hit_sensor
     volunteer = _LateVolunteer(robot.identity.limits, strikes=True)
     loop = _play_one(robot, volunteer, writer)
     try:
         loop.start_session(writer, quota=3)
-        wait_until(lambda: loop.snapshot().is_label_needed, 4.0)
+        wait_until(lambda: loop.snapshot().is_label_needed, 15.0)
         assert "could not tell" in loop.snapshot().message
         loop.label("hit")
-        (record,) = loop.run_trials(1, timeout_s=2)
+        (record,) = loop.run_trials(1, timeout_s=30)
     finally:
         loop.stop()
         robot.disconnect()

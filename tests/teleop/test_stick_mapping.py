@@ -1,7 +1,7 @@
 """The stick square maps linearly onto the joint ranges, and back."""
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robota_gui.robot import JointLimits
@@ -22,6 +22,7 @@ def test_out_of_range_stick_is_clamped_not_extrapolated():
     assert stick_to_angles(5, -5, LIMITS) == (LIMITS.theta1_max_deg, LIMITS.theta2_min_deg)
 
 
+@settings(deadline=None)  # pure math: a starved CI machine must not fail it on time
 @given(st.floats(-105, 21.27), st.floats(-105, 21.27))
 def test_angles_to_stick_inverts_the_map(t1, t2):
     x, y = angles_to_stick(t1, t2, LIMITS)

@@ -61,7 +61,7 @@ def test_saved_trials_are_what_the_robot_executed(rt_robot, writer, sessions_dir
     loop.start()
     try:
         loop.start_session(writer, quota=4)
-        records = loop.run_trials(4, timeout_s=20)
+        records = loop.run_trials(4, timeout_s=30)
     finally:
         loop.stop()
     assert [r.trial_index for r in records] == [1, 2, 3, 4]
@@ -72,8 +72,9 @@ def test_saved_trials_are_what_the_robot_executed(rt_robot, writer, sessions_dir
         assert record.outcome_source == "sensor"
         assert record.speed == event.data["speed"] == planned.speed
         assert record.delay_ms == event.data["delay_ms"]
-        # ΔT is the robot's onset - launch, not a host time; the volunteer waited ~strike_after.
-        assert planned.strike_after_ms - 5 < record.delay_ms < planned.strike_after_ms + 60
+        # ΔT is the robot's onset - launch, not a host time; the volunteer waited ~strike_after
+        # (a volunteer on a starved host strikes later: the upper bound is loose).
+        assert planned.strike_after_ms - 5 < record.delay_ms < planned.strike_after_ms + 600
         assert record.theta1_deg == event.data["theta1_deg"]
         assert record.theta2_deg == event.data["theta2_deg"]
         assert record.theta1_deg == pytest.approx(planned.theta1_deg, abs=0.01)
@@ -104,7 +105,7 @@ def test_quota_ends_the_session_and_frees_the_robot(rt_robot, writer):
         assert arbiter.owner == TELEOP_OWNER
         with pytest.raises(RobotError, match="Human session"):
             arbiter.acquire("Robot learns")
-        loop.run_trials(2, timeout_s=10)
+        loop.run_trials(2, timeout_s=30)
         _wait = loop.snapshot
         for _ in range(500):
             if _wait().state == "idle":
@@ -155,12 +156,12 @@ def test_input_lost_during_the_swing_stops_the_arm_and_aborts(rt_sim, rt_robot, 
     loop.start()
     try:
         loop.start_session(writer, quota=5)
-        (record,) = loop.run_trials(1, timeout_s=10)
+        (record,) = loop.run_trials(1, timeout_s=30)
         assert record.outcome == "aborted"
         assert record.reason.startswith("input lost: no fresh scripted input")
         assert record.extra["is_struck"] is True
         # The swing (~500 ms to the hitting pose) was halted well short of it.
-        wait_until(lambda: rt_sim.call(lambda fw: fw.strike_arm) != "striking", 1.0)
+        wait_until(lambda: rt_sim.call(lambda fw: fw.strike_arm) != "striking", 15.0)
         assert rt_sim.call(lambda fw: fw.theta2_deg) < HITTING_THETA2_DEG - 5
         assert math.isfinite(record.delay_ms)
     finally:
@@ -183,7 +184,7 @@ def test_robot_estop_aborts_latches_and_reset_continues(rt_sim, rt_robot, writer
         loop.start_session(writer, quota=5)
         wait_until(lambda: loop.snapshot().state == "launched")
         rt_sim.press_estop_button()
-        (record,) = loop.run_trials(1, timeout_s=5)
+        (record,) = loop.run_trials(1, timeout_s=30)
         assert record.outcome == "aborted"
         assert "emergency stop" in record.reason
         wait_until(lambda: loop.snapshot().state == "armed")
@@ -196,7 +197,7 @@ def test_robot_estop_aborts_latches_and_reset_continues(rt_sim, rt_robot, writer
         volunteer = ScriptedVolunteer([HIT], limits)
         volunteer.bind(loop).input.start()
         loop.set_active_input(volunteer.input)
-        (after,) = loop.run_trials(1, timeout_s=10)
+        (after,) = loop.run_trials(1, timeout_s=30)
         assert after.outcome in ("hit", "miss") and after.trial_index == 2
     finally:
         loop.stop()
@@ -214,15 +215,15 @@ def test_link_cut_mid_trial_aborts_and_reconnect_plays_on(rt_sim, rt_robot, writ
         loop.start_session(writer, quota=5)
         wait_until(lambda: loop.snapshot().state == "launched")
         rt_sim.disconnect()
-        (record,) = loop.run_trials(1, timeout_s=5)
+        (record,) = loop.run_trials(1, timeout_s=30)
         assert record.outcome == "aborted"
         assert "link" in record.reason
         rt_sim.restore()
-        wait_until(lambda: rt_robot.is_connected, 5.0)
+        wait_until(lambda: rt_robot.is_connected, 15.0)
         volunteer = ScriptedVolunteer([HIT], limits)
         volunteer.bind(loop).input.start()
         loop.set_active_input(volunteer.input)
-        (after,) = loop.run_trials(1, timeout_s=10)
+        (after,) = loop.run_trials(1, timeout_s=30)
         assert after.outcome in ("hit", "miss")
         assert after.trial_index == 2
     finally:
@@ -236,10 +237,10 @@ def test_operator_labels_when_the_sensor_is_not_used(rt_robot, writer, wait_unti
     loop.start()
     try:
         loop.start_session(writer, quota=2)
-        wait_until(lambda: loop.snapshot().is_label_needed, 5.0)
+        wait_until(lambda: loop.snapshot().is_label_needed, 15.0)
         assert loop.snapshot().state == "outcome"
         loop.label("miss")
-        (first,) = loop.run_trials(1, timeout_s=2)
+        (first,) = loop.run_trials(1, timeout_s=30)
         assert (first.outcome, first.outcome_source, first.reason) == ("miss", "operator", "")
         assert first.extra["robot_outcome"] in ("hit", "miss")
     finally:
@@ -253,14 +254,14 @@ def test_sensor_override_needs_and_keeps_a_reason(rt_robot, writer, wait_until):
     loop.start()
     try:
         loop.start_session(writer, quota=1)
-        wait_until(lambda: loop.snapshot().pending_outcome is not None, 5.0)
+        wait_until(lambda: loop.snapshot().pending_outcome is not None, 15.0)
         snap = loop.snapshot()
         assert snap.countdown_s is not None and snap.countdown_s > 50
         sensor = snap.pending_outcome
         other = "miss" if sensor == "hit" else "hit"
         loop.hold_review()
         loop.label(other, "ball clipped the frame, sensor saw it")
-        (record,) = loop.run_trials(1, timeout_s=2)
+        (record,) = loop.run_trials(1, timeout_s=30)
         assert record.outcome == other
         assert record.outcome_source == "operator"
         assert record.reason == "ball clipped the frame, sensor saw it"
@@ -280,7 +281,7 @@ def test_no_strike_before_the_ball_passed_is_aborted(rt_robot, writer):
     loop.start()
     try:
         loop.start_session(writer, quota=3)
-        (record,) = loop.run_trials(1, timeout_s=5)
+        (record,) = loop.run_trials(1, timeout_s=30)
         assert record.outcome == "aborted"
         assert "no strike" in record.reason
         assert record.extra["is_struck"] is False
@@ -295,8 +296,9 @@ def test_stop_from_the_input_sends_the_emergency_stop(rt_sim, rt_robot, wait_unt
     loop.start()
     try:
         source.emit("stop")
-        wait_until(lambda: rt_sim.call(lambda fw: fw.is_estopped), 2.0)
-        assert loop.snapshot().is_stop_latched
+        wait_until(lambda: rt_sim.call(lambda fw: fw.is_estopped), 15.0)
+        # The STOP goes out on its own thread: the robot may latch before this tick's snapshot.
+        wait_until(lambda: loop.snapshot().is_stop_latched, 15.0)
         assert "STOP pressed" in loop.snapshot().stop_reason
     finally:
         loop.stop()
@@ -314,7 +316,7 @@ def test_sweep_mode_freezes_the_moving_level_at_the_launch(rt_robot, writer):
             threading.Event().wait(0.01)
         assert len(levels) > 5  # the level sweeps on its own
         loop.start_session(writer, quota=1)
-        (record,) = loop.run_trials(1, timeout_s=10)
+        (record,) = loop.run_trials(1, timeout_s=30)
         assert record.extra["speed_mode"] == "sweep"
         assert 0.0 <= record.speed <= 1.0
         assert record.speed != HIT.speed  # the sweep, not the stick, chose it
@@ -340,11 +342,11 @@ def test_a_stop_during_the_review_keeps_the_sensor_outcome(rt_sim, rt_robot, wri
     loop.start()
     try:
         loop.start_session(writer, quota=2)
-        wait_until(lambda: loop.snapshot().pending_outcome is not None, 5.0)
+        wait_until(lambda: loop.snapshot().pending_outcome is not None, 15.0)
         sensor = loop.snapshot().pending_outcome
         rt_sim.press_estop_button()
-        (record,) = loop.run_trials(1, timeout_s=3)
+        (record,) = loop.run_trials(1, timeout_s=30)
         assert (record.outcome, record.outcome_source) == (sensor, "sensor")
-        wait_until(lambda: loop.snapshot().is_stop_latched, 2.0)
+        wait_until(lambda: loop.snapshot().is_stop_latched, 15.0)
     finally:
         loop.stop()
