@@ -19,6 +19,9 @@ from robota_gui.inputs import (
     VirtualJoystick,
 )
 
+# Plays in real time: .ci/run runs it again with the CPU saturated.
+pytestmark = pytest.mark.timing
+
 
 def wait_until(predicate: Callable[[], object], timeout_s: float = 2.0) -> float:
     """Poll `predicate` until true (no fixed sleeps); returns the seconds it took."""

@@ -18,6 +18,9 @@ from robota_gui.robot.sim_link import SimFaults, SimulatorHandle, _PtyEnd, start
 from robota_gui.robot.simulated_robota import SimulatedRobota
 from robota_gui.robot.wire import Frame, FrameParser
 
+# Plays in real time: .ci/run runs it again with the CPU saturated.
+pytestmark = pytest.mark.timing
+
 
 def serve(firmware: SimulatedRobota, **faults: object) -> SimulatorHandle:
     """Run `firmware` behind a pseudo-terminal, as the built-in simulator runs."""
@@ -97,7 +100,8 @@ def test_a_trial_the_robot_never_received_is_reported_as_not_started():
 
 def test_busy_is_waited_out_and_the_trial_runs():
     with start_embedded_simulator(seed=1, realtime=True) as handle:
-        robot = SerialRobot(handle.url)
+        # A starved simulator thread reads its pty late: 2 s, not 0.5 s, before a write fails.
+        robot = SerialRobot(handle.url, timeout_s=2.0)
         robot.connect()
         try:
             robot.launch(0.5)  # a ball in flight: the next TRIAL is refused with BUSY

@@ -17,6 +17,9 @@ from robota_gui.robot.serial_robot import SerialRobot, open_error
 from robota_gui.robot.sim_link import start_embedded_simulator
 from robota_gui.robot.wire import FrameParser, encode
 
+# Plays in real time: .ci/run runs it again with the CPU saturated.
+pytestmark = pytest.mark.timing
+
 
 def test_handshake_gives_identity_and_telemetry(sim, sim_robot):
     assert isinstance(sim_robot, Robot)
@@ -113,7 +116,8 @@ def test_silent_port_and_foreign_device_are_told_apart():
         thread = threading.Thread(target=chatter, daemon=True)
         thread.start()
         with pytest.raises(RobotError) as info:
-            SerialRobot(path, timeout_s=0.2, n_retries=0).connect()
+            # Long enough for a starved chatter thread to be heard (CI's saturated pass).
+            SerialRobot(path, timeout_s=1.0, n_retries=0).connect()
         stop.set()
         thread.join()
         assert info.value.code == "not_robota"

@@ -25,6 +25,9 @@ from robota_gui.robot.control_arbiter import ControlArbiter
 from robota_gui.storage.records import AbortCause, AbortedBy
 from robota_gui.teleop import FixedRobot, TeleopLoop, TeleopSettings, angles_to_stick
 
+# Plays in real time: .ci/run runs it again with the CPU saturated.
+pytestmark = pytest.mark.timing
+
 SPEED = 0.97
 #: A long swing from home (0, 0): about 100° at the robot's swing speed, some 200 ms.
 FAR_AIM_DEG = (-100.0, -90.0)

@@ -19,6 +19,9 @@ from robota_gui.storage import SessionStore
 from robota_gui.teleop import FixedRobot, TeleopLoop, TeleopSettings, angles_to_stick
 from robota_gui.teleop.teleop_loop import NO_STRIKE_REASON
 
+# Plays in real time: .ci/run runs it again with the CPU saturated.
+pytestmark = pytest.mark.timing
+
 SPEED = 0.97
 #: Where the late strike aims (any reachable pose; the ball is gone whatever it is).
 LATE_AIM_DEG = (-20.0, -10.0)

@@ -24,6 +24,9 @@ from robota_gui.teleop import (
     angles_to_stick,
 )
 
+# Plays in real time: .ci/run runs it again with the CPU saturated.
+pytestmark = pytest.mark.timing
+
 HIT = PlannedTrial(0.97, 250.0, HITTING_THETA1_DEG, HITTING_THETA2_DEG)
 
 
