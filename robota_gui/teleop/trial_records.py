@@ -18,12 +18,16 @@ def finite(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def _finite_or(value: object, fallback: float) -> float:
+    return float(value) if isinstance(value, int | float) and finite(value) else fallback
+
+
 def robot_launch_ms(t: TrialData) -> float | None:
     """The launch on the robot clock: the LAUNCHED event's, else the robot's result's."""
     if t.t_launch_ms is not None:
         return t.t_launch_ms
     value = (t.robot_result or {}).get("t_launch_ms")
-    return float(value) if finite(value) else None
+    return float(value) if isinstance(value, int | float) and finite(value) else None
 
 
 def trial_values(
@@ -41,24 +45,24 @@ def trial_values(
     """
     assert t.outcome is not None, "only a decided trial becomes a record"
     result = t.robot_result or {}
-    speed = result.get("speed")
-    speed = float(speed) if finite(speed) else t.speed_sent
-    delay = result.get("delay_ms")
+    speed = _finite_or(result.get("speed"), t.speed_sent)
     t_launch_ms = robot_launch_ms(t)
-    if not finite(delay):
-        # Robot clock only (onset - launch), as the robot's own dt: never host time.
-        if t.t_strike_ms is not None and t_launch_ms is not None:
-            delay = t.t_strike_ms - t_launch_ms
-        else:
-            delay = 0.0  # no strike happened; only an aborted trial can lack one
+    # Robot clock only (onset - launch), as the robot's own dt: never host time. No strike
+    # happened (0.0) only in an aborted trial.
+    measured = (
+        t.t_strike_ms - t_launch_ms
+        if t.t_strike_ms is not None and t_launch_ms is not None
+        else 0.0
+    )
+    delay = _finite_or(result.get("delay_ms"), measured)
     angles = t.strike_angles or (math.nan, math.nan)
     is_late_strike = t.is_ball_passed and t.t_strike_ms is not None
     if is_late_strike:
         # The robot's result holds the pose at the launch; the strike's end angles count.
         theta1, theta2 = angles
     else:
-        theta1 = result.get("theta1_deg") if finite(result.get("theta1_deg")) else angles[0]
-        theta2 = result.get("theta2_deg") if finite(result.get("theta2_deg")) else angles[1]
+        theta1 = _finite_or(result.get("theta1_deg"), angles[0])
+        theta2 = _finite_or(result.get("theta2_deg"), angles[1])
     if not (finite(theta1) and finite(theta2)):
         theta1, theta2 = fallback_aim
     extra: dict[str, Any] = {
@@ -87,8 +91,8 @@ def trial_values(
     return dict(
         started_at=t.started_at,
         ended_at=ended_at,
-        speed=float(speed),
-        delay_ms=float(delay),
+        speed=speed,
+        delay_ms=delay,
         theta1_deg=float(theta1),
         theta2_deg=float(theta2),
         outcome=t.outcome,

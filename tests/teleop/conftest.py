@@ -7,7 +7,11 @@ import time
 from collections.abc import Callable, Iterator
 
 import pytest
-from teleop_test_helpers import TRIAL_TEST_TIMEOUT_S, TRIAL_TEST_WATCHDOG_MS
+from teleop_test_helpers import (
+    TRIAL_TEST_LINK_SILENCE_S,
+    TRIAL_TEST_TIMEOUT_S,
+    TRIAL_TEST_WATCHDOG_MS,
+)
 
 from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.robot.sim_link import SimulatorHandle, start_embedded_simulator
@@ -39,7 +43,11 @@ def rt_sim() -> Iterator[SimulatorHandle]:
 
 @pytest.fixture
 def rt_robot(rt_sim) -> Iterator[SerialRobot]:
-    robot = SerialRobot(rt_sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S)
+    robot = SerialRobot(
+        rt_sim.url,
+        timeout_s=TRIAL_TEST_TIMEOUT_S,
+        link_silence_s=TRIAL_TEST_LINK_SILENCE_S,
+    )
     robot.connect()
     yield robot
     robot.disconnect()

@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from teleop_test_helpers import TRIAL_TEST_LINK_SILENCE_S, TRIAL_TEST_TIMEOUT_S
 
 from robota_gui.inputs import (
     ProfileStore,
@@ -22,6 +23,7 @@ from robota_gui.inputs import (
     VirtualJoystick,
 )
 from robota_gui.robot.control_arbiter import ControlArbiter
+from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.storage.records import AbortCause, AbortedBy
 from robota_gui.teleop import FixedRobot, TeleopLoop, TeleopSettings, angles_to_stick
 
@@ -41,6 +43,7 @@ class _GapVolunteer:
         self.after_launch = after_launch
         self.launched_at: float | None = None
         self.was_held = False
+        self.gap_ms_max = 0.0
         self._pressed = False
         self.input = ScriptedInput(self, name="gap volunteer")
 
@@ -56,6 +59,7 @@ class _GapVolunteer:
         if self.launched_at is None:
             return ScriptedFrame(0, 0, 0, SPEED)
         self.was_held = self.was_held or snap.is_arm_held
+        self.gap_ms_max = max(self.gap_ms_max, snap.input_gap_ms)
         return self.after_launch((time.monotonic() - self.launched_at) * 1000.0)
 
 
@@ -90,7 +94,8 @@ def test_a_gap_before_the_strike_holds_the_arm_and_play_resumes(rt_robot, writer
     finally:
         loop.stop()
     assert record.outcome in ("hit", "miss"), record.reason
-    assert volunteer.was_held  # the window was told the arm was held
+    assert volunteer.was_held  # the window was told the arm was held, and for how long
+    assert volunteer.gap_ms_max > 0.0
     assert record.extra["input_gap_ms_max"] >= 100.0  # a real gap (past the source's timeout)
     # The strike began after the input came back (400 ms after the launch, host time), never
     # during the gap: its robot-clock onset is later than the gap's start could allow.
@@ -120,13 +125,16 @@ def test_a_gap_past_the_limit_aborts_as_the_systems_decision(rt_robot, writer):
 
 @pytest.fixture
 def joystick(tmp_path):
-    js = PygameJoystick(ProfileStore(tmp_path / "profiles"))
+    # The slowest pump allowed, and (below) 50 Hz telemetry: the simulator shares this
+    # process, and on a saturated CPU fewer Python threads busy at 200-500 Hz let it read its
+    # pty in time.
+    js = PygameJoystick(ProfileStore(tmp_path / "profiles"), pump_hz=200.0)
     js.start()
     yield js
     js.stop()
 
 
-def _wait(predicate, timeout_s: float = 5.0, what: str = "condition") -> None:
+def _wait(predicate, timeout_s: float = 15.0, what: str = "condition") -> None:
     deadline = time.monotonic() + timeout_s
     while not predicate():
         if time.monotonic() > deadline:
@@ -144,9 +152,7 @@ def _slow_swing(sim, deg_per_s: float) -> None:
     sim.call(slow)
 
 
-def test_a_pad_unplugged_mid_swing_stops_the_swing_20_times_in_20(
-    rt_sim, rt_robot, writer, joystick
-):
+def test_a_pad_unplugged_mid_swing_stops_the_swing_20_times_in_20(rt_sim, writer, joystick):
     """The issue's failure: 3 swings in 10 ran on after the unplug. Each of 20 unplugs comes at
     a different point of the swing (seeded); every swing must stop, the STOP sent on the very
     control tick that saw the loss, and the robot must report its strike arm halted short of
@@ -154,6 +160,13 @@ def test_a_pad_unplugged_mid_swing_stops_the_swing_20_times_in_20(
     # 100° in 2 s: room for a starved test thread (and the simulator's thread, which shares
     # this process) to unplug the pad and hear the STOP while the arm still swings.
     _slow_swing(rt_sim, 50.0)
+    rt_robot = SerialRobot(
+        rt_sim.url,
+        timeout_s=TRIAL_TEST_TIMEOUT_S,
+        link_silence_s=TRIAL_TEST_LINK_SILENCE_S,
+        telemetry_hz=50,
+    )
+    rt_robot.connect()
     rng = np.random.default_rng(2026)
     limits = rt_robot.identity.limits
     aim = angles_to_stick(*FAR_AIM_DEG, limits)
@@ -228,5 +241,7 @@ def test_a_pad_unplugged_mid_swing_stops_the_swing_20_times_in_20(
                 )
     finally:
         loop.stop()
+        rt_robot.disconnect()
     assert len(committed) == 20
     assert len(loop.swing_stops()) >= 20  # a skipped try may have stopped a swing too
+    assert loop.snapshot().n_swing_stops == len(loop.swing_stops())

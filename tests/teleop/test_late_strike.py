@@ -8,7 +8,11 @@ import threading
 import time
 
 import pytest
-from teleop_test_helpers import TRIAL_TEST_TIMEOUT_S, TRIAL_TEST_WATCHDOG_MS
+from teleop_test_helpers import (
+    TRIAL_TEST_LINK_SILENCE_S,
+    TRIAL_TEST_TIMEOUT_S,
+    TRIAL_TEST_WATCHDOG_MS,
+)
 
 from robota_gui.inputs import ScriptedFrame, ScriptedInput
 from robota_gui.robot.control_arbiter import ControlArbiter
@@ -154,7 +158,11 @@ def test_a_trial_never_struck_is_aborted_once_delta_t_reaches_the_robot_limit(wr
         limits=limits,
         watchdog_ms=TRIAL_TEST_WATCHDOG_MS,
     )
-    robot = SerialRobot(sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S)
+    robot = SerialRobot(
+        sim.url,
+        timeout_s=TRIAL_TEST_TIMEOUT_S,
+        link_silence_s=TRIAL_TEST_LINK_SILENCE_S,
+    )
     robot.connect()
     try:
         assert robot.identity.limits.delay_max_ms == 1200.0
@@ -211,7 +219,11 @@ def test_without_a_hit_sensor_the_operator_labels_a_late_strike(writer, wait_unt
         has_hit_sensor=False,
         watchdog_ms=TRIAL_TEST_WATCHDOG_MS,
     )
-    robot = SerialRobot(sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S)
+    robot = SerialRobot(
+        sim.url,
+        timeout_s=TRIAL_TEST_TIMEOUT_S,
+        link_silence_s=TRIAL_TEST_LINK_SILENCE_S,
+    )
     robot.connect()
     events = _recorder(robot, ("launched", "strike_started"))
     volunteer = _LateVolunteer(robot.identity.limits, strikes=True)
@@ -246,7 +258,12 @@ def test_a_strike_past_the_robot_limit_is_no_strike_in_time(writer):
         clock_ms=lambda: time.monotonic() * 1000.0 * scale,
         watchdog_ms=int(TRIAL_TEST_WATCHDOG_MS * scale),
     )
-    robot = SerialRobot(sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S, telemetry_hz=0)
+    robot = SerialRobot(
+        sim.url,
+        timeout_s=TRIAL_TEST_TIMEOUT_S,
+        link_silence_s=TRIAL_TEST_LINK_SILENCE_S,
+        telemetry_hz=0,
+    )
     robot.connect()
     events = _recorder(robot, ("launched", "strike_started"))
     volunteer = _LateVolunteer(robot.identity.limits, strikes=True, late_by_ms=450.0)
@@ -285,7 +302,11 @@ def test_a_sensor_that_cannot_tell_leaves_the_call_to_the_operator(writer, wait_
         seed=3, wear_per_launch=0.0, has_hit_sensor=False, watchdog_ms=TRIAL_TEST_WATCHDOG_MS
     )
     sim = SimulatorHandle(firmware, _PtyEnd(), SimFaults(), seed=3)
-    robot = SerialRobot(sim.url, timeout_s=TRIAL_TEST_TIMEOUT_S)
+    robot = SerialRobot(
+        sim.url,
+        timeout_s=TRIAL_TEST_TIMEOUT_S,
+        link_silence_s=TRIAL_TEST_LINK_SILENCE_S,
+    )
     robot.connect()
     assert robot.identity.has_hit_sensor
     volunteer = _LateVolunteer(robot.identity.limits, strikes=True)
