@@ -186,12 +186,15 @@ def test_a_trial_never_struck_is_aborted_once_delta_t_reaches_the_robot_limit(wr
     assert record.extra["is_struck"] is False and record.extra["is_late_strike"] is False
     assert record.extra["is_ball_passed"] is True
     assert volunteer.passed_at is not None  # the volunteer was offered the late strike
-    # Open until ΔT reached the limit on the robot clock (telemetry of the wait was kept). The
-    # upper bound is how soon the host acts once it has: a few telemetry periods when idle,
-    # up to a few hundred ms on a saturated CPU, so it is loose.
+    # Open until ΔT reached the limit on the robot clock: the host carries the robot's
+    # freshest stamp on by its own clock, so the trial lasted at least the limit in host time
+    # too (this simulator's clock runs at the host's rate). The telemetry kept of the wait may
+    # lag the robot on a starved host, so it bounds the wait loosely, from both sides.
+    times = {s: t for s, t, _r in record.extra["transitions"]}
+    assert (times["outcome"] - times["launched"]) * 1000.0 >= 1200.0 - 30.0
     samples = SessionStore(sessions_dir).load_samples(writer.session_id, 1)
     waited_ms = samples["tel_t_robot_ms"].max() - launched.t_robot_ms
-    assert 1200.0 - 30.0 < waited_ms < 1200.0 + 1000.0
+    assert 1200.0 - 500.0 < waited_ms < 1200.0 + 1000.0
     assert done.t_robot_ms - launched.t_robot_ms < 1000.0  # the robot decided long before
     assert stamp_after - launched.t_robot_ms >= 1200.0
 
