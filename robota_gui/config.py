@@ -50,6 +50,9 @@ class TeleopConfig:
     control_hz: int = field(default=200, metadata=_limits(20, 2000, "Hz"))  # TeleopSettings'
     # Past a second the stale-input stop no longer protects anyone (the arm moves on old input).
     input_timeout_ms: int = field(default=100, metadata=_limits(10, 1000, "ms"))
+    # A ball in flight survives an input gap this long (the arm is held meanwhile); five times
+    # the window stalls a loaded machine shows (docs/data-format.md, "Input loss").
+    input_loss_abort_ms: int = field(default=1000, metadata=_limits(100, 10_000, "ms"))
 
 
 @dataclass(frozen=True)

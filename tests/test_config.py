@@ -123,7 +123,9 @@ def test_every_other_setting_reaches_its_user(tmp_path):
 
     config = Config(
         sessions=SessionsConfig(root=str(tmp_path / "elsewhere")),
-        teleop=TeleopConfig(trial_quota=7, control_hz=333, input_timeout_ms=55),
+        teleop=TeleopConfig(
+            trial_quota=7, control_hz=333, input_timeout_ms=55, input_loss_abort_ms=2500
+        ),
     )
     services = build_services(config, profile_dir=tmp_path / "p", use_joystick=False,
                               start_teleop=False)  # fmt: skip
@@ -132,6 +134,9 @@ def test_every_other_setting_reaches_its_user(tmp_path):
             ("sessions", "root"): services.store.root == tmp_path / "elsewhere",
             ("teleop", "control_hz"): services.teleop.settings.control_hz == 333,
             ("teleop", "input_timeout_ms"): services.keyboard._timeout_ms == 55,
+            ("teleop", "input_loss_abort_ms"): (
+                services.teleop.settings.input_loss_abort_ms == 2500
+            ),
             # The human-session tab reads the quota from the config it is handed whole.
             ("teleop", "trial_quota"): services.config.teleop.trial_quota == 7,
         }

@@ -30,7 +30,10 @@ log = logging.getLogger(__name__)
 
 def teleop_settings(config: Config) -> TeleopSettings:
     """The teleop loop's settings from the [teleop] configuration section."""
-    return TeleopSettings(control_hz=float(config.teleop.control_hz))
+    return TeleopSettings(
+        control_hz=float(config.teleop.control_hz),
+        input_loss_abort_ms=float(config.teleop.input_loss_abort_ms),
+    )
 
 
 def connection_options(robot: RobotConfig) -> dict[str, Any]:

@@ -57,6 +57,7 @@ class AbortCause(enum.StrEnum):
     LINK_LOST = "link_lost"  # the serial link to the robot was lost
     SESSION_ENDED = "session_ended"  # the operator ended the session (or started a new one)
     WINDOW_CLOSED = "window_closed"  # the window was closed during the trial
+    WINDOW_LOST = "window_lost"  # the window process died (crashed, killed) during the trial
     APP_CLOSED = "app_closed"  # the program shut its control loop down
     UNKNOWN = "unknown"  # recorded before these keys existed
 

@@ -76,7 +76,10 @@ class SessionEndCause(enum.StrEnum):
 _END_CAUSES = {
     SessionEndCause.OPERATOR: AbortCause.SESSION_ENDED,
     SessionEndCause.WINDOW_CLOSED: AbortCause.WINDOW_CLOSED,
+    SessionEndCause.WINDOW_LOST: AbortCause.WINDOW_LOST,
 }
+#: Session ends nobody chose: the control core's own decision.
+_SYSTEM_END_CAUSES = (AbortCause.APP_CLOSED, AbortCause.WINDOW_LOST)
 
 #: Trial states, in the order a trial passes through them.
 STATES = tuple(state.value for state in TrialState)
@@ -647,7 +650,7 @@ class TeleopLoop:
     def _finish_session(self, robot: Robot | None, now: float, why: str, cause: AbortCause) -> None:
         self._keep_sensor_outcome()
         if self._m.is_mid_trial:
-            by = AbortedBy.SYSTEM if cause is AbortCause.APP_CLOSED else AbortedBy.OPERATOR
+            by = AbortedBy.SYSTEM if cause in _SYSTEM_END_CAUSES else AbortedBy.OPERATOR
             self._abort(f"aborted: {why}", cause, by, robot, now)
             if self._m.trial is not None and self._m.trial.outcome is not None:
                 self._commit(robot, now)

@@ -160,6 +160,7 @@ def test_killing_the_window_mid_trial_loses_nothing(tmp_path, realtime_sim):
     assert first.outcome in ("hit", "miss"), first.reason  # committed before the kill
     assert in_flight.outcome == "aborted"
     assert "window went away" in in_flight.reason
+    assert in_flight.abort_cause == "window_lost" and in_flight.aborted_by == "system"
     # The session stays open, to be resumed.
     assert loaded.is_open
     # The robot was left stopped: no trial in flight, the strike arm not swinging.
