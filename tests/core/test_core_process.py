@@ -129,7 +129,9 @@ def test_a_stopped_window_does_not_starve_the_robot_link(tmp_path, realtime_sim)
         trips_before = realtime_sim.call(lambda fw: fw.n_watchdog_trips)
         os.kill(proc.pid, signal.SIGSTOP)
         t_stop = realtime_sim.call(lambda fw: fw.now_ms())
-        wait_until(lambda: realtime_sim.call(lambda fw: fw.now_ms()) - t_stop > 1500, what="1.5 s")
+        wait_until(
+            lambda: realtime_sim.call(lambda fw: fw.now_ms()) - t_stop > FREEZE_MS, what="freeze"
+        )
         assert realtime_sim.call(lambda fw: fw.n_watchdog_trips) == trips_before
         os.kill(proc.pid, signal.SIGCONT)
     finally:
