@@ -51,8 +51,8 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
 
 import numpy as np
-from busy_loops import BusyLoops, load_average, load_words, n_cores
-from PySide6.QtCore import Qt, QTimer
+from busy_loops import BusyLoops, load_average, load_words, n_cores, runqueue_wait_s
+from PySide6.QtCore import Qt, QTimer, QtMsgType, qInstallMessageHandler
 from PySide6.QtWidgets import QApplication
 from window_players import (
     BenchAborted,
@@ -64,6 +64,7 @@ from window_players import (
     PartFailed,
     PlannedTrial,
     StopFlag,
+    is_active_input,
     prime_key_events,
     wait_for,
 )
@@ -77,6 +78,8 @@ from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
 
 log = logging.getLogger("bench_busy_window")
 
+#: Trials in a row the volunteer could not play before the part gives up.
+MAX_UNPLAYED_IN_ROW = 5
 #: Seconds the busy loops run before the first trial of the busy condition, so the scheduler
 #: has settled into sharing the cores.
 BUSY_RAMP_S = 3.0
@@ -107,7 +110,7 @@ class LossKind(enum.StrEnum):
 _REASON_WORDS: tuple[tuple[tuple[str, ...], LossKind], ...] = (
     (("heartbeat", "input lost", "no fresh", "stale", "input gap"), LossKind.INPUT),
     (("watchdog",), LossKind.WATCHDOG),
-    (("link", "reconnect", "disconnected"), LossKind.LINK),
+    (("link", "reconnect", "disconnected", "could not write", "write timeout"), LossKind.LINK),
     (("no result", "timed out", "timeout"), LossKind.NO_RESULT),
 )
 STARVATION_KINDS = frozenset({LossKind.INPUT, LossKind.WATCHDOG, LossKind.LINK, LossKind.NO_RESULT})
@@ -124,6 +127,17 @@ def loss_kind(cause: str | None, reason: str) -> LossKind:
     return LossKind.OTHER
 
 
+def record_decider(record: Any) -> str | None:
+    """Who the record says decided the abort: a field the control core may add, else the
+    outcome source the trial row carries."""
+    for name in ("decided_by", "aborted_by"):
+        value = getattr(record, name, None) or (getattr(record, "extra", None) or {}).get(name)
+        if value:
+            return str(value)
+    source = getattr(record, "outcome_source", None)
+    return str(source) if source else None
+
+
 def record_cause(record: Any) -> str | None:
     """The abort cause a record carries (a field, or in `extra`), if the app records one."""
     for name in ("cause", "abort_cause"):
@@ -131,7 +145,7 @@ def record_cause(record: Any) -> str | None:
         if value:
             return str(value)
     extra = getattr(record, "extra", None) or {}
-    for name in ("cause", "abort_cause", "aborted_by"):
+    for name in ("cause", "abort_cause"):
         if extra.get(name):
             return str(extra[name])
     return None
@@ -145,7 +159,8 @@ class PartResult:
     n_recorded: int = 0
     n_hits: int = 0
     n_lost: int = 0
-    n_bench_failures: int = 0  # trials the script could not play (it says why in `error`)
+    #: Trials the volunteer could not play (no launch, the robot gone), by what they saw.
+    unplayed: collections.Counter[str] = field(default_factory=collections.Counter)
     aborts: collections.Counter[str] = field(default_factory=collections.Counter)
     lost_by_kind: collections.Counter[str] = field(default_factory=collections.Counter)
     frames_per_s: float = math.nan
@@ -153,17 +168,22 @@ class PartResult:
     app_latency_p99_ms: float | None = None
     measured_latency_p99_ms: float | None = None
     n_latencies: int = 0
+    n_unanswered: int = 0  # inputs no robot command followed (see LatencyClock)
     jitter_p99_ms: float | None = None
     loop_hz_min: float | None = None
+    gui_wait_pct: float = math.nan  # of the part's time, the GUI thread waited for a CPU
     n_pauses: int = 0  # learning: the run paused with a fault and the operator continued it
     pause_messages: list[str] = field(default_factory=list)
     duration_s: float = 0.0
     load_before: tuple[float, float, float] | None = None
     error: str = ""
 
-    def add_abort(self, reason: str, cause: str | None) -> None:
+    def add_abort(self, reason: str, cause: str | None, decided_by: str | None = None) -> None:
         kind = loss_kind(cause, reason)
-        label = f"{reason} [cause: {cause}]" if cause else reason
+        notes = [f"cause: {cause}"] if cause else []
+        if decided_by:
+            notes.append(f"by {decided_by}")
+        label = f"{reason} [{'; '.join(notes)}]" if notes else reason
         self.aborts[label] += 1
         if kind in STARVATION_KINDS:
             self.n_lost += 1
@@ -274,12 +294,15 @@ class WindowBench:
         self.sampler.take()
         latencies = getattr(self.services.teleop, "command_latencies_ms", None)
         n_app_latencies = len(latencies()) if callable(latencies) else 0
+        gui_tid = threading.main_thread().native_id
+        wait0 = runqueue_wait_s(gui_tid)
         t0 = time.monotonic()
         try:
             yield
         finally:
             elapsed = time.monotonic() - t0
             result.duration_s = elapsed
+            result.gui_wait_pct = 100.0 * (runqueue_wait_s(gui_tid) - wait0) / elapsed
             n_frames, n_live = self.gui.call(self.frames.reset)
             result.frames_per_s = n_frames / elapsed
             result.live_paints_per_s = n_live / elapsed
@@ -290,7 +313,7 @@ class WindowBench:
                 else:
                     snap = self.services.teleop.snapshot()
                     result.app_latency_p99_ms = getattr(snap, "command_latency_p99_ms", None)
-                measured = self.clock.latencies_ms()
+                measured, result.n_unanswered = self.clock.latencies_ms()
                 result.n_latencies = len(measured)
                 result.measured_latency_p99_ms = percentile(measured, 0.99)
 
@@ -301,7 +324,8 @@ class WindowBench:
         trials = []
         for i in range(n):
             if i % 4 == 3:
-                v, t1, t2 = float(rng.uniform(0.6, 0.9)), -60.0, float(rng.uniform(-90, 0))
+                # Far enough from the centre that the push starts a strike.
+                v, t1, t2 = float(rng.uniform(0.6, 0.9)), -90.0, float(rng.uniform(-90, 0))
             else:
                 v, t1, t2 = float(rng.uniform(0.9, 1.0)), HITTING_THETA1_DEG, HITTING_THETA2_DEG
             trials.append(PlannedTrial(round(v, 2), float(rng.integers(150, 320)), t1, t2))
@@ -356,7 +380,7 @@ class WindowBench:
             # No pad: the window falls back to the keyboard by itself.
             wait_for(
                 self.stop,
-                lambda: services.teleop.active_input is services.keyboard,
+                lambda: is_active_input(services, services.keyboard),
                 5.0,
                 "the keyboard to be the active input",
             )
@@ -384,14 +408,16 @@ class WindowBench:
         volunteer = pad or KeyboardVolunteer(services, self.stop, self.clock, window, rng)
         try:
             with self.measured(result):
+                n_in_row = 0
                 for plan in self.plan(result.part, result.n_planned):
                     try:
                         volunteer.play(plan)
+                        n_in_row = 0
                     except PartFailed as exc:
-                        result.n_bench_failures += 1
-                        result.error = str(exc)
-                        print(f"  trial not played: {exc}", flush=True)
-                        if result.n_bench_failures >= 5:
+                        # The volunteer tries the next trial; five in a row and the part ends.
+                        result.unplayed[str(exc)] += 1
+                        n_in_row += 1
+                        if n_in_row >= MAX_UNPLAYED_IN_ROW:
                             raise
         finally:
             records = list(services.teleop.snapshot().trials)
@@ -399,7 +425,7 @@ class WindowBench:
             result.n_hits = sum(1 for r in records if r.outcome == "hit")
             for record in records:
                 if record.outcome == "aborted":
-                    result.add_abort(record.reason, record_cause(record))
+                    result.add_abort(record.reason, record_cause(record), record_decider(record))
             self.gui.call(lambda: tab.end_session(confirm=False))
             if pad is not None:
                 pad.unplug()
@@ -432,7 +458,7 @@ class WindowBench:
                     message = self.gui.call(tab.message.text)
                     raise PartFailed(f"the run ended without finishing: {message!r}")
                 if time.monotonic() > deadline:
-                    self.gui.call(tab._on_stop)
+                    self.gui.call(tab.stop_button.click)
                     raise PartFailed("the learning run did not finish in time; stopped")
                 if self.gui.call(lambda: tab.run_button.text() == "Continue"):
                     # The run paused itself after aborts in a row: the operator reads the
@@ -457,8 +483,9 @@ def _ms(value: float | None) -> str:
 def print_table(results: list[PartResult]) -> None:
     header = (
         f"{'condition':<9} {'part':<9} {'trials':>8} {'hits':>4} {'lost':>5} {'aborts':>6} "
+        f"{'unplayed':>8} "
         f"{'frames/s':>8} {'view/s':>6} {'app p99':>8} {'meas p99':>8} {'jitter':>7} "
-        f"{'loop Hz':>7} {'time s':>7}"
+        f"{'loop Hz':>7} {'GUI wait':>8} {'load':>5} {'time s':>7}"
     )
     print()
     print(header)
@@ -466,21 +493,26 @@ def print_table(results: list[PartResult]) -> None:
     for r in results:
         print(
             f"{r.condition:<9} {r.part:<9} {f'{r.n_recorded}/{r.n_planned}':>8} {r.n_hits:>4} "
-            f"{r.n_lost:>5} "
-            f"{sum(r.aborts.values()):>6} {r.frames_per_s:>8.1f} {r.live_paints_per_s:>6.1f} "
+            f"{r.n_lost:>5} {sum(r.aborts.values()):>6} {sum(r.unplayed.values()):>8} "
+            f"{r.frames_per_s:>8.1f} {r.live_paints_per_s:>6.1f} "
             f"{_ms(r.app_latency_p99_ms):>8} {_ms(r.measured_latency_p99_ms):>8} "
             f"{_ms(r.jitter_p99_ms):>7} "
             f"{'n/a' if r.loop_hz_min is None else f'{r.loop_hz_min:.0f}':>7} "
+            f"{r.gui_wait_pct:>7.0f}% "
+            f"{'n/a' if r.load_before is None else f'{r.load_before[0]:.1f}':>5} "
             f"{r.duration_s:>7.0f}"
         )
     print(
         "\ntrials: recorded/planned (a learning run also records its 5 initial points and "
-        "every aborted trial);\nlost: aborted for input loss, heartbeat, watchdog, link "
+        "every aborted trial);\nunplayed: trials the volunteer could not start or finish (listed "
+        "below with what they saw);\nlost: aborted for input loss, heartbeat, watchdog, link "
         "or a missing result (host starvation);\naborts: every aborted trial; frames/s: frames "
         "the window composed; view/s: paints of the live view;\napp p99 / meas p99: "
         "input->robot command latency p99 in ms, the app's own figure / key or pad to the "
         "robot's receipt;\njitter: control-loop jitter p99 in ms (n/a: the app does not report "
-        "it); loop Hz: the control loop's lowest rate."
+        "it); loop Hz: the control loop's lowest rate;\nGUI wait: share of the part's time the "
+        "window's thread was ready to run but waited for a CPU (how starved it was);\nload: the "
+        "1-minute load average as the part began (other programs count too)."
     )
     for r in results:
         lines = []
@@ -490,8 +522,15 @@ def print_table(results: list[PartResult]) -> None:
             )
         if r.n_pauses:
             lines.append(f"paused {r.n_pauses} x: " + "; ".join(sorted(set(r.pause_messages))))
-        if r.n_bench_failures:
-            lines.append(f"{r.n_bench_failures} trial(s) the script could not play")
+        if r.n_unanswered:
+            lines.append(
+                f"{r.n_unanswered} input(s) of {r.n_unanswered + r.n_latencies} no robot "
+                "command followed (not in the measured latency)"
+            )
+        if r.unplayed:
+            lines.append(
+                "not played: " + "; ".join(f"{n} x {why}" for why, n in r.unplayed.most_common())
+            )
         if r.error:
             lines.append(f"problem: {r.error}")
         if lines:
@@ -499,6 +538,15 @@ def print_table(results: list[PartResult]) -> None:
 
 
 # ------------------------------------------------------------------------- main
+def _qt_message(kind: QtMsgType, _context: object, message: str) -> None:
+    """Qt's own messages through logging; the offscreen platform's notice that it cannot
+    size windows from hints (once per dialog or window) says nothing about the run."""
+    if "propagateSizeHints" in message:
+        return
+    level = logging.WARNING if kind != QtMsgType.QtDebugMsg else logging.DEBUG
+    logging.getLogger("qt").log(level, "%s", message)
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials-human", type=int, default=50, help="per human part")
@@ -526,6 +574,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    qInstallMessageHandler(_qt_message)
     app = QApplication(sys.argv[:1])
     collector = GuiThreadCollector(app)  # as the app does (robota_gui.app.run_gui)
     tmp = tempfile.TemporaryDirectory(prefix="robota-bench-busy-")

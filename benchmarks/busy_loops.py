@@ -46,6 +46,16 @@ def load_average() -> tuple[float, float, float] | None:
         return None
 
 
+def runqueue_wait_s(native_thread_id: int) -> float:
+    """Seconds the thread has spent runnable but waiting for a CPU (Linux schedstat; nan
+    elsewhere): how much a busy machine starved it, whatever else runs there."""
+    try:
+        with open(f"/proc/self/task/{native_thread_id}/schedstat") as f:
+            return int(f.read().split()[1]) / 1e9
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
 def load_words(load: tuple[float, float, float] | None) -> str:
     return "n/a" if load is None else " / ".join(f"{v:.2f}" for v in load)
 

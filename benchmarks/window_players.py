@@ -163,6 +163,13 @@ class RobotEventSeen:
     t_host_s: float
 
 
+#: A robot report this long after an input does not answer it (the volunteer has long
+#: pressed again, or the trial ended without that command).
+MAX_LATENCY_S = 2.0
+#: The clock mapping may put a report this much before the input that caused it.
+CLOCK_SLACK_S = 0.0005
+
+
 class LatencyClock:
     """Input->robot latency from outside the app: from the moment a volunteer delivered an
     input (posted the key event, moved the pad) to the moment the robot received the
@@ -218,23 +225,26 @@ class LatencyClock:
             self._inputs.clear()
             self._offset_ms = math.inf
 
-    def latencies_ms(self) -> list[float]:
-        """Each input matched to the first robot report of its kind after it."""
+    def latencies_ms(self) -> tuple[list[float], int]:
+        """Each input matched to the first robot report of its kind after it and before the
+        next input of that kind (within `MAX_LATENCY_S`); and how many inputs had none (the
+        command never reached the robot: the trial ended first, or the press was not seen)."""
         with self._lock:
             events, inputs, offset_ms = list(self._events), list(self._inputs), self._offset_ms
         if not math.isfinite(offset_ms):
-            return []
+            return [], len(inputs)
         out: list[float] = []
+        n_unanswered = 0
         for kind in ("launched", "strike_started"):
             times = sorted((e.t_robot_ms + offset_ms) / 1000.0 for e in events if e.kind == kind)
-            used = 0
-            for _, t_in in sorted(i for i in inputs if i[0] == kind):
-                # A report from before this input answers an earlier one: skip past it.
-                j = max(used, bisect.bisect_left(times, t_in - 0.0005))
-                if j < len(times):
+            starts = sorted(t for k, t in inputs if k == kind)
+            for t_in, t_next in zip(starts, [*starts[1:], math.inf], strict=True):
+                j = bisect.bisect_left(times, t_in - CLOCK_SLACK_S)
+                if j < len(times) and times[j] < min(t_next, t_in + MAX_LATENCY_S):
                     out.append((times[j] - t_in) * 1000.0)
-                    used = j + 1
-        return out
+                else:
+                    n_unanswered += 1
+        return out, n_unanswered
 
 
 # ------------------------------------------------------------------------- volunteers
@@ -251,6 +261,15 @@ class PlannedTrial:
 
 def snapshot_of(services: Any) -> Any:
     return services.teleop.snapshot()
+
+
+def is_active_input(services: Any, source: Any) -> bool:
+    """True when the control loop drives from `source` (by identity where the loop is in this
+    process, else by the input name its snapshot shows)."""
+    teleop = services.teleop
+    if hasattr(teleop, "active_input"):
+        return teleop.active_input is source
+    return source is not None and teleop.snapshot().input_name == getattr(source, "name", None)
 
 
 def _robot_ready(snap: Any) -> bool:
@@ -286,6 +305,8 @@ class Volunteer:
         wait_for(self.stop, predicate, timeout_s, what)
 
     def wait_ready(self) -> None:
+        # A link lost on a busy machine comes back by itself; the volunteer waits for it.
+        self.wait(lambda: self.snap.is_robot_connected, 20.0, "the robot link to come back")
         self.wait(lambda: self.snap.state == "armed", 10.0, "the trial state 'armed'")
         self.wait(lambda: _robot_ready(self.snap), 10.0, "the robot to be ready for a ball")
 
@@ -459,7 +480,7 @@ class PadVolunteer(Volunteer):
         )
         js.set_profile(replace(js.profile, speed_axis=PAD_SPEED_AXIS), save=False)
         # The window picks the pad over the keyboard by itself on its next refresh.
-        self.wait(lambda: self.services.teleop.active_input is js, 5.0, "the pad to be chosen")
+        self.wait(lambda: is_active_input(self.services, js), 5.0, "the pad to be chosen")
 
     def unplug(self) -> None:
         pad, self.pad = self.pad, None
