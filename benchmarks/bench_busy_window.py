@@ -32,6 +32,7 @@ import enum
 import logging
 import math
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -151,6 +152,40 @@ def record_cause(record: Any) -> str | None:
     return None
 
 
+class ReasonGroups:
+    """Reasons that differ only in a number ("no keyboard heartbeat for 101 ms", "... 588
+    ms") counted as one, shown with the numbers' range."""
+
+    _NUMBER = re.compile(r"\d+(?:\.\d+)?")
+
+    def __init__(self) -> None:
+        self._counts: collections.Counter[str] = collections.Counter()
+        self._numbers: dict[str, list[float]] = collections.defaultdict(list)
+
+    def add(self, reason: str) -> None:
+        shape = self._NUMBER.sub("#", reason)
+        self._counts[shape] += 1
+        numbers = self._NUMBER.findall(reason)
+        if len(numbers) == 1:
+            self._numbers[shape].append(float(numbers[0]))
+
+    @property
+    def n(self) -> int:
+        return self._counts.total()
+
+    def words(self) -> list[str]:
+        out = []
+        for shape, n in self._counts.most_common():
+            values = self._numbers.get(shape)
+            if values and len(values) == n:
+                low, high = min(values), max(values)
+                span = f"{low:g}" if low == high else f"{low:g}-{high:g}"
+                out.append(f"{n} x {shape.replace('#', span)}")
+            else:
+                out.append(f"{n} x {shape}")
+        return out
+
+
 @dataclass
 class PartResult:
     condition: Condition
@@ -160,8 +195,8 @@ class PartResult:
     n_hits: int = 0
     n_lost: int = 0
     #: Trials the volunteer could not play (no launch, the robot gone), by what they saw.
-    unplayed: collections.Counter[str] = field(default_factory=collections.Counter)
-    aborts: collections.Counter[str] = field(default_factory=collections.Counter)
+    unplayed: ReasonGroups = field(default_factory=lambda: ReasonGroups())
+    aborts: ReasonGroups = field(default_factory=lambda: ReasonGroups())
     lost_by_kind: collections.Counter[str] = field(default_factory=collections.Counter)
     frames_per_s: float = math.nan
     live_paints_per_s: float = math.nan
@@ -184,7 +219,7 @@ class PartResult:
         if decided_by:
             notes.append(f"by {decided_by}")
         label = f"{reason} [{'; '.join(notes)}]" if notes else reason
-        self.aborts[label] += 1
+        self.aborts.add(label)
         if kind in STARVATION_KINDS:
             self.n_lost += 1
             self.lost_by_kind[kind.value] += 1
@@ -415,7 +450,7 @@ class WindowBench:
                         n_in_row = 0
                     except PartFailed as exc:
                         # The volunteer tries the next trial; five in a row and the part ends.
-                        result.unplayed[str(exc)] += 1
+                        result.unplayed.add(str(exc))
                         n_in_row += 1
                         if n_in_row >= MAX_UNPLAYED_IN_ROW:
                             raise
@@ -449,30 +484,42 @@ class WindowBench:
         wait_for(self.stop, lambda: tab.is_busy, 10.0, "the learning run to start")
         # A real-time trial takes a few seconds; the initial points come on top of the run's.
         deadline = time.monotonic() + 15.0 * (result.n_planned + 10) + 60.0
-        with self.measured(result):
-            while True:
-                snap = tab.snapshot
-                if snap is not None and snap.is_done and not tab.is_busy:
-                    break
-                if not tab.is_busy:
-                    message = self.gui.call(tab.message.text)
-                    raise PartFailed(f"the run ended without finishing: {message!r}")
-                if time.monotonic() > deadline:
-                    self.gui.call(tab.stop_button.click)
-                    raise PartFailed("the learning run did not finish in time; stopped")
-                if self.gui.call(lambda: tab.run_button.text() == "Continue"):
-                    # The run paused itself after aborts in a row: the operator reads the
-                    # message and presses Continue.
-                    result.n_pauses += 1
-                    result.pause_messages.append(self.gui.call(tab.message.text))
-                    self.gui.call(tab.run_button.click)
-                self.stop.sleep(0.25)
-        events = list(tab.events)
-        result.n_recorded = len(events)
-        result.n_hits = sum(1 for e in events if e.success)
-        for event in events:
-            if event.success is None:
-                result.add_abort(event.reason, None)
+        try:
+            with self.measured(result):
+                self._follow_run(tab, result, deadline)
+        finally:
+            events = list(tab.events)
+            result.n_recorded = len(events)
+            result.n_hits = sum(1 for e in events if e.success)
+            for event in events:
+                if event.success is None:
+                    result.add_abort(event.reason, None)
+
+    def _follow_run(self, tab: Any, result: PartResult, deadline: float) -> None:
+        """Watch the run as an operator does until it finishes; press Continue when it
+        pauses itself."""
+
+        def is_finished() -> bool:
+            snap = tab.snapshot
+            return snap is not None and snap.is_done
+
+        while tab.is_busy:
+            if time.monotonic() > deadline:
+                self.gui.call(tab.stop_button.click)
+                raise PartFailed("the learning run did not finish in time; stopped")
+            if self.gui.call(lambda: tab.run_button.text() == "Continue"):
+                # The run paused itself after aborts in a row: the operator reads the
+                # message and presses Continue.
+                result.n_pauses += 1
+                result.pause_messages.append(self.gui.call(tab.message.text))
+                self.gui.call(tab.run_button.click)
+            self.stop.sleep(0.25)
+        # The tab shows the end on its next redraw tick (its trials before its snapshot).
+        try:
+            wait_for(self.stop, is_finished, 5.0, "the tab to show the run's end")
+        except PartFailed:
+            message = self.gui.call(tab.message.text)
+            raise PartFailed(f"the run ended without finishing: {message!r}") from None
 
 
 # ------------------------------------------------------------------------- reporting
@@ -493,7 +540,7 @@ def print_table(results: list[PartResult]) -> None:
     for r in results:
         print(
             f"{r.condition:<9} {r.part:<9} {f'{r.n_recorded}/{r.n_planned}':>8} {r.n_hits:>4} "
-            f"{r.n_lost:>5} {sum(r.aborts.values()):>6} {sum(r.unplayed.values()):>8} "
+            f"{r.n_lost:>5} {r.aborts.n:>6} {r.unplayed.n:>8} "
             f"{r.frames_per_s:>8.1f} {r.live_paints_per_s:>6.1f} "
             f"{_ms(r.app_latency_p99_ms):>8} {_ms(r.measured_latency_p99_ms):>8} "
             f"{_ms(r.jitter_p99_ms):>7} "
@@ -516,10 +563,8 @@ def print_table(results: list[PartResult]) -> None:
     )
     for r in results:
         lines = []
-        if r.aborts:
-            lines.append(
-                "aborts: " + "; ".join(f"{n} x {reason}" for reason, n in r.aborts.most_common())
-            )
+        if r.aborts.n:
+            lines.append("aborts: " + "; ".join(r.aborts.words()))
         if r.n_pauses:
             lines.append(f"paused {r.n_pauses} x: " + "; ".join(sorted(set(r.pause_messages))))
         if r.n_unanswered:
@@ -527,10 +572,8 @@ def print_table(results: list[PartResult]) -> None:
                 f"{r.n_unanswered} input(s) of {r.n_unanswered + r.n_latencies} no robot "
                 "command followed (not in the measured latency)"
             )
-        if r.unplayed:
-            lines.append(
-                "not played: " + "; ".join(f"{n} x {why}" for why, n in r.unplayed.most_common())
-            )
+        if r.unplayed.n:
+            lines.append("not played: " + "; ".join(r.unplayed.words()))
         if r.error:
             lines.append(f"problem: {r.error}")
         if lines:
