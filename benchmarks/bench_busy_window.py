@@ -131,25 +131,27 @@ def loss_kind(cause: str | None, reason: str) -> LossKind:
 def record_decider(record: Any) -> str | None:
     """Who the record says decided the abort: a field the control core may add, else the
     outcome source the trial row carries."""
-    for name in ("decided_by", "aborted_by"):
-        value = getattr(record, name, None) or (getattr(record, "extra", None) or {}).get(name)
-        if value:
-            return str(value)
+    found = _record_value(record, ("aborted_by", "decided_by"))
+    if found is not None:
+        return found
     source = getattr(record, "outcome_source", None)
     return str(source) if source else None
 
 
+def _record_value(record: Any, names: tuple[str, ...]) -> str | None:
+    """The first of `names` the record has as an attribute or in `extra` ("unknown", what a
+    row written before the field existed reads as, counts as absent)."""
+    extra = getattr(record, "extra", None) or {}
+    for name in names:
+        value = getattr(record, name, None) or extra.get(name)
+        if value and str(value) != "unknown":
+            return str(value)
+    return None
+
+
 def record_cause(record: Any) -> str | None:
     """The abort cause a record carries (a field, or in `extra`), if the app records one."""
-    for name in ("cause", "abort_cause"):
-        value = getattr(record, name, None)
-        if value:
-            return str(value)
-    extra = getattr(record, "extra", None) or {}
-    for name in ("cause", "abort_cause"):
-        if extra.get(name):
-            return str(extra[name])
-    return None
+    return _record_value(record, ("abort_cause", "cause"))
 
 
 class ReasonGroups:
@@ -201,6 +203,7 @@ class PartResult:
     frames_per_s: float = math.nan
     live_paints_per_s: float = math.nan
     app_latency_p99_ms: float | None = None
+    is_app_latency_rolling: bool = False  # the snapshot's figure, not the part's own
     measured_latency_p99_ms: float | None = None
     n_latencies: int = 0
     n_unanswered: int = 0  # inputs no robot command followed (see LatencyClock)
@@ -345,9 +348,10 @@ class WindowBench:
             if result.part is not Part.LEARNING:
                 if callable(latencies):
                     result.app_latency_p99_ms = percentile(latencies()[n_app_latencies:], 0.99)
-                else:
+                else:  # only the app's rolling figure: earlier parts are in it too
                     snap = self.services.teleop.snapshot()
                     result.app_latency_p99_ms = getattr(snap, "command_latency_p99_ms", None)
+                    result.is_app_latency_rolling = True
                 measured, result.n_unanswered = self.clock.latencies_ms()
                 result.n_latencies = len(measured)
                 result.measured_latency_p99_ms = percentile(measured, 0.99)
@@ -542,7 +546,8 @@ def print_table(results: list[PartResult]) -> None:
             f"{r.condition:<9} {r.part:<9} {f'{r.n_recorded}/{r.n_planned}':>8} {r.n_hits:>4} "
             f"{r.n_lost:>5} {r.aborts.n:>6} {r.unplayed.n:>8} "
             f"{r.frames_per_s:>8.1f} {r.live_paints_per_s:>6.1f} "
-            f"{_ms(r.app_latency_p99_ms):>8} {_ms(r.measured_latency_p99_ms):>8} "
+            f"{_ms(r.app_latency_p99_ms) + ('*' if r.is_app_latency_rolling else ''):>8} "
+            f"{_ms(r.measured_latency_p99_ms):>8} "
             f"{_ms(r.jitter_p99_ms):>7} "
             f"{'n/a' if r.loop_hz_min is None else f'{r.loop_hz_min:.0f}':>7} "
             f"{r.gui_wait_pct:>7.0f}% "
@@ -556,7 +561,8 @@ def print_table(results: list[PartResult]) -> None:
         "or a missing result (host starvation);\naborts: every aborted trial; frames/s: frames "
         "the window composed; view/s: paints of the live view;\napp p99 / meas p99: "
         "input->robot command latency p99 in ms, the app's own figure / key or pad to the "
-        "robot's receipt;\njitter: control-loop jitter p99 in ms (n/a: the app does not report "
+        "robot's receipt\n(* the app's rolling figure as the part ended: earlier parts count in "
+        "it);\njitter: control-loop jitter p99 in ms (n/a: the app does not report "
         "it); loop Hz: the control loop's lowest rate;\nGUI wait: share of the part's time the "
         "window's thread was ready to run but waited for a CPU (how starved it was);\nload: the "
         "1-minute load average as the part began (other programs count too)."
