@@ -286,7 +286,6 @@ class WindowBench:
         )
         self.services = build_services(config, profile_dir=tmp / "profiles")
         self.window = MainWindow(self.services)
-        self.window.is_close_asked = False
         self.window.resize(1400, 900)
         self.window.show()
         freeze_startup_objects()  # as run_gui does
@@ -352,9 +351,10 @@ class WindowBench:
                     snap = self.services.teleop.snapshot()
                     result.app_latency_p99_ms = getattr(snap, "command_latency_p99_ms", None)
                     result.is_app_latency_rolling = True
-                measured, result.n_unanswered = self.clock.latencies_ms()
-                result.n_latencies = len(measured)
-                result.measured_latency_p99_ms = percentile(measured, 0.99)
+                if self.clock.is_available:  # the robot's reports reach this process
+                    measured, result.n_unanswered = self.clock.latencies_ms()
+                    result.n_latencies = len(measured)
+                    result.measured_latency_p99_ms = percentile(measured, 0.99)
 
     def plan(self, part: Part, n: int) -> list[Any]:
         """The volunteer's trials: mostly near the paper's success region (a fast ball, the
@@ -600,9 +600,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials-human", type=int, default=50, help="per human part")
     parser.add_argument("--trials-learn", type=int, default=100)
-    parser.add_argument("--conditions", default="idle,busy", help="idle, busy or both")
     parser.add_argument(
-        "--parts", default="keyboard,joystick,learning", help="which parts, in this order"
+        "--conditions", default=f"{Condition.IDLE},{Condition.BUSY}", help="idle, busy or both"
+    )
+    parser.add_argument(
+        "--parts",
+        default=f"{Part.KEYBOARD},{Part.JOYSTICK},{Part.LEARNING}",
+        help="which parts, in this order",
     )
     parser.add_argument("--loops-per-core", type=int, default=2)
     parser.add_argument("--seed", type=int, default=15)

@@ -15,7 +15,6 @@ import logging
 import os
 import subprocess
 import sys
-from types import TracebackType
 
 log = logging.getLogger(__name__)
 
@@ -113,10 +112,5 @@ class BusyLoops:
         self.start()
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *_exc: object) -> None:
         self.stop()

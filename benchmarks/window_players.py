@@ -153,7 +153,7 @@ class FrameCounter(QObject):
             if content != self._last_content:
                 self._last_content = content
                 self.n_live_paints += 1
-        return False
+        return super().eventFilter(watched, event)
 
 
 @dataclass(frozen=True)
