@@ -569,6 +569,10 @@ def print_table(results: list[PartResult]) -> None:
     )
     for r in results:
         lines = []
+        if r.n_lost:
+            lines.append(
+                "lost: " + ", ".join(f"{n} {kind}" for kind, n in r.lost_by_kind.most_common())
+            )
         if r.aborts.n:
             lines.append("aborts: " + "; ".join(r.aborts.words()))
         if r.n_pauses:
