@@ -259,10 +259,6 @@ class PlannedTrial:
     theta2_deg: float
 
 
-def snapshot_of(services: Any) -> Any:
-    return services.teleop.snapshot()
-
-
 def is_active_input(services: Any, source: Any) -> bool:
     """True when the control loop drives from `source` (by identity where the loop is in this
     process, else by the input name its snapshot shows)."""
@@ -297,7 +293,7 @@ class Volunteer:
 
     @property
     def snap(self) -> Any:
-        snap = snapshot_of(self.services)
+        snap = self.services.teleop.snapshot()
         self.clock.note_state(snap.robot_state)
         return snap
 
