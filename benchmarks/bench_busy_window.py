@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import collections
 import enum
+import inspect
 import logging
 import math
 import os
@@ -271,6 +272,32 @@ class LoopSampler:
         self._thread.join(timeout=2.0)
 
 
+class CoreMode(enum.StrEnum):
+    """Where the control core runs: as `robota-gui` runs it, or inside the window's process."""
+
+    APP = "app"
+    INLINE = "inline"
+
+
+def build_app_services(config: Config, profile_dir: Path, mode: CoreMode) -> tuple[Any, str]:
+    """The services as `robota_gui.app.run_gui` builds them (`CoreMode.APP`: the control core
+    in its own process and the window's thread niced below it, where this version of the app
+    has those), or with the core in this process; and words saying which it got."""
+    is_app_way = mode is not CoreMode.INLINE
+    accepts_core = "separate_core" in inspect.signature(build_services).parameters
+    if not accepts_core:
+        return build_services(config, profile_dir=profile_dir), "one process (no control core)"
+    services = build_services(config, profile_dir=profile_dir, separate_core=is_app_way)
+    if not is_app_way:
+        return services, "control core inside the window's process"
+    try:
+        from robota_gui.core.core_client import lower_gui_thread_priority
+    except ImportError:
+        return services, "control core in its own process"
+    lower_gui_thread_priority()  # as run_gui does, from the thread that runs the window
+    return services, "control core in its own process, the window niced below it"
+
+
 # ------------------------------------------------------------------------- the run
 class WindowBench:
     """The window, its services and the players; `run_part` plays one part of a condition."""
@@ -284,7 +311,7 @@ class WindowBench:
             robot=replace(base.robot, port="sim", sim_seed=args.seed, sim_realtime=True),
             sessions=SessionsConfig(root=str(tmp / "sessions")),
         )
-        self.services = build_services(config, profile_dir=tmp / "profiles")
+        self.services, self.core_words = build_app_services(config, tmp / "profiles", args.core)
         self.window = MainWindow(self.services)
         self.window.resize(1400, 900)
         self.window.show()
@@ -528,7 +555,7 @@ class WindowBench:
 
 # ------------------------------------------------------------------------- reporting
 def _ms(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.1f}"
+    return "n/a" if value is None or math.isnan(value) else f"{value:.1f}"
 
 
 def print_table(results: list[PartResult]) -> None:
@@ -545,12 +572,12 @@ def print_table(results: list[PartResult]) -> None:
         print(
             f"{r.condition:<9} {r.part:<9} {f'{r.n_recorded}/{r.n_planned}':>8} {r.n_hits:>4} "
             f"{r.n_lost:>5} {r.aborts.n:>6} {r.unplayed.n:>8} "
-            f"{r.frames_per_s:>8.1f} {r.live_paints_per_s:>6.1f} "
+            f"{_ms(r.frames_per_s):>8} {_ms(r.live_paints_per_s):>6} "
             f"{_ms(r.app_latency_p99_ms) + ('*' if r.is_app_latency_rolling else ''):>8} "
             f"{_ms(r.measured_latency_p99_ms):>8} "
             f"{_ms(r.jitter_p99_ms):>7} "
             f"{'n/a' if r.loop_hz_min is None else f'{r.loop_hz_min:.0f}':>7} "
-            f"{r.gui_wait_pct:>7.0f}% "
+            f"{'n/a' if math.isnan(r.gui_wait_pct) else f'{r.gui_wait_pct:.0f}%':>8} "
             f"{'n/a' if r.load_before is None else f'{r.load_before[0]:.1f}':>5} "
             f"{r.duration_s:>7.0f}"
         )
@@ -612,6 +639,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default=f"{Part.KEYBOARD},{Part.JOYSTICK},{Part.LEARNING}",
         help="which parts, in this order",
     )
+    parser.add_argument(
+        "--core",
+        type=CoreMode,
+        choices=list(CoreMode),
+        default=CoreMode.APP,
+        help="app: as robota-gui runs (the control core apart where it exists); inline: in "
+        "this process (the joystick part needs it while the pad is plugged in this process)",
+    )
     parser.add_argument("--loops-per-core", type=int, default=2)
     parser.add_argument("--seed", type=int, default=15)
     parser.add_argument(
@@ -648,6 +683,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         bench = WindowBench(args, app, Path(tmp.name))
+        print(f"app: {bench.core_words}", flush=True)
 
         def on_signal(signum: int, _frame: object) -> None:
             assert bench is not None

@@ -464,7 +464,10 @@ class PadVolunteer(Volunteer):
         run_in_sdl = getattr(js, "call_in_sdl_thread", None)
         if js is None or run_in_sdl is None:
             raise PartFailed(
-                "the window has no joystick layer in this process to plug a virtual pad into"
+                "the joystick layer is not in this process (with the control core apart it is "
+                "in the core's), so an SDL virtual pad plugged here is not seen; the app needs "
+                "a way to plug one in where SDL runs (e.g. the joystick's call_in_sdl_thread "
+                "served by the core). Run with --core inline for this part"
             )
         self.pad = VirtualJoystick.attach(
             PAD_N_AXES, PAD_N_BUTTONS, name="Bench pad", run_in_sdl=run_in_sdl
