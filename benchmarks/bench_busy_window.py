@@ -159,7 +159,7 @@ class ReasonGroups:
     """Reasons that differ only in a number ("no keyboard heartbeat for 101 ms", "... 588
     ms") counted as one, shown with the numbers' range."""
 
-    _NUMBER = re.compile(r"\d+(?:\.\d+)?")
+    _NUMBER = re.compile(r"\b\d+(?:\.\d+)?\b")  # whole numbers only, not digits in a path
 
     def __init__(self) -> None:
         self._counts: collections.Counter[str] = collections.Counter()
