@@ -23,7 +23,6 @@ from PySide6.QtCore import QEvent, QObject, Qt, Signal
 from PySide6.QtGui import QInputDevice, QKeyEvent
 from PySide6.QtWidgets import QApplication, QWidget
 
-from robota_gui.inputs import VirtualJoystick
 from robota_gui.robot.interface import JointLimits
 from robota_gui.teleop import angles_to_stick
 
@@ -461,17 +460,10 @@ class PadVolunteer(Volunteer):
 
     def plug(self) -> None:
         js = self.js
-        run_in_sdl = getattr(js, "call_in_sdl_thread", None)
-        if js is None or run_in_sdl is None:
-            raise PartFailed(
-                "the joystick layer is not in this process (with the control core apart it is "
-                "in the core's), so an SDL virtual pad plugged here is not seen; the app needs "
-                "a way to plug one in where SDL runs (e.g. the joystick's call_in_sdl_thread "
-                "served by the core). Run with --core inline for this part"
-            )
-        self.pad = VirtualJoystick.attach(
-            PAD_N_AXES, PAD_N_BUTTONS, name="Bench pad", run_in_sdl=run_in_sdl
-        )
+        if js is None:
+            raise PartFailed("the app has no joystick layer (SDL did not start)")
+        # Plugged in where SDL runs: this process, or the control core's.
+        self.pad = js.attach_virtual_pad(PAD_N_AXES, PAD_N_BUTTONS, name="Bench pad")
         self.wait(
             lambda: js.profile is not None and any(d.is_active for d in js.devices()),
             5.0,

@@ -61,6 +61,9 @@ log = logging.getLogger(__name__)
 #: The arbiter name of a human session (shown to another controller that is refused).
 TELEOP_OWNER = "Human session"
 
+#: What the trial panel says while the robot link is down.
+LINK_LOST_MESSAGE = "The robot link is lost; reconnect it (device bar)."
+
 #: The reason of a trial saved as aborted because no strike came before ΔT reached the limit.
 NO_STRIKE_REASON = "no strike: the ball passed before the strike began"
 
@@ -527,6 +530,14 @@ class TeleopLoop:
             self._on_robot_event(self._robot_events.popleft(), robot, now)
         if self._was_connected and not connected:
             self._on_link_lost(robot, now)
+        elif connected and not self._was_connected and self._message == LINK_LOST_MESSAGE:
+            # The driver reconnected by itself: the words must not keep saying it is lost.
+            if self._m.state is TrialState.ARMED:
+                self._message = self._armed_message()
+            elif self._m.state is TrialState.IDLE:
+                self._message = "Start a session to play."
+            else:
+                self._message = "Robot connected."
         self._was_connected = connected
         sample = self._active.latest()
         self._last_sample = sample
@@ -820,7 +831,7 @@ class TeleopLoop:
                 robot,
                 now,
             )
-        self._message = "The robot link is lost; reconnect it (device bar)."
+        self._message = LINK_LOST_MESSAGE
 
     def _on_robot_result(self, t: TrialData, robot: Robot | None, now: float) -> None:
         result = t.robot_result or {}

@@ -23,6 +23,7 @@ from robota_gui.teleop import (
     TeleopSettings,
     angles_to_stick,
 )
+from robota_gui.teleop.teleop_loop import LINK_LOST_MESSAGE
 
 # Plays in real time: .ci/run runs it again with the CPU saturated.
 pytestmark = pytest.mark.timing
@@ -351,5 +352,21 @@ def test_a_stop_during_the_review_keeps_the_sensor_outcome(rt_sim, rt_robot, wri
         (record,) = loop.run_trials(1, timeout_s=30)
         assert (record.outcome, record.outcome_source) == (sensor, "sensor")
         wait_until(lambda: loop.snapshot().is_stop_latched, 15.0)
+    finally:
+        loop.stop()
+
+
+def test_the_link_lost_words_go_when_the_driver_reconnects(rt_sim, rt_robot, wait_until):
+    """Between sessions nothing else rewrites the trial panel's words: once the driver has
+    reconnected by itself they must not keep saying the link is lost."""
+    loop = _loop(rt_robot, ScriptedInput(lambda t: ScriptedFrame(0, 0, 0, 0.5)))
+    loop.start()
+    try:
+        wait_until(lambda: loop.snapshot().is_robot_connected, 15.0)
+        rt_sim.disconnect()
+        wait_until(lambda: loop.snapshot().message == LINK_LOST_MESSAGE, 15.0)
+        rt_sim.restore()
+        wait_until(lambda: rt_robot.is_connected, 15.0)
+        wait_until(lambda: loop.snapshot().message == "Start a session to play.", 15.0)
     finally:
         loop.stop()
