@@ -543,9 +543,13 @@ def test_a_learning_run_rides_out_a_link_cut(sessions_dir):
     assert last.status is RunStatus.FINISHED and last.n_phase_trials == 4
     assert robot.stats().n_reconnects >= 1
     trials = SessionStore(sessions_dir).load(session.session_id).trials
-    # A starved host can also trip the robot's watchdog on a loaded machine; those aborts are
-    # the load's, each run again like the cut one. The cut itself costs exactly one trial.
-    aborted = [t for t in trials if t.outcome == "aborted" and t.reason != "watchdog"]
-    assert len(aborted) == 1 and aborted[0].reason
-    after = trials[aborted[0].trial_index]  # the next row runs the same point again
-    assert after.extra["x"] == aborted[0].extra["x"] and after.outcome in ("hit", "miss")
+    # The trial of the second launch is the one the cut hit (the robot's watchdog stops it, or
+    # the host loses its result). A starved host can trip the watchdog on other trials too, on
+    # a loaded machine: those are the load's, and every abort is run again like the cut one.
+    cut_id = n_launched[1].trial_id
+    aborted = [t for t in trials if t.outcome == "aborted"]
+    (cut,) = [t for t in aborted if t.extra.get("robot_trial_id") == cut_id]
+    assert cut.reason
+    assert all(t is cut or t.reason == "watchdog" for t in aborted), [t.reason for t in aborted]
+    after = trials[cut.trial_index]  # the next row runs the same point again
+    assert after.extra["x"] == cut.extra["x"] and after.outcome in ("hit", "miss")

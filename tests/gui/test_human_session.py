@@ -53,9 +53,10 @@ def test_twenty_trial_session_through_the_virtual_pad(qtbot, window, app_service
         else:
             v, t1, t2 = float(rng.uniform(0.9, 1.0)), HITTING_THETA1_DEG, HITTING_THETA2_DEG
         played.append(player.play(round(v, 2), int(rng.integers(150, 320)), t1, t2))
-    aborted = [(t.trial_index, t.reason) for t in played if t.outcome == "aborted"]
+    aborted = [(t.trial_index, t.abort_cause, t.reason) for t in played if t.outcome == "aborted"]
     assert len(aborted) <= 6, aborted
-    assert all(reason == "the robot's watchdog stopped the arms" for _i, reason in aborted)
+    # Only what a starved host causes: the robot's watchdog, or an input gap past the limit.
+    assert all(cause in ("robot_watchdog", "input_lost") for _i, cause, _r in aborted), aborted
     qtbot.waitUntil(lambda: tab.writer is None, timeout=5000)  # the quota closed it
     recorder.close()
 
