@@ -23,6 +23,7 @@ from PySide6.QtCore import QEvent, QObject, Qt, Signal
 from PySide6.QtGui import QInputDevice, QKeyEvent
 from PySide6.QtWidgets import QApplication, QWidget
 
+from robota_gui.inputs import VirtualJoystick
 from robota_gui.robot.interface import JointLimits
 from robota_gui.teleop import angles_to_stick
 
@@ -463,7 +464,12 @@ class PadVolunteer(Volunteer):
         if js is None:
             raise PartFailed("the app has no joystick layer (SDL did not start)")
         # Plugged in where SDL runs: this process, or the control core's.
-        self.pad = js.attach_virtual_pad(PAD_N_AXES, PAD_N_BUTTONS, name="Bench pad")
+        if hasattr(js, "attach_virtual_pad"):
+            self.pad = js.attach_virtual_pad(PAD_N_AXES, PAD_N_BUTTONS, name="Bench pad")
+        else:  # a version from before the control core (for the comparison runs)
+            self.pad = VirtualJoystick.attach(
+                PAD_N_AXES, PAD_N_BUTTONS, name="Bench pad", run_in_sdl=js.call_in_sdl_thread
+            )
         self.wait(
             lambda: js.profile is not None and any(d.is_active for d in js.devices()),
             5.0,
