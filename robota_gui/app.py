@@ -19,6 +19,7 @@ from robota_gui.core.control_core import (
     teleop_settings,
 )
 from robota_gui.core.core_client import CoreProcess, lower_gui_thread_priority
+from robota_gui.core.core_wire import CoreGone
 from robota_gui.inputs import KeyboardInput, ProfileStore
 from robota_gui.inputs.mapping import default_profile_dir
 from robota_gui.storage import SessionStore
@@ -219,10 +220,20 @@ def run_gui(args: argparse.Namespace) -> int:
         config = replace(config, sessions=replace(config.sessions, root=remembered.sessions_folder))
     if not getattr(args, "port", None) and remembered.last_port:
         config = replace(config, robot=replace(config.robot, port=remembered.last_port))
-    services = build_services(config, settings_path=settings_path, separate_core=True)
-    # The core (started above, from a thread of normal priority) keeps the robot safe and the
-    # trials whole; on a busy machine the window's painting is what should wait.
-    lower_gui_thread_priority()
+    try:
+        services = build_services(config, settings_path=settings_path, separate_core=True)
+    except (CoreGone, OSError) as exc:
+        # Still a working app: the core in this process (as before it had one of its own).
+        log.error("the control core process did not start (%s); running it in the window", exc)
+        services = build_services(config, settings_path=settings_path, separate_core=False)
+        services.problems.append(
+            f"The control core could not start in its own process ({exc}); it runs inside the "
+            "window, so a busy window can now delay the robot."
+        )
+    else:
+        # The core (started above, from a thread of normal priority) keeps the robot safe and
+        # the trials whole; on a busy machine the window's painting is what should wait.
+        lower_gui_thread_priority()
     services.problems.extend(f"Settings: {note}." for note in config_notes)
     try:
         window = MainWindow(services)
