@@ -11,6 +11,7 @@ import itertools
 import logging
 import math
 import random
+import re
 import statistics
 import time
 from collections.abc import Callable, Collection, Mapping
@@ -168,6 +169,9 @@ def _num(frame: Frame, key: str) -> float:
     return value
 
 
+_CHECK_ON_WIRE = re.compile(rb"\*([0-9A-Fa-f]{4})\r?\n")
+
+
 class _Link:
     """The checker's end of the port: raw writes, and every frame read, stamped on arrival."""
 
@@ -177,6 +181,12 @@ class _Link:
         self.parser = FrameParser()
         self.log: list[Received] = []
         self._seq = rng.randrange(1, 60000)
+        # The parser drops a frame whose check is in lower-case hex like any bad frame; these
+        # are counted apart so that the report can name the fault. A check whose four digits
+        # happen to have no letter reads the same in either case, so only the count over the
+        # whole run tells such a robot apart, never one reply.
+        self.n_lower_case_checks = 0
+        self._tail = b""  # the last bytes read, so a check split across reads is still seen
 
     def next_seq(self) -> int:
         self._seq = self._seq % 65535 + 1
@@ -199,11 +209,20 @@ class _Link:
                 if waiting:
                     data += self.port.read(waiting)
                 t = time.monotonic()
+                self._count_lower_case_checks(data)
                 self.log += [Received(f, t) for f in self.parser.feed(data)]
                 if is_done_on_data:
                     return
             if time.monotonic() >= until_s:
                 return
+
+    def _count_lower_case_checks(self, data: bytes) -> None:
+        text = self._tail + data
+        self.n_lower_case_checks += sum(
+            1 for m in _CHECK_ON_WIRE.finditer(text) if m.group(1) != m.group(1).upper()
+        )
+        # Keep less than one whole check, so that no check is counted twice.
+        self._tail = text[-6:] if not text.endswith(b"\n") else b""
 
     def wait_for(
         self, predicate: Callable[[Frame], bool], timeout_s: float, start: int
@@ -979,10 +998,17 @@ def _unsolicited_seq(c: Checker) -> None:
     if not seqs:
         raise CheckFailed("the robot sent no TEL or EVT frame during the whole run")
     gaps = sum(1 for a, b in itertools.pairwise(seqs) if b != (a + 1) % 65536 and b != 0)
+    problems = []
+    if c.link.parser.n_bad_frames:  # named first: a frame refused here is also a gap below
+        lower = c.link.n_lower_case_checks
+        problems.append(
+            f"{c.link.parser.n_bad_frames} invalid frames from the robot"
+            + (f", {lower} of them with the check in lower-case hex" if lower else "")
+        )
     if gaps:
-        raise CheckFailed(f"{gaps} gaps in the TEL/EVT sequence numbers on a clean link")
-    if c.link.parser.n_bad_frames:
-        raise CheckFailed(f"{c.link.parser.n_bad_frames} invalid frames from the robot")
+        problems.append(f"{gaps} gaps in the TEL/EVT sequence numbers on a clean link")
+    if problems:
+        raise CheckFailed("; ".join(problems))
 
 
 def rule_keys() -> list[str]:

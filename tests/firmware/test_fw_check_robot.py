@@ -27,12 +27,26 @@ def test_the_firmware_passes_every_rule(firmware_binary):
 
 
 @pytest.mark.parametrize(
-    ("fault", "broken"),
+    ("fault", "broken", "words"),
     [
-        ("FAULT_NO_WATCHDOG", {"the watchdog trips once per silence, also when idle"}),
-        ("FAULT_LOWERCASE_HEX", {"HELLO is answered with the identity"}),
+        (
+            "FAULT_NO_WATCHDOG",
+            {"the watchdog trips once per silence, also when idle"},
+            "",
+        ),
+        # Judged over the whole run: about one reply in seven has a check with no letter in it,
+        # which reads the same in either case, so no single reply (the HELLO ACK, say) is sure
+        # to be refused.
+        (
+            "FAULT_LOWERCASE_HEX",
+            {"TEL and EVT count up by one, and every robot frame is valid"},
+            "with the check in lower-case hex",
+        ),
     ],
 )
-def test_a_planted_fault_is_reported(firmware_build_dir, fault, broken):
+def test_a_planted_fault_is_reported(firmware_build_dir, fault, broken, words):
     binary = build_firmware(firmware_build_dir / fault, faults=(fault,))
-    assert broken <= set(_check(binary).failed_rules())
+    report = _check(binary)
+    assert broken <= set(report.failed_rules())
+    details = " ".join(r.detail for r in report.results if r.rule in broken)
+    assert words in details
