@@ -9,6 +9,7 @@ import contextlib
 
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (
+    QComboBox,
     QFrame,
     QHBoxLayout,
     QLabel,
@@ -21,6 +22,7 @@ from PySide6.QtWidgets import (
 )
 
 from robota_gui.app import AppServices
+from robota_gui.gui.elided_label import ElidedLabel
 from robota_gui.gui.guarded_fields import GuardedComboBox
 from robota_gui.gui.robot_watcher import LinkSnapshot, RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
@@ -71,7 +73,13 @@ class DeviceBar(QFrame):
         # --- robot
         self.port_combo = GuardedComboBox()
         self.port_combo.setEditable(True)  # a pyserial URL (socket://host:port) can be typed
-        self.port_combo.setMinimumWidth(280)
+        # Narrow enough for a 1280-pixel screen; the combo shows the port's start and the
+        # rest scrolls, as a line edit does.
+        self.port_combo.setMinimumWidth(170)
+        self.port_combo.setSizeAdjustPolicy(
+            QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
+        )
+        self.port_combo.setMinimumContentsLength(18)
         self.port_combo.setToolTip("Robot port: the built-in simulator, a serial port, or a URL")
         self.refresh_button = QToolButton()
         self.refresh_button.setText("⟳")
@@ -81,8 +89,8 @@ class DeviceBar(QFrame):
         self.connect_button.clicked.connect(self._on_connect_clicked)
         self.robot_light = QLabel()
         self.robot_light.setStyleSheet(_light("grey"))
-        self.robot_words = QLabel("Disconnected")
-        self.robot_words.setFixedWidth(300)
+        self.robot_words = ElidedLabel("Disconnected", min_width=120)
+        self.robot_words.setMaximumWidth(300)
         self.rtt_label = QLabel("RTT –")
         self.rtt_label.setFixedWidth(92)
         self.hz_label = QLabel("TEL – Hz")
@@ -94,13 +102,17 @@ class DeviceBar(QFrame):
 
         # --- joystick
         self.input_combo = GuardedComboBox()
-        self.input_combo.setMinimumWidth(200)
+        self.input_combo.setMinimumWidth(170)
+        self.input_combo.setSizeAdjustPolicy(
+            QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
+        )
+        self.input_combo.setMinimumContentsLength(18)
         self.input_combo.setToolTip("Which device steers the arm")
         self.input_combo.activated.connect(self._on_input_chosen)
         self.input_light = QLabel()
         self.input_light.setStyleSheet(_light("grey"))
-        self.input_words = QLabel("")
-        self.input_words.setFixedWidth(300)
+        self.input_words = ElidedLabel("", min_width=120)
+        self.input_words.setMaximumWidth(300)
         self.age_label = QLabel("age –")
         self.age_label.setFixedWidth(86)
         self.mapping_button = QPushButton("Mapping…")
@@ -206,6 +218,10 @@ class DeviceBar(QFrame):
             self.port_combo.setCurrentIndex(index)
         else:
             self.port_combo.setEditText(port)
+        # A narrow combo shows where the name begins ("Built-in simulator…"), not its end.
+        edit = self.port_combo.lineEdit()
+        if edit is not None:
+            edit.setCursorPosition(0)
 
     # ----- inputs
 

@@ -27,7 +27,7 @@ def _plot(title: str, x_label: str, y_label: str) -> pg.PlotWidget:
     item.setLabel("bottom", x_label)
     item.setLabel("left", y_label)
     item.showGrid(x=True, y=True, alpha=0.2)
-    plot.setMinimumSize(260, 220)
+    plot.setMinimumSize(200, 200)
     return plot
 
 

@@ -14,7 +14,7 @@ import importlib
 import logging
 
 from PySide6.QtCore import Qt, QTimer
-from PySide6.QtGui import QCloseEvent, QKeySequence, QShortcut
+from PySide6.QtGui import QCloseEvent, QGuiApplication, QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QApplication,
     QHBoxLayout,
@@ -100,7 +100,7 @@ class MainWindow(QMainWindow):
         self.settings = SettingsStore(services.settings_path)
         self.watcher = RobotWatcher(services.connection)
         self.setWindowTitle("Robota Workbench")
-        self.resize(1320, 860)
+        self._fit_default_size()
 
         self.device_bar = DeviceBar(services, self.watcher, self.settings)
         self.stop_control = StopControl(self.teleop)
@@ -410,6 +410,22 @@ class MainWindow(QMainWindow):
         a running session is closed cleanly."""
         self.is_close_asked = False
         self.close()
+
+    def _fit_default_size(self) -> None:
+        """1320 x 860, or less on a smaller screen: a first start must not put the STOP button
+        or the status bar off the screen (a saved geometry replaces this later)."""
+        screen = self.screen() or QGuiApplication.primaryScreen()
+        width, height = 1320, 860
+        if screen is not None:
+            room = screen.availableGeometry()
+            width = min(width, room.width() - 20)
+            height = min(height, room.height() - 40)
+            self.resize(width, height)
+            frame = self.frameGeometry()
+            frame.moveCenter(room.center())
+            self.move(frame.topLeft())
+        else:
+            self.resize(width, height)
 
     def closeEvent(self, event: QCloseEvent) -> None:  # Qt override
         if self._is_closed:

@@ -148,5 +148,9 @@ class RobotView(QWidget):
                 f"launch arm: {st.launch_arm}   strike arm: {st.strike_arm}"
                 + ("   E-STOP" if st.is_estopped else "")
             )
-        p.drawText(QRectF(6, 4, self.width() - 12, 18), Qt.AlignmentFlag.AlignLeft, text)
+        # On a narrow window the caption reaches the drawing: a pale band keeps it readable.
+        caption = QRectF(6, 4, self.width() - 12, 18)
+        band = p.boundingRect(caption, Qt.AlignmentFlag.AlignLeft, text).adjusted(-3, 0, 3, 0)
+        p.fillRect(band, QColor(247, 247, 242, 220))
+        p.drawText(caption, Qt.AlignmentFlag.AlignLeft, text)
         p.end()

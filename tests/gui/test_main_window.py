@@ -186,3 +186,39 @@ def test_no_arguments_opens_connected_to_the_simulator(tmp_path):
     assert "CONNECTED sim SIM-" in result.stdout, result.stdout + result.stderr
     assert result.returncode == 0
     assert (tmp_path / "config" / "RobotaLab" / "robota-workbench.ini").exists()
+
+
+def test_the_window_fits_a_1024_by_768_screen(qtbot, tmp_path):
+    # 1024 x 768 less a taskbar and the window frame: the STOP button and the status bar must
+    # be on the screen of a small lab laptop, whatever the status lines say.
+    services = _services(tmp_path)
+    window = MainWindow(services, connect_on_start=False)
+    qtbot.addWidget(window)
+    window.show()
+    long_words = "Keyboard: no keyboard heartbeat for 111 ms (window busy?) " * 3
+    window.device_bar.input_words.setText(long_words)
+    window.device_bar.robot_words.setText("Connected to " + "SIM-0001 " * 20)
+    window.layout().activate()
+    hint = window.minimumSizeHint()
+    assert hint.width() <= 1004 and hint.height() <= 728, hint
+    window.resize(hint)
+    qtbot.waitUntil(lambda: window.width() <= 1004)
+    words = window.device_bar.input_words
+    assert words.is_elided() and words.toolTip().startswith("Keyboard: no keyboard heartbeat")
+    stop = window.stop_control.button
+    assert stop.mapTo(window, stop.rect().bottomRight()).x() <= window.width()
+    window.shutdown()
+    services.close()
+
+
+def test_the_first_window_is_no_larger_than_the_screen(qtbot, tmp_path):
+    services = _services(tmp_path)
+    window = MainWindow(services, connect_on_start=False)
+    qtbot.addWidget(window)
+    room = window.screen().availableGeometry()
+    # The offscreen screen is 800 pixels wide, less than the window's minimum: then it opens at
+    # its minimum, never at the 1320 x 860 a large screen gets.
+    assert window.width() <= max(room.width(), window.minimumSizeHint().width())
+    assert window.height() <= max(room.height(), window.minimumSizeHint().height())
+    window.shutdown()
+    services.close()
