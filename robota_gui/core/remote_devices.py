@@ -389,10 +389,18 @@ class RemoteSessionWriter:
         self.meta = meta
         self.path = path
         self._is_finished = False
+        # The core that holds the writer: one started again after a crash does not know it.
+        self._generation = link.n_restarts
 
     @property
     def session_id(self) -> str:
         return self.meta.session_id
+
+    @property
+    def is_orphaned(self) -> bool:
+        """The core that held this writer is gone (it was started again): the session was
+        left open on disk, to be resumed, and this handle names nothing any more."""
+        return self._link.n_restarts != self._generation
 
     @property
     def is_closed(self) -> bool:
@@ -408,6 +416,8 @@ class RemoteSessionWriter:
         if self._is_finished:
             return
         self._is_finished = True
+        if self.is_orphaned:  # its core saved what it had and left the session open
+            return
         self._link.call(Target.WRITERS, "finish", self.handle, keep_open=keep_open)
 
 

@@ -556,6 +556,16 @@ class HumanSessionTab(QWidget):
         return "press the launch button again to strike"
 
     def refresh(self, snap: TeleopSnapshot) -> None:
+        if self.writer is not None and getattr(self.writer, "is_orphaned", False):
+            # The control core died and was started again: its trials up to the crash are on
+            # disk and the session is open there; the new core never held this writer.
+            meta, self.writer = self.writer.meta, None
+            self._is_writer_seen = False
+            self._show_problem(
+                f"The control core stopped and was started again. Session {meta.session_id} "
+                f"(volunteer {meta.subject_id or '?'}) is saved up to its last trial and stays "
+                "open: press Resume… to go on with it."
+            )
         # The loop ended the session itself (quota met, saving failed): let go of the writer.
         # Only once the loop had taken it up: a snapshot from before the start says idle too.
         if self.writer is not None and snap.session_id == self.writer.session_id:

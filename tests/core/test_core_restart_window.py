@@ -1,0 +1,63 @@
+"""The window's side of a core that dies mid-session: the Human session tab lets go of the
+writer the dead core held (it names nothing in the new core), says so with the way on, and the
+session, left open on disk, resumes with every trial committed before the crash."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+import pytest
+
+from robota_gui.app import build_services
+from robota_gui.config import Config, RobotConfig, SessionsConfig
+from robota_gui.gui.main_window import MainWindow
+from robota_gui.gui.session_dialogs import NewSessionRequest
+from robota_gui.storage import SessionStore
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+
+def test_a_core_restart_mid_session_leaves_it_to_resume(qtbot, tmp_path):
+    config = Config(
+        robot=RobotConfig(port="sim", sim_seed=5, sim_wear_per_launch=0.0, sim_realtime=True),
+        sessions=SessionsConfig(root=str(tmp_path / "sessions")),
+    )
+    services = build_services(
+        config, profile_dir=tmp_path / "profiles", use_joystick=False, separate_core=True
+    )
+    window = MainWindow(services)
+    window.is_close_asked = False
+    qtbot.addWidget(window)
+    window.show()
+    try:
+        qtbot.waitUntil(lambda: window.watcher.snapshot().phase == "connected", timeout=20000)
+        tab = window.human_tab
+        request = NewSessionRequest(
+            subject_id="S07", operator="ab", is_pilot=False, quota=20, notes="",
+            speed_mode="direct", strike_trigger="auto", review_s=0.0,
+        )  # fmt: skip
+        writer = tab.start_new_session(request)
+        assert writer is not None
+        session_id = writer.session_id
+        qtbot.waitUntil(lambda: tab.teleop.snapshot().session_id == session_id, timeout=10000)
+
+        first = services.core.pid
+        os.kill(first, signal.SIGKILL)
+        core = services.core
+        qtbot.waitUntil(lambda: core.pid != first and core.is_alive, timeout=30000)
+        qtbot.waitUntil(lambda: tab.writer is None, timeout=10000)
+        assert "started again" in tab.last_problem and "Resume" in tab.last_problem
+        assert session_id in tab.last_problem
+
+        store = SessionStore(tmp_path / "sessions")
+        assert store.load(session_id).is_open  # the dead core never closed it
+        services.connection.connect()
+        qtbot.waitUntil(lambda: window.watcher.snapshot().phase == "connected", timeout=20000)
+        resumed = tab.resume_session(session_id)
+        assert resumed is not None and resumed.session_id == session_id
+        qtbot.waitUntil(lambda: tab.teleop.snapshot().session_id == session_id, timeout=10000)
+    finally:
+        window.shutdown()
+        services.close()
