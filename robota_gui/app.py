@@ -8,6 +8,7 @@ import argparse
 import logging
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -161,6 +162,32 @@ def effective_config_reporting(args: argparse.Namespace) -> tuple[Config, list[s
     return config, notes
 
 
+def services_for_window(
+    config: Config,
+    settings_path: Path | None,
+    *,
+    build: Callable[..., AppServices] = build_services,
+) -> AppServices:
+    """The window's services: the control core in its own process, or, when that process
+    cannot start, in the window's (said on the status bar). ``build`` is `build_services`
+    (a test passes one whose separate core fails)."""
+    try:
+        services = build(config, settings_path=settings_path, separate_core=True)
+    except (CoreGone, OSError) as exc:
+        # Still a working app: the core in this process (as before it had one of its own).
+        log.error("the control core process did not start (%s); running it in the window", exc)
+        services = build(config, settings_path=settings_path, separate_core=False)
+        services.problems.append(
+            f"The control core could not start in its own process ({exc}); it runs inside the "
+            "window, so a busy window can now delay the robot."
+        )
+    else:
+        # The core (started above, from a thread of normal priority) keeps the robot safe and
+        # the trials whole; on a busy machine the window's painting is what should wait.
+        lower_gui_thread_priority()
+    return services
+
+
 def run_gui(args: argparse.Namespace) -> int:
     """Open the main window, connecting to the configured robot (the built-in simulator unless
     told otherwise); returns the Qt exit code."""
@@ -220,20 +247,7 @@ def run_gui(args: argparse.Namespace) -> int:
         config = replace(config, sessions=replace(config.sessions, root=remembered.sessions_folder))
     if not getattr(args, "port", None) and remembered.last_port:
         config = replace(config, robot=replace(config.robot, port=remembered.last_port))
-    try:
-        services = build_services(config, settings_path=settings_path, separate_core=True)
-    except (CoreGone, OSError) as exc:
-        # Still a working app: the core in this process (as before it had one of its own).
-        log.error("the control core process did not start (%s); running it in the window", exc)
-        services = build_services(config, settings_path=settings_path, separate_core=False)
-        services.problems.append(
-            f"The control core could not start in its own process ({exc}); it runs inside the "
-            "window, so a busy window can now delay the robot."
-        )
-    else:
-        # The core (started above, from a thread of normal priority) keeps the robot safe and
-        # the trials whole; on a busy machine the window's painting is what should wait.
-        lower_gui_thread_priority()
+    services = services_for_window(config, settings_path)
     services.problems.extend(f"Settings: {note}." for note in config_notes)
     try:
         window = MainWindow(services)

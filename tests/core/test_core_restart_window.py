@@ -61,3 +61,26 @@ def test_a_core_restart_mid_session_leaves_it_to_resume(qtbot, tmp_path):
     finally:
         window.shutdown()
         services.close()
+
+
+def test_a_core_that_cannot_start_runs_in_the_window(tmp_path):
+    from robota_gui.app import build_services as real_build
+    from robota_gui.app import services_for_window
+
+    def build(config, **kwargs):
+        if kwargs.get("separate_core"):  # as a missing interpreter does, in Popen
+            raise FileNotFoundError(2, "No such file or directory", "python3.11")
+        return real_build(config, profile_dir=tmp_path / "profiles", use_joystick=False, **kwargs)
+
+    config = Config(
+        robot=RobotConfig(port="sim", sim_seed=5, sim_wear_per_launch=0.0),
+        sessions=SessionsConfig(root=str(tmp_path / "sessions")),
+    )
+    services = services_for_window(config, None, build=build)
+    try:
+        assert services.core is None and services.inline_core is not None
+        assert any("could not start in its own process" in p for p in services.problems)
+        identity = services.connection.connect()  # the core in this process drives the robot
+        assert identity.model == "Robota"
+    finally:
+        services.close()
