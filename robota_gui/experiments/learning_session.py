@@ -70,8 +70,9 @@ META_KEY = "learning"  # key of the learner settings inside SessionMeta.extra
 #: mode"). Beyond the paper: a `WearMixture` follows where the region of good strike delays
 #: (ΔT, axis 0) has moved, weighing "later", "earlier" and "not at all" by how well each
 #: predicted the robot's hits and misses, and the MultiDonut searches in a frame that moves
-#: with it. No direction, rate or wear model from the operator; chosen on the tuned wear
-#: models only (benchmarks/bench_learning_quality.py has every figure).
+#: with it; one more mixture per other parameter steers where it samples. No direction, rate
+#: or wear model from the operator; chosen on the tuned wear models only
+#: (benchmarks/bench_learning_quality.py has every figure).
 ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
     "track_wear": 0.25,  # the largest move per trial it considers: 500 ms of ΔT, either way
     "drift_axis": 0,
@@ -86,6 +87,9 @@ ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
     # Until the first success, sample the Fitness Gaussian itself (as the peers are seeded
     # from it): on the 2-D Table I task, Measure 1 falls from a median of 23 to 17.
     "fitness_prior_cov_scale": 1.0,
+    # Every other parameter (launch speed; in 4-D the joints) gets a mixture of its own, whose
+    # predicted hits join the density's tilt: a worn robot may need a harder launch too.
+    "track_every_axis": 1.0,
 }
 
 

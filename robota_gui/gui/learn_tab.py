@@ -96,16 +96,19 @@ def _point_words(space: ParameterSpace | None, x) -> str:
     return text
 
 
-#: Options the "adapt to wear" preset gained after sessions were saved with it: a session
-#: saved with the preset as it was then still reloads with the box ticked.
-_ADAPT_KEYS_ADDED_LATER = ("fitness_prior_cov_scale",)
+#: Options the "adapt to wear" preset gained after sessions were saved with it, oldest first:
+#: a session saved with the preset as it was then still reloads with the box ticked.
+_ADAPT_KEYS_ADDED_LATER = ("fitness_prior_cov_scale", "track_every_axis")
 
 
 def is_adapt_preset(options: Mapping[str, object]) -> bool:
     """Whether a run's learner options are the "adapt to wear" preset, now or as it was."""
     current = dict(ADAPT_TO_WEAR_OPTIONS)
-    older = {k: v for k, v in current.items() if k not in _ADAPT_KEYS_ADDED_LATER}
-    return dict(options) in (current, older)
+    versions = [
+        {k: v for k, v in current.items() if k not in _ADAPT_KEYS_ADDED_LATER[n:]}
+        for n in range(len(_ADAPT_KEYS_ADDED_LATER) + 1)
+    ]
+    return dict(options) in versions
 
 
 class LearnTab(QWidget):

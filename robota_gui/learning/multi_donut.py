@@ -147,6 +147,12 @@ class MultiDonutOptions:
     #: the outcomes; the sign of ``track_wear`` is then ignored, and this is the prior
     #: probability of "stays". 0.0 = off (one direction, the sign's).
     track_unknown_direction: float = 0.0
+    #: With ``track_wear`` and ``track_unknown_direction``: 1.0 follows every other parameter
+    #: too (launch speed, the joints), each with a `WearMixture` of its own fed the same
+    #: outcomes, whose largest move per trial is ``track_wear`` scaled by that parameter's
+    #: region width over ``drift_axis``'s; their predicted hit probabilities join the density's
+    #: tilt (the frame moves along ``drift_axis`` only). 0.0 = ``drift_axis`` alone.
+    track_every_axis: float = 0.0
     #: Option beyond the paper: until the first success, the positive part is the Fitness
     #: Gaussian itself, its covariance scaled by this, instead of a Gaussian over the failures
     #: (the peers are seeded from the Fitness Gaussian too; docs/learning.md). Only while no
@@ -221,6 +227,8 @@ class MultiDonutOptions:
             raise ValueError("track_unknown_direction must be in [0, 1)")
         if not 0.0 <= self.track_still_prior < 1.0:
             raise ValueError("track_still_prior must be in [0, 1)")
+        if self.track_every_axis not in (0.0, 1.0):
+            raise ValueError("track_every_axis must be 0 (off) or 1 (on)")
         if not (math.isfinite(self.fitness_prior_cov_scale) and self.fitness_prior_cov_scale >= 0):
             raise ValueError("fitness_prior_cov_scale must be a number >= 0")
 
@@ -322,6 +330,8 @@ class MultiDonut:
         # cached in frame coordinates (positive part, hole coefficients, the sampler's grid)
         # stays valid; ``_shift_version`` tells world-coordinate grids to re-evaluate.
         self._tracker: WearTracker | WearMixture | None = None
+        # track_every_axis: (parameter index, its tracker) for the other parameters.
+        self._axis_trackers: list[tuple[int, WearMixture]] = []
         self._off = np.zeros(0)
         self._shift_version = 0
         self._frame_grid = None
@@ -485,6 +495,8 @@ class MultiDonut:
         self._off = np.append(self._off, 0.0)
         if wearing and o.track_wear:
             self._track(float(u[o.drift_axis]), success)
+            for j, tracker in self._axis_trackers:
+                tracker.tell(float(u[j]), success)
         # In the FITTED stage the positive part depends on the successes only (forgetting
         # scales all their weights alike), so a failure leaves it, and cached grids, alone.
         if (
@@ -649,20 +661,17 @@ class MultiDonut:
         o = self.options
         if self._tracker is None:
             ax = o.drift_axis
-            fg = self._fitness
-            if fg is not None:
-                centre = float(self._fg_mean_u[ax])
-                sd = float(fg.sd[ax] / self._width[ax])
-                half = fg.radius_sd * sd
-            else:  # no model: the region is somewhere in the box, about a tenth of it wide
-                centre, sd, half = 0.5, 0.5, 0.1
-            region = (centre, max(sd, 1e-3), max(half, 1e-3))
+            region = self._region(ax)
             common: dict[str, Any] = {"max_step": o.track_wear, "hit_rate": o.track_hit_rate,
                       "edge_sd": o.track_edge_sd}  # fmt: skip
             if o.track_unknown_direction:
                 self._tracker = WearMixture(
                     *region, still_weight=o.track_unknown_direction, **common
                 )
+                if o.track_every_axis:
+                    self._axis_trackers = [
+                        (j, self._axis_mixture(j, region[2])) for j in range(self.dim) if j != ax
+                    ]
             else:
                 self._tracker = WearTracker(*region, still_prior=o.track_still_prior, **common)
         tr = self._tracker
@@ -680,6 +689,28 @@ class MultiDonut:
             # changes, and every cache is rebuilt lazily, after this.
             self._off[-1] = -tr.centre_at(tr.n_told - 1)
         self._shift_version += 1
+
+    def _region(self, j: int) -> tuple[float, float, float]:
+        """(centre, its SD, half-width) of the success region along parameter ``j`` on the
+        fresh robot, standardised: the Fitness Gaussian's mean, SD and success radius."""
+        fg = self._fitness
+        if fg is None:  # no model: the region is somewhere in the box, about a tenth of it wide
+            return 0.5, 0.5, 0.1
+        sd = float(fg.sd[j] / self._width[j])
+        return float(self._fg_mean_u[j]), max(sd, 1e-3), max(fg.radius_sd * sd, 1e-3)
+
+    def _axis_mixture(self, j: int, drift_half: float) -> WearMixture:
+        """The `track_every_axis` tracker of parameter ``j``: the same moves as along the
+        drift axis, measured in region widths (a joint's 1-degree window is not a 650 ms one)."""
+        o = self.options
+        centre, sd, half = self._region(j)
+        step = min(abs(o.track_wear) * half / drift_half, 1.0)
+        # Edges as soft relative to the region as along the drift axis.
+        edge = o.track_edge_sd * half / drift_half
+        return WearMixture(
+            centre, sd, half, max_step=step, still_weight=o.track_unknown_direction,
+            hit_rate=o.track_hit_rate, edge_sd=edge, cell=min(0.01, half / 4),
+        )  # fmt: skip
 
     def _fill_holes(self, u: NDArray[np.float64]) -> None:
         """Shrink the ordinary holes whose reach covers a new success (option)."""
@@ -706,10 +737,17 @@ class MultiDonut:
     def _tilt_log(self, u: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """(n,) log of the tracker's factor on the density at (n, d) world points; None if
         off: (predicted hit probability / its best in the box) ** track_sharpness."""
-        return self._tilt_axis(u[:, self.options.drift_axis])
+        tilt = self._tilt_axis(u[:, self.options.drift_axis])
+        for j, tracker in self._axis_trackers:
+            more = self._tilt_axis(u[:, j], tracker)
+            if tilt is not None and more is not None:
+                tilt = tilt + more
+        return tilt
 
-    def _tilt_axis(self, x: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        tr = self._tracker
+    def _tilt_axis(
+        self, x: NDArray[np.float64], tracker: WearTracker | WearMixture | None = None
+    ) -> NDArray[np.float64] | None:
+        tr = self._tracker if tracker is None else tracker
         k = self.options.track_sharpness
         if tr is None or k == 0.0:
             return None
@@ -922,6 +960,10 @@ class MultiDonut:
         tilt = self._tilt_axis(world_mid[inside])
         if tilt is not None:
             sub = sub + (tilt if self.dim == 1 else np.expand_dims(tilt, 1 - ax))
+        for j, tracker in self._axis_trackers:  # 2-D: the other axis, on its cells' middles
+            more = self._tilt_axis((np.arange(sub.shape[j]) + 0.5) / sub.shape[j], tracker)
+            if more is not None:
+                sub = sub + np.expand_dims(more, ax)
         p = np.exp(sub - np.max(sub)).ravel()
         cdf = np.cumsum(p)
         i = min(int(np.searchsorted(cdf, self._rng.random() * cdf[-1], side="right")), p.size - 1)

@@ -499,6 +499,9 @@ def test_a_session_saved_with_an_older_adapt_preset_reloads_as_adaptive():
     from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
     from robota_gui.gui.learn_tab import is_adapt_preset
 
-    older = {k: v for k, v in ADAPT_TO_WEAR_OPTIONS.items() if k != "fitness_prior_cov_scale"}
-    assert is_adapt_preset(ADAPT_TO_WEAR_OPTIONS) and is_adapt_preset(older)
+    # The preset as saved before each later key: without track_every_axis, and without both.
+    before = {k: v for k, v in ADAPT_TO_WEAR_OPTIONS.items() if k != "track_every_axis"}
+    older = {k: v for k, v in before.items() if k != "fitness_prior_cov_scale"}
+    assert is_adapt_preset(ADAPT_TO_WEAR_OPTIONS) and is_adapt_preset(before)
+    assert is_adapt_preset(older)
     assert not is_adapt_preset({}) and not is_adapt_preset({**older, "track_wear": 0.5})

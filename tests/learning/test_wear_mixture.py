@@ -77,3 +77,43 @@ def test_the_robust_mode_adapts_without_being_told_and_costs_little_when_nothing
     one_way = _section_iv("none", "multidonut-wear-preset", seeds)
     assert still.mean() >= defaults.mean() - 1.0
     assert still.mean() >= one_way.mean() + 3.0
+
+
+def _two_d_learner(**extra: float):
+    from robota_gui.experiments.wear_sweep import ROBUST_ADAPT_OPTIONS
+    from robota_gui.learning import MultiDonut, table1_fitness
+
+    options = MultiDonutOptions(**{**ROBUST_ADAPT_OPTIONS, **extra})
+    return MultiDonut(
+        [(0.0, 2000.0), (0.0, 1.0)], fitness=table1_fitness(2), seed=4, options=options
+    )
+
+
+def test_every_axis_follows_a_region_that_needs_more_speed() -> None:
+    """`track_every_axis`: misses at the old speed and hits higher up move the speed tracker,
+    and the density (what the tab draws and the sampler draws from) moves with it."""
+    md = _two_d_learner(track_every_axis=1.0)
+    plain = _two_d_learner(track_every_axis=0.0)
+    for learner in (md, plain):
+        learner.tell([300.0, 0.91], True)
+        for v, hit in [(0.91, False), (0.91, False), (0.97, True), (0.97, True), (0.98, True)]:
+            learner.tell([300.0, v], hit, wearing=True)
+    ((axis, tracker),) = md._axis_trackers
+    assert axis == 1 and tracker.centre > 0.93
+    assert plain._axis_trackers == []
+    speeds = np.array([[300.0, 0.86], [300.0, 0.98]])
+    low, high = md.log_density(speeds)
+    plain_low, plain_high = plain.log_density(speeds)
+    # The holes and successes alone already favour the higher speed; the speed tracker's tilt
+    # adds its own, far larger, factor.
+    assert (high - low) - (plain_high - plain_low) > 10.0
+    # Exact replay, as the tab's scrubber needs: the told data alone gives the same density.
+    again = md.at_trial(md.n_trials)
+    assert np.allclose(again.log_density(speeds), md.log_density(speeds))
+    draws = np.array([md.ask() for _ in range(50)])
+    assert np.median(draws[:, 1]) > 0.93
+
+
+def test_every_axis_is_off_or_on() -> None:
+    with pytest.raises(ValueError, match="track_every_axis"):
+        MultiDonutOptions(track_wear=0.25, track_unknown_direction=0.15, track_every_axis=0.5)
