@@ -256,11 +256,18 @@ def cmd_learn(args: argparse.Namespace) -> int:
     run_config["robot"].update(port=args.robot)
     if args.robot == "sim":
         run_config["robot"].update(sim_setup)
+    from robota_gui.core.core_client import lower_gui_thread_priority, restore_thread_priority
+
+    niceness_before = None
     if needs_robot:
         try:
             robot, sim, core = _open_robot(args, config, sim_setup)
         except RobotError as exc:
             return fail(EXIT_ROBOT, f"cannot reach the robot: {exc.message}")
+        # The learner (this thread) yields the CPU to the core on a busy machine, until the
+        # command ends: called in-process (tests), the caller gets its priority back, and
+        # the processes it starts later do not inherit a lowered one.
+        niceness_before = lower_gui_thread_priority()
         if args.robot == "sim" and args.resume is not None:
             note = _restore_simulator(sim, store.load(args.resume), resumed_robot)
             print(f"robota-gui learn: {note}", file=sys.stderr)
@@ -354,6 +361,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
             session.close()
         if core is not None:
             core.close()  # disconnects the robot and closes the simulator
+        restore_thread_priority(niceness_before)
 
 
 def _baseline(args: argparse.Namespace, store: Any, robot: Any, session: Any, robot_events) -> int:
@@ -417,7 +425,7 @@ def _open_robot(args: argparse.Namespace, config: Any, sim_setup: dict):
     from dataclasses import replace
 
     from robota_gui.core.control_core import CoreOptions
-    from robota_gui.core.core_client import CoreProcess, lower_gui_thread_priority
+    from robota_gui.core.core_client import CoreProcess
     from robota_gui.core.remote_devices import RemoteConnection
 
     robot_config = replace(config.robot, port=args.robot, telemetry_hz=LEARN_TELEMETRY_HZ)
@@ -434,8 +442,6 @@ def _open_robot(args: argparse.Namespace, config: Any, sim_setup: dict):
     except BaseException:
         core.close()
         raise
-    # The learner (this thread) yields the CPU to the core on a busy machine.
-    lower_gui_thread_priority()
     return connection.robot, connection.simulator, core
 
 

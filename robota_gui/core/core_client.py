@@ -326,16 +326,41 @@ class CoreProcess:
                 log.exception("a problem subscriber failed")
 
 
-def lower_gui_thread_priority(increment: int = 5) -> bool:
+#: Threads this process has lowered, with their niceness before: a thread is lowered once,
+#: however often it asks (an in-process caller such as a test may run `learn` many times).
+_LOWERED: dict[int, int] = {}
+
+
+def lower_gui_thread_priority(increment: int = 5) -> int | None:
     """Lower the calling thread's CPU priority (Linux: niceness is per thread), so the control
     core and its robot link win the CPU over the window's painting on a busy machine. Threads
-    started afterwards from this thread inherit it; the core's link thread does not."""
+    and processes started afterwards from this thread inherit it; the core's link thread does
+    not. Returns the niceness before (for `restore_thread_priority`), or None if unchanged."""
     if not sys.platform.startswith("linux"):
-        return False
+        return None
     try:
         tid = threading.get_native_id()
-        os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + increment)
-        return True
+        if tid in _LOWERED:
+            return None
+        before = os.getpriority(os.PRIO_PROCESS, tid)
+        os.setpriority(os.PRIO_PROCESS, tid, before + increment)
+        _LOWERED[tid] = before
+        return before
     except (OSError, AttributeError) as exc:
         log.info("could not lower the window's priority: %s", exc)
-        return False
+        return None
+
+
+def restore_thread_priority(before: int | None) -> None:
+    """Give the calling thread back the niceness `lower_gui_thread_priority` returned. Raising
+    a priority again needs the right to (root, or a raised RLIMIT_NICE); without it the thread
+    stays lowered, which only matters to a caller that goes on in the same process."""
+    if before is None or not sys.platform.startswith("linux"):
+        return
+    tid = threading.get_native_id()
+    try:
+        os.setpriority(os.PRIO_PROCESS, tid, before)
+    except OSError as exc:
+        log.info("could not restore this thread's priority: %s", exc)
+        return
+    _LOWERED.pop(tid, None)

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -216,6 +217,24 @@ def test_cli_runs_each_oracle_and_prints_metrics(sessions_dir, capsys):
     summaries = {s.session_id: s for s in store.list()}
     assert set(summaries) == {"run-fitness", "run-robot", "run-fitness-then-robot"}
     assert all(not s.is_open for s in summaries.values())
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread niceness")
+def test_learn_in_process_leaves_the_callers_priority_as_it_was(sessions_dir, capsys):
+    """`learn` on a robot lowers its own thread's priority so the core wins the CPU. Called
+    in-process it must not keep lowering its caller: every process the caller starts later
+    inherits that niceness (three runs had left this test process at 15, and the subprocess
+    runs of the tests below then starved on a busy machine)."""
+    tid = threading.get_native_id()
+    before = os.getpriority(os.PRIO_PROCESS, tid)
+    for i in range(3):
+        code = cli_main(["--sessions", str(sessions_dir), "learn", "--oracle", "robot", "--fast",
+                         "--trials", "2", "--seed", "2", "--session-id", f"nice-{i}"])  # fmt: skip
+        assert code == 0, capsys.readouterr().err
+        after = os.getpriority(os.PRIO_PROCESS, tid)
+        assert after <= before + 5  # lowered once at most, never again per call
+        if os.geteuid() == 0:  # may raise a priority again: it is given back
+            assert after == before
 
 
 def test_cli_reports_robot_errors_in_words(sessions_dir, capsys, tmp_path):
