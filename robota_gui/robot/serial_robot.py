@@ -62,7 +62,8 @@ _BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 #: is answered from the robot's memory, so extra tries only help through a noisy line.
 N_HELLO_TRIES = 6
 #: ... and up to this many while damaged frames show a robot is there behind a noisy line: each
-#: try is a fresh chance for the reply (about 230 bytes) to arrive whole.
+#: try is a fresh chance for the reply (about 230 bytes) to arrive whole. Only damaged frames
+#: that begin like a Robota frame count: another device's `$`-led lines say nothing of a robot.
 N_HELLO_TRIES_NOISY = 20
 #: Section 9: a command refused with BUSY did nothing; send it again after `retry` ms (bounded),
 #: as a new command, for at most this long.
@@ -324,7 +325,7 @@ class SerialRobot:
         seq, hello = self._hello_bytes()
         tries = max(N_HELLO_TRIES, 1 + self.n_retries)
         n_tries = 0
-        while n_tries < tries or (n_tries < N_HELLO_TRIES_NOISY and parser.n_bad_frames):
+        while n_tries < tries or (n_tries < N_HELLO_TRIES_NOISY and parser.n_bad_numbered_frames):
             n_tries += 1
             try:
                 ser.write(hello)

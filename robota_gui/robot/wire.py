@@ -162,12 +162,16 @@ class FrameParser:
     Resynchronises on `$`: a frame cut short by a new `$`, a frame longer than
     MAX_FRAME_BYTES, or one failing its check is counted in `n_bad_frames` and skipped;
     bytes outside frames are counted in `n_discarded_bytes`. Never raises on any input.
+    `n_bad_numbered_frames` counts the bad frames whose `$` is followed by a digit, as a
+    Robota frame's sequence number is: a damaged frame from a robot, not another device's
+    `$`-led line (an NMEA sentence's `$GPGGA`, say).
     """
 
     def __init__(self) -> None:
         self._pending = bytearray()  # an unfinished frame, starting with b"$"
         self.n_frames = 0
         self.n_bad_frames = 0
+        self.n_bad_numbered_frames = 0
         self.n_discarded_bytes = 0
 
     def feed(self, data: bytes) -> list[Frame]:
@@ -194,29 +198,34 @@ class FrameParser:
             dollar = buf.find(b"$", i + 1, end)
             if dollar >= 0:
                 # A new frame begins before this one ended: the link lost bytes.
-                self.n_bad_frames += 1
+                self._bad(buf, i)
                 i = dollar
                 continue
             if newline >= n:  # no end of frame yet
                 if n - i >= MAX_FRAME_BYTES:
-                    self.n_bad_frames += 1
+                    self._bad(buf, i)
                     self.n_discarded_bytes += n - i
                 else:
                     self._pending.extend(buf[i:])
                 break
             if newline - i + 1 > MAX_FRAME_BYTES:
                 # Over-long: drop it whole; parsing resumes at the next `$` after it.
-                self.n_bad_frames += 1
+                self._bad(buf, i)
                 i = newline + 1
                 continue
             frame = decode_frame(buf[i : newline + 1])
             if frame is None:
-                self.n_bad_frames += 1
+                self._bad(buf, i)
             else:
                 self.n_frames += 1
                 frames.append(frame)
             i = newline + 1
         return frames
+
+    def _bad(self, buf: bytes, i: int) -> None:
+        self.n_bad_frames += 1
+        if i + 1 < len(buf) and 0x30 <= buf[i + 1] <= 0x39:
+            self.n_bad_numbered_frames += 1
 
     def reset(self) -> None:
         """Forget a partial frame (after a reconnect); counters are kept."""

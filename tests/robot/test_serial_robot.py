@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import math
 import os
@@ -13,7 +14,7 @@ import serial
 from robot_test_helpers import wait_until
 
 from robota_gui.robot.interface import Robot, RobotError
-from robota_gui.robot.serial_robot import SerialRobot, open_error
+from robota_gui.robot.serial_robot import N_HELLO_TRIES, SerialRobot, open_error
 from robota_gui.robot.sim_link import start_embedded_simulator
 from robota_gui.robot.wire import FrameParser, encode
 
@@ -99,6 +100,16 @@ def test_wrong_protocol_version_is_refused_in_words():
     assert not robot.is_connected
 
 
+def _drain(fd: int) -> bytes:
+    """Everything written to the other end of a pty so far."""
+    os.set_blocking(fd, False)
+    got = b""
+    with contextlib.suppress(BlockingIOError):
+        while chunk := os.read(fd, 65536):
+            got += chunk
+    return got
+
+
 def test_silent_port_and_foreign_device_are_told_apart():
     master, slave = os.openpty()
     try:
@@ -106,6 +117,7 @@ def test_silent_port_and_foreign_device_are_told_apart():
         with pytest.raises(RobotError) as info:
             SerialRobot(path, timeout_s=0.1, n_retries=0).connect()
         assert info.value.code == "no_reply"
+        _drain(master)
         stop = threading.Event()
 
         def chatter():
@@ -121,6 +133,8 @@ def test_silent_port_and_foreign_device_are_told_apart():
         stop.set()
         thread.join()
         assert info.value.code == "not_robota"
+        # NMEA's `$` lines are not a robot behind a noisy line: no extra HELLO tries for them.
+        assert _drain(master).count(b" HELLO ") == N_HELLO_TRIES
     finally:
         os.close(master)
         os.close(slave)

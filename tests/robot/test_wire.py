@@ -53,6 +53,14 @@ def test_parser_resynchronises_after_garbage_and_partial_frames():
     assert parser.n_discarded_bytes == 7
 
 
+def test_only_damaged_robota_frames_count_as_numbered():
+    p = FrameParser()
+    good = encode(7, "PONG", {"t": 1})
+    damaged = good.replace(b"PONG", b"PANG")  # the check no longer matches
+    p.feed(b"$GPGGA,123519,4807.038,N*47\r\n" + damaged + b"$GPRMC,225446,A\n" + good)
+    assert (p.n_frames, p.n_bad_frames, p.n_bad_numbered_frames) == (1, 3, 1)
+
+
 def test_a_check_with_a_flipped_case_bit_is_refused():
     # "*D097" -> "*d097" is one corrupted byte (bit 0x20) that leaves the hex value as it was.
     data = encode(10469, "TEL", {"id": 10469, "v": 0.5})
