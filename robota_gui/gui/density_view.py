@@ -277,8 +277,10 @@ class DensityView(QWidget):
             self.plot.addItem(self.successes)
             self.plot.addItem(self.last_marker)
             self.plot.addItem(self.next_marker)
-            self.plot.setXRange(x_lo, x_hi, padding=0)
-            self.plot.setYRange(y_lo, y_hi, padding=0)
+            # A margin of background around the box: learners often work at its edge (the
+            # fastest launch), and a marker there must be seen whole, apart from the frame.
+            self.plot.setXRange(x_lo, x_hi, padding=0.015)
+            self.plot.setYRange(y_lo, y_hi, padding=0.03)
             self._set_colour_bar()
             self.plot_widget.addItem(self.colour_bar, row=1, col=1)
             path = QPainterPath()

@@ -905,6 +905,10 @@ def screenshot_states(tab: LearnTab) -> Iterator[str]:
         wait_until(lambda: False, 0.2)  # a few redraw ticks
         yield stem
         if stem.startswith("learn_tab_2d"):
+            tab.log_scale.setChecked(True)  # the same state on the log scale
+            wait_until(lambda: False, 0.2)
+            yield f"{stem}_log_scale"
+            tab.log_scale.setChecked(False)
             tab.hole_map.setChecked(True)  # the same state, the map of the holes alone
             wait_until(lambda: False, 0.2)
             yield f"{stem}_holes_alone"

@@ -158,3 +158,14 @@ def test_outlines_are_coloured_by_depth_and_adaptation_holes_join_the_legend(qtb
     assert not view.adapt_item.path().isEmpty()
     labels = [label.text for _, label in view.legend.items]
     assert any("wear" in text for text in labels) and view.legend.isVisible()
+
+
+def test_the_2d_map_leaves_a_margin_so_points_on_the_box_edge_show_whole(qtbot):
+    view = DensityView()
+    qtbot.addWidget(view)
+    fg = table1_fitness(2)
+    bounds = [(0.0, 2000.0), (0.0, 1.0)]
+    view.configure(("delay_ms", "speed"), bounds, fg)
+    (x_lo, x_hi), (y_lo, y_hi) = view.plot.vb.viewRange()
+    assert x_lo < 0.0 and x_hi > 2000.0
+    assert y_lo < -0.02 and y_hi > 1.02  # a marker's radius at the fastest launch
