@@ -5,6 +5,8 @@ play continues after the reconnect or reset."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import session_play
 from PySide6.QtCore import Qt
 from session_play import STOP, PadPlayer
@@ -27,11 +29,25 @@ def _assert_responsive(qtbot, window) -> None:
     qtbot.waitUntil(lambda: window.n_refreshes >= start + 3, timeout=1000)
 
 
+def _slow_robot(sim, **params) -> dict:
+    """Set simulator physics parameters; returns the old values (to set them back)."""
+
+    def swap(fw) -> dict:
+        old = {k: getattr(fw.physics.params, k) for k in params}
+        fw.physics.params = replace(fw.physics.params, **params)
+        return old
+
+    return sim.call(swap)
+
+
 def test_pad_unplugged_mid_swing(qtbot, window, app_services):
     services, sim = app_services, app_services.connection.simulator
     player = PadPlayer(qtbot, services)
     player.plug()
     writer = window.human_tab.start_new_session(request(quota=3))
+    # A 1.6 s swing and a ball released 1.5 s after the launch: on a busy machine the test
+    # thread still unplugs the pad while the arm swings, before the ball can decide the trial.
+    fresh = _slow_robot(sim, strike_speed_deg_per_s=50.0, launch_latency_ms=1500.0)
     player.launch(0.97)
     player.aim(HITTING_THETA1_DEG, HITTING_THETA2_DEG)
     qtbot.waitUntil(lambda: player.snap.state == "striking", timeout=2000)
@@ -42,6 +58,7 @@ def test_pad_unplugged_mid_swing(qtbot, window, app_services):
     assert "unplugged" in row.reason or "input lost" in row.reason
     qtbot.waitUntil(lambda: sim.call(lambda fw: fw.strike_arm) != "striking", timeout=1000)
     assert sim.call(lambda fw: fw.theta2_deg) < HITTING_THETA2_DEG - 2  # halted mid-swing
+    _slow_robot(sim, **fresh)
     _assert_responsive(qtbot, window)
     qtbot.waitUntil(lambda: services.teleop.active_input is services.keyboard, timeout=2000)
     assert "Keyboard" in window.device_bar.input_combo.currentText()
