@@ -1108,12 +1108,9 @@ class TeleopLoop:
     def _armed_message(self) -> str:
         if self._stop_latched:
             return f"STOPPED ({self._stop_reason}). Reset the STOP to continue."
-        how = (
-            "press launch again to strike (the stick or arrows only aim)"
-            if self._trigger() == StrikeTrigger.BUTTON
-            else "then push the stick to strike"
-        )
-        return f"Set the speed and press launch; {how}."
+        # How to strike is the window's to say, in the words of the device in hand (it names
+        # the key); saying it here too made the panel repeat itself and overflow.
+        return "Set the speed and press launch."
 
     def _try_launch(
         self, ev: InputEvent, sample: InputSample, robot: Robot | None, now: float

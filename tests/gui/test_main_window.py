@@ -110,6 +110,11 @@ def test_a_keyboard_only_trial(qtbot, tmp_path):
     window.human_tab.start_practice()
     qtbot.waitUntil(lambda: teleop.snapshot().state == "armed", timeout=2000)
     assert teleop.snapshot().strike_trigger == "button"
+    # The panel says once, naming the key, how to strike.
+    tab = window.human_tab
+    qtbot.waitUntil(lambda: "Space again" in tab.aim_label.text(), timeout=2000)
+    said = tab.message_label.text() + tab.aim_label.text()
+    assert said.count("to strike") == 1
     target = angles_to_stick(
         HITTING_THETA1_DEG, HITTING_THETA2_DEG, services.connection.robot.identity.limits
     )
