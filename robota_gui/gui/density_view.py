@@ -255,6 +255,8 @@ class DensityView(QWidget):
             self.plot.addItem(self.successes)
             self.plot.addItem(self.last_line)
             self.plot.addItem(self.next_line)
+            for line in (self.next_line, self.last_line):
+                line.setVisible(False)  # until a state gives them a place
             levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
             span = levels[1] - levels[0]
             self.plot.setXRange(x_lo, x_hi, padding=0.02)

@@ -153,7 +153,17 @@ class LearnTab(QWidget):
         self.timer.timeout.connect(self._on_tick)
         self._next_tick_s = time.monotonic() + 1.0 / REDRAW_HZ
         self.timer.start(int(1000 / REDRAW_HZ))
+        self.dims.currentIndexChanged.connect(self._preview_space)
+        self._preview_space()
         self._update_buttons()
+
+    def _preview_space(self) -> None:
+        """With no run to show, lay the plot out over the chosen space: its axes in the
+        parameters' units and ranges, not an empty 0..1 box."""
+        if self.space is not None:
+            return
+        space = ParameterSpace(self.dims.currentData(), fixed_speed=1.0)  # speed: not drawn
+        self.view.configure(space.names, space.bounds, None)
 
     # ------------------------------------------------------------------ layout
     def _build(self) -> None:
@@ -501,6 +511,7 @@ class LearnTab(QWidget):
             label.setText("–")
         self.baseline_worker = None
         self._worker_message = self._baseline_message = ""
+        self._preview_space()
         self._update_buttons()
 
     def refresh_open_runs(self) -> None:

@@ -505,3 +505,17 @@ def test_a_session_saved_with_an_older_adapt_preset_reloads_as_adaptive():
     assert is_adapt_preset(ADAPT_TO_WEAR_OPTIONS) and is_adapt_preset(before)
     assert is_adapt_preset(older)
     assert not is_adapt_preset({}) and not is_adapt_preset({**older, "track_wear": 0.5})
+
+
+def test_before_a_run_the_plot_shows_the_chosen_space(qtbot, tab):
+    def ranges():
+        (x_lo, x_hi), (y_lo, y_hi) = tab.view.plot.vb.viewRange()
+        return x_lo, x_hi, y_lo, y_hi, tab.view.plot.getAxis("bottom").labelText
+
+    x_lo, x_hi, _, _, label = ranges()
+    assert x_lo <= 0.0 and x_hi >= 2000.0 and "ΔT" in label  # 1-D: the delay in ms
+    assert not tab.view.next_line.isVisible()  # no sample yet: no line at ΔT = 0
+    tab.dims.setCurrentIndex(tab.dims.findData("delay,speed"))
+    x_lo, x_hi, y_lo, y_hi, _ = ranges()
+    assert x_hi >= 2000.0 and y_lo <= 0.0 and 1.0 <= y_hi < 1.5  # the launch speed, 0..1
+    assert "launch speed" in tab.view.plot.getAxis("left").labelText
