@@ -87,6 +87,22 @@ def _experiment_job(
     return job
 
 
+class _WholeHeight(QWidget):
+    """A panel a splitter may not squeeze below what its wrapped text needs at its width
+    (a splitter asks only for one line of a word-wrapped label)."""
+
+    def fit(self) -> None:
+        layout = self.layout()
+        if layout is not None and layout.hasHeightForWidth():
+            self.setMinimumHeight(layout.totalHeightForWidth(max(self.width(), 1)))
+        else:
+            self.setMinimumHeight(self.sizeHint().height())
+
+    def resizeEvent(self, event) -> None:  # Qt override
+        super().resizeEvent(event)
+        self.fit()
+
+
 class ExperimentsTab(QWidget):
     def __init__(self, services, parent=None) -> None:
         super().__init__(parent)
@@ -148,7 +164,7 @@ class ExperimentsTab(QWidget):
         self.checks.setReadOnly(True)
         self.checks.setPlaceholderText("The paper's results, checked, appear here.")
         left = QSplitter(Qt.Orientation.Vertical)
-        top = QWidget()
+        self._controls = top = _WholeHeight()
         top.setLayout(controls)
         left.addWidget(top)
         left.addWidget(self.checks)
@@ -170,10 +186,15 @@ class ExperimentsTab(QWidget):
         self._timer.timeout.connect(self._poll)
         self._on_name(self.name_combo.currentText())
 
+    def _say(self, words: str) -> None:
+        self.status.setText(words)
+        self._controls.fit()  # a long message wraps onto more lines
+
     def _on_name(self, name: str) -> None:
         words, term = DESCRIPTIONS.get(name, ("", ""))
         self.description.setText(words)
         self.description.setToolTip(term)
+        self._controls.fit()
         self.fitness_combo.setEnabled(name == "humans")
 
     @property
@@ -193,7 +214,7 @@ class ExperimentsTab(QWidget):
         self.run_button.setEnabled(False)
         self.stop_button.setEnabled(True)
         self.progress.setValue(0)
-        self.status.setText(f"Running {name}…")
+        self._say(f"Running {name}…")
         self._t0 = time.monotonic()
         self.worker.start()
         self._timer.start()
@@ -203,7 +224,7 @@ class ExperimentsTab(QWidget):
         try:
             config = ExperimentConfig(runs=self.runs_spin.value(), seed=self.seed_spin.value())
         except ValueError as exc:
-            self.status.setText(str(exc))
+            self._say(str(exc))
             return
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
         base = Path(self.out_edit.text().strip() or ".").expanduser()
@@ -212,7 +233,7 @@ class ExperimentsTab(QWidget):
     def _on_stop(self) -> None:
         if self.worker is not None:
             self.worker.request_stop()
-            self.status.setText("Stopping after the current run…")
+            self._say("Stopping after the current run…")
 
     def _poll(self) -> None:
         w = self.worker
@@ -222,9 +243,9 @@ class ExperimentsTab(QWidget):
         item = w.latest()
         if isinstance(item, ExperimentProgress):
             self.progress.setValue(int(100 * item.n_done / max(item.n_total, 1)))
-            self.status.setText(f"{item.n_done}/{item.n_total}: {item.message}")
+            self._say(f"{item.n_done}/{item.n_total}: {item.message}")
         elif isinstance(item, VolunteerProgress):
-            self.status.setText(
+            self._say(
                 f"No human sessions: recording demo volunteer {item.subject_id} "
                 f"({item.subject_index + 1}/{item.n_subjects})…"
             )
@@ -233,11 +254,11 @@ class ExperimentsTab(QWidget):
             self.run_button.setEnabled(True)
             self.stop_button.setEnabled(False)
             if w.error:
-                self.status.setText(f"The experiment stopped: {w.error}")
+                self._say(f"The experiment stopped: {w.error}")
             elif isinstance(item, ExperimentResult):
                 self.show_result(item)
             else:
-                self.status.setText("Stopped before the end; nothing was written.")
+                self._say("Stopped before the end; nothing was written.")
 
     def show_result(self, result: ExperimentResult) -> None:
         """Show a finished experiment (GUI thread): table, checks, figures (also saved as PNG)."""
@@ -265,7 +286,7 @@ class ExperimentsTab(QWidget):
             self.figure_paths = [render_figure(s, self.out_dir / f"{s.name}.png")
                                  for s in result.figures]  # fmt: skip
         elapsed = time.monotonic() - self._t0 if self._t0 else 0.0
-        self.status.setText(f"{result.name} done in {elapsed:.1f} s; files in {self.out_dir}.")
+        self._say(f"{result.name} done in {elapsed:.1f} s; files in {self.out_dir}.")
 
     def shutdown(self) -> None:
         if self.worker is not None:

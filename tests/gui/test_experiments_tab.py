@@ -41,3 +41,17 @@ def test_stop_ends_a_run_early_without_writing(tab, qtbot, tmp_path):
     qtbot.waitUntil(lambda: tab.run_button.isEnabled(), timeout=30000)
     assert tab.result is None and "Stopped" in tab.status.text()
     assert not (out / "unreliability_runs.csv").exists()
+
+
+def test_the_description_and_status_are_never_cut_to_one_line(tab, qtbot):
+    tab.resize(1280, 640)  # the tab's share of a 1280 x 800 window
+
+    def whole(label) -> bool:
+        return label.height() >= label.heightForWidth(label.width())
+
+    for name in ("unreliability", "adaptation", "humans"):
+        tab.name_combo.setCurrentText(name)
+        qtbot.waitUntil(lambda: whole(tab.description), timeout=2000)
+    tab._say("The output folder cannot be written: " + "a long reason " * 12)
+    qtbot.waitUntil(lambda: whole(tab.status) and whole(tab.description), timeout=2000)
+    assert tab.status.heightForWidth(tab.status.width()) > 2 * tab.fontMetrics().height()
