@@ -127,5 +127,6 @@ class FitnessView(QWidget):
             pg.ScatterPlotItem(t.delay_ms[misses], t.speed[misses], size=6,
                                brush=pg.mkBrush(MISS), pen=None, symbol="x")
         )  # fmt: skip
-        plot.setXRange(0.0, x_top, padding=0)
-        plot.setYRange(0.0, 1.0, padding=0)
+        # A margin around the map, so the volunteers' many hits at v = 1 show whole.
+        plot.setXRange(0.0, x_top, padding=0.015)
+        plot.setYRange(0.0, 1.0, padding=0.03)
