@@ -30,6 +30,7 @@ class RobotView(QWidget):
         self._state: RobotState | None = None
         self._aim: tuple[float, float] | None = None
         self._trail: list[tuple[float, float]] = []
+        self.caption_lines: list[str] = []  # as last painted
         self.setMinimumSize(320, 200)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
 
@@ -141,16 +142,32 @@ class RobotView(QWidget):
         # Caption.
         p.setPen(ink)
         if st is None:
-            text = "no telemetry"
+            parts = ["no telemetry"]
         else:
-            text = (
-                f"θ1 {st.theta1_deg:6.1f}°  θ2 {st.theta2_deg:6.1f}°   "
-                f"launch arm: {st.launch_arm}   strike arm: {st.strike_arm}"
-                + ("   E-STOP" if st.is_estopped else "")
-            )
+            parts = [
+                f"θ1 {st.theta1_deg:6.1f}°  θ2 {st.theta2_deg:6.1f}°",
+                f"launch arm: {st.launch_arm}",
+                f"strike arm: {st.strike_arm}",
+                *(["E-STOP"] if st.is_estopped else []),
+            ]
+        self.caption_lines = _fill_lines(parts, p.fontMetrics(), self.width() - 12)
+        text = "\n".join(self.caption_lines)
         # On a narrow window the caption reaches the drawing: a pale band keeps it readable.
-        caption = QRectF(6, 4, self.width() - 12, 18)
+        caption = QRectF(6, 4, self.width() - 12, 18 * len(self.caption_lines))
         band = p.boundingRect(caption, Qt.AlignmentFlag.AlignLeft, text).adjusted(-3, 0, 3, 0)
         p.fillRect(band, QColor(247, 247, 242, 220))
         p.drawText(caption, Qt.AlignmentFlag.AlignLeft, text)
         p.end()
+
+
+def _fill_lines(parts: list[str], metrics, width: float, gap: str = "   ") -> list[str]:
+    """The caption's parts on as few lines as fit ``width``, never splitting a part: on a
+    narrow view the strike arm's state and an E-STOP go onto a line of their own rather than
+    past the edge."""
+    lines: list[str] = []
+    for part in parts:
+        if lines and metrics.horizontalAdvance(lines[-1] + gap + part) <= width:
+            lines[-1] += gap + part
+        else:
+            lines.append(part)
+    return lines

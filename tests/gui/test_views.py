@@ -48,6 +48,24 @@ def test_robot_view_draws_states(qtbot):
     assert view.grab().toImage() != image
 
 
+def test_a_narrow_robot_view_wraps_its_caption_and_keeps_the_e_stop_in_sight(qtbot):
+    view = RobotView()
+    qtbot.addWidget(view)
+    stopped = RobotState(20.0, 0.0, -105.0, 0.0, "idle", "stopped", True)
+    view.set_state(stopped)
+    view.resize(900, 300)
+    view.grab()
+    assert len(view.caption_lines) == 1 and view.caption_lines[0].endswith("E-STOP")
+    view.resize(330, 300)
+    view.grab()
+    metrics = view.fontMetrics()
+    assert len(view.caption_lines) > 1
+    assert all(metrics.horizontalAdvance(line) <= 330 - 12 for line in view.caption_lines)
+    assert "E-STOP" in view.caption_lines[-1] and "strike arm: stopped" in "".join(
+        view.caption_lines
+    )
+
+
 def test_robot_view_draws_the_aim_as_a_ghost_arm(qtbot):
     view = RobotView()
     qtbot.addWidget(view)
