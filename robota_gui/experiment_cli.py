@@ -211,7 +211,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         return _fail(str(exc), 2)
     if result is None:
         return _fail("the experiment produced no result")
-    paths = write_result(result, out)
+    try:
+        paths = write_result(result, out)
+    except OSError as exc:  # the results are printed, so a full disk loses nothing
+        print(markdown(result))
+        return _fail(f"the results above could not be written to {out}: {exc}", 1)
     figure_note = ""
     if not args.no_figures:
         try:

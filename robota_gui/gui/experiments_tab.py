@@ -4,8 +4,11 @@ claims checked, and its figures; the CSV, Markdown and PNG files land in the out
 
 from __future__ import annotations
 
+import contextlib
+import tempfile
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -67,6 +70,30 @@ SUMMARY_COLUMNS = ("group", "metric", "n", "mean", "SD", "median", "IQR", "missi
 POLL_MS = 50
 
 
+@dataclass(frozen=True)
+class NotSaved:
+    """A finished experiment whose files could not be written."""
+
+    result: ExperimentResult
+    out_dir: Path
+    reason: str
+
+
+def _os_words(exc: OSError) -> str:
+    return f"{exc.strerror or exc}" + (f" ({exc.filename})" if exc.filename else "")
+
+
+def usable_folder(folder: Path) -> str | None:
+    """Why results cannot be written into ``folder`` (created if missing), or None."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
+            pass
+    except OSError as exc:
+        return _os_words(exc)
+    return None
+
+
 def _experiment_job(
     name: str, config: ExperimentConfig, store, out: Path, fitness: str = "sessions"
 ):
@@ -81,7 +108,11 @@ def _experiment_job(
                 subjects = item
         for item in run_experiment(name, config, subjects, stop, fitness=fitness):
             if isinstance(item, ExperimentResult):
-                write_result(item, out)
+                try:
+                    write_result(item, out)
+                except OSError as exc:  # a full disk, a folder gone: still show the results
+                    yield NotSaved(item, out, _os_words(exc))
+                    continue
             yield item
 
     return job
@@ -186,6 +217,13 @@ class ExperimentsTab(QWidget):
         self._timer.timeout.connect(self._poll)
         self._on_name(self.name_combo.currentText())
 
+    def remembered_fields(self) -> dict[str, QWidget]:
+        """The fields the window remembers between starts (`remembered_fields.py`)."""
+        return {
+            "experiment": self.name_combo, "runs": self.runs_spin, "seed": self.seed_spin,
+            "fitness": self.fitness_combo, "out": self.out_edit,
+        }  # fmt: skip
+
     def _say(self, words: str) -> None:
         self.status.setText(words)
         self._controls.fit()  # a long message wraps onto more lines
@@ -204,6 +242,13 @@ class ExperimentsTab(QWidget):
     def start(self, name: str, config: ExperimentConfig, out_dir: str | Path) -> None:
         """Run experiment `name` in a worker thread; results go to `out_dir`."""
         if self.is_busy:
+            return
+        problem = usable_folder(Path(out_dir))
+        if problem is not None:
+            self._say(
+                f"The results cannot be written to {out_dir}: {problem}. Choose another "
+                "output folder."
+            )
             return
         self.out_dir = Path(out_dir)
         self.result = None
@@ -257,10 +302,20 @@ class ExperimentsTab(QWidget):
                 self._say(f"The experiment stopped: {w.error}")
             elif isinstance(item, ExperimentResult):
                 self.show_result(item)
+            elif isinstance(item, NotSaved):
+                self.show_result(item.result, saved=False)
+                self._say(
+                    f"{item.result.name} finished, but its files could not be written to "
+                    f"{item.out_dir}: {item.reason}. The results are shown here; free some "
+                    "space or choose another output folder, then run it again to save them."
+                )
             else:
                 self._say("Stopped before the end; nothing was written.")
+            if not isinstance(item, ExperimentResult) and self.out_dir is not None:
+                with contextlib.suppress(OSError):  # only if nothing was written into it
+                    self.out_dir.rmdir()
 
-    def show_result(self, result: ExperimentResult) -> None:
+    def show_result(self, result: ExperimentResult, *, saved: bool = True) -> None:
         """Show a finished experiment (GUI thread): table, checks, figures (also saved as PNG)."""
         self.result = result
         self.progress.setValue(100)
@@ -282,7 +337,7 @@ class ExperimentsTab(QWidget):
         for spec in result.figures:
             self.figures.addTab(figure_widget(spec), figure_tab_title(spec.name))
             self.figures.setTabToolTip(self.figures.count() - 1, spec.title)
-        if self.out_dir is not None:
+        if saved and self.out_dir is not None:
             self.figure_paths = [render_figure(s, self.out_dir / f"{s.name}.png")
                                  for s in result.figures]  # fmt: skip
         elapsed = time.monotonic() - self._t0 if self._t0 else 0.0

@@ -3,7 +3,8 @@ import pytest
 from robota_gui.app import build_services
 from robota_gui.config import Config, SessionsConfig
 from robota_gui.experiments.experiment_runs import ExperimentConfig
-from robota_gui.gui.experiments_tab import ExperimentsTab
+from robota_gui.gui.experiments_tab import ExperimentsTab, NotSaved, _experiment_job
+from robota_gui.gui.generator_worker import GeneratorWorker
 
 
 @pytest.fixture
@@ -41,6 +42,7 @@ def test_stop_ends_a_run_early_without_writing(tab, qtbot, tmp_path):
     qtbot.waitUntil(lambda: tab.run_button.isEnabled(), timeout=30000)
     assert tab.result is None and "Stopped" in tab.status.text()
     assert not (out / "unreliability_runs.csv").exists()
+    assert not out.exists()  # the empty folder made for it is gone too
 
 
 def test_the_description_and_status_are_never_cut_to_one_line(tab, qtbot):
@@ -55,3 +57,28 @@ def test_the_description_and_status_are_never_cut_to_one_line(tab, qtbot):
     tab._say("The output folder cannot be written: " + "a long reason " * 12)
     qtbot.waitUntil(lambda: whole(tab.status) and whole(tab.description), timeout=2000)
     assert tab.status.heightForWidth(tab.status.width()) > 2 * tab.fontMetrics().height()
+
+
+def test_an_unusable_output_folder_is_refused_before_any_work(tab, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    tab.start("unreliability", ExperimentConfig(runs=1), blocker / "out")
+    assert tab.worker is None and tab.run_button.isEnabled()
+    assert "cannot be written to" in tab.status.text() and "another" in tab.status.text()
+
+
+def test_results_that_cannot_be_saved_are_still_shown(tab, qtbot, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    out = blocker / "out"  # passes no check: as if the disk filled during the run
+    job = _experiment_job("unreliability", ExperimentConfig(runs=1), tab.store, out)
+    tab.out_dir = out
+    tab.worker = GeneratorWorker(job, tab)
+    tab.worker.start()
+    tab._timer.start()
+    qtbot.waitUntil(lambda: tab.run_button.isEnabled() and tab.result is not None, timeout=60000)
+    assert isinstance(tab.worker.latest(), NotSaved)
+    assert tab.summary.rowCount() == len(tab.result.summary) > 0
+    assert tab.figures.count() == 2 and tab.figure_paths == []
+    words = tab.status.text()
+    assert "could not be written" in words and "shown here" in words
