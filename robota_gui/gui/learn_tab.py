@@ -373,6 +373,15 @@ class LearnTab(QWidget):
         layout.addWidget(splitter)
 
     # ------------------------------------------------------------------ settings
+    def remembered_fields(self) -> dict[str, QWidget]:
+        """The fields the window remembers between starts (`remembered_fields.py`)."""
+        return {
+            "dims": self.dims, "init": self.init, "init_sessions": self.init_sessions,
+            "n_init": self.n_init, "oracle": self.oracle, "n_trials": self.n_trials,
+            "n_successes": self.n_successes, "seed": self.seed, "fast": self.fast,
+            "wear_model": self.wear_model, "adapt": self.adapt, "log_scale": self.log_scale,
+        }  # fmt: skip
+
     def settings_from_fields(self) -> LearnSettings:
         """The settings the fields describe; raises LearningSetupError in words."""
         init = self.init.currentData()

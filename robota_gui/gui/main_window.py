@@ -33,6 +33,7 @@ from robota_gui.gui.key_bindings_editor import SETTINGS_KEY as KEY_BINDINGS_SETT
 from robota_gui.gui.key_bindings_editor import bindings_from_text
 from robota_gui.gui.keyboard_filter import KeyboardFilter
 from robota_gui.gui.log_view import LogView, QtLogHandler
+from robota_gui.gui.remembered_fields import field_values, from_text, set_field_values, to_text
 from robota_gui.gui.robot_watcher import RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.stop_control import StopControl
@@ -113,7 +114,11 @@ class MainWindow(QMainWindow):
         self.human_tab = HumanSessionTab(services, self.settings)
         self.tabs.addTab(self.human_tab, "Human session")
         for title, module_name, class_name in OTHER_TABS:
-            self.tabs.addTab(build_tab(services, title, module_name, class_name), title)
+            tab = build_tab(services, title, module_name, class_name)
+            if hasattr(tab, "remembered_fields"):
+                values = from_text(self.settings.text_value(f"tabs/{class_name}"))
+                set_field_values(tab.remembered_fields(), values)
+            self.tabs.addTab(tab, title)
         central = QWidget()
         layout = QVBoxLayout(central)
         layout.setContentsMargins(0, 0, 0, 0)
@@ -456,6 +461,11 @@ class MainWindow(QMainWindow):
         self.settings.save_layout(self.saveGeometry(), self.saveState())
         self.settings.set("window/human_splitter", self.human_tab.splitter.saveState())
         self.settings.set("window/tab", self.tabs.currentIndex())
+        for i in range(self.tabs.count()):
+            fields = getattr(self.tabs.widget(i), "remembered_fields", None)
+            if fields is not None:
+                key = f"tabs/{type(self.tabs.widget(i)).__name__}"
+                self.settings.set(key, to_text(field_values(fields())))
         self.settings.sync()
         for i in range(self.tabs.count()):
             tab = self.tabs.widget(i)

@@ -79,6 +79,42 @@ def test_settings_are_remembered(qtbot, tmp_path):
     services2.close()
 
 
+def test_the_learn_and_experiments_fields_are_remembered(qtbot, tmp_path):
+    ini = tmp_path / "settings.ini"
+    services = _services(tmp_path, settings_path=ini)
+    window = MainWindow(services, connect_on_start=False)
+    qtbot.addWidget(window)
+    learn, experiments = window.tabs.widget(1), window.tabs.widget(3)
+    learn.dims.setCurrentIndex(learn.dims.findData("delay,speed"))
+    learn.seed.setValue(42)
+    learn.adapt.setChecked(True)
+    learn.wear_model.setCurrentIndex(learn.wear_model.count() - 1)
+    wear = learn.wear_model.currentData()
+    experiments.name_combo.setCurrentText("adaptation")
+    experiments.runs_spin.setValue(7)
+    experiments.out_edit.setText(str(tmp_path / "my-results"))
+    window.shutdown()
+    services.close()
+    # A hand-edited value that no longer fits its field is skipped, the rest still recalled.
+    text = ini.read_text().replace('\\"seed\\": 42', '\\"seed\\": \\"many\\"')
+    ini.write_text(text)
+
+    services2 = _services(tmp_path, settings_path=ini)
+    window2 = MainWindow(services2, connect_on_start=False)
+    qtbot.addWidget(window2)
+    learn2, experiments2 = window2.tabs.widget(1), window2.tabs.widget(3)
+    assert learn2.dims.currentData() == "delay,speed"
+    assert learn2.adapt.isChecked() and learn2.wear_model.currentData() == wear
+    assert learn2.seed.value() == 0  # "many" is no seed: the default stays
+    assert experiments2.name_combo.currentText() == "adaptation"
+    assert experiments2.runs_spin.value() == 7
+    assert experiments2.out_edit.text() == str(tmp_path / "my-results")
+    # The plot before a run follows the recalled space.
+    assert "launch speed" in learn2.view.plot.getAxis("left").labelText
+    window2.shutdown()
+    services2.close()
+
+
 def test_resume_offer_can_be_declined(qtbot, tmp_path):
     store = SessionStore(tmp_path / "sessions")
     writer = store.create(SessionMeta(session_id="old-S01-human", kind="human", subject_id="S01"))
