@@ -62,7 +62,9 @@ class MappingEditor(QDialog):
         self.buttons_layout = QHBoxLayout(self.buttons_box)
         self.button_lamps: list[QLabel] = []
 
-        bind_box = QGroupBox("Functions: click Bind, then move the axis or press the button")
+        self.bind_box = bind_box = QGroupBox(
+            "Functions: click Bind, then move the axis or press the button"
+        )
         grid = QGridLayout(bind_box)
         self.value_labels: dict[str, QLabel] = {}
         self.bind_buttons: dict[str, QPushButton] = {}
@@ -94,10 +96,16 @@ class MappingEditor(QDialog):
         options = QHBoxLayout()
         for w in (self.invert_x, self.invert_y, self.invert_speed):
             options.addWidget(w)
+        #: What edits a pad's mapping: only usable while a pad is connected (a Bind with no
+        #: pad would wait for an axis that cannot move).
+        self._pad_controls: list[QWidget] = [
+            bind_box, self.invert_x, self.invert_y, self.invert_speed, self.deadzone,
+        ]  # fmt: skip
         options.addWidget(QLabel("Deadzone"))
         options.addWidget(self.deadzone)
         self.calibrate_button = QPushButton("Stick at rest: calibrate neutral")
         self.calibrate_button.clicked.connect(self._on_calibrate)
+        self._pad_controls.append(self.calibrate_button)
         buttons = QDialogButtonBox(
             QDialogButtonBox.StandardButton.Save | QDialogButtonBox.StandardButton.Close
         )
@@ -179,8 +187,15 @@ class MappingEditor(QDialog):
     def refresh(self) -> None:
         sample = self.joystick.latest()
         active = next((d for d in self.joystick.devices() if d.is_active), None)
+        for w in self._pad_controls:
+            w.setEnabled(active is not None)
         if active is None:
-            self.device_label.setText("<b>No joystick connected.</b> Plug one in.")
+            self.device_label.setText(
+                "<b>No joystick connected.</b> Plug one in to edit its mapping."
+            )
+            if self.binding is not None:
+                self.binding = None
+                self.status.setText("The joystick was unplugged: nothing was bound.")
         else:
             self.device_label.setText(f"<b>{active.name}</b>  GUID {active.guid}")
             if self.profile is None or self.profile.guid != active.guid:

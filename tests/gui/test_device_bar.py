@@ -80,4 +80,12 @@ def test_pad_picker_and_mapping_editor(qtbot, window, app_services):
     assert editor.save()
     assert app_services.joystick.profile.arm_x_axis == 4
     assert app_services.profiles.load(editor.profile.guid).launch_button == 7
+    assert editor.bind_buttons["arm_y_axis"].isEnabled()
+    # Unplugged mid-binding: the wait ends with words, and nothing is left to bind with.
+    editor.start_binding("arm_y_axis")
+    player.unplug()
+    qtbot.waitUntil(lambda: editor.binding is None, timeout=3000)
+    assert "unplugged" in editor.status.text()
+    assert not editor.bind_box.isEnabled() and not editor.calibrate_button.isEnabled()
+    assert not editor.bind_buttons["arm_y_axis"].isEnabled()
     editor.close()
