@@ -14,6 +14,7 @@ from robota_gui.robot import RobotState
 # Scene in metres: catapult at x = 0, the racket plane at x = 1 (as the simulator reports the
 # ball), ground at y = 0.
 _X_MIN, _X_MAX, _Y_MIN, _Y_MAX = -0.35, 1.35, -0.05, 0.75
+_CAPTION_PX = 24  # the caption's first line, above the drawing
 _SHOULDER = (1.12, 0.5)
 _LINK1_M, _LINK2_M = 0.13, 0.11
 
@@ -72,13 +73,15 @@ class RobotView(QWidget):
         return sh, el, hand
 
     def _to_px(self, x: float, y: float) -> QPointF:
-        w, h = self.width(), self.height()
+        # The drawing keeps clear of the caption's first line: on a wide, low view it filled
+        # the whole height and the caption sat on Robota's head.
+        w, h = self.width(), self.height() - _CAPTION_PX
         sx = w / (_X_MAX - _X_MIN)
         sy = h / (_Y_MAX - _Y_MIN)
         s = min(sx, sy)
         ox = (w - s * (_X_MAX - _X_MIN)) / 2
         oy = (h - s * (_Y_MAX - _Y_MIN)) / 2
-        return QPointF(ox + (x - _X_MIN) * s, h - oy - (y - _Y_MIN) * s)
+        return QPointF(ox + (x - _X_MIN) * s, _CAPTION_PX + h - oy - (y - _Y_MIN) * s)
 
     def paintEvent(self, event) -> None:  # Qt override
         p = QPainter(self)

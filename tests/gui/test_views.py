@@ -66,6 +66,16 @@ def test_a_narrow_robot_view_wraps_its_caption_and_keeps_the_e_stop_in_sight(qtb
     )
 
 
+def test_robota_is_drawn_below_the_caption_however_the_view_is_shaped(qtbot):
+    view = RobotView()
+    qtbot.addWidget(view)
+    for size in ((620, 255), (330, 400), (1200, 200)):
+        view.resize(*size)
+        head_top = view._to_px(0.5, 0.74).y()  # the top of Robota's head
+        ground = view._to_px(0.0, -0.05).y()
+        assert head_top >= 20 and ground <= size[1] + 0.5, size
+
+
 def test_robot_view_draws_the_aim_as_a_ghost_arm(qtbot):
     view = RobotView()
     qtbot.addWidget(view)
