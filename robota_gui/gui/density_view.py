@@ -206,9 +206,8 @@ class DensityView(QWidget):
         )
         for dim, adapt in self._legends:
             self._fill_legend(dim, adapt)
-        height = max(legend.boundingRect().height() for legend in self._legends.values())
-        self._legend_row.setMinimumHeight(height)
-        self._legend_row.setMaximumHeight(height)
+        self._legend_columns = 0
+        self._fit_legend(LEGEND_COLUMNS)
         self._show_legend(1, False)  # the tab opens on 1-D
         self.n_redraws = 0
         self.shown_values: np.ndarray | None = None
@@ -340,6 +339,27 @@ class DensityView(QWidget):
         # repainted (in Python) with every frame.
         for item in (legend, *legend.childItems()):
             item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
+
+    def _fit_legend(self, columns: int) -> None:
+        """Lay every legend out in ``columns`` columns and give the legend row the height of
+        the tallest, so that a run of another dimension does not move the plot."""
+        if columns == self._legend_columns:
+            return
+        self._legend_columns = columns
+        for legend in self._legends.values():
+            legend.setColumnCount(columns)
+        height = max(legend.boundingRect().height() for legend in self._legends.values())
+        self._legend_row.setMinimumHeight(height)
+        self._legend_row.setMaximumHeight(height)
+
+    def resizeEvent(self, event) -> None:  # Qt override
+        super().resizeEvent(event)
+        # As many columns as the width takes: on a 1024-pixel screen five ran off the right.
+        room = self.width() - 16
+        for columns in range(LEGEND_COLUMNS, 1, -1):
+            self._fit_legend(columns)
+            if max(lg.boundingRect().width() for lg in self._legends.values()) <= room:
+                break
 
     def _show_legend(self, dim: int, has_adaptation: bool) -> None:
         self.legend = self._legends[dim, has_adaptation]

@@ -79,6 +79,28 @@ def test_the_legend_and_the_axes_keep_their_place_when_a_run_starts(qtbot):
     assert not any("wear" in text for text in labels_1d + labels_2d)
 
 
+def test_a_narrow_view_wraps_its_legend_instead_of_cutting_it(qtbot):
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.show()
+    qtbot.waitExposed(view)
+    for width in (950, 580, 430):
+        view.resize(width, 420)
+        qtbot.waitUntil(lambda w=width: view.width() == w, timeout=2000)
+        for dim in (1, 2):
+            bounds = [(0.0, 2000.0), (0.0, 1.0)][:dim]
+            view.configure(("delay_ms", "speed")[:dim], bounds, table1_fitness(dim))
+
+            def fits(w=width) -> bool:
+                view.grab()  # painted and laid out
+                legend = view.legend.sceneBoundingRect()
+                return (
+                    legend.right() <= w and legend.bottom() <= view.plot.sceneBoundingRect().top()
+                )
+
+            qtbot.waitUntil(fits, timeout=3000)
+
+
 def _learner_with_holes(dim: int) -> tuple[MultiDonut, list]:
     fg = table1_fitness(dim)
     bounds = [(0.0, 2000.0), (0.0, 1.0)][:dim]
