@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -195,12 +196,12 @@ class WearMixture(_Estimates):
         *,
         max_step: float,
         still_weight: float = 1.0 / 3.0,
-        **options,
+        **options: Any,
     ) -> None:
         if not 0.0 < still_weight < 1.0:
             raise ValueError("still_weight must be in (0, 1)")
         step = abs(max_step)
-        common = dict(options, still_prior=0.0)
+        common: dict[str, Any] = dict(options, still_prior=0.0)
         self._models = (
             WearTracker(centre, centre_sd, half_width, max_step=step, **common),
             WearTracker(centre, centre_sd, half_width, max_step=-step, **common),
@@ -220,7 +221,8 @@ class WearMixture(_Estimates):
 
     def hit_probability(self, x: ArrayLike) -> NDArray[np.float64]:
         w = self.weights
-        return sum(wk * m.hit_probability(x) for wk, m in zip(w, self._models, strict=True))
+        parts = [wk * m.hit_probability(x) for wk, m in zip(w, self._models, strict=True)]
+        return np.sum(parts, axis=0)
 
     def tell(self, x: float, success: bool) -> None:
         for k, m in enumerate(self._models):
