@@ -25,6 +25,7 @@ from robota_gui.learning.density import (
     positive_sample,
 )
 from robota_gui.learning.fitness_gaussian import FitnessGaussian
+from robota_gui.learning.wear_hypotheses import WearHypotheses
 from robota_gui.learning.wear_tracker import WearMixture, WearTracker
 
 
@@ -153,6 +154,13 @@ class MultiDonutOptions:
     #: region width over ``drift_axis``'s; their predicted hit probabilities join the density's
     #: tilt (the frame moves along ``drift_axis`` only). 0.0 = ``drift_axis`` alone.
     track_every_axis: float = 0.0
+    #: Option beyond the paper: 1.0 chooses every robot trial after the first (outcomes told
+    #: with ``wearing=True``) at the best point of a `WearHypotheses` posterior over whole
+    #: stories of the wear (which way, how far, how fast, how narrow), fed the same robot
+    #: outcomes, instead of sampling the density (docs/learning.md, "The wear planner").
+    #: Everything else (holes, successes, trackers, the density the heatmap draws) is kept as
+    #: without it. 0.0 = off.
+    track_plan: float = 0.0
     #: Option beyond the paper: until the first success, the positive part is the Fitness
     #: Gaussian itself, its covariance scaled by this, instead of a Gaussian over the failures
     #: (the peers are seeded from the Fitness Gaussian too; docs/learning.md). Only while no
@@ -229,6 +237,8 @@ class MultiDonutOptions:
             raise ValueError("track_still_prior must be in [0, 1)")
         if self.track_every_axis not in (0.0, 1.0):
             raise ValueError("track_every_axis must be 0 (off) or 1 (on)")
+        if self.track_plan not in (0.0, 1.0):
+            raise ValueError("track_plan must be 0 (off) or 1 (on)")
         if not (math.isfinite(self.fitness_prior_cov_scale) and self.fitness_prior_cov_scale >= 0):
             raise ValueError("fitness_prior_cov_scale must be a number >= 0")
 
@@ -318,7 +328,8 @@ class MultiDonut:
         #: Accepted / proposed in the last rejection attempt (NaN before the first ask; while
         #: collapsed onto the fallback it keeps the last probe's value).
         self.acceptance_rate = math.nan
-        #: Which sampler produced the last ask: "uniform", "rejection", "grid" or "resample".
+        #: Which sampler produced the last ask: "uniform", "rejection", "grid", "resample" or
+        #: "wear-plan" (`track_plan`).
         self.last_sampler = "none"
         self.n_asks = 0
         if fitness is not None:
@@ -333,6 +344,7 @@ class MultiDonut:
         # track_every_axis: (parameter index, its tracker) for the other parameters.
         self._axis_trackers: list[tuple[int, WearMixture]] = []
         self._off = np.zeros(0)
+        self._planner: WearHypotheses | None = None  # track_plan
         self._shift_version = 0
         self._frame_grid = None
 
@@ -497,6 +509,11 @@ class MultiDonut:
             self._track(float(u[o.drift_axis]), success)
             for j, tracker in self._axis_trackers:
                 tracker.tell(float(u[j]), success)
+        if wearing and o.track_plan:
+            if self._planner is None:
+                self._planner = self._new_planner()
+            self._planner.tell(u, success)
+            self._shift_version += 1  # the tilt (what the heatmap draws of it) changed
         # In the FITTED stage the positive part depends on the successes only (forgetting
         # scales all their weights alike), so a failure leaves it, and cached grids, alone.
         if (
@@ -512,8 +529,10 @@ class MultiDonut:
     def ask(self) -> NDArray[np.float64]:
         """Next parameters to try: ndarray (d,), inside the bounds."""
         self.n_asks += 1
-        pos = self._positive_unit(frame=True)
-        if pos is None:
+        if self._planner is not None:  # track_plan, from the second robot trial on
+            u = self._planner.best()
+            self.last_sampler = "wear-plan"
+        elif (pos := self._positive_unit(frame=True)) is None:
             u = self._rng.random(self.dim)
             self.acceptance_rate = 1.0
             self.last_sampler = "uniform"
@@ -712,6 +731,22 @@ class MultiDonut:
             hit_rate=o.track_hit_rate, edge_sd=edge, cell=min(0.01, half / 4),
         )  # fmt: skip
 
+    def _new_planner(self) -> WearHypotheses:
+        """The `track_plan` posterior, over the region the Fitness Gaussian gives on every
+        parameter; its edges as soft, relative to the region, as ``track_edge_sd`` along
+        ``drift_axis``."""
+        region = np.array([self._region(j) for j in range(self.dim)])  # (d, 3)
+        centre, sd, half = region.T
+        edge = self.options.track_edge_sd * half / half[self.options.drift_axis]
+        return WearHypotheses(
+            centre, sd, half, edge, seed=self._seed, main_axis=self.options.drift_axis
+        )
+
+    @property
+    def planner(self) -> WearHypotheses | None:
+        """The `track_plan` posterior once a robot outcome has been told, else None."""
+        return self._planner
+
     def _fill_holes(self, u: NDArray[np.float64]) -> None:
         """Shrink the ordinary holes whose reach covers a new success (option)."""
         o = self.options
@@ -736,7 +771,10 @@ class MultiDonut:
 
     def _tilt_log(self, u: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """(n,) log of the tracker's factor on the density at (n, d) world points; None if
-        off: (predicted hit probability / its best in the box) ** track_sharpness."""
+        off: (predicted hit probability / its best in the box) ** track_sharpness. With
+        `track_plan` the prediction is the planner's, along the lines through its next trial."""
+        if self._planner is not None:
+            return self.options.track_sharpness * self._planner.line_log_ratio(u)
         tilt = self._tilt_axis(u[:, self.options.drift_axis])
         for j, tracker in self._axis_trackers:
             more = self._tilt_axis(u[:, j], tracker)
