@@ -90,6 +90,10 @@ ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
     # Every other parameter (launch speed; in 4-D the joints) gets a mixture of its own, whose
     # predicted hits join the density's tilt: a worn robot may need a harder launch too.
     "track_every_axis": 1.0,
+    # From the second robot trial on, each trial at the best point of a posterior over whole
+    # stories of the wear (learning/wear_hypotheses.py): over the five tuned wear models it
+    # scored about 0.9 of 10 more than sampling the tilted density (docs/learning.md).
+    "track_plan": 1.0,
 }
 
 

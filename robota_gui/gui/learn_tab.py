@@ -98,7 +98,7 @@ def _point_words(space: ParameterSpace | None, x) -> str:
 
 #: Options the "adapt to wear" preset gained after sessions were saved with it, oldest first:
 #: a session saved with the preset as it was then still reloads with the box ticked.
-_ADAPT_KEYS_ADDED_LATER = ("fitness_prior_cov_scale", "track_every_axis")
+_ADAPT_KEYS_ADDED_LATER = ("fitness_prior_cov_scale", "track_every_axis", "track_plan")
 
 
 def is_adapt_preset(options: Mapping[str, object]) -> bool:
@@ -195,9 +195,10 @@ class LearnTab(QWidget):
         self.fast = QCheckBox("fast mode (private simulator, instant)")
         self.adapt = QCheckBox("adapt to wear (options beyond the paper)")
         self.adapt.setToolTip(
-            "Weighs 'the hit window moves later', 'earlier' and 'stays' by the robot's hits "
-            "and misses, and the MultiDonut searches where it most likely went. Needs no "
-            "direction or rate; on a robot that does not wear it costs about 0.25 of 10 "
+            "Weighs stories of how the robot wears (which way the hit window moves, how far, "
+            "how fast, whether it narrows, or nothing at all) by the robot's hits and misses, "
+            "and strikes where the likeliest of them put the window now. Needs no direction "
+            "or rate; on a robot that does not wear it scores as well as the paper's learner "
             "(docs/learning.md). " + ", ".join(f"{k}={v}" for k, v in ADAPT_TO_WEAR_OPTIONS.items())
         )
         self.wear_model = GuardedComboBox()
@@ -827,9 +828,12 @@ class LearnTab(QWidget):
         self._set_label("measure1", _fmt(snap.measure1, "{}"))
         self._set_label("measure2", _fmt(snap.measure2, "{:.0%}"))
         self._set_label("rolling", _fmt(snap.rolling_success_rate, "{:.0%}"))
-        self._set_label(
-            "acceptance", f"{_fmt(snap.acceptance_rate, '{:.1%}')} ({snap.last_sampler})"
-        )
+        if snap.last_sampler == "wear-plan":  # no sampler ran: the wear planner chose
+            self._set_label("acceptance", "— (wear planner's best point)")
+        else:
+            self._set_label(
+                "acceptance", f"{_fmt(snap.acceptance_rate, '{:.1%}')} ({snap.last_sampler})"
+            )
         shown = "" if frame.scrub is None else f" (at trial {frame.n_trials})"
         self._set_label("holes", f"{len(frame.holes)}{shown}")
         names = self.space.names if self.space is not None else ()

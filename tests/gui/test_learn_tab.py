@@ -448,6 +448,9 @@ def test_adapt_to_wear_run_shows_the_tracked_density(qtbot, tab):
     moved = md.wear_moved
     assert moved is not None and moved > 200.0
     assert tab.metric_labels["wear"].text() == f"{moved:+.0f} ms"
+    # The robot trials after the first were the wear planner's, and the panel says so.
+    assert md.planner is not None and md.planner.n_told == n_robot
+    assert "wear planner" in tab.metric_labels["acceptance"].text()
 
 
 def test_the_hole_map_switch_shows_the_learners_holes_alone(qtbot, tab):
@@ -499,11 +502,12 @@ def test_a_session_saved_with_an_older_adapt_preset_reloads_as_adaptive():
     from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
     from robota_gui.gui.learn_tab import is_adapt_preset
 
-    # The preset as saved before each later key: without track_every_axis, and without both.
-    before = {k: v for k, v in ADAPT_TO_WEAR_OPTIONS.items() if k != "track_every_axis"}
+    # The preset as saved before each later key was added to it.
+    no_plan = {k: v for k, v in ADAPT_TO_WEAR_OPTIONS.items() if k != "track_plan"}
+    before = {k: v for k, v in no_plan.items() if k != "track_every_axis"}
     older = {k: v for k, v in before.items() if k != "fitness_prior_cov_scale"}
-    assert is_adapt_preset(ADAPT_TO_WEAR_OPTIONS) and is_adapt_preset(before)
-    assert is_adapt_preset(older)
+    assert is_adapt_preset(ADAPT_TO_WEAR_OPTIONS) and is_adapt_preset(no_plan)
+    assert is_adapt_preset(before) and is_adapt_preset(older)
     assert not is_adapt_preset({}) and not is_adapt_preset({**older, "track_wear": 0.5})
 
 

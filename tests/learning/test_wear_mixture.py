@@ -91,9 +91,10 @@ def _two_d_learner(**extra: float):
 
 def test_every_axis_follows_a_region_that_needs_more_speed() -> None:
     """`track_every_axis`: misses at the old speed and hits higher up move the speed tracker,
-    and the density (what the tab draws and the sampler draws from) moves with it."""
-    md = _two_d_learner(track_every_axis=1.0)
-    plain = _two_d_learner(track_every_axis=0.0)
+    and the density (what the tab draws and the sampler draws from) moves with it. Without the
+    wear planner, whose prediction would replace the filters' tilt."""
+    md = _two_d_learner(track_every_axis=1.0, track_plan=0.0)
+    plain = _two_d_learner(track_every_axis=0.0, track_plan=0.0)
     for learner in (md, plain):
         learner.tell([300.0, 0.91], True)
         for v, hit in [(0.91, False), (0.91, False), (0.97, True), (0.97, True), (0.98, True)]:
