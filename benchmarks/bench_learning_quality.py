@@ -9,6 +9,7 @@
 
 Run: python benchmarks/bench_learning_quality.py [--seeds 200] [--part oracle wear]
      [--workers 2] [--dask tcp://HOST:PORT] [--models ...] [--learners ...] [--csv PATH]
+     [--option NAME=VALUE ...] [--wear-scale X]  (the robust mode's options; the wear rate)
      python benchmarks/bench_learning_quality.py --part wear --from-csv A.csv B.csv
        (the tables of cells written before with --csv; a later file's cell replaces an earlier
        one's with the same model, learner and seed: every cell is deterministic, so a learner
@@ -167,8 +168,20 @@ def part_wear(args: argparse.Namespace) -> None:
         models = args.models or [m.value for m in WearModel if m not in NOT_SCORED]
         seeds = range(args.seed0, args.seed0 + args.seeds)
         t0 = time.perf_counter()
-        results = list(sweep(models, learners, seeds, workers=args.workers, dask=args.dask))
+        results = list(
+            sweep(
+                models,
+                learners,
+                seeds,
+                workers=args.workers,
+                dask=args.dask,
+                options=dict(args.option),
+                wear_scale=args.wear_scale,
+            )
+        )
         source = f"{len(results)} cells, {time.perf_counter() - t0:.0f} s, {args.workers} worker(s)"
+        if args.option or args.wear_scale != 1.0:
+            source += f"; robust mode's options {dict(args.option)}, wear rate x{args.wear_scale:g}"
     sc = scores(results)
     print(
         f"\n## Section IV on every wear model: successes in the 10 robot trials after "
@@ -264,6 +277,14 @@ def _ahead(results, model: WearModel, peer: str) -> str:
     return f"paired margin {margin:+.2f} (SE {se:.2f}): {verdict}"
 
 
+def _option(text: str) -> tuple[str, float]:
+    name, _, value = text.partition("=")
+    try:
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=NUMBER, got {text!r}") from None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=200)
@@ -276,6 +297,20 @@ def main() -> None:
     parser.add_argument("--csv", default=None, metavar="PATH", help="write every cell here")
     parser.add_argument(
         "--from-csv", nargs="+", default=None, metavar="PATH", help="tables of cells written before"
+    )
+    parser.add_argument(
+        "--option",
+        type=_option,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override one of the robust mode's options (wear part), e.g. track_plan=0",
+    )
+    parser.add_argument(
+        "--wear-scale",
+        type=float,
+        default=1.0,
+        help="every robot's wear rate over the simulator's default (wear part)",
     )
     args = parser.parse_args()
     if "oracle" in args.part:

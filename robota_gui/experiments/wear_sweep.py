@@ -28,7 +28,12 @@ from robota_gui.learning.run_loop import (
     Phase,
     RunSettings,
 )
-from robota_gui.robot.physics import WEAR_MODELS, RobotaPhysics, WearModel
+from robota_gui.robot.physics import (
+    DEFAULT_WEAR_PER_LAUNCH,
+    WEAR_MODELS,
+    RobotaPhysics,
+    WearModel,
+)
 
 #: The earlier "adapt to wear" preset: a wear tracker told the direction (later ΔT), tuned on
 #: `slower-launches` alone (docs/learning.md); kept as a peer.
@@ -73,6 +78,7 @@ class Cell:
     learner: str
     seed: int
     options: tuple[tuple[str, float], ...] = ()  # overrides for the robust mode (tuning)
+    wear_scale: float = 1.0  # the robot's wear rate over the simulator's default
 
 
 @dataclass(frozen=True)
@@ -90,10 +96,11 @@ def space_for(model: WearModel | str) -> ParameterSpace:
     return ParameterSpace(WEAR_MODELS[WearModel(model)].dims, fixed_speed=FIXED_SPEED_1D)
 
 
-def _robot(model: str, seed: int) -> RobotaPhysics:
+def _robot(model: str, seed: int, wear_scale: float = 1.0) -> RobotaPhysics:
     # The robot's seed differs from the learner's, as on the serial path (each strategy of a
     # seed meets a fresh robot with the same noise).
-    return RobotaPhysics(seed + 1000, wear_model=model)
+    rate = DEFAULT_WEAR_PER_LAUNCH * wear_scale
+    return RobotaPhysics(seed + 1000, wear_model=model, wear_per_launch=rate)
 
 
 def _init(space: ParameterSpace, seed: int) -> list[InitialPoint]:
@@ -120,7 +127,7 @@ def _learn(cell: Cell, name: str) -> tuple[list[bool | None], int, tuple[float, 
         learner = make_strategy("uniform-random", space.bounds, fg, cell.seed)
     else:
         learner = make_peer(name, space.bounds, fg, cell.seed)
-    robot = _robot(cell.model, cell.seed)
+    robot = _robot(cell.model, cell.seed, cell.wear_scale)
     run = LearningRun(
         learner,
         RunSettings(
@@ -140,7 +147,7 @@ def _learn(cell: Cell, name: str) -> tuple[list[bool | None], int, tuple[float, 
 def _clairvoyant(cell: Cell) -> list[bool | None]:
     """Each trial at the best strike of the robot's current wear (it reads the ground truth)."""
     space = space_for(cell.model)
-    robot = _robot(cell.model, cell.seed)
+    robot = _robot(cell.model, cell.seed, cell.wear_scale)
     delays = np.arange(0.0, 2001.0, 20.0)
     # Every hittable speed lies in 0.85-1.0 (docs/simulator.md); a coarse grid there is enough
     # for a bound and keeps the ground truth's cost (601 nodes a call) to seconds a run.
@@ -174,7 +181,7 @@ def run_cell(cell: Cell) -> CellResult:
         space = space_for(cell.model)
         outcomes = []
         if first is not None:
-            robot = _robot(cell.model, cell.seed)
+            robot = _robot(cell.model, cell.seed, cell.wear_scale)
             res = repeat_point(
                 lambda x: Execution(robot.play_trial(*space.to_trial(list(x)))),
                 first,
@@ -201,11 +208,18 @@ def sweep(
     workers: int = 1,
     dask: str | None = None,
     options: dict[str, float] | None = None,
+    wear_scale: float = 1.0,
 ) -> Iterator[CellResult]:
-    """Every (model, learner, seed) cell, in that order, through `map_cells`."""
+    """Every (model, learner, seed) cell, in that order, through `map_cells`. ``options``
+    override the robust mode's; ``wear_scale`` multiplies every robot's wear rate."""
+    if not wear_scale >= 0:
+        raise ValueError(f"wear_scale must be a number >= 0, not {wear_scale}")
     opts = tuple(sorted((options or {}).items()))
     cells = [
-        Cell(str(m), str(lrn), int(s), opts) for m in models for lrn in learners for s in seeds
+        Cell(str(m), str(lrn), int(s), opts, float(wear_scale))
+        for m in models
+        for lrn in learners
+        for s in seeds
     ]
     yield from map_cells(run_cell, cells, workers=workers, dask=dask)
 

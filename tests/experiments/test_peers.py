@@ -110,6 +110,20 @@ def test_run_cell_is_deterministic_and_the_clairvoyant_bounds_the_others() -> No
     assert margin == pytest.approx(clair.mean - rep.mean) and se > 0
 
 
+def test_the_wear_scale_sets_every_robots_wear_rate() -> None:
+    """A robot that never wears (scale 0) plays exactly like the `none` model of the same seed
+    (every model draws the same noise), and repetition then keeps hitting past the break of
+    `sudden-break`, which it does not at the default rate."""
+    rep = Learner.REPEAT_FIRST.value
+    still = run_cell(Cell("sudden-break", rep, 3, (), 0.0))
+    assert still.outcomes == run_cell(Cell("none", rep, 3)).outcomes
+    worn = [run_cell(Cell("sudden-break", rep, s)) for s in range(4)]
+    unworn = list(sweep(["sudden-break"], [rep], range(4), wear_scale=0.0))
+    assert sum(r.n_successes for r in unworn) > sum(r.n_successes for r in worn) + 8
+    with pytest.raises(ValueError, match="wear_scale"):
+        list(sweep(["none"], [rep], [0], wear_scale=-1.0))
+
+
 def _square(x: int) -> int:
     return x * x
 
