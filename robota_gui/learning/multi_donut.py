@@ -158,8 +158,8 @@ class MultiDonutOptions:
     #: with ``wearing=True``) at the best point of a `WearHypotheses` posterior over whole
     #: stories of the wear (which way, how far, how fast, how narrow), fed the same robot
     #: outcomes, instead of sampling the density (docs/learning.md, "The wear planner").
-    #: Everything else (holes, successes, trackers, the density the heatmap draws) is kept as
-    #: without it. 0.0 = off.
+    #: The density's tilt is then the planner's prediction, so the heatmap shows it; holes,
+    #: successes and the trackers' frame are kept as without it. 0.0 = off.
     track_plan: float = 0.0
     #: Option beyond the paper: until the first success, the positive part is the Fitness
     #: Gaussian itself, its covariance scaled by this, instead of a Gaussian over the failures

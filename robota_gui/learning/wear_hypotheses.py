@@ -31,7 +31,8 @@ their weights are updated exactly after each outcome. `best` is the point of the
 predicted hit probability for the next trial (greedy: in prototypes a two- or three-trial
 lookahead scored less, because it plans on a model that is only roughly right).
 
-Deterministic for a seed; a few milliseconds per outcome and per `best` with 10 000 stories.
+Deterministic for a seed. Its cost per robot trial is printed by
+`benchmarks/bench_learning_ask.py`.
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ AMPLITUDES = (0.3, 0.6, 0.9, 1.2, 1.8, 2.5, 3.1, 3.7)
 MOVE_FRACTIONS = (0.15, 0.3, 0.5, 1.0)
 #: Worn half-width over fresh half-width.
 WIDTH_SCALES = (1.0, 0.5, 0.3)
+#: Rounds of drawing before the fresh centres are clipped into the box.
+MAX_DRAW_ROUNDS = 20
 #: Candidate points per parameter for `best`.
 N_CANDIDATES = 101
 
@@ -93,9 +96,16 @@ class WearHypotheses:
         c0, move, frac_k, scale = [], [], [], []
         n_kept = 0
         # Draw, keep the stories whose worn centre stays in the box, until there are enough.
+        # A Fitness Gaussian centred on or past the box's edge (a pose at its limit) rejects
+        # many draws; after enough rounds the fresh centres are clipped into the box, so a
+        # story that does not move is always kept and the loop ends whatever the centre.
+        rounds = 0
         while n_kept < n_hypotheses:
             m = n_hypotheses
             cc = c + rng.standard_normal((m, d)) * (centre_sd_scale * sd_a)
+            rounds += 1
+            if rounds > MAX_DRAW_ROUNDS:
+                cc = np.clip(cc, 0.0, 1.0)
             aa = amps[rng.integers(0, amps.size, (m, d))] * half
             stay = rng.random((m, d)) >= other_move_prior
             stay[:, main_axis] = False

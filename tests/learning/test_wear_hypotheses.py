@@ -119,3 +119,13 @@ def test_the_heatmap_shows_where_the_planner_expects_hits() -> None:
     md.tell(nxt, True, wearing=True)
     assert grid.update()  # a robot outcome redraws the map
     assert not np.array_equal(before, grid.values)
+
+
+def test_a_region_centred_past_the_box_edge_still_gets_its_stories() -> None:
+    """A Fitness Gaussian centred on or beyond the box's edge (a joint at its limit) must not
+    leave the draw looping: every story still keeps its region in the box."""
+    h = WearHypotheses([1.4, 0.5], [0.01, 0.1], [0.01, 0.1], [0.002, 0.02], seed=2)
+    assert np.all((h._c0 >= 0.0) & (h._c0 <= 1.0))
+    worn, _ = h._state(10_000)
+    assert np.all((worn >= 0.0) & (worn <= 1.0))
+    assert 0.9 <= h.best()[0] <= 1.0
