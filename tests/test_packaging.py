@@ -24,10 +24,11 @@ def wheel(tmp_path_factory) -> Path:
         pytest.skip(f"setuptools {setuptools.__version__} cannot build a wheel offline")
     # Built from a copy, so the build leaves nothing (build/, *.egg-info) in the checkout.
     src = tmp_path_factory.mktemp("src")
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy(REPO / name, src / name)
     shutil.copytree(REPO / "robota_gui", src / "robota_gui",
                     ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
+    shutil.copytree(REPO / "firmware", src / "firmware", ignore=shutil.ignore_patterns("build*"))
     out = tmp_path_factory.mktemp("wheel")
     build = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
@@ -71,3 +72,21 @@ def test_the_wheel_ships_the_icon_and_the_desktop_entry_names_real_things(wheel)
     project = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["project"]
     assert entry["Exec"].split()[0] in project["gui-scripts"]
     assert f"{entry['Icon']}.svg" == ICON_NAME
+
+
+def test_the_wheel_carries_the_firmware_sources_and_the_license(wheel):
+    with zipfile.ZipFile(wheel) as zf:
+        names = set(zf.namelist())
+        (metadata,) = [n for n in names if n.endswith(".dist-info/METADATA")]
+        meta = zf.read(metadata).decode()
+    shared = f"robota_gui-{robota_gui.__version__}.data/data/share/robota_gui/firmware/"
+    tracked = subprocess.run(
+        ["git", "-C", str(REPO), "ls-files", "firmware"], capture_output=True, text=True
+    ).stdout.split()
+    sources = [p for p in tracked if p.endswith((".c", ".h", ".cpp", "Makefile"))]
+    assert sources, "no firmware sources tracked"
+    for path in sources:  # every source make needs, tests included: none left behind
+        assert shared + path.removeprefix("firmware/") in names, path
+    assert not any("/build" in n for n in names), "a firmware build folder went into the wheel"
+    assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
+    assert "License-Expression: MIT" in meta

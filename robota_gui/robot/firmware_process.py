@@ -10,6 +10,8 @@ import selectors
 import shutil
 import signal
 import subprocess
+import sys
+import sysconfig
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,8 +20,21 @@ from robota_gui.robot.interface import RobotError
 
 log = logging.getLogger(__name__)
 
-#: `firmware/` of a source checkout (an editable install keeps the package inside it).
-FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware"
+#: Where an installed wheel puts the firmware sources (pyproject's data-files): beside the
+#: environment's other shared data, so `check-robot firmware` builds them without a checkout.
+INSTALLED_FIRMWARE_DIR = Path(sysconfig.get_path("data")) / "share" / "robota_gui" / "firmware"
+
+
+def _find_firmware_dir() -> Path:
+    """`firmware/` of a source checkout (an editable install keeps the package inside it), or
+    else the copy an installed wheel carries."""
+    checkout = Path(__file__).resolve().parents[2] / "firmware"
+    if (checkout / "Makefile").is_file() or not (INSTALLED_FIRMWARE_DIR / "Makefile").is_file():
+        return checkout
+    return INSTALLED_FIRMWARE_DIR
+
+
+FIRMWARE_DIR = _find_firmware_dir()
 #: The planted faults the firmware can be built with, for checking a conformance checker.
 FAULT_FLAGS = ("FAULT_NO_WATCHDOG", "FAULT_LOWERCASE_HEX")
 #: Environment variable naming the folder the default builds go to (default: `firmware/`).
@@ -61,7 +76,8 @@ def build_firmware(
         raise FirmwareError(f"unknown planted fault {unknown}: choose from {list(FAULT_FLAGS)}")
     if not (firmware_dir / "Makefile").is_file():
         raise FirmwareError(
-            f"the firmware sources are not at {firmware_dir}: run from a source checkout"
+            f"the firmware sources are not at {firmware_dir}: reinstall robota_gui from its "
+            "wheel, or run from a source checkout"
         )
     missing = missing_build_tools()
     if missing:
@@ -72,7 +88,7 @@ def build_firmware(
         )
     if build_dir is None:
         # ROBOTA_FIRMWARE_BUILD moves the default out of the source tree (read-only installs).
-        root = Path(os.environ.get(BUILD_DIR_ENV) or firmware_dir)
+        root = Path(os.environ.get(BUILD_DIR_ENV) or _default_build_root(firmware_dir))
         name = "build" if not faults else "build-" + "-".join(sorted(faults)).lower()
         build_dir = root / name
     build_dir = Path(build_dir).resolve()
@@ -85,6 +101,18 @@ def build_firmware(
     if done.returncode != 0:
         raise FirmwareError(f"building the firmware failed:\n{done.stdout}{done.stderr}".strip())
     return build_dir / "robota-fw"
+
+
+def _default_build_root(firmware_dir: Path) -> Path:
+    """Builds go beside the sources in a checkout; an installed copy is often read-only (and
+    shared by every user of the environment), so its builds go to the user's cache folder."""
+    if os.access(firmware_dir, os.W_OK) and firmware_dir != INSTALLED_FIRMWARE_DIR:
+        return firmware_dir
+    if sys.platform == "darwin":
+        cache = Path.home() / "Library" / "Caches"
+    else:
+        cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "robota-gui" / "firmware"
 
 
 class FirmwareProcess:
