@@ -47,14 +47,26 @@ class RunStatus(enum.StrEnum):
     FINISHED = "finished"  # the stop condition was reached (or training gave up)
 
 
+#: The refusal of a robot whose emergency stop is latched (its ERR code, or the driver's own
+#: when it sent nothing): the run waits for the operator instead of retrying.
+ESTOP_REFUSAL = "ESTOP"
+
+
 @dataclass(frozen=True)
 class Execution:
     """What running a point gave: ``success`` True/False, or None when the trial was aborted
-    (a robot fault; ``reason`` says why). ``info`` is handed to the recorder untouched."""
+    (a robot fault; ``reason`` says why). ``info`` is handed to the recorder untouched.
+
+    ``is_started`` False means the robot provably never ran the trial (it refused the
+    command, ``refusal`` its code, or the driver sent nothing during an e-stop): nothing
+    happened, so nothing is recorded and the point is run again.
+    """
 
     success: bool | None
     reason: str = ""
     info: Mapping[str, Any] = field(default_factory=dict)
+    is_started: bool = True
+    refusal: str = ""
 
 
 @dataclass(frozen=True)
@@ -74,7 +86,8 @@ class InitialPoint:
 class TrialEvent:
     """One finished trial, as handed to ``record`` and kept for replay.
 
-    ``index`` counts every trial of the run from 1, initial points and aborted trials included.
+    ``index`` counts every trial of the run from 1, initial points and aborted trials included;
+    a trial the robot refused (`Execution.is_started` False) never happened and is no event.
     ``success`` is None for an aborted trial (not told to the learner). ``stage`` is the
     learner's stage when the point was chosen.
     """
@@ -103,7 +116,7 @@ class RunSettings:
 
     ``n_trials`` and ``n_successes`` count the trials of the final phase after initialisation
     (for fitness-then-robot: the robot trials); the run stops at whichever comes first. Aborted
-    trials count in neither. Training on the Fitness Gaussian gives up after
+    and refused trials count in neither. Training on the Fitness Gaussian gives up after
     ``max_training_trials`` without a success.
     """
 
@@ -116,6 +129,10 @@ class RunSettings:
     #: fault (0: pause at the first). Transient faults (a link cut, a watchdog trip on a busy
     #: machine) then cost a recorded abort, not the run.
     n_abort_retries: int = 3
+    #: Trials in a row the robot refused (never started, nothing recorded) before the run
+    #: pauses with a fault: a BUSY or a rebooted robot's NO_SESSION passes, a robot that keeps
+    #: refusing (RANGE, UNSUPPORTED) needs the operator. A latched e-stop pauses at once.
+    n_refusals_to_fault: int = 3
 
     def __post_init__(self) -> None:
         if not isinstance(self.source, OutcomeSource):
@@ -130,6 +147,10 @@ class RunSettings:
             raise ValueError("max_training_trials and rolling_window must be at least 1")
         if self.n_abort_retries < 0:
             raise ValueError(f"n_abort_retries must be at least 0, not {self.n_abort_retries}")
+        if self.n_refusals_to_fault < 1:
+            raise ValueError(
+                f"n_refusals_to_fault must be at least 1, not {self.n_refusals_to_fault}"
+            )
 
 
 @dataclass(frozen=True)
@@ -161,6 +182,10 @@ class RunSnapshot:
     last_sampler: str
     n_holes: int
     message: str = ""
+    #: The robot's refusal code when the last trial was never started ("ESTOP": its
+    #: emergency stop is latched); empty otherwise.
+    refusal: str = ""
+    n_refused: int = 0  # trials the robot refused (not recorded, their points run again)
 
     @property
     def is_done(self) -> bool:
@@ -273,6 +298,9 @@ class LearningRun:
         self._events: list[TrialEvent] = []
         self._outcomes: list[bool] = []
         self._n_aborts_in_row = 0
+        self._n_refusals_in_row = 0
+        self._n_refused = 0
+        self._refused = Execution(None, is_started=False)  # the last refused execution
         self._n_phase_trials = 0
         self._n_phase_successes = 0
         self._n_training_trials = 0
@@ -300,7 +328,7 @@ class LearningRun:
     def pending_point(self) -> NDArray[np.float64] | None:
         return None if self._pending is None else self._pending.copy()
 
-    def snapshot(self, status: RunStatus, message: str = "") -> RunSnapshot:
+    def snapshot(self, status: RunStatus, message: str = "", refusal: str = "") -> RunSnapshot:
         md = self.md
         outcomes = self._outcomes
         window = outcomes[-self.settings.rolling_window :]
@@ -326,6 +354,8 @@ class LearningRun:
             last_sampler=md.last_sampler,
             n_holes=md.n_holes,
             message=message,
+            refusal=refusal,
+            n_refused=self._n_refused,
         )
 
     # ------------------------------------------------------------------ the loop
@@ -353,6 +383,11 @@ class LearningRun:
                 return
             assert self._pending is not None
             event = self._run_point(self._pending, self._pending_stage, is_init=False)
+            if event is None:
+                # The robot never ran it: nothing is on record, the same point runs again.
+                yield from self._after_refusal()
+                continue
+            self._n_refusals_in_row = 0
             if event.success is None:
                 # The robot gave no outcome: the same point runs again (after a pause, once
                 # aborts keep coming).
@@ -393,6 +428,34 @@ class LearningRun:
                 RunStatus.RUNNING, f"trial aborted ({event.reason}); running it again"
             )
 
+    def _after_refusal(self) -> Iterator[RunSnapshot]:
+        """The robot refused the trial (nothing happened, nothing recorded): run its point
+        again, or pause at a latched e-stop or once refusals keep coming."""
+        refused = self._refused
+        code = refused.refusal or "refused"
+        reason = refused.reason or f"the robot refused the trial ({code})"
+        self._n_refused += 1
+        self._n_refusals_in_row += 1
+        if code == ESTOP_REFUSAL:
+            # Never retried into a latched stop: the operator resets it, then continues.
+            self._n_refusals_in_row = 0
+            self.control.pause()
+            yield self.snapshot(
+                RunStatus.FAULT, f"the emergency stop is latched: {reason}", refusal=code
+            )
+        elif self._n_refusals_in_row >= self.settings.n_refusals_to_fault:
+            n, self._n_refusals_in_row = self._n_refusals_in_row, 0
+            self.control.pause()
+            yield self.snapshot(
+                RunStatus.FAULT,
+                f"the robot refused {n} trials in a row, none started: {reason}",
+                refusal=code,
+            )
+        else:
+            yield self.snapshot(
+                RunStatus.RUNNING, f"trial not started ({reason}); running it again", code
+            )
+
     def _ask(self) -> None:
         self._pending_stage = self.md.stage
         self._pending = self.md.ask()
@@ -417,14 +480,21 @@ class LearningRun:
                 )
                 self._commit(event)
             elif self._phase is Phase.FITNESS:
-                event = self._run_point(x, self.md.stage, is_init=True, label=point.label)
+                judged = self._run_point(x, self.md.stage, is_init=True, label=point.label)
+                assert judged is not None  # the Fitness Gaussian never refuses
+                event = judged
             else:
                 self._init_point = x
                 while True:
                     yield from self._until_runnable()
                     if self._done:
                         return
-                    event = self._run_point(x, self.md.stage, is_init=True, label=point.label)
+                    attempt = self._run_point(x, self.md.stage, is_init=True, label=point.label)
+                    if attempt is None:
+                        yield from self._after_refusal()
+                        continue
+                    event = attempt
+                    self._n_refusals_in_row = 0
                     if event.success is not None:
                         self._n_aborts_in_row = 0
                         break
@@ -436,7 +506,9 @@ class LearningRun:
 
     def _run_point(
         self, x: NDArray[np.float64], stage: Stage, *, is_init: bool, label: str = ""
-    ) -> TrialEvent:
+    ) -> TrialEvent | None:
+        """The trial of ``x``, committed; None when the robot never started it (nothing is
+        recorded, ``self._refused`` says why)."""
         if self._phase is Phase.FITNESS:
             fg = self.md.fitness
             assert fg is not None
@@ -445,6 +517,9 @@ class LearningRun:
         else:
             assert self._execute is not None
             result = self._execute(x.copy())
+            if not result.is_started:
+                self._refused = result
+                return None
             success, reason, info = result.success, result.reason, dict(result.info)
             if success is None and not reason:
                 reason = "aborted"
