@@ -10,7 +10,7 @@ from robota_gui.robot.interface import JointLimits, RobotEvent, RobotIdentity, R
 from robota_gui.robot.wire import Frame
 
 #: "major.minor": a host accepts any robot with the same major number.
-PROTOCOL_VERSION = "1.1"
+PROTOCOL_VERSION = "1.2"
 PROTOCOL_MAJOR = 1
 ROBOT_MODEL = "Robota"
 
@@ -42,6 +42,7 @@ ERROR_CODES = {
     "VERSION": "the robot does not speak the host's protocol version",
     "UNKNOWN_TRIAL": "the robot has no record of this trial",
     "UNSUPPORTED": "this robot does not offer the capability",
+    "REPEATED": "this trial id already ran since the robot booted; nothing was done",
 }
 
 #: Wire event names (EVT ev=...) to interface event kinds.

@@ -36,6 +36,10 @@ LAUNCH_RETURN_MS = 240.0
 #: How many recent (seq -> reply) pairs the firmware remembers to answer retries idempotently.
 N_REMEMBERED_REPLIES = 64
 N_REMEMBERED_RESULTS = 32
+#: How many launch ids (TRIAL, or LAUNCH with id>0) of this boot a repeat is checked against
+#: (docs/protocol.md section 4, "Trial ids"): far more than the replies, so a copy of a TRIAL
+#: that arrives hundreds of frames late still finds its id.
+N_REMEMBERED_LAUNCH_IDS = 256
 MAX_TRIAL_ID = 999_999_999
 
 
@@ -68,6 +72,7 @@ class ErrorCode(StrEnum):
     BUSY = "BUSY"
     VERSION = "VERSION"
     UNKNOWN_TRIAL = "UNKNOWN_TRIAL"
+    REPEATED = "REPEATED"
 
 
 ALL_CAPABILITIES = frozenset(Capability)
@@ -128,7 +133,7 @@ class SimulatedRobota:
         clock_ms: Callable[[], float] | None = None,
         *,
         serial_number: str = "SIM-0001",
-        firmware_version: str = "sim-1.1.0",
+        firmware_version: str = "sim-1.2.0",
         protocol_version: str = PROTOCOL_VERSION,
         model: str = ROBOT_MODEL,
         limits: JointLimits | None = None,
@@ -188,6 +193,8 @@ class SimulatedRobota:
         # and body) is answered from here, any other HELLO opens a new session (section 4).
         self._session_hello: tuple[bytes, bytes] | None = None
         self._results: OrderedDict[int, dict[str, object]] = OrderedDict()
+        # Ids launched in this boot, oldest first: the idempotency key of a trial (1.2).
+        self._launch_ids: OrderedDict[int, None] = OrderedDict()
         self._last_rx_ms = 0.0
         self._watchdog_fired = True  # unarmed until the host says HELLO
         self._is_watchdog_held = False
@@ -532,6 +539,10 @@ class SimulatedRobota:
         if host_proto.partition(".")[0] != self.protocol_version.partition(".")[0]:
             return self._err(frame, ErrorCode.VERSION, proto=self.protocol_version)
         limit = MAX_FRAME_BYTES_1_0 if host_proto == "1.0" else MAX_FRAME_BYTES
+        if host_proto == "1.0":
+            # A 1.0 host counts its trial ids from 1 on every connection: its ids name
+            # launches of its own session only (section 13, compatibility).
+            self._launch_ids.clear()
         self._has_session = True
         self._watchdog_fired = False
         # A new id per session (and per boot): a launch tagged with an old one is refused.
@@ -651,6 +662,9 @@ class SimulatedRobota:
         trial_id = self._int(frame, "id", "0")
         if not 0 <= trial_id <= MAX_TRIAL_ID:
             raise ValueError("id")
+        repeated = self._repeated(frame, trial_id)
+        if repeated is not None:
+            return repeated
         self._check_estop()
         self._check_speed(v)
         self._check_launcher_free(now)
@@ -664,6 +678,9 @@ class SimulatedRobota:
         angles = self._angle_args(frame)
         if not 0 < trial_id <= MAX_TRIAL_ID:
             raise ValueError("id")
+        repeated = self._repeated(frame, trial_id)
+        if repeated is not None:
+            return repeated
         self._check_estop()
         self._check_speed(v)
         self._check_angles(angles)
@@ -674,6 +691,23 @@ class SimulatedRobota:
             raise self._busy(self._strike_t0_ms + self._strike_duration_ms, now)
         self._launch(trial_id, v, dt, angles[0], angles[1], now)
         return self._ack(frame, id=trial_id, t=now)
+
+    def _repeated(self, frame: Frame, trial_id: int) -> bytes | None:
+        """The answer to a LAUNCH or TRIAL whose id already launched in this boot, or None.
+
+        Section 4, "Trial ids": the id is the idempotency key. A copy that arrives after its
+        reply left the 64-reply memory (a host that fell behind reading and resent) does
+        nothing; it is told the trial's state, or REPEATED when the record is gone."""
+        if trial_id == 0 or trial_id not in self._launch_ids:
+            return None
+        f = self._flight
+        if f is not None and f.trial_id == trial_id:
+            return self._ack(frame, id=trial_id, t=f.t_launch_ms, state="pending")
+        record = self._results.get(trial_id)
+        if record is None:
+            return self._err(frame, ErrorCode.REPEATED, id=trial_id)
+        fields = {k: record[k] for k in ("out", "v", "dt", "t1", "t2", "tl", "ts", "why")}
+        return self._ack(frame, id=trial_id, t=record["tl"], state="done", **fields)
 
     def _cmd_strike(self, frame: Frame, now: float) -> bytes:
         angles = self._angle_args(frame)
@@ -709,6 +743,10 @@ class SimulatedRobota:
         # A host that reuses an id (a 1.0 host counts from 1 on every connection) asks about
         # this launch from now on, never about the older one of that id.
         self._results.pop(trial_id, None)
+        if trial_id:
+            self._launch_ids[trial_id] = None
+            while len(self._launch_ids) > N_REMEMBERED_LAUNCH_IDS:
+                self._launch_ids.popitem(last=False)
         f = _Flight(trial_id, speed, flight, now, delay_ms, theta1_deg, theta2_deg)
         # With no strike, the ball has passed (or fallen short) once its window is over.
         f.t_decide_ms = now + _pass_ms(flight)

@@ -46,8 +46,9 @@ def events(frames, name=None):
     return [f for f in frames if f.verb == "EVT" and (name is None or f.get("ev") == name)]
 
 
-def hello(b: Bench):
-    (ack,) = [f for f in b.send("HELLO", {"proto": "1.0"}) if f.verb == "ACK"]
+def hello(b: Bench, proto: str = "1.2"):
+    fields = {"proto": proto, "host": "bench", "nonce": f"{b.seq + 1:08X}"}
+    (ack,) = [f for f in b.send("HELLO", fields) if f.verb == "ACK"]
     return ack
 
 
@@ -56,7 +57,7 @@ def test_hello_reports_identity_and_commands_need_a_session():
     (err,) = [f for f in b.send("LAUNCH", {"v": 0.9}) if f.verb == "ERR"]
     assert err.get("code") == "NO_SESSION"
     ack = hello(b)
-    assert ack.get("model") == "Robota" and ack.get("proto") == "1.1"
+    assert ack.get("model") == "Robota" and ack.get("proto") == "1.2"
     assert ack.get("t1") == "-105.00:21.27" and "hit_sensor" in ack.get("caps")
     assert ack.get("wdog") == "250"
 
@@ -427,16 +428,100 @@ def test_watchdog_trips_once_per_silence_even_when_idle_and_does_not_latch():
     assert b.fw.theta1_deg == -10.0
 
 
-def test_result_describes_the_latest_launch_of_a_reused_id():
+def test_a_1_0_host_may_reuse_its_ids_after_a_new_hello():
+    # A 1.0 host counts trial ids from 1 on every connection: its HELLO forgets the launch ids.
     b = Bench()
-    hello(b)
+    hello(b, proto="1.0")
     b.send("TRIAL", TRIAL_FIELDS)
     b.run(1500.0)
     (done,) = replies(b.send("RESULT", {"id": 1}))
     assert done.get("state") == "done"
-    b.send("TRIAL", TRIAL_FIELDS)  # the same id again, e.g. from a host that restarted
+    hello(b, proto="1.0")  # the host restarted
+    frames = b.send("TRIAL", TRIAL_FIELDS)
+    assert len(events(frames, "LAUNCHED")) == 1 and b.fw.n_launches == 2
     (pending,) = replies(b.send("RESULT", {"id": 1}))
     assert pending.get("state") == "pending"
+
+
+# ----- protocol 1.2: the trial id is the idempotency key (docs/protocol.md section 4)
+
+
+def _trial(trial_id: int) -> dict:
+    return {**TRIAL_FIELDS, "id": trial_id}
+
+
+def test_a_repeated_trial_id_never_launches_again_even_past_the_reply_memory():
+    b = Bench()
+    hello(b)
+    first = b.send("TRIAL", _trial(7), seq=500)
+    (launched,) = events(first, "LAUNCHED")
+    # In flight: a copy under a new seq is told the trial is pending, nothing moves.
+    (pending,) = replies(b.send("TRIAL", _trial(7), seq=501))
+    want_pending = {"cmd": "TRIAL", "id": "7", "t": launched.get("t"), "state": "pending"}
+    assert pending.as_dict() == want_pending
+    (done,) = events(b.run(1500.0), "TRIAL_DONE")
+    for i in range(120):  # far past the 64 remembered replies
+        b.send("PING", seq=1000 + i)
+    frames = b.send("TRIAL", _trial(7), seq=500)  # the first copy's very bytes, 120 frames on
+    frames += b.send("TRIAL", {**_trial(7), "v": 0.3}, seq=502)  # other fields, same id
+    assert events(frames, "LAUNCHED") == [] and b.fw.n_launches == 1
+    want = {k: v for k, v in done.fields if k not in ("ev", "t", "id")}
+    for reply in replies(frames):
+        assert reply.verb == "ACK" and reply.get("state") == "done"
+        assert reply.get("t") == done.get("tl") == launched.get("t")
+        assert {k: reply.get(k) for k in want} == want
+
+
+def test_a_repeated_id_is_answered_before_estop_range_and_busy_but_after_bad_arg():
+    b = Bench(instant=True)
+    hello(b)
+    b.send("TRIAL", _trial(3))
+    b.send("LAUNCH", {"v": 0.5, "id": 4})
+    assert code_of(b.send("TRIAL", {"id": 3, "v": 0.9})) == "BAD_ARG"
+    b.send("ESTOP")
+    (reply,) = replies(b.send("TRIAL", {**_trial(3), "dt": 9999.0}))  # also out of range
+    assert reply.verb == "ACK" and reply.get("state") == "done"
+    (reply,) = replies(b.send("LAUNCH", {"v": 0.5, "id": 4}))
+    assert reply.verb == "ACK" and reply.get("cmd") == "LAUNCH" and reply.get("id") == "4"
+    assert code_of(b.send("LAUNCH", {"v": 0.5})) == "ESTOP"  # id 0: teleoperated, never kept
+    assert b.fw.n_launches == 2
+
+
+def test_a_repeated_id_whose_record_is_gone_is_refused_and_256_ids_are_kept():
+    b = Bench(instant=True)
+    hello(b)
+    for trial_id in range(1, 41):  # 40 trials: the records of the first 8 are gone
+        assert events(b.send("TRIAL", _trial(trial_id)), "TRIAL_DONE")
+    (err,) = replies(b.send("TRIAL", _trial(1)))
+    assert (err.verb, err.get("code"), err.get("id")) == ("ERR", "REPEATED", "1")
+    assert replies(b.send("TRIAL", _trial(40)))[0].get("state") == "done"
+    for trial_id in range(41, 258):  # 257 launches with an id: the first one is forgotten
+        b.send("LAUNCH", {"v": 0.5, "id": trial_id})
+    assert b.fw.n_launches == 257
+    assert code_of(b.send("TRIAL", _trial(2))) == "REPEATED"  # the 256th newest
+    assert events(b.send("TRIAL", _trial(1)), "LAUNCHED")  # past the bound: a new trial
+
+
+def test_a_reboot_clears_the_launch_ids():
+    b = Bench(instant=True)
+    hello(b)
+    b.send("TRIAL", _trial(9))
+    b.fw.reboot()
+    hello(b)
+    assert events(b.send("TRIAL", _trial(9)), "LAUNCHED")
+
+
+def test_a_1_1_host_still_works_and_gets_the_same_protection():
+    b = Bench()
+    ack = hello(b, proto="1.1")
+    assert ack.get("proto") == "1.2" and ack.get("sid")
+    frames = b.send("TRIAL", {**_trial(11), "sid": ack.get("sid")}, seq=70)
+    frames += b.run(1500.0)
+    assert len(events(frames, "LAUNCHED")) == 1 and events(frames, "TRIAL_DONE")
+    for i in range(80):
+        b.send("PING", seq=100 + i)
+    (reply,) = replies(b.send("TRIAL", {**_trial(11), "sid": ack.get("sid")}, seq=70))
+    assert reply.get("state") == "done" and b.fw.n_launches == 1
 
 
 def test_telemetry_keeps_its_schedule_on_the_robot_clock_when_the_thread_runs_late():
