@@ -59,6 +59,44 @@ OPTION_RANGES: dict[str, tuple[float, float]] = {
 }  # counts such as --trials and --runs are checked, in words, by the commands themselves
 
 
+#: The global options (given before the sub-command) each sub-command uses; the window (no
+#: sub-command) uses them all. Given to a command that does not use it, a global option is
+#: refused in words, exit code 2: ignored, `robota-gui --port URL demo-data` once played on
+#: the built-in simulator while the operator watched a robot that saw no connection.
+GLOBAL_OPTION_USERS: dict[str, frozenset[str]] = {
+    "port": frozenset({"learn", "demo-data"}),
+    "sessions": frozenset({"learn", "demo-data", "experiment", "sessions", "export"}),
+    "config": frozenset({"learn", "demo-data", "experiment", "sessions", "export"}),
+}
+#: Sub-commands that also take --port after their own name (`robota-gui demo-data --port X`).
+PORT_SUB_COMMANDS = ("demo-data",)
+#: What to do instead, where a command names its robot its own way.
+_INSTEAD = {
+    ("port", "check-robot"): "name the robot as its URL argument: robota-gui check-robot URL",
+    ("port", "sim"): "it serves a simulated robot; connect to it with robota-gui --port URL",
+}
+PORT_HELP = (
+    "robot port: 'sim', 'firmware' (the reference firmware in C, built on first use), "
+    "a device path or a pyserial URL"
+)
+
+
+def refused_global_option(args: argparse.Namespace) -> str:
+    """Words refusing the first global option given that ``args.command`` does not use, or
+    "" when every one given is used."""
+    command = getattr(args, "command", None)
+    if command is None:
+        return ""
+    for dest, users in GLOBAL_OPTION_USERS.items():
+        if getattr(args, dest, None) is None or command in users:
+            continue
+        instead = _INSTEAD.get((dest, command))
+        users_words = ", ".join(sorted(users))
+        tail = instead or f"only {users_words} and the window use it"
+        return f"`{command}` does not use --{dest} (it would be ignored); {tail}"
+    return ""
+
+
 def _bounded(kind: type, low: float, high: float) -> Callable[[str], Any]:
     def parse(text: str) -> Any:
         try:
@@ -121,8 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--port",
-        help="robot port: 'sim', 'firmware' (the reference firmware in C, built on first use), "
-        "a device path or a pyserial URL",
+        help=PORT_HELP + " (the window, learn and demo-data; other commands refuse it)",
     )
     parser.add_argument("--sessions", help="sessions folder (default ./sessions)")
     _add_log_options(parser, is_top=True)
@@ -135,6 +172,11 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         module.register(sub)
+    for name in PORT_SUB_COMMANDS:
+        child = sub.choices.get(name)
+        if child is not None:
+            # SUPPRESS: absent, it leaves a --port given before the sub-command as it was.
+            child.add_argument("--port", default=argparse.SUPPRESS, help=PORT_HELP)
     for child in _sub_parsers(parser):
         _add_log_options(child, is_top=False)
         _bound_numeric_options(child)
@@ -148,6 +190,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # argparse drops a value of '--' ('--seed=--') and leaves an empty list behind.
         if isinstance(getattr(args, dest, None), list):
             parser.error(f"argument --{dest.replace('_', '-')}: expected a number")
+    refusal = refused_global_option(args)
+    if refusal:
+        parser.error(refusal)
     configure_logging(args.log_level, args.log_file)
     from robota_gui.config import ConfigError
     from robota_gui.storage.records import StorageError

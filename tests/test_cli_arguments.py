@@ -100,3 +100,35 @@ def test_sessions_pointing_at_a_file_is_one_line_and_exit_2(tmp_path, capsys):
         err = capsys.readouterr().err
         assert "is a file, not a folder" in err and "Errno" not in err, err
         assert len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize(
+    ("argv", "option", "instead"),
+    [
+        (["--port", "socket://localhost:9", "sessions", "list"], "--port", "demo-data, learn"),
+        (["--port", "/dev/ttyUSB0", "check-robot", "sim"], "--port", "its URL argument"),
+        (["--port", "sim", "sim", "--duration-s", "0"], "--port", "robota-gui --port URL"),
+        (["--port", "sim", "experiment", "init", "--out", "x"], "--port", "demo-data, learn"),
+        (["--sessions", "elsewhere", "check-robot", "sim"], "--sessions", "export"),
+        (["--config", "lab.toml", "ports"], "--config", "learn"),
+    ],
+)
+def test_a_global_option_the_command_does_not_use_is_refused_in_words(
+    argv, option, instead, capsys
+):
+    """Ignored, `robota-gui --port URL demo-data` played on the built-in simulator while the
+    robot at URL saw no connection (issue 24, item 7)."""
+    with pytest.raises(SystemExit) as caught:
+        main(argv)
+    err = capsys.readouterr().err
+    assert caught.value.code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and f"does not use {option}" in lines[0], err
+    assert instead in lines[0] and "Traceback" not in err
+
+
+def test_demo_data_takes_port_before_and_after_its_name():
+    parser = build_parser()
+    assert parser.parse_args(["demo-data", "--port", "socket://h:1"]).port == "socket://h:1"
+    assert parser.parse_args(["--port", "socket://h:2", "demo-data"]).port == "socket://h:2"
+    assert parser.parse_args(["demo-data"]).port is None
