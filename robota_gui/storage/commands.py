@@ -94,6 +94,13 @@ def _fail(message: str) -> int:
     return 1
 
 
+def _cell(value: float, width: int, decimals: int) -> str:
+    """A number right-aligned in `width`, or "–" when the value does not exist (no strike)."""
+    from robota_gui.storage.records import format_value
+
+    return f"{format_value(value, f'.{decimals}f'):>{width}}"
+
+
 def _status(is_open: bool, is_active: bool) -> str:
     if is_active:
         return "recording"
@@ -204,8 +211,9 @@ def cmd_sessions_show(args: argparse.Namespace) -> int:
                 filter(None, (t.reason, f"DISCARDED: {t.discard_reason}" if t.discarded else ""))
             )
             print(
-                f"{t.trial_index:3d}  {t.started_at:<24} {t.speed:5.2f}  {t.delay_ms:8.1f}  "
-                f"{t.theta1_deg:6.1f}  {t.theta2_deg:6.1f}  {t.outcome:<7}  "
+                f"{t.trial_index:3d}  {t.started_at:<24} {_cell(t.speed, 5, 2)}  "
+                f"{_cell(t.delay_ms, 8, 1)}  {_cell(t.theta1_deg, 6, 1)}  "
+                f"{_cell(t.theta2_deg, 6, 1)}  {t.outcome:<7}  "
                 f"{t.outcome_source:<8}  {fitness:>7}  {note}"
             )
     for p in session.problems:

@@ -39,8 +39,10 @@ if TYPE_CHECKING:
 
 #: Version of the CSV layout; also written in the `schema_version` column of every row.
 #: 2: numbers at the robot's resolution (`CSV_DECIMALS`), an empty `delay_ms` for an aborted
-#: trial that never struck, formula-like text guarded with a leading `'`.
-CSV_SCHEMA_VERSION = 2
+#: trial that never struck, formula-like text guarded with a leading `'`. 3: an empty cell
+#: for every value that does not exist (`speed` never launched; `delay_ms`, `theta1_deg`,
+#: `theta2_deg` without a strike, whatever the outcome).
+CSV_SCHEMA_VERSION = 3
 
 #: Decimals written per number column: the robot reports speeds and times with 3 and joint
 #: angles with 2 (docs/protocol.md, section 3), written with exactly that many; a fitness is a
@@ -79,8 +81,8 @@ CSV_COLUMNS: tuple[str, ...] = (
 
 _BOOL_TEXT = {True: "true", False: "false"}
 _INT_COLUMNS = ("trial_index", "schema_version")
-_FLOAT_COLUMNS = ("speed", "theta1_deg", "theta2_deg")
-_OPTIONAL_FLOAT_COLUMNS = ("delay_ms", "fitness")  # empty: the value does not exist
+#: Number columns; an empty cell means the value does not exist (None when read back).
+_OPTIONAL_FLOAT_COLUMNS = ("speed", "delay_ms", "theta1_deg", "theta2_deg", "fitness")
 #: Text columns that may carry a guard against formulas (`guard_formula`).
 _GUARDED_COLUMNS = ("session_id", "subject_id", "operator", "trial_uid", "reason",
                     "discard_reason")  # fmt: skip
@@ -149,6 +151,11 @@ def guard_formula(text: str) -> str:
 def unguard_formula(text: str) -> str:
     """The text `guard_formula` was given."""
     return text[1:] if text.startswith("'") and _is_formula_like(text[1:]) else text
+
+
+def _number(value: float, decimals: int) -> str:
+    """A number cell at `decimals`; empty for NO_VALUE (NaN)."""
+    return f"{value:.{decimals}f}" if value == value else ""
 
 
 def _text(value: str) -> str:
@@ -228,13 +235,23 @@ def _session_lines(
             reason, discard_reason = _text(reason), _text(discard_reason)
         if extra_text:
             extra_text = _text(extra_text)
-        # Values were checked to be finite numbers on load. An aborted trial that never struck
-        # has no ΔT: its 0 is not a measurement (the window shows "–" too).
-        numbers = (
-            f"{speed:.{d_speed}f},"
-            f"{'' if outcome == 'aborted' and not delay_ms else f'{delay_ms:.{d_ms}f}'},"
-            f"{theta1_deg:.{d_deg1}f},{theta2_deg:.{d_deg2}f}"
-        )
+        # Values were checked on load: finite numbers, or NO_VALUE (NaN, the one value unequal
+        # to itself) for one that does not exist, written as an empty cell.
+        if (
+            speed == speed
+            and delay_ms == delay_ms
+            and theta1_deg == theta1_deg
+            and theta2_deg == theta2_deg
+        ):
+            numbers = (
+                f"{speed:.{d_speed}f},{delay_ms:.{d_ms}f},"
+                f"{theta1_deg:.{d_deg1}f},{theta2_deg:.{d_deg2}f}"
+            )
+        else:
+            numbers = (
+                f"{_number(speed, d_speed)},{_number(delay_ms, d_ms)},"
+                f"{_number(theta1_deg, d_deg1)},{_number(theta2_deg, d_deg2)}"
+            )
         if "-0." in numbers:  # rare: a value that rounds to zero is "0.00", not "-0.00"
             numbers = _NEGATIVE_ZERO.sub(r"\1", numbers)
         lines.append(
@@ -621,8 +638,6 @@ def _read_rows(path: Path, text: str) -> list[dict[str, Any]]:
         try:
             for name in _INT_COLUMNS:
                 row[name] = int(row[name])
-            for name in _FLOAT_COLUMNS:
-                row[name] = float(row[name])
             for name in _OPTIONAL_FLOAT_COLUMNS:
                 row[name] = None if row[name] == "" else float(row[name])
             if row["schema_version"] >= 2:

@@ -17,8 +17,18 @@ from types import MappingProxyType
 from typing import Any, Literal, NamedTuple
 
 #: Version of the on-disk session layout (session.json, trials.jsonl, samples/); 2 added a
-#: CRC32 check to every log line.
-SCHEMA_VERSION = 2
+#: CRC32 check to every log line; 3 writes null for a value that does not exist (no strike:
+#: ΔT and angles; not launched: speed) where 2 wrote 0.0 or a commanded value.
+SCHEMA_VERSION = 3
+
+#: In memory, a value that does not exist (a ΔT or an angle of a trial without a strike, the
+#: speed of a ball never launched) is NaN; on disk it is null, in the CSV an empty cell, on
+#: screen "–". Always this one object, so records read twice still compare equal.
+NO_VALUE = math.nan
+
+#: The trial values that may be "no value" (NO_VALUE): what a robot reports only when the
+#: event happened. A hit or a miss was launched, so it always has its speed.
+NULLABLE_TRIAL_FIELDS: tuple[str, ...] = ("speed", "delay_ms", "theta1_deg", "theta2_deg")
 
 SessionKind = Literal["human", "learning", "experiment"]
 TrialOutcome = Literal["hit", "miss", "aborted"]
@@ -284,6 +294,8 @@ class TrialRecord(NamedTuple):
     `reason` explains an aborted trial or an operator override; `discarded`/`discard_reason`
     come from later append-only annotations (the row itself is never changed on disk).
     `samples_file` is the samples file name relative to the session folder, or "".
+    `speed`, `delay_ms`, `theta1_deg` and `theta2_deg` are NO_VALUE (NaN) when the event did
+    not happen: no strike (ΔT, angles), no launch (speed; aborted trials only); `has_value`.
     Immutable like our frozen dataclasses, but a NamedTuple: it builds six times faster, which
     keeps a 100 000-trial load well under a second. Copy with changes via `_replace`.
     """
@@ -347,6 +359,25 @@ REQUIRED_TRIAL_FIELDS: tuple[str, ...] = (
 )
 
 
+def has_value(value: Any) -> bool:
+    """True for a number that exists: not None, not NaN (NO_VALUE)."""
+    return value is not None and value == value  # NaN is the one value unequal to itself
+
+
+#: How a value that does not exist is shown: in the window and in `sessions show`.
+NO_VALUE_TEXT = "–"
+
+
+def format_value(value: Any, spec: str) -> str:
+    """`value` formatted with `spec` (e.g. ".2f"), or NO_VALUE_TEXT when it does not exist."""
+    return format(value, spec) if has_value(value) else NO_VALUE_TEXT
+
+
+def is_no_value(value: Any) -> bool:
+    """None or NaN: how a value that does not exist comes in (null on disk, NaN in memory)."""
+    return value is None or (isinstance(value, float) and value != value)
+
+
 def check_trial_fields(
     *,
     speed: Any,
@@ -358,7 +389,11 @@ def check_trial_fields(
     fitness: Any,
     reason: Any,
 ) -> list[str]:
-    """Return the problems with one trial's values, in words (empty list when valid)."""
+    """Return the problems with one trial's values, in words (empty list when valid).
+
+    ΔT and the angles may be "no value" (None or NaN: no strike happened), and so may the
+    speed of an aborted trial (never launched); infinities, text and booleans never are.
+    """
     problems = []
     for name, value in (
         ("speed", speed),
@@ -366,8 +401,11 @@ def check_trial_fields(
         ("theta1_deg", theta1_deg),
         ("theta2_deg", theta2_deg),
     ):
-        if not _is_finite_number(value):
-            problems.append(f"{name} must be a finite number, not {value!r}")
+        if is_no_value(value):
+            if name == "speed" and outcome in ("hit", "miss"):
+                problems.append(f"a {outcome} needs its speed (the ball was launched)")
+        elif not _is_finite_number(value):
+            problems.append(f"{name} must be a finite number or no value, not {value!r}")
     if fitness is not None and not _is_finite_number(fitness):
         problems.append(f"fitness must be a finite number or None, not {fitness!r}")
     if outcome not in OUTCOMES:

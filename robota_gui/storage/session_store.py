@@ -35,6 +35,8 @@ from robota_gui.storage.durable_files import (
     write_file_durably,
 )
 from robota_gui.storage.records import (
+    NO_VALUE,
+    SCHEMA_VERSION,
     LoadedSession,
     SessionMeta,
     SessionSummary,
@@ -45,6 +47,7 @@ from robota_gui.storage.records import (
     check_trial_fields,
     format_utc,
     is_clean_text,
+    is_no_value,
     utc_now_iso,
 )
 from robota_gui.storage.trial_log import (
@@ -71,6 +74,11 @@ _CREATED_ENTRIES = {META_FILE, LOG_FILE, SAMPLES_DIR}  # what `create` builds, w
 _KNOWN_ENTRIES = {META_FILE, LOG_FILE, SAMPLES_DIR, RECOVERED_DIR, LOCK_FILE}
 _SAMPLES_RE = re.compile(r"^trial_(\d+)\.npz$")
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
+
+
+def _value_or_none(value: Any) -> float | None:
+    """A trial value for the log: a float, or None (null) for no value (None or NaN)."""
+    return None if is_no_value(value) else float(value)
 
 
 def samples_name(trial_index: int) -> str:
@@ -203,26 +211,25 @@ class SessionWriter:
             self._check_usable()
             index = self._next_index
             samples = self._pending_samples or ""
+            values = [_value_or_none(v) for v in (speed, delay_ms, theta1_deg, theta2_deg)]
             row = [
                 index,
                 uuid.uuid4().hex,
                 started,
                 ended,
-                float(speed),
-                float(delay_ms),
-                float(theta1_deg),
-                float(theta2_deg),
+                *values,
                 outcome,
                 outcome_source,
                 None if fitness is None else float(fitness),
                 reason,
                 samples,
                 extra_plain,
-            ]  # in LOG_TRIAL_COLUMNS order
+            ]  # in LOG_TRIAL_COLUMNS order; null for a value that does not exist
             self._append(row)
             self._next_index = index + 1
             self._indices.add(index)
             self._pending_samples = None
+        row[4:8] = [NO_VALUE if v is None else v for v in values]
         return TrialRecord._make((*row, False, ""))
 
     def discard(self, trial_index: int, reason: str) -> None:
@@ -571,7 +578,16 @@ class SessionStore:
             lock.release()
             raise
         try:
-            writer._append({"type": "resume", "at": utc_now_iso(), **recovered})
+            # The resume line says which schema writes the rows after it: an older log goes on
+            # with rows that hold null for a value that does not exist.
+            writer._append(
+                {
+                    "type": "resume",
+                    "at": utc_now_iso(),
+                    "schema_version": SCHEMA_VERSION,
+                    **recovered,
+                }
+            )
         except BaseException:
             writer.release()
             raise

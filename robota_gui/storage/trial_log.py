@@ -15,6 +15,7 @@ from typing import Any
 
 from robota_gui.storage.records import (
     LOG_TRIAL_COLUMNS,
+    NO_VALUE,
     OUTCOME_SOURCES,
     OUTCOMES,
     REQUIRED_TRIAL_FIELDS,
@@ -25,6 +26,9 @@ from robota_gui.storage.records import (
 LOG_FILE = "trials.jsonl"
 #: The first log schema whose lines each end in a CRC32 check.
 FIRST_CHECKED_SCHEMA = 2
+#: The first log schema that writes null for a value that does not exist (`NO_VALUE`). Rows of
+#: older logs hold 0.0 there; `scan_records` reads those as no value (docs/data-format.md).
+FIRST_NULL_SCHEMA = 3
 
 
 class TrialColumn(IntEnum):
@@ -198,6 +202,12 @@ _NUMBER_TYPES = frozenset((int, float))  # exact types: a JSON true is not a spe
 
 
 _NOT_DISCARDED = (False, "")
+_NULLABLE_COLUMNS = (
+    TrialColumn.SPEED,
+    TrialColumn.DELAY_MS,
+    TrialColumn.THETA1_DEG,
+    TrialColumn.THETA2_DEG,
+)
 _TRIAL_DEFAULTS: dict[str, Any] = {"fitness": None, "reason": "", "samples_file": "", "extra": {}}
 _N_LOG_COLUMNS = len(LOG_TRIAL_COLUMNS)
 
@@ -209,6 +219,23 @@ def _row_from_mapping(rec: dict[str, Any], number: int, problems: list[str]) -> 
         problems.append(f"trial record #{number} lacks required field(s) {', '.join(missing)}")
         return None
     return [rec[c] if c in rec else _TRIAL_DEFAULTS[c] for c in LOG_TRIAL_COLUMNS]
+
+
+def _nulls_to_no_value(row: list[Any]) -> None:
+    for column in _NULLABLE_COLUMNS:
+        if row[column] is None:
+            row[column] = NO_VALUE
+
+
+def _legacy_no_values(row: list[Any]) -> None:
+    """An aborted row of a schema 1 or 2 log, read by the rules it was written under: a ΔT of
+    0.0 meant that no strike happened (the CSV and the window showed it empty), and the
+    angles of a human trial without a strike (`extra.is_struck` false) were the robot's pose
+    at the launch or the held aim, never a strike's."""
+    if row[TrialColumn.DELAY_MS] == 0.0:
+        row[TrialColumn.DELAY_MS] = NO_VALUE
+    if row[TrialColumn.EXTRA].get("is_struck") is False:
+        row[TrialColumn.THETA1_DEG] = row[TrialColumn.THETA2_DEG] = NO_VALUE
 
 
 def scan_records(
@@ -229,6 +256,9 @@ def scan_records(
     seen_uids: set[Any] = set()
     isfinite = math.isfinite
     numbers = _NUMBER_TYPES
+    # Rows written before schema 3 (and before a schema 3 writer's resume line) hold 0.0 for
+    # a value that does not exist; they are read by the old rules (`_legacy_no_values`).
+    is_legacy = False
     if not records:
         problems.append(f"{LOG_FILE} is empty: its header line is missing (emptied by hand?)")
     elif type(records[0]) is not dict or records[0].get("type") != "header":
@@ -270,10 +300,14 @@ def scan_records(
                 continue
             elif kind == "resume":
                 is_open, closed_at = True, None
+                resumed_by = rec.get("schema_version")
+                if type(resumed_by) is int and resumed_by >= FIRST_NULL_SCHEMA:
+                    is_legacy = False
                 continue
             elif kind == "header":
                 declared = rec.get("trial_columns")
                 version = rec.get("schema_version")
+                is_legacy = type(version) is not int or version < FIRST_NULL_SCHEMA
                 if isinstance(version, int) and version > SCHEMA_VERSION:
                     problems.append(
                         f"{LOG_FILE} has schema version {version}; this program reads up to "
@@ -311,15 +345,13 @@ def scan_records(
             extra,
         ) = row
         try:
+            # null (no value) costs the `or` only in rows that hold it.
             is_valid = (
-                type(speed) in numbers
-                and type(delay_ms) in numbers
-                and type(theta1_deg) in numbers
-                and type(theta2_deg) in numbers
-                and isfinite(speed)
-                and isfinite(delay_ms)
-                and isfinite(theta1_deg)
-                and isfinite(theta2_deg)
+                ((type(speed) in numbers and isfinite(speed)) or speed is None)
+                and ((type(delay_ms) in numbers and isfinite(delay_ms)) or delay_ms is None)
+                and ((type(theta1_deg) in numbers and isfinite(theta1_deg)) or theta1_deg is None)
+                and ((type(theta2_deg) in numbers and isfinite(theta2_deg)) or theta2_deg is None)
+                and (speed is not None or outcome == "aborted")
                 and (fitness is None or (type(fitness) in numbers and isfinite(fitness)))
                 and outcome in _OUTCOME_SET
                 and source in _SOURCE_SET
@@ -368,6 +400,10 @@ def scan_records(
         if uid in seen_uids:
             problems.append(f"trial {index}: duplicate trial_uid {uid}")
         seen_uids.add(uid)
+        if speed is None or delay_ms is None or theta1_deg is None or theta2_deg is None:
+            _nulls_to_no_value(row)
+        if is_legacy and outcome == "aborted":
+            _legacy_no_values(row)
         row += _NOT_DISCARDED  # discarded, discard_reason (set below from the discards)
         trials.append(row)
     if discards:

@@ -1,8 +1,8 @@
 """The CSV export's exact bytes for tricky values, pinned: the CSV is a contract.
 
 The expected text was produced by the export before it was sped up, and again for CSV schema
-2 (numbers at the robot's resolution); any change to quoting, number text or column order
-fails here.
+2 (numbers at the robot's resolution) and 3 (an empty cell for every value that does not
+exist); any change to quoting, number text or column order fails here.
 """
 
 from __future__ import annotations
@@ -80,6 +80,56 @@ _ROWS = [
         "",
         {},
     ],
+    # Schema 3: null where the event did not happen. Never launched, then a miss without a
+    # strike, then an aborted trial whose 0.0 ΔT is a measurement (no longer emptied).
+    [
+        5,
+        "u05",
+        "2026-12-13T05:00:08.000Z",
+        "2026-12-13T05:00:09.000Z",
+        None,
+        None,
+        None,
+        None,
+        "aborted",
+        "none",
+        None,
+        "link lost",
+        "",
+        {},
+    ],
+    [
+        6,
+        "u06",
+        "2026-12-13T05:00:10.000Z",
+        "2026-12-13T05:00:11.000Z",
+        0.9,
+        None,
+        None,
+        None,
+        "miss",
+        "sensor",
+        None,
+        "",
+        "",
+        {},
+    ],
+    [
+        7,
+        "u07",
+        "2026-12-13T05:00:12.000Z",
+        "2026-12-13T05:00:13.000Z",
+        0.5,
+        0.0,
+        -20.0,
+        None,
+        "aborted",
+        "none",
+        None,
+        "watchdog",
+        "",
+        {},
+    ],
 ]
 
 _EXPECTED = (
@@ -88,17 +138,26 @@ _EXPECTED = (
     "me_source,fitness,discarded,reason,discard_reason,session_created_at,ext"
     'ra,schema_version\ng1,"S,07","Dr. ""Q"", lab 2",human,false,true,1,u01,20'
     "26-12-13T05:00:00.000Z,2026-12-13T05:00:01.250Z,0.800,312.000,-10.50,21."
-    '27,hit,sensor,0.25,false,,,2026-12-13T04:59:00.000Z,,2\ng1,"S,07","Dr. ""'
+    '27,hit,sensor,0.25,false,,,2026-12-13T04:59:00.000Z,,3\ng1,"S,07","Dr. ""'
     'Q"", lab 2",human,false,true,2,u02,2026-12-13T05:00:02.000Z,2026-12-13T0'
     "5:00:03.000Z,1.000,250.000,0.00,10000000000000000.00,miss,operator,,true"
     ',"sensor said ""hit"", operator saw a miss","wrong ball, re-do",2026-12-'
-    '13T04:59:00.000Z,"{""a"":[1,null,true],""t_launch_ms"":10231.5}",2\ng1,"S'
+    '13T04:59:00.000Z,"{""a"":[1,null,true],""t_launch_ms"":10231.5}",3\ng1,"S'
     ',07","Dr. ""Q"", lab 2",human,false,true,3,u03,2026-12-13T05:00:04.000Z,'
     "2026-12-13T05:00:05.000Z,0.000,0.100,123456789.12,0.00,aborted,none,,fal"
     'se,"robot\ntimeout",,2026-12-13T04:59:00.000Z,"{""note"":""\\u00fc,\\""x\\""'
-    '""}",2\ng1,"S,07","Dr. ""Q"", lab 2",human,false,true,4,u04,2026-12-13T05'
+    '""}",3\ng1,"S,07","Dr. ""Q"", lab 2",human,false,true,4,u04,2026-12-13T05'
     ":00:06.000Z,2026-12-13T05:00:07.000Z,0.300,300.000,1.50,2.00,hit,fitness"
-    ",7.0,false,,,2026-12-13T04:59:00.000Z,,2\n"
+    ",7.0,false,,,2026-12-13T04:59:00.000Z,,3\n"
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,5,u05,2026-12-13T05:00:08.000Z,'
+    "2026-12-13T05:00:09.000Z,,,,,aborted,none,,false,link lost,,"
+    "2026-12-13T04:59:00.000Z,,3\n"
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,6,u06,2026-12-13T05:00:10.000Z,'
+    "2026-12-13T05:00:11.000Z,0.900,,,,miss,sensor,,false,,,"
+    "2026-12-13T04:59:00.000Z,,3\n"
+    'g1,"S,07","Dr. ""Q"", lab 2",human,false,true,7,u07,2026-12-13T05:00:12.000Z,'
+    "2026-12-13T05:00:13.000Z,0.500,0.000,-20.00,,aborted,none,,false,watchdog,,"
+    "2026-12-13T04:59:00.000Z,,3\n"
 )
 
 
@@ -128,7 +187,9 @@ def test_export_bytes_are_exactly_the_contract(tmp_path):
     assert report.ok, report.problems
     assert out.read_bytes() == _EXPECTED.encode("utf-8")
     rows = read_csv(out)
-    assert [r["theta2_deg"] for r in rows] == [21.27, 1e16, 0.0, 2.0]  # at 0.01°
+    assert [r["theta2_deg"] for r in rows] == [21.27, 1e16, 0.0, 2.0, None, None, None]
+    no_values = [(r["speed"], r["delay_ms"]) for r in rows[4:]]
+    assert no_values == [(None, None), (0.9, None), (0.5, 0.0)]
     assert rows[1]["discarded"] and rows[1]["discard_reason"] == "wrong ball, re-do"
 
 

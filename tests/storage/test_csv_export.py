@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import tempfile
 from datetime import date
 from pathlib import Path
@@ -267,7 +268,7 @@ def test_any_text_and_float_survive_the_round_trip(
             started_at="2026-12-13T05:00:00Z",
             ended_at="2026-12-13T05:00:01Z",
             speed=speed,
-            delay_ms=-0.0,
+            delay_ms=math.nan,  # no strike
             theta1_deg=1e-300,
             theta2_deg=-1.7976931348623157e308,
             outcome="aborted",
@@ -284,7 +285,7 @@ def test_any_text_and_float_survive_the_round_trip(
         assert row["operator"] == operator and row["subject_id"] == subject
         assert row["reason"] == reason and row["discard_reason"] == discard_reason
         assert row["extra"] == {"note": note, note: [note]}
-        # Numbers at the robot's resolution; an aborted trial's ΔT of 0 does not exist.
+        # Numbers at the robot's resolution; the ΔT of a trial without a strike does not exist.
         assert row["speed"] == round(speed, 3) + 0.0
         assert row["fitness"] == (None if fitness is None else round(fitness, 6) + 0.0)
         assert (row["delay_ms"], row["theta1_deg"]) == (None, 0.0)

@@ -5,6 +5,7 @@ open, and `read_csv` reading anything `export_csv` writes (fields over 128 KB to
 from __future__ import annotations
 
 import csv
+import math
 
 import pytest
 
@@ -26,7 +27,7 @@ def test_an_aborted_trial_that_never_struck_has_an_empty_delay(store, make_meta,
                                                                tmp_path):  # fmt: skip
     writer = store.create(make_meta("a"))
     add_trial(writer, 0, delay_ms=452.37399999999616)
-    add_trial(writer, 1, outcome="aborted", outcome_source="none", delay_ms=0.0,
+    add_trial(writer, 1, outcome="aborted", outcome_source="none", delay_ms=math.nan,
               reason="input lost", fitness=None)  # fmt: skip
     add_trial(writer, 2, outcome="aborted", outcome_source="none", delay_ms=310.5,
               reason="link lost mid-swing", fitness=None)  # fmt: skip

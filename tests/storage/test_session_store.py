@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from robota_gui.storage import (
+    SCHEMA_VERSION,
     SessionStore,
     StorageError,
     new_session_id,
@@ -71,8 +72,12 @@ def test_times_are_normalised_to_utc(store, make_meta, add_trial):
     [
         ("outcome", "win", "outcome must be one of"),
         ("outcome_source", "guess", "outcome_source must be one of"),
-        ("speed", float("nan"), "speed must be a finite number"),
-        ("delay_ms", "300", "delay_ms must be a finite number"),
+        ("speed", float("nan"), "a hit needs its speed"),
+        ("speed", None, "a hit needs its speed"),
+        ("delay_ms", "300", "delay_ms must be a finite number or no value"),
+        ("delay_ms", True, "delay_ms must be a finite number or no value"),
+        ("theta1_deg", float("inf"), "theta1_deg must be a finite number or no value"),
+        ("theta2_deg", float("-inf"), "theta2_deg must be a finite number or no value"),
         ("fitness", float("inf"), "fitness must be a finite number or None"),
     ],
 )
@@ -375,9 +380,9 @@ def test_a_header_with_other_columns_is_followed(store, make_meta, add_trial):
     session = store.load("s1")
     assert session.problems == ()
     assert session.trials[0].trial_uid == "u1" and session.trials[0].speed == 0.5
-    header["schema_version"] = 3
+    header["schema_version"] = SCHEMA_VERSION + 1
     log.write_bytes(encode_log_line(header))
-    assert "schema version 3" in store.load("s1").problems[0]
+    assert f"schema version {SCHEMA_VERSION + 1}" in store.load("s1").problems[0]
 
 
 def test_foreign_files_are_warned_about_and_ignored(store, make_meta, add_trial):
