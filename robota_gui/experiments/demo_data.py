@@ -32,6 +32,10 @@ class DemoDataRequest:
     seed: int = 0
     time_scale: float = DEFAULT_TIME_SCALE
     prefix: str = "SIM"
+    #: The robot to play on (a port or URL as `robota-gui --port` takes); None: a simulated
+    #: robot of its own per volunteer, its clock `time_scale` times faster. A robot on a port
+    #: keeps the wall clock, so its volunteers play in real time.
+    port: str | None = None
 
     def __post_init__(self) -> None:
         if not 1 <= self.n_subjects <= 200:
@@ -40,6 +44,8 @@ class DemoDataRequest:
             raise ExperimentError("--trials must be between 1 and 500")
         if not 1.0 <= self.time_scale <= 20.0:
             raise ExperimentError("--time-scale must be between 1 (real time) and 20")
+        if self.port is not None and not self.port.strip():
+            raise ExperimentError("--port needs a port or URL")
 
 
 def generate_demo_data(
@@ -49,7 +55,7 @@ def generate_demo_data(
     profiles = make_profiles(request.n_subjects, request.seed, request.prefix)
     yield from record_volunteer_sessions(
         store, profiles, request.n_trials, seed=request.seed, time_scale=request.time_scale,
-        stop=stop,
+        stop=stop, port=request.port,
     )  # fmt: skip
 
 

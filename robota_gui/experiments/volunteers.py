@@ -12,6 +12,7 @@ ball visibly fell short and strikes earlier after striking too late.
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -22,6 +23,8 @@ import numpy as np
 
 from robota_gui.robot.interface import JointLimits
 from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG, RobotaPhysics
+
+log = logging.getLogger(__name__)
 
 #: A ball whose drawn position never passes this (metres from the catapult) fell short.
 SHORT_BALL_X_M = 0.97
@@ -344,23 +347,29 @@ def record_volunteer_sessions(
     operator: str = "demo-data",
     stop: Callable[[], bool] | None = None,
     trial_timeout_s: float = 30.0,
+    port: str | None = None,
 ) -> Iterator[VolunteerProgress]:
     """Record one human session per profile, `n_trials` decided trials each, through the real
-    teleop path on a simulated robot whose clock runs `time_scale` times faster than the host.
+    teleop path: on a simulated robot of its own per volunteer whose clock runs `time_scale`
+    times faster than the host, or, with ``port``, on the robot there (any port or URL
+    `robota-gui --port` takes), in real time, one connection for all of them.
 
     Sessions are marked ``synthetic`` with the profile, the seed and the time scale in their
     metadata. Yields progress after each trial; ``stop()`` True ends after the current trial
-    (the session in progress is closed with what it has).
+    (the session in progress is closed with what it has). A robot that cannot be reached
+    raises RuntimeError in words.
     """
-    from robota_gui import __version__
-    from robota_gui.inputs.scripted_input import ScriptedInput
-    from robota_gui.robot.serial_robot import SerialRobot
-    from robota_gui.robot.sim_link import start_embedded_simulator
-    from robota_gui.storage import SessionMeta, new_session_id
-    from robota_gui.teleop import FixedRobot, TeleopLoop, TeleopSettings
-
     if time_scale < 1.0:
         raise ValueError("time_scale must be at least 1 (1 = real time)")
+    if port is not None:
+        yield from _record_on_port(
+            store, profiles, n_trials, port, seed=seed, operator=operator, stop=stop,
+            trial_timeout_s=trial_timeout_s,
+        )  # fmt: skip
+        return
+    from robota_gui.robot.serial_robot import SerialRobot
+    from robota_gui.robot.sim_link import start_embedded_simulator
+
     scale = float(time_scale)
     for i, profile in enumerate(profiles):
         if stop is not None and stop():
@@ -375,86 +384,155 @@ def record_volunteer_sessions(
             watchdog_ms=int(250 * scale),
         )
         robot = SerialRobot(sim.url, timeout_s=1.0)
-        loop = None
-        writer = None
         try:
             robot.connect()
-            identity = robot.identity
-            limits = identity.limits if identity is not None else JointLimits()
-            volunteer = SimulatedVolunteer(profile)
-            # The policy watches the loop's snapshot; the loop needs the policy's input first.
-            holder: dict[str, TeleopLoop] = {}
-            policy = VolunteerInputPolicy(
-                volunteer, lambda h=holder: h["loop"].snapshot(), limits, time_scale=scale
-            )
-            source = ScriptedInput(policy, name=f"simulated volunteer {profile.subject_id}")
-            settings = TeleopSettings(
-                control_hz=500.0, review_ms=0.0, strike_trigger="deflection", settle_ms=2.0
-            )
-            loop = TeleopLoop(FixedRobot(robot), [source], settings=settings)
-            holder["loop"] = loop
-            source.start()
-            meta = SessionMeta(
-                session_id=new_session_id("human", profile.subject_id),
-                kind="human",
-                operator=operator,
-                subject_id=profile.subject_id,
-                notes="synthetic: simulated volunteer (robota-gui demo-data)",
-                app_version=__version__,
-                robot=_identity_dict(identity),
-                rng_seed=int(seed),
-                synthetic=True,
-                extra={
-                    "volunteer": profile.to_json(),
-                    "time_scale": scale,
-                    "sim_seed": int(seed) * 1000 + i,
-                    "sim_wear_per_launch": 0.0,
-                },
-            )
-            writer = store.create(meta)
-            loop.start()
-            loop.start_session(writer, quota=n_trials)
-            # The request is queued for the loop thread; run_trials returns at once while the
-            # snapshot still shows no session, so wait for the loop to take it first.
-            deadline = time.monotonic() + 5.0
-            while not loop.snapshot().is_session_active and time.monotonic() < deadline:
-                time.sleep(0.002)
-            n_done = 0
-            last_commit_s = time.monotonic()
-            while n_done < n_trials:
-                got = loop.run_trials(1, timeout_s=trial_timeout_s)
-                if (
-                    not got
-                    and loop.snapshot().is_session_active
-                    and time.monotonic() - last_commit_s < trial_timeout_s
-                ):
-                    continue  # woke without a commit (a stale snapshot): keep waiting
-                if not got:
-                    raise RuntimeError(
-                        f"volunteer {profile.subject_id}: no trial finished in "
-                        f"{trial_timeout_s:.0f} s ({loop.snapshot().message})"
-                    )
-                last_commit_s = time.monotonic()
-                n_done += sum(1 for r in got if r.outcome != "aborted")
-                yield VolunteerProgress(
-                    i,
-                    len(profiles),
-                    profile.subject_id,
-                    n_done,
-                    n_trials,
-                    volunteer.n_hits,
-                    writer.session_id,
-                )
-                if stop is not None and stop():
-                    break
-            loop.end_session()
+            extra = {"sim_seed": int(seed) * 1000 + i, "sim_wear_per_launch": 0.0}
+            yield from _record_one(
+                store, robot, profile, i, len(profiles), n_trials, seed=seed, scale=scale,
+                operator=operator, stop=stop, trial_timeout_s=trial_timeout_s, extra=extra,
+            )  # fmt: skip
         finally:
-            if loop is not None:
-                loop.stop()
-            if writer is not None and not writer.is_closed:
-                writer.close()
             robot.disconnect()
             sim.close()
+
+
+def _record_on_port(
+    store,
+    profiles: list[VolunteerProfile],
+    n_trials: int,
+    port: str,
+    *,
+    seed: int,
+    operator: str,
+    stop: Callable[[], bool] | None,
+    trial_timeout_s: float,
+) -> Iterator[VolunteerProgress]:
+    """The volunteers one after the other on the robot at ``port``: its clock is the wall
+    clock, so they play in real time (time scale 1)."""
+    from robota_gui.robot.connect import open_robot
+    from robota_gui.robot.interface import RobotError
+
+    log.info("demo-data on %s: the volunteers play in real time (time scale 1)", port)
+    try:
+        robot, sim = open_robot(port, timeout_s=1.0, sim_seed=int(seed), sim_wear_per_launch=0.0)
+    except RobotError as exc:
+        raise RuntimeError(f"cannot reach the robot on {port}: {exc.message}") from None
+    try:
+        try:
+            identity = robot.connect()
+        except RobotError as exc:
+            raise RuntimeError(f"cannot reach the robot on {port}: {exc.message}") from None
+        log.info(
+            "demo-data: robot %s (serial %s, firmware %s) on %s",
+            identity.model, identity.serial_number, identity.firmware_version, port,
+        )  # fmt: skip
+        for i, profile in enumerate(profiles):
+            if stop is not None and stop():
+                return
+            yield from _record_one(
+                store, robot, profile, i, len(profiles), n_trials, seed=seed, scale=1.0,
+                operator=operator, stop=stop, trial_timeout_s=trial_timeout_s,
+                extra={"port": port},
+            )  # fmt: skip
+    finally:
+        robot.disconnect()
+        if sim is not None:
+            sim.close()
+
+
+def _record_one(
+    store,
+    robot,
+    profile: VolunteerProfile,
+    index: int,
+    n_subjects: int,
+    n_trials: int,
+    *,
+    seed: int,
+    scale: float,
+    operator: str,
+    stop: Callable[[], bool] | None,
+    trial_timeout_s: float,
+    extra: dict[str, object],
+) -> Iterator[VolunteerProgress]:
+    """One volunteer's session on a connected ``robot``, through a teleop loop of its own."""
+    from robota_gui import __version__
+    from robota_gui.inputs.scripted_input import ScriptedInput
+    from robota_gui.storage import SessionMeta, new_session_id
+    from robota_gui.teleop import FixedRobot, TeleopLoop, TeleopSettings
+
+    loop = None
+    writer = None
+    try:
+        identity = robot.identity
+        limits = identity.limits if identity is not None else JointLimits()
+        volunteer = SimulatedVolunteer(profile)
+        # The policy watches the loop's snapshot; the loop needs the policy's input first.
+        holder: dict[str, TeleopLoop] = {}
+        policy = VolunteerInputPolicy(
+            volunteer, lambda h=holder: h["loop"].snapshot(), limits, time_scale=scale
+        )
+        source = ScriptedInput(policy, name=f"simulated volunteer {profile.subject_id}")
+        settings = TeleopSettings(
+            control_hz=500.0, review_ms=0.0, strike_trigger="deflection", settle_ms=2.0
+        )
+        loop = TeleopLoop(FixedRobot(robot), [source], settings=settings)
+        holder["loop"] = loop
+        source.start()
+        meta = SessionMeta(
+            session_id=new_session_id("human", profile.subject_id),
+            kind="human",
+            operator=operator,
+            subject_id=profile.subject_id,
+            notes="synthetic: simulated volunteer (robota-gui demo-data)",
+            app_version=__version__,
+            robot=_identity_dict(identity),
+            rng_seed=int(seed),
+            synthetic=True,
+            extra={"volunteer": profile.to_json(), "time_scale": scale, **extra},
+        )
+        writer = store.create(meta)
+        loop.start()
+        loop.start_session(writer, quota=n_trials)
+        # The request is queued for the loop thread; run_trials returns at once while the
+        # snapshot still shows no session, so wait for the loop to take it first.
+        deadline = time.monotonic() + 5.0
+        while not loop.snapshot().is_session_active and time.monotonic() < deadline:
+            time.sleep(0.002)
+        n_done = 0
+        last_commit_s = time.monotonic()
+        while n_done < n_trials:
+            got = loop.run_trials(1, timeout_s=trial_timeout_s)
+            if (
+                not got
+                and loop.snapshot().is_session_active
+                and time.monotonic() - last_commit_s < trial_timeout_s
+            ):
+                continue  # woke without a commit (a stale snapshot): keep waiting
+            if not got:
+                raise RuntimeError(
+                    f"volunteer {profile.subject_id}: no trial finished in "
+                    f"{trial_timeout_s:.0f} s ({loop.snapshot().message})"
+                )
+            last_commit_s = time.monotonic()
+            n_done += sum(1 for r in got if r.outcome != "aborted")
+            yield VolunteerProgress(
+                index,
+                n_subjects,
+                profile.subject_id,
+                n_done,
+                n_trials,
+                volunteer.n_hits,
+                writer.session_id,
+            )
+            if stop is not None and stop():
+                break
+        loop.end_session()
+    finally:
+        if loop is not None:
+            loop.stop()
+        if writer is not None and not writer.is_closed:
+            writer.close()
 
 
 def _identity_dict(identity) -> dict[str, object]:
