@@ -12,6 +12,7 @@ import logging
 import math
 import random
 import re
+import select
 import statistics
 import time
 from collections.abc import Callable, Collection, Mapping
@@ -31,6 +32,11 @@ REPLY_BOUND_MS = 20.0
 #: Scripted strike onset tolerance on the robot clock (section 10).
 STRIKE_TOLERANCE_MS = 1.0
 HOST_NAME = "robota-check"
+#: Bytes asked of the OS per read: a pty hands out at most 4 kB a read, a socket all it holds.
+READ_CHUNK_BYTES = 1 << 16
+#: Most bytes one drain reads before it parses them (a robot cannot flood faster than this is
+#: read, but the checker must not hold an unbounded backlog in memory either).
+MAX_DRAIN_BYTES = 4 << 20
 
 
 class Verdict(StrEnum):
@@ -173,7 +179,12 @@ _CHECK_ON_WIRE = re.compile(rb"\*([0-9A-Fa-f]{4})\r?\n")
 
 
 class _Link:
-    """The checker's end of the port: raw writes, and every frame read, stamped on arrival."""
+    """The checker's end of the port: raw writes, and every frame read, stamped on arrival.
+
+    It reads everything the OS holds in one go and feeds the parser whole chunks: a robot that
+    pads its frames or floods telemetry is read far faster than any line carries it, so a reply
+    never waits behind the checker's own backlog (section 4: a late host is not a silent robot).
+    """
 
     def __init__(self, port: SerialPort, reply_timeout_s: float, rng: random.Random) -> None:
         self.port = port
@@ -187,6 +198,18 @@ class _Link:
         # whole run tells such a robot apart, never one reply.
         self.n_lower_case_checks = 0
         self._tail = b""  # the last bytes read, so a check split across reads is still seen
+        self.n_reads = 0  # reads that returned bytes (a benchmark and a test look at it)
+        self._fileno: int | None = None
+        self._use_port()
+
+    def _use_port(self) -> None:
+        """Non-blocking reads from now on; waits go through select() on the port's descriptor
+        where it has one (a pty, a UART, a socket), else through a one-byte timed read."""
+        self.port.timeout = 0
+        try:
+            self._fileno = int(self.port.fileno())  # type: ignore[attr-defined]
+        except (AttributeError, OSError, ValueError, TypeError):
+            self._fileno = None
 
     def next_seq(self) -> int:
         self._seq = self._seq % 65535 + 1
@@ -197,24 +220,51 @@ class _Link:
         self.port.flush()
         return time.monotonic()
 
-    def pump(self, until_s: float, *, is_done_on_data: bool = False) -> None:
-        """Read what arrives until `until_s` (at least one short read), or only until the
-        first bytes arrive with `is_done_on_data` (so a reply is seen as soon as it comes)."""
-        while True:
-            left = until_s - time.monotonic()
-            self.port.timeout = min(max(left, 0.0), 0.05)
+    def take_waiting(self) -> bool:
+        """Read and parse everything the OS holds now, without waiting; True if it read any."""
+        chunks = []
+        n = 0
+        while n < MAX_DRAIN_BYTES:
+            data = self.port.read(READ_CHUNK_BYTES)
+            if not data:
+                break
+            chunks.append(data)
+            n += len(data)
+        if not chunks:
+            return False
+        self.n_reads += len(chunks)
+        self._handle(chunks[0] if len(chunks) == 1 else b"".join(chunks))
+        return True
+
+    def _handle(self, data: bytes) -> None:
+        t = time.monotonic()
+        self._count_lower_case_checks(data)
+        self.log += [Received(f, t) for f in self.parser.feed(data)]
+
+    def _wait_readable(self, until_s: float) -> None:
+        """Block until bytes arrive or `until_s`, whichever is first (reads nothing itself
+        when the port has a descriptor)."""
+        left = max(until_s - time.monotonic(), 0.0)
+        if self._fileno is not None:
+            with contextlib.suppress(OSError, ValueError):  # a closed port: the read says so
+                select.select([self._fileno], [], [], left)
+            return
+        self.port.timeout = left
+        try:
             data = self.port.read(1)
-            if data:
-                waiting = self.port.in_waiting
-                if waiting:
-                    data += self.port.read(waiting)
-                t = time.monotonic()
-                self._count_lower_case_checks(data)
-                self.log += [Received(f, t) for f in self.parser.feed(data)]
-                if is_done_on_data:
-                    return
-            if time.monotonic() >= until_s:
+        finally:
+            self.port.timeout = 0
+        if data:
+            self._handle(data)
+
+    def pump(self, until_s: float, *, is_done_on_data: bool = False) -> None:
+        """Read what arrives until `until_s` (at least one read), or only until the first
+        bytes arrive with `is_done_on_data` (so a reply is seen as soon as it comes)."""
+        while True:
+            got = self.take_waiting()
+            if (got and is_done_on_data) or time.monotonic() >= until_s:
                 return
+            self._wait_readable(until_s)
 
     def _count_lower_case_checks(self, data: bytes) -> None:
         text = self._tail + data

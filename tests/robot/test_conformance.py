@@ -10,15 +10,21 @@ import pytest
 import serial
 
 from robota_gui.cli import main
-from robota_gui.robot.conformance import Checker, Verdict, rule_keys
-from robota_gui.robot.sim_link import start_embedded_simulator
+from robota_gui.robot.conformance import Checker, Verdict, _with_check, rule_keys
+from robota_gui.robot.sim_link import (
+    SimFaults,
+    SimulatorHandle,
+    _PtyEnd,
+    _TcpEnd,
+    start_embedded_simulator,
+)
 from robota_gui.robot.simulated_robota import (
     VERB_CAPABILITY,
     ErrorCode,
     SimulatedRobota,
     _Refused,
 )
-from robota_gui.robot.wire import crc16_ccitt
+from robota_gui.robot.wire import MAX_FRAME_BYTES, crc16_ccitt
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pty")
 
@@ -236,3 +242,63 @@ def test_cli_reports_a_port_it_cannot_open_in_one_line(capsys, tmp_path):
     assert err.startswith("robota-gui check-robot: cannot open") and "\n" not in err
     assert main(["check-robot", "sim", "--only", "nonsense"]) == 2
     assert "unknown rule nonsense" in capsys.readouterr().err
+
+
+# ----- robots we did not write (issue 24), served on a real pty or TCP socket
+
+
+def serve(firmware: SimulatedRobota, *, tcp: bool = False, **faults: object) -> SimulatorHandle:
+    """Run `firmware` behind a pseudo-terminal (or a TCP socket), as the simulator runs."""
+    return SimulatorHandle(firmware, _TcpEnd(0) if tcp else _PtyEnd(), SimFaults(**faults), seed=0)
+
+
+class _CountingPort:
+    """A pyserial port that counts the reads that returned bytes."""
+
+    def __init__(self, port) -> None:
+        self._port = port
+        self.n_reads = 0
+
+    def read(self, size: int = 1) -> bytes:
+        data = self._port.read(size)
+        self.n_reads += bool(data)
+        return data
+
+    def __getattr__(self, name: str):
+        return getattr(self._port, name)
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in ("_port", "n_reads"):
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self._port, name, value)
+
+
+def _padded_frames(n: int) -> bytes:
+    """`n` valid robot frames of 512 bytes, with keys a receiver ignores (section 2)."""
+    frames = []
+    for i in range(n):
+        body = f"{i} TEL t={i}.000 " + " ".join(f"x{k}={'p' * 60}" for k in range(7))
+        frames.append(_with_check(body[: MAX_FRAME_BYTES - 7].rstrip(" =").encode()))
+    return b"".join(frames)
+
+
+class _FloodsBeforeHello(SimulatedRobota):
+    """Sends 20 kB of junk and 40 frames padded to 512 bytes just before its HELLO reply."""
+
+    def _cmd_hello(self, frame, now: float) -> bytes:
+        self._out.append(b"#" * 20_000 + b"\n" + _padded_frames(40))
+        return super()._cmd_hello(frame, now)
+
+
+def test_a_flood_before_the_hello_reply_is_read_in_a_few_big_reads():
+    # Over TCP pyserial's in_waiting only says "1 or more": the reader that trusted it read
+    # two bytes at a time, 30 000 reads for these 40 kB (about 30 kB/s).
+    with serve(_FloodsBeforeHello(seed=1), tcp=True) as handle:
+        port = _CountingPort(serial.serial_for_url(handle.url, timeout=0.05))
+        try:
+            report = Checker(port, seed=9, reply_timeout_s=2.0).run(only=[])
+        finally:
+            port.close()
+    assert [r.verdict for r in report.results] == [Verdict.PASS], "\n".join(report.lines())
+    assert port.n_reads < 100
