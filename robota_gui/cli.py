@@ -173,10 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         module.register(sub)
     for name in PORT_SUB_COMMANDS:
-        child = sub.choices.get(name)
-        if child is not None:
+        takes_port = sub.choices.get(name)
+        if takes_port is not None:
             # SUPPRESS: absent, it leaves a --port given before the sub-command as it was.
-            child.add_argument("--port", default=argparse.SUPPRESS, help=PORT_HELP)
+            takes_port.add_argument("--port", default=argparse.SUPPRESS, help=PORT_HELP)
     for child in _sub_parsers(parser):
         _add_log_options(child, is_top=False)
         _bound_numeric_options(child)

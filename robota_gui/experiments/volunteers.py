@@ -386,7 +386,10 @@ def record_volunteer_sessions(
         robot = SerialRobot(sim.url, timeout_s=1.0)
         try:
             robot.connect()
-            extra = {"sim_seed": int(seed) * 1000 + i, "sim_wear_per_launch": 0.0}
+            extra: dict[str, object] = {
+                "sim_seed": int(seed) * 1000 + i,
+                "sim_wear_per_launch": 0.0,
+            }
             yield from _record_one(
                 store, robot, profile, i, len(profiles), n_trials, seed=seed, scale=scale,
                 operator=operator, stop=stop, trial_timeout_s=trial_timeout_s, extra=extra,
