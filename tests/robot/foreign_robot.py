@@ -550,12 +550,12 @@ class ForeignRobot:
             when, what = self._next_event()
             if when is None or when > target:
                 break
-            self.t = max(self.t, when)
+            self.t = max(self.t, round(when, 3))  # a clock of whole microseconds
             boot = self.boot
             what()
             if self.boot != boot:  # rebooted: the new clock starts at 0
                 return
-        self.t = max(self.t, target)
+        self.t = max(self.t, round(target, 3))
         if self.sa in ("striking", "tracking") and self.t >= self.m_start + self.m_dur:
             self.sa = "idle"
 
