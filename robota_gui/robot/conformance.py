@@ -277,16 +277,25 @@ class _Link:
     def wait_for(
         self, predicate: Callable[[Frame], bool], timeout_s: float, start: int
     ) -> Received | None:
-        """The first frame from log index `start` on that matches, reading up to `timeout_s`."""
+        """The first frame from log index `start` on that matches, reading up to `timeout_s`.
+
+        A late host is not a silent robot (section 4): before it gives up, it reads and
+        parses everything the OS already holds, so a reply that came in while the checker was
+        held up (a busy machine, a slow parse) is found, never called missing."""
         end = time.monotonic() + timeout_s
         i = start
+        is_last_look = False
         while True:
             while i < len(self.log):
                 if predicate(self.log[i].frame):
                     return self.log[i]
                 i += 1
-            if time.monotonic() >= end:
+            if is_last_look:
                 return None
+            if time.monotonic() >= end:
+                self.take_waiting()
+                is_last_look = True
+                continue
             self.pump(end, is_done_on_data=True)
 
     def since(self, start: int) -> list[Frame]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+import threading
 
 import pytest
 import serial
@@ -302,3 +303,46 @@ def test_a_flood_before_the_hello_reply_is_read_in_a_few_big_reads():
             port.close()
     assert [r.verdict for r in report.results] == [Verdict.PASS], "\n".join(report.lines())
     assert port.n_reads < 100
+
+
+class _HeldUpHost:
+    """A pyserial port whose host is descheduled once, right after its first read following
+    `armed_by`, for longer than the reply timeout, while the robot's reply comes in."""
+
+    def __init__(self, port, armed_by: bytes, stall_s: float) -> None:
+        object.__setattr__(self, "_port", port)
+        object.__setattr__(self, "_armed_by", armed_by)
+        object.__setattr__(self, "_stall_s", stall_s)
+        object.__setattr__(self, "is_armed", False)
+        object.__setattr__(self, "n_stalls", 0)
+
+    def write(self, data: bytes) -> int:
+        if self._armed_by in data and not self.n_stalls:
+            object.__setattr__(self, "is_armed", True)
+        return self._port.write(data)
+
+    def read(self, size: int = 1) -> bytes:
+        data = self._port.read(size)
+        if self.is_armed:
+            object.__setattr__(self, "is_armed", False)
+            object.__setattr__(self, "n_stalls", 1)
+            threading.Event().wait(self._stall_s)  # the host process is not running
+        return data
+
+    def __getattr__(self, name: str):
+        return getattr(self._port, name)
+
+    def __setattr__(self, name: str, value) -> None:
+        setattr(self._port, name, value)
+
+
+def test_a_reply_waiting_in_the_hosts_own_backlog_is_not_called_missing():
+    # Over TCP, where the reader that trusted in_waiting saw two bytes of it by the deadline.
+    with serve(SimulatedRobota(seed=1), tcp=True) as handle:
+        port = _HeldUpHost(serial.serial_for_url(handle.url, timeout=0.05), b" STATE*", stall_s=1.2)
+        try:
+            report = Checker(port, seed=9, reply_timeout_s=0.5).run(only=["basic_commands"])
+        finally:
+            port.close()
+    assert port.n_stalls == 1
+    assert [r.verdict for r in report.results] == [Verdict.PASS] * 2, "\n".join(report.lines())
