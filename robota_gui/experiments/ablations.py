@@ -12,7 +12,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from robota_gui.learning import FitnessGaussian, MultiDonut, MultiDonutOptions, Stage
+from robota_gui.experiments.baseline_learner import BaselineLearner
+from robota_gui.experiments.peers import Peer, make_peer
+from robota_gui.learning import FitnessGaussian, MultiDonut, MultiDonutOptions
 
 #: Strategy names, in the order tables and figures list them.
 STRATEGIES = ("multidonut", "uniform-random", "repeat-last-success", "gaussian-no-holes")
@@ -26,48 +28,14 @@ NO_HOLES = {
 }
 
 
-class _Baseline:
-    """What `LearningRun` reads from a learner, for strategies that are not a MultiDonut."""
-
-    stage = Stage.EMPTY
-    acceptance_rate = 1.0
-    last_sampler = "uniform"
-    n_holes = 0
-
-    def __init__(
-        self,
-        bounds: Sequence[tuple[float, float]],
-        fitness: FitnessGaussian | None = None,
-        seed: int | None = None,
-    ) -> None:
-        self.bounds = np.asarray(bounds, dtype=float)
-        self.fitness = fitness
-        self._rng = np.random.default_rng([0 if seed is None else int(seed), 77])
-        self.n_trials = 0
-        self.n_successes = 0
-
-    @property
-    def bounds_width(self) -> NDArray[np.float64]:
-        return self.bounds[:, 1] - self.bounds[:, 0]
-
-    def _uniform(self) -> NDArray[np.float64]:
-        lo = self.bounds[:, 0]
-        return lo + self._rng.random(lo.size) * self.bounds_width
-
-    def tell(self, x: ArrayLike, success: bool, *, wearing: bool = False) -> None:
-        # `wearing` (MultiDonut.tell's robot-outcome flag) changes nothing here.
-        self.n_trials += 1
-        self.n_successes += int(bool(success))
-
-
-class UniformRandomSearch(_Baseline):
+class UniformRandomSearch(BaselineLearner):
     """Each trial uniformly at random in the box, ignoring every outcome."""
 
     def ask(self) -> NDArray[np.float64]:
         return self._uniform()
 
 
-class RepeatLastSuccess(_Baseline):
+class RepeatLastSuccess(BaselineLearner):
     """Repeat the most recent success; before the first success, explore uniformly at random
     (the initial points count: a successful demonstration is repeated at once)."""
 
@@ -108,8 +76,6 @@ def make_strategy(
         return UniformRandomSearch(bounds, fitness, seed)
     if name == "repeat-last-success":
         return RepeatLastSuccess(bounds, fitness, seed)
-    from robota_gui.experiments.peers import Peer, make_peer  # peers build on _Baseline
-
     if name in {p.value for p in Peer}:
         return make_peer(name, bounds, fitness, seed)
     names = ", ".join((*STRATEGIES, *(p.value for p in Peer)))

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import cho_factor, cho_solve
 from scipy.special import ndtr
 
-from robota_gui.experiments.ablations import _Baseline
+from robota_gui.experiments.baseline_learner import BaselineLearner
 from robota_gui.learning import FitnessGaussian
 
 
@@ -47,7 +47,7 @@ def prior_probit(fitness: FitnessGaussian | None, x: NDArray[np.float64]) -> NDA
     return np.clip(1.0 - d2 / fitness.radius_sd**2, -3.0, 1.0)
 
 
-class GridThompson(_Baseline):
+class GridThompson(BaselineLearner):
     """Discounted Beta-Bernoulli Thompson sampling on a grid of cells over the box.
 
     Each cell holds a Beta posterior of its hit rate: the prior is the Fitness Gaussian's
@@ -116,7 +116,7 @@ GP_CANDIDATES_1D = 201
 GP_CANDIDATES = 256
 
 
-class ProbitGP(_Baseline):
+class ProbitGP(BaselineLearner):
     """A Gaussian process on a probit surrogate of the hit probability.
 
     The latent f has the Fitness Gaussian's probit judgement (`prior_probit`) as its prior
