@@ -38,7 +38,12 @@ PAPER_HIT_RATE = 53 / 266
 
 @dataclass(frozen=True)
 class TrialArrays:
-    """Decided trials (hit or miss, not discarded) as arrays, in the order given."""
+    """Decided trials (hit or miss, not discarded) as arrays, in the order given.
+
+    A value that does not exist is NaN: the ΔT and angles of a trial without a strike (a
+    miss where the ball passed first). Statistics leave NaN out, per parameter; `with_delay`
+    keeps the trials that have a ΔT (the Fitness Gaussian's space).
+    """
 
     speed: NDArray[np.float64]
     delay_ms: NDArray[np.float64]
@@ -60,6 +65,21 @@ class TrialArrays:
 
     def column(self, name: str) -> NDArray[np.float64]:
         return getattr(self, name)
+
+    def subset(self, keep: NDArray[np.bool_]) -> TrialArrays:
+        """The trials where `keep` is True, in order."""
+        return TrialArrays(
+            speed=self.speed[keep],
+            delay_ms=self.delay_ms[keep],
+            theta1_deg=self.theta1_deg[keep],
+            theta2_deg=self.theta2_deg[keep],
+            is_hit=self.is_hit[keep],
+        )
+
+    def with_delay(self) -> TrialArrays:
+        """The trials with a ΔT and a speed (a strike happened): the Fitness Gaussian's points."""
+        keep = np.isfinite(self.delay_ms) & np.isfinite(self.speed)
+        return self if keep.all() else self.subset(keep)
 
     def points(self, dims: int) -> NDArray[np.float64]:
         """(n, 1) ΔT or (n, 2) (ΔT, v): the spaces of the paper's Fitness Gaussians."""
@@ -84,7 +104,8 @@ def decided_trials(records: Iterable[TrialRecord]) -> TrialArrays:
 
 @dataclass(frozen=True)
 class ParameterStats:
-    """One row of Table I. SDs are sample SDs (ddof 1); NaN where there are too few trials."""
+    """One row of Table I. SDs are sample SDs (ddof 1); NaN where there are too few trials.
+    `n_hits` and `n_all` count the trials that have this value (no strike: no ΔT, no angles)."""
 
     name: str
     label: str
@@ -112,8 +133,9 @@ def table1(trials: TrialArrays) -> list[ParameterStats]:
     """Table I for these trials: per parameter, range, mean and SD over hits and overall."""
     out = []
     for name, label, (lo, hi) in PARAMETERS:
-        values = trials.column(name)
-        hits = values[trials.is_hit]
+        column = trials.column(name)
+        has = np.isfinite(column)  # no value (no strike) counts in neither mean nor range
+        values, hits = column[has], column[has & trials.is_hit]
         out.append(
             ParameterStats(
                 name=name,
@@ -221,8 +243,11 @@ def fitness_separation(trials: TrialArrays, dims: int) -> Separation:
     80 % accurate and would win."""
     if dims not in (1, 2):
         raise StatsError("the Fitness Gaussian is 1-D (ΔT) or 2-D (ΔT, speed)")
+    trials = trials.with_delay()  # a trial without a strike has no point in this space
     if trials.n_hits < 2:
-        raise StatsError(f"fitting a Fitness Gaussian needs at least 2 hits (have {trials.n_hits})")
+        raise StatsError(
+            f"fitting a Fitness Gaussian needs at least 2 hits with a ΔT (have {trials.n_hits})"
+        )
     pts = trials.points(dims)
     fg = FitnessGaussian.fit(pts[trials.is_hit], min_sd=MIN_SD[dims])
     f = fg.fitness(pts)

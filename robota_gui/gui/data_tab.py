@@ -84,13 +84,16 @@ class Fig4Scatter(pg.PlotWidget):
         item.addItem(self.hits)
         self.setMinimumSize(260, 220)
 
-    def set_trials(self, t: TrialArrays) -> None:
+    def set_trials(self, decided: TrialArrays) -> None:
+        t = decided.with_delay()  # a trial without a strike has no ΔT, so no point here
         hits, misses = thin(t.is_hit), thin(~t.is_hit)
         self.hits.setData(t.speed[hits], t.delay_ms[hits])
         self.misses.setData(t.speed[misses], t.delay_ms[misses])
         title = "v against ΔT of the selection (Fig 4)"
         if hits.size + misses.size < t.n:
             title += f": {hits.size + misses.size} of {t.n} trials drawn, evenly spread"
+        if t.n < decided.n:
+            title += f" ({decided.n - t.n} without a strike not drawn)"
         self.getPlotItem().setTitle(title, color="k")
         top = max(1000.0, float(t.delay_ms.max()) * 1.05) if t.n else 1000.0
         self.getPlotItem().setXRange(0.0, 1.0, padding=0.02)
@@ -418,7 +421,7 @@ class DataTab(QWidget):
         self.trial_table.set_trials(self.trials)
         self.scatter.set_trials(a)
         self.table1.set_stats(table1(a))
-        self.fitness.set_trials(a)
+        self.fitness.set_trials(a.with_delay())  # its points are (ΔT) and (ΔT, v)
         self.replay.clear()
 
     def _on_trial_selected(self) -> None:

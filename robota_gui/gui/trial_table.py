@@ -12,6 +12,7 @@ from PySide6.QtGui import QColor
 from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableView
 
 from robota_gui.storage import TrialRecord
+from robota_gui.storage.records import format_value, has_value
 
 #: Row colours by outcome (light, so the text stays readable).
 OUTCOME_COLOURS = {"hit": "#c9dcf5", "miss": "#f6cfcf", "aborted": "#e4e4e4"}
@@ -37,10 +38,11 @@ def _cells(t: TrialRecord) -> tuple[str, ...]:
         note = "late strike: after the ball passed"
     return (
         str(t.trial_index),
-        f"{t.speed:.3f}",
-        f"{t.delay_ms:.1f}" if t.outcome != "aborted" or t.delay_ms else "–",
-        f"{t.theta1_deg:.2f}",
-        f"{t.theta2_deg:.2f}",
+        # "–" where the event did not happen: no strike (ΔT, angles), no launch (speed).
+        format_value(t.speed, ".3f"),
+        format_value(t.delay_ms, ".1f"),
+        format_value(t.theta1_deg, ".2f"),
+        format_value(t.theta2_deg, ".2f"),
         outcome,
         t.outcome_source,
         note,
@@ -209,7 +211,8 @@ class SessionScatter(pg.PlotWidget):
         if key == self._key:
             return
         self._key = key
-        kept = [t for t in trials if not t.discarded]
+        # A trial without a strike has no ΔT: it has no point here (it is in the table).
+        kept = [t for t in trials if not t.discarded and has_value(t.delay_ms)]
         hits = [t for t in kept if t.outcome == "hit"]
         misses = [t for t in kept if t.outcome == "miss"]
         self._hits.setData([t.speed for t in hits], [t.delay_ms for t in hits])

@@ -115,3 +115,39 @@ def test_youden_threshold_equals_the_scan_over_every_candidate(seed):
     hits = np.round(rng.beta(4, 2, n_hits), 2)
     misses = np.round(rng.beta(2, 4, n_misses), 2)
     assert youden_threshold(hits, misses) == _youden_by_scanning(hits, misses)
+
+
+def _no_strike_misses(records, n=12):
+    """`records` with `n` misses added whose ball passed before any strike: no ΔT, no angles."""
+    base = len(records)
+    return records + [
+        TrialRecord(base + i + 1, f"n{i}", "", "", 0.6, math.nan, math.nan, math.nan,
+                    "miss", "sensor")  # fmt: skip
+        for i in range(n)
+    ]
+
+
+def test_statistics_leave_out_values_that_do_not_exist(rng):
+    records = _records(rng)
+    with_gaps = _no_strike_misses(records)
+    plain, gapped = decided_trials(records), decided_trials(with_gaps)
+    assert gapped.n == plain.n + 12  # they are decided trials: the hit rate counts them
+    assert gapped.hit_rate < plain.hit_rate
+    by_name = {s.name: s for s in table1(gapped)}
+    for s_plain in table1(plain):
+        s = by_name[s_plain.name]
+        assert all(math.isfinite(v) for v in (s.mean_all, s.sd_all, s.observed_min,
+                                              s.observed_max, s.mean_hits))  # fmt: skip
+        if s.name == "speed":  # every decided trial has its speed
+            assert s.n_all == plain.n + 12 and s.observed_min == pytest.approx(min(
+                s_plain.observed_min, 0.6))  # fmt: skip
+        else:
+            assert (s.n_all, s.mean_all, s.sd_all) == (s_plain.n_all, s_plain.mean_all,
+                                                       s_plain.sd_all)  # fmt: skip
+    # The Fitness Gaussian lives in (ΔT) and (ΔT, v): a trial without a ΔT has no point there.
+    for dims in (1, 2):
+        a, b = fitness_separation(plain, dims), fitness_separation(gapped, dims)
+        assert (b.n_true_hit, b.n_false_miss, b.n_false_hit, b.n_true_miss) == (
+            a.n_true_hit, a.n_false_miss, a.n_false_hit, a.n_true_miss)  # fmt: skip
+        assert b.auc == a.auc and np.isfinite(b.fitness.mean).all()
+    assert gapped.with_delay().n == plain.n

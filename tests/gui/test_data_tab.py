@@ -259,3 +259,38 @@ def test_exporting_an_unclosed_session_warns_on_screen(tab, qtbot, tmp_path):
     tab.start_export(raw)
     qtbot.waitUntil(lambda: tab.export_button.isEnabled(), timeout=30000)
     assert ",=1+1," in raw.read_text()
+
+
+def test_trials_without_a_strike_are_shown_as_dashes_and_left_out_of_the_numbers(tab, tmp_path):
+    """Misses whose ball passed before any strike and aborted trials have no ΔT or angles:
+    "–" in the table, no point in the plots, and Table I leaves them out."""
+    nan = float("nan")
+    with tab.store.create(SessionMeta(session_id="human-S04", kind="human",
+                                      subject_id="S04")) as w:  # fmt: skip
+        for i in range(6):
+            w.append_trial(started_at="2026-12-13T06:00:00Z", ended_at="2026-12-13T06:00:01Z",
+                           speed=0.6, delay_ms=nan, theta1_deg=nan, theta2_deg=nan,
+                           outcome="miss" if i % 2 else "aborted",
+                           outcome_source="sensor" if i % 2 else "none",
+                           reason="" if i % 2 else "STOP pressed")  # fmt: skip
+        w.close()
+    tab.refresh()
+    tab.select_sessions(["human-S01"])
+    before = [[tab.table1.cell_text(r, c) for c in range(2, 7)] for r in range(4)]
+    fitness_before = tab.fitness.separations[1]
+    tab.select_sessions(["human-S01", "human-S04"])
+    assert len(tab.trials) == 21
+    texts = [tab.trial_table.cell_text(r, c) for r in range(15, 21) for c in (2, 3, 4)]
+    assert set(texts) == {"–"}
+    after = [[tab.table1.cell_text(r, c) for c in range(2, 7)] for r in range(4)]
+    assert after[1:] == before[1:]  # ΔT, θ1, θ2: the same trials count
+    assert after[0] != before[0]  # speed: the three misses count (every launch has a speed)
+    assert not any("nan" in t.lower() for row in after for t in row)
+    rows = tab.written["human-S01"]
+    assert tab.scatter.hits.data.size + tab.scatter.misses.data.size == len(rows)
+    assert "3 without a strike not drawn" in tab.scatter.getPlotItem().titleLabel.text
+    sep = tab.fitness.separations[1]
+    assert sep is not None and fitness_before is not None
+    assert sep.n_true_miss + sep.n_false_hit == fitness_before.n_true_miss + (
+        fitness_before.n_false_hit)  # fmt: skip
+    tab.grab().save(str(tmp_path / "data_tab_no_strike.png"))

@@ -47,3 +47,42 @@ def test_no_cell_is_cut_short_from_the_first_row_on(qtbot):
     QApplication.processEvents()
     _assert_nothing_cut(table)
     assert table.cell_text(0, COLUMNS.index("note")) == "discarded: volunteer distracted"
+
+
+def test_a_value_that_does_not_exist_shows_a_dash_and_no_point(qtbot, tmp_path):
+    from robota_gui.gui.trial_table import SessionScatter
+
+    nan = float("nan")
+    trials = (
+        _trial(1, "hit", delay_ms=301.25, theta1_deg=0.01, theta2_deg=21.27),
+        # The ball passed before any strike: a miss with no ΔT and no angles.
+        _trial(2, "miss", delay_ms=nan, theta1_deg=nan, theta2_deg=nan),
+        # STOP before the strike, and a launch never reported: no strike, no speed either.
+        _trial(3, "aborted", delay_ms=nan, theta1_deg=nan, theta2_deg=nan, reason="STOP"),
+        _trial(4, "aborted", speed=nan, delay_ms=nan, theta1_deg=nan, theta2_deg=nan,
+               reason="link lost"),  # fmt: skip
+        # A swing the watchdog stopped: its strike happened, its values stand.
+        _trial(5, "aborted", delay_ms=0.0, theta1_deg=-3.5, theta2_deg=4.0, reason="watchdog"),
+    )
+    table = TrialTable()
+    qtbot.addWidget(table)
+    table.resize(700, 260)
+    table.set_trials(trials)
+    table.show()
+    qtbot.waitExposed(table)
+    cells = [[table.cell_text(r, c) for c in range(1, 5)] for r in range(len(trials))]
+    assert cells == [
+        ["0.912", "301.2", "0.01", "21.27"],
+        ["0.912", "–", "–", "–"],
+        ["0.912", "–", "–", "–"],
+        ["–", "–", "–", "–"],
+        ["0.912", "0.0", "-3.50", "4.00"],
+    ]
+    assert not any("nan" in text.lower() for row in cells for text in row)
+    _assert_nothing_cut(table)
+    table.grab().save(str(tmp_path / "trial_table_no_value.png"))
+    scatter = SessionScatter()
+    qtbot.addWidget(scatter)
+    scatter.set_trials(trials)
+    assert (scatter.n_hits, scatter.n_misses) == (1, 0)  # the miss without a ΔT: no point
+    assert scatter.getPlotItem().viewRange()[1][1] < 1100.0  # NaN did not blow the range up
