@@ -121,8 +121,9 @@ def _no_strike_misses(records, n=12):
     """`records` with `n` misses added whose ball passed before any strike: no ΔT, no angles."""
     base = len(records)
     return records + [
-        TrialRecord(base + i + 1, f"n{i}", "", "", 0.6, math.nan, math.nan, math.nan,
-                    "miss", "sensor")  # fmt: skip
+        TrialRecord(
+            base + i + 1, f"n{i}", "", "", 0.6, math.nan, math.nan, math.nan, "miss", "sensor"
+        )
         for i in range(n)
     ]
 

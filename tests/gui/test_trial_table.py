@@ -59,8 +59,15 @@ def test_a_value_that_does_not_exist_shows_a_dash_and_no_point(qtbot, tmp_path):
         _trial(2, "miss", delay_ms=nan, theta1_deg=nan, theta2_deg=nan),
         # STOP before the strike, and a launch never reported: no strike, no speed either.
         _trial(3, "aborted", delay_ms=nan, theta1_deg=nan, theta2_deg=nan, reason="STOP"),
-        _trial(4, "aborted", speed=nan, delay_ms=nan, theta1_deg=nan, theta2_deg=nan,
-               reason="link lost"),  # fmt: skip
+        _trial(
+            4,
+            "aborted",
+            speed=nan,
+            delay_ms=nan,
+            theta1_deg=nan,
+            theta2_deg=nan,
+            reason="link lost",
+        ),
         # A swing the watchdog stopped: its strike happened, its values stand.
         _trial(5, "aborted", delay_ms=0.0, theta1_deg=-3.5, theta2_deg=4.0, reason="watchdog"),
     )
