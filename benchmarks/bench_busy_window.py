@@ -230,10 +230,8 @@ class PartResult:
 
 
 def percentile(values: list[float], q: float) -> float | None:
-    if not values:
-        return None
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
+    """The ``q`` (a fraction) quantile as the nearest rank (an observed value), None if empty."""
+    return float(np.percentile(values, 100.0 * q, method="inverted_cdf")) if values else None
 
 
 class LoopSampler:

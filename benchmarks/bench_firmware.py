@@ -20,17 +20,13 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 import serial
 
 from robota_gui.robot.firmware_process import FIRMWARE_DIR, build_firmware, start_firmware
 from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
 from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.robot.wire import FrameParser, encode
-
-
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(q / 100.0 * (len(ordered) - 1)))]
 
 
 @contextmanager
@@ -152,8 +148,9 @@ def main(argv: list[str] | None = None) -> int:
     base = statistics.median(rows["Python simulator, tcp"][0])
     for name, (rtt, errs, (tel_hz, lost)) in rows.items():
         med = statistics.median(rtt)
+        p99 = np.percentile(rtt, 99, method="nearest")  # an observed round trip
         print(
-            f"  {name:<22} p50 {med:5.2f} ms  p99 {percentile(rtt, 99):5.2f} ms  "
+            f"  {name:<22} p50 {med:5.2f} ms  p99 {p99:5.2f} ms  "
             f"max {max(rtt):6.2f} ms  (p50 {med / base:4.2f}x the simulator's)  "
             f"ΔT error max |{max(abs(e) for e in errs):.3f}| ms  "
             f"telemetry {tel_hz:6.1f}/s of 1000, {lost} lost"

@@ -23,13 +23,15 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 
 def _pct(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+    # "nearest": an observed value, the one the hand-made index round(q * (n - 1)) picked.
+    return float(np.percentile(values, 100.0 * q, method="nearest"))
 
 
 def _line(name: str, values_ms: list[float]) -> str:

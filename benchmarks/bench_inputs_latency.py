@@ -16,6 +16,8 @@ import sys
 import threading
 import time
 
+import numpy as np
+
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 from robota_gui.inputs import PygameJoystick, VirtualJoystick
@@ -31,10 +33,10 @@ def _wait(predicate, timeout_s: float = 2.0) -> float:
 
 
 def _percentiles(values_ms: list[float]) -> str:
-    ordered = sorted(values_ms)
-    p50 = statistics.median(ordered)
-    p99 = ordered[min(len(ordered) - 1, round(0.99 * (len(ordered) - 1)))]
-    return f"p50 {p50:6.2f} ms  p99 {p99:6.2f} ms  max {ordered[-1]:6.2f} ms  (n={len(ordered)})"
+    p50 = statistics.median(values_ms)
+    p99 = np.percentile(values_ms, 99, method="nearest")  # an observed latency
+    n = len(values_ms)
+    return f"p50 {p50:6.2f} ms  p99 {p99:6.2f} ms  max {max(values_ms):6.2f} ms  (n={n})"
 
 
 def main(argv: list[str] | None = None) -> int:

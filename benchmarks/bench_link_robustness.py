@@ -25,15 +25,12 @@ import threading
 import time
 from contextlib import contextmanager
 
+import numpy as np
+
 from robota_gui.robot.interface import RobotError
 from robota_gui.robot.serial_robot import SerialRobot
 
 FAULTS = ("none", "drop", "dup", "corrupt")
-
-
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(q / 100.0 * (len(ordered) - 1)))]
 
 
 class FaultProxy:
@@ -152,7 +149,8 @@ def reply_latency(n: int) -> tuple[float, float, float, float, int]:
             tel_hz = (robot.stats().n_telemetry - n0) / (time.monotonic() - t_start)
         finally:
             robot.disconnect()
-    return percentile(rtts, 50), percentile(rtts, 99), max(rtts), tel_hz, n_failed
+    p50, p99 = np.percentile(rtts, [50, 99], method="nearest")  # observed round trips
+    return float(p50), float(p99), max(rtts), tel_hz, n_failed
 
 
 def connect_and_trials(

@@ -10,13 +10,10 @@ import statistics
 import sys
 import time
 
+import numpy as np
+
 from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.robot.sim_link import start_embedded_simulator
-
-
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(q / 100.0 * (len(ordered) - 1)))]
 
 
 def bench_round_trip(n: int = 2000) -> tuple[float, float, float]:
@@ -31,7 +28,8 @@ def bench_round_trip(n: int = 2000) -> tuple[float, float, float]:
                 rtts.append((time.perf_counter() - t0) * 1000.0)
         finally:
             robot.disconnect()
-    return percentile(rtts, 50), percentile(rtts, 99), max(rtts)
+    p50, p99 = np.percentile(rtts, [50, 99], method="nearest")  # observed round trips
+    return float(p50), float(p99), max(rtts)
 
 
 def bench_telemetry(hz: int = 1000, duration_s: float = 5.0) -> tuple[float, int, int]:
@@ -93,9 +91,10 @@ def main() -> int:
         f"{statistics.median(errors):.3f} ms, max {worst_e:.3f} ms  "
         f"[target <= 1 ms: {'ok' if worst_e <= 1.0 else 'MISSED'}]"
     )
+    lag_p99 = np.percentile(lags, 99, method="nearest")
     print(
         f"  simulator real-time lag at strike onset (host scheduling, reporting only): "
-        f"median {statistics.median(lags):.3f} ms, p99 {percentile(lags, 99):.3f} ms, "
+        f"median {statistics.median(lags):.3f} ms, p99 {lag_p99:.3f} ms, "
         f"max {max(lags):.3f} ms, {sum(x <= 1.0 for x in lags)}/{len(lags)} within 1 ms"
     )
     return 0

@@ -22,6 +22,8 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 from robota_gui.robot.control_arbiter import ControlArbiter
 from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
 from robota_gui.robot.serial_robot import SerialRobot
@@ -43,8 +45,8 @@ PLAN = [
 
 
 def _p99(values: list[float]) -> float:
-    ordered = sorted(values)
-    return ordered[min(int(0.99 * len(ordered)), len(ordered) - 1)] if ordered else float("nan")
+    # "higher": the observed value at or above the 99 % point, the one this table always showed.
+    return float(np.percentile(values, 99, method="higher")) if values else float("nan")
 
 
 def _bare_loop_jitter_p99_ms(seconds: float, hz: float = 200.0) -> float:
