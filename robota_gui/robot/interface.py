@@ -6,6 +6,7 @@ Robota on a serial port and the simulated one are interchangeable.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, runtime_checkable
@@ -92,18 +93,32 @@ class RobotEvent:
 
 @dataclass(frozen=True)
 class TrialResult:
-    """What a robot reports a trial did. `delay_ms` is measured on the robot clock."""
+    """What a trial physically did, as the robot reported it; `math.nan` for a value of an
+    event that did not happen (no strike, or not launched). The host's command is kept beside
+    it under `commanded_*`. `delay_ms` is measured on the robot clock.
+
+    `is_started` is False only when the trial is proven never to have run: the robot refused
+    it (BUSY, RANGE, ESTOP, UNSUPPORTED, or NO_SESSION before any ACK or LAUNCHED), the host
+    refused it locally (the e-stop is latched, the robot is not connected), or a RESULT after
+    the last try answered UNKNOWN_TRIAL with no LAUNCHED or ACK seen. `refusal` is then the
+    robot's ERR code (or "ESTOP" for the local e-stop refusal; empty for other local ones)."""
 
     trial_id: int
-    speed: float
-    delay_ms: float
-    theta1_deg: float
+    speed: float  # the v the robot launched at; nan when not launched
+    delay_ms: float  # the robot's dt of the strike; nan when no strike
+    theta1_deg: float  # the strike's end angles as the robot reported them; nan when no strike
     theta2_deg: float
     outcome: Outcome
     outcome_source: Literal["sensor", "operator", "fitness", "none"]
     reason: str = ""
-    t_launch_ms: float | None = None
-    t_strike_ms: float | None = None
+    t_launch_ms: float | None = None  # robot clock: TRIAL_DONE tl, else LAUNCHED t, else ACK t
+    t_strike_ms: float | None = None  # robot clock; None when no strike
+    commanded_speed: float = math.nan  # what the host sent (clamped and rounded)
+    commanded_delay_ms: float = math.nan
+    commanded_theta1_deg: float = math.nan
+    commanded_theta2_deg: float = math.nan
+    is_started: bool = True
+    refusal: str = ""
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,13 @@
 """`SerialRobot`: the host-side driver for a Robota (real or simulated) over pyserial.
 
-One link thread reads and parses frames, keeps the latest state under a lock, sends the
-heartbeat the firmware watchdog needs, and reconnects with backoff; commands are written
-under a lock from any thread and matched to replies by sequence number.
+One link thread reads and parses frames, keeps the latest state, sends the heartbeat the
+firmware watchdog needs, and reconnects with backoff; commands are written under a lock from
+any thread and matched to replies by sequence number.
+
+What the record of a trial says is what the robot reported (docs/protocol.md sections 4-6):
+the trial id is its idempotency key, a trial whose LAUNCHED or ACK was seen is launched
+whatever happens next, and no timeout or retry is decided before everything the OS holds
+has been read and dispatched.
 """
 
 from __future__ import annotations
@@ -13,6 +18,8 @@ import logging
 import math
 import os
 import random
+import select
+import socket
 import statistics
 import threading
 import time
@@ -44,7 +51,11 @@ from robota_gui.robot.protocol import (
 from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 
 _log = logging.getLogger(__name__)
+#: How long one read waits for a first byte; the link thread does its housekeeping in between.
 _READ_TIMEOUT_S = 0.01
+#: One socket read takes up to this much (pyserial's socket `in_waiting` says only 0 or 1, and
+#: its `read(n)` waits its whole timeout for n bytes: a 1 MB/s robot needs neither).
+_SOCKET_CHUNK = 1 << 18
 #: Keep-alive after this much silence. The protocol allows up to 100 ms; half of it leaves a
 #: 250 ms robot watchdog 200 ms of host stall (a busy machine) instead of 150.
 KEEPALIVE_MS = 50.0
@@ -73,12 +84,15 @@ _BUSY_WAIT_DEFAULT_S = 0.05
 #: Commands worth waiting for when the robot is busy. Not STRIKE or SET: a teleoperated swing
 #: that cannot start now must not start late.
 _BUSY_RETRIED = ("LAUNCH", "TRIAL", "HOME", "MAINT")
-#: A request's timeout is stretched up to this factor while the host is still reading a backlog
-#: of robot frames: a late host is not a silent robot (section 4).
-_BACKLOG_STRETCH = 4.0
+#: A timeout is decided only once the link thread has read and dispatched everything the OS
+#: held when it ran out (section 4: a late host is not a silent robot). This bounds that wait
+#: for a host that cannot keep up at all; towards a 1.1 robot a TRIAL is then still not resent.
+_SETTLE_MAX_S = 30.0
 #: A TRIAL proven never to have run (no reply, then UNKNOWN_TRIAL) is sent again this often.
 _N_TRIAL_RESENDS = 2
 _NOT_STARTED = "trial not started"
+_REBOOTED_LAUNCHED = "the robot rebooted after launching"
+_REBOOTED_MAYBE = "the robot rebooted; it may have launched"
 #: How long a trial cut by a lost link waits for the reconnect to ask the robot what happened.
 _RECONCILE_WAIT_S = 3.0
 #: Section 6: on a UART the host asks for at most half of the line's frames (10 bits a byte,
@@ -88,6 +102,12 @@ _UART_TEL_BYTES = 160
 #: Commands the robot accepts without a session (so they need not wait for a re-HELLO).
 _SESSIONLESS = ("HELLO", "PING", "STATE", "ESTOP")
 _ERR_TO_CODE = {"ESTOP": "estop", "VERSION": "version", "NO_SESSION": "link_lost"}
+#: Refusals of a TRIAL (or LAUNCH) that prove it never ran (contract of issue 24): NO_SESSION
+#: only while no ACK or LAUNCHED was seen and the robot did not reboot under it.
+_NOT_STARTED_REFUSALS = ("BUSY", "RANGE", "ESTOP", "UNSUPPORTED", "NO_SESSION")
+#: Section 8: refused while the e-stop is latched. The host does not send them at all then.
+_MOTION_VERBS = ("HOME", "SET", "LAUNCH", "STRIKE", "TRIAL")
+ESTOP_WORDS = "The emergency stop is latched: nothing moves until the operator resets it (RESET)."
 
 
 @dataclass
@@ -100,15 +120,47 @@ class _Pending:
     is_waited: bool = True
 
 
+class _StopResend(Exception):
+    """The launching command of a trial is not sent again: it launched, or the robot
+    rebooted under it. The trial's events (or its reconciliation) tell the rest."""
+
+
 @dataclass
 class _TrialWait:
+    """One trial in hand: what the host commanded and everything the robot said about it."""
+
+    trial_id: int
+    v: float  # commanded, clamped and rounded
+    dt: float
+    t1: float
+    t2: float
     event: threading.Event = field(default_factory=threading.Event)
+    #: TRIAL_DONE, a RESULT `state=done` or an ACK `state=done` (protocol 1.2 repeat).
     done: Frame | None = None
     abort_reason: str = ""
     #: The abort is the robot's own word (it rebooted): nothing left to reconcile.
     is_final: bool = False
-    #: The robot said LAUNCHED for this trial: it ran, whatever happens to the replies.
+    #: LAUNCHED or an ACK was seen: it ran, whatever happens to the replies, across reboots
+    #: and reconnects.
     is_launched: bool = False
+    #: The robot rebooted while this trial was in hand: its records of it are gone.
+    saw_boot: bool = False
+    speed: float = math.nan  # LAUNCHED v (or the LAUNCH ACK's v)
+    t_launch_ms: float | None = None  # LAUNCHED t
+    t_ack_ms: float | None = None  # the ACK's t (= tl)
+    #: EVT STRIKE_STARTED with this id: the robot's report of the strike when no TRIAL_DONE
+    #: comes (a reboot after the strike).
+    strike: Frame | None = None
+    t_sent_s: float = math.nan  # host time the launching command's last copy was written
+
+    def commanded(self) -> dict[str, float]:
+        """The TrialResult fields of what the host sent."""
+        return {
+            "commanded_speed": self.v,
+            "commanded_delay_ms": self.dt,
+            "commanded_theta1_deg": self.t1,
+            "commanded_theta2_deg": self.t2,
+        }
 
 
 def _host_now() -> float:
@@ -194,7 +246,10 @@ class SerialRobot:
         self._pending: dict[int, _Pending] = {}
         self._trials: dict[int, _TrialWait] = {}
         self._subscribers: list[Callable[[RobotEvent], None]] = []
-        self._latest: RobotState | None = None
+        # Telemetry is kept as received and decoded when asked for: at 2 kHz most samples are
+        # never looked at. (frame, host time); `_latest_state` caches the newest decoded one.
+        self._latest_tel: tuple[Frame, float] | None = None
+        self._latest_state: RobotState | None = None
         self._seq = 0
         # Section 4: trial ids start at a random value, so that RESULT never finds another
         # host's trial in the robot's records.
@@ -207,7 +262,7 @@ class SerialRobot:
         self._n_reconnects = 0
         self._last_unsolicited_seq: int | None = None
         self._tel_times: deque[float] = deque(maxlen=2000)
-        self._history: deque[RobotState] = deque(maxlen=N_HISTORY)
+        self._history: deque[tuple[Frame, float]] = deque(maxlen=N_HISTORY)
         self._rtts_ms: deque[float] = deque(maxlen=500)
         self._last_error = ""
         self._last_tx_s = 0.0
@@ -218,9 +273,15 @@ class SerialRobot:
         self._needs_hello = False
         self._session_id: str | None = None
         self._session_ready = threading.Event()  # cleared from a reboot until the re-HELLO
+        self._read_buffer = bytearray(_SOCKET_CHUNK)
         self._rehello: tuple[int, bytes] | None = None  # the link thread's HELLO, for retries
         self._rehello_sent_s = 0.0
-        self._drained_s = 0.0  # when the link thread last found nothing left to read
+        # The link thread had read and dispatched everything the OS held at this host time.
+        self._settled_s = 0.0
+        #: Section 8, as the robot last said (EVT ESTOP/ESTOP_RESET, TEL or STATE `es`, an
+        #: ERR ESTOP): while latched no motion command goes out.
+        self._is_estop_latched = False
+        self._n_estop_events = 0
 
     # ----- connection
 
@@ -455,27 +516,28 @@ class SerialRobot:
                 return
             self._reconnect_with_backoff()
             return
+        io_errors = (serial.SerialException, OSError, TypeError, AttributeError, ValueError)
         try:
-            # Read everything waiting in one go: at a high telemetry rate on a busy machine,
-            # reading a frame at a time lets the backlog (and the replies behind it) grow.
-            data = ser.read(ser.in_waiting or 1)
-            if data and ser.in_waiting:  # the rest of the frame that woke us
-                data += ser.read(ser.in_waiting)
-            backlog = ser.in_waiting
-        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
-            # TypeError/AttributeError: pyserial racing with close() on another thread.
+            data = _read_some(ser, self._read_buffer)
+        except io_errors as exc:
+            # TypeError/AttributeError/ValueError: pyserial racing with close() on another
+            # thread (a closed socket's fd is -1).
             if self._running:
                 self._drop_link(f"link lost: {exc}")
             return
         now = _host_now()
         if data:
             self._last_rx_s = now
-            with self._lock:
-                frames = self._parser.feed(data)
-            for frame in frames:
-                self._dispatch(frame, now)
-        if not backlog:
-            self._drained_s = now
+            self._dispatch_all(self._parser.feed(data), now)
+        # Only now, with what was read dispatched: if the OS holds nothing, every reply that
+        # arrived before `t_check` has been seen, and a timeout may be decided.
+        t_check = _host_now()
+        try:
+            is_unread = _has_unread(ser)
+        except io_errors:
+            is_unread = True  # the next read reports the fault
+        if not is_unread:
+            self._settled_s = t_check
         if now - self._last_rx_s > self.link_silence_s:
             self._drop_link(f"link lost: the robot has been silent for {self.link_silence_s:.1f} s")
             return
@@ -541,35 +603,46 @@ class SerialRobot:
             for s in stale:
                 del self._pending[s]
 
-    def _dispatch(self, frame: Frame, now: float) -> None:
-        verb = frame.verb
-        if verb in ("ACK", "ERR"):
-            self._on_reply(frame, now)
-            return
-        if verb not in ("TEL", "EVT"):
-            return
-        is_boot = verb == "EVT" and frame.get("ev") == "BOOT"
-        with self._lock:
-            last = self._last_unsolicited_seq
-            if last is not None and not is_boot:
-                gap = (frame.seq - last - 1) % (MAX_SEQ + 1)
-                # More than half the counter is a restart of it we did not see (a lost BOOT),
-                # not tens of thousands of lost frames: the link would have been declared lost.
-                if gap <= MAX_SEQ // 2:
-                    self._n_lost += gap
-            self._last_unsolicited_seq = frame.seq
-        try:
+    def _dispatch_all(self, frames: list[Frame], now: float) -> None:
+        # Per frame only what must happen now; a TEL is stored as it came and decoded when
+        # someone asks (benchmarks/bench_link_reader.py: the reader keeps up with > 1 MB/s).
+        for frame in frames:
+            verb = frame.verb
             if verb == "TEL":
-                state = state_from_frame(frame, now)
-                with self._lock:
-                    self._latest = state
-                    self._history.append(state)
-                    self._n_telemetry += 1
-                    self._tel_times.append(now)
-            else:
-                self._on_event(frame, now)
-        except ValueError:
-            self._n_bad_frames_before += 1
+                self._count_unsolicited(frame.seq)
+                self._latest_tel = entry = (frame, now)
+                self._history.append(entry)
+                self._tel_times.append(now)
+                self._n_telemetry += 1
+                es = frame.get("es")
+                if es is not None and (es == "1") != self._is_estop_latched:
+                    self._set_estop_latched(es == "1", "telemetry")
+            elif verb == "ACK" or verb == "ERR":
+                self._on_reply(frame, now)
+            elif verb == "EVT":
+                self._count_unsolicited(frame.seq, is_boot=frame.get("ev") == "BOOT")
+                try:
+                    self._on_event(frame, now)
+                except ValueError:
+                    self._n_bad_frames_before += 1
+
+    def _count_unsolicited(self, seq: int, *, is_boot: bool = False) -> None:
+        """TEL and EVT share the robot's counter: a gap is that many frames lost (section 6)."""
+        last = self._last_unsolicited_seq
+        if last is not None and not is_boot:
+            gap = (seq - last - 1) % (MAX_SEQ + 1)
+            # More than half the counter is a restart of it we did not see (a lost BOOT), not
+            # tens of thousands of lost frames: the link would have been declared lost.
+            if gap <= MAX_SEQ // 2:
+                self._n_lost += gap
+        self._last_unsolicited_seq = seq
+
+    def _set_estop_latched(self, is_latched: bool, source: str) -> None:
+        if is_latched != self._is_estop_latched:
+            _log.info(
+                "%s: e-stop %s (%s)", self.url, "latched" if is_latched else "released", source
+            )
+        self._is_estop_latched = is_latched
 
     def _on_reply(self, frame: Frame, now: float) -> None:
         with self._lock:
@@ -581,6 +654,16 @@ class SerialRobot:
             if p.frame is None:
                 self._rtts_ms.append((now - p.t_sent_s) * 1000.0)
             p.frame = frame
+        # What the reply says of the robot is noted before its requester wakes up.
+        if frame.verb == "ERR":
+            if frame.get("code") == "ESTOP":
+                self._set_estop_latched(True, f"{p.verb} refused")
+        elif p.verb in ("TRIAL", "LAUNCH"):
+            self._note_launch(frame, is_ack=True)
+        elif p.verb == "ESTOP":
+            self._set_estop_latched(True, "ESTOP acknowledged")
+        elif p.verb == "STATE" and frame.get("es") is not None:
+            self._set_estop_latched(frame.get("es") == "1", "STATE")
         p.event.set()
         if p.verb == "HELLO" and frame.verb == "ACK" and not p.is_waited:
             try:
@@ -601,35 +684,56 @@ class SerialRobot:
                 return  # optional capability (section 7)
             self._emit("error", None, None, {"message": f"{p.verb} refused: {_err_words(frame)}"})
 
+    def _wait_of(self, frame: Frame) -> _TrialWait | None:
+        trial = frame.get("id")
+        if not trial or not trial.isdigit() or trial == "0":
+            return None
+        with self._lock:
+            return self._trials.get(int(trial))
+
+    def _note_launch(self, frame: Frame, *, is_ack: bool) -> None:
+        """LAUNCHED, or an ACK of TRIAL/LAUNCH: the trial ran (contract of issue 24)."""
+        wait = self._wait_of(frame)
+        if wait is None:
+            return
+        wait.is_launched = True
+        t = _opt_num(frame, "t")
+        if is_ack:
+            wait.t_ack_ms = t
+        else:
+            wait.t_launch_ms = t
+        if math.isnan(wait.speed):
+            v = _opt_num(frame, "v")
+            wait.speed = v if v is not None else math.nan
+
     def _on_event(self, frame: Frame, now: float) -> None:
         event = event_from_frame(frame, now)
         wire = frame.get("ev")
         if wire == "BOOT":
-            # Everything the robot knew is gone, including a trial and our session.
+            # Everything the robot knew is gone, including a trial, our session and its latch.
             self._session_lost()
             self._session_id = "lost"  # launches tagged with it are refused until HELLO
-            self._abort_trials("the robot rebooted during the trial", is_final=True)
+            self._set_estop_latched(False, "reboot")
+            self._abort_trials_on_boot()
         elif wire == "LAUNCHED":
-            trial = frame.get("id")
-            with self._lock:
-                wait = self._trials.get(int(trial)) if trial and trial.isdigit() else None
-            if wait is not None:
-                wait.is_launched = True
+            self._note_launch(frame, is_ack=False)
+        elif wire == "STRIKE_STARTED":
+            wait = self._wait_of(frame)
+            if wait is not None and wait.strike is None:
+                wait.strike = frame
+        elif wire == "ESTOP":
+            self._n_estop_events += 1
+            self._set_estop_latched(True, f"EVT ESTOP why={frame.get('why')}")
+        elif wire == "ESTOP_RESET":
+            self._set_estop_latched(False, "EVT ESTOP_RESET")
         elif wire == "TRIAL_DONE":
-            trial = frame.get("id")
-            with self._lock:
-                wait = self._trials.get(int(trial)) if trial and trial.isdigit() else None
+            wait = self._wait_of(frame)
             if wait is not None:
                 wait.done = frame
                 wait.event.set()
             # Subscribers get the TrialResult fields (teleoperated launches have trial_id 0).
-            result = self._trial_from_frame(
-                frame,
-                _num(frame, "v", math.nan),
-                math.nan,
-                _num(frame, "t1", math.nan),
-                _num(frame, "t2", math.nan),
-            )
+            known = wait or _TrialWait(_int_field(frame, "id"), *(4 * [math.nan]))
+            result = self._result_from_record(known, frame)
             event = replace(event, data={**asdict(result), "wire": wire})
         self._deliver(event)
 
@@ -637,13 +741,18 @@ class SerialRobot:
         self._session_ready.clear()
         self._needs_hello = True
 
-    def _abort_trials(self, reason: str, *, is_final: bool = False) -> None:
+    def _abort_trials_on_boot(self) -> None:
         with self._lock:
             trials = list(self._trials.values())
         for t in trials:
+            if math.isnan(t.t_sent_s):
+                continue  # not sent yet: it goes to the new boot's session
+            t.saw_boot = True
             if t.done is None:
-                t.abort_reason = reason
-                t.is_final = t.is_final or is_final
+                # A trial it launched stays launched; one it may have received is not "not
+                # started" either: its records went with the reboot.
+                t.abort_reason = _REBOOTED_LAUNCHED if t.is_launched else _REBOOTED_MAYBE
+                t.is_final = True
                 t.event.set()
 
     # ----- events
@@ -696,6 +805,7 @@ class SerialRobot:
 
     def _send_nowait(self, verb: str, fields: Mapping[str, object]) -> int:
         """Send without waiting; the reply is matched (round-trip time, ERR as an event)."""
+        self._refuse_motion_if_latched(verb)
         seq = self._next_seq()
         with self._lock:
             self._pending[seq] = _Pending(verb, _host_now(), is_waited=False)
@@ -708,14 +818,23 @@ class SerialRobot:
         return seq
 
     def _request(
-        self, verb: str, fields: Mapping[str, object], n_retries: int | None = None
+        self,
+        verb: str,
+        fields: Mapping[str, object],
+        n_retries: int | None = None,
+        *,
+        trial: _TrialWait | None = None,
     ) -> Frame:
         """Send and wait for ACK; retries reuse the sequence number, so the robot never acts
         twice. A BUSY refusal did nothing, so it is sent again as a new command after the
-        robot's `retry` hint (section 9). Raises RobotError for ERR, no reply, or a lost link."""
+        robot's `retry` hint (section 9). Raises RobotError for ERR, no reply, or a lost link.
+
+        `trial`: the command launches this trial. Its copies are not resent once it is known
+        to have launched or the robot rebooted under it (`_StopResend`), nor towards a 1.1
+        robot while what it sent is not all read (then "no reply": the caller reconciles)."""
         give_up_s = _host_now() + BUSY_GIVE_UP_S
         while True:
-            frame = self._request_once(verb, fields, n_retries)
+            frame = self._request_once(verb, fields, n_retries, trial)
             if (
                 frame.verb == "ERR"
                 and frame.get("code") == "BUSY"
@@ -734,17 +853,27 @@ class SerialRobot:
             )
         return frame
 
+    def _refuse_motion_if_latched(self, verb: str) -> None:
+        if verb in _MOTION_VERBS and self._is_estop_latched:
+            raise RobotError("estop", f"{verb} not sent: {ESTOP_WORDS}", refusal="ESTOP")
+
     def _request_once(
-        self, verb: str, fields: Mapping[str, object], n_retries: int | None
+        self,
+        verb: str,
+        fields: Mapping[str, object],
+        n_retries: int | None,
+        trial: _TrialWait | None = None,
     ) -> Frame:
         if not self._is_connected:
             raise RobotError("link_lost", self._not_connected_words())
+        self._refuse_motion_if_latched(verb)
         if verb not in _SESSIONLESS and not self._session_ready.wait(
             self.timeout_s * (1 + self.n_retries)
         ):
             raise RobotError(
                 "link_lost", f"{verb} not sent: the robot rebooted and has not answered HELLO"
             )
+        self._refuse_motion_if_latched(verb)  # it may have latched while we waited
         if verb in ("LAUNCH", "TRIAL"):
             fields = {**fields, "sid": self._session_id}
         seq = self._next_seq()
@@ -754,7 +883,12 @@ class SerialRobot:
             self._pending[seq] = p
         try:
             tries = 1 + (self.n_retries if n_retries is None else n_retries)
-            for _ in range(tries):
+            for n in range(tries):
+                if n and trial is not None:
+                    self._check_trial_resend(trial, p)
+                p.t_sent_s = _host_now()
+                if trial is not None:
+                    trial.t_sent_s = p.t_sent_s  # before the write: a BOOT may follow it
                 self._write(data)
                 if self._wait_reply(p):
                     break
@@ -774,47 +908,102 @@ class SerialRobot:
             raise RobotError("link_lost", f"{verb} not confirmed: {p.failure}")
         return p.frame
 
+    def _check_trial_resend(self, trial: _TrialWait, p: _Pending) -> None:
+        """May the launching command of `trial` go out again? Raises when it may not."""
+        if trial.is_launched or trial.saw_boot:
+            raise _StopResend()
+        if not self._speaks(1, 2) and self._settled_s < p.t_sent_s + self.timeout_s:
+            # A 1.1 robot remembers only its last 64 replies: a copy sent while its answer may
+            # still wait unread could launch a second ball (issue 24, item 1).
+            raise RobotError(
+                "no_reply",
+                f"no reply to {p.verb} read within {_SETTLE_MAX_S:.0f} s, and this robot "
+                "(protocol 1.1) may not be sent it again",
+            )
+
+    def _speaks(self, major: int, minor: int) -> bool:
+        """The robot's HELLO said protocol `major.minor` or newer (same major)."""
+        ident = self._identity
+        if ident is None:
+            return False
+        got_major, _, got_minor = ident.protocol_version.partition(".")
+        try:
+            return (int(got_major), int(got_minor or 0)) >= (major, minor)
+        except ValueError:
+            return False
+
     def _wait_reply(self, p: _Pending) -> bool:
-        """Wait one timeout for the reply, longer while the link thread has not yet read what
-        arrived before the timeout ran out (a busy host, not a silent robot)."""
-        start = _host_now()
+        """Wait one timeout for the reply; then, before calling it unanswered, until the link
+        thread has read and dispatched everything the OS held when the timeout ran out."""
         if p.event.wait(self.timeout_s):
             return True
-        while _host_now() - start < self.timeout_s * _BACKLOG_STRETCH:
-            deadline = start + self.timeout_s
-            if self._drained_s >= deadline or not self._is_connected:
-                return p.event.is_set()
-            if p.event.wait(0.01):
+        return self._wait_settled(p.event, p.t_sent_s + self.timeout_s)
+
+    def _wait_settled(self, event: threading.Event, after_s: float) -> bool:
+        """Wait until the link thread has settled past `after_s` (or `event` is set, the link
+        is gone, or `_SETTLE_MAX_S` passed); returns whether `event` is set."""
+        if threading.current_thread() is self._thread:
+            return event.is_set()  # a subscriber waiting on the link thread: nothing to wait for
+        end_s = _host_now() + _SETTLE_MAX_S
+        while self._settled_s < after_s and self._is_connected and self._running:
+            if event.wait(0.005):
                 return True
-        return p.event.is_set()
+            if _host_now() >= end_s:
+                _log.warning(
+                    "%s: still reading a backlog %.0f s after a timeout", self.url, _SETTLE_MAX_S
+                )
+                break
+        return event.is_set()
 
     # ----- state
 
     def latest_state(self) -> RobotState | None:
-        with self._lock:
-            return self._latest
+        """Newest state: the last TEL (decoded on first use) or STATE reply, whichever is
+        newer. A malformed TEL is skipped (the previous state stays)."""
+        entry = self._latest_tel
+        cached = self._latest_state
+        if entry is None or (cached is not None and cached.t_host_s >= entry[1]):
+            return cached
+        try:
+            state = state_from_frame(*entry)
+        except ValueError:
+            return cached
+        if self._latest_tel is entry:
+            self._latest_state = state
+        return state
 
     def recent_states(self, after_t_robot_ms: float | None = None) -> list[RobotState]:
         """Every telemetry sample received (the last N_HISTORY), oldest first, optionally only
         those stamped after `after_t_robot_ms`: for recording without missing any, where
         polling `latest_state` at the control rate would skip some."""
-        with self._lock:
-            states = list(self._history)
-        if after_t_robot_ms is None:
-            return states
-        return [s for s in states if s.t_robot_ms > after_t_robot_ms]
+        entries = list(self._history)  # one C call: safe against the link thread's appends
+        if after_t_robot_ms is not None:
+            # Newest first until the stamp is reached: only those are decoded.
+            start = len(entries)
+            while start > 0 and _stamp(entries[start - 1][0]) > after_t_robot_ms:
+                start -= 1
+            entries = entries[start:]
+        states = []
+        for frame, t_host in entries:
+            try:
+                states.append(state_from_frame(frame, t_host))
+            except ValueError:
+                continue  # a malformed TEL: not a sample
+        return states
 
     def query_state(self) -> RobotState:
         frame = self._request("STATE", {})
         state = state_from_frame(frame, _host_now())
-        with self._lock:
-            self._latest = state
+        self._latest_state = state
         return state
 
     def set_telemetry_rate(self, hz: int) -> int:
         """Ask for `hz` samples/s (kept as the wanted rate across reconnects); returns the rate
-        applied, which the robot's `telmax` and a UART's bandwidth may lower (section 6)."""
+        applied, which the robot's `telmax` and a UART's bandwidth may lower (section 6). A
+        robot without `telemetry` in its caps is never sent TELEM: the rate is 0."""
         self.telemetry_hz = max(int(hz), 0)
+        if "telemetry" not in self._caps:
+            return 0
         return self._apply_telemetry_rate(self._telemetry_request_hz() if hz else 0)
 
     def _apply_telemetry_rate(self, hz: int) -> int:
@@ -826,12 +1015,17 @@ class SerialRobot:
 
     def stats(self) -> LinkStats:
         now = _host_now()
+        times = list(self._tel_times)
+        recent = [t for t in times if now - t <= 1.0]
+        hz = float(len(recent))
+        if len(times) == self._tel_times.maxlen and recent and recent[0] == times[0]:
+            # Faster than the window holds: the rate over the span it covers.
+            hz = (len(recent) - 1) / max(now - recent[0], 1e-6)
         with self._lock:
-            recent = [t for t in self._tel_times if now - t <= 1.0]
             rtt = statistics.median(self._rtts_ms) if self._rtts_ms else None
             return LinkStats(
                 round_trip_ms=rtt,
-                telemetry_hz=float(len(recent)),
+                telemetry_hz=hz,
                 n_bad_frames=self._n_bad_frames_before + self._parser.n_bad_frames,
                 n_timeouts=self._n_timeouts,
                 last_error=self._last_error,
@@ -878,7 +1072,18 @@ class SerialRobot:
         self._request("ESTOP", {}, n_retries=max(self.n_retries, 3))
 
     def reset_stop(self) -> None:
+        """RESET goes out whatever the host thinks of the latch (section 8)."""
+        n_estops = self._n_estop_events
         self._request("RESET", {})
+        # EVT ESTOP_RESET came before this ACK when it was latched; a button still held would
+        # have latched it again (a new EVT ESTOP). Neither: it is not latched now.
+        if self._n_estop_events == n_estops:
+            self._set_estop_latched(False, "RESET acknowledged")
+
+    @property
+    def is_estop_latched(self) -> bool:
+        """The e-stop is latched, as the robot last said: motion commands are not sent."""
+        return self._is_estop_latched
 
     def maintenance(self) -> None:
         """Simulated robot only: re-tighten the catapult (resets wear)."""
@@ -894,6 +1099,9 @@ class SerialRobot:
         theta2_deg: float,
         timeout_s: float = 5.0,
     ) -> TrialResult:
+        """A scripted trial: TRIAL, timed by the robot; without `trial` in the robot's caps,
+        LAUNCH (with the id) and a STRIKE sent by the host `delay_ms` later, whose ΔT the
+        robot measures. Never raises, never launches twice for one id."""
         with self._lock:
             self._trial_id += 1
             trial_id = self._trial_id
@@ -903,98 +1111,143 @@ class SerialRobot:
             dt = min(max(_finite(delay_ms), 0.0), lim.delay_max_ms)
         except (RobotError, ValueError) as exc:
             reason = exc.message if isinstance(exc, RobotError) else str(exc)
-            return _aborted(trial_id, speed, delay_ms, theta1_deg, theta2_deg, reason)
-        v, dt, t1, t2 = round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3)
-        wait = _TrialWait()
+            wait = _TrialWait(
+                trial_id, *(_nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
+            )
+            return _not_started(wait, reason, "")
+        wait = _TrialWait(trial_id, round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3))
+        if self._is_estop_latched:
+            # Section 8: nothing goes on the wire; nothing happened, so no record either.
+            return _not_started(wait, ESTOP_WORDS, "ESTOP")
         with self._lock:
             self._trials[trial_id] = wait
         try:
-            return self._run_trial(wait, trial_id, v, dt, t1, t2, timeout_s)
+            if "trial" in self._caps:
+                return self._run_trial(wait, timeout_s)
+            return self._run_launch_strike(wait, timeout_s)
         finally:
             with self._lock:
                 self._trials.pop(trial_id, None)
 
-    def _run_trial(
-        self,
-        wait: _TrialWait,
-        trial_id: int,
-        v: float,
-        dt: float,
-        t1: float,
-        t2: float,
-        timeout_s: float,
-    ) -> TrialResult:
+    def _run_trial(self, w: _TrialWait, timeout_s: float) -> TrialResult:
         # _request adds the session id: a retry reaching a rebooted robot is refused.
-        fields = {"id": trial_id, "v": v, "dt": dt, "t1": t1, "t2": t2}
+        fields = {"id": w.trial_id, "v": w.v, "dt": w.dt, "t1": w.t1, "t2": w.t2}
         for attempt in range(1 + _N_TRIAL_RESENDS):
             try:
-                ack = self._request("TRIAL", fields)
+                ack = self._request("TRIAL", fields, trial=w)
+            except _StopResend:
+                return self._reconcile(w, timeout_s, "no reply to TRIAL")
             except RobotError as exc:
                 if exc.refusal:
-                    # The robot refused it: nothing was launched.
-                    return _aborted(trial_id, v, dt, t1, t2, f"trial not started: {exc.message}")
+                    return self._refused(w, exc)
                 # No reply, or the link went: the robot may have launched. Ask it (section 6,
                 # "Late results"), never guess.
-                result = self._reconcile(wait, trial_id, v, dt, t1, t2, timeout_s, exc.message)
+                result = self._reconcile(w, timeout_s, exc.message)
                 # Proven never to have run (UNKNOWN_TRIAL after every copy): send it again as
                 # a new command, which cannot launch a second ball.
-                if result.reason.startswith(_NOT_STARTED) and attempt < _N_TRIAL_RESENDS:
-                    wait.event.clear()
-                    wait.abort_reason = ""
+                if result.refusal == "UNKNOWN_TRIAL" and attempt < _N_TRIAL_RESENDS:
+                    w.event.clear()
+                    w.abort_reason = ""
                     continue
                 return result
-            t_ack_ms = _num(ack, "t", math.inf)
-            return self._await_trial(wait, trial_id, v, dt, t1, t2, timeout_s, t_ack_ms)
+            if ack.get("state") == "done":  # protocol 1.2: a repeat, answered with its record
+                return self._result_from_record(w, ack)
+            return self._await_trial(w, timeout_s)
         raise AssertionError("unreachable")
 
-    def _await_trial(
-        self,
-        wait: _TrialWait,
-        trial_id: int,
-        v: float,
-        dt: float,
-        t1: float,
-        t2: float,
-        timeout_s: float,
-        t_ack_ms: float,
-    ) -> TrialResult:
+    def _run_launch_strike(self, w: _TrialWait, timeout_s: float) -> TrialResult:
+        """The host's fallback for a robot without `trial` (section 5): LAUNCH with the trial's
+        id, then STRIKE when `dt` ms have passed since the LAUNCH went out. The link's latency
+        is the same both ways, so the robot runs close to `dt`; its STRIKE_STARTED and
+        TRIAL_DONE say the ΔT it ran, and that is what is recorded."""
+        try:
+            ack = self._request("LAUNCH", {"v": w.v, "id": w.trial_id}, trial=w)
+        except _StopResend:
+            ack = None
+        except RobotError as exc:
+            if exc.refusal:
+                return self._refused(w, exc)
+            return self._reconcile(w, timeout_s, exc.message)
+        if ack is None and not w.is_launched:
+            return self._reconcile(w, timeout_s, "no reply to LAUNCH")
+        if ack is not None and ack.get("state") == "done":
+            return self._result_from_record(w, ack)
+        strike_s = w.t_sent_s + w.dt / 1000.0
+        while _host_now() < strike_s - 0.002 and not w.event.is_set():
+            w.event.wait(min(strike_s - 0.002 - _host_now(), 0.05))
+        while _host_now() < strike_s and not w.event.is_set():
+            time.sleep(0)  # the last 2 ms: the OS timer is too coarse for ΔT
+        if not w.event.is_set():  # not already over (the ball passed, an e-stop, a reboot)
+            try:
+                self._request("STRIKE", {"t1": w.t1, "t2": w.t2})
+            except RobotError as exc:
+                # The trial goes on without a strike; the robot's record says so (dt=-).
+                _log.warning("%s: trial %d: strike not run: %s", self.url, w.trial_id, exc.message)
+        return self._await_trial(w, timeout_s)
+
+    def _refused(self, w: _TrialWait, exc: RobotError) -> TrialResult:
+        """The robot (or the host, for a latched e-stop) refused the launching command."""
+        code = exc.refusal
+        if w.is_launched:
+            # A copy ran (its ACK or LAUNCHED was seen); this refusal is of a later copy.
+            reason = _REBOOTED_LAUNCHED if code == "NO_SESSION" or w.saw_boot else exc.message
+            return _aborted(w, reason)
+        if code == "REPEATED":
+            return _aborted(
+                w,
+                f"the robot ran this trial already and no longer keeps its record ({exc.message})",
+            )
+        if code in _NOT_STARTED_REFUSALS and not (code == "NO_SESSION" and w.saw_boot):
+            return _not_started(w, exc.message, code)
+        if w.saw_boot:
+            return _aborted(w, _REBOOTED_MAYBE)
+        return _aborted(w, f"the robot refused the trial: {exc.message}")
+
+    def _await_trial(self, w: _TrialWait, timeout_s: float) -> TrialResult:
         deadline = _host_now() + timeout_s
         # A noisy line may eat the replies to RESULT too: keep asking a while longer, as long
         # as the robot is there (only "no reply" extends it).
         noisy_deadline = deadline + 2 * timeout_s
         next_poll_s = _host_now() + _RESULT_POLL_S
+        t_hint_ms = w.t_ack_ms if w.t_ack_ms is not None else math.inf
+        if w.t_launch_ms is not None:
+            t_hint_ms = min(t_hint_ms, w.t_launch_ms)
         while True:
             slice_s = min(0.02, max(deadline - _host_now(), 0.0))
-            if wait.event.wait(slice_s):
-                if wait.done is not None:
-                    return self._trial_from_frame(wait.done, v, dt, t1, t2)
-                if wait.is_final:
-                    return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
-                return self._reconcile(wait, trial_id, v, dt, t1, t2, timeout_s, wait.abort_reason)
+            if w.event.wait(slice_s):
+                if w.done is not None:
+                    return self._result_from_record(w, w.done)
+                if w.is_final:
+                    return _aborted(w, w.abort_reason)
+                return self._reconcile(w, timeout_s, w.abort_reason)
             now = _host_now()
             state = self.latest_state()
             # Telemetry says the trial is over but TRIAL_DONE has not come (lost on a noisy
             # line), or it has been a while: ask the robot for its record.
-            is_over = state is not None and not state.trial_active and state.t_robot_ms > t_ack_ms
+            is_over = state is not None and not state.trial_active and state.t_robot_ms > t_hint_ms
             if not (is_over or now >= next_poll_s or now >= deadline):
                 continue
+            # RESULT's reply waits, as every reply, until what the OS holds is read: a
+            # TRIAL_DONE already in the backlog wins over the deadline.
             next_poll_s = now + _RESULT_POLL_S
-            t_ack_ms = state.t_robot_ms if is_over and state is not None else t_ack_ms
+            t_hint_ms = state.t_robot_ms if is_over and state is not None else t_hint_ms
             try:
-                frame = self._request("RESULT", {"id": trial_id})
+                frame = self._request("RESULT", {"id": w.trial_id})
             except RobotError as exc:
-                if exc.code == "rejected":
-                    return _aborted(trial_id, v, dt, t1, t2, "the robot lost the trial")
-                if wait.event.is_set():
+                if w.event.is_set():
                     continue
+                if exc.code == "rejected":
+                    if exc.refusal == "UNKNOWN_TRIAL" and w.saw_boot:
+                        return _aborted(w, w.abort_reason or _REBOOTED_LAUNCHED)
+                    return _aborted(w, "the robot lost the trial")
                 limit = noisy_deadline if exc.code == "no_reply" else deadline
                 if _host_now() >= limit:
-                    return _aborted(trial_id, v, dt, t1, t2, f"no result: {exc.message}")
+                    return _aborted(w, f"no result: {exc.message}")
                 continue
             if frame.get("state") == "done":
-                return self._trial_from_frame(frame, v, dt, t1, t2)
+                return self._result_from_record(w, frame)
             if _host_now() >= deadline:
-                return _aborted(trial_id, v, dt, t1, t2, f"no result within {timeout_s:.1f} s")
+                return _aborted(w, f"no result within {timeout_s:.1f} s")
 
     def _result_through_noise(self, trial_id: int, timeout_s: float) -> Frame:
         """RESULT, asked again while the link is up but the replies do not get through (a
@@ -1007,81 +1260,136 @@ class SerialRobot:
                 if exc.refusal or exc.code != "no_reply" or _host_now() >= end_s:
                     raise
 
-    def _reconcile(
-        self,
-        wait: _TrialWait,
-        trial_id: int,
-        v: float,
-        dt: float,
-        t1: float,
-        t2: float,
-        timeout_s: float,
-        reason: str,
-    ) -> TrialResult:
-        """What became of a trial whose TRIAL got no reply or whose link was cut: its events,
-        or the robot's record after a reconnect (records survive a new HELLO), decide."""
-        if wait.done is not None:
-            return self._trial_from_frame(wait.done, v, dt, t1, t2)
+    def _reconcile(self, w: _TrialWait, timeout_s: float, reason: str) -> TrialResult:
+        """What became of a trial whose launching command got no reply or whose link was cut:
+        its events, or the robot's record after a reconnect (records survive a new HELLO),
+        decide. After a reboot under it the robot has no record: it stays "may have run"."""
+        if w.done is not None:
+            return self._result_from_record(w, w.done)
         end_s = _host_now() + _RECONCILE_WAIT_S
         while not self._session_ready.is_set() and self._running and _host_now() < end_s:
-            if wait.is_final:
-                return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
+            if w.is_final:
+                return _aborted(w, w.abort_reason)
             self._session_ready.wait(0.05)
-        if wait.done is not None:
-            return self._trial_from_frame(wait.done, v, dt, t1, t2)
-        if wait.is_final:
-            return _aborted(trial_id, v, dt, t1, t2, wait.abort_reason)
+        if w.done is not None:
+            return self._result_from_record(w, w.done)
+        if w.is_final:
+            return _aborted(w, w.abort_reason)
         try:
-            frame = self._result_through_noise(trial_id, timeout_s)
+            frame = self._result_through_noise(w.trial_id, timeout_s)
         except RobotError as exc:
-            if exc.refusal == "UNKNOWN_TRIAL" and not wait.is_launched:
-                return _aborted(trial_id, v, dt, t1, t2, f"{_NOT_STARTED}: {reason}")
-            what = "launched" if wait.is_launched else "may have launched"
-            return _aborted(
-                trial_id, v, dt, t1, t2, f"{reason}; the robot {what} (no result: {exc.message})"
-            )
+            if w.done is not None:
+                return self._result_from_record(w, w.done)
+            if w.is_final:
+                return _aborted(w, w.abort_reason)
+            if exc.refusal == "UNKNOWN_TRIAL" and not w.is_launched and not w.saw_boot:
+                return _not_started(w, reason, "UNKNOWN_TRIAL")
+            what = "launched" if w.is_launched else "may have launched"
+            return _aborted(w, f"{reason}; the robot {what} (no result: {exc.message})")
         if frame.get("state") == "done":
-            return self._trial_from_frame(frame, v, dt, t1, t2)
+            return self._result_from_record(w, frame)
         # It is running: wait for it as for any trial (a fresh wait, the link may be new).
-        wait.event.clear()
-        wait.abort_reason = ""
-        return self._await_trial(wait, trial_id, v, dt, t1, t2, timeout_s, -math.inf)
+        w.is_launched = True
+        w.event.clear()
+        w.abort_reason = ""
+        return self._await_trial(w, timeout_s)
 
-    def _trial_from_frame(
-        self, frame: Frame, v: float, dt: float, t1: float, t2: float
-    ) -> TrialResult:
-        def num(key: str) -> float | None:
-            text = frame.get(key)
-            try:
-                value = float(text) if text not in (None, "-") else None
-            except ValueError:
-                value = None
-            return value if value is not None and math.isfinite(value) else None
-
+    def _result_from_record(self, w: _TrialWait, frame: Frame) -> TrialResult:
+        """The robot's record of a trial (TRIAL_DONE, or RESULT/ACK `state=done`): what it
+        did, nan where an event did not happen (`ts=-`: no strike)."""
         outcome = frame.get("out") or "aborted"
         if outcome not in ("hit", "miss", "aborted", "unknown"):
             outcome = "aborted"
         has_sensor = self._identity is not None and self._identity.has_hit_sensor
-        measured_dt = num("dt")
+        t_strike = _opt_num(frame, "ts")
+        is_struck = t_strike is not None
+        t_launch = _opt_num(frame, "tl")
+        if t_launch is None:
+            t_launch = w.t_launch_ms if w.t_launch_ms is not None else w.t_ack_ms
         return TrialResult(
-            trial_id=int(frame.get("id") or 0),
-            speed=v,
-            delay_ms=measured_dt if measured_dt is not None else math.nan,
-            theta1_deg=t1,
-            theta2_deg=t2,
+            trial_id=_int_field(frame, "id") or w.trial_id,
+            speed=_nan_if_none(_opt_num(frame, "v")),
+            delay_ms=_nan_if_none(_opt_num(frame, "dt")) if is_struck else math.nan,
+            theta1_deg=_nan_if_none(_opt_num(frame, "t1")) if is_struck else math.nan,
+            theta2_deg=_nan_if_none(_opt_num(frame, "t2")) if is_struck else math.nan,
             outcome=outcome,  # type: ignore[arg-type]
             outcome_source="none" if outcome == "aborted" or not has_sensor else "sensor",
             reason=(frame.get("why") or "").replace("_", " "),
-            t_launch_ms=num("tl"),
-            t_strike_ms=num("ts"),
+            t_launch_ms=t_launch,
+            t_strike_ms=t_strike,
+            **w.commanded(),
         )
 
 
-def _num(frame: Frame, key: str, default: float) -> float:
+def _socket_of(ser: serial.SerialBase) -> socket.socket | None:
+    sock = getattr(ser, "_socket", None)  # pyserial's socket:// port
+    return sock if isinstance(sock, socket.socket) else None
+
+
+def _read_some(ser: serial.SerialBase, buffer: bytearray) -> bytes:
+    """Everything the OS holds now, or what arrives within _READ_TIMEOUT_S when it holds
+    nothing; never a byte at a time (a robot may send 1 MB/s)."""
+    sock = _socket_of(ser)
+    if sock is not None:
+        ready, _, _ = select.select([sock], [], [], _READ_TIMEOUT_S)
+        if not ready:
+            return b""
+        try:
+            n = sock.recv_into(buffer)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        if n == 0:
+            raise serial.SerialException("the robot closed the connection")
+        return bytes(memoryview(buffer)[:n])
+    n = ser.in_waiting
+    if n:
+        return ser.read(n)
+    data = ser.read(1)  # waits up to the port's timeout for a first byte
+    n = ser.in_waiting if data else 0
+    return data + ser.read(n) if n else data
+
+
+def _has_unread(ser: serial.SerialBase) -> bool:
+    """The OS holds bytes from the robot that the link thread has not read."""
+    sock = _socket_of(ser)
+    if sock is not None:
+        ready, _, _ = select.select([sock], [], [], 0)
+        return bool(ready)
+    return ser.in_waiting > 0
+
+
+def _opt_num(frame: Frame, key: str) -> float | None:
+    """A finite number field, or None when missing, `-` or malformed."""
+    text = frame.get(key)
+    if text is None or text == "-":
+        return None
     try:
-        return float(frame.get(key) or "")
+        value = float(text)
     except ValueError:
-        return default
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _nan_if_none(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
+def _nan_or(x: object) -> float:
+    try:
+        return float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _int_field(frame: Frame, key: str) -> int:
+    text = frame.get(key) or ""
+    return int(text) if text.isdigit() else 0
+
+
+def _stamp(frame: Frame) -> float:
+    """A TEL's robot time, -inf when it has none."""
+    value = _opt_num(frame, "t")
+    return -math.inf if value is None else value
 
 
 def _finite(x: float) -> float:
@@ -1108,16 +1416,39 @@ def _err_words(frame: Frame) -> str:
     return f"{ERROR_CODES.get(code, 'refused')} ({code})"
 
 
-def _aborted(
-    trial_id: int, speed: float, delay_ms: float, t1: float, t2: float, reason: str
-) -> TrialResult:
+def _aborted(w: _TrialWait, reason: str) -> TrialResult:
+    """A trial that ran, or may have, without a record from the robot: what its events said
+    (LAUNCHED's v and t, STRIKE_STARTED's dt, t and angles), nan for the rest."""
+    strike = w.strike
+    t_launch = w.t_launch_ms if w.t_launch_ms is not None else w.t_ack_ms
     return TrialResult(
-        trial_id=trial_id,
-        speed=float(speed),
-        delay_ms=math.nan,
-        theta1_deg=float(t1),
-        theta2_deg=float(t2),
+        trial_id=w.trial_id,
+        speed=w.speed if w.is_launched else math.nan,
+        delay_ms=_nan_if_none(_opt_num(strike, "dt")) if strike is not None else math.nan,
+        theta1_deg=_nan_if_none(_opt_num(strike, "t1")) if strike is not None else math.nan,
+        theta2_deg=_nan_if_none(_opt_num(strike, "t2")) if strike is not None else math.nan,
         outcome="aborted",
         outcome_source="none",
         reason=reason or "aborted",
+        t_launch_ms=t_launch,
+        t_strike_ms=_opt_num(strike, "t") if strike is not None else None,
+        **w.commanded(),
+    )
+
+
+def _not_started(w: _TrialWait, reason: str, refusal: str) -> TrialResult:
+    """A trial proven never to have run: nothing to report but the command and the refusal."""
+    assert not w.is_launched, "a launched trial is never 'not started'"
+    return TrialResult(
+        trial_id=w.trial_id,
+        speed=math.nan,
+        delay_ms=math.nan,
+        theta1_deg=math.nan,
+        theta2_deg=math.nan,
+        outcome="aborted",
+        outcome_source="none",
+        reason=f"{_NOT_STARTED}: {reason}" if reason else _NOT_STARTED,
+        **w.commanded(),
+        is_started=False,
+        refusal=refusal,
     )

@@ -13,6 +13,7 @@ import threading
 import pytest
 from robot_test_helpers import wait_until
 
+from robota_gui.robot.protocol import PROTOCOL_VERSION
 from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.robot.sim_link import SimFaults, SimulatorHandle, _PtyEnd, start_embedded_simulator
 from robota_gui.robot.simulated_robota import SimulatedRobota
@@ -132,7 +133,7 @@ def test_hello_bytes_differ_between_hosts():
     assert hello_a != hello_b
     frame = FrameParser().feed(hello_a)[0]
     assert frame.verb == "HELLO" and len(frame.get("nonce") or "") == 8
-    assert frame.get("proto") == "1.1" and frame.seq == seq_a
+    assert frame.get("proto") == PROTOCOL_VERSION and frame.seq == seq_a
 
 
 def test_hello_retries_reuse_the_seq_so_a_slow_link_still_connects():

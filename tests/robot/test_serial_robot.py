@@ -14,6 +14,7 @@ import serial
 from robot_test_helpers import wait_until
 
 from robota_gui.robot.interface import Robot, RobotError
+from robota_gui.robot.protocol import PROTOCOL_VERSION
 from robota_gui.robot.serial_robot import N_HELLO_TRIES, SerialRobot, open_error
 from robota_gui.robot.sim_link import start_embedded_simulator
 from robota_gui.robot.wire import FrameParser, encode
@@ -25,7 +26,7 @@ pytestmark = pytest.mark.timing
 def test_handshake_gives_identity_and_telemetry(sim, sim_robot):
     assert isinstance(sim_robot, Robot)
     ident = sim_robot.identity
-    assert ident.model == "Robota" and ident.protocol_version == "1.1"
+    assert ident.model == "Robota" and ident.protocol_version == PROTOCOL_VERSION
     assert ident.has_hit_sensor and ident.watchdog_ms == 250
     assert ident.limits.theta2_max_deg == pytest.approx(21.27)
     state = wait_until(sim_robot.latest_state)
@@ -57,7 +58,12 @@ def test_commands_return_what_was_sent_after_clamping(sim, sim_robot):
     assert sim_robot.launch(1.7) == 1.0
     assert sim_robot.stream_setpoint(50.0, -300.0) == (21.27, -105.0)
     result = sim_robot.run_trial(0.9, 99999.0, -500.0, 30.0)
-    assert (result.speed, result.theta1_deg, result.theta2_deg) == (0.9, -105.0, 21.27)
+    commanded = (result.commanded_speed, result.commanded_delay_ms)
+    assert commanded == (0.9, 2000.0)
+    assert (result.commanded_theta1_deg, result.commanded_theta2_deg) == (-105.0, 21.27)
+    # What the robot did: launched at 0.9; a strike 2 s after the launch comes after the ball.
+    assert result.speed == 0.9 and result.t_strike_ms is None
+    assert math.isnan(result.delay_ms) and math.isnan(result.theta1_deg)
 
 
 def test_teleop_streaming_moves_the_arm_to_the_setpoint(sim, sim_robot):
@@ -96,7 +102,7 @@ def test_wrong_protocol_version_is_refused_in_words():
         with pytest.raises(RobotError) as info:
             robot.connect()
     assert info.value.code == "version"
-    assert "2.3" in info.value.message and "1.1" in info.value.message
+    assert "2.3" in info.value.message and PROTOCOL_VERSION in info.value.message
     assert not robot.is_connected
 
 
