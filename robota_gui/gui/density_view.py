@@ -13,9 +13,20 @@ from dataclasses import dataclass
 
 import numpy as np
 import pyqtgraph as pg
-from pyqtgraph.graphicsItems.ScatterPlotItem import Symbols
+from pyqtgraph import functions as fn
+from pyqtgraph.graphicsItems.ScatterPlotItem import Symbols, renderSymbol
+from pyqtgraph.Qt.internals import PrimitiveArray
 from PySide6.QtCore import QRectF, Qt
-from PySide6.QtGui import QBrush, QColor, QFontMetrics, QPainterPath, QPen, QTransform
+from PySide6.QtGui import (
+    QBrush,
+    QColor,
+    QFontMetrics,
+    QPainter,
+    QPainterPath,
+    QPen,
+    QPixmap,
+    QTransform,
+)
 from PySide6.QtWidgets import (
     QGraphicsItem,
     QGraphicsPathItem,
@@ -32,6 +43,7 @@ from robota_gui.gui.density_worker import (
     relative_density,
 )
 from robota_gui.learning import DensityGrid, FitnessGaussian, Hole
+from robota_gui.learning.multi_donut import HoleTable
 
 #: Holes are drawn in this many depth classes (one path item each: thousands stay cheap).
 N_DEPTH_CLASSES = 4
@@ -39,6 +51,8 @@ N_DEPTH_CLASSES = 4
 #: centre is always marked. Hundreds of overlapping full-size ellipses cost more to stroke
 #: than the 30 frames per second budget allows and show nothing more.
 MAX_HOLE_OUTLINES = 100
+#: Segments per drawn ellipse: at the plot's size a 32-gon cannot be told from an ellipse.
+_ELLIPSE_SEGMENTS = 32
 _FG_NAME = "Fitness Gaussian success"
 #: Entries per row of the legend above the plot (7 to 10 entries: two rows whatever is shown).
 LEGEND_COLUMNS = 5
@@ -182,12 +196,20 @@ class DensityView(QWidget):
         self._deep_proxy = pg.PlotDataItem(pen=pg.mkPen(_DEPTH_COLOURS[-1], width=2))
         self._depth_brushes = [pg.mkBrush(c) for c in _DEPTH_COLOURS]
         self._adapt_brush = pg.mkBrush(_ADAPT)
-        self.hole_centres = pg.ScatterPlotItem(size=6, pen=None, brush=self._depth_brushes[-1])
-        self.successes = pg.ScatterPlotItem(
-            size=9, symbol="o", pen=pg.mkPen(_SUCCESS, width=1.5), brush=pg.mkBrush(None)
+        # Markers at every hole and trial: thousands of them, set in every frame that adds one,
+        # so they are `MarkerLayer`s (numpy arrays, one draw call per style); the legend
+        # shows scatter items of the same style.
+        no_pen = pg.mkPen(None)
+        self.hole_centres = MarkerLayer(
+            [("o", 6.0, no_pen, brush) for brush in (*self._depth_brushes, self._adapt_brush)]
         )
-        self.failures = pg.ScatterPlotItem(
-            size=7, symbol="x", pen=pg.mkPen(_FAILURE, width=1), brush=pg.mkBrush(_FAILURE)
+        success_style = ("o", 9.0, pg.mkPen(_SUCCESS, width=1.5), pg.mkBrush(None))
+        failure_style = ("x", 7.0, pg.mkPen(_FAILURE, width=1), pg.mkBrush(_FAILURE))
+        self.successes = MarkerLayer([success_style])
+        self.failures = MarkerLayer([failure_style])
+        self._success_proxy, self._failure_proxy = (
+            pg.ScatterPlotItem(symbol=symbol, size=size, pen=pen, brush=brush)
+            for symbol, size, pen, brush in (success_style, failure_style)
         )
         # The next and last points are single markers: plain Qt path items (drawn without a
         # call into Python, unlike a scatter item), kept at their pixel size. The scatter items
@@ -324,8 +346,8 @@ class DensityView(QWidget):
             next_item, last_item = self._next_sample, self._last_sample
         entries = [
             *head,
-            (self.successes, "success"),
-            (self.failures, "failure"),
+            (self._success_proxy, "success"),
+            (self._failure_proxy, "failure"),
             (next_item, "next sample"),
             (last_item, "last commanded"),
             (self._shallow_proxy, "shallow hole (outline: width)"),
@@ -386,7 +408,8 @@ class DensityView(QWidget):
         last_point: Sequence[float] | None,
     ) -> None:
         """Redraw from a grid (or a `DensityFrame`: anything with ``values`` and
-        ``x_centres``) and the learner's holes (user units)."""
+        ``x_centres``) and the learner's holes (user units; a `HoleTable` is drawn without
+        a loop over its holes)."""
         self.n_redraws += 1
         ax = self._axes
         if grid is not None:
@@ -431,19 +454,24 @@ class DensityView(QWidget):
                     self.image.setImage(rel, levels=levels, autoLevels=False)
                 self.image.setRect(self._rect)
         # Only what changed is handed to pyqtgraph: each setData costs a re-layout.
-        last_hole = holes[-1] if holes else None
+        table = HoleTable.from_holes(holes, max(len(self._names), 1))
+        n_holes = len(table)
         hole_key = (
             self._generation,
-            len(holes),
+            n_holes,
             # The centre too: a wear tracker's frame moves every hole without adding one.
             None
-            if last_hole is None
-            else (last_hole.trial_index, last_hole.height, tuple(last_hole.centre)),
+            if n_holes == 0
+            else (
+                int(table.trial_indices[-1]),
+                float(table.heights[-1]),
+                tuple(table.centres[-1].tolist()),
+            ),
         )
         if hole_key != self._hole_key:
             self._hole_key = hole_key
-            self._draw_holes(holes)
-            has_adaptation = any(h.is_adaptation for h in holes)
+            self._draw_holes(table)
+            has_adaptation = bool(table.is_adaptation.any())
             if has_adaptation != self._has_adaptation:
                 self._has_adaptation = has_adaptation
                 self._show_legend(self._dim, has_adaptation)
@@ -460,15 +488,15 @@ class DensityView(QWidget):
         ok = trials.outcomes.astype(bool)
         if self._dim == 1:
             y_mark = self._trial_row_y()
-            self.successes.setData(pts[ok, 0], np.full(int(ok.sum()), y_mark))
-            self.failures.setData(pts[~ok, 0], np.full(int((~ok).sum()), y_mark))
+            self.successes.set_points(pts[ok, 0], np.full(int(ok.sum()), y_mark))
+            self.failures.set_points(pts[~ok, 0], np.full(int((~ok).sum()), y_mark))
             for line, p in ((self.next_line, next_point), (self.last_line, last_point)):
                 line.setVisible(p is not None)
                 if p is not None:
                     line.setValue(float(p[0]))
         else:
-            self.successes.setData(pts[ok, ax[0]], pts[ok, ax[1]])
-            self.failures.setData(pts[~ok, ax[0]], pts[~ok, ax[1]])
+            self.successes.set_points(pts[ok, ax[0]], pts[ok, ax[1]])
+            self.failures.set_points(pts[~ok, ax[0]], pts[~ok, ax[1]])
             for marker, p in ((self.next_marker, next_point), (self.last_marker, last_point)):
                 marker.setVisible(p is not None)
                 if p is not None:
@@ -484,44 +512,145 @@ class DensityView(QWidget):
         levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
         return levels[0] - 0.17 * (levels[1] - levels[0])
 
-    def _draw_holes(self, holes: Sequence[Hole]) -> None:
+    def _draw_holes(self, holes: HoleTable) -> None:
+        """Outlines of the newest holes and a marker at every centre, by depth class, each
+        class one path built from arrays: no loop over the holes, whatever their number."""
         ax = self._axes
-        paths = [QPainterPath() for _ in range(N_DEPTH_CLASSES)]
-        adapt = QPainterPath()
-        xs: list[float] = []
-        ys: list[float] = []
-        brushes: list = []
+        n = len(holes)
+        cx = holes.centres[:, ax[0]] if n else np.empty(0)
+        sx = holes.sds[:, ax[0]] if n else np.empty(0)
+        depth = np.minimum((holes.heights * N_DEPTH_CLASSES).astype(np.intp), N_DEPTH_CLASSES - 1)
+        # Style index: the depth class, or N_DEPTH_CLASSES for an adaptation hole.
+        style = np.where(holes.is_adaptation, N_DEPTH_CLASSES, depth)
         y_axis = self._axis_y()
-        first_outline = max(0, len(holes) - MAX_HOLE_OUTLINES)
-        for i, h in enumerate(holes):
-            cx = float(h.centre[ax[0]])
-            sx = math.sqrt(float(h.covariance[ax[0], ax[0]]))
-            k = min(int(h.height * N_DEPTH_CLASSES), N_DEPTH_CLASSES - 1)
-            path = adapt if h.is_adaptation else paths[k]
-            brushes.append(self._adapt_brush if h.is_adaptation else self._depth_brushes[k])
-            if i < first_outline:
-                xs.append(cx)
-                ys.append(y_axis if self._dim == 1 else float(h.centre[ax[1]]))
-                continue
+        if self._dim == 1:
+            cy = np.full(n, y_axis)
+            sy = np.zeros(n)
+        else:
+            cy = holes.centres[:, ax[1]]
+            sy = holes.sds[:, ax[1]]
+        newest = slice(max(0, n - MAX_HOLE_OUTLINES), n)
+        paths = []
+        for k in range(N_DEPTH_CLASSES + 1):
+            sel = np.flatnonzero(style[newest] == k) + newest.start
             if self._dim == 1:
                 # Fig 5: the hole on the axis, its width a bar of ±1 SD, its depth the bar height.
-                tick = 0.04 * h.height * (LOG_LEVELS[1] - LOG_LEVELS[0] if self.log_scale else 1)
-                path.moveTo(cx - sx, y_axis)
-                path.lineTo(cx + sx, y_axis)
-                path.moveTo(cx, y_axis - tick)
-                path.lineTo(cx, y_axis + tick)
-                xs.append(cx)
-                ys.append(y_axis)
+                span = LOG_LEVELS[1] - LOG_LEVELS[0] if self.log_scale else 1.0
+                paths.append(_bars_path(cx[sel], sx[sel], y_axis, 0.04 * holes.heights[sel] * span))
             else:
-                cy = float(h.centre[ax[1]])
-                sy = math.sqrt(float(h.covariance[ax[1], ax[1]]))
-                path.addEllipse(QRectF(cx - sx, cy - sy, 2 * sx, 2 * sy))
-                xs.append(cx)
-                ys.append(cy)
-        for item, path in zip(self.hole_items, paths, strict=True):
+                paths.append(_ellipses_path(cx[sel], cy[sel], sx[sel], sy[sel]))
+        for item, path in zip(self.hole_items, paths, strict=False):
             item.setPath(path)
-        self.adapt_item.setPath(adapt)
-        self.hole_centres.setData(xs, ys, brush=brushes)
+        self.adapt_item.setPath(paths[N_DEPTH_CLASSES])
+        self.hole_centres.set_points(cx, cy, style)
+
+
+class MarkerLayer(pg.GraphicsObject):
+    """Markers of a few fixed styles at many points, drawn from numpy arrays with one call
+    per style. A `ScatterPlotItem` spends microseconds per point in Python on each
+    ``setData`` (20 ms for 10 000 holes, in every frame that adds one); here setting the
+    points costs a few array copies and a paint one ``drawPixmapFragments`` per style.
+
+    ``styles``: (symbol, size in pixels, pen, brush) per style, as `ScatterPlotItem` takes
+    them; each point has a style index. ``getData()`` gives the points in the order set.
+    """
+
+    def __init__(self, styles: Sequence[tuple[str, float, QPen, QBrush]]) -> None:
+        super().__init__()
+        self._styles = list(styles)
+        self._x = np.empty(0)
+        self._y = np.empty(0)
+        self._by_style: list[np.ndarray] = [np.empty(0, np.intp) for _ in self._styles]
+        self._sprites: dict[float, list[QPixmap]] = {}
+        self._fragments = PrimitiveArray(QPainter.PixmapFragment, 10)
+        self._data_rect = QRectF()
+        widest = max(size + pen.widthF() for _, size, pen, _ in self._styles)
+        self._pad_px = 0.5 * widest + 1.0
+
+    def set_points(self, x: np.ndarray, y: np.ndarray, style: np.ndarray | None = None) -> None:
+        x = np.array(x, dtype=float).reshape(-1)
+        y = np.array(y, dtype=float).reshape(-1)
+        if style is None:
+            self._by_style = [np.arange(x.size)] + [np.empty(0, np.intp)] * (len(self._styles) - 1)
+        else:
+            style = np.asarray(style).reshape(-1)
+            self._by_style = [np.flatnonzero(style == k) for k in range(len(self._styles))]
+        self.prepareGeometryChange()
+        self._x, self._y = x, y
+        finite = np.isfinite(x) & np.isfinite(y)
+        if finite.any():
+            x0, x1 = float(x[finite].min()), float(x[finite].max())
+            y0, y1 = float(y[finite].min()), float(y[finite].max())
+            self._data_rect = QRectF(x0, y0, x1 - x0, y1 - y0)
+        else:
+            self._data_rect = QRectF()
+        self.update()
+
+    def getData(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._x, self._y
+
+    def boundingRect(self) -> QRectF:  # Qt override
+        if self._x.size == 0:
+            return QRectF()
+        px, py = self.pixelVectors()
+        pad_x = 0.0 if px is None else px.length() * self._pad_px
+        pad_y = 0.0 if py is None else py.length() * self._pad_px
+        return self._data_rect.adjusted(-pad_x, -pad_y, pad_x, pad_y)
+
+    def viewTransformChanged(self) -> None:  # pyqtgraph override: the pixel pad changed
+        self.prepareGeometryChange()
+        super().viewTransformChanged()
+
+    def _sprites_at(self, dpr: float) -> list[QPixmap]:
+        sprites = self._sprites.get(dpr)
+        if sprites is None:
+            sprites = [
+                QPixmap.fromImage(renderSymbol(symbol, size, pen, brush, dpr=dpr))
+                for symbol, size, pen, brush in self._styles
+            ]
+            self._sprites[dpr] = sprites
+        return sprites
+
+    def paint(self, p, option, widget) -> None:  # Qt override
+        if self._x.size == 0:
+            return
+        dpr = widget.devicePixelRatioF() if widget is not None else 1.0
+        sprites = self._sprites_at(dpr)
+        # Points to pixels with the painter's transform, then sprites drawn unscaled there.
+        pts = fn.transformCoordinates(p.transform(), np.vstack([self._x, self._y]))
+        pts = np.clip(pts, -(2.0**30), 2.0**30)  # Qt faults on coordinates far outside
+        p.resetTransform()
+        for idx, sprite in zip(self._by_style, sprites, strict=True):
+            if idx.size == 0:
+                continue
+            self._fragments.resize(idx.size)
+            frags = self._fragments.ndarray()
+            frags[:, 0] = pts[0, idx]
+            frags[:, 1] = pts[1, idx]
+            frags[:, 2:6] = (0.0, 0.0, sprite.width(), sprite.height())
+            frags[:, 6:10] = (1.0 / dpr, 1.0 / dpr, 0.0, 1.0)
+            p.drawPixmapFragments(*self._fragments.drawargs(), sprite)
+
+
+def _ellipses_path(cx: np.ndarray, cy: np.ndarray, sx: np.ndarray, sy: np.ndarray) -> QPainterPath:
+    """One path of axis-aligned ellipses (centres, semi-axes), as polygons, from arrays."""
+    if cx.size == 0:
+        return QPainterPath()
+    t = np.linspace(0.0, 2.0 * math.pi, _ELLIPSE_SEGMENTS + 1)
+    xs = cx[:, None] + sx[:, None] * np.cos(t)[None, :]
+    ys = cy[:, None] + sy[:, None] * np.sin(t)[None, :]
+    connect = np.ones(xs.shape, dtype=np.int32)
+    connect[:, -1] = 0  # each ellipse its own subpath
+    return pg.arrayToQPath(xs.ravel(), ys.ravel(), connect=connect.ravel())
+
+
+def _bars_path(cx: np.ndarray, sx: np.ndarray, y: float, tick: np.ndarray) -> QPainterPath:
+    """1-D holes on the axis: a bar of ±1 SD and an upright tick of the given half-heights."""
+    if cx.size == 0:
+        return QPainterPath()
+    xs = np.column_stack([cx - sx, cx + sx, cx, cx]).ravel()
+    ys = np.column_stack([np.full(cx.size, y), np.full(cx.size, y), y - tick, y + tick]).ravel()
+    return pg.arrayToQPath(xs, ys, connect="pairs")
 
 
 def _hole_factor(grid: DensityGrid | DensityFrame) -> np.ndarray:

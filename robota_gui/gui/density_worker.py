@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from robota_gui.learning import DensityGrid, Hole, MultiDonut, Stage
+from robota_gui.learning import DensityGrid, MultiDonut, Stage
+from robota_gui.learning.multi_donut import HoleTable
 from robota_gui.learning.run_loop import TrialEvent
 
 if TYPE_CHECKING:
@@ -79,7 +80,7 @@ class DensityFrame:
     values: np.ndarray
     x_centres: np.ndarray
     y_centres: np.ndarray | None
-    holes: tuple[Hole, ...]
+    holes: HoleTable  # a Sequence of `Hole`, held as arrays (thousands cost no loop)
     points: np.ndarray
     outcomes: np.ndarray
     stage: Stage
@@ -242,7 +243,7 @@ class DensityWorker:
             values=values,
             x_centres=grid.x_centres.copy(),
             y_centres=None if grid.y_centres is None else grid.y_centres.copy(),
-            holes=md.holes,
+            holes=md.hole_table,
             points=md.told_points if n else np.empty((0, md.dim)),
             outcomes=md.told_successes,
             stage=md.stage,

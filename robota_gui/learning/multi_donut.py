@@ -10,9 +10,9 @@ from __future__ import annotations
 import copy
 import enum
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,6 +47,81 @@ class Hole:
     height: float
     trial_index: int
     is_adaptation: bool  # a failure where success was expected: the small hole of section IV
+
+
+class HoleTable(Sequence[Hole]):
+    """Every hole as arrays, one row each, in user units: what `MultiDonut.holes` gives as
+    `Hole` objects, made in a few numpy operations however many holes there are (a view
+    drawing thousands of holes, or a frame handed to another thread, needs no loop over
+    them). Indexing gives the same `Hole` objects as `holes`; read-only arrays.
+    """
+
+    __slots__ = ("centres", "heights", "is_adaptation", "sds", "trial_indices")
+
+    def __init__(
+        self,
+        centres: NDArray[np.float64],
+        sds: NDArray[np.float64],
+        heights: NDArray[np.float64],
+        trial_indices: NDArray[np.int64],
+        is_adaptation: NDArray[np.bool_],
+    ) -> None:
+        self.centres = centres  # (K, d)
+        self.sds = sds  # (K, d): the covariance is diag(sds**2)
+        self.heights = heights  # (K,)
+        self.trial_indices = trial_indices  # (K,)
+        self.is_adaptation = is_adaptation  # (K,)
+        for a in (centres, sds, heights, trial_indices, is_adaptation):
+            a.flags.writeable = False
+
+    @classmethod
+    def from_holes(cls, holes: Sequence[Hole], dim: int) -> HoleTable:
+        """The table of any sequence of `Hole` objects (a table is returned as it is)."""
+        if isinstance(holes, HoleTable):
+            return holes
+        k = len(holes)
+        if k == 0:
+            return cls(
+                np.empty((0, dim)), np.empty((0, dim)), np.empty(0), np.empty(0, np.int64),
+                np.empty(0, bool),
+            )  # fmt: skip
+        return cls(
+            np.array([h.centre for h in holes], dtype=float).reshape(k, -1),
+            np.sqrt(np.array([np.diag(h.covariance) for h in holes], dtype=float)),
+            np.array([h.height for h in holes], dtype=float),
+            np.array([h.trial_index for h in holes], dtype=np.int64),
+            np.array([h.is_adaptation for h in holes], dtype=bool),
+        )
+
+    def __len__(self) -> int:
+        return int(self.heights.shape[0])
+
+    @overload
+    def __getitem__(self, index: int) -> Hole: ...
+    @overload
+    def __getitem__(self, index: slice) -> HoleTable: ...
+    def __getitem__(self, index: int | slice) -> Hole | HoleTable:
+        if isinstance(index, slice):
+            return HoleTable(
+                self.centres[index].copy(), self.sds[index].copy(),
+                self.heights[index].copy(), self.trial_indices[index].copy(),
+                self.is_adaptation[index].copy(),
+            )  # fmt: skip
+        sd = self.sds[index]
+        return Hole(
+            centre=self.centres[index].copy(),
+            covariance=np.diag(sd**2),
+            height=float(self.heights[index]),
+            trial_index=int(self.trial_indices[index]),
+            is_adaptation=bool(self.is_adaptation[index]),
+        )
+
+    def __iter__(self) -> Iterator[Hole]:
+        for k in range(len(self)):
+            yield self[k]
+
+    def __repr__(self) -> str:
+        return f"HoleTable({len(self)} holes)"
 
 
 @dataclass(frozen=True)
@@ -416,20 +491,19 @@ class MultiDonut:
     @property
     def holes(self) -> tuple[Hole, ...]:
         """Current holes in user units (heights include forgetting, if on)."""
+        return tuple(self.hole_table)
+
+    @property
+    def hole_table(self) -> HoleTable:
+        """The holes of `holes` as arrays (no loop over them: cheap for thousands)."""
         c, s, h = self._hole_arrays()
-        out = []
-        for k in range(c.shape[0]):
-            sd_user = s[k] * self._width
-            out.append(
-                Hole(
-                    centre=self._lo + c[k] * self._width,
-                    covariance=np.diag(sd_user**2),
-                    height=float(h[k]),
-                    trial_index=self._hole_trial[k],
-                    is_adaptation=self._hole_adapt[k],
-                )
-            )
-        return tuple(out)
+        return HoleTable(
+            centres=self._lo + c * self._width,
+            sds=s * self._width,
+            heights=np.array(h, dtype=float),
+            trial_indices=np.array(self._hole_trial, dtype=np.int64).reshape(-1),
+            is_adaptation=np.array(self._hole_adapt, dtype=bool).reshape(-1),
+        )
 
     @property
     def positive(self) -> PositivePart | None:

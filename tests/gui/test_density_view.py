@@ -191,3 +191,93 @@ def test_the_2d_map_leaves_a_margin_so_points_on_the_box_edge_show_whole(qtbot):
     (x_lo, x_hi), (y_lo, y_hi) = view.plot.vb.viewRange()
     assert x_lo < 0.0 and x_hi > 2000.0
     assert y_lo < -0.02 and y_hi > 1.02  # a marker's radius at the fastest launch
+
+
+def _many_holes(n: int = 400) -> MultiDonut:
+    fg = table1_fitness(2)
+    md = MultiDonut([(0.0, 2000.0), (0.0, 1.0)], fitness=fg, seed=4)
+    rng = np.random.default_rng(4)
+    md.tell(fg.mean, True)
+    for i in range(n):
+        # Far failures (deep and wide) and surprise failures inside the success region.
+        x = rng.uniform([0, 0], [2000, 1]) if i % 2 else fg.mean + fg.sd * rng.uniform(-1, 1, 2)
+        md.tell(x, False)
+    return md
+
+
+def _subpaths(path) -> int:
+    return sum(1 for i in range(path.elementCount()) if path.elementAt(i).isMoveTo())
+
+
+def test_a_hole_table_is_drawn_as_its_holes_are_and_outlines_only_the_newest(qtbot):
+    from robota_gui.gui.density_view import MAX_HOLE_OUTLINES, N_DEPTH_CLASSES
+
+    md = _many_holes()
+    table = md.hole_table
+    holes = md.holes
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.configure(("delay_ms", "speed"), [(0.0, 2000.0), (0.0, 1.0)], md.fitness)
+    no_trials = ViewTrials(points=np.empty((0, 2)), outcomes=np.empty(0, bool))
+    drawn = {}
+    for name, given in (("table", table), ("objects", list(holes))):
+        view.configure(("delay_ms", "speed"), [(0.0, 2000.0), (0.0, 1.0)], md.fitness)
+        view.show_state(None, given, no_trials, None, None)
+        drawn[name] = (
+            [item.path().boundingRect() for item in (*view.hole_items, view.adapt_item)],
+            [_subpaths(item.path()) for item in (*view.hole_items, view.adapt_item)],
+            np.column_stack(view.hole_centres.getData()),
+        )
+    assert drawn["table"][0] == drawn["objects"][0]
+    assert drawn["table"][1] == drawn["objects"][1]
+    np.testing.assert_array_equal(drawn["table"][2], drawn["objects"][2])
+    # Every centre marked, in order; one outline per newest hole, in its depth class.
+    np.testing.assert_array_equal(drawn["table"][2], [h.centre for h in holes])
+    newest = holes[-MAX_HOLE_OUTLINES:]
+    expected = [0] * (N_DEPTH_CLASSES + 1)
+    for h in newest:
+        k = N_DEPTH_CLASSES if h.is_adaptation else min(int(h.height * 4), N_DEPTH_CLASSES - 1)
+        expected[k] += 1
+    assert drawn["table"][1] == expected
+    assert expected[N_DEPTH_CLASSES] > 0 and sum(expected[:N_DEPTH_CLASSES]) > 0
+    # An outline spans ±1 SD around its hole.
+    h = holes[-1]
+    sd = np.sqrt(np.diag(h.covariance))
+    k = N_DEPTH_CLASSES if h.is_adaptation else min(int(h.height * 4), N_DEPTH_CLASSES - 1)
+    box = drawn["table"][0][k]
+    assert box.left() <= h.centre[0] - 0.99 * sd[0] and box.right() >= h.centre[0] + 0.99 * sd[0]
+
+
+def test_markers_are_painted_where_the_trials_are(qtbot, tmp_path):
+    from PySide6.QtCore import QPointF
+
+    md = _many_holes(60)
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.resize(900, 600)
+    view.show()
+    qtbot.waitExposed(view)
+    view.configure(("delay_ms", "speed"), [(0.0, 2000.0), (0.0, 1.0)], md.fitness)
+    trials = ViewTrials(points=md.told_points, outcomes=md.told_successes)
+    # No map behind them: what is not black is a marker.
+    view.show_state(None, md.hole_table, trials, None, None)
+    xs, _ = view.failures.getData()
+    assert len(xs) == md.n_trials - 1 and len(view.successes.getData()[0]) == 1
+    qtbot.waitUntil(lambda: view.plot.vb.viewRange()[0][0] < 0.0, timeout=3000)
+    image = view.grab().toImage()
+    image.save(str(tmp_path / "markers.png"))
+
+    def colour_at(x: float, y: float):
+        scene = view.plot.vb.mapViewToScene(QPointF(x, y))
+        pos = view.plot_widget.mapFromScene(scene)
+        pos = view.plot_widget.mapTo(view, pos)
+        return image.pixelColor(pos.x(), pos.y())
+
+    # The success's ring is green; a failure's cross is red (drawn over its hole's marker).
+    ok = md.told_successes
+    success = md.told_points[ok][0]
+    ring = colour_at(success[0] + 4.0 * view.plot.vb.viewPixelSize()[0], success[1])
+    assert ring.green() > 120 and ring.red() < 120, ring.name()
+    failure = md.told_points[~ok][-1]
+    mark = colour_at(*failure)
+    assert mark.red() > 150 and mark.green() < 120, mark.name()
