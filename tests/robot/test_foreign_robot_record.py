@@ -132,6 +132,11 @@ def mismatches(rows, log: RobotLog) -> list[str]:
                 problems.append(f"{what}: row t_launch_ms={tl}, robot tl={launch.tl:.3f}")
         strike = log.strike_of(launch)
         row_strike = (row.delay_ms, row.theta1_deg, row.theta2_deg)
+        ts = row.extra.get("t_strike_ms")
+        if strike is None and not _missing(ts):
+            problems.append(f"{what}: no strike, row t_strike_ms={ts}")
+        if strike is not None and strike.reported and not _near(ts, strike.ts):
+            problems.append(f"{what}: row t_strike_ms={ts}, robot ts={strike.ts:.3f}")
         if strike is None:
             if not all(_missing(x) for x in row_strike):
                 problems.append(
