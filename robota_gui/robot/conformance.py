@@ -298,8 +298,8 @@ class _Link:
                 continue
             self.pump(end, is_done_on_data=True)
 
-    def since(self, start: int) -> list[Frame]:
-        return [r.frame for r in self.log[start:]]
+    def since(self, start: int, stop: int | None = None) -> list[Frame]:
+        return [r.frame for r in self.log[start:stop]]
 
     def send(
         self, verb: str, fields: Mapping[str, object] | None = None, *, seq: int | None = None
@@ -311,6 +311,9 @@ class _Link:
     def send_raw(
         self, data: bytes, seq: int, timeout_s: float | None = None
     ) -> tuple[Frame | None, int, float]:
+        # What already came is not caused by this command: read it first, so that the frames
+        # from `start` on are the robot's answer to this one.
+        self.take_waiting()
         start = len(self.log)
         t_sent = self.write(data)
         got = self.wait_for(
@@ -322,13 +325,46 @@ class _Link:
             return None, start, math.inf
         return got.frame, start, got.t_s - t_sent
 
+    def exchange(
+        self,
+        verb: str,
+        fields: Mapping[str, object] | None = None,
+        *,
+        what: str | None = None,
+        data: bytes | None = None,
+        seq: int | None = None,
+    ) -> tuple[Frame, list[Frame]]:
+        """Send a command and wait for its reply, matched by seq. Return the reply and the
+        robot's frames from the sending up to it, without the replies to other commands (a
+        late one, a keep-alive PING's): what the robot sent for this command and meanwhile.
+        No reply is CheckFailed in those words, whatever the rule was about."""
+        if data is None:
+            seq = self.next_seq() if seq is None else seq
+            data = encode(seq, verb, fields)
+        elif seq is None:
+            raise ValueError("raw bytes need their seq")
+        reply, start, _ = self.send_raw(data, seq)
+        if reply is None:
+            raise CheckFailed(self.no_reply(what or verb))
+        frames = []
+        for r in self.log[start:]:
+            f = r.frame
+            if f.verb not in ("ACK", "ERR") or f is reply:
+                frames.append(f)
+            if f is reply:
+                break
+        return reply, frames
+
+    def no_reply(self, what: str) -> str:
+        return (
+            f"no reply to {what} within {self.reply_timeout_s:.2f} s "
+            "(section 4: every valid command is answered, within 20 ms)"
+        )
+
     def request(
         self, verb: str, fields: Mapping[str, object] | None = None, *, seq: int | None = None
     ) -> Frame:
-        reply, _, _ = self.send(verb, fields, seq=seq)
-        if reply is None:
-            raise CheckFailed(f"no reply to {verb} within {self.reply_timeout_s:.2f} s")
-        return reply
+        return self.exchange(verb, fields, seq=seq)[0]
 
     def quiet(self, duration_s: float) -> list[Frame]:
         """Say nothing for `duration_s`; return what the robot sent meanwhile."""
@@ -740,14 +776,12 @@ def _basic_commands(c: Checker) -> None:
 
 @_rule("6", "STRIKE: EVT STRIKE_STARTED, then the ACK with t1 t2 t")
 def _strike(c: Checker) -> None:
-    reply, start, _ = c.link.send("STRIKE", {"t1": 0.0, "t2": 0.0})
-    if reply is None:
-        raise CheckFailed("no reply to STRIKE")
+    reply, frames = c.link.exchange("STRIKE", {"t1": 0.0, "t2": 0.0})
     _expect_ack(reply, "STRIKE")
     _num(reply, "t")
-    order = _kinds(c.link.since(start))
-    if order[:2] != ["STRIKE_STARTED", "ACK"]:
-        raise CheckFailed(f"frames after STRIKE: {order[:3]}")
+    order = [k for k in _kinds(frames) if k != "TEL"]
+    if order != ["STRIKE_STARTED", "ACK"]:
+        raise CheckFailed(f"frames for STRIKE: {order[:3]}")
 
 
 @_rule("5", "UNKNOWN_CMD for an unknown verb, UNSUPPORTED for a missing capability")
@@ -899,14 +933,12 @@ def _estop(c: Checker) -> None:
         c.link.request("TRIAL", c.trial_fields(dt_ms=1000.0))
     else:
         c.link.request("LAUNCH", c.launch_fields(id=c.robot.trial_id()))
-    reply, start, _ = c.link.send("ESTOP")
-    if reply is None:
-        raise CheckFailed("no reply to ESTOP")
+    reply, frames = c.link.exchange("ESTOP", what="ESTOP during a trial")
     _expect_ack(reply, "ESTOP")
-    order = [k for k in _kinds(c.link.since(start)) if k != "TEL"]
-    if order[:3] != ["ESTOP", "TRIAL_DONE", "ACK"]:
-        raise CheckFailed(f"frames after ESTOP during a trial: {order[:4]}")
-    done = _events(c.link.since(start), "TRIAL_DONE")[0]
+    order = [k for k in _kinds(frames) if k != "TEL"]
+    if order != ["ESTOP", "TRIAL_DONE", "ACK"]:
+        raise CheckFailed(f"frames for ESTOP during a trial: {order[:4]} (section 6)")
+    done = _events(frames, "TRIAL_DONE")[0]
     if (done.get("out"), done.get("why")) != ("aborted", "estop"):
         raise CheckFailed(f"TRIAL_DONE out={done.get('out')} why={done.get('why')}")
     motions = {
@@ -924,19 +956,23 @@ def _estop(c: Checker) -> None:
     _expect_err(c.link.request("SET", {"t1": 999.0, "t2": 0.0}), "SET", "ESTOP")
     if c.link.request("STATE").get("es") != "1":
         raise CheckFailed("STATE es is not 1 while latched")
-    reply, start, _ = c.link.send("ESTOP")
-    if reply is None or _kinds(c.link.since(start))[:1] != ["ACK"]:
-        raise CheckFailed(f"ESTOP while latched: {_kinds(c.link.since(start))[:2]}, not an ACK")
+    reply, frames = c.link.exchange("ESTOP", what="ESTOP while latched")
+    _expect_ack(reply, "ESTOP")
+    if _events(frames, "ESTOP"):
+        raise CheckFailed("ESTOP while latched sent EVT ESTOP again")
+    reply, frames = c.link.exchange("RESET", what="RESET while latched")
+    _expect_ack(reply, "RESET")
+    order = [k for k in _kinds(frames) if k != "TEL"]
+    if order != ["ESTOP_RESET", "ACK"]:
+        raise CheckFailed(f"frames for RESET while latched: {order[:3]} (section 6)")
     reply, start, _ = c.link.send("RESET")
-    if reply is None or [k for k in _kinds(c.link.since(start)) if k != "TEL"][:2] != [
-        "ESTOP_RESET",
-        "ACK",
-    ]:
-        raise CheckFailed(f"RESET: {_kinds(c.link.since(start))[:2]}")
-    reply, start, _ = c.link.send("RESET")
-    if reply is None or _events(c.link.since(start), "ESTOP_RESET"):
-        raise CheckFailed("RESET while not latched sent ESTOP_RESET again")
+    if reply is None:
+        raise CheckFailed(c.link.no_reply("RESET while not latched"))
+    _expect_ack(reply, "RESET")
+    # An EVT sent after the ACK would still be this RESET's: read on to the SET's reply.
     _expect_ack(c.link.request("SET", {"t1": 0.0, "t2": 0.0}), "SET")
+    if _events(c.link.since(start), "ESTOP_RESET"):
+        raise CheckFailed("RESET while not latched sent EVT ESTOP_RESET")
 
 
 @_rule("8", "the watchdog trips once per silence, also when idle")

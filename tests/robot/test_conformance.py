@@ -346,3 +346,36 @@ def test_a_reply_waiting_in_the_hosts_own_backlog_is_not_called_missing():
             port.close()
     assert port.n_stalls == 1
     assert [r.verdict for r in report.results] == [Verdict.PASS] * 2, "\n".join(report.lines())
+
+
+class _LateResetReply(SimulatedRobota):
+    """Answers a RESET that finds the e-stop released 1.5 s late; everything else in time."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.held: list[tuple[float, bytes]] = []
+
+    def _cmd_reset(self, frame, now: float) -> bytes:
+        was_latched = self.is_estopped
+        reply = super()._cmd_reset(frame, now)
+        if was_latched:
+            return reply
+        self.held.append((now + 1500.0, reply))
+        return b""
+
+    def _advance(self) -> None:
+        super()._advance()
+        while self.held and self.held[0][0] <= self.now_ms():
+            self._out.append(self.held.pop(0)[1])
+
+
+def test_a_late_reply_to_reset_is_called_late_not_a_second_estop_reset():
+    with serve(_LateResetReply(seed=1)) as handle:
+        port = serial.serial_for_url(handle.url, timeout=0.05)
+        try:
+            report = Checker(port, seed=9, reply_timeout_s=0.5).run(only=["estop"])
+        finally:
+            port.close()
+    estop = report.results[1]
+    assert estop.verdict is Verdict.FAIL, "\n".join(report.lines())
+    assert estop.detail.startswith("no reply to RESET while not latched within 0.50 s")
