@@ -24,10 +24,10 @@ $(BUILD)/doc_frames.txt: $(DOC) | $(BUILD)
 $(BUILD)/doc_session.txt: $(DOC) | $(BUILD)
 	sed -n '/^## 11\./,/^## 12\./p' $(DOC) | grep '^[<>] \$$' > $@
 
-# The tests present themselves as the doc's robot (fw sim-1.1.0) so its listing compares byte
+# The tests present themselves as the doc's robot (fw sim-1.2.0) so its listing compares byte
 # for byte.
 $(BUILD)/test_protocol: $(CORE) tests/test_protocol.c tests/test_board.c tests/test_board.h | $(BUILD)
-	$(CC) $(CFLAGS) -DROBOTA_FW_VERSION='"sim-1.1.0"' -o $@ protocol.c tests/test_protocol.c tests/test_board.c
+	$(CC) $(CFLAGS) -DROBOTA_FW_VERSION='"sim-1.2.0"' -o $@ protocol.c tests/test_protocol.c tests/test_board.c
 
 test: $(BUILD)/test_protocol $(BUILD)/doc_frames.txt $(BUILD)/doc_session.txt $(BUILD)/robota-fw
 	$(BUILD)/test_protocol $(BUILD)/doc_frames.txt $(BUILD)/doc_session.txt

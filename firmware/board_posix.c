@@ -274,6 +274,19 @@ static int open_listener(int port)
     return s;
 }
 
+/* Write what the TX ring holds until the link takes no more (non-blocking). */
+static void drain_tx(int fd, robota *rb)
+{
+    const uint8_t *out;
+    size_t k;
+    while ((k = robota_tx_peek(rb, &out, 4096)) > 0) {
+        ssize_t w = write(fd, out, k);
+        if (w <= 0)
+            break;
+        robota_tx_consume(rb, (size_t)w);
+    }
+}
+
 static void usage(void)
 {
     fprintf(stderr, "usage: robota-fw [--tcp PORT] [--seed N] [--wear W] [--no-hit-sensor] "
@@ -351,8 +364,6 @@ int main(int argc, char **argv)
         struct pollfd p[2];
         int n = 0, stdin_at = -1;
         uint8_t buf[4096]; /* a whole pty buffer per wake-up: a late loop catches up at once */
-        const uint8_t *out;
-        size_t k;
         if (fd >= 0) {
             p[n].fd = fd;
             p[n].events = POLLIN | (r.tx_len ? POLLOUT : 0);
@@ -389,19 +400,24 @@ int main(int argc, char **argv)
         if (fd >= 0) {
             ssize_t got = read(fd, buf, sizeof buf);
             if (got > 0) {
-                robota_feed(&r, buf, (size_t)got);
+                /* A UART delivers commands a byte at a time and the TX interrupt drains
+                 * replies meanwhile; a whole pty buffer of commands at once would otherwise
+                 * answer more than the TX ring holds before a byte of it is written. */
+                size_t at = 0;
+                while (at < (size_t)got) {
+                    size_t part = (size_t)got - at < 128 ? (size_t)got - at : 128;
+                    robota_feed(&r, buf + at, part);
+                    at += part;
+                    drain_tx(fd, &r);
+                }
             } else if (listener >= 0 && (got == 0 || (errno != EAGAIN && errno != EWOULDBLOCK))) {
                 close(fd); /* the TCP client left: wait for the next one */
                 fd = -1;
             }
         }
         robota_tick(&r);
-        while (fd >= 0 && (k = robota_tx_peek(&r, &out, 4096)) > 0) {
-            ssize_t w = write(fd, out, k);
-            if (w <= 0)
-                break;
-            robota_tx_consume(&r, (size_t)w);
-        }
+        if (fd >= 0)
+            drain_tx(fd, &r);
         if (fd < 0)
             r.tx_len = 0; /* nobody to send to: nothing queues up for the next client */
     }

@@ -1,4 +1,4 @@
-/* The robot side of the Robota serial protocol 1.1, written from docs/protocol.md alone.
+/* The robot side of the Robota serial protocol 1.2, written from docs/protocol.md alone.
  * Section numbers below are that document's. Fixed memory: everything lives in `robota`. */
 #include "protocol.h"
 
@@ -528,11 +528,9 @@ static void send_tel(robota *r)
     send_out(r);
 }
 
-/* `id out v dt t1 t2 tl ts [why]`: TRIAL_DONE's fields and RESULT's. */
-static void out_record(robota *r, const robota_trial *t)
+/* `out v dt t1 t2 tl ts [why]`: a record after its id. */
+static void out_outcome(robota *r, const robota_trial *t)
 {
-    out_key(r, "id");
-    out_u32(r, t->id);
     out_key(r, "out");
     out_str(r, OUT_NAMES[t->out]);
     out_key(r, "v");
@@ -557,6 +555,14 @@ static void out_record(robota *r, const robota_trial *t)
         out_key(r, "why");
         out_str(r, WHY_NAMES[t->why]);
     }
+}
+
+/* `id out v dt t1 t2 tl ts [why]`: TRIAL_DONE's fields and RESULT's. */
+static void out_record(robota *r, const robota_trial *t)
+{
+    out_key(r, "id");
+    out_u32(r, t->id);
+    out_outcome(r, t);
 }
 
 static void finish_trial(robota *r, robota_outcome out, robota_why why, uint32_t t_ms)
@@ -617,6 +623,12 @@ static void do_launch(robota *r, uint32_t id, uint16_t v_milli)
     t->t1_mdeg = t1; /* the pose at the launch, until a strike says otherwise */
     t->t2_mdeg = t2;
     r->has_trial = true;
+    if (id != 0) {
+        r->launch_ids[r->launch_ids_next] = id;
+        r->launch_ids_next = (uint16_t)((r->launch_ids_next + 1u) % ROBOTA_LAUNCH_IDS);
+        if (r->n_launch_ids < ROBOTA_LAUNCH_IDS)
+            r->n_launch_ids++;
+    }
     evt_begin(r, "LAUNCHED");
     out_key(r, "id");
     out_u32(r, id);
@@ -767,10 +779,14 @@ static void cmd_hello(robota *r, const frame *f, const request *q)
     if (major != ROBOTA_PROTO_MAJOR) {
         err_begin(r, q, "VERSION");
         out_key(r, "proto");
-        out_str(r, "1.1");
+        out_str(r, ROBOTA_PROTO);
         reply_end(r, q);
         return;
     }
+    /* A 1.0 host counts its trial ids from 1 on every connection: its ids name launches of
+     * its own session only (section 13, compatibility). */
+    if (n == 3 && memcmp(proto, "1.0", 3) == 0)
+        r->n_launch_ids = 0;
     r->sid = r->next_sid;
     r->next_sid = (uint16_t)(r->next_sid + 1u);
     if (r->next_sid == 0)
@@ -789,7 +805,7 @@ static void cmd_hello(robota *r, const frame *f, const request *q)
         for (i = 0; i < 16 && serial[i]; i++)
             out_char(r, serial[i]);
     }
-    out_str(r, " fw=" ROBOTA_FW_VERSION " proto=1.1 v=0.000:1.000");
+    out_str(r, " fw=" ROBOTA_FW_VERSION " proto=" ROBOTA_PROTO " v=0.000:1.000");
     out_key(r, "t1");
     out_milli(r, ROBOTA_THETA_MIN_MDEG, 2);
     out_char(r, ':');
@@ -981,6 +997,67 @@ static bool launch_id_ok(const frame *f, bool is_required, uint32_t *id)
     return st == NUM_OK && *id <= 999999999u && (!is_required || *id > 0);
 }
 
+/* The record of trial `id`, newest first, or NULL. */
+static const robota_trial *find_result(const robota *r, uint32_t id)
+{
+    int i;
+    for (i = 1; i <= r->n_results; i++) {
+        const robota_trial *t =
+            &r->results[(r->results_next + ROBOTA_RESULTS - i) % ROBOTA_RESULTS];
+        if (t->id == id)
+            return t;
+    }
+    return NULL;
+}
+
+static bool launch_id_known(const robota *r, uint32_t id)
+{
+    uint16_t i;
+    for (i = 1; i <= r->n_launch_ids; i++) {
+        uint16_t k = (uint16_t)((r->launch_ids_next + ROBOTA_LAUNCH_IDS - i) % ROBOTA_LAUNCH_IDS);
+        if (r->launch_ids[k] == id)
+            return true;
+    }
+    return false;
+}
+
+/* Section 4, "Trial ids": a LAUNCH or TRIAL whose id launched in this boot does nothing; it is
+ * answered with the trial's state (its launch time as `t`), or REPEATED once the record is
+ * gone. Checked after NO_SESSION and BAD_ARG, before ESTOP, RANGE and BUSY. */
+static bool answered_as_repeated(robota *r, const request *q, uint32_t id)
+{
+    const robota_trial *t;
+    if (id == 0 || !launch_id_known(r, id))
+        return false;
+    if (r->has_trial && r->trial.id == id) {
+        ack_begin(r, q);
+        out_key(r, "id");
+        out_u32(r, id);
+        out_key(r, "t");
+        out_ms(r, r->trial.tl_ms);
+        out_str(r, " state=pending");
+        reply_end(r, q);
+        return true;
+    }
+    t = find_result(r, id);
+    if (!t) {
+        err_begin(r, q, "REPEATED");
+        out_key(r, "id");
+        out_u32(r, id);
+        reply_end(r, q);
+        return true;
+    }
+    ack_begin(r, q);
+    out_key(r, "id");
+    out_u32(r, id);
+    out_key(r, "t");
+    out_ms(r, t->tl_ms);
+    out_str(r, " state=done");
+    out_outcome(r, t);
+    reply_end(r, q);
+    return true;
+}
+
 static bool launch_free(robota *r, const request *q)
 {
     if (r->has_trial || r->la != LA_IDLE) {
@@ -1001,6 +1078,8 @@ static void cmd_launch(robota *r, const frame *f, const request *q)
         err(r, q, "BAD_ARG");
         return;
     }
+    if (answered_as_repeated(r, q, id))
+        return;
     if (r->is_estop_latched) {
         err(r, q, "ESTOP");
         return;
@@ -1037,6 +1116,8 @@ static void cmd_trial(robota *r, const frame *f, const request *q)
         err(r, q, "BAD_ARG");
         return;
     }
+    if (answered_as_repeated(r, q, id))
+        return;
     if (r->is_estop_latched) {
         err(r, q, "ESTOP");
         return;
@@ -1066,7 +1147,7 @@ static void cmd_trial(robota *r, const frame *f, const request *q)
 static void cmd_result(robota *r, const frame *f, const request *q)
 {
     uint32_t id;
-    int i;
+    const robota_trial *t;
     if (!session_open(r, q))
         return;
     if (integer_field(f, "id", &id) != NUM_OK || id == 0) {
@@ -1081,16 +1162,13 @@ static void cmd_result(robota *r, const frame *f, const request *q)
         reply_end(r, q);
         return;
     }
-    for (i = 1; i <= r->n_results; i++) {
-        const robota_trial *t =
-            &r->results[(r->results_next + ROBOTA_RESULTS - i) % ROBOTA_RESULTS];
-        if (t->id == id) {
-            ack_begin(r, q);
-            out_str(r, " state=done");
-            out_record(r, t);
-            reply_end(r, q);
-            return;
-        }
+    t = find_result(r, id);
+    if (t) {
+        ack_begin(r, q);
+        out_str(r, " state=done");
+        out_record(r, t);
+        reply_end(r, q);
+        return;
     }
     err_begin(r, q, "UNKNOWN_TRIAL");
     out_key(r, "id");

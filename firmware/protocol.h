@@ -1,5 +1,5 @@
-/* The robot side of the Robota serial protocol 1.1 (docs/protocol.md): framing, CRC, parser,
- * reply memory, commands, telemetry, watchdog and e-stop. No I/O and no heap: bytes come in
+/* The robot side of the Robota serial protocol 1.2 (docs/protocol.md): framing, CRC, parser,
+ * reply memory, trial-id memory, commands, telemetry, watchdog and e-stop. No I/O and no heap: bytes come in
  * through robota_feed, go out through the TX ring the board drains; hardware is board.h. */
 #ifndef ROBOTA_PROTOCOL_H
 #define ROBOTA_PROTOCOL_H
@@ -13,9 +13,11 @@ extern "C" {
 #endif
 
 #define ROBOTA_PROTO_MAJOR 1
-#define ROBOTA_PROTO_MINOR 1
+#define ROBOTA_PROTO_MINOR 2
+/* "major.minor" as the HELLO ACK and ERR VERSION write it. */
+#define ROBOTA_PROTO "1.2"
 #ifndef ROBOTA_FW_VERSION
-#define ROBOTA_FW_VERSION "ref-1.1.0"
+#define ROBOTA_FW_VERSION "ref-1.2.0"
 #endif
 
 /* Section 2: a receiver accepts every frame up to 512 bytes from `$` to `\n`. */
@@ -23,13 +25,17 @@ extern "C" {
 /* Section 4: the last 64 (seq, body) pairs and their replies. */
 #define ROBOTA_MEMORY_SLOTS 64
 /* Bytes shared by the remembered replies; the oldest is forgotten when a new one needs its
- * room. 64 x 160 holds 64 of the longest replies but HELLO's, which has its own buffer. A
+ * room. 64 x 160 holds 64 of the longest replies but HELLO's (which has its own buffer) and a
+ * repeated TRIAL's state=done ACK (about 170 bytes, rare). A
  * small MCU may build with less (docs/firmware.md, "RAM"). */
 #ifndef ROBOTA_MEMORY_POOL
 #define ROBOTA_MEMORY_POOL (64 * 160)
 #endif
 /* Section 10: records of the last 32 trials. */
 #define ROBOTA_RESULTS 32
+/* Section 4, "Trial ids": the ids of the last 256 launches with an id in this boot, so a copy
+ * of a TRIAL that arrives long after its reply left the memory never launches again. */
+#define ROBOTA_LAUNCH_IDS 256
 /* Outgoing bytes waiting for the UART. */
 #ifndef ROBOTA_TX_BUF
 #define ROBOTA_TX_BUF 2048
@@ -135,6 +141,11 @@ typedef struct {
     robota_trial results[ROBOTA_RESULTS];
     uint8_t results_next;
     uint8_t n_results;
+
+    /* Launch ids of this boot, a ring (section 4: the trial id is the idempotency key). */
+    uint32_t launch_ids[ROBOTA_LAUNCH_IDS];
+    uint16_t launch_ids_next;
+    uint16_t n_launch_ids;
 } robota;
 
 /* CRC-16/CCITT-FALSE (section 2). */

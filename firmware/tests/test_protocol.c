@@ -89,7 +89,7 @@ static void advance(uint32_t ms)
 
 #define ALL_CAPS (BOARD_CAP_HIT_SENSOR | BOARD_CAP_TRIAL | BOARD_CAP_TELEMETRY | BOARD_CAP_MAINTENANCE)
 
-static void hello(void) { cmd("1 HELLO proto=1.1 host=t nonce=00000001"); }
+static void hello(void) { cmd("1 HELLO proto=1.2 host=t nonce=00000001"); }
 
 static void test_crc(void)
 {
@@ -218,19 +218,19 @@ static void test_memory(void)
     {
         char h[512], h2[512];
         boot(ALL_CAPS);
-        strcpy(h, cmd("1 HELLO proto=1.1 host=t nonce=AAAAAAAA"));
+        strcpy(h, cmd("1 HELLO proto=1.2 host=t nonce=AAAAAAAA"));
         cmd("2 TELEM hz=10");
         tb.now_ms += 3;
-        strcpy(h2, cmd("1 HELLO proto=1.1 host=t nonce=AAAAAAAA"));
+        strcpy(h2, cmd("1 HELLO proto=1.2 host=t nonce=AAAAAAAA"));
         CHECK(strcmp(h, h2) == 0 && r.tel_hz == 10, "HELLO retry from memory");
         cmd("3 PING");
-        out = cmd("1 HELLO proto=1.1 host=t nonce=BBBBBBBB");
+        out = cmd("1 HELLO proto=1.2 host=t nonce=BBBBBBBB");
         CHECK(strstr(out, "sid=7922") != NULL && strstr(h, "sid=7921") != NULL, "new sid");
         CHECK(r.tel_hz == 0, "new HELLO sets telemetry to 0");
         tb.now_ms += 4;
         out = cmd("3 PING");
         CHECK(strstr(out, "t=7.000") != NULL, "new HELLO forgot the replies (%s)", out);
-        CHECK(strstr(cmd("4 HELLO proto=2.0 host=t nonce=1"), "code=VERSION proto=1.1") != NULL,
+        CHECK(strstr(cmd("4 HELLO proto=2.0 host=t nonce=1"), "code=VERSION proto=1.2") != NULL,
               "major mismatch");
     }
 }
@@ -268,6 +268,67 @@ static void test_trial_without_sid(void)
     hello();
     CHECK(strstr(cmd("2 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27"), "ACK cmd=TRIAL id=9") != NULL,
           "TRIAL without sid (a 1.0 host) is accepted");
+}
+
+/* Section 4, "Trial ids" (1.2): a repeated id never launches again, however late it comes. */
+static void test_trial_ids(void)
+{
+    const char *out;
+    char first[512], body[96];
+    int i;
+    boot(ALL_CAPS);
+    hello();
+    tb.hit_at_ms = 600;
+    out = cmd("2 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27");
+    CHECK(tb.n_launches == 1 && strstr(out, "EVT ev=LAUNCHED id=9"), "launched %s", out);
+    advance_alive(5);
+    out = cmd("3 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27");
+    CHECK(strncmp(out, "$3 ACK cmd=TRIAL id=9 t=0.000 state=pending*", 44) == 0,
+          "in flight: pending with the launch time (%s)", out);
+    advance_alive(1500);
+    drain();
+    for (i = 0; i < 120; i++) { /* far past the 64 remembered replies */
+        snprintf(body, sizeof body, "%d PING", 1000 + i);
+        cmd(body);
+    }
+    strcpy(first, cmd("2 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27"));
+    CHECK(tb.n_launches == 1 && !strstr(first, "LAUNCHED"), "the same bytes 120 frames later");
+    CHECK(strstr(first, "$2 ACK cmd=TRIAL id=9 t=0.000 state=done out=hit v=0.900 dt=300.000 "
+                        "t1=0.000 t2=21.270 tl=0.000 ts=300.000*") == first,
+          "done with the record's fields (%s)", first);
+    CHECK(strstr(cmd("4 TRIAL id=9 v=0.1 dt=0 t1=0 t2=0"), "state=done") != NULL,
+          "other fields, the same id");
+    /* Order of checks: after BAD_ARG, before ESTOP and RANGE. */
+    CHECK(strstr(cmd("5 TRIAL id=9 v=0.9"), "code=BAD_ARG") != NULL, "BAD_ARG first");
+    cmd("6 ESTOP");
+    CHECK(strstr(cmd("7 TRIAL id=9 v=0.9 dt=99999 t1=0 t2=21.27"), "state=done") != NULL,
+          "before ESTOP and RANGE");
+    CHECK(strstr(cmd("8 LAUNCH v=0.5"), "code=ESTOP") != NULL, "id 0 is never repeated");
+    cmd("9 RESET");
+    advance_alive(400);
+    /* 40 launches: the record of id 9 is gone (32 kept), the id is not. */
+    for (i = 0; i < 40; i++) {
+        snprintf(body, sizeof body, "%d LAUNCH v=0.5 id=%d", 100 + i, 1000 + i);
+        out = cmd(body);
+        CHECK(strstr(out, "LAUNCHED") != NULL, "launch %d", i);
+        tb.has_ball = 0;
+        advance_alive(301);
+    }
+    out = cmd("10 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27");
+    CHECK(strncmp(out, "$10 ERR cmd=TRIAL code=REPEATED id=9*", 37) == 0, "REPEATED %s", out);
+    CHECK(strstr(cmd("11 LAUNCH v=0.5 id=1039"), "$11 ACK cmd=LAUNCH id=1039 t=") != NULL,
+          "a repeated LAUNCH answered with its state");
+    CHECK(tb.n_launches == 41, "no launch for a repeat (%d)", tb.n_launches);
+    /* A 1.0 host counts from 1 on every connection: its HELLO forgets the ids. */
+    cmd("12 HELLO proto=1.0 host=old");
+    CHECK(strstr(cmd("13 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27"), "LAUNCHED") != NULL,
+          "a 1.0 host's reused id launches");
+    /* A reboot forgets them too (the host never resends a launched id, section 4). */
+    boot(ALL_CAPS);
+    hello();
+    CHECK(strstr(cmd("2 TRIAL id=9 v=0.9 dt=300 t1=0 t2=21.27"), "LAUNCHED") != NULL,
+          "a new boot");
+    printf("launch ids kept: %d (%zu bytes)\n", ROBOTA_LAUNCH_IDS, sizeof r.launch_ids);
 }
 
 static void test_trial_and_safety(void)
@@ -372,9 +433,10 @@ static void test_longest_frame_fits_a_1_0_host(void)
 
 static void test_sizes(void)
 {
-    printf("sizeof(robota) = %zu bytes (rx %d, tx %d, reply pool %d, memory %zu, results %zu)\n",
+    printf("sizeof(robota) = %zu bytes (rx %d, tx %d, reply pool %d, memory %zu, results %zu, "
+           "launch ids %zu)\n",
            sizeof(robota), ROBOTA_FRAME_MAX, ROBOTA_TX_BUF, ROBOTA_MEMORY_POOL,
-           sizeof r.memory, sizeof r.results);
+           sizeof r.memory, sizeof r.results, sizeof r.launch_ids);
 }
 
 /* Every frame shown in docs/protocol.md: its check is right and the parser accepts it. */
@@ -553,6 +615,7 @@ int main(int argc, char **argv)
     test_memory();
     test_checks();
     test_trial_without_sid();
+    test_trial_ids();
     test_trial_and_safety();
     test_telemetry();
     test_longest_frame_fits_a_1_0_host();

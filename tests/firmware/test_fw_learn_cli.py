@@ -51,7 +51,7 @@ def test_port_firmware_opens_the_c_robot(firmware_build_dir, monkeypatch):
     try:
         assert process is not None and process.is_running
         identity = robot.connect()
-        assert identity.firmware_version == "ref-1.1.0"
+        assert identity.firmware_version == "ref-1.2.0"
         assert identity.watchdog_ms == 2000  # the environment reached the firmware
     finally:
         robot.disconnect()

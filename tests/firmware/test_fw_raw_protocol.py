@@ -1,9 +1,13 @@
 """Rules a host library would paper over, checked on the wire against the C firmware: the
 watchdog trips once per silence (and the planted-fault build does not), an idempotent retry,
-the reply memory cleared by a new HELLO, framing errors answered with nothing."""
+the reply memory cleared by a new HELLO, framing errors answered with nothing, and (1.2) a
+repeated trial id that never launches again."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
+import pytest
 from fw_raw_link import RawLink
 
 from robota_gui.robot.firmware_process import build_firmware, start_firmware
@@ -122,3 +126,62 @@ def test_bad_frames_get_no_reply_and_the_parser_resyncs(raw_link):
     seqs = {f.seq for f in raw_link.frames if f.verb in ("ACK", "ERR")}
     assert {2001, 2003} <= seqs
     assert lower_seq not in seqs and 2000 not in seqs and 2002 not in seqs
+
+
+# ----- protocol 1.2: the trial id is the idempotency key (docs/protocol.md section 4)
+
+
+@pytest.fixture
+def slow_link(tolerant_firmware) -> Iterator[RawLink]:
+    """A raw link to the firmware with a 2 s watchdog: the test keeps it alive itself, and a
+    starved test process must not trip it."""
+    link = RawLink(tolerant_firmware.url)
+    yield link
+    link.close()
+
+
+def _replies(link: RawLink, seq: int) -> list:
+    return [f for f in list(link.frames) if f.verb in ("ACK", "ERR") and f.seq == seq]
+
+
+def test_a_repeated_trial_id_past_the_reply_memory_never_launches_again(slow_link):
+    link = slow_link
+    sid = _hello(link, 1, "00000012").get("sid")
+    fields = {"id": "4711", "v": "0.950", "dt": "260.000", "t1": "0.000", "t2": "21.270"}
+    fields["sid"] = sid
+    trial = encode(2, "TRIAL", fields)
+    link.send_raw(trial)
+    first = link.reply(2)
+    (launched,) = link.events("LAUNCHED")
+    assert first.verb == "ACK" and first.get("t") == launched.get("t")
+    # In flight, a copy under a new seq: pending, with the launch time.
+    link.send(3, "TRIAL", fields)
+    pending = link.reply(3)
+    assert (pending.get("state"), pending.get("t")) == ("pending", launched.get("t"))
+    seq = 10
+    while not link.events("TRIAL_DONE"):  # keep the link alive until the outcome
+        link.send(seq, "PING")
+        link.reply(seq)
+        seq += 1
+    (done,) = link.events("TRIAL_DONE")
+    for _ in range(110):  # past the 64 replies the robot remembers
+        link.send(seq, "PING")
+        seq += 1
+    link.reply(seq - 1)
+    link.send_raw(trial)  # the first copy's very bytes, 110+ frames later
+    link.send(seq + 1, "TRIAL", {**fields, "v": "0.300"})  # same id, new fields
+    link.send(seq + 2, "PING")
+    link.reply(seq + 2)
+    assert len(link.events("LAUNCHED")) == 1 and len(_replies(link, 2)) == 2
+    want = {k: v for k, v in done.fields if k not in ("ev", "t", "id")}
+    for reply in (_replies(link, 2)[-1], link.reply(seq + 1)):
+        assert reply.verb == "ACK" and reply.get("state") == "done", reply
+        assert reply.get("t") == launched.get("t")
+        assert {k: reply.get(k) for k in want} == want
+
+
+def test_a_1_1_host_still_works(slow_link):
+    ack = _hello(slow_link, 1, "00000013")
+    assert ack.get("proto") == "1.2" and ack.get("fw") == "ref-1.2.0"
+    slow_link.send(2, "LAUNCH", {"v": "0.500", "id": "77", "sid": ack.get("sid")})
+    assert slow_link.reply(2).verb == "ACK" and len(slow_link.events("LAUNCHED")) == 1

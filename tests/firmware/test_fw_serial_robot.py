@@ -14,8 +14,8 @@ from robota_gui.robot.serial_robot import SerialRobot
 def test_handshake_reports_the_firmware(fw_robot):
     ident = fw_robot.identity
     assert ident.model == "Robota"
-    assert ident.firmware_version == "ref-1.1.0"
-    assert ident.protocol_version == "1.1"
+    assert ident.firmware_version == "ref-1.2.0"
+    assert ident.protocol_version == "1.2"
     assert ident.has_hit_sensor
     assert ident.watchdog_ms == 2000  # the tolerant fixture's; 250 by default (raw tests)
     lim = ident.limits
