@@ -17,7 +17,14 @@ from robota_gui.robot.wear_models import WEAR_MODEL_NAMES
 log = logging.getLogger(__name__)
 
 EXIT_SETUP = 1  # bad settings, missing sessions, storage problems
-EXIT_ROBOT = 3  # the robot could not be reached or faulted during the run
+EXIT_ROBOT = 3  # the robot could not be reached, faulted or kept refusing trials
+EXIT_ESTOP = 4  # the robot's emergency stop is latched: nothing moved since; reset, run again
+
+EXIT_CODES_HELP = (
+    "Exit status: 0 done, 1 setup or storage problem, 2 bad arguments, 3 the robot could not "
+    "be reached, faulted or refused 3 trials in a row, 4 the emergency stop is latched (reset "
+    "it and run again; an interrupted run continues with --resume ID)."
+)
 
 
 def register(subparsers: Any) -> None:
@@ -28,13 +35,14 @@ def register(subparsers: Any) -> None:
         "the robot, or both in turn (section IV: train on the Fitness Gaussian until a "
         "success, then continue on the robot). Every trial is written to a learning session; "
         "an interrupted run continues exactly with --resume ID.",
+        epilog=EXIT_CODES_HELP,
     )
     p.add_argument(
         "--robot",
-        default="sim",
+        default=None,
         metavar="sim|firmware|URL",
         help="'sim' (built-in simulated, wearing robot; default), 'firmware' (the reference C "
-        "firmware on a pty), or a port / pyserial URL",
+        "firmware on a pty), or a port / pyserial URL (the global --port names it too)",
     )
     p.add_argument(
         "--dims",
@@ -195,17 +203,31 @@ def _fmt(value: float | None, pattern: str = "{:.3f}") -> str:
 def cmd_learn(args: argparse.Namespace) -> int:
     from robota_gui.config import load_config
     from robota_gui.experiments.learning_session import (
+        ESTOP_WORDS,
+        EstopLatchedError,
         LearningSession,
         LearningSetupError,
         LearnSettings,
+        trial_mode_words,
     )
-    from robota_gui.learning.run_loop import OutcomeSource, Phase, ReplayMismatch, RunStatus
+    from robota_gui.learning.run_loop import (
+        ESTOP_REFUSAL,
+        OutcomeSource,
+        Phase,
+        ReplayMismatch,
+        RunStatus,
+    )
     from robota_gui.robot.interface import RobotError
     from robota_gui.storage import SessionStore, StorageError
 
     def fail(code: int, message: str) -> int:
         log.error("learn: %s", message)
         return code
+
+    port = getattr(args, "port", None)
+    if args.robot is not None and port is not None and port != args.robot:
+        return fail(2, f"--port {port} and --robot {args.robot} name two robots; give one")
+    args.robot = args.robot or port or "sim"
 
     config = load_config(getattr(args, "config", None))
     root = args.sessions if getattr(args, "sessions", None) else config.sessions.root_path
@@ -293,8 +315,12 @@ def cmd_learn(args: argparse.Namespace) -> int:
                     operator=args.operator,
                     config=run_config,
                 )
+        except EstopLatchedError as exc:
+            return fail(EXIT_ESTOP, f"{exc} (no session was started)")
         except (LearningSetupError, ReplayMismatch, StorageError) as exc:
             return fail(EXIT_SETUP, str(exc))
+        if robot is not None:
+            log.info("learn: %s", trial_mode_words(robot.identity))
         s = session.settings
         progress = _Progress(s.n_trials, enabled=not args.quiet)
         print(f"session {session.session_id}", file=sys.stderr)
@@ -347,12 +373,20 @@ def cmd_learn(args: argparse.Namespace) -> int:
             if code:
                 return code
         if last.status is RunStatus.FAULT:
-            return fail(
-                EXIT_ROBOT,
-                f"robot fault: {last.message}. The session {session.session_id} stays open; "
-                f"fix the robot and continue with: robota-gui learn --resume "
-                f"{session.session_id}",
+            resume = (
+                f"The session {session.session_id} stays open; continue with: "
+                f"robota-gui learn --resume {session.session_id}"
             )
+            if last.refusal == ESTOP_REFUSAL:
+                # No row for the trial it refused: nothing moved.
+                return fail(EXIT_ESTOP, f"{ESTOP_WORDS}. {resume}")
+            if last.refusal:
+                return fail(
+                    EXIT_ROBOT,
+                    f"robot refused: {last.message}. No row was written for a refused "
+                    f"trial. {resume}",
+                )
+            return fail(EXIT_ROBOT, f"robot fault: {last.message}. Fix the robot. {resume}")
         return 0
     finally:
         if progress is not None:

@@ -132,3 +132,13 @@ def test_demo_data_takes_port_before_and_after_its_name():
     assert parser.parse_args(["demo-data", "--port", "socket://h:1"]).port == "socket://h:1"
     assert parser.parse_args(["--port", "socket://h:2", "demo-data"]).port == "socket://h:2"
     assert parser.parse_args(["demo-data"]).port is None
+
+
+def test_learn_takes_the_global_port_as_its_robot_and_refuses_two_robots(tmp_path, capsys):
+    argv = ["--sessions", str(tmp_path / "s"), "--port", str(tmp_path / "no-such-port"), "learn",
+            "--oracle", "robot", "--trials", "1"]  # fmt: skip
+    assert main(argv) == 3  # it tried the robot named by --port
+    assert "cannot reach the robot" in capsys.readouterr().err
+    assert main([*argv, "--robot", "sim"]) == 2
+    err = capsys.readouterr().err
+    assert "name two robots" in err and len(err.strip().splitlines()) == 1, err

@@ -275,20 +275,53 @@ class LearnSettings:
 def demonstrations(
     store: SessionStore, session_ids: Sequence[str]
 ) -> list[tuple[TrialRecord, str]]:
-    """Usable trials (decided, not discarded) of the named sessions, in order, with labels."""
+    """Usable trials (decided, not discarded, every value known: `trial_values`) of the
+    named sessions, in order, with labels."""
     found = []
     for session_id in session_ids:
         if not store.exists(session_id):
             raise LearningSetupError(f"there is no session {session_id!r} in {store.root}")
         session = store.load(session_id)
         for t in session.trials:
-            if not t.discarded and t.outcome in ("hit", "miss"):
+            if not t.discarded and t.outcome in ("hit", "miss") and trial_values(t) is not None:
                 found.append((t, f"{session_id} trial {t.trial_index}"))
     if not found:
         raise LearningSetupError(
             f"session(s) {', '.join(session_ids)} hold no decided trials to start from"
         )
     return found
+
+
+#: Where a row keeps what was commanded or aimed at, by the field that may be empty.
+_COMMANDED_KEYS = {
+    "speed": "commanded_speed",
+    "delay_ms": "commanded_delay_ms",
+    "theta1_deg": "aim_theta1_deg",
+    "theta2_deg": "aim_theta2_deg",
+}
+
+
+def trial_values(record: TrialRecord) -> tuple[float, float, float, float] | None:
+    """(speed, ΔT, θ1, θ2) of a recorded trial as a demonstration: what the robot did, and
+    where it did not strike, what was commanded or aimed at (``extra``); None when a value
+    is not known at all (e.g. a volunteer who never struck)."""
+    out = []
+    for name, key in _COMMANDED_KEYS.items():
+        value = _finite(getattr(record, name))
+        if value is None:
+            value = _finite(record.extra.get(key))
+        if value is None:
+            return None
+        out.append(value)
+    return out[0], out[1], out[2], out[3]
+
+
+def _finite(value: Any) -> float | None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
 
 
 def plan(
@@ -304,7 +337,7 @@ def plan(
             demos = demos[: settings.n_init]
     speed = settings.fixed_speed
     if speed is None:
-        hits = [t.speed for t, _ in demos if t.outcome == "hit"]
+        hits = [v[0] for t, _ in demos if t.outcome == "hit" and (v := trial_values(t))]
         speed = float(np.mean(hits)) if hits else TABLE1_SPEED_MEAN
     space = ParameterSpace(settings.dims, fixed_speed=speed)
     # Recorded outcomes are robot outcomes: with the Fitness Gaussian deciding, it judges the
@@ -315,7 +348,9 @@ def plan(
         hi = np.array([b[1] for b in space.bounds])
         init = []
         for t, label in demos:
-            x = np.clip(space.from_trial(t.speed, t.delay_ms, t.theta1_deg, t.theta2_deg), lo, hi)
+            values = trial_values(t)
+            assert values is not None  # `demonstrations` keeps only trials with all four
+            x = np.clip(space.from_trial(*values), lo, hi)
             init.append(
                 InitialPoint(
                     x=tuple(float(v) for v in x),
@@ -373,16 +408,34 @@ class RobotExecutor:
         started = utc_now_iso()
         try:
             result = self.robot.run_trial(speed, delay_ms, theta1, theta2, self.timeout_s)
-        except RobotError as exc:  # run_trial reports faults as aborted; be safe anyway
-            result = TrialResult(0, speed, math.nan, theta1, theta2, "aborted", "none", exc.message)
+        except RobotError as exc:
+            if exc.refusal:
+                # A refusal did nothing on the robot (docs/protocol.md): no row, run it again.
+                return Execution(None, exc.message, is_started=False, refusal=exc.refusal)
+            # run_trial reports faults as aborted; be safe anyway, and claim nothing about
+            # what the robot did (the ball may have gone).
+            nan = math.nan
+            result = TrialResult(0, nan, nan, nan, nan, "aborted", "none", exc.message)
+        if not result.is_started:
+            return Execution(
+                None,
+                result.reason or "the robot refused the trial",
+                is_started=False,
+                refusal=result.refusal or "REFUSED",
+            )
         info = {
             "started_at": started,
             "ended_at": utc_now_iso(),
+            # What the robot reported it did: nan where it did not (no launch, no strike).
             "speed": result.speed,
-            "delay_ms": delay_ms,
-            "measured_delay_ms": result.delay_ms if math.isfinite(result.delay_ms) else None,
+            "delay_ms": result.delay_ms,
             "theta1_deg": result.theta1_deg,
             "theta2_deg": result.theta2_deg,
+            # What was sent (the driver's clamped and rounded values), the point if unknown.
+            "commanded_speed": _known_or(result.commanded_speed, speed),
+            "commanded_delay_ms": _known_or(result.commanded_delay_ms, delay_ms),
+            "aim_theta1_deg": _known_or(result.commanded_theta1_deg, theta1),
+            "aim_theta2_deg": _known_or(result.commanded_theta2_deg, theta2),
             "outcome_source": result.outcome_source,
             "robot_trial_id": result.trial_id,
             "t_launch_ms": result.t_launch_ms,
@@ -396,8 +449,31 @@ class RobotExecutor:
         return Execution(result.outcome == "hit", result.reason, info)
 
 
+def _known_or(value: float | None, default: float) -> float:
+    return float(value) if value is not None and math.isfinite(value) else float(default)
+
+
+#: Keys of a robot trial's `Execution.info` copied into the row's `extra` when known.
+ROBOT_EXTRA_KEYS = (
+    "commanded_speed",
+    "commanded_delay_ms",
+    "aim_theta1_deg",
+    "aim_theta2_deg",
+    "t_launch_ms",
+    "t_strike_ms",
+    "robot_trial_id",
+)
+
+
 class SessionRecorder:
-    """Writes every trial of a run to a session (the commit point of each trial)."""
+    """Writes every trial of a run to a session (the commit point of each trial).
+
+    A robot trial's row holds what the robot reported it did: its speed (nan, stored as
+    null, when nothing was launched), and its ΔT and strike angles (nan when there was no
+    strike). What was commanded goes beside them in ``extra`` (`ROBOT_EXTRA_KEYS`); the
+    learner's own point is ``extra["x"]``. A Fitness Gaussian trial ran nowhere: its row
+    holds the point (docs/data-format.md).
+    """
 
     def __init__(self, writer: SessionWriter, space: ParameterSpace) -> None:
         self.writer = writer
@@ -425,25 +501,20 @@ class SessionRecorder:
         }
         if event.label:
             extra["label"] = event.label
-        for key in ("t_launch_ms", "t_strike_ms", "robot_trial_id"):
-            if info.get(key) is not None:
-                extra[key] = info[key]
-        # delay_ms is the ΔT the robot executed (its own clock) when it reported one; what the
-        # learner asked for stays beside it (docs/data-format.md).
-        # Without a strike (the ball passed first) nothing was executed: delay_ms keeps the
-        # commanded value and `t_strike_ms` is absent.
-        if "robot_trial_id" in info:
-            extra["commanded_delay_ms"] = delay_ms
-        measured = info.get("measured_delay_ms")
-        if measured is not None:
-            delay_ms = float(measured)
+        if "robot_trial_id" in info:  # ran on the robot: its report is the row
+            speed, delay_ms, theta1, theta2 = (
+                float(info[k]) for k in ("speed", "delay_ms", "theta1_deg", "theta2_deg")
+            )
+            for key in ROBOT_EXTRA_KEYS:
+                if info.get(key) is not None:
+                    extra[key] = info[key]
         self.writer.append_trial(
             started_at=info.get("started_at", now),
             ended_at=info.get("ended_at", now),
-            speed=float(info.get("speed", speed)),
+            speed=speed,
             delay_ms=delay_ms,
-            theta1_deg=float(info.get("theta1_deg", theta1)),
-            theta2_deg=float(info.get("theta2_deg", theta2)),
+            theta1_deg=theta1,
+            theta2_deg=theta2,
             outcome=outcome,
             outcome_source=source,
             fitness=event.fitness,
@@ -500,16 +571,7 @@ class LearningSession:
         self.executor = (
             RobotExecutor(robot, space, settings.trial_timeout_s) if robot is not None else None
         )
-        needs_robot = settings.source is not OutcomeSource.FITNESS
-        if needs_robot and robot is None:
-            raise LearningSetupError(f"oracle {settings.oracle} needs a robot")
-        identity = robot.identity if robot is not None else None
-        if needs_robot and identity is not None and not identity.has_hit_sensor:
-            raise LearningSetupError(
-                f"oracle {settings.oracle} needs the robot to judge its trials, but this robot "
-                "has no hit sensor (its caps lack hit_sensor). Use --oracle fitness, or fit "
-                "the sensor."
-            )
+        check_robot(settings, robot, check_estop=False)
         self.md = build_learner(settings, space)
         self.run = LearningRun(
             self.md,
@@ -548,9 +610,13 @@ class LearningSession:
 
         ``synthetic`` marks data that no real robot produced; by default a run is synthetic
         when no robot judged it or the robot says it is a simulator (`is_simulated_robot`)."""
+        # Every refusal comes before the session exists: a refused run leaves nothing behind
+        # (not an empty session that `sessions list` would report as a crash).
+        check_robot(settings, robot)
         space, init = plan(settings, store)
         if robot is not None and robot.identity is not None:
             space = replace(space, limits=robot.identity.limits)
+        build_learner(settings, space)  # refuses unusable learner options in words
         writer = None
         if store is not None:
             identity = robot.identity if robot is not None else None
@@ -587,7 +653,12 @@ class LearningSession:
                 },
             )
             writer = store.create(meta)
-        return cls(settings, space, init, writer, robot, control=control)
+        try:
+            return cls(settings, space, init, writer, robot, control=control)
+        except BaseException:
+            if writer is not None:
+                writer.release()
+            raise
 
     @classmethod
     def resume(
@@ -619,6 +690,7 @@ class LearningSession:
             for x, s, label in stored.get("init", [])
         ]
         history = [event_from_record(t) for t in loaded.trials]
+        check_robot(settings, robot)
         writer = store.resume(session_id)
         try:
             return cls(settings, space, init, writer, robot, history=history, control=control)
@@ -651,6 +723,59 @@ class LearningSession:
             self.writer.release()
 
 
+class EstopLatchedError(LearningSetupError):
+    """The robot's emergency stop is latched: nothing may move until the operator resets it."""
+
+
+ESTOP_WORDS = "the emergency stop is latched; reset it and run again"
+
+
+def check_robot(settings: LearnSettings, robot: Robot | None, *, check_estop: bool = True) -> None:
+    """Refuse, in words, a robot these settings cannot run on: none, one without a hit
+    sensor, or (``check_estop``) one whose emergency stop is latched (`EstopLatchedError`).
+    A robot without the `trial` capability is fine: its driver runs a trial as LAUNCH plus
+    a STRIKE it times itself (docs/protocol.md), which `trial_mode_words` names."""
+    if settings.source is OutcomeSource.FITNESS:
+        return
+    if robot is None:
+        raise LearningSetupError(f"oracle {settings.oracle} needs a robot")
+    identity = robot.identity
+    if identity is not None and not identity.has_hit_sensor:
+        raise LearningSetupError(
+            f"oracle {settings.oracle} needs the robot to judge its trials, but this robot "
+            "has no hit sensor (its caps lack hit_sensor). Use --oracle fitness, or fit "
+            "the sensor."
+        )
+    if check_estop and is_estop_latched(robot):
+        raise EstopLatchedError(ESTOP_WORDS)
+
+
+def is_estop_latched(robot: Robot) -> bool:
+    """Whether the robot says its e-stop is latched (newest telemetry, else a state query);
+    False when it cannot tell (the driver then refuses motion itself)."""
+    state = robot.latest_state()
+    if state is None:
+        try:
+            state = robot.query_state()
+        except RobotError:
+            return False
+    return bool(state.is_estopped)
+
+
+def trial_mode_words(identity: Any) -> str:
+    """How this robot's trials run, for the log: TRIAL timed by the robot, or the driver's
+    fallback of LAUNCH plus a STRIKE sent by the host when `trial` is not in its caps."""
+    caps = getattr(identity, "capabilities", None)
+    if caps is None:
+        return "trials run as the robot driver chooses (TRIAL, or LAUNCH + STRIKE without trial)"
+    if "trial" in caps:
+        return "trials run as TRIAL commands, timed by the robot"
+    return (
+        "the robot lacks the trial capability: each trial runs as LAUNCH + STRIKE, the "
+        "strike sent by this computer ΔT later (the robot measures the ΔT it executed)"
+    )
+
+
 def is_simulated_robot(identity: Any) -> bool:
     """The built-in simulator and the reference firmware's host build say so in their
     identity (serial `SIM-...`, firmware `sim-...`/`posix-...`)."""
@@ -669,7 +794,9 @@ def _identity_dict(identity: Any) -> dict[str, Any]:
 __all__ = [
     "ADAPT_TO_WEAR_OPTIONS",
     "DIMS_CHOICES",
+    "ESTOP_WORDS",
     "INIT_CHOICES",
+    "EstopLatchedError",
     "LearnSettings",
     "LearningSession",
     "LearningSetupError",
@@ -678,7 +805,11 @@ __all__ = [
     "RunStatus",
     "SessionRecorder",
     "build_learner",
+    "check_robot",
     "demonstrations",
     "event_from_record",
+    "is_estop_latched",
     "plan",
+    "trial_mode_words",
+    "trial_values",
 ]

@@ -816,10 +816,11 @@ class LearnTab(QWidget):
             "phase", "Fitness Gaussian (training)" if snap.phase is Phase.FITNESS else "robot"
         )
         self._set_label("stage", snap.stage.value.replace("_", " "))
+        refused = f", {snap.n_refused} refused by the robot" if snap.n_refused else ""
         self._set_label(
             "trials",
             f"{snap.n_phase_trials} this phase ({snap.n_told} learned from, "
-            f"{snap.n_aborted} aborted)",
+            f"{snap.n_aborted} aborted{refused})",
         )
         self._set_label(
             "successes",

@@ -16,12 +16,14 @@ from PySide6.QtCore import QThread, Signal
 
 from robota_gui.experiments.baselines import run_repeat_baseline
 from robota_gui.experiments.learning_session import (
+    EstopLatchedError,
     LearningSession,
     LearnSettings,
     ParameterSpace,
 )
 from robota_gui.gui.density_worker import lower_thread_priority
 from robota_gui.learning.run_loop import (
+    ESTOP_REFUSAL,
     RunControl,
     RunSnapshot,
     RunStatus,
@@ -155,9 +157,28 @@ class LearnRequest:
     baseline_of: str = ""
 
 
-def fault_advice(message: str) -> str:
+#: Shown while the run waits for the operator to reset a latched emergency stop.
+ESTOP_PAUSE_WORDS = (
+    "Emergency stop latched: run paused, nothing is sent to the robot and no trial is "
+    "recorded. Reset STOP, then press Continue; the same point runs then."
+)
+ESTOP_RESET_WORDS = (
+    "Emergency stop reset: press Continue to run on (the same point runs again). Resetting "
+    "the stop never restarts the robot by itself."
+)
+
+
+def fault_advice(message: str, refusal: str = "") -> str:
     """What paused a run, and what to do, in words (`message` is the run loop's, e.g.
-    "trial aborted: watchdog")."""
+    "trial aborted: watchdog"; `refusal` the robot's code when it refused the trials)."""
+    if refusal == ESTOP_REFUSAL:
+        return ESTOP_PAUSE_WORDS
+    if refusal:
+        return (
+            f"Robot refused, run paused: {message}. Nothing ran and nothing was recorded. "
+            "Check the robot (the log has its words), then press Continue to try the same "
+            "point again."
+        )
     reason = message.removeprefix("trial aborted: ")
     head = f"Robot fault, run paused: {message}."
     if "watchdog" in reason:
@@ -290,6 +311,9 @@ class LearnWorker(QThread):
                 self._run_learning(robot)
         except RobotError as exc:
             self._fail(f"Robot: {exc.message}")
+        except EstopLatchedError:
+            # Refused before any session was made: nothing to resume, Run again after reset.
+            self._fail("Emergency stop latched: reset STOP, then press Run. Nothing was started.")
         except Exception as exc:  # shown to the operator in words; the session stays open
             self._fail(f"{type(exc).__name__}: {exc}")
         finally:
@@ -329,6 +353,12 @@ class LearnWorker(QThread):
             with self._lock:
                 self._alert = "Emergency stop: run paused; reset STOP, then press Continue."
                 self._message = self._alert
+        elif event.kind == "estop_reset":
+            # The operator reset the stop: say what comes next, but wait for Continue (a
+            # reset alone must not set the robot moving again).
+            with self._lock:
+                if self._alert.startswith("Emergency") or self._message.startswith("Emergency"):
+                    self._alert = self._message = ESTOP_RESET_WORDS
         elif event.kind in ("link_lost", "watchdog"):
             # Transient: the driver reconnects by itself and the run loop records the trial in
             # flight as aborted and runs its point again; it pauses only if aborts keep coming.
@@ -365,7 +395,9 @@ class LearnWorker(QThread):
                 self._events.extend(new)
                 self._snapshot = snap
                 if snap.status is RunStatus.FAULT:
-                    self._message = fault_advice(snap.message)
+                    self._message = fault_advice(snap.message, snap.refusal)
+                    if snap.refusal == ESTOP_REFUSAL:
+                        self._alert = self._message  # stays up while paused
                 elif snap.status is RunStatus.PAUSED:
                     # A robot alert (emergency stop, link lost) stays up while paused.
                     self._message = self._alert or self._message or "Paused"

@@ -3,6 +3,7 @@ crash (SIGKILL of `robota-gui learn`), human initialisation, faults, and the rep
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -59,14 +60,18 @@ def test_run_reaches_its_stop_and_writes_a_complete_session(
     for row, event in zip(loaded.trials, session.run.events, strict=True):
         assert tuple(row.extra["x"]) == event.x
         speed, delay_ms, t1, t2 = space.to_trial(event.x)
-        if event.phase is Phase.FITNESS:
-            assert row.delay_ms == pytest.approx(delay_ms)
+        if event.phase is Phase.ROBOT:
+            # What was sent (rounded to 3 decimals) beside the robot's own report.
+            assert row.extra["commanded_delay_ms"] == pytest.approx(delay_ms, abs=1e-3)
+            assert row.extra["aim_theta2_deg"] == pytest.approx(t2, abs=1e-3)
+        if event.phase is Phase.ROBOT and "t_strike_ms" not in row.extra:
+            # The ball passed before the strike: no ΔT and no angles happened.
+            assert math.isnan(row.delay_ms) and math.isnan(row.theta1_deg), row
         else:
-            # The ΔT the robot executed, to its 3 decimals; the learner's value beside it.
+            # The point itself (Fitness Gaussian), or the ΔT the robot executed (3 decimals).
             assert row.delay_ms == pytest.approx(delay_ms, abs=1e-3)
-            assert row.extra["commanded_delay_ms"] == pytest.approx(delay_ms)
+            assert (row.theta1_deg, row.theta2_deg) == pytest.approx((t1, t2), abs=1e-3)
         assert row.speed == pytest.approx(speed, abs=1e-3)  # the robot rounds to 3 decimals
-        assert (row.theta1_deg, row.theta2_deg) == pytest.approx((t1, t2), abs=1e-3)
         expected_source = "fitness" if event.phase is Phase.FITNESS else "sensor"
         assert row.outcome_source == expected_source
         assert row.outcome == ("hit" if event.success else "miss")

@@ -218,13 +218,19 @@ def test_bad_settings_give_a_message(qtbot, tab):
     assert "session" in tab.message.text()
 
 
-def test_emergency_stop_pauses_the_run_with_a_message(qtbot, tab, services):
+def _run_into_an_emergency_stop(qtbot, tab, services, n_trials: int, n_events: int):
+    """Start a robot run and latch the e-stop once `n_events` trials are in; the robot."""
     services.connection.connect()
     robot = services.connection.robot
-    settings = LearnSettings(dims="delay", oracle="robot", n_trials=120, seed=4)
+    settings = LearnSettings(dims="delay", oracle="robot", n_trials=n_trials, seed=4)
     assert tab.start(settings, fast=False)
-    qtbot.waitUntil(lambda: len(tab.events) >= 8, timeout=20000)
+    qtbot.waitUntil(lambda: len(tab.events) >= n_events, timeout=20000)
     robot.emergency_stop()
+    return robot
+
+
+def test_emergency_stop_pauses_the_run_with_a_message(qtbot, tab, services):
+    robot = _run_into_an_emergency_stop(qtbot, tab, services, n_trials=120, n_events=8)
     # Wait for the robot's estop event itself (an aborted trial may pause the run first).
     qtbot.waitUntil(
         lambda: tab.worker.control.is_paused and "Emergency stop" in tab.worker.message,
@@ -240,6 +246,55 @@ def test_emergency_stop_pauses_the_run_with_a_message(qtbot, tab, services):
     tab.run_button.click()
     qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
     assert tab.snapshot.n_phase_trials == 120
+
+
+def _n_launches(services) -> int:
+    return services.connection.simulator.call(lambda fw: fw.n_launches)
+
+
+def test_continue_into_a_latched_stop_runs_and_records_nothing(qtbot, tab, services):
+    """Issue 24, item 5: no command into a latched e-stop, no row for a trial never run, and
+    only the operator's Continue after the reset sets the robot moving again."""
+    robot = _run_into_an_emergency_stop(qtbot, tab, services, n_trials=12, n_events=6)
+    qtbot.waitUntil(
+        lambda: (
+            tab.worker.control.is_paused
+            and tab.snapshot.status in (RunStatus.PAUSED, RunStatus.FAULT)
+        ),
+        timeout=20000,
+    )
+    n_launches, n_events = _n_launches(services), len(tab.worker.events_since(0))
+    tab.run_button.click()  # Continue, the stop still latched
+    qtbot.waitUntil(
+        lambda: tab.snapshot.status is RunStatus.FAULT and tab.snapshot.refusal == "ESTOP",
+        timeout=20000,
+    )
+    qtbot.waitUntil(lambda: "Emergency stop latched" in tab.message.text(), timeout=5000)
+    assert tab.worker.control.is_paused and tab.is_running
+    assert _n_launches(services) == n_launches  # no ball
+    assert len(tab.worker.events_since(0)) == n_events  # no row
+    robot.reset_stop()
+    qtbot.waitUntil(lambda: "Emergency stop reset" in tab.message.text(), timeout=10000)
+    assert tab.worker.control.is_paused  # the reset alone never restarts the robot
+    assert _n_launches(services) == n_launches
+    tab.run_button.click()
+    qtbot.waitUntil(lambda: not tab.worker.isRunning() and tab.snapshot.is_done, timeout=60000)
+    assert tab.snapshot.status is RunStatus.FINISHED and tab.snapshot.n_phase_trials == 12
+    session_id = tab.worker.session_info()[2]
+    rows = services.store.load(session_id).trials
+    assert not any("not started" in r.reason for r in rows)
+    # One row per ball the robot launched, and one ball per row.
+    assert len(rows) == _n_launches(services) == len(tab.worker.events_since(0))
+
+
+def test_run_into_a_latched_stop_is_refused_before_any_session(qtbot, tab, services):
+    services.connection.connect()
+    services.connection.robot.emergency_stop()
+    assert tab.start(LearnSettings(dims="delay", oracle="robot", n_trials=3), fast=False)
+    qtbot.waitUntil(lambda: "Emergency stop latched" in tab.message.text(), timeout=10000)
+    qtbot.waitUntil(lambda: not tab.worker.isRunning(), timeout=10000)
+    assert _n_launches(services) == 0 and services.store.list() == []
+    assert services.arbiter.owner is None
 
 
 def test_a_run_left_open_is_offered_and_resumed_exactly(qtbot, tab, services):
