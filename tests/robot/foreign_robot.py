@@ -213,6 +213,7 @@ class Received:
     answer: str  # "ACK", "ERR <CODE>", "memory" (answered from the reply memory)
     latched: bool  # the e-stop was latched when it arrived
     t: float
+    wall: float = 0.0  # time.monotonic() when it arrived
 
 
 @dataclass
@@ -227,6 +228,7 @@ class RobotLog:
     n_boots: int = 1
     n_frames_lost: int = 0  # frames made while the link was down
     n_tel_dropped: int = 0  # telemetry dropped because the host did not read
+    n_tel_made: int = 0  # telemetry frames made while the link was up (sent or dropped)
     n_bytes_sent: int = 0
 
     def launches_of(self, trial_id: int) -> list[Launch]:
@@ -818,6 +820,8 @@ class ForeignRobot:
     def _send_tel(self) -> None:
         seq = self.evt_seq
         self.evt_seq = (self.evt_seq + 1) % 65536
+        if self._link.can_deliver():
+            self.log.n_tel_made += 1
         self._emit(self._frame(seq, "TEL", self._tel_fields()), droppable=True)
 
     def _telemetry(self, wall: float) -> None:
@@ -837,7 +841,7 @@ class ForeignRobot:
         wall = time.monotonic()
         self.last_host_wall = wall
         self.wd_tripped = False
-        rec = Received(self.boot, seq, verb, fields, "", self.latched, self.t)
+        rec = Received(self.boot, seq, verb, fields, "", self.latched, self.t, wall)
         self.log.received.append(rec)
         if verb == "HELLO" and key == self.hello_key and self.sid is not None:
             rec.answer = "memory"
