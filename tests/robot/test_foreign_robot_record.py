@@ -307,6 +307,7 @@ def test_frames_padded_to_the_limit(sessions_dir, proto):
     with ForeignRobot(Modes(seed=2, transport="tcp", proto=proto, pad_frames=True)) as robot:
         code, err = learn(robot, sessions_dir, trials=20)
     problems, rows = check_run(code, err, sessions_dir, robot)
+    assert robot.log.n_bytes_sent >= 512 * len(robot.log.received)  # one full reply each
     assert_matches(problems, robot, rows)
 
 
@@ -316,6 +317,9 @@ def test_two_kilohertz_of_telemetry_nobody_asked_for(sessions_dir, proto):
     with ForeignRobot(modes) as robot:
         code, err = learn(robot, sessions_dir, trials=20)
     problems, rows = check_run(code, err, sessions_dir, robot)
+    heard = robot.log.received
+    rate = robot.log.n_tel_made / (heard[-1].wall - heard[0].wall)
+    assert rate > 1000, f"the robot made only {rate:.0f} TEL/s"  # 2000 asked of it
     assert_matches(problems, robot, rows)
 
 
@@ -371,6 +375,7 @@ def test_an_estop_button_pressed_mid_trial(sessions_dir):
     row is written for a command never executed."""
     with ForeignRobot(Modes(seed=8, estop_after_launch={4: 100.0})) as robot:
         code, err = learn(robot, sessions_dir, trials=20)
+    assert [o.why for o in robot.log.outcomes if o.out == "aborted"] == ["estop"]
     problems, rows = check_run(code, err, sessions_dir, robot, expected_code=EXIT_ESTOP)
     into_latch = [f"{r.verb} seq={r.seq}: {r.answer}" for r in robot.log.received if r.latched]
     into_latch = [x for x in into_latch if x.split()[0] in MOTION_VERBS]
