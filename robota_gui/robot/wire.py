@@ -5,6 +5,7 @@ No I/O and no threads here; the grammar is documented in docs/protocol.md ("Fram
 
 from __future__ import annotations
 
+import binascii
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -20,34 +21,34 @@ _KEY_RE = re.compile(r"[a-z][a-z0-9_]{0,11}\Z")
 # Printable ASCII except space and the three framing characters.
 _VALUE_RE = re.compile(r"[!-~]{1,64}\Z")
 _FORBIDDEN_IN_VALUE = frozenset("$*=")
-_SEQ_RE = re.compile(r"[0-9]{1,5}\Z")
 # Upper case only: a byte with its case bit flipped (0x20, a common single-bit error) turns a
 # valid hex digit into another spelling of the same digit, which the CRC itself cannot see.
 _CRC_RE = re.compile(rb"[0-9A-F]{4}\Z")
-
-
-def _make_crc_table() -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
-
-
-_CRC_TABLE = _make_crc_table()
+# The whole checked body in one match (section 2's grammar): seq, verb, then " key=value"
+# pairs. Values are printable ASCII except space, "$", "*" and "=".
+_BODY_RE = re.compile(
+    r"([0-9]{1,5}) ([A-Z][A-Z_]{0,11})((?: [a-z][a-z0-9_]{0,11}=[!-#%-)+-<>-~]{1,64})*)\Z"
+)
+_PAIR_RE = re.compile(r" ([^=]+)=([^ ]+)")
 
 
 def crc16_ccitt(data: bytes) -> int:
     """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor).
 
-    Check value: crc16_ccitt(b"123456789") == 0x29B1. Cheap enough for an 8-bit MCU with a
-    512-byte table, or bit by bit without one.
+    Check value: crc16_ccitt(b"123456789") == 0x29B1. `binascii.crc_hqx` is this CRC (the
+    XMODEM one, started at 0xFFFF), in C: the reader decodes megabytes a second with it.
     """
+    return binascii.crc_hqx(data, 0xFFFF)
+
+
+def crc16_ccitt_bitwise(data: bytes) -> int:
+    """The same CRC bit by bit, without a table, as an 8-bit MCU short of flash computes it:
+    the reference `crc16_ccitt` is checked against."""
     crc = 0xFFFF
     for byte in data:
-        crc = ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[((crc >> 8) ^ byte) & 0xFF]
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
     return crc
 
 
@@ -136,22 +137,17 @@ def decode_frame(line: bytes) -> Frame | None:
         if star < 0:
             return None
         body, check = line[1:star], line[star + 1 :]
-        if not _CRC_RE.match(check) or int(check, 16) != crc16_ccitt(body):
+        if not _CRC_RE.match(check) or int(check, 16) != binascii.crc_hqx(body, 0xFFFF):
             return None
-        text = body.decode("ascii")
-        tokens = text.split(" ")
-        if len(tokens) < 2 or not _SEQ_RE.match(tokens[0]):
+        match = _BODY_RE.match(body.decode("ascii"))
+        if match is None:
             return None
-        seq = int(tokens[0])
-        fields = []
-        for token in tokens[2:]:
-            key, sep, value = token.partition("=")
-            fields.append((key, value))
-            if not sep:
-                return None
-        frame = Frame(seq, tokens[1], tuple(fields))
-        _check(frame)
-        return frame
+        seq_text, verb, rest = match.groups()
+        seq = int(seq_text)
+        if seq > MAX_SEQ:
+            return None
+        # The grammar matched: every " key=value" after the verb is one pair.
+        return Frame(seq, verb, tuple(_PAIR_RE.findall(rest)))
     except (ValueError, UnicodeDecodeError):
         return None
 

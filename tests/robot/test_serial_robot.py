@@ -11,13 +11,15 @@ import time
 
 import pytest
 import serial
+from hypothesis import given
+from hypothesis import strategies as st
 from robot_test_helpers import wait_until
 
 from robota_gui.robot.interface import Robot, RobotError
 from robota_gui.robot.protocol import PROTOCOL_VERSION
 from robota_gui.robot.serial_robot import N_HELLO_TRIES, SerialRobot, open_error
 from robota_gui.robot.sim_link import start_embedded_simulator
-from robota_gui.robot.wire import FrameParser, encode
+from robota_gui.robot.wire import FrameParser, crc16_ccitt, crc16_ccitt_bitwise, encode
 
 # Plays in real time: .ci/run runs it again with the CPU saturated.
 pytestmark = pytest.mark.timing
@@ -403,3 +405,12 @@ def test_recent_states_keep_every_sample_including_the_contact_pose():
     # The sample of the decision instant is there: the arm at the end of its swing.
     assert any(s.theta2_deg == 21.27 and s.t_robot_ms <= result.t_strike_ms + 1000 for s in states)
     assert max(s.theta2_deg for s in states if s.trial_active) == pytest.approx(21.27)
+
+
+# ----- the reader keeps up (benchmarks/bench_link_reader.py measures it; these check it is right)
+
+
+@given(st.binary(max_size=600))
+def test_the_c_crc_is_the_table_free_reference(data):
+    assert crc16_ccitt(data) == crc16_ccitt_bitwise(data)
+    assert crc16_ccitt_bitwise(b"123456789") == 0x29B1
