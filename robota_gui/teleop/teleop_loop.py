@@ -803,16 +803,37 @@ class TeleopLoop:
             return  # not a teleoperated trial (scripted trials carry an id)
         if kind == "launched" and t.t_launch_ms is None:
             t.t_launch_ms = ev.t_robot_ms
+            speed = ev.data.get("speed")
+            t.launch_speed = float(speed) if finite(speed) else None  # type: ignore[arg-type]
             self._stamp_robot(TrialState.LAUNCHED, ev.t_robot_ms)
         elif kind == "strike_started" and t.t_strike_ms is None and t.strike_angles is not None:
             t.t_strike_ms = ev.t_robot_ms
             t.t_strike_event_host_s = ev.t_host_s
+            t1, t2 = ev.data.get("theta1_deg"), ev.data.get("theta2_deg")
+            if finite(t1) and finite(t2):
+                t.strike_report_angles = (float(t1), float(t2))  # type: ignore[arg-type]
             self._stamp_robot(TrialState.STRIKING, ev.t_robot_ms)
+        elif kind == "trial_done" and ev.data.get("is_started") is False:
+            self._on_not_started(t, ev, now)
         elif kind == "trial_done" and t.robot_result is None:
             t.robot_result = dict(ev.data)
             t.t_done_ms = ev.t_robot_ms
             if t.outcome is None:
                 self._on_robot_result(t, robot, now)
+
+    def _on_not_started(self, t: TrialData, ev: RobotEvent, now: float) -> None:
+        """The robot reports that it never ran the trial (refused it): nothing happened, so
+        nothing is recorded; the operator is told why and plays on (issue 24)."""
+        refusal = str(ev.data.get("refusal") or "")
+        reason = str(ev.data.get("reason") or "")
+        why = ": ".join(filter(None, (refusal, reason))) or "no reason given"
+        if not self._m.fire(TrialEvent.NOT_STARTED, now):
+            log.warning("the robot says a trial already saved never ran (%s)", why)
+            return
+        log.info("trial not started by the robot (%s): no row written", why)
+        self._m.trial = None
+        self._frozen_speed = None
+        self._message = f"Not recorded: the robot did not run the trial ({why})."
 
     def _stamp_robot(self, state: TrialState, t_robot_ms: float | None) -> None:
         t = self._m.trial
@@ -1157,8 +1178,19 @@ class TeleopLoop:
             assert robot is not None
             trial.speed_sent = robot.launch(speed)
         except RobotError as exc:
-            self._m.trial = None
-            self._message = f"Launch refused: {exc.message}"
+            if exc.refusal or exc.code != "no_reply":
+                # Refused (by the robot, or here while its e-stop is latched) or never sent:
+                # nothing was launched, so there is no trial to record.
+                self._m.trial = None
+                refused = f" ({exc.refusal})" if exc.refusal else ""
+                self._message = f"Launch refused{refused}: {exc.message} Nothing was recorded."
+                return
+            # Sent but never answered: the ball may be in flight, so the trial goes on and is
+            # recorded (with no speed unless the robot reports the launch after all).
+            trial.is_launch_unconfirmed = True
+            trial.speed_sent = round(speed, 3)
+            self._m.fire(TrialEvent.LAUNCH_SENT, now)
+            self._message = "The robot did not answer the launch: the ball may be in flight."
             return
         self._latencies_ms.append((t_issued - ev.t_s) * 1000.0)
         self._frozen_speed = speed if self.settings.speed_mode == "sweep" else None
@@ -1213,8 +1245,11 @@ class TeleopLoop:
                 m.state == TrialState.LAUNCHED
                 and (now - t.t_launch_host_s) * 1000.0 > self.settings.result_timeout_ms
             ):
+                is_unknown = t.is_launch_unconfirmed and robot_launch_ms(t) is None
                 self._abort(
-                    "no result from the robot after the launch",
+                    "no answer to the launch from the robot: the ball may have been launched"
+                    if is_unknown
+                    else "no result from the robot after the launch",
                     AbortCause.NO_RESULT,
                     AbortedBy.SYSTEM,
                     robot,
@@ -1317,7 +1352,7 @@ class TeleopLoop:
         values = trial_values(
             t,
             ended_at=_utc_now(),
-            fallback_aim=stick_to_angles(*self._last_arm(), self._limits(robot)),
+            aim=stick_to_angles(*self._last_arm(), self._limits(robot)),
             speed_mode=self.settings.speed_mode,
             is_practice=self._is_practice,
         )

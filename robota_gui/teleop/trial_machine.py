@@ -37,6 +37,7 @@ class TrialEvent(enum.StrEnum):
     DECIDED = "decided"  # the robot's result is in: sensor outcome or the operator's call
     ABORTED = "aborted"  # a fault, the STOP, an input loss past its limit, no strike in time
     SAVED = "saved"  # the row went to the storage thread
+    NOT_STARTED = "not_started"  # the robot reported it never ran the trial: no row, play on
     READY = "ready"  # the robot is at rest again and the quota is not met
     SESSION_ENDED = "session_ended"  # operator, quota, window closed, saving failed
 
@@ -55,6 +56,8 @@ TRANSITIONS: dict[tuple[TrialState, TrialEvent], TrialState] = {
     (_S.STRIKING, _E.DECIDED): _S.OUTCOME,
     (_S.STRIKING, _E.ABORTED): _S.OUTCOME,
     (_S.OUTCOME, _E.SAVED): _S.RESET,
+    # Nothing happened (the robot refused or never ran it): back to armed, nothing to save.
+    **{(state, _E.NOT_STARTED): _S.ARMED for state in (_S.LAUNCHED, _S.STRIKING, _S.OUTCOME)},
     (_S.RESET, _E.READY): _S.ARMED,
     **{(state, _E.SESSION_ENDED): _S.IDLE for state in TrialState},
 }
@@ -83,7 +86,10 @@ class TrialData:
     t_launch_ms: float | None = None
     t_strike_ms: float | None = None
     t_done_ms: float | None = None
-    strike_angles: tuple[float, float] | None = None
+    strike_angles: tuple[float, float] | None = None  # sent, as the robot acknowledged them
+    # The robot's own reports: v of its LAUNCHED, t1/t2 of its STRIKE_STARTED.
+    launch_speed: float | None = None
+    strike_report_angles: tuple[float, float] | None = None
     t_strike_host_s: float | None = None
     robot_result: dict[str, Any] | None = None
     outcome: str | None = None  # final
@@ -109,6 +115,11 @@ class TrialData:
     # The swing was halted by our STOP (acknowledged by the robot): no more STOPs for it.
     is_swing_stopped: bool = False
     input_gap_ms_max: float = 0.0  # the longest input gap seen during the trial
+    # The LAUNCH went out but its answer never came: the ball may be in flight. Until the robot
+    # reports the launch, the trial's speed is not known (`trial_records`).
+    is_launch_unconfirmed: bool = False
+    # The robot reported that it never ran the trial (`is_started` false): no row is written.
+    not_started_why: str = ""
 
 
 class TrialMachine:

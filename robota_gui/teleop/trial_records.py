@@ -1,7 +1,8 @@
 """The mapping from a finished human trial (`TrialData`) to the values of its `TrialRecord`.
 
 Pure: no robot, no storage, no clock (the end time is an argument). What a row holds and
-why is in docs/data-format.md; ΔT always comes from the robot clock.
+why is in docs/data-format.md: the robot's report of what physically happened, ΔT from the
+robot clock, and no value (NaN, null on disk) for a strike or a launch that did not happen.
 """
 
 from __future__ import annotations
@@ -10,16 +11,13 @@ import math
 from datetime import datetime
 from typing import Any
 
+from robota_gui.storage.records import NO_VALUE
 from robota_gui.teleop.trial_machine import TrialData
 
 
 def finite(value: object) -> bool:
     """A real, finite number (not a bool, not NaN)."""
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _finite_or(value: object, fallback: float) -> float:
-    return float(value) if isinstance(value, int | float) and finite(value) else fallback
 
 
 def robot_launch_ms(t: TrialData) -> float | None:
@@ -30,44 +28,64 @@ def robot_launch_ms(t: TrialData) -> float | None:
     return float(value) if isinstance(value, int | float) and finite(value) else None
 
 
+def _robot_strike(t: TrialData) -> tuple[float, float, float, float | None]:
+    """(ΔT, θ1, θ2, strike onset) as the robot reported the strike; NO_VALUE where there
+    was none. Only the robot's reports count, never what the host sent or the stick held."""
+    result = t.robot_result or {}
+    is_late_strike = t.is_ball_passed and t.t_strike_ms is not None
+    reported = t.strike_report_angles or t.strike_angles  # STRIKE_STARTED's, else its ACK's
+    if finite(result.get("delay_ms")) and not is_late_strike:
+        # The TRIAL_DONE's dt: the strike of this launch, timed on the robot clock.
+        angles = (result.get("theta1_deg"), result.get("theta2_deg"))
+        if not (finite(angles[0]) and finite(angles[1])):
+            angles = reported or (NO_VALUE, NO_VALUE)
+        return float(result["delay_ms"]), float(angles[0]), float(angles[1]), t.t_strike_ms
+    if t.t_strike_ms is not None and (t.robot_result is None or is_late_strike):
+        # A STRIKE_STARTED with no TRIAL_DONE that says otherwise: after the ball passed (a
+        # late strike, whose TRIAL_DONE came first), or the result never came (a reboot, the
+        # link lost). ΔT is onset - launch on the robot clock, never host time.
+        t_launch_ms = robot_launch_ms(t)
+        delay = t.t_strike_ms - t_launch_ms if t_launch_ms is not None else NO_VALUE
+        t1, t2 = reported or (NO_VALUE, NO_VALUE)
+        return delay, float(t1), float(t2), t.t_strike_ms
+    # No strike: the robot said so (dt=-), or never reported one. Its t1/t2 then are a pose
+    # (at the launch), not a strike's; the aim on screen is kept apart, in `extra`.
+    return NO_VALUE, NO_VALUE, NO_VALUE, None
+
+
+def _robot_speed(t: TrialData) -> float:
+    """The v the robot launched at: its TRIAL_DONE's, else its LAUNCHED's, else the v of the
+    LAUNCH it acknowledged; NO_VALUE when no launch was confirmed at all."""
+    for value in ((t.robot_result or {}).get("speed"), t.launch_speed):
+        if finite(value):
+            return float(value)  # type: ignore[arg-type]
+    return NO_VALUE if t.is_launch_unconfirmed else t.speed_sent
+
+
 def trial_values(
     t: TrialData,
     *,
     ended_at: datetime,
-    fallback_aim: tuple[float, float],
+    aim: tuple[float, float],
     speed_mode: str,
     is_practice: bool,
 ) -> dict[str, Any]:
     """The keyword values of `SessionWriter.append_trial` for the decided trial `t`.
 
-    `fallback_aim` (θ1, θ2) is used only when neither the robot nor the strike gave angles
-    (an abort before any strike): the aim the stick held.
+    Speed, ΔT and the angles are the robot's report of what happened, NO_VALUE (null on disk)
+    for what did not: every trial without a strike is recorded the same way, whatever ended
+    it. `aim` (θ1, θ2) is the aim on screen at the end; `extra` keeps it (or, when a strike
+    was sent, the aim it was sent with) as `aim_theta1_deg`/`aim_theta2_deg`, and the speed
+    the host sent as `commanded_speed`.
     """
     assert t.outcome is not None, "only a decided trial becomes a record"
     result = t.robot_result or {}
-    speed = _finite_or(result.get("speed"), t.speed_sent)
-    t_launch_ms = robot_launch_ms(t)
-    # Robot clock only (onset - launch), as the robot's own dt: never host time. No strike
-    # happened (0.0) only in an aborted trial.
-    measured = (
-        t.t_strike_ms - t_launch_ms
-        if t.t_strike_ms is not None and t_launch_ms is not None
-        else 0.0
-    )
-    delay = _finite_or(result.get("delay_ms"), measured)
-    angles = t.strike_angles or (math.nan, math.nan)
+    delay, theta1, theta2, t_strike_ms = _robot_strike(t)
     is_late_strike = t.is_ball_passed and t.t_strike_ms is not None
-    if is_late_strike:
-        # The robot's result holds the pose at the launch; the strike's end angles count.
-        theta1, theta2 = angles
-    else:
-        theta1 = _finite_or(result.get("theta1_deg"), angles[0])
-        theta2 = _finite_or(result.get("theta2_deg"), angles[1])
-    if not (finite(theta1) and finite(theta2)):
-        theta1, theta2 = fallback_aim
+    shown = t.strike_angles or aim
     extra: dict[str, Any] = {
-        "t_launch_ms": t_launch_ms,
-        "t_strike_ms": t.t_strike_ms,
+        "t_launch_ms": robot_launch_ms(t),
+        "t_strike_ms": t_strike_ms,
         "t_done_ms": t.t_done_ms,
         "is_struck": t.strike_angles is not None,
         "is_ball_passed": t.is_ball_passed,
@@ -77,6 +95,9 @@ def trial_values(
         "input": t.input_name,
         "strike_trigger": t.trigger,
         "speed_mode": speed_mode,
+        "commanded_speed": t.speed_sent,
+        "aim_theta1_deg": float(shown[0]),
+        "aim_theta2_deg": float(shown[1]),
         "transitions": [[tr.state, tr.t_host_s, tr.t_robot_ms] for tr in t.transitions],
         "practice": is_practice,
         "input_gap_ms_max": round(t.input_gap_ms_max, 1),
@@ -86,15 +107,17 @@ def trial_values(
         extra["aborted_by"] = str(t.aborted_by) if t.aborted_by else "unknown"
     if t.is_swing_stopped:
         extra["is_swing_stopped"] = True
+    if t.is_launch_unconfirmed:
+        extra["is_launch_unconfirmed"] = True
     if is_late_strike:
         extra["note"] = "struck after the ball passed: the robot saw no contact"
     return dict(
         started_at=t.started_at,
         ended_at=ended_at,
-        speed=speed,
+        speed=_robot_speed(t),
         delay_ms=delay,
-        theta1_deg=float(theta1),
-        theta2_deg=float(theta2),
+        theta1_deg=theta1,
+        theta2_deg=theta2,
         outcome=t.outcome,
         outcome_source=t.outcome_source,
         reason=t.reason,

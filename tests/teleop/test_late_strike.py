@@ -4,6 +4,7 @@ struck before ΔT reaches the robot's limit is still saved as aborted, and fault
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -182,7 +183,9 @@ def test_a_trial_never_struck_is_aborted_once_delta_t_reaches_the_robot_limit(wr
     (done,) = events["trial_done"]
     assert record.outcome == "aborted"
     assert record.reason == NO_STRIKE_REASON
-    assert record.delay_ms == 0.0
+    # No strike: no ΔT and no angles, though the robot's TRIAL_DONE carried its pose (t1 t2).
+    assert all(math.isnan(v) for v in (record.delay_ms, record.theta1_deg, record.theta2_deg))
+    assert record.speed == done.data["speed"]
     assert record.extra["is_struck"] is False and record.extra["is_late_strike"] is False
     assert record.extra["is_ball_passed"] is True
     assert volunteer.passed_at is not None  # the volunteer was offered the late strike

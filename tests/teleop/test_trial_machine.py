@@ -33,6 +33,9 @@ EXPECTED = {
     (S.STRIKING, E.ABORTED): S.OUTCOME,
     (S.OUTCOME, E.SAVED): S.RESET,
     (S.RESET, E.READY): S.ARMED,
+    (S.LAUNCHED, E.NOT_STARTED): S.ARMED,
+    (S.STRIKING, E.NOT_STARTED): S.ARMED,
+    (S.OUTCOME, E.NOT_STARTED): S.ARMED,
     **{(s, E.SESSION_ENDED): S.IDLE for s in S},
 }
 ALL_PAIRS = list(itertools.product(TrialState, TrialEvent))

@@ -4,6 +4,7 @@ before those keys existed read as unknown."""
 
 from __future__ import annotations
 
+import math
 from datetime import UTC, datetime
 
 from robota_gui.storage import SessionMeta, SessionStore, export_csv, read_csv
@@ -28,9 +29,7 @@ def _struck_trial() -> TrialData:
 
 
 def _values(t: TrialData) -> dict:
-    return trial_values(
-        t, ended_at=WHEN, fallback_aim=(1.0, 2.0), speed_mode="direct", is_practice=False
-    )
+    return trial_values(t, ended_at=WHEN, aim=(1.0, 2.0), speed_mode="direct", is_practice=False)
 
 
 def test_delta_t_is_the_robot_clocks_onset_minus_launch():
@@ -50,8 +49,9 @@ def test_an_abort_is_saved_with_its_cause_and_decider_and_reads_back(sessions_di
     )
     m.abort(AbortCause.INPUT_LOST, AbortedBy.SYSTEM, "input lost: pad stalled", 6.3)
     values = _values(m.trial)
-    assert values["delay_ms"] == 0.0  # never struck
-    assert (values["theta1_deg"], values["theta2_deg"]) == (1.0, 2.0)  # the held aim
+    # Never struck: no ΔT and no angles; the aim held on screen is kept beside them.
+    assert all(math.isnan(values[k]) for k in ("delay_ms", "theta1_deg", "theta2_deg"))
+    assert (values["extra"]["aim_theta1_deg"], values["extra"]["aim_theta2_deg"]) == (1.0, 2.0)
     store = SessionStore(sessions_dir)
     writer = store.create(SessionMeta(session_id="abort-1", kind="human", subject_id="S01"))
     writer.append_trial(**values)
