@@ -50,11 +50,12 @@ def test_clairvoyant_on_the_grid_plays_what_the_scalar_search_played(model: str)
 
 
 def test_cells_on_one_blas_thread_give_the_outcomes_of_blas_threads() -> None:
+    # One seed of each BLAS-heavy learner on a 2-D model: 6 cells run 3 times, seconds idle
+    # (two seeds each doubled the time).
     cells = [
-        W.Cell(m, lrn.value, s)
+        W.Cell(m, lrn.value, 3)
         for m in ("fast-saturation", "rising-threshold")
         for lrn in (W.Learner.GP_THOMPSON, W.Learner.GP_THOMPSON_FORGET, W.Learner.ROBUST)
-        for s in (3, 4)
     ]
     plain = [W.run_cell(c) for c in cells]  # BLAS as the process has it
     assert list(map_cells(W.run_cell, cells, workers=1)) == plain

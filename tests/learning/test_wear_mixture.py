@@ -65,16 +65,30 @@ def _section_iv(model: str, learner: str, seeds) -> np.ndarray:
     return np.array([run_cell(Cell(model, learner, s)).n_successes for s in seeds])
 
 
-def test_the_robust_mode_adapts_without_being_told_and_costs_little_when_nothing_wears() -> None:
-    """The tab's and --adapt's mode: far above repetition on the default wear, and within
-    noise of the paper's defaults on a robot that does not wear (the one-way preset is not)."""
-    seeds = range(30)
-    robust = _section_iv("slower-launches", "multidonut-robust", seeds)
-    repeat = _section_iv("slower-launches", "repeat-first-success", seeds)
-    assert robust.mean() >= repeat.mean() + 3.0  # measured 6.5 vs 1.9 over more seeds
-    still = _section_iv("none", "multidonut-robust", seeds)
-    defaults = _section_iv("none", "multidonut", seeds)
-    one_way = _section_iv("none", "multidonut-wear-preset", seeds)
+#: Seeds of the section IV checks: ten keep each test to seconds (a robust-mode cell costs
+#: about 0.3 s idle, far more on a busy machine). The claims over 200 seeds, with their
+#: standard errors, are benchmarks/bench_learning_quality.py's (docs/experiments.md). Over
+#: 60 seeds the paired per-seed SDs are 1.9 (robust - repeat, slower-launches), 1.1 (robust -
+#: defaults, none) and 2.6 (robust - one-way preset, none): each bound below sits at least 2.5
+#: standard errors of 10 seeds from the 200-seed figure, and a robust mode that stopped
+#: adapting (it would score as the defaults, 1.92 of 10) misses the first by over 8.
+SEEDS = range(10)
+
+
+def test_the_robust_mode_adapts_without_being_told() -> None:
+    """The tab's and --adapt's mode, far above repetition on the default wear (200 seeds:
+    +4.07, paired SE 0.13; these 10: +4.0)."""
+    robust = _section_iv("slower-launches", "multidonut-robust", SEEDS)
+    repeat = _section_iv("slower-launches", "repeat-first-success", SEEDS)
+    assert robust.mean() >= repeat.mean() + 2.5
+
+
+def test_the_robust_mode_costs_little_when_nothing_wears() -> None:
+    """Within noise of the paper's defaults on a robot that does not wear (200 seeds: 8.39 vs
+    8.06; these 10: +0.4), where the one-way preset is not (these 10: 6.0 below the robust)."""
+    still = _section_iv("none", "multidonut-robust", SEEDS)
+    defaults = _section_iv("none", "multidonut", SEEDS)
+    one_way = _section_iv("none", "multidonut-wear-preset", SEEDS)
     assert still.mean() >= defaults.mean() - 1.0
     assert still.mean() >= one_way.mean() + 3.0
 
