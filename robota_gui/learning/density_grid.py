@@ -21,6 +21,12 @@ _WIDE_HOLE_FRACTION = 0.25
 #: Wide holes multiplied per matrix product: rank 2**3 = 8 keeps the product small enough that
 #: BLAS runs it on one thread (threads only lose on a busy 2-core machine).
 _GROUP_HOLES = 3
+#: Groups of wide holes whose matrices are built together (the product is per group).
+_WIDE_CHUNK_GROUPS = 16
+#: Narrow holes are gathered by the tile (cells per side) where their window starts.
+_TILE = 8
+#: Cells × holes evaluated in one array (2 MB of float64): cache-sized blocks.
+_CHUNK_ELEMENTS = 1 << 17
 
 
 def _cell_centres(lo: float, hi: float, n: int) -> NDArray[np.float64]:
@@ -277,9 +283,14 @@ class DensityGrid:
             )
 
     def _add_holes(self, centres: NDArray, sds: NDArray, heights: NDArray) -> None:
-        """Many holes at once: profiles and windows computed for all holes together, then the
-        factors multiplied in linear space (one multiply per cell and hole instead of a
-        log1p), taking the log before the product could underflow."""
+        """Many holes at once (a new grid, or a re-evaluation), with no loop over them.
+
+        Holes that cover most of the grid go through grouped matrix products
+        (`_add_wide_holes`). The others are gathered by where their cell windows start
+        (`_TILE` cells) and by window size; each gathering is evaluated on the union of its
+        windows in one array, its factors multiplied in linear space (a multiply per cell and
+        hole instead of a log1p) and the product's log added to the grid.
+        """
         h = np.asarray(heights, dtype=float).copy()
         if self._other:
             z = (self._fixed_u[self._other] - centres[:, self._other]) / sds[:, self._other]
@@ -289,75 +300,135 @@ class DensityGrid:
         if h.size == 0:
             return
         reach = hole_reach_sd(h)
-        profiles, los, his = [], [], []
+        los, his = [], []
         for cu, a in zip(self._centres_u, self._axes, strict=True):
-            z = (cu[None, :] - centres[:, a, None]) / sds[:, a, None]
-            profiles.append(np.exp(-0.5 * z * z))
             los.append(np.searchsorted(cu, centres[:, a] - reach * sds[:, a], side="left"))
             his.append(np.searchsorted(cu, centres[:, a] + reach * sds[:, a], side="right"))
-        one_d = len(profiles) == 1
-        if not one_d:
-            # Holes that cover most of the grid (far failures: deep and wide) go through the
-            # grouped product below; the rest are added window by window.
-            area = (his[0] - los[0]) * (his[1] - los[1])
-            wide = area >= _WIDE_HOLE_FRACTION * self._shape[0] * self._shape[1]
-            if np.count_nonzero(wide) >= _GROUP_HOLES:
-                self._add_wide_holes(profiles[0][wide], profiles[1][wide], h[wide])
-                keep = ~wide
-                profiles = [profiles[0][keep], profiles[1][keep]]
-                los = [los[0][keep], los[1][keep]]
-                his = [his[0][keep], his[1][keep]]
-                h = h[keep]
-        product = np.ones(self._shape)
-        log_floor = 0.0
-        tmp = np.empty(self._shape)
-        log1m_h = np.log1p(-h)
-        for k in range(h.size):
-            x0, x1 = los[0][k], his[0][k]
-            if x1 <= x0:
-                continue
-            if one_d:
-                product[x0:x1] *= 1.0 - h[k] * profiles[0][k, x0:x1]
-            else:
-                y0, y1 = los[1][k], his[1][k]
-                if y1 <= y0:
-                    continue
-                block = tmp[: x1 - x0, : y1 - y0]
-                np.multiply.outer(-h[k] * profiles[0][k, x0:x1], profiles[1][k, y0:y1], out=block)
-                block += 1.0
-                product[x0:x1, y0:y1] *= block
-            # Each factor is at least 1 - h; flush to logs well before 1e-300.
-            log_floor += log1m_h[k]
-            if log_floor < -600.0:
-                self._holes += np.log(product)
-                product.fill(1.0)
-                log_floor = 0.0
-        self._holes += np.log(product)
+        lengths = [hi - lo for lo, hi in zip(los, his, strict=True)]
+        seen = np.logical_and.reduce([n > 0 for n in lengths])
+        area = np.prod(lengths, axis=0)
+        wide = seen & (area >= _WIDE_HOLE_FRACTION * np.prod(self._shape))
+        if len(self._axes) == 2 and wide.any():
+            self._add_wide_holes(centres[wide], sds[wide], h[wide])
+            seen &= ~wide
+        if seen.any():
+            self._add_narrow_holes(
+                centres[seen], sds[seen], h[seen], [lo[seen] for lo in los],
+                [hi[seen] for hi in his],
+            )  # fmt: skip
 
-    def _add_wide_holes(self, fx: NDArray, fy: NDArray, h: NDArray) -> None:
-        """Holes covering the whole grid, `_GROUP_HOLES` at a time, with one matrix product each.
+    def _profiles(
+        self, axis: int, centres: NDArray, sds: NDArray, lo: int, hi: int
+    ) -> NDArray[np.float64]:
+        """(k, hi - lo) Gaussian profiles exp(-z²/2) of k holes on cells lo..hi of an axis."""
+        a = self._axes[axis]
+        cu = self._centres_u[axis][lo:hi]
+        z = (cu[None, :] - centres[:, a, None]) / sds[:, a, None]
+        z *= z
+        z *= -0.5
+        return np.exp(z, out=z)
+
+    def _add_narrow_holes(
+        self, centres: NDArray, sds: NDArray, h: NDArray, los: list, his: list
+    ) -> None:
+        two_d = len(self._axes) == 2
+        # Gatherings: window size class (its bit length per axis: at most twice as wide as
+        # the narrowest in it), then the tile of the window's first cell.
+        key = np.zeros(h.size, np.int64)
+        for lo, hi, n in zip(los, his, self._shape, strict=True):
+            width_class = np.frexp((hi - lo).astype(float))[1]
+            key = (key * 64 + width_class) * (n // _TILE + 1) + lo // _TILE
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        ends = np.r_[starts[1:], key.size]
+        # Chunks small enough for the cache and for the product (every factor is at least
+        # 1 - h: the product of a chunk stays above 1e-280).
+        log1m_h = np.log1p(-h[order])
+        holes = self._holes if two_d else self._holes[:, None]
+        buffer = np.empty(_CHUNK_ELEMENTS)  # reused: fresh large arrays cost page faults
+        for g0, g1 in zip(starts, ends, strict=True):
+            idx = order[g0:g1]
+            x0, x1 = int(los[0][idx].min()), int(his[0][idx].max())
+            y0, y1 = (int(los[1][idx].min()), int(his[1][idx].max())) if two_d else (0, 1)
+            cells = (x1 - x0) * (y1 - y0)
+            step = max(1, _CHUNK_ELEMENTS // cells)
+            a = g0
+            while a < g1:
+                b = min(g1, a + step)
+                # Never more factors than keep the product clear of underflow.
+                depth = np.cumsum(log1m_h[a:b])
+                b = a + max(1, int(np.searchsorted(-depth, 640.0, side="right")))
+                sel = order[a:b]
+                fx = self._profiles(0, centres[sel], sds[sel], x0, x1)
+                fx *= -h[sel, None]
+                block = buffer[: sel.size * cells].reshape(sel.size, x1 - x0, y1 - y0)
+                if two_d:
+                    fy = self._profiles(1, centres[sel], sds[sel], y0, y1)
+                    np.multiply(fx[:, :, None], fy[:, None, :], out=block)
+                else:
+                    block[...] = fx[:, :, None]
+                block += 1.0
+                product = _product_of_slabs(block)
+                holes[x0:x1, y0:y1] += np.log(product, out=product)
+                a = b
+
+    def _add_wide_holes(self, centres: NDArray, sds: NDArray, h: NDArray) -> None:
+        """Holes covering most of the grid, `_GROUP_HOLES` at a time, with one matrix product
+        per group.
 
         A hole's factor 1 - h f(x) g(y) is a rank-2 matrix, so the product of m of them expands
-        exactly into a rank-2^m one: A(x)ᵀ B(y) with A, B built by doubling (A <- [A, -h f A]).
-        One small BLAS product then replaces m passes of elementwise work over the grid. Every
-        factor lies in [1 - h, 1], so the expansion's value is at least Π(1 - h) and no
-        cancellation below that can occur beyond float64 rounding.
+        exactly into a rank-2^m one: A(x)ᵀ B(y) with A, B built by doubling (A <- [A, -h f A]),
+        here for a whole chunk of groups at once. One small BLAS product per group then
+        replaces m passes of elementwise work over the grid, and the groups' products are
+        multiplied into one grid kept in the cache. Every factor lies in [1 - h, 1], so the
+        expansion's value is at least Π(1 - h) and no cancellation below that can occur
+        beyond float64 rounding.
         """
         gx, gy = self._shape
+        m = _GROUP_HOLES
+        step = m * _WIDE_CHUNK_GROUPS
         product = np.ones(self._shape)
+        factor = np.empty(self._shape)
         log_floor = 0.0
-        log1m_h = np.log1p(-h)
-        for g0 in range(0, h.size, _GROUP_HOLES):
-            idx = range(g0, min(g0 + _GROUP_HOLES, h.size))
-            a = np.ones((1, gx))
-            b = np.ones((1, gy))
-            for k in idx:
-                a = np.concatenate((a, -h[k] * fx[k] * a))
-                b = np.concatenate((b, fy[k] * b))
-            product *= a.T @ b
-            log_floor += float(log1m_h[g0 : g0 + _GROUP_HOLES].sum())
+        for k0 in range(0, h.size, step):
+            k1 = min(k0 + step, h.size)
+            n_groups = -(-(k1 - k0) // m)
+            sel = slice(k0, k1)
+            # Rows past the last hole stay 0: holes of height 0, factors of exactly 1.
+            fx = np.zeros((n_groups * m, gx))
+            fy = np.zeros((n_groups * m, gy))
+            fx[: k1 - k0] = self._profiles(0, centres[sel], sds[sel], 0, gx)
+            fy[: k1 - k0] = self._profiles(1, centres[sel], sds[sel], 0, gy)
+            fx[: k1 - k0] *= -h[sel, None]
+            fx = fx.reshape(n_groups, m, gx)
+            fy = fy.reshape(n_groups, m, gy)
+            a = np.ones((n_groups, 1, gx))
+            b = np.ones((n_groups, 1, gy))
+            for j in range(m):
+                a = np.concatenate((a, fx[:, j, None, :] * a), axis=1)
+                b = np.concatenate((b, fy[:, j, None, :] * b), axis=1)
+            # (groups, Gx, 2^m), rows contiguous: what numpy's matmul hands to BLAS.
+            a_t = np.ascontiguousarray(a.transpose(0, 2, 1))
+            for g in range(n_groups):
+                np.matmul(a_t[g], b[g], out=factor)
+                product *= factor
+            # Each group's product is at least Π(1 - h) >= 0.05**3 = 1.25e-4.
+            log_floor += float(np.log1p(-h[sel]).sum())
             if log_floor < -600.0:
                 self._holes += np.log(product)
                 product.fill(1.0)
                 log_floor = 0.0
         self._holes += np.log(product)
+
+
+def _product_of_slabs(block: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The product over axis 0 of a (n, ...) array, in place (``block`` is overwritten; the
+    result is a view of ``block[0]``): halves multiplied pairwise, so every pass is one
+    contiguous multiply (twice as fast as ``np.prod(axis=0)``) and there are log2(n) of them."""
+    n = block.shape[0]
+    while n > 1:
+        half = n // 2
+        np.multiply(block[:half], block[n - half : n], out=block[:half])
+        n -= half
+    return block[0]

@@ -1,7 +1,18 @@
 """DensityGrid: equals the direct log-density on its cells, stays equal under incremental
-updates, handles slices of higher-dimensional learners, 1-D learners and forgetting."""
+updates, handles slices of higher-dimensional learners, 1-D learners and forgetting.
+
+Its vectorised evaluation (issue 26) is also checked against the one it replaced (the
+per-hole loop, kept in benchmarks/bench_density_legacy.py). Stated tolerance: the old grid
+dropped each hole beyond its cell window (where its log term is below `HOLE_TOLERANCE`); the
+new one evaluates a hole on the union of the windows of the holes gathered with it, so it
+keeps some of those tails. The two differ by at most one tolerance per hole, and the new one
+is never further from `log_density` than the old."""
 
 from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,10 +24,14 @@ from robota_gui.learning import (
     MultiDonutOptions,
     table1_fitness,
 )
+from robota_gui.learning import density_grid as dg
+from robota_gui.learning.density import HOLE_TOLERANCE
 from robota_gui.learning.oracles import TABLE1_BOUNDS_1D, TABLE1_BOUNDS_2D
 
 
 def direct(md: MultiDonut, grid: DensityGrid, fixed=None) -> np.ndarray:
+    if grid.y_centres is None:
+        return md.log_density(grid.x_centres[:, None])
     gx, gy = np.meshgrid(grid.x_centres, grid.y_centres, indexing="ij")
     pts = np.column_stack([gx.ravel(), gy.ravel()])
     if fixed is not None:
@@ -122,3 +137,141 @@ def test_bad_grid_arguments_are_refused_in_words():
         DensityGrid(md, (0.0, 1.0))
     with pytest.raises(ValueError, match="low < high"):
         DensityGrid(md, (1.0, 0.0), (0.0, 1.0))
+
+
+_LEGACY = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_density_legacy.py"
+
+
+def _legacy():
+    spec = importlib.util.spec_from_file_location("bench_density_legacy", _LEGACY)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("bench_density_legacy", module)
+    spec.loader.exec_module(module)
+    return module.LegacyDensityGrid
+
+
+LegacyDensityGrid = _legacy()
+
+
+def like_a_run(n_holes: int, seed: int = 0, options: MultiDonutOptions | None = None):
+    """Failures as a learner's run leaves them: most inside the success region (adaptation
+    holes), some near it (narrow near misses), some anywhere (deep and wide)."""
+    fg = table1_fitness(2)
+    md = MultiDonut(TABLE1_BOUNDS_2D, fitness=fg, seed=seed, options=options)
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array(TABLE1_BOUNDS_2D).T
+    for _ in range(12):
+        md.tell(fg.mean + 0.4 * fg.sd * rng.standard_normal(2), True)
+    reach = fg.sd * fg.radius_sd
+    while md.n_holes < n_holes:
+        r = rng.random()
+        if r < 0.7:
+            x = fg.mean + 0.7 * reach * rng.uniform(-1, 1, 2)
+        elif r < 0.85:
+            x = fg.mean + 2.0 * reach * rng.uniform(-1, 1, 2)
+        else:
+            x = lo + rng.random(2) * (hi - lo)
+        md.tell(np.clip(x, lo, hi), False, wearing=True)
+    return md
+
+
+def check(md: MultiDonut, new: DensityGrid, old, fixed=None) -> None:
+    assert np.array_equal(np.isneginf(new.values), np.isneginf(old.values))
+    fin = np.isfinite(old.values)
+    assert fin.any()
+    diff = np.abs(new.values[fin] - old.values[fin])
+    assert diff.max() <= md.n_holes * HOLE_TOLERANCE + 1e-10
+    truth = direct(md, new, fixed)[fin]
+    new_err = np.abs(new.values[fin] - truth)
+    old_err = np.abs(old.values[fin] - truth)
+    assert np.all(new_err <= old_err + 1e-10)
+    np.testing.assert_allclose(
+        new.hole_log_factor, old.hole_log_factor, rtol=0, atol=md.n_holes * HOLE_TOLERANCE
+    )
+
+
+@pytest.mark.parametrize("n_holes", [40, 400, 1500])
+def test_a_runs_holes_give_the_old_grid_within_a_tolerance_per_hole(n_holes):
+    md = like_a_run(n_holes)
+    for shape, ranges in (
+        (64, ((0.0, 2000.0), (0.0, 1.0))),
+        ((200, 120), ((-100.0, 1200.0), (0.5, 1.1))),  # partly outside the box
+    ):
+        new = DensityGrid(md, *ranges, shape=shape)
+        old = LegacyDensityGrid(md, *ranges, shape=shape)
+        check(md, new, old)
+
+
+def test_random_failures_far_and_wide_give_the_old_grid():
+    fg = table1_fitness(2)
+    md = MultiDonut(TABLE1_BOUNDS_2D, fitness=fg, seed=2)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        md.tell(fg.mean, True)
+    for _ in range(301):  # not a multiple of the group of three: the last group is padded
+        md.tell(rng.uniform([0, 0], [2000, 1]), False)
+    check(
+        md,
+        DensityGrid(md, (0, 2000), (0, 1), shape=96),
+        LegacyDensityGrid(md, (0, 2000), (0, 1), shape=96),
+    )
+
+
+def test_one_dimensional_grid_and_a_slice_of_four_dimensions():
+    fg = table1_fitness(1)
+    md = MultiDonut(TABLE1_BOUNDS_1D, fitness=fg, seed=0)
+    rng = np.random.default_rng(1)
+    md.tell([300.0], True)
+    for _ in range(300):
+        md.tell([float(rng.uniform(0, 2000))], False)
+    check(
+        md,
+        DensityGrid(md, (0.0, 2000.0), shape=600),
+        LegacyDensityGrid(md, (0.0, 2000.0), shape=600),
+    )
+    fg4 = FitnessGaussian.from_mean_sd([0.3, 0.9, 0.0, 0.0], [0.1, 0.05, 0.2, 0.2])
+    md4 = MultiDonut([(0, 1), (0, 1), (-1, 1), (-1, 1)], fitness=fg4, seed=0)
+    for _ in range(200):
+        md4.tell(rng.uniform([0, 0, -1, -1], [1, 1, 1, 1]), False)
+    md4.tell([0.3, 0.9, 0.0, 0.1], True)
+    fixed = [0.0, 0.0, 0.1, -0.2]
+    new = DensityGrid(md4, (0, 1), (0, 1), shape=50, fixed=fixed)
+    old = LegacyDensityGrid(md4, (0, 1), (0, 1), shape=50, fixed=fixed)
+    check(md4, new, old, fixed)
+
+
+def test_a_learner_that_forgets_or_tracks_wear_is_evaluated_alike():
+    forgets = like_a_run(300, options=MultiDonutOptions(forget_half_life_trials=50.0))
+    check(
+        forgets,
+        DensityGrid(forgets, (0, 2000), (0, 1), shape=80),
+        LegacyDensityGrid(forgets, (0, 2000), (0, 1), shape=80),
+    )
+    tracks = like_a_run(300, options=MultiDonutOptions(track_wear=0.25))
+    assert tracks._tracker is not None
+    for frame in (False, True):
+        new = DensityGrid(tracks, (0, 2000), (0, 1), shape=80, frame=frame)
+        old = LegacyDensityGrid(tracks, (0, 2000), (0, 1), shape=80, frame=frame)
+        if frame:  # the frame's grid has no box and no tilt: compare the holes alone
+            np.testing.assert_allclose(
+                new.hole_log_factor, old.hole_log_factor, atol=tracks.n_holes * HOLE_TOLERANCE
+            )
+        else:
+            check(tracks, new, old)
+
+
+def test_thousands_of_deep_holes_in_one_place_do_not_underflow(monkeypatch):
+    # 0.05 ** 2000 is far below the smallest float: the product must be taken in pieces.
+    fg = table1_fitness(2)
+    md = MultiDonut(TABLE1_BOUNDS_2D, fitness=fg, seed=0)
+    md.tell(fg.mean, True)
+    for _ in range(2000):
+        md.tell([1900.0, 0.05], False)
+    for chunk in (dg._CHUNK_ELEMENTS, 1 << 10):  # and in chunks of any size
+        monkeypatch.setattr(dg, "_CHUNK_ELEMENTS", chunk)
+        grid = DensityGrid(md, (0, 2000), (0, 1), shape=48)
+        assert np.all(np.isfinite(grid.hole_log_factor))
+        fin = np.isfinite(grid.values)
+        np.testing.assert_allclose(grid.values[fin], direct(md, grid)[fin], rtol=1e-10, atol=1e-6)
+        assert grid.hole_log_factor.min() < -2000 * 2.9  # log(1 - 0.95) per hole at the centre
