@@ -136,7 +136,7 @@ class LearnTab(QWidget):
         self._robot_outcomes: list[bool | None] = []
         self._frame_serial = -1
         self.n_ticks = 0
-        self._worker_message = ""
+        self._worker_key: tuple[int, str] = (0, "")  # the worker's words last shown
         self._baseline_message = ""
         #: Closed while a frame is drawn: a fast run's threads then leave the GIL to the window.
         self.gate = FrameGate()
@@ -520,7 +520,8 @@ class LearnTab(QWidget):
         for label in self.metric_labels.values():
             label.setText("–")
         self.baseline_worker = None
-        self._worker_message = self._baseline_message = ""
+        self._worker_key = (0, "")
+        self._baseline_message = ""
         self._preview_space()
         self._update_buttons()
 
@@ -679,9 +680,11 @@ class LearnTab(QWidget):
                 if snap is not None and snap is not self.snapshot:
                     self.snapshot = snap
                     self._dirty = True
-                message = worker.message or worker.error
-                if message and message != self._worker_message:
-                    self._worker_message = message  # shown once: others may replace it
+                n_faults, message = worker.message_key
+                message = message or worker.error
+                key = (n_faults, message)
+                if message and key != self._worker_key:
+                    self._worker_key = key  # shown once: others may replace it
                     self._show_message(message)
         baseline = self.baseline_worker
         if baseline is not None:

@@ -218,6 +218,7 @@ class LearnWorker(QThread):
         self._snapshot: RunSnapshot | None = None
         self._info: tuple[LearnSettings, ParameterSpace, str | None] | None = None
         self._message = ""
+        self._n_faults = 0  # FAULT snapshots so far (see `message_key`)
         self._alert = ""  # a robot event that paused the run, shown until it continues
         self._error = ""
         self.session: LearningSession | None = None  # read only after the thread finished
@@ -239,6 +240,13 @@ class LearnWorker(QThread):
     def message(self) -> str:
         with self._lock:
             return self._message
+
+    @property
+    def message_key(self) -> tuple[int, str]:
+        """(faults so far, message): a new fault is new words to show, even the same words
+        again (Continue pressed into a latched e-stop)."""
+        with self._lock:
+            return self._n_faults, self._message
 
     @property
     def error(self) -> str:
@@ -395,6 +403,7 @@ class LearnWorker(QThread):
                 self._events.extend(new)
                 self._snapshot = snap
                 if snap.status is RunStatus.FAULT:
+                    self._n_faults += 1
                     self._message = fault_advice(snap.message, snap.refusal)
                     if snap.refusal == ESTOP_REFUSAL:
                         self._alert = self._message  # stays up while paused
