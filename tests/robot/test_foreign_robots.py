@@ -8,16 +8,26 @@ by `SerialRobot` through pyserial. Every test failed on the host of protocol 1.0
 from __future__ import annotations
 
 import errno
+import math
 import threading
+import time
+from collections import Counter
 
 import pytest
 from robot_test_helpers import wait_until
 
+from robota_gui.robot.interface import RobotError
 from robota_gui.robot.protocol import PROTOCOL_VERSION
 from robota_gui.robot.serial_robot import SerialRobot
-from robota_gui.robot.sim_link import SimFaults, SimulatorHandle, _PtyEnd, start_embedded_simulator
+from robota_gui.robot.sim_link import (
+    SimFaults,
+    SimulatorHandle,
+    _PtyEnd,
+    _TcpEnd,
+    start_embedded_simulator,
+)
 from robota_gui.robot.simulated_robota import SimulatedRobota
-from robota_gui.robot.wire import Frame, FrameParser
+from robota_gui.robot.wire import MAX_FRAME_BYTES, Frame, FrameParser, crc16_ccitt
 
 # Plays in real time: .ci/run runs it again with the CPU saturated.
 pytestmark = pytest.mark.timing
@@ -313,3 +323,293 @@ def test_a_trial_proven_never_to_have_run_is_sent_again_and_runs_once():
             robot.disconnect()
         assert handle.firmware.n_launches == 1
     assert result.outcome in ("hit", "miss"), result.reason
+
+
+# ----- issue 24: the record is the truth on the wire
+
+
+class _Counting(SimulatedRobota):
+    """Counts every frame it receives, by verb (retries answered from memory included)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.received: Counter[str] = Counter()
+
+    def _on_frame(self, frame: Frame) -> None:
+        self.received[frame.verb] += 1
+        super()._on_frame(frame)
+
+
+def _pad(frame: bytes) -> bytes:
+    """The frame with keys nobody knows, up to the 512-byte limit (section 2 allows it)."""
+    body = frame[1 : frame.rindex(b"*")]
+    room, i = MAX_FRAME_BYTES - len(frame), 0
+    while room > 8:
+        n = min(64, room - 7)
+        body += b" pad%d=" % i + b"p" * n
+        room -= 6 + n
+        i += 1
+    return b"$" + body + b"*%04X\n" % crc16_ccitt(body)
+
+
+class _Flooding(_Counting):
+    """Pads every frame to 512 bytes and sends 2 kHz of telemetry whether asked or not: about
+    1 MB/s, the foreign robot of issue 24 item 1."""
+
+    def _cmd_hello(self, frame: Frame, now: float) -> bytes:
+        reply = super()._cmd_hello(frame, now)
+        self.telemetry_hz, self._next_tel_ms = 2000, now
+        return reply
+
+    def _cmd_telem(self, frame: Frame, now: float) -> bytes:
+        reply = super()._cmd_telem(frame, now)
+        self.telemetry_hz = 2000
+        return reply
+
+    def take_output(self) -> bytes:
+        return b"".join(_pad(f) for f in super().take_output().splitlines(keepends=True))
+
+
+def serve_tcp(firmware: SimulatedRobota) -> SimulatorHandle:
+    """As `serve`, on TCP: a socket holds megabytes, a pty a few kB."""
+    return SimulatorHandle(firmware, _TcpEnd(0), SimFaults(), seed=0)
+
+
+def _matches_the_robots_record(result, record: dict) -> None:
+    """The host's row says what the robot's own record says."""
+    assert result.outcome == record["out"]
+    assert result.speed == pytest.approx(record["v"])
+    if record["ts"] == "-":
+        assert math.isnan(result.delay_ms) and math.isnan(result.theta1_deg)
+        assert result.t_strike_ms is None
+    else:
+        assert result.delay_ms == pytest.approx(record["dt"], abs=1e-3)
+        assert result.t_strike_ms == pytest.approx(record["ts"], abs=1e-3)
+        assert (result.theta1_deg, result.theta2_deg) == (record["t1"], record["t2"])
+    assert result.t_launch_ms == pytest.approx(record["tl"], abs=1e-3)
+
+
+@pytest.mark.parametrize("proto", ["1.1", PROTOCOL_VERSION])
+def test_padded_frames_and_a_telemetry_flood_never_bring_a_second_trial(proto):
+    fw = _Flooding(seed=3, instant=True, protocol_version=proto)
+    with serve_tcp(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3)
+        robot.connect()
+        try:
+            wait_until(lambda: robot.stats().n_telemetry > 500, timeout_s=10)
+            results = [robot.run_trial(0.9, 280.0 + 10 * i, 0.0, 21.27) for i in range(3)]
+            records = handle.call(lambda fw: dict(fw._results))
+            n_bytes = handle.stats().n_bytes_out
+        finally:
+            robot.disconnect()
+    assert n_bytes > 100_000  # the flood did flow
+    # Each trial went on the wire once: its reply, behind the flood, was read, not timed out.
+    assert fw.received["TRIAL"] == 3 and fw.n_launches == 3
+    for r in results:
+        assert r.outcome in ("hit", "miss") and r.is_started, r.reason
+        _matches_the_robots_record(r, records[r.trial_id])
+
+
+class _Reboots200msAfterLaunch(_Counting):
+    """Launches, loses its TRIAL acknowledgement, and reboots 200 ms after the launch (after
+    the strike's onset at ΔT = 100 ms, before any outcome): issue 24, item 2."""
+
+    def _cmd_trial(self, frame: Frame, now: float) -> bytes:
+        super()._cmd_trial(frame, now)
+        self.reboot_at_ms = now + 200.0
+        return b""
+
+    def advance(self, is_host_data_pending: bool = False) -> None:
+        at = getattr(self, "reboot_at_ms", None)
+        if at is not None and self.now_ms() >= at:
+            super().advance()
+            self.reboot_at_ms = None
+            self.reboot()
+        super().advance(is_host_data_pending)
+
+
+def test_a_reboot_after_the_launch_is_a_launched_abort_never_a_new_ball():
+    fw = _Reboots200msAfterLaunch(seed=3)
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.5)
+        robot.connect()
+        launched = []
+        robot.subscribe(lambda e: e.kind == "launched" and launched.append(e))
+        try:
+            result = robot.run_trial(0.9, 100.0, 0.0, 21.27)
+            assert fw.n_boots == 2  # it did reboot
+        finally:
+            robot.disconnect()
+    assert result.outcome == "aborted" and result.is_started and not result.refusal
+    assert result.reason == "the robot rebooted after launching"
+    # Never sent again into the new boot, never run again.
+    assert fw.received["TRIAL"] == 1 and fw.n_launches == 1
+    # What the robot said before it rebooted: LAUNCHED's v and t, STRIKE_STARTED's ΔT.
+    assert result.t_launch_ms == launched[0].t_robot_ms and result.speed == 0.9
+    assert result.delay_ms == pytest.approx(100.0, abs=1.5)
+    assert result.t_strike_ms == pytest.approx(result.t_launch_ms + result.delay_ms, abs=1e-3)
+
+
+class _AckThenReboot(_Counting):
+    """Acknowledges TRIAL (its EVT LAUNCHED lost), then reboots: the trial ran."""
+
+    def _cmd_trial(self, frame: Frame, now: float) -> bytes:
+        reply = super()._cmd_trial(frame, now)
+        self.take_output()  # the LAUNCHED event
+        self.reboot()
+        self._out.insert(0, reply)  # sent before the reboot
+        return b""
+
+
+def test_an_acknowledged_trial_cut_by_a_reboot_is_launched_with_the_acks_time():
+    fw = _AckThenReboot(seed=3, instant=True)
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3)
+        robot.connect()
+        try:
+            result = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        finally:
+            robot.disconnect()
+    assert result.outcome == "aborted" and result.is_started
+    assert fw.received["TRIAL"] == 1 and fw.n_launches == 1
+    assert result.reason == "the robot rebooted after launching"
+    assert result.t_launch_ms is not None and math.isnan(result.delay_ms)  # the ACK's t
+
+
+def test_without_the_trial_capability_the_host_launches_and_strikes_itself():
+    fw = _Counting(seed=1, caps=("hit_sensor", "telemetry", "maintenance"))
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.5)
+        robot.connect()
+        done = []
+        robot.subscribe(lambda e: e.kind == "trial_done" and done.append(e))
+        try:
+            result = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+            wait_until(lambda: done)
+        finally:
+            robot.disconnect()
+    assert fw.received["TRIAL"] == 0
+    assert (fw.received["LAUNCH"], fw.received["STRIKE"], fw.n_launches) == (1, 1, 1)
+    assert result.outcome in ("hit", "miss") and result.is_started, result.reason
+    # ΔT is the robot's measure of the host-timed strike, close to the command.
+    assert result.commanded_delay_ms == 300.0
+    assert result.delay_ms == pytest.approx(300.0, abs=40.0)
+    assert result.t_strike_ms - result.t_launch_ms == pytest.approx(result.delay_ms, abs=1e-3)
+    # Subscribers get the same fields.
+    assert done[0].trial_id == result.trial_id
+    assert done[0].data["delay_ms"] == result.delay_ms
+    assert done[0].data["commanded_delay_ms"] == 300.0
+
+
+def test_after_the_estop_button_no_motion_command_goes_out():
+    fw = _Counting(seed=1, instant=True)
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3)
+        robot.connect()
+        try:
+            handle.press_estop_button()
+            wait_until(lambda: robot.is_estop_latched)
+            results = [robot.run_trial(0.9, 300.0, 0.0, 21.27) for _ in range(3)]
+            with pytest.raises(RobotError) as info:
+                robot.launch(0.5)
+            with pytest.raises(RobotError):
+                robot.stream_setpoint(1.0, 1.0)
+            robot.reset_stop()  # RESET always goes out
+            assert not robot.is_estop_latched
+            after = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        finally:
+            robot.disconnect()
+    assert all(not r.is_started and r.refusal == "ESTOP" for r in results)
+    assert all(math.isnan(r.speed) and math.isnan(r.delay_ms) for r in results)
+    assert info.value.code == "estop" and info.value.refusal == "ESTOP"
+    assert "emergency stop" in info.value.message
+    assert fw.received["TRIAL"] == 1 and fw.received["LAUNCH"] == fw.received["SET"] == 0
+    assert fw.received["RESET"] == 1 and after.outcome in ("hit", "miss")
+
+
+def test_an_estop_button_mid_trial_ends_it_launched_and_stops_the_next():
+    fw = _Counting(seed=1)
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3)
+        robot.connect()
+        try:
+            box = {}
+            worker = threading.Thread(
+                target=lambda: box.update(r=robot.run_trial(0.9, 800.0, 0.0, 21.27))
+            )
+            worker.start()
+            wait_until(lambda: fw.n_launches == 1)
+            handle.press_estop_button()
+            worker.join(timeout=5.0)
+            following = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        finally:
+            robot.disconnect()
+    result = box["r"]
+    assert result.outcome == "aborted" and result.is_started and result.reason == "estop"
+    assert result.speed == 0.9 and math.isnan(result.delay_ms)  # no strike happened
+    assert not following.is_started and following.refusal == "ESTOP"
+    assert fw.received["TRIAL"] == 1
+
+
+class _HidesEstop(_Counting):
+    """Its EVT ESTOP never arrives (a noisy line): the host learns from ERR ESTOP."""
+
+    def _event(self, name: str, **fields: object) -> None:
+        if name != "ESTOP":
+            super()._event(name, **fields)
+
+
+def test_an_estop_refusal_latches_the_host_too():
+    fw = _HidesEstop(seed=1, instant=True)
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3, telemetry_hz=0)
+        robot.connect()
+        try:
+            handle.press_estop_button()
+            first = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+            second = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        finally:
+            robot.disconnect()
+    assert (first.is_started, first.refusal) == (False, "ESTOP")
+    assert (second.is_started, second.refusal) == (False, "ESTOP")
+    assert fw.received["TRIAL"] == 1  # the second never went out
+
+
+def test_a_1_1_robot_is_not_sent_a_trial_again_while_its_reply_waits_unread():
+    """The link thread is held up (a stalled process) far longer than the reply timeout with
+    the TRIAL's acknowledgement read but not handled: a late host, not a silent robot."""
+    fw = _Counting(seed=3, instant=True, protocol_version="1.1")
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.2, telemetry_hz=1000)
+        robot.connect()
+        stalled = threading.Event()
+
+        def stall_on_launch(event) -> None:
+            if event.kind == "launched" and not stalled.is_set():
+                stalled.set()
+                time.sleep(1.5)  # a stalled link thread: 7 timeouts long
+
+        robot.subscribe(stall_on_launch)
+        try:
+            result = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        finally:
+            robot.disconnect()
+    assert stalled.is_set()
+    assert fw.received["TRIAL"] == 1
+    assert result.outcome in ("hit", "miss"), result.reason
+
+
+def test_a_robot_without_telemetry_is_never_sent_telem():
+    fw = _Counting(seed=0, instant=True, caps=("hit_sensor", "trial"))
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3, telemetry_hz=200)
+        try:
+            robot.connect()
+            assert robot.set_telemetry_rate(100) == 0
+            assert robot.set_telemetry_rate(0) == 0
+            with pytest.raises(RobotError):
+                robot.maintenance()
+            robot.query_state()
+        finally:
+            robot.disconnect()
+    assert fw.received["TELEM"] == 0 and fw.received["MAINT"] == 0
