@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from robota_gui.learning import DensityGrid, MultiDonut, Stage
+from robota_gui.learning.blas import one_blas_thread
 from robota_gui.learning.multi_donut import HoleTable
 from robota_gui.learning.run_loop import TrialEvent
 
@@ -128,6 +129,9 @@ class DensityWorker:
         self._frame: DensityFrame | None = None
         self._serial = 0
         self.error = ""
+        # One BLAS thread before the density thread starts (a no-op if the app did it first):
+        # the grid's products are small, and BLAS's own threads took the window's CPU.
+        one_blas_thread()
         self._thread = threading.Thread(target=self._run, name="density", daemon=True)
         self._thread.start()
 
