@@ -124,7 +124,12 @@ class HumanSessionTab(QWidget):
         self.message_label = QLabel("")
         self.message_label.setWordWrap(True)
         self.message_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        self.message_label.setStyleSheet("font-size: 14px;")
+        words_font = self.message_label.font()
+        words_font.setPixelSize(14)
+        self.message_label.setFont(words_font)
+        # Room for three lines: a grid gives a wrapped label the height of one, so in a short
+        # window why a trial stopped or was not recorded was cut off at the top and bottom.
+        self.message_label.setMinimumHeight(3 * self.message_label.fontMetrics().lineSpacing())
         self.countdown_label = QLabel("")
         self.countdown_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.countdown_label.setStyleSheet("font-size: 26px; font-weight: bold; color: #37474f;")

@@ -1183,7 +1183,7 @@ class TeleopLoop:
                 # nothing was launched, so there is no trial to record.
                 self._m.trial = None
                 refused = f" ({exc.refusal})" if exc.refusal else ""
-                self._message = f"Launch refused{refused}: {exc.message} Nothing was recorded."
+                self._message = f"Not launched{refused}, nothing recorded: {exc.message}"
                 return
             # Sent but never answered: the ball may be in flight, so the trial goes on and is
             # recorded (with no speed unless the robot reports the launch after all).

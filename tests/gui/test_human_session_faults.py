@@ -5,8 +5,10 @@ play continues after the reconnect or reset."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
+import pytest
 import session_play
 from PySide6.QtCore import Qt
 from session_play import STOP, PadPlayer
@@ -145,3 +147,34 @@ def test_stop_button_esc_and_pad_button_all_send_the_estop(qtbot, window, app_se
         qtbot.waitUntil(lambda: sim.call(lambda fw: fw.is_estopped), timeout=2000)
     finally:
         services.arbiter.release("Robot learns")
+
+
+def test_a_trial_stopped_before_its_strike_shows_no_delta_t_or_angle(
+    qtbot, window, app_services, tmp_path
+):
+    """STOP while the ball flies, before any strike: the row has no ΔT and no angle (not 0.00,
+    not the aim), on disk and in the window's table; the aim on screen is kept in `extra`."""
+    services = app_services
+    player = PadPlayer(qtbot, services)
+    player.plug()
+    writer = window.human_tab.start_new_session(request(quota=3))
+    player.launch(0.97)
+    qtbot.waitUntil(lambda: player.snap.state == "launched", timeout=2000)
+    aim = (player.snap.aim_theta1_deg, player.snap.aim_theta2_deg)
+    qtbot.mouseClick(window.stop_control.button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: len(player.snap.trials) == 1, timeout=3000)
+    (row,) = _rows(services, writer.session_id)
+    assert (row.outcome, row.extra["abort_cause"]) == ("aborted", "stop_pressed")
+    assert row.speed == 0.97
+    assert all(math.isnan(v) for v in (row.delay_ms, row.theta1_deg, row.theta2_deg))
+    assert (row.extra["aim_theta1_deg"], row.extra["aim_theta2_deg"]) == pytest.approx(aim)
+    window.refresh()
+    table = window.human_tab.table
+    assert [table.cell_text(0, c) for c in range(1, 5)] == ["0.970", "–", "–", "–"]
+    # Why it stopped is read in full: the panel's words are never cut off.
+    words = window.human_tab.message_label
+    assert "STOP" in words.text()
+    assert words.height() >= words.heightForWidth(words.width()), words.text()
+    window.human_tab.grab().save(str(tmp_path / "human_session_stopped.png"))
+    window.stop_control.reset(confirm=False)
+    qtbot.waitUntil(lambda: not window.stop_control.is_latched, timeout=2000)

@@ -207,7 +207,8 @@ def test_a_launch_the_robot_refused_writes_no_row_and_says_why(
     finally:
         loop.stop()
     said = [m for m in messages if "RANGE" in m]
-    assert said and "Nothing was recorded" in said[0] and "out of range" in said[0]
+    assert said and said[0].startswith("Not launched (RANGE), nothing recorded")
+    assert "out of range" in said[0]
     assert record.trial_index == 1  # the refused launch took no index
     assert len(SessionStore(sessions_dir).load(writer.session_id).trials) == 1
 
