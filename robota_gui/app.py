@@ -196,6 +196,9 @@ def run_gui(args: argparse.Namespace) -> int:
     config, config_notes = effective_config_reporting(args)
     for note in config_notes:
         log.warning("%s", note)
+    from robota_gui.learning.blas import one_blas_thread
+
+    one_blas_thread()  # before any thread starts: the learner's and the grid's products are small
     import signal
 
     # Ctrl-C in the terminal (or a SIGTERM) closes the window as its close button does, so
