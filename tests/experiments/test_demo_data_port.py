@@ -20,6 +20,7 @@ def _lab_robot():
     )  # fmt: skip
 
 
+@pytest.mark.timing  # volunteers play in real time on a robot at a port
 def test_volunteers_play_on_the_robot_at_the_port(sessions_dir):
     store = SessionStore(sessions_dir)
     with _lab_robot() as handle:

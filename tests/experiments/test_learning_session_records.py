@@ -119,6 +119,7 @@ def test_rows_hold_the_robots_report_and_the_command_beside_it(sessions_dir):
         assert row.extra["commanded_delay_ms"] == pytest.approx(row.extra["x"][0], abs=1e-3)
 
 
+@pytest.mark.timing  # the button lands mid-flight on the real-time simulator
 def test_the_e_stop_ends_learn_with_exit_4_and_no_row_for_what_never_ran(
     sessions_dir, tmp_path, capsys
 ):
@@ -169,6 +170,7 @@ def test_a_run_refused_for_want_of_a_hit_sensor_leaves_no_session(sessions_dir, 
     assert SessionStore(sessions_dir).list() == []
 
 
+@pytest.mark.timing  # the host times the strike against the real-time simulator
 def test_a_robot_without_trial_runs_the_learner_by_launch_and_strike(sessions_dir, tmp_path):
     caps = sorted(c.value for c in SimulatedRobota(seed=0).caps if c.value != "trial")
     # Real time: the host times the strike, so the robot clock must not jump ahead of it.
