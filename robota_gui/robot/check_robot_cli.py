@@ -50,6 +50,7 @@ def run_check_robot(args: argparse.Namespace) -> int:
     from robota_gui.robot.conformance import Checker, rule_keys
     from robota_gui.robot.interface import RobotError
     from robota_gui.robot.ports import FIRMWARE_PORT, SIMULATOR_PORT
+    from robota_gui.robot.serial_robot import is_uart
 
     if args.only == ["list"]:
         print("\n".join(rule_keys()))
@@ -85,7 +86,12 @@ def run_check_robot(args: argparse.Namespace) -> int:
         print(f"robota-gui check-robot: cannot open {args.url}: {exc}", file=sys.stderr)
         return 2
     try:
-        checker = Checker(port, reply_timeout_s=args.timeout_s, seed=args.seed)
+        checker = Checker(
+            port,
+            reply_timeout_s=args.timeout_s,
+            seed=args.seed,
+            line_baud=args.baud if sim is None and is_uart(url) else None,
+        )
         report = checker.run(
             progress=lambda result: print(result.line(), flush=True), only=args.only
         )

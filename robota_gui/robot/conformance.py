@@ -15,6 +15,7 @@ import re
 import select
 import statistics
 import time
+from collections import deque
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
@@ -32,6 +33,11 @@ REPLY_BOUND_MS = 20.0
 #: Scripted strike onset tolerance on the robot clock (section 10).
 STRIKE_TOLERANCE_MS = 1.0
 HOST_NAME = "robota-check"
+#: Longest the checker stays silent while it waits, except where a rule is about silence:
+#: section 8 has a host PING after at most 100 ms without sending, section 10 says 50 ms for
+#: Robota Workbench; a slow line (a reply takes 300 ms at 9 600 baud with padding) must not
+#: trip the robot's watchdog while the checker waits for that reply.
+KEEPALIVE_S = 0.05
 #: Bytes asked of the OS per read: a pty hands out at most 4 kB a read, a socket all it holds.
 READ_CHUNK_BYTES = 1 << 16
 #: Most bytes one drain reads before it parses them (a robot cannot flood faster than this is
@@ -199,6 +205,10 @@ class _Link:
         self.n_lower_case_checks = 0
         self._tail = b""  # the last bytes read, so a check split across reads is still seen
         self.n_reads = 0  # reads that returned bytes (a benchmark and a test look at it)
+        self.last_write_s = -math.inf
+        # The seqs of the keep-alive PINGs: their replies are no rule's business.
+        self._keepalive_seqs: set[int] = set()
+        self._latencies_s: deque[float] = deque(maxlen=16)
         self._fileno: int | None = None
         self._use_port()
 
@@ -213,12 +223,28 @@ class _Link:
 
     def next_seq(self) -> int:
         self._seq = self._seq % 65535 + 1
+        self._keepalive_seqs.discard(self._seq)  # the counter wrapped: a command's seq now
         return self._seq
 
     def write(self, data: bytes) -> float:
         self.port.write(data)
         self.port.flush()
-        return time.monotonic()
+        self.last_write_s = time.monotonic()
+        return self.last_write_s
+
+    def keep_alive(self) -> None:
+        seq = self.next_seq()
+        self._keepalive_seqs.add(seq)
+        self.write(encode(seq, "PING"))
+
+    def is_keepalive_reply(self, frame: Frame) -> bool:
+        return frame.verb in ("ACK", "ERR") and frame.seq in self._keepalive_seqs
+
+    @property
+    def round_trip_s(self) -> float:
+        """The link's usual reply time (median of the last replies): what a slow line or a
+        far robot adds to every wait for something the robot sends."""
+        return statistics.median(self._latencies_s) if self._latencies_s else 0.0
 
     def take_waiting(self) -> bool:
         """Read and parse everything the OS holds now, without waiting; True if it read any."""
@@ -275,9 +301,15 @@ class _Link:
         self._tail = text[-6:] if not text.endswith(b"\n") else b""
 
     def wait_for(
-        self, predicate: Callable[[Frame], bool], timeout_s: float, start: int
+        self,
+        predicate: Callable[[Frame], bool],
+        timeout_s: float,
+        start: int,
+        *,
+        keep_alive: bool = True,
     ) -> Received | None:
-        """The first frame from log index `start` on that matches, reading up to `timeout_s`.
+        """The first frame from log index `start` on that matches, reading up to `timeout_s`,
+        with a PING whenever the checker has sent nothing for KEEPALIVE_S (`keep_alive`).
 
         A late host is not a silent robot (section 4): before it gives up, it reads and
         parses everything the OS already holds, so a reply that came in while the checker was
@@ -292,14 +324,21 @@ class _Link:
                 i += 1
             if is_last_look:
                 return None
-            if time.monotonic() >= end:
+            now = time.monotonic()
+            if now >= end:
                 self.take_waiting()
                 is_last_look = True
                 continue
-            self.pump(end, is_done_on_data=True)
+            wake = end
+            if keep_alive:
+                if now - self.last_write_s >= KEEPALIVE_S:
+                    self.keep_alive()
+                wake = min(end, self.last_write_s + KEEPALIVE_S)
+            self.pump(wake, is_done_on_data=True)
 
     def since(self, start: int, stop: int | None = None) -> list[Frame]:
-        return [r.frame for r in self.log[start:stop]]
+        """The frames from log index `start`, without the replies to keep-alive PINGs."""
+        return [r.frame for r in self.log[start:stop] if not self.is_keepalive_reply(r.frame)]
 
     def send(
         self, verb: str, fields: Mapping[str, object] | None = None, *, seq: int | None = None
@@ -323,6 +362,7 @@ class _Link:
         )
         if got is None:
             return None, start, math.inf
+        self._latencies_s.append(got.t_s - t_sent)
         return got.frame, start, got.t_s - t_sent
 
     def exchange(
@@ -366,8 +406,14 @@ class _Link:
     ) -> Frame:
         return self.exchange(verb, fields, seq=seq)[0]
 
+    def listen(self, duration_s: float) -> list[Frame]:
+        """Wait `duration_s`, keeping the robot's watchdog fed; return what the robot sent."""
+        start = len(self.log)
+        self.wait_for(lambda _: False, duration_s, start)
+        return self.since(start)
+
     def quiet(self, duration_s: float) -> list[Frame]:
-        """Say nothing for `duration_s`; return what the robot sent meanwhile."""
+        """Say nothing for `duration_s` (the watchdog rules); return what the robot sent."""
         start = len(self.log)
         self.pump(time.monotonic() + duration_s)
         return self.since(start)
@@ -456,8 +502,12 @@ class Checker:
         seed: int | None = None,
         telemetry_hz: int = 50,
         n_latency_pings: int = 60,
+        line_baud: int | None = None,
     ) -> None:
+        """`line_baud`: the speed of a real UART (None for a pty, a socket or USB CDC), which
+        bounds the telemetry asked for and is the reply's own time on the line."""
         self.rng = random.Random(seed)
+        self.line_baud = line_baud
         self.link = _Link(port, reply_timeout_s, self.rng)
         self.robot = _Robot(next_trial_id=self.rng.randrange(1, 10**8))
         self.telemetry_hz = telemetry_hz
@@ -536,27 +586,11 @@ class Checker:
                 return
             if time.monotonic() >= end:
                 raise CheckFailed(f"the robot stayed busy for {timeout_s:.0f} s")
-            self.link.quiet(0.02)
-
-    def wait_keeping_alive(
-        self, predicate: Callable[[Frame], bool], timeout_s: float, start: int
-    ) -> Received | None:
-        """`wait_for`, sending PING every 100 ms so the watchdog stays quiet."""
-        end = time.monotonic() + timeout_s
-        while True:
-            got = self.link.wait_for(predicate, min(0.1, max(end - time.monotonic(), 0.0)), start)
-            if got is not None or time.monotonic() >= end:
-                return got
-            self.link.write(encode(self.link.next_seq(), "PING"))
+            self.link.listen(0.02)
 
     def keep_alive_for(self, duration_s: float) -> list[Frame]:
-        """Wait while sending PING every 100 ms, as a host does (section 8)."""
-        start = len(self.link.log)
-        end = time.monotonic() + duration_s
-        while time.monotonic() < end:
-            self.link.write(encode(self.link.next_seq(), "PING"))
-            self.link.pump(min(end, time.monotonic() + 0.1))
-        return self.link.since(start)
+        """Wait while sending PING as a host does (section 8)."""
+        return self.link.listen(duration_s)
 
     def launch_fields(self, v: float | None = None, **extra: object) -> dict[str, object]:
         lo, hi = self.robot.v_range
@@ -572,6 +606,16 @@ class Checker:
             "t1": round((a1 + b1) / 2, 3),
             "t2": round(b2 - 0.1 * (b2 - a2), 3),
         }
+
+    def telemetry_rate(self, wanted_hz: int) -> int:
+        """What to ask for: at most `telmax`, and on a UART at most half the line (section 6:
+        `baud / 10 / 160` samples a second)."""
+        hz = min(wanted_hz, self.robot.telmax_hz)
+        return min(hz, max(self.line_baud // 1600, 1)) if self.line_baud else hz
+
+    def line_time_s(self, frame: Frame) -> float:
+        """How long `frame` takes on the line itself (10 bits a byte on a UART, else 0)."""
+        return _frame_len(frame) * 10.0 / self.line_baud if self.line_baud else 0.0
 
     def has(self, cap: str) -> bool:
         return cap in self.robot.caps
@@ -619,7 +663,7 @@ def _hello_retry(c: Checker) -> None:
     seq = c.link.next_seq()
     data = encode(seq, "HELLO", {"proto": "1.1", "host": HOST_NAME, "nonce": "C0FFEE01"})
     first, _, _ = c.link.send_raw(data, seq)
-    c.link.quiet(0.005)  # a robot that re-executes would answer with a later `t`
+    c.link.listen(0.005)  # a robot that re-executes would answer with a later `t`
     again, _, _ = c.link.send_raw(data, seq)
     if first is None or again is None:
         raise CheckFailed("no reply to HELLO")
@@ -638,26 +682,26 @@ def _memory_across_hello(c: Checker) -> None:
     seq = c.link.next_seq()
     ping = encode(seq, "PING")
     first, _, _ = c.link.send_raw(ping, seq)
-    c.link.quiet(0.005)
+    c.link.listen(0.005)
     retry, _, _ = c.link.send_raw(ping, seq)
     if first is None or retry is None:
         raise CheckFailed("no reply to PING")
     if retry != first:
         raise CheckFailed("a retried PING (same seq) was executed again, not answered from memory")
     if c.has("telemetry"):
-        c.link.request("TELEM", {"hz": min(20, c.robot.telmax_hz)})
+        c.link.request("TELEM", {"hz": c.telemetry_rate(20)})
     old_sid = c.robot.sid
     ack = c.hello()
     if ack.get("sid") == old_sid:
         raise CheckFailed(f"the new session kept sid {old_sid}")
-    c.link.quiet(0.005)
+    c.link.listen(0.005)
     after, _, _ = c.link.send_raw(ping, seq)
     if after is None:
         raise CheckFailed("no reply to PING after HELLO")
     if after == first:
         raise CheckFailed("after a new HELLO, an old PING's reply came back from memory")
     if c.has("telemetry"):
-        tel = [f for f in c.link.quiet(0.25) if f.verb == "TEL"]
+        tel = [f for f in c.link.listen(0.25) if f.verb == "TEL"]
         if tel:
             raise CheckFailed(f"{len(tel)} TEL frames in 0.25 s after a new HELLO (rate not reset)")
 
@@ -837,7 +881,7 @@ def _launch_retry(c: Checker) -> None:
     again, _, _ = c.link.send_raw(data, seq)
     if again != first:
         raise CheckFailed(f"the retry got {again}, not the first reply again")
-    c.link.quiet(0.05)
+    c.link.listen(0.05)
     n = len(_events(c.link.since(start), "LAUNCHED"))
     if n != 1:
         raise CheckFailed(f"{n} LAUNCHED events for one LAUNCH sent twice")
@@ -879,7 +923,7 @@ def _trial_and_result(c: Checker) -> None:
     c.require("trial")
     c.wait_until_free()
     if c.has("telemetry"):
-        c.link.request("TELEM", {"hz": min(10, c.robot.telmax_hz)})
+        c.link.request("TELEM", {"hz": c.telemetry_rate(10)})
     fields = c.trial_fields(dt_ms=300.0)
     reply, start, _ = c.link.send("TRIAL", fields)
     if reply is None:
@@ -889,7 +933,7 @@ def _trial_and_result(c: Checker) -> None:
     pending = _expect_ack(c.link.request("RESULT", {"id": trial_id}), "RESULT")
     if pending.get("state") != "pending":
         raise CheckFailed(f"RESULT of a trial in flight says state={pending.get('state')}")
-    got = c.wait_keeping_alive(
+    got = c.link.wait_for(
         lambda f: f.get("ev") == "TRIAL_DONE" and f.get("id") == str(trial_id), 3.0, start
     )
     if got is None:
@@ -979,7 +1023,8 @@ def _estop(c: Checker) -> None:
 def _watchdog_idle(c: Checker) -> None:
     c.link.request("PING")
     silence_ms = 2.5 * c.robot.wdog_ms
-    frames = c.link.quiet(silence_ms / 1000.0)
+    # The robot's WATCHDOG comes one round trip later on a slow line than on a fast one.
+    frames = c.link.quiet(silence_ms / 1000.0 + c.link.round_trip_s)
     trips = _events(frames, "WATCHDOG")
     if len(trips) != 1:
         raise CheckFailed(f"{len(trips)} WATCHDOG events in one silence of {silence_ms:.0f} ms")
@@ -987,7 +1032,8 @@ def _watchdog_idle(c: Checker) -> None:
     if silent < c.robot.wdog_ms:
         raise CheckFailed(f"WATCHDOG silent={silent:.0f} ms, less than wdog")
     c.link.request("PING")
-    again = _events(c.link.quiet(1.4 * c.robot.wdog_ms / 1000.0), "WATCHDOG")
+    again = c.link.quiet(1.4 * c.robot.wdog_ms / 1000.0 + c.link.round_trip_s)
+    again = _events(again, "WATCHDOG")
     if len(again) != 1:
         raise CheckFailed(f"{len(again)} WATCHDOG events in the next silence (re-armed?)")
 
@@ -1001,7 +1047,7 @@ def _watchdog_trial(c: Checker) -> None:
         reply = c.link.request("LAUNCH", c.launch_fields(id=c.robot.trial_id()))
     _expect_ack(reply, "TRIAL" if c.has("trial") else "LAUNCH")
     start = len(c.link.log)
-    frames = c.link.quiet(1.6 * c.robot.wdog_ms / 1000.0 + 0.05)
+    frames = c.link.quiet(1.6 * c.robot.wdog_ms / 1000.0 + 0.05 + c.link.round_trip_s)
     order = [k for k in _kinds(frames) if k in ("WATCHDOG", "TRIAL_DONE")]
     if order[:2] != ["WATCHDOG", "TRIAL_DONE"]:
         raise CheckFailed(f"after a silence during a trial: {order[:2]}")
@@ -1014,7 +1060,7 @@ def _watchdog_trial(c: Checker) -> None:
 @_rule("6", "telemetry comes at the rate asked, on the robot clock and on arrival")
 def _telemetry_rate(c: Checker) -> None:
     c.require("telemetry")
-    asked = min(c.telemetry_hz, c.robot.telmax_hz)
+    asked = c.telemetry_rate(c.telemetry_hz)
     ack = _expect_ack(c.link.request("TELEM", {"hz": asked}), "TELEM")
     applied = int(_num(ack, "hz"))
     if applied != asked:
@@ -1051,15 +1097,16 @@ def _telemetry_rate(c: Checker) -> None:
 def _latency(c: Checker) -> None:
     hz = 0
     if c.has("telemetry"):
-        hz = min(c.telemetry_hz, c.robot.telmax_hz)
+        hz = c.telemetry_rate(c.telemetry_hz)
         c.link.request("TELEM", {"hz": hz})
     latencies_ms = []
     for _ in range(c.n_latency_pings):
         reply, _, latency_s = c.link.send("PING")
         if reply is None:
-            raise CheckFailed("a PING got no reply")
-        latencies_ms.append(latency_s * 1000.0)
-        c.link.quiet(0.002)
+            raise CheckFailed(c.link.no_reply("a PING"))
+        # The bound is the robot's (section 4): the reply's own bytes on a slow UART are not.
+        latencies_ms.append((latency_s - c.line_time_s(reply)) * 1000.0)
+        c.link.listen(0.002)
     latencies_ms.sort()
     p99 = latencies_ms[min(len(latencies_ms) - 1, math.ceil(0.99 * len(latencies_ms)) - 1)]
     c.latency = LatencyFigures(
@@ -1090,15 +1137,14 @@ def _version_refused(c: Checker) -> None:
 @_rule("6", "TEL and EVT count up by one, and every robot frame is valid")
 def _unsolicited_seq(c: Checker) -> None:
     seqs = [r.frame.seq for r in c.link.log if r.frame.verb in ("TEL", "EVT")]
-    if not seqs:
-        raise CheckFailed("the robot sent no TEL or EVT frame during the whole run")
     gaps = sum(1 for a, b in itertools.pairwise(seqs) if b != (a + 1) % 65536 and b != 0)
-    problems = []
+    problems = [] if seqs else ["the robot sent no TEL or EVT frame during the whole run"]
     if c.link.parser.n_bad_frames:  # named first: a frame refused here is also a gap below
         lower = c.link.n_lower_case_checks
-        problems.append(
+        problems.insert(
+            0,
             f"{c.link.parser.n_bad_frames} invalid frames from the robot"
-            + (f", {lower} of them with the check in lower-case hex" if lower else "")
+            + (f", {lower} of them with the check in lower-case hex" if lower else ""),
         )
     if gaps:
         problems.append(f"{gaps} gaps in the TEL/EVT sequence numbers on a clean link")

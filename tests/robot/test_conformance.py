@@ -379,3 +379,30 @@ def test_a_late_reply_to_reset_is_called_late_not_a_second_estop_reset():
     estop = report.results[1]
     assert estop.verdict is Verdict.FAIL, "\n".join(report.lines())
     assert estop.detail.startswith("no reply to RESET while not latched within 0.50 s")
+
+
+def test_a_slow_line_is_kept_alive_while_the_checker_waits_for_replies():
+    # 150 ms each way (a 9 600-baud line carrying padded frames): each reply takes 300 ms, more
+    # than the 250 ms watchdog. The checker silent while it waited tripped it in every trial.
+    with serve(SimulatedRobota(seed=1), latency_ms=150) as handle:
+        port = serial.serial_for_url(handle.url, timeout=0.05)
+        try:
+            rules = ["basic_commands", "trial_and_result", "estop", "watchdog_idle"]
+            report = Checker(port, seed=9, reply_timeout_s=2.0).run(only=rules)
+        finally:
+            port.close()
+        n_trips = handle.firmware.n_watchdog_trips
+    assert report.is_conforming, "\n".join(report.lines())
+    assert n_trips == 2  # the two silences of the watchdog rule, and no other
+
+
+def test_on_a_uart_the_telemetry_asked_for_fits_half_the_line():
+    with serve(SimulatedRobota(seed=1)) as handle:
+        port = serial.serial_for_url(handle.url, timeout=0.05)
+        try:
+            checker = Checker(port, seed=9, reply_timeout_s=2.0, line_baud=9600)
+            report = checker.run(only=["telemetry_rate"])
+        finally:
+            port.close()
+    assert report.is_conforming, "\n".join(report.lines())
+    assert report.telemetry is not None and report.telemetry.requested_hz == 6
