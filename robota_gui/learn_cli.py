@@ -349,7 +349,11 @@ def cmd_learn(args: argparse.Namespace) -> int:
         print(f"status: {last.status.value} ({last.message})")
         print(f"oracle: {s.oracle}, dims: {s.dims}, init: {s.init}, seed: {s.seed}")
         print(f"stage: {last.stage.value}")
-        print(f"trials: {last.n_told} told, {last.n_events} recorded, {last.n_aborted} aborted")
+        refused = f", {last.n_refused} refused (never run, no row)" if last.n_refused else ""
+        print(
+            f"trials: {last.n_told} told, {last.n_events} recorded, {last.n_aborted} aborted"
+            f"{refused}"
+        )
         print(f"successes: {last.n_told_successes}")
         if s.source is OutcomeSource.FITNESS_THEN_ROBOT:
             n_train = sum(1 for e in events if e.phase is Phase.FITNESS and not e.is_init)

@@ -186,3 +186,34 @@ def test_a_robot_without_trial_runs_the_learner_by_launch_and_strike(sessions_di
     assert all(r.outcome in ("hit", "miss") for r in loaded.trials)
     _check_rows_match_the_robot(loaded.trials, firmware)
     assert "LAUNCH + STRIKE" in log_file.read_text(encoding="utf-8")
+
+
+def test_demonstrations_without_a_strike_start_from_what_was_aimed_at(sessions_dir):
+    """A recorded trial with no strike has no ΔT: as a demonstration it counts at its
+    commanded ΔT when the row kept one, and is left out when nothing says where it was."""
+    from robota_gui.experiments.learning_session import plan
+    from robota_gui.storage import SessionMeta
+
+    store = SessionStore(sessions_dir)
+    writer = store.create(SessionMeta(session_id="h", kind="human", subject_id="S01"))
+    nan = math.nan
+    rows = [
+        (0.9, 300.0, 0.0, 21.27, "hit", {}),
+        (0.8, nan, nan, nan, "miss", {"commanded_delay_ms": 1500.0, "aim_theta1_deg": 0.0,
+                                      "aim_theta2_deg": 21.27}),
+        (0.7, nan, nan, nan, "miss", {}),  # a volunteer who never struck: nothing to go on
+        (0.95, 250.0, 0.0, 21.27, "miss", {}),
+    ]  # fmt: skip
+    for speed, delay, t1, t2, outcome, extra in rows:
+        writer.append_trial(
+            started_at="2026-12-13T05:00:00.000Z", ended_at="2026-12-13T05:00:01.000Z",
+            speed=speed, delay_ms=delay, theta1_deg=t1, theta2_deg=t2, outcome=outcome,
+            outcome_source="sensor", extra=extra,
+        )  # fmt: skip
+    writer.close()
+    settings = LearnSettings(dims="delay", init="human", init_sessions=("h",), oracle="robot")
+    space, init = plan(settings, store)
+    assert [p.x for p in init] == [(300.0,), (1500.0,), (250.0,)]
+    assert [p.label for p in init] == ["h trial 1", "h trial 2", "h trial 4"]
+    assert all(math.isfinite(v) for p in init for v in p.x)
+    assert space.fixed_speed == pytest.approx(0.9)  # the mean speed of the hits
