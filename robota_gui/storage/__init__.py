@@ -31,6 +31,9 @@ checking rows by named `TrialColumn`), `session_store` (the store and its writer
   user text into a safe id; `create` refuses an existing id.
 - `outcome` is "hit" / "miss" / "aborted"; `outcome_source` is "sensor" / "operator" /
   "fitness", or "none" for an aborted trial; an aborted trial needs a `reason`.
+- A value of an event that did not happen is `NO_VALUE` (NaN; pass NaN or None): ΔT and the
+  angles without a strike, the speed of an aborted trial never confirmed launched. It is
+  null on disk, an empty CSV cell, "–" on screen (`format_value`); `has_value` tells.
 - One live writer per session (a lock on `.lock`: flock on POSIX, msvcrt on Windows; a
   second `create`/`resume` is refused).
   `SessionWriter` is thread-safe. `close()` marks the session closed, `release()` lets it go
@@ -56,6 +59,7 @@ from robota_gui.storage.csv_export import (
     read_csv,
 )
 from robota_gui.storage.records import (
+    NO_VALUE,
     SCHEMA_VERSION,
     LoadedSession,
     SessionMeta,
@@ -64,6 +68,8 @@ from robota_gui.storage.records import (
     TrialRecord,
     check_session_id,
     format_utc,
+    format_value,
+    has_value,
     new_session_id,
     sanitize_session_id,
     utc_now_iso,
@@ -73,6 +79,7 @@ from robota_gui.storage.session_store import SessionStore, SessionWriter
 __all__ = [
     "CSV_COLUMNS",
     "CSV_SCHEMA_VERSION",
+    "NO_VALUE",
     "SCHEMA_VERSION",
     "ExportFilters",
     "ExportProgress",
@@ -87,6 +94,8 @@ __all__ = [
     "check_session_id",
     "export_csv",
     "format_utc",
+    "format_value",
+    "has_value",
     "iter_export_csv",
     "new_session_id",
     "read_csv",
