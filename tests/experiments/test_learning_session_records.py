@@ -19,7 +19,7 @@ from robota_gui.experiments.learning_session import LearningSession, LearnSettin
 from robota_gui.learning.run_loop import RunStatus
 from robota_gui.robot.serial_robot import SerialRobot
 from robota_gui.robot.sim_link import SimFaults, SimulatorHandle, _PtyEnd
-from robota_gui.robot.simulated_robota import SimulatedRobota
+from robota_gui.robot.simulated_robota import ErrorCode, SimulatedRobota
 from robota_gui.storage import SessionStore
 
 
@@ -55,6 +55,15 @@ class _ButtonAtLaunch(_LoggingRobota):
             self.is_pressed = True
             self.press_estop_button()
         super()._advance()
+
+
+class _RefusesTrials(_LoggingRobota):
+    """Refuses every TRIAL with RANGE (its own limits are narrower than it says): a robot
+    that does nothing, and says so, however often it is asked."""
+
+    def _cmd_trial(self, frame, now: float) -> bytes:
+        self.n_refused = getattr(self, "n_refused", 0) + 1
+        return self._err(frame, ErrorCode.RANGE)
 
 
 def serve(firmware: SimulatedRobota) -> SimulatorHandle:
@@ -144,6 +153,18 @@ def test_the_e_stop_ends_learn_with_exit_4_and_no_row_for_what_never_ran(
     rows = store.load("stopped").trials
     assert not store.load("stopped").is_open
     _check_rows_match_the_robot(rows, firmware)
+
+
+def test_three_refused_trials_end_learn_in_words_and_write_no_row(sessions_dir, capsys):
+    firmware = _RefusesTrials(seed=0, instant=True)
+    with serve(firmware) as handle:
+        code = cli_main(["--sessions", str(sessions_dir), "learn", "--robot", handle.url,
+                         "--oracle", "robot", "--session-id", "refused", "--quiet"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 3, err
+    assert "refused 3 trials in a row" in err and "No row was written" in err, err
+    assert firmware.n_refused == 3 and firmware.n_launches == 0
+    assert len(SessionStore(sessions_dir).load("refused").trials) == 0
 
 
 def test_learn_into_a_latched_e_stop_is_refused_before_any_session(sessions_dir, capsys):
