@@ -1409,7 +1409,9 @@ void robota_init(robota *r)
 {
     memset(r, 0, sizeof *r);
     r->now_ms = board_clock_ms();
-    r->next_sid = (uint16_t)(board_entropy() | 1u);
+    r->next_sid = board_entropy();
+    if (r->next_sid == 0)
+        r->next_sid = 1; /* 0 means "no session" */
     r->wdog_ms = ROBOTA_WDOG_MS;
     evt_begin(r, "BOOT");
     out_str(r, " fw=" ROBOTA_FW_VERSION);

@@ -468,9 +468,16 @@ static void test_doc_frames(const char *path)
     printf("doc frames checked: %d\n", n);
 }
 
-/* Section 11 replayed: host lines are fed at the robot time their reply shows, robot lines are
- * compared byte for byte; where the doc's time has a fraction (a ms clock cannot produce it)
- * the frame is compared without its `t`, `silent` and check. */
+/* Section 11 replayed. The listing is a capture from the simulator (whose clock, for the
+ * capture, counted whole ms like this firmware's). Each host line is fed at the robot time the
+ * listing shows for it, the firmware ticking every ms in between, and every robot frame it sends
+ * is compared, in order, with the listing's robot lines: byte for byte, except the times the
+ * firmware cannot produce (a fraction: the ball's contact; and the watchdog, which this
+ * firmware trips at its first tick past 250 ms and reports as measured, 251). */
+#define SESSION_LINES 300
+
+static char lines[SESSION_LINES][512];
+
 static void strip_times(const char *in, char *out)
 {
     const char *p = in;
@@ -500,7 +507,7 @@ static int has_fraction(const char *line)
 
 static void compare_frame(const char *want, const char *have)
 {
-    if (has_fraction(want)) {
+    if (has_fraction(want) || strstr(want, "ev=WATCHDOG")) {
         char a[512], b[512];
         strip_times(want, a);
         strip_times(have, b);
@@ -510,96 +517,121 @@ static void compare_frame(const char *want, const char *have)
     }
 }
 
+static long seq_of(const char *line) { return atol(line + 3); } /* "> $123 ..." */
+
+static const char *verb_of(const char *line) { return strchr(line + 3, ' ') + 1; }
+
+static int starts(const char *s, const char *prefix) { return !strncmp(s, prefix, strlen(prefix)); }
+
+/* The robot time of host line `i`, as test_wire.py reads it: its reply's `t` (not a repeated
+ * TRIAL's, which is the launch's), or the event or first sample it causes, or the latest robot
+ * time before it. */
+static double host_time(int n, int i, double latest)
+{
+    const char *verb = verb_of(lines[i]);
+    int j, reply = -1;
+    for (j = i + 1; j < n && reply < 0; j++) {
+        const char *v = verb_of(lines[j]);
+        if (lines[j][0] == '<' && (starts(v, "ACK ") || starts(v, "ERR ")) &&
+            seq_of(lines[j]) == seq_of(lines[i]))
+            reply = j;
+    }
+    if (reply >= 0 && !strstr(lines[reply], " state=") && !starts(verb, "RESULT") &&
+        time_of(lines[reply]) >= 0)
+        return time_of(lines[reply]);
+    if (reply >= 0 && (starts(verb, "ESTOP*") || starts(verb, "RESET*"))) {
+        const char *ev = starts(verb, "ESTOP*") ? "ev=ESTOP " : "ev=ESTOP_RESET ";
+        for (j = i + 1; j < reply; j++)
+            if (lines[j][0] == '<' && strstr(lines[j], ev))
+                return time_of(lines[j]);
+    }
+    if (starts(verb, "TELEM ") && !starts(verb, "TELEM hz=0*")) {
+        for (j = i + 1; j < n; j++)
+            if (lines[j][0] == '<' && starts(verb_of(lines[j]), "TEL "))
+                return time_of(lines[j]);
+    }
+    return latest;
+}
+
+/* The first whole ms at or after `t` (a ms tick's view of a time with a fraction). */
+static uint32_t ceil_ms(double t) { return (uint32_t)t + (t > (double)(uint32_t)t); }
+
+/* Ticks (and sends nothing) until `t_ms`, collecting what the robot says. */
+static void tick_to(uint32_t t_ms, char *said, size_t room)
+{
+    while (tb.now_ms < t_ms) {
+        tb.now_ms++;
+        robota_tick(&r);
+        strncat(said, drain(), room - strlen(said) - 1);
+    }
+}
+
 static void test_doc_session(const char *path)
 {
-    static char lines[200][512];
-    int n = 0, i, j, n_compared = 0;
-    uint32_t last_host_ms = 0;
+    static char said[65536];
+    int n = 0, i, n_robot = 0, n_compared = 0;
+    double latest = 0, last = 0, end = 0;
+    char *save = NULL, *fr;
     FILE *f = fopen(path, "r");
     CHECK(f != NULL, "open %s", path);
     if (!f)
         return;
-    while (n < 200 && fgets(lines[n], sizeof lines[n], f)) {
+    while (n < SESSION_LINES && fgets(lines[n], sizeof lines[n], f)) {
         lines[n][strcspn(lines[n], "\n")] = 0;
         n++;
     }
     fclose(f);
     memset(&tb, 0, sizeof tb);
     tb.caps = ALL_CAPS;
-    tb.entropy = 7921;
     tb.gone_after_ms = 900;
-    robota_init(&r);
-    compare_frame(lines[0] + 2, strtok(strcpy(got, drain()), "\n"));
-    for (i = 1; i < n; i++) {
-        if (lines[i][0] == '>') {
-            /* The host's time: that of the first robot frame after it that has one. */
-            double t = -1;
-            char out[4096], *save = NULL, *fr;
-            for (j = i + 1; j < n && lines[j][0] == '<' && t < 0; j++)
-                t = time_of(lines[j]);
-            if (t >= 0)
-                while (tb.now_ms < (uint32_t)t) {
-                    /* the listing leaves out the host's keep-alives */
-                    if (tb.now_ms - last_host_ms >= 100) {
-                        feed(frame_of("60000 PING"));
-                        feed(frame_of("60001 PING"));
-                        last_host_ms = tb.now_ms;
-                    }
-                    advance(1);
-                    drain();
-                }
-            feed(lines[i] + 2);
-            feed("\n");
-            last_host_ms = tb.now_ms;
-            strcpy(out, drain());
-            for (fr = strtok_r(out, "\n", &save); fr; fr = strtok_r(NULL, "\n", &save)) {
-                i++;
-                CHECK(i < n && lines[i][0] == '<', "extra frame %s", fr);
-                if (i < n) {
-                    compare_frame(lines[i] + 2, fr);
-                    n_compared++;
-                }
-            }
-        } else {
-            /* A frame from the robot's own timers: tick until it comes. */
-            double t = time_of(lines[i]);
-            int is_silence_expected = 0;
-            const char *fr;
-            for (j = i; j < n && lines[j][0] == '<'; j++)
-                if (strstr(lines[j], "WATCHDOG"))
-                    is_silence_expected = 1;
-            if (strstr(lines[i], "ev=HIT"))
-                tb.hit_at_ms = (uint32_t)t;
-            for (;;) {
-                robota_tick(&r);
-                fr = drain();
-                if (*fr || tb.now_ms >= (uint32_t)t + 2)
-                    break;
-                if (!is_silence_expected && tb.now_ms - last_host_ms >= 100) {
-                    feed(frame_of("60000 PING"));
-                    feed(frame_of("60001 PING"));
-                    drain();
-                    last_host_ms = tb.now_ms;
-                }
-                tb.now_ms++;
-            }
-            {
-                char out[4096], *save = NULL, *one;
-                int n_got = 0;
-                strcpy(out, fr);
-                for (one = strtok_r(out, "\n", &save); one; one = strtok_r(NULL, "\n", &save)) {
-                    CHECK(i + n_got < n && lines[i + n_got][0] == '<', "extra frame %s", one);
-                    if (i + n_got < n)
-                        compare_frame(lines[i + n_got] + 2, one);
-                    n_compared++;
-                    n_got++;
-                }
-                CHECK(n_got > 0, "no frame by t=%.3f for %s", t + 2, lines[i]);
-                if (n_got > 0)
-                    i += n_got - 1;
-            }
+    for (i = 0; i < n; i++) {
+        const char *sid = strstr(lines[i], "ACK cmd=HELLO sid=");
+        if (lines[i][0] == '<' && sid && !tb.entropy)
+            tb.entropy = (uint16_t)atoi(sid + 18); /* the robot's session counter: the doc's */
+        if (lines[i][0] == '<' && strstr(lines[i], "ev=HIT") && !tb.hit_at_ms) {
+            tb.hit_at_ms = ceil_ms(time_of(lines[i])); /* the simulator's first tick past it */
         }
+        if (lines[i][0] == '<' && time_of(lines[i]) > end)
+            end = time_of(lines[i]);
     }
+    said[0] = 0;
+    robota_init(&r);
+    strcat(said, drain());
+    for (i = 0; i < n; i++) {
+        double t;
+        if (lines[i][0] == '<') {
+            n_robot++;
+            if (time_of(lines[i]) > latest)
+                latest = time_of(lines[i]);
+            continue;
+        }
+        t = host_time(n, i, latest);
+        if (t < last)
+            t = last;
+        last = t;
+        tick_to(ceil_ms(t), said, sizeof said);
+        /* At that ms: the timers due, the frame, and the timers it started (the sim's
+         * advance, receive, advance). */
+        robota_tick(&r);
+        feed(lines[i] + 2);
+        feed("\n");
+        robota_tick(&r);
+        strncat(said, drain(), sizeof said - strlen(said) - 1);
+    }
+    tick_to(ceil_ms(end) + 2u, said, sizeof said);
+    i = 0;
+    for (fr = strtok_r(said, "\n", &save); fr; fr = strtok_r(NULL, "\n", &save)) {
+        while (i < n && lines[i][0] != '<')
+            i++;
+        CHECK(i < n, "extra frame %s", fr);
+        if (i >= n)
+            break;
+        compare_frame(lines[i] + 2, fr);
+        n_compared++;
+        i++;
+    }
+    CHECK(n_compared == n_robot, "the firmware said %d of the listing's %d robot frames",
+          n_compared, n_robot);
     printf("doc session frames compared: %d\n", n_compared);
 }
 

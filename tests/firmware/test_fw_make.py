@@ -3,6 +3,7 @@ faults are real: the C tests catch the lower-case hex build."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 
@@ -24,8 +25,11 @@ def test_c_unit_tests_pass_and_report_the_ram(firmware_build_dir):
     done = _make_test(firmware_build_dir)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "0 failed" in done.stdout
-    # Every byte-for-byte frame of docs/protocol.md went through the C parser and CRC.
-    assert "doc frames checked: 4" in done.stdout
+    # Every byte-for-byte frame of docs/protocol.md went through the C parser and CRC, and the
+    # firmware said every robot frame of the section 11 capture.
+    n_frames = int(re.search(r"doc frames checked: (\d+)", done.stdout).group(1))
+    n_session = int(re.search(r"doc session frames compared: (\d+)", done.stdout).group(1))
+    assert n_frames >= 60 and n_session >= 38, done.stdout
     assert "sizeof(robota) = " in done.stdout
 
 
