@@ -274,6 +274,9 @@ class SerialRobot:
         self._session_id: str | None = None
         self._session_ready = threading.Event()  # cleared from a reboot until the re-HELLO
         self._read_buffer = bytearray(_SOCKET_CHUNK)
+        #: The handshake's parser and the frames it read after the HELLO reply, for `_attach`.
+        self._handed_over: tuple[FrameParser, list[Frame]] | None = None
+        self._unhandled: list[Frame] = []
         self._rehello: tuple[int, bytes] | None = None  # the link thread's HELLO, for retries
         self._rehello_sent_s = 0.0
         # The link thread had read and dispatched everything the OS held at this host time.
@@ -316,7 +319,14 @@ class SerialRobot:
                 # Telemetry is optional (section 7): carry on without it, and say so.
                 _log.warning("%s: no telemetry (%s)", self.url, exc.message)
                 self._last_error = f"no telemetry: {exc.message}"
+        self._ask_latch()
         return identity
+
+    def _ask_latch(self) -> None:
+        """STATE, unwaited: its `es` tells whether the e-stop is latched on a new link (the
+        HELLO reply does not say, and a robot without telemetry sends no TEL)."""
+        with contextlib.suppress(RobotError):
+            self._send_nowait("STATE", {})
 
     def _telemetry_request_hz(self) -> int:
         """The rate to ask for: the wanted one, within the robot's `telmax` and, on a UART, half
@@ -380,8 +390,11 @@ class SerialRobot:
 
     def _handshake(self, ser: serial.SerialBase) -> RobotIdentity:
         """HELLO on this thread, before the link thread owns the port. Retries resend the
-        identical bytes, and a late reply to any try is taken (section 4)."""
+        identical bytes, and a late reply to any try is taken (section 4); a try is over only
+        once what the OS holds has been read. The parser and the frames after the reply go to
+        the link thread (`_attach`)."""
         parser = FrameParser()
+        buffer = bytearray(_SOCKET_CHUNK)
         n_bytes = 0
         seq, hello = self._hello_bytes()
         tries = max(N_HELLO_TRIES, 1 + self.n_retries)
@@ -393,17 +406,23 @@ class SerialRobot:
             except (serial.SerialException, OSError) as exc:
                 raise RobotError("link_lost", f"Could not write to {self.url}: {exc}") from None
             deadline = _host_now() + self.timeout_s
-            while _host_now() < deadline:
+            give_up_s = deadline + _SETTLE_MAX_S
+            while True:
                 try:
-                    data = ser.read(ser.in_waiting or 1)
-                except (serial.SerialException, OSError) as exc:
+                    data = _read_some(ser, buffer)
+                except (serial.SerialException, OSError, ValueError) as exc:
                     raise RobotError("link_lost", f"{self.url} failed: {exc}") from None
                 n_bytes += len(data)
-                for frame in parser.feed(data):
+                frames = parser.feed(data)
+                for i, frame in enumerate(frames):
                     is_reply = frame.verb in ("ACK", "ERR") and frame.get("cmd") in (None, "HELLO")
                     if frame.seq == seq and is_reply:
-                        self._n_bad_frames_before += parser.n_bad_frames
-                        return self._check_hello(frame)
+                        identity = self._check_hello(frame)
+                        self._handed_over = (parser, frames[i + 1 :])
+                        return identity
+                now = _host_now()
+                if now >= deadline and (now >= give_up_s or not _has_unread_safe(ser)):
+                    break
         self._n_bad_frames_before += parser.n_bad_frames
         if n_bytes and parser.n_frames == 0:
             raise RobotError(
@@ -455,9 +474,12 @@ class SerialRobot:
         return identity
 
     def _attach(self, ser: serial.SerialBase, identity: RobotIdentity) -> None:
+        parser, frames = self._handed_over or (FrameParser(), [])
+        self._handed_over = None
         with self._lock:
             self._n_bad_frames_before += self._parser.n_bad_frames
-            self._parser = FrameParser()
+            self._parser = parser  # a frame cut by the end of the handshake's last read
+            self._unhandled = frames
             self._ser = ser
             self._identity = identity
             self._last_unsolicited_seq = None
@@ -516,6 +538,9 @@ class SerialRobot:
                 return
             self._reconnect_with_backoff()
             return
+        if self._unhandled:
+            frames, self._unhandled = self._unhandled, []
+            self._dispatch_all(frames, _host_now())
         io_errors = (serial.SerialException, OSError, TypeError, AttributeError, ValueError)
         try:
             data = _read_some(ser, self._read_buffer)
@@ -585,6 +610,7 @@ class SerialRobot:
             hz = self._telemetry_request_hz()
             if hz:
                 self._send_nowait("TELEM", {"hz": hz})
+            self._ask_latch()
             self._emit("link_restored", None, None, {"message": f"reconnected to {self.url}"})
             return
 
@@ -676,6 +702,7 @@ class SerialRobot:
             hz = self._telemetry_request_hz()
             if hz:
                 self._send_nowait("TELEM", {"hz": hz})
+            self._ask_latch()
         elif frame.verb == "ERR" and not p.is_waited:
             code = frame.get("code") or "?"
             if code == "NO_SESSION":
@@ -1356,6 +1383,13 @@ def _has_unread(ser: serial.SerialBase) -> bool:
         ready, _, _ = select.select([sock], [], [], 0)
         return bool(ready)
     return ser.in_waiting > 0
+
+
+def _has_unread_safe(ser: serial.SerialBase) -> bool:
+    try:
+        return _has_unread(ser)
+    except (serial.SerialException, OSError, ValueError):
+        return False  # the next read reports the fault
 
 
 def _opt_num(frame: Frame, key: str) -> float | None:

@@ -342,6 +342,8 @@ class _Counting(SimulatedRobota):
 
 def _pad(frame: bytes) -> bytes:
     """The frame with keys nobody knows, up to the 512-byte limit (section 2 allows it)."""
+    if not frame.startswith(b"$"):
+        return frame  # noise stays noise
     body = frame[1 : frame.rindex(b"*")]
     room, i = MAX_FRAME_BYTES - len(frame), 0
     while room > 8:
@@ -613,3 +615,33 @@ def test_a_robot_without_telemetry_is_never_sent_telem():
         finally:
             robot.disconnect()
     assert fw.received["TELEM"] == 0 and fw.received["MAINT"] == 0
+
+
+class _FloodsFromBoot(_Flooding):
+    """Floods before any HELLO too, and writes 20 kB of noise just before its HELLO reply."""
+
+    def _boot(self) -> None:
+        super()._boot()
+        self.telemetry_hz = 2000
+
+    def link_changed(self) -> None:
+        super().link_changed()
+        self.telemetry_hz = 2000
+
+    def _cmd_hello(self, frame: Frame, now: float) -> bytes:
+        self._out.append(b"~" * 20_000 + b"\n")
+        return super()._cmd_hello(frame, now)
+
+
+def test_a_hello_reply_behind_a_flood_is_read_in_the_first_try():
+    fw = _FloodsFromBoot(seed=0, instant=True)
+    with serve_tcp(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.5)
+        try:
+            identity = robot.connect()
+            result = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        finally:
+            robot.disconnect()
+    assert identity.model == "Robota"
+    assert fw.received["HELLO"] == 1  # its reply was read, not given up on
+    assert result.outcome in ("hit", "miss") and fw.received["TRIAL"] == 1
