@@ -16,9 +16,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robota_gui.learning.density import HOLE_TOLERANCE, hole_reach_sd, log_positive
+from robota_gui.learning.multi_donut import Hole
 
 if TYPE_CHECKING:
-    from robota_gui.learning.multi_donut import MultiDonut
+    from robota_gui.learning.multi_donut import MultiDonut, Stage
 
 
 #: A hole whose window covers at least this fraction of a 2-D grid is "wide" (see _add_wide_holes).
@@ -366,3 +367,261 @@ class LegacyDensityGrid:
                 product.fill(1.0)
                 log_floor = 0.0
         self._holes += np.log(product)
+
+
+# ---------------------------------------------------------------------- the holes and the view
+
+
+def legacy_holes(md: MultiDonut) -> tuple[Hole, ...]:
+    """`MultiDonut.holes` at 462c87a: one `Hole` per hole, made in a Python loop."""
+    c, s, h = md._hole_arrays()
+    out = []
+    for k in range(c.shape[0]):
+        sd_user = s[k] * md._width
+        out.append(
+            Hole(
+                centre=md._lo + c[k] * md._width,
+                covariance=np.diag(sd_user**2),
+                height=float(h[k]),
+                trial_index=md._hole_trial[k],
+                is_adaptation=md._hole_adapt[k],
+            )
+        )
+    return tuple(out)
+
+
+def legacy_frame(worker, md: MultiDonut, grid) -> None:
+    """`DensityWorker._publish` at 462c87a (the holes as `legacy_holes`), on ``worker``."""
+    from robota_gui.gui.density_worker import (
+        HOLE_LEVELS,
+        LINEAR_LEVELS,
+        LOG_LEVELS,
+        DensityFrame,
+        relative_density,
+    )
+
+    n = md.n_trials
+    values = np.array(grid.values)
+    hole_factor = np.exp(grid.hole_log_factor)
+    stage: Stage = md.stage
+    frame = DensityFrame(
+        serial=worker._serial + 1,
+        scrub=None,
+        n_trials=n,
+        n_live_trials=worker.md.n_trials,
+        values=values,
+        x_centres=grid.x_centres.copy(),
+        y_centres=None if grid.y_centres is None else grid.y_centres.copy(),
+        holes=legacy_holes(md),  # type: ignore[arg-type]
+        points=md.told_points if n else np.empty((0, md.dim)),
+        outcomes=md.told_successes,
+        stage=stage,
+        relative_linear=(linear := relative_density(values, log_scale=False)),
+        relative_log=(log := relative_density(values, log_scale=True)),
+        rgba_linear=worker._colour(linear, LINEAR_LEVELS),
+        rgba_log=worker._colour(log, LOG_LEVELS),
+        wear_moved=md.wear_moved,
+        wear_axis=md.options.drift_axis,
+        hole_factor=hole_factor,
+        rgba_holes=(
+            worker._colour(hole_factor, HOLE_LEVELS, worker._hole_lut)
+            if worker._hole_lut is not None and worker.is_hole_map_wanted
+            else None
+        ),
+    )
+    with worker._cond:
+        worker._serial += 1
+        worker._frame = frame
+
+
+def legacy_view_class():
+    """`DensityView` with its drawing at 462c87a: `show_state` and `_draw_holes` verbatim,
+    with `ScatterPlotItem`s for the hole centres and the trials (made on first use: Qt)."""
+    import math
+
+    import pyqtgraph as pg
+    from PySide6.QtCore import QRectF
+    from PySide6.QtGui import QPainterPath
+
+    from robota_gui.gui import density_view as dv
+    from robota_gui.gui.density_view import (
+        HOLE_LEVELS,
+        LINEAR_LEVELS,
+        LOG_LEVELS,
+        MAX_HOLE_OUTLINES,
+        N_DEPTH_CLASSES,
+        DensityView,
+        ViewTrials,
+        relative_density,
+    )
+
+    _hole_factor = dv._hole_factor
+    # The names the verbatim code's annotations use.
+    DensityGrid = LegacyDensityGrid
+    DensityFrame = object
+
+    class LegacyDensityView(DensityView):
+        def __init__(self, parent=None) -> None:
+            super().__init__(parent)
+            self.hole_centres = pg.ScatterPlotItem(size=6, pen=None, brush=self._depth_brushes[-1])
+            self.successes = pg.ScatterPlotItem(
+                size=9, symbol="o", pen=pg.mkPen(dv._SUCCESS, width=1.5), brush=pg.mkBrush(None)
+            )
+            self.failures = pg.ScatterPlotItem(
+                size=7, symbol="x", pen=pg.mkPen(dv._FAILURE, width=1),
+                brush=pg.mkBrush(dv._FAILURE),
+            )  # fmt: skip
+
+        def show_state(
+            self,
+            grid: DensityGrid | DensityFrame | None,
+            holes: Sequence[Hole],
+            trials: ViewTrials,
+            next_point: Sequence[float] | None,
+            last_point: Sequence[float] | None,
+        ) -> None:
+            """Redraw from a grid (or a `DensityFrame`: anything with ``values`` and
+            ``x_centres``) and the learner's holes (user units)."""
+            self.n_redraws += 1
+            ax = self._axes
+            if grid is not None:
+                # A frame brings both scalings ready-made (computed off the GUI thread).
+                rel = getattr(grid, "relative_log" if self.log_scale else "relative_linear", None)
+                if rel is None:
+                    rel = relative_density(np.asarray(grid.values), self.log_scale)
+                self.shown_values = rel
+                factor = _hole_factor(grid)
+                if self._dim == 1:
+                    floor = (LOG_LEVELS if self.log_scale else LINEAR_LEVELS)[0]
+                    if self.curve.opts["fillLevel"] != floor:
+                        self.curve.setFillLevel(floor)
+                    self.curve.setData(grid.x_centres, rel)
+                    if self.log_scale:
+                        with np.errstate(divide="ignore"):
+                            factor = np.clip(np.log10(factor), *LOG_LEVELS)
+                    # The holes change with failures, not with every frame: a curve handed the same
+                    # data is laid out again all the same.
+                    last = self._hole_curve_data
+                    if (
+                        last is None
+                        or last.shape != factor.shape
+                        or not np.array_equal(last, factor)
+                    ):
+                        self._hole_curve_data = factor
+                        self.hole_curve.setData(grid.x_centres, factor)
+                elif self.is_hole_map:
+                    self.shown_values = factor
+                    rgba = getattr(grid, "rgba_holes", None)
+                    if rgba is not None:
+                        self.image.setLookupTable(None)
+                        self.image.setImage(rgba, autoLevels=False, levels=None)
+                    else:
+                        self.image.setColorMap(self.hole_cmap)
+                        self.image.setImage(factor, levels=HOLE_LEVELS, autoLevels=False)
+                    self.image.setRect(self._rect)
+                else:
+                    rgba = getattr(grid, "rgba_log" if self.log_scale else "rgba_linear", None)
+                    if rgba is not None:  # coloured off the GUI thread: a plain blit here
+                        self.image.setLookupTable(None)
+                        self.image.setImage(rgba, autoLevels=False, levels=None)
+                    else:
+                        levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+                        self.image.setColorMap(self.cmap)
+                        self.image.setImage(rel, levels=levels, autoLevels=False)
+                    self.image.setRect(self._rect)
+            # Only what changed is handed to pyqtgraph: each setData costs a re-layout.
+            last_hole = holes[-1] if holes else None
+            hole_key = (
+                self._generation,
+                len(holes),
+                # The centre too: a wear tracker's frame moves every hole without adding one.
+                None
+                if last_hole is None
+                else (last_hole.trial_index, last_hole.height, tuple(last_hole.centre)),
+            )
+            if hole_key != self._hole_key:
+                self._hole_key = hole_key
+                self._draw_holes(holes)
+                has_adaptation = any(h.is_adaptation for h in holes)
+                if has_adaptation != self._has_adaptation:
+                    self._has_adaptation = has_adaptation
+                    self._show_legend(self._dim, has_adaptation)
+            pts = trials.points
+            marker_key = (
+                self._generation,
+                pts.shape[0],
+                None if next_point is None else tuple(next_point),
+                None if last_point is None else tuple(last_point),
+            )
+            if marker_key == self._marker_key:
+                return
+            self._marker_key = marker_key
+            ok = trials.outcomes.astype(bool)
+            if self._dim == 1:
+                y_mark = self._trial_row_y()
+                self.successes.setData(pts[ok, 0], np.full(int(ok.sum()), y_mark))
+                self.failures.setData(pts[~ok, 0], np.full(int((~ok).sum()), y_mark))
+                for line, p in ((self.next_line, next_point), (self.last_line, last_point)):
+                    line.setVisible(p is not None)
+                    if p is not None:
+                        line.setValue(float(p[0]))
+            else:
+                self.successes.setData(pts[ok, ax[0]], pts[ok, ax[1]])
+                self.failures.setData(pts[~ok, ax[0]], pts[~ok, ax[1]])
+                for marker, p in ((self.next_marker, next_point), (self.last_marker, last_point)):
+                    marker.setVisible(p is not None)
+                    if p is not None:
+                        marker.setPos(float(p[ax[0]]), float(p[ax[1]]))
+
+        def _axis_y(self) -> float:
+            """1-D: the row under the curve where the holes sit (Fig 5)."""
+            levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+            return levels[0] - 0.08 * (levels[1] - levels[0])
+
+        def _trial_row_y(self) -> float:
+            """1-D: the row under the holes where the trials are marked."""
+            levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
+            return levels[0] - 0.17 * (levels[1] - levels[0])
+
+        def _draw_holes(self, holes: Sequence[Hole]) -> None:
+            ax = self._axes
+            paths = [QPainterPath() for _ in range(N_DEPTH_CLASSES)]
+            adapt = QPainterPath()
+            xs: list[float] = []
+            ys: list[float] = []
+            brushes: list = []
+            y_axis = self._axis_y()
+            first_outline = max(0, len(holes) - MAX_HOLE_OUTLINES)
+            for i, h in enumerate(holes):
+                cx = float(h.centre[ax[0]])
+                sx = math.sqrt(float(h.covariance[ax[0], ax[0]]))
+                k = min(int(h.height * N_DEPTH_CLASSES), N_DEPTH_CLASSES - 1)
+                path = adapt if h.is_adaptation else paths[k]
+                brushes.append(self._adapt_brush if h.is_adaptation else self._depth_brushes[k])
+                if i < first_outline:
+                    xs.append(cx)
+                    ys.append(y_axis if self._dim == 1 else float(h.centre[ax[1]]))
+                    continue
+                if self._dim == 1:
+                    # Fig 5: the hole on the axis, its width a bar of ±1 SD, its depth the bar
+                    # height.
+                    span = LOG_LEVELS[1] - LOG_LEVELS[0] if self.log_scale else 1
+                    tick = 0.04 * h.height * span
+                    path.moveTo(cx - sx, y_axis)
+                    path.lineTo(cx + sx, y_axis)
+                    path.moveTo(cx, y_axis - tick)
+                    path.lineTo(cx, y_axis + tick)
+                    xs.append(cx)
+                    ys.append(y_axis)
+                else:
+                    cy = float(h.centre[ax[1]])
+                    sy = math.sqrt(float(h.covariance[ax[1], ax[1]]))
+                    path.addEllipse(QRectF(cx - sx, cy - sy, 2 * sx, 2 * sy))
+                    xs.append(cx)
+                    ys.append(cy)
+            for item, path in zip(self.hole_items, paths, strict=True):
+                item.setPath(path)
+            self.adapt_item.setPath(adapt)
+            self.hole_centres.setData(xs, ys, brush=brushes)
+
+    return LegacyDensityView

@@ -57,9 +57,22 @@ def lower_thread_priority(nice: int = BACKGROUND_NICE) -> None:
 def relative_density(values: np.ndarray, log_scale: bool) -> np.ndarray:
     """Grid log-density (natural log) to what is drawn: exp(v − max), or log10 of it,
     clipped to the fixed levels; cells outside the bounds (−inf) show as the lowest level."""
-    finite = np.isfinite(values)
-    if not finite.any():
+    peak = float(np.max(values)) if values.size else -math.inf
+    if peak == -math.inf:
         return np.full(values.shape, LOG_LEVELS[0] if log_scale else 0.0)
+    if not math.isfinite(peak):  # NaN or +inf cells (never made by a grid): shown as outside
+        return _relative_density_of_finite(values, log_scale)
+    # In place on one copy: −inf stays −inf, whose exp is 0 and whose log is clipped to the
+    # lowest level, as the cells outside the bounds are shown.
+    rel = np.subtract(values, peak)
+    if log_scale:
+        np.divide(rel, math.log(10.0), out=rel)
+        return np.clip(rel, *LOG_LEVELS, out=rel)
+    return np.exp(rel, out=rel)
+
+
+def _relative_density_of_finite(values: np.ndarray, log_scale: bool) -> np.ndarray:
+    finite = np.isfinite(values)
     rel = values - values[finite].max()
     if log_scale:
         out = np.where(finite, rel / math.log(10.0), LOG_LEVELS[0])
@@ -229,10 +242,15 @@ class DensityWorker:
         if lut is None or rel.ndim != 2:
             return None
         lo, hi = levels
+        n = lut.shape[0]
         # Coloured in (y, x) memory order and handed out as an (x, y) view: the image item
         # swaps the axes back and finds rows it can blit, instead of copying 160 kB per frame.
-        idx = np.clip((rel.T - lo) * ((lut.shape[0] - 1) / (hi - lo)), 0, None)
-        rgba = lut[np.minimum(idx.astype(np.intp), lut.shape[0] - 1)]
+        level = np.subtract(rel.T, lo, order="C")
+        level *= (n - 1) / (hi - lo)
+        np.clip(level, 0, n - 1, out=level)
+        # One 4-byte gather per cell (the colour as a word) instead of four 1-byte ones.
+        words = np.ascontiguousarray(lut, dtype=np.uint8).view(np.uint32).reshape(n)
+        rgba = words[level.astype(np.intp)].view(np.uint8).reshape(*level.shape, 4)
         return rgba.swapaxes(0, 1)
 
     def _publish(self, md: MultiDonut, grid: DensityGrid, scrub: int | None) -> None:

@@ -78,3 +78,63 @@ def test_one_blas_thread_is_idempotent_and_reaches_scipys_library():
         timeout=60, check=True,
     ).stdout.split()  # fmt: skip
     assert len(out) >= 2 and all(int(v) == 1 for v in out)  # numpy's and scipy's OpenBLAS
+
+
+def _old_relative_density(values, log_scale):
+    """relative_density at 462c87a (the reference)."""
+    import math
+
+    import numpy as np
+
+    from robota_gui.gui.density_worker import LOG_LEVELS
+
+    finite = np.isfinite(values)
+    if not finite.any():
+        return np.full(values.shape, LOG_LEVELS[0] if log_scale else 0.0)
+    rel = values - values[finite].max()
+    if log_scale:
+        out = np.where(finite, rel / math.log(10.0), LOG_LEVELS[0])
+        return np.clip(out, *LOG_LEVELS)
+    return np.where(finite, np.exp(rel), 0.0)
+
+
+def _old_colour(rel, levels, lut):
+    """DensityWorker._colour at 462c87a."""
+    import numpy as np
+
+    lo, hi = levels
+    idx = np.clip((rel.T - lo) * ((lut.shape[0] - 1) / (hi - lo)), 0, None)
+    return lut[np.minimum(idx.astype(np.intp), lut.shape[0] - 1)].swapaxes(0, 1)
+
+
+def test_frames_are_scaled_and_coloured_exactly_as_before():
+    import numpy as np
+
+    from robota_gui.gui.density_worker import (
+        LINEAR_LEVELS,
+        LOG_LEVELS,
+        DensityWorker,
+        relative_density,
+    )
+
+    rng = np.random.default_rng(0)
+    values = rng.normal(-3.0, 8.0, (120, 90))
+    values[:7] = -np.inf  # outside the bounds
+    lut = rng.integers(0, 256, (256, 4)).astype(np.uint8)
+    worker = DensityWorker.__new__(DensityWorker)  # _colour needs only the colour map
+    worker._lut = lut
+    for log_scale, levels in ((False, LINEAR_LEVELS), (True, LOG_LEVELS)):
+        rel = relative_density(values, log_scale)
+        np.testing.assert_array_equal(rel, _old_relative_density(values, log_scale))
+        rgba = worker._colour(rel, levels)
+        old = _old_colour(rel, levels, lut)
+        np.testing.assert_array_equal(rgba, old)
+        assert rgba.strides == old.strides  # (y, x) in memory: the image item blits rows
+    nothing = np.full((4, 3), -np.inf)
+    for log_scale in (False, True):
+        np.testing.assert_array_equal(
+            relative_density(nothing, log_scale), _old_relative_density(nothing, log_scale)
+        )
+    odd = values.copy()
+    odd[50, 50] = np.nan  # never made by a grid: shown as outside, as before
+    np.testing.assert_array_equal(relative_density(odd, True), _old_relative_density(odd, True))

@@ -139,41 +139,29 @@ def test_bad_grid_arguments_are_refused_in_words():
         DensityGrid(md, (1.0, 0.0), (0.0, 1.0))
 
 
-_LEGACY = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_density_legacy.py"
+_BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 
 
-def _legacy():
-    spec = importlib.util.spec_from_file_location("bench_density_legacy", _LEGACY)
+def _bench_module(name: str):
+    """A module of benchmarks/ (the old code and the hole scenarios live there once)."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, _BENCHMARKS / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("bench_density_legacy", module)
+    sys.modules[name] = module
     spec.loader.exec_module(module)
-    return module.LegacyDensityGrid
+    return module
 
 
-LegacyDensityGrid = _legacy()
+LegacyDensityGrid = _bench_module("bench_density_legacy").LegacyDensityGrid
 
 
 def like_a_run(n_holes: int, seed: int = 0, options: MultiDonutOptions | None = None):
-    """Failures as a learner's run leaves them: most inside the success region (adaptation
-    holes), some near it (narrow near misses), some anywhere (deep and wide)."""
-    fg = table1_fitness(2)
-    md = MultiDonut(TABLE1_BOUNDS_2D, fitness=fg, seed=seed, options=options)
-    rng = np.random.default_rng(seed)
-    lo, hi = np.array(TABLE1_BOUNDS_2D).T
-    for _ in range(12):
-        md.tell(fg.mean + 0.4 * fg.sd * rng.standard_normal(2), True)
-    reach = fg.sd * fg.radius_sd
-    while md.n_holes < n_holes:
-        r = rng.random()
-        if r < 0.7:
-            x = fg.mean + 0.7 * reach * rng.uniform(-1, 1, 2)
-        elif r < 0.85:
-            x = fg.mean + 2.0 * reach * rng.uniform(-1, 1, 2)
-        else:
-            x = lo + rng.random(2) * (hi - lo)
-        md.tell(np.clip(x, lo, hi), False, wearing=True)
-    return md
+    """Failures as a learner's run leaves them (bench_density_heatmap's scenario), told as
+    robot outcomes (a wear tracker follows them)."""
+    make = _bench_module("bench_density_heatmap").like_a_run
+    return make(n_holes, seed=seed, options=options, wearing=True)[0]
 
 
 def check(md: MultiDonut, new: DensityGrid, old, fixed=None) -> None:

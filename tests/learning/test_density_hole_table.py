@@ -3,6 +3,10 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,22 +15,15 @@ from robota_gui.learning.multi_donut import HoleTable
 from robota_gui.learning.oracles import TABLE1_BOUNDS_2D
 
 
-def holes_one_by_one(md: MultiDonut) -> list[Hole]:
-    """The loop `MultiDonut.holes` ran before the table (the reference)."""
-    c, s, h = md._hole_arrays()
-    out = []
-    for k in range(c.shape[0]):
-        sd_user = s[k] * md._width
-        out.append(
-            Hole(
-                centre=md._lo + c[k] * md._width,
-                covariance=np.diag(sd_user**2),
-                height=float(h[k]),
-                trial_index=md._hole_trial[k],
-                is_adaptation=md._hole_adapt[k],
-            )
-        )
-    return out
+def holes_one_by_one(md: MultiDonut) -> tuple[Hole, ...]:
+    """The loop `MultiDonut.holes` ran before the table (kept in the heatmap benchmark)."""
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_density_legacy.py"
+    spec = importlib.util.spec_from_file_location("bench_density_legacy", path)
+    assert spec is not None and spec.loader is not None
+    module = sys.modules.setdefault("bench_density_legacy", importlib.util.module_from_spec(spec))
+    if not hasattr(module, "legacy_holes"):
+        spec.loader.exec_module(module)
+    return module.legacy_holes(md)
 
 
 def assert_same(a: Hole, b: Hole) -> None:
