@@ -185,9 +185,13 @@ class DensityView(QWidget):
         )
         self.fg_outline = QGraphicsPathItem()
         self.fg_outline.setPen(_cosmetic(QColor(255, 255, 255, 200), 1.5, Qt.PenStyle.DashLine))
+        # It does not change during a run: cached, a paint blits it (a dashed stroke is slow).
+        self.fg_outline.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         self.hole_items = [QGraphicsPathItem() for _ in range(N_DEPTH_CLASSES)]
         self.adapt_item = QGraphicsPathItem()
-        self.adapt_item.setPen(_cosmetic(_ADAPT, 1.5, Qt.PenStyle.DashLine))
+        # Dashed by its path (every other side of each polygon), drawn with a solid pen: Qt's
+        # dashed strokes of a hundred ellipses took 4 ms of every paint.
+        self.adapt_item.setPen(_cosmetic(_ADAPT, 1.5))
         for item, colour in zip(self.hole_items, _DEPTH_COLOURS, strict=True):
             # One-pixel pens: wide strokes of big ellipses are slow.
             item.setPen(_cosmetic(colour, 1.0))
@@ -538,7 +542,8 @@ class DensityView(QWidget):
                 span = LOG_LEVELS[1] - LOG_LEVELS[0] if self.log_scale else 1.0
                 paths.append(_bars_path(cx[sel], sx[sel], y_axis, 0.04 * holes.heights[sel] * span))
             else:
-                paths.append(_ellipses_path(cx[sel], cy[sel], sx[sel], sy[sel]))
+                dashed = k == N_DEPTH_CLASSES
+                paths.append(_ellipses_path(cx[sel], cy[sel], sx[sel], sy[sel], dashed=dashed))
         for item, path in zip(self.hole_items, paths, strict=False):
             item.setPath(path)
         self.adapt_item.setPath(paths[N_DEPTH_CLASSES])
@@ -632,14 +637,19 @@ class MarkerLayer(pg.GraphicsObject):
             p.drawPixmapFragments(*self._fragments.drawargs(), sprite)
 
 
-def _ellipses_path(cx: np.ndarray, cy: np.ndarray, sx: np.ndarray, sy: np.ndarray) -> QPainterPath:
-    """One path of axis-aligned ellipses (centres, semi-axes), as polygons, from arrays."""
+def _ellipses_path(
+    cx: np.ndarray, cy: np.ndarray, sx: np.ndarray, sy: np.ndarray, dashed: bool = False
+) -> QPainterPath:
+    """One path of axis-aligned ellipses (centres, semi-axes), as polygons, from arrays;
+    ``dashed``: every other side only."""
     if cx.size == 0:
         return QPainterPath()
     t = np.linspace(0.0, 2.0 * math.pi, _ELLIPSE_SEGMENTS + 1)
     xs = cx[:, None] + sx[:, None] * np.cos(t)[None, :]
     ys = cy[:, None] + sy[:, None] * np.sin(t)[None, :]
     connect = np.ones(xs.shape, dtype=np.int32)
+    if dashed:
+        connect[:, 1::2] = 0
     connect[:, -1] = 0  # each ellipse its own subpath
     return pg.arrayToQPath(xs.ravel(), ys.ravel(), connect=connect.ravel())
 
