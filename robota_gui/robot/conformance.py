@@ -38,6 +38,17 @@ HOST_NAME = "robota-check"
 #: Robota Workbench; a slow line (a reply takes 300 ms at 9 600 baud with padding) must not
 #: trip the robot's watchdog while the checker waits for that reply.
 KEEPALIVE_S = 0.05
+#: What a port raises when the link is gone: pyserial's SerialException is an OSError, a closed
+#: port's file a ValueError, and tcdrain() on a pty whose other end closed a termios.error.
+LINK_ERRORS: tuple[type[Exception], ...] = (OSError, ValueError)
+with contextlib.suppress(ImportError):  # POSIX only
+    import termios
+
+    LINK_ERRORS += (termios.error,)
+#: A host's reconnect backoff (section 10), and how long the checker tries before the rule
+#: after a dropped link fails; once it has failed, later rules try once each.
+RECONNECT_BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
+RECONNECT_BUDGET_S = 5.0
 #: Bytes asked of the OS per read: a pty hands out at most 4 kB a read, a socket all it holds.
 READ_CHUNK_BYTES = 1 << 16
 #: Most bytes one drain reads before it parses them (a robot cannot flood faster than this is
@@ -138,8 +149,8 @@ class SerialPort(Protocol):
     def write(self, data: bytes) -> int | None: ...
     def flush(self) -> None: ...
     def read(self, size: int = 1) -> bytes: ...
-    @property
-    def in_waiting(self) -> int: ...
+    def open(self) -> None: ...
+    def close(self) -> None: ...
 
 
 class CheckFailed(Exception):
@@ -209,6 +220,7 @@ class _Link:
         # The seqs of the keep-alive PINGs: their replies are no rule's business.
         self._keepalive_seqs: set[int] = set()
         self._latencies_s: deque[float] = deque(maxlen=16)
+        self.reconnects: list[int] = []  # log length at each reopening
         self._fileno: int | None = None
         self._use_port()
 
@@ -220,6 +232,26 @@ class _Link:
             self._fileno = int(self.port.fileno())  # type: ignore[attr-defined]
         except (AttributeError, OSError, ValueError, TypeError):
             self._fileno = None
+
+    def reopen(self, budget_s: float) -> None:
+        """Close the port and open it again (the same device or URL), backing off between
+        tries for up to `budget_s`; raises the last OSError when it stays closed."""
+        with contextlib.suppress(*LINK_ERRORS):
+            self.port.close()
+        end = time.monotonic() + budget_s
+        delays = itertools.chain(RECONNECT_BACKOFF_S, itertools.repeat(RECONNECT_BACKOFF_S[-1]))
+        for delay in delays:
+            try:
+                self.port.open()
+                break
+            except LINK_ERRORS:
+                if time.monotonic() + delay > end:
+                    raise
+                time.sleep(delay)
+        self._use_port()
+        self.parser.reset()
+        self._tail = b""
+        self.reconnects.append(len(self.log))
 
     def next_seq(self) -> int:
         self._seq = self._seq % 65535 + 1
@@ -419,6 +451,10 @@ class _Link:
         return self.since(start)
 
 
+def _join(*parts: str) -> str:
+    return "; ".join(p for p in parts if p)
+
+
 def _expect_ack(reply: Frame, verb: str) -> Frame:
     if reply.verb != "ACK" or reply.get("cmd") != verb:
         raise CheckFailed(
@@ -515,6 +551,9 @@ class Checker:
         self.latency: LatencyFigures | None = None
         self.telemetry: TelemetryFigures | None = None
         self.has_identity = False
+        self._dropped: str | None = None  # why the link dropped, until it is reopened
+        self.link_drops: list[str] = []
+        self._reconnect_budget_s = RECONNECT_BUDGET_S
 
     def run(
         self,
@@ -534,35 +573,67 @@ class Checker:
             key = _key(fn)
             if only is not None and key not in only and key != HANDSHAKE_KEY:
                 continue
-            n_frames_before = len(self.link.log)
-            try:
-                fn(self)
-                result = CheckResult(Verdict.PASS, section, rule, key=key)
-            except CheckFailed as exc:
-                result = CheckResult(Verdict.FAIL, section, rule, str(exc), key=key)
-            except NotApplicable as exc:
-                result = CheckResult(Verdict.SKIP, section, rule, str(exc), key=key)
-            except (OSError, ValueError) as exc:
-                log.warning("check %r stopped on %r", rule, exc)
-                result = CheckResult(Verdict.FAIL, section, rule, f"link error: {exc}", key=key)
+            result = self._run_rule(section, rule, fn, key)
             results.append(result)
             if progress is not None:
                 progress(result)
-            if len(self.link.log) > n_frames_before:  # a robot that said nothing: no settling
-                self._settle()
         return ConformanceReport(
             tuple(results), self.latency, self.telemetry, time.monotonic() - t0
         )
+
+    def _run_rule(self, section: str, rule: str, fn: _Check, key: str) -> CheckResult:
+        """One rule, after reconnecting if the link dropped before it; then settle."""
+        note = ""
+        if self._dropped is not None:
+            try:
+                self._reconnect()
+            except (CheckFailed, *LINK_ERRORS) as exc:
+                why = f"the link dropped ({self._dropped}) and could not be reopened: {exc}"
+                return CheckResult(Verdict.FAIL, section, rule, why, key=key)
+            note = f"the link dropped ({self._dropped}); reopened it and said HELLO again"
+            self._dropped = None
+        n_frames_before = len(self.link.log)
+        try:
+            fn(self)
+            result = CheckResult(Verdict.PASS, section, rule, note, key=key)
+        except CheckFailed as exc:
+            result = CheckResult(Verdict.FAIL, section, rule, _join(note, str(exc)), key=key)
+        except NotApplicable as exc:
+            result = CheckResult(Verdict.SKIP, section, rule, _join(note, str(exc)), key=key)
+        except LINK_ERRORS as exc:
+            self._link_dropped(rule, exc)
+            why = f"the link dropped: {exc}; the rule could not be checked"
+            result = CheckResult(Verdict.FAIL, section, rule, _join(note, why), key=key)
+        if self._dropped is None and len(self.link.log) > n_frames_before:
+            self._settle()  # a robot that said nothing needs no settling
+        return result
+
+    def _link_dropped(self, where: str, exc: BaseException) -> None:
+        log.warning("the link dropped during %r: %r", where, exc)
+        self._dropped = str(exc) or type(exc).__name__
+        self.link_drops.append(self._dropped)
+
+    def _reconnect(self) -> None:
+        """Open the port again (backing off as section 10 has a host do) and open a session:
+        the rules after a dropped link are checked, not failed with a broken pipe."""
+        budget_s, self._reconnect_budget_s = self._reconnect_budget_s, 0.0
+        self.link.reopen(budget_s)
+        self.hello()
+        self._reconnect_budget_s = RECONNECT_BUDGET_S  # it came back: allow it again
 
     # ----- helpers shared by the rules
 
     def _settle(self) -> None:
         """Between rules: telemetry off, e-stop released. A ball may still be in flight: the
         rules that need a free robot wait for it themselves (`wait_until_free`)."""
-        with contextlib.suppress(CheckFailed, OSError):
+        try:
             if self.has("telemetry"):
                 self.link.request("TELEM", {"hz": 0})
             self.link.request("RESET")
+        except CheckFailed:
+            pass
+        except LINK_ERRORS as exc:
+            self._link_dropped("settling", exc)
 
     def hello(self, proto: str = "1.1", nonce: str | None = None) -> Frame:
         nonce = nonce or f"{self.rng.getrandbits(32):08X}"
@@ -1136,8 +1207,14 @@ def _version_refused(c: Checker) -> None:
 
 @_rule("6", "TEL and EVT count up by one, and every robot frame is valid")
 def _unsolicited_seq(c: Checker) -> None:
-    seqs = [r.frame.seq for r in c.link.log if r.frame.verb in ("TEL", "EVT")]
-    gaps = sum(1 for a, b in itertools.pairwise(seqs) if b != (a + 1) % 65536 and b != 0)
+    # Frames lost while the link was down are no gap on a clean link: count within each stretch.
+    bounds = [0, *c.link.reconnects, len(c.link.log)]
+    seqs: list[int] = []
+    gaps = 0
+    for lo, hi in itertools.pairwise(bounds):
+        part = [r.frame.seq for r in c.link.log[lo:hi] if r.frame.verb in ("TEL", "EVT")]
+        gaps += sum(1 for a, b in itertools.pairwise(part) if b != (a + 1) % 65536 and b != 0)
+        seqs += part
     problems = [] if seqs else ["the robot sent no TEL or EVT frame during the whole run"]
     if c.link.parser.n_bad_frames:  # named first: a frame refused here is also a gap below
         lower = c.link.n_lower_case_checks

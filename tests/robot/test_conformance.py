@@ -3,12 +3,14 @@ planted in a subclass of the simulator makes exactly the rule it breaks FAIL."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import threading
 
 import pytest
 import serial
+from robot_test_helpers import wait_until
 
 from robota_gui.cli import main
 from robota_gui.robot.conformance import Checker, Verdict, _with_check, rule_keys
@@ -406,3 +408,46 @@ def test_on_a_uart_the_telemetry_asked_for_fits_half_the_line():
             port.close()
     assert report.is_conforming, "\n".join(report.lines())
     assert report.telemetry is not None and report.telemetry.requested_hz == 6
+
+
+class _UnpluggedOnStrike(SimulatedRobota):
+    """Its cable is pulled when a STRIKE arrives (before the reply goes out)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.pulled = threading.Event()
+
+    def _cmd_strike(self, frame, now: float) -> bytes:
+        self.pulled.set()
+        return b""
+
+
+@pytest.mark.parametrize("tcp", [False, True], ids=["pty", "tcp"])
+def test_after_a_dropped_link_the_checker_reconnects_and_says_so(tcp):
+    rules = ["basic_commands", "strike", "refusals", "trial_and_result"]
+    with serve(_UnpluggedOnStrike(seed=1), tcp=tcp) as handle:
+        port = serial.serial_for_url(handle.url, timeout=0.05)
+        checker = Checker(port, seed=9, reply_timeout_s=2.0)
+
+        def unplug_then_replug() -> None:
+            handle.firmware.pulled.wait(30)
+            handle.disconnect()
+            # Plugged back once the checker has seen the cut (or after 5 s, for a checker that
+            # never looks).
+            with contextlib.suppress(AssertionError):
+                wait_until(lambda: getattr(checker, "link_drops", None), timeout_s=5)
+            handle.restore()
+
+        cable = threading.Thread(target=unplug_then_replug)
+        cable.start()
+        try:
+            report = checker.run(only=rules)
+        finally:
+            cable.join()
+            port.close()
+    results = {r.key: r for r in report.results}
+    assert results["strike"].verdict is Verdict.FAIL
+    assert results["refusals"].verdict is Verdict.PASS, "\n".join(report.lines())
+    assert "the link dropped" in results["refusals"].detail, "\n".join(report.lines())
+    assert "reopened" in results["refusals"].detail
+    assert results["trial_and_result"].verdict is Verdict.PASS, "\n".join(report.lines())
