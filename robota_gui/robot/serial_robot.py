@@ -913,6 +913,8 @@ class SerialRobot:
             for n in range(tries):
                 if n and trial is not None:
                     self._check_trial_resend(trial, p)
+                elif n:
+                    self._refuse_motion_if_latched(verb)  # latched since the first copy
                 p.t_sent_s = _host_now()
                 if trial is not None:
                     trial.t_sent_s = p.t_sent_s  # before the write: a BOOT may follow it
@@ -937,7 +939,9 @@ class SerialRobot:
 
     def _check_trial_resend(self, trial: _TrialWait, p: _Pending) -> None:
         """May the launching command of `trial` go out again? Raises when it may not."""
-        if trial.is_launched or trial.saw_boot:
+        if trial.is_launched or trial.saw_boot or self._is_estop_latched:
+            # Latched since the first copy: no motion command goes out; RESULT tells whether
+            # that copy ran.
             raise _StopResend()
         if not self._speaks(1, 2) and self._settled_s < p.t_sent_s + self.timeout_s:
             # A 1.1 robot remembers only its last 64 replies: a copy sent while its answer may
@@ -1163,7 +1167,7 @@ class SerialRobot:
             try:
                 ack = self._request("TRIAL", fields, trial=w)
             except _StopResend:
-                return self._reconcile(w, timeout_s, "no reply to TRIAL")
+                return self._reconcile_stopped(w, timeout_s, "TRIAL")
             except RobotError as exc:
                 if exc.refusal:
                     return self._refused(w, exc)
@@ -1196,7 +1200,7 @@ class SerialRobot:
                 return self._refused(w, exc)
             return self._reconcile(w, timeout_s, exc.message)
         if ack is None and not w.is_launched:
-            return self._reconcile(w, timeout_s, "no reply to LAUNCH")
+            return self._reconcile_stopped(w, timeout_s, "LAUNCH")
         if ack is not None and ack.get("state") == "done":
             return self._result_from_record(w, ack)
         strike_s = w.t_sent_s + w.dt / 1000.0
@@ -1211,6 +1215,13 @@ class SerialRobot:
                 # The trial goes on without a strike; the robot's record says so (dt=-).
                 _log.warning("%s: trial %d: strike not run: %s", self.url, w.trial_id, exc.message)
         return self._await_trial(w, timeout_s)
+
+    def _reconcile_stopped(self, w: _TrialWait, timeout_s: float, verb: str) -> TrialResult:
+        """The launching command was not sent again (`_StopResend`): what became of it."""
+        result = self._reconcile(w, timeout_s, f"no reply to {verb}")
+        if not result.is_started and self._is_estop_latched:
+            return _not_started(w, ESTOP_WORDS, "ESTOP")  # proven not run; the latch stops it
+        return result
 
     def _refused(self, w: _TrialWait, exc: RobotError) -> TrialResult:
         """The robot (or the host, for a latched e-stop) refused the launching command."""

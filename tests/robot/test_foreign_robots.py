@@ -645,3 +645,28 @@ def test_a_hello_reply_behind_a_flood_is_read_in_the_first_try():
     assert identity.model == "Robota"
     assert fw.received["HELLO"] == 1  # its reply was read, not given up on
     assert result.outcome in ("hit", "miss") and fw.received["TRIAL"] == 1
+
+
+class _LosesTrialThenLatches(_Counting):
+    """The first TRIAL is lost on the line, and the e-stop button is pressed just then."""
+
+    def _on_frame(self, frame: Frame) -> None:
+        if frame.verb == "TRIAL" and not self.received["TRIAL"]:
+            self.received["TRIAL"] += 1
+            self.press_estop_button()
+            return
+        super()._on_frame(frame)
+
+
+def test_an_unanswered_trial_is_not_sent_again_into_a_latched_estop():
+    fw = _LosesTrialThenLatches(seed=1, instant=True)
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3)
+        robot.connect()
+        try:
+            result = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+        finally:
+            robot.disconnect()
+    # RESULT proved it never ran; the copy that would follow it was not sent.
+    assert (result.is_started, result.refusal) == (False, "ESTOP")
+    assert fw.received["TRIAL"] == 1 and fw.received["RESULT"] >= 1 and fw.n_launches == 0
