@@ -21,7 +21,7 @@ from robota_gui.learning.run_loop import (
     RunSettings,
     TrialEvent,
 )
-from robota_gui.storage import SessionStore, TrialRecord
+from robota_gui.storage import SessionStore, TrialRecord, has_value
 
 #: The experiments, in the order the CLI and the tab list them.
 EXPERIMENTS = ("unreliability", "init", "humans", "adaptation")
@@ -99,13 +99,24 @@ class HumanSubject:
 
 
 def human_subjects(store: SessionStore) -> list[HumanSubject]:
-    """Volunteers with decided trials in the store's human sessions (pilots left out)."""
+    """Volunteers with decided trials in the store's human sessions (pilots left out).
+
+    A decided trial without a ΔT or a speed (a ball that met the racket resting at the pose,
+    with no strike: no value on record) is no point of the paper's (ΔT, v) space, so it is no
+    demonstration either; it stays in its session, not in the learner's start."""
     by_subject: dict[str, list[tuple[str, str, list[TrialRecord], bool]]] = {}
     for s in store.list():
         if s.kind != "human" or s.pilot or s.n_hits + s.n_misses == 0:
             continue
         loaded = store.load(s.session_id)
-        decided = [t for t in loaded.trials if t.outcome in ("hit", "miss") and not t.discarded]
+        decided = [
+            t
+            for t in loaded.trials
+            if t.outcome in ("hit", "miss")
+            and not t.discarded
+            and has_value(t.delay_ms)
+            and has_value(t.speed)
+        ]
         subject = s.subject_id or s.session_id
         by_subject.setdefault(subject, []).append(
             (s.created_at, s.session_id, decided, s.synthetic)
