@@ -205,12 +205,17 @@ def _many_holes(n: int = 400) -> MultiDonut:
     return md
 
 
-def _subpaths(path) -> int:
-    return sum(1 for i in range(path.elementCount()) if path.elementAt(i).isMoveTo())
+def _sides(path) -> int:
+    """Straight sides drawn (an outline is a polygon; the dashed ones leave every other out)."""
+    return sum(1 for i in range(path.elementCount()) if path.elementAt(i).isLineTo())
 
 
 def test_a_hole_table_is_drawn_as_its_holes_are_and_outlines_only_the_newest(qtbot):
-    from robota_gui.gui.density_view import MAX_HOLE_OUTLINES, N_DEPTH_CLASSES
+    from robota_gui.gui.density_view import (
+        _ELLIPSE_SEGMENTS,
+        MAX_HOLE_OUTLINES,
+        N_DEPTH_CLASSES,
+    )
 
     md = _many_holes()
     table = md.hole_table
@@ -225,7 +230,7 @@ def test_a_hole_table_is_drawn_as_its_holes_are_and_outlines_only_the_newest(qtb
         view.show_state(None, given, no_trials, None, None)
         drawn[name] = (
             [item.path().boundingRect() for item in (*view.hole_items, view.adapt_item)],
-            [_subpaths(item.path()) for item in (*view.hole_items, view.adapt_item)],
+            [_sides(item.path()) for item in (*view.hole_items, view.adapt_item)],
             np.column_stack(view.hole_centres.getData()),
         )
     assert drawn["table"][0] == drawn["objects"][0]
@@ -238,7 +243,9 @@ def test_a_hole_table_is_drawn_as_its_holes_are_and_outlines_only_the_newest(qtb
     for h in newest:
         k = N_DEPTH_CLASSES if h.is_adaptation else min(int(h.height * 4), N_DEPTH_CLASSES - 1)
         expected[k] += 1
-    assert drawn["table"][1] == expected
+    sides = [n * _ELLIPSE_SEGMENTS for n in expected]
+    sides[N_DEPTH_CLASSES] //= 2  # the adaptation holes' outlines are dashed
+    assert drawn["table"][1] == sides
     assert expected[N_DEPTH_CLASSES] > 0 and sum(expected[:N_DEPTH_CLASSES]) > 0
     # An outline spans ±1 SD around its hole.
     h = holes[-1]
