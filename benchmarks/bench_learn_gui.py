@@ -1,10 +1,13 @@
 """Heatmap frames per second of the "Robot learns" tab during a fast run (paints of the plot
 showing a new state, not timer ticks), and the longest stall of the window's own event loop from
-the press of "run" on (targets: >= 30 fps, stall <= 50 ms). Also the GUI thread's CPU and
+the press of "run" on (targets, issue 26: >= 25 fps, stall <= 50 ms). Also the GUI thread's CPU and
 run-queue wait.
 
     QT_QPA_PLATFORM=offscreen python benchmarks/bench_learn_gui.py [--dims delay,speed]
-        [--oracle robot] [--trials 1500] [--seconds 8] [--adapt]
+        [--oracle robot] [--trials 1500] [--seconds 8] [--adapt] [--busy-per-core 2]
+
+``--busy-per-core N``: N busy loops per core beside it (issue 26 measures with 2), each a
+process at normal priority, as a video call or a notebook would be.
 """
 
 from __future__ import annotations
@@ -39,7 +42,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--adapt", action="store_true", help="the learner options for a wearing robot"
     )
+    parser.add_argument(
+        "--busy-per-core", type=int, default=0, help="busy loops per core beside the window"
+    )
     args = parser.parse_args(argv)
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from busy_loops import BusyLoops, load_average, load_words
+
+    busy = BusyLoops(args.busy_per_core) if args.busy_per_core > 0 else None
+    if busy is not None:
+        busy.start()
+    try:
+        return _measure(args, busy)
+    finally:
+        if busy is not None:
+            busy.stop()
+        print(f"  load average at the end: {load_words(load_average())}")
+
+
+def _measure(args: argparse.Namespace, busy) -> int:
 
     from PySide6.QtCore import QElapsedTimer, QEvent, QObject, Qt, QTimer
     from PySide6.QtWidgets import QApplication
@@ -50,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     from robota_gui.gui.learn_tab import LearnTab
 
     app = QApplication.instance() or QApplication([])
+    from robota_gui.learning.blas import blas_thread_counts, one_blas_thread
+
+    one_blas_thread()  # as the app does (robota_gui.app.run_gui)
     from robota_gui.gui.gui_gc import GuiThreadCollector
 
     _collector = GuiThreadCollector(app)  # as the app does (robota_gui.app.run_gui)
@@ -170,7 +194,12 @@ def main(argv: list[str] | None = None) -> int:
     stall = max(gaps) if gaps else float("nan")
     gaps_sorted = sorted(gaps)
     p99 = gaps_sorted[int(0.99 * (len(gaps_sorted) - 1))] if gaps else float("nan")
-    print(f"Robot learns tab, fast run, {args.dims}, oracle {args.oracle}")
+    print(
+        f"Robot learns tab, fast run, {args.dims}, oracle {args.oracle}"
+        f"{', adapt to wear' if args.adapt else ''}; "
+        f"{busy.n_loops if busy is not None else 0} busy loops beside it; BLAS threads "
+        f"{blas_thread_counts()}"
+    )
     print(f"  measured {elapsed:.2f} s: {n_trials} trials drawn ({n_trials / elapsed:.0f}/s)")
     print(
         f"  heatmap painted with a new state: {painted} ({fps:.1f} per second; timer cap 30), "
@@ -207,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
             f"stage {frame.stage}"
         )
     print(
-        f"  targets: fps >= 30 {'met' if fps >= 29.5 else 'MISSED'}; "
+        f"  targets (issue 26): fps >= 25 {'met' if fps >= 25 else 'MISSED'}; "
         f"stall <= 50 ms {'met' if stall <= 50 else 'MISSED'}"
     )
     tab.shutdown()
