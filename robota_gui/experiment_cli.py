@@ -30,7 +30,11 @@ def register(subparsers: Any) -> None:
     demo.add_argument("--trials", type=int, default=20, help="decided trials each (20)")
     demo.add_argument("--seed", type=int, default=0, help="random seed (0)")
     demo.add_argument(
-        "--time-scale", type=float, default=4.0, help="robot clock speed-up, 1 = real time (4)"
+        "--time-scale",
+        type=float,
+        default=None,
+        help="the simulated robot's clock speed-up, 1 = real time (4); a robot at --port "
+        "keeps its own clock, so the two are refused together",
     )
     demo.add_argument("--export", metavar="CSV", help="CSV to write (default: none)")
     demo.set_defaults(func=cmd_demo_data)
@@ -104,13 +108,24 @@ def _fail(message: str, code: int = 1) -> int:
 
 
 def cmd_demo_data(args: argparse.Namespace) -> int:
-    from robota_gui.experiments.demo_data import DemoDataRequest, generate_demo_data
+    from robota_gui.experiments.demo_data import (
+        DEFAULT_TIME_SCALE,
+        DemoDataRequest,
+        generate_demo_data,
+    )
     from robota_gui.experiments.experiment_runs import ExperimentError
     from robota_gui.experiments.session_stats import compare_with_paper, decided_trials, table1
     from robota_gui.storage import StorageError, export_csv
 
     try:
-        request = DemoDataRequest(args.subjects, args.trials, args.seed, args.time_scale)
+        port = getattr(args, "port", None)
+        if port is not None and args.time_scale is not None:
+            raise ExperimentError(
+                "--time-scale speeds up the built-in simulated robot only; a robot at --port "
+                "plays in real time"
+            )
+        time_scale = DEFAULT_TIME_SCALE if args.time_scale is None else args.time_scale
+        request = DemoDataRequest(args.subjects, args.trials, args.seed, time_scale, port=port)
         store = _store(args)
     except (ExperimentError, StorageError, OSError) as exc:
         return _fail(str(exc), 2)

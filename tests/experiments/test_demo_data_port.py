@@ -46,13 +46,16 @@ def test_an_unreachable_port_is_said_in_words(sessions_dir, tmp_path):
     assert SessionStore(sessions_dir).list() == []
 
 
-@pytest.mark.xfail(
-    reason="needs robota_gui/experiment_cli.py cmd_demo_data to pass port=args.port to "
-    "DemoDataRequest (not this file's owner); remove this mark then",
-)
 def test_the_demo_data_command_plays_on_the_port(sessions_dir):
     with _lab_robot() as handle:
         code = main(["--sessions", str(sessions_dir), "demo-data", "--port", handle.url,
                      "--subjects", "1", "--trials", "1"])  # fmt: skip
         n_launches = handle.firmware.n_launches
     assert code == 0 and n_launches >= 1
+
+
+def test_a_time_scale_with_a_port_is_refused_in_words(sessions_dir, capsys):
+    code = main(["--sessions", str(sessions_dir), "demo-data", "--port", "socket://127.0.0.1:9",
+                 "--time-scale", "4", "--subjects", "1", "--trials", "1"])  # fmt: skip
+    assert code == 2
+    assert "real time" in capsys.readouterr().err
