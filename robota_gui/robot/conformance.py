@@ -475,6 +475,10 @@ def _events(frames: list[Frame], name: str | None = None) -> list[Frame]:
     return [f for f in frames if f.verb == "EVT" and (name is None or f.get("ev") == name)]
 
 
+def _launched(frames: list[Frame], trial_id: int | object) -> list[Frame]:
+    return [f for f in _events(frames, "LAUNCHED") if f.get("id") == str(trial_id)]
+
+
 def _kinds(frames: list[Frame]) -> list[str]:
     return [f.get("ev") or f.verb for f in frames if f.verb in ("ACK", "ERR", "EVT", "TEL")]
 
@@ -687,6 +691,14 @@ class Checker:
     def line_time_s(self, frame: Frame) -> float:
         """How long `frame` takes on the line itself (10 bits a byte on a UART, else 0)."""
         return _frame_len(frame) * 10.0 / self.line_baud if self.line_baud else 0.0
+
+    def wait_for_launched(self, trial_id: int | object, start: int) -> Received | None:
+        """EVT LAUNCHED of `trial_id` from log index `start` on, waiting a reply's time."""
+        return self.link.wait_for(
+            lambda f: bool(_launched([f], trial_id)),
+            self.link.reply_timeout_s + self.link.round_trip_s,
+            start,
+        )
 
     def has(self, cap: str) -> bool:
         return cap in self.robot.caps
@@ -944,21 +956,24 @@ def _result_refusals(c: Checker) -> None:
 def _launch_retry(c: Checker) -> None:
     c.wait_until_free()
     seq = c.link.next_seq()
-    data = encode(seq, "LAUNCH", c.launch_fields(id=c.robot.trial_id()))
+    trial_id = c.robot.trial_id()
+    data = encode(seq, "LAUNCH", c.launch_fields(id=trial_id))
     first, start, _ = c.link.send_raw(data, seq)
     if first is None:
-        raise CheckFailed("no reply to LAUNCH")
+        raise CheckFailed(c.link.no_reply("LAUNCH"))
     _expect_ack(first, "LAUNCH")
     again, _, _ = c.link.send_raw(data, seq)
+    if again is None:
+        raise CheckFailed(c.link.no_reply("LAUNCH sent again (the same seq and body)"))
     if again != first:
         raise CheckFailed(f"the retry got {again}, not the first reply again")
-    c.link.listen(0.05)
-    n = len(_events(c.link.since(start), "LAUNCHED"))
+    # EVT LAUNCHED may come before or after the ACK (section 6: a host accepts either order).
+    if c.wait_for_launched(trial_id, start) is None:
+        raise CheckFailed(f"no EVT LAUNCHED id={trial_id} for an acknowledged LAUNCH")
+    c.link.listen(0.05 + c.link.round_trip_s)  # time for a second one to show
+    n = len(_launched(c.link.since(start), trial_id))
     if n != 1:
         raise CheckFailed(f"{n} LAUNCHED events for one LAUNCH sent twice")
-    order = _kinds(c.link.since(start))
-    if order[:2] != ["LAUNCHED", "ACK"]:
-        raise CheckFailed(f"frames after LAUNCH: {order[:3]} (section 6: LAUNCHED, then ACK)")
 
 
 @_rule("9", "BUSY carries retry, and the command succeeds once it has passed")
@@ -998,7 +1013,7 @@ def _trial_and_result(c: Checker) -> None:
     fields = c.trial_fields(dt_ms=300.0)
     reply, start, _ = c.link.send("TRIAL", fields)
     if reply is None:
-        raise CheckFailed("no reply to TRIAL")
+        raise CheckFailed(c.link.no_reply("TRIAL"))
     _expect_ack(reply, "TRIAL")
     trial_id = fields["id"]
     pending = _expect_ack(c.link.request("RESULT", {"id": trial_id}), "RESULT")
@@ -1009,12 +1024,13 @@ def _trial_and_result(c: Checker) -> None:
     )
     if got is None:
         raise CheckFailed("no TRIAL_DONE within 3 s")
-    # The keep-alive PINGs' replies may come between; the order rules are about the rest.
-    frames = [f for f in c.link.since(start) if f.get("cmd") not in ("PING", "RESULT")]
+    # The RESULT's reply may come between; the order rules are about the rest.
+    frames = [f for f in c.link.since(start) if f.get("cmd") != "RESULT"]
     order = [k for k in _kinds(frames) if k != "TEL"]
-    if order[:2] != ["LAUNCHED", "ACK"]:
-        raise CheckFailed(f"frames after TRIAL: {order[:3]} (section 6: LAUNCHED, then ACK)")
-    launched: Frame | None = next(iter(_events(frames, "LAUNCHED")), None)
+    # LAUNCHED, then the ACK, or the other way round: section 6 has a host accept either.
+    if sorted(order[:2]) != ["ACK", "LAUNCHED"]:
+        raise CheckFailed(f"frames after TRIAL: {order[:3]} (section 6: LAUNCHED and the ACK)")
+    launched: Frame | None = next(iter(_launched(frames, trial_id)), None)
     strikes = [f for f in _events(frames, "STRIKE_STARTED") if f.get("id") == str(trial_id)]
     if launched is None or not strikes:
         raise CheckFailed("no LAUNCHED or no STRIKE_STARTED with the trial's id")

@@ -451,3 +451,21 @@ def test_after_a_dropped_link_the_checker_reconnects_and_says_so(tcp):
     assert "the link dropped" in results["refusals"].detail, "\n".join(report.lines())
     assert "reopened" in results["refusals"].detail
     assert results["trial_and_result"].verdict is Verdict.PASS, "\n".join(report.lines())
+
+
+class _AckBeforeLaunched(SimulatedRobota):
+    """Sends the ACK of LAUNCH and TRIAL before their EVT LAUNCHED (section 6 has a host
+    accept either order)."""
+
+    def _on_frame(self, frame) -> None:
+        n = len(self._out)
+        super()._on_frame(frame)
+        if frame.verb in ("LAUNCH", "TRIAL"):
+            new = self._out[n:]
+            launched = [b for b in new if b" ev=LAUNCHED " in b]
+            self._out[n:] = [b for b in new if b not in launched] + launched
+
+
+def test_an_ack_before_its_launched_event_is_accepted():
+    report = _check(_AckBeforeLaunched, only=["launch_retry", "trial_and_result"])
+    assert report.is_conforming, "\n".join(report.lines())
