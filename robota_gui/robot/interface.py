@@ -203,7 +203,9 @@ class Robot(Protocol):
         timeout_s: float = 5.0,
     ) -> TrialResult:
         """Scripted trial timed by the robot; blocks until done. A fault gives
-        outcome="aborted" with a reason, never an exception and never a second launch."""
+        outcome="aborted" with a reason, never an exception and never a second launch.
+        `is_started` is False only for a trial proven never to have run (see TrialResult);
+        while the e-stop is latched nothing is sent (refusal "ESTOP")."""
 
     def emergency_stop(self) -> None: ...
 
