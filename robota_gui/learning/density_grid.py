@@ -289,7 +289,9 @@ class DensityGrid:
         (`_add_wide_holes`). The others are gathered by where their cell windows start
         (`_TILE` cells) and by window size; each gathering is evaluated on the union of its
         windows in one array, its factors multiplied in linear space (a multiply per cell and
-        hole instead of a log1p) and the product's log added to the grid.
+        hole instead of a log1p) and the product's log added to the grid. Every hole is cut
+        off at its own window, as `_add_hole` cuts it: a grid built at once equals one built
+        hole by hole, up to rounding.
         """
         h = np.asarray(heights, dtype=float).copy()
         if self._other:
@@ -309,7 +311,10 @@ class DensityGrid:
         area = np.prod(lengths, axis=0)
         wide = seen & (area >= _WIDE_HOLE_FRACTION * np.prod(self._shape))
         if len(self._axes) == 2 and wide.any():
-            self._add_wide_holes(centres[wide], sds[wide], h[wide])
+            self._add_wide_holes(
+                centres[wide], sds[wide], h[wide], [lo[wide] for lo in los],
+                [hi[wide] for hi in his],
+            )  # fmt: skip
             seen &= ~wide
         if seen.any():
             self._add_narrow_holes(
@@ -318,15 +323,19 @@ class DensityGrid:
             )  # fmt: skip
 
     def _profiles(
-        self, axis: int, centres: NDArray, sds: NDArray, lo: int, hi: int
+        self, axis: int, centres: NDArray, sds: NDArray, lo: int, hi: int, own: tuple
     ) -> NDArray[np.float64]:
-        """(k, hi - lo) Gaussian profiles exp(-z²/2) of k holes on cells lo..hi of an axis."""
+        """(k, hi - lo) Gaussian profiles exp(-z²/2) of k holes on cells lo..hi of an axis,
+        0 outside each hole's own window ``own`` = (first cells, ends)."""
         a = self._axes[axis]
         cu = self._centres_u[axis][lo:hi]
         z = (cu[None, :] - centres[:, a, None]) / sds[:, a, None]
         z *= z
         z *= -0.5
-        return np.exp(z, out=z)
+        np.exp(z, out=z)
+        cells = np.arange(lo, hi)
+        z[(cells[None, :] < own[0][:, None]) | (cells[None, :] >= own[1][:, None])] = 0.0
+        return z
 
     def _add_narrow_holes(
         self, centres: NDArray, sds: NDArray, h: NDArray, los: list, his: list
@@ -360,11 +369,13 @@ class DensityGrid:
                 depth = np.cumsum(log1m_h[a:b])
                 b = a + max(1, int(np.searchsorted(-depth, 640.0, side="right")))
                 sel = order[a:b]
-                fx = self._profiles(0, centres[sel], sds[sel], x0, x1)
+                fx = self._profiles(0, centres[sel], sds[sel], x0, x1, (los[0][sel], his[0][sel]))
                 fx *= -h[sel, None]
                 block = buffer[: sel.size * cells].reshape(sel.size, x1 - x0, y1 - y0)
                 if two_d:
-                    fy = self._profiles(1, centres[sel], sds[sel], y0, y1)
+                    fy = self._profiles(
+                        1, centres[sel], sds[sel], y0, y1, (los[1][sel], his[1][sel])
+                    )
                     np.multiply(fx[:, :, None], fy[:, None, :], out=block)
                 else:
                     block[...] = fx[:, :, None]
@@ -373,7 +384,9 @@ class DensityGrid:
                 holes[x0:x1, y0:y1] += np.log(product, out=product)
                 a = b
 
-    def _add_wide_holes(self, centres: NDArray, sds: NDArray, h: NDArray) -> None:
+    def _add_wide_holes(
+        self, centres: NDArray, sds: NDArray, h: NDArray, los: list, his: list
+    ) -> None:
         """Holes covering most of the grid, `_GROUP_HOLES` at a time, with one matrix product
         per group.
 
@@ -398,8 +411,12 @@ class DensityGrid:
             # Rows past the last hole stay 0: holes of height 0, factors of exactly 1.
             fx = np.zeros((n_groups * m, gx))
             fy = np.zeros((n_groups * m, gy))
-            fx[: k1 - k0] = self._profiles(0, centres[sel], sds[sel], 0, gx)
-            fy[: k1 - k0] = self._profiles(1, centres[sel], sds[sel], 0, gy)
+            fx[: k1 - k0] = self._profiles(
+                0, centres[sel], sds[sel], 0, gx, (los[0][sel], his[0][sel])
+            )
+            fy[: k1 - k0] = self._profiles(
+                1, centres[sel], sds[sel], 0, gy, (los[1][sel], his[1][sel])
+            )
             fx[: k1 - k0] *= -h[sel, None]
             fx = fx.reshape(n_groups, m, gx)
             fy = fy.reshape(n_groups, m, gy)

@@ -2,11 +2,11 @@
 updates, handles slices of higher-dimensional learners, 1-D learners and forgetting.
 
 Its vectorised evaluation (issue 26) is also checked against the one it replaced (the
-per-hole loop, kept in benchmarks/bench_density_legacy.py). Stated tolerance: the old grid
-dropped each hole beyond its cell window (where its log term is below `HOLE_TOLERANCE`); the
-new one evaluates a hole on the union of the windows of the holes gathered with it, so it
-keeps some of those tails. The two differ by at most one tolerance per hole, and the new one
-is never further from `log_density` than the old."""
+per-hole loop, kept in benchmarks/bench_density_legacy.py). Stated tolerance: every hole is
+cut off beyond its cell window (where its log term is below `HOLE_TOLERANCE`), as a grid
+updated hole by hole cuts it, so a grid built at once equals one updated trial by trial to
+rounding (1e-10). The old one cut off the narrow holes alone when built at once (its wide
+holes it did not), so old and new differ by at most one tolerance per hole."""
 
 from __future__ import annotations
 
@@ -164,19 +164,29 @@ def like_a_run(n_holes: int, seed: int = 0, options: MultiDonutOptions | None = 
     return make(n_holes, seed=seed, options=options, wearing=True)[0]
 
 
-def check(md: MultiDonut, new: DensityGrid, old, fixed=None) -> None:
+def one_by_one(md: MultiDonut, *ranges, **kwargs) -> DensityGrid:
+    """The grid of ``md`` as a live view gets it: updated after each told trial."""
+    replica = MultiDonut(md.bounds, fitness=md.fitness, seed=md.seed, options=md.options)
+    grid = DensityGrid(replica, *ranges, **kwargs)
+    for x, success, wearing in zip(
+        md._told.x.view, md._told.success, md._told.wearing, strict=True
+    ):
+        replica.tell(x, success, wearing=wearing)
+        grid.update()
+    return grid
+
+
+def check(md: MultiDonut, new: DensityGrid, old, fixed=None, live=None) -> None:
     assert np.array_equal(np.isneginf(new.values), np.isneginf(old.values))
     fin = np.isfinite(old.values)
     assert fin.any()
-    diff = np.abs(new.values[fin] - old.values[fin])
-    assert diff.max() <= md.n_holes * HOLE_TOLERANCE + 1e-10
-    truth = direct(md, new, fixed)[fin]
-    new_err = np.abs(new.values[fin] - truth)
-    old_err = np.abs(old.values[fin] - truth)
-    assert np.all(new_err <= old_err + 1e-10)
-    np.testing.assert_allclose(
-        new.hole_log_factor, old.hole_log_factor, rtol=0, atol=md.n_holes * HOLE_TOLERANCE
-    )
+    per_hole = md.n_holes * HOLE_TOLERANCE + 1e-10
+    assert np.abs(new.values[fin] - old.values[fin]).max() <= per_hole
+    assert np.abs(new.values[fin] - direct(md, new, fixed)[fin]).max() <= per_hole
+    np.testing.assert_allclose(new.hole_log_factor, old.hole_log_factor, rtol=0, atol=per_hole)
+    if live is not None:  # built hole by hole: the same to rounding
+        np.testing.assert_allclose(live.values[fin], new.values[fin], rtol=1e-13, atol=1e-10)
+        np.testing.assert_allclose(live.hole_log_factor, new.hole_log_factor, atol=1e-10)
 
 
 @pytest.mark.parametrize("n_holes", [40, 400, 1500])
@@ -188,7 +198,7 @@ def test_a_runs_holes_give_the_old_grid_within_a_tolerance_per_hole(n_holes):
     ):
         new = DensityGrid(md, *ranges, shape=shape)
         old = LegacyDensityGrid(md, *ranges, shape=shape)
-        check(md, new, old)
+        check(md, new, old, live=one_by_one(md, *ranges, shape=shape))
 
 
 def test_random_failures_far_and_wide_give_the_old_grid():
@@ -199,10 +209,12 @@ def test_random_failures_far_and_wide_give_the_old_grid():
         md.tell(fg.mean, True)
     for _ in range(301):  # not a multiple of the group of three: the last group is padded
         md.tell(rng.uniform([0, 0], [2000, 1]), False)
+    ranges = ((0, 2000), (0, 1))
     check(
         md,
-        DensityGrid(md, (0, 2000), (0, 1), shape=96),
-        LegacyDensityGrid(md, (0, 2000), (0, 1), shape=96),
+        DensityGrid(md, *ranges, shape=96),
+        LegacyDensityGrid(md, *ranges, shape=96),
+        live=one_by_one(md, *ranges, shape=96),
     )
 
 
@@ -217,6 +229,7 @@ def test_one_dimensional_grid_and_a_slice_of_four_dimensions():
         md,
         DensityGrid(md, (0.0, 2000.0), shape=600),
         LegacyDensityGrid(md, (0.0, 2000.0), shape=600),
+        live=one_by_one(md, (0.0, 2000.0), shape=600),
     )
     fg4 = FitnessGaussian.from_mean_sd([0.3, 0.9, 0.0, 0.0], [0.1, 0.05, 0.2, 0.2])
     md4 = MultiDonut([(0, 1), (0, 1), (-1, 1), (-1, 1)], fitness=fg4, seed=0)
@@ -226,7 +239,7 @@ def test_one_dimensional_grid_and_a_slice_of_four_dimensions():
     fixed = [0.0, 0.0, 0.1, -0.2]
     new = DensityGrid(md4, (0, 1), (0, 1), shape=50, fixed=fixed)
     old = LegacyDensityGrid(md4, (0, 1), (0, 1), shape=50, fixed=fixed)
-    check(md4, new, old, fixed)
+    check(md4, new, old, fixed, live=one_by_one(md4, (0, 1), (0, 1), shape=50, fixed=fixed))
 
 
 def test_a_learner_that_forgets_or_tracks_wear_is_evaluated_alike():
