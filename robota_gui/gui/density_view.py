@@ -446,7 +446,7 @@ class DensityView(QWidget):
                 else:
                     self.image.setColorMap(self.hole_cmap)
                     self.image.setImage(factor, levels=HOLE_LEVELS, autoLevels=False)
-                self.image.setRect(self._rect)
+                self.image.setRect(_image_rect(grid, self._rect))
             else:
                 rgba = getattr(grid, "rgba_log" if self.log_scale else "rgba_linear", None)
                 if rgba is not None:  # coloured off the GUI thread: a plain blit here
@@ -456,7 +456,7 @@ class DensityView(QWidget):
                     levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
                     self.image.setColorMap(self.cmap)
                     self.image.setImage(rel, levels=levels, autoLevels=False)
-                self.image.setRect(self._rect)
+                self.image.setRect(_image_rect(grid, self._rect))
         # Only what changed is handed to pyqtgraph: each setData costs a re-layout.
         table = HoleTable.from_holes(holes, max(len(self._names), 1))
         n_holes = len(table)
@@ -661,6 +661,18 @@ def _bars_path(cx: np.ndarray, sx: np.ndarray, y: float, tick: np.ndarray) -> QP
     xs = np.column_stack([cx - sx, cx + sx, cx, cx]).ravel()
     ys = np.column_stack([np.full(cx.size, y), np.full(cx.size, y), y - tick, y + tick]).ravel()
     return pg.arrayToQPath(xs, ys, connect="pairs")
+
+
+def _image_rect(grid: DensityGrid | DensityFrame, box: QRectF) -> QRectF:
+    """Where the map's cells lie, from its cell centres: a learner that tracks wear moves
+    them with its frame (by less than a cell); ``box`` for a map of one cell."""
+    xs = np.asarray(grid.x_centres, dtype=float)
+    ys = np.asarray(grid.y_centres, dtype=float)
+    if xs.size < 2 or ys.size < 2:
+        return box
+    dx = (xs[-1] - xs[0]) / (xs.size - 1)
+    dy = (ys[-1] - ys[0]) / (ys.size - 1)
+    return QRectF(xs[0] - 0.5 * dx, ys[0] - 0.5 * dy, dx * xs.size, dy * ys.size)
 
 
 def _hole_factor(grid: DensityGrid | DensityFrame) -> np.ndarray:

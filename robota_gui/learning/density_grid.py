@@ -91,19 +91,19 @@ class DensityGrid:
         self._shape = shape_t
         self._other = [j for j in range(dim) if j not in axes_t]
         self._fixed_u = fixed_u
+        self._ranges = [(float(r[0]), float(r[1])) for r in ranges]
+        self._fixed = None if fixed is None else lo + fixed_u * width
         self.centres: list[NDArray[np.float64]] = [
             _cell_centres(float(r[0]), float(r[1]), n) for r, n in zip(ranges, shape_t, strict=True)
         ]
         self._centres_u = [
             (c - lo[a]) / width[a] for c, a in zip(self.centres, axes_t, strict=True)
         ]
-        inside = [(cu >= 0.0) & (cu <= 1.0) for cu in self._centres_u]
-        out_side = np.logical_not(inside[0])
-        if n_axes == 2:
-            out_side = np.logical_not(np.logical_and.outer(inside[0], inside[1]))
-        if self._other and np.any((fixed_u[self._other] < 0) | (fixed_u[self._other] > 1)):
-            out_side = np.ones(shape_t, bool)
-        self._outside = np.zeros(shape_t, bool) if frame else out_side
+        self._outside = np.zeros(shape_t, bool) if frame else self._outside_box()
+        # A world grid of a learner that tracks wear along one of its axes reads its holes and
+        # positive part off a grid in the moving frame (see `_update_tracked`).
+        self._tracked: DensityGrid | None = None
+        self._tracked_first = 0
         self._holes = np.zeros(shape_t)
         self._positive = np.zeros(shape_t)
         self._values = np.zeros(shape_t)
@@ -137,9 +137,22 @@ class DensityGrid:
         view.flags.writeable = False
         return view
 
+    def _outside_box(self) -> NDArray[np.bool_]:
+        """Cells whose centre lies outside the learner's box (all, if a fixed one does)."""
+        inside = [(cu >= 0.0) & (cu <= 1.0) for cu in self._centres_u]
+        out_side = np.logical_not(inside[0])
+        if len(inside) == 2:
+            out_side = np.logical_not(np.logical_and.outer(inside[0], inside[1]))
+        other = self._fixed_u[self._other]
+        if self._other and np.any((other < 0) | (other > 1)):
+            out_side = np.ones(self._shape, bool)
+        return out_side
+
     def update(self) -> bool:
         """Bring the grid up to date with the learner; True if anything changed."""
         md = self._md
+        if not self._frame and md._tracker is not None and md.options.drift_axis in self._axes:
+            return self._update_tracked()
         changed = False
         # In the world, a move of the learner's frame (track_wear) moves every hole and the
         # positive part; in the frame itself it moves nothing.
@@ -179,7 +192,66 @@ class DensityGrid:
         self._hole_epoch_seen = None
         self._positive_version_seen = None
         self._shift_version_seen = -1
+        self._tracked = None
         self.update()
+
+    def _update_tracked(self) -> bool:
+        """`update` for a learner that tracks wear (``track_wear``), in the world.
+
+        Every robot outcome moves the learner's frame, and every hole and the positive part
+        with it, by the same amount along the drift axis: evaluated in the world, all of them
+        had to be evaluated again per trial. Here the cells along that axis move with the
+        frame instead, on a lattice fixed in the frame: the grid shows the cells of that
+        lattice nearest to its nominal ones (less than half a cell from them, so
+        ``x_centres`` moves by that much, and a new grid of the same state has the same
+        cells). Their holes and positive part are read off a grid in the frame, which only
+        adds new holes (and is made anew when the frame has moved by half the range); only
+        the tracker's factor and the box are evaluated in the world per trial.
+        """
+        md = self._md
+        p = self._axes.index(md.options.drift_axis)
+        n = self._shape[p]
+        r0, r1 = self._ranges[p]
+        cell = (r1 - r0) / n
+        width = float(md.bounds_width[md.options.drift_axis])
+        shift = md._shift * width  # world minus frame, user units
+        first = int(np.round(-shift / cell))  # the lattice cell shown first
+        inner = self._tracked
+        covered = inner is not None and (
+            self._tracked_first <= first and first + n <= self._tracked_first + inner._shape[p]
+        )
+        if inner is None or not covered:
+            margin = max(n // 2, 1)
+            ranges = list(self._ranges)
+            ranges[p] = (r0 + (first - margin) * cell, r0 + (first + n + margin) * cell)
+            shape = list(self._shape)
+            shape[p] = n + 2 * margin
+            inner = DensityGrid(
+                md, *ranges, shape=shape, axes=self._axes, fixed=self._fixed, frame=True
+            )
+            self._tracked, self._tracked_first = inner, first - margin
+            changed = True
+        else:
+            changed = inner.update()
+        moved = (md._shift_version, first) != self._hole_epoch_seen
+        if not (changed or moved):
+            return False
+        self._hole_epoch_seen = (md._shift_version, first)
+        at = [slice(None)] * len(self._shape)
+        at[p] = slice(first - self._tracked_first, first - self._tracked_first + n)
+        self._holes = inner._holes[tuple(at)].copy()
+        self._positive = inner._positive[tuple(at)].copy()
+        self.centres[p] = inner.centres[p][at[p]] + shift
+        a = self._axes[p]
+        self._centres_u[p] = (self.centres[p] - md.bounds_low[a]) / md.bounds_width[a]
+        self._outside = self._outside_box()
+        tilt = md._tilt_log(self._cell_points_u())
+        self._tilt = np.zeros(self._shape) if tilt is None else tilt.reshape(self._shape)
+        self._shift_version_seen = md._shift_version
+        np.add(self._positive, self._holes, out=self._values)
+        self._values += self._tilt
+        self._values[self._outside] = -np.inf
+        return True
 
     def _cell_points_u(self) -> NDArray[np.float64]:
         dim = self._md.dim

@@ -288,3 +288,27 @@ def test_markers_are_painted_where_the_trials_are(qtbot, tmp_path):
     failure = md.told_points[~ok][-1]
     mark = colour_at(*failure)
     assert mark.red() > 150 and mark.green() < 120, mark.name()
+
+
+def test_the_map_lies_on_its_cells_when_they_move_with_the_wear(qtbot):
+    from robota_gui.learning import MultiDonutOptions
+
+    fg = table1_fitness(2)
+    md = MultiDonut([(0.0, 2000.0), (0.0, 1.0)], fitness=fg, seed=1,
+                    options=MultiDonutOptions(track_wear=0.25))  # fmt: skip
+    md.tell(fg.mean, True)
+    for dx in (0.0, 60.0, 120.0, 40.0):
+        md.tell(fg.mean + np.array([dx, 0.0]), dx == 0.0, wearing=True)
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.configure(("delay_ms", "speed"), [(0.0, 2000.0), (0.0, 1.0)], fg)
+    grid = DensityGrid(md, (0.0, 2000.0), (0.0, 1.0), shape=(50, 40))
+    cell = 2000.0 / 50
+    moved = grid.x_centres[0] - 0.5 * cell
+    assert moved != 0.0  # the frame moved the cells
+    no_trials = ViewTrials(points=np.empty((0, 2)), outcomes=np.empty(0, bool))
+    view.show_state(grid, md.hole_table, no_trials, None, None)
+    rect = view.image.mapRectToParent(view.image.boundingRect())
+    assert rect.left() == pytest.approx(moved, abs=1e-6)
+    assert rect.width() == pytest.approx(2000.0, rel=1e-9)
+    assert rect.top() == pytest.approx(0.0, abs=1e-9) and rect.height() == pytest.approx(1.0)

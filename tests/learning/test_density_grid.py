@@ -250,16 +250,51 @@ def test_a_learner_that_forgets_or_tracks_wear_is_evaluated_alike():
         LegacyDensityGrid(forgets, (0, 2000), (0, 1), shape=80),
     )
     tracks = like_a_run(300, options=MultiDonutOptions(track_wear=0.25))
-    assert tracks._tracker is not None
-    for frame in (False, True):
-        new = DensityGrid(tracks, (0, 2000), (0, 1), shape=80, frame=frame)
-        old = LegacyDensityGrid(tracks, (0, 2000), (0, 1), shape=80, frame=frame)
-        if frame:  # the frame's grid has no box and no tilt: compare the holes alone
-            np.testing.assert_allclose(
-                new.hole_log_factor, old.hole_log_factor, atol=tracks.n_holes * HOLE_TOLERANCE
-            )
-        else:
-            check(tracks, new, old)
+    assert tracks._tracker is not None and tracks.wear_moved
+    frame_grid = DensityGrid(tracks, (0, 2000), (0, 1), shape=80, frame=True)
+    old_frame = LegacyDensityGrid(tracks, (0, 2000), (0, 1), shape=80, frame=True)
+    # The frame's grid has no box and no tilt: compare the holes alone.
+    np.testing.assert_allclose(
+        frame_grid.hole_log_factor, old_frame.hole_log_factor,
+        atol=tracks.n_holes * HOLE_TOLERANCE,
+    )  # fmt: skip
+    # In the world the cells move with the frame, by less than half a cell: the old grid
+    # on the same cells gives the same values.
+    new = DensityGrid(tracks, (0, 2000), (0, 1), shape=80)
+    cell = 2000.0 / 80
+    moved = new.x_centres[0] - 0.5 * cell
+    assert 0.0 < abs(moved) <= 0.5 * cell + 1e-9
+    np.testing.assert_allclose(np.diff(new.x_centres), cell)
+    old = LegacyDensityGrid(tracks, (moved, 2000 + moved), (0, 1), shape=80)
+    live = one_by_one(tracks, (0, 2000), (0, 1), shape=80)
+    check(tracks, new, old, live=live)
+    np.testing.assert_allclose(live.x_centres, new.x_centres, rtol=0, atol=1e-9)
+
+
+def test_a_robot_trial_of_a_tracking_learner_adds_its_hole_alone(monkeypatch):
+    """With track_wear every robot outcome moves every hole in the world; the grid's cells
+    move with them, so an update evaluates the new hole, not all of them again."""
+    md = like_a_run(400, options=MultiDonutOptions(track_wear=0.25))
+    grid = DensityGrid(md, (0, 2000), (0, 1), shape=64)
+    evaluated = []
+    for name in ("_add_holes", "_add_hole"):
+        method = getattr(DensityGrid, name)
+
+        def counting(self, centres, *args, _method=method, _name=name):
+            evaluated.append(1 if _name == "_add_hole" else len(centres))
+            return _method(self, centres, *args)
+
+        monkeypatch.setattr(DensityGrid, name, counting)
+    rng = np.random.default_rng(9)
+    shifts = set()
+    for _ in range(20):
+        md.tell(md.fitness.mean + md.fitness.sd * rng.uniform(-1, 1, 2), False, wearing=True)
+        assert grid.update()
+        shifts.add(float(grid.x_centres[0]))
+    assert len(shifts) > 1  # the frame moved, and the cells with it
+    assert sum(evaluated) <= 20 + 2 * md.n_holes  # a hole per trial (and one rebuild at most)
+    fin = np.isfinite(grid.values)
+    np.testing.assert_allclose(grid.values[fin], direct(md, grid)[fin], atol=1e-6)
 
 
 def test_thousands_of_deep_holes_in_one_place_do_not_underflow(monkeypatch):
