@@ -180,8 +180,13 @@ def compare_full(old: Pipeline, new: Pipeline, md, repeats: int, naive: bool) ->
                 w.append(clock.wall)
                 c.append(clock.cpu)
         res[label] = tuple(statistics.median(v) for v in (o_w, o_c, n_w, n_c))
-    fin = np.isfinite(old.grid.values)
-    res["old_vs_new"] = float(np.max(np.abs(old.grid.values[fin] - new.grid.values[fin])))
+    reference = old.grid
+    moved = float(new.grid.x_centres[0] - reference.x_centres[0])
+    if moved:  # a tracking learner's cells move with its frame: the old grid on the same cells
+        (x0, x1), y_range = BOUNDS
+        reference = old.grid_cls(md, (x0 + moved, x1 + moved), y_range, shape=old.cells)
+    fin = np.isfinite(reference.values)
+    res["old_vs_new"] = float(np.max(np.abs(reference.values[fin] - new.grid.values[fin])))
     if naive:
         gx, gy = np.meshgrid(new.grid.x_centres, new.grid.y_centres, indexing="ij")
         pts = np.column_stack([gx.ravel(), gy.ravel()])
@@ -189,7 +194,7 @@ def compare_full(old: Pipeline, new: Pipeline, md, repeats: int, naive: bool) ->
             direct = md.log_density(pts).reshape(gx.shape)
         res["naive"] = (clock.wall, clock.cpu)
         res["new_vs_naive"] = float(np.max(np.abs(new.grid.values[fin] - direct[fin])))
-        res["old_vs_naive"] = float(np.max(np.abs(old.grid.values[fin] - direct[fin])))
+        res["old_vs_naive"] = float(np.max(np.abs(reference.values[fin] - direct[fin])))
     return res
 
 

@@ -205,7 +205,7 @@ class DensityGrid:
         lattice nearest to its nominal ones (less than half a cell from them, so
         ``x_centres`` moves by that much, and a new grid of the same state has the same
         cells). Their holes and positive part are read off a grid in the frame, which only
-        adds new holes (and is made anew when the frame has moved by half the range); only
+        adds new holes (and is made anew when the frame has moved by a quarter of the range); only
         the tracker's factor and the box are evaluated in the world per trial.
         """
         md = self._md
@@ -221,7 +221,7 @@ class DensityGrid:
             self._tracked_first <= first and first + n <= self._tracked_first + inner._shape[p]
         )
         if inner is None or not covered:
-            margin = max(n // 2, 1)
+            margin = max(n // 4, 1)  # a rebuild (1.5 grids) every quarter range moved
             ranges = list(self._ranges)
             ranges[p] = (r0 + (first - margin) * cell, r0 + (first + n + margin) * cell)
             shape = list(self._shape)
