@@ -573,9 +573,10 @@ class SerialRobot:
         elif (
             self._rehello is not None
             and not self._session_ready.is_set()
-            and now - self._rehello_sent_s > self.timeout_s
+            and self._settled_s - self._rehello_sent_s > self.timeout_s
         ):
-            self._send_hello_again(now)  # the same bytes: a retry (section 4)
+            # The same bytes: a retry (section 4), once all that came before was read.
+            self._send_hello_again(now)
         if now - self._last_tx_s >= self.heartbeat_s:
             self._send_nowait("PING", {})
         self._prune_pending(now)
