@@ -670,3 +670,37 @@ def test_an_unanswered_trial_is_not_sent_again_into_a_latched_estop():
     # RESULT proved it never ran; the copy that would follow it was not sent.
     assert (result.is_started, result.refusal) == (False, "ESTOP")
     assert fw.received["TRIAL"] == 1 and fw.received["RESULT"] >= 1 and fw.n_launches == 0
+
+
+class _ForgetsAndHides(_Counting):
+    """Protocol 1.2 with the worst luck: the first TRIAL's ACK and events are all lost, and
+    its reply memory is gone by the time the copy comes (a host that fell far behind)."""
+
+    def _cmd_trial(self, frame: Frame, now: float) -> bytes:
+        reply = super()._cmd_trial(frame, now)
+        if self.received["TRIAL"] == 1:
+            self.take_output()  # LAUNCHED
+            self.advance()  # instant mode: the trial is over
+            self.take_output()  # STRIKE_STARTED, HIT or MISS, TRIAL_DONE
+            return b""
+        return reply
+
+    def _on_frame(self, frame: Frame) -> None:
+        if frame.verb == "TRIAL":
+            self._replies.clear()
+        super()._on_frame(frame)
+
+
+def test_a_1_2_robot_answers_a_repeated_trial_with_its_record_and_launches_once():
+    fw = _ForgetsAndHides(seed=3, instant=True)
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.2, telemetry_hz=0)
+        robot.connect()
+        try:
+            result = robot.run_trial(0.9, 300.0, 0.0, 21.27)
+            records = handle.call(lambda fw: dict(fw._results))
+        finally:
+            robot.disconnect()
+    assert fw.received["TRIAL"] == 2 and fw.n_launches == 1
+    assert result.outcome in ("hit", "miss") and result.is_started, result.reason
+    _matches_the_robots_record(result, records[result.trial_id])
