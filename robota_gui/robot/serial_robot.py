@@ -274,6 +274,9 @@ class SerialRobot:
         self._session_id: str | None = None
         self._session_ready = threading.Event()  # cleared from a reboot until the re-HELLO
         self._read_buffer = bytearray(_SOCKET_CHUNK)
+        self._hello_t_ms: float | None = None  # the robot clock in the last HELLO reply
+        #: The robot clock in the latest EVT or reply of this boot (TEL is decoded lazily).
+        self._event_t_ms = -math.inf
         #: The handshake's parser and the frames it read after the HELLO reply, for `_attach`.
         self._handed_over: tuple[FrameParser, list[Frame]] | None = None
         self._unhandled: list[Frame] = []
@@ -308,6 +311,7 @@ class SerialRobot:
             ser.close()
             raise
         self._attach(ser, identity)
+        self._event_t_ms = self._hello_t_ms if self._hello_t_ms is not None else -math.inf
         self._running = True
         self._thread = threading.Thread(target=self._link_loop, name="robota-link", daemon=True)
         self._thread.start()
@@ -471,6 +475,7 @@ class SerialRobot:
             )
         self._caps = capabilities(frame)
         self._session_id = frame.get("sid") or None
+        self._hello_t_ms = _opt_num(frame, "t")
         return identity
 
     def _attach(self, ser: serial.SerialBase, identity: RobotIdentity) -> None:
@@ -608,6 +613,15 @@ class SerialRobot:
                 continue
             self._attach(ser, identity)
             self._n_reconnects += 1
+            hello_ms = self._hello_t_ms
+            # The robot clock of the latest event or reply (a PING's comes every 50 ms).
+            if hello_ms is not None and hello_ms + 1.0 < self._event_t_ms:
+                # Its clock went back: it rebooted while the link was down (no BOOT reached
+                # us). A trial sent before is not "not started": its record went with it.
+                _log.warning("%s: the robot rebooted while the link was down", self.url)
+                self._set_estop_latched(False, "reboot")
+                self._abort_trials_on_boot()
+            self._event_t_ms = hello_ms if hello_ms is not None else -math.inf
             hz = self._telemetry_request_hz()
             if hz:
                 self._send_nowait("TELEM", {"hz": hz})
@@ -682,6 +696,9 @@ class SerialRobot:
                 self._rtts_ms.append((now - p.t_sent_s) * 1000.0)
             p.frame = frame
         # What the reply says of the robot is noted before its requester wakes up.
+        t = _opt_num(frame, "t")
+        if t is not None and t > self._event_t_ms:
+            self._event_t_ms = t
         if frame.verb == "ERR":
             if frame.get("code") == "ESTOP":
                 self._set_estop_latched(True, f"{p.verb} refused")
@@ -737,6 +754,10 @@ class SerialRobot:
     def _on_event(self, frame: Frame, now: float) -> None:
         event = event_from_frame(frame, now)
         wire = frame.get("ev")
+        if event.t_robot_ms is not None:
+            # After a BOOT the clock starts again: what came before it says nothing now.
+            is_newer = wire == "BOOT" or event.t_robot_ms > self._event_t_ms
+            self._event_t_ms = event.t_robot_ms if is_newer else self._event_t_ms
         if wire == "BOOT":
             # Everything the robot knew is gone, including a trial, our session and its latch.
             self._session_lost()

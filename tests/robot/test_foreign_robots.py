@@ -704,3 +704,41 @@ def test_a_1_2_robot_answers_a_repeated_trial_with_its_record_and_launches_once(
     assert fw.received["TRIAL"] == 2 and fw.n_launches == 1
     assert result.outcome in ("hit", "miss") and result.is_started, result.reason
     _matches_the_robots_record(result, records[result.trial_id])
+
+
+class _LaunchesSilently(_Counting):
+    """Runs the first TRIAL but everything it says about it is lost on the line."""
+
+    def _cmd_trial(self, frame: Frame, now: float) -> bytes:
+        reply = super()._cmd_trial(frame, now)
+        if self.received["TRIAL"] > 1:
+            return reply
+        self.advance()  # instant mode: the trial is over
+        self.take_output()
+        return b""
+
+
+def test_a_robot_that_rebooted_while_the_link_was_down_has_not_proven_anything():
+    fw = _LaunchesSilently(seed=3, instant=True)
+    with serve(fw) as handle:
+        robot = SerialRobot(handle.url, timeout_s=0.3)
+        robot.connect()
+        try:
+            wait_until(lambda: robot.stats().round_trip_ms is not None)  # a PING answered
+            box = {}
+            worker = threading.Thread(
+                target=lambda: box.update(r=robot.run_trial(0.9, 300.0, 0.0, 21.27))
+            )
+            worker.start()
+            wait_until(lambda: fw.n_launches == 1)
+            handle.disconnect()
+            handle.reboot()  # its record of the trial goes with it; no BOOT reaches the host
+            handle.restore()
+            worker.join(timeout=10.0)
+        finally:
+            robot.disconnect()
+    result = box["r"]
+    # RESULT would say UNKNOWN_TRIAL: from a robot that rebooted, that proves nothing.
+    assert result.outcome == "aborted" and result.is_started, result.reason
+    assert "rebooted" in result.reason
+    assert fw.n_launches == 1
