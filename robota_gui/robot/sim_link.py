@@ -94,13 +94,141 @@ def parse_faults(specs: list[str] | tuple[str, ...]) -> SimFaults:
     return SimFaults(**values)
 
 
+#: The pty link's folder is `robota-sim-<owner pid>-<random>` in the temporary folder: the pid
+#: is in the name from the moment the folder exists, so a start that runs beside another's
+#: creation never takes a live folder for a leftover.
+SIM_DIR_PREFIX = "robota-sim-"
+#: In each folder: "<pid> <start time>" of the process that made it (the start time tells a
+#: reused pid from the owner).
+OWNER_FILE = "owner"
+_PTY_LINK = "ttyROBOTA"
+#: The only names a simulator folder holds; a folder with anything else is left alone.
+_SIM_DIR_ENTRIES = frozenset({OWNER_FILE, _PTY_LINK, _PTY_LINK + ".new"})
+#: A folder made by a version that did not record its owner is removed once its pty link
+#: points nowhere and it is older than this (it may be in the middle of being made).
+_LEGACY_MIN_AGE_S = 60.0
+
+
+def _proc_stat(pid: int) -> tuple[str, str]:
+    """(state, start time) of process `pid` from /proc ("", "" where it does not tell): a pid
+    reused after its owner died has another start time, and "Z" is a process that has ended."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except OSError:
+        return "", ""
+    # Fields 3 and 22; the command name (field 2) is in parentheses and may hold spaces.
+    after_name = stat.rpartition(b")")[2].split()
+    if len(after_name) < 20:
+        return "", ""
+    return after_name[0].decode(), after_name[19].decode()
+
+
+def _is_alive(pid: int, start_time: str) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # e.g. another user's process has that pid now: not ours to judge
+    state, now_start_time = _proc_stat(pid)
+    if state == "Z":
+        return False  # killed, not yet reaped by its parent: it holds no pty any more
+    return not (start_time and now_start_time) or now_start_time == start_time
+
+
+def _owner_of(name: str, dir_fd: int) -> tuple[int, str] | None:
+    """(pid, start time) of a folder's owner, None for a folder of an older version (no pid
+    in its name). The name's pid counts even when the owner file is not written yet."""
+    pid_text, dash, _ = name[len(SIM_DIR_PREFIX) :].partition("-")
+    if not (dash and pid_text.isdigit()):
+        return None
+    start_time = ""
+    with contextlib.suppress(OSError, ValueError):
+        fd = os.open(OWNER_FILE, os.O_RDONLY | os.O_NOFOLLOW, dir_fd=dir_fd)
+        try:
+            recorded_pid, _, start_time = os.read(fd, 200).decode().strip().partition(" ")
+        finally:
+            os.close(fd)
+        if int(recorded_pid) != int(pid_text):
+            start_time = ""  # not the record this name promises: judge by the pid alone
+    return int(pid_text), start_time
+
+
+def _is_leftover(name: str, dir_fd: int, st: os.stat_result) -> bool:
+    owner = _owner_of(name, dir_fd)
+    if owner is not None:
+        return not _is_alive(*owner)
+    if time.time() - st.st_mtime < _LEGACY_MIN_AGE_S:
+        return False
+    try:
+        os.stat(_PTY_LINK, dir_fd=dir_fd)  # follows the link: does its pty still exist?
+    except FileNotFoundError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
+def remove_stale_sim_folders(temp_dir: str | None = None) -> list[str]:
+    """Remove the pty folders left by simulators whose process is gone (a SIGKILL never runs
+    `shutdown`). Only folders of this user, that are real folders (a link is never followed)
+    and hold nothing but a simulator's own entries, are removed. Returns the removed paths."""
+    base = temp_dir or tempfile.gettempdir()
+    removed = []
+    try:
+        names = [n for n in os.listdir(base) if n.startswith(SIM_DIR_PREFIX)]
+    except OSError:
+        return removed
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    for name in names:
+        path = os.path.join(base, name)
+        try:
+            fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+        except OSError:
+            continue  # a link, a file, or gone already
+        try:
+            st = os.fstat(fd)
+            if uid is not None and st.st_uid != uid:
+                continue
+            entries = os.listdir(fd)
+            if not set(entries) <= _SIM_DIR_ENTRIES or not _is_leftover(name, fd, st):
+                continue
+            for entry in entries:
+                os.unlink(entry, dir_fd=fd)  # the link itself, never what it points to
+            os.rmdir(path)  # a link put in its place since is refused (ENOTDIR), not followed
+        except OSError as exc:
+            _log.debug("simulator folder %s left: %s", path, exc)
+            continue
+        finally:
+            os.close(fd)
+        removed.append(path)
+    if removed:
+        _log.info("removed %d simulator folder(s) left by ended processes", len(removed))
+    return removed
+
+
 class _PtyEnd:
     """The robot's end of a pseudo-terminal, published under a stable symlink so that the
     host can reopen "the same port" after a simulated unplug."""
 
     def __init__(self) -> None:
-        self._dir = tempfile.mkdtemp(prefix="robota-sim-")
-        self.url = os.path.join(self._dir, "ttyROBOTA")
+        remove_stale_sim_folders()
+        pid = os.getpid()
+        self._dir = tempfile.mkdtemp(prefix=f"{SIM_DIR_PREFIX}{pid}-")
+        # Written before the link exists: the next start reads whose folder it is.
+        owner = os.open(
+            os.path.join(self._dir, OWNER_FILE),
+            os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW,
+            0o600,
+        )
+        try:
+            os.write(owner, f"{pid} {_proc_stat(pid)[1]}\n".encode())
+        finally:
+            os.close(owner)
+        self.url = os.path.join(self._dir, _PTY_LINK)
         self.fd: int | None = None
         self._slave_fd: int | None = None
         self.open()
@@ -149,6 +277,8 @@ class _PtyEnd:
 
     def shutdown(self) -> None:
         self.close()
+        with contextlib.suppress(OSError):
+            os.unlink(os.path.join(self._dir, OWNER_FILE))
         with contextlib.suppress(OSError):
             os.rmdir(self._dir)
 
