@@ -30,9 +30,21 @@ log = logging.getLogger(__name__)
 MAX_FRAME_BYTES_1_0 = 250
 #: Robot reply bound (section 4).
 REPLY_BOUND_MS = 20.0
+#: A host gives up after this long of BUSY (section 10).
+BUSY_GIVE_UP_S = 5.0
+#: How far past its `retry` a command may still be BUSY before the line says so.
+BUSY_RETRY_SLACK_MS = 500.0
 #: Scripted strike onset tolerance on the robot clock (section 10).
 STRIKE_TOLERANCE_MS = 1.0
 HOST_NAME = "robota-check"
+#: The version of docs/protocol.md this checker transcribes, sent in its HELLO.
+CHECKER_PROTO = "1.2"
+#: Commands sent between a trial and its repeated copy: well past the 64 replies a robot
+#: remembers (section 4), so only the robot's memory of launch ids can refuse the copy.
+N_COMMANDS_BEFORE_REPEAT = 110
+#: The fields of a TRIAL_DONE a record must repeat with the same values (sections 4 and 5);
+#: `why` too when the trial was aborted. Any other key is ignored (section 2).
+RECORD_KEYS = ("out", "v", "dt", "t1", "t2", "tl", "ts")
 #: Longest the checker stays silent while it waits, except where a rule is about silence:
 #: section 8 has a host PING after at most 100 ms without sending, section 10 says 50 ms for
 #: Robota Workbench; a slow line (a reply takes 300 ms at 9 600 baud with padding) must not
@@ -488,6 +500,7 @@ class _Robot:
     """What the handshake said, with the defaults of Robota 1 until it has said it."""
 
     sid: str = "0"
+    proto: tuple[int, int] = (1, 0)
     caps: frozenset[str] = frozenset()
     wdog_ms: float = 250.0
     telmax_hz: int = 1000
@@ -558,6 +571,8 @@ class Checker:
         self._dropped: str | None = None  # why the link dropped, until it is reopened
         self.link_drops: list[str] = []
         self._reconnect_budget_s = RECONNECT_BUDGET_S
+        # What a passing rule saw that the document leaves to the robot: said, not failed.
+        self._remarks: list[str] = []
 
     def run(
         self,
@@ -597,9 +612,11 @@ class Checker:
             note = f"the link dropped ({self._dropped}); reopened it and said HELLO again"
             self._dropped = None
         n_frames_before = len(self.link.log)
+        self._remarks = []
         try:
             fn(self)
-            result = CheckResult(Verdict.PASS, section, rule, note, key=key)
+            detail = _join(note, *self._remarks)
+            result = CheckResult(Verdict.PASS, section, rule, detail, key=key)
         except CheckFailed as exc:
             result = CheckResult(Verdict.FAIL, section, rule, _join(note, str(exc)), key=key)
         except NotApplicable as exc:
@@ -639,7 +656,7 @@ class Checker:
         except LINK_ERRORS as exc:
             self._link_dropped("settling", exc)
 
-    def hello(self, proto: str = "1.1", nonce: str | None = None) -> Frame:
+    def hello(self, proto: str = CHECKER_PROTO, nonce: str | None = None) -> Frame:
         nonce = nonce or f"{self.rng.getrandbits(32):08X}"
         ack = _expect_ack(
             self.link.request("HELLO", {"proto": proto, "host": HOST_NAME, "nonce": nonce}),
@@ -692,6 +709,11 @@ class Checker:
         """How long `frame` takes on the line itself (10 bits a byte on a UART, else 0)."""
         return _frame_len(frame) * 10.0 / self.line_baud if self.line_baud else 0.0
 
+    def remark(self, text: str) -> None:
+        """Note something on the rule's line without failing it (a verdict blames the robot
+        only for what the document says it must do)."""
+        self._remarks.append(text)
+
     def wait_for_launched(self, trial_id: int | object, start: int) -> Received | None:
         """EVT LAUNCHED of `trial_id` from log index `start` on, waiting a reply's time."""
         return self.link.wait_for(
@@ -731,6 +753,8 @@ def _handshake(c: Checker) -> None:
     if (ack.get("proto") or "").partition(".")[0] != "1":
         raise CheckFailed(f"proto={ack.get('proto')} is not a 1.x version")
     r = c.robot
+    major, _, minor = (ack.get("proto") or "").partition(".")
+    r.proto = (int(major), int(minor)) if major.isdigit() and minor.isdigit() else (1, 0)
     r.caps = frozenset(x for x in (ack.get("caps") or "").split(",") if x and x != "-")
     r.v_range, r.t1_range, r.t2_range = (_range(ack, k) for k in ("v", "t1", "t2"))
     r.dtmax_ms = _num(ack, "dtmax")
@@ -744,7 +768,7 @@ def _handshake(c: Checker) -> None:
 @_rule("4", "a retried HELLO (same seq and body) is answered from memory")
 def _hello_retry(c: Checker) -> None:
     seq = c.link.next_seq()
-    data = encode(seq, "HELLO", {"proto": "1.1", "host": HOST_NAME, "nonce": "C0FFEE01"})
+    data = encode(seq, "HELLO", {"proto": CHECKER_PROTO, "host": HOST_NAME, "nonce": "C0FFEE01"})
     first, _, _ = c.link.send_raw(data, seq)
     c.link.listen(0.005)  # a robot that re-executes would answer with a later `t`
     again, _, _ = c.link.send_raw(data, seq)
@@ -976,7 +1000,7 @@ def _launch_retry(c: Checker) -> None:
         raise CheckFailed(f"{n} LAUNCHED events for one LAUNCH sent twice")
 
 
-@_rule("9", "BUSY carries retry, and the command succeeds once it has passed")
+@_rule("9", "BUSY carries retry, and the command succeeds once the robot is free")
 def _busy(c: Checker) -> None:
     # The ball of the LAUNCH retry rule may still be in the air: no need for another.
     state = c.link.request("STATE")
@@ -988,20 +1012,31 @@ def _busy(c: Checker) -> None:
     reply = c.link.request("LAUNCH", c.launch_fields())
     _expect_err(reply, "LAUNCH", "BUSY")
     retry_ms = _num(reply, "retry")
-    wait_s = min(max(retry_ms, 20.0), 5000.0) / 1000.0
-    c.keep_alive_for(wait_s)
-    # `retry` is an estimate: allow some lateness, more when the robot could not tell (0).
-    end = time.monotonic() + (0.5 if retry_ms > 0 else 5.0)
+    t_busy = time.monotonic()
+    c.keep_alive_for(min(max(retry_ms, 20.0), 5000.0) / 1000.0)
+    # `retry` is an estimate, not a promise (section 5): a wrong one is said, not failed. A
+    # robot BUSY for longer than a host waits (5 s, section 10) while it says it is free is.
     while True:
         reply = c.link.request("LAUNCH", c.launch_fields())
         if reply.verb == "ACK":
-            return
-        if reply.get("code") != "BUSY" or time.monotonic() >= end:
+            break
+        waited_s = time.monotonic() - t_busy
+        if reply.get("code") != "BUSY":
             raise CheckFailed(
-                f"LAUNCH {retry_ms:.0f} ms after BUSY retry={reply.get('retry')} "
-                f"was {reply.verb} {reply.get('code')}"
+                f"LAUNCH {waited_s * 1000:.0f} ms after BUSY retry={retry_ms:.0f} was "
+                f"{reply.verb} code={reply.get('code')}"
+            )
+        if waited_s >= BUSY_GIVE_UP_S:
+            state = c.link.request("STATE")
+            raise CheckFailed(
+                f"LAUNCH still BUSY {waited_s:.1f} s after BUSY retry={retry_ms:.0f}, with STATE "
+                f"tr={state.get('tr')} la={state.get('la')} (section 5: BUSY while a ball is "
+                "in flight or the launch arm moves)"
             )
         c.keep_alive_for(0.02)
+    late_ms = (time.monotonic() - t_busy) * 1000.0 - retry_ms
+    if retry_ms > 0 and late_ms > BUSY_RETRY_SLACK_MS:
+        c.remark(f"retry={retry_ms:.0f} ms, but LAUNCH was BUSY for {late_ms:.0f} ms longer")
 
 
 @_rule("5", "TRIAL: strike onset dt after the launch; RESULT pending, then done")
@@ -1050,10 +1085,75 @@ def _trial_and_result(c: Checker) -> None:
     elif done.get("out") != "unknown":
         raise CheckFailed(f"a robot without hit_sensor says out={done.get('out')}")
     result = _expect_ack(c.link.request("RESULT", {"id": trial_id}), "RESULT")
-    expected = {k: v for k, v in done.fields if k not in ("ev", "t")}
-    got_fields = {k: v for k, v in result.fields if k not in ("cmd", "state")}
-    if result.get("state") != "done" or got_fields != expected:
-        raise CheckFailed(f"RESULT {result.fields} does not match TRIAL_DONE {done.fields}")
+    if result.get("state") != "done" or result.get("id") != str(trial_id):
+        raise CheckFailed(f"RESULT of a finished trial: state={result.get('state')}")
+    _check_record(result, done, "RESULT")
+
+
+def _check_record(reply: Frame, done: Frame, what: str) -> None:
+    """A reply with `state=done` carries at least the TRIAL_DONE's fields, with its values."""
+    keys = RECORD_KEYS + (("why",) if done.get("out") == "aborted" else ())
+    differ = [k for k in keys if reply.get(k) != done.get(k)]
+    if differ:
+        got = " ".join(f"{k}={reply.get(k)}" for k in differ)
+        want = " ".join(f"{k}={done.get(k)}" for k in differ)
+        raise CheckFailed(f"{what} says {got}, its TRIAL_DONE {want} (section 5)")
+
+
+@_rule("4", "a repeated TRIAL id never launches again, also 100+ frames later (1.2)")
+def _trial_id_repeated(c: Checker) -> None:
+    c.require("trial")
+    if c.robot.proto < (1, 2):
+        major, minor = c.robot.proto
+        raise NotApplicable(f"proto={major}.{minor}: trial ids are idempotency keys from 1.2 on")
+    c.wait_until_free()
+    fields = c.trial_fields(dt_ms=100.0)
+    trial_id = fields["id"]
+    first, start, _ = c.link.send("TRIAL", fields)
+    if first is None:
+        raise CheckFailed(c.link.no_reply("TRIAL"))
+    tl = _expect_ack(first, "TRIAL").get("t")
+    # A copy under a new seq while the ball is in the air: its state, never a second ball.
+    copy = c.link.request("TRIAL", fields)
+    if copy.verb != "ACK" or copy.get("state") not in ("pending", "done"):
+        raise CheckFailed(
+            f"a copy of TRIAL id={trial_id} in flight got {copy.verb} code={copy.get('code')} "
+            f"state={copy.get('state')}, not ACK state=pending (section 4)"
+        )
+    got = c.link.wait_for(
+        lambda f: f.get("ev") == "TRIAL_DONE" and f.get("id") == str(trial_id),
+        3.0 + c.link.round_trip_s,
+        start,
+    )
+    if got is None:
+        raise CheckFailed("no TRIAL_DONE within 3 s")
+    for _ in range(N_COMMANDS_BEFORE_REPEAT):
+        _expect_ack(c.link.request("PING"), "PING")
+    c.wait_until_free()  # so that a robot that forgot the id could launch, and show it
+    again, _, _ = c.link.send("TRIAL", fields)
+    if again is None:
+        raise CheckFailed(c.link.no_reply(f"TRIAL id={trial_id} sent again"))
+    c.link.listen(0.1 + c.link.round_trip_s)  # time for a launch to show
+    n = len(_launched(c.link.since(start), trial_id))
+    if n != 1:
+        raise CheckFailed(
+            f"{n} launches for TRIAL id={trial_id} sent three times, the last "
+            f"{N_COMMANDS_BEFORE_REPEAT} commands later (section 4: a repeated id is not "
+            "executed)"
+        )
+    if again.verb == "ERR":
+        if again.get("code") != "REPEATED" or again.get("id") != str(trial_id):
+            raise CheckFailed(
+                f"TRIAL id={trial_id} sent again got ERR code={again.get('code')} "
+                f"id={again.get('id')}, not its state or REPEATED (section 4)"
+            )
+        return
+    if again.get("state") != "done" or again.get("id") != str(trial_id) or again.get("t") != tl:
+        raise CheckFailed(
+            f"TRIAL id={trial_id} sent again after it finished: state={again.get('state')} "
+            f"id={again.get('id')} t={again.get('t')}, not state=done with t={tl} (section 4)"
+        )
+    _check_record(again, got.frame, "the repeated TRIAL's ACK")
 
 
 @_rule("8", "ESTOP latches, aborts a trial, refuses motion; ESTOP and RESET are idempotent")
@@ -1161,9 +1261,10 @@ def _telemetry_rate(c: Checker) -> None:
         raise CheckFailed(f"{len(received)} TEL frames in 0.6 s at hz={asked}")
     robot_t = [_num(r.frame, "t") for r in received]
     periods = [b - a for a, b in itertools.pairwise(robot_t)]
-    robot_hz = (
-        1000.0 * len(periods) / (robot_t[-1] - robot_t[0]) if robot_t[-1] > robot_t[0] else 0.0
-    )
+    # The usual period, so that a TEL dropped for a slow host (section 1 allows it) does not
+    # read as a slower rate.
+    typical_ms = statistics.median(periods) if periods else 0.0
+    robot_hz = 1000.0 / typical_ms if typical_ms > 0 else 0.0
     arrival_hz = len(received) / duration_s
     c.telemetry = TelemetryFigures(asked, applied, len(received), robot_hz, arrival_hz)
     period_ms = 1000.0 / asked
@@ -1171,8 +1272,8 @@ def _telemetry_rate(c: Checker) -> None:
         raise CheckFailed(f"{robot_hz:.1f} Hz on the robot clock, asked {asked}")
     if max(periods) > 2.0 * period_ms + 1.0:
         raise CheckFailed(f"a gap of {max(periods):.1f} ms between samples (period {period_ms} ms)")
-    if abs(arrival_hz - asked) > 0.5 * asked:  # host-side figure: the OS adds its share
-        raise CheckFailed(f"{arrival_hz:.1f} Hz on arrival, asked {asked}")
+    if abs(arrival_hz - asked) > 0.5 * asked:  # host-side: the OS and the line add their share
+        c.remark(f"{arrival_hz:.1f} Hz on arrival, asked {asked}")
     over = _expect_ack(c.link.request("TELEM", {"hz": c.robot.telmax_hz + 1}), "TELEM")
     if int(_num(over, "hz")) != c.robot.telmax_hz:
         raise CheckFailed(
@@ -1223,15 +1324,9 @@ def _version_refused(c: Checker) -> None:
 
 @_rule("6", "TEL and EVT count up by one, and every robot frame is valid")
 def _unsolicited_seq(c: Checker) -> None:
-    # Frames lost while the link was down are no gap on a clean link: count within each stretch.
-    bounds = [0, *c.link.reconnects, len(c.link.log)]
-    seqs: list[int] = []
-    gaps = 0
-    for lo, hi in itertools.pairwise(bounds):
-        part = [r.frame.seq for r in c.link.log[lo:hi] if r.frame.verb in ("TEL", "EVT")]
-        gaps += sum(1 for a, b in itertools.pairwise(part) if b != (a + 1) % 65536 and b != 0)
-        seqs += part
-    problems = [] if seqs else ["the robot sent no TEL or EVT frame during the whole run"]
+    lost_events, lost_tel = _sequence_gaps(c.link)
+    n_unsolicited = sum(r.frame.verb in ("TEL", "EVT") for r in c.link.log)
+    problems = [] if n_unsolicited else ["the robot sent no TEL or EVT frame during the whole run"]
     if c.link.parser.n_bad_frames:  # named first: a frame refused here is also a gap below
         lower = c.link.n_lower_case_checks
         problems.insert(
@@ -1239,10 +1334,45 @@ def _unsolicited_seq(c: Checker) -> None:
             f"{c.link.parser.n_bad_frames} invalid frames from the robot"
             + (f", {lower} of them with the check in lower-case hex" if lower else ""),
         )
-    if gaps:
-        problems.append(f"{gaps} gaps in the TEL/EVT sequence numbers on a clean link")
+    if lost_events:
+        problems.append(
+            f"{lost_events} frames missing from the TEL/EVT sequence while telemetry was off: "
+            "events lost (section 1: a robot must not drop an event)"
+        )
+    if lost_tel:
+        c.remark(f"{lost_tel} frames missing while telemetry was on (a robot may drop TEL)")
     if problems:
         raise CheckFailed("; ".join(problems))
+
+
+def _sequence_gaps(link: _Link) -> tuple[int, int]:
+    """Frames missing from the robot's TEL/EVT counter: (while telemetry was off, so they
+    were events; while it was on, so they may have been TEL, which a robot may drop). Frames
+    lost while the link was down, or across a BOOT, are not counted."""
+    lost_events = lost_tel = 0
+    tel_on = False  # the rate asked last (a HELLO sets it to 0, section 4)
+    tel_since_last = False  # telemetry was on at some point since the last TEL/EVT
+    last: int | None = None
+    reopened = set(link.reconnects)
+    for i, r in enumerate(link.log):
+        f = r.frame
+        if i in reopened:
+            last = None
+        if f.verb == "ACK" and f.get("cmd") == "TELEM":
+            tel_on = f.get("hz") not in ("0", None)
+        elif f.get("cmd") == "HELLO":
+            tel_on = False
+        tel_since_last = tel_since_last or tel_on
+        if f.verb not in ("TEL", "EVT"):
+            continue
+        if last is not None and f.seq != 0:
+            n_lost = (f.seq - last - 1) % 65536
+            if tel_since_last or f.verb == "TEL":
+                lost_tel += n_lost
+            else:
+                lost_events += n_lost
+        last, tel_since_last = f.seq, tel_on
+    return lost_events, lost_tel
 
 
 def rule_keys() -> list[str]:

@@ -7,12 +7,14 @@ import contextlib
 import os
 import re
 import threading
+from pathlib import Path
 
 import pytest
 import serial
 from robot_test_helpers import wait_until
 
 from robota_gui.cli import main
+from robota_gui.robot import conformance
 from robota_gui.robot.conformance import Checker, Verdict, _with_check, rule_keys
 from robota_gui.robot.sim_link import (
     SimFaults,
@@ -63,6 +65,7 @@ def test_a_minimal_robot_passes_with_its_optional_rules_skipped():
         only=[
             "unknown_and_unsupported",
             "trial_and_result",
+            "trial_id_repeated",
             "telemetry_rate",
             "estop",
             "watchdog_trial",
@@ -73,6 +76,7 @@ def test_a_minimal_robot_passes_with_its_optional_rules_skipped():
         "handshake": Verdict.PASS,
         "unknown_and_unsupported": Verdict.PASS,
         "trial_and_result": Verdict.SKIP,
+        "trial_id_repeated": Verdict.SKIP,
         "telemetry_rate": Verdict.SKIP,
         "estop": Verdict.PASS,
         "watchdog_trial": Verdict.PASS,
@@ -88,6 +92,27 @@ class UnsupportedAnsweredUnknown(SimulatedRobota):
         if needed is not None and needed not in self.caps:
             return self._err(frame, ErrorCode.UNKNOWN_CMD)
         return super()._execute(frame, now)
+
+
+def test_the_repeated_trial_id_rule_is_skipped_for_a_1_1_robot():
+    report = _check(protocol_version="1.1", only=["trial_id_repeated"])
+    assert [r.verdict for r in report.results] == [Verdict.PASS, Verdict.SKIP]
+    assert "proto=1.1" in report.results[1].detail
+
+
+class RepeatedIdAnsweredRepeated(SimulatedRobota):
+    """Keeps the ids but not the records: a finished repeat gets ERR REPEATED, also allowed."""
+
+    def _repeated(self, frame, trial_id: int) -> bytes | None:
+        answer = super()._repeated(frame, trial_id)
+        if answer is not None and b"state=done" in answer:
+            return self._err(frame, ErrorCode.REPEATED, id=trial_id)
+        return answer
+
+
+def test_err_repeated_for_a_finished_repeated_trial_passes():
+    report = _check(RepeatedIdAnsweredRepeated, only=["trial_id_repeated"])
+    assert report.is_conforming, "\n".join(report.lines())
 
 
 def test_unknown_cmd_for_a_missing_capability_fails():
@@ -183,6 +208,36 @@ class EstopBeforeBadArg(SimulatedRobota):
         return super()._angle_args(frame)
 
 
+class LaunchIdsForgotten(SimulatedRobota):
+    """Says proto=1.2 but keeps no launch ids: a copy past the 64-reply memory launches."""
+
+    def _repeated(self, frame, trial_id: int) -> bytes | None:
+        return None
+
+
+class LaunchIdsKeptWithTheReplies(SimulatedRobota):
+    """Says proto=1.2 but forgets a launch id once 64 more commands came (the issue's robot
+    kept no more than its reply memory): a copy in flight is refused, a late one launches."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.n_commands = 0
+        self.launched_at: dict[int, int] = {}
+
+    def _on_frame(self, frame) -> None:
+        self.n_commands += 1
+        super()._on_frame(frame)
+
+    def _launch(self, trial_id, *args) -> None:
+        self.launched_at[trial_id] = self.n_commands
+        super()._launch(trial_id, *args)
+
+    def _repeated(self, frame, trial_id: int) -> bytes | None:
+        if self.n_commands - self.launched_at.get(trial_id, self.n_commands) > 64:
+            return None
+        return super()._repeated(frame, trial_id)
+
+
 class AnyVersionAccepted(SimulatedRobota):
     def _cmd_hello(self, frame, now: float) -> bytes:
         fields = {**frame.as_dict(), "proto": self.protocol_version}
@@ -201,11 +256,12 @@ class AnyVersionAccepted(SimulatedRobota):
         (EstopNotLatched, ["estop"]),
         (EstopBeforeBadArg, ["estop"]),
         (NoBusy, ["busy"]),
-        (BusyWithoutHonestRetry, ["busy"]),
         (UnknownTrialAnsweredDone, ["result_refusals"]),
         (TelemetryAtHalfRate, ["telemetry_rate"]),
         (LateStrike, ["trial_and_result"]),
         (AnyVersionAccepted, ["version_refused"]),
+        (LaunchIdsForgotten, ["trial_id_repeated"]),
+        (LaunchIdsKeptWithTheReplies, ["trial_id_repeated"]),
     ],
     ids=lambda value: value.__name__ if isinstance(value, type) else "",
 )
@@ -216,6 +272,49 @@ def test_a_planted_fault_fails_its_rule(firmware_class, rules):
         report.lines()
     )
     assert all(r.detail for r in report.results if r.verdict is Verdict.FAIL)
+
+
+def test_a_wrong_busy_retry_estimate_is_said_not_failed():
+    # Section 5: `retry` is "an estimate, not a promise".
+    report = _check(BusyWithoutHonestRetry, only=["busy"])
+    assert report.is_conforming, "\n".join(report.lines())
+    assert re.search(r"retry=1 ms, but LAUNCH was BUSY for \d+ ms longer", report.results[1].detail)
+
+
+class DropsEveryTenthTel(SimulatedRobota):
+    """Drops every tenth TEL (section 1: a robot may drop telemetry), counting it."""
+
+    def _emit_unsolicited(self, verb: str, fields: dict[str, object]) -> None:
+        if verb == "TEL" and self._event_seq % 10 == 9:
+            self._event_seq += 1
+            return
+        super()._emit_unsolicited(verb, fields)
+
+
+class DropsTeleoperatedLaunchedEvents(SimulatedRobota):
+    """Drops EVT LAUNCHED of a teleoperated launch (id=0), while telemetry is off."""
+
+    def _emit_unsolicited(self, verb: str, fields: dict[str, object]) -> None:
+        if fields.get("ev") == "LAUNCHED" and fields.get("id") == 0:
+            self._event_seq += 1
+            return
+        super()._emit_unsolicited(verb, fields)
+
+
+def test_dropped_telemetry_is_said_and_a_dropped_event_fails():
+    report = _check(DropsEveryTenthTel, only=["telemetry_rate", "unsolicited_seq"])
+    assert report.is_conforming, "\n".join(report.lines())
+    assert "missing while telemetry was on" in report.results[-1].detail
+    report = _check(DropsTeleoperatedLaunchedEvents, only=["busy", "unsolicited_seq"])
+    assert [r.verdict for r in report.results] == [Verdict.PASS, Verdict.PASS, Verdict.FAIL]
+    assert "events lost" in report.results[-1].detail
+
+
+def test_every_rule_names_a_section_of_the_document():
+    text = (Path(__file__).parents[2] / "docs" / "protocol.md").read_text(encoding="utf-8")
+    sections = set(re.findall(r"^## (\d+)\. ", text, re.M))
+    named = {key: section for section, _, fn in conformance._CHECKS for key in [fn.__name__]}
+    assert named and all(section in sections for section in named.values()), named
 
 
 def test_a_robot_that_never_answers_fails_every_rule_and_the_run_goes_on():
@@ -446,11 +545,12 @@ def test_after_a_dropped_link_the_checker_reconnects_and_says_so(tcp):
             cable.join()
             port.close()
     results = {r.key: r for r in report.results}
-    assert results["strike"].verdict is Verdict.FAIL
-    assert results["refusals"].verdict is Verdict.PASS, "\n".join(report.lines())
-    assert "the link dropped" in results["refusals"].detail, "\n".join(report.lines())
-    assert "reopened" in results["refusals"].detail
-    assert results["trial_and_result"].verdict is Verdict.PASS, "\n".join(report.lines())
+    table = "\n".join(report.lines())
+    assert results["strike"].verdict is Verdict.FAIL, table
+    assert results["refusals"].verdict is Verdict.PASS, table
+    assert "the link dropped" in results["refusals"].detail, table
+    assert "reopened" in results["refusals"].detail, table
+    assert results["trial_and_result"].verdict is Verdict.PASS, table
 
 
 class _AckBeforeLaunched(SimulatedRobota):
