@@ -121,8 +121,8 @@ class _Pending:
 
 
 class _StopResend(Exception):
-    """The launching command of a trial is not sent again: it launched, or the robot
-    rebooted under it. The trial's events (or its reconciliation) tell the rest."""
+    """The launching command of a trial is not sent again: it launched, the robot rebooted
+    under it, or the e-stop latched since. Its events (or its reconciliation) tell the rest."""
 
 
 @dataclass
