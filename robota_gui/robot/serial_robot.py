@@ -153,15 +153,6 @@ class _TrialWait:
     strike: Frame | None = None
     t_sent_s: float = math.nan  # host time the launching command's last copy was written
 
-    def commanded(self) -> dict[str, float]:
-        """The TrialResult fields of what the host sent."""
-        return {
-            "commanded_speed": self.v,
-            "commanded_delay_ms": self.dt,
-            "commanded_theta1_deg": self.t1,
-            "commanded_theta2_deg": self.t2,
-        }
-
 
 def _host_now() -> float:
     return time.monotonic()
@@ -781,7 +772,8 @@ class SerialRobot:
                 wait.done = frame
                 wait.event.set()
             # Subscribers get the TrialResult fields (teleoperated launches have trial_id 0).
-            known = wait or _TrialWait(_int_field(frame, "id"), *(4 * [math.nan]))
+            nan = math.nan
+            known = wait or _TrialWait(_int_field(frame, "id"), nan, nan, nan, nan)
             result = self._result_from_record(known, frame)
             event = replace(event, data={**asdict(result), "wire": wire})
         self._deliver(event)
@@ -1164,10 +1156,8 @@ class SerialRobot:
             dt = min(max(_finite(delay_ms), 0.0), lim.delay_max_ms)
         except (RobotError, ValueError) as exc:
             reason = exc.message if isinstance(exc, RobotError) else str(exc)
-            wait = _TrialWait(
-                trial_id, *(_nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
-            )
-            return _not_started(wait, reason, "")
+            v, dt, t1, t2 = (_nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
+            return _not_started(_TrialWait(trial_id, v, dt, t1, t2), reason, "")
         wait = _TrialWait(trial_id, round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3))
         if self._is_estop_latched:
             # Section 8: nothing goes on the wire; nothing happened, so no record either.
@@ -1377,7 +1367,10 @@ class SerialRobot:
             reason=(frame.get("why") or "").replace("_", " "),
             t_launch_ms=t_launch,
             t_strike_ms=t_strike,
-            **w.commanded(),
+            commanded_speed=w.v,
+            commanded_delay_ms=w.dt,
+            commanded_theta1_deg=w.t1,
+            commanded_theta2_deg=w.t2,
         )
 
 
@@ -1499,7 +1492,10 @@ def _aborted(w: _TrialWait, reason: str) -> TrialResult:
         reason=reason or "aborted",
         t_launch_ms=t_launch,
         t_strike_ms=_opt_num(strike, "t") if strike is not None else None,
-        **w.commanded(),
+        commanded_speed=w.v,
+        commanded_delay_ms=w.dt,
+        commanded_theta1_deg=w.t1,
+        commanded_theta2_deg=w.t2,
     )
 
 
@@ -1515,7 +1511,10 @@ def _not_started(w: _TrialWait, reason: str, refusal: str) -> TrialResult:
         outcome="aborted",
         outcome_source="none",
         reason=f"{_NOT_STARTED}: {reason}" if reason else _NOT_STARTED,
-        **w.commanded(),
+        commanded_speed=w.v,
+        commanded_delay_ms=w.dt,
+        commanded_theta1_deg=w.t1,
+        commanded_theta2_deg=w.t2,
         is_started=False,
         refusal=refusal,
     )
