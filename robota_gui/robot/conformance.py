@@ -169,6 +169,9 @@ class CheckFailed(Exception):
     """A rule the robot broke; the message says how, in words."""
 
 
+_RECONNECT_ERRORS: tuple[type[Exception], ...] = (CheckFailed, *LINK_ERRORS)
+
+
 class NotApplicable(Exception):
     """The rule is about an optional capability the robot does not list in `caps`."""
 
@@ -606,7 +609,7 @@ class Checker:
         if self._dropped is not None:
             try:
                 self._reconnect()
-            except (CheckFailed, *LINK_ERRORS) as exc:
+            except _RECONNECT_ERRORS as exc:
                 why = f"the link dropped ({self._dropped}) and could not be reopened: {exc}"
                 return CheckResult(Verdict.FAIL, section, rule, why, key=key)
             note = f"the link dropped ({self._dropped}); reopened it and said HELLO again"
@@ -1196,10 +1199,10 @@ def _estop(c: Checker) -> None:
     order = [k for k in _kinds(frames) if k != "TEL"]
     if order != ["ESTOP_RESET", "ACK"]:
         raise CheckFailed(f"frames for RESET while latched: {order[:3]} (section 6)")
-    reply, start, _ = c.link.send("RESET")
-    if reply is None:
+    unlatched, start, _ = c.link.send("RESET")
+    if unlatched is None:
         raise CheckFailed(c.link.no_reply("RESET while not latched"))
-    _expect_ack(reply, "RESET")
+    _expect_ack(unlatched, "RESET")
     # An EVT sent after the ACK would still be this RESET's: read on to the SET's reply.
     _expect_ack(c.link.request("SET", {"t1": 0.0, "t2": 0.0}), "SET")
     if _events(c.link.since(start), "ESTOP_RESET"):

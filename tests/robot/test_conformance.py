@@ -516,9 +516,11 @@ class _UnpluggedOnStrike(SimulatedRobota):
         super().__init__(*args, **kwargs)
         self.pulled = threading.Event()
 
-    def _cmd_strike(self, frame, now: float) -> bytes:
-        self.pulled.set()
-        return b""
+    def _on_frame(self, frame) -> None:
+        if frame.verb == "STRIKE":
+            self.pulled.set()  # and no reply: the cable is gone
+            return
+        super()._on_frame(frame)
 
 
 @pytest.mark.parametrize("tcp", [False, True], ids=["pty", "tcp"])
