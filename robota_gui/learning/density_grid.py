@@ -23,8 +23,11 @@ _WIDE_HOLE_FRACTION = 0.25
 _GROUP_HOLES = 3
 #: Groups of wide holes whose matrices are built together (the product is per group).
 _WIDE_CHUNK_GROUPS = 16
-#: Narrow holes are gathered by the tile (cells per side) where their window starts.
+#: Narrow holes are gathered by the tile (cells per side) where their window starts, and by
+#: window widths within a ratio of 1.25 (the union of a gathering's windows, where it is
+#: evaluated, is then 1.17 times their area on a learner's run, against 1.28 for a ratio of 2).
 _TILE = 8
+_LOG_WIDTH_RATIO = float(np.log(1.25))
 #: Cells × holes evaluated in one array (2 MB of float64): cache-sized blocks.
 _CHUNK_ELEMENTS = 1 << 17
 
@@ -405,19 +408,21 @@ class DensityGrid:
         z *= z
         z *= -0.5
         np.exp(z, out=z)
-        cells = np.arange(lo, hi)
-        z[(cells[None, :] < own[0][:, None]) | (cells[None, :] >= own[1][:, None])] = 0.0
+        cells = np.arange(lo, hi)[None, :]
+        inside = cells >= own[0][:, None]
+        inside &= cells < own[1][:, None]
+        z *= inside
         return z
 
     def _add_narrow_holes(
         self, centres: NDArray, sds: NDArray, h: NDArray, los: list, his: list
     ) -> None:
         two_d = len(self._axes) == 2
-        # Gatherings: window size class (its bit length per axis: at most twice as wide as
-        # the narrowest in it), then the tile of the window's first cell.
+        # Gatherings: window size class per axis (widths within `_LOG_WIDTH_RATIO`), then
+        # the tile of the window's first cell.
         key = np.zeros(h.size, np.int64)
         for lo, hi, n in zip(los, his, self._shape, strict=True):
-            width_class = np.frexp((hi - lo).astype(float))[1]
+            width_class = np.floor(np.log(hi - lo) / _LOG_WIDTH_RATIO).astype(np.int64)
             key = (key * 64 + width_class) * (n // _TILE + 1) + lo // _TILE
         order = np.argsort(key, kind="stable")
         key = key[order]
