@@ -415,7 +415,11 @@ class RobotExecutor:
             # run_trial reports faults as aborted; be safe anyway, and claim nothing about
             # what the robot did (the ball may have gone).
             nan = math.nan
-            result = TrialResult(0, nan, nan, nan, nan, "aborted", "none", exc.message)
+            result = TrialResult(
+                0, nan, nan, nan, nan, "aborted", "none", exc.message,
+                commanded_speed=speed, commanded_delay_ms=delay_ms,
+                commanded_theta1_deg=theta1, commanded_theta2_deg=theta2,
+            )  # fmt: skip
         if not result.is_started:
             return Execution(
                 None,
