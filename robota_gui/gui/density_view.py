@@ -558,7 +558,15 @@ class MarkerLayer(pg.GraphicsObject):
 
     ``styles``: (symbol, size in pixels, pen, brush) per style, as `ScatterPlotItem` takes
     them; each point has a style index. ``getData()`` gives the points in the order set.
+
+    With thousands of points (a long run's failures and holes, `CACHE_MIN_POINTS`), the
+    markers are kept drawn in a pixmap of the device: a paint blits it, and points added at
+    the end since the last paint are drawn into it (any other change, a resize or a zoom
+    draws it anew). Markers drawn later then lie over earlier ones whatever their style.
     """
+
+    #: Fewer points are drawn directly (the blit of a plot-sized pixmap costs about as much).
+    CACHE_MIN_POINTS = 2000
 
     def __init__(self, styles: Sequence[tuple[str, float, QPen, QBrush]]) -> None:
         super().__init__()
@@ -571,17 +579,28 @@ class MarkerLayer(pg.GraphicsObject):
         self._data_rect = QRectF()
         widest = max(size + pen.widthF() for _, size, pen, _ in self._styles)
         self._pad_px = 0.5 * widest + 1.0
+        self._style = np.empty(0, np.intp)
+        self._cache: QPixmap | None = None  # the markers drawn, in device pixels
+        self._cache_key: tuple | None = None
+        self._cached = 0  # points [0, _cached) are in the cache
 
     def set_points(self, x: np.ndarray, y: np.ndarray, style: np.ndarray | None = None) -> None:
         x = np.array(x, dtype=float).reshape(-1)
         y = np.array(y, dtype=float).reshape(-1)
-        if style is None:
-            self._by_style = [np.arange(x.size)] + [np.empty(0, np.intp)] * (len(self._styles) - 1)
-        else:
-            style = np.asarray(style).reshape(-1)
-            self._by_style = [np.flatnonzero(style == k) for k in range(len(self._styles))]
+        style_of = np.zeros(x.size, np.intp) if style is None else np.asarray(style, np.intp)
+        style_of = style_of.reshape(-1)
+        self._by_style = [np.flatnonzero(style_of == k) for k in range(len(self._styles))]
+        n = min(self._cached, self._x.size)
+        appended = (
+            x.size >= n
+            and np.array_equal(x[:n], self._x[:n])
+            and np.array_equal(y[:n], self._y[:n])
+            and np.array_equal(style_of[:n], self._style[:n])
+        )
+        if not appended:
+            self._cache, self._cached = None, 0
         self.prepareGeometryChange()
-        self._x, self._y = x, y
+        self._x, self._y, self._style = x, y, style_of
         finite = np.isfinite(x) & np.isfinite(y)
         if finite.any():
             x0, x1 = float(x[finite].min()), float(x[finite].max())
@@ -617,15 +636,42 @@ class MarkerLayer(pg.GraphicsObject):
         return sprites
 
     def paint(self, p, option, widget) -> None:  # Qt override
-        if self._x.size == 0:
+        n = self._x.size
+        if n == 0:
             return
         dpr = widget.devicePixelRatioF() if widget is not None else 1.0
+        tr = p.transform()
+        if n < self.CACHE_MIN_POINTS:
+            self._cache, self._cached = None, 0
+            self._draw(p, tr, dpr, 0)
+            return
+        device = p.device()
+        key = (tr.m11(), tr.m12(), tr.m21(), tr.m22(), tr.dx(), tr.dy(), dpr,
+               device.width(), device.height())  # fmt: skip
+        if self._cache is None or key != self._cache_key:
+            self._cache = QPixmap(round(device.width() * dpr), round(device.height() * dpr))
+            self._cache.setDevicePixelRatio(dpr)
+            self._cache.fill(Qt.GlobalColor.transparent)
+            self._cache_key, self._cached = key, 0
+        if self._cached < n:
+            painter = QPainter(self._cache)
+            try:
+                self._draw(painter, tr, dpr, self._cached)
+            finally:
+                painter.end()
+            self._cached = n
+        p.resetTransform()
+        p.drawPixmap(0, 0, self._cache)
+
+    def _draw(self, p: QPainter, tr: QTransform, dpr: float, first: int) -> None:
+        """Draw the markers of points ``first`` on with ``p``, mapped to pixels by ``tr``."""
         sprites = self._sprites_at(dpr)
         # Points to pixels with the painter's transform, then sprites drawn unscaled there.
-        pts = fn.transformCoordinates(p.transform(), np.vstack([self._x, self._y]))
+        pts = fn.transformCoordinates(tr, np.vstack([self._x, self._y]))
         pts = np.clip(pts, -(2.0**30), 2.0**30)  # Qt faults on coordinates far outside
         p.resetTransform()
-        for idx, sprite in zip(self._by_style, sprites, strict=True):
+        for idx_all, sprite in zip(self._by_style, sprites, strict=True):
+            idx = idx_all[np.searchsorted(idx_all, first) :] if first else idx_all
             if idx.size == 0:
                 continue
             self._fragments.resize(idx.size)

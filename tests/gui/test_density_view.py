@@ -312,3 +312,43 @@ def test_the_map_lies_on_its_cells_when_they_move_with_the_wear(qtbot):
     assert rect.left() == pytest.approx(moved, abs=1e-6)
     assert rect.width() == pytest.approx(2000.0, rel=1e-9)
     assert rect.top() == pytest.approx(0.0, abs=1e-9) and rect.height() == pytest.approx(1.0)
+
+
+def test_thousands_of_markers_are_added_to_their_drawing_not_drawn_again(qtbot):
+    import pyqtgraph as pg
+
+    from robota_gui.gui.density_view import MarkerLayer
+
+    rng = np.random.default_rng(3)
+    n = MarkerLayer.CACHE_MIN_POINTS + 1000
+    x, y = rng.random((2, n))
+    style = ("x", 7.0, pg.mkPen("r", width=1), pg.mkBrush("r"))
+
+    def plot_with(layer: MarkerLayer) -> pg.PlotWidget:
+        plot = pg.PlotWidget()
+        qtbot.addWidget(plot)
+        plot.resize(500, 400)
+        plot.addItem(layer)
+        plot.setXRange(0, 1, padding=0.05)
+        plot.setYRange(0, 1, padding=0.05)
+        return plot
+
+    live = MarkerLayer([style])
+    plot = plot_with(live)
+    live.set_points(x[: n - 500], y[: n - 500])
+    before = plot.grab().toImage()
+    drawing = live._cache
+    assert drawing is not None and live._cached == n - 500
+    live.set_points(x, y)  # 500 more at the end: drawn into the same pixmap
+    after = plot.grab().toImage()
+    assert live._cache is drawing and live._cached == n
+    fresh = MarkerLayer([style])
+    reference = plot_with(fresh)
+    fresh.set_points(x, y)
+    assert after == reference.grab().toImage()
+    assert after != before
+    # Any other change draws them anew: the moved markers, none left where they were.
+    live.set_points(x * 0.5, y)
+    fresh.set_points(x * 0.5, y)
+    assert live._cache is None
+    assert plot.grab().toImage() == reference.grab().toImage()
