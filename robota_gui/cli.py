@@ -16,12 +16,14 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, NoReturn
 
 from robota_gui import __version__
+from robota_gui.config import RobotConfig
 from robota_gui.logging_setup import (
     LOG_FILE_ENV,
     LogLevel,
     configure_logging,
     default_log_path,
     installed_log_path,
+    log_file_problem,
 )
 
 log = logging.getLogger(__name__)
@@ -45,9 +47,18 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-#: Allowed values of numeric options, by destination name, for every sub-command that has
-#: one: a seed numpy refuses, a TCP port past 65535 or a wear the simulator cannot model is
-#: then a one-line error before any work starts (not a traceback from deep inside).
+def _config_range(section: type, name: str) -> tuple[float, float]:
+    """The range `robota_gui.config` allows for a setting: an option and the setting it
+    stands for refuse the same values."""
+    from dataclasses import fields
+
+    return next(f.metadata["range"] for f in fields(section) if f.name == name)
+
+
+#: Allowed values of every numeric option, by destination name, for every sub-command that
+#: has one (tests/test_cli_arguments.py fails on a numeric option missing here): a seed numpy
+#: refuses, a TCP port past 65535, `--baud 0` or `--trials 1e20` is then a one-line error
+#: before any work starts, not a traceback from deep inside or a run that never ends.
 OPTION_RANGES: dict[str, tuple[float, float]] = {
     "seed": (0, 2**32 - 1),
     "sim_seed": (0, 2**32 - 1),
@@ -56,7 +67,24 @@ OPTION_RANGES: dict[str, tuple[float, float]] = {
     "wear_per_launch": (0.0, 0.5),
     # Past a thousand random initial points the run spends minutes before its first trial.
     "n_init": (1, 1000),
-}  # counts such as --trials and --runs are checked, in words, by the commands themselves
+    "baud": _config_range(RobotConfig, "baudrate"),
+    "timeout_s": _config_range(RobotConfig, "command_timeout_s"),
+    "speed": (0.0, 1.0),  # the launch speed, as a fraction of the launcher's range
+    # demo-data: its clock runs up to 20x real time (experiments/demo_data.py).
+    "time_scale": (1.0, 20.0),
+    "subjects": (1, 200),
+    # Counts whose command says in its own words why 0 is refused (`--trials must be
+    # between 1 and 500`, `--runs must be at least 1`) start at 0 here. A million trials is
+    # days of a robot, and more than any learner here was ever run for.
+    "trials": (0, 1_000_000),
+    "successes": (0, 1_000_000),
+    "runs": (0, 10_000),
+    "max_trials": (20, 1_000_000),
+    "workers": (0, 1024),
+    "seconds": (0.0, 86_400.0),  # joystick: watch for up to a day
+    "duration_s": (0.0, 86_400.0 * 365),  # sim (tests): stop after this long
+    "parent_pid": (1, 2**31 - 1),
+}
 
 
 #: The global options (given before the sub-command) each sub-command uses; the window (no
@@ -193,6 +221,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     refusal = refused_global_option(args)
     if refusal:
         parser.error(refusal)
+    # A log file named on the command line is checked before any work: given by hand, an
+    # unusable one (/dev/full, a folder, a full disk) is a bad argument, not a run without a
+    # log. The default place only gets a warning, and the command runs on.
+    problem = log_file_problem(args.log_file) if args.log_file else ""
+    if problem:
+        parser.error(f"argument --log-file: {problem}")
     configure_logging(args.log_level, args.log_file)
     from robota_gui.config import ConfigError
     from robota_gui.storage.records import StorageError

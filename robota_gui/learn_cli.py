@@ -10,6 +10,7 @@ import argparse
 import logging
 import math
 import sys
+from dataclasses import dataclass
 from typing import Any
 
 from robota_gui.robot.wear_models import WEAR_MODEL_NAMES
@@ -100,7 +101,8 @@ def register(subparsers: Any) -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="learner option (MultiDonutOptions field), repeatable",
+        help="learner option (MultiDonutOptions field), repeatable; --option list names "
+        "them with their values",
     )
     p.add_argument(
         "--baseline",
@@ -121,25 +123,132 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=cmd_learn)
 
 
-def _parse_options(specs: list[str]) -> dict[str, Any]:
+@dataclass(frozen=True)
+class OptionRange:
+    """The values a learner option takes: `low` to `high` (each end open or closed), whole
+    numbers only with `whole`, 0 or 1 with `switch`, and 'off' (None) with `can_be_off`."""
+
+    low: float
+    high: float
+    low_open: bool = False
+    high_open: bool = False
+    whole: bool = False
+    can_be_off: bool = False
+
+    def words(self) -> str:
+        if self.whole and self.low == 0 and self.high == 1:
+            return "0 (off) or 1 (on)"
+        span = f"{_number(self.low)}, {_number(self.high)}"
+        ends = "(["[not self.low_open] + span + ")]"[not self.high_open]
+        kind = "a whole number" if self.whole else "a number"
+        return f"{kind} in {ends}" + (", or off" if self.can_be_off else "")
+
+    def holds(self, value: float) -> bool:
+        if not math.isfinite(value) or (self.whole and not float(value).is_integer()):
+            return False
+        above = value > self.low if self.low_open else value >= self.low
+        below = value < self.high if self.high_open else value <= self.high
+        return above and below
+
+
+def _number(x: float) -> str:
+    return f"{int(x):,}".replace(",", " ") if float(x).is_integer() else f"{x:g}"
+
+
+_FRACTION = OptionRange(0.0, 1.0)
+_BELOW_ONE = OptionRange(0.0, 1.0, high_open=True)  # a hole that never closes the density
+_POSITIVE_FRACTION = OptionRange(0.0, 1.0, low_open=True)
+_WIDTH = OptionRange(0.0, 1.0, low_open=True)  # standardised: 1 = a parameter's range
+_SCALE = OptionRange(0.0, 10.0, low_open=True)
+_HALF_LIFE = OptionRange(0.0, 1_000_000.0, low_open=True, can_be_off=True)
+_SWITCH = OptionRange(0, 1, whole=True)
+
+#: Every learner option (`MultiDonutOptions` field) and its values: the learner's own checks,
+#: and bounds where it has none, so that `--option fallback_cells_1d=-5` or `track_wear=-1`
+#: is refused in words instead of running a learner that cannot work. docs/learning.md says
+#: what each option does; `--option list` prints this table.
+LEARNER_OPTION_RANGES: dict[str, OptionRange] = {
+    "hole_height_near": _BELOW_ONE,
+    "hole_height_far": _BELOW_ONE,
+    "hole_sd_per_distance": _SCALE,
+    "hole_sd_min": _WIDTH,
+    "hole_sd_max": _WIDTH,
+    "adaptation_hole_height": _BELOW_ONE,
+    "adaptation_hole_sd": _WIDTH,
+    "plain_hole_height": _BELOW_ONE,
+    "plain_hole_sd": _WIDTH,
+    "no_success_min_sd": _WIDTH,
+    "few_successes_cov_scale": _SCALE,
+    "fitted_cov_scale": _SCALE,
+    "min_sd": _WIDTH,
+    "n_successes_to_fit": OptionRange(1, 1000, whole=True),
+    "min_weight": _POSITIVE_FRACTION,
+    "forget_half_life_trials": _HALF_LIFE,
+    "success_half_life_trials": _HALF_LIFE,
+    "adaptation_retract": _POSITIVE_FRACTION,
+    "success_fills_holes": _FRACTION,
+    "success_fills_holes_sd": _SCALE,
+    "drift_step": OptionRange(-1.0, 1.0),
+    "drift_axis": OptionRange(0, 3, whole=True),  # 4-D has four parameters
+    # The largest move of the hit window per trial (signed: the wear's direction). Half a
+    # range is 1 000 ms of ΔT a trial, twice the adaptive mode's 0.25; a window moving more
+    # leaves the box within two trials, which no outcome can follow.
+    "track_wear": OptionRange(-0.5, 0.5),
+    "track_hit_rate": _POSITIVE_FRACTION,
+    "track_edge_sd": _WIDTH,
+    "track_sharpness": OptionRange(0.0, 1000.0),
+    "track_still_prior": _BELOW_ONE,
+    "track_unknown_direction": _BELOW_ONE,
+    "track_every_axis": _SWITCH,
+    "track_plan": _SWITCH,
+    "fitness_prior_cov_scale": OptionRange(0.0, 10.0),
+    # Sampler budgets: at least one proposal or draw; the upper ends keep one ask under a
+    # second or two and the grids within tens of megabytes.
+    "rejection_max_proposals": OptionRange(1, 1_000_000, whole=True),
+    "grid_below_acceptance": _FRACTION,
+    "probe_every_asks": OptionRange(1, 10_000, whole=True),
+    "collapsed_probe_proposals": OptionRange(1, 1_000_000, whole=True),
+    "fallback_cells_1d": OptionRange(16, 1_000_000, whole=True),
+    "fallback_cells_2d": OptionRange(4, 2048, whole=True),
+    "resample_draws": OptionRange(16, 1_000_000, whole=True),
+}
+
+
+def learner_option_table() -> str:
+    """`--option list`: every learner option with its values."""
+    width = max(map(len, LEARNER_OPTION_RANGES))
+    return "\n".join(
+        f"{name.ljust(width)}  {limits.words()}" for name, limits in LEARNER_OPTION_RANGES.items()
+    )
+
+
+def parse_learner_options(specs: list[str] | tuple[str, ...]) -> dict[str, Any]:
+    """`["track_wear=0.25", "forget_half_life_trials=off"]` to learner options; ValueError in
+    words for an unknown name or a value outside its range."""
     out: dict[str, Any] = {}
     for spec in specs:
         name, sep, text = spec.partition("=")
+        name = name.strip()
         if not sep:
             raise ValueError(f"--option needs NAME=VALUE, got {spec!r}")
+        limits = LEARNER_OPTION_RANGES.get(name)
+        if limits is None:
+            raise ValueError(
+                f"--option: unknown learner option {name!r} (--option list names them)"
+            )
         text = text.strip()
-        value: Any
         if text.lower() in ("none", "off"):
-            value = None
-        else:
-            try:
-                value = int(text)
-            except ValueError:
-                try:
-                    value = float(text)
-                except ValueError:
-                    raise ValueError(f"--option {name}: {text!r} is not a number") from None
-        out[name.strip()] = value
+            if not limits.can_be_off:
+                raise ValueError(f"--option {name} cannot be off; it takes {limits.words()}")
+            out[name] = None
+            continue
+        try:
+            value: float = float(text)
+        except ValueError:
+            raise ValueError(f"--option {name}: {text!r} is not a number") from None
+        if not limits.holds(value):
+            raise ValueError(f"--option {name}={text}: it takes {limits.words()}")
+        out[name] = int(value) if limits.whole else value
     return out
 
 
@@ -224,6 +333,9 @@ def cmd_learn(args: argparse.Namespace) -> int:
         log.error("learn: %s", message)
         return code
 
+    if args.option == ["list"]:
+        print(learner_option_table())
+        return 0
     port = getattr(args, "port", None)
     if args.robot is not None and port is not None and port != args.robot:
         return fail(2, f"--port {port} and --robot {args.robot} name two robots; give one")
@@ -235,7 +347,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
     from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
 
     try:
-        options = {**(ADAPT_TO_WEAR_OPTIONS if args.adapt else {}), **_parse_options(args.option)}
+        options = {
+            **(ADAPT_TO_WEAR_OPTIONS if args.adapt else {}),
+            **parse_learner_options(args.option),
+        }
         init_kind, init_ids = _parse_init(args.init)
     except ValueError as exc:
         return fail(2, str(exc))

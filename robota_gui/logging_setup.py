@@ -6,9 +6,11 @@ command by `robota_gui.cli`) adds handlers. Qt-free: the window adds its own han
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import logging.handlers
 import os
+import stat
 import sys
 import threading
 from enum import StrEnum
@@ -79,6 +81,122 @@ class _CurrentStderrHandler(logging.StreamHandler[TextIO]):
         pass
 
 
+class _QuietStderrHandler(_CurrentStderrHandler):
+    def handleError(self, record: logging.LogRecord) -> None:
+        # stderr itself failed (closed, or a full pipe): nowhere left to say it.
+        pass
+
+
+class _LogFileHandler(logging.handlers.RotatingFileHandler):
+    """The rotating log file, which never prints logging's "--- Logging error ---" traceback
+    when the disk is full or the file-size limit (`ulimit -f`) is reached: it says so once per
+    process, in words, on stderr, and notes in the file how many records were lost each time
+    it can write again."""
+
+    def __init__(self, path: Path, report_to: logging.Handler) -> None:
+        super().__init__(
+            path,
+            maxBytes=_rotation_bytes(),
+            backupCount=_N_BACKUPS,
+            encoding="utf-8",
+            delay=False,
+        )
+        self._report_to = report_to
+        self._n_lost = 0
+        self._failed = False
+        self._has_said = False
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self._failed = False
+        super().emit(record)  # calls handleError on a failure
+        if not self._failed and self._n_lost:
+            n_lost, self._n_lost = self._n_lost, 0
+            note = logging.LogRecord(
+                "robota_gui.logging_setup", logging.WARNING, __file__, 0,
+                "%d log record(s) were lost while the log file could not be written",
+                (n_lost,), None,
+            )  # fmt: skip
+            super().emit(note)
+
+    def handleError(self, record: logging.LogRecord) -> None:
+        self._failed = True
+        self._n_lost += 1
+        exc = sys.exc_info()[1]
+        # The stream keeps the bytes it could not write and would fail on them forever:
+        # drop it, and the next record opens the file again (and rotates it when full).
+        stream, self.stream = self.stream, None
+        if stream is not None:
+            with contextlib.suppress(Exception):
+                stream.close()
+        if self._has_said:
+            return  # once per process: the file notes each later loss when it can
+        self._has_said = True
+        why = getattr(exc, "strerror", None) or exc or "unknown error"
+        words = (
+            f"cannot write the log file {self.baseFilename} ({why}); the app runs on, and "
+            "the records meanwhile are lost"
+        )
+        self._report_to.handle(
+            logging.LogRecord(
+                "robota_gui.logging_setup", logging.WARNING, __file__, 0, words, None, None
+            )
+        )
+
+
+def _rotation_bytes() -> int:
+    """The log's rotation size: 1 MB, or less under a smaller file-size limit, so that the
+    file is rotated before a write would fail."""
+    try:
+        import resource
+    except ImportError:  # Windows
+        return _MAX_BYTES
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    if soft == resource.RLIM_INFINITY or soft >= 2 * _MAX_BYTES:
+        return _MAX_BYTES
+    return max(int(soft) // 2, 1)
+
+
+def _nearest_existing(path: Path) -> Path:
+    for folder in (path, *path.parents):
+        if os.path.lexists(folder):
+            return folder
+    return Path(path.anchor or ".")
+
+
+def log_file_problem(path: str | Path) -> str:
+    """Why `path` cannot be the log file, in words, or "" when it can: a device such as
+    /dev/full, a folder, a file or folder this user may not write, or a full disk. Checked
+    before use, so that a bad --log-file is refused before the command starts."""
+    path = Path(path).expanduser()
+    if str(path) == os.devnull:
+        return ""  # the usual way to say "no log file"
+    why = _why_not_writable(path)
+    return f"cannot write the log file {path}: {why}" if why else ""
+
+
+def _why_not_writable(path: Path) -> str:
+    existing = _nearest_existing(path)
+    try:
+        st = existing.stat()
+    except OSError as exc:
+        return str(exc.strerror or exc)
+    if existing == path:
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "a device, a pipe or a socket"
+            return f"it is {kind}, not a file"
+        if not os.access(path, os.W_OK):
+            return "this user may not write it"
+    elif not stat.S_ISDIR(st.st_mode):
+        return f"{existing} is a file, not a folder"
+    elif not os.access(existing, os.W_OK | os.X_OK):
+        return f"this user may not write in {existing}"
+    try:
+        free = os.statvfs(existing if stat.S_ISDIR(st.st_mode) else existing.parent)
+    except (AttributeError, OSError):  # no statvfs on Windows
+        return ""
+    return "the disk is full" if free.f_bavail == 0 else ""
+
+
 _installed: list[logging.Handler] = []
 
 
@@ -95,21 +213,21 @@ def configure_logging(
         handler.close()
     _installed.clear()
     threshold = getattr(logging, LogLevel(str(level).lower()).name)
-    stderr = _CurrentStderrHandler()
+    stderr = _QuietStderrHandler()
     stderr.setLevel(max(threshold, logging.WARNING))
     stderr.setFormatter(_StderrFormatter())
     _installed.append(stderr)
     path = Path(log_file).expanduser() if log_file else default_log_path()
     opened: Path | None = path
-    problem = ""
+    problem = log_file_problem(path)
     try:
+        if problem:
+            raise OSError(problem)
         path.parent.mkdir(parents=True, exist_ok=True)
-        to_file = logging.handlers.RotatingFileHandler(
-            path, maxBytes=_MAX_BYTES, backupCount=_N_BACKUPS, encoding="utf-8", delay=False
-        )
+        to_file = _LogFileHandler(path, report_to=stderr)
     except OSError as exc:
         opened = None
-        problem = f"cannot write the log file {path}: {exc.strerror or exc}"
+        problem = problem or f"cannot write the log file {path}: {exc.strerror or exc}"
     else:
         to_file.setLevel(min(threshold, logging.INFO))
         to_file.setFormatter(logging.Formatter(FILE_FORMAT))

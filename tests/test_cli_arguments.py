@@ -77,12 +77,104 @@ def test_bad_numbers_are_one_line_and_exit_2(words, option, dest, capsys):
     check()
 
 
+def test_every_numeric_option_of_every_command_has_a_range():
+    """Issue 29, item 8: `check-robot sim --baud 0` and `learn --trials 1e20` ran."""
+    top = build_parser()
+    unbounded = [
+        f"{parser.prog} {action.option_strings[-1]}"
+        for parser in [top, *_sub_parsers(top)]
+        for action in parser._actions
+        if action.option_strings
+        and action.type in (int, float)  # a bounded one's type is the range check
+    ]
+    assert unbounded == []
+
+
 @pytest.mark.parametrize(
     ("argv", "words"),
     [
-        (["learn", "--option", "drift_axis=7", "--oracle", "fitness"], "drift_axis 7 names no"),
+        (["check-robot", "sim", "--baud", "0"], "argument --baud: '0' is outside 300"),
+        (["check-robot", "sim", "--timeout-s", "1e9"], "argument --timeout-s"),
+        (["learn", "--trials", str(10**20)], "argument --trials"),
+        (["learn", "--trials", "1e20"], "argument --trials"),
+        (["experiment", "init", "--runs", "1e9"], "argument --runs"),
+        (["sim", "--tcp", "70000"], "argument --tcp"),
+    ],
+)
+def test_numbers_outside_their_range_are_refused_in_words(argv, words, capsys):
+    with pytest.raises(SystemExit) as caught:
+        main(argv)
+    err = capsys.readouterr().err
+    assert caught.value.code == 2, err
+    assert words in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize(
+    ("faults", "words"),
+    [
+        (["FAULT_NOPE"], "unknown fault 'FAULT_NOPE'; known: corrupt_rate"),
+        (["is_stalled=maybe"], "is_stalled is on or off"),
+        (["latency_ms=1e300"], "latency_ms must be between 0 and 10000 ms"),
+        (["jitter_ms=nan"], "jitter_ms must be between"),
+        (["garble_rate=2"], "garble_rate must be between 0 and 1"),
+        (["drop_rate=fast"], "drop_rate needs a number"),
+    ],
+)
+def test_sim_refuses_unknown_faults_and_values_in_words(faults, words, capsys):
+    argv = ["sim", "--duration-s", "0"] + [a for f in faults for a in ("--fault", f)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_sim_takes_a_fault_switched_on_or_off(capsys):
+    assert main(["sim", "--duration-s", "0", "--fault", "is_stalled=off"]) == 0
+    assert main(["sim", "--duration-s", "0", "--fault", "is_stalled"]) == 0
+
+
+def test_every_learner_option_has_a_range_that_holds_its_defaults():
+    from dataclasses import MISSING, fields
+
+    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+    from robota_gui.learn_cli import LEARNER_OPTION_RANGES
+    from robota_gui.learning.multi_donut import MultiDonutOptions
+
+    names = [f.name for f in fields(MultiDonutOptions)]
+    assert sorted(LEARNER_OPTION_RANGES) == sorted(names)  # a new option needs its range
+    for f in fields(MultiDonutOptions):
+        limits = LEARNER_OPTION_RANGES[f.name]
+        assert f.default is not MISSING
+        if f.default is None:
+            assert limits.can_be_off, f.name
+        else:
+            assert limits.holds(f.default), f.name
+    for name, value in ADAPT_TO_WEAR_OPTIONS.items():
+        assert LEARNER_OPTION_RANGES[name].holds(value), name
+
+
+def test_option_list_names_every_learner_option(capsys):
+    from robota_gui.learn_cli import LEARNER_OPTION_RANGES
+
+    assert main(["learn", "--option", "list"]) == 0
+    out = capsys.readouterr().out
+    assert "track_wear                 a number in [-0.5, 0.5]" in out
+    assert len(out.splitlines()) == len(LEARNER_OPTION_RANGES)
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["learn", "--option", "drift_axis=2", "--oracle", "fitness"], "drift_axis 2 names no"),
+        (["learn", "--option", "drift_axis=7"], "drift_axis=7: it takes a whole number in [0, 3]"),
         (["learn", "--option", "speed"], "--option needs NAME=VALUE"),
-        (["learn", "--option", "gamma=fast"], "is not a number"),
+        (["learn", "--option", "track_wear=fast"], "is not a number"),
+        (["learn", "--option", "gamma=1"], "unknown learner option 'gamma' (--option list"),
+        (["learn", "--option", "track_wear=-1"], "track_wear=-1: it takes a number in [-0.5, 0.5]"),
+        (["learn", "--option", "track_wear=off"], "track_wear cannot be off"),
+        (["learn", "--option", "fallback_cells_1d=-5"], "fallback_cells_1d=-5: it takes a whole"),
+        (["learn", "--option", "n_successes_to_fit=2.5"], "n_successes_to_fit=2.5: it takes a"),
+        (["learn", "--option", "track_plan=0.5"], "track_plan=0.5: it takes 0 (off) or 1 (on)"),
+        (["learn", "--option", "min_weight=nan"], "min_weight=nan: it takes a number in (0, 1]"),
     ],
 )
 def test_bad_learner_options_are_one_line_and_exit_2(argv, words, capsys, tmp_path):

@@ -3,7 +3,9 @@ on every command, and faults on stderr in the commands' words."""
 
 from __future__ import annotations
 
+import errno
 import logging
+import os
 import shlex
 import subprocess
 import sys
@@ -11,7 +13,12 @@ import sys
 import pytest
 
 from robota_gui.cli import main
-from robota_gui.logging_setup import LOG_FILE_ENV, configure_logging, default_log_path
+from robota_gui.logging_setup import (
+    LOG_FILE_ENV,
+    configure_logging,
+    default_log_path,
+    log_file_problem,
+)
 
 
 def test_help_names_the_log_file(capsys):
@@ -69,3 +76,101 @@ def test_a_closed_pipe_ends_quietly(tmp_path):
     )
     assert pipe.stdout.startswith("ID")
     assert "Traceback" not in pipe.stderr and "BrokenPipe" not in pipe.stderr, pipe.stderr
+
+
+def _unwritable_log_files(tmp_path) -> list[str]:
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a folder")
+    paths = [str(tmp_path), str(a_file / "x.log")]
+    if os.path.exists("/dev/full"):
+        paths.append("/dev/full")  # every write fails with "No space left on device"
+    return paths
+
+
+def test_a_log_file_given_that_cannot_be_written_is_refused_before_the_command(tmp_path, capsys):
+    """Issue 29, item 8: `--log-file /dev/full` gave no word at all."""
+    for path in _unwritable_log_files(tmp_path):
+        with pytest.raises(SystemExit) as caught:
+            main(["--log-file", path, "ports"])
+        err = capsys.readouterr().err
+        assert caught.value.code == 2, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, err
+        assert f"argument --log-file: cannot write the log file {path}" in lines[0], err
+    assert "a device" in log_file_problem("/dev/full") if os.path.exists("/dev/full") else True
+    assert "a folder" in log_file_problem(tmp_path)
+    assert log_file_problem(os.devnull) == ""  # the usual way to keep no log
+    assert log_file_problem(tmp_path / "new" / "deeper" / "x.log") == ""
+
+
+class _FullDisk:
+    """A log stream whose writes fail, as on a full disk, while `disk["full"]`."""
+
+    def __init__(self, real, disk: dict) -> None:
+        self.real = real
+        self.disk = disk
+
+    def write(self, text: str) -> int:
+        if self.disk["full"]:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return self.real.write(text)
+
+    def __getattr__(self, name: str):
+        return getattr(self.real, name)
+
+
+def test_a_full_disk_is_said_once_in_words_and_the_loss_noted_after(tmp_path, capsys):
+    path = configure_logging("info", tmp_path / "x.log")
+    handler = next(
+        h for h in logging.getLogger().handlers if getattr(h, "baseFilename", "") == str(path)
+    )
+    disk = {"full": True}
+    real_open = handler._open
+    handler._open = lambda: _FullDisk(real_open(), disk)  # each reopening meets it too
+    handler.stream.close()
+    handler.stream = handler._open()
+    log = logging.getLogger("robota_gui.test")
+    for i in range(5):
+        log.info("record %d", i)
+    err = capsys.readouterr().err
+    assert "Logging error" not in err and "Traceback" not in err, err
+    assert err.count("cannot write the log file") == 1, err
+    assert "No space left on device" in err
+    disk["full"] = False
+    log.info("the disk has room again")
+    handler.flush()
+    text = path.read_text(encoding="utf-8")
+    assert "5 log record(s) were lost while the log file could not be written" in text
+    assert "the disk has room again" in text and "record 0" not in text
+
+
+def test_under_a_file_size_limit_the_log_never_prints_a_logging_traceback(tmp_path):
+    resource = pytest.importorskip("resource")
+    log_file = tmp_path / "limited.log"
+    script = (
+        "import logging\n"
+        "from robota_gui.logging_setup import configure_logging\n"
+        f"configure_logging('info', {str(log_file)!r})\n"
+        "log = logging.getLogger('robota_gui.test')\n"
+        "for i in range(50):\n"
+        "    log.info('line %d %s', i, 'x' * (2000 if i % 10 == 9 else 20))\n"
+        "print('done')\n"
+    )
+
+    def limit_file_size() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1000, 1000))
+
+    run = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=limit_file_size,
+    )
+    assert run.returncode == 0 and run.stdout.strip() == "done", run.stderr
+    assert "Logging error" not in run.stderr and "Traceback" not in run.stderr, run.stderr
+    assert run.stderr.count("cannot write the log file") == 1, run.stderr
+    # The short lines around the long ones still reach a file: it rotates below the limit.
+    written = "".join(p.read_text(encoding="utf-8", errors="replace")
+                      for p in tmp_path.glob("limited.log*"))  # fmt: skip
+    assert "line 48 " in written

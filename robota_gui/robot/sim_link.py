@@ -34,6 +34,8 @@ TICK_S = 0.001
 SPIN_S = 0.0015
 #: Bytes the simulated firmware can hold back when the host reads too slowly.
 TX_BUFFER_BYTES = 64 * 1024
+#: Longest delay a fault may put on each byte (latency_ms, jitter_ms).
+MAX_DELAY_MS = 10_000.0
 
 
 @dataclass(frozen=True)
@@ -71,8 +73,14 @@ class SimFaults:
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be between 0 and 1, not {value}")
         for name in ("latency_ms", "jitter_ms"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must not be negative")
+            # Past 10 s a byte's delay is no line fault but a link that is gone: say
+            # is_stalled or is_disconnected for that.
+            if not 0.0 <= getattr(self, name) <= MAX_DELAY_MS:
+                raise ValueError(f"{name} must be between 0 and {MAX_DELAY_MS:g} ms")
+
+
+_TRUE_WORDS = ("1", "true", "yes", "on")
+_FALSE_WORDS = ("0", "false", "no", "off")
 
 
 def parse_faults(specs: list[str] | tuple[str, ...]) -> SimFaults:
@@ -85,7 +93,10 @@ def parse_faults(specs: list[str] | tuple[str, ...]) -> SimFaults:
         if name not in known:
             raise ValueError(f"unknown fault '{name}'; known: {', '.join(sorted(known))}")
         if name.startswith("is_"):
-            values[name] = not sep or text.strip().lower() in ("1", "true", "yes", "on")
+            flag = text.strip().lower()
+            if sep and flag not in _TRUE_WORDS + _FALSE_WORDS:
+                raise ValueError(f"fault {name} is on or off (e.g. {name} or {name}=off)")
+            values[name] = not sep or flag in _TRUE_WORDS
         else:
             try:
                 values[name] = float(text)
@@ -177,7 +188,7 @@ def remove_stale_sim_folders(temp_dir: str | None = None) -> list[str]:
     `shutdown`). Only folders of this user, that are real folders (a link is never followed)
     and hold nothing but a simulator's own entries, are removed. Returns the removed paths."""
     base = temp_dir or tempfile.gettempdir()
-    removed = []
+    removed: list[str] = []
     try:
         names = [n for n in os.listdir(base) if n.startswith(SIM_DIR_PREFIX)]
     except OSError:
