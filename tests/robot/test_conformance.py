@@ -305,8 +305,11 @@ def test_dropped_telemetry_is_said_and_a_dropped_event_fails():
     report = _check(DropsEveryTenthTel, only=["telemetry_rate", "unsolicited_seq"])
     assert report.is_conforming, "\n".join(report.lines())
     assert "missing while telemetry was on" in report.results[-1].detail
-    report = _check(DropsTeleoperatedLaunchedEvents, only=["busy", "unsolicited_seq"])
-    assert [r.verdict for r in report.results] == [Verdict.PASS, Verdict.PASS, Verdict.FAIL]
+    # The watchdog's EVT comes after the last launch's: every gap is followed by a frame.
+    rules = ["busy", "watchdog_idle", "unsolicited_seq"]
+    report = _check(DropsTeleoperatedLaunchedEvents, only=rules)
+    verdicts = [r.verdict for r in report.results]
+    assert verdicts == [Verdict.PASS] * 3 + [Verdict.FAIL], "\n".join(report.lines())
     assert "events lost" in report.results[-1].detail
 
 
@@ -440,9 +443,9 @@ class _HeldUpHost:
 def test_a_reply_waiting_in_the_hosts_own_backlog_is_not_called_missing():
     # Over TCP, where the reader that trusted in_waiting saw two bytes of it by the deadline.
     with serve(SimulatedRobota(seed=1), tcp=True) as handle:
-        port = _HeldUpHost(serial.serial_for_url(handle.url, timeout=0.05), b" STATE*", stall_s=1.2)
+        port = _HeldUpHost(serial.serial_for_url(handle.url, timeout=0.05), b" STATE*", stall_s=2.0)
         try:
-            report = Checker(port, seed=9, reply_timeout_s=0.5).run(only=["basic_commands"])
+            report = Checker(port, seed=9, reply_timeout_s=1.0).run(only=["basic_commands"])
         finally:
             port.close()
     assert port.n_stalls == 1
@@ -450,7 +453,7 @@ def test_a_reply_waiting_in_the_hosts_own_backlog_is_not_called_missing():
 
 
 class _LateResetReply(SimulatedRobota):
-    """Answers a RESET that finds the e-stop released 1.5 s late; everything else in time."""
+    """Answers a RESET that finds the e-stop released 3 s late; everything else in time."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -461,7 +464,7 @@ class _LateResetReply(SimulatedRobota):
         reply = super()._cmd_reset(frame, now)
         if was_latched:
             return reply
-        self.held.append((now + 1500.0, reply))
+        self.held.append((now + 3000.0, reply))
         return b""
 
     def _advance(self) -> None:
@@ -474,12 +477,12 @@ def test_a_late_reply_to_reset_is_called_late_not_a_second_estop_reset():
     with serve(_LateResetReply(seed=1)) as handle:
         port = serial.serial_for_url(handle.url, timeout=0.05)
         try:
-            report = Checker(port, seed=9, reply_timeout_s=0.5).run(only=["estop"])
+            report = Checker(port, seed=9, reply_timeout_s=1.0).run(only=["estop"])
         finally:
             port.close()
     estop = report.results[1]
     assert estop.verdict is Verdict.FAIL, "\n".join(report.lines())
-    assert estop.detail.startswith("no reply to RESET while not latched within 0.50 s")
+    assert estop.detail.startswith("no reply to RESET while not latched within 1.00 s")
 
 
 def test_a_slow_line_is_kept_alive_while_the_checker_waits_for_replies():
