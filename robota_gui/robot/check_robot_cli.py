@@ -30,7 +30,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="with 'firmware': build it with a planted fault (FAULT_NO_WATCHDOG, "
         "FAULT_LOWERCASE_HEX), to see the checker catch it",
     )
-    parser.add_argument("--baud", type=int, default=115200, help="UART speed (default 115200)")
+    parser.add_argument(
+        "--baud",
+        type=int,
+        default=115200,
+        help="UART speed (default 115200); on a real UART the telemetry asked for fits half the "
+        "line, and the reply latency leaves out the reply's own time on it",
+    )
     parser.add_argument(
         "--timeout-s", type=float, default=0.5, help="reply timeout per command (default 0.5)"
     )
