@@ -93,7 +93,8 @@ class _TcpRobot:
         with client:
             client.sendall(self._payload)
             with contextlib.suppress(OSError):
-                client.recv(1)  # hold the connection until the reader closes it
+                while client.recv(4096):  # the reader's keep-alive PINGs, until it closes
+                    pass
 
     def close(self) -> None:
         self._listener.close()
