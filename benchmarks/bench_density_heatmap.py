@@ -122,9 +122,13 @@ class Pipeline:
         return self.grid
 
     def draw(self, md, full: bool) -> None:
+        self.make_frame(self.worker, md, self.grid)
+        self.show(full)
+
+    def show(self, full: bool) -> None:
+        """The window's part: the frame handed to the view, and the paint."""
         from robota_gui.gui.density_view import ViewTrials
 
-        self.make_frame(self.worker, md, self.grid)
         frame = self.worker.latest()
         if full:
             self.view._generation += 1  # every cached key stale: all is drawn anew
@@ -199,24 +203,32 @@ def compare_full(old: Pipeline, new: Pipeline, md, repeats: int, naive: bool) ->
 
 
 def compare_trials(old: Pipeline, new: Pipeline, md, next_failure, n_trials: int) -> dict:
-    """Per-trial update: each pipeline's own replica told the same failures."""
+    """Per-trial update: each pipeline's own replica told the same failures. Split as the app
+    splits it: the density thread (the replica's tell, the grid, the frame) and the window
+    (show_state and the paint)."""
     mds = {"old": md.copy(), "new": md.copy()}
     for p in (old, new):
         p.new_grid(mds[p.name])
         p.draw(mds[p.name], full=True)
-    times: dict = {"old": ([], [], []), "new": ([], [], [])}
+    # Per pipeline: total wall, total CPU, tell wall, density-thread CPU, window CPU.
+    times: dict = {"old": ([], [], [], [], []), "new": ([], [], [], [], [])}
     for _ in range(n_trials):
         x = next_failure()
         for p in (old, new):
             m = mds[p.name]
             with Clock() as tell:
                 m.tell(x, False, wearing=m._tracker is not None)
-            with Clock() as rest:
+            with Clock() as density:
                 p.grid.update()
-                p.draw(m, full=False)
-            times[p.name][0].append(tell.wall + rest.wall)
-            times[p.name][1].append(tell.cpu + rest.cpu)
-            times[p.name][2].append(tell.wall)
+                p.make_frame(p.worker, m, p.grid)
+            with Clock() as window:
+                p.show(full=False)
+            t = times[p.name]
+            t[0].append(tell.wall + density.wall + window.wall)
+            t[1].append(tell.cpu + density.cpu + window.cpu)
+            t[2].append(tell.wall)
+            t[3].append(tell.cpu + density.cpu)
+            t[4].append(window.cpu)
     return {k: tuple(statistics.median(v) for v in t) for k, t in times.items()} | {
         "p90": {k: float(np.percentile(t[0], 90)) for k, t in times.items()}
     }
@@ -300,11 +312,15 @@ def main(argv: list[str] | None = None) -> int:
                     f"{full['old_vs_naive']:.1e}; max |new - old| {full['old_vs_new']:.1e}"
                 )
             trials = compare_trials(old, new, md, next_failure, args.trials)
-            (ow, oc, ot), (nw, nc, nt) = trials["old"], trials["new"]
+            (ow, oc, ot, od, og), (nw, nc, nt, nd, ng) = trials["old"], trials["new"]
             print(
                 f"    per trial    old {ow:7.1f} / {oc:7.1f}   new {nw:7.1f} / {nc:7.1f}   "
                 f"old/new {ow / nw:5.1f}x wall (p90 old {trials['p90']['old']:.1f}, new "
-                f"{trials['p90']['new']:.1f}; of which the replica's tell {ot:.1f} / {nt:.1f})"
+                f"{trials['p90']['new']:.1f}; the replica's tell {ot:.1f} / {nt:.1f} wall)"
+            )
+            print(
+                f"      CPU split: density thread (tell, grid, frame) old {od:.1f}, new "
+                f"{nd:.1f}; window (show_state, paint) old {og:.1f}, new {ng:.1f}"
             )
             target = TARGET_FULL_MS.get(k)
             if target is not None and "learner's run" in title:
@@ -314,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
             summary.append(
                 (f"per trial, {title}: <= {TARGET_TRIAL_MS:.0f} ms", nc, TARGET_TRIAL_MS)
             )
+            summary.append(("  of which the density thread's update", nd, TARGET_TRIAL_MS))
         md, _ = like_a_run(1000)
         gain = blas_gain(new, old, md, args.repeats)
         cores = n_cores()
