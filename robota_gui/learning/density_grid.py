@@ -94,7 +94,7 @@ class DensityGrid:
         self._shape = shape_t
         self._other = [j for j in range(dim) if j not in axes_t]
         self._fixed_u = fixed_u
-        self._ranges = [(float(r[0]), float(r[1])) for r in ranges]
+        self._ranges = [(float(r[0]), float(r[1])) for r in ranges if r is not None]
         self._fixed = None if fixed is None else lo + fixed_u * width
         self.centres: list[NDArray[np.float64]] = [
             _cell_centres(float(r[0]), float(r[1]), n) for r, n in zip(ranges, shape_t, strict=True)
@@ -230,8 +230,9 @@ class DensityGrid:
             shape = list(self._shape)
             shape[p] = n + 2 * margin
             inner = DensityGrid(
-                md, *ranges, shape=shape, axes=self._axes, fixed=self._fixed, frame=True
-            )
+                md, ranges[0], ranges[1] if len(ranges) > 1 else None, shape=shape,
+                axes=self._axes, fixed=self._fixed, frame=True,
+            )  # fmt: skip
             self._tracked, self._tracked_first = inner, first - margin
             changed = True
         else:
@@ -495,13 +496,13 @@ class DensityGrid:
                 1, centres[sel], sds[sel], 0, gy, (los[1][sel], his[1][sel])
             )
             fx[: k1 - k0] *= -h[sel, None]
-            fx = fx.reshape(n_groups, m, gx)
-            fy = fy.reshape(n_groups, m, gy)
+            gfx = fx.reshape(n_groups, m, gx)  # by group
+            gfy = fy.reshape(n_groups, m, gy)
             a = np.ones((n_groups, 1, gx))
             b = np.ones((n_groups, 1, gy))
             for j in range(m):
-                a = np.concatenate((a, fx[:, j, None, :] * a), axis=1)
-                b = np.concatenate((b, fy[:, j, None, :] * b), axis=1)
+                a = np.concatenate((a, gfx[:, j, None, :] * a), axis=1)
+                b = np.concatenate((b, gfy[:, j, None, :] * b), axis=1)
             # (groups, Gx, 2^m), rows contiguous: what numpy's matmul hands to BLAS.
             a_t = np.ascontiguousarray(a.transpose(0, 2, 1))
             for g in range(n_groups):
