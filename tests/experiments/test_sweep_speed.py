@@ -4,6 +4,11 @@ and cells run with BLAS on one thread give the same outcomes as with BLAS's own 
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -49,17 +54,41 @@ def test_clairvoyant_on_the_grid_plays_what_the_scalar_search_played(model: str)
         assert W.run_cell(cell).outcomes == _clairvoyant_scalar(cell)
 
 
+#: One seed of each BLAS-heavy learner on a 2-D model: 6 cells, seconds idle.
+_BLAS_CELLS = [
+    W.Cell(m, lrn.value, 3)
+    for m in ("fast-saturation", "rising-threshold")
+    for lrn in (W.Learner.GP_THOMPSON, W.Learner.GP_THOMPSON_FORGET, W.Learner.ROBUST)
+]
+
+#: Runs `_BLAS_CELLS` in a child whose BLAS has two threads; prints their outcomes.
+_CHILD = """
+import json, sys
+import threadpoolctl
+from robota_gui.experiments import wear_sweep as W
+threads = [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
+cells = [W.Cell(*c) for c in json.loads(sys.argv[1])]
+print(json.dumps({"threads": threads, "outcomes": [W.run_cell(c).outcomes for c in cells]}))
+"""
+
+
 def test_cells_on_one_blas_thread_give_the_outcomes_of_blas_threads() -> None:
-    # One seed of each BLAS-heavy learner on a 2-D model: 6 cells run 3 times, seconds idle
-    # (two seeds each doubled the time).
-    cells = [
-        W.Cell(m, lrn.value, 3)
-        for m in ("fast-saturation", "rising-threshold")
-        for lrn in (W.Learner.GP_THOMPSON, W.Learner.GP_THOMPSON_FORGET, W.Learner.ROBUST)
-    ]
-    plain = [W.run_cell(c) for c in cells]  # BLAS as the process has it
-    assert list(map_cells(W.run_cell, cells, workers=1)) == plain
-    assert list(map_cells(W.run_cell, cells, workers=2)) == plain
+    """The BLAS-threaded side runs in a child told to use two threads, so the comparison holds
+    whatever this process was given (CI runs the tests on one BLAS thread, as the app does)."""
+    pytest.importorskip("threadpoolctl")
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2",
+           "MKL_NUM_THREADS": "2"}  # fmt: skip
+    cells = json.dumps([[c.model, c.learner, c.seed] for c in _BLAS_CELLS])
+    child = subprocess.run(
+        [sys.executable, "-c", _CHILD, cells],
+        env=env, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    threaded = json.loads(child.stdout.splitlines()[-1])
+    assert threaded["threads"] and all(n == 2 for n in threaded["threads"])
+    one_thread = [r.outcomes for r in map_cells(W.run_cell, _BLAS_CELLS, workers=1)]
+    assert one_thread == threaded["outcomes"]
+    in_processes = [r.outcomes for r in map_cells(W.run_cell, _BLAS_CELLS, workers=2)]
+    assert in_processes == threaded["outcomes"]
 
 
 def test_single_thread_blas_limits_blas_while_it_is_entered() -> None:
