@@ -175,12 +175,13 @@ def pipelines(app, cells: int) -> tuple[Pipeline, Pipeline]:
 def compare_full(old: Pipeline, new: Pipeline, md, repeats: int, naive: bool) -> dict:
     """Full grid and full redraw, old and new interleaved (so load hits both alike)."""
     res: dict = {}
-    for label, fn_name in (("grid", "new_grid"), ("redraw", "full_redraw")):
+    steps = (("grid", Pipeline.new_grid), ("redraw", Pipeline.full_redraw))
+    for label, step in steps:
         o_w, o_c, n_w, n_c = [], [], [], []
         for _ in range(repeats):
             for p, w, c in ((old, o_w, o_c), (new, n_w, n_c)):
                 with Clock() as clock:
-                    getattr(p, fn_name)(md)
+                    step(p, md)
                 w.append(clock.wall)
                 c.append(clock.cpu)
         res[label] = tuple(statistics.median(v) for v in (o_w, o_c, n_w, n_c))

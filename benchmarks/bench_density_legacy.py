@@ -174,12 +174,7 @@ class LegacyDensityGrid:
             self._values[self._outside] = -np.inf
         return changed
 
-    def recompute(self) -> None:
-        """Evaluate everything from scratch (what `update` does after a forgetting step)."""
-        self._hole_epoch_seen = None
-        self._positive_version_seen = None
-        self._shift_version_seen = -1
-        self.update()
+    # recompute() left out: the benchmark never calls it.
 
     def _cell_points_u(self) -> NDArray[np.float64]:
         dim = self._md.dim

@@ -352,3 +352,21 @@ def test_thousands_of_markers_are_added_to_their_drawing_not_drawn_again(qtbot):
     fresh.set_points(x * 0.5, y)
     assert live._cache is None
     assert plot.grab().toImage() == reference.grab().toImage()
+
+
+def test_a_marker_layer_paints_its_markers_where_its_transform_puts_them(qtbot):
+    import pyqtgraph as pg
+    from PySide6.QtGui import QImage, QPainter, QTransform
+
+    from robota_gui.gui.density_view import MarkerLayer
+
+    dot = MarkerLayer([("o", 8.0, pg.mkPen(None), pg.mkBrush("#ff0000"))])
+    dot.set_points(np.array([0.25, 0.75]), np.array([0.5, 0.5]))
+    image = QImage(100, 100, QImage.Format.Format_ARGB32_Premultiplied)
+    image.fill(0)
+    painter = QPainter(image)
+    painter.setTransform(QTransform.fromScale(100.0, 100.0))  # data 0..1 to pixels 0..100
+    dot.paint(painter, None, None)
+    painter.end()
+    assert image.pixelColor(25, 50).red() == 255 and image.pixelColor(75, 50).red() == 255
+    assert image.pixelColor(50, 50).alpha() == 0  # nothing between the two markers
