@@ -1,6 +1,7 @@
 """`CoreProcess`: the window's end of the control core. It starts the core as its own process
 (`python -m robota_gui.core`), calls it, keeps the latest state it pushes, and starts it again
-if it dies. The device facades the window uses are in `remote_devices.py`.
+if it dies. The device facades the window uses are in `remote_devices.py`; the calls they may
+make are declared once in `core_surface.py`.
 
 Niceness: the core is started from this module's link thread, which keeps the priority the
 app started with, so the core keeps normal priority after the window's GUI thread lowers its own
@@ -27,6 +28,7 @@ from typing import Any
 
 from robota_gui.core.control_core import CoreOptions
 from robota_gui.core.core_server import CoreStatus
+from robota_gui.core.core_surface import CallSpec, spec_for
 from robota_gui.core.core_wire import CoreGone, PushKind, Target
 from robota_gui.robot.interface import RobotEvent
 
@@ -38,7 +40,9 @@ KEY_ENV = "ROBOTA_CORE_KEY"
 
 class CoreProcess:
     """Thread-safe. `call` blocks until the core answers; `call_async` returns a Future;
-    `cast` sends and forgets. Raises `CoreGone` (a RobotError) when the core is not there."""
+    `cast` sends and forgets. Arguments are bound to the call's declaration before they are sent
+    (TypeError; PermissionError for a call the core does not offer). Raises `CoreGone` (a
+    RobotError) when the core is not there."""
 
     def __init__(
         self,
@@ -79,14 +83,25 @@ class CoreProcess:
             self.problems = list(self.call(Target.CORE, "problems", timeout_s=10.0))
 
     # ----- calls -------------------------------------------------------------------------------
-    def call(self, target: Target, method: str, *args: Any, timeout_s: float = 30.0, **kw: Any):
-        future = self.call_async(target, method, *args, **kw)
-        try:
-            return future.result(timeout=timeout_s)
-        except TimeoutError:
-            raise CoreGone(f"The control core did not answer {target}.{method} in time.") from None
+    def call(
+        self, target: Target, method: str, *args: Any, timeout_s: float | None = None, **kw: Any
+    ) -> Any:
+        """`target.method(*args, **kw)` in the core; waits `timeout_s` (None: the declared
+        wait) for the answer."""
+        spec = spec_for(target, method)
+        wait_s = spec.wait_s(args, kw) if timeout_s is None else timeout_s
+        return self.wait(self.request(spec, args, kw), spec, wait_s)
 
     def call_async(self, target: Target, method: str, *args: Any, **kwargs: Any) -> Future[Any]:
+        return self.request(spec_for(target, method), args, kwargs)
+
+    def cast(self, target: Target, method: str, *args: Any, **kwargs: Any) -> None:
+        self.cast_spec(spec_for(target, method), args, kwargs)
+
+    def request(self, spec: CallSpec, args: tuple, kwargs: dict[str, Any]) -> Future[Any]:
+        """Send `spec`'s call (its arguments bound first: TypeError); its answer, or the
+        core's error, comes in the Future."""
+        call_args, call_kwargs = spec.encode_args(args, kwargs)
         future: Future[Any] = Future()
         call_id = next(self._ids)
         with self._lock:
@@ -97,7 +112,7 @@ class CoreProcess:
             self._pending[call_id] = future
         try:
             with self._send_lock:
-                conn.send(("call", call_id, str(target), method, args, kwargs))
+                conn.send(("call", call_id, str(spec.target), spec.name, call_args, call_kwargs))
         except (OSError, ValueError, pickle.PicklingError) as exc:
             with self._lock:
                 self._pending.pop(call_id, None)
@@ -107,16 +122,23 @@ class CoreProcess:
                 future.set_exception(CoreGone())
         return future
 
-    def cast(self, target: Target, method: str, *args: Any, **kwargs: Any) -> None:
+    def cast_spec(self, spec: CallSpec, args: tuple, kwargs: dict[str, Any]) -> None:
+        call_args, call_kwargs = spec.encode_args(args, kwargs)
         with self._lock:
             conn = self._conn
         if conn is None:
             return
         try:
             with self._send_lock:
-                conn.send(("cast", 0, str(target), method, args, kwargs))
+                conn.send(("cast", 0, str(spec.target), spec.name, call_args, call_kwargs))
         except (OSError, ValueError):
             pass  # the link thread sees the core go and starts it again
+
+    def wait(self, future: Future[Any], spec: CallSpec, timeout_s: float) -> Any:
+        try:
+            return future.result(timeout=timeout_s)
+        except TimeoutError:
+            raise CoreGone(f"The control core did not answer {spec} in time.") from None
 
     def subscribe_events(self, callback: Callable[[RobotEvent], None]) -> Callable[[], None]:
         """Robot events as the core saw them (called on the link thread; must not block)."""

@@ -2,46 +2,43 @@
 state it shows, and, when the window is gone (closed, crashed or killed), ends its session with
 that reason, brings the robot to a stop and exits. `python -m robota_gui.core` runs it.
 
+Every call is checked before anything runs: its target and name must be declared remote in
+`core_surface`, and its arguments must bind to the declared signature; anything else gets an
+error reply.
+
 Threads: the reader (this module's `serve`) never blocks on the robot: keys, heartbeats and the
 STOP are carried out at once; calls that may wait (a handshake, a scripted trial) run on a pool,
-and teleop requests on one ordered worker so they keep their order.
+and teleop requests on one ordered worker so they keep their order (each call's `Lane`).
 """
 
 from __future__ import annotations
 
 import collections
 import contextlib
+import functools
 import itertools
 import logging
+import os
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, ClassVar
 
 from robota_gui.core.control_core import ControlCore
-from robota_gui.core.core_wire import ALLOWED_CALLS, PUSH_HZ, PushKind, Target
-from robota_gui.robot.interface import LinkStats, RobotEvent, RobotIdentity, RobotState
+from robota_gui.core.core_surface import CallSpec, Lane, spec_for
+from robota_gui.core.core_wire import PUSH_HZ, PushKind, Target
+from robota_gui.robot.interface import (
+    LinkStats,
+    RobotError,
+    RobotEvent,
+    RobotIdentity,
+    RobotState,
+)
 from robota_gui.teleop import SessionEndCause
 
 log = logging.getLogger(__name__)
-
-#: Calls carried out on the reader thread itself: they never block, and the STOP must not
-#: wait behind a handshake or a trial.
-_IMMEDIATE = {
-    (Target.TELEOP, "emergency_stop"),
-    (Target.CORE, "ping"),
-    (Target.CORE, "shutdown"),
-}
-#: Calls kept in the order they were sent (one worker): what a tab asks of a session.
-_ORDERED = {
-    Target.TELEOP,
-    Target.KEYBOARD,
-    Target.ARBITER,
-    Target.WRITERS,
-    Target.JOYSTICK,
-    Target.VIRTUAL_PAD,
-}
 
 
 @dataclass(frozen=True)
@@ -75,6 +72,24 @@ class CoreStatus:
 class CoreServer:
     """Serves one window over `conn` (a `multiprocessing.connection.Connection`)."""
 
+    #: The calls the core answers with a method of its own (by name); every other call runs
+    #: the method of the same name on its target's object (`_objects`).
+    HANDLERS: ClassVar[dict[tuple[Target, str], str]] = {
+        (Target.CORE, "ping"): "_ping",
+        (Target.CORE, "problems"): "_problems",
+        (Target.CORE, "shutdown"): "_shutdown",
+        (Target.TELEOP, "start_session"): "_start_session",
+        (Target.TELEOP, "end_session"): "_end_session",
+        (Target.TELEOP, "set_active_input"): "_set_active_input",
+        (Target.TELEOP, "discard"): "_discard",
+        (Target.TELEOP, "reset_stop"): "_reset_stop",
+        (Target.KEYBOARD, "set_bindings"): "_set_bindings",
+        (Target.SIMULATOR, "replay_launches"): "_replay_launches",
+        (Target.VIRTUAL_PAD, "attach"): "_attach_pad",
+        **{(Target.VIRTUAL_PAD, m): "_pad_call" for m in ("set_axis", "set_button", "set_hat")},
+        (Target.VIRTUAL_PAD, "detach"): "_pad_call",
+    }
+
     def __init__(self, core: ControlCore, conn: Any) -> None:
         self.core = core
         self._conn = conn
@@ -88,6 +103,22 @@ class CoreServer:
         self._pads: dict[int, Any] = {}
         self._pad_ids = itertools.count(1)
         self._publisher = threading.Thread(target=self._publish_loop, name="core-push", daemon=True)
+        self.handlers: dict[tuple[Target, str], Callable[..., Any]] = {
+            (target, method): getattr(self, name)
+            for (target, method), name in self.HANDLERS.items()
+        }
+        for method in ("set_axis", "set_button", "set_hat", "detach"):
+            self.handlers[(Target.VIRTUAL_PAD, method)] = functools.partial(self._pad_call, method)
+        self._objects: dict[Target, Callable[[], Any]] = {
+            Target.CONNECTION: lambda: core.connection,
+            Target.ROBOT: lambda: core.connection.robot,
+            Target.SIMULATOR: lambda: core.connection.simulator,
+            Target.TELEOP: lambda: core.teleop,
+            Target.KEYBOARD: lambda: core.keyboard,
+            Target.JOYSTICK: lambda: core.joystick,
+            Target.ARBITER: lambda: core.arbiter,
+            Target.WRITERS: lambda: core.writers,
+        }
 
     # ----- the reader --------------------------------------------------------------------------
     def serve(self) -> None:
@@ -114,103 +145,109 @@ class CoreServer:
     def _on_message(self, message: Any) -> None:
         try:
             kind, call_id, target_name, method, args, kwargs = message
-            target = Target(target_name)
         except (TypeError, ValueError) as exc:
             log.error("a malformed message from the window was ignored: %r (%s)", message, exc)
             return
         wants_reply = kind == "call"
+        try:
+            spec = spec_for(target_name, method)
+            call_args, call_kwargs = spec.decode_args(args, kwargs)
+        except (PermissionError, TypeError) as exc:  # not offered, or arguments that do not bind
+            if wants_reply:
+                self._send_quietly(("reply", call_id, False, _picklable_error(exc)))
+            else:
+                log.warning("a message from the window was refused: %s", exc)
+            return
 
         def run() -> None:
             try:
-                value = self._dispatch(target, method, args, kwargs)
+                value = self._dispatch(spec, call_args, call_kwargs)
             except BaseException as exc:  # every fault goes back to the caller, in words
                 if wants_reply:
-                    self._send(("reply", call_id, False, _picklable_error(exc)))
+                    self._send_quietly(("reply", call_id, False, _picklable_error(exc)))
                 else:
-                    log.warning("%s.%s failed: %s", target, method, exc)
+                    log.warning("%s failed: %s", spec, exc)
                 return
             if wants_reply:
-                self._send(("reply", call_id, True, value))
+                self._send_quietly(("reply", call_id, True, value))
 
-        if (target, method) in _IMMEDIATE or (target is Target.KEYBOARD and not wants_reply):
+        if spec.lane is Lane.IMMEDIATE:
             run()
-        elif target in _ORDERED:
+        elif spec.lane is Lane.ORDERED:
             self._ordered.submit(run)
         else:
             self._pool.submit(run)
 
-    def _dispatch(self, target: Target, method: str, args: tuple, kwargs: dict) -> Any:
-        if method not in ALLOWED_CALLS[target]:
-            raise PermissionError(f"the control core does not accept {target}.{method}")
-        core = self.core
-        if target is Target.CORE:
-            if method == "shutdown":
-                self._is_shutdown_asked = True
-                self._stop.set()
-                return None
-            return core.problems if method == "problems" else "pong"
-        if target is Target.TELEOP:
-            return self._teleop_call(method, args, kwargs)
-        if target is Target.KEYBOARD and method == "set_bindings":
-            core.keyboard.bindings = args[0]
-            return None
-        if target is Target.WRITERS:
-            return getattr(core.writers, method)(*args, **kwargs)
-        if target is Target.VIRTUAL_PAD:
-            return self._virtual_pad_call(method, args, kwargs)
-        obj = {
-            Target.CONNECTION: core.connection,
-            Target.ROBOT: core.connection.robot,
-            Target.SIMULATOR: core.connection.simulator,
-            Target.KEYBOARD: core.keyboard,
-            Target.JOYSTICK: core.joystick,
-            Target.ARBITER: core.arbiter,
-        }[target]
+    def _dispatch(self, spec: CallSpec, args: list, kwargs: dict[str, Any]) -> Any:
+        handler = self.handlers.get((spec.target, spec.name))
+        if handler is not None:
+            return handler(*args, **kwargs)
+        obj = self._objects[spec.target]()
         if obj is None:
-            from robota_gui.robot.interface import RobotError
+            raise RobotError("link_lost", f"No {spec.target} in the control core now.")
+        return getattr(obj, spec.name)(*args, **kwargs)
 
-            raise RobotError("link_lost", f"No {target} in the control core now.")
-        value = getattr(obj, method)(*args, **kwargs)
-        if target is Target.CONNECTION and method == "connect":
-            return value  # RobotIdentity
-        return value
+    # ----- the calls the core answers itself ---------------------------------------------------
+    def _ping(self) -> str:
+        return "pong"
 
-    def _virtual_pad_call(self, method: str, args: tuple, kwargs: dict) -> Any:
+    def _problems(self) -> list[str]:
+        return list(self.core.problems)
+
+    def _shutdown(self) -> None:
+        self._is_shutdown_asked = True
+        self._stop.set()
+
+    def _start_session(self, handle: int | None, quota: int = 20, previous: tuple = ()) -> None:
+        writer = None if handle is None else self.core.writers.get(handle)
+        self.core.teleop.start_session(writer, quota, previous)
+
+    def _end_session(
+        self, timeout_s: float = 5.0, cause: SessionEndCause = SessionEndCause.OPERATOR
+    ) -> bool:
+        done = self.core.teleop.end_session(timeout_s, wait=True, cause=cause)
+        return done.is_set()
+
+    def _set_active_input(self, kind: str) -> None:
+        source = self.core.joystick if kind == "joystick" else self.core.keyboard
+        if source is None:
+            raise ValueError("no joystick layer in the control core")
+        self.core.teleop.set_active_input(source)
+
+    # discard and reset_stop give a Future in the core: its outcome (or error) is the reply.
+    def _discard(self, trial_index: int, reason: str) -> None:
+        self.core.teleop.discard(trial_index, reason).result(timeout=10.0)
+
+    def _reset_stop(self) -> None:
+        self.core.teleop.reset_stop().result(timeout=10.0)
+
+    def _set_bindings(self, bindings: Any) -> None:
+        self.core.keyboard.bindings = bindings
+
+    def _replay_launches(self, trials: tuple) -> None:
+        simulator = self.core.connection.simulator
+        if simulator is None:
+            raise RobotError("link_lost", "No simulator in the control core now.")
+        simulator.replay_launches(trials)
+
+    def _attach_pad(self, *args: Any, **kwargs: Any) -> tuple[int, int]:
         from robota_gui.inputs.virtual_joystick import VirtualJoystick
 
         pad_layer = self.core.joystick
         if pad_layer is None:
             raise ValueError("no joystick layer in the control core to plug a pad into")
-        if method == "attach":
-            pad = VirtualJoystick.attach(*args, run_in_sdl=pad_layer.call_in_sdl_thread, **kwargs)
-            handle = next(self._pad_ids)
-            self._pads[handle] = pad
-            return handle, pad.instance_id
-        handle, *rest = args
-        pad = self._pads[handle]
+        pad = VirtualJoystick.attach(*args, run_in_sdl=pad_layer.call_in_sdl_thread, **kwargs)
+        handle = next(self._pad_ids)
+        self._pads[handle] = pad
+        return handle, pad.instance_id
+
+    def _pad_call(self, method: str, handle: int, *args: Any) -> Any:
+        pad = self._pads.get(handle)
+        if pad is None:
+            raise ValueError(f"no virtual pad {handle} in the control core")
         if method == "detach":
             del self._pads[handle]
-        return getattr(pad, method)(*rest, **kwargs)
-
-    def _teleop_call(self, method: str, args: tuple, kwargs: dict) -> Any:
-        teleop = self.core.teleop
-        if method == "start_session":
-            handle, quota, previous = args
-            writer = None if handle is None else self.core.writers.get(handle)
-            return teleop.start_session(writer, quota, previous)
-        if method == "set_active_input":
-            source = self.core.joystick if args[0] == "joystick" else self.core.keyboard
-            if source is None:
-                raise ValueError("no joystick layer in the control core")
-            return teleop.set_active_input(source)
-        if method == "end_session":
-            cause = SessionEndCause(kwargs.get("cause", SessionEndCause.OPERATOR))
-            done = teleop.end_session(kwargs.get("timeout_s", 5.0), wait=True, cause=cause)
-            return done.is_set()
-        value = getattr(teleop, method)(*args, **kwargs)
-        if method in ("discard", "reset_stop"):
-            return value.result(timeout=10.0)  # a Future: its outcome (or error) is the reply
-        return value
+        return getattr(pad, method)(*args)
 
     # ----- the publisher -----------------------------------------------------------------------
     def _publish_loop(self) -> None:
@@ -262,8 +299,6 @@ class CoreServer:
                 pad.name, pad.state, pad.devices(), pad.latest(), pad.profile, pad.pump_hz
             )
         active = "joystick" if pad is not None and core.teleop.active_input is pad else "keyboard"
-        import os
-
         return CoreStatus(
             t_s=time.monotonic(),
             port=conn.port,

@@ -1,5 +1,5 @@
 """What crosses between the window and the control core: the message shapes, the closed set of
-targets, and the calls each target accepts (anything else is refused, by name).
+targets and the pushes (the calls each target accepts are declared in `core_surface`).
 
 Messages are pickled tuples over an authenticated local `multiprocessing.connection`:
 - window -> core: `("call", call_id, target, method, args, kwargs)`, answered by
@@ -42,61 +42,6 @@ class PushKind(enum.StrEnum):
     TRIALS = "trials"  # tuple[TrialRecord, ...] of the running session
     EVENTS = "events"  # list[RobotEvent] since the last push
     PROBLEM = "problem"  # str: a fault in the core, in words
-
-
-#: The calls each target accepts. A name not listed here is refused with an error.
-ALLOWED_CALLS: dict[Target, frozenset[str]] = {
-    Target.CORE: frozenset({"ping", "problems", "shutdown"}),
-    Target.CONNECTION: frozenset({"connect", "disconnect"}),
-    Target.ROBOT: frozenset(
-        {
-            "home",
-            "stream_setpoint",
-            "stop_motion",
-            "launch",
-            "start_strike",
-            "run_trial",
-            "emergency_stop",
-            "reset_stop",
-            "query_state",
-            "set_telemetry_rate",
-            "stats",
-            "maintenance",
-        }
-    ),
-    Target.SIMULATOR: frozenset(
-        {
-            "reboot",
-            "trip_watchdog",
-            "press_estop_button",
-            "maintenance",
-            "set_faults",
-            "stats",
-            "replay_launches",
-            "disconnect",
-            "restore",
-        }
-    ),
-    Target.TELEOP: frozenset(
-        {
-            "start_session",
-            "end_session",
-            "label",
-            "hold_review",
-            "accept_outcome",
-            "discard",
-            "emergency_stop",
-            "reset_stop",
-            "set_active_input",
-            "set_settings",
-        }
-    ),
-    Target.KEYBOARD: frozenset({"press", "release", "release_all", "heartbeat", "set_bindings"}),
-    Target.JOYSTICK: frozenset({"select_device", "set_profile", "calibrate_neutral"}),
-    Target.ARBITER: frozenset({"acquire", "release"}),
-    Target.WRITERS: frozenset({"create", "resume", "finish"}),
-    Target.VIRTUAL_PAD: frozenset({"attach", "set_axis", "set_button", "set_hat", "detach"}),
-}
 
 
 class CoreGone(RobotError):

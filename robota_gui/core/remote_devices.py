@@ -2,6 +2,10 @@
 (`RobotConnection`, `SerialRobot`, `TeleopLoop`, `KeyboardInput`, `PygameJoystick`,
 `ControlArbiter`, `SessionWriter`), so a tab works the same with the core in this process or in
 its own. Reads come from the state the core pushes (they never block); commands are calls.
+
+Each facade derives from the proxy `core_surface` generates from its surface's declaration:
+the remote calls are those methods; what a facade writes itself is what the declaration marks
+local (`FACADES` maps each surface to its facade, for the surface test).
 """
 
 from __future__ import annotations
@@ -15,50 +19,32 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from robota_gui.core import core_surface as surface
 from robota_gui.core.core_client import CoreProcess
 from robota_gui.core.core_wire import Target
 from robota_gui.inputs import KeyboardInput
+from robota_gui.inputs.interface import StrikeTrigger
 from robota_gui.inputs.keyboard_input import KeyBindings
+from robota_gui.robot.control_arbiter import ControlArbiter
 from robota_gui.robot.interface import (
     LinkStats,
     RobotError,
     RobotEvent,
     RobotIdentity,
     RobotState,
-    TrialResult,
 )
 from robota_gui.storage import SessionMeta, TrialRecord
 from robota_gui.teleop import SessionEndCause, TeleopSettings, TeleopSnapshot
 
 log = logging.getLogger(__name__)
 
-#: A handshake may take several retries on a noisy link (docs/protocol.md section 4).
-CONNECT_TIMEOUT_S = 60.0
-#: The simulator's fault buttons the core offers (no arguments).
-_SIMULATOR_BUTTONS = (
-    "reboot",
-    "trip_watchdog",
-    "press_estop_button",
-    "maintenance",
-    "disconnect",
-    "restore",
-)
 #: How long a facade waits for the core's pushed state to show a change it just made.
 _STATUS_WAIT_S = 2.0
 #: How long after choosing an input the core's state may still show the old one.
 _SETTLE_S = 0.1
 
 
-def _log_failure(what: str) -> Callable[[Future[Any]], None]:
-    def done(future: Future[Any]) -> None:
-        exc = future.exception()
-        if exc is not None:
-            log.warning("%s failed in the control core: %s", what, exc)
-
-    return done
-
-
-class RemoteRobot:
+class RemoteRobot(surface.proxy_class(surface.RobotCalls)):
     """The core's robot. Commands block until the robot answered (through the core)."""
 
     def __init__(self, link: CoreProcess) -> None:
@@ -75,7 +61,7 @@ class RemoteRobot:
         return status is not None and status.is_connected
 
     def connect(self) -> RobotIdentity:
-        return self._link.call(Target.CONNECTION, "connect", timeout_s=CONNECT_TIMEOUT_S)
+        return self._link.call(Target.CONNECTION, "connect", None)  # the declared wait
 
     def disconnect(self) -> None:
         self._link.call(Target.CONNECTION, "disconnect")
@@ -93,79 +79,15 @@ class RemoteRobot:
             return LinkStats(None, 0.0, 0, 0, "no robot")
         return status.stats
 
-    def _call(self, method: str, *args: Any, timeout_s: float = 30.0) -> Any:
-        return self._link.call(Target.ROBOT, method, *args, timeout_s=timeout_s)
 
-    def home(self) -> None:
-        self._call("home")
-
-    def stream_setpoint(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
-        return self._call("stream_setpoint", theta1_deg, theta2_deg)
-
-    def stop_motion(self) -> None:
-        self._call("stop_motion")
-
-    def launch(self, speed: float) -> float:
-        return self._call("launch", speed)
-
-    def start_strike(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
-        return self._call("start_strike", theta1_deg, theta2_deg)
-
-    def run_trial(
-        self,
-        speed: float,
-        delay_ms: float,
-        theta1_deg: float,
-        theta2_deg: float,
-        timeout_s: float = 5.0,
-    ) -> TrialResult:
-        # The core's driver has its own timeout and reconciliation; ours only guards against a
-        # core that went away in the middle (then CoreGone, a RobotError, is raised).
-        return self._call(
-            "run_trial",
-            speed,
-            delay_ms,
-            theta1_deg,
-            theta2_deg,
-            timeout_s,
-            timeout_s=timeout_s + 30,
-        )
-
-    def emergency_stop(self) -> None:
-        self._call("emergency_stop")
-
-    def reset_stop(self) -> None:
-        self._call("reset_stop")
-
-    def query_state(self) -> RobotState:
-        return self._call("query_state")
-
-    def set_telemetry_rate(self, hz: int) -> int:
-        return self._call("set_telemetry_rate", hz)
-
-    def maintenance(self) -> None:
-        self._call("maintenance")
-
-
-class RemoteSimulator:
+class RemoteSimulator(surface.proxy_class(surface.SimulatorCalls)):
     """The built-in simulator in the core: its fault-injection buttons."""
 
     def __init__(self, link: CoreProcess) -> None:
         self._link = link
 
-    def __getattr__(self, name: str) -> Callable[..., Any]:
-        if name not in _SIMULATOR_BUTTONS:
-            raise AttributeError(f"the simulator in the control core has no {name!r} here")
-        return lambda: self._link.call(Target.SIMULATOR, name)
 
-    def set_faults(self, faults: Any = None, **changes: Any) -> Any:
-        return self._link.call(Target.SIMULATOR, "set_faults", faults, **changes)
-
-    def replay_launches(self, trials: Any) -> None:
-        self._link.call(Target.SIMULATOR, "replay_launches", list(trials), timeout_s=120.0)
-
-
-class RemoteConnection:
+class RemoteConnection(surface.proxy_class(surface.ConnectionCalls)):
     """The core's `RobotConnection`. `robot` is None while the core has none."""
 
     def __init__(self, link: CoreProcess, port: str) -> None:
@@ -194,17 +116,18 @@ class RemoteConnection:
         return self._robot.is_connected
 
     def connect(self, port: str | None = None) -> RobotIdentity:
-        identity = self._link.call(Target.CONNECTION, "connect", port, timeout_s=CONNECT_TIMEOUT_S)
+        identity = super().connect(port)
         wanted = port or self.port
         # The next pushed state shows the robot, so `robot` is set once this returns.
         self._link.wait_status(lambda s: s.has_robot and s.port == wanted, 5.0)
         return identity
 
     def disconnect(self) -> None:
-        self._link.call(Target.CONNECTION, "disconnect")
+        super().disconnect()
         self._link.wait_status(lambda s: not s.has_robot, 5.0)
 
-    close = disconnect
+    def close(self) -> None:
+        self.disconnect()
 
     def subscribe(self, callback: Callable[[RobotEvent], None]) -> Callable[[], None]:
         return self._link.subscribe_events(callback)
@@ -216,9 +139,10 @@ class RemoteKeyboard(KeyboardInput):
     keyboard, which the control loop reads (its freshness is judged there)."""
 
     def __init__(self, link: CoreProcess, **kwargs: Any) -> None:
-        self._link: CoreProcess | None = None
+        self._core: Any = None
         super().__init__(**kwargs)
-        self._link = link
+        self._core = surface.proxy_class(surface.KeyboardCalls)()
+        self._core._link = link
 
     @property
     def bindings(self) -> KeyBindings:
@@ -226,32 +150,35 @@ class RemoteKeyboard(KeyboardInput):
 
     @bindings.setter
     def bindings(self, value: KeyBindings) -> None:
+        if self._core is not None:
+            self._core.set_bindings(value)  # checked here first: a wrong value raises here
         self._bindings = value
-        if self._link is not None:
-            self._link.cast(Target.KEYBOARD, "set_bindings", value)
+
+    def set_bindings(self, bindings: KeyBindings) -> None:
+        self.bindings = bindings
 
     def press(self, key: str) -> bool:
-        if self._link is not None:
-            self._link.cast(Target.KEYBOARD, "press", key)
+        if self._core is not None:
+            self._core.press(key)
         return super().press(key)
 
     def release(self, key: str) -> bool:
-        if self._link is not None:
-            self._link.cast(Target.KEYBOARD, "release", key)
+        if self._core is not None:
+            self._core.release(key)
         return super().release(key)
 
     def release_all(self) -> None:
-        if self._link is not None:
-            self._link.cast(Target.KEYBOARD, "release_all")
+        if self._core is not None:
+            self._core.release_all()
         super().release_all()
 
     def heartbeat(self) -> None:
-        if self._link is not None:
-            self._link.cast(Target.KEYBOARD, "heartbeat")
+        if self._core is not None:
+            self._core.heartbeat()
         super().heartbeat()
 
 
-class RemoteJoystick:
+class RemoteJoystick(surface.proxy_class(surface.JoystickCalls)):
     """The core's joystick layer (pygame runs in the core, so a stalled window cannot hide an
     unplug from the control loop)."""
 
@@ -309,16 +236,17 @@ class RemoteJoystick:
         self, n_axes: int = 6, n_buttons: int = 12, **kwargs: Any
     ) -> RemoteVirtualPad:
         """Plug an SDL virtual pad into the core's joystick layer (see `VirtualJoystick`)."""
-        return RemoteVirtualPad(self._link, n_axes, n_buttons, **kwargs)
+        return RemoteVirtualPad.attach(self._link, n_axes, n_buttons, **kwargs)
 
-    def select_device(self, guid: str | None) -> None:
-        self._link.call(Target.JOYSTICK, "select_device", guid)
+    @property
+    def preferred_trigger(self) -> StrikeTrigger:
+        return StrikeTrigger.DEFLECTION  # as PygameJoystick's: a pad strikes by deflection
 
     def set_profile(self, profile: Any, *, save: bool = True) -> Any:
-        return self._shown(self._link.call(Target.JOYSTICK, "set_profile", profile, save=save))
+        return self._shown(super().set_profile(profile, save=save))
 
     def calibrate_neutral(self, *, save: bool = True) -> Any:
-        return self._shown(self._link.call(Target.JOYSTICK, "calibrate_neutral", save=save))
+        return self._shown(super().calibrate_neutral(save=save))
 
     def _shown(self, profile: Any) -> Any:
         """Wait until the pushed state shows `profile`, so `profile` reads it back."""
@@ -330,36 +258,44 @@ class RemoteJoystick:
 
 class RemoteVirtualPad:
     """An SDL virtual pad plugged into the core's joystick layer (tests, demos, benchmarks):
-    the surface of `VirtualJoystick`."""
+    the surface of `VirtualJoystick`, each call naming the pad by its handle."""
 
-    def __init__(self, link: CoreProcess, n_axes: int, n_buttons: int, **kwargs: Any) -> None:
-        self._link = link
+    def __init__(self, core: Any, handle: int, instance_id: int, n_axes: int, n_buttons: int):
+        self._core = core
+        self._handle: int | None = handle
+        self.instance_id = instance_id
         self.n_axes, self.n_buttons = n_axes, n_buttons
-        self._handle: int | None
-        self._handle, self.instance_id = link.call(
-            Target.VIRTUAL_PAD, "attach", n_axes, n_buttons, **kwargs
-        )
+
+    @classmethod
+    def attach(
+        cls, link: CoreProcess, n_axes: int = 6, n_buttons: int = 12, **kwargs: Any
+    ) -> RemoteVirtualPad:
+        """Plug a new pad into the core's joystick layer (`VirtualJoystick.attach` there)."""
+        core = surface.proxy_class(surface.VirtualPadCalls)()
+        core._link = link
+        handle, instance_id = core.attach(n_axes, n_buttons, **kwargs)
+        return cls(core, handle, instance_id, n_axes, n_buttons)
 
     @property
     def is_attached(self) -> bool:
         return self._handle is not None
 
     def set_axis(self, axis: int, value: float) -> None:
-        self._link.call(Target.VIRTUAL_PAD, "set_axis", self._handle, axis, value)
+        self._core.set_axis(self._handle, axis, value)
 
     def set_button(self, button: int, is_pressed: bool) -> None:
-        self._link.call(Target.VIRTUAL_PAD, "set_button", self._handle, button, is_pressed)
+        self._core.set_button(self._handle, button, is_pressed)
 
     def set_hat(self, hat: int, x: int, y: int) -> None:
-        self._link.call(Target.VIRTUAL_PAD, "set_hat", self._handle, hat, x, y)
+        self._core.set_hat(self._handle, hat, x, y)
 
     def detach(self) -> None:
         handle, self._handle = self._handle, None
         if handle is not None:
-            self._link.call(Target.VIRTUAL_PAD, "detach", handle)
+            self._core.detach(handle)
 
 
-class RemoteArbiter:
+class RemoteArbiter(surface.proxy_class(surface.ArbiterCalls)):
     """The core's `ControlArbiter`: who drives the robot is decided in one place, there."""
 
     def __init__(self, link: CoreProcess) -> None:
@@ -371,17 +307,23 @@ class RemoteArbiter:
         return status.owner if status is not None else None
 
     def acquire(self, who: str) -> None:
-        self._link.call(Target.ARBITER, "acquire", who)
+        super().acquire(who)
         self._link.wait_status(lambda s: s.owner == who, _STATUS_WAIT_S)
 
     def release(self, who: str) -> None:
-        self._link.call(Target.ARBITER, "release", who)
+        super().release(who)
         # Reads come from the pushed state: wait for one that shows the release.
         self._link.wait_status(lambda s: s.owner != who, _STATUS_WAIT_S)
+
+    lease = ControlArbiter.lease  # acquire and release (these) around a block
 
 
 class RemoteSessionWriter:
     """A session writer held by the core; the window names it by handle."""
+
+    handle: int
+    meta: SessionMeta
+    path: Path
 
     def __init__(self, link: CoreProcess, handle: int, meta: SessionMeta, path: Path) -> None:
         self._link = link
@@ -421,22 +363,20 @@ class RemoteSessionWriter:
         self._link.call(Target.WRITERS, "finish", self.handle, keep_open=keep_open)
 
 
-class RemoteWriters:
+class RemoteWriters(surface.proxy_class(surface.WritersCalls)):
     """Opens human-session writers in the core (`SessionStore.create`/`resume` there)."""
 
     def __init__(self, link: CoreProcess) -> None:
         self._link = link
 
-    def create(self, meta: SessionMeta) -> RemoteSessionWriter:
-        return RemoteSessionWriter(self._link, *self._link.call(Target.WRITERS, "create", meta))
+    def create(self, meta: SessionMeta) -> RemoteSessionWriter:  # type: ignore[override]
+        return RemoteSessionWriter(self._link, *super().create(meta))
 
-    def resume(self, session_id: str) -> RemoteSessionWriter:
-        return RemoteSessionWriter(
-            self._link, *self._link.call(Target.WRITERS, "resume", session_id)
-        )
+    def resume(self, session_id: str) -> RemoteSessionWriter:  # type: ignore[override]
+        return RemoteSessionWriter(self._link, *super().resume(session_id))
 
 
-class RemoteTeleop:
+class RemoteTeleop(surface.proxy_class(surface.TeleopCalls)):
     """The core's `TeleopLoop`: the same requests, and `snapshot()` from the pushed state."""
 
     def __init__(
@@ -481,9 +421,9 @@ class RemoteTeleop:
         if quota < 1:
             raise ValueError("the trial quota must be at least 1")
         handle = None if writer is None else writer.handle
-        self._link.call(Target.TELEOP, "start_session", handle, int(quota), tuple(previous))
+        super().start_session(handle, int(quota), tuple(previous))
 
-    def end_session(
+    def end_session(  # type: ignore[override]
         self,
         timeout_s: float = 5.0,
         *,
@@ -491,44 +431,21 @@ class RemoteTeleop:
         cause: SessionEndCause = SessionEndCause.OPERATOR,
     ) -> threading.Event:
         done = threading.Event()
-        future = self._link.call_async(
-            Target.TELEOP, "end_session", timeout_s=timeout_s, cause=str(cause)
-        )
+        future = super().end_session(timeout_s, cause)
         future.add_done_callback(lambda _f: done.set())
-        future.add_done_callback(_log_failure("ending the session"))
         if wait:
             done.wait(timeout_s + 5.0)
         return done
 
-    def _request(self, method: str, *args: Any) -> Future[Any]:
-        future = self._link.call_async(Target.TELEOP, method, *args)
-        future.add_done_callback(_log_failure(method))
-        return future
-
-    def label(self, outcome: str, reason: str = "") -> None:
+    def label(self, outcome: str, reason: str = "") -> None:  # type: ignore[override]
         if outcome not in ("hit", "miss"):
             raise ValueError("label must be hit or miss")
-        self._request("label", outcome, reason)
+        super().label(outcome, reason)
 
-    def hold_review(self) -> None:
-        self._request("hold_review")
-
-    def accept_outcome(self) -> None:
-        self._request("accept_outcome")
-
-    def discard(self, trial_index: int, reason: str) -> Future[None]:
-        return self._request("discard", trial_index, reason)
-
-    def emergency_stop(self, reason: str = "STOP pressed") -> None:
-        self._request("emergency_stop", reason)
-
-    def reset_stop(self) -> Future[None]:
-        return self._request("reset_stop")
-
-    def set_active_input(self, source: Any) -> None:
+    def set_active_input(self, source: Any) -> None:  # type: ignore[override]
         kind = "joystick" if source is self._joystick and source is not None else "keyboard"
         self._chosen = (source, time.monotonic())
-        self._request("set_active_input", kind)
+        super().set_active_input(kind)
 
     @property
     def active_input(self) -> Any:
@@ -547,6 +464,22 @@ class RemoteTeleop:
     def inputs(self) -> tuple[Any, ...]:
         return (self._joystick, self._keyboard) if self._joystick else (self._keyboard,)
 
-    def set_settings(self, settings: TeleopSettings) -> None:
+    def set_settings(self, settings: TeleopSettings) -> Future[Any]:
         self.settings = settings
-        self._request("set_settings", settings)
+        return super().set_settings(settings)
+
+
+#: The window's facade of each surface (None: the core's own calls, made by `CoreProcess`).
+FACADES: dict[type, type | None] = {
+    surface.CoreCalls: None,
+    surface.ConnectionCalls: RemoteConnection,
+    surface.RobotCalls: RemoteRobot,
+    surface.SimulatorCalls: RemoteSimulator,
+    surface.TeleopCalls: RemoteTeleop,
+    surface.KeyboardCalls: RemoteKeyboard,
+    surface.JoystickCalls: RemoteJoystick,
+    surface.VirtualPadCalls: RemoteVirtualPad,
+    surface.ArbiterCalls: RemoteArbiter,
+    surface.WritersCalls: RemoteWriters,
+    surface.SessionWriterView: RemoteSessionWriter,
+}
