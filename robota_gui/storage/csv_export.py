@@ -30,8 +30,10 @@ from robota_gui.storage.records import (
     LoadedSession,
     SessionMeta,
     StorageError,
+    brief,
     parse_utc,
 )
+from robota_gui.storage.session_folder import create_private_file
 from robota_gui.storage.session_store import LOG_FILE, SessionStore, _fsync_dir, _storage_error
 
 if TYPE_CHECKING:
@@ -105,9 +107,9 @@ class ExportFilters:
         if meta.pilot and not self.include_pilot:
             return "pilot session (use --include-pilot)"
         if self.subjects and meta.subject_id not in self.subjects:
-            return f"subject {meta.subject_id!r} not selected"
+            return f"subject {brief(meta.subject_id)} not selected"
         if self.kinds and meta.kind not in self.kinds:
-            return f"kind {meta.kind!r} not selected"
+            return f"kind {brief(meta.kind)} not selected"
         created = parse_utc(meta.created_at).date()
         if self.since is not None and created < self.since:
             return f"created {created} before {self.since}"
@@ -338,7 +340,8 @@ def _session_part_in_worker(
     try:
         part = _session_part(SessionStore(root), sid, filters, True, is_text_raw)
         if part.data:
-            with open(part_file, "wb") as fh:
+            # A part is someone's trial data too: private like the export (never via a link).
+            with os.fdopen(create_private_file(part_file), "wb") as fh:
                 fh.write(part.data)
             part = part._replace(data=b"", part_file=part_file)
         return part
@@ -499,7 +502,8 @@ def iter_export_csv(
         with contextlib.ExitStack() as stack:
             fh = None
             if not problems:
-                fh = stack.enter_context(open(tmp, "wb"))
+                # Created private (0600, or 0640 for a lab group), never through a link.
+                fh = stack.enter_context(os.fdopen(create_private_file(tmp), "wb"))
                 fh.write((",".join(CSV_COLUMNS) + "\n").encode("utf-8"))
             n_workers = _n_export_workers(store, ids, workers) if fh is not None else 1
             if n_workers > 1:

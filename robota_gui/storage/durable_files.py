@@ -9,10 +9,10 @@ from __future__ import annotations
 import errno
 import logging
 import os
-import uuid
 from pathlib import Path
 
 from robota_gui.storage.records import StorageError
+from robota_gui.storage.session_folder import SessionFolder
 
 try:  # POSIX: an flock on a lock file tells a live writer apart from a crashed one.
     import fcntl
@@ -71,41 +71,6 @@ def write_all(fd: int, data: bytes) -> None:
         view = view[n:]
 
 
-def write_file_durably(path: Path, data: bytes) -> None:
-    """Write a new file via a temporary name + fsync + rename, so it is whole or absent."""
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o644)
-        try:
-            write_all(fd, data)
-            sync_data(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-        fsync_dir(path.parent)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise storage_error("write", path, exc) from None
-
-
-def append_durably(path: Path, line: bytes) -> None:
-    """Append one line to an existing file and fsync it; a failed write leaves no partial line."""
-    try:
-        fd = os.open(path, os.O_WRONLY | os.O_APPEND | getattr(os, "O_BINARY", 0))
-        try:
-            size = os.fstat(fd).st_size
-            try:
-                write_all(fd, line)
-            except OSError:
-                os.ftruncate(fd, size)
-                raise
-            sync_data(fd)
-        finally:
-            os.close(fd)
-    except OSError as exc:
-        raise storage_error("append to", path, exc) from None
-
-
 def _try_lock(fd: int) -> bool:
     """Take the exclusive lock on an open lock file without waiting; False if someone holds it."""
     try:
@@ -127,16 +92,14 @@ class SessionLock:
     process dies, so a crashed writer never leaves a session locked.
     """
 
-    def __init__(self, folder: Path) -> None:
+    def __init__(self, folder: SessionFolder) -> None:
         self._fd: int | None = None
-        try:
-            fd = os.open(folder / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise storage_error("open the lock of", folder, exc) from None
+        # Never through a link: a dangling `.lock` link would create its target outside.
+        fd = folder.open(LOCK_FILE, os.O_RDWR | os.O_CREAT, verb="open the lock of")
         if not _try_lock(fd):
             os.close(fd)
             raise StorageError(
-                f"session {folder.name} is being written by another window or process; "
+                f"session {folder.path.name} is being written by another window or process; "
                 "finish or close it there first"
             )
         self._fd = fd
@@ -147,25 +110,14 @@ class SessionLock:
             self._fd = None
 
 
-def is_locked(folder: Path) -> bool:
-    """True while a live writer holds the session in `folder` (probes the lock, never waits)."""
+def is_locked(folder: SessionFolder) -> bool:
+    """True while a live writer holds the session in `folder` (probes the lock, never waits).
+    A `.lock` that is a link is no lock (the load reports the link)."""
     try:
-        fd = os.open(folder / LOCK_FILE, os.O_RDWR if msvcrt is not None else os.O_RDONLY)
-    except OSError:
+        fd = folder.open(LOCK_FILE, os.O_RDWR if msvcrt is not None else os.O_RDONLY)
+    except StorageError:
         return False
     try:
         return not _try_lock(fd)  # a lock we took is dropped by the close below
     finally:
         os.close(fd)
-
-
-def remove_tree(path: Path) -> None:
-    """Remove a half-built, never-published session folder (our own temporary files only)."""
-    if not path.exists():
-        return
-    for child in sorted(path.rglob("*"), reverse=True):
-        if child.is_dir():
-            child.rmdir()
-        else:
-            child.unlink()
-    path.rmdir()

@@ -6,15 +6,20 @@ from __future__ import annotations
 
 import os
 import socket
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 from robota_gui.storage.records import utc_now_iso
+from robota_gui.storage.session_folder import file_mode, make_private_dir
 
 try:
     import fcntl
 except ImportError:  # pragma: no cover - Windows: no claim, as for the session locks
     fcntl = None  # type: ignore[assignment]
+
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+_NONBLOCK = getattr(os, "O_NONBLOCK", 0)  # a FIFO in its place must not block the window
 
 #: The claim file in the sessions folder (not a session: session folders are directories).
 CLAIM_FILE = ".robota-app.lock"
@@ -51,9 +56,17 @@ class SessionsFolderClaim:
         if fcntl is None:  # pragma: no cover
             return cls(root, None)
         try:
-            root.mkdir(parents=True, exist_ok=True)
-            fd = os.open(root / CLAIM_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+            make_private_dir(root, parents=True)
+            # Never through a link: the claim file is truncated and written below.
+            fd = os.open(root / CLAIM_FILE, os.O_RDWR | os.O_CREAT | _NOFOLLOW, file_mode())
         except OSError:
+            return cls(root, None)
+        try:
+            is_file = stat.S_ISREG(os.fstat(fd).st_mode)
+        except OSError:
+            is_file = False
+        if not is_file:
+            os.close(fd)
             return cls(root, None)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -72,7 +85,11 @@ class SessionsFolderClaim:
     def holder(root: str | Path) -> ClaimHolder:
         """Who holds `root`'s claim, from its file."""
         try:
-            lines = (Path(root) / CLAIM_FILE).read_text(encoding="utf-8").splitlines()
+            fd = os.open(Path(root) / CLAIM_FILE, os.O_RDONLY | _NOFOLLOW | _NONBLOCK)
+            try:
+                lines = os.read(fd, 4096).decode("utf-8").splitlines()  # a few short lines
+            finally:
+                os.close(fd)
         except (OSError, UnicodeDecodeError):
             lines = []
         pid, host, since = [*lines, "", "", ""][:3]

@@ -9,6 +9,7 @@ import enum
 import json
 import math
 import re
+import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -29,6 +30,29 @@ NO_VALUE = math.nan
 #: The trial values that may be "no value" (NO_VALUE): what a robot reports only when the
 #: event happened. A hit or a miss was launched, so it always has its speed.
 NULLABLE_TRIAL_FIELDS: tuple[str, ...] = ("speed", "delay_ms", "theta1_deg", "theta2_deg")
+
+#: The range of each trial value, on writing and on reading (docs/data-format.md, "Ranges"). From
+#: the robot's limits (docs/protocol.md, section 3) with room to spare for another robot: a row
+#: outside them was not written by this program and is a problem, never a trial.
+SPEED_RANGE = (0.0, 1.0)  # the launch speed is a fraction of full speed
+DELAY_RANGE_MS = (0.0, 60_000.0)  # ΔT: Robota 1's dtmax is 2000 ms; 30 times that
+ANGLE_RANGE_DEG = (-180.0, 180.0)  # a joint angle; Robota 1 reaches -105..21.27
+FITNESS_RANGE = (-1e6, 1e6)  # the Fitness Gaussian gives 0..1; other fitness functions fit
+#: Text bounds: a reason is a sentence or two, names and codes a line.
+MAX_REASON_CHARS = 2000
+MAX_UID_CHARS = 64
+MAX_NAME_CHARS = 200  # operator, subject_id, app_version
+MAX_NOTES_CHARS = 20_000
+#: Characters never kept in a one-line text: C0 and C1 controls (ANSI escapes begin with ESC)
+#: and DEL. Tab, CR and LF are kept in notes and old reasons, and shown as spaces.
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
+_ANY_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+# What `printable` shows differently: controls, and the marks that turn text right to left.
+_NOT_SHOWN = re.compile(r"[\x00-\x1f\x7f-\x9f\u200e\u200f\u202a-\u202e\u2066-\u2069]")
+_brief_repr = reprlib.Repr()
+_brief_repr.maxstring = _brief_repr.maxother = 60
+_brief_repr.maxlist = _brief_repr.maxdict = _brief_repr.maxtuple = 4
+_brief_repr.maxlevel = 2
 
 SessionKind = Literal["human", "learning", "experiment"]
 TrialOutcome = Literal["hit", "miss", "aborted"]
@@ -108,7 +132,7 @@ def sanitize_session_id(text: str) -> str:
         if "." in cleaned:
             cleaned = cleaned.replace(".", "_", 1)
     if not cleaned or not _ID_RE.match(cleaned):
-        raise StorageError(f"cannot build a session id from {text!r}: use letters and digits")
+        raise StorageError(f"cannot build a session id from {brief(text)}: use letters and digits")
     return cleaned
 
 
@@ -122,16 +146,16 @@ def check_session_id(session_id: str) -> str:
     """Return `session_id` if it is a valid folder name inside the sessions root, else raise."""
     if not isinstance(session_id, str) or not _ID_RE.match(session_id) or ".." in session_id:
         raise StorageError(
-            f"invalid session id {session_id!r}: use 1-120 letters, digits, '.', '_' or '-', "
+            f"invalid session id {brief(session_id)}: use 1-120 letters, digits, '.', '_' or '-', "
             "starting with a letter or digit (sanitize_session_id() makes one from any text)"
         )
     if session_id.endswith("."):
         raise StorageError(
-            f"invalid session id {session_id!r}: Windows cannot store a name ending in '.'"
+            f"invalid session id {brief(session_id)}: Windows cannot store a name ending in '.'"
         )
     if _is_windows_reserved(session_id):
         raise StorageError(
-            f"invalid session id {session_id!r}: Windows reserves that name for a device "
+            f"invalid session id {brief(session_id)}: Windows reserves that name for a device "
             "(CON, PRN, AUX, NUL, COM1-9, LPT1-9)"
         )
     return session_id
@@ -159,9 +183,11 @@ def parse_utc(text: str) -> datetime:
     try:
         when = datetime.fromisoformat(text)
     except (TypeError, ValueError):
-        raise StorageError(f"{text!r} is not an ISO 8601 time") from None
+        raise StorageError(f"{brief(text)} is not an ISO 8601 time") from None
     if when.tzinfo is None:
-        raise StorageError(f"time {text!r} has no time zone; ISO 8601 UTC ('...Z') is required")
+        raise StorageError(
+            f"time {brief(text)} has no time zone; ISO 8601 UTC ('...Z') is required"
+        )
     return when.astimezone(UTC)
 
 
@@ -203,10 +229,19 @@ class SessionMeta:
         """Return a normalised copy (UTC time, plain JSON dicts) or raise StorageError."""
         check_session_id(self.session_id)
         if self.kind not in SESSION_KINDS:
-            raise StorageError(f"session kind must be one of {SESSION_KINDS}, not {self.kind!r}")
+            raise StorageError(
+                f"session kind must be one of {SESSION_KINDS}, not {brief(self.kind)}"
+            )
         for name in ("operator", "subject_id", "notes", "app_version"):
-            if not is_clean_text(getattr(self, name)):
+            value = getattr(self, name)
+            if not is_clean_text(value):
                 raise StorageError(f"session {name} must be text (valid Unicode)")
+            is_notes = name == "notes"
+            bound = MAX_NOTES_CHARS if is_notes else MAX_NAME_CHARS
+            if len(value) > bound:
+                raise StorageError(f"session {name} has {len(value)} characters, more than {bound}")
+            if has_control_chars(value, is_multiline=is_notes):
+                raise StorageError(f"session {name} holds control characters (terminal escapes?)")
         for name in ("pilot", "synthetic"):
             if not isinstance(getattr(self, name), bool):
                 raise StorageError(f"session {name} must be true or false")
@@ -395,32 +430,73 @@ def check_trial_fields(
     speed of an aborted trial (never launched); infinities, text and booleans never are.
     """
     problems = []
-    for name, value in (
-        ("speed", speed),
-        ("delay_ms", delay_ms),
-        ("theta1_deg", theta1_deg),
-        ("theta2_deg", theta2_deg),
+    for name, value, (low, high) in (
+        ("speed", speed, SPEED_RANGE),
+        ("delay_ms", delay_ms, DELAY_RANGE_MS),
+        ("theta1_deg", theta1_deg, ANGLE_RANGE_DEG),
+        ("theta2_deg", theta2_deg, ANGLE_RANGE_DEG),
     ):
         if is_no_value(value):
             if name == "speed" and outcome in ("hit", "miss"):
                 problems.append(f"a {outcome} needs its speed (the ball was launched)")
         elif not _is_finite_number(value):
-            problems.append(f"{name} must be a finite number or no value, not {value!r}")
+            problems.append(f"{name} must be a finite number or no value, not {brief(value)}")
+        elif not low <= value <= high:
+            problems.append(f"{name} {value!r:.30} is outside its range {low:g} to {high:g}")
     if fitness is not None and not _is_finite_number(fitness):
-        problems.append(f"fitness must be a finite number or None, not {fitness!r}")
+        problems.append(f"fitness must be a finite number or None, not {brief(fitness)}")
+    elif fitness is not None and not FITNESS_RANGE[0] <= fitness <= FITNESS_RANGE[1]:
+        problems.append(f"fitness {fitness!r:.30} is outside its range")
     if outcome not in OUTCOMES:
-        problems.append(f"outcome must be one of {', '.join(OUTCOMES)}, not {outcome!r}")
+        problems.append(f"outcome must be one of {', '.join(OUTCOMES)}, not {brief(outcome)}")
     if outcome_source not in OUTCOME_SOURCES:
         problems.append(
-            f"outcome_source must be one of {', '.join(OUTCOME_SOURCES)}, not {outcome_source!r}"
+            f"outcome_source must be one of {', '.join(OUTCOME_SOURCES)}, "
+            f"not {brief(outcome_source)}"
         )
     if outcome_source == "none" and outcome != "aborted":
         problems.append("outcome_source 'none' is only for aborted trials; say who decided")
     if not is_clean_text(reason):
         problems.append("reason must be text (valid Unicode)")
+    elif len(reason) > MAX_REASON_CHARS:
+        problems.append(f"reason has {len(reason)} characters, more than {MAX_REASON_CHARS}")
+    elif has_control_chars(reason, is_multiline=True):
+        problems.append("reason holds control characters (terminal escapes?)")
     elif outcome == "aborted" and not reason.strip():
         problems.append("an aborted trial needs a reason")
     return problems
+
+
+def brief(value: Any) -> str:
+    """A short repr of any value for a message (a 100 MB string gives 60 characters)."""
+    return _brief_repr.repr(value)
+
+
+def has_control_chars(text: str, *, is_multiline: bool = False) -> bool:
+    """True when `text` holds a control character (with `is_multiline`, tab, CR and LF do not
+    count)."""
+    return (_CONTROL if is_multiline else _ANY_CONTROL).search(text) is not None
+
+
+def printable(text: Any, max_chars: int | None = None) -> str:
+    """Text as it is shown (terminal, window): tab, CR and LF as spaces, other controls and
+    direction marks as U+FFFD, cut to `max_chars` with "…"."""
+    text = str(text) if not isinstance(text, str) else text
+    if max_chars is not None and len(text) > max_chars:
+        text = text[: max_chars - 1] + "…"
+    if _NOT_SHOWN.search(text) is None:
+        return text
+    return _NOT_SHOWN.sub(lambda m: " " if m.group() in "\t\r\n" else "\ufffd", text)
+
+
+def clean_reason(reason: str) -> str:
+    """A reason as the writer saves it: controls other than tab, CR and LF become spaces, and
+    it is cut to MAX_REASON_CHARS. A reason is words for people; a trial is never lost for
+    them, so the writer cleans them rather than refusing the row."""
+    cleaned = _CONTROL.sub(" ", reason)
+    if len(cleaned) > MAX_REASON_CHARS:
+        cleaned = cleaned[: MAX_REASON_CHARS - 1] + "…"
+    return cleaned
 
 
 def is_clean_text(value: Any) -> bool:

@@ -13,6 +13,7 @@ import json
 import logging
 import os
 import re
+import stat
 import threading
 import time
 import uuid
@@ -25,16 +26,14 @@ from typing import Any, NamedTuple
 from robota_gui.storage.durable_files import (
     LOCK_FILE,
     SessionLock,
-    append_durably,
     fsync_dir,
     is_locked,
-    remove_tree,
     storage_error,
     sync_data,
     write_all,
-    write_file_durably,
 )
 from robota_gui.storage.records import (
+    MAX_REASON_CHARS,
     NO_VALUE,
     SCHEMA_VERSION,
     LoadedSession,
@@ -45,16 +44,29 @@ from robota_gui.storage.records import (
     _plain_json,
     check_session_id,
     check_trial_fields,
+    clean_reason,
     format_utc,
+    has_control_chars,
     is_clean_text,
     is_no_value,
+    printable,
     utc_now_iso,
+)
+from robota_gui.storage.session_folder import (
+    SessionFolder,
+    dir_mode,
+    link_refused,
+    make_private_dir,
+    remove_tree,
+    walk_names,
 )
 from robota_gui.storage.trial_log import (
     LOG_FILE,
     TrialColumn,
     encode_log_line,
     is_checked_log,
+    is_log_header,
+    is_samples_path,
     log_header_bytes,
     parse_log,
     scan_records,
@@ -73,6 +85,12 @@ CREATING_PREFIX = ".creating-"
 _CREATED_ENTRIES = {META_FILE, LOG_FILE, SAMPLES_DIR}  # what `create` builds, with its .tmp files
 _KNOWN_ENTRIES = {META_FILE, LOG_FILE, SAMPLES_DIR, RECOVERED_DIR, LOCK_FILE}
 _SAMPLES_RE = re.compile(r"^trial_(\d+)\.npz$")
+# What a crash inside `SessionFolder.write_durably` of a samples file leaves: its temporary file.
+_SAMPLES_TMP_RE = re.compile(r"^\.trial_(\d{6})\.npz\.[0-9a-f]{8}\.tmp$")
+#: Entries a session keeps as real files or folders; a link under one of these names is refused.
+_NEVER_LINKS = (META_FILE, LOG_FILE, SAMPLES_DIR, RECOVERED_DIR, LOCK_FILE)
+#: session.json holds a few kB; anything this big was not written by the store.
+MAX_META_BYTES = 16 * 1024 * 1024
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
 
 
@@ -98,9 +116,12 @@ class SessionWriter:
     """
 
     def __init__(
-        self, folder: Path, meta: SessionMeta, trials: list[TrialRecord], lock: SessionLock
+        self, folder: SessionFolder, meta: SessionMeta, trials: list[TrialRecord], lock: SessionLock
     ) -> None:
-        self._folder = folder
+        # The writer owns `folder` (every write goes through it, never through a link) and
+        # closes it with the lock.
+        self._dir = folder
+        self._folder = folder.path
         self._meta = meta
         self._lock = lock
         self._mutex = threading.Lock()
@@ -109,16 +130,18 @@ class SessionWriter:
         self._discarded = {t.trial_index for t in trials if t.discarded}
         self._pending_samples: str | None = None
         self._is_broken = False
-        log = folder / LOG_FILE
+        self._fd: int | None = None
         try:
             # Appends follow the log's own schema, so a resumed schema 1 log stays readable.
-            with open(log, "rb") as fh:
-                self._is_checked = is_checked_log(fh.readline(65536))
-            self._fd: int | None = os.open(log, os.O_WRONLY | os.O_APPEND)
+            self._is_checked = is_checked_log(folder.read_line(LOG_FILE))
+            self._fd = folder.open(LOG_FILE, os.O_WRONLY | os.O_APPEND)
             self._size = os.fstat(self._fd).st_size
-        except OSError as exc:
+        except BaseException:
+            if self._fd is not None:
+                os.close(self._fd)
             lock.release()
-            raise storage_error("open", log, exc) from None
+            folder.close()
+            raise
 
     @property
     def session_id(self) -> str:
@@ -167,7 +190,14 @@ class SessionWriter:
             buffer = io.BytesIO()
             np.savez(buffer, **clean)
             name = samples_name(trial_index)
-            write_file_durably(self._folder / name, buffer.getvalue())
+            # Never over a file this writer did not write: it belongs to someone (a crash
+            # leaves one there only when recovery could not show it to be torn).
+            if name != self._pending_samples and self._dir.lstat(name) is not None:
+                raise StorageError(
+                    f"{self._folder / name} already exists and is no saved trial's; move it "
+                    "out of the session (or close and resume the session) to record samples"
+                )
+            self._dir.write_durably(name, buffer.getvalue())
             self._pending_samples = name
             return name
 
@@ -191,6 +221,15 @@ class SessionWriter:
         The record gets `trial_index = next_trial_index` and a fresh `trial_uid`. Raises
         StorageError (nothing written) for invalid values or a full disk.
         """
+        if isinstance(reason, str):
+            cleaned = clean_reason(reason)
+            if cleaned != reason:
+                log.warning(
+                    "the reason of trial %d was cut or had control characters replaced: %s",
+                    self._next_index,
+                    printable(reason, 120),
+                )
+                reason = cleaned
         problems = check_trial_fields(
             speed=speed,
             delay_ms=delay_ms,
@@ -276,6 +315,7 @@ class SessionWriter:
             os.close(self._fd)
             self._fd = None
         self._lock.release()
+        self._dir.close()
 
     def _check_usable(self) -> None:
         if self._fd is None:
@@ -316,6 +356,11 @@ def _check_discard(trial_index: int, reason: str, indices: set[int], discarded: 
         raise StorageError(f"trial {trial_index} is already discarded")
     if not is_clean_text(reason) or not reason.strip():
         raise StorageError("discarding a trial needs a reason (valid text)")
+    if len(reason) > MAX_REASON_CHARS or has_control_chars(reason, is_multiline=True):
+        raise StorageError(
+            f"a discard reason is text of at most {MAX_REASON_CHARS} characters, without "
+            "control characters"
+        )
 
 
 class SessionStore:
@@ -337,48 +382,73 @@ class SessionStore:
         return path
 
     def exists(self, session_id: str) -> bool:
-        return self.folder(session_id).is_dir()
+        """True when something holds the session's name (a link too: it is refused later)."""
+        return os.path.lexists(self.folder(session_id))
+
+    def _open(self, session_id: str) -> SessionFolder:
+        """The session's folder opened for writing; refused when it is a link or holds one
+        where the session keeps a real file or folder (before anything else is looked at)."""
+        folder = self.folder(session_id)
+        if not os.path.lexists(folder):
+            raise StorageError(f"there is no session {session_id} in {self.root}")
+        sf = SessionFolder(folder)
+        links: list[str] = []
+        _planted_links(sf, links)
+        if links:
+            sf.close()
+            raise StorageError(links[0])
+        return sf
 
     def create(self, meta: SessionMeta) -> SessionWriter:
         """Start a new session; refuses an id that exists. Returns its writer."""
         meta = meta.validated()
         target = self.folder(meta.session_id)
-        if target.exists():
+        if os.path.lexists(target):
             raise StorageError(f"session {meta.session_id} already exists; choose another id")
         try:
-            self.root.mkdir(parents=True, exist_ok=True)
+            make_private_dir(self.root, parents=True)
         except OSError as exc:
             raise storage_error("create", self.root, exc) from None
         # Build the folder under a hidden name and rename it into place, so a session folder
         # never exists without its metadata.
         tmp = self.root / f"{CREATING_PREFIX}{meta.session_id}-{uuid.uuid4().hex[:8]}"
         try:
-            tmp.mkdir()
-            (tmp / SAMPLES_DIR).mkdir()
-            write_file_durably(tmp / META_FILE, _meta_bytes(meta))
-            write_file_durably(tmp / LOG_FILE, log_header_bytes())
-            fsync_dir(tmp)
+            os.mkdir(tmp, dir_mode())
+            with SessionFolder(tmp) as building:
+                building.mkdir(SAMPLES_DIR)
+                building.write_durably(META_FILE, _meta_bytes(meta))
+                building.write_durably(LOG_FILE, log_header_bytes())
+                building.fsync_dir()
             os.rename(tmp, target)
             fsync_dir(self.root)
         except OSError as exc:
-            remove_tree(tmp)
-            if target.exists():
+            _remove_quietly(tmp)
+            if os.path.lexists(target):
                 raise StorageError(
                     f"session {meta.session_id} already exists; choose another id"
                 ) from None
             raise storage_error("create", target, exc) from None
         except StorageError:
-            remove_tree(tmp)
+            _remove_quietly(tmp)
             raise
-        return SessionWriter(target, meta, [], SessionLock(target))
+        folder = SessionFolder(target)
+        try:
+            lock = SessionLock(folder)
+        except BaseException:
+            folder.close()
+            raise
+        return SessionWriter(folder, meta, [], lock)
 
     def session_ids(self) -> list[str]:
-        """Ids of the session folders under the root, sorted."""
+        """Ids of the session folders under the root, sorted; a link with a session's name is
+        one too (it is listed with its problem, never read or written)."""
         if not self.root.is_dir():
             return []
         ids = []
         for entry in os.scandir(self.root):
-            if entry.name.startswith(".") or not entry.is_dir():
+            if entry.name.startswith("."):
+                continue
+            if not (entry.is_symlink() or entry.is_dir(follow_symlinks=False)):
                 continue
             try:
                 check_session_id(entry.name)
@@ -408,7 +478,7 @@ class SessionStore:
         They never held a trial (a session is published by renaming its finished folder), so
         nothing is lost. Only folders older than `min_age_s` are touched: a younger one may be
         another process's `create` at work. Returns the names removed; a folder holding files
-        `create` never writes is left alone and logged.
+        `create` never writes (or a link) is left alone and logged.
         """
         removed: list[str] = []
         try:
@@ -427,9 +497,12 @@ class SessionStore:
                     continue
                 if now - entry.stat(follow_symlinks=False).st_mtime < min_age_s:
                     continue
-                names = [p.name for p in path.rglob("*")]
+                names = walk_names(path)
                 if any(n not in _CREATED_ENTRIES and not n.endswith(".tmp") for n in names):
                     log.warning("left %s in place: it holds files a session never has", path)
+                    continue
+                if any(os.path.islink(p) for p in _all_paths(path)):
+                    log.warning("left %s in place: it holds a link, which create never makes", path)
                     continue
                 remove_tree(path)
             except OSError as exc:
@@ -462,28 +535,35 @@ class SessionStore:
         """Like `load` but the trials come as checked rows of `TrialRecord._fields` values
         (for fast export and listing); the returned LoadedSession has no trials."""
         folder = self.folder(session_id)
-        if not folder.is_dir():
+        if not os.path.lexists(folder):
             raise StorageError(f"there is no session {session_id} in {self.root}")
-        # While recovering we hold the lock ourselves; nobody else can be appending.
-        is_active = False if _holding_lock else is_locked(folder)
+        try:
+            opened = SessionFolder(folder)
+        except StorageError as exc:
+            if not os.path.islink(folder):
+                raise
+            # A session folder that is a link (to a folder anywhere) is never read or written.
+            return _unreadable_session(folder, str(exc)), []
+        with opened as sf:
+            return self._read_raw(session_id, sf, _holding_lock)
+
+    def _read_raw(
+        self, session_id: str, sf: SessionFolder, _holding_lock: bool
+    ) -> tuple[LoadedSession, builtins.list[builtins.list[Any]]]:
+        folder = sf.path
         problems: list[str] = []
         warnings: list[str] = []
-        meta = _read_meta(folder, problems)
+        links = _planted_links(sf, problems)
+        # While recovering we hold the lock ourselves; nobody else can be appending.
+        is_active = False if _holding_lock else is_locked(sf)
+        meta = None if META_FILE in links else _read_meta(sf, problems)
         if meta is not None and meta.session_id != session_id:
             warnings.append(
                 f"session.json names session {meta.session_id!r} but the folder is "
                 f"{session_id!r} (renamed or copied?); the folder name is used"
             )
             meta = replace(meta, session_id=session_id)
-        log = folder / LOG_FILE
-        try:
-            data = log.read_bytes()
-        except FileNotFoundError:
-            problems.append(f"{LOG_FILE} is missing")
-            data = b""
-        except OSError as exc:
-            problems.append(f"{LOG_FILE} cannot be read: {exc.strerror or exc}")
-            data = b""
+        data = b"" if LOG_FILE in links else _read_log(sf, problems)
         gc_was_enabled = gc.isenabled()
         gc.disable()
         try:
@@ -501,12 +581,20 @@ class SessionStore:
                 f"the last line of {LOG_FILE} was cut off ({len(tail)} bytes, a crash during "
                 "a save); it is not loaded; resume or close the session to set it aside"
             )
-        orphans = _orphan_samples(folder, raw, is_active)
-        if orphans:
-            warnings.append(
-                f"{len(orphans)} samples file(s) have no saved trial row (a crash between "
-                f"samples and row): {', '.join(orphans)}"
-            )
+        orphans: list[str] = []
+        if SAMPLES_DIR not in links:
+            orphans, strays = _orphan_samples(sf, raw, is_active, is_sound=not problems)
+            if orphans:
+                warnings.append(
+                    f"{len(orphans)} samples file(s) have no saved trial row (a crash between "
+                    f"samples and row): {', '.join(orphans)}"
+                )
+            if strays:
+                warnings.append(
+                    f"{len(strays)} samples file(s) are named by no saved trial row and were "
+                    f"not left by a crash of the writer; left in place: {', '.join(strays[:5])}"
+                    + (" ..." if len(strays) > 5 else "")
+                )
         torn_files: list[str] = []
         try:
             entries = sorted(os.listdir(folder))
@@ -515,16 +603,18 @@ class SessionStore:
             entries = []
         for entry in entries:
             if entry == RECOVERED_DIR:
+                if RECOVERED_DIR in links:
+                    continue
                 try:
                     torn_files = sorted(
                         f"{RECOVERED_DIR}/{n}"
-                        for n in os.listdir(folder / RECOVERED_DIR)
+                        for n in sf.listdir(RECOVERED_DIR)
                         if n.startswith("torn-")
                     )
-                except OSError as exc:
-                    warnings.append(f"{RECOVERED_DIR}/ cannot be read: {exc.strerror or exc}")
+                except StorageError as exc:
+                    warnings.append(f"{RECOVERED_DIR}/ cannot be read: {exc}")
             elif entry not in _KNOWN_ENTRIES and not entry.startswith("."):
-                warnings.append(f"unexpected file {entry!r} in the session folder (ignored)")
+                warnings.append(f"unexpected file {entry!r:.80} in the session folder (ignored)")
         session = LoadedSession(
             session_id=session_id,
             path=folder,
@@ -542,7 +632,9 @@ class SessionStore:
         return session, raw
 
     def load_samples(self, session_id: str, trial_index: int) -> dict[str, Any]:
-        """The sample arrays of one committed trial (name -> numpy array); {} if none."""
+        """The sample arrays of one committed trial (name -> numpy array); {} if none.
+        Only a plain file in the session's samples/ folder is read (never ../, an absolute
+        path or a link)."""
         import numpy as np
 
         session = self.load(session_id)
@@ -550,11 +642,19 @@ class SessionStore:
             if trial.trial_index == trial_index:
                 if not trial.samples_file:
                     return {}
-                path = session.path / trial.samples_file
+                name = trial.samples_file
+                if not is_samples_path(name):
+                    raise StorageError(
+                        f"samples of trial {trial_index}: {name!r:.80} is not a file of the "
+                        f"session's {SAMPLES_DIR}/ folder; refused"
+                    )
+                with SessionFolder(session.path) as sf:
+                    fd = sf.open(name, os.O_RDONLY, verb="read")
                 try:
-                    with np.load(path, allow_pickle=False) as npz:
+                    with os.fdopen(fd, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
                         return {k: npz[k] for k in npz.files}
-                except (OSError, ValueError) as exc:
+                except (OSError, ValueError, AttributeError, TypeError) as exc:
+                    # AttributeError/TypeError: a plain .npy under an .npz name (no archive)
                     raise StorageError(
                         f"samples of trial {trial_index} unreadable: {exc}"
                     ) from None
@@ -562,20 +662,32 @@ class SessionStore:
 
     def resume(self, session_id: str) -> SessionWriter:
         """Reopen a session to add trials: recover it first, continue indices without gaps."""
-        folder = self.folder(session_id)
-        if not folder.is_dir():
-            raise StorageError(f"there is no session {session_id} in {self.root}")
-        lock = SessionLock(folder)
+        sf = self._open(session_id)
         try:
-            session, recovered = self._recover(session_id)
+            lock = SessionLock(sf)
+        except BaseException:
+            sf.close()
+            raise
+        try:
+            session = self.load(session_id, _holding_lock=True)
             if session.meta is None:
                 raise StorageError(
                     f"session {session_id} cannot be resumed: "
                     + "; ".join(session.problems or ("its metadata is unreadable",))
                 )
-            writer = SessionWriter(folder, session.meta, list(session.trials), lock)
+            recovery = _Recovery.run(session, sf)
         except BaseException:
             lock.release()
+            sf.close()
+            raise
+        try:
+            if recovery.keys:
+                session = self.load(session_id, _holding_lock=True)
+            writer = SessionWriter(sf, session.meta, builtins.list(session.trials), lock)
+        except BaseException:
+            recovery.undo()
+            lock.release()
+            sf.close()
             raise
         try:
             # The resume line says which schema writes the rows after it: an older log goes on
@@ -585,89 +697,162 @@ class SessionStore:
                     "type": "resume",
                     "at": utc_now_iso(),
                     "schema_version": SCHEMA_VERSION,
-                    **recovered,
+                    **recovery.keys,
                 }
             )
         except BaseException:
+            recovery.undo()
             writer.release()
             raise
         return writer
 
     def close_session(self, session_id: str) -> LoadedSession:
-        """Recover and close a session left open (a crash); no-op for a closed one."""
-        folder = self.folder(session_id)
-        if not folder.is_dir():
-            raise StorageError(f"there is no session {session_id} in {self.root}")
-        lock = SessionLock(folder)
-        try:
-            session, recovered = self._recover(session_id)
-            if session.is_open:
-                record = {"type": "close", "at": utc_now_iso(), **recovered}
-                _append_once(folder / LOG_FILE, record)
-            return self.load(session_id, _holding_lock=True)
-        finally:
-            lock.release()
+        """Recover and close a session left open (a crash); no-op for a closed one (nothing is
+        moved then). Nothing is moved either when the close fails."""
+        with self._open(session_id) as sf:
+            lock = SessionLock(sf)
+            try:
+                session = self.load(session_id, _holding_lock=True)
+                if not session.is_open:
+                    return session
+                recovery = _Recovery.run(session, sf)
+                try:
+                    record = {"type": "close", "at": utc_now_iso(), **recovery.keys}
+                    _append_once(sf, record)
+                except BaseException:
+                    recovery.undo()
+                    raise
+                return self.load(session_id, _holding_lock=True)
+            finally:
+                lock.release()
 
     def discard(self, session_id: str, trial_index: int, reason: str) -> None:
         """Flag a trial of a session with no live writer as discarded (appended annotation)."""
-        folder = self.folder(session_id)
-        lock = SessionLock(folder)
-        try:
-            session, _ = self._recover(session_id)
-            indices = {t.trial_index for t in session.trials}
-            discarded = {t.trial_index for t in session.trials if t.discarded}
-            _check_discard(trial_index, reason, indices, discarded)
-            record = {
-                "type": "discard",
-                "trial_index": trial_index,
-                "reason": reason,
-                "at": utc_now_iso(),
-            }
-            _append_once(folder / LOG_FILE, record)
-        finally:
-            lock.release()
-
-    def _recover(self, session_id: str) -> tuple[LoadedSession, dict[str, Any]]:
-        """With the lock held: set a torn tail and orphan samples aside (moved, never deleted)."""
-        session = self.load(session_id, _holding_lock=True)
-        folder = session.path
-        recovered: dict[str, Any] = {}
-        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S%fZ")
-        if session.torn_tail or session.orphan_samples:
+        with self._open(session_id) as sf:
+            lock = SessionLock(sf)
             try:
-                (folder / RECOVERED_DIR).mkdir(exist_ok=True)
-            except OSError as exc:
-                raise storage_error("create", folder / RECOVERED_DIR, exc) from None
-        if session.torn_tail:
-            side = folder / RECOVERED_DIR / f"torn-{stamp}.jsonl.part"
-            write_file_durably(side, session.torn_tail)
-            log = folder / LOG_FILE
-            try:
-                fd = os.open(log, os.O_WRONLY)
+                session = self.load(session_id, _holding_lock=True)
+                indices = {t.trial_index for t in session.trials}
+                discarded = {t.trial_index for t in session.trials if t.discarded}
+                _check_discard(trial_index, reason, indices, discarded)
+                recovery = _Recovery.run(session, sf)
+                record = {
+                    "type": "discard",
+                    "trial_index": trial_index,
+                    "reason": reason,
+                    "at": utc_now_iso(),
+                }
                 try:
-                    os.ftruncate(fd, os.fstat(fd).st_size - len(session.torn_tail))
-                    os.fsync(fd)
-                finally:
-                    os.close(fd)
-            except OSError as exc:
-                raise storage_error("trim", log, exc) from None
-            recovered["torn_file"] = f"{RECOVERED_DIR}/{side.name}"
-        moved = []
-        for name in session.orphan_samples:
-            src = folder / name
-            dst = folder / RECOVERED_DIR / f"{stamp}-{src.name.lstrip('.')}"
+                    _append_once(sf, record)
+                except BaseException:
+                    recovery.undo()
+                    raise
+            finally:
+                lock.release()
+
+
+class _Recovery:
+    """Setting aside what a crash left, with the lock held: a torn tail (copied to
+    `recovered/`, then trimmed from the log) and the samples file of the trial that was being
+    saved. Only what can be shown to be torn is touched: nothing at all when the log is not
+    sound (missing, empty, a folder, a damaged header) or a link is in the way, and `undo()`
+    puts everything back when the record that follows it cannot be written."""
+
+    def __init__(self, sf: SessionFolder) -> None:
+        self.sf = sf
+        self.keys: dict[str, Any] = {}  # what the close/resume line records
+        self._made_dir = False
+        self._torn_copy = ""
+        self._trimmed = b""
+        self._moved: list[tuple[str, str]] = []
+
+    @classmethod
+    def run(cls, session: LoadedSession, sf: SessionFolder) -> _Recovery:
+        recovery = cls(sf)
+        if not session.torn_tail and not session.orphan_samples:
+            return recovery
+        why_not = _why_not_recoverable(session, sf)
+        if why_not:
+            raise StorageError(
+                f"session {session.session_id} cannot be recovered: {why_not}; nothing was "
+                "moved or changed (see docs/data-format.md, Crashes and recovery)"
+            )
+        try:
+            recovery._do(session)
+        except BaseException:
+            recovery.undo()
+            raise
+        return recovery
+
+    def _do(self, session: LoadedSession) -> None:
+        sf = self.sf
+        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S%fZ")
+        if sf.lstat(RECOVERED_DIR) is None:
+            sf.mkdir(RECOVERED_DIR)
+            self._made_dir = True
+        if session.torn_tail:
+            side = f"{RECOVERED_DIR}/torn-{stamp}.jsonl.part"
+            sf.write_durably(side, session.torn_tail, is_replacing=False)
+            self._torn_copy = side
+            size = sf.lstat(LOG_FILE).st_size  # type: ignore[union-attr]
+            sf.truncate(LOG_FILE, size - len(session.torn_tail))
+            self._trimmed = session.torn_tail
+            self.keys["torn_file"] = side
+        for src in session.orphan_samples:
+            dst = f"{RECOVERED_DIR}/{stamp}-{src.rpartition('/')[2].lstrip('.')}"
+            sf.move(src, dst)
+            self._moved.append((src, dst))
+        if self._moved:
+            sf.fsync_dir(SAMPLES_DIR)
+            sf.fsync_dir(RECOVERED_DIR)
+            self.keys["orphan_samples"] = [dst for _, dst in self._moved]
+
+    def undo(self) -> None:
+        """Put back what was set aside (best effort; each step that fails is logged)."""
+        sf = self.sf
+        for src, dst in reversed(self._moved):
             try:
-                os.rename(src, dst)
-            except OSError as exc:
-                raise storage_error("move aside", src, exc) from None
-            moved.append(f"{RECOVERED_DIR}/{dst.name}")
-        if moved:
-            fsync_dir(folder / SAMPLES_DIR)
-            fsync_dir(folder / RECOVERED_DIR)
-            recovered["orphan_samples"] = moved
-        if recovered:
-            session = self.load(session_id, _holding_lock=True)
-        return session, recovered
+                sf.move(dst, src)
+            except StorageError as exc:
+                log.error("could not put %s back to %s: %s", dst, src, exc)
+        self._moved.clear()
+        if self._trimmed:
+            try:
+                sf.append(LOG_FILE, self._trimmed)
+            except StorageError as exc:  # the tail is still whole in its recovered/ copy
+                log.error("could not put the torn tail back on %s: %s", LOG_FILE, exc)
+                self._torn_copy = ""
+            self._trimmed = b""
+        for step in (
+            lambda: self._torn_copy and sf.unlink(self._torn_copy, missing_ok=True),
+            lambda: self._made_dir and sf.rmdir(RECOVERED_DIR),
+        ):
+            try:
+                step()
+            except StorageError as exc:
+                log.warning("recovery undone, but: %s", exc)
+        self._torn_copy, self._made_dir = "", False
+        self.keys = {}
+
+
+def _why_not_recoverable(session: LoadedSession, sf: SessionFolder) -> str:
+    """Why setting material aside could not be shown to be right, or "" when it can."""
+    found = sf.lstat(LOG_FILE)
+    if found is None:
+        return f"{LOG_FILE} is missing"
+    if stat.S_ISLNK(found.st_mode):
+        return str(link_refused(sf.path / LOG_FILE))
+    if not stat.S_ISREG(found.st_mode):
+        return f"{LOG_FILE} is not a regular file"
+    if not is_log_header(sf.read_line(LOG_FILE)):
+        return f"{LOG_FILE} does not start with a sound header line (empty or damaged)"
+    for name in (SAMPLES_DIR, RECOVERED_DIR):
+        entry = sf.lstat(name)
+        if entry is not None and not stat.S_ISDIR(entry.st_mode):
+            if stat.S_ISLNK(entry.st_mode):
+                return str(link_refused(sf.path / name))
+            return f"{name} is not a folder"
+    return ""
 
 
 def _summarise(session: LoadedSession, raw: list[list[Any]]) -> SessionSummary:
@@ -677,18 +862,21 @@ def _summarise(session: LoadedSession, raw: list[list[Any]]) -> SessionSummary:
     return replace(session, trials=tuple(stand_in)).summary()  # type: ignore[arg-type]
 
 
-def _unreadable_summary(folder: Path, exc: Exception) -> SessionSummary:
-    session = LoadedSession(
+def _unreadable_session(folder: Path, problem: str) -> LoadedSession:
+    return LoadedSession(
         session_id=folder.name,
         path=folder,
         meta=None,
         trials=(),
         is_open=False,
         is_active=False,
-        problems=(f"the session cannot be read: {exc}",),
+        problems=(problem,),
         warnings=(),
     )
-    return session.summary()
+
+
+def _unreadable_summary(folder: Path, exc: Exception) -> SessionSummary:
+    return _unreadable_session(folder, f"the session cannot be read: {exc}").summary()
 
 
 class _SummaryRow(NamedTuple):
@@ -697,30 +885,61 @@ class _SummaryRow(NamedTuple):
     discarded: bool
 
 
-def _append_once(path: Path, record: dict[str, Any]) -> None:
-    """Append one record to a log without a live writer (closing or discarding after a crash)."""
+def _planted_links(sf: SessionFolder, problems: list[str]) -> set[str]:
+    """The entries a session keeps as real files or folders that are links (each a problem:
+    nothing is read through them, and no write of the store goes through one)."""
+    links = set()
+    for name in _NEVER_LINKS:
+        try:
+            found = sf.lstat(name)
+        except StorageError:
+            continue
+        if found is not None and stat.S_ISLNK(found.st_mode):
+            links.add(name)
+            problems.append(str(link_refused(sf.path / name)))
+    return links
+
+
+def _read_log(sf: SessionFolder, problems: list[str]) -> bytes:
     try:
-        with open(path, "rb") as fh:
-            is_checked = is_checked_log(fh.readline(65536))
-    except OSError as exc:
-        raise storage_error("read", path, exc) from None
-    append_durably(path, encode_log_line(record, checked=is_checked))
+        found = sf.lstat(LOG_FILE)
+        if found is None:
+            problems.append(f"{LOG_FILE} is missing")
+            return b""
+        if not stat.S_ISREG(found.st_mode):
+            problems.append(f"{LOG_FILE} is not a regular file (a folder?)")
+            return b""
+        return sf.read(LOG_FILE)
+    except StorageError as exc:
+        problems.append(f"{LOG_FILE} cannot be read: {exc}")
+        return b""
+
+
+def _append_once(sf: SessionFolder, record: dict[str, Any]) -> None:
+    """Append one record to a log without a live writer (closing or discarding after a crash)."""
+    is_checked = is_checked_log(sf.read_line(LOG_FILE))
+    sf.append(LOG_FILE, encode_log_line(record, checked=is_checked))
 
 
 def _meta_bytes(meta: SessionMeta) -> bytes:
     return (json.dumps(meta.to_json(), indent=2, allow_nan=False) + "\n").encode()
 
 
-def _read_meta(folder: Path, problems: list[str]) -> SessionMeta | None:
-    path = folder / META_FILE
+def _read_meta(sf: SessionFolder, problems: list[str]) -> SessionMeta | None:
     try:
-        data = json.loads(path.read_bytes())
-    except FileNotFoundError:
-        problems.append(f"{META_FILE} is missing")
+        found = sf.lstat(META_FILE)
+        if found is None:
+            problems.append(f"{META_FILE} is missing")
+            return None
+        if not stat.S_ISREG(found.st_mode):
+            problems.append(f"{META_FILE} is not a regular file (a folder?)")
+            return None
+        text = sf.read(META_FILE, max_bytes=MAX_META_BYTES)
+    except StorageError as exc:
+        problems.append(f"{META_FILE} cannot be read: {exc}")
         return None
-    except OSError as exc:
-        problems.append(f"{META_FILE} cannot be read: {exc.strerror or exc}")
-        return None
+    try:
+        data = json.loads(text)
     except (ValueError, RecursionError) as exc:  # RecursionError: absurdly nested brackets
         problems.append(f"{META_FILE} is not valid JSON: {exc}")
         return None
@@ -731,22 +950,50 @@ def _read_meta(folder: Path, problems: list[str]) -> SessionMeta | None:
         return None
 
 
-def _orphan_samples(folder: Path, trials: list[list[Any]], is_active: bool) -> list[str]:
+def _orphan_samples(
+    sf: SessionFolder, trials: list[list[Any]], is_active: bool, *, is_sound: bool
+) -> tuple[list[str], list[str]]:
+    """(the samples files a crash of the writer left, to be set aside; other files no row
+    names, left in place). Only the coming trial's file and the writer's own temporary files
+    are shown to be left by a crash: the writer saves samples for the next trial alone, just
+    before its row. With problems in the log (`is_sound` false) nothing is shown so."""
     try:
-        names = sorted(os.listdir(folder / SAMPLES_DIR))
-    except OSError:
-        return []
+        names = sorted(sf.listdir(SAMPLES_DIR))
+    except StorageError:
+        return [], []
     if not names:
-        return []
+        return [], []
     referenced = {t[TrialColumn.SAMPLES_FILE] for t in trials}
     next_index = (trials[-1][TrialColumn.TRIAL_INDEX] + 1) if trials else 1
-    orphans = []
+    orphans, strays = [], []
     for name in names:
         rel = f"{SAMPLES_DIR}/{name}"
         if rel in referenced:
             continue
-        match = _SAMPLES_RE.match(name)
-        if is_active and (match is None or int(match.group(1)) >= next_index):
-            continue  # the live writer's samples for the coming trial, or its temp file
-        orphans.append(rel)
-    return orphans
+        match = _SAMPLES_RE.match(name) or _SAMPLES_TMP_RE.match(name)
+        if is_active:
+            if match is None or int(match.group(1)) >= next_index:
+                continue  # the live writer's samples for the coming trial, or its temp file
+            strays.append(rel)
+        elif is_sound and match is not None and int(match.group(1)) == next_index:
+            orphans.append(rel)
+        else:
+            strays.append(rel)
+    return orphans, strays
+
+
+def _remove_quietly(path: Path) -> None:
+    """Remove a half-built folder of `create` (ours alone, never published)."""
+    try:
+        remove_tree(path)
+    except FileNotFoundError:
+        pass
+    except OSError as exc:
+        log.warning("could not remove %s: %s", path, exc)
+
+
+def _all_paths(path: Path) -> builtins.list[str]:
+    out = []
+    for dirpath, dirnames, filenames in os.walk(path, followlinks=False):
+        out += [os.path.join(dirpath, n) for n in dirnames + filenames]
+    return out

@@ -8,22 +8,37 @@ still read. docs/data-format.md describes the lines; `SessionWriter` is the one 
 from __future__ import annotations
 
 import json
-import math
+import re
 import zlib
+from datetime import datetime
 from enum import IntEnum
 from typing import Any
 
 from robota_gui.storage.records import (
+    _CONTROL,
+    ANGLE_RANGE_DEG,
+    DELAY_RANGE_MS,
+    FITNESS_RANGE,
     LOG_TRIAL_COLUMNS,
+    MAX_REASON_CHARS,
+    MAX_UID_CHARS,
     NO_VALUE,
     OUTCOME_SOURCES,
     OUTCOMES,
     REQUIRED_TRIAL_FIELDS,
     SCHEMA_VERSION,
+    SPEED_RANGE,
+    brief,
     check_trial_fields,
+    clean_reason,
+    has_control_chars,
 )
 
 LOG_FILE = "trials.jsonl"
+#: The longest line a log may hold. A row is a few hundred bytes, its `extra` a few kB at most;
+#: a longer line was not written by this program and is skipped unparsed (a 100 MB reason once
+#: took the Data tab 48 s to load).
+MAX_LINE_BYTES = 1 << 20
 #: The first log schema whose lines each end in a CRC32 check.
 FIRST_CHECKED_SCHEMA = 2
 #: The first log schema that writes null for a value that does not exist (`NO_VALUE`). Rows of
@@ -104,12 +119,37 @@ def is_checked_log(data: bytes) -> bool:
     """True when the log's header (its first line) declares lines with checks (schema >= 2)."""
     end = data.find(b"\n")
     first = data if end < 0 else data[:end]
+    if len(first) > MAX_LINE_BYTES:
+        return False
     try:
         header = json.loads(_without_check(first) or first)
     except (ValueError, RecursionError):
         return False
     version = header.get("schema_version") if type(header) is dict else None
     return type(version) is int and version >= FIRST_CHECKED_SCHEMA
+
+
+def is_log_header(line: bytes) -> bool:
+    """True for a whole first line (with its newline) that is a sound header record: its check
+    holds (schema >= 2) and it names the trial columns. Recovery needs one before it moves
+    anything, since without it nothing in the log can be trusted."""
+    if not line.endswith(b"\n"):
+        return False
+    records, problems, _, _ = parse_log(line)
+    if problems or len(records) != 1 or type(records[0]) is not dict:
+        return False
+    header = records[0]
+    return header.get("type") == "header" and type(header.get("trial_columns")) is list
+
+
+#: A row's `samples_file`: "" or a plain file name in the session's samples/ folder (no "..",
+#: no absolute path, no other folder), so a row can never make a reader open a file elsewhere.
+_SAMPLES_PATH = re.compile(r"samples/[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+
+
+def is_samples_path(name: str) -> bool:
+    """True for a plain samples file name relative to the session ("samples/x.npz")."""
+    return _SAMPLES_PATH.fullmatch(name) is not None
 
 
 _RECORD_TYPES = frozenset((dict, list))  # a list is a trial row, an object any other record
@@ -156,9 +196,20 @@ def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
     problems: list[str] = []
     numbered: list[tuple[int, bytes]]
     records: list[Any] | None
+    kept: list[tuple[int, bytes]] | None = None  # the lines not too long, when some are
+    if max(map(len, lines)) > MAX_LINE_BYTES:
+        kept = []
+        for number, line in enumerate(lines, 1):
+            if len(line) > MAX_LINE_BYTES:
+                problems.append(
+                    f"{LOG_FILE} line {number} holds {len(line) / 1e6:.1f} MB, more than any "
+                    f"record ({MAX_LINE_BYTES // 1024} kB at most); skipped unread"
+                )
+            else:
+                kept.append((number, line))
     if is_checked_log(body):
         numbered = []
-        for number, line in enumerate(lines, 1):
+        for number, line in kept if kept is not None else enumerate(lines, 1):
             plain = _without_check(line)
             if plain is None:
                 problems.append(
@@ -168,6 +219,9 @@ def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
             else:
                 numbered.append((number, plain))
         records = _fast_parse(b"[" + b",".join(p for _, p in numbered) + b"]", len(numbered))
+    elif kept is not None:
+        numbered = kept
+        records = _fast_parse(b"[" + b",".join(p for _, p in kept) + b"]", len(kept))
     else:
         numbered = list(enumerate(lines, 1))
         # One parse of the whole log, its newlines turned into the commas of one JSON array,
@@ -195,6 +249,33 @@ def parse_log(data: bytes) -> tuple[list[Any], list[str], bytes, int]:
         parsed.append(record)
     return parsed, problems, tail, good_len
 
+
+def _row_text_problems(uid: Any, started: Any, ended: Any, samples: Any) -> list[str]:
+    """What is wrong with a row's ids, times and samples path, in words."""
+    bad = []
+    if type(uid) is not str or not 0 < len(uid) <= MAX_UID_CHARS or not uid.isprintable():
+        bad.append(f"trial_uid must be printable text of 1 to {MAX_UID_CHARS} characters")
+    for name, value in (("started_at", started), ("ended_at", ended)):
+        try:
+            is_time = (
+                type(value) is str
+                and len(value) <= 40
+                and datetime.fromisoformat(value).tzinfo is not None
+            )
+        except ValueError:
+            is_time = False
+        if not is_time:
+            bad.append(f"{name} {brief(value)} is not an ISO 8601 time with its zone")
+    if type(samples) is not str or (samples and not is_samples_path(samples)):
+        bad.append(
+            f"samples_file {brief(samples)} is not a plain file name in samples/ (a path "
+            "outside the session is never opened)"
+        )
+    return bad
+
+
+#: Controls a reason never holds (tab, CR and LF are shown as spaces; ESC starts an ANSI escape).
+_REASON_CONTROLS = _CONTROL.search
 
 _OUTCOME_SET = frozenset(OUTCOMES)
 _SOURCE_SET = frozenset(OUTCOME_SOURCES)
@@ -254,8 +335,14 @@ def scan_records(
     columns: tuple[str, ...] = LOG_TRIAL_COLUMNS
     expected = 1
     seen_uids: set[Any] = set()
-    isfinite = math.isfinite
     numbers = _NUMBER_TYPES
+    speed_low, speed_high = SPEED_RANGE
+    delay_low, delay_high = DELAY_RANGE_MS
+    angle_low, angle_high = ANGLE_RANGE_DEG
+    fitness_low, fitness_high = FITNESS_RANGE
+    max_reason, max_uid = MAX_REASON_CHARS, MAX_UID_CHARS
+    parse_time = datetime.fromisoformat
+    controls = _REASON_CONTROLS
     # Rows written before schema 3 (and before a schema 3 writer's resume line) hold 0.0 for
     # a value that does not exist; they are read by the old rules (`_legacy_no_values`).
     is_legacy = False
@@ -291,12 +378,27 @@ def scan_records(
             elif kind == "discard":
                 target = rec.get("trial_index")
                 if type(target) is not int:
-                    problems.append(f"discard record #{number} names no trial index: {target!r}")
-                else:
-                    discards[target] = str(rec.get("reason", ""))
+                    problems.append(
+                        f"discard record #{number} names no trial index: {brief(target)}"
+                    )
+                    continue
+                why = rec.get("reason", "")
+                if (
+                    type(why) is not str
+                    or len(why) > MAX_REASON_CHARS
+                    or has_control_chars(why, is_multiline=True)
+                ):
+                    # The discard still holds (the operator meant it); its words are cut.
+                    problems.append(
+                        f"discard record #{number}: its reason is not text of at most "
+                        f"{MAX_REASON_CHARS} characters without control characters"
+                    )
+                    why = clean_reason(why if type(why) is str else "?")
+                discards[target] = why
                 continue
             elif kind == "close":
-                is_open, closed_at = False, rec.get("at")
+                at = rec.get("at")
+                is_open, closed_at = False, at if type(at) is str and len(at) <= 40 else None
                 continue
             elif kind == "resume":
                 is_open, closed_at = True, None
@@ -323,7 +425,7 @@ def scan_records(
                     columns = tuple(declared)
                 continue
             else:
-                problems.append(f"log record #{number} has unknown type {kind!r}")
+                problems.append(f"log record #{number} has unknown type {brief(kind)}")
                 continue
         else:
             problems.append(f"log record #{number} is neither a row nor an object")
@@ -345,26 +447,50 @@ def scan_records(
             extra,
         ) = row
         try:
-            # null (no value) costs the `or` only in rows that hold it.
+            # Each value in its range (a NaN or an infinity fails the comparison); null (no
+            # value) costs the `or` only in rows that hold it. Times must parse as ISO 8601
+            # with a zone; text is bounded, and samples_file a plain name in samples/.
             is_valid = (
-                ((type(speed) in numbers and isfinite(speed)) or speed is None)
-                and ((type(delay_ms) in numbers and isfinite(delay_ms)) or delay_ms is None)
-                and ((type(theta1_deg) in numbers and isfinite(theta1_deg)) or theta1_deg is None)
-                and ((type(theta2_deg) in numbers and isfinite(theta2_deg)) or theta2_deg is None)
-                and (speed is not None or outcome == "aborted")
-                and (fitness is None or (type(fitness) in numbers and isfinite(fitness)))
+                (
+                    (type(speed) in numbers and speed_low <= speed <= speed_high)
+                    or (speed is None and outcome == "aborted")
+                )
+                and (
+                    (type(delay_ms) in numbers and delay_low <= delay_ms <= delay_high)
+                    or delay_ms is None
+                )
+                and (
+                    (type(theta1_deg) in numbers and angle_low <= theta1_deg <= angle_high)
+                    or theta1_deg is None
+                )
+                and (
+                    (type(theta2_deg) in numbers and angle_low <= theta2_deg <= angle_high)
+                    or theta2_deg is None
+                )
+                and (
+                    fitness is None
+                    or (type(fitness) in numbers and fitness_low <= fitness <= fitness_high)
+                )
                 and outcome in _OUTCOME_SET
                 and source in _SOURCE_SET
                 and (source != "none" or outcome == "aborted")
                 and type(reason) is str
                 and (outcome != "aborted" or bool(reason))
+                and (not reason or (len(reason) <= max_reason and not controls(reason)))
                 and type(started) is str
+                and len(started) <= 40
+                and parse_time(started).tzinfo is not None
                 and type(ended) is str
+                and len(ended) <= 40
+                and parse_time(ended).tzinfo is not None
                 and type(uid) is str
+                and 0 < len(uid) <= max_uid
+                and uid.isprintable()
                 and type(samples) is str
+                and (not samples or is_samples_path(samples))
                 and type(extra) is dict
             )
-        except TypeError:
+        except (TypeError, ValueError):
             is_valid = False
         if not is_valid:
             bad = check_trial_fields(
@@ -377,28 +503,27 @@ def scan_records(
                 fitness=fitness,
                 reason=reason,
             )
-            for name, value in (
-                ("trial_uid", uid),
-                ("started_at", started),
-                ("ended_at", ended),
-                ("samples_file", samples),
-            ):
-                if type(value) is not str:
-                    bad.append(f"{name} must be text")
+            bad += _row_text_problems(uid, started, ended, samples)
             if type(extra) is not dict:
                 bad.append("extra must be a JSON object")
-            problems.append(f"trial {index!r}: {'; '.join(bad) or 'invalid values'}")
+            problems.append(
+                f"trial {brief(index)}: {'; '.join(bad) or 'invalid values'}; not counted"
+            )
             continue
         if type(index) is not int or index != expected:
+            # A row that repeats an index (a duplicated line) or goes back is never counted;
+            # after a gap (a damaged line skipped) the rows go on being counted.
+            is_repeat = type(index) is not int or index < expected
             problems.append(
-                f"trial index {index!r} where {expected} was expected (indices must be "
-                "contiguous from 1)"
+                f"trial index {brief(index)} where {expected} was expected (indices must be "
+                "contiguous from 1)" + ("; that row is not counted" if is_repeat else "")
             )
-            if type(index) is not int:
+            if is_repeat:
                 continue
-        expected = index + 1
         if uid in seen_uids:
-            problems.append(f"trial {index}: duplicate trial_uid {uid}")
+            problems.append(f"trial {index}: duplicate trial_uid {uid}; that row is not counted")
+            continue
+        expected = index + 1
         seen_uids.add(uid)
         if speed is None or delay_ms is None or theta1_deg is None or theta2_deg is None:
             _nulls_to_no_value(row)
@@ -410,7 +535,7 @@ def scan_records(
         by_index = {t[0]: t for t in trials}
         for index, reason in discards.items():
             if index not in by_index:
-                problems.append(f"a discard names trial {index!r}, which does not exist")
+                problems.append(f"a discard names trial {brief(index)}, which does not exist")
                 continue
             by_index[index][TrialColumn.DISCARDED] = True
             by_index[index][TrialColumn.DISCARD_REASON] = reason

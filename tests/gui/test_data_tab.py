@@ -21,7 +21,8 @@ def _fill_store(root, rng):
             for i in range(15):
                 hit = bool(rng.random() < 0.35)
                 values = dict(
-                    speed=float(rng.normal(0.92 if hit else 0.7, 0.05)),
+                    # the launch speed is a fraction of full speed: 0 to 1
+                    speed=float(np.clip(rng.normal(0.92 if hit else 0.7, 0.05), 0.0, 1.0)),
                     delay_ms=float(rng.normal(300 if hit else 700, 90)),
                     theta1_deg=float(rng.normal(0, 0.1)),
                     theta2_deg=21.27 if hit else float(rng.uniform(-10, 21.27)),
@@ -191,9 +192,13 @@ def test_a_damaged_session_is_listed_and_its_problems_are_on_the_status_line(tab
     tab.refresh()
     assert tab.browser.rowCount() == 4
     tab.select_sessions(["human-S01"])
-    qtbot.waitUntil(lambda: "duplicate trial_uid" in tab.status.toolTip(), timeout=5000)
+    qtbot.waitUntil(lambda: "that row is not counted" in tab.status.toolTip(), timeout=5000)
     assert tab.status.text().startswith("human-S01: trial index 2 where 3 was expected")
-    assert tab.status.text().endswith("(+1 more: hover to read)")
+    # the copy is never counted: 15 trials and the hit rate of the rows written
+    rows = tab.written["human-S01"]
+    assert len(tab.trials) == 15 and [t.trial_index for t in tab.trials] == list(range(1, 16))
+    assert tab.arrays.n_hits == sum(hit for _, hit in rows)
+    assert f"{len(rows)} trials" in tab.summary_label.text()
     tab.select_sessions(["human-S09"])
     qtbot.waitUntil(
         lambda: "human-S09: trials.jsonl is missing" in tab.status.toolTip(), timeout=5000

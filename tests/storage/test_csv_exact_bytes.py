@@ -14,7 +14,8 @@ from robota_gui.storage.session_store import LOG_FILE
 from robota_gui.storage.trial_log import encode_log_line, parse_log
 
 # Rows in the log's column order (docs/data-format.md): ints where floats belong, -0.0,
-# 1e16, the smallest float, text with commas, quotes and a newline, nested extras.
+# angles that round to the ends of their range, the smallest float, text with commas, quotes
+# and a newline, nested extras.
 _ROWS = [
     [
         1,
@@ -40,7 +41,7 @@ _ROWS = [
         1,
         250,
         -0.0,
-        1e16,
+        179.999,
         "miss",
         "operator",
         None,
@@ -55,7 +56,7 @@ _ROWS = [
         "2026-12-13T05:00:05.000Z",
         5e-324,
         0.1,
-        123456789.123,
+        -179.996,
         -1e-05,
         "aborted",
         "none",
@@ -140,11 +141,11 @@ _EXPECTED = (
     "26-12-13T05:00:00.000Z,2026-12-13T05:00:01.250Z,0.800,312.000,-10.50,21."
     '27,hit,sensor,0.25,false,,,2026-12-13T04:59:00.000Z,,3\ng1,"S,07","Dr. ""'
     'Q"", lab 2",human,false,true,2,u02,2026-12-13T05:00:02.000Z,2026-12-13T0'
-    "5:00:03.000Z,1.000,250.000,0.00,10000000000000000.00,miss,operator,,true"
+    "5:00:03.000Z,1.000,250.000,0.00,180.00,miss,operator,,true"
     ',"sensor said ""hit"", operator saw a miss","wrong ball, re-do",2026-12-'
     '13T04:59:00.000Z,"{""a"":[1,null,true],""t_launch_ms"":10231.5}",3\ng1,"S'
     ',07","Dr. ""Q"", lab 2",human,false,true,3,u03,2026-12-13T05:00:04.000Z,'
-    "2026-12-13T05:00:05.000Z,0.000,0.100,123456789.12,0.00,aborted,none,,fal"
+    "2026-12-13T05:00:05.000Z,0.000,0.100,-180.00,0.00,aborted,none,,fal"
     'se,"robot\ntimeout",,2026-12-13T04:59:00.000Z,"{""note"":""\\u00fc,\\""x\\""'
     '""}",3\ng1,"S,07","Dr. ""Q"", lab 2",human,false,true,4,u04,2026-12-13T05'
     ":00:06.000Z,2026-12-13T05:00:07.000Z,0.300,300.000,1.50,2.00,hit,fitness"
@@ -187,7 +188,7 @@ def test_export_bytes_are_exactly_the_contract(tmp_path):
     assert report.ok, report.problems
     assert out.read_bytes() == _EXPECTED.encode("utf-8")
     rows = read_csv(out)
-    assert [r["theta2_deg"] for r in rows] == [21.27, 1e16, 0.0, 2.0, None, None, None]
+    assert [r["theta2_deg"] for r in rows] == [21.27, 180.0, 0.0, 2.0, None, None, None]
     no_values = [(r["speed"], r["delay_ms"]) for r in rows[4:]]
     assert no_values == [(None, None), (0.9, None), (0.5, 0.0)]
     assert rows[1]["discarded"] and rows[1]["discard_reason"] == "wrong ball, re-do"

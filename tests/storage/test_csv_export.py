@@ -245,17 +245,28 @@ _awkward_text = st.text(
     | st.characters(exclude_categories=("Cs",)),
     max_size=20,
 )
+# Names hold no control character at all (docs/data-format.md); a reason keeps tab, CR, LF.
+_awkward_name = st.text(
+    alphabet=st.sampled_from(list(",\" ;'\\abcZ09éß漢😀"))
+    | st.characters(exclude_categories=("Cs", "Cc")),
+    max_size=20,
+)
+_awkward_reason = st.text(
+    alphabet=st.sampled_from(list(",\"\r\n\t ;'\\abcZ09éß漢😀"))
+    | st.characters(exclude_categories=("Cs", "Cc")),
+    max_size=20,
+).filter(str.strip)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    operator=_awkward_text,
-    subject=_awkward_text,
-    reason=_awkward_text.filter(str.strip),
-    discard_reason=_awkward_text.filter(str.strip),
+    operator=_awkward_name,
+    subject=_awkward_name,
+    reason=_awkward_reason,
+    discard_reason=_awkward_reason,
     note=_awkward_text,
-    speed=st.floats(allow_nan=False, allow_infinity=False),
-    fitness=st.none() | st.floats(allow_nan=False, allow_infinity=False),
+    speed=st.floats(0.0, 1.0),
+    fitness=st.none() | st.floats(-1e6, 1e6),
 )
 def test_any_text_and_float_survive_the_round_trip(
     operator, subject, reason, discard_reason, note, speed, fitness
@@ -270,7 +281,7 @@ def test_any_text_and_float_survive_the_round_trip(
             speed=speed,
             delay_ms=math.nan,  # no strike
             theta1_deg=1e-300,
-            theta2_deg=-1.7976931348623157e308,
+            theta2_deg=-179.99999999999997,
             outcome="aborted",
             outcome_source="operator",
             fitness=fitness,

@@ -55,17 +55,20 @@ def test_numbers_are_written_at_the_robots_resolution(store, make_meta, add_tria
 def test_formula_like_text_is_neutralised_and_read_back_as_written(
     store, make_meta, add_trial, tmp_path, text
 ):
-    writer = store.create(make_meta("a", operator=text, notes=text))
+    # A name holds no control character (a tab or CR is refused there); a reason may.
+    operator = text if text.isprintable() else "@" + text.strip()
+    writer = store.create(make_meta("a", operator=operator, notes=text))
     add_trial(writer, 0, outcome="aborted", outcome_source="none", reason=text, fitness=None)
     writer.discard(1, text)
     writer.close()
     out = tmp_path / "x.csv"
     assert export_csv(store, None, out).ok
     (plain,) = _plain_rows(out)
-    for column in ("operator", "reason", "discard_reason"):
-        assert plain[column] == "'" + text  # a spreadsheet shows it as text
+    assert plain["operator"] == "'" + operator  # a spreadsheet shows it as text
+    for column in ("reason", "discard_reason"):
+        assert plain[column] == "'" + text
     (row,) = read_csv(out)
-    assert (row["operator"], row["reason"], row["discard_reason"]) == (text, text, text)
+    assert (row["operator"], row["reason"], row["discard_reason"]) == (operator, text, text)
     raw = tmp_path / "raw.csv"
     assert export_csv(store, None, raw, is_text_raw=True).ok
     (plain_raw,) = _plain_rows(raw)
@@ -92,7 +95,7 @@ def test_an_unclosed_session_is_exported_with_a_warning(store, make_meta, add_tr
 
 
 def test_a_field_over_128_kb_reads_back(store, make_meta, add_trial, tmp_path):
-    long_reason = "jammed, " * 40_000  # 320 KB, commas and all
+    long_reason = "jammed, " * 250  # the longest a reason may be, commas and all
     writer = store.create(make_meta("a"))
     add_trial(writer, 0, outcome="aborted", outcome_source="none", reason=long_reason,
               fitness=None, extra={"log": "x" * 200_000})  # fmt: skip

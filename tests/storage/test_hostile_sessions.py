@@ -72,7 +72,7 @@ def test_unreadable_session_folder(two, tmp_path, capsys, monkeypatch):
         real_listdir = os.listdir
 
         def listdir(path="."):
-            if os.fspath(path) == os.fspath(folder):
+            if not isinstance(path, int) and os.fspath(path) == os.fspath(folder):
                 raise PermissionError(13, "Permission denied", os.fspath(path))
             return real_listdir(path)
 
