@@ -7,6 +7,7 @@ command by `robota_gui.cli`) adds handlers. Qt-free: the window adds its own han
 from __future__ import annotations
 
 import contextlib
+import io
 import logging
 import logging.handlers
 import os
@@ -21,7 +22,14 @@ from typing import TextIO
 log = logging.getLogger(__name__)
 
 #: Overrides the log file's default place (tests point it into a temporary folder).
+#: `configure_logging` sets it, and LOG_LEVEL_ENV, for the processes this one starts (the
+#: control core, a simulator, sweep workers): their records then reach the same file as the
+#: command's, even with --log-file.
 LOG_FILE_ENV = "ROBOTA_GUI_LOG_FILE"
+LOG_LEVEL_ENV = "ROBOTA_LOG_LEVEL"
+#: The log holds subject ids and what each session did: readable by its owner only.
+LOG_FILE_MODE = 0o600
+LOG_DIR_MODE = 0o700
 LOG_FILE_NAME = "robota-gui.log"
 _MAX_BYTES = 1_000_000  # about a week of a busy lab's warnings; three old files are kept
 _N_BACKUPS = 3
@@ -106,8 +114,46 @@ class _LogFileHandler(logging.handlers.RotatingFileHandler):
         self._failed = False
         self._has_said = False
 
+    def _open(self) -> io.TextIOWrapper:
+        """Append to the file, created readable by this user only; a file an older version
+        left readable by others is made private (when it is this user's)."""
+        flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0)
+        fd = os.open(self.baseFilename, flags, LOG_FILE_MODE)
+        try:
+            st = os.fstat(fd)
+            is_ours = not hasattr(os, "getuid") or st.st_uid == os.getuid()
+            if stat.S_ISREG(st.st_mode) and is_ours and st.st_mode & 0o077:
+                os.fchmod(fd, stat.S_IMODE(st.st_mode) & ~0o077)
+        except OSError:
+            pass  # e.g. no fchmod on Windows: the folder's own permissions apply
+        except BaseException:
+            os.close(fd)
+            raise
+        return open(fd, "a", encoding=self.encoding, errors=self.errors)
+
+    def _drop_stream(self) -> None:
+        """Close the stream, whatever it still holds; the next record opens the file again."""
+        stream, self.stream = self.stream, None
+        if stream is not None:
+            with contextlib.suppress(Exception):
+                stream.close()
+
+    def _is_moved(self) -> bool:
+        """Another process (the control core, a worker) rotated the file: this one must write
+        to the new file, not on into the old one."""
+        if self.stream is None:
+            return False
+        try:
+            now = os.stat(self.baseFilename)
+            held = os.fstat(self.stream.fileno())
+        except OSError:
+            return True
+        return (now.st_dev, now.st_ino) != (held.st_dev, held.st_ino)
+
     def emit(self, record: logging.LogRecord) -> None:
         self._failed = False
+        if self._is_moved():
+            self._drop_stream()
         super().emit(record)  # calls handleError on a failure
         if not self._failed and self._n_lost:
             n_lost, self._n_lost = self._n_lost, 0
@@ -124,10 +170,7 @@ class _LogFileHandler(logging.handlers.RotatingFileHandler):
         exc = sys.exc_info()[1]
         # The stream keeps the bytes it could not write and would fail on them forever:
         # drop it, and the next record opens the file again (and rotates it when full).
-        stream, self.stream = self.stream, None
-        if stream is not None:
-            with contextlib.suppress(Exception):
-                stream.close()
+        self._drop_stream()
         if self._has_said:
             return  # once per process: the file notes each later loss when it can
         self._has_said = True
@@ -223,7 +266,7 @@ def configure_logging(
     try:
         if problem:
             raise OSError(problem)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        _make_private_folders(path.parent)
         to_file = _LogFileHandler(path, report_to=stderr)
     except OSError as exc:
         opened = None
@@ -238,7 +281,22 @@ def configure_logging(
     _install_thread_hook()
     if opened is None:
         log.warning(problem)
+    else:
+        os.environ[LOG_FILE_ENV] = str(opened)
+    os.environ[LOG_LEVEL_ENV] = LogLevel(str(level).lower()).value
     return opened
+
+
+def _make_private_folders(folder: Path) -> None:
+    """Make `folder` and its missing parents, each readable by this user only (folders that
+    exist keep their permissions)."""
+    missing = []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    for made in reversed(missing):
+        with contextlib.suppress(FileExistsError):
+            made.mkdir(mode=LOG_DIR_MODE)
 
 
 def installed_log_path() -> Path | None:

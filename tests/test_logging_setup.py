@@ -24,8 +24,9 @@ from robota_gui.logging_setup import (
 def test_help_names_the_log_file(capsys):
     with pytest.raises(SystemExit):
         main(["--help"])
-    out = " ".join(capsys.readouterr().out.split())  # argparse wraps long lines
-    assert f"Log file: {default_log_path()}" in out
+    # argparse wraps long lines, also after a hyphen inside the path.
+    out = "".join(capsys.readouterr().out.split())
+    assert f"Logfile:{default_log_path()}" in out
 
 
 @pytest.mark.parametrize("where", ["before", "after"])
@@ -174,3 +175,52 @@ def test_under_a_file_size_limit_the_log_never_prints_a_logging_traceback(tmp_pa
     written = "".join(p.read_text(encoding="utf-8", errors="replace")
                       for p in tmp_path.glob("limited.log*"))  # fmt: skip
     assert "line 48 " in written
+
+
+def _flushed_text(path) -> str:
+    for handler in logging.getLogger().handlers:
+        handler.flush()
+    return path.read_text(encoding="utf-8")
+
+
+def test_a_learn_run_is_in_the_log_from_both_processes(tmp_path):
+    """Issue 25, item 1: after a day's work the log was 0 bytes. The robot runs in the control
+    core's process: its connect and disconnect reach the same file as the command's lines."""
+    log_file = tmp_path / "log" / "robota-gui.log"
+    argv = ["--sessions", str(tmp_path / "s"), "--log-file", str(log_file),
+            "learn", "--trials", "3", "--fast", "--quiet", "--session-id", "logged"]  # fmt: skip
+    assert main(argv) == 0
+    text = _flushed_text(log_file)
+    assert "INFO    [MainThread] robota_gui.learn_cli: learn: session logged started" in text
+    n_trials = text.count("learn: session logged: trial ")
+    assert n_trials >= 3 + 5, text  # 5 initial points, then 3 robot trials (and training)
+    assert "learn: session logged ended: " in text
+    # From the control core's process: its own pid, the same file.
+    assert "robota_gui.robot.connection: connected to " in text and " on sim " in text
+    assert "robota_gui.robot.connection: disconnected from sim" in text
+    if sys.platform != "win32":
+        assert log_file.stat().st_mode & 0o777 == 0o600  # issue 29, item 6
+        assert log_file.parent.stat().st_mode & 0o777 == 0o700
+
+
+def test_an_old_log_readable_by_others_is_made_private(tmp_path):
+    log_file = tmp_path / "old.log"
+    log_file.write_text("from an older version\n")
+    log_file.chmod(0o644)
+    configure_logging("warning", log_file)
+    logging.getLogger("robota_gui.test").warning("a line")
+    assert "a line" in _flushed_text(log_file)
+    if sys.platform != "win32":
+        assert log_file.stat().st_mode & 0o777 == 0o600
+
+
+def test_a_file_rotated_by_another_process_is_followed(tmp_path):
+    # The control core and the window write one file; either may rotate it.
+    log_file = tmp_path / "shared.log"
+    configure_logging("info", log_file)
+    log = logging.getLogger("robota_gui.test")
+    log.info("before the other process rotated it")
+    log_file.rename(tmp_path / "shared.log.1")  # what the other process's rotation does
+    log.info("after it")
+    assert "after it" in _flushed_text(log_file)
+    assert "after it" not in (tmp_path / "shared.log.1").read_text(encoding="utf-8")

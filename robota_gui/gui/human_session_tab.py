@@ -8,6 +8,7 @@ The teleop loop does the work on its own thread; this tab only sends requests an
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from dataclasses import asdict, replace
@@ -38,6 +39,8 @@ from robota_gui.gui.speed_bar import SpeedBar, speed_colour
 from robota_gui.gui.trial_table import SessionScatter, TrialTable
 from robota_gui.storage import SessionMeta, SessionWriter, StorageError, sanitize_session_id
 from robota_gui.teleop import TELEOP_OWNER, SessionEndCause, TeleopSnapshot
+
+log = logging.getLogger(__name__)
 
 _STATE_WORDS = {
     "idle": ("No session", "#607d8b"),
@@ -310,6 +313,14 @@ class HumanSessionTab(QWidget):
         self.ended_notice = ""
         self.settings.operator = request.operator
         self._show_problem("")
+        log.info(
+            "session %s started: subject %s, operator %s, quota %d%s",
+            writer.session_id,
+            request.subject_id,
+            request.operator or "-",
+            request.quota,
+            " (pilot)" if request.is_pilot else "",
+        )
         return writer
 
     def resume_session(self, session_id: str) -> SessionWriter | None:
@@ -339,6 +350,7 @@ class HumanSessionTab(QWidget):
         self.writer = writer
         self.ended_notice = ""
         self._show_problem("")
+        log.info("session %s resumed after trial %d", session_id, len(loaded.trials))
         return writer
 
     def start_practice(self) -> None:
@@ -382,10 +394,13 @@ class HumanSessionTab(QWidget):
         end_loop_session: bool = False,
         wait: bool = True,
         cause: SessionEndCause = SessionEndCause.OPERATOR,
+        why: str = "",
     ) -> None:
         """Let go of the session's writer. With `wait=False` the saving (waiting for the last
-        trial, appending the close record, fsync) runs on a thread: the GUI never blocks on it."""
+        trial, appending the close record, fsync) runs on a thread: the GUI never blocks on it.
+        `why` says, for the log, why the loop ended a session by itself."""
         writer, self.writer = self.writer, None
+        why = cause.value if end_loop_session else why
         self._is_writer_seen = False
         # Queued now, on this thread, so a session started next is not the one ended.
         ended = self.teleop.end_session(wait=False, cause=cause) if end_loop_session else None
@@ -402,6 +417,10 @@ class HumanSessionTab(QWidget):
                     writer.close()
             except StorageError as exc:
                 self._thread_problem = f"Closing the session failed: {exc}"
+                log.error("session %s: closing it failed: %s", writer.session_id, exc)
+                return
+            how = "left open, to be resumed" if keep_open else "closed"
+            log.info("session %s ended (%s): %s", writer.session_id, why or "-", how)
 
         if wait:
             finish()
@@ -577,7 +596,9 @@ class HumanSessionTab(QWidget):
             self._is_writer_seen = True
         if self.writer is not None and self._is_writer_seen and snap.session_id is None:
             meta = self.writer.meta
-            self._close_writer(keep_open=bool(snap.last_error), wait=False)
+            is_done = bool(snap.quota and snap.n_valid >= snap.quota)
+            why = snap.last_error or ("the quota is reached" if is_done else "the loop ended it")
+            self._close_writer(keep_open=bool(snap.last_error), wait=False, why=why)
             if snap.last_error:
                 self._show_problem(snap.last_error)
             elif snap.quota and snap.n_valid >= snap.quota:

@@ -4,12 +4,25 @@ simulator), keeps subscribers across reconnects and port changes, and closes eve
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable
 from typing import Any
 
 from robota_gui.robot.interface import RobotError, RobotEvent, RobotIdentity
 from robota_gui.robot.ports import SIMULATOR_PORT
+
+log = logging.getLogger(__name__)
+
+#: Robot events worth a line in the log (the operator's record of what the robot did), with
+#: their level; a trial's own events are in its row, and a cut link is logged by the link.
+_LOGGED_EVENTS = {
+    "estop": logging.WARNING,
+    "estop_reset": logging.INFO,
+    "watchdog": logging.WARNING,
+    "link_restored": logging.INFO,
+    "error": logging.WARNING,
+}
 
 
 class RobotConnection:
@@ -72,16 +85,29 @@ class RobotConnection:
                 self.port = port
             if self._robot is not None:
                 return self._robot.connect()
-            robot, sim = open_robot(self.port, **self._options)
+            try:
+                robot, sim = open_robot(self.port, **self._options)
+            except RobotError as exc:
+                log.warning("could not connect to %s: %s", self.port, exc.message)
+                raise
             try:
                 identity = robot.connect()
-            except RobotError:
+            except RobotError as exc:
                 robot.disconnect()
                 if sim is not None:
                     sim.close()
+                log.warning("could not connect to %s: %s", self.port, exc.message)
                 raise
             self._robot, self._sim = robot, sim
             self._unsubscribe = robot.subscribe(self._deliver)
+            log.info(
+                "connected to %s %s on %s (firmware %s, protocol %s)",
+                identity.model,
+                identity.serial_number,
+                self.port,
+                identity.firmware_version,
+                identity.protocol_version,
+            )
             return identity
 
     def disconnect(self) -> None:
@@ -93,6 +119,7 @@ class RobotConnection:
                 self._unsubscribe = None
         if robot is not None:
             robot.disconnect()
+            log.info("disconnected from %s", self.port)
         if sim is not None:
             sim.close()
 
@@ -111,6 +138,11 @@ class RobotConnection:
         return unsubscribe
 
     def _deliver(self, event: RobotEvent) -> None:
+        level = _LOGGED_EVENTS.get(event.kind)
+        if level is not None:
+            words = event.data.get("message") or event.data.get("why")
+            detail = f" ({words})" if words else ""
+            log.log(level, "robot on %s: %s%s", self.port, event.kind, detail)
         with self._lock:
             subscribers = list(self._subscribers)
         for callback in subscribers:

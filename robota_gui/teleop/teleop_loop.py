@@ -1386,6 +1386,10 @@ class TeleopLoop:
                     **{k: np.asarray(v, dtype=float) for k, v in samples.items()},
                 )
             record = writer.append_trial(**values)
+        # The operator's record of the day: one line per trial, after its commit point.
+        where = f"session {writer.session_id}" if writer is not None else "practice"
+        why = f": {record.reason}" if record.outcome == "aborted" and record.reason else ""
+        log.info("%s: trial %d saved, %s%s", where, record.trial_index, record.outcome, why)
         with self._trials_lock:
             self._trials.append(record)
         with self._committed:

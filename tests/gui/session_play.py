@@ -12,6 +12,7 @@ import pytest
 from robota_gui.app import build_services
 from robota_gui.config import Config, RobotConfig, SessionsConfig
 from robota_gui.gui.main_window import MainWindow
+from robota_gui.gui.session_dialogs import NewSessionRequest
 from robota_gui.inputs import VirtualJoystick
 from robota_gui.teleop import angles_to_stick
 
@@ -34,13 +35,35 @@ def app_services(tmp_path):
     services.close()
 
 
-@pytest.fixture
-def window(qtbot, app_services):
-    w = MainWindow(app_services)
-    w.is_close_asked = False  # pytest-qt closes the window before this fixture's shutdown
+def open_window(qtbot, services, *, timeout_ms: int = 5000) -> MainWindow:
+    """The main window on `services`, shown and connected to its robot."""
+    w = MainWindow(services)
+    w.is_close_asked = False  # pytest-qt closes the window before the test's shutdown
     qtbot.addWidget(w)
     w.show()
-    qtbot.waitUntil(lambda: w.watcher.snapshot().phase == "connected", timeout=5000)
+    qtbot.waitUntil(lambda: w.watcher.snapshot().phase == "connected", timeout=timeout_ms)
+    return w
+
+
+def session_request(**changes) -> NewSessionRequest:
+    """What the New session dialog returns: volunteer S07, operator ab, 20 trials."""
+    values = dict(
+        subject_id="S07",
+        operator="ab",
+        is_pilot=False,
+        quota=20,
+        notes="test session",
+        speed_mode="direct",
+        strike_trigger="auto",
+        review_s=0.0,
+    )
+    values.update(changes)
+    return NewSessionRequest(**values)
+
+
+@pytest.fixture
+def window(qtbot, app_services):
+    w = open_window(qtbot, app_services)
     yield w
     w.shutdown()
 

@@ -7,7 +7,6 @@ import numpy as np
 import session_play
 from session_play import PadPlayer, TrialRecorder
 
-from robota_gui.gui.session_dialogs import NewSessionRequest
 from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
 from robota_gui.storage import SessionStore
 
@@ -16,19 +15,7 @@ app_services = session_play.app_services
 window = session_play.window
 
 
-def request(**changes) -> NewSessionRequest:
-    values = dict(
-        subject_id="S07",
-        operator="ab",
-        is_pilot=False,
-        quota=20,
-        notes="test session",
-        speed_mode="direct",
-        strike_trigger="auto",
-        review_s=0.0,
-    )
-    values.update(changes)
-    return NewSessionRequest(**values)
+request = session_play.session_request
 
 
 def test_twenty_trial_session_through_the_virtual_pad(qtbot, window, app_services):
