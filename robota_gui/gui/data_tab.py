@@ -52,6 +52,7 @@ from robota_gui.storage import (
     iter_export_csv,
 )
 from robota_gui.storage.folder_signature import FolderSignature, folder_signature
+from robota_gui.storage.records import printable
 
 BROWSER_COLUMNS = (
     "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
@@ -317,14 +318,18 @@ class DataTab(QWidget):
         for row, s in enumerate(shown):
             rate = "–" if s.hit_rate is None else f"{s.hit_rate:.0%}"
             state = "active" if s.is_active else ("open" if s.is_open else "closed")
+            if s.problems:  # said in the list too, before anyone selects it
+                state += f", {len(s.problems)} problem(s)"
             cells = (
                 s.session_id, s.kind, s.subject_id, s.created_at[:16].replace("T", " "),
                 str(s.n_trials), rate, "yes" if s.pilot else "", state,
                 "synthetic" if s.synthetic else "",
             )  # fmt: skip
             for col, text in enumerate(cells):
-                item = QTableWidgetItem(text)
+                item = QTableWidgetItem(printable(text, 200))
                 item.setData(Qt.ItemDataRole.UserRole, s.session_id)
+                if s.problems:
+                    item.setToolTip("\n".join(printable(p, 300) for p in s.problems[:20]))
                 self.browser.setItem(row, col, item)
             if s.session_id in keep:
                 self.browser.selectRow(row)
@@ -404,7 +409,7 @@ class DataTab(QWidget):
         shown = _problems_line(loaded.problems)
         if shown or self.status.text() == self._problems_shown:
             self.status.setText(shown)  # a healthy selection clears the last one's problems
-            self.status.setToolTip("\n".join(loaded.problems))
+            self.status.setToolTip("\n".join(printable(p, 500) for p in loaded.problems[:50]))
         self._problems_shown = shown
 
     # ------------------------------------------------------------------ analysis
@@ -662,9 +667,7 @@ def _problems_line(problems: Sequence[str], max_chars: int = 80) -> str:
     if not problems:
         return ""
     more = f" (+{len(problems) - 1} more: hover to read)" if len(problems) > 1 else ""
-    room = max_chars - len(more)
-    first = problems[0] if len(problems[0]) <= room else problems[0][: room - 1] + "…"
-    return first + more
+    return printable(problems[0], max_chars - len(more)) + more
 
 
 class _Loaded(NamedTuple):

@@ -107,6 +107,14 @@ def _status(is_open: bool, is_active: bool) -> str:
     return "UNCLOSED" if is_open else "closed"
 
 
+def _shown(text: object, max_chars: int = 200) -> str:
+    """Text from a session as the terminal gets it: no control character (an ANSI escape in a
+    crafted session must not drive the terminal), one line, bounded."""
+    from robota_gui.storage.records import printable
+
+    return printable(text, max_chars)
+
+
 def cmd_sessions_list(args: argparse.Namespace) -> int:
     from robota_gui.storage import StorageError
 
@@ -138,10 +146,10 @@ def cmd_sessions_list(args: argparse.Namespace) -> int:
         rows.append(
             (
                 s.session_id,
-                s.kind,
-                s.subject_id or "-",
-                s.operator or "-",
-                s.created_at[:19].replace("T", " ") or "-",
+                _shown(s.kind, 20),
+                _shown(s.subject_id, 40) or "-",
+                _shown(s.operator, 40) or "-",
+                _shown(s.created_at[:19].replace("T", " ")) or "-",
                 str(s.n_trials),
                 str(s.n_hits),
                 "-" if s.hit_rate is None else f"{100 * s.hit_rate:.0f}",
@@ -170,30 +178,31 @@ def cmd_sessions_show(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     meta = session.meta
     s = session.summary()
-    print(f"session   {session.session_id}  ({session.path})")
+    print(f"session   {session.session_id}  ({_shown(session.path, 1000)})")
     print(
         f"status    {_status(session.is_open, session.is_active)}"
-        + (f" at {session.closed_at}" if session.closed_at else "")
+        + (f" at {_shown(session.closed_at)}" if session.closed_at else "")
     )
     if meta is not None:
         print(
             f"kind      {meta.kind}{'  PILOT' if meta.pilot else ''}"
             f"{'  SYNTHETIC (simulated volunteer)' if meta.synthetic else ''}"
         )
-        print(f"subject   {meta.subject_id or '-'}")
-        print(f"operator  {meta.operator or '-'}")
+        print(f"subject   {_shown(meta.subject_id) or '-'}")
+        print(f"operator  {_shown(meta.operator) or '-'}")
         print(f"created   {meta.created_at}")
-        print(f"app       {meta.app_version or '-'}   schema {meta.schema_version}")
+        print(f"app       {_shown(meta.app_version) or '-'}   schema {meta.schema_version}")
         robot = meta.robot
         if robot:
             print(
-                f"robot     {robot.get('model', '?')} serial {robot.get('serial_number', '?')}"
-                f" firmware {robot.get('firmware_version', '?')}"
+                f"robot     {_shown(robot.get('model', '?'), 60)} serial "
+                f"{_shown(robot.get('serial_number', '?'), 60)}"
+                f" firmware {_shown(robot.get('firmware_version', '?'), 60)}"
             )
         if meta.rng_seed is not None:
             print(f"rng seed  {meta.rng_seed}")
         if meta.notes:
-            print(f"notes     {meta.notes}")
+            print(f"notes     {_shown(meta.notes, 2000)}")
     rate = "-" if s.hit_rate is None else f"{100 * s.hit_rate:.1f}%"
     print(
         f"trials    {s.n_trials}: {s.n_hits} hit, {s.n_misses} miss, {s.n_aborted} aborted, "
@@ -207,8 +216,13 @@ def cmd_sessions_show(args: argparse.Namespace) -> int:
         )
         for t in session.trials:
             fitness = "-" if t.fitness is None else f"{t.fitness:.3f}"
-            note = "; ".join(
-                filter(None, (t.reason, f"DISCARDED: {t.discard_reason}" if t.discarded else ""))
+            note = _shown(
+                "; ".join(
+                    filter(
+                        None, (t.reason, f"DISCARDED: {t.discard_reason}" if t.discarded else "")
+                    )
+                ),
+                400,
             )
             print(
                 f"{t.trial_index:3d}  {t.started_at:<24} {_cell(t.speed, 5, 2)}  "
@@ -217,11 +231,11 @@ def cmd_sessions_show(args: argparse.Namespace) -> int:
                 f"{t.outcome_source:<8}  {fitness:>7}  {note}"
             )
     for p in session.problems:
-        print(f"PROBLEM   {p}")
+        print(f"PROBLEM   {_shown(p, 1000)}")
     for w in session.warnings:
-        print(f"warning   {w}")
+        print(f"warning   {_shown(w, 1000)}")
     if session.torn_files:
-        print(f"set aside {', '.join(session.torn_files)}")
+        print(f"set aside {_shown(', '.join(session.torn_files), 1000)}")
     return 1 if session.problems else 0
 
 
@@ -234,7 +248,7 @@ def cmd_sessions_close(args: argparse.Namespace) -> int:
     except StorageError as exc:
         return _fail(str(exc))
     if not before.is_open:
-        print(f"session {args.session_id} was already closed")
+        print(f"session {args.session_id} was already closed; nothing was changed")
     else:
         print(f"session {args.session_id} closed with {len(after.trials)} trial(s)")
         if before.torn_tail:

@@ -89,6 +89,8 @@ _SAMPLES_RE = re.compile(r"^trial_(\d+)\.npz$")
 _SAMPLES_TMP_RE = re.compile(r"^\.trial_(\d{6})\.npz\.[0-9a-f]{8}\.tmp$")
 #: Entries a session keeps as real files or folders; a link under one of these names is refused.
 _NEVER_LINKS = (META_FILE, LOG_FILE, SAMPLES_DIR, RECOVERED_DIR, LOCK_FILE)
+#: Problems listed per session at most; the rest are counted in one more line.
+MAX_PROBLEMS_LISTED = 200
 #: session.json holds a few kB; anything this big was not written by the store.
 MAX_META_BYTES = 16 * 1024 * 1024
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
@@ -574,6 +576,9 @@ class SessionStore:
                 gc.enable()
         problems.extend(log_problems)
         problems.extend(trial_problems)
+        if len(problems) > MAX_PROBLEMS_LISTED:  # a log of 100 000 bad rows: say it, briefly
+            n_more = len(problems) - MAX_PROBLEMS_LISTED
+            problems[MAX_PROBLEMS_LISTED:] = [f"... and {n_more} more problems like these"]
         if is_active:
             tail = b""  # a live writer may be in the middle of an append
         elif tail:
@@ -768,15 +773,17 @@ class _Recovery:
 
     @classmethod
     def run(cls, session: LoadedSession, sf: SessionFolder) -> _Recovery:
+        """Check first, then set aside; raises StorageError (nothing changed) when the log
+        cannot be trusted: no record may be appended to it then either."""
         recovery = cls(sf)
-        if not session.torn_tail and not session.orphan_samples:
-            return recovery
         why_not = _why_not_recoverable(session, sf)
         if why_not:
             raise StorageError(
                 f"session {session.session_id} cannot be recovered: {why_not}; nothing was "
                 "moved or changed (see docs/data-format.md, Crashes and recovery)"
             )
+        if not session.torn_tail and not session.orphan_samples:
+            return recovery
         try:
             recovery._do(session)
         except BaseException:
