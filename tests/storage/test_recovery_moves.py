@@ -127,7 +127,8 @@ def test_with_a_damaged_row_no_samples_file_moves(crashed):
     closed = crashed.close_session("s1")  # the torn tail goes; trial_000004 is not shown torn
     assert not closed.is_open
     assert (folder / "samples" / "trial_000004.npz").exists()
-    assert [p.name for p in (folder / "recovered").iterdir()][0].startswith("torn-")
+    (only,) = [p.name for p in (folder / "recovered").iterdir()]
+    assert only.startswith("torn-")
     # and a writer never writes over it
     writer = crashed.resume("s1")
     try:
