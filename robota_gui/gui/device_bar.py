@@ -21,12 +21,12 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from robota_gui.app import AppServices
 from robota_gui.gui.elided_label import ElidedLabel
 from robota_gui.gui.guarded_fields import GuardedComboBox
 from robota_gui.gui.robot_watcher import LinkSnapshot, RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.robot.ports import SIMULATOR_PORT, PortInfo
+from robota_gui.services import AppServices
 from robota_gui.teleop import TeleopSnapshot
 
 _LIGHT_COLOURS = {"green": "#2e7d32", "amber": "#f9a825", "red": "#c62828", "grey": "#9e9e9e"}

@@ -31,12 +31,12 @@ from PySide6.QtWidgets import (
 )
 
 import robota_gui
-from robota_gui.app import AppServices
 from robota_gui.gui.robot_view import RobotView
 from robota_gui.gui.session_dialogs import NewSessionDialog, NewSessionRequest, ReasonDialog
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.speed_bar import SpeedBar, speed_colour
 from robota_gui.gui.trial_table import SessionScatter, TrialTable
+from robota_gui.services import AppServices
 from robota_gui.storage import SessionMeta, SessionWriter, StorageError, sanitize_session_id
 from robota_gui.teleop import TELEOP_OWNER, SessionEndCause, TeleopSnapshot
 

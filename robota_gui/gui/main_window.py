@@ -26,7 +26,6 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from robota_gui.app import AppServices
 from robota_gui.gui.device_bar import DeviceBar
 from robota_gui.gui.human_session_tab import HumanSessionTab
 from robota_gui.gui.key_bindings_editor import SETTINGS_KEY as KEY_BINDINGS_SETTING
@@ -38,6 +37,7 @@ from robota_gui.gui.robot_watcher import RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.stop_control import StopControl
 from robota_gui.logging_setup import installed_log_path
+from robota_gui.services import AppServices
 from robota_gui.storage.folder_claim import SessionsFolderClaim
 from robota_gui.teleop import TeleopLoop
 

@@ -33,11 +33,11 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     from PySide6.QtWidgets import QApplication
 
-    from robota_gui.app import build_services
     from robota_gui.config import Config, RobotConfig, SessionsConfig
     from robota_gui.gui.main_window import MainWindow
     from robota_gui.gui.session_dialogs import NewSessionDialog, NewSessionRequest
     from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
+    from robota_gui.services import build_services
     from robota_gui.teleop import PlannedTrial, ScriptedVolunteer
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -196,9 +196,9 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
 
 def _render_read_only(app, root: Path, out_dir: Path) -> list[Path]:
     """A second window on a sessions folder another app holds: told, and read-only."""
-    from robota_gui.app import build_services
     from robota_gui.config import Config, SessionsConfig
     from robota_gui.gui.main_window import MainWindow
+    from robota_gui.services import build_services
     from robota_gui.storage.folder_claim import SessionsFolderClaim
 
     claim = SessionsFolderClaim.try_claim(root)  # stands for the other app
