@@ -707,7 +707,17 @@ def test_a_1_2_robot_answers_a_repeated_trial_with_its_record_and_launches_once(
 
 
 class _LaunchesSilently(_Counting):
-    """Runs the first TRIAL but everything it says about it is lost on the line."""
+    """Runs the first TRIAL but everything it says about it is lost on the line.
+
+    It was switched on a minute before the host came, as a robot on a bench is: its clock
+    after a reboot then starts far below what the host last saw, however long a loaded
+    machine takes to reconnect (with a fresh robot, a reconnect slower than the trial's
+    dead time left the new boot's clock above the old one, and the test failed by load)."""
+
+    def _boot(self) -> None:
+        super()._boot()
+        if self.n_boots == 1:
+            self._skip_ms += 60_000.0
 
     def _cmd_trial(self, frame: Frame, now: float) -> bytes:
         reply = super()._cmd_trial(frame, now)
