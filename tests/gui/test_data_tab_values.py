@@ -30,9 +30,10 @@ def _hostile_session(root) -> None:
     store = SessionStore(root)
     with store.create(SessionMeta(session_id="s1", kind="human", subject_id="S01")) as w:
         for i in range(20):
+            outcome = "hit" if i % 5 == 0 else "miss"
             w.append_trial(started_at="2026-12-13T06:00:00Z", ended_at="2026-12-13T06:00:01Z",
                            speed=0.8, delay_ms=300.0 + i, theta1_deg=0.0, theta2_deg=21.27,
-                           outcome="hit" if i % 5 == 0 else "miss", outcome_source="sensor")  # fmt: skip
+                           outcome=outcome, outcome_source="sensor")  # fmt: skip
     log = root / "s1" / LOG_FILE
     lines = log.read_bytes().splitlines(keepends=True)
     records = parse_log(log.read_bytes())[0]
