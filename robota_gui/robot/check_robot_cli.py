@@ -8,6 +8,8 @@ import argparse
 import sys
 from typing import Any
 
+from robota_gui.robot.firmware_process import FAULT_FLAGS
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -26,9 +28,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--fault",
         action="append",
         default=[],
+        choices=FAULT_FLAGS,
         metavar="FLAG",
-        help="with 'firmware': build it with a planted fault (FAULT_NO_WATCHDOG, "
-        "FAULT_LOWERCASE_HEX), to see the checker catch it",
+        help=f"with 'firmware': build it with a planted fault ({', '.join(FAULT_FLAGS)}), to "
+        "see the checker catch it",
     )
     parser.add_argument(
         "--baud",
@@ -71,6 +74,13 @@ def run_check_robot(args: argparse.Namespace) -> int:
         return 2
     sim: Any = None  # the built-in simulator or the firmware process, closed at the end
     url = args.url
+    if args.fault and url != FIRMWARE_PORT:
+        print(
+            "robota-gui check-robot: --fault plants a fault in the reference firmware only; "
+            "for the simulator use robota-gui sim --fault NAME=VALUE",
+            file=sys.stderr,
+        )
+        return 2
     try:
         if url == SIMULATOR_PORT:
             from robota_gui.robot.sim_link import start_embedded_simulator

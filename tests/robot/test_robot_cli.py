@@ -57,3 +57,15 @@ def test_parse_faults_reads_names_and_values():
         parse_faults(["drop_rate=lots"])
     with pytest.raises(ValueError, match="between 0 and 1"):
         parse_faults(["drop_rate=2"])
+
+
+def test_check_robot_refuses_an_unknown_fault_in_words(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["check-robot", "firmware", "--fault", "FAULT_NOPE"])
+    assert exc.value.code == 2
+    assert "FAULT_NOPE" in capsys.readouterr().err
+
+
+def test_check_robot_refuses_a_fault_for_anything_but_the_firmware(capsys):
+    assert main(["check-robot", "sim", "--fault", "FAULT_NO_WATCHDOG"]) == 2
+    assert "reference firmware only" in capsys.readouterr().err
