@@ -220,7 +220,6 @@ def _ms(value: float) -> str:
     return f"{value:.1f} ms" if math.isfinite(value) else "no reply in 3 tries of 2 s"
 
 
-
 def _verdict(mb_s: float) -> str:
     return "ok" if mb_s >= TARGET_MB_S else "MISSED"
 
