@@ -437,23 +437,12 @@ def cmd_learn(args: argparse.Namespace) -> int:
         if robot is not None:
             log.info("learn: %s", trial_mode_words(robot.identity))
         s = session.settings
-        log.info(
-            "learn: session %s %s: oracle %s, dims %s, seed %d, robot %s",
-            session.session_id,
-            "resumed" if args.resume is not None else "started",
-            s.oracle,
-            s.dims,
-            s.seed,
-            args.robot if needs_robot else "none",
-        )
         progress = _Progress(s.n_trials, enabled=not args.quiet)
         print(f"session {session.session_id}", file=sys.stderr)
         last = None
-        n_logged = len(session.run.events)  # a resumed run's replayed trials are logged
         try:
             for last in session.steps():
                 progress.draw(last)
-                n_logged = _log_new_trials(session, n_logged)
                 if last.status is RunStatus.FAULT:
                     break
         except StorageError as exc:
@@ -469,13 +458,6 @@ def cmd_learn(args: argparse.Namespace) -> int:
             raise
         progress.end()
         assert last is not None
-        log.info(
-            "learn: session %s ended: %s (%s), %d trials recorded",
-            session.session_id,
-            last.status.value,
-            last.message,
-            last.n_events,
-        )
         events = session.run.events
         robot_events = [e for e in events if e.phase is Phase.ROBOT and not e.is_init]
         print(f"session: {session.session_id}")
@@ -533,25 +515,6 @@ def cmd_learn(args: argparse.Namespace) -> int:
         if core is not None:
             core.close()  # disconnects the robot and closes the simulator
         restore_thread_priority(niceness_before)
-
-
-def _log_new_trials(session: Any, n_logged: int) -> int:
-    """One log line per trial recorded since `n_logged` (each is in the session by now)."""
-    events = session.run.events
-    for event in events[n_logged:]:
-        outcome = "aborted" if event.success is None else ("hit" if event.success else "miss")
-        why = f": {event.reason}" if event.success is None and event.reason else ""
-        init = ", initial point" if event.is_init else ""
-        log.info(
-            "learn: session %s: trial %d (%s%s) %s%s",
-            session.session_id,
-            event.index,
-            event.phase.value,
-            init,
-            outcome,
-            why,
-        )
-    return len(events)
 
 
 def _baseline(args: argparse.Namespace, store: Any, robot: Any, session: Any, robot_events) -> int:

@@ -191,10 +191,11 @@ def test_a_learn_run_is_in_the_log_from_both_processes(tmp_path):
             "learn", "--trials", "3", "--fast", "--quiet", "--session-id", "logged"]  # fmt: skip
     assert main(argv) == 0
     text = _flushed_text(log_file)
-    assert "INFO    [MainThread] robota_gui.learn_cli: learn: session logged started" in text
-    n_trials = text.count("learn: session logged: trial ")
+    # The lines come from the learning session itself, so the window's runs log them too.
+    assert "robota_gui.experiments.learning_session: learning session logged started" in text
+    n_trials = text.count("learning session logged: trial ")
     assert n_trials >= 3 + 5, text  # 5 initial points, then 3 robot trials (and training)
-    assert "learn: session logged ended: " in text
+    assert "learning session logged ended: " in text
     # From the control core's process: its own pid, the same file.
     assert "robota_gui.robot.connection: connected to " in text and " on sim " in text
     assert "robota_gui.robot.connection: disconnected from sim" in text

@@ -7,6 +7,7 @@ initial points, so a run interrupted by a crash resumes exactly (`LearningSessio
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Iterator, Mapping, Sequence
@@ -95,6 +96,9 @@ ADAPT_TO_WEAR_OPTIONS: dict[str, float] = {
     # scored about 0.9 of 10 more than sampling the tilted density (docs/learning.md).
     "track_plan": 1.0,
 }
+
+
+_log = logging.getLogger(__name__)
 
 
 class LearningSetupError(ValueError):
@@ -512,7 +516,7 @@ class SessionRecorder:
             for key in ROBOT_EXTRA_KEYS:
                 if info.get(key) is not None:
                     extra[key] = info[key]
-        self.writer.append_trial(
+        record = self.writer.append_trial(
             started_at=info.get("started_at", now),
             ended_at=info.get("ended_at", now),
             speed=speed,
@@ -524,6 +528,16 @@ class SessionRecorder:
             fitness=event.fitness,
             reason=event.reason if outcome == "aborted" else "",
             extra=extra,
+        )
+        # The window's runs and `learn` both come through here: one line per committed trial.
+        _log.info(
+            "learning session %s: trial %d (%s%s) %s%s",
+            self.writer.session_id,
+            record.trial_index,
+            event.phase.value,
+            ", initial point" if event.is_init else "",
+            outcome,
+            f": {event.reason}" if outcome == "aborted" and event.reason else "",
         )
 
 
@@ -587,6 +601,16 @@ class LearningSession:
             control=control,
         )
         self.last: RunSnapshot | None = None
+        if writer is not None:
+            _log.info(
+                "learning session %s %s: oracle %s, dims %s, seed %d, robot %s",
+                writer.session_id,
+                "resumed" if history else "started",
+                settings.oracle,
+                settings.dims,
+                settings.seed,
+                "none" if robot is None or robot.identity is None else robot.identity.serial_number,
+            )
 
     @property
     def session_id(self) -> str | None:
@@ -720,6 +744,14 @@ class LearningSession:
                         self.writer.release()
                 except StorageError:
                     self.writer.release()
+                last = self.last
+                _log.info(
+                    "learning session %s %s: %s, %d trials recorded",
+                    self.writer.session_id,
+                    "ended" if finished else "left open (resumable)",
+                    "not started" if last is None else f"{last.status.value} ({last.message})",
+                    0 if last is None else last.n_events,
+                )
 
     def close(self) -> None:
         """Let go of the session without finishing it (stays open, resumable)."""
@@ -755,15 +787,16 @@ def check_robot(settings: LearnSettings, robot: Robot | None, *, check_estop: bo
 
 
 def is_estop_latched(robot: Robot) -> bool:
-    """Whether the robot says its e-stop is latched (newest telemetry, else a state query);
-    False when it cannot tell (the driver then refuses motion itself)."""
-    state = robot.latest_state()
-    if state is None:
-        try:
-            state = robot.query_state()
-        except RobotError:
-            return False
-    return bool(state.is_estopped)
+    """Whether the robot says its e-stop is latched (a state query, else the newest telemetry);
+    False when it cannot tell (the driver then refuses motion itself).
+
+    Asked, not read from telemetry: a STOP pressed just before Run is not in the last
+    telemetry frame yet, and a run started then would make a session only to pause it."""
+    try:
+        state = robot.query_state()
+    except RobotError:
+        state = robot.latest_state()
+    return state is not None and bool(state.is_estopped)
 
 
 def trial_mode_words(identity: Any) -> str:

@@ -3,6 +3,7 @@ run whose heatmap, holes and metrics match the learner, pause/step/continue, fau
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 
@@ -145,7 +146,8 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     assert sum(1 for e in events if e.success) == sum(1 for o in tab.baseline_strip.outcomes if o)
 
 
-def test_pause_step_and_continue_in_1d(qtbot, tab):
+def test_pause_step_and_continue_in_1d(qtbot, tab, caplog):
+    caplog.set_level(logging.INFO, logger="robota_gui.experiments.learning_session")
     settings = LearnSettings(dims="delay", oracle="fitness", n_trials=30, seed=1)
     assert tab.start(settings, fast=True, pause_at_trial=5)
     qtbot.waitUntil(
@@ -174,6 +176,14 @@ def test_pause_step_and_continue_in_1d(qtbot, tab):
     tab.run_button.click()
     qtbot.waitUntil(lambda: _finished(tab), timeout=20000)
     assert tab.snapshot.n_phase_trials == 30
+    # The window's run reaches the log as `learn`'s does (issue 25, item 1).
+    lines = [r.getMessage() for r in caplog.records if r.name.endswith("learning_session")]
+    sid = tab.worker.session.session_id
+    assert (
+        f"learning session {sid} started: oracle fitness, dims delay, seed 1, robot none" in lines
+    )
+    assert sum(line.startswith(f"learning session {sid}: trial ") for line in lines) >= 30
+    assert any(line.startswith(f"learning session {sid} ended: ") for line in lines)
     assert tab.reset_button.isEnabled()
     tab.reset_button.click()
     assert tab.density is None and tab.metric_labels["stage"].text() == "–"
