@@ -1,66 +1,62 @@
-"""`python -m robota_gui.core`: the control core process (started by the window, not by hand).
+"""`python -m robota_gui.core --channel ...`: the control core process (started by the window,
+not by hand).
 
-It reads its `CoreOptions` (pickled) from stdin and its link key from the environment, builds the
-core, says `READY <address>` on stdout, serves one window and exits when that window is gone.
+Its end of the private channel is inherited from the window (`core_channel.handover`). The
+first message on it is `["start", CoreOptions]`; the core builds itself, answers
+`["ready", pid]`, serves that one window and exits when the window is gone.
 """
 
 from __future__ import annotations
 
-import contextlib
+import argparse
 import logging
 import os
-import pickle
 import signal
 import sys
-import tempfile
-import threading
-from multiprocessing.connection import Listener
-from pathlib import Path
 
 log = logging.getLogger("robota_gui.core")
 
-#: A window that does not connect within this time is not coming: the core exits.
-ACCEPT_TIMEOUT_S = 60.0
+#: A window that sends no start within this time is not coming: the core exits.
+START_TIMEOUT_S = 60.0
 
 
-def main() -> int:
-    from robota_gui.core.control_core import ControlCore
-    from robota_gui.core.core_client import KEY_ENV
+def main(argv: list[str] | None = None) -> int:
+    from robota_gui.core import core_channel
+    from robota_gui.core.control_core import ControlCore, CoreOptions
+    from robota_gui.core.core_codec import converter
     from robota_gui.core.core_server import CoreServer
-    from robota_gui.logging_setup import configure_logging
+    from robota_gui.core.core_wire import Kind, MessageError, dumps, loads
+    from robota_gui.logging_setup import LOG_LEVEL_ENV, configure_logging
 
     # Ctrl-C in the terminal reaches the whole process group: the window closes itself and
     # then asks us to stop; a KeyboardInterrupt here would cut a trial short unrecorded.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    key_hex = os.environ.pop(KEY_ENV, "")
-    if not key_hex:
-        print("robota_gui.core is started by the app, not by hand", file=sys.stderr)
-        return 2
-    options = pickle.load(sys.stdin.buffer)
-    configure_logging(os.environ.get("ROBOTA_LOG_LEVEL", "warning"))
-    folder = Path(tempfile.mkdtemp(prefix="robota-core-"))
-    address = str(folder / "core.sock")
-    listener = Listener(address, family="AF_UNIX", authkey=bytes.fromhex(key_hex))
-    core = ControlCore(options)
-    accepted = threading.Event()
-
-    def give_up_waiting() -> None:
-        if not accepted.wait(ACCEPT_TIMEOUT_S):
-            log.error("no window connected within %.0f s; the control core exits", ACCEPT_TIMEOUT_S)
-            core.close()
-            os._exit(3)
-
-    threading.Thread(target=give_up_waiting, daemon=True).start()
-    print(f"READY {address}", flush=True)
-    sys.stdout = sys.stderr  # nothing else may reach the window's READY pipe
+    parser = argparse.ArgumentParser(prog="python -m robota_gui.core", description=__doc__)
+    parser.add_argument(core_channel.CHANNEL_ARG, required=True, help="given by the window")
     try:
-        conn = listener.accept()
-    finally:
-        accepted.set()
-        listener.close()
-        with contextlib.suppress(OSError):
-            folder.rmdir()
-    server = CoreServer(core, conn)
+        args = parser.parse_args(argv)
+        channel = core_channel.from_handover(args.channel)
+    except (SystemExit, ValueError, OSError) as exc:
+        print(f"robota_gui.core is started by the app, not by hand ({exc})", file=sys.stderr)
+        return 2
+    configure_logging(os.environ.get(LOG_LEVEL_ENV, "warning"))
+    try:
+        if not channel.poll(START_TIMEOUT_S):
+            log.error("no window spoke within %.0f s; the control core exits", START_TIMEOUT_S)
+            return 3
+        message = loads(channel.recv())
+        if message[0] != Kind.START or len(message) != 2:
+            raise MessageError(f"expected start, got {str(message)[:80]}")
+        options = converter(CoreOptions).decode(message[1])
+    except (EOFError, OSError):
+        log.error("the window went away before it started the control core")
+        return 3
+    except (MessageError, TypeError) as exc:
+        log.error("the window's start message was refused: %s", exc)
+        return 2
+    core = ControlCore(options)
+    channel.send(dumps([Kind.READY, os.getpid()]))
+    server = CoreServer(core, channel)
 
     def on_term(_signum: int, _frame: object) -> None:
         # Raised inside the reader's blocking recv: it then ends the session as a lost

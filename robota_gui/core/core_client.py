@@ -1,7 +1,8 @@
 """`CoreProcess`: the window's end of the control core. It starts the core as its own process
-(`python -m robota_gui.core`), calls it, keeps the latest state it pushes, and starts it again
-if it dies. The device facades the window uses are in `remote_devices.py`; the calls they may
-make are declared once in `core_surface.py`.
+(`python -m robota_gui.core`) joined to it by a private channel made before the start
+(`core_channel`), calls it, keeps the latest state it pushes, and starts it again if it dies.
+The device facades the window uses are in `remote_devices.py`; the calls they may make are
+declared once in `core_surface.py`.
 
 Niceness: the core is started from this module's link thread, which keeps the priority the
 app started with, so the core keeps normal priority after the window's GUI thread lowers its own
@@ -14,35 +15,42 @@ import contextlib
 import itertools
 import logging
 import os
-import pickle
-import secrets
-import select
 import subprocess
 import sys
 import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
-from multiprocessing.connection import Client
 from typing import Any
 
+from robota_gui.core import core_channel
 from robota_gui.core.control_core import CoreOptions
-from robota_gui.core.core_server import CoreStatus
+from robota_gui.core.core_codec import converter
 from robota_gui.core.core_surface import CallSpec, spec_for
-from robota_gui.core.core_wire import CoreGone, PushKind, Target
+from robota_gui.core.core_wire import (
+    CoreGone,
+    CoreStatus,
+    Kind,
+    MessageError,
+    PushKind,
+    Target,
+    decode_error,
+    decode_push,
+    dumps,
+    loads,
+)
 from robota_gui.robot.interface import RobotEvent
 
 log = logging.getLogger(__name__)
 
-#: The environment variable the core reads its link key from (never on its command line).
-KEY_ENV = "ROBOTA_CORE_KEY"
+_OPTIONS = converter(CoreOptions)
 
 
 class CoreProcess:
     """Thread-safe. `call` blocks until the core answers; `call_async` returns a Future;
-    `cast` sends and forgets. Arguments are bound to the call's declaration before they are sent
-    (TypeError; PermissionError for a call the core does not offer). Raises `CoreGone` (a
-    RobotError) when the core is not there."""
+    `cast` sends and forgets. Arguments are checked against the call's declaration before they
+    are sent (TypeError, PermissionError for a call the core does not offer). Raises `CoreGone`
+    (a RobotError) when the core is not there."""
 
     def __init__(
         self,
@@ -52,16 +60,17 @@ class CoreProcess:
         max_restarts: int = 5,
     ) -> None:
         self._options = options
+        self._options_plain = _OPTIONS.encode(options)  # a bad option fails here, not in the core
         self._start_timeout_s = start_timeout_s
         self._max_restarts = max_restarts
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
-        self._pending: dict[int, Future[Any]] = {}
+        self._pending: dict[int, tuple[Future[Any], CallSpec | None]] = {}
         self._ids = itertools.count(1)
         self._event_subscribers: list[Callable[[RobotEvent], None]] = []
         self._problem_subscribers: list[Callable[[str], None]] = []
-        self._conn: Any = None
+        self._channel: core_channel.Channel | None = None
         self._proc: subprocess.Popen[bytes] | None = None
         self._is_closing = False
         self.status: CoreStatus | None = None
@@ -99,38 +108,22 @@ class CoreProcess:
         self.cast_spec(spec_for(target, method), args, kwargs)
 
     def request(self, spec: CallSpec, args: tuple, kwargs: dict[str, Any]) -> Future[Any]:
-        """Send `spec`'s call (its arguments bound first: TypeError); its answer, or the
-        core's error, comes in the Future."""
-        call_args, call_kwargs = spec.encode_args(args, kwargs)
-        future: Future[Any] = Future()
-        call_id = next(self._ids)
-        with self._lock:
-            conn = self._conn
-            if conn is None:
-                future.set_exception(CoreGone())
-                return future
-            self._pending[call_id] = future
-        try:
-            with self._send_lock:
-                conn.send(("call", call_id, str(spec.target), spec.name, call_args, call_kwargs))
-        except (OSError, ValueError, pickle.PicklingError) as exc:
-            with self._lock:
-                self._pending.pop(call_id, None)
-            if isinstance(exc, pickle.PicklingError):
-                future.set_exception(exc)
-            else:
-                future.set_exception(CoreGone())
-        return future
+        """Send `spec`'s call (its arguments checked first: TypeError); its answer, rebuilt as
+        the declared return type, or the core's error, comes in the Future."""
+        plain_args, plain_kwargs = spec.encode_args(args, kwargs)
+        target = str(spec.target)
+        return self._send_call(Kind.CALL, target, spec.name, plain_args, plain_kwargs, spec)
 
     def cast_spec(self, spec: CallSpec, args: tuple, kwargs: dict[str, Any]) -> None:
-        call_args, call_kwargs = spec.encode_args(args, kwargs)
+        plain_args, plain_kwargs = spec.encode_args(args, kwargs)
         with self._lock:
-            conn = self._conn
-        if conn is None:
+            channel = self._channel
+        if channel is None:
             return
+        data = dumps([Kind.CAST, 0, str(spec.target), spec.name, plain_args, plain_kwargs])
         try:
             with self._send_lock:
-                conn.send(("cast", 0, str(spec.target), spec.name, call_args, call_kwargs))
+                channel.send(data)
         except (OSError, ValueError):
             pass  # the link thread sees the core go and starts it again
 
@@ -139,6 +132,41 @@ class CoreProcess:
             return future.result(timeout=timeout_s)
         except TimeoutError:
             raise CoreGone(f"The control core did not answer {spec} in time.") from None
+
+    def call_raw(self, target: str, method: str, args: Any, kwargs: Any) -> Future[Any]:
+        """Send a call exactly as given, without this side's checks (tests and tools that
+        probe the core's own checks); a success comes back as plain values."""
+        return self._send_call(Kind.CALL, target, method, args, kwargs, None)
+
+    def send_bytes_raw(self, data: bytes) -> None:
+        """Put `data` on the channel as one message (tests: what a hostile message does)."""
+        with self._lock:
+            channel = self._channel
+        if channel is None:
+            raise CoreGone()
+        with self._send_lock:
+            channel.send(data)
+
+    def _send_call(
+        self, kind: Kind, target: str, method: str, args: Any, kwargs: Any, spec: CallSpec | None
+    ) -> Future[Any]:
+        future: Future[Any] = Future()
+        call_id = next(self._ids)
+        data = dumps([kind, call_id, target, method, args, kwargs])
+        with self._lock:
+            channel = self._channel
+            if channel is None:
+                future.set_exception(CoreGone())
+                return future
+            self._pending[call_id] = (future, spec)
+        try:
+            with self._send_lock:
+                channel.send(data)
+        except (OSError, ValueError):
+            with self._lock:
+                self._pending.pop(call_id, None)
+            future.set_exception(CoreGone())
+        return future
 
     def subscribe_events(self, callback: Callable[[RobotEvent], None]) -> Callable[[], None]:
         """Robot events as the core saw them (called on the link thread; must not block)."""
@@ -177,7 +205,7 @@ class CoreProcess:
     @property
     def is_alive(self) -> bool:
         proc = self._proc
-        return proc is not None and proc.poll() is None and self._conn is not None
+        return proc is not None and proc.poll() is None and self._channel is not None
 
     def close(self, timeout_s: float = 15.0) -> None:
         """Ask the core to end its work and exit (a trial in flight is saved), then reap it."""
@@ -232,89 +260,94 @@ class CoreProcess:
             time.sleep(min(0.2 * self.n_restarts, 2.0))  # a core dying at start must not spin
 
     def _spawn(self) -> None:
-        key = secrets.token_bytes(32)
-        env = dict(os.environ, **{KEY_ENV: key.hex()})
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "robota_gui.core"],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            env=env,
-            # Its own session: Linux's scheduler then shares the CPU between it and the
-            # window's session as two groups (autogroup), so however many threads the
-            # window or programs started from the same terminal run, the core keeps a share.
-            # The terminal's Ctrl-C does not reach it either; the window stops it.
-            start_new_session=sys.platform != "win32",
-        )
-        assert proc.stdin is not None and proc.stdout is not None
+        mine, theirs = core_channel.open_pair()
         try:
-            proc.stdin.write(pickle.dumps(self._options))
-            proc.stdin.close()
-            address = self._read_ready(proc)
-            conn = Client(address, family="AF_UNIX", authkey=key)
-        except Exception:
+            args, popen_options = core_channel.handover(theirs)
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "robota_gui.core", *args],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                # Its own session: Linux's scheduler then shares the CPU between it and the
+                # window's session as two groups (autogroup), so however many threads the
+                # window or programs started from the same terminal run, the core keeps a
+                # share. The terminal's Ctrl-C does not reach it either; the window stops it.
+                start_new_session=sys.platform != "win32",
+                **popen_options,
+            )
+        except BaseException:
+            mine.close()
+            raise
+        finally:
+            theirs.close()  # the child has its own copy; ours would hide its exit from us
+        try:
+            mine.send(dumps([Kind.START, self._options_plain]))
+            self._wait_ready(proc, mine)
+        except BaseException:
+            mine.close()
             proc.kill()
             proc.wait()
             raise
-        finally:
-            proc.stdout.close()
         with self._lock:
-            self._proc, self._conn = proc, conn
+            self._proc, self._channel = proc, mine
 
-    def _read_ready(self, proc: subprocess.Popen[bytes]) -> str:
-        assert proc.stdout is not None
+    def _wait_ready(self, proc: subprocess.Popen[bytes], channel: core_channel.Channel) -> None:
         deadline = time.monotonic() + self._start_timeout_s
-        line = b""
-        while not line.endswith(b"\n"):
-            left = deadline - time.monotonic()
-            if left <= 0 or proc.poll() is not None:
+        while not channel.poll(0.25):
+            if proc.poll() is not None or time.monotonic() > deadline:
                 raise CoreGone(
                     f"The control core did not start (exit code {proc.poll()}); see the log."
                 )
-            ready, _, _ = select.select([proc.stdout], [], [], min(left, 0.5))
-            if ready:
-                chunk = os.read(proc.stdout.fileno(), 4096)
-                if not chunk:
-                    continue
-                line += chunk
-        word, _, address = line.decode().strip().partition(" ")
-        if word != "READY" or not address:
-            raise CoreGone(f"The control core said {line[:200]!r} instead of READY.")
-        return address
+        try:
+            message = loads(channel.recv())
+        except (EOFError, OSError):
+            raise CoreGone(
+                f"The control core did not start (exit code {proc.wait(5.0)}); see the log."
+            ) from None
+        except MessageError as exc:
+            raise CoreGone(f"The control core said something else than ready: {exc}") from None
+        if message[0] != Kind.READY or len(message) != 2 or message[1] != proc.pid:
+            raise CoreGone(f"The control core said {str(message)[:200]} instead of ready.")
 
     def _read_until_gone(self) -> None:
-        conn = self._conn
+        channel = self._channel
+        assert channel is not None
         while True:
             try:
-                message = conn.recv()
+                data = channel.recv()
             except (EOFError, OSError):
                 break
-            except Exception:  # a message that does not unpickle: say so, keep reading
-                log.exception("a message from the control core could not be read")
-                continue
             try:
-                self._on_message(message)
-            except Exception:
-                log.exception("handling a message from the control core failed")
+                self._on_message(loads(data))
+            except Exception:  # a message that does not read: say so, keep reading
+                log.exception("a message from the control core could not be handled")
         with self._lock:
-            self._conn = None
+            self._channel = None
             pending, self._pending = self._pending, {}
-        for future in pending.values():
+        for future, _spec in pending.values():
             if not future.done():
                 future.set_exception(CoreGone())
-        conn.close()
+        channel.close()
 
-    def _on_message(self, message: tuple) -> None:
-        if message[0] == "reply":
+    def _on_message(self, message: list[Any]) -> None:
+        if message[0] == Kind.REPLY:
             _, call_id, ok, value = message
             with self._lock:
-                future = self._pending.pop(call_id, None)
-            if future is not None and not future.done():
-                if ok:
-                    future.set_result(value)
-                else:
-                    future.set_exception(value)
+                future, spec = self._pending.pop(call_id, (None, None))
+            if future is None or future.done():
+                return
+            if not ok:
+                future.set_exception(decode_error(value))
+                return
+            try:
+                result = value if spec is None else spec.returns.decode(value)
+            except TypeError as exc:  # the core broke its declaration: say so to the caller
+                future.set_exception(TypeError(f"the control core's answer to {spec}: {exc}"))
+                return
+            future.set_result(result)
             return
-        _, kind, payload = message
+        if message[0] != Kind.PUSH:
+            raise MessageError(f"the control core sent {str(message)[:80]}")
+        kind, payload = decode_push(message[1], message[2])
         if kind == PushKind.EVENTS:
             with self._lock:
                 subscribers = list(self._event_subscribers)

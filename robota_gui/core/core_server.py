@@ -3,8 +3,8 @@ state it shows, and, when the window is gone (closed, crashed or killed), ends i
 that reason, brings the robot to a stop and exits. `python -m robota_gui.core` runs it.
 
 Every call is checked before anything runs: its target and name must be declared remote in
-`core_surface`, and its arguments must bind to the declared signature; anything else gets an
-error reply.
+`core_surface`, and its arguments must fit the declared signature (`core_codec`); anything else
+gets an error reply. A message that is not JSON (a pickle, say) is logged and dropped.
 
 Threads: the reader (this module's `serve`) never blocks on the robot: keys, heartbeats and the
 STOP are carried out at once; calls that may wait (a handshake, a scripted trial) run on a pool,
@@ -23,54 +23,35 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any, ClassVar
 
 from robota_gui.core.control_core import ControlCore
+from robota_gui.core.core_channel import Channel
 from robota_gui.core.core_surface import CallSpec, Lane, spec_for
-from robota_gui.core.core_wire import PUSH_HZ, PushKind, Target
-from robota_gui.robot.interface import (
-    LinkStats,
-    RobotError,
-    RobotEvent,
-    RobotIdentity,
-    RobotState,
+from robota_gui.core.core_wire import (
+    PUSH_HZ,
+    CoreStatus,
+    JoystickStatus,
+    Kind,
+    MessageError,
+    PushKind,
+    Target,
+    dumps,
+    encode_error,
+    encode_push,
+    loads,
 )
+from robota_gui.robot.interface import RobotError, RobotEvent
 from robota_gui.teleop import SessionEndCause
 
 log = logging.getLogger(__name__)
 
-
-@dataclass(frozen=True)
-class JoystickStatus:
-    name: str
-    state: str
-    devices: tuple[Any, ...]
-    latest: Any
-    profile: Any
-    pump_hz: float
-
-
-@dataclass(frozen=True)
-class CoreStatus:
-    """What the window shows of the core's devices, as of `t_s` (core's monotonic clock)."""
-
-    t_s: float
-    port: str
-    is_connected: bool
-    identity: RobotIdentity | None
-    latest_state: RobotState | None
-    stats: LinkStats | None
-    has_robot: bool
-    has_simulator: bool
-    owner: str | None
-    active_input: str  # "keyboard" or "joystick"
-    joystick: JoystickStatus | None
-    pid: int
+__all__ = ["CoreServer", "CoreStatus", "JoystickStatus"]
 
 
 class CoreServer:
-    """Serves one window over `conn` (a `multiprocessing.connection.Connection`)."""
+    """Serves one window over `channel` (a `core_channel.Channel`)."""
 
     #: The calls the core answers with a method of its own (by name); every other call runs
     #: the method of the same name on its target's object (`_objects`).
@@ -90,9 +71,9 @@ class CoreServer:
         (Target.VIRTUAL_PAD, "detach"): "_pad_call",
     }
 
-    def __init__(self, core: ControlCore, conn: Any) -> None:
+    def __init__(self, core: ControlCore, channel: Channel) -> None:
         self.core = core
-        self._conn = conn
+        self._channel = channel
         self._send_lock = threading.Lock()
         self._events: collections.deque[RobotEvent] = collections.deque(maxlen=5000)
         self._unsubscribe = core.connection.subscribe(self._events.append)
@@ -127,10 +108,10 @@ class CoreServer:
         try:
             while not self._stop.is_set():
                 try:
-                    message = self._conn.recv()
+                    data = self._channel.recv()
                 except (EOFError, OSError):
                     break
-                self._on_message(message)
+                self._on_message(data)
         finally:
             self._stop.set()
             self._publisher.join(timeout=2.0)
@@ -140,21 +121,29 @@ class CoreServer:
             self._ordered.shutdown(wait=True, cancel_futures=False)
             self._unsubscribe()
             self.core.close()
-            self._conn.close()
+            self._channel.close()
 
-    def _on_message(self, message: Any) -> None:
+    def _on_message(self, data: bytes) -> None:
         try:
-            kind, call_id, target_name, method, args, kwargs = message
-        except (TypeError, ValueError) as exc:
-            log.error("a malformed message from the window was ignored: %r (%s)", message, exc)
+            message = loads(data)
+        except MessageError as exc:
+            log.error("a message from the window that is not data was dropped: %s", exc)
             return
-        wants_reply = kind == "call"
+        kind = message[0]
+        if kind not in (Kind.CALL, Kind.CAST) or len(message) != 6:
+            log.error("a message from the window was dropped: %s", str(message)[:120])
+            return
+        _, call_id, target_name, method, args, kwargs = message
+        wants_reply = kind == Kind.CALL
+        if wants_reply and (type(call_id) is not int):
+            log.error("a call from the window without a number was dropped: %r", call_id)
+            return
         try:
             spec = spec_for(target_name, method)
             call_args, call_kwargs = spec.decode_args(args, kwargs)
-        except (PermissionError, TypeError) as exc:  # not offered, or arguments that do not bind
+        except (PermissionError, TypeError) as exc:  # not offered, or arguments that do not fit
             if wants_reply:
-                self._send_quietly(("reply", call_id, False, _picklable_error(exc)))
+                self._send_quietly(dumps([Kind.REPLY, call_id, False, encode_error(exc)]))
             else:
                 log.warning("a message from the window was refused: %s", exc)
             return
@@ -162,14 +151,15 @@ class CoreServer:
         def run() -> None:
             try:
                 value = self._dispatch(spec, call_args, call_kwargs)
+                reply = [Kind.REPLY, call_id, True, spec.returns.encode(value)]
             except BaseException as exc:  # every fault goes back to the caller, in words
                 if wants_reply:
-                    self._send_quietly(("reply", call_id, False, _picklable_error(exc)))
+                    self._send_quietly(dumps([Kind.REPLY, call_id, False, encode_error(exc)]))
                 else:
                     log.warning("%s failed: %s", spec, exc)
                 return
             if wants_reply:
-                self._send_quietly(("reply", call_id, True, value))
+                self._send_quietly(dumps(reply))
 
         if spec.lane is Lane.IMMEDIATE:
             run()
@@ -260,21 +250,21 @@ class CoreServer:
                 snap = self.core.teleop.snapshot()
                 if snap.trials is not last_trials:
                     last_trials = snap.trials
-                    self._send(("push", PushKind.TRIALS, last_trials))
+                    self._send(encode_push(PushKind.TRIALS, last_trials))
                 if snap is not last_snapshot:
                     last_snapshot = snap
-                    self._send(("push", PushKind.TELEOP, replace(snap, trials=())))
+                    self._send(encode_push(PushKind.TELEOP, replace(snap, trials=())))
                 events = []
                 while self._events:
                     events.append(self._events.popleft())
                 if events:
-                    self._send(("push", PushKind.EVENTS, events))
-                self._send(("push", PushKind.STATUS, self._status()))
+                    self._send(encode_push(PushKind.EVENTS, tuple(events)))
+                self._send(encode_push(PushKind.STATUS, self._status()))
             except (OSError, EOFError, ValueError):
                 return  # the window is gone: the reader sees it too
             except Exception as exc:  # a display fault must not stop the pushes for good
                 log.exception("building the window's state failed")
-                self._send_quietly(("push", PushKind.PROBLEM, f"control core: {exc}"))
+                self._send_quietly(encode_push(PushKind.PROBLEM, f"control core: {exc}"))
             next_t += period_s
             delay = next_t - time.monotonic()
             if delay > 0:
@@ -314,13 +304,13 @@ class CoreServer:
             pid=os.getpid(),
         )
 
-    def _send(self, message: tuple) -> None:
+    def _send(self, data: bytes) -> None:
         with self._send_lock:
-            self._conn.send(message)
+            self._channel.send(data)
 
-    def _send_quietly(self, message: tuple) -> None:
+    def _send_quietly(self, data: bytes) -> None:
         with contextlib.suppress(OSError, EOFError, ValueError):
-            self._send(message)
+            self._send(data)
 
     # ----- the window is gone --------------------------------------------------------------------
     def _on_window_lost(self) -> None:
@@ -340,15 +330,3 @@ class CoreServer:
                 robot.stop_motion()
             except Exception as exc:  # the link may be gone too: the robot's watchdog stops it
                 log.warning("could not stop the robot after the window went away: %s", exc)
-
-
-def _picklable_error(exc: BaseException) -> BaseException:
-    """`exc` if it survives pickling (RobotError, StorageError, ValueError...), else a
-    RuntimeError with its words."""
-    import pickle
-
-    try:
-        pickle.loads(pickle.dumps(exc))
-        return exc
-    except Exception:
-        return RuntimeError(f"{type(exc).__name__}: {exc}")

@@ -4,8 +4,8 @@ Each target of the core has a `Protocol` class here. Every public name of the in
 objects it stands for (`mirrors`) carries one marker:
 - `@remote(...)`: the window may call it over the channel. Its signature here is the call's
   declared signature: the window's proxies are generated from it (`proxy_class`), the core
-  accepts exactly these calls (`ALLOWED_CALLS`), and both sides bind every call's arguments to
-  it (a missing or extra one is refused before anything runs);
+  accepts exactly these calls (`ALLOWED_CALLS`), and both sides check every argument and every
+  return value against its annotations (`core_codec`);
 - `@local(why)`: the window's facade answers it without asking the core (from the pushed state,
   or in the window itself);
 - `@core_only(why)`: it stays in the core; the window's facade does not offer it.
@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal, Protocol, TypeVar
 
 from robota_gui.core.control_core import WriterTable
+from robota_gui.core.core_codec import check_crosses, converter
 from robota_gui.core.core_wire import Target
 from robota_gui.inputs.keyboard_input import KeyBindings, KeyboardInput
 from robota_gui.inputs.mapping import MappingProfile
@@ -577,7 +578,7 @@ SURFACES: tuple[type, ...] = (
 
 
 class CallSpec:
-    """One remote call: its declared signature and options."""
+    """One remote call: its declared signature, converters and options."""
 
     def __init__(self, surface: type, stub: Callable[..., Any], options: Remote) -> None:
         self.surface = surface
@@ -595,43 +596,81 @@ class CallSpec:
         for param in params:
             if param.name not in hints:
                 raise TypeError(f"{self}: parameter {param.name} has no annotation")
-            self.params[param.name] = (param, hints[param.name])
+            self.params[param.name] = (param, converter(hints[param.name]))
+        self.returns = converter(hints.get("return", type(None)))
+        self._hints = hints
+        # The leading plain parameters (positional, or keyword by name), for the fast path of a
+        # call made with positional arguments only: (name, (encode, decode)).
+        self._positional: list[tuple[str, tuple[Callable[[Any], Any], Callable[[Any], Any]]]] = []
+        self._n_required = 0
+        for param in params:
+            if param.kind not in (param.POSITIONAL_ONLY, param.POSITIONAL_OR_KEYWORD):
+                break
+            conv = self.params[param.name][1]
+            self._positional.append((param.name, (conv.encode, conv.decode)))
+            if param.default is param.empty:
+                self._n_required = len(self._positional)
+        if any(p.kind is p.KEYWORD_ONLY and p.default is p.empty for p in params):
+            self._n_required = len(params) + 1  # a required keyword: never the fast path
 
     def __repr__(self) -> str:
         return f"{self.target}.{self.name}"
 
+    def check_types(self) -> None:
+        """Compile every converter deeply (raises TypeError for a type that cannot cross)."""
+        for name, hint in self._hints.items():
+            try:
+                check_crosses(hint)
+            except TypeError as exc:
+                raise TypeError(f"{self} {name}: {exc}") from None
+
     def encode_args(self, args: tuple, kwargs: dict[str, Any]) -> tuple[list, dict[str, Any]]:
-        """The arguments, bound to the declared signature (TypeError, in words, for a missing
-        or extra one)."""
-        try:
-            bound = self.signature.bind(*args, **kwargs)
-        except TypeError as exc:
-            raise TypeError(f"{self}: {exc}") from None
-        return self._convert(bound)
+        """The arguments as plain values, checked against the declared signature (TypeError,
+        in words, for a missing, extra or wrongly typed one)."""
+        if not kwargs and self._n_required <= len(args) <= len(self._positional):
+            return self._convert_positional(args, 0), {}  # the common case, without bind()
+        return self._convert(self._bind(args, kwargs), "encode")
 
     def decode_args(self, args: Any, kwargs: Any) -> tuple[list, dict[str, Any]]:
-        """The arguments a message carried, bound to the declared signature (TypeError)."""
-        if not isinstance(args, (list, tuple)) or not isinstance(kwargs, dict):
+        """The arguments a message carried, rebuilt as their declared types (TypeError)."""
+        if type(args) is not list or type(kwargs) is not dict:
             raise TypeError(f"{self}: arguments must be a list and an object")
+        if not kwargs and self._n_required <= len(args) <= len(self._positional):
+            return self._convert_positional(args, 1), {}
+        return self._convert(self._bind(args, kwargs), "decode")
+
+    def _bind(self, args: Any, kwargs: dict[str, Any]) -> inspect.BoundArguments:
         try:
-            bound = self.signature.bind(*args, **kwargs)
+            return self.signature.bind(*args, **kwargs)
         except TypeError as exc:
             raise TypeError(f"{self}: {exc}") from None
-        return self._convert(bound)
 
-    def _convert(self, bound: inspect.BoundArguments) -> tuple[list, dict[str, Any]]:
+    def _convert_positional(self, args: Any, how: int) -> list[Any]:
+        out = []
+        for (name, convert), value in zip(self._positional, args, strict=False):
+            try:
+                out.append(convert[how](value))
+            except TypeError as exc:
+                raise TypeError(f"{self} argument {name}: {exc}") from None
+        return out
+
+    def _convert(self, bound: inspect.BoundArguments, how: str) -> tuple[list, dict[str, Any]]:
         out_args: list[Any] = []
         out_kwargs: dict[str, Any] = {}
         for name, value in bound.arguments.items():
-            param, _hint = self.params[name]
-            if param.kind is param.VAR_POSITIONAL:
-                out_args.extend(value)
-            elif param.kind is param.VAR_KEYWORD:
-                out_kwargs.update(value)
-            elif param.kind is param.KEYWORD_ONLY:
-                out_kwargs[name] = value
-            else:
-                out_args.append(value)
+            param, conv = self.params[name]
+            convert = getattr(conv, how)
+            try:
+                if param.kind is param.VAR_POSITIONAL:
+                    out_args.extend(convert(v) for v in value)
+                elif param.kind is param.VAR_KEYWORD:
+                    out_kwargs.update({k: convert(v) for k, v in value.items()})
+                elif param.kind is param.KEYWORD_ONLY:
+                    out_kwargs[name] = convert(value)
+                else:
+                    out_args.append(convert(value))
+            except TypeError as exc:
+                raise TypeError(f"{self} argument {name}: {exc}") from None
         return out_args, out_kwargs
 
     def wait_s(self, args: tuple, kwargs: dict[str, Any]) -> float:
@@ -688,12 +727,14 @@ CALLS: dict[Target, dict[str, CallSpec]] = {t: calls_of(s) for t, s in SURFACE_O
 ALLOWED_CALLS: dict[Target, frozenset[str]] = {t: frozenset(c) for t, c in CALLS.items()}
 
 
+_CALLS_BY_TEXT: dict[str, dict[str, CallSpec]] = {str(t): c for t, c in CALLS.items()}
+
+
 def spec_for(target: Any, method: Any) -> CallSpec:
     """The declared call `target.method`, or PermissionError in words."""
-    try:
-        calls = CALLS[Target(target)]
-    except (ValueError, TypeError):
-        raise PermissionError(f"the control core has no target {str(target)[:40]!r}") from None
+    calls = _CALLS_BY_TEXT.get(target) if isinstance(target, str) else None
+    if calls is None:
+        raise PermissionError(f"the control core has no target {str(target)[:40]!r}")
     spec = calls.get(method) if isinstance(method, str) else None
     if spec is None:
         raise PermissionError(f"the control core does not accept {target}.{str(method)[:40]}")
@@ -799,6 +840,10 @@ def surface_problems(
                 f"{mirrored.__name__}.{name} is neither exported nor declared local in {where}"
             )
     for name, spec in remote_calls.items():
+        try:
+            spec.check_types()
+        except TypeError as exc:
+            problems.append(str(exc))
         has_handler = served is not None and served(name)
         owners = [m for m in surface.mirrors if name in public_names(m)]
         if surface.mirrors and not owners and not has_handler:
@@ -807,7 +852,7 @@ def surface_problems(
             continue
         wire = [
             name
-            for name, (param, _hint) in spec.params.items()
+            for name, (param, _conv) in spec.params.items()
             if param.kind not in (param.VAR_POSITIONAL, param.VAR_KEYWORD)
         ]
         for owner in owners:
