@@ -53,6 +53,7 @@ from robota_gui.storage import (
 )
 from robota_gui.storage.folder_signature import FolderSignature, folder_signature
 from robota_gui.storage.records import printable
+from robota_gui.storage.session_folder import make_private_dir
 
 BROWSER_COLUMNS = (
     "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
@@ -568,7 +569,7 @@ class DataTab(QWidget):
             return str(Path(self._dialog_dir) / file_name)
         exports = Path(self.store.root).parent / EXPORTS_FOLDER
         try:
-            exports.mkdir(parents=True, exist_ok=True)
+            make_private_dir(exports, parents=True)  # exports hold volunteers' data too
         except OSError:
             exports = Path(self.store.root).parent
         return str(exports / file_name)

@@ -55,6 +55,7 @@ from robota_gui.storage.records import (
 from robota_gui.storage.session_folder import (
     SessionFolder,
     dir_mode,
+    is_group_readable,
     link_refused,
     make_private_dir,
     remove_tree,
@@ -411,6 +412,7 @@ class SessionStore:
             make_private_dir(self.root, parents=True)
         except OSError as exc:
             raise storage_error("create", self.root, exc) from None
+        _warn_if_open_to_others(self.root)
         # Build the folder under a hidden name and rename it into place, so a session folder
         # never exists without its metadata.
         tmp = self.root / f"{CREATING_PREFIX}{meta.session_id}-{uuid.uuid4().hex[:8]}"
@@ -987,6 +989,30 @@ def _orphan_samples(
         else:
             strays.append(rel)
     return orphans, strays
+
+
+_warned_roots: set[Path] = set()
+
+
+def _warn_if_open_to_others(root: Path) -> None:
+    """Say once when the sessions folder lets other accounts list it (an older folder, made
+    before sessions were private): its session ids name the volunteers' codes."""
+    if root in _warned_roots:
+        return
+    _warned_roots.add(root)
+    try:
+        mode = os.stat(root).st_mode
+    except OSError:
+        return
+    allowed = 0o077 if not is_group_readable() else 0o007
+    if mode & allowed:
+        log.warning(
+            "the sessions folder %s can be read by other accounts (mode %o); new sessions are "
+            "private, but to hide the folder's list run: chmod go-rwx %s (docs/data-format.md)",
+            root,
+            stat.S_IMODE(mode),
+            root,
+        )
 
 
 def _remove_quietly(path: Path) -> None:
