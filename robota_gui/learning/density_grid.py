@@ -439,28 +439,20 @@ class DensityGrid:
             x0, x1 = int(los[0][idx].min()), int(his[0][idx].max())
             y0, y1 = (int(los[1][idx].min()), int(his[1][idx].max())) if two_d else (0, 1)
             cells = (x1 - x0) * (y1 - y0)
-            step = max(1, _CHUNK_ELEMENTS // cells)
-            a = g0
-            while a < g1:
-                b = min(g1, a + step)
-                # Never more factors than keep the product clear of underflow.
-                depth = np.cumsum(log1m_h[a:b])
-                b = a + max(1, int(np.searchsorted(-depth, 640.0, side="right")))
-                sel = order[a:b]
-                fx = self._profiles(0, centres[sel], sds[sel], x0, x1, (los[0][sel], his[0][sel]))
-                fx *= -h[sel, None]
-                block = buffer[: sel.size * cells].reshape(sel.size, x1 - x0, y1 - y0)
+            # The gathering's profiles at once; its cell × hole blocks chunk by chunk.
+            fx = self._profiles(0, centres[idx], sds[idx], x0, x1, (los[0][idx], his[0][idx]))
+            fx *= -h[idx, None]
+            if two_d:
+                fy = self._profiles(1, centres[idx], sds[idx], y0, y1, (los[1][idx], his[1][idx]))
+            for a, b in _chunks(log1m_h[g0:g1], max(1, _CHUNK_ELEMENTS // cells)):
+                block = buffer[: (b - a) * cells].reshape(b - a, x1 - x0, y1 - y0)
                 if two_d:
-                    fy = self._profiles(
-                        1, centres[sel], sds[sel], y0, y1, (los[1][sel], his[1][sel])
-                    )
-                    np.multiply(fx[:, :, None], fy[:, None, :], out=block)
+                    np.multiply(fx[a:b, :, None], fy[a:b, None, :], out=block)
                 else:
-                    block[...] = fx[:, :, None]
+                    block[...] = fx[a:b, :, None]
                 block += 1.0
                 product = _product_of_slabs(block)
                 holes[x0:x1, y0:y1] += np.log(product, out=product)
-                a = b
 
     def _add_wide_holes(
         self, centres: NDArray, sds: NDArray, h: NDArray, los: list, his: list
@@ -515,6 +507,21 @@ class DensityGrid:
                 product.fill(1.0)
                 log_floor = 0.0
         self._holes += np.log(product)
+
+
+def _chunks(log1m_h: NDArray[np.float64], step: int) -> list[tuple[int, int]]:
+    """(start, end) runs of at most ``step`` holes whose factors' product stays above
+    e^-640 (every factor is at least 1 - h, of log ``log1m_h``): clear of underflow."""
+    out = []
+    depth = np.cumsum(log1m_h)
+    a, n = 0, log1m_h.size
+    while a < n:
+        base = depth[a - 1] if a else 0.0
+        deep = int(np.searchsorted(-(depth[a : a + step] - base), 640.0, side="right"))
+        b = a + max(1, deep)
+        out.append((a, b))
+        a = b
+    return out
 
 
 def _product_of_slabs(block: NDArray[np.float64]) -> NDArray[np.float64]:
