@@ -37,7 +37,7 @@ from robota_gui.learning.run_loop import (
     RunStatus,
     TrialEvent,
 )
-from robota_gui.robot.interface import JointLimits, Robot, RobotError, TrialResult
+from robota_gui.robot.interface import JointLimits, Robot, RobotError, RobotState, TrialResult
 from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
 from robota_gui.storage import (
     SessionMeta,
@@ -792,6 +792,7 @@ def is_estop_latched(robot: Robot) -> bool:
 
     Asked, not read from telemetry: a STOP pressed just before Run is not in the last
     telemetry frame yet, and a run started then would make a session only to pause it."""
+    state: RobotState | None
     try:
         state = robot.query_state()
     except RobotError:
