@@ -804,14 +804,14 @@ class TeleopLoop:
         if kind == "launched" and t.t_launch_ms is None:
             t.t_launch_ms = ev.t_robot_ms
             speed = ev.data.get("speed")
-            t.launch_speed = float(speed) if finite(speed) else None  # type: ignore[arg-type]
+            t.launch_speed = float(speed) if finite(speed) else None
             self._stamp_robot(TrialState.LAUNCHED, ev.t_robot_ms)
         elif kind == "strike_started" and t.t_strike_ms is None and t.strike_angles is not None:
             t.t_strike_ms = ev.t_robot_ms
             t.t_strike_event_host_s = ev.t_host_s
             t1, t2 = ev.data.get("theta1_deg"), ev.data.get("theta2_deg")
             if finite(t1) and finite(t2):
-                t.strike_report_angles = (float(t1), float(t2))  # type: ignore[arg-type]
+                t.strike_report_angles = (float(t1), float(t2))
             self._stamp_robot(TrialState.STRIKING, ev.t_robot_ms)
         elif kind == "trial_done" and ev.data.get("is_started") is False:
             self._on_not_started(t, ev, now)

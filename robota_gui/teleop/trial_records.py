@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
-from typing import Any
+from typing import Any, TypeGuard
 
 from robota_gui.storage.records import NO_VALUE
 from robota_gui.teleop.trial_machine import TrialData
 
 
-def finite(value: object) -> bool:
-    """A real, finite number (not a bool, not NaN)."""
+def finite(value: object) -> TypeGuard[float]:
+    """A real, finite number (not a bool, not NaN); narrows `value` for the type checker."""
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
@@ -25,7 +25,7 @@ def robot_launch_ms(t: TrialData) -> float | None:
     if t.t_launch_ms is not None:
         return t.t_launch_ms
     value = (t.robot_result or {}).get("t_launch_ms")
-    return float(value) if isinstance(value, int | float) and finite(value) else None
+    return float(value) if finite(value) else None
 
 
 def _robot_strike(t: TrialData) -> tuple[float, float, float, float | None]:
@@ -36,9 +36,8 @@ def _robot_strike(t: TrialData) -> tuple[float, float, float, float | None]:
     reported = t.strike_report_angles or t.strike_angles  # STRIKE_STARTED's, else its ACK's
     if finite(result.get("delay_ms")) and not is_late_strike:
         # The TRIAL_DONE's dt: the strike of this launch, timed on the robot clock.
-        angles = (result.get("theta1_deg"), result.get("theta2_deg"))
-        if not (finite(angles[0]) and finite(angles[1])):
-            angles = reported or (NO_VALUE, NO_VALUE)
+        t1, t2 = result.get("theta1_deg"), result.get("theta2_deg")
+        angles = (t1, t2) if finite(t1) and finite(t2) else reported or (NO_VALUE, NO_VALUE)
         return float(result["delay_ms"]), float(angles[0]), float(angles[1]), t.t_strike_ms
     if t.t_strike_ms is not None and (t.robot_result is None or is_late_strike):
         # A STRIKE_STARTED with no TRIAL_DONE that says otherwise: after the ball passed (a
@@ -58,7 +57,7 @@ def _robot_speed(t: TrialData) -> float:
     LAUNCH it acknowledged; NO_VALUE when no launch was confirmed at all."""
     for value in ((t.robot_result or {}).get("speed"), t.launch_speed):
         if finite(value):
-            return float(value)  # type: ignore[arg-type]
+            return float(value)
     return NO_VALUE if t.is_launch_unconfirmed else t.speed_sent
 
 
