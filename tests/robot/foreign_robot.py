@@ -34,8 +34,10 @@ import threading
 import time
 import tty
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 log = logging.getLogger(__name__)
 
@@ -882,7 +884,7 @@ class ForeignRobot:
             return self._err(seq, verb, "NO_SESSION")
         if verb in ("LAUNCH", "TRIAL") and "sid" in f and f["sid"] != str(self.sid):
             return self._err(seq, verb, "NO_SESSION")
-        return getattr(self, f"_cmd_{verb.lower()}")(seq, verb, f)
+        return self._COMMANDS[verb](self, seq, verb, f)
 
     def _hello(self, seq: int, f: dict[str, str], key: bytes):
         self.memory.clear()
@@ -1077,3 +1079,10 @@ class ForeignRobot:
             self.sa = "idle"
             self._send_event("ESTOP_RESET", [], t=self.t)
         return self._ack(seq, verb, [])
+
+    # Named, not looked up by name, so that each command's handler is visibly used.
+    _COMMANDS: ClassVar[dict[str, Callable]] = {
+        "PING": _cmd_ping, "STATE": _cmd_state, "TELEM": _cmd_telem, "HOME": _cmd_home,
+        "SET": _cmd_set, "STOP": _cmd_stop, "LAUNCH": _cmd_launch, "TRIAL": _cmd_trial,
+        "STRIKE": _cmd_strike, "RESULT": _cmd_result, "ESTOP": _cmd_estop, "RESET": _cmd_reset,
+    }  # fmt: skip

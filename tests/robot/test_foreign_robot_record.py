@@ -238,10 +238,12 @@ def test_the_foreign_robots_framing_is_the_documents():
         fields = [("cmd", "TRIAL"), ("id", "1" * (n % 9 + 1)), ("t", "9" * n)]
         assert len(build_frame(3, "ACK", fields, pad_to=512)) == 512
     noise = b"$$$garbage\n$1 PING*0000\n" + build_frame(2, "PING", []) + b"x" * 600
-    assert [f[:2] for f in Deframer().feed(noise + build_frame(3, "PING", []))] == [
+    deframer = Deframer()
+    assert [f[:2] for f in deframer.feed(noise + build_frame(3, "PING", []))] == [
         (2, "PING"),
         (3, "PING"),
     ]
+    assert deframer.n_bad == 4  # `$`, `$`, `$garbage` and the PING with a wrong check
 
 
 @pytest.mark.parametrize(("proto", "n_balls"), [("1.2", 1), ("1.1", 2)])
@@ -299,6 +301,7 @@ def test_a_learning_run_on_the_foreign_robot_matches_its_log(sessions_dir):
     problems, rows = check_run(code, err, sessions_dir, robot)
     assert_matches(problems, robot, rows)
     assert len(rows) == len(robot.log.launches) >= 20
+    assert robot.deframer.n_bad == 0  # the host sent no frame the robot had to drop
 
 
 @pytest.mark.parametrize("proto", ["1.2", "1.1"])
@@ -341,6 +344,7 @@ def test_links_dropped_mid_trial(sessions_dir, transport):
         code, err = learn(robot, sessions_dir, trials=20)
     problems, rows = check_run(code, err, sessions_dir, robot)
     assert sum("link back" in f for f in robot.log.faults) == 2, robot.log.faults
+    assert robot.log.n_frames_lost > 0  # the outage cost frames: the host had to reconcile
     assert_matches(problems, robot, rows)
 
 
