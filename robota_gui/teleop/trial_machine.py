@@ -118,8 +118,6 @@ class TrialData:
     # The LAUNCH went out but its answer never came: the ball may be in flight. Until the robot
     # reports the launch, the trial's speed is not known (`trial_records`).
     is_launch_unconfirmed: bool = False
-    # The robot reported that it never ran the trial (`is_started` false): no row is written.
-    not_started_why: str = ""
 
 
 class TrialMachine:
