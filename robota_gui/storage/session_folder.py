@@ -150,13 +150,13 @@ class SessionFolder:
         folder relative to the session); the descriptor is to be given to `_done`."""
         *dirs, name = _parts(rel)
         if not HAS_FD_OPS:  # pragma: no cover - Windows: check each folder on the way
-            walked = self.path
+            walked_path = self.path
             for part in dirs:
-                walked = walked / part
-                if _is_link(walked):
-                    raise link_refused(walked)
+                walked_path = walked_path / part
+                if _is_link(walked_path):
+                    raise link_refused(walked_path)
             return None, str(self.path / rel), "/".join(dirs)
-        fd = self._fd
+        fd: int = self._root()
         walked: list[str] = []
         for part in dirs:
             walked.append(part)
@@ -170,6 +170,13 @@ class SessionFolder:
             self._done(fd)
             fd = fd_next
         return fd, name, "/".join(dirs)
+
+    def _root(self) -> int:
+        # Once closed, a None descriptor would make each dir_fd call relative to the working
+        # folder instead: refuse rather than touch another folder.
+        if self._fd is None:
+            raise StorageError(f"{self.path} was closed")
+        return self._fd
 
     def _done(self, fd: int | None) -> None:
         if fd is not None and fd != self._fd:
@@ -295,7 +302,7 @@ class SessionFolder:
         if not HAS_FD_OPS:  # pragma: no cover - Windows cannot fsync a folder
             return
         if not rel:
-            os.fsync(self._fd)
+            os.fsync(self._root())
             return
         parent, name, _ = self._parent(rel, "sync")
         try:

@@ -7,6 +7,7 @@ commit point of a trial. See docs/data-format.md for the files and their fields.
 from __future__ import annotations
 
 import builtins  # SessionStore.list shadows the type in the class's annotations
+import functools
 import gc
 import io
 import json
@@ -17,7 +18,7 @@ import stat
 import threading
 import time
 import uuid
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -184,7 +185,7 @@ class SessionWriter:
                 )
             if not arrays:
                 raise StorageError("write_samples needs at least one named array")
-            clean = {}
+            clean: dict[str, Any] = {}
             for name, value in arrays.items():
                 array = np.asarray(value)
                 if array.dtype.kind not in "biuf":
@@ -690,6 +691,8 @@ class SessionStore:
         try:
             if recovery.keys:
                 session = self.load(session_id, _holding_lock=True)
+            if session.meta is None:  # recovery cannot lose it, but say so if it did
+                raise StorageError(f"session {session_id} lost its metadata in recovery")
             writer = SessionWriter(sf, session.meta, builtins.list(session.trials), lock)
         except BaseException:
             recovery.undo()
@@ -832,10 +835,12 @@ class _Recovery:
                 log.error("could not put the torn tail back on %s: %s", LOG_FILE, exc)
                 self._torn_copy = ""
             self._trimmed = b""
-        for step in (
-            lambda: self._torn_copy and sf.unlink(self._torn_copy, missing_ok=True),
-            lambda: self._made_dir and sf.rmdir(RECOVERED_DIR),
-        ):
+        steps: list[Callable[[], None]] = []
+        if self._torn_copy:
+            steps.append(functools.partial(sf.unlink, self._torn_copy, missing_ok=True))
+        if self._made_dir:
+            steps.append(functools.partial(sf.rmdir, RECOVERED_DIR))
+        for step in steps:
             try:
                 step()
             except StorageError as exc:
