@@ -27,10 +27,6 @@ SCHEMA_VERSION = 3
 #: screen "–". Always this one object, so records read twice still compare equal.
 NO_VALUE = math.nan
 
-#: The trial values that may be "no value" (NO_VALUE): what a robot reports only when the
-#: event happened. A hit or a miss was launched, so it always has its speed.
-NULLABLE_TRIAL_FIELDS: tuple[str, ...] = ("speed", "delay_ms", "theta1_deg", "theta2_deg")
-
 #: The range of each trial value, on writing and on reading (docs/data-format.md, "Ranges"). From
 #: the robot's limits (docs/protocol.md, section 3) with room to spare for another robot: a row
 #: outside them was not written by this program and is a problem, never a trial.
@@ -50,9 +46,8 @@ _ANY_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
 # What `printable` shows differently: controls, and the marks that turn text right to left.
 _NOT_SHOWN = re.compile(r"[\x00-\x1f\x7f-\x9f\u200e\u200f\u202a-\u202e\u2066-\u2069]")
 _brief_repr = reprlib.Repr()
-_brief_repr.maxstring = _brief_repr.maxother = 60
-_brief_repr.maxlist = _brief_repr.maxdict = _brief_repr.maxtuple = 4
-_brief_repr.maxlevel = 2
+# Repr takes its limits as arguments only from Python 3.12 on; set them in one step.
+vars(_brief_repr).update(maxstring=60, maxother=60, maxlist=4, maxdict=4, maxtuple=4, maxlevel=2)
 
 SessionKind = Literal["human", "learning", "experiment"]
 TrialOutcome = Literal["hit", "miss", "aborted"]

@@ -157,7 +157,7 @@ def test_samples_linked_to_an_outside_folder(crashed, outside, caplog, tmp_path)
     for message in _doors(crashed, "s1", caplog, tmp_path):
         assert f"{folder / 'samples'} is a symbolic link" in message
     with pytest.raises(StorageError, match="symbolic link"):
-        crashed.load_samples("good", 1) if False else crashed.load_samples("s1", 1)
+        crashed.load_samples("s1", 1)
     assert _snapshot(outside) == before
 
 
