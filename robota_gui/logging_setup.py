@@ -19,6 +19,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import TextIO
 
+from robota_gui.user_dirs import user_log_dir
+
 log = logging.getLogger(__name__)
 
 #: Overrides the log file's default place (tests point it into a temporary folder).
@@ -45,21 +47,13 @@ class LogLevel(StrEnum):
 
 def default_log_path() -> Path:
     """Where the log file goes: $ROBOTA_GUI_LOG_FILE, else the platform's user log folder
-    (Linux: $XDG_STATE_HOME/robota-gui/log, macOS: ~/Library/Logs/robota-gui, Windows:
-    %LOCALAPPDATA%/robota-gui/Logs). Nothing is created here."""
+    (platformdirs; Linux: $XDG_STATE_HOME/robota-gui/log, macOS: ~/Library/Logs/robota-gui,
+    Windows: %LOCALAPPDATA%/robota-gui/Logs, where earlier versions put it by hand, so there is
+    nothing to migrate). Nothing is created here."""
     override = os.environ.get(LOG_FILE_ENV)
     if override:
         return Path(override).expanduser()
-    home = Path.home()
-    if sys.platform == "win32":
-        base = Path(os.environ.get("LOCALAPPDATA") or home / "AppData" / "Local")
-        folder = base / "robota-gui" / "Logs"
-    elif sys.platform == "darwin":
-        folder = home / "Library" / "Logs" / "robota-gui"
-    else:
-        state = os.environ.get("XDG_STATE_HOME") or str(home / ".local" / "state")
-        folder = Path(state) / "robota-gui" / "log"
-    return folder / LOG_FILE_NAME
+    return user_log_dir() / LOG_FILE_NAME
 
 
 class _StderrFormatter(logging.Formatter):

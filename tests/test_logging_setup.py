@@ -9,6 +9,7 @@ import os
 import shlex
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -59,6 +60,30 @@ def test_the_default_log_file_is_in_the_users_log_folder(monkeypatch, tmp_path):
     if sys.platform.startswith("linux"):
         assert default_log_path() == tmp_path / "state" / "robota-gui" / "log" / "robota-gui.log"
     assert default_log_path().name == "robota-gui.log"
+
+
+def _hand_made_log_path(home: Path) -> Path:
+    """The log's place as logging_setup computed it by hand before platformdirs."""
+    if sys.platform == "win32":
+        base = Path(os.environ.get("LOCALAPPDATA") or home / "AppData" / "Local")
+        return base / "robota-gui" / "Logs" / "robota-gui.log"
+    if sys.platform == "darwin":
+        return home / "Library" / "Logs" / "robota-gui" / "robota-gui.log"
+    state = os.environ.get("XDG_STATE_HOME") or str(home / ".local" / "state")
+    return Path(state) / "robota-gui" / "log" / "robota-gui.log"
+
+
+@pytest.mark.parametrize("has_xdg", [True, False], ids=["XDG_STATE_HOME", "HOME only"])
+def test_platformdirs_keeps_the_log_where_it_was(monkeypatch, tmp_path, has_xdg):
+    # The log file is not migrated: platformdirs names the folder the hand-made code did.
+    monkeypatch.delenv(LOG_FILE_ENV)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    if has_xdg:
+        monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    else:
+        monkeypatch.delenv("XDG_STATE_HOME", raising=False)
+    assert default_log_path() == _hand_made_log_path(tmp_path)
+    assert str(default_log_path()).startswith(str(tmp_path))
 
 
 def test_a_closed_pipe_ends_quietly(tmp_path):

@@ -7,11 +7,25 @@ from pathlib import Path
 
 from PySide6.QtCore import QByteArray, QSettings, QStandardPaths
 
+from robota_gui.user_dirs import migrate_once, user_config_dir
+
+SETTINGS_FILE = "robota-workbench.ini"
+
+
+def legacy_settings_path() -> Path:
+    """Where versions before platformdirs kept the file: Qt's generic config folder (Linux
+    ~/.config, macOS ~/Library/Preferences, Windows %LOCALAPPDATA%), under RobotaLab/."""
+    base = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.GenericConfigLocation)
+    return Path(base or Path.home() / ".config") / "RobotaLab" / SETTINGS_FILE
+
 
 def default_settings_path() -> Path:
-    """The per-user settings file (e.g. ~/.config/RobotaLab/robota-workbench.ini)."""
-    base = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.GenericConfigLocation)
-    return Path(base or Path.home() / ".config") / "RobotaLab" / "robota-workbench.ini"
+    """The per-user settings file, in the app's config folder beside the joystick profiles
+    (platformdirs; Linux ~/.config/robota-gui/robota-workbench.ini). A file an older version
+    left in its place is copied over the first time, when there is none here yet."""
+    path = user_config_dir() / SETTINGS_FILE
+    migrate_once(legacy_settings_path(), path)
+    return path
 
 
 class SettingsStore:

@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
+from robota_gui.user_dirs import migrate_once, user_config_dir
+
 PROFILE_FORMAT = "robota-joystick-profile"
 PROFILE_VERSION = 1
 
@@ -287,10 +289,22 @@ class ProfileStore:
         return path
 
 
-def default_profile_dir() -> Path:
-    """Where joystick profiles live when the app is not told: the user's config folder."""
+PROFILES_FOLDER = "joysticks"
+
+
+def legacy_profile_dir() -> Path:
+    """Where versions before platformdirs kept profiles: ~/.config even on macOS."""
     if os.name == "nt" and os.environ.get("APPDATA"):
         base = Path(os.environ["APPDATA"])
     else:
         base = Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config")
-    return base / "robota-gui" / "joysticks"
+    return base / "robota-gui" / PROFILES_FOLDER
+
+
+def default_profile_dir() -> Path:
+    """Where joystick profiles live when the app is not told: the user's config folder
+    (platformdirs). Profiles an older version saved elsewhere (macOS: ~/.config) are copied
+    over the first time, when this folder does not exist yet."""
+    folder = user_config_dir() / PROFILES_FOLDER
+    migrate_once(legacy_profile_dir(), folder)
+    return folder
