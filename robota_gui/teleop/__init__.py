@@ -10,20 +10,24 @@ commands the robot and saves each trial through a `SessionWriter`; the GUI pulls
 
 from robota_gui.teleop.scripted_volunteer import PlannedTrial, ScriptedVolunteer
 from robota_gui.teleop.stick_mapping import angles_to_stick, deflection, stick_to_angles
-from robota_gui.teleop.teleop_loop import (
+from robota_gui.teleop.teleop_loop import RequestKind, TeleopLoop
+from robota_gui.teleop.teleop_types import (
     STATES,
     TELEOP_OWNER,
     FixedRobot,
-    RequestKind,
     RobotSlot,
     SessionEndCause,
     SwingStop,
-    TeleopLoop,
     TeleopSettings,
     TeleopSnapshot,
-    Transition,
 )
-from robota_gui.teleop.trial_machine import TRANSITIONS, TrialEvent, TrialMachine, TrialState
+from robota_gui.teleop.trial_machine import (
+    TRANSITIONS,
+    Transition,
+    TrialEvent,
+    TrialMachine,
+    TrialState,
+)
 
 __all__ = [
     "STATES",
