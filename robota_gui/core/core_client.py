@@ -47,7 +47,7 @@ _OPTIONS = converter(CoreOptions)
 
 
 class CoreProcess:
-    """Thread-safe. `call` blocks until the core answers; `call_async` returns a Future;
+    """Thread-safe. `call` blocks until the core answers; `request` returns a Future;
     `cast` sends and forgets. Arguments are checked against the call's declaration before they
     are sent (TypeError, PermissionError for a call the core does not offer). Raises `CoreGone`
     (a RobotError) when the core is not there."""
@@ -100,9 +100,6 @@ class CoreProcess:
         spec = spec_for(target, method)
         wait_s = spec.wait_s(args, kw) if timeout_s is None else timeout_s
         return self.wait(self.request(spec, args, kw), spec, wait_s)
-
-    def call_async(self, target: Target, method: str, *args: Any, **kwargs: Any) -> Future[Any]:
-        return self.request(spec_for(target, method), args, kwargs)
 
     def cast(self, target: Target, method: str, *args: Any, **kwargs: Any) -> None:
         self.cast_spec(spec_for(target, method), args, kwargs)

@@ -167,10 +167,6 @@ _PLAIN = Converter("Any", _encode_plain, _decode_plain)
 # ----- scalars -----------------------------------------------------------------------------------
 
 
-def _same(value: Any) -> Any:
-    return value
-
-
 def _encode_none(value: Any) -> None:
     if value is not None:
         _fail("None", value)

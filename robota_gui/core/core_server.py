@@ -21,6 +21,7 @@ import logging
 import os
 import threading
 import time
+import types
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
@@ -53,24 +54,6 @@ __all__ = ["CoreServer", "CoreStatus", "JoystickStatus"]
 class CoreServer:
     """Serves one window over `channel` (a `core_channel.Channel`)."""
 
-    #: The calls the core answers with a method of its own (by name); every other call runs
-    #: the method of the same name on its target's object (`_objects`).
-    HANDLERS: ClassVar[dict[tuple[Target, str], str]] = {
-        (Target.CORE, "ping"): "_ping",
-        (Target.CORE, "problems"): "_problems",
-        (Target.CORE, "shutdown"): "_shutdown",
-        (Target.TELEOP, "start_session"): "_start_session",
-        (Target.TELEOP, "end_session"): "_end_session",
-        (Target.TELEOP, "set_active_input"): "_set_active_input",
-        (Target.TELEOP, "discard"): "_discard",
-        (Target.TELEOP, "reset_stop"): "_reset_stop",
-        (Target.KEYBOARD, "set_bindings"): "_set_bindings",
-        (Target.SIMULATOR, "replay_launches"): "_replay_launches",
-        (Target.VIRTUAL_PAD, "attach"): "_attach_pad",
-        **{(Target.VIRTUAL_PAD, m): "_pad_call" for m in ("set_axis", "set_button", "set_hat")},
-        (Target.VIRTUAL_PAD, "detach"): "_pad_call",
-    }
-
     def __init__(self, core: ControlCore, channel: Channel) -> None:
         self.core = core
         self._channel = channel
@@ -85,8 +68,7 @@ class CoreServer:
         self._pad_ids = itertools.count(1)
         self._publisher = threading.Thread(target=self._publish_loop, name="core-push", daemon=True)
         self.handlers: dict[tuple[Target, str], Callable[..., Any]] = {
-            (target, method): getattr(self, name)
-            for (target, method), name in self.HANDLERS.items()
+            key: types.MethodType(fn, self) for key, fn in self.HANDLERS.items()
         }
         for method in ("set_axis", "set_button", "set_hat", "detach"):
             self.handlers[(Target.VIRTUAL_PAD, method)] = functools.partial(self._pad_call, method)
@@ -240,6 +222,27 @@ class CoreServer:
         return getattr(pad, method)(*args)
 
     # ----- the publisher -----------------------------------------------------------------------
+    #: The calls the core answers with a method of its own; every other call runs the method of
+    #: the same name on its target's object (`_objects`).
+    HANDLERS: ClassVar[dict[tuple[Target, str], Callable[..., Any]]] = {
+        (Target.CORE, "ping"): _ping,
+        (Target.CORE, "problems"): _problems,
+        (Target.CORE, "shutdown"): _shutdown,
+        (Target.TELEOP, "start_session"): _start_session,
+        (Target.TELEOP, "end_session"): _end_session,
+        (Target.TELEOP, "set_active_input"): _set_active_input,
+        (Target.TELEOP, "discard"): _discard,
+        (Target.TELEOP, "reset_stop"): _reset_stop,
+        (Target.KEYBOARD, "set_bindings"): _set_bindings,
+        (Target.SIMULATOR, "replay_launches"): _replay_launches,
+        (Target.VIRTUAL_PAD, "attach"): _attach_pad,
+        # the method's name comes first (__init__ binds it)
+        (Target.VIRTUAL_PAD, "set_axis"): _pad_call,
+        (Target.VIRTUAL_PAD, "set_button"): _pad_call,
+        (Target.VIRTUAL_PAD, "set_hat"): _pad_call,
+        (Target.VIRTUAL_PAD, "detach"): _pad_call,
+    }
+
     def _publish_loop(self) -> None:
         period_s = 1.0 / PUSH_HZ
         last_snapshot = None

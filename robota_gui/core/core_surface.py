@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import Future
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, Literal, Protocol, TypeVar
+from typing import Any, ClassVar, Literal, Protocol, TypeAlias, TypeVar
 
 from robota_gui.core.control_core import WriterTable
 from robota_gui.core.core_codec import check_crosses, converter
@@ -45,6 +45,9 @@ from robota_gui.teleop import SessionEndCause, TeleopLoop
 log = logging.getLogger(__name__)
 
 F = TypeVar("F", bound=Callable[..., Any])
+#: A remote call declared by assignment (`exported(...)`): annotated, as a Protocol's members
+#: must be.
+Exported: TypeAlias = Callable[..., Any]
 
 
 class Lane(enum.Enum):
@@ -72,6 +75,18 @@ class Remote:
     differs: str = ""  # why the call's signature is not the mirrored method's
 
 
+#: The marker of each marked function: (kind, marker), kind "remote", "local" or "core_only".
+#: Kept here rather than on the functions, so that a name marked twice is refused at once.
+_MARKS: dict[Callable[..., Any], tuple[str, Any]] = {}
+
+
+def _mark(fn: F, kind: str, marker: Any) -> F:
+    if fn in _MARKS:
+        raise TypeError(f"{fn.__qualname__} is marked more than once")
+    _MARKS[fn] = (kind, marker)
+    return fn
+
+
 def remote(
     *,
     mode: Mode = Mode.CALL,
@@ -81,32 +96,17 @@ def remote(
     differs: str = "",
 ) -> Callable[[F], F]:
     """Mark a method the window may call over the channel."""
-
-    def mark(fn: F) -> F:
-        fn.__robota_remote__ = Remote(mode, lane, wait_s, wait_arg, differs)  # type: ignore[attr-defined]
-        return fn
-
-    return mark
+    return lambda fn: _mark(fn, "remote", Remote(mode, lane, wait_s, wait_arg, differs))
 
 
 def local(why: str) -> Callable[[F], F]:
     """Mark a name the window's facade answers itself (it must have it)."""
-
-    def mark(fn: F) -> F:
-        fn.__robota_local__ = why  # type: ignore[attr-defined]
-        return fn
-
-    return mark
+    return lambda fn: _mark(fn, "local", why)
 
 
 def core_only(why: str) -> Callable[[F], F]:
     """Mark a name of a mirrored class that stays in the core (the facade need not have it)."""
-
-    def mark(fn: F) -> F:
-        fn.__robota_core_only__ = why  # type: ignore[attr-defined]
-        return fn
-
-    return mark
+    return lambda fn: _mark(fn, "core_only", why)
 
 
 def exported(
@@ -159,8 +159,8 @@ class ConnectionCalls(Protocol):
     mirrors: ClassVar[tuple[type, ...]] = (RobotConnection,)
 
     # A handshake may take several retries (docs/protocol.md section 4).
-    connect = exported(RobotConnection.connect, wait_s=60.0)
-    disconnect = exported(RobotConnection.disconnect)
+    connect: Exported = exported(RobotConnection.connect, wait_s=60.0)
+    disconnect: Exported = exported(RobotConnection.disconnect)
 
     @local("the same as disconnect")
     def close(self) -> None: ...
@@ -188,19 +188,19 @@ class RobotCalls(Protocol):
     lane: ClassVar[Lane] = Lane.POOL
     mirrors: ClassVar[tuple[type, ...]] = (Robot, SerialRobot)
 
-    home = exported(Robot.home)
-    stream_setpoint = exported(Robot.stream_setpoint)
-    stop_motion = exported(Robot.stop_motion)
-    launch = exported(Robot.launch)
-    start_strike = exported(Robot.start_strike)
+    home: Exported = exported(Robot.home)
+    stream_setpoint: Exported = exported(Robot.stream_setpoint)
+    stop_motion: Exported = exported(Robot.stop_motion)
+    launch: Exported = exported(Robot.launch)
+    start_strike: Exported = exported(Robot.start_strike)
     # The core's driver has its own timeout and reconciliation; the window's wait only guards
     # against a core that went away in the middle (then CoreGone, a RobotError, is raised).
-    run_trial = exported(Robot.run_trial, wait_s=30.0, wait_arg="timeout_s")
-    emergency_stop = exported(Robot.emergency_stop)
-    reset_stop = exported(Robot.reset_stop)
-    query_state = exported(Robot.query_state)
-    set_telemetry_rate = exported(Robot.set_telemetry_rate)
-    maintenance = exported(Robot.maintenance)
+    run_trial: Exported = exported(Robot.run_trial, wait_s=30.0, wait_arg="timeout_s")
+    emergency_stop: Exported = exported(Robot.emergency_stop)
+    reset_stop: Exported = exported(Robot.reset_stop)
+    query_state: Exported = exported(Robot.query_state)
+    set_telemetry_rate: Exported = exported(Robot.set_telemetry_rate)
+    maintenance: Exported = exported(Robot.maintenance)
 
     @local("from the pushed state")
     def identity(self) -> RobotIdentity | None: ...
@@ -237,14 +237,14 @@ class SimulatorCalls(Protocol):
     lane: ClassVar[Lane] = Lane.POOL
     mirrors: ClassVar[tuple[type, ...]] = (SimulatorHandle,)
 
-    reboot = exported(SimulatorHandle.reboot)
-    trip_watchdog = exported(SimulatorHandle.trip_watchdog)
-    press_estop_button = exported(SimulatorHandle.press_estop_button)
-    maintenance = exported(SimulatorHandle.maintenance)
-    disconnect = exported(SimulatorHandle.disconnect)
-    restore = exported(SimulatorHandle.restore)
-    set_faults = exported(SimulatorHandle.set_faults)
-    stats = exported(SimulatorHandle.stats)
+    reboot: Exported = exported(SimulatorHandle.reboot)
+    trip_watchdog: Exported = exported(SimulatorHandle.trip_watchdog)
+    press_estop_button: Exported = exported(SimulatorHandle.press_estop_button)
+    maintenance: Exported = exported(SimulatorHandle.maintenance)
+    disconnect: Exported = exported(SimulatorHandle.disconnect)
+    restore: Exported = exported(SimulatorHandle.restore)
+    set_faults: Exported = exported(SimulatorHandle.set_faults)
+    stats: Exported = exported(SimulatorHandle.stats)
 
     # Sent as it is given (no function crosses): the core replays it on its simulator.
     @remote(wait_s=120.0, differs="the trials cross as a tuple of plain values")
@@ -285,8 +285,8 @@ class TeleopCalls(Protocol):
     @remote(mode=Mode.REQUEST)
     def label(self, outcome: Literal["hit", "miss"], reason: str = "") -> None: ...
 
-    hold_review = exported(TeleopLoop.hold_review, mode=Mode.REQUEST)
-    accept_outcome = exported(TeleopLoop.accept_outcome, mode=Mode.REQUEST)
+    hold_review: Exported = exported(TeleopLoop.hold_review, mode=Mode.REQUEST)
+    accept_outcome: Exported = exported(TeleopLoop.accept_outcome, mode=Mode.REQUEST)
 
     @remote(mode=Mode.REQUEST)
     def discard(self, trial_index: int, reason: str) -> None: ...
@@ -301,7 +301,7 @@ class TeleopCalls(Protocol):
     @remote(mode=Mode.REQUEST, differs="the input crosses by its kind")
     def set_active_input(self, kind: Literal["keyboard", "joystick"]) -> None: ...
 
-    set_settings = exported(TeleopLoop.set_settings, mode=Mode.REQUEST)
+    set_settings: Exported = exported(TeleopLoop.set_settings, mode=Mode.REQUEST)
 
     @local("from the pushed state")
     def snapshot(self) -> Any: ...
@@ -396,9 +396,9 @@ class JoystickCalls(Protocol):
     lane: ClassVar[Lane] = Lane.ORDERED
     mirrors: ClassVar[tuple[type, ...]] = (PygameJoystick,)
 
-    select_device = exported(PygameJoystick.select_device)
-    set_profile = exported(PygameJoystick.set_profile)
-    calibrate_neutral = exported(PygameJoystick.calibrate_neutral)
+    select_device: Exported = exported(PygameJoystick.select_device)
+    set_profile: Exported = exported(PygameJoystick.set_profile)
+    calibrate_neutral: Exported = exported(PygameJoystick.calibrate_neutral)
 
     @local("from the pushed state")
     def name(self) -> str: ...
@@ -484,8 +484,8 @@ class ArbiterCalls(Protocol):
     lane: ClassVar[Lane] = Lane.ORDERED
     mirrors: ClassVar[tuple[type, ...]] = (ControlArbiter,)
 
-    acquire = exported(ControlArbiter.acquire)
-    release = exported(ControlArbiter.release)
+    acquire: Exported = exported(ControlArbiter.acquire)
+    release: Exported = exported(ControlArbiter.release)
 
     @local("from the pushed state")
     def owner(self) -> str | None: ...
@@ -502,9 +502,9 @@ class WritersCalls(Protocol):
     lane: ClassVar[Lane] = Lane.ORDERED
     mirrors: ClassVar[tuple[type, ...]] = (WriterTable,)
 
-    create = exported(WriterTable.create)
-    resume = exported(WriterTable.resume)
-    finish = exported(WriterTable.finish)
+    create: Exported = exported(WriterTable.create)
+    resume: Exported = exported(WriterTable.resume)
+    finish: Exported = exported(WriterTable.finish)
 
     @core_only("the core's own use: the teleop loop takes a writer by its handle")
     def get(self, handle: int) -> Any: ...
@@ -559,7 +559,7 @@ class SessionWriterView(Protocol):
 
 
 #: Every surface, the ones with a target first.
-SURFACES: tuple[type, ...] = (
+SURFACES: tuple[type[Any], ...] = (
     CoreCalls,
     ConnectionCalls,
     RobotCalls,
@@ -580,7 +580,7 @@ SURFACES: tuple[type, ...] = (
 class CallSpec:
     """One remote call: its declared signature, converters and options."""
 
-    def __init__(self, surface: type, stub: Callable[..., Any], options: Remote) -> None:
+    def __init__(self, surface: type[Any], stub: Callable[..., Any], options: Remote) -> None:
         self.surface = surface
         self.target: Target = surface.target
         self.name: str = stub.__name__
@@ -686,21 +686,15 @@ class CallSpec:
         return wait
 
 
-def _markers(surface: type) -> Iterable[tuple[str, str, Any, Callable[..., Any]]]:
+def _markers(surface: type[Any]) -> Iterable[tuple[str, str, Any, Callable[..., Any]]]:
     """(name, kind, marker, stub) of each marked name, kind "remote", "local" or "core_only"
     (a surface derived from another has its marks, and may mark a name again)."""
     found: dict[str, tuple[str, str, Any, Callable[..., Any]]] = {}
     for klass in reversed(surface.__mro__):
         for name, stub in vars(klass).items():
-            marks = [
-                (kind, getattr(stub, f"__robota_{kind}__", None))
-                for kind in ("remote", "local", "core_only")
-            ]
-            marks = [(kind, marker) for kind, marker in marks if marker is not None]
-            if len(marks) > 1:
-                raise TypeError(f"{klass.__name__}.{name} is marked more than once")
-            if marks:
-                found[name] = (name, marks[0][0], marks[0][1], stub)
+            mark = _MARKS.get(stub) if callable(stub) else None
+            if mark is not None:
+                found[name] = (name, mark[0], mark[1], stub)
     return found.values()
 
 
@@ -714,7 +708,7 @@ def calls_of(surface: type) -> dict[str, CallSpec]:
     }
 
 
-def names_of(surface: type, kind: str) -> dict[str, str]:
+def names_of(surface: type[Any], kind: str) -> dict[str, str]:
     """The names a surface marks `kind` ("local" or "core_only"), with their reasons."""
     return {name: marker for name, k, marker, _stub in _markers(surface) if k == kind}
 
@@ -754,24 +748,19 @@ def _log_failure(spec: CallSpec) -> Callable[[Future[Any]], None]:
 
 
 def _proxy_method(spec: CallSpec) -> Callable[..., Any]:
-    if spec.mode is Mode.CAST:
+    def cast(self: Any, *args: Any, **kwargs: Any) -> None:
+        self._link.cast_spec(spec, args, kwargs)
 
-        def method(self: Any, *args: Any, **kwargs: Any) -> None:
-            self._link.cast_spec(spec, args, kwargs)
+    def request(self: Any, *args: Any, **kwargs: Any) -> Future[Any]:
+        future = self._link.request(spec, args, kwargs)
+        future.add_done_callback(_log_failure(spec))
+        return future
 
-    elif spec.mode is Mode.REQUEST:
+    def call(self: Any, *args: Any, **kwargs: Any) -> Any:
+        future = self._link.request(spec, args, kwargs)
+        return self._link.wait(future, spec, spec.wait_s(args, kwargs))
 
-        def method(self: Any, *args: Any, **kwargs: Any) -> Future[Any]:
-            future = self._link.request(spec, args, kwargs)
-            future.add_done_callback(_log_failure(spec))
-            return future
-
-    else:
-
-        def method(self: Any, *args: Any, **kwargs: Any) -> Any:
-            future = self._link.request(spec, args, kwargs)
-            return self._link.wait(future, spec, spec.wait_s(args, kwargs))
-
+    method: Callable[..., Any] = {Mode.CAST: cast, Mode.REQUEST: request}.get(spec.mode, call)
     functools.update_wrapper(method, spec.stub)
     return method
 
@@ -823,13 +812,14 @@ def _parameter_names(fn: Any) -> list[str] | None:
 
 
 def surface_problems(
-    surface: type, facade: type | None, served: Callable[[str], bool] | None = None
+    surface: type[Any], facade: type | None, served: Callable[[str], bool] | None = None
 ) -> list[str]:
     """Where `surface`, the window's `facade` class and the core disagree, in words (empty
     when they agree). `served(name)` says whether the core has a handler of its own for a call;
     without one, the core calls the mirrored object's method of that name."""
     problems: list[str] = []
-    remote_calls = calls_of(surface)
+    declared_by: type = surface  # the cache's key (mypy: type[Any] might not be hashable)
+    remote_calls = calls_of(declared_by)
     local_names = names_of(surface, "local")
     kept = names_of(surface, "core_only")
     declared = set(remote_calls) | set(local_names) | set(kept)

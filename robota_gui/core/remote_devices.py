@@ -5,7 +5,9 @@ its own. Reads come from the state the core pushes (they never block); commands 
 
 Each facade derives from the proxy `core_surface` generates from its surface's declaration:
 the remote calls are those methods; what a facade writes itself is what the declaration marks
-local (`FACADES` maps each surface to its facade, for the surface test).
+local (`FACADES` maps each surface to its facade, for the surface test). A generated proxy is a
+class made at import time, which mypy cannot follow as a base: hence each `ignore[misc]` on
+those bases (the proxies' signatures are checked by the surface test instead).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ _STATUS_WAIT_S = 2.0
 _SETTLE_S = 0.1
 
 
-class RemoteRobot(surface.proxy_class(surface.RobotCalls)):
+class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc]
     """The core's robot. Commands block until the robot answered (through the core)."""
 
     def __init__(self, link: CoreProcess) -> None:
@@ -80,14 +82,14 @@ class RemoteRobot(surface.proxy_class(surface.RobotCalls)):
         return status.stats
 
 
-class RemoteSimulator(surface.proxy_class(surface.SimulatorCalls)):
+class RemoteSimulator(surface.proxy_class(surface.SimulatorCalls)):  # type: ignore[misc]
     """The built-in simulator in the core: its fault-injection buttons."""
 
     def __init__(self, link: CoreProcess) -> None:
         self._link = link
 
 
-class RemoteConnection(surface.proxy_class(surface.ConnectionCalls)):
+class RemoteConnection(surface.proxy_class(surface.ConnectionCalls)):  # type: ignore[misc]
     """The core's `RobotConnection`. `robot` is None while the core has none."""
 
     def __init__(self, link: CoreProcess, port: str) -> None:
@@ -178,7 +180,7 @@ class RemoteKeyboard(KeyboardInput):
         super().heartbeat()
 
 
-class RemoteJoystick(surface.proxy_class(surface.JoystickCalls)):
+class RemoteJoystick(surface.proxy_class(surface.JoystickCalls)):  # type: ignore[misc]
     """The core's joystick layer (pygame runs in the core, so a stalled window cannot hide an
     unplug from the control loop)."""
 
@@ -295,7 +297,7 @@ class RemoteVirtualPad:
             self._core.detach(handle)
 
 
-class RemoteArbiter(surface.proxy_class(surface.ArbiterCalls)):
+class RemoteArbiter(surface.proxy_class(surface.ArbiterCalls)):  # type: ignore[misc]
     """The core's `ControlArbiter`: who drives the robot is decided in one place, there."""
 
     def __init__(self, link: CoreProcess) -> None:
@@ -363,20 +365,20 @@ class RemoteSessionWriter:
         self._link.call(Target.WRITERS, "finish", self.handle, keep_open=keep_open)
 
 
-class RemoteWriters(surface.proxy_class(surface.WritersCalls)):
+class RemoteWriters(surface.proxy_class(surface.WritersCalls)):  # type: ignore[misc]
     """Opens human-session writers in the core (`SessionStore.create`/`resume` there)."""
 
     def __init__(self, link: CoreProcess) -> None:
         self._link = link
 
-    def create(self, meta: SessionMeta) -> RemoteSessionWriter:  # type: ignore[override]
+    def create(self, meta: SessionMeta) -> RemoteSessionWriter:
         return RemoteSessionWriter(self._link, *super().create(meta))
 
-    def resume(self, session_id: str) -> RemoteSessionWriter:  # type: ignore[override]
+    def resume(self, session_id: str) -> RemoteSessionWriter:
         return RemoteSessionWriter(self._link, *super().resume(session_id))
 
 
-class RemoteTeleop(surface.proxy_class(surface.TeleopCalls)):
+class RemoteTeleop(surface.proxy_class(surface.TeleopCalls)):  # type: ignore[misc]
     """The core's `TeleopLoop`: the same requests, and `snapshot()` from the pushed state."""
 
     def __init__(
@@ -423,7 +425,7 @@ class RemoteTeleop(surface.proxy_class(surface.TeleopCalls)):
         handle = None if writer is None else writer.handle
         super().start_session(handle, int(quota), tuple(previous))
 
-    def end_session(  # type: ignore[override]
+    def end_session(
         self,
         timeout_s: float = 5.0,
         *,
@@ -437,12 +439,12 @@ class RemoteTeleop(surface.proxy_class(surface.TeleopCalls)):
             done.wait(timeout_s + 5.0)
         return done
 
-    def label(self, outcome: str, reason: str = "") -> None:  # type: ignore[override]
+    def label(self, outcome: str, reason: str = "") -> None:
         if outcome not in ("hit", "miss"):
             raise ValueError("label must be hit or miss")
         super().label(outcome, reason)
 
-    def set_active_input(self, source: Any) -> None:  # type: ignore[override]
+    def set_active_input(self, source: Any) -> None:
         kind = "joystick" if source is self._joystick and source is not None else "keyboard"
         self._chosen = (source, time.monotonic())
         super().set_active_input(kind)

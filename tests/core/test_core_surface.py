@@ -97,8 +97,9 @@ def test_a_proxy_call_names_its_target_and_method_and_waits_as_declared():
 
 
 class PlantedRobot(SerialRobot):
-    def new_command(self, how_hard: float) -> None:
+    def new_command(self, how_hard: float) -> float:
         """A method added to the driver but not to the declaration."""
+        return how_hard
 
 
 class PlantedRobotCalls(cs.RobotCalls, Protocol):
@@ -109,8 +110,9 @@ class PlantedRobotCalls(cs.RobotCalls, Protocol):
 
 def test_a_method_of_a_proxied_class_that_is_not_declared_fails():
     problems = cs.surface_problems(PlantedRobotCalls, RemoteRobot, served_by_core(cs.RobotCalls))
+    name = PlantedRobot.new_command.__name__
     assert problems == [
-        "PlantedRobot.new_command is neither exported nor declared local in PlantedRobotCalls"
+        f"PlantedRobot.{name} is neither exported nor declared local in PlantedRobotCalls"
     ]
 
 
@@ -120,7 +122,8 @@ class DriftedCalls(Protocol):
     mirrors: ClassVar[tuple[type, ...]] = ()
 
     @cs.remote()
-    def launch(self, velocity: float) -> float: ...
+    def launch(self, velocity: float) -> float:
+        return velocity  # never run: the declared parameter's name is what counts
 
     @cs.remote()
     def frobnicate(self) -> None: ...
@@ -138,8 +141,10 @@ class DriftedMirror:
         return None
 
 
-class DriftedFacade(cs.proxy_class(DriftedCalls)):  # has no identity of its own
-    extra_thing = property(lambda self: 1)
+class DriftedFacade(cs.proxy_class(DriftedCalls)):  # type: ignore[misc]  # no identity
+    @property
+    def extra_thing(self) -> int:
+        return 1
 
 
 def test_a_declaration_that_drifts_from_its_class_its_facade_or_the_core_fails():
@@ -147,11 +152,13 @@ def test_a_declaration_that_drifts_from_its_class_its_facade_or_the_core_fails()
         mirrors: ClassVar[tuple[type, ...]] = (DriftedMirror,)
 
     problems = cs.surface_problems(Drifted, DriftedFacade, lambda name: False)
-    assert "robot.frobnicate is exported but the core has nothing that answers it" in problems
+    exported_only = DriftedCalls.frobnicate.__name__
+    assert f"robot.{exported_only} is exported but the core has nothing that answers it" in problems
     assert any(
         p.startswith("robot.launch takes (velocity) but DriftedMirror.launch takes (speed)")
         for p in problems
     )
     assert "DriftedFacade lacks identity (declared in Drifted)" in problems
+    assert DriftedFacade().extra_thing == 1  # a member the declaration lacks
     assert "DriftedFacade.extra_thing is not declared in Drifted" in problems
     assert len(problems) == 4, problems
