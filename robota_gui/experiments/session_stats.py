@@ -193,24 +193,14 @@ class StatsError(ValueError):
 
 
 def auc(scores_pos: NDArray[np.float64], scores_neg: NDArray[np.float64]) -> float:
-    """Mann-Whitney estimate of P(pos > neg) + ½ P(pos = neg)."""
+    """Mann-Whitney estimate of P(pos > neg) + ½ P(pos = neg): scipy's U of the positives
+    (ties count a half) over the number of pairs."""
     if scores_pos.size == 0 or scores_neg.size == 0:
         return math.nan
-    allv = np.concatenate([scores_pos, scores_neg])
-    order = np.argsort(allv, kind="mergesort")
-    ranks = np.empty(allv.size, dtype=float)
-    sorted_v = allv[order]
-    # average ranks for ties
-    i = 0
-    while i < allv.size:
-        j = i
-        while j + 1 < allv.size and sorted_v[j + 1] == sorted_v[i]:
-            j += 1
-        ranks[order[i : j + 1]] = 0.5 * (i + j) + 1.0
-        i = j + 1
-    r_pos = ranks[: scores_pos.size].sum()
-    n1, n0 = scores_pos.size, scores_neg.size
-    return float((r_pos - n1 * (n1 + 1) / 2.0) / (n1 * n0))
+    from scipy.stats import mannwhitneyu  # scipy.stats takes ~0.3 s to import: not at start
+
+    u = mannwhitneyu(scores_pos, scores_neg, alternative="two-sided", method="asymptotic")
+    return float(u.statistic / (scores_pos.size * scores_neg.size))
 
 
 def youden_threshold(f_hits: NDArray[np.float64], f_misses: NDArray[np.float64]) -> float:
