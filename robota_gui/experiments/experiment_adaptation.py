@@ -1,6 +1,6 @@
 """Experiment `adaptation` (section IV and Fig 10 of "Learning from Failed Demonstrations in
 Unreliable Systems"): a 1-D MultiDonut trained on the Fitness Gaussian until it proposes a
-success, then 10 trials on the wearing simulated robot (serial path, instant mode), updating
+success, then 10 trials on the wearing simulated robot (on a virtual clock), updating
 from every outcome; against repeating that first success, and the baselines, on the same robot
 seeds (each strategy gets a fresh robot with the same seed)."""
 
@@ -20,6 +20,7 @@ from robota_gui.experiments.experiment_runs import (
     StopFlag,
     human_init,
     random_init,
+    run_cells,
     simulated_robot,
     table1_fg,
 )
@@ -39,7 +40,6 @@ from robota_gui.experiments.runs_summary import (
     short_name,
     summarise_rows,
 )
-from robota_gui.experiments.sweep_executor import map_cells
 from robota_gui.learning.run_loop import LearningRun, OutcomeSource, RunSettings
 
 NAME = "adaptation"
@@ -92,19 +92,13 @@ def run(
         for r in range(config.runs)
         for init_name in inits
     ]
-    rows = []
-    total = config.runs * len(inits) * len(strategies)
-    done = 0
-    if config.workers > 1 or config.dask is not None:
-        results = map_cells(_run_seed_cell, cells, workers=config.workers, dask=config.dask)
-    else:  # here, one strategy at a time, so a stop request is seen between strategies
-        results = (_run_seed_cell(c, stop) for c in cells)
-    for cell, cell_rows in zip(cells, results, strict=False):
-        if (stop is not None and stop()) or cell_rows is None:
-            return
-        rows.extend(cell_rows)
-        done += len(cell_rows)
-        yield ExperimentProgress(NAME, done, total, f"run {cell.r + 1}: {cell.init_name}")
+    rows: list[dict] = []
+    yield from run_cells(
+        NAME, _run_seed_cell, cells, config, rows, n_per_cell=len(strategies), stop=stop,
+        label=lambda c: f"run {c.r + 1}: {c.init_name}",
+    )  # fmt: skip
+    if len(rows) < len(cells) * len(strategies):
+        return  # stopped
     yield build_result(rows, config, strategies, wear_per_launch)
 
 
@@ -118,9 +112,9 @@ class _SeedCell:
     wear_per_launch: float | None
 
 
-def _run_seed_cell(cell: _SeedCell, stop: StopFlag = None) -> list[dict] | None:
+def _run_seed_cell(cell: _SeedCell) -> list[dict]:
     """Every strategy of one run and initialisation, each on a fresh robot with the run's
-    seed; None if ``stop`` asked to end."""
+    seed."""
     config, r, init_name = cell.config, cell.r, cell.init_name
     strategies, wear_per_launch = cell.strategies, cell.wear_per_launch
     fg = table1_fg(1)
@@ -135,8 +129,6 @@ def _run_seed_cell(cell: _SeedCell, stop: StopFlag = None) -> list[dict] | None:
     start_point: tuple[float, ...] | None = None
     n_training_md = 0
     for strategy in strategies:
-        if stop is not None and stop():
-            return None
         with simulated_robot(seed, wear_per_launch, config.wear_model) as robot:
             execute = RobotExecutor(robot, space)
             if strategy == "repeat-first-success":
@@ -283,8 +275,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
             "seed": config.seed,
             "learner options": config.md_options or "defaults (the paper's algorithm)",
             f"{ADAPTED} options": {**ADAPT_TO_WEAR_OPTIONS, **config.md_options},
-            "robot": f"simulated, wear model {config.wear_model} (rate {wear}), instant mode, "
-            "serial link",
+            "robot": f"simulated, wear model {config.wear_model} (rate {wear}), on a virtual clock",
             "dims": "1D (ΔT), speed fixed at 0.91",
             "robot_trials": N_ROBOT_TRIALS,
         },

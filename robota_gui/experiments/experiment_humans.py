@@ -6,6 +6,8 @@ paper does) against the MultiDonut started from their demonstrations, in 1-D and
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
 
 from robota_gui.experiments.ablations import STRATEGIES, make_strategy
 from robota_gui.experiments.experiment_runs import (
@@ -18,6 +20,7 @@ from robota_gui.experiments.experiment_runs import (
     human_init,
     outcome_metrics,
     point_of,
+    run_cells,
     table1_fg,
 )
 from robota_gui.experiments.runs_summary import (
@@ -91,30 +94,48 @@ def run(
                 {"run": 0, "seed": "", "dims": f"{dims}D", "strategy": "humans",
                  "subject": s.subject_id, **m}
             )  # fmt: skip
-    total = config.runs * 2 * len(strategies)
-    done = 0
+    cells = []
     for r in range(config.runs):
-        seed = config.seed + r
         for dims in (1, 2):
-            fg = fgs[dims]
             pool = experts[dims] or [s for s in subjects if len(s.trials) >= config.n_init]
             if not pool:
                 raise ExperimentError(f"no volunteer has {config.n_init} decided trials")
-            subject = pool[r % len(pool)]
-            init = human_init(subject, dims, config.n_init)
-            for strategy in strategies:
-                if stop is not None and stop():
-                    return
-                learner = make_strategy(strategy, BOUNDS[dims], fg, seed, config.md_options)
-                events = fitness_run(learner, init, config.max_trials)
-                m = outcome_metrics([bool(e.success) for e in events])
-                rows.append(
-                    {"run": r + 1, "seed": seed, "dims": f"{dims}D", "strategy": strategy,
-                     "subject": subject.subject_id, **m}
-                )  # fmt: skip
-                done += 1
-                yield ExperimentProgress(NAME, done, total, f"run {r + 1}: {dims}D {strategy}")
+            cells.append(_Cell(r, dims, pool[r % len(pool)], fgs[dims], config, tuple(strategies)))
+    n_humans = len(rows)
+    yield from run_cells(
+        NAME, _run_cell, cells, config, rows, n_per_cell=len(strategies), stop=stop,
+        label=lambda c: f"run {c.r + 1}: {c.dims}D",
+    )  # fmt: skip
+    if len(rows) - n_humans < len(cells) * len(strategies):
+        return  # stopped
     yield build_result(rows, config, strategies, subjects, experts, fgs, fitness)
+
+
+@dataclass(frozen=True)
+class _Cell:
+    r: int
+    dims: int
+    subject: HumanSubject
+    fg: Any
+    config: ExperimentConfig
+    strategies: tuple[str, ...]
+
+
+def _run_cell(cell: _Cell) -> list[dict]:
+    """Every strategy of one run and dims, from the same volunteer's first trials."""
+    config, dims = cell.config, cell.dims
+    seed = config.seed + cell.r
+    init = human_init(cell.subject, dims, config.n_init)
+    rows = []
+    for strategy in cell.strategies:
+        learner = make_strategy(strategy, BOUNDS[dims], cell.fg, seed, config.md_options)
+        events = fitness_run(learner, init, config.max_trials)
+        m = outcome_metrics([bool(e.success) for e in events])
+        rows.append(
+            {"run": cell.r + 1, "seed": seed, "dims": f"{dims}D", "strategy": strategy,
+             "subject": cell.subject.subject_id, **m}
+        )  # fmt: skip
+    return rows
 
 
 def _fg_text(fg) -> str:

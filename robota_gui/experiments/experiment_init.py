@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 from robota_gui.experiments.ablations import STRATEGIES, make_strategy
 from robota_gui.experiments.experiment_runs import (
@@ -19,6 +20,7 @@ from robota_gui.experiments.experiment_runs import (
     human_init,
     outcome_metrics,
     random_init,
+    run_cells,
     table1_fg,
 )
 from robota_gui.experiments.runs_summary import (
@@ -46,50 +48,70 @@ def run(
     strategies: tuple[str, ...] = STRATEGIES,
     stop: StopFlag = None,
 ) -> Iterator[ExperimentProgress | ExperimentResult]:
-    """Yields progress after each run, then the `ExperimentResult`."""
+    """Yields progress after each cell (run × dims × initialisation, every strategy), then the
+    `ExperimentResult`. Cells go through `map_cells` on ``config.workers`` processes or
+    ``config.dask``; rows come back in cell order, so the files are the same whatever the
+    count."""
     usable = [s for s in subjects if len(s.trials) >= config.n_init]
     if not usable:
         raise ExperimentError(
             f"no volunteer has {config.n_init} decided trials; record sessions or run "
             "`robota-gui demo-data` first"
         )
-    rows = []
-    total = config.runs * 2 * 2 * len(strategies)
-    done = 0
-    for r in range(config.runs):
-        seed = config.seed + r
-        subject = usable[r % len(usable)]
-        for dims in (1, 2):
-            fg = table1_fg(dims)
-            inits = {
-                "human": human_init(subject, dims, config.n_init),
-                "random": random_init(dims, seed, config.n_init),
-            }
-            for init_name, init in inits.items():
-                n_init_ok = int(sum(bool(fg.is_success([p.x])[0]) for p in init))
-                for strategy in strategies:
-                    if stop is not None and stop():
-                        return
-                    learner = make_strategy(strategy, BOUNDS[dims], fg, seed, config.md_options)
-                    events = fitness_run(learner, init, config.max_trials)
-                    m = outcome_metrics([bool(e.success) for e in events])
-                    rows.append(
-                        {
-                            "run": r + 1,
-                            "seed": seed,
-                            "dims": f"{dims}D",
-                            "init": init_name,
-                            "strategy": strategy,
-                            "subject": subject.subject_id if init_name == "human" else "",
-                            "n_init_successes": n_init_ok,
-                            **m,
-                        }
-                    )
-                    done += 1
-                    yield ExperimentProgress(
-                        NAME, done, total, f"run {r + 1}: {dims}D {init_name} {strategy}"
-                    )
+    cells = [
+        _Cell(r, dims, init_name, usable[r % len(usable)], config, tuple(strategies))
+        for r in range(config.runs)
+        for dims in (1, 2)
+        for init_name in ("human", "random")
+    ]
+    rows: list[dict] = []
+    yield from run_cells(
+        NAME, _run_cell, cells, config, rows, n_per_cell=len(strategies), stop=stop,
+        label=lambda c: f"run {c.r + 1}: {c.dims}D {c.init_name}",
+    )  # fmt: skip
+    if len(rows) < len(cells) * len(strategies):
+        return  # stopped
     yield build_result(rows, config, strategies, [s.subject_id for s in usable])
+
+
+@dataclass(frozen=True)
+class _Cell:
+    r: int
+    dims: int
+    init_name: str
+    subject: HumanSubject
+    config: ExperimentConfig
+    strategies: tuple[str, ...]
+
+
+def _run_cell(cell: _Cell) -> list[dict]:
+    """Every strategy of one run, dims and initialisation, on the same seed and points."""
+    config, dims = cell.config, cell.dims
+    seed = config.seed + cell.r
+    fg = table1_fg(dims)
+    if cell.init_name == "human":
+        init = human_init(cell.subject, dims, config.n_init)
+    else:
+        init = random_init(dims, seed, config.n_init)
+    n_init_ok = int(sum(bool(fg.is_success([p.x])[0]) for p in init))
+    rows = []
+    for strategy in cell.strategies:
+        learner = make_strategy(strategy, BOUNDS[dims], fg, seed, config.md_options)
+        events = fitness_run(learner, init, config.max_trials)
+        m = outcome_metrics([bool(e.success) for e in events])
+        rows.append(
+            {
+                "run": cell.r + 1,
+                "seed": seed,
+                "dims": f"{dims}D",
+                "init": cell.init_name,
+                "strategy": strategy,
+                "subject": cell.subject.subject_id if cell.init_name == "human" else "",
+                "n_init_successes": n_init_ok,
+                **m,
+            }
+        )
+    return rows
 
 
 def build_result(rows, config, strategies, subject_ids) -> ExperimentResult:

@@ -1,6 +1,6 @@
 """What the paper's experiments share: the registry of experiments, learning runs of any strategy
 on the Fitness Gaussian or a robot (through the issue-7 `LearningRun`), human demonstrations
-from sessions, and simulated robots on a pty for the serial path. Headless."""
+from sessions, and simulated robots on a virtual clock. Headless."""
 
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from robota_gui.experiments.runs_summary import ExperimentProgress
+from robota_gui.experiments.sweep_executor import map_cells
 from robota_gui.learning import measure1, measure2, success_rate_after, third_block_rate
 from robota_gui.learning.oracles import TABLE1_SPEED_MEAN, table1_fitness
 from robota_gui.learning.run_loop import (
@@ -78,6 +80,31 @@ class ExperimentConfig:
 
 
 StopFlag = Callable[[], bool] | None
+
+
+def run_cells(
+    name: str,
+    fn: Callable[[Any], list[dict]],
+    cells: Sequence[Any],
+    config: ExperimentConfig,
+    rows: list[dict],
+    *,
+    n_per_cell: int,
+    label: Callable[[Any], str],
+    stop: StopFlag = None,
+) -> Iterator[ExperimentProgress]:
+    """Every cell's rows appended to ``rows`` in cell order, through `map_cells` on
+    ``config.workers`` processes or ``config.dask`` (one worker: here, one cell at a time, so
+    ``stop`` is seen between cells); progress after each cell. Whatever runs them, the rows
+    are the same, so the files are byte for byte; ``rows`` is short of the last cells only
+    when ``stop`` ended the run."""
+    total = len(cells) * n_per_cell
+    n_done = 0
+    results = map_cells(fn, cells, workers=config.workers, dask=config.dask, stop=stop)
+    for cell, cell_rows in zip(cells, results, strict=False):
+        rows.extend(cell_rows)
+        n_done += len(cell_rows)
+        yield ExperimentProgress(name, n_done, total, label(cell))
 
 
 def point_of(record: TrialRecord, dims: int) -> tuple[float, ...]:
@@ -200,17 +227,14 @@ def table1_fg(dims: int):
 def simulated_robot(
     seed: int, wear_per_launch: float | None = None, wear_model: str = "slower-launches"
 ) -> Iterator[object]:
-    """A `SerialRobot` talking over a real pty to an instant-mode simulated Robota."""
-    from robota_gui.robot.serial_robot import SerialRobot
-    from robota_gui.robot.sim_link import start_embedded_simulator
+    """A simulated Robota on a virtual clock (`VirtualRobot`): the simulator's firmware and
+    physics in this process, no pty and no timeouts, so a cell's outcomes depend on its seed
+    alone, at any load and in any worker."""
+    from robota_gui.experiments.virtual_robot import VirtualRobot
 
-    sim = start_embedded_simulator(
-        seed=seed, realtime=False, wear_per_launch=wear_per_launch, wear_model=wear_model
-    )
-    robot = SerialRobot(sim.url, timeout_s=1.0)
+    robot = VirtualRobot(seed, wear_per_launch, wear_model)
+    robot.connect()
     try:
-        robot.connect()
         yield robot
     finally:
         robot.disconnect()
-        sim.close()

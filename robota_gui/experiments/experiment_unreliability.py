@@ -1,17 +1,19 @@
 """Experiment `unreliability` (Fig 3 and section I-A of "Learning from Failed Demonstrations in
 Unreliable Systems"): 8 starting points (successes and failures on a fresh robot) each repeated
-7 times in a row on the wearing simulated robot through the serial link; the baselines play 7
+7 times in a row on the wearing simulated robot (on a virtual clock); the baselines play 7
 trials from the same starting point on a robot with the same seed."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 from robota_gui.experiments.ablations import STRATEGIES, make_strategy
 from robota_gui.experiments.experiment_runs import (
     BOUNDS,
     ExperimentConfig,
     StopFlag,
+    run_cells,
     simulated_robot,
     table1_fg,
 )
@@ -57,53 +59,75 @@ def run(
     wear_per_launch: float | None = None,
     stop: StopFlag = None,
 ) -> Iterator[ExperimentProgress | ExperimentResult]:
+    """Each (run, starting point) is one cell of every strategy, run through `map_cells` on
+    ``config.workers`` processes or ``config.dask``; rows come back in the same order
+    whatever the count, and each robot is on a virtual clock, so the files do not depend on
+    the machine's load."""
+    cells = [
+        _Cell(r, j, config, tuple(strategies), wear_per_launch)
+        for r in range(config.runs)
+        for j in range(len(STARTS))
+    ]
+    rows: list[dict] = []
+    yield from run_cells(
+        NAME, _run_cell, cells, config, rows, n_per_cell=len(strategies), stop=stop,
+        label=lambda c: f"run {c.r + 1}: start {c.j + 1}",
+    )  # fmt: skip
+    if len(rows) < len(cells) * len(strategies):
+        return  # stopped
+    yield build_result(rows, config, strategies, wear_per_launch)
+
+
+@dataclass(frozen=True)
+class _Cell:
+    r: int
+    j: int
+    config: ExperimentConfig
+    strategies: tuple[str, ...]
+    wear_per_launch: float | None
+
+
+def _run_cell(cell: _Cell) -> list[dict]:
+    """Every strategy from one starting point, each on a fresh robot with the same seed."""
+    config = cell.config
     fg = table1_fg(2)
     space = ParameterSpace("delay,speed", fixed_speed=0.91)
+    v, d = STARTS[cell.j]
+    # One robot seed per (run, start point); every strategy meets the same robot.
+    seed = (config.seed + cell.r) * 100 + cell.j
     rows = []
-    total = config.runs * len(STARTS) * len(strategies)
-    done = 0
-    for r in range(config.runs):
-        for j, (v, d) in enumerate(STARTS):
-            # One robot seed per (run, start point); every strategy meets the same robot.
-            seed = (config.seed + r) * 100 + j
-            for strategy in strategies:
-                if stop is not None and stop():
-                    return
-                with simulated_robot(seed, wear_per_launch, config.wear_model) as robot:
-                    execute = RobotExecutor(robot, space)
-                    if strategy == "repeat-fixed":
-                        outcomes = [execute((d, v)).success for _ in range(N_REPEATS)]
-                    else:
-                        learner = make_strategy(strategy, BOUNDS[2], fg, seed, config.md_options)
-                        lrun = LearningRun(
-                            learner,
-                            RunSettings(source=OutcomeSource.ROBOT, n_trials=N_REPEATS - 1),
-                            execute=execute,
-                            init=[InitialPoint(x=(d, v), label="starting point")],
-                        )
-                        lrun.run()
-                        outcomes = [e.success for e in lrun.events]
-                hits = [i + 1 for i, o in enumerate(outcomes) if o]
-                rows.append(
-                    {
-                        "run": r + 1,
-                        "seed": seed,
-                        "start": j + 1,
-                        "start_speed": v,
-                        "start_delay_ms": d,
-                        "strategy": strategy,
-                        "first_outcome": "hit" if outcomes and outcomes[0] else "miss",
-                        "n_successes": len(hits),
-                        "last_success_trial": hits[-1] if hits else 0,
-                        "hits_after_4": sum(1 for h in hits if h > 4),
-                        "outcomes": _text(outcomes),
-                    }
+    for strategy in cell.strategies:
+        with simulated_robot(seed, cell.wear_per_launch, config.wear_model) as robot:
+            execute = RobotExecutor(robot, space)
+            if strategy == "repeat-fixed":
+                outcomes = [execute((d, v)).success for _ in range(N_REPEATS)]
+            else:
+                learner = make_strategy(strategy, BOUNDS[2], fg, seed, config.md_options)
+                lrun = LearningRun(
+                    learner,
+                    RunSettings(source=OutcomeSource.ROBOT, n_trials=N_REPEATS - 1),
+                    execute=execute,
+                    init=[InitialPoint(x=(d, v), label="starting point")],
                 )
-                done += 1
-                yield ExperimentProgress(
-                    NAME, done, total, f"run {r + 1}: start {j + 1} {strategy}"
-                )
-    yield build_result(rows, config, strategies, wear_per_launch)
+                lrun.run()
+                outcomes = [e.success for e in lrun.events]
+        hits = [i + 1 for i, o in enumerate(outcomes) if o]
+        rows.append(
+            {
+                "run": cell.r + 1,
+                "seed": seed,
+                "start": cell.j + 1,
+                "start_speed": v,
+                "start_delay_ms": d,
+                "strategy": strategy,
+                "first_outcome": "hit" if outcomes and outcomes[0] else "miss",
+                "n_successes": len(hits),
+                "last_success_trial": hits[-1] if hits else 0,
+                "hits_after_4": sum(1 for h in hits if h > 4),
+                "outcomes": _text(outcomes),
+            }
+        )
+    return rows
 
 
 def per_repeat_rates(rows, strategy: str = "repeat-fixed") -> list[float]:
@@ -192,7 +216,7 @@ def build_result(rows, config, strategies, wear_per_launch) -> ExperimentResult:
             "learner options": config.md_options or "defaults",
             "starting points": len(STARTS),
             "repeats": N_REPEATS,
-            "robot": f"simulated, wear {wear} per launch (× v²), instant mode, serial link",
+            "robot": f"simulated, wear {wear} per launch (× v²), on a virtual clock",
         },
         notes=(
             "Starting points 1–4 hit on a fresh robot, 5–8 miss (5–6 strike after the fresh "

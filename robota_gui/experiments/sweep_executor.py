@@ -60,18 +60,24 @@ def map_cells(
     *,
     workers: int = 1,
     dask: str | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> Iterator[R]:
     """``fn(cell)`` for every cell, yielded in the cells' order as each becomes available.
 
     ``fn`` and the cells must be picklable (a module-level function and plain values) for
     processes and Dask. One worker runs here, in this process, with no executor at all.
+    ``stop()`` True ends the map after the cell in hand; cells not yet started are cancelled
+    (closing the generator early does the same).
     """
     items = list(cells)
     if dask is not None:
         client = dask_client(dask)
         try:
             executor: Executor = client.get_executor()
-            yield from executor.map(fn, items)
+            for result in executor.map(fn, items):
+                yield result
+                if stop is not None and stop():
+                    return
         finally:
             client.close()
         return
@@ -79,10 +85,19 @@ def map_cells(
         raise ValueError("workers must be at least 1")
     if workers == 1:
         for item in items:
+            if stop is not None and stop():
+                return
             with single_thread_blas():
                 result = fn(item)
             yield result
         return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
+    n = min(workers, max(len(items), 1))
+    pool = ProcessPoolExecutor(max_workers=n, initializer=_init_worker)
+    try:
         # Chunks of a few cells: a cell is milliseconds to seconds, pickling is microseconds.
-        yield from pool.map(fn, items, chunksize=max(1, len(items) // (8 * workers)))
+        for result in pool.map(fn, items, chunksize=max(1, len(items) // (8 * workers))):
+            yield result
+            if stop is not None and stop():
+                return
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
