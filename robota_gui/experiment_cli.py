@@ -15,6 +15,8 @@ from robota_gui.robot.wear_models import WEAR_MODEL_NAMES
 log = logging.getLogger(__name__)
 
 EXPERIMENT_NAMES = ("unreliability", "init", "humans", "adaptation")
+#: As `demo_data.VOLUNTEER_CHOICES` (not imported: the parser is built without numpy).
+VOLUNTEER_CHOICES = ("auto", "real", "synthetic", "all")
 
 
 def register(subparsers: Any) -> None:
@@ -77,7 +79,21 @@ def register(subparsers: Any) -> None:
         help="how the simulated robot wears (docs/simulator.md): " + ", ".join(WEAR_MODEL_NAMES),
     )
     exp.add_argument(
-        "--workers", type=int, default=1, metavar="N", help="local worker processes (1)"
+        "--volunteers",
+        choices=VOLUNTEER_CHOICES,
+        default="auto",
+        help="which human sessions init, humans and adaptation start from: auto (the real "
+        "volunteers when there are any, else the synthetic; what is left out is said), real, "
+        "synthetic or all (mixed). With none, simulated volunteers are played on a virtual "
+        "clock into OUT/demo-sessions",
+    )
+    exp.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="local worker processes for the experiment's cells (1: here); every simulated "
+        "robot runs on a virtual clock, so the files are the same for any N and any load",
     )
     exp.add_argument(
         "--dask",
@@ -163,7 +179,7 @@ def cmd_demo_data(args: argparse.Namespace) -> int:
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
-    from robota_gui.experiments.demo_data import run_experiment, subjects_for
+    from robota_gui.experiments.demo_data import VolunteerChoice, run_experiment, subjects_for
     from robota_gui.experiments.experiment_runs import ExperimentConfig, ExperimentError
     from robota_gui.experiments.runs_summary import (
         ExperimentProgress,
@@ -173,6 +189,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     )
     from robota_gui.experiments.sweep_executor import DaskUnavailable
     from robota_gui.experiments.volunteers import VolunteerProgress
+    from robota_gui.progress import Progress
     from robota_gui.storage import StorageError
 
     out = Path(args.out)
@@ -202,26 +219,36 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     subjects = []
     try:
-        for item in subjects_for(args.name, store, out / "demo-sessions"):
-            if isinstance(item, VolunteerProgress):
-                if item.n_trials_done == item.n_trials:
-                    print(
-                        f"  no human sessions in {store.root}: recorded demo volunteer "
-                        f"{item.subject_id} into {out / 'demo-sessions'}",
-                        flush=True,
-                    )
-            else:
-                subjects = item
+        items = subjects_for(args.name, store, out / "demo-sessions", volunteers=args.volunteers)
+        bar = None
+        try:
+            for item in items:
+                if isinstance(item, VolunteerProgress):
+                    if bar is None:
+                        n = item.n_subjects * item.n_trials
+                        bar = Progress("simulated volunteers", n, unit="trial")
+                    done = item.subject_index * item.n_trials + item.n_trials_done
+                    bar.update(done, f"{item.subject_id}: {item.n_hits} hits")
+                elif isinstance(item, VolunteerChoice):
+                    print(f"  {item.message}", flush=True)
+                else:
+                    subjects = item
+        finally:
+            if bar is not None:
+                bar.close()
         result = None
-        last_pct = -1
-        for item in run_experiment(args.name, config, subjects, fitness=args.fitness):
-            if isinstance(item, ExperimentProgress):
-                pct = int(100 * item.n_done / max(item.n_total, 1))
-                if pct // 10 != last_pct // 10:
-                    print(f"  {pct:3d} % {item.message}", flush=True)
-                    last_pct = pct
-            elif isinstance(item, ExperimentResult):
-                result = item
+        bar = None
+        try:
+            for event in run_experiment(args.name, config, subjects, fitness=args.fitness):
+                if isinstance(event, ExperimentProgress):
+                    if bar is None:
+                        bar = Progress(args.name, event.n_total, unit="run")
+                    bar.update(event.n_done, event.message)
+                elif isinstance(event, ExperimentResult):
+                    result = event
+        finally:
+            if bar is not None:
+                bar.close()
     except (ExperimentError, StorageError, DaskUnavailable) as exc:
         return _fail(str(exc), 2)
     if result is None:

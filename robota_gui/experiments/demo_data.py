@@ -20,6 +20,7 @@ from robota_gui.experiments.volunteers import (
     DEFAULT_TIME_SCALE,
     VolunteerProgress,
     make_profiles,
+    record_virtual_sessions,
     record_volunteer_sessions,
 )
 from robota_gui.storage import SessionStore
@@ -91,20 +92,89 @@ def run_experiment(
 
 
 NEEDS_HUMANS = ("init", "humans")
+#: Which of the store's volunteers an experiment starts from: ``auto`` the real ones when
+#: there are any (the synthetic ones then are left out, and said so), else the synthetic.
+VOLUNTEER_CHOICES = ("auto", "real", "synthetic", "all")
+
+
+@dataclass(frozen=True)
+class VolunteerChoice:
+    """The volunteers an experiment uses, those it left out, and why, in words."""
+
+    subjects: tuple[HumanSubject, ...]
+    left_out: tuple[HumanSubject, ...]
+    message: str
+
+
+def _ids(subjects) -> str:
+    ids = [s.subject_id for s in subjects]
+    return ", ".join(ids) if len(ids) <= 4 else f"{ids[0]}, {ids[1]}, … {ids[-1]}"
+
+
+def choose_volunteers(subjects: list[HumanSubject], which: str = "auto") -> VolunteerChoice:
+    """Never mix synthetic and real volunteers unasked (issue 25, item 12): ``auto`` takes
+    the real ones when the store has both, and the message says what was left out."""
+    if which not in VOLUNTEER_CHOICES:
+        raise ExperimentError(f"--volunteers must be one of {', '.join(VOLUNTEER_CHOICES)}")
+    real = [s for s in subjects if not s.is_synthetic]
+    synthetic = [s for s in subjects if s.is_synthetic]
+    if which == "all":
+        chosen, left = list(subjects), []
+    elif which == "synthetic":
+        chosen, left = synthetic, real
+    elif which == "real" or real:
+        chosen, left = real, synthetic
+    else:  # auto, and no real volunteer
+        chosen, left = synthetic, []
+    parts = [
+        f"{len(group)} {kind} ({_ids(group)})"
+        for kind, group in (
+            ("real", [s for s in chosen if not s.is_synthetic]),
+            ("synthetic", [s for s in chosen if s.is_synthetic]),
+        )
+        if group
+    ]
+    message = "volunteers: " + (" and ".join(parts) if parts else "none")
+    if left:
+        kind = "synthetic" if left[0].is_synthetic else "real"
+        message += (
+            f"; left out {len(left)} {kind} ({_ids(left)}): --volunteers all mixes them in, "
+            f"--volunteers {kind} takes them alone"
+        )
+    return VolunteerChoice(tuple(chosen), tuple(left), message)
 
 
 def subjects_for(
-    name: str, store: SessionStore | None, demo_root: Path | None, stop: StopFlag = None
-) -> Iterator[VolunteerProgress | list[HumanSubject]]:
-    """The volunteers an experiment starts from: the store's human sessions; when there are
-    none and the experiment needs them, demo data recorded into `demo_root` first (yielding
-    its progress). The last item is the list of subjects."""
-    subjects = human_subjects(store) if store is not None else []
-    if subjects or name not in NEEDS_HUMANS or demo_root is None:
-        yield subjects
+    name: str,
+    store: SessionStore | None,
+    demo_root: Path | None,
+    stop: StopFlag = None,
+    *,
+    volunteers: str = "auto",
+) -> Iterator[VolunteerProgress | VolunteerChoice | list[HumanSubject]]:
+    """The volunteers an experiment starts from: the store's human sessions, chosen by
+    `choose_volunteers` (a `VolunteerChoice` says which, before the list); when there are
+    none and the experiment needs them, simulated volunteers played on a virtual clock and
+    recorded into `demo_root` first (yielding their progress), so the experiment's files do
+    not depend on the machine's load. The last item is the list of subjects."""
+    everyone = human_subjects(store) if store is not None else []
+    choice = choose_volunteers(everyone, volunteers)
+    if choice.subjects or name not in NEEDS_HUMANS or demo_root is None:
+        if everyone and name != "unreliability":  # the one that uses no volunteer
+            yield choice
+        yield list(choice.subjects)
         return
-    demo_root.mkdir(parents=True, exist_ok=True)
+    if everyone:  # asked for a kind the store does not have
+        raise ExperimentError(f"{choice.message}; no {volunteers} volunteer in the sessions")
+    demo_root.mkdir(parents=True, exist_ok=True, mode=0o700)  # sessions are private
     demo_store = SessionStore(demo_root)
     if not human_subjects(demo_store):
-        yield from generate_demo_data(demo_store, DemoDataRequest(), stop)
-    yield human_subjects(demo_store)
+        request = DemoDataRequest()
+        profiles = make_profiles(request.n_subjects, request.seed, request.prefix)
+        yield from record_virtual_sessions(
+            demo_store, profiles, request.n_trials, seed=request.seed, stop=stop
+        )
+    subjects = human_subjects(demo_store)
+    message = choose_volunteers(subjects).message
+    yield VolunteerChoice(tuple(subjects), (), f"{message}, simulated into {demo_root}")
+    yield subjects

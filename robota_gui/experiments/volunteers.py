@@ -1,7 +1,9 @@
 """Simulated volunteers: novices who learn the ping-pong game over about 20 trials, each with
 habits of their own, playing through the real teleop path (scripted stick -> `TeleopLoop` ->
-`SerialRobot` -> simulated Robota on a pty). A physics-only runner of the same volunteer is kept
-for calibration (benchmarks); recorded sessions always come from the teleop path.
+`SerialRobot` -> simulated Robota on a pty) for demo data, or, for the experiments, on the
+simulator's firmware on a virtual clock (`record_virtual_sessions`), whose outcomes do not
+depend on the machine's load. A physics-only runner of the same volunteer is kept for
+calibration (benchmarks).
 
 The volunteer model is ours (the paper gives none): "Learning from Failed Demonstrations in
 Unreliable Systems", section II-B, only says 13 novices played about 20 trials each and 53 of
@@ -213,6 +215,141 @@ def play_on_physics(
             )
         )
     return played
+
+
+# ---------------------------------------------------------------------- the virtual clock
+@dataclass(frozen=True)
+class VirtualTrial:
+    """A trial of a volunteer on the virtual-clock robot, as a teleop session records it:
+    what the robot reported (ΔT and angles of a strike the robot timed; for a strike after
+    the ball had passed, the planned ones, which a late strike would have run), the outcome,
+    and what the volunteer saw (the ball's last position)."""
+
+    planned: PlannedTrial
+    speed: float
+    delay_ms: float
+    theta1_deg: float
+    theta2_deg: float
+    outcome: str
+    is_late: bool
+    ball_x_m: float | None
+    t_launch_ms: float | None
+    robot_trial_id: int
+
+
+def play_on_virtual_robot(
+    volunteer: SimulatedVolunteer, robot, n_trials: int
+) -> Iterator[VirtualTrial]:
+    """The volunteer plays until `n_trials` decided trials on `robot` (a connected
+    `VirtualRobot`: the simulator's firmware on a virtual clock). Each plan becomes the
+    scripted trial the volunteer means (launch at the speed, strike ΔT later at the angles);
+    the robot times it, so nothing depends on the host's scheduling. The volunteer learns
+    from each outcome as on the teleop path (`VolunteerInputPolicy`)."""
+    n_decided = 0
+    n_played = 0
+    while n_decided < n_trials and n_played < 4 * n_trials + 20:
+        plan = volunteer.plan()
+        played = robot.play(plan.speed, plan.delay_ms, plan.theta1_deg, plan.theta2_deg)
+        r = played.result
+        n_played += 1
+        if not r.is_started:  # refused: nothing happened, the volunteer tries again
+            continue
+        # No strike on the robot's record: its ball had passed (or fell short) before the
+        # planned ΔT, so the volunteer struck late, which decides nothing but the miss.
+        is_late = r.outcome == "miss" and not math.isfinite(r.delay_ms)
+        fell_short = None if played.ball_x_m is None else played.ball_x_m < SHORT_BALL_X_M
+        delay = r.commanded_delay_ms if is_late else r.delay_ms
+        volunteer.observe(plan, r.outcome, fell_short=fell_short, delay_ms=delay, is_late=is_late)
+        n_decided += r.outcome in ("hit", "miss")
+        yield VirtualTrial(
+            plan,
+            r.speed,
+            delay,
+            r.commanded_theta1_deg if is_late else r.theta1_deg,
+            r.commanded_theta2_deg if is_late else r.theta2_deg,
+            r.outcome,
+            is_late,
+            played.ball_x_m,
+            r.t_launch_ms,
+            r.trial_id,
+        )
+
+
+def record_virtual_sessions(
+    store,
+    profiles: list[VolunteerProfile],
+    n_trials: int,
+    *,
+    seed: int = 0,
+    operator: str = "experiment",
+    stop: Callable[[], bool] | None = None,
+) -> Iterator[VolunteerProgress]:
+    """One human session per profile (marked synthetic), `n_trials` decided trials each,
+    played on a simulated robot of its own on a virtual clock (`VirtualRobot`): the same
+    volunteers and robot seeds as `record_volunteer_sessions`, but the outcomes depend on
+    the seed alone, at any load. For the experiments; the teleop path stays for demo data."""
+    from robota_gui import __version__
+    from robota_gui.experiments.virtual_robot import VirtualRobot
+    from robota_gui.storage import SessionMeta, new_session_id, utc_now_iso
+
+    for i, profile in enumerate(profiles):
+        if stop is not None and stop():
+            return
+        sim_seed = int(seed) * 1000 + i
+        robot = VirtualRobot(sim_seed, wear_per_launch=0.0)
+        identity = robot.connect()
+        meta = SessionMeta(
+            session_id=new_session_id("human", profile.subject_id),
+            kind="human",
+            operator=operator,
+            subject_id=profile.subject_id,
+            notes="synthetic: simulated volunteer on a virtual clock (robota-gui experiment)",
+            app_version=__version__,
+            robot=_identity_dict(identity),
+            rng_seed=int(seed),
+            synthetic=True,
+            extra={
+                "volunteer": profile.to_json(),
+                "clock": "virtual",
+                "sim_seed": sim_seed,
+                "sim_wear_per_launch": 0.0,
+            },
+        )
+        writer = store.create(meta)
+        volunteer = SimulatedVolunteer(profile)
+        n_done = 0
+        try:
+            for t in play_on_virtual_robot(volunteer, robot, n_trials):
+                now = utc_now_iso()
+                writer.append_trial(
+                    started_at=now,
+                    ended_at=now,
+                    speed=t.speed,
+                    delay_ms=t.delay_ms,
+                    theta1_deg=t.theta1_deg,
+                    theta2_deg=t.theta2_deg,
+                    outcome=t.outcome,
+                    outcome_source="sensor" if t.outcome in ("hit", "miss") else "none",
+                    reason="" if t.outcome in ("hit", "miss") else "the robot aborted the trial",
+                    extra={
+                        "input": f"simulated volunteer {profile.subject_id} (virtual clock)",
+                        "t_launch_ms": t.t_launch_ms,
+                        "is_ball_passed": t.is_late,
+                        "is_late_strike": t.is_late,
+                        "ball_x_m": t.ball_x_m,
+                        "commanded_speed": t.planned.speed,
+                        "aim_theta1_deg": t.planned.theta1_deg,
+                        "aim_theta2_deg": t.planned.theta2_deg,
+                        "robot_trial_id": t.robot_trial_id,
+                    },
+                )
+                n_done += t.outcome != "aborted"
+                yield VolunteerProgress(
+                    i, len(profiles), profile.subject_id, n_done, n_trials,
+                    volunteer.n_hits, writer.session_id,
+                )  # fmt: skip
+        finally:
+            writer.close()
 
 
 # ---------------------------------------------------------------------- the teleop path
