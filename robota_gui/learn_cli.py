@@ -13,6 +13,7 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
+from robota_gui.progress import Progress
 from robota_gui.robot.wear_models import WEAR_MODEL_NAMES
 
 log = logging.getLogger(__name__)
@@ -263,44 +264,50 @@ def _parse_init(text: str) -> tuple[str, tuple[str, ...]]:
     return kind, tuple(i for i in ids.split(",") if i)
 
 
-class _Progress:
-    """A one-line progress bar on stderr (redrawn in place on a terminal)."""
+class _LearnProgress:
+    """The bar counts the trials the stop condition counts: with fitness-then-robot, the robot
+    trials, from 0 again (the rate and ETA from then) once training on the Fitness Gaussian
+    found a success."""
 
-    def __init__(self, total: int | None, enabled: bool) -> None:
-        self.total = total
-        self.enabled = enabled
-        self.is_tty = sys.stderr.isatty()
-        self._last_len = 0
-        self._n_drawn = -1
+    def __init__(self, total: int | None, source: Any, enabled: bool) -> None:
+        from robota_gui.learning.run_loop import OutcomeSource
 
-    def draw(self, snap: Any) -> None:
-        if not self.enabled:
-            return
-        done = snap.n_phase_trials
-        if not self.is_tty and done == self._n_drawn:
-            return
-        self._n_drawn = done
-        width = 30
-        if self.total:
-            fill = min(width, round(width * done / self.total))
-            bar = "[" + "#" * fill + "." * (width - fill) + f"] {done}/{self.total}"
+        self.bar = Progress("learning", total, unit="trial", enabled=enabled)
+        self._has_training = source is OutcomeSource.FITNESS_THEN_ROBOT
+        self._was_training = False
+
+    def show(self, snap: Any) -> None:
+        from robota_gui.learning.run_loop import Phase
+
+        is_training = self._has_training and snap.phase is Phase.FITNESS
+        if self._was_training and not is_training:
+            self.bar.restart(self.bar.total)
+        self._was_training = is_training
+        if is_training:
+            note = f"training on the Fitness Gaussian: {snap.n_events} trials recorded"
         else:
-            bar = f"[{done}]"
-        line = (
-            f"{bar} {snap.phase.value}: {snap.n_phase_successes} successes, "
-            f"stage {snap.stage.value}"
-        )
-        if self.is_tty:
-            sys.stderr.write("\r" + line.ljust(self._last_len))
-            self._last_len = len(line)
-        else:
-            sys.stderr.write(line + "\n")
-        sys.stderr.flush()
+            phase = snap.phase.value
+            note = f"{phase}: {snap.n_phase_successes} successes, stage {snap.stage.value}"
+        self.bar.update(snap.n_phase_trials, note)
 
-    def end(self) -> None:
-        if self.enabled and self.is_tty and self._last_len:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+    def close(self) -> None:
+        self.bar.close()
+
+
+def learned_from_words(n_told: int, events: Any) -> str:
+    """The outcomes the learner was told, by where they came from: '36 outcomes (5 initial
+    points, 21 on the Fitness Gaussian, 10 on the robot)'. Aborted trials tell it nothing."""
+    from robota_gui.learning.run_loop import Phase
+
+    told = [e for e in events if e.success is not None]
+    parts = (
+        (sum(e.is_init for e in told), "initial points"),
+        (sum(not e.is_init and e.phase is Phase.FITNESS for e in told), "on the Fitness Gaussian"),
+        (sum(not e.is_init and e.phase is Phase.ROBOT for e in told), "on the robot"),
+    )
+    words = ", ".join(f"{n} {where}" for n, where in parts if n)
+    noun = "outcome" if n_told == 1 else "outcomes"
+    return f"{n_told} {noun} ({words})" if words and len(told) == n_told else f"{n_told} {noun}"
 
 
 def _fmt(value: float | None, pattern: str = "{:.3f}") -> str:
@@ -437,26 +444,26 @@ def cmd_learn(args: argparse.Namespace) -> int:
         if robot is not None:
             log.info("learn: %s", trial_mode_words(robot.identity))
         s = session.settings
-        progress = _Progress(s.n_trials, enabled=not args.quiet)
+        progress = _LearnProgress(s.n_trials, s.source, enabled=not args.quiet)
         print(f"session {session.session_id}", file=sys.stderr)
         last = None
         try:
             for last in session.steps():
-                progress.draw(last)
+                progress.show(last)
                 if last.status is RunStatus.FAULT:
                     break
         except StorageError as exc:
-            progress.end()
+            progress.close()
             return fail(EXIT_SETUP, f"{exc}; the session {session.session_id} stays open")
         except KeyboardInterrupt:
-            progress.end()
+            progress.close()
             print(
                 f"robota-gui learn: interrupted; every finished trial is saved. Continue with: "
                 f"robota-gui learn --resume {session.session_id}",
                 file=sys.stderr,
             )
             raise
-        progress.end()
+        progress.close()
         assert last is not None
         events = session.run.events
         robot_events = [e for e in events if e.phase is Phase.ROBOT and not e.is_init]
@@ -465,11 +472,9 @@ def cmd_learn(args: argparse.Namespace) -> int:
         print(f"oracle: {s.oracle}, dims: {s.dims}, init: {s.init}, seed: {s.seed}")
         print(f"stage: {last.stage.value}")
         refused = f", {last.n_refused} refused (never run, no row)" if last.n_refused else ""
-        print(
-            f"trials: {last.n_told} told, {last.n_events} recorded, {last.n_aborted} aborted"
-            f"{refused}"
-        )
-        print(f"successes: {last.n_told_successes}")
+        print(f"trials recorded: {last.n_events}, {last.n_aborted} aborted{refused}")
+        print(f"learned from: {learned_from_words(last.n_told, events)}")
+        print(f"successes among them: {last.n_told_successes}")
         if s.source is OutcomeSource.FITNESS_THEN_ROBOT:
             n_train = sum(1 for e in events if e.phase is Phase.FITNESS and not e.is_init)
             hits = sum(1 for e in robot_events if e.success)
@@ -509,7 +514,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
         return 0
     finally:
         if progress is not None:
-            progress.end()
+            progress.close()
         if session is not None:
             session.close()
         if core is not None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from collections.abc import Sequence
 from datetime import date
 from pathlib import Path
 from typing import Any
@@ -259,6 +260,7 @@ def cmd_sessions_close(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    from robota_gui.progress import Progress
     from robota_gui.storage import ExportFilters, StorageError, export_csv
 
     filters = ExportFilters(
@@ -268,12 +270,12 @@ def cmd_export(args: argparse.Namespace) -> int:
         since=args.since,
         until=args.until,
     )
-    show = sys.stderr.isatty()  # a progress line on a terminal; scripts' logs stay clean
+    bar: list[Progress] = []  # made at the first call: the number of sessions is known then
 
     def progress(n_done: int, n_total: int) -> None:
-        if show:
-            sys.stderr.write(f"\rexporting: {n_done} of {n_total} session(s)")
-            sys.stderr.flush()
+        if not bar:
+            bar.append(Progress("exporting", n_total, unit="session", leave=False))
+        bar[0].update(n_done)
 
     try:
         store = _store(args)
@@ -289,11 +291,10 @@ def cmd_export(args: argparse.Namespace) -> int:
     except StorageError as exc:
         return _fail(str(exc))
     finally:
-        if show:
-            sys.stderr.write("\r\033[K")  # the progress line gives way to the result
-            sys.stderr.flush()
-    for sid, why in report.skipped:
-        print(f"skipped {sid}: {why}", file=sys.stderr)
+        for b in bar:
+            b.close()  # on a terminal the bar gives way to the result
+    for line in _skipped_words(store, report.skipped, filters, is_named=bool(args.session_ids)):
+        print(line, file=sys.stderr)
     for w in report.warnings:
         log.warning("%s", w)
     if not report.ok:
@@ -304,3 +305,30 @@ def cmd_export(args: argparse.Namespace) -> int:
         f"{report.out_path}"
     )
     return 0
+
+
+def _skipped_words(
+    store: Any, skipped: Sequence[tuple[str, str]], filters: Any, *, is_named: bool
+) -> list[str]:
+    """What to say of the sessions left out: each one named on the command line, with why;
+    without names only the pilot sessions the filters would otherwise have exported (the
+    sessions of other subjects or kinds were never candidates: saying so for each one buried
+    the result)."""
+    if is_named:
+        return [f"skipped {sid}: {why}" for sid, why in skipped]
+    from dataclasses import replace
+
+    from robota_gui.storage import StorageError
+
+    with_pilots = replace(filters, include_pilot=True)
+    pilots: list[tuple[str, str]] = []
+    for sid, why in skipped:
+        if not why.startswith("pilot"):
+            continue
+        try:
+            meta = store.load(sid).meta
+        except StorageError:
+            continue
+        if meta is not None and with_pilots.excludes(meta) is None:
+            pilots.append((sid, why))
+    return [f"skipped {sid}: {why}" for sid, why in pilots]

@@ -92,7 +92,9 @@ def test_export_with_filters(filled, tmp_path, capsys):
     captured = capsys.readouterr()
     assert "wrote 5 trial(s) from 2 session(s)" in captured.out
     assert "skipped p1: pilot session" in captured.err
-    assert "exporting:" not in captured.err  # no progress line off a terminal
+    # Off a terminal, one progress line when done: count and rate, never a line per session.
+    progress = [line for line in captured.err.splitlines() if line.startswith("exporting:")]
+    assert len(progress) == 1 and "3/3" in progress[0] and "session/s" in progress[0]
     assert {r["session_id"] for r in read_csv(out)} == {"h1", "l1"}
 
     args = ["--sessions", root, "export", "--out", str(out), "--force", "--include-pilot"]
@@ -131,9 +133,11 @@ def test_export_shows_progress_on_a_terminal(filled, tmp_path):
     os.close(master)
     assert proc.returncode == 0 and "wrote 5 trial(s)" in proc.stdout
     text = seen.decode(errors="replace")
-    # Every session looked at counts, the skipped pilot too; then the line is cleared.
-    assert "exporting: 1 of 3 session(s)" in text and "exporting: 3 of 3 session(s)" in text
-    assert text.index("3 of 3") < text.index("\x1b[K") < text.index("skipped p1")
+    # Every session looked at counts, the skipped pilot too; the bar, with its rate, is
+    # redrawn in place and then gives way to the result.
+    assert "exporting:" in text and "0/3" in text and "3/3" in text and "session/s" in text
+    assert "\n" not in text[: text.index("3/3")]
+    assert text.index("3/3") < text.index("skipped p1")
 
 
 def test_export_refuses_and_explains(filled, tmp_path, capsys):
