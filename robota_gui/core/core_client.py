@@ -78,6 +78,18 @@ class CoreProcess:
         self.trials: tuple = ()
         self.n_restarts = 0
         self.problems: list[str] = []
+        # What a restarted core is given back: the robot port the dead one had (None: it had
+        # no robot) and who held the robot (the arbiter's owner), as its pushes last said.
+        self._robot_port: str | None = None
+        self._owner: str | None = None
+        #: The generation (n_restarts) whose core is being given those back, or None.
+        self._restoring: int | None = None
+        self.restore_error = ""
+        self._t_spawned = time.monotonic()
+        self._n_quick_deaths = 0
+        #: The scripted trial the core announced last (PushKind.IN_FLIGHT), with the
+        #: generation of the core that announced it; None once its caller cleared it.
+        self._in_flight: tuple[int, tuple[int, float, float, float, float]] | None = None
         started: Future[None] = Future()
         self._thread = threading.Thread(
             target=self._run, args=(started,), name="core-link", daemon=True
@@ -195,6 +207,44 @@ class CoreProcess:
                 self._changed.wait(left)
 
     @property
+    def is_reconnecting(self) -> bool:
+        """A restarted core is being connected back to the robot the dead one had."""
+        return self._restoring is not None
+
+    def clear_in_flight(self) -> None:
+        """Forget the last announced trial (a caller does, just before it sends a trial)."""
+        with self._lock:
+            self._in_flight = None
+
+    def in_flight(self, generation: int) -> tuple[int, float, float, float, float] | None:
+        """The trial the core of `generation` announced since `clear_in_flight`, or None."""
+        with self._lock:
+            announced = self._in_flight
+        if announced is None or announced[0] != generation:
+            return None
+        return announced[1]
+
+    def wait_restarted(self, generation: int, timeout_s: float) -> bool:
+        """Wait until the core after `generation` runs and has been given back the robot the
+        dead one had (True), or `timeout_s` passed, or no core will come (False)."""
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while True:
+                status = self.status
+                if (
+                    self.n_restarts > generation
+                    and self._restoring is None
+                    and self._channel is not None
+                    and status is not None
+                    and status.pid == self.pid
+                ):
+                    return True
+                left = deadline - time.monotonic()
+                if left <= 0 or self._is_closing or not self._thread.is_alive():
+                    return False
+                self._changed.wait(min(left, 0.25))
+
+    @property
     def pid(self) -> int | None:
         proc = self._proc
         return proc.pid if proc is not None else None
@@ -224,37 +274,88 @@ class CoreProcess:
 
     # ----- the link thread -----------------------------------------------------------------------
     def _run(self, started: Future[None]) -> None:
-        first = True
+        try:
+            self._spawn()
+        except Exception as exc:
+            started.set_exception(exc)
+            return
+        started.set_result(None)
+        self._read_until_gone()
+        with self._lock:
+            closing = self._is_closing
+        if closing:
+            return
         while True:
-            try:
-                self._spawn()
-            except Exception as exc:
-                if first:
-                    started.set_exception(exc)
-                    return
-                self._problem(f"The control core could not be started again: {exc}")
-                return
-            if first:
-                started.set_result(None)
-                first = False
-            self._read_until_gone()
-            with self._lock:
-                closing = self._is_closing
-            if closing:
-                return
             code = self._proc.wait() if self._proc is not None else None
             if self.n_restarts >= self._max_restarts:
+                with self._changed:
+                    self._changed.notify_all()  # wait_restarted: no core will come
                 self._problem(
                     f"The control core stopped (exit code {code}) {self.n_restarts + 1} times; "
                     "it is not started again. Save your work and restart the app."
                 )
                 return
-            self.n_restarts += 1
+            with self._changed:
+                self.n_restarts += 1
+                generation = self.n_restarts
+                self._restoring = generation
+                port, owner = self._robot_port, self._owner
+            where = f"; it reconnects to the robot on {port}" if port else ""
             self._problem(
-                f"The control core stopped (exit code {code}) and was started again; a session "
-                "that was running stays open on disk: resume it from the Human session tab."
+                f"The control core stopped (exit code {code}) and was started again{where}. "
+                "A human session that was running stays open on disk, to be resumed; a "
+                "learning run goes on with the new core."
             )
-            time.sleep(min(0.2 * self.n_restarts, 2.0))  # a core dying at start must not spin
+            # A core that dies right after its start must not spin; one that served a while
+            # is started again at once (the trial in flight is waiting for it).
+            lived_s = time.monotonic() - self._t_spawned
+            self._n_quick_deaths = self._n_quick_deaths + 1 if lived_s < 2.0 else 0
+            time.sleep(min(0.2 * self._n_quick_deaths, 2.0))
+            try:
+                self._spawn()
+            except Exception as exc:
+                with self._changed:
+                    self._restoring = None
+                    self._changed.notify_all()
+                self._problem(f"The control core could not be started again: {exc}")
+                return
+            threading.Thread(
+                target=self._restore,
+                args=(generation, port, owner),
+                name="core-restore",
+                daemon=True,
+            ).start()
+            self._read_until_gone()
+            with self._lock:
+                closing = self._is_closing
+            if closing:
+                return
+
+    def _restore(self, generation: int, port: str | None, owner: str | None) -> None:
+        """Give the restarted core of `generation` what the dead one had: the robot (the same
+        port, without the operator clicking Connect) and its owner. Runs off the link thread,
+        which must read the answers."""
+        error = ""
+        try:
+            if port is not None:
+                self.call(Target.CONNECTION, "connect", port)
+            if owner is not None:
+                self.call(Target.ARBITER, "acquire", owner)
+        except Exception as exc:  # words for the window; the operator can connect by hand
+            error = getattr(exc, "message", None) or str(exc)
+            if self.n_restarts == generation:
+                self._problem(
+                    f"The restarted control core could not reconnect to the robot on {port}: "
+                    f"{error}. Connect again."
+                )
+        pid = self.pid
+        # Its pushes show the robot before anyone is told it is back.
+        self.wait_status(lambda s: s.pid == pid and (port is None or s.has_robot), 5.0)
+        with self._changed:
+            if self._restoring == generation:
+                self._restoring = None
+                self.restore_error = error
+            self._changed.notify_all()
 
     def _spawn(self) -> None:
         mine, theirs = core_channel.open_pair()
@@ -286,6 +387,7 @@ class CoreProcess:
             raise
         with self._lock:
             self._proc, self._channel = proc, mine
+            self._t_spawned = time.monotonic()
 
     def _wait_ready(self, proc: subprocess.Popen[bytes], channel: core_channel.Channel) -> None:
         deadline = time.monotonic() + self._start_timeout_s
@@ -317,9 +419,13 @@ class CoreProcess:
                 self._on_message(loads(data))
             except Exception:  # a message that does not read: say so, keep reading
                 log.exception("a message from the control core could not be handled")
-        with self._lock:
+        with self._changed:
             self._channel = None
             pending, self._pending = self._pending, {}
+            # What the dead core pushed is no longer so: no robot, no owner, until the next
+            # core says otherwise (the window must not show "connected" meanwhile).
+            self.status = None
+            self._changed.notify_all()
         for future, _spec in pending.values():
             if not future.done():
                 future.set_exception(CoreGone())
@@ -361,6 +467,11 @@ class CoreProcess:
         with self._changed:
             if kind == PushKind.STATUS:
                 self.status = payload
+                if self._restoring is None:  # the robot and owner to give a restarted core
+                    self._robot_port = payload.port if payload.has_robot else None
+                    self._owner = payload.owner
+            elif kind == PushKind.IN_FLIGHT:
+                self._in_flight = (self.n_restarts, payload)
             elif kind == PushKind.TELEOP:
                 self.teleop_snapshot = payload
             elif kind == PushKind.TRIALS:

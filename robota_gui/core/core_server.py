@@ -43,7 +43,7 @@ from robota_gui.core.core_wire import (
     encode_push,
     loads,
 )
-from robota_gui.robot.interface import RobotError, RobotEvent
+from robota_gui.robot.interface import RobotError, RobotEvent, TrialResult
 from robota_gui.teleop import SessionEndCause
 
 log = logging.getLogger(__name__)
@@ -65,6 +65,7 @@ class CoreServer:
         self._stop = threading.Event()
         self._is_shutdown_asked = False
         self._pads: dict[int, Any] = {}
+        self._trial_lock = threading.Lock()
         self._pad_ids = itertools.count(1)
         self._publisher = threading.Thread(target=self._publish_loop, name="core-push", daemon=True)
         self.handlers: dict[tuple[Target, str], Callable[..., Any]] = {
@@ -196,6 +197,25 @@ class CoreServer:
     def _set_bindings(self, bindings: Any) -> None:
         self.core.keyboard.bindings = bindings
 
+    def _run_trial(
+        self,
+        speed: float,
+        delay_ms: float,
+        theta1_deg: float,
+        theta2_deg: float,
+        timeout_s: float = 5.0,
+    ) -> TrialResult:
+        robot = self.core.connection.robot
+        if robot is None:
+            raise RobotError("link_lost", "No robot in the control core now.")
+        # One scripted trial at a time, so the id announced is the one sent. The announcement
+        # is written before the trial goes out: a core killed after the TRIAL left still
+        # leaves its id in the window's end of the channel (data written stays readable).
+        with self._trial_lock:
+            announced = (robot.next_trial_id, speed, delay_ms, theta1_deg, theta2_deg)
+            self._send(encode_push(PushKind.IN_FLIGHT, announced))
+            return robot.run_trial(speed, delay_ms, theta1_deg, theta2_deg, timeout_s)
+
     def _replay_launches(self, trials: tuple) -> None:
         simulator = self.core.connection.simulator
         if simulator is None:
@@ -234,6 +254,7 @@ class CoreServer:
         (Target.TELEOP, "discard"): _discard,
         (Target.TELEOP, "reset_stop"): _reset_stop,
         (Target.KEYBOARD, "set_bindings"): _set_bindings,
+        (Target.ROBOT, "run_trial"): _run_trial,
         (Target.SIMULATOR, "replay_launches"): _replay_launches,
         (Target.VIRTUAL_PAD, "attach"): _attach_pad,
         # the method's name comes first (__init__ binds it)

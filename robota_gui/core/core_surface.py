@@ -196,6 +196,10 @@ class RobotCalls(Protocol):
     # The core's driver has its own timeout and reconciliation; the window's wait only guards
     # against a core that went away in the middle (then CoreGone, a RobotError, is raised).
     run_trial: Exported = exported(Robot.run_trial, wait_s=30.0, wait_arg="timeout_s")
+    # A trial an earlier core sent (it died mid-trial): the robot's record of it, by its id.
+    reconcile_trial: Exported = exported(
+        SerialRobot.reconcile_trial, wait_s=30.0, wait_arg="timeout_s"
+    )
     emergency_stop: Exported = exported(Robot.emergency_stop)
     reset_stop: Exported = exported(Robot.reset_stop)
     query_state: Exported = exported(Robot.query_state)
@@ -225,6 +229,9 @@ class RobotCalls(Protocol):
 
     @core_only("the driver's own latch; the window reads is_estopped from the pushed state")
     def is_estop_latched(self) -> bool: ...
+
+    @core_only("the core announces it before each run_trial (PushKind.IN_FLIGHT)")
+    def next_trial_id(self) -> int: ...
 
     @core_only("the teleop loop's telemetry history, in the core")
     def recent_states(self, after_t_robot_ms: float | None = None) -> list[RobotState]: ...

@@ -77,6 +77,9 @@ class PushKind(enum.StrEnum):
     TRIALS = "trials"  # tuple[TrialRecord, ...] of the running session
     EVENTS = "events"  # tuple[RobotEvent, ...] since the last push
     PROBLEM = "problem"  # str: a fault in the core, in words
+    #: (trial id, speed, delay ms, θ1, θ2): a scripted trial about to go out, sent before it
+    #: does, so that a core that dies mid-trial leaves its window the id to reconcile by.
+    IN_FLIGHT = "in_flight"
 
 
 class CoreGone(RobotError):
@@ -128,6 +131,7 @@ PUSH_TYPES: dict[PushKind, Any] = {
     PushKind.TRIALS: tuple[TrialRecord, ...],
     PushKind.EVENTS: tuple[RobotEvent, ...],
     PushKind.PROBLEM: str,
+    PushKind.IN_FLIGHT: tuple[int, float, float, float, float],
 }
 _PUSH_CONVERTERS = {kind: converter(tp) for kind, tp in PUSH_TYPES.items()}
 

@@ -13,6 +13,7 @@ those bases (the proxies' signatures are checked by the surface test instead).
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -23,7 +24,7 @@ from typing import Any
 
 from robota_gui.core import core_surface as surface
 from robota_gui.core.core_client import CoreProcess
-from robota_gui.core.core_wire import Target
+from robota_gui.core.core_wire import CoreGone, Target
 from robota_gui.inputs import KeyboardInput
 from robota_gui.inputs.interface import StrikeTrigger
 from robota_gui.inputs.keyboard_input import KeyBindings
@@ -34,6 +35,7 @@ from robota_gui.robot.interface import (
     RobotEvent,
     RobotIdentity,
     RobotState,
+    TrialResult,
 )
 from robota_gui.storage import SessionMeta, TrialRecord
 from robota_gui.teleop import SessionEndCause, TeleopSettings, TeleopSnapshot
@@ -44,6 +46,15 @@ log = logging.getLogger(__name__)
 _STATUS_WAIT_S = 2.0
 #: How long after choosing an input the core's state may still show the old one.
 _SETTLE_S = 0.1
+#: How long a call that lost its core waits for the restarted one (start and reconnect).
+_RESTART_WAIT_S = 60.0
+#: How often a reconciliation is tried again when the restarted core dies as well.
+_N_RECONCILE_TRIES = 3
+#: The cause recorded for a trial in flight when its control core died (docs/data-format.md).
+CORE_DIED = "the control core died during the trial"
+#: A trial whose command never reached the robot: not started (no row, run it again).
+CORE_DIED_UNSENT = "not started: the control core died before the trial reached the robot"
+CORE_LOST_REFUSAL = "CORE_LOST"
 
 
 class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc]
@@ -80,6 +91,69 @@ class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc
         if status is None or status.stats is None:
             return LinkStats(None, 0.0, 0, 0, "no robot")
         return status.stats
+
+    def run_trial(
+        self,
+        speed: float,
+        delay_ms: float,
+        theta1_deg: float,
+        theta2_deg: float,
+        timeout_s: float = 5.0,
+    ) -> TrialResult:
+        """As `Robot.run_trial`, riding out a core that dies mid-trial (as the driver rides
+        out a link cut): the restarted core, connected back to the robot, asks the robot about
+        the trial the dead one announced (by its id). It returns the robot's record (its true
+        outcome, or aborted with the cause), or a not-started result when the trial never
+        reached the robot. One caller at a time (the arbiter's owner)."""
+        link = self._link
+        generation = link.n_restarts
+        link.clear_in_flight()
+        try:
+            return super().run_trial(speed, delay_ms, theta1_deg, theta2_deg, timeout_s)
+        except CoreGone:
+            if not link.wait_restarted(generation, _RESTART_WAIT_S):
+                raise
+        commanded = (speed, delay_ms, theta1_deg, theta2_deg)
+        return self._reconciled(link.in_flight(generation), commanded, timeout_s)
+
+    def _reconciled(
+        self,
+        announced: tuple[int, float, float, float, float] | None,
+        commanded: tuple[float, float, float, float],
+        timeout_s: float,
+    ) -> TrialResult:
+        nan = math.nan
+        v, dt, t1, t2 = commanded
+        if announced is None:  # the dead core never sent it: nothing launched
+            return TrialResult(
+                0, nan, nan, nan, nan, "aborted", "none", CORE_DIED_UNSENT,
+                commanded_speed=v, commanded_delay_ms=dt,
+                commanded_theta1_deg=t1, commanded_theta2_deg=t2,
+                is_started=False, refusal=CORE_LOST_REFUSAL,
+            )  # fmt: skip
+        trial_id = announced[0]
+        for _ in range(_N_RECONCILE_TRIES):
+            generation = self._link.n_restarts
+            try:
+                result = super().reconcile_trial(*announced, timeout_s)
+            except CoreGone:  # the new core died too: ride that out as well
+                if not self._link.wait_restarted(generation, _RESTART_WAIT_S):
+                    break
+                continue
+            except RobotError as exc:  # no robot in the new core: its fate cannot be read
+                result = TrialResult(
+                    trial_id, nan, nan, nan, nan, "aborted", "none",
+                    f"the robot may have launched (its record could not be read: {exc.message})",
+                    commanded_speed=v, commanded_delay_ms=dt,
+                    commanded_theta1_deg=t1, commanded_theta2_deg=t2,
+                )  # fmt: skip
+            if not result.is_started:
+                return replace(result, reason=CORE_DIED_UNSENT, refusal=CORE_LOST_REFUSAL)
+            if result.outcome == "aborted":
+                why = f" ({result.reason})" if result.reason else ""
+                return replace(result, reason=f"{CORE_DIED}{why}")
+            return result
+        raise CoreGone("The control core kept dying; the trial's fate could not be read.")
 
 
 class RemoteSimulator(surface.proxy_class(surface.SimulatorCalls)):  # type: ignore[misc]

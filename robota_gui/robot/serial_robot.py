@@ -1172,6 +1172,41 @@ class SerialRobot:
             with self._lock:
                 self._trials.pop(trial_id, None)
 
+    @property
+    def next_trial_id(self) -> int:
+        """The id the next `run_trial` sends (a control core announces it to its window
+        before the trial goes out, so that a core that dies mid-trial leaves the id behind)."""
+        with self._lock:
+            return self._trial_id + 1
+
+    def reconcile_trial(
+        self,
+        trial_id: int,
+        speed: float,
+        delay_ms: float,
+        theta1_deg: float,
+        theta2_deg: float,
+        timeout_s: float = 5.0,
+    ) -> TrialResult:
+        """What became of a trial an earlier host (a control core that died) sent with this id:
+        the robot's record (RESULT, section 6 "Late results"; records survive a new HELLO),
+        waited for while it is in flight. `is_started` is False when the robot never saw it
+        (UNKNOWN_TRIAL): nothing launched. Never sends the trial itself."""
+        try:
+            lim = self._limits()
+            v, t1, t2 = lim.clamp(_finite(speed), _finite(theta1_deg), _finite(theta2_deg))
+            dt = min(max(_finite(delay_ms), 0.0), lim.delay_max_ms)
+        except (RobotError, ValueError):
+            v, dt, t1, t2 = (_nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
+        wait = _TrialWait(trial_id, round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3))
+        with self._lock:
+            self._trials[trial_id] = wait
+        try:
+            return self._reconcile(wait, timeout_s, "the control core died")
+        finally:
+            with self._lock:
+                self._trials.pop(trial_id, None)
+
     def _run_trial(self, w: _TrialWait, timeout_s: float) -> TrialResult:
         # _request adds the session id: a retry reaching a rebooted robot is refused.
         fields = {"id": w.trial_id, "v": w.v, "dt": w.dt, "t1": w.t1, "t2": w.t2}

@@ -60,8 +60,13 @@ def test_the_proxies_are_generated_from_the_declaration():
 class RecordingLink:
     """Stands in for `CoreProcess`: records what a proxy asks for and answers at once."""
 
+    n_restarts = 0
+
     def __init__(self) -> None:
         self.sent: list[tuple[str, str, list, dict, str]] = []
+
+    def clear_in_flight(self) -> None:
+        pass  # RemoteRobot.run_trial forgets the last announced trial first
 
     def request(self, spec: cs.CallSpec, args: tuple, kwargs: dict) -> Future[Any]:
         call_args, call_kwargs = spec.encode_args(args, kwargs)
