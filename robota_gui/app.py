@@ -151,11 +151,16 @@ def run_gui(args: argparse.Namespace) -> int:
         window = MainWindow(services)
         window_box.append(window)
         window.show()
+        from robota_gui.gui.widget_map import install_from_environment
+
+        widget_map = install_from_environment(app)  # the real-window test's eyes; off unless set
         freeze_startup_objects()
         if signalled:  # asked to stop while starting up
             QTimer.singleShot(0, window.close_without_asking)
         print("robota-gui: window open (closing it, or Ctrl-C here, ends the app)", file=sys.stderr)
-        return app.exec()
+        code = app.exec()
+        del widget_map
+        return code
     finally:
         services.close()
         collector.stop()
