@@ -6,22 +6,18 @@ never stalls the GUI thread; it publishes immutable `DensityFrame`s that the tab
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from robota_gui.gui.worker_threads import FrameGate, lower_thread_priority
 from robota_gui.learning import DensityGrid, MultiDonut, Stage
 from robota_gui.learning.blas import one_blas_thread
 from robota_gui.learning.multi_donut import HoleTable
 from robota_gui.learning.run_loop import TrialEvent
-
-if TYPE_CHECKING:
-    from robota_gui.gui.learn_worker import FrameGate
 
 #: Fixed colour levels, so colours keep their meaning from frame to frame (no flicker):
 #: linear density relative to the current peak, or its log10 over six decades.
@@ -31,27 +27,6 @@ LOG_LEVELS = (-6.0, 0.0)
 HOLE_LEVELS = (0.0, 1.0)
 #: Frames are not made faster than the window redraws (30 per second).
 MIN_FRAME_INTERVAL_S = 1.0 / 30.0
-
-
-#: Niceness of the threads that only feed the window (density frames, fast runs): the GUI
-#: thread, at the default 0, then gets a CPU first when the machine is busy.
-BACKGROUND_NICE = 10
-
-
-def lower_thread_priority(nice: int = BACKGROUND_NICE) -> None:
-    """Make the calling thread (and threads it starts later, which inherit it) yield the CPU
-    to the GUI thread. Measured in the GUI benchmark: on a busy 2-core machine the GUI
-    thread spent 3.5 s of 8 s waiting for a CPU behind the run's own threads. No-op where
-    per-thread priorities are not available."""
-    if not hasattr(os, "setpriority"):
-        return
-    try:
-        tid = threading.get_native_id()
-        current = os.getpriority(os.PRIO_PROCESS, tid)
-        if current < nice:
-            os.setpriority(os.PRIO_PROCESS, tid, nice)  # on Linux: this thread only
-    except OSError:
-        pass
 
 
 def relative_density(values: np.ndarray, log_scale: bool) -> np.ndarray:

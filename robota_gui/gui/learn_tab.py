@@ -38,14 +38,11 @@ from robota_gui.experiments.learning_session import (
 from robota_gui.gui.density_view import DensityView, ViewTrials
 from robota_gui.gui.density_worker import DensityFrame, DensityWorker
 from robota_gui.gui.guarded_fields import GuardedComboBox, GuardedSpinBox
-from robota_gui.gui.learn_worker import (
-    FrameGate,
-    LearnRequest,
-    LearnWorker,
-    limit_blas_threads,
-)
+from robota_gui.gui.learn_worker import LearnRequest, LearnWorker
 from robota_gui.gui.trial_strip import TrialStrip
+from robota_gui.gui.worker_threads import FrameGate
 from robota_gui.learning import DensityGrid, MultiDonut
+from robota_gui.learning.blas import one_blas_thread
 from robota_gui.learning.run_loop import Phase, RunSnapshot, RunStatus, TrialEvent
 from robota_gui.robot.wear_models import WEAR_MODELS, WearModel
 
@@ -141,8 +138,9 @@ class LearnTab(QWidget):
         #: Closed while a frame is drawn: a fast run's threads then leave the GIL to the window.
         self.gate = FrameGate()
         self._n_redraws_seen = 0
-        # Before the density thread and any run start (learn_worker: set once, never undone).
-        limit_blas_threads()
+        # Before the density thread and any run start (set once, never undone; the app has
+        # done it already at start-up, a test or a benchmark may not have).
+        one_blas_thread()
         self._build()
         self.view.on_painted = self._on_plot_painted
         # Re-armed by each tick to keep a steady 1/REDRAW_HZ cadence: a plain 33 ms repeating

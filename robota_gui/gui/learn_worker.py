@@ -5,7 +5,6 @@ so the trial rate never drives the redraw rate.
 
 from __future__ import annotations
 
-import ctypes
 import sys
 import threading
 import time
@@ -21,7 +20,8 @@ from robota_gui.experiments.learning_session import (
     LearnSettings,
     ParameterSpace,
 )
-from robota_gui.gui.density_worker import lower_thread_priority
+from robota_gui.gui.worker_threads import FrameGate, lower_thread_priority
+from robota_gui.learning.blas import one_blas_thread
 from robota_gui.learning.run_loop import (
     ESTOP_REFUSAL,
     RunControl,
@@ -37,106 +37,6 @@ CONTROLLER_NAME = "Robot learns"
 FAST_SWITCH_INTERVAL_S = 0.0002
 #: Telemetry rate of the fast mode's private simulator (the heartbeat keeps the link alive).
 FAST_TELEMETRY_HZ = 10
-#: OpenBLAS entry points of numpy's and scipy's bundled libraries: (set, get) per library.
-_BLAS_THREAD_CALLS = (
-    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-    ("openblas_set_num_threads", "openblas_get_num_threads"),
-)
-
-
-class _SingleThreadedBlas:
-    """OpenBLAS limited to one thread for the rest of the process, set once.
-
-    Measured in the GUI benchmark: the learner's and the density grid's matrix products are
-    small, yet OpenBLAS hands them to its worker thread, which then spins waiting for more
-    work and took half a core of a 2-core machine from the window (4 s of CPU in 8 s).
-
-    Set once, never restored: changing OpenBLAS's thread count while another thread is inside
-    a BLAS call is not safe (it can deadlock inside the library, which no timeout can
-    interrupt), and the window always has the density thread, the learner or an experiment
-    running. The first call comes from the GUI thread when the "Robot learns" tab is built,
-    before any of them start; later calls do nothing.
-    """
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._done = False
-
-    @staticmethod
-    def _libraries() -> list[ctypes.CDLL]:
-        try:
-            with open("/proc/self/maps", encoding="ascii", errors="replace") as maps:
-                paths = {line.split()[-1] for line in maps if "openblas" in line.lower()}
-        except OSError:  # not Linux: leave BLAS as it is
-            return []
-        libs = []
-        for path in sorted(paths):
-            try:
-                libs.append(ctypes.CDLL(path))
-            except OSError:
-                continue
-        return libs
-
-    def limit(self) -> None:
-        with self._lock:
-            if self._done:
-                return
-            self._done = True
-            for lib in self._libraries():
-                for set_name, get_name in _BLAS_THREAD_CALLS:
-                    setter = getattr(lib, set_name, None)
-                    getter = getattr(lib, get_name, None)
-                    if setter is None or getter is None:
-                        continue
-                    setter.argtypes = [ctypes.c_int]
-                    if int(getter()) > 1:
-                        setter(1)
-                    break
-
-
-_single_threaded_blas = _SingleThreadedBlas()
-
-
-def limit_blas_threads() -> None:
-    """One OpenBLAS thread from now on (idempotent); call from the GUI thread at start-up."""
-    _single_threaded_blas.limit()
-
-
-#: Longest a fast run's threads hold back for one frame of the window (a hidden window paints
-#: nothing, so the gate must never hold them for good).
-FRAME_GATE_MAX_WAIT_S = 0.03
-
-
-class FrameGate:
-    """Closed while the window draws a frame: a fast run's threads wait at their next pause
-    point (between trials, before a density update) until it is painted.
-
-    Measured in the GUI benchmark: a frame costs the GUI thread about 6 ms of CPU in some
-    fifty calls into Python, and each waits for the GIL while the learner, the simulator and
-    the density thread run, so a frame took 50 to 120 ms. Held back for those few
-    milliseconds, they leave the GIL to the window. Thread-safe.
-    """
-
-    def __init__(self) -> None:
-        self._open = threading.Event()
-        self._open.set()
-
-    def close(self) -> None:
-        """GUI thread: a frame begins."""
-        self._open.clear()
-
-    def open(self) -> None:
-        """GUI thread: the frame is painted (or will not be)."""
-        self._open.set()
-
-    @property
-    def is_open(self) -> bool:
-        return self._open.is_set()
-
-    def wait(self, timeout_s: float = FRAME_GATE_MAX_WAIT_S) -> None:
-        """Any thread: return once the gate is open, or after ``timeout_s``."""
-        self._open.wait(timeout_s)
 
 
 @dataclass(frozen=True)
@@ -270,7 +170,7 @@ class LearnWorker(QThread):
         if self.request.fast and old_switch_s > FAST_SWITCH_INTERVAL_S:
             sys.setswitchinterval(FAST_SWITCH_INTERVAL_S)
         if self.request.fast:
-            limit_blas_threads()  # done already when the tab was built: then a no-op
+            one_blas_thread()  # done already at start-up and when the tab was built: a no-op
             # Before the private simulator and the serial reader start: they inherit it.
             lower_thread_priority()
         try:

@@ -5,16 +5,12 @@ incrementally (a new hole only touches the cells within its reach), for heatmaps
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robota_gui.learning.density import HOLE_TOLERANCE, hole_reach_sd, log_positive
-
-if TYPE_CHECKING:
-    from robota_gui.learning.multi_donut import MultiDonut
-
+from robota_gui.learning.grid_source import GridSource
 
 #: A hole whose window covers at least this fraction of a 2-D grid is "wide" (see _add_wide_holes).
 _WIDE_HOLE_FRACTION = 0.25
@@ -56,7 +52,7 @@ class DensityGrid:
 
     def __init__(
         self,
-        md: MultiDonut,
+        md: GridSource,
         x_range: tuple[float, float],
         y_range: tuple[float, float] | None = None,
         shape: int | Sequence[int] = 256,
@@ -154,7 +150,7 @@ class DensityGrid:
     def update(self) -> bool:
         """Bring the grid up to date with the learner; True if anything changed."""
         md = self._md
-        if not self._frame and md._tracker is not None and md.options.drift_axis in self._axes:
+        if not self._frame and md._tracked_axis is not None and md._tracked_axis in self._axes:
             return self._update_tracked()
         changed = False
         # In the world, a move of the learner's frame (track_wear) moves every hole and the
@@ -212,11 +208,13 @@ class DensityGrid:
         the tracker's factor and the box are evaluated in the world per trial.
         """
         md = self._md
-        p = self._axes.index(md.options.drift_axis)
+        axis = md._tracked_axis
+        assert axis is not None  # update() comes here only for a tracking learner
+        p = self._axes.index(axis)
         n = self._shape[p]
         r0, r1 = self._ranges[p]
         cell = (r1 - r0) / n
-        width = float(md.bounds_width[md.options.drift_axis])
+        width = float(md.bounds_width[axis])
         shift = md._shift * width  # world minus frame, user units
         first = int(np.round(-shift / cell))  # the lattice cell shown first
         inner = self._tracked

@@ -24,6 +24,7 @@ from robota_gui.learning.density import (
     log_positive,
     positive_sample,
 )
+from robota_gui.learning.density_grid import DensityGrid
 from robota_gui.learning.fitness_gaussian import FitnessGaussian
 from robota_gui.learning.wear_hypotheses import WearHypotheses
 from robota_gui.learning.wear_tracker import WearMixture, WearTracker
@@ -729,6 +730,11 @@ class MultiDonut:
         return means
 
     @property
+    def _tracked_axis(self) -> int | None:
+        """The parameter the wear tracker moves the frame along; None while not tracking."""
+        return None if self._tracker is None else self.options.drift_axis
+
+    @property
     def _shift(self) -> float:
         """Where the moving frame is now (standardised): the tracker's centre; 0 untracked."""
         return 0.0 if self._tracker is None else self._tracker.centre
@@ -1013,8 +1019,6 @@ class MultiDonut:
 
     def _sample_grid(self) -> NDArray[np.float64]:
         """Exact-to-the-cell inverse-CDF sampling on a fine grid over the whole box."""
-        from robota_gui.learning.density_grid import DensityGrid
-
         o = self.options
         if self._tracker is not None:
             return self._sample_frame_grid()
@@ -1044,8 +1048,6 @@ class MultiDonut:
         reaches 1.5 ranges beyond the box along the drift axis, so a move of the frame only
         changes which of its cells are inside the box (and the tracker's factor on them),
         and the grid itself is updated as cheaply as without tracking."""
-        from robota_gui.learning.density_grid import DensityGrid
-
         o = self.options
         ax = o.drift_axis
         n = o.fallback_cells_1d if self.dim == 1 else o.fallback_cells_2d

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from robota_gui.learning.blas import one_blas_thread
 from robota_gui.learning.metrics import measure1, measure2
 from robota_gui.learning.multi_donut import MultiDonut, Stage
 
@@ -287,6 +288,9 @@ class LearningRun:
             raise ValueError(f"outcome source {settings.source} needs a learner with a fitness")
         if settings.source is not OutcomeSource.FITNESS and execute is None:
             raise ValueError(f"outcome source {settings.source} needs an execute callable")
+        # The learner's products are small: BLAS's own threads only took CPU from the window
+        # (and, in `learn`, from the simulator). Set once per process, a no-op after that.
+        one_blas_thread()
         self.md = md
         self.settings = settings
         self.control = control if control is not None else RunControl()

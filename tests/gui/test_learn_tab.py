@@ -359,7 +359,7 @@ def test_2d_next_and_last_markers_sit_at_the_snapshots_points(qtbot, tab):
 def test_frame_gate_holds_waiters_until_opened_and_never_for_good():
     import threading
 
-    from robota_gui.gui.learn_worker import FrameGate
+    from robota_gui.gui.worker_threads import FrameGate
 
     gate = FrameGate()
     t0 = time.monotonic()
@@ -423,16 +423,9 @@ def test_block_names_fit_under_their_brackets(qtbot):
 
 
 def _openblas_threads() -> list[int]:
-    from robota_gui.gui.learn_worker import _BLAS_THREAD_CALLS, _single_threaded_blas
+    from robota_gui.learning.blas import blas_thread_counts
 
-    counts = []
-    for lib in _single_threaded_blas._libraries():
-        for _, get_name in _BLAS_THREAD_CALLS:
-            getter = getattr(lib, get_name, None)
-            if getter is not None:
-                counts.append(int(getter()))
-                break
-    return counts
+    return blas_thread_counts()
 
 
 def test_openblas_is_limited_when_the_tab_is_built_and_stays_so_after_a_run(qtbot, tab):
