@@ -31,29 +31,31 @@ from robota_gui.storage.session_store import LOG_FILE
 from robota_gui.storage.trial_log import encode_log_line, parse_log, scan_records
 
 
+def log_row(i: int) -> list:
+    """Trial `i`'s row in LOG_TRIAL_COLUMNS order, as SessionWriter.append_trial writes it."""
+    return [
+        i,
+        uuid.uuid4().hex,
+        "2026-12-13T05:24:32.123Z",
+        "2026-12-13T05:24:33.456Z",
+        0.5 + (i % 97) / 200,
+        250.0 + (i % 89),
+        -50.0 + (i % 13) * 0.731,
+        21.27 - (i % 7) * 0.125,
+        ("hit", "miss", "miss", "aborted")[i % 4],
+        "sensor",
+        None if i % 4 == 3 else (i % 1000) / 1000,
+        "robot timeout" if i % 4 == 3 else "",
+        "",
+        {"stage": "explore"} if i % 10 == 0 else {},
+    ]
+
+
 def _fill_log(store: SessionStore, session_id: str, n_trials: int) -> None:
     """Append `n_trials` rows in the writer's exact line format, without an fsync per row."""
     writer = store.create(SessionMeta(session_id=session_id, kind="learning", subject_id="S01"))
     writer.release()
-    lines = []
-    for i in range(1, n_trials + 1):
-        row = [  # LOG_TRIAL_COLUMNS order, as SessionWriter.append_trial writes it
-            i,
-            uuid.uuid4().hex,
-            "2026-12-13T05:24:32.123Z",
-            "2026-12-13T05:24:33.456Z",
-            0.5 + (i % 97) / 200,
-            250.0 + (i % 89),
-            -50.0 + (i % 13) * 0.731,
-            21.27 - (i % 7) * 0.125,
-            ("hit", "miss", "miss", "aborted")[i % 4],
-            "sensor",
-            None if i % 4 == 3 else (i % 1000) / 1000,
-            "robot timeout" if i % 4 == 3 else "",
-            "",
-            {"stage": "explore"} if i % 10 == 0 else {},
-        ]
-        lines.append(encode_log_line(row))
+    lines = [encode_log_line(log_row(i)) for i in range(1, n_trials + 1)]
     with open(store.folder(session_id) / LOG_FILE, "ab") as fh:
         fh.writelines(lines)
     store.close_session(session_id)

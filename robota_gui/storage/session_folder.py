@@ -241,6 +241,41 @@ class SessionFolder:
         finally:
             os.close(fd)
 
+    def read_name(self, name: str, max_bytes: int) -> bytes | None:
+        """Like `read` for one plain name directly in this folder, or None when there is no
+        such entry; lighter, for reading thousands of small files (index entries)."""
+        if not HAS_FD_OPS or not _PLAIN_NAME.match(name) or name in (".", ".."):
+            try:
+                return self.read(name, max_bytes)  # pragma: no cover - Windows
+            except StorageError:
+                if self.lstat(name) is None:
+                    return None
+                raise
+        try:
+            fd = os.open(
+                name, os.O_RDONLY | _O_NOFOLLOW | _O_CLOEXEC | _O_NONBLOCK, dir_fd=self._root()
+            )
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            raise self._error("read", name, exc) from None
+        try:
+            found = os.fstat(fd)
+            if not stat.S_ISREG(found.st_mode):
+                raise StorageError(f"{self.path / name} is not a regular file: refused")
+            if found.st_size > max_bytes:
+                raise StorageError(f"{self.path / name} is too big to be read")
+            chunks = []
+            while chunk := os.read(fd, max(found.st_size + 1, 4096)):
+                chunks.append(chunk)
+                if sum(map(len, chunks)) > max_bytes:
+                    raise StorageError(f"{self.path / name} is too big to be read")
+            return b"".join(chunks)
+        except OSError as exc:
+            raise self._error("read", name, exc) from None
+        finally:
+            os.close(fd)
+
     def read_line(self, rel: str, limit: int = 65536) -> bytes:
         """The first line of a file (at most `limit` bytes)."""
         fd = self.open(rel, os.O_RDONLY, verb="read")
@@ -319,6 +354,14 @@ class SessionFolder:
     def write_durably(self, rel: str, data: bytes, *, is_replacing: bool = True) -> None:
         """A new file via a temporary name + fsync + rename in the same folder, so it is whole
         or absent. Without `is_replacing`, an existing entry of that name is refused."""
+        self._write_new(rel, data, is_replacing=is_replacing, is_synced=True)
+
+    def write_replacing(self, rel: str, data: bytes) -> None:
+        """Like `write_durably` but without fsync: whole or absent (or old) to a reader, but
+        after a power cut it may be lost; for caches, whose source stays the truth."""
+        self._write_new(rel, data, is_replacing=True, is_synced=False)
+
+    def _write_new(self, rel: str, data: bytes, *, is_replacing: bool, is_synced: bool) -> None:
         from robota_gui.storage.durable_files import sync_data, write_all
 
         folder = rel.rpartition("/")[0]
@@ -330,7 +373,8 @@ class SessionFolder:
         try:
             try:
                 write_all(fd, data)
-                sync_data(fd)
+                if is_synced:
+                    sync_data(fd)
             except OSError as exc:
                 raise self._error("write", rel, exc) from None
             finally:
@@ -339,7 +383,8 @@ class SessionFolder:
                 raise StorageError(f"{self.path / rel} already exists; it was not replaced")
             self._rename(tmp_rel, rel, is_replacing=True)
             is_placed = True
-            self.fsync_dir(folder)
+            if is_synced:
+                self.fsync_dir(folder)
         finally:
             if not is_placed:
                 self.unlink(tmp_rel, missing_ok=True)

@@ -62,6 +62,7 @@ from robota_gui.storage.session_folder import (
     remove_tree,
     walk_names,
 )
+from robota_gui.storage.session_index import EntryKeeper, SessionIndex, fingerprint
 from robota_gui.storage.trial_log import (
     LOG_FILE,
     TrialColumn,
@@ -98,6 +99,16 @@ MAX_META_BYTES = 16 * 1024 * 1024
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
 
 
+@functools.lru_cache(maxsize=1 << 16)
+def _is_session_id(name: str) -> bool:
+    # Remembered: a listing of 10 000 sessions checks the same names each time.
+    try:
+        check_session_id(name)
+    except StorageError:
+        return False
+    return True
+
+
 def _value_or_none(value: Any) -> float | None:
     """A trial value for the log: a float, or None (null) for no value (None or NaN)."""
     return None if is_no_value(value) else float(value)
@@ -120,7 +131,12 @@ class SessionWriter:
     """
 
     def __init__(
-        self, folder: SessionFolder, meta: SessionMeta, trials: list[TrialRecord], lock: SessionLock
+        self,
+        folder: SessionFolder,
+        meta: SessionMeta,
+        trials: list[TrialRecord],
+        lock: SessionLock,
+        keeper: EntryKeeper | None = None,
     ) -> None:
         # The writer owns `folder` (every write goes through it, never through a link) and
         # closes it with the lock.
@@ -133,6 +149,7 @@ class SessionWriter:
         self._indices = {t.trial_index for t in trials}
         self._discarded = {t.trial_index for t in trials if t.discarded}
         self._pending_samples: str | None = None
+        self._keeper = keeper  # the session's index entry, updated in each commit
         self._is_broken = False
         self._fd: int | None = None
         try:
@@ -201,6 +218,8 @@ class SessionWriter:
                     f"{self._folder / name} already exists and is no saved trial's; move it "
                     "out of the session (or close and resume the session) to record samples"
                 )
+            if self._keeper is not None:
+                self._keeper.before_samples()
             self._dir.write_durably(name, buffer.getvalue())
             self._pending_samples = name
             return name
@@ -272,6 +291,9 @@ class SessionWriter:
             self._next_index = index + 1
             self._indices.add(index)
             self._pending_samples = None
+            if self._keeper is not None:
+                self._keeper.trial_added(index, outcome)
+                self._keep_index()
         row[4:8] = [NO_VALUE if v is None else v for v in values]
         return TrialRecord._make((*row, False, ""))
 
@@ -289,6 +311,9 @@ class SessionWriter:
                 }
             )
             self._discarded.add(trial_index)
+            if self._keeper is not None:
+                self._keeper.trial_discarded(trial_index)
+                self._keep_index()
 
     def close(self) -> None:
         """Mark the session closed (an appended record) and release it. Idempotent."""
@@ -297,6 +322,9 @@ class SessionWriter:
                 return
             if not self._is_broken:
                 self._append({"type": "close", "at": utc_now_iso()})
+                if self._keeper is not None:
+                    self._keeper.closed()
+                    self._keep_index()
             self._release_locked()
 
     def release(self) -> None:
@@ -320,6 +348,16 @@ class SessionWriter:
             self._fd = None
         self._lock.release()
         self._dir.close()
+
+    def _keep_index(self) -> None:
+        """Update the index entry after a commit; never fails the commit (the log is the
+        truth, and a stale entry is rebuilt from it)."""
+        assert self._keeper is not None
+        try:
+            self._keeper.commit(self._size)
+        except Exception:  # the trial is saved; only listing speed is at stake
+            log.exception("the index entry of session %s was not updated", self.session_id)
+            self._keeper = None
 
     def _check_usable(self) -> None:
         if self._fd is None:
@@ -376,6 +414,7 @@ class SessionStore:
             raise StorageError(f"the sessions folder must not be inside the program: {self.root}")
         if self.root.exists() and not self.root.is_dir():
             raise StorageError(f"the sessions folder {self.root} is a file, not a folder")
+        self._index = SessionIndex(self.root)
 
     def folder(self, session_id: str) -> Path:
         """The folder of a session id; refuses ids that could point outside the root."""
@@ -442,7 +481,11 @@ class SessionStore:
         except BaseException:
             folder.close()
             raise
-        return SessionWriter(folder, meta, [], lock)
+        empty = LoadedSession(meta.session_id, target, meta, (), True, False, (), ())
+        keeper = EntryKeeper(self._index, target, empty.summary(), {})
+        writer = SessionWriter(folder, meta, [], lock, keeper)
+        writer._keep_index()
+        return writer
 
     def session_ids(self) -> list[str]:
         """Ids of the session folders under the root, sorted; a link with a session's name is
@@ -455,27 +498,50 @@ class SessionStore:
                 continue
             if not (entry.is_symlink() or entry.is_dir(follow_symlinks=False)):
                 continue
-            try:
-                check_session_id(entry.name)
-            except StorageError:
-                continue
-            ids.append(entry.name)
+            if _is_session_id(entry.name):
+                ids.append(entry.name)
         return sorted(ids)
 
     def list(self) -> list[SessionSummary]:
         """Summaries of all sessions, oldest first; broken sessions are listed with problems.
 
         One session that cannot be read at all is a row with its problem, never a failed list.
+        Read from the session index (`session_index`): only a session whose files changed
+        since its entry was written is read from its log (and its entry rewritten).
         """
-        summaries = []
-        for sid in self.session_ids():
-            try:
-                summaries.append(_summarise(*self.read_raw(sid)))
-            except (StorageError, OSError) as exc:
-                log.warning("session %s cannot be listed: %s", sid, exc)
-                summaries.append(_unreadable_summary(self.folder(sid), exc))
+        summaries = self._index.summaries(
+            self.session_ids(), self._summary_from_log, self._is_active
+        )
         summaries.sort(key=lambda s: (s.created_at, s.session_id))
         return summaries
+
+    def _list_from_logs(self) -> builtins.list[SessionSummary]:
+        """`list` as it was before the index: every log parsed (benchmarks and tests compare)."""
+        summaries = [self._summary_from_log(sid)[0] for sid in self.session_ids()]
+        summaries.sort(key=lambda s: (s.created_at, s.session_id))
+        return summaries
+
+    def _summary_from_log(self, session_id: str) -> tuple[SessionSummary, bool]:
+        """(the summary read from the log, whether it may be kept in the index)."""
+        try:
+            return _summarise(*self.read_raw(session_id)), True
+        except (StorageError, OSError) as exc:
+            log.warning("session %s cannot be listed: %s", session_id, exc)
+            return _unreadable_summary(self.folder(session_id), exc), False
+
+    def _is_active(self, session_id: str) -> bool:
+        try:
+            with SessionFolder(self.folder(session_id)) as sf:
+                return is_locked(sf)
+        except StorageError:
+            return False
+
+    def _refresh_entry(self, session_id: str) -> None:
+        """Rewrite a session's index entry from its log, with the lock held (after a close or
+        a discard without a writer)."""
+        fp = fingerprint(self.folder(session_id))
+        session, raw = self.read_raw(session_id, _holding_lock=True)
+        self._index.write_entry(session_id, _summarise(session, raw), fp)
 
     def remove_leftovers(self, *, min_age_s: float = 60.0) -> builtins.list[str]:
         """Delete the hidden half-built folders a crash during `create` left behind.
@@ -693,7 +759,13 @@ class SessionStore:
                 session = self.load(session_id, _holding_lock=True)
             if session.meta is None:  # recovery cannot lose it, but say so if it did
                 raise StorageError(f"session {session_id} lost its metadata in recovery")
-            writer = SessionWriter(sf, session.meta, builtins.list(session.trials), lock)
+            keeper = EntryKeeper(
+                self._index,
+                session.path,
+                replace(session.summary(), is_open=True),
+                {t.trial_index: t.outcome for t in session.trials},
+            )
+            writer = SessionWriter(sf, session.meta, builtins.list(session.trials), lock, keeper)
         except BaseException:
             recovery.undo()
             lock.release()
@@ -714,6 +786,7 @@ class SessionStore:
             recovery.undo()
             writer.release()
             raise
+        writer._keep_index()
         return writer
 
     def close_session(self, session_id: str) -> LoadedSession:
@@ -732,6 +805,7 @@ class SessionStore:
                 except BaseException:
                     recovery.undo()
                     raise
+                self._refresh_entry(session_id)
                 return self.load(session_id, _holding_lock=True)
             finally:
                 lock.release()
@@ -757,6 +831,7 @@ class SessionStore:
                 except BaseException:
                     recovery.undo()
                     raise
+                self._refresh_entry(session_id)
             finally:
                 lock.release()
 
