@@ -107,6 +107,12 @@ PORT_HELP = (
     "robot port: 'sim', 'firmware' (the reference firmware in C, built on first use), "
     "a device path or a pyserial URL"
 )
+SESSIONS_HELP = "sessions folder (default: the config's [sessions] root, ./sessions)"
+CONFIG_HELP = "TOML file with settings (see robota_gui/default_config.toml)"
+#: Global options a command also takes after its own name (and its actions' names):
+#: `robota-gui sessions list --sessions DIR` as well as `robota-gui --sessions DIR sessions
+#: list`. Absent there, they leave the value given before the sub-command as it was.
+AFTER_SUB_COMMAND = {"sessions": ("DIR", SESSIONS_HELP), "config": ("FILE", CONFIG_HELP)}
 
 
 def refused_global_option(args: argparse.Namespace) -> str:
@@ -173,6 +179,31 @@ def _sub_parsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentP
                 yield from _sub_parsers(child)
 
 
+def _describe_sub_commands(parser: argparse.ArgumentParser) -> None:
+    """A sub-command's --help opens with its one-line help when it has no description of
+    its own (`robota-gui ports --help` said nothing of what ports does)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for choice in action._choices_actions:
+                child = action.choices[choice.dest]
+                if not child.description and choice.help:
+                    child.description = choice.help[0].upper() + choice.help[1:] + "."
+
+
+def _readable_choices(parser: argparse.ArgumentParser) -> None:
+    """Choices that hold commas (`--dims delay,speed`) as `delay|delay,speed|all`: argparse's
+    own `{delay,delay,speed,all}` reads as four choices."""
+    for action in parser._actions:
+        choices = action.choices
+        if (
+            action.option_strings
+            and action.metavar is None
+            and isinstance(choices, (list, tuple))
+            and any("," in str(c) for c in choices)
+        ):
+            action.metavar = "|".join(map(str, choices))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="robota-gui",
@@ -182,14 +213,14 @@ def build_parser() -> argparse.ArgumentParser:
         f"{LOG_FILE_ENV} environment variable).",
     )
     parser.add_argument("--version", action="version", version=f"robota-gui {__version__}")
-    parser.add_argument(
-        "--config", help="TOML file with settings (see robota_gui/default_config.toml)"
-    )
+    parser.add_argument("--config", metavar="FILE", help=CONFIG_HELP)
     parser.add_argument(
         "--port",
         help=PORT_HELP + " (the window, learn and demo-data; other commands refuse it)",
     )
-    parser.add_argument("--sessions", help="sessions folder (default ./sessions)")
+    parser.add_argument(
+        "--sessions", metavar="DIR", help=SESSIONS_HELP + "; also after the sub-command"
+    )
     _add_log_options(parser, is_top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
@@ -205,9 +236,18 @@ def build_parser() -> argparse.ArgumentParser:
         if takes_port is not None:
             # SUPPRESS: absent, it leaves a --port given before the sub-command as it was.
             takes_port.add_argument("--port", default=argparse.SUPPRESS, help=PORT_HELP)
+    for dest, (metavar, words) in AFTER_SUB_COMMAND.items():
+        for name in sorted(GLOBAL_OPTION_USERS[dest]):
+            command = sub.choices.get(name)
+            for child in () if command is None else (command, *_sub_parsers(command)):
+                option = f"--{dest}"
+                child.add_argument(option, default=argparse.SUPPRESS, metavar=metavar, help=words)
+    _describe_sub_commands(parser)
     for child in _sub_parsers(parser):
         _add_log_options(child, is_top=False)
         _bound_numeric_options(child)
+        _describe_sub_commands(child)
+        _readable_choices(child)
     return parser
 
 

@@ -234,3 +234,70 @@ def test_learn_takes_the_global_port_as_its_robot_and_refuses_two_robots(tmp_pat
     assert main([*argv, "--robot", "sim"]) == 2
     err = capsys.readouterr().err
     assert "name two robots" in err and len(err.strip().splitlines()) == 1, err
+
+
+def _all_parsers() -> list[argparse.ArgumentParser]:
+    top = build_parser()
+    return [top, *_sub_parsers(top)]
+
+
+def test_every_command_and_option_says_what_it_does():
+    """`sim --wear-per-launch`, `ports` and `sessions list|show|close` had no help text
+    (issue 25, item 12): every parser opens its --help with a description, every option and
+    argument has a help line, and every sub-command one in its parent's list."""
+    missing = []
+    for parser in _all_parsers():
+        if not parser.description:
+            missing.append(f"{parser.prog}: no description")
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                missing += [
+                    f"{parser.prog} {c.dest}" for c in action._choices_actions if not c.help
+                ]
+            elif action.help is None and not isinstance(action, argparse._HelpAction):
+                missing.append(f"{parser.prog} {'/'.join(action.option_strings) or action.dest}")
+    assert missing == []
+    sim = next(p for p in _all_parsers() if p.prog == "robota-gui sim")
+    assert "how fast the robot wears" in sim.format_help()
+
+
+def test_choices_holding_commas_read_as_alternatives(capsys):
+    with pytest.raises(SystemExit):
+        main(["learn", "--help"])
+    out = capsys.readouterr().out
+    assert "--dims delay|delay,speed|all" in out
+    assert "{delay,delay,speed,all}" not in out
+    for parser in _all_parsers():  # no other braces hiding a comma inside a choice
+        for action in parser._actions:
+            choices = action.choices if isinstance(action.choices, (list, tuple)) else ()
+            if action.option_strings and any("," in str(c) for c in choices):
+                assert action.metavar and "{" not in str(action.metavar), parser.prog
+
+
+@pytest.mark.parametrize(
+    "words",
+    [
+        ["sessions", "list"],
+        ["sessions", "show", "zz"],
+        ["export", "--out", "x.csv"],
+        ["learn"],
+        ["demo-data"],
+        ["experiment", "init", "--out", "x"],
+    ],
+)
+def test_sessions_and_config_are_taken_after_the_sub_command_too(words):
+    parser = build_parser()
+    after = parser.parse_args([*words, "--sessions", "after", "--config", "lab.toml"])
+    assert (after.sessions, after.config) == ("after", "lab.toml")
+    before = parser.parse_args(["--sessions", "before", "--config", "c.toml", *words])
+    assert (before.sessions, before.config) == ("before", "c.toml")  # not reset by the sub-command
+    neither = parser.parse_args(words)
+    assert (neither.sessions, neither.config) == (None, None)
+
+
+def test_sessions_after_the_sub_command_is_the_folder_used(tmp_path, capsys):
+    folder = tmp_path / "lab-sessions"
+    assert main(["sessions", "list", "--sessions", str(folder)]) == 0
+    assert f"no sessions in {folder}" in capsys.readouterr().out
+    assert main(["sessions", "--sessions", str(folder), "list"]) == 0
+    assert f"no sessions in {folder}" in capsys.readouterr().out

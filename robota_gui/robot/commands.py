@@ -17,7 +17,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     sim.add_argument("--tcp", type=int, metavar="PORT", help="listen on TCP PORT (0: any free)")
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    sim.add_argument("--wear-per-launch", type=float, default=None, metavar="X")
+    sim.add_argument(
+        "--wear-per-launch",
+        type=float,
+        default=None,
+        metavar="X",
+        help="how fast the robot wears, 0 (never) to 0.5: the wear model's rate "
+        "(docs/simulator.md; default 0.01)",
+    )
     sim.add_argument(
         "--wear-model",
         default=None,
@@ -42,7 +49,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--parent-pid", type=int, default=None, help=argparse.SUPPRESS
     )  # started by the app (start_simulator_process): stop once that process is gone
     sim.set_defaults(func=run_sim)
-    ports = subparsers.add_parser("ports", help="list serial ports a Robota could be on")
+    ports = subparsers.add_parser(
+        "ports",
+        help="list serial ports a Robota could be on",
+        description="Lists this computer's serial ports, one a line: the device to give as "
+        "--port, its description, and maker, USB vendor:product id and serial number where "
+        "the port reports them. A Robota on USB shows up here once plugged in.",
+    )
     ports.set_defaults(func=run_ports)
 
 

@@ -14,23 +14,50 @@ log = logging.getLogger(__name__)
 
 
 def register(subparsers: Any) -> None:
-    sessions = subparsers.add_parser("sessions", help="list, inspect or close recorded sessions")
+    sessions = subparsers.add_parser(
+        "sessions",
+        help="list, inspect or close recorded sessions",
+        description="List, inspect or close the sessions in the sessions folder (--sessions "
+        "DIR, before or after the action, or the config's [sessions] root).",
+    )
     sessions_sub = sessions.add_subparsers(dest="sessions_command", metavar="ACTION")
     sessions.set_defaults(func=_sessions_help(sessions))
 
-    listing = sessions_sub.add_parser("list", help="one line per session")
-    listing.set_defaults(func=cmd_sessions_list)
+    def action(name: str, func: Any, words: str, description: str, *, takes_id: bool) -> Any:
+        parser = sessions_sub.add_parser(name, help=words, description=description)
+        if takes_id:
+            parser.add_argument("session_id", metavar="ID", help="the session's id (sessions list)")
+        parser.set_defaults(func=func)
+        return parser
 
-    show = sessions_sub.add_parser("show", help="metadata, trials and problems of one session")
-    show.add_argument("session_id", metavar="ID")
-    show.add_argument("--trials", action="store_true", help="print every trial row")
-    show.set_defaults(func=cmd_sessions_show)
-
-    close = sessions_sub.add_parser(
-        "close", help="recover and close a session left open by a crash"
+    action(
+        "list",
+        cmd_sessions_list,
+        "one line per session",
+        "One line per session: id, kind, subject, operator, creation time (UTC), trials, hits, "
+        "hit rate, flags (pilot, synthetic, problems) and status (closed, recording, or "
+        "UNCLOSED: left open by a crash).",
+        takes_id=False,
     )
-    close.add_argument("session_id", metavar="ID")
-    close.set_defaults(func=cmd_sessions_close)
+    show = action(
+        "show",
+        cmd_sessions_show,
+        "metadata, trials and problems of one session",
+        "A session's metadata (kind, subject, operator, robot, seed, notes), its trial counts "
+        "and hit rate, and every problem or warning found reading it. Exit status 1 when it "
+        "has problems.",
+        takes_id=True,
+    )
+    show.add_argument("--trials", action="store_true", help="print every trial row")
+    action(
+        "close",
+        cmd_sessions_close,
+        "recover and close a session left open by a crash",
+        "Closes a session a crash left open, so it can be exported as finished: an unfinished "
+        "last line is set aside and orphan sample files go to recovered/; nothing is deleted. "
+        "A closed session is left as it is.",
+        takes_id=True,
+    )
 
     export = subparsers.add_parser(
         "export",
