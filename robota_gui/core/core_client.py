@@ -87,6 +87,7 @@ class CoreProcess:
         self.restore_error = ""
         self._t_spawned = time.monotonic()
         self._n_quick_deaths = 0
+        self._robot_ms_at_death: tuple[int, float | None] = (-1, None)
         #: The scripted trial the core announced last (PushKind.IN_FLIGHT), with the
         #: generation of the core that announced it; None once its caller cleared it.
         self._in_flight: tuple[int, tuple[int, float, float, float, float]] | None = None
@@ -208,8 +209,11 @@ class CoreProcess:
 
     @property
     def is_reconnecting(self) -> bool:
-        """A restarted core is being connected back to the robot the dead one had."""
-        return self._restoring is not None
+        """The core died and a new one is being started and connected back to the robot the
+        dead one had (False once that is done, or when no core will come)."""
+        if self._restoring is not None:
+            return True
+        return self._channel is None and not self._is_closing and self._thread.is_alive()
 
     def clear_in_flight(self) -> None:
         """Forget the last announced trial (a caller does, just before it sends a trial)."""
@@ -223,6 +227,11 @@ class CoreProcess:
         if announced is None or announced[0] != generation:
             return None
         return announced[1]
+
+    def robot_ms_at_death(self, generation: int) -> float | None:
+        """The robot clock the core of `generation` showed last before it died (or None)."""
+        seen = self._robot_ms_at_death
+        return seen[1] if seen[0] == generation else None
 
     def wait_restarted(self, generation: int, timeout_s: float) -> bool:
         """Wait until the core after `generation` runs and has been given back the robot the
@@ -423,7 +432,10 @@ class CoreProcess:
             self._channel = None
             pending, self._pending = self._pending, {}
             # What the dead core pushed is no longer so: no robot, no owner, until the next
-            # core says otherwise (the window must not show "connected" meanwhile).
+            # core says otherwise (the window must not show "connected" meanwhile). The robot
+            # clock it showed last tells a reconciliation whether the robot rebooted since.
+            state = self.status.latest_state if self.status is not None else None
+            self._robot_ms_at_death = (self.n_restarts, state.t_robot_ms if state else None)
             self.status = None
             self._changed.notify_all()
         for future, _spec in pending.values():

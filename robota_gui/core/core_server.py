@@ -197,14 +197,8 @@ class CoreServer:
     def _set_bindings(self, bindings: Any) -> None:
         self.core.keyboard.bindings = bindings
 
-    def _run_trial(
-        self,
-        speed: float,
-        delay_ms: float,
-        theta1_deg: float,
-        theta2_deg: float,
-        timeout_s: float = 5.0,
-    ) -> TrialResult:
+    def _run_trial(self, *trial: Any) -> TrialResult:
+        """`robot.run_trial(*trial)` (speed, delay, θ1, θ2, timeout: bound to the declaration)."""
         robot = self.core.connection.robot
         if robot is None:
             raise RobotError("link_lost", "No robot in the control core now.")
@@ -212,9 +206,9 @@ class CoreServer:
         # is written before the trial goes out: a core killed after the TRIAL left still
         # leaves its id in the window's end of the channel (data written stays readable).
         with self._trial_lock:
-            announced = (robot.next_trial_id, speed, delay_ms, theta1_deg, theta2_deg)
+            announced = (robot.next_trial_id, *(float(x) for x in trial[:4]))
             self._send(encode_push(PushKind.IN_FLIGHT, announced))
-            return robot.run_trial(speed, delay_ms, theta1_deg, theta2_deg, timeout_s)
+            return robot.run_trial(*trial)
 
     def _replay_launches(self, trials: tuple) -> None:
         simulator = self.core.connection.simulator

@@ -114,13 +114,15 @@ class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc
             if not link.wait_restarted(generation, _RESTART_WAIT_S):
                 raise
         commanded = (speed, delay_ms, theta1_deg, theta2_deg)
-        return self._reconciled(link.in_flight(generation), commanded, timeout_s)
+        seen_ms = link.robot_ms_at_death(generation)
+        return self._reconciled(link.in_flight(generation), commanded, timeout_s, seen_ms)
 
     def _reconciled(
         self,
         announced: tuple[int, float, float, float, float] | None,
         commanded: tuple[float, float, float, float],
         timeout_s: float,
+        seen_robot_ms: float | None,
     ) -> TrialResult:
         nan = math.nan
         v, dt, t1, t2 = commanded
@@ -135,7 +137,7 @@ class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc
         for _ in range(_N_RECONCILE_TRIES):
             generation = self._link.n_restarts
             try:
-                result = super().reconcile_trial(*announced, timeout_s)
+                result = super().reconcile_trial(*announced, timeout_s, seen_robot_ms=seen_robot_ms)
             except CoreGone:  # the new core died too: ride that out as well
                 if not self._link.wait_restarted(generation, _RESTART_WAIT_S):
                     break
@@ -190,6 +192,15 @@ class RemoteConnection(surface.proxy_class(surface.ConnectionCalls)):  # type: i
     @property
     def is_connected(self) -> bool:
         return self._robot.is_connected
+
+    @property
+    def is_reconnecting(self) -> bool:
+        """The core died and its successor is being connected back to the robot."""
+        return self._link.is_reconnecting
+
+    @property
+    def reconnect_error(self) -> str:
+        return self._link.restore_error
 
     def connect(self, port: str | None = None) -> RobotIdentity:
         identity = super().connect(port)

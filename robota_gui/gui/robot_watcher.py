@@ -109,6 +109,16 @@ class RobotWatcher:
                     error = stats.last_error
             except Exception:  # stats must never break the display
                 pass
+        restarting = False
+        if phase == "connected" and robot is None:
+            # The robot went with its control core (it died): the new core is being connected
+            # back, or could not be. Never "connected" while the core has no robot.
+            if getattr(conn, "is_reconnecting", False):
+                phase = "connecting"
+                restarting = True
+            else:
+                phase = "failed"
+                error = getattr(conn, "reconnect_error", "") or "The robot is not connected."
         if phase == "connected" and robot is not None and not robot.is_connected:
             phase, lost = "lost", True
         if phase == "connected" and lost:
@@ -121,6 +131,8 @@ class RobotWatcher:
             words = f"Connected to {identity.serial_number if identity else '?'} on {name}"
         elif phase == "connecting":
             light, words = "amber", f"Connecting to {conn.port}..."
+            if restarting:
+                words = f"The control core restarted: reconnecting to {conn.port}..."
         elif phase == "lost":
             light, words = "red", "Link lost: reconnecting..."
         elif phase == "failed":

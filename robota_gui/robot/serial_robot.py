@@ -1187,11 +1187,15 @@ class SerialRobot:
         theta1_deg: float,
         theta2_deg: float,
         timeout_s: float = 5.0,
+        *,
+        seen_robot_ms: float | None = None,
     ) -> TrialResult:
         """What became of a trial an earlier host (a control core that died) sent with this id:
         the robot's record (RESULT, section 6 "Late results"; records survive a new HELLO),
         waited for while it is in flight. `is_started` is False when the robot never saw it
-        (UNKNOWN_TRIAL): nothing launched. Never sends the trial itself."""
+        (UNKNOWN_TRIAL): nothing launched. Never sends the trial itself. `seen_robot_ms`, the
+        robot clock the earlier host saw last: a HELLO reply earlier than it means the robot
+        rebooted since (section 4), so its ignorance proves nothing."""
         try:
             lim = self._limits()
             v, t1, t2 = lim.clamp(_finite(speed), _finite(theta1_deg), _finite(theta2_deg))
@@ -1199,6 +1203,9 @@ class SerialRobot:
         except (RobotError, ValueError):
             v, dt, t1, t2 = (_nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
         wait = _TrialWait(trial_id, round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3))
+        hello_ms = self._hello_t_ms
+        if seen_robot_ms is not None and hello_ms is not None:
+            wait.saw_boot = hello_ms < seen_robot_ms
         with self._lock:
             self._trials[trial_id] = wait
         try:

@@ -46,6 +46,11 @@ def test_a_core_restart_mid_session_leaves_it_to_resume(qtbot, tmp_path):
         first = services.core.pid
         os.kill(first, signal.SIGKILL)
         core = services.core
+        # The robot went with the dead core: the watcher says so at once, never "connected"
+        # while the core has no robot ...
+        qtbot.waitUntil(lambda: window.watcher.snapshot().phase != "connected", timeout=10000)
+        shown = window.watcher.snapshot()
+        assert shown.phase == "connecting" and "restarted" in shown.words, shown
         qtbot.waitUntil(lambda: core.pid != first and core.is_alive, timeout=30000)
         qtbot.waitUntil(lambda: tab.writer is None, timeout=10000)
         assert "started again" in tab.last_problem and "Resume" in tab.last_problem
@@ -53,8 +58,9 @@ def test_a_core_restart_mid_session_leaves_it_to_resume(qtbot, tmp_path):
 
         store = SessionStore(tmp_path / "sessions")
         assert store.load(session_id).is_open  # the dead core never closed it
-        services.connection.connect()
+        # ... and the new core connects back to the same port without anyone clicking Connect.
         qtbot.waitUntil(lambda: window.watcher.snapshot().phase == "connected", timeout=20000)
+        assert core.status.has_robot and core.status.port == "sim" and core.pid != first
         resumed = tab.resume_session(session_id)
         assert resumed is not None and resumed.session_id == session_id
         qtbot.waitUntil(lambda: tab.teleop.snapshot().session_id == session_id, timeout=10000)
