@@ -42,4 +42,4 @@ def test_ctrl_c_or_sigterm_closes_the_window_like_its_close_button(tmp_path, sig
     assert app.returncode == 0, text
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
     # It closed as the close button does: the window's layout was saved.
-    assert (tmp_path / "config" / "RobotaLab" / "robota-workbench.ini").is_file()
+    assert (tmp_path / "config" / "robota-gui" / "robota-workbench.ini").is_file()

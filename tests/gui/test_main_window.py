@@ -226,7 +226,7 @@ def test_no_arguments_opens_connected_to_the_simulator(tmp_path):
     )
     assert "CONNECTED sim SIM-" in result.stdout, result.stdout + result.stderr
     assert result.returncode == 0
-    assert (tmp_path / "config" / "RobotaLab" / "robota-workbench.ini").exists()
+    assert (tmp_path / "config" / "robota-gui" / "robota-workbench.ini").exists()
 
 
 def test_the_window_fits_a_1024_by_768_screen(qtbot, tmp_path):
