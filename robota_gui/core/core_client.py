@@ -208,6 +208,11 @@ class CoreProcess:
                 self._changed.wait(left)
 
     @property
+    def is_closing(self) -> bool:
+        """`close` was called: a call that lost its core will not see another."""
+        return self._is_closing
+
+    @property
     def is_reconnecting(self) -> bool:
         """The core died and a new one is being started and connected back to the robot the
         dead one had (False once that is done, or when no core will come)."""

@@ -111,11 +111,41 @@ class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc
         try:
             return super().run_trial(speed, delay_ms, theta1_deg, theta2_deg, timeout_s)
         except CoreGone:
-            if not link.wait_restarted(generation, _RESTART_WAIT_S):
+            if link.is_closing:
                 raise
+            is_back = link.wait_restarted(generation, _RESTART_WAIT_S)
+            if not is_back and link.n_restarts == generation and link.is_alive:
+                raise  # the core is there but did not answer in time: it did not die
         commanded = (speed, delay_ms, theta1_deg, theta2_deg)
+        announced = link.in_flight(generation)
+        if not is_back:  # no new core reached the robot: what it did cannot be read
+            return self._unreadable(announced, commanded, "no new control core reached it")
         seen_ms = link.robot_ms_at_death(generation)
-        return self._reconciled(link.in_flight(generation), commanded, timeout_s, seen_ms)
+        return self._reconciled(announced, commanded, timeout_s, seen_ms)
+
+    @staticmethod
+    def _unreadable(
+        announced: tuple[int, float, float, float, float] | None,
+        commanded: tuple[float, float, float, float],
+        why: str,
+    ) -> TrialResult:
+        """The dead core's trial when the robot cannot be asked: not started if it was never
+        sent, else aborted, the robot having maybe launched it (never guessed either way)."""
+        nan = math.nan
+        v, dt, t1, t2 = commanded
+        if announced is None:
+            return TrialResult(
+                0, nan, nan, nan, nan, "aborted", "none", CORE_DIED_UNSENT,
+                commanded_speed=v, commanded_delay_ms=dt,
+                commanded_theta1_deg=t1, commanded_theta2_deg=t2,
+                is_started=False, refusal=CORE_LOST_REFUSAL,
+            )  # fmt: skip
+        return TrialResult(
+            announced[0], nan, nan, nan, nan, "aborted", "none",
+            f"{CORE_DIED}; the robot may have launched ({why})",
+            commanded_speed=v, commanded_delay_ms=dt,
+            commanded_theta1_deg=t1, commanded_theta2_deg=t2,
+        )  # fmt: skip
 
     def _reconciled(
         self,
@@ -124,16 +154,8 @@ class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc
         timeout_s: float,
         seen_robot_ms: float | None,
     ) -> TrialResult:
-        nan = math.nan
-        v, dt, t1, t2 = commanded
         if announced is None:  # the dead core never sent it: nothing launched
-            return TrialResult(
-                0, nan, nan, nan, nan, "aborted", "none", CORE_DIED_UNSENT,
-                commanded_speed=v, commanded_delay_ms=dt,
-                commanded_theta1_deg=t1, commanded_theta2_deg=t2,
-                is_started=False, refusal=CORE_LOST_REFUSAL,
-            )  # fmt: skip
-        trial_id = announced[0]
+            return self._unreadable(None, commanded, "")
         for _ in range(_N_RECONCILE_TRIES):
             generation = self._link.n_restarts
             try:
@@ -143,19 +165,14 @@ class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc
                     break
                 continue
             except RobotError as exc:  # no robot in the new core: its fate cannot be read
-                result = TrialResult(
-                    trial_id, nan, nan, nan, nan, "aborted", "none",
-                    f"the robot may have launched (its record could not be read: {exc.message})",
-                    commanded_speed=v, commanded_delay_ms=dt,
-                    commanded_theta1_deg=t1, commanded_theta2_deg=t2,
-                )  # fmt: skip
+                return self._unreadable(announced, commanded, exc.message)
             if not result.is_started:
                 return replace(result, reason=CORE_DIED_UNSENT, refusal=CORE_LOST_REFUSAL)
             if result.outcome == "aborted":
                 why = f" ({result.reason})" if result.reason else ""
                 return replace(result, reason=f"{CORE_DIED}{why}")
             return result
-        raise CoreGone("The control core kept dying; the trial's fate could not be read.")
+        return self._unreadable(announced, commanded, "the control core kept dying")
 
 
 class RemoteSimulator(surface.proxy_class(surface.SimulatorCalls)):  # type: ignore[misc]

@@ -14,9 +14,9 @@ import signal
 import sys
 import threading
 import time
-from typing import Any
 
 import pytest
+from sim_launch_log import LoggingRobota, in_flight_for, wait_until
 
 from robota_gui.config import Config, RobotConfig, SessionsConfig
 from robota_gui.core.control_core import CoreOptions
@@ -29,46 +29,10 @@ from robota_gui.core.remote_devices import (
 )
 from robota_gui.robot.interface import TrialResult
 from robota_gui.robot.sim_link import start_embedded_simulator
-from robota_gui.robot.simulated_robota import SimulatedRobota
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX ptys and signals")
 
 N_KILLS = 20
-
-
-class LoggingRobota(SimulatedRobota):
-    """The simulator with its own log: every launch, and the record it kept of its end."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        self.launch_log: dict[int, dict[str, Any]] = {}
-        super().__init__(*args, **kwargs)
-
-    def _launch(self, trial_id, speed, delay_ms, theta1_deg, theta2_deg, now) -> None:
-        super()._launch(trial_id, speed, delay_ms, theta1_deg, theta2_deg, now)
-        assert trial_id not in self.launch_log, f"a second launch for id {trial_id}"
-        self.launch_log[trial_id] = {"v": speed, "tl": now}
-
-    def _finish(self, f, outcome, why, t) -> None:
-        super()._finish(f, outcome, why, t)
-        self.launch_log[f.trial_id].update(self._results.get(f.trial_id, {"out": outcome}))
-
-
-def wait_until(predicate, timeout_s: float = 60.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.005)
-
-
-def in_flight_for(handle, at_least_ms: float) -> bool:
-    """A ball is in flight, launched at least `at_least_ms` ago on the robot clock."""
-
-    def ask(fw: LoggingRobota) -> bool:
-        open_ones = [e for e in fw.launch_log.values() if "out" not in e]
-        return bool(open_ones) and fw.now_ms() - open_ones[-1]["tl"] >= at_least_ms
-
-    return handle.call(ask)
 
 
 def test_a_core_killed_mid_trial_20_times_loses_no_launch_and_invents_none(tmp_path):
