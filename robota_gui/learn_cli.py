@@ -444,8 +444,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
         if robot is not None:
             log.info("learn: %s", trial_mode_words(robot.identity))
         s = session.settings
+        print(f"session {session.session_id}", file=sys.stderr)  # before the bar's first draw
         progress = _LearnProgress(s.n_trials, s.source, enabled=not args.quiet)
-        print(f"session {session.session_id}", file=sys.stderr)
         last = None
         try:
             for last in session.steps():

@@ -10,11 +10,12 @@ Used by `learn` and `export`; any command can (the experiments' sweeps too).
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import time
 from types import TracebackType
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 if TYPE_CHECKING:
     from tqdm import tqdm
@@ -64,6 +65,7 @@ class Progress:
         self._is_closed = False
         self._t_start = time.monotonic()
         self._bar: tqdm | None = None
+        self._patched: list[logging.Handler] = []
         if enabled and is_terminal(self._stream):
             from tqdm import tqdm  # 70 ms to import: only when a bar is drawn
 
@@ -78,6 +80,24 @@ class Progress:
                 nrows=nrows,
                 mininterval=0.2,
             )
+            self._keep_log_lines_apart()
+
+    def _keep_log_lines_apart(self) -> None:
+        """A warning logged to the bar's terminal while it is drawn clears the bar, takes a
+        line of its own, and the bar is drawn again below it (not glued onto the bar)."""
+        from tqdm import tqdm
+
+        for handler in logging.getLogger().handlers:
+            if not isinstance(handler, logging.StreamHandler) or handler.stream is not self._stream:
+                continue
+            emit = handler.emit
+
+            def apart(record: logging.LogRecord, emit: Any = emit) -> None:
+                with tqdm.external_write_mode(file=self._stream):
+                    emit(record)
+
+            setattr(handler, "emit", apart)  # noqa: B010  # undone in close()
+            self._patched.append(handler)
 
     def update(self, n: int, note: str = "") -> None:
         """`n` steps are done now (counted from the start, not added)."""
@@ -121,6 +141,8 @@ class Progress:
             return
         self._is_closed = True
         if self._bar is not None:
+            for handler in self._patched:
+                vars(handler).pop("emit", None)  # the class's own emit again
             self._bar.refresh()  # the last count is drawn, even inside mininterval
             self._bar.close()
         elif self._enabled and self._is_updated:
