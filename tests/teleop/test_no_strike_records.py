@@ -48,6 +48,9 @@ class _AimHolder:
         self.loop: TeleopLoop | None = None
         self.aim = angles_to_stick(*AIM_DEG, limits)
         self.is_playing = True
+        # Launch no more once the session holds this many rows: a test that stops playing
+        # after its last trial could otherwise see one more launched before it says so.
+        self.max_trials: int | None = None
         self._last_press = 0.0
         self.input = ScriptedInput(self, name="aim holder")
 
@@ -58,6 +61,7 @@ class _AimHolder:
         if (
             snap is not None
             and self.is_playing
+            and (self.max_trials is None or len(snap.trials) < self.max_trials)
             and snap.state == "armed"
             and not snap.is_stop_latched
             and now - self._last_press > 0.3
@@ -143,6 +147,7 @@ def test_a_trial_without_a_strike_is_recorded_one_way_whatever_ended_it(
     _sim, robot = short_sim
     events = _recorder(robot, ("trial_done",))
     loop, holder = _play(robot, writer)
+    holder.max_trials = 2
     try:
         loop.start_session(writer, quota=5)
         # Trial 1: the operator's STOP while the ball flies, before any strike.
