@@ -301,3 +301,14 @@ def test_sessions_after_the_sub_command_is_the_folder_used(tmp_path, capsys):
     assert f"no sessions in {folder}" in capsys.readouterr().out
     assert main(["sessions", "--sessions", str(folder), "list"]) == 0
     assert f"no sessions in {folder}" in capsys.readouterr().out
+
+
+def test_learn_says_what_the_learner_learned_from(tmp_path, capsys):
+    """`learn` reported "36 told" (issue 25, item 12): the summary names the trials recorded
+    and the outcomes learned from, by where they came from."""
+    argv = ["--sessions", str(tmp_path / "s"), "learn", "--oracle", "fitness", "--fast"]
+    assert main([*argv, "--trials", "4", "--n-init", "3", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "told" not in out
+    assert "trials recorded: 7, 0 aborted" in out
+    assert "learned from: 7 outcomes (3 initial points, 4 on the Fitness Gaussian)" in out
