@@ -42,6 +42,15 @@ from robota_gui.inputs.interface import InputEvent, InputSample, InputSource, St
 from robota_gui.robot.interface import JointLimits, Robot, RobotError, RobotEvent
 from robota_gui.storage import SessionWriter, StorageError, TrialRecord
 from robota_gui.storage.records import AbortCause, AbortedBy
+from robota_gui.teleop.safety_policy import (
+    InputVerdict,
+    TimeAction,
+    input_abort_reason,
+    is_swinging,
+    judge_input,
+    judge_time,
+    late_window_left_ms,
+)
 from robota_gui.teleop.stick_mapping import deflection, stick_to_angles
 from robota_gui.teleop.teleop_types import (
     END_CAUSES,
@@ -57,16 +66,14 @@ from robota_gui.teleop.teleop_types import (
     TeleopSettings,
     TeleopSnapshot,
 )
+from robota_gui.teleop.trial_machine import Transition as Transition
 from robota_gui.teleop.trial_machine import (
-    InputVerdict,
     TrialData,
     TrialEvent,
     TrialMachine,
     TrialState,
     is_deflection_strike_due,
-    judge_input,
 )
-from robota_gui.teleop.trial_machine import Transition as Transition
 from robota_gui.teleop.trial_records import finite, robot_launch_ms, trial_values
 
 __all__ = [
@@ -593,20 +600,19 @@ class TeleopLoop:
         return True
 
     def _is_swinging(self, robot: Robot | None) -> bool:
-        """A strike of this trial is (or may still be) in motion: it was sent, no STOP of ours
-        halted it, and the robot has not reported the strike arm out of its swing since."""
         t = self._m.trial
-        if t is None or t.strike_angles is None or t.is_swing_stopped:
-            return False
-        state = self._m.state
-        if state == TrialState.RESET and self._is_home_sent:
-            return False  # homing (sent only once the swing had ended) is not the swing
-        if state not in (TrialState.STRIKING, TrialState.OUTCOME, TrialState.RESET):
+        if t is None:
             return False
         st = robot.latest_state() if robot is not None else None
-        if st is None or t.t_strike_ms is None or st.t_robot_ms <= t.t_strike_ms:
-            return True  # nothing heard since the onset: assume it still swings
-        return st.strike_arm == "striking"
+        return is_swinging(
+            self._m.state,
+            is_strike_sent=t.strike_angles is not None,
+            is_swing_stopped=t.is_swing_stopped,
+            is_home_sent=self._is_home_sent,
+            t_strike_ms=t.t_strike_ms,
+            tel_t_robot_ms=st.t_robot_ms if st is not None else None,
+            tel_strike_arm=st.strike_arm if st is not None else "",
+        )
 
     def _stop_swing(self, cause: AbortCause, reason: str) -> None:
         """STOP the swing now (retried on every tick until the robot acknowledges it)."""
@@ -799,41 +805,51 @@ class TeleopLoop:
         return best[0] + max(time.monotonic() - best[1], 0.0) * 1000.0
 
     def _late_window_left_ms(self, t: TrialData, robot: Robot | None, now: float) -> float:
-        """Robot ms left for a late strike (until ΔT reaches the robot's `delay_max_ms`)."""
-        limit_ms = self._limits(robot).delay_max_ms
-        t_launch = robot_launch_ms(t)
-        robot_now = self._robot_now_ms(robot)
-        if t_launch is None or robot_now is None:
-            return limit_ms - (now - t.t_launch_host_s) * 1000.0
-        return limit_ms - (robot_now - t_launch)
+        return late_window_left_ms(
+            self._limits(robot).delay_max_ms,
+            t_launch_robot_ms=robot_launch_ms(t),
+            robot_now_ms=self._robot_now_ms(robot),
+            since_launch_host_ms=(now - t.t_launch_host_s) * 1000.0,
+        )
 
-    def _advance_late_strike(self, t: TrialData, robot: Robot | None, now: float) -> None:
-        """A strike after the ball passed, its onset known on the robot clock: a miss (the
-        robot saw no contact) once the swing has ended; past the ΔT limit, no strike in time."""
-        t_launch = robot_launch_ms(t)
-        assert t_launch is not None and t.t_strike_ms is not None  # see _on_ball_passed
-        limit_ms = self._limits(robot).delay_max_ms
-        delay_ms = t.t_strike_ms - t_launch
-        if delay_ms >= limit_ms:
-            self._abort(
-                f"no strike in time: the strike came {delay_ms:.0f} ms after the launch, "
-                f"at or past the robot's ΔT limit of {limit_ms:.0f} ms",
-                AbortCause.NO_STRIKE,
-                AbortedBy.SYSTEM,
-                robot,
-                now,
-            )
-            return
+    def _judge_time(self, t: TrialData, robot: Robot | None, now: float) -> None:
+        """Feed the clocks to the safety policy's `judge_time` and carry out its verdict."""
         st = robot.latest_state() if robot is not None else None
-        has_swung = st is not None and st.t_robot_ms > t.t_strike_ms and st.strike_arm != "striking"
-        # Without telemetry the end of the swing is never seen: decide after the result timeout.
-        waited_ms = (time.monotonic() - (t.t_strike_event_host_s or time.monotonic())) * 1000.0
-        if has_swung or waited_ms > self.settings.result_timeout_ms:
-            # The robot's word on the ball stands: no contact ("miss"; "unknown" without a
-            # hit sensor, so the operator labels).
-            result = t.robot_result or {}
-            out = str(result.get("outcome", result.get("out", "miss")))
-            self._decide(t, out, robot, now, st.t_robot_ms if has_swung and st else None)
+        has_swung = (
+            st is not None
+            and t.t_strike_ms is not None
+            and st.t_robot_ms > t.t_strike_ms
+            and st.strike_arm != "striking"
+        )
+        is_late = self._m.state == TrialState.LAUNCHED and t.is_ball_passed
+        verdict = judge_time(
+            self._m.state,
+            is_ball_passed=t.is_ball_passed,
+            is_launch_unknown=t.is_launch_unconfirmed and robot_launch_ms(t) is None,
+            t_launch_robot_ms=robot_launch_ms(t),
+            t_strike_robot_ms=t.t_strike_ms,
+            late_left_ms=self._late_window_left_ms(t, robot, now) if is_late else 0.0,
+            since_launch_ms=(now - t.t_launch_host_s) * 1000.0,
+            since_strike_ms=(now - (t.t_strike_host_s or now)) * 1000.0,
+            since_strike_report_ms=(
+                time.monotonic() - (t.t_strike_event_host_s or time.monotonic())
+            )
+            * 1000.0,
+            has_swung=has_swung,
+            result_timeout_ms=self.settings.result_timeout_ms,
+            delay_max_ms=self._limits(robot).delay_max_ms,
+        )
+        if verdict is None:
+            return
+        if verdict.action is TimeAction.ABORT:
+            assert verdict.cause is not None
+            self._abort(verdict.reason, verdict.cause, AbortedBy.SYSTEM, robot, now)
+            return
+        # A late strike's swing is over: the robot's word on the ball stands (no contact:
+        # "miss"; "unknown" without a hit sensor, so the operator labels).
+        result = t.robot_result or {}
+        out = str(result.get("outcome", result.get("out", "miss")))
+        self._decide(t, out, robot, now, st.t_robot_ms if has_swung and st else None)
 
     # ----- input
 
@@ -912,12 +928,13 @@ class TeleopLoop:
                 now,
             )
         elif verdict is InputVerdict.ABORT:
-            passed = t is not None and t.is_ball_passed
             self._abort(
-                f"input lost: {sample.reason}; the ball passed during the gap"
-                if passed
-                else f"input lost: {sample.reason} for {gap_ms:.0f} ms, longer than the "
-                f"limit of {self.settings.input_loss_abort_ms:.0f} ms",
+                input_abort_reason(
+                    sample.reason,
+                    gap_ms=gap_ms,
+                    abort_after_ms=self.settings.input_loss_abort_ms,
+                    passed=t is not None and t.is_ball_passed,
+                ),
                 AbortCause.INPUT_LOST,
                 AbortedBy.SYSTEM,
                 robot,
@@ -1102,37 +1119,10 @@ class TeleopLoop:
                 )
             ):
                 self._strike(sample, robot, now)
-            if m.state == TrialState.LAUNCHED and t.is_ball_passed:
-                if self._late_window_left_ms(t, robot, now) <= 0.0:
-                    self._abort(
-                        NO_STRIKE_REASON, AbortCause.NO_STRIKE, AbortedBy.SYSTEM, robot, now
-                    )
-            elif (
-                m.state == TrialState.LAUNCHED
-                and (now - t.t_launch_host_s) * 1000.0 > self.settings.result_timeout_ms
-            ):
-                is_unknown = t.is_launch_unconfirmed and robot_launch_ms(t) is None
-                self._abort(
-                    "no answer to the launch from the robot: the ball may have been launched"
-                    if is_unknown
-                    else "no result from the robot after the launch",
-                    AbortCause.NO_RESULT,
-                    AbortedBy.SYSTEM,
-                    robot,
-                    now,
-                )
+            if m.state == TrialState.LAUNCHED:
+                self._judge_time(t, robot, now)
         elif state == TrialState.STRIKING and t is not None and t.outcome is None:
-            since = now - (t.t_strike_host_s or now)
-            if t.is_ball_passed and t.t_strike_ms is not None:
-                self._advance_late_strike(t, robot, now)
-            elif since * 1000.0 > self.settings.result_timeout_ms:
-                self._abort(
-                    "no result from the robot after the strike",
-                    AbortCause.NO_RESULT,
-                    AbortedBy.SYSTEM,
-                    robot,
-                    now,
-                )
+            self._judge_time(t, robot, now)
         elif state == TrialState.OUTCOME and t is not None and t.outcome is None:
             if (
                 t.pending is not None

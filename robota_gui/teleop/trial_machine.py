@@ -1,5 +1,6 @@
 """The human trial state machine as data: `TrialState`, `TrialEvent`, the `TRANSITIONS` table,
-the trial in progress (`TrialData`) and the pure rules that judge input and time.
+the trial in progress (`TrialData`) and the stick's strike trigger. The rules that judge
+input gaps and time are `safety_policy`'s.
 
 No threads, no I/O and no clock of its own here: every time is an argument (host monotonic
 seconds), so the machine can be tested pair by pair. `TeleopLoop` feeds it and carries out
@@ -164,39 +165,6 @@ class TrialMachine:
         t.outcome_source = "operator" if by is AbortedBy.OPERATOR else "none"
         self.fire(TrialEvent.ABORTED, now_s)
         return True
-
-
-class InputVerdict(enum.StrEnum):
-    """What to do about the input on this tick (see `judge_input`)."""
-
-    PLAY = "play"  # input is fresh: play on
-    HOLD = "hold"  # a gap: no new motion, wait for the input to return
-    STOP_SWING = "stop_swing"  # a gap during a swing: STOP the swing now
-    ABORT = "abort"  # the gap outlasted the limit, or the ball passed during it
-
-
-def judge_input(
-    *,
-    is_input_ok: bool,
-    gap_ms: float,
-    abort_after_ms: float,
-    is_swinging: bool,
-    is_in_flight: bool,
-    is_ball_passed: bool,
-) -> InputVerdict:
-    """The input-loss policy, one tick at a time (docs/data-format.md, "Input loss").
-
-    A swing in progress is stopped on the tick the loss is seen, whatever else holds; a ball in
-    flight is given up only when the gap outlasts `abort_after_ms` or the ball passed during
-    it; otherwise the arm is held until the input returns.
-    """
-    if is_input_ok:
-        return InputVerdict.PLAY
-    if is_swinging:
-        return InputVerdict.STOP_SWING
-    if is_in_flight and (gap_ms > abort_after_ms or is_ball_passed):
-        return InputVerdict.ABORT
-    return InputVerdict.HOLD
 
 
 def is_deflection_strike_due(

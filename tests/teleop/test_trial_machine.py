@@ -1,5 +1,6 @@
 """The pure trial state machine: every (state, event) pair, in the table or not, and the
-input-loss policy's verdicts. No robot, no thread, no clock: times are arguments."""
+stick's strike trigger. No robot, no thread, no clock: times are arguments. The input-loss
+and time rules are tests/teleop/test_safety_policy.py's."""
 
 from __future__ import annotations
 
@@ -11,14 +12,12 @@ import pytest
 from robota_gui.storage.records import AbortCause, AbortedBy
 from robota_gui.teleop.trial_machine import (
     TRANSITIONS,
-    InputVerdict,
     Transition,
     TrialData,
     TrialEvent,
     TrialMachine,
     TrialState,
     is_deflection_strike_due,
-    judge_input,
 )
 
 S, E = TrialState, TrialEvent
@@ -129,39 +128,6 @@ def test_an_abort_in_outcome_keeps_the_state_and_adds_no_transition():
     before = list(m.trial.transitions)
     assert m.abort(AbortCause.SESSION_ENDED, AbortedBy.OPERATOR, "ended", 3.0)
     assert m.state is S.OUTCOME and m.trial.transitions == before
-
-
-_GAP = dict(abort_after_ms=1000.0)
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "verdict"),
-    [
-        (dict(is_input_ok=True, gap_ms=0, is_swinging=True, is_in_flight=True), "play"),
-        # A swing is stopped on the first tick of a gap, however short.
-        (dict(is_input_ok=False, gap_ms=0, is_swinging=True, is_in_flight=True), "stop_swing"),
-        (dict(is_input_ok=False, gap_ms=0, is_swinging=True, is_in_flight=False), "stop_swing"),
-        # Before the swing a gap holds, up to the limit.
-        (dict(is_input_ok=False, gap_ms=999, is_swinging=False, is_in_flight=True), "hold"),
-        (dict(is_input_ok=False, gap_ms=1001, is_swinging=False, is_in_flight=True), "abort"),
-        # Out of flight (armed, review, reset) nothing is aborted, whatever the gap.
-        (dict(is_input_ok=False, gap_ms=9e9, is_swinging=False, is_in_flight=False), "hold"),
-    ],
-)
-def test_input_verdicts(kwargs, verdict):
-    assert judge_input(**_GAP, is_ball_passed=False, **kwargs) == InputVerdict(verdict)
-
-
-def test_a_gap_when_the_ball_has_passed_aborts_at_once():
-    verdict = judge_input(
-        is_input_ok=False,
-        gap_ms=10.0,
-        abort_after_ms=1000.0,
-        is_swinging=False,
-        is_in_flight=True,
-        is_ball_passed=True,
-    )
-    assert verdict is InputVerdict.ABORT
 
 
 def test_the_stick_trigger_waits_to_settle_or_for_the_rim():
