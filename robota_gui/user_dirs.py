@@ -69,8 +69,9 @@ def migrate_once(old: Path, new: Path) -> bool:
             shutil.copy2(old, part)
         os.replace(part, new)
     except OSError as exc:
-        log.warning("could not bring %s over to %s: %s", old, new, exc)
         _remove_part(part)
+        if not os.path.lexists(new):  # else another process (the control core) was first
+            log.warning("could not bring %s over to %s: %s", old, new, exc)
         return False
     log.info("from an older version: %s copied to %s (the old copy is kept)", old, new)
     return True

@@ -115,3 +115,23 @@ def test_outputs_default_to_the_users_data_folder(home, monkeypatch):
     assert default_output_dir("results").parent != Path.cwd()  # never the current folder
     with pytest.raises(ValueError):
         default_output_dir("elsewhere")
+
+
+def test_a_copy_another_process_finished_first_is_kept(home, monkeypatch, caplog):
+    old = home / "old"
+    old.mkdir()
+    (old / "a.json").write_text("{}")
+    new = home / "cfg" / "joysticks"
+    real_replace = os.replace
+
+    def the_core_was_first(src, dst):
+        (home / "cfg" / "joysticks").mkdir(parents=True)  # the control core's copy
+        (home / "cfg" / "joysticks" / "a.json").write_text('{"core": 1}')
+        real_replace(src, dst)  # a folder onto a full one: refused
+
+    monkeypatch.setattr(user_dirs.os, "replace", the_core_was_first)
+    with caplog.at_level("WARNING", logger="robota_gui.user_dirs"):
+        assert not migrate_once(old, new)
+    assert (new / "a.json").read_text() == '{"core": 1}'
+    assert caplog.records == []  # nothing went wrong: said nothing
+    assert sorted(os.listdir(new.parent)) == ["joysticks"]  # the part copy is gone
