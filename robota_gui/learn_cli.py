@@ -283,11 +283,11 @@ class _LearnProgress:
         if self._was_training and not is_training:
             self.bar.restart(self.bar.total)
         self._was_training = is_training
+        # Short: with the count, rate and ETA it fits 80 columns (the stage is in the summary).
         if is_training:
-            note = f"training on the Fitness Gaussian: {snap.n_events} trials recorded"
+            note = f"fitness training: {snap.n_events} trials"
         else:
-            phase = snap.phase.value
-            note = f"{phase}: {snap.n_phase_successes} successes, stage {snap.stage.value}"
+            note = f"{snap.phase.value}: {snap.n_phase_successes} successes"
         self.bar.update(snap.n_phase_trials, note)
 
     def close(self) -> None:
