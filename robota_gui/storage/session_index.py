@@ -61,9 +61,10 @@ _STORED_FIELDS = tuple(f for f in _SUMMARY_FIELDS if f not in ("is_active", "hit
 _COUNTS = ("n_trials", "n_hits", "n_misses", "n_aborted", "n_discarded")
 
 
-def fingerprint(folder: Path | str) -> Fingerprint | None:
+def fingerprint(folder: Path | str, *, is_full: bool = True) -> Fingerprint | None:
     """The status of what a session's summary is computed from, or None when the folder is not
-    a plain folder (a link, gone): such a session is always read in full."""
+    a plain folder (a link, gone): such a session is always read in full. Without `is_full`,
+    only the folder's and the log's (the first QUICK_LEN values), for a closed session."""
     base = os.fspath(folder)
     lstat = os.lstat
     try:
@@ -73,9 +74,9 @@ def fingerprint(folder: Path | str) -> Fingerprint | None:
     if not stat.S_ISDIR(found.st_mode):
         return None
     out = [found.st_ino, found.st_mode, found.st_mtime_ns, found.st_ctime_ns]
-    for path in (f"{base}/{_WATCHED[0]}", f"{base}/{_WATCHED[1]}", f"{base}/{_WATCHED[2]}"):
+    for name in _WATCHED if is_full else _WATCHED[:1]:
         try:
-            s = lstat(path)
+            s = lstat(f"{base}/{name}")
         except FileNotFoundError:
             out += _MISSING
             continue
@@ -83,6 +84,10 @@ def fingerprint(folder: Path | str) -> Fingerprint | None:
             return None
         out += (s.st_ino, s.st_mode, s.st_size, s.st_mtime_ns, s.st_ctime_ns)
     return tuple(out)
+
+
+#: The values of a fingerprint that a closed session is checked by: its folder's and its log's.
+QUICK_LEN = 9
 
 
 def _fp_part(fp: Fingerprint, name: str) -> Fingerprint:
@@ -236,19 +241,30 @@ class SessionIndex:
             seen = dict(self._seen)  # a copy: a writer's commit may update it meanwhile
         try:
             for sid in session_ids:
-                fp = fingerprint(f"{base}/{sid}")
+                path = f"{base}/{sid}"
+                # A closed session is checked by its folder and its log (2 lstats); only an
+                # open one, which a writer may be adding samples to, by all its entries.
+                quick = fingerprint(path, is_full=False)
                 summary = None
-                if fp is not None:
+                if quick is not None:
                     known = seen.get(sid)
-                    if known is not None and known[0] == fp:
-                        summary = known[1]
-                    else:
+                    if known is None or known[0][:QUICK_LEN] != quick:
                         if not index_looked:
                             index_dir, index_looked = self._open_dir(create=False), True
-                        summary = self._from_entry(index_dir, sid, fp)
-                        n_entries += summary is not None
+                        known = self._from_entry(index_dir, sid)
+                        n_entries += known is not None
+                    if (
+                        known is not None
+                        and known[0][:QUICK_LEN] == quick
+                        and (not known[1].is_open or fingerprint(path) == known[0])
+                    ):
+                        summary = known[1]
+                        if seen.get(sid) is not known:
+                            with self._mutex:
+                                self._seen[sid] = known
                 if summary is None:
                     n_rebuilt += 1
+                    fp = fingerprint(path)  # before reading: a change meanwhile is seen later
                     summary, is_keepable = rebuild(sid)
                     if fp is not None and is_keepable and not summary.is_active:
                         self.write_entry(sid, summary, fp)
@@ -267,8 +283,8 @@ class SessionIndex:
         return out
 
     def _from_entry(
-        self, index_dir: SessionFolder | None, sid: str, fp: Fingerprint
-    ) -> SessionSummary | None:
+        self, index_dir: SessionFolder | None, sid: str
+    ) -> tuple[Fingerprint, SessionSummary] | None:
         if index_dir is None:
             return None
         try:
@@ -279,15 +295,9 @@ class SessionIndex:
         except StorageError as exc:
             log.info("rebuilding the index entry of session %s: %s", sid, exc)
             return None
-        if stored_fp != fp:
-            return None  # stale: the log (or the folder) changed since
-        with self._mutex:
-            self._seen[sid] = (fp, summary)
-        return summary
-
-    def forget(self, session_id: str) -> None:
-        with self._mutex:
-            self._seen.pop(session_id, None)
+        if len(stored_fp) != QUICK_LEN + 10:
+            return None
+        return stored_fp, summary
 
 
 class EntryKeeper:

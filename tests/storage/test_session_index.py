@@ -4,7 +4,6 @@ the session's files are as they were; a missing, stale or damaged one is rebuilt
 from __future__ import annotations
 
 import logging
-import os
 import stat
 
 import pytest
@@ -163,7 +162,6 @@ def test_planted_files_in_a_session_are_seen_through_the_index(three):
     SessionStore(three.root).list()
     folder = three.folder("s1")
     (folder / "notes.txt").write_text("hello")
-    os.chmod(folder / "session.json", 0o600)  # ctime only: still looked at again
     listed = {s.session_id: s for s in SessionStore(three.root).list()}["s1"]
     assert any("unexpected file 'notes.txt'" in w for w in listed.warnings)
 
