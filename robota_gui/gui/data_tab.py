@@ -102,12 +102,41 @@ class Fig4Scatter(pg.PlotWidget):
         self.getPlotItem().setYRange(0.0, top, padding=0.02)
 
 
+class _Listed(NamedTuple):
+    """A listing done off the GUI thread: the folder's signature it was made at and the
+    summaries (None when the signature had not changed: nothing was listed)."""
+
+    signature: FolderSignature
+    summaries: tuple[SessionSummary, ...] | None
+    error: str
+
+
+def _list_sessions(store: SessionStore, last: FolderSignature | None) -> _Listed:
+    """The worker's job: the folder's signature (a stat per session), then the listing
+    unless the signature equals `last`. Never run on the GUI thread."""
+    signature = folder_signature(store.root)
+    if last is not None and signature == last:
+        return _Listed(signature, None, "")
+    try:
+        return _Listed(signature, tuple(store.list()), "")
+    except StorageError as exc:
+        return _Listed(signature, (), f"Cannot read the sessions folder: {exc}")
+
+
 class DataTab(QWidget):
-    def __init__(self, services, parent=None) -> None:
+    """The Data tab. `store` defaults to `services.store` (tests hand in their own). Listing
+    the sessions runs on a worker thread: `refresh()` and `follow_folder()` start it, the
+    browser changes when it is done (`is_listing` says it is under way)."""
+
+    def __init__(self, services, parent=None, *, store: SessionStore | None = None) -> None:
         super().__init__(parent)
         self.services = services
-        self.store = services.store
+        self.store = store if store is not None else services.store
         self.summaries: list[SessionSummary] = []
+        self.list_worker: GeneratorWorker | None = None
+        self._list_again: bool | None = None  # after this listing: None, or force (True)
+        #: Listings done (store.list() called), for the window's tests and the status.
+        self.n_listings = 0
         self.selected_ids: list[str] = []
         self._problems_shown = ""  # the status text that lists the selection's problems
         self.trials: tuple[TrialRecord, ...] = ()
@@ -131,6 +160,12 @@ class DataTab(QWidget):
         self.pilot_check = QCheckBox("pilot")
         self.pilot_check.setChecked(True)
         self.refresh_button = QPushButton("Refresh")
+        self.listing_progress = QProgressBar()  # busy (no range) while a listing runs
+        self.listing_progress.setRange(0, 0)
+        self.listing_progress.setFormat("listing…")
+        self.listing_progress.setTextVisible(True)
+        self.listing_progress.setMaximumWidth(120)
+        self.listing_progress.setVisible(False)
         self.browser = QTableWidget(0, len(BROWSER_COLUMNS))
         self.browser.setHorizontalHeaderLabels(BROWSER_COLUMNS)
         self.browser.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
@@ -170,6 +205,7 @@ class DataTab(QWidget):
         filters.addWidget(self.synthetic_check)
         filters.addWidget(self.pilot_check)
         filters.addWidget(self.refresh_button)
+        filters.addWidget(self.listing_progress)
         demo = QHBoxLayout()
         demo.addWidget(QLabel("Simulated volunteers:"))
         demo.addWidget(self.demo_subjects)
@@ -252,6 +288,9 @@ class DataTab(QWidget):
         self._load_timer = QTimer(self)
         self._load_timer.setInterval(POLL_MS)
         self._load_timer.timeout.connect(self._poll_load)
+        self._list_timer = QTimer(self)
+        self._list_timer.setInterval(POLL_MS)
+        self._list_timer.timeout.connect(self._poll_listing)
         self._export_timer.timeout.connect(self._poll_export)
         # The browser follows the sessions folder by itself (sessions recorded in the Human
         # session tab, by `robota-gui demo-data` or by another machine on a shared folder).
@@ -272,26 +311,63 @@ class DataTab(QWidget):
         self._folder_timer.stop()
 
     def follow_folder(self) -> bool:
-        """List the sessions again if the folder changed since the last listing; True if so.
-        A selected session that changed is loaded again."""
-        signature = folder_signature(self.store.root)
-        if signature == self._folder_signature:
-            return False
-        before = {entry[0]: entry for entry in self._folder_signature}
-        now = {entry[0]: entry for entry in signature}
-        # A selected session that changed is loaded again, with its new trials.
-        self._is_selection_stale = any(before.get(i) != now.get(i) for i in self.selected_ids)
-        self.refresh()
-        return True
+        """Look (on the worker thread) whether the folder changed since the last listing, and
+        list it again if so; a selected session that changed is loaded again. False when a
+        listing is already under way (it is looked at again after it)."""
+        return self._start_listing(force=False)
 
     # ------------------------------------------------------------------ browser
     def refresh(self) -> None:
-        self._folder_signature = folder_signature(self.store.root)
-        try:
-            self.summaries = self.store.list()
-        except StorageError as exc:
-            self.summaries = []
-            self.status.setText(f"Cannot read the sessions folder: {exc}")
+        """List the sessions again, on the worker thread; the browser follows when done."""
+        self._start_listing(force=True)
+
+    @property
+    def is_listing(self) -> bool:
+        return self.list_worker is not None
+
+    def _start_listing(self, *, force: bool) -> bool:
+        if self.list_worker is not None:  # one at a time; the newest wish runs after it
+            self._list_again = bool(self._list_again) or force
+            return False
+        store = self.store
+        last = None if force else self._folder_signature
+
+        def factory(stop):
+            yield _list_sessions(store, last)
+
+        self.list_worker = GeneratorWorker(factory, self)
+        self.listing_progress.setVisible(True)
+        self.list_worker.start()
+        self._list_timer.start()
+        return True
+
+    def _poll_listing(self) -> None:
+        w = self.list_worker
+        if w is None or w.isRunning() or not w.isFinished():
+            return
+        self._list_timer.stop()
+        self.list_worker = None
+        listed = w.latest()
+        if w.error or not isinstance(listed, _Listed):
+            self.status.setText(f"Listing the sessions failed: {w.error}")
+        elif listed.summaries is not None:
+            self._show_listing(listed)
+        again, self._list_again = self._list_again, None
+        if again is not None:
+            self._start_listing(force=again)
+        else:
+            self.listing_progress.setVisible(False)
+
+    def _show_listing(self, listed: _Listed) -> None:
+        before = {entry[0]: entry for entry in self._folder_signature}
+        now = {entry[0]: entry for entry in listed.signature}
+        # A selected session that changed is loaded again, with its new trials.
+        self._is_selection_stale = any(before.get(i) != now.get(i) for i in self.selected_ids)
+        self._folder_signature = listed.signature
+        self.summaries = list(listed.summaries or ())
+        self.n_listings += 1
+        if listed.error:
+            self.status.setText(listed.error)
         self._fill_browser()
 
     def visible_summaries(self) -> list[SessionSummary]:
@@ -652,13 +728,14 @@ class DataTab(QWidget):
             self.refresh()
 
     def shutdown(self) -> None:
-        for worker in (self.worker, self.export_worker, self.load_worker):
+        for worker in (self.worker, self.export_worker, self.load_worker, self.list_worker):
             if worker is not None:
                 worker.request_stop()
                 worker.wait(30000)
         self._timer.stop()
         self._export_timer.stop()
         self._load_timer.stop()
+        self._list_timer.stop()
         self._folder_timer.stop()
 
 

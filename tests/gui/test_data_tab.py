@@ -44,6 +44,17 @@ def _fill_store(root, rng):
     return written
 
 
+def _wait_listed(tab, qtbot, n_before: int) -> None:
+    """Until the tab's worker has listed the sessions after `n_before` listings."""
+    qtbot.waitUntil(lambda: tab.n_listings > n_before and not tab.is_listing, timeout=10000)
+
+
+def _refresh(tab, qtbot) -> None:
+    n_before = tab.n_listings
+    tab.refresh()
+    _wait_listed(tab, qtbot, n_before)
+
+
 @pytest.fixture
 def tab(qtbot, tmp_path, rng):
     root = tmp_path / "sessions"
@@ -56,6 +67,7 @@ def tab(qtbot, tmp_path, rng):
     tab.resize(1300, 800)
     tab.show()
     tab.written = written
+    _wait_listed(tab, qtbot, 0)
     yield tab
     tab.shutdown()
     services.close()
@@ -129,7 +141,7 @@ def test_demo_data_runs_off_the_gui_thread(tab, qtbot):
     tab.start_demo_data(DemoDataRequest(1, 2, seed=3, time_scale=8.0))
     assert tab.is_busy and tab.demo_progress.isVisible()
     qtbot.waitUntil(lambda: not tab.is_busy and "recorded" in tab.status.text(), timeout=30000)
-    assert tab.browser.rowCount() == 4
+    qtbot.waitUntil(lambda: tab.browser.rowCount() == 4, timeout=10000)
 
 
 def test_export_runs_off_the_gui_thread_and_reports(tab, qtbot, tmp_path):
@@ -189,7 +201,7 @@ def test_a_damaged_session_is_listed_and_its_problems_are_on_the_status_line(tab
     broken = tab.store.root / "human-S09"
     broken.mkdir()
     (broken / "session.json").write_bytes(b"[" * 200_000)  # absurd nesting, no log
-    tab.refresh()
+    _refresh(tab, qtbot)
     assert tab.browser.rowCount() == 4
     tab.select_sessions(["human-S01"])
     qtbot.waitUntil(lambda: "that row is not counted" in tab.status.toolTip(), timeout=5000)
@@ -232,7 +244,11 @@ def test_the_browser_follows_the_sessions_folder_by_itself(tab, qtbot, rng):
 
     assert state_of_s09() == "active"
     qtbot.waitUntil(lambda: state_of_s09() == "closed", timeout=5000)
-    assert tab.follow_folder() is False  # nothing changed since: nothing listed again
+    qtbot.waitUntil(lambda: not tab.is_listing, timeout=5000)
+    n_listed = tab.n_listings
+    assert tab.follow_folder() is True  # a look on the worker thread
+    qtbot.waitUntil(lambda: not tab.is_listing, timeout=5000)
+    assert tab.n_listings == n_listed  # nothing changed since: nothing listed again
 
 
 def test_save_dialogs_open_beside_the_sessions_folder_and_the_export_works(tab, tmp_path):
@@ -250,7 +266,7 @@ def test_exporting_an_unclosed_session_warns_on_screen(tab, qtbot, tmp_path):
                         speed=0.9, delay_ms=250.0, theta1_deg=0.0, theta2_deg=21.27,
                         outcome="hit", outcome_source="sensor")  # fmt: skip
     writer.release()  # left open
-    tab.refresh()
+    _refresh(tab, qtbot)
     tab.select_sessions(["human-S10"])
     out = tmp_path / "open.csv"
     tab.start_export(out)
@@ -266,7 +282,9 @@ def test_exporting_an_unclosed_session_warns_on_screen(tab, qtbot, tmp_path):
     assert ",=1+1," in raw.read_text()
 
 
-def test_trials_without_a_strike_are_shown_as_dashes_and_left_out_of_the_numbers(tab, tmp_path):
+def test_trials_without_a_strike_are_shown_as_dashes_and_left_out_of_the_numbers(
+    tab, qtbot, tmp_path
+):
     """Misses whose ball passed before any strike and aborted trials have no ΔT or angles:
     "–" in the table, no point in the plots, and Table I leaves them out."""
     nan = float("nan")
@@ -279,7 +297,7 @@ def test_trials_without_a_strike_are_shown_as_dashes_and_left_out_of_the_numbers
                            outcome_source="sensor" if i % 2 else "none",
                            reason="" if i % 2 else "STOP pressed")  # fmt: skip
         w.close()
-    tab.refresh()
+    _refresh(tab, qtbot)
     tab.select_sessions(["human-S01"])
     before = [[tab.table1.cell_text(r, c) for c in range(2, 7)] for r in range(4)]
     fitness_before = tab.fitness.separations[1]

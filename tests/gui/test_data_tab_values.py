@@ -54,8 +54,9 @@ def tab(qtbot, tmp_path):
                               start_teleop=False)  # fmt: skip
     t0 = time.perf_counter()
     tab = DataTab(services)
-    tab.list_s = time.perf_counter() - t0
     qtbot.addWidget(tab)
+    qtbot.waitUntil(lambda: tab.n_listings == 1 and not tab.is_listing, timeout=20_000)
+    tab.list_s = time.perf_counter() - t0  # listed on the worker thread
     tab.show()
     yield tab
     tab.shutdown()

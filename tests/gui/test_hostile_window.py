@@ -39,6 +39,7 @@ def test_the_window_opens_over_hostile_sessions(qtbot, tmp_path):
     try:
         qtbot.waitUntil(lambda: window.resume_box is not None, timeout=5000)
         data_tab = window.tabs.widget(2)
+        qtbot.waitUntil(lambda: data_tab.n_listings and not data_tab.is_listing, timeout=10000)
         listed = {s.session_id: s for s in data_tab.summaries}
         assert set(listed) == {"good", "nested", "badlist", "empty", "junk"}
         assert listed["good"].problems == ()

@@ -43,7 +43,7 @@ def test_a_second_window_on_the_same_folder_is_told_and_views_only(qtbot, tmp_pa
     assert not tab.new_button.isEnabled() and not tab.resume_button.isEnabled()
     data_tab = second.tabs.widget(2)
     assert not data_tab.demo_button.isEnabled()
-    assert data_tab.browser.rowCount() == 1  # it sees the first window's session
+    qtbot.waitUntil(lambda: data_tab.browser.rowCount() == 1)  # the first window's session
     second.read_only_box.buttons()[0].click()
     second.shutdown()
     second_services.close()
