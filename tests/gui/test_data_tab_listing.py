@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 
+import pytest
 from PySide6.QtCore import QTimer
 
 from robota_gui.app import build_services
@@ -36,43 +37,9 @@ def _record(root, subject: str) -> None:
                        outcome="hit", outcome_source="sensor")  # fmt: skip
 
 
-def test_a_slow_listing_never_blocks_the_gui_thread(qtbot, tmp_path):
-    root = tmp_path / "sessions"
-    for subject in ("S01", "S02"):
-        _record(root, subject)
-    held = _HeldStore(root)
-    config = Config(sessions=SessionsConfig(root=str(root)))
-    services = build_services(config, profile_dir=tmp_path / "p", use_joystick=False,
-                              start_teleop=False)  # fmt: skip
-    tab = DataTab(services, store=held)
-    qtbot.addWidget(tab)
-    tab.show()
-    try:
-        qtbot.waitUntil(lambda: len(held.threads) == 1, timeout=10000)
-        assert tab.is_listing and tab.listing_progress.isVisible()
-        assert tab.listing_progress.format() == "listing…"
-        # Meanwhile the GUI thread runs its event loop: timers fire, typing filters the rows.
-        ticks: list[int] = []
-        timer = QTimer(tab)
-        timer.timeout.connect(lambda: ticks.append(1))
-        timer.start(5)
-        qtbot.waitUntil(lambda: len(ticks) >= 5, timeout=5000)
-        tab.filter_edit.setText("S02")
-        assert tab.browser.rowCount() == 0  # nothing listed yet, and nothing waited for
-        assert tab.refresh() is None and len(held.threads) == 1  # queued, not a second thread
-        held.go.set()
-        qtbot.waitUntil(lambda: not tab.is_listing, timeout=10000)
-        assert len(held.threads) == 2  # the queued listing ran after the first
-        assert threading.get_ident() not in held.threads  # never on the GUI thread
-        assert [tab.browser.item(0, 0).text()] == ["human-S02"] and tab.browser.rowCount() == 1
-        assert not tab.listing_progress.isVisible() and tab.n_listings == 2
-    finally:
-        held.go.set()
-        tab.shutdown()
-        services.close()
-
-
-def test_a_session_recorded_meanwhile_shows_up_after_the_listing(qtbot, tmp_path):
+@pytest.fixture
+def held_tab(qtbot, tmp_path):
+    """A Data tab on a real sessions folder with S01 in it, listing through a held store."""
     root = tmp_path / "sessions"
     _record(root, "S01")
     held = _HeldStore(root)
@@ -82,13 +49,40 @@ def test_a_session_recorded_meanwhile_shows_up_after_the_listing(qtbot, tmp_path
     tab = DataTab(services, store=held)
     qtbot.addWidget(tab)
     tab.show()
-    try:
-        qtbot.waitUntil(lambda: len(held.threads) == 1, timeout=10000)
-        _record(root, "S02")  # while the first listing is held
-        assert tab.follow_folder() is False  # a listing is under way: looked at after it
-        held.go.set()
-        qtbot.waitUntil(lambda: tab.browser.rowCount() == 2 and not tab.is_listing, timeout=10000)
-    finally:
-        held.go.set()
-        tab.shutdown()
-        services.close()
+    tab.held = held
+    yield tab
+    held.go.set()
+    tab.shutdown()
+    services.close()
+
+
+def test_a_slow_listing_never_blocks_the_gui_thread(held_tab, qtbot):
+    tab, held = held_tab, held_tab.held
+    _record(held.root, "S02")
+    qtbot.waitUntil(lambda: len(held.threads) == 1, timeout=10000)
+    assert tab.is_listing and tab.listing_progress.isVisible()
+    assert tab.listing_progress.format() == "listing…"
+    # Meanwhile the GUI thread runs its event loop: timers fire, typing filters the rows.
+    ticks: list[int] = []
+    timer = QTimer(tab)
+    timer.timeout.connect(lambda: ticks.append(1))
+    timer.start(5)
+    qtbot.waitUntil(lambda: len(ticks) >= 5, timeout=5000)
+    tab.filter_edit.setText("S02")
+    assert tab.browser.rowCount() == 0  # nothing listed yet, and nothing waited for
+    assert tab.refresh() is None and len(held.threads) == 1  # queued, not a second thread
+    held.go.set()
+    qtbot.waitUntil(lambda: not tab.is_listing, timeout=10000)
+    assert len(held.threads) == 2  # the queued listing ran after the first
+    assert threading.get_ident() not in held.threads  # never on the GUI thread
+    assert [tab.browser.item(0, 0).text()] == ["human-S02"] and tab.browser.rowCount() == 1
+    assert not tab.listing_progress.isVisible() and tab.n_listings == 2
+
+
+def test_a_session_recorded_meanwhile_shows_up_after_the_listing(held_tab, qtbot):
+    tab, held = held_tab, held_tab.held
+    qtbot.waitUntil(lambda: len(held.threads) == 1, timeout=10000)
+    _record(held.root, "S02")  # while the first listing is held
+    assert tab.follow_folder() is False  # a listing is under way: looked at after it
+    held.go.set()
+    qtbot.waitUntil(lambda: tab.browser.rowCount() == 2 and not tab.is_listing, timeout=10000)
