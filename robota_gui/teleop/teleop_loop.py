@@ -42,6 +42,13 @@ from robota_gui.inputs.interface import InputEvent, InputSample, InputSource, St
 from robota_gui.robot.interface import JointLimits, Robot, RobotError, RobotEvent
 from robota_gui.storage import SessionWriter, StorageError, TrialRecord
 from robota_gui.storage.records import AbortCause, AbortedBy
+from robota_gui.teleop.robot_events import (
+    ResultAction,
+    RobotAction,
+    RobotClock,
+    judge_result,
+    reconcile,
+)
 from robota_gui.teleop.safety_policy import (
     InputVerdict,
     TimeAction,
@@ -74,7 +81,7 @@ from robota_gui.teleop.trial_machine import (
     TrialState,
     is_deflection_strike_due,
 )
-from robota_gui.teleop.trial_records import finite, robot_launch_ms, trial_values
+from robota_gui.teleop.trial_records import robot_launch_ms, trial_values
 
 __all__ = [
     "LINK_LOST_MESSAGE",
@@ -215,8 +222,7 @@ class TeleopLoop:
         self._latencies_ms: collections.deque[float] = collections.deque(maxlen=2000)
         self._last_sample: InputSample | None = None
         self._was_connected = False
-        # The freshest robot-clock stamp from an event: (t_robot_ms, time.monotonic on arrival).
-        self._robot_stamp: tuple[float, float] | None = None
+        self._robot_clock = RobotClock()
         self._snapshot = self._build_snapshot(clock(), None)
 
     # ----- lifecycle ----------------------------------------------------------------------------
@@ -632,73 +638,25 @@ class TeleopLoop:
     # ----- robot events (reader thread -> queue -> here)
 
     def _on_robot_event(self, ev: RobotEvent, robot: Robot | None, now: float) -> None:
+        """Carry out what `robot_events.reconcile` leaves to do about `ev`."""
+        self._robot_clock.note(ev)
         t = self._m.trial
-        kind = ev.kind
-        if ev.t_robot_ms is not None and math.isfinite(ev.t_robot_ms):
-            self._robot_stamp = (ev.t_robot_ms, ev.t_host_s)
-        if kind == "estop":
-            why = str(ev.data.get("reason", "robot"))
-            # why=host is the echo of our own STOP, latched when it was sent. Its event can
-            # reach this loop after the STOP was reset (the reset's request overtakes it), and
-            # must not latch it again.
-            if not self._stop_latched and why != "host":
-                self._latch(
-                    f"the robot's emergency stop ({why})",
-                    robot,
-                    now,
-                    AbortCause.ROBOT_ESTOP,
-                    AbortedBy.ROBOT,
-                )
-            return
-        if kind == "watchdog" and self._m.is_in_flight:
-            self._abort(
-                "the robot's watchdog stopped the arms",
-                AbortCause.ROBOT_WATCHDOG,
-                AbortedBy.ROBOT,
-                robot,
-                now,
-            )
-            return
-        if kind == "link_lost":
+        r = reconcile(ev, t, is_in_flight=self._m.is_in_flight, is_stop_latched=self._stop_latched)
+        if r.action is RobotAction.LATCH:
+            self._latch(r.reason, robot, now, AbortCause.ROBOT_ESTOP, AbortedBy.ROBOT)
+        elif r.action is RobotAction.ABORT:
+            assert r.cause is not None
+            self._abort(r.reason, r.cause, AbortedBy.ROBOT, robot, now)
+        elif r.action is RobotAction.LINK_LOST:
             self._on_link_lost(robot, now)
-            return
-        if kind == "error" and ev.data.get("wire") == "BOOT" and self._m.is_in_flight:
-            self._abort(
-                "the robot rebooted during the trial",
-                AbortCause.ROBOT_REBOOTED,
-                AbortedBy.ROBOT,
-                robot,
-                now,
-            )
-            return
-        if t is None or ev.trial_id is not None:
-            return  # not a teleoperated trial (scripted trials carry an id)
-        if kind == "launched" and t.t_launch_ms is None:
-            t.t_launch_ms = ev.t_robot_ms
-            speed = ev.data.get("speed")
-            t.launch_speed = float(speed) if finite(speed) else None
-            self._stamp_robot(TrialState.LAUNCHED, ev.t_robot_ms)
-        elif kind == "strike_started" and t.t_strike_ms is None and t.strike_angles is not None:
-            t.t_strike_ms = ev.t_robot_ms
-            t.t_strike_event_host_s = ev.t_host_s
-            t1, t2 = ev.data.get("theta1_deg"), ev.data.get("theta2_deg")
-            if finite(t1) and finite(t2):
-                t.strike_report_angles = (float(t1), float(t2))
-            self._stamp_robot(TrialState.STRIKING, ev.t_robot_ms)
-        elif kind == "trial_done" and ev.data.get("is_started") is False:
-            self._on_not_started(t, ev, now)
-        elif kind == "trial_done" and t.robot_result is None:
-            t.robot_result = dict(ev.data)
-            t.t_done_ms = ev.t_robot_ms
-            if t.outcome is None:
-                self._on_robot_result(t, robot, now)
+        elif r.action is RobotAction.NOT_STARTED:
+            self._on_not_started(r.reason, now)
+        elif r.action is RobotAction.RESULT and t is not None:
+            self._on_robot_result(t, robot, now)
 
-    def _on_not_started(self, t: TrialData, ev: RobotEvent, now: float) -> None:
+    def _on_not_started(self, why: str, now: float) -> None:
         """The robot reports that it never ran the trial (refused it): nothing happened, so
         nothing is recorded; the operator is told why and plays on (issue 24)."""
-        refusal = str(ev.data.get("refusal") or "")
-        reason = str(ev.data.get("reason") or "")
-        why = ": ".join(filter(None, (refusal, reason))) or "no reason given"
         if not self._m.fire(TrialEvent.NOT_STARTED, now):
             log.warning("the robot says a trial already saved never ran (%s)", why)
             return
@@ -706,14 +664,6 @@ class TeleopLoop:
         self._m.trial = None
         self._frozen_speed = None
         self._message = f"Not recorded: the robot did not run the trial ({why})."
-
-    def _stamp_robot(self, state: TrialState, t_robot_ms: float | None) -> None:
-        t = self._m.trial
-        if t is None:
-            return
-        for i, tr in enumerate(t.transitions):
-            if tr.state == state and tr.t_robot_ms is None:
-                t.transitions[i] = replace(tr, t_robot_ms=t_robot_ms)
 
     def _on_link_lost(self, robot: Robot | None, now: float) -> None:
         if self._m.is_in_flight:
@@ -727,25 +677,14 @@ class TeleopLoop:
         self._message = LINK_LOST_MESSAGE
 
     def _on_robot_result(self, t: TrialData, robot: Robot | None, now: float) -> None:
-        result = t.robot_result or {}
-        out = str(result.get("outcome", result.get("out", "aborted")))
-        if out == "aborted":
-            self._abort(
-                f"the robot aborted the trial ({result.get('reason') or 'no reason'})",
-                AbortCause.ROBOT_ABORTED,
-                AbortedBy.ROBOT,
-                robot,
-                now,
-            )
-            return
-        if not finite(result.get("delay_ms")):
+        verdict = judge_result(t)
+        if verdict.action is ResultAction.ABORT:
+            assert verdict.cause is not None and verdict.by is not None
+            self._abort(verdict.reason, verdict.cause, verdict.by, robot, now)
+        elif verdict.action is ResultAction.BALL_PASSED:
             self._on_ball_passed(t, robot, now)
-            return
-        if t.strike_angles is None:
-            # A strike the host never sent.
-            self._abort(NO_STRIKE_REASON, AbortCause.NO_STRIKE, AbortedBy.SYSTEM, robot, now)
-            return
-        self._decide(t, out, robot, now, t.t_done_ms)
+        else:
+            self._decide(t, verdict.out, robot, now, t.t_done_ms)
 
     def _decide(
         self, t: TrialData, out: str, robot: Robot | None, now: float, t_robot_ms: float | None
@@ -793,22 +732,13 @@ class TeleopLoop:
             # The STRIKE reached the robot just after it had decided: a late strike too.
             self._message = "Striking after the ball passed..."
 
-    def _robot_now_ms(self, robot: Robot | None) -> float | None:
-        """The robot clock now: its freshest stamp (telemetry or an event) carried on by the
-        host clock since that stamp arrived (fresh telemetry keeps the carry-on short)."""
-        best = self._robot_stamp
-        st = robot.latest_state() if robot is not None else None
-        if st is not None and (best is None or st.t_host_s >= best[1]):
-            best = (st.t_robot_ms, st.t_host_s)
-        if best is None:
-            return None
-        return best[0] + max(time.monotonic() - best[1], 0.0) * 1000.0
-
     def _late_window_left_ms(self, t: TrialData, robot: Robot | None, now: float) -> float:
         return late_window_left_ms(
             self._limits(robot).delay_max_ms,
             t_launch_robot_ms=robot_launch_ms(t),
-            robot_now_ms=self._robot_now_ms(robot),
+            robot_now_ms=self._robot_clock.now_ms(
+                robot.latest_state() if robot is not None else None, time.monotonic()
+            ),
             since_launch_host_ms=(now - t.t_launch_host_s) * 1000.0,
         )
 
