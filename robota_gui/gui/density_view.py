@@ -30,6 +30,7 @@ from PySide6.QtGui import (
 from PySide6.QtWidgets import (
     QGraphicsItem,
     QGraphicsPathItem,
+    QGraphicsRectItem,
     QGraphicsWidget,
     QVBoxLayout,
     QWidget,
@@ -39,7 +40,9 @@ from robota_gui.gui.density_worker import (
     HOLE_LEVELS,
     LINEAR_LEVELS,
     LOG_LEVELS,
+    RANK_LEVELS,
     DensityFrame,
+    density_rank,
     relative_density,
 )
 from robota_gui.learning import DensityGrid, FitnessGaussian, Hole
@@ -106,9 +109,11 @@ class DensityView(QWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.log_scale = False
+        #: 2-D: the map coloured by `density_rank` (the default: it shows structure however
+        #: concentrated the distribution is); off, by the density relative to its peak.
+        self.is_rank_scale = True
         #: 2-D: the map shows the holes alone (their factor) instead of the distribution.
         self.is_hole_map = False
-        self._has_adaptation = False
         self._dim = 0
         self._names: tuple[str, ...] = ()
         self._bounds: tuple[tuple[float, float], ...] = ()
@@ -125,16 +130,14 @@ class DensityView(QWidget):
         # (filling a legend anew, with the learner running, took 15 ms of a frame).
         self._legend_row = QGraphicsWidget()
         self.plot_widget.addItem(self._legend_row, row=0, col=0, colspan=2)
-        # Keyed by (dimension, adaptation holes drawn): the entry for those holes is there
-        # only when some are.
+        # The entry for the holes for wear is there from the start: added when the first such
+        # hole appeared, it rearranged the legend mid-run (issue 25).
         self._legends = {
-            (dim, adapt): pg.LegendItem(labelTextSize="8pt", colCount=LEGEND_COLUMNS)
-            for dim in (1, 2)
-            for adapt in (False, True)
+            dim: pg.LegendItem(labelTextSize="8pt", colCount=LEGEND_COLUMNS) for dim in (1, 2)
         }
         for legend in self._legends.values():
             legend.setParentItem(self._legend_row)
-        self.legend = self._legends[1, False]
+        self.legend = self._legends[1]
         self.plot: pg.PlotItem = self.plot_widget.addPlot(row=1, col=0)
         self.plot.setMenuEnabled(False)
         # The axes (with the 1-D grid lines across the plot) change only when the range or a
@@ -189,6 +192,13 @@ class DensityView(QWidget):
         self.fg_outline.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         self.hole_items = [QGraphicsPathItem() for _ in range(N_DEPTH_CLASSES)]
         self.adapt_item = QGraphicsPathItem()
+        # Outlines are clipped to the learner's box: a wide hole near an edge was drawn out
+        # over the margin and the axes (issue 25). A clip of a rectangle costs nothing per paint.
+        self.box_clip = QGraphicsRectItem()
+        self.box_clip.setPen(QPen(Qt.PenStyle.NoPen))
+        self.box_clip.setFlag(QGraphicsItem.GraphicsItemFlag.ItemClipsChildrenToShape)
+        for item in (self.fg_outline, *self.hole_items, self.adapt_item):
+            item.setParentItem(self.box_clip)
         # Dashed by its path (every other side of each polygon), drawn with a solid pen: Qt's
         # dashed strokes of a hundred ellipses took 4 ms of every paint.
         self.adapt_item.setPen(_cosmetic(_ADAPT, 1.5))
@@ -210,6 +220,11 @@ class DensityView(QWidget):
         success_style = ("o", 9.0, pg.mkPen(_SUCCESS, width=1.5), pg.mkBrush(None))
         failure_style = ("x", 7.0, pg.mkPen(_FAILURE, width=1), pg.mkBrush(_FAILURE))
         self.successes = MarkerLayer([success_style])
+        # A dark ring under each success: on the holes' map the successes sit where the holes
+        # for wear carve deepest (dark), and their green ring alone was lost there (issue 25).
+        self.success_halo = MarkerLayer(
+            [("o", 9.0, pg.mkPen(QColor(0, 0, 0, 210), width=4.5), pg.mkBrush(None))]
+        )
         self.failures = MarkerLayer([failure_style])
         self._success_proxy, self._failure_proxy = (
             pg.ScatterPlotItem(symbol=symbol, size=size, pen=pen, brush=brush)
@@ -230,17 +245,18 @@ class DensityView(QWidget):
         self.last_line = pg.InfiniteLine(
             angle=90, pen=pg.mkPen(_LAST, width=1.5, style=Qt.PenStyle.DotLine)
         )
-        for dim, adapt in self._legends:
-            self._fill_legend(dim, adapt)
+        for dim in self._legends:
+            self._fill_legend(dim)
         self._legend_columns = 0
         self._fit_legend(LEGEND_COLUMNS)
-        self._show_legend(1, False)  # the tab opens on 1-D
+        self._show_legend(1)  # the tab opens on 1-D
         self.n_redraws = 0
         self.shown_values: np.ndarray | None = None
         self._generation = 0  # bumped by configure(): cached keys below go stale
         self._hole_key: tuple | None = None
         self._hole_curve_data: np.ndarray | None = None
         self._marker_key: tuple | None = None
+        self._wear_words = ""
 
     # ------------------------------------------------------------------ set-up
     def configure(
@@ -274,9 +290,11 @@ class DensityView(QWidget):
             self.plot.addItem(self.curve)
             self.plot.addItem(self.hole_curve)
             self.plot.addItem(self.hole_centres)
-            for item in (*self.hole_items, self.adapt_item):
-                self.plot.addItem(item)
+            self.box_clip.setRect(QRectF(x_lo, -1e6, x_hi - x_lo, 2e6))
+            self.fg_outline.setVisible(False)
+            self.plot.addItem(self.box_clip)
             self.plot.addItem(self.failures)
+            self.plot.addItem(self.success_halo)
             self.plot.addItem(self.successes)
             self.plot.addItem(self.last_line)
             self.plot.addItem(self.next_line)
@@ -296,11 +314,12 @@ class DensityView(QWidget):
             self.plot.addItem(self.image)
             # Applied after each setImage: the rect maps the image's pixels, so it needs them.
             self._rect = QRectF(x_lo, y_lo, x_hi - x_lo, y_hi - y_lo)
-            self.plot.addItem(self.fg_outline)
-            for item in (*self.hole_items, self.adapt_item):
-                self.plot.addItem(item)
+            self.box_clip.setRect(self._rect)
+            self.fg_outline.setVisible(True)
+            self.plot.addItem(self.box_clip)  # the Fitness outline and the holes', clipped
             self.plot.addItem(self.hole_centres)
             self.plot.addItem(self.failures)
+            self.plot.addItem(self.success_halo)
             self.plot.addItem(self.successes)
             self.plot.addItem(self.last_marker)
             self.plot.addItem(self.next_marker)
@@ -316,8 +335,8 @@ class DensityView(QWidget):
             self.fg_outline.setPath(path)
             for marker in (self.next_marker, self.last_marker):
                 marker.setVisible(False)
-        self._has_adaptation = False
-        self._show_legend(self._dim, False)
+        self._wear_words = ""
+        self._show_legend(self._dim)
 
     def _set_colour_bar(self) -> None:
         if self.is_hole_map:
@@ -326,16 +345,19 @@ class DensityView(QWidget):
             self.colour_bar.axis.setLabel(HOLE_MAP_LABEL + "  (0 = carved out)")
             return
         self.colour_bar.setColorMap(self.cmap)
+        if self.is_rank_scale:
+            self.colour_bar.setLevels(RANK_LEVELS)
+            self.colour_bar.axis.setLabel("density rank: share of the box less dense")
+            return
         self.colour_bar.setLevels(LOG_LEVELS if self.log_scale else LINEAR_LEVELS)
         self.colour_bar.axis.setLabel(
             "log10 density / peak" if self.log_scale else "density / peak"
         )
 
-    def _fill_legend(self, dim: int, has_adaptation: bool) -> None:
-        """Fill the legend for a 1-D curve or a 2-D map, with or without adaptation holes (at
-        construction: once each). All have two rows, so the plot keeps its place when a run
-        of the other dimension starts or the first adaptation hole appears."""
-        legend = self._legends[dim, has_adaptation]
+    def _fill_legend(self, dim: int) -> None:
+        """Fill the legend for a 1-D curve or a 2-D map (at construction: once each). Both
+        have two rows, so the plot keeps its place when a run of the other dimension starts."""
+        legend = self._legends[dim]
         # A legend entry needs a data item: proxies stand for what is drawn otherwise (the
         # shaded region, the lines, the ellipse).
         if dim == 1:
@@ -356,9 +378,8 @@ class DensityView(QWidget):
             (last_item, "last commanded"),
             (self._shallow_proxy, "shallow hole (outline: width)"),
             (self._deep_proxy, "deep hole"),
+            (self._adapt_proxy, "hole for wear (surprise miss)"),
         ]
-        if has_adaptation:
-            entries.append((self._adapt_proxy, "hole for wear (a surprise failure)"))
         for item, name in entries:
             legend.addItem(item, name)
         # The legend does not change during a run: cached, it is blitted rather than
@@ -373,7 +394,7 @@ class DensityView(QWidget):
             return
         self._legend_columns = columns
         for legend in self._legends.values():
-            legend.setColumnCount(columns)
+            _lay_out_legend(legend, columns)
         height = max(legend.boundingRect().height() for legend in self._legends.values())
         self._legend_row.setMinimumHeight(height)
         self._legend_row.setMaximumHeight(height)
@@ -387,13 +408,27 @@ class DensityView(QWidget):
             if max(lg.boundingRect().width() for lg in self._legends.values()) <= room:
                 break
 
-    def _show_legend(self, dim: int, has_adaptation: bool) -> None:
-        self.legend = self._legends[dim, has_adaptation]
+    def _show_legend(self, dim: int) -> None:
+        self.legend = self._legends[dim]
         for key, legend in self._legends.items():
-            legend.setVisible(key == (dim, has_adaptation))
+            legend.setVisible(key == dim)
 
     def set_log_scale(self, on: bool) -> None:
         self.log_scale = bool(on)
+
+    def set_rank_scale(self, on: bool) -> None:
+        """2-D: colour the map by rank (`density_rank`) or by the density over its peak
+        (linear or log); takes effect from the next `show_state`."""
+        self.is_rank_scale = bool(on)
+        if self._dim == 2:
+            self._set_colour_bar()
+
+    @property
+    def map_scale(self) -> str:
+        """The 2-D map's scale: "rank", "log" or "linear"."""
+        if self.is_rank_scale:
+            return "rank"
+        return "log" if self.log_scale else "linear"
 
     def set_hole_map(self, on: bool) -> None:
         """2-D: show the holes alone (their factor) instead of the distribution; takes effect
@@ -448,15 +483,23 @@ class DensityView(QWidget):
                     self.image.setImage(factor, levels=HOLE_LEVELS, autoLevels=False)
                 self.image.setRect(_image_rect(grid, self._rect))
             else:
-                rgba = getattr(grid, "rgba_log" if self.log_scale else "rgba_linear", None)
+                scale = self.map_scale
+                levels = {"rank": RANK_LEVELS, "log": LOG_LEVELS}.get(scale, LINEAR_LEVELS)
+                if scale == "rank":
+                    rel = getattr(grid, "relative_rank", None)
+                    if rel is None:  # a frame made for another scale, or a bare grid
+                        rel = density_rank(np.asarray(grid.values))
+                    self.shown_values = rel
+                rgba = getattr(grid, f"rgba_{scale}", None)
                 if rgba is not None:  # coloured off the GUI thread: a plain blit here
                     self.image.setLookupTable(None)
                     self.image.setImage(rgba, autoLevels=False, levels=None)
                 else:
-                    levels = LOG_LEVELS if self.log_scale else LINEAR_LEVELS
                     self.image.setColorMap(self.cmap)
                     self.image.setImage(rel, levels=levels, autoLevels=False)
                 self.image.setRect(_image_rect(grid, self._rect))
+        if grid is not None:
+            self._show_wear_words(getattr(grid, "wear_moved", None), getattr(grid, "wear_axis", 0))
         # Only what changed is handed to pyqtgraph: each setData costs a re-layout.
         table = HoleTable.from_holes(holes, max(len(self._names), 1))
         n_holes = len(table)
@@ -475,10 +518,6 @@ class DensityView(QWidget):
         if hole_key != self._hole_key:
             self._hole_key = hole_key
             self._draw_holes(table)
-            has_adaptation = bool(table.is_adaptation.any())
-            if has_adaptation != self._has_adaptation:
-                self._has_adaptation = has_adaptation
-                self._show_legend(self._dim, has_adaptation)
         pts = trials.points
         marker_key = (
             self._generation,
@@ -493,6 +532,7 @@ class DensityView(QWidget):
         if self._dim == 1:
             y_mark = self._trial_row_y()
             self.successes.set_points(pts[ok, 0], np.full(int(ok.sum()), y_mark))
+            self.success_halo.set_points(pts[ok, 0], np.full(int(ok.sum()), y_mark))
             self.failures.set_points(pts[~ok, 0], np.full(int((~ok).sum()), y_mark))
             for line, p in ((self.next_line, next_point), (self.last_line, last_point)):
                 line.setVisible(p is not None)
@@ -500,11 +540,48 @@ class DensityView(QWidget):
                     line.setValue(float(p[0]))
         else:
             self.successes.set_points(pts[ok, ax[0]], pts[ok, ax[1]])
+            self.success_halo.set_points(pts[ok, ax[0]], pts[ok, ax[1]])
             self.failures.set_points(pts[~ok, ax[0]], pts[~ok, ax[1]])
             for marker, p in ((self.next_marker, next_point), (self.last_marker, last_point)):
                 marker.setVisible(p is not None)
                 if p is not None:
                     marker.setPos(float(p[ax[0]]), float(p[ax[1]]))
+
+    @property
+    def wear_words(self) -> str:
+        """What the axis under the plot says of the holes' move with the wear ("" if none)."""
+        return self._wear_words
+
+    def _show_wear_words(self, moved: float | None, axis: int) -> None:
+        """Say why the holes are not on their failures when the learner tracks wear.
+
+        With adapt to wear, holes live in the frame that moves with the wear tracker's
+        estimate: each is drawn where its failure would fall on the robot now, that is moved
+        by the estimated wear since its trial, while the trials are marked where they ran
+        (issue 25: the 1-D holes sat about 100 ms right of their failures, unexplained).
+        Said in the label of the axis along which they move; redrawn only when the rounded
+        estimate changes (the axis is cached)."""
+        if moved is None or axis not in self._axes or not self._names:
+            words = ""
+        else:
+            name = self._names[axis]
+            unit = "ms" if name == "delay_ms" else ""
+            amount = f"{moved:+.0f} {unit}".rstrip() if unit else f"{moved:+.3g}"
+            # The oldest holes moved furthest: the estimate covers all since the first trial.
+            words = f"holes moved with the wear (up to {amount}), trials where they ran"
+        if words == self._wear_words:
+            return
+        self._wear_words = words
+        self.plot_widget.setToolTip(
+            "With adapt to wear, each hole moves with the wear tracker's estimate of how far "
+            "the robot's success region has moved since the hole's trial, so it sits where its "
+            "failure would fall on the robot now; the trials are marked where they ran."
+            if words
+            else ""
+        )
+        position = "bottom" if axis == self._axes[0] else "left"
+        label = _label(self._names[axis]) if self._names else " "
+        self.plot.setLabel(position, f"{label}   · {words}" if words else label)
 
     def _axis_y(self) -> float:
         """1-D: the row under the curve where the holes sit (Fig 5)."""
@@ -681,6 +758,30 @@ class MarkerLayer(pg.GraphicsObject):
             frags[:, 2:6] = (0.0, 0.0, sprite.width(), sprite.height())
             frags[:, 6:10] = (1.0 / dpr, 1.0 / dpr, 0.0, 1.0)
             p.drawPixmapFragments(*self._fragments.drawargs(), sprite)
+
+
+def _lay_out_legend(legend: pg.LegendItem, columns: int) -> None:
+    """Entries row by row in ``columns`` columns. pyqtgraph's own ``setColumnCount`` places
+    entries from the layout's old column count, which a grid layout never lowers: after a
+    few resizes its legends came out wider with fewer columns, and ran off a narrow window."""
+    legend.columnCount = columns
+    legend.rowCount = math.ceil(len(legend.items) / columns)
+    layout = legend.layout
+    for i in range(layout.count() - 1, -1, -1):
+        layout.removeAt(i)
+    widths = [0.0] * (2 * columns)
+    heights = [0.0] * legend.rowCount
+    for i, (sample, label) in enumerate(legend.items):
+        row, col = divmod(i, columns)
+        layout.addItem(sample, row, 2 * col, alignment=Qt.AlignmentFlag.AlignVCenter)
+        layout.addItem(label, row, 2 * col + 1)
+        for k, item in ((2 * col, sample), (2 * col + 1, label)):
+            # Preferred sizes: ``width()`` (what pyqtgraph's updateSize sums) is the size the
+            # last, wider layout stretched the item to.
+            hint = item.effectiveSizeHint(Qt.SizeHint.PreferredSize)
+            widths[k] = max(widths[k], hint.width() + 3.0)
+            heights[row] = max(heights[row], hint.height())
+    legend.setGeometry(0.0, 0.0, sum(widths), sum(heights))
 
 
 def _ellipses_path(

@@ -23,6 +23,8 @@ from robota_gui.learning.run_loop import TrialEvent
 #: linear density relative to the current peak, or its log10 over six decades.
 LINEAR_LEVELS = (0.0, 1.0)
 LOG_LEVELS = (-6.0, 0.0)
+#: The 2-D map by rank: the share of the box's cells less dense than the cell, 0 to 1.
+RANK_LEVELS = (0.0, 1.0)
 #: The map of the holes alone: their factor Π(1 − h·e), 0 (carved out) to 1 (untouched).
 HOLE_LEVELS = (0.0, 1.0)
 #: Frames are not made faster than the window redraws (30 per second).
@@ -44,6 +46,27 @@ def relative_density(values: np.ndarray, log_scale: bool) -> np.ndarray:
         np.divide(rel, math.log(10.0), out=rel)
         return np.clip(rel, *LOG_LEVELS, out=rel)
     return np.exp(rel, out=rel)
+
+
+def density_rank(values: np.ndarray) -> np.ndarray:
+    """Per cell, the share of the box's cells (finite values) less dense than it, 0 to 1
+    (ties share their mean rank); cells outside the box (−inf) are 0.
+
+    Why (issue 25): after a run that adapts to wear the distribution sits in a few cells
+    (its 99th percentile was 1e-11 of the peak), so a map of the density relative to its
+    peak, even over six decades of a log scale, was dark all over. Ranks show where the
+    learner would look next in order, whatever the spread of the values."""
+    out = np.zeros(values.shape)
+    finite = np.isfinite(values)
+    v = values[finite]
+    if v.size < 2:
+        out[finite] = 1.0
+        return out
+    ordered = np.sort(v)
+    below = np.searchsorted(ordered, v, side="left")
+    ties = np.searchsorted(ordered, v, side="right") - below
+    out[finite] = (below + 0.5 * (ties - 1)) / (v.size - 1)
+    return out
 
 
 def _relative_density_of_finite(values: np.ndarray, log_scale: bool) -> np.ndarray:
@@ -83,6 +106,9 @@ class DensityFrame:
     #: The holes alone: Π(1 − h·e) per cell, 1 where nothing is carved (section II-D).
     hole_factor: np.ndarray | None = None
     rgba_holes: np.ndarray | None = None  # 2-D: the hole factor coloured, as rgba_linear
+    #: 2-D: `density_rank` of the values, and coloured (None in 1-D).
+    relative_rank: np.ndarray | None = None
+    rgba_rank: np.ndarray | None = None
 
 
 class DensityWorker:
@@ -107,6 +133,9 @@ class DensityWorker:
         self._hole_lut = hole_lut  # the same for the map of the holes alone
         #: Colour the holes' map too (the view shows it); set from the GUI thread, read here.
         self.is_hole_map_wanted = False
+        #: The 2-D map's scale the view shows ("rank", "linear" or "log"): only its colours
+        #: are made per frame (each costs about a millisecond here); set from the GUI thread.
+        self.scale_wanted = "rank"
         self._gate = gate  # the window's frame: new frames are made between its paints
         self._cond = threading.Condition()
         self._pending: list[TrialEvent] = []
@@ -232,6 +261,8 @@ class DensityWorker:
         n = md.n_trials
         values = np.array(grid.values)
         hole_factor = np.exp(grid.hole_log_factor)
+        scale = self.scale_wanted
+        rank = density_rank(values) if values.ndim == 2 and scale == "rank" else None
         frame = DensityFrame(
             serial=self._serial + 1,
             scrub=scrub,
@@ -246,8 +277,8 @@ class DensityWorker:
             stage=md.stage,
             relative_linear=(linear := relative_density(values, log_scale=False)),
             relative_log=(log := relative_density(values, log_scale=True)),
-            rgba_linear=self._colour(linear, LINEAR_LEVELS),
-            rgba_log=self._colour(log, LOG_LEVELS),
+            rgba_linear=self._colour(linear, LINEAR_LEVELS) if scale == "linear" else None,
+            rgba_log=self._colour(log, LOG_LEVELS) if scale == "log" else None,
             wear_moved=md.wear_moved,
             wear_axis=md.options.drift_axis,
             hole_factor=hole_factor,
@@ -256,6 +287,8 @@ class DensityWorker:
                 if self._hole_lut is not None and self.is_hole_map_wanted
                 else None
             ),
+            relative_rank=rank,
+            rgba_rank=None if rank is None else self._colour(rank, RANK_LEVELS),
         )
         with self._cond:
             self._serial += 1

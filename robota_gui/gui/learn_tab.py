@@ -208,6 +208,15 @@ class LearnTab(QWidget):
         )
         self.log_scale = QCheckBox("log-scale density")
         self.log_scale.toggled.connect(self._on_log_scale)
+        self.rank_scale = QCheckBox("2-D map: colour by rank")
+        self.rank_scale.setChecked(True)
+        self.rank_scale.setToolTip(
+            "Colour each cell by the share of the box that is less dense (its rank), so the "
+            "map shows where the learner looks first even when nearly all of the density sits "
+            "in a few cells, as after a run that adapts to wear. Off: the density over its "
+            "peak (linear, or log10 with the box above)"
+        )
+        self.rank_scale.toggled.connect(self._on_rank_scale)
         self.hole_map = QCheckBox("2-D map: the holes alone")
         self.hole_map.setToolTip(
             "Colour the map by the holes' factor Π(1 − h·e) (section II-D): 1 where the "
@@ -239,6 +248,7 @@ class LearnTab(QWidget):
         form.addRow("Simulator wears", self.wear_model)
         form.addRow(self.adapt)
         form.addRow(self.log_scale)
+        form.addRow(self.rank_scale)
         form.addRow(self.hole_map)
         settings_box = QGroupBox("Settings")
         settings_box.setLayout(form)
@@ -379,6 +389,7 @@ class LearnTab(QWidget):
             "n_init": self.n_init, "oracle": self.oracle, "n_trials": self.n_trials,
             "n_successes": self.n_successes, "seed": self.seed, "fast": self.fast,
             "wear_model": self.wear_model, "adapt": self.adapt, "log_scale": self.log_scale,
+            "rank_scale": self.rank_scale,
         }  # fmt: skip
 
     def settings_from_fields(self) -> LearnSettings:
@@ -718,6 +729,7 @@ class LearnTab(QWidget):
             hole_lut=self.view.hole_lut,
         )
         self.density.is_hole_map_wanted = self.hole_map.isChecked()
+        self.density.scale_wanted = self.view.map_scale
         self.fitness = space.fitness()
         self.view.configure(space.names, space.bounds, self.fitness)
         self.metric_labels["session"].setText(session_id or "–")
@@ -859,8 +871,16 @@ class LearnTab(QWidget):
             self.density.is_hole_map_wanted = on
         self._dirty = True
 
+    def _on_rank_scale(self, on: bool) -> None:
+        self.view.set_rank_scale(on)
+        if self.density is not None:
+            self.density.scale_wanted = self.view.map_scale
+        self._dirty = True
+
     def _on_log_scale(self, on: bool) -> None:
         self.view.set_log_scale(on)
+        if self.density is not None:
+            self.density.scale_wanted = self.view.map_scale
         if self.space is not None:
             self.view.configure(self.space.names, self.space.bounds, self.fitness)
         self._dirty = True

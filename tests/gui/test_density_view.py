@@ -4,6 +4,8 @@ depth."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -75,8 +77,9 @@ def test_the_legend_and_the_axes_keep_their_place_when_a_run_starts(qtbot):
     assert before[1:] == one_d[1:] == two_d[1:]
     assert "MultiDonut density" in labels_1d and "MultiDonut density" not in labels_2d
     assert "deep hole" in labels_1d and "success" in labels_2d
-    # No adaptation holes drawn, so none in the legend (the learner has made none yet).
-    assert not any("wear" in text for text in labels_1d + labels_2d)
+    # The holes for wear have their entry from the start: added with the first such hole,
+    # it rearranged the legend mid-run (issue 25).
+    assert all(any("wear" in text for text in labels) for labels in (labels_1d, labels_2d))
 
 
 def test_a_narrow_view_wraps_its_legend_instead_of_cutting_it(qtbot):
@@ -156,7 +159,7 @@ def test_the_1d_view_draws_the_hole_factor_as_its_own_curve(qtbot):
     np.testing.assert_allclose(log_ys, np.clip(grid.hole_log_factor / np.log(10), -6, 0))
 
 
-def test_outlines_are_coloured_by_depth_and_adaptation_holes_join_the_legend(qtbot):
+def test_outlines_are_coloured_by_depth_and_the_legend_stays_when_a_hole_for_wear_comes(qtbot):
     from robota_gui.learning import Hole
 
     view = DensityView()
@@ -173,13 +176,19 @@ def test_outlines_are_coloured_by_depth_and_adaptation_holes_join_the_legend(qtb
     colours = [item.pen().color().name() for item in view.hole_items]
     assert len(set(colours)) == len(colours)  # depth reads as colour
     assert view.adapt_item.path().isEmpty()
-    labels = [label.text for _, label in view.legend.items]
-    assert not any("wear" in text for text in labels)
+    legend = view.legend
+
+    def entries() -> list[tuple[str, float, float]]:
+        return [(label.text, label.pos().x(), label.pos().y()) for _, label in legend.items]
+
+    before = entries()
+    assert any("wear" in text for text, _, _ in before)
     surprise = Hole(np.array([1000.0, 0.5]), cov, 0.5, 3, True)
     view.show_state(None, [shallow, deep, surprise], no_trials, None, None)
     assert not view.adapt_item.path().isEmpty()
-    labels = [label.text for _, label in view.legend.items]
-    assert any("wear" in text for text in labels) and view.legend.isVisible()
+    # The same legend, its entries where they were (issue 25: it rearranged mid-run).
+    assert view.legend is legend and legend.isVisible()
+    assert entries() == before
 
 
 def test_the_2d_map_leaves_a_margin_so_points_on_the_box_edge_show_whole(qtbot):
@@ -370,3 +379,134 @@ def test_a_marker_layer_paints_its_markers_where_its_transform_puts_them(qtbot):
     painter.end()
     assert image.pixelColor(25, 50).red() == 255 and image.pixelColor(75, 50).red() == 255
     assert image.pixelColor(50, 50).alpha() == 0  # nothing between the two markers
+
+
+def _wearing_learner(dim: int) -> MultiDonut:
+    """A learner that adapts to wear, told robot outcomes of a region moving to later ΔT."""
+    from robota_gui.experiments.learning_session import ADAPT_TO_WEAR_OPTIONS
+    from robota_gui.learning import MultiDonutOptions
+
+    fg = table1_fitness(dim)
+    bounds = [(0.0, 2000.0), (0.0, 1.0)][:dim]
+    md = MultiDonut(bounds, fitness=fg, seed=5, options=MultiDonutOptions(**ADAPT_TO_WEAR_OPTIONS))
+    x = np.array(fg.mean, dtype=float)
+    for k in range(30):
+        hit = k % 3 != 2
+        md.tell(x, hit, wearing=True)
+        x = x.copy()
+        x[0] += 40.0 if hit else -10.0  # the hits go on later and later
+    return md
+
+
+def _frame(md: MultiDonut, shape: int = 64):
+    """The density thread's frame of ``md`` (made by a real `DensityWorker`)."""
+    from robota_gui.gui.density_worker import DensityWorker
+
+    bounds = [(0.0, 2000.0), (0.0, 1.0)][: md.dim]
+    worker = DensityWorker(md, lambda m: DensityGrid(m, *bounds, shape=shape))
+    try:
+        assert worker.wait_idle(30.0)
+        deadline = time.monotonic() + 30.0
+        while worker.latest() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        frame = worker.latest()
+    finally:
+        worker.stop()
+    assert frame is not None
+    return frame
+
+
+def test_an_adapted_runs_2d_map_shows_structure_by_rank(qtbot):
+    # After a run that adapts to wear nearly all the density is in a few cells: relative to
+    # its peak the map was dark all over (issue 25). By rank it spans the whole colour bar.
+    md = _wearing_learner(2)
+    frame = _frame(md)
+    inside = np.isfinite(frame.values)
+    assert np.percentile(frame.relative_linear[inside], 99) < 0.05  # the old map: dark
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.configure(("delay_ms", "speed"), [(0.0, 2000.0), (0.0, 1.0)], md.fitness)
+    trials = ViewTrials(points=md.told_points, outcomes=md.told_successes)
+    view.show_state(frame, frame.holes, trials, None, None)
+    shown = view.shown_values[inside]
+    assert view.map_scale == "rank" and "rank" in view.colour_bar.axis.labelText
+    assert np.percentile(shown, 10) < 0.2 and np.percentile(shown, 90) > 0.8
+    # Ordered as the density is: the densest cell has the top rank.
+    assert shown[np.argmax(frame.values[inside])] == pytest.approx(1.0)
+    view.set_rank_scale(False)  # the density over its peak, as before
+    view.show_state(frame, frame.holes, trials, None, None)
+    np.testing.assert_array_equal(view.shown_values, frame.relative_linear)
+
+
+def test_density_rank_orders_cells_and_shares_ties():
+    from robota_gui.gui.density_worker import density_rank
+
+    values = np.array([[0.0, -np.inf, 5.0], [5.0, -2.0, 1.0]])
+    rank = density_rank(values)
+    finite = np.isfinite(values)
+    assert rank[~finite].tolist() == [0.0]
+    # Five cells in the box: -2 lowest, then 0, 1, and the two 5s sharing the top ranks.
+    assert rank[1, 1] == 0.0 and rank[0, 0] == 0.25 and rank[1, 2] == 0.5
+    assert rank[0, 2] == rank[1, 0] == 0.875
+
+
+def test_hole_outlines_are_clipped_to_the_box(qtbot):
+    view = DensityView()
+    qtbot.addWidget(view)
+    bounds = [(0.0, 2000.0), (0.0, 1.0)]
+    view.configure(("delay_ms", "speed"), bounds, table1_fitness(2))
+    from robota_gui.learning import Hole
+
+    wide = Hole(np.array([1950.0, 0.1]), np.diag([400.0**2, 0.3**2]), 0.9, 1, False)
+    no_trials = ViewTrials(points=np.empty((0, 2)), outcomes=np.empty(0, bool))
+    view.show_state(None, [wide], no_trials, None, None)
+    drawn = view.hole_items[-1]
+    assert drawn.path().boundingRect().right() > 2000.0  # the outline runs past the box...
+    clip = drawn.parentItem()
+    flag = clip.flags() & clip.GraphicsItemFlag.ItemClipsChildrenToShape
+    assert clip is view.box_clip and flag  # ...and is painted only inside it (issue 25)
+    assert clip.rect() == view._rect == clip.shape().boundingRect()
+    assert view.adapt_item.parentItem() is clip and view.fg_outline.parentItem() is clip
+    assert clip.scene() is view.plot.scene()
+
+
+def test_successes_have_a_dark_ring_under_them_on_any_map(qtbot):
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.configure(("delay_ms", "speed"), [(0.0, 2000.0), (0.0, 1.0)], table1_fitness(2))
+    view.set_hole_map(True)
+    pts = np.array([[1200.0, 0.9], [1300.0, 0.9], [400.0, 0.2]])
+    trials = ViewTrials(points=pts, outcomes=np.array([True, True, False]))
+    view.show_state(None, [], trials, None, None)
+    hx, hy = view.success_halo.getData()
+    sx, sy = view.successes.getData()
+    np.testing.assert_array_equal(hx, sx)
+    np.testing.assert_array_equal(hy, sy)
+    items = view.plot.vb.addedItems
+    # Under the green rings, over every hole's outline and centre marker.
+    assert items.index(view.box_clip) < items.index(view.hole_centres)
+    assert items.index(view.hole_centres) < items.index(view.success_halo)
+    assert items.index(view.success_halo) < items.index(view.successes)
+
+
+def test_the_1d_axis_says_why_holes_sit_right_of_their_failures(qtbot):
+    # With adapt to wear the holes move with the wear tracker's estimate, so in 1-D they sat
+    # right of their failures with no word of why (issue 25).
+    md = _wearing_learner(1)
+    frame = _frame(md, shape=200)
+    assert frame.wear_moved is not None and frame.wear_moved > 50.0
+    holes = md.hole_table
+    failures = md.told_points[~md.told_successes, 0]
+    assert np.all(holes.centres[:, 0] > failures)  # moved on from where they failed
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.configure(("delay_ms",), [(0.0, 2000.0)], md.fitness)
+    trials = ViewTrials(points=md.told_points, outcomes=md.told_successes)
+    view.show_state(frame, frame.holes, trials, None, None)
+    words = f"holes moved with the wear (up to {frame.wear_moved:+.0f} ms)"
+    assert words in view.wear_words
+    assert words in view.plot.getAxis("bottom").labelText
+    assert "wear tracker" in view.plot_widget.toolTip()
+    still = _frame(MultiDonut([(0.0, 2000.0)], fitness=md.fitness, seed=5), shape=200)
+    view.show_state(still, still.holes, trials, None, None)
+    assert view.wear_words == "" and view.plot.getAxis("bottom").labelText == "ΔT (ms)"

@@ -12,7 +12,7 @@ import pytest
 
 from robota_gui.config import Config, RobotConfig, SessionsConfig
 from robota_gui.experiments.learning_session import LearnSettings
-from robota_gui.gui.density_worker import relative_density
+from robota_gui.gui.density_worker import density_rank, relative_density
 from robota_gui.gui.learn_tab import GRID_CELLS_1D, GRID_CELLS_2D, REDRAW_HZ, LearnTab
 from robota_gui.learning import DensityGrid
 from robota_gui.learning.run_loop import Phase, RunStatus
@@ -79,12 +79,19 @@ def test_fast_run_of_100_trials_shows_the_learners_state(qtbot, tab, services):
     reference = DensityGrid(md, *md.bounds.tolist(), shape=GRID_CELLS_2D)
     finite = np.isfinite(reference.values)
     np.testing.assert_allclose(frame.values[finite], reference.values[finite], atol=1e-9)
-    shown = relative_density(reference.values, log_scale=False)
+    # By default the 2-D map is coloured by rank (issue 25), on the fixed levels 0 to 1.
+    assert tab.view.map_scale == "rank"
+    shown = density_rank(frame.values)  # the values match the reference: checked above
     np.testing.assert_allclose(tab.view.shown_values, shown, atol=1e-9)
-    # The image is that density through the colour map, at the fixed levels.
+    # The image is that rank through the colour map.
     lut = tab.view.lut
     expected = lut[np.minimum((shown * 255).astype(int), 255)]
     np.testing.assert_array_equal(tab.view.image.image, expected)
+    # The density over its peak, as before, with the rank unticked.
+    tab.rank_scale.setChecked(False)
+    shown = relative_density(reference.values, log_scale=False)
+    qtbot.waitUntil(lambda: np.allclose(tab.view.shown_values, shown, atol=1e-9), timeout=5000)
+    tab.rank_scale.setChecked(True)
     # Holes: one ellipse centre per hole, at the learner's centres.
     xs, ys = tab.view.hole_centres.getData()
     centres = np.array([h.centre for h in md.holes])
