@@ -1,6 +1,7 @@
 """Calibration of the simulated volunteers against the paper's human data (section II-B,
-Table I): many 13 × 20 cohorts on bare physics, plus one short cohort through the real teleop
-path (its wall time per trial and its statistics).
+Table I): many 13 × 20 cohorts on bare physics, the experiments' 13 × 20 cohort on a virtual
+clock, plus one short cohort through the real teleop path (its wall time per trial and its
+statistics).
 
     python benchmarks/bench_experiments_volunteers.py [--cohorts 20] [--teleop-subjects 3]
 """
@@ -17,6 +18,7 @@ from robota_gui.experiments.session_stats import compare_with_paper, decided_tri
 from robota_gui.experiments.volunteers import (
     make_profiles,
     physics_subjects,
+    record_virtual_sessions,
     record_volunteer_sessions,
 )
 from robota_gui.storage import SessionStore
@@ -49,6 +51,17 @@ def main(argv: list[str] | None = None) -> int:
     _report(f"bare physics, {args.cohorts} cohorts of 13 × 20", records)
     print("  hit rate by block of 5 trials:", np.round(per_block / (13 * args.cohorts), 3))
     print(f"  ({time.perf_counter() - t0:.1f} s)")
+
+    with tempfile.TemporaryDirectory() as root:
+        # The experiments' volunteers: the same model on the simulator's firmware on a
+        # virtual clock (issue 25), 13 × 20 as the paper, seed 0.
+        store = SessionStore(root)
+        t1 = time.perf_counter()
+        list(record_virtual_sessions(store, make_profiles(13, seed=0), 20))
+        wall = time.perf_counter() - t1
+        virtual = [t for s in store.list() for t in store.load(s.session_id).trials]
+        _report("virtual clock (the experiments' volunteers), 13 × 20", virtual)
+        print(f"  wall {wall:.1f} s for {len(virtual)} trials")
 
     with tempfile.TemporaryDirectory() as root:
         store = SessionStore(root)
