@@ -485,12 +485,15 @@ class DensityView(QWidget):
             else:
                 scale = self.map_scale
                 levels = {"rank": RANK_LEVELS, "log": LOG_LEVELS}.get(scale, LINEAR_LEVELS)
+                is_frame = isinstance(grid, DensityFrame)
                 if scale == "rank":
-                    rel = getattr(grid, "relative_rank", None)
+                    rel = grid.relative_rank if is_frame else None
                     if rel is None:  # a frame made for another scale, or a bare grid
                         rel = density_rank(np.asarray(grid.values))
                     self.shown_values = rel
-                rgba = getattr(grid, f"rgba_{scale}", None)
+                    rgba = grid.rgba_rank if is_frame else None
+                else:
+                    rgba = getattr(grid, "rgba_log" if scale == "log" else "rgba_linear", None)
                 if rgba is not None:  # coloured off the GUI thread: a plain blit here
                     self.image.setLookupTable(None)
                     self.image.setImage(rgba, autoLevels=False, levels=None)
@@ -764,7 +767,7 @@ def _lay_out_legend(legend: pg.LegendItem, columns: int) -> None:
     """Entries row by row in ``columns`` columns. pyqtgraph's own ``setColumnCount`` places
     entries from the layout's old column count, which a grid layout never lowers: after a
     few resizes its legends came out wider with fewer columns, and ran off a narrow window."""
-    legend.columnCount = columns
+    legend.setColumnCount(columns)  # its count (read when an entry is added), then laid anew
     legend.rowCount = math.ceil(len(legend.items) / columns)
     layout = legend.layout
     for i in range(layout.count() - 1, -1, -1):
