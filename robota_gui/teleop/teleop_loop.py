@@ -40,7 +40,7 @@ from typing import Any
 
 from robota_gui.inputs.interface import InputEvent, InputSample, InputSource, StrikeTrigger
 from robota_gui.robot.interface import JointLimits, Robot, RobotError, RobotEvent
-from robota_gui.storage import SessionWriter, StorageError, TrialRecord
+from robota_gui.storage import SessionWriter, TrialRecord
 from robota_gui.storage.records import AbortCause, AbortedBy
 from robota_gui.teleop.robot_events import (
     ResultAction,
@@ -73,6 +73,7 @@ from robota_gui.teleop.teleop_types import (
     TeleopSettings,
     TeleopSnapshot,
 )
+from robota_gui.teleop.trial_commit import TrialStore, commit_payload
 from robota_gui.teleop.trial_machine import Transition as Transition
 from robota_gui.teleop.trial_machine import (
     TrialData,
@@ -81,7 +82,7 @@ from robota_gui.teleop.trial_machine import (
     TrialState,
     is_deflection_strike_due,
 )
-from robota_gui.teleop.trial_records import robot_launch_ms, trial_values
+from robota_gui.teleop.trial_records import robot_launch_ms
 
 __all__ = [
     "LINK_LOST_MESSAGE",
@@ -166,7 +167,6 @@ class TeleopLoop:
         self._arbiter = arbiter
         self._limits_override = limits
         self._clock = clock
-        self._on_trial = on_trial
         self._requests: queue.SimpleQueue[tuple[RequestKind, tuple[Any, ...]]] = queue.SimpleQueue()
         self._handlers: dict[RequestKind, Callable[..., None]] = {
             RequestKind.START_SESSION: self._on_start_session,
@@ -187,22 +187,14 @@ class TeleopLoop:
         self._unsubscribe = slot.subscribe(self._robot_events.append)
         self._thread: threading.Thread | None = None
         self._stop_flag = threading.Event()
-        self._storage = ThreadPoolExecutor(1, thread_name_prefix="teleop-storage")
+        self._store = TrialStore(on_trial)
         self._safety = ThreadPoolExecutor(1, thread_name_prefix="teleop-estop")
-        self._committed = threading.Condition()
-        self._n_committed = 0
-        self._committed_records: list[TrialRecord] = []
-        self._trials_lock = threading.Lock()
-        self._trials_cache: tuple[TrialRecord, ...] = ()
-        self._trials_dirty = False
         # loop-thread state
         self._m = TrialMachine()
         self._message = "Start a session to play."
         self._writer: SessionWriter | None = None
         self._is_practice = False
         self._quota = 0
-        self._trials: list[TrialRecord] = []
-        self._n_practice = 0
         self._pending_commit: Future[TrialRecord | None] | None = None
         self._reset_until_s = 0.0
         self._is_home_sent = False
@@ -246,7 +238,7 @@ class TeleopLoop:
         self._thread = None
         with contextlib.suppress(Exception):
             self._unsubscribe()
-        self._storage.shutdown(wait=True)
+        self._store.shutdown()
         self._safety.shutdown(wait=True)
 
     @property
@@ -349,14 +341,9 @@ class TeleopLoop:
     def run_trials(self, n: int, timeout_s: float = 60.0) -> list[TrialRecord]:
         """Block until `n` more trials are committed (or the session ends, or the timeout);
         returns those records. For headless runs; never call it from the GUI thread."""
-        with self._committed:
-            start = self._n_committed
+        start = self._store.n_committed
         deadline = time.monotonic() + timeout_s
-        while True:
-            with self._committed:
-                if self._n_committed - start >= n:
-                    break
-                self._committed.wait(0.02)
+        while not self._store.wait_committed(start + n, 0.02):
             snap = self.snapshot()
             if time.monotonic() > deadline or (
                 not snap.is_session_active and self._pending_commit is None
@@ -364,8 +351,7 @@ class TeleopLoop:
                 break
             if not self.is_running:
                 self.step()
-        with self._committed:
-            return self._committed_records[start : start + n]
+        return self._store.committed_records(start, n)
 
     def swing_stops(self) -> list[SwingStop]:
         """Every swing stopped because the input was lost, oldest first (tests, benchmarks)."""
@@ -453,10 +439,7 @@ class TeleopLoop:
         self._writer = writer
         self._is_practice = writer is None
         self._quota = quota
-        with self._trials_lock:
-            self._trials = list(previous)
-            self._trials_dirty = True
-        self._n_practice = 0
+        self._store.begin_session(previous)
         self._last_error = ""
         self._m.fire(TrialEvent.SESSION_STARTED, now)
         self._message = self._armed_message()
@@ -490,7 +473,7 @@ class TeleopLoop:
     def _on_discard(
         self, robot: Robot | None, now: float, index: int, reason: str, future: Future[None]
     ) -> None:
-        self._discard(index, reason, future)
+        self._store.discard(self._writer, index, reason, future)
 
     def _on_estop_request(self, robot: Robot | None, now: float, reason: str) -> None:
         self._latch(reason, robot, now, AbortCause.STOP_PRESSED, AbortedBy.OPERATOR)
@@ -1101,8 +1084,8 @@ class TeleopLoop:
                 return
             self._pending_commit = None
             self._m.trial = None
-            if self._n_valid() >= self._quota:
-                done = self._n_valid()
+            if self._store.n_valid() >= self._quota:
+                done = self._store.n_valid()
                 self._finish_session(robot, now, "quota reached", AbortCause.SESSION_ENDED)
                 self._message = f"Session complete: {done} trials. Well played!"
             else:
@@ -1125,24 +1108,19 @@ class TeleopLoop:
         self._m.abort(cause, by, reason, now)
         self._message = f"Trial aborted: {reason}"
 
-    def _n_valid(self) -> int:
-        with self._trials_lock:
-            return sum(1 for r in self._trials if r.outcome != "aborted" and not r.discarded)
-
     # ----- saving
 
     def _commit(self, robot: Robot | None, now: float) -> None:
         t = self._m.trial
         if t is None or t.outcome is None or self._m.state != TrialState.OUTCOME:
             return
-        values = trial_values(
+        values, samples = commit_payload(
             t,
             ended_at=_utc_now(),
             aim=stick_to_angles(*self._last_arm(), self._limits(robot)),
             speed_mode=self.settings.speed_mode,
             is_practice=self._is_practice,
         )
-        samples = {k: list(v) for k, v in t.samples.items() if v}
         writer = self._writer
         self._m.fire(TrialEvent.SAVED, now)
         self._reset_until_s = now + self.settings.reset_timeout_ms / 1000.0
@@ -1150,62 +1128,11 @@ class TeleopLoop:
         self._frozen_speed = None
         if t.outcome != "aborted":
             self._message = f"{t.outcome.upper()}! Saving..."
-        self._pending_commit = self._storage.submit(self._save, writer, values, samples)
+        self._pending_commit = self._store.submit(writer, values, samples)
 
     def _last_arm(self) -> tuple[float, float]:
         s = self._last_sample
         return (s.arm_x, s.arm_y) if s is not None else (0.0, 0.0)
-
-    def _save(
-        self, writer: SessionWriter | None, values: dict[str, Any], samples: dict[str, list]
-    ) -> TrialRecord | None:
-        """Storage thread: samples first, then the row (the commit point)."""
-        if writer is None:
-            self._n_practice += 1
-            record = TrialRecord(trial_index=self._n_practice, trial_uid="", **values)
-        else:
-            if samples:
-                import numpy as np
-
-                writer.write_samples(
-                    writer.next_trial_index,
-                    **{k: np.asarray(v, dtype=float) for k, v in samples.items()},
-                )
-            record = writer.append_trial(**values)
-        # The operator's record of the day: one line per trial, after its commit point.
-        where = f"session {writer.session_id}" if writer is not None else "practice"
-        why = f": {record.reason}" if record.outcome == "aborted" and record.reason else ""
-        log.info("%s: trial %d saved, %s%s", where, record.trial_index, record.outcome, why)
-        with self._trials_lock:
-            self._trials.append(record)
-        with self._committed:
-            self._n_committed += 1
-            self._committed_records.append(record)
-            self._committed.notify_all()
-        if self._on_trial is not None:
-            self._on_trial(record)
-        return record
-
-    def _discard(self, index: int, reason: str, future: Future[None]) -> None:
-        writer = self._writer
-
-        def do() -> None:
-            try:
-                if not reason.strip():
-                    raise StorageError("discarding a trial needs a reason")
-                if writer is not None:
-                    writer.discard(index, reason)
-                with self._trials_lock:
-                    for i, r in enumerate(self._trials):
-                        if r.trial_index == index:
-                            self._trials[i] = r._replace(discarded=True, discard_reason=reason)
-                    self._trials_dirty = True
-            except StorageError as exc:
-                future.set_exception(exc)
-                return
-            future.set_result(None)
-
-        self._storage.submit(do)
 
     def _shutdown(self) -> None:
         robot = self._slot.robot
@@ -1275,8 +1202,8 @@ class TeleopLoop:
             session_id=writer.session_id if writer is not None else None,
             is_practice=self._is_practice,
             quota=self._quota,
-            n_valid=self._n_valid(),
-            trials=self._trials_tuple(),
+            n_valid=self._store.n_valid(),
+            trials=self._store.trials(),
             loop_hz=hz,
             command_latency_p99_ms=_p99(self._latencies_ms),
             last_error=self._last_error,
@@ -1289,13 +1216,6 @@ class TeleopLoop:
             is_arm_held=self._gap_since_s is not None,
             n_swing_stops=len(self._swing_stops),
         )
-
-    def _trials_tuple(self) -> tuple[TrialRecord, ...]:
-        with self._trials_lock:
-            if len(self._trials) != len(self._trials_cache) or self._trials_dirty:
-                self._trials_cache = tuple(self._trials)
-                self._trials_dirty = False
-            return self._trials_cache
 
     def command_latencies_ms(self) -> list[float]:
         """Input-to-command latencies of launches and strikes (for benchmarks)."""
