@@ -13,7 +13,6 @@ from PySide6.QtWidgets import (
     QFrame,
     QHBoxLayout,
     QLabel,
-    QMessageBox,
     QPushButton,
     QSizePolicy,
     QToolButton,
@@ -23,6 +22,7 @@ from PySide6.QtWidgets import (
 
 from robota_gui.gui.elided_label import ElidedLabel
 from robota_gui.gui.guarded_fields import GuardedComboBox
+from robota_gui.gui.modal_heartbeat import ask_yes_no
 from robota_gui.gui.robot_watcher import LinkSnapshot, RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.robot.ports import SIMULATOR_PORT, PortInfo
@@ -35,15 +35,46 @@ _OTHER = "__other__"
 
 
 def port_label(p: PortInfo) -> str:
-    """One line for the port picker: device, description and VID:PID."""
+    """One line for the port picker: device, description and VID:PID (short: at 1024 pixels
+    the picker is about 170 wide; the item's tooltip says the rest)."""
     if p.is_simulator:
-        return "Built-in simulator (no hardware needed)"
+        return "Built-in simulator"
     parts = [p.device]
     if p.description:
         parts.append(f"– {p.description}")
     if p.vid_pid:
         parts.append(f"[{p.vid_pid}]")
     return " ".join(parts)
+
+
+def link_words(link: LinkSnapshot) -> str:
+    """The robot's state in few words: the port is in the picker beside it, so "Connected to
+    SIM-0001 on built-in simulator" is "Connected: SIM-0001" here (the tooltip has it all)."""
+    if link.phase == "connected" and link.identity is not None:
+        return f"Connected: {link.identity.serial_number}"
+    return link.words
+
+
+def _text_width(button: QPushButton, text: str) -> int:
+    """The width `button` asks for with `text` on it."""
+    shown = button.text()
+    button.setText(text)
+    width = button.sizeHint().width()
+    button.setText(shown)
+    return width
+
+
+#: A picker is at least this wide, and wide enough for its choice up to `_COMBO_MAX_PX`.
+_COMBO_MIN_PX, _COMBO_MAX_PX = 170, 290
+
+
+def fit_combo(combo: QComboBox) -> None:
+    """Widen `combo` to show its current choice whole (within the bounds): a long status
+    beside it is elided instead, and says all in its tooltip; the choice has no tooltip."""
+    arrow_and_frame = 44
+    text = combo.currentText()
+    width = combo.fontMetrics().horizontalAdvance(text) + arrow_and_frame
+    combo.setMinimumWidth(min(max(_COMBO_MIN_PX, width), _COMBO_MAX_PX))
 
 
 def _light(colour: str) -> str:
@@ -66,6 +97,11 @@ class DeviceBar(QFrame):
         self.watcher = watcher
         self.settings = settings
         self.is_keyboard_chosen = False  # the operator picked the keyboard over a pad
+        #: Set in a read-only window: the recording window drives the robot, this one never
+        #: opens it.
+        self.read_only_reason = ""
+        #: The window's `ModalHeartbeat`, kept while the disconnect question is up.
+        self.modal_heartbeat = None
         self.setFrameShape(QFrame.Shape.StyledPanel)
         self.setObjectName("deviceBar")
         self.setStyleSheet("QFrame#deviceBar { background: #eef1f6; }")
@@ -81,12 +117,17 @@ class DeviceBar(QFrame):
         )
         self.port_combo.setMinimumContentsLength(18)
         self.port_combo.setToolTip("Robot port: the built-in simulator, a serial port, or a URL")
+        self.port_combo.currentIndexChanged.connect(lambda _i: fit_combo(self.port_combo))
         self.refresh_button = QToolButton()
         self.refresh_button.setText("⟳")
         self.refresh_button.setToolTip("Look for serial ports again")
         self.refresh_button.clicked.connect(self._on_refresh_ports)
         self.connect_button = QPushButton("Connect")
         self.connect_button.clicked.connect(self._on_connect_clicked)
+        # As wide as its longest text: "Connect" <-> "Disconnect" must not move the bar.
+        self.connect_button.setFixedWidth(
+            max(_text_width(self.connect_button, t) for t in ("Connect", "Disconnect"))
+        )
         self.robot_light = QLabel()
         self.robot_light.setStyleSheet(_light("grey"))
         self.robot_words = ElidedLabel("Disconnected", min_width=120)
@@ -109,6 +150,7 @@ class DeviceBar(QFrame):
         self.input_combo.setMinimumContentsLength(18)
         self.input_combo.setToolTip("Which device steers the arm")
         self.input_combo.activated.connect(self._on_input_chosen)
+        self.input_combo.currentIndexChanged.connect(lambda _i: fit_combo(self.input_combo))
         self.input_light = QLabel()
         self.input_light.setStyleSheet(_light("grey"))
         self.input_words = ElidedLabel("", min_width=120)
@@ -170,22 +212,26 @@ class DeviceBar(QFrame):
         return text or SIMULATOR_PORT
 
     def connect_robot(self, port: str | None = None) -> None:
+        if self.read_only_reason:
+            return
         port = port or self.chosen_port()
         self.watcher.connect(port)
+
+    def set_read_only(self, reason: str) -> None:
+        """This window only views sessions: it never connects the robot (another window
+        drives it)."""
+        self.read_only_reason = reason
+        for widget in (self.connect_button, self.port_combo, self.refresh_button):
+            widget.setEnabled(False)
+            widget.setToolTip(reason)
 
     def _on_connect_clicked(self) -> None:
         if self.watcher.snapshot().phase in ("connected", "lost", "connecting"):
             teleop = self.services.teleop
             snap = teleop.snapshot() if teleop is not None else None
             if snap is not None and snap.is_mid_trial:
-                answer = QMessageBox.question(
-                    self,
-                    "Disconnect the robot",
-                    "A trial is in progress; it will be saved as aborted. Disconnect?",
-                    QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
-                    QMessageBox.StandardButton.No,
-                )
-                if answer != QMessageBox.StandardButton.Yes:
+                text = "A trial is in progress; it will be saved as aborted. Disconnect?"
+                if not ask_yes_no(self, "Disconnect the robot", text, self.modal_heartbeat):
                     return
             self.watcher.disconnect()
         else:
@@ -201,7 +247,8 @@ class DeviceBar(QFrame):
         self.port_combo.clear()
         for p in ports:
             self.port_combo.addItem(port_label(p), p.device)
-            tip = f"{p.device}\n{p.description}\n{p.manufacturer}".strip()
+            words = "no hardware needed" if p.is_simulator else p.manufacturer
+            tip = f"{p.device}\n{p.description}\n{words}".strip()
             if p.vid_pid:
                 tip += f"\nVID:PID {p.vid_pid}"
             if p.serial_number:
@@ -211,6 +258,7 @@ class DeviceBar(QFrame):
             )
         self.port_combo.blockSignals(False)
         self._select_port(current)
+        fit_combo(self.port_combo)
 
     def _select_port(self, port: str) -> None:
         index = self.port_combo.findData(port)
@@ -266,13 +314,18 @@ class DeviceBar(QFrame):
             self.input_combo.addItem(f"Joystick: {d.name}", d.guid)
         speed = f"{b.speed_up[0] if b.speed_up else '–'}/{b.speed_down[0] if b.speed_down else '–'}"
         launch = b.launch[0] if b.launch else "–"
-        self.input_combo.addItem(
-            f"Keyboard (arrows steer, {speed} speed, {launch} launch)", _KEYBOARD
+        self.input_combo.addItem(f"Keyboard ({launch} launch, {speed})", _KEYBOARD)
+        self.input_combo.setItemData(
+            self.input_combo.count() - 1,
+            f"Keyboard: the arrows steer, {speed} set the speed, {launch} launches and "
+            "strikes (Keys… changes them)",
+            Qt.ItemDataRole.ToolTipRole,
         )
         other = self._other_input()
         if other is not None:
             self.input_combo.addItem(f"Other: {other.name}", _OTHER)
         self.input_combo.blockSignals(False)
+        fit_combo(self.input_combo)
 
     def _other_input(self):
         """The active source when it is neither the pad nor the keyboard (a scripted player)."""
@@ -374,7 +427,10 @@ class DeviceBar(QFrame):
         if ports and ports != self._ports:
             self._set_ports(ports)
         self._set_light(self.robot_light, link.light)
-        self.robot_words.setText(link.words)
+        words = link_words(link)
+        if self.robot_words.text() != words:
+            self.robot_words.setText(words)
+            self.robot_words.setToolTip(link.words)
         self.rtt_label.setText(
             f"RTT {link.round_trip_ms:.1f} ms" if link.round_trip_ms is not None else "RTT –"
         )
@@ -383,12 +439,13 @@ class DeviceBar(QFrame):
             self.robot_error.setText(link.error)
             self.robot_error.setVisible(bool(link.error))
         busy = link.phase == "connecting"
-        self.connect_button.setEnabled(not busy)
+        is_free = not self.read_only_reason
+        self.connect_button.setEnabled(not busy and is_free)
         self.connect_button.setText(
             "Disconnect" if link.phase in ("connected", "lost") else "Connect"
         )
-        self.port_combo.setEnabled(link.phase in ("disconnected", "failed"))
-        self.refresh_button.setEnabled(link.phase in ("disconnected", "failed"))
+        self.port_combo.setEnabled(link.phase in ("disconnected", "failed") and is_free)
+        self.refresh_button.setEnabled(link.phase in ("disconnected", "failed") and is_free)
         if link.phase != self._last_phase:
             self._last_phase = link.phase
             if link.phase == "connected":

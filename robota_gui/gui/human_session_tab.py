@@ -12,9 +12,9 @@ import logging
 import math
 import threading
 from dataclasses import asdict, replace
-from datetime import UTC, datetime
 
 from PySide6.QtCore import Qt
+from PySide6.QtGui import QFont, QFontMetrics
 from PySide6.QtWidgets import (
     QDialog,
     QFrame,
@@ -31,13 +31,16 @@ from PySide6.QtWidgets import (
 )
 
 import robota_gui
+from robota_gui.gui.modal_heartbeat import ModalHeartbeat
 from robota_gui.gui.robot_view import RobotView
 from robota_gui.gui.session_dialogs import NewSessionDialog, NewSessionRequest, ReasonDialog
 from robota_gui.gui.settings_store import SettingsStore
 from robota_gui.gui.speed_bar import SpeedBar, speed_colour
-from robota_gui.gui.trial_table import SessionScatter, TrialTable
+from robota_gui.gui.trial_table import SessionScatter, TrialTable, note_text
+from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
 from robota_gui.services import AppServices
-from robota_gui.storage import SessionMeta, SessionWriter, StorageError, sanitize_session_id
+from robota_gui.storage import SessionMeta, SessionWriter, StorageError, new_session_id
+from robota_gui.storage.records import format_value
 from robota_gui.teleop import TELEOP_OWNER, SessionEndCause, TeleopSnapshot
 
 log = logging.getLogger(__name__)
@@ -50,6 +53,38 @@ _STATE_WORDS = {
     "outcome": ("OUTCOME", "#6a1b9a"),
     "reset": ("RESETTING", "#546e7a"),
 }
+
+
+#: The banner's largest and smallest font (pixels): a long banner is set smaller, never cut.
+_BANNER_PX, _BANNER_MIN_PX = 22, 11
+#: Once the ball passed, a strike can only be a (late) miss: the banner no longer invites one.
+BALL_PASSED_WORDS = "BALL PASSED"
+BALL_PASSED_MESSAGE = "Too late to hit: the ball has passed. A strike now is saved as a late miss."
+#: What the panel says after the operator disconnected the robot on purpose.
+DISCONNECTED_MESSAGE = "The robot is disconnected: press Connect in the device bar to play."
+#: A volunteer's first trials on the simulated robot: where its hits are (docs/simulator.md).
+SIMULATOR_HINT = (
+    "Hint: the simulated robot hits a fast ball (v 0.85 or more) with the racket at "
+    f"θ1 ≈ {HITTING_THETA1_DEG:.1f}°, θ2 ≈ {HITTING_THETA2_DEG:.1f}° (the top of its reach), "
+    "struck about 0.2–0.4 s after the launch; as it wears, later."
+)
+#: The same for a robot whose hitting pose the app does not know.
+ROBOT_HINT = (
+    "Hint: only fast launches reach the racket; aim, launch, and strike as the ball arrives. "
+    "The pose of the first hit is shown here."
+)
+
+
+def banner_font_px(text: str, width: int, font: QFont) -> int:
+    """The largest banner size, `_BANNER_MIN_PX` to `_BANNER_PX`, at which `text` fits in
+    `width` pixels (a centred label cuts a wider text at both ends)."""
+    probe = QFont(font)
+    probe.setBold(True)
+    for px in range(_BANNER_PX, _BANNER_MIN_PX, -1):
+        probe.setPixelSize(px)
+        if QFontMetrics(probe).horizontalAdvance(text) <= width:
+            return px
+    return _BANNER_MIN_PX
 
 
 def _label_button_style(colour: str) -> str:
@@ -84,8 +119,15 @@ class HumanSessionTab(QWidget):
         self.ended_notice = ""
         #: Set when another window records into the sessions folder (see `set_read_only`).
         self.read_only_reason = ""
+        #: Keeps the keyboard fresh while this tab's dialogs are up (the window shares its own).
+        self.modal_heartbeat = ModalHeartbeat(services.keyboard)
+        #: The robot link's phase, set by the window ("disconnected" after a Disconnect).
+        self.link_phase = ""
+        #: The speed the trial in flight was launched at (the input's level may move on).
+        self.launch_speed: float | None = None
         self._build()
         self._last_state = ""
+        self._banner_key: tuple = ()
 
     # ----- layout
 
@@ -142,6 +184,13 @@ class HumanSessionTab(QWidget):
         self.aim_label = QLabel("")
         self.aim_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.aim_label.setWordWrap(True)  # the strike words are longer than the panel is wide
+        self.hint_label = QLabel("")
+        self.hint_label.setWordWrap(True)
+        self.hint_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.hint_label.setStyleSheet(
+            "color: #33691e; background: #f1f8e9; border-radius: 4px; padding: 3px;"
+        )
+        self.hint_label.setVisible(False)
         self.hit_button = QPushButton("Hit (H)")
         self.hit_button.setStyleSheet(_label_button_style("#1e63c6"))
         self.hit_button.clicked.connect(lambda: self._on_label("hit"))
@@ -167,8 +216,13 @@ class HumanSessionTab(QWidget):
         state_box.setMinimumWidth(300)
         state_box.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Expanding)
 
+        # The hint goes under the drawing, which has height to spare; the trial panel has not.
+        drawing = QVBoxLayout()
+        drawing.setContentsMargins(0, 0, 0, 0)
+        drawing.addWidget(self.robot_view, 1)
+        drawing.addWidget(self.hint_label)
         live = QHBoxLayout()
-        live.addWidget(self.robot_view, 3)
+        live.addLayout(drawing, 3)
         live.addWidget(self.speed_bar)
         live.addWidget(state_box, 1)
         live_frame = QFrame()
@@ -189,6 +243,13 @@ class HumanSessionTab(QWidget):
         tl = QVBoxLayout(table_box)
         tl.setContentsMargins(0, 0, 0, 0)
         tl.addWidget(self.table, 1)
+        # The note of the selected (else the last) trial in full: a narrow table cuts it.
+        self.note_label = QLabel("")
+        self.note_label.setWordWrap(True)
+        self.note_label.setTextFormat(Qt.TextFormat.PlainText)
+        self.note_label.setStyleSheet("color: #37474f;")
+        tl.addWidget(self.note_label)
+        self.table.selectionModel().selectionChanged.connect(lambda *_: self._show_note())
         buttons = QHBoxLayout()
         buttons.addWidget(self.discard_button)
         buttons.addWidget(self.rerecord_button)
@@ -217,11 +278,55 @@ class HumanSessionTab(QWidget):
         layout.addWidget(self.splitter, 1)
 
     @staticmethod
-    def _state_style(colour: str) -> str:
+    def _state_style(colour: str, px: int = _BANNER_PX) -> str:
         return (
-            f"background: {colour}; color: white; font-size: 22px; font-weight: bold;"
+            f"background: {colour}; color: white; font-size: {px}px; font-weight: bold;"
             " border-radius: 8px; padding: 6px;"
         )
+
+    def _message_words(self, snap: TeleopSnapshot) -> str:
+        """The loop's message, except where the window knows better."""
+        # (The loop's LINK_LOST_MESSAGE; matched on its words, the loop module is being split.)
+        is_lost_words = "link is lost" in snap.message
+        if is_lost_words and self.link_phase in ("disconnected", "failed"):
+            # The operator disconnected on purpose (or a connect failed): nothing was lost.
+            return DISCONNECTED_MESSAGE
+        if snap.state == "launched" and snap.is_ball_passed and not snap.is_stop_latched:
+            return BALL_PASSED_MESSAGE
+        return snap.message
+
+    def hint_words(self, snap: TeleopSnapshot) -> str:
+        """A volunteer's hint while the session has no hit: where the simulated robot hits
+        (or, on another robot, what to try); after a hit, the pose of the last one."""
+        if not snap.is_session_active:
+            return ""
+        last_hit = next(
+            (t for t in reversed(snap.trials) if t.outcome == "hit" and not t.discarded), None
+        )
+        if last_hit is not None:
+            return (
+                f"Last hit: v {format_value(last_hit.speed, '.2f')}, "
+                f"θ1 {format_value(last_hit.theta1_deg, '.1f')}°, "
+                f"θ2 {format_value(last_hit.theta2_deg, '.1f')}°, struck "
+                f"{format_value(last_hit.delay_ms, '.0f')} ms after the launch."
+            )
+        return SIMULATOR_HINT if self.services.connection.simulator is not None else ROBOT_HINT
+
+    def _show_note(self) -> None:
+        trial = self.table.selected_trial() or (
+            self.table.trials[-1] if self.table.trials else None
+        )
+        text = ""
+        if trial is not None:
+            note = note_text(trial)
+            text = f"Trial {trial.trial_index}: {note}" if note else ""
+        if self.note_label.text() != text:
+            self.note_label.setText(text)
+
+    def _modal(self, run):
+        """`run()` (a modal dialog's exec) with the keyboard's heartbeat kept meanwhile."""
+        with self.modal_heartbeat.active():
+            return run()
 
     def _show_problem(self, text: str) -> None:
         self.last_problem = text
@@ -231,8 +336,8 @@ class HumanSessionTab(QWidget):
     # ----- sessions
 
     def _unique_session_id(self, subject: str) -> str:
-        day = datetime.now(UTC).strftime("%Y-%m-%d")
-        base = sanitize_session_id(f"{day}-{subject}-human")
+        # The store's one style ("20261225T153000Z-human-S07"), as every command names them.
+        base = new_session_id("human", subject)
         store = self.services.store
         candidate, n = base, 1
         while store.exists(candidate):
@@ -246,13 +351,16 @@ class HumanSessionTab(QWidget):
         return asdict(identity) if identity is not None else {}
 
     def set_read_only(self, reason: str) -> None:
-        """Another window records into this sessions folder: no session can be started or
-        resumed here (practice, which saves nothing, still can)."""
+        """Another window records into this sessions folder and drives the robot: no session
+        can be started, resumed or practised here."""
         self.read_only_reason = reason
         self._show_problem(reason)
+        for button in (self.new_button, self.resume_button, self.practice_button):
+            button.setEnabled(False)
+            button.setToolTip(reason)
 
-    def _check_can_start(self, *, is_saved: bool = True) -> bool:
-        if is_saved and self.read_only_reason:
+    def _check_can_start(self) -> bool:
+        if self.read_only_reason:
             self._show_problem(self.read_only_reason)
             return False
         owner = self.services.arbiter.owner
@@ -354,7 +462,7 @@ class HumanSessionTab(QWidget):
         return writer
 
     def start_practice(self) -> None:
-        if not self._check_can_start(is_saved=False):
+        if not self._check_can_start():
             return
         try:
             self.teleop.start_session(None, self.services.config.teleop.trial_quota)
@@ -375,12 +483,14 @@ class HumanSessionTab(QWidget):
                 text += " The trial in progress will be saved as aborted."
             if left and not snap.is_practice:
                 text += f" {left} trial(s) of the quota are still to play."
-            answer = QMessageBox.question(
-                self,
-                "End session",
-                text,
-                QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
-                QMessageBox.StandardButton.No,
+            answer = self._modal(
+                lambda: QMessageBox.question(
+                    self,
+                    "End session",
+                    text,
+                    QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+                    QMessageBox.StandardButton.No,
+                )
             )
             if answer != QMessageBox.StandardButton.Yes:
                 return False
@@ -477,7 +587,7 @@ class HumanSessionTab(QWidget):
                 f"The hit sensor says {snap.pending_outcome}. Why is it {outcome}?",
                 self,
             )
-            if dialog.exec() == QDialog.DialogCode.Accepted:
+            if self._modal(dialog.exec) == QDialog.DialogCode.Accepted:
                 self.teleop.label(outcome, dialog.reason)
             else:
                 self.teleop.accept_outcome()
@@ -514,7 +624,7 @@ class HumanSessionTab(QWidget):
             f"Discard trial {trial.trial_index}? It stays in the file, flagged with your reason.",
             self,
         )
-        if dialog.exec() == QDialog.DialogCode.Accepted:
+        if self._modal(dialog.exec) == QDialog.DialogCode.Accepted:
             self.discard_trial(trial.trial_index, dialog.reason)
 
     def _on_rerecord(self) -> None:
@@ -528,7 +638,7 @@ class HumanSessionTab(QWidget):
             f"Discard trial {last.trial_index} and play it again? Why?",
             self,
         )
-        if dialog.exec() == QDialog.DialogCode.Accepted:
+        if self._modal(dialog.exec) == QDialog.DialogCode.Accepted:
             self.discard_trial(last.trial_index, f"re-record: {dialog.reason}")
 
     # ----- resume dialog
@@ -541,7 +651,7 @@ class HumanSessionTab(QWidget):
             operator=self.settings.operator,
             quota=self.services.config.teleop.trial_quota,
         )
-        if dialog.exec() == QDialog.DialogCode.Accepted:
+        if self._modal(dialog.exec) == QDialog.DialogCode.Accepted:
             self.start_new_session(dialog.request())
 
     def resumable(self) -> list:
@@ -560,10 +670,16 @@ class HumanSessionTab(QWidget):
 
         options = self.resumable()
         if not options:
-            QMessageBox.information(self, "Resume", "There is no unclosed human session.")
+            self._modal(
+                lambda: QMessageBox.information(
+                    self, "Resume", "There is no unclosed human session."
+                )
+            )
             return
         labels = [f"{s.session_id} – {s.subject_id or '?'} – {s.n_trials} trials" for s in options]
-        choice, ok = QInputDialog.getItem(self, "Resume", "Session to resume:", labels, 0, False)
+        choice, ok = self._modal(
+            lambda: QInputDialog.getItem(self, "Resume", "Session to resume:", labels, 0, False)
+        )
         if ok:
             self.resume_session(options[labels.index(choice)].session_id)
 
@@ -619,8 +735,8 @@ class HumanSessionTab(QWidget):
         if snap.is_stop_latched:
             words, colour = "STOPPED", "#b71c1c"
         elif snap.state == "launched" and snap.is_ball_passed:
-            # Striking too late still makes a (failed) demonstration: invite the strike.
-            words, colour = "BALL PASSED – strike!", "#ad1457"
+            # Only a (late) miss is possible now: say so, invite nothing.
+            words, colour = BALL_PASSED_WORDS, "#ad1457"
         elif snap.state == "outcome" and snap.is_label_needed:
             words = "LABEL: HIT or MISS?"
         elif snap.state == "outcome" and snap.pending_outcome:
@@ -629,11 +745,15 @@ class HumanSessionTab(QWidget):
             last = snap.trials[-1]
             words = last.outcome.upper()
             colour = {"hit": "#1e63c6", "miss": "#d32f2f"}.get(last.outcome, "#616161")
-        if self.state_label.text() != words or snap.state != self._last_state:
+        # Sized to fit: a centred banner wider than the panel was cut at both ends.
+        width = max(self.state_label.contentsRect().width() - 16, 40)
+        key = (words, colour, width)
+        if key != self._banner_key or snap.state != self._last_state:
+            px = banner_font_px(words, width, self.state_label.font())
             self.state_label.setText(words)
-            self.state_label.setStyleSheet(self._state_style(colour))
-            self._last_state = snap.state
-        self.message_label.setText(snap.message)
+            self.state_label.setStyleSheet(self._state_style(colour, px))
+            self._last_state, self._banner_key = snap.state, key
+        self.message_label.setText(self._message_words(snap))
         if snap.state in ("launched", "striking") and snap.since_launch_s is not None:
             # The clock the volunteer plays against: ΔT is the time from launch to the strike.
             self.countdown_label.setText(f"+{snap.since_launch_s * 1000:.0f} ms")
@@ -641,13 +761,31 @@ class HumanSessionTab(QWidget):
             self.countdown_label.setText(f"saving in {snap.countdown_s:0.1f} s")
         else:
             self.countdown_label.setText("")
+        # In flight the panel shows the speed launched at; the level set meanwhile is the next.
+        if snap.is_mid_trial and snap.state != "armed":
+            if self.launch_speed is None:
+                self.launch_speed = snap.speed
+        else:
+            self.launch_speed = None
         c = speed_colour(snap.speed)
-        self.speed_label.setText(
-            f"launch speed v = <b style='color:{c.name()}'>{snap.speed:.2f}</b>"
-        )
+        if self.launch_speed is not None:
+            lc = speed_colour(self.launch_speed)
+            text = f"launched at v = <b style='color:{lc.name()}'>{self.launch_speed:.2f}</b>"
+            if abs(snap.speed - self.launch_speed) >= 0.005:
+                text += f" · next v = <b style='color:{c.name()}'>{snap.speed:.2f}</b>"
+        else:
+            text = f"launch speed v = <b style='color:{c.name()}'>{snap.speed:.2f}</b>"
+        self.speed_label.setText(text)
+        hint = self.hint_words(snap)
+        if self.hint_label.text() != hint:
+            self.hint_label.setText(hint)
+            self.hint_label.setVisible(bool(hint))
+        # Once the ball passed no strike is invited: it could only be a late miss.
+        is_passed = snap.state == "launched" and snap.is_ball_passed
+        how = "" if is_passed else self.how_to_strike(snap)
         self.aim_label.setText(
             f"aim θ1 {snap.aim_theta1_deg:.1f}°, θ2 {snap.aim_theta2_deg:.1f}°<br>"
-            f"<span style='color:#607d8b'>{self.how_to_strike(snap)}</span>"
+            f"<span style='color:#607d8b'>{how}</span>"
         )
         reviewing = snap.state == "outcome" and (
             snap.is_label_needed or snap.pending_outcome is not None
@@ -658,10 +796,14 @@ class HumanSessionTab(QWidget):
         active = snap.is_session_active
         self.new_button.setEnabled(not active and not self.read_only_reason)
         self.resume_button.setEnabled(not active and not self.read_only_reason)
-        self.practice_button.setEnabled(not active)
+        self.practice_button.setEnabled(not active and not self.read_only_reason)
         self.end_button.setEnabled(active or self.writer is not None)
-        self.discard_button.setEnabled(self.writer is not None)
-        self.rerecord_button.setEnabled(self.writer is not None and not snap.is_mid_trial)
+        # Only with a trial to act on: a session's first moments have none.
+        has_kept = any(not t.discarded for t in snap.trials)
+        self.discard_button.setEnabled(self.writer is not None and has_kept)
+        self.rerecord_button.setEnabled(
+            self.writer is not None and has_kept and not snap.is_mid_trial
+        )
         if snap.session_id is not None and self.writer is not None:
             meta = self.writer.meta
             self.session_label.setText(
@@ -682,3 +824,4 @@ class HumanSessionTab(QWidget):
         )
         self.table.set_trials(snap.trials)
         self.scatter.set_trials(snap.trials)
+        self._show_note()

@@ -13,7 +13,7 @@ import enum
 import importlib
 import logging
 
-from PySide6.QtCore import Qt, QTimer
+from PySide6.QtCore import QPoint, QRect, QSize, Qt, QTimer
 from PySide6.QtGui import QCloseEvent, QGuiApplication, QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QApplication,
@@ -32,6 +32,7 @@ from robota_gui.gui.key_bindings_editor import SETTINGS_KEY as KEY_BINDINGS_SETT
 from robota_gui.gui.key_bindings_editor import bindings_from_text
 from robota_gui.gui.keyboard_filter import KeyboardFilter
 from robota_gui.gui.log_view import LogView, QtLogHandler
+from robota_gui.gui.modal_heartbeat import ModalHeartbeat
 from robota_gui.gui.remembered_fields import field_values, from_text, set_field_values, to_text
 from robota_gui.gui.robot_watcher import RobotWatcher
 from robota_gui.gui.settings_store import SettingsStore
@@ -50,6 +51,10 @@ OTHER_TABS = (
     ("Experiments", "robota_gui.gui.experiments_tab", "ExperimentsTab"),
 )
 REFRESH_HZ = 30
+#: The first-start size (less on a smaller screen).
+DEFAULT_SIZE = QSize(1320, 860)
+#: Room left around a window fitted to its screen: the frame and a taskbar.
+_SCREEN_MARGIN = QSize(20, 40)
 
 
 class CloseChoice(enum.StrEnum):
@@ -73,6 +78,42 @@ def build_tab(services: AppServices, title: str, module_name: str, class_name: s
         label.setObjectName(f"placeholder:{module_name}")
         return label
     return getattr(module, class_name)(services)
+
+
+def fitted_size(room: QSize) -> QSize:
+    """`DEFAULT_SIZE`, or less where the screen's free room is smaller."""
+    return DEFAULT_SIZE.boundedTo(room - _SCREEN_MARGIN)
+
+
+def placed_geometry(saved: QRect | None, saved_room: QSize | None, room: QRect) -> QRect:
+    """Where the window opens in the screen's free `room`: the `saved` geometry (None: a
+    first start) kept inside it. A window that filled a smaller screen when it was saved
+    (`saved_room`, e.g. 1024 x 768) grows back to the default size on a larger one, instead of
+    reopening small; on a smaller screen it shrinks to fit, and it is never placed off it."""
+    fit = fitted_size(room.size())
+    if saved is None or not saved.isValid():
+        size = fit
+    else:
+        size = QSize(saved.size())
+        if saved_room is not None and saved_room.isValid():
+            # "Filled": within the margin of the room it was fitted to.
+            if room.width() > saved_room.width() and size.width() >= (
+                saved_room.width() - 2 * _SCREEN_MARGIN.width()
+            ):
+                size.setWidth(max(size.width(), fit.width()))
+            if room.height() > saved_room.height() and size.height() >= (
+                saved_room.height() - 2 * _SCREEN_MARGIN.height()
+            ):
+                size.setHeight(max(size.height(), fit.height()))
+    size = size.boundedTo(room.size() - QSize(0, _SCREEN_MARGIN.height() // 2))
+    if saved is None or not saved.isValid() or not room.intersects(QRect(saved.topLeft(), size)):
+        top_left = room.center() - QPoint(size.width() // 2, size.height() // 2)
+    else:
+        top_left = saved.topLeft()
+    # Wholly inside the room: the title bar and the STOP button always reachable.
+    x = min(max(top_left.x(), room.left()), room.right() + 1 - size.width())
+    y = min(max(top_left.y(), room.top()), room.bottom() + 1 - size.height())
+    return QRect(QPoint(x, y), size)
 
 
 class MainWindow(QMainWindow):
@@ -101,10 +142,14 @@ class MainWindow(QMainWindow):
         self.settings = SettingsStore(services.settings_path)
         self.watcher = RobotWatcher(services.connection)
         self.setWindowTitle("Robota Workbench")
+        #: Keeps the keyboard fresh while a modal dialog holds the GUI thread.
+        self.modal_heartbeat = ModalHeartbeat(services.keyboard)
         self._fit_default_size()
 
         self.device_bar = DeviceBar(services, self.watcher, self.settings)
         self.stop_control = StopControl(self.teleop)
+        self.device_bar.modal_heartbeat = self.modal_heartbeat
+        self.stop_control.modal_heartbeat = self.modal_heartbeat
         top = QHBoxLayout()
         top.setContentsMargins(6, 6, 6, 0)
         top.addWidget(self.device_bar, 1)
@@ -112,6 +157,7 @@ class MainWindow(QMainWindow):
 
         self.tabs = QTabWidget()
         self.human_tab = HumanSessionTab(services, self.settings)
+        self.human_tab.modal_heartbeat = self.modal_heartbeat
         self.tabs.addTab(self.human_tab, "Human session")
         for title, module_name, class_name in OTHER_TABS:
             tab = build_tab(services, title, module_name, class_name)
@@ -159,9 +205,7 @@ class MainWindow(QMainWindow):
         self.stop_shortcut.setContext(Qt.ShortcutContext.ApplicationShortcut)
         self.stop_shortcut.activated.connect(lambda: self.stop_control.press("Esc key"))
 
-        geometry = self.settings.geometry()
-        if geometry is not None:
-            self.restoreGeometry(geometry)
+        self._restore_geometry()
         state = self.settings.window_state()
         if state is not None:
             self.restoreState(state)
@@ -181,7 +225,8 @@ class MainWindow(QMainWindow):
         #: False: close without the confirmation (a signal; a test harness closing its windows).
         self.is_close_asked = True
         self.n_refreshes = 0  # timer ticks served (shows the GUI thread is alive)
-        if connect_on_start:
+        # A read-only window never opens the robot: the recording window drives it.
+        if connect_on_start and not self.read_only_reason:
             self.device_bar.connect_robot(services.connection.port)
         QTimer.singleShot(0, self.offer_resume)
 
@@ -257,6 +302,10 @@ class MainWindow(QMainWindow):
             "same sessions."
         )
         self.human_tab.set_read_only(words)
+        self.device_bar.set_read_only(
+            "This window is read-only: the window that records into the sessions folder "
+            "drives the robot."
+        )
         for i in range(self.tabs.count()):
             tab = self.tabs.widget(i)
             set_read_only = getattr(tab, "set_read_only", None)
@@ -330,10 +379,12 @@ class MainWindow(QMainWindow):
 
     def refresh(self) -> None:
         self.n_refreshes += 1
+        self.modal_heartbeat.renew(QApplication.activeModalWidget() is not None)
         snap = self.teleop.snapshot()
         link = self.watcher.snapshot()
         self.device_bar.refresh(link, snap)
         self.stop_control.refresh(snap)
+        self.human_tab.link_phase = link.phase
         if self.tabs.currentWidget() is self.human_tab or self.human_tab.writer is not None:
             self.human_tab.refresh(snap)
         self.loop_label.setText(f"control loop {snap.loop_hz:.0f} Hz")
@@ -371,10 +422,31 @@ class MainWindow(QMainWindow):
         return work
 
     def ask_close(self, work: list[str]) -> CloseChoice:
-        """The close confirmation, naming what is running (modal: the window is going away)."""
-        box, buttons = self.close_box(work)
-        box.exec()
+        """The close confirmation, naming what is running (modal: the window is going away).
+
+        The keyboard keeps its heartbeat from before the box is built until it is answered,
+        so the box never aborts a trial in flight as an input fault; and its words follow
+        the session while it is up, so the cause it states is the one recorded: a trial that
+        ends by itself meanwhile is saved as it ended, and the box then says so."""
+        with self.modal_heartbeat.active():
+            box, buttons = self.close_box(work)
+            follow = QTimer(box)
+            follow.setInterval(150)
+            follow.timeout.connect(lambda: self._follow_close_box(box, work))
+            follow.start()
+            box.exec()
+            follow.stop()
         return buttons.get(box.clickedButton(), CloseChoice.CANCEL)
+
+    def _follow_close_box(self, box: QMessageBox, asked: list[str]) -> None:
+        """The close box's words as of now (the session may have moved on while it is up)."""
+        work = self.running_work()
+        text = "\n".join(work) or "The session is no longer running: quitting loses nothing."
+        was_mid_trial = any("trial is in progress" in line for line in asked)
+        if was_mid_trial and not any("trial is in progress" in line for line in work):
+            text += "\nThe trial that was in progress has ended and is saved as it ended."
+        if box.informativeText() != text:
+            box.setInformativeText(text)
 
     def close_box(self, work: list[str]) -> tuple[QMessageBox, dict]:
         """The confirmation's box (not shown) and its buttons' choices."""
@@ -416,21 +488,37 @@ class MainWindow(QMainWindow):
         self.is_close_asked = False
         self.close()
 
+    def _screen_room(self) -> QRect | None:
+        screen = self.screen() or QGuiApplication.primaryScreen()
+        return screen.availableGeometry() if screen is not None else None
+
     def _fit_default_size(self) -> None:
         """1320 x 860, or less on a smaller screen: a first start must not put the STOP button
         or the status bar off the screen (a saved geometry replaces this later)."""
-        screen = self.screen() or QGuiApplication.primaryScreen()
-        width, height = 1320, 860
-        if screen is not None:
-            room = screen.availableGeometry()
-            width = min(width, room.width() - 20)
-            height = min(height, room.height() - 40)
-            self.resize(width, height)
-            frame = self.frameGeometry()
-            frame.moveCenter(room.center())
-            self.move(frame.topLeft())
-        else:
-            self.resize(width, height)
+        room = self._screen_room()
+        if room is None:
+            self.resize(DEFAULT_SIZE)
+            return
+        self.setGeometry(placed_geometry(None, None, room))
+
+    def _restore_geometry(self) -> None:
+        """The saved geometry, placed on today's screen (`placed_geometry`)."""
+        geometry = self.settings.geometry()
+        room = self._screen_room()
+        if geometry is None:
+            return
+        self.restoreGeometry(geometry)
+        if room is None or self.isMaximized() or self.isFullScreen():
+            return
+        saved_room = self.settings.get("window/screen_room")
+        size = saved_room if isinstance(saved_room, QSize) else None
+        self.setGeometry(placed_geometry(self.geometry(), size, room))
+
+    def _save_geometry(self) -> None:
+        self.settings.save_layout(self.saveGeometry(), self.saveState())
+        room = self._screen_room()
+        if room is not None:
+            self.settings.set("window/screen_room", room.size())
 
     def closeEvent(self, event: QCloseEvent) -> None:  # Qt override
         if self._is_closed:
@@ -458,7 +546,7 @@ class MainWindow(QMainWindow):
         except Exception:  # the other tabs' data must still be saved
             log.exception("the Human session tab failed to shut down")
         self.timer.stop()
-        self.settings.save_layout(self.saveGeometry(), self.saveState())
+        self._save_geometry()
         self.settings.set("window/human_splitter", self.human_tab.splitter.saveState())
         self.settings.set("window/tab", self.tabs.currentIndex())
         for i in range(self.tabs.count()):
@@ -476,6 +564,7 @@ class MainWindow(QMainWindow):
                 except Exception:  # one tab's failure must not keep data of others
                     log.exception("%s tab: shutdown failed", self.tabs.tabText(i))
         self.keyboard_filter.uninstall()
+        self.modal_heartbeat.close()
         self.log_handler.remove()
         self.watcher.close()
         if self.folder_claim is not None:

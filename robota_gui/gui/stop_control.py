@@ -6,8 +6,9 @@ from __future__ import annotations
 import time
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import QHBoxLayout, QMessageBox, QPushButton, QSizePolicy, QWidget
+from PySide6.QtWidgets import QHBoxLayout, QPushButton, QSizePolicy, QWidget
 
+from robota_gui.gui.modal_heartbeat import ask_yes_no
 from robota_gui.teleop import TeleopLoop, TeleopSnapshot
 
 _STOP_STYLE = """
@@ -47,9 +48,32 @@ class StopControl(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(self.button)
         layout.addWidget(self.reset_button)
+        self._fix_widths()
+        #: The window's `ModalHeartbeat`, kept while the reset question is up.
+        self.modal_heartbeat = None
         self._is_latched = False
         self._pressed_at_s = -1.0
         self.last_reset_error = ""
+
+    def _fix_widths(self) -> None:
+        """Both buttons as wide as their widest look: "STOPPED" (latched) is wider than
+        "STOP", and a button that grew when the STOP latched clipped its text in a narrow
+        window and moved the device bar beside it."""
+        self.button.ensurePolished()
+        widths = []
+        for text, latched in (("STOP", "false"), ("STOPPED", "true")):
+            self.button.setText(text)
+            self.button.setProperty("latched", latched)
+            self.button.style().unpolish(self.button)
+            self.button.style().polish(self.button)
+            widths.append(self.button.sizeHint().width())
+        self.button.setText("STOP")
+        self.button.setProperty("latched", "false")
+        self.button.style().unpolish(self.button)
+        self.button.style().polish(self.button)
+        self.button.setFixedWidth(max([150, *widths]))
+        self.reset_button.ensurePolished()
+        self.reset_button.setFixedWidth(self.reset_button.sizeHint().width())
 
     @property
     def is_latched(self) -> bool:
@@ -63,14 +87,8 @@ class StopControl(QWidget):
 
     def reset(self, *, confirm: bool = True) -> None:
         if confirm:
-            answer = QMessageBox.question(
-                self,
-                "Reset the STOP",
-                "Is the robot's area clear and safe to move again?",
-                QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
-                QMessageBox.StandardButton.No,
-            )
-            if answer != QMessageBox.StandardButton.Yes:
+            text = "Is the robot's area clear and safe to move again?"
+            if not ask_yes_no(self, "Reset the STOP", text, self.modal_heartbeat):
                 return
         future = self.teleop.reset_stop()
 

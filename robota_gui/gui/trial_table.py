@@ -30,12 +30,18 @@ _CELL_PADDING_PX = 14
 _ROOT = QModelIndex()
 
 
-def _cells(t: TrialRecord) -> tuple[str, ...]:
-    # A discarded trial's outcome is bracketed (and greyed); the note says why it was dropped.
-    outcome = f"({t.outcome})" if t.discarded else t.outcome
+def note_text(t: TrialRecord) -> str:
+    """The note column's words: why a trial was discarded, aborted, or struck late."""
     note = f"discarded: {t.discard_reason}" if t.discarded else t.reason
     if not note and (t.extra or {}).get("is_late_strike"):
         note = "late strike: after the ball passed"
+    return note
+
+
+def _cells(t: TrialRecord) -> tuple[str, ...]:
+    # A discarded trial's outcome is bracketed (and greyed); the note says why it was dropped.
+    outcome = f"({t.outcome})" if t.discarded else t.outcome
+    note = note_text(t)
     return (
         str(t.trial_index),
         # "–" where the event did not happen: no strike (ΔT, angles), no launch (speed).
@@ -108,6 +114,9 @@ class TrialModel(QAbstractTableModel):
             return _GREY
         if role == Qt.ItemDataRole.TextAlignmentRole and col < 5:
             return _RIGHT
+        if role == Qt.ItemDataRole.ToolTipRole:
+            # The whole note on every cell of the row: a narrow view cuts the last column.
+            return note_text(t) or None
         return None
 
 
