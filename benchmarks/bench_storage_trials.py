@@ -1,5 +1,6 @@
-"""Benchmarks of the session store: append+fsync latency, 100k-trial load, 1M-row CSV export
-(the automatic choice, worker processes for an export this big, beside workers=1).
+"""Benchmarks of the session store: append+fsync latency (with and without its index entry),
+100k-trial load, CSV exports of 100k rows (one session, and 1 000 small ones) and 1M rows (ten
+sessions): the automatic choice of worker processes beside workers=1, in rows/s.
 
 Run: `python benchmarks/bench_storage_trials.py [--quick]`; prints the measured figures.
 """
@@ -83,8 +84,12 @@ def bench_line_check(log: Path, repeats: int = 3) -> tuple[float, float]:
     return times[0], times[1]
 
 
-def bench_append(store: SessionStore, n: int) -> tuple[float, float]:
-    writer = store.create(SessionMeta(session_id="append", kind="human", subject_id="S01"))
+def bench_append(store: SessionStore, n: int, *, with_index: bool = True) -> tuple[float, float]:
+    """p50 and p99 of one trial's commit, with its index entry or (before the index) without."""
+    sid = "append" if with_index else "append-no-index"
+    writer = store.create(SessionMeta(session_id=sid, kind="human", subject_id="S01"))
+    if not with_index:
+        writer._keeper = None
     times_ms = []
     for i in range(n):
         t0 = time.perf_counter()
@@ -127,19 +132,22 @@ class ExportRun:
         return (
             f"{self.report.n_rows} rows from {len(self.report.session_ids)} sessions "
             f"(load + validate + write, {self.size_mb:.0f} MB): {self.wall_s:.3f} s wall, "
-            f"CPU {self.cpu_s:.3f} s here + {self.workers_cpu_s:.3f} s in workers"
+            f"CPU {self.cpu_s:.3f} s here + {self.workers_cpu_s:.3f} s in workers, "
+            f"{self.report.n_rows / self.wall_s:,.0f} rows/s"
         )
 
 
-def _bench_export(store: SessionStore, out: Path, workers: int | None) -> ExportRun:
-    ids = store.session_ids()
+def _bench_export(
+    store: SessionStore, out: Path, workers: int | None, ids: list[str] | None = None
+) -> ExportRun:
+    ids = ids if ids is not None else store.session_ids()
     n_workers = csv_export._n_export_workers(store, ids, workers)
     how = "in this process" if n_workers == 1 else f"{n_workers} worker processes"
     gc.collect()
     children0 = _children_cpu_s()
     t0, cpu0 = time.perf_counter(), time.process_time()
     report = export_csv(
-        store, None, out, ExportFilters(kinds=("learning",)), overwrite=True, workers=workers
+        store, ids, out, ExportFilters(kinds=("learning",)), overwrite=True, workers=workers
     )
     wall_s = time.perf_counter() - t0
     cpu_s = time.process_time() - cpu0  # beside the wall time: shows how much others slowed it
@@ -158,8 +166,13 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         store = SessionStore(Path(tmp) / "sessions")
         n_append = 500 // scale
-        p50, p99 = bench_append(store, n_append)
-        print(f"append+fsync of one trial ({n_append} trials): p50 {p50:.2f} ms, p99 {p99:.2f} ms")
+        for with_index in (False, True):
+            p50, p99 = bench_append(store, n_append, with_index=with_index)
+            print(
+                f"append+fsync of one trial ({n_append} trials, "
+                f"{'with its index entry' if with_index else 'no index entry'}): "
+                f"p50 {p50:.2f} ms, p99 {p99:.2f} ms"
+            )
 
         n_load = 100_000 // scale
         _fill_log(store, "big-0", n_load)
@@ -176,21 +189,33 @@ def main(argv: list[str] | None = None) -> int:
         del session  # measure the export as the CLI runs it, without 100k records alive
         gc.collect()
 
+        out = Path(tmp) / "export.csv"
+
+        def compare(what: str, ids: list[str]) -> ExportRun:
+            """The automatic choice beside one process, on the same sessions, same bytes."""
+            print(f"{what} (load average {_load_average()}):")
+            auto = _bench_export(store, out, None, ids)
+            print(f"  auto ({auto.how}): {auto}")
+            auto_digest = hashlib.sha256(out.read_bytes()).digest()
+            serial = _bench_export(store, out, 1, ids)
+            print(f"  workers=1 ({serial.how}): {serial}")
+            assert hashlib.sha256(out.read_bytes()).digest() == auto_digest, "the exports differ"
+            print(f"  auto / workers=1 wall time: {auto.wall_s / serial.wall_s:.2f}")
+            return serial
+
+        compare(f"export of one {n_load}-row session", ["big-0"])
+        n_small = 1000 // scale
+        for k in range(n_small):
+            _fill_log(store, f"small-{k:04d}", n_load // n_small)
+        compare(
+            f"export of {n_small} sessions x {n_load // n_small} rows",
+            [f"small-{k:04d}" for k in range(n_small)],
+        )
         for k in range(1, 10):
             _fill_log(store, f"big-{k}", n_load)
-        out = Path(tmp) / "export.csv"
-        print(f"load average before the exports: {_load_average()}")
-        auto = _bench_export(store, out, None)
-        print(f"export, auto ({auto.how}): {auto}")
-        auto_digest = hashlib.sha256(out.read_bytes()).digest()
-        serial = _bench_export(store, out, 1)
-        print(f"export, workers=1 ({serial.how}): {serial}")
-        assert hashlib.sha256(out.read_bytes()).digest() == auto_digest, "the exports differ"
-        print(
-            f"  auto / workers=1 wall time: {auto.wall_s / serial.wall_s:.2f} "
-            f"(load average after: {_load_average()})"
-        )
-        report = auto.report
+        big = [f"big-{k}" for k in range(10)]
+        serial = compare(f"export of 10 sessions x {n_load} rows", big)
+        report = serial.report
         t0 = time.perf_counter()
         for sid in report.session_ids:
             store.read_raw(sid)

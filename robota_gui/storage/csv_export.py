@@ -12,10 +12,12 @@ import errno
 import gc
 import io
 import json
+import logging
 import os
 import re
 import shutil
 import sys
+import time
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
@@ -38,6 +40,8 @@ from robota_gui.storage.session_store import LOG_FILE, SessionStore, _fsync_dir,
 
 if TYPE_CHECKING:
     from concurrent.futures import Future
+
+log = logging.getLogger(__name__)
 
 #: Version of the CSV layout; also written in the `schema_version` column of every row.
 #: 2: numbers at the robot's resolution (`CSV_DECIMALS`), an empty `delay_ms` for an aborted
@@ -327,25 +331,39 @@ def _session_part(
     return _SessionPart(sid, True, "", problems, warnings, data, len(raw))
 
 
-def _session_part_in_worker(
-    root: str, sid: str, filters: ExportFilters, part_file: str, is_text_raw: bool = False
-) -> _SessionPart:
-    """`_session_part` in a spawned worker process (module level: spawn pickles it by name).
+def _sessions_part_in_worker(
+    root: str, sids: Sequence[str], filters: ExportFilters, part_file: str, is_text_raw: bool
+) -> list[_SessionPart]:
+    """`_session_part` of consecutive sessions in a spawned worker process (module level:
+    spawn pickles it by name); one task per batch of sessions, so a thousand small sessions
+    do not cost a thousand round trips.
 
     The CSV goes to `part_file` rather than back through the result pipe: the main process
     then appends it with an in-kernel copy instead of unpickling ~20 MB per 100k rows (that
-    took it about 0.5 s of CPU per million rows, which the workers needed).
+    took it about 0.5 s of CPU per million rows, which the workers needed). The batch's last
+    part names the file; it holds the rows of every session of the batch, in order.
     """
     gc.disable()  # as in the main process: the parsed rows hold no cycles
+    parts: list[_SessionPart] = []
+    fh: BinaryIO | None = None
     try:
-        part = _session_part(SessionStore(root), sid, filters, True, is_text_raw)
-        if part.data:
-            # A part is someone's trial data too: private like the export (never via a link).
-            with os.fdopen(create_private_file(part_file), "wb") as fh:
+        store = SessionStore(root)
+        for sid in sids:
+            part = _session_part(store, sid, filters, True, is_text_raw)
+            if part.data:
+                if fh is None:
+                    # A part is someone's trial data too: private like the export (never via
+                    # a link).
+                    fh = os.fdopen(create_private_file(part_file), "wb")
                 fh.write(part.data)
-            part = part._replace(data=b"", part_file=part_file)
-        return part
+                part = part._replace(data=b"")
+            parts.append(part)
+        if fh is not None and parts:
+            parts[-1] = parts[-1]._replace(part_file=part_file)
+        return parts
     finally:
+        if fh is not None:
+            fh.close()
         gc.enable()
 
 
@@ -372,21 +390,61 @@ def _usable_cpus() -> int:
         return os.cpu_count() or 1
 
 
+#: A worker task gets consecutive sessions holding at least this many bytes of logs (or one
+#: session bigger than that): each task costs a round trip and a part file.
+TASK_MIN_LOG_BYTES = 4 * 1024 * 1024
+#: Starting a spawned worker (a fresh interpreter importing the store) costs about as much as
+#: formatting this many bytes of logs in the main process; the choice below counts it.
+WORKER_START_LOG_BYTES = 8 * 1024 * 1024
+
+
+def _log_sizes(store: SessionStore, ids: Sequence[str]) -> list[int]:
+    sizes = []
+    for sid in ids:
+        try:
+            sizes.append((store.folder(sid) / LOG_FILE).stat().st_size)
+        except (OSError, StorageError):
+            sizes.append(0)  # the export itself reports it
+    return sizes
+
+
 def _n_export_workers(store: SessionStore, ids: Sequence[str], workers: int | None) -> int:
-    """How many worker processes to use; 1 means in this process."""
+    """How many worker processes to use; 1 means in this process.
+
+    The automatic choice estimates both ways in bytes of log to read and format: one process
+    does them all; n workers are done when the busiest has done its share, which is never
+    less than the biggest session (a session is not split), after starting. Workers are used
+    only when that is clearly shorter, so they never lose to one process.
+    """
     if workers is not None:
         return max(1, min(workers, len(ids)))
     n_cpus = _usable_cpus()
     # A subclass may read differently from what SessionStore(root) in a worker would.
     if n_cpus < 2 or len(ids) < 2 or type(store) is not SessionStore:
         return 1
-    n_bytes = 0
-    for sid in ids:
-        try:
-            n_bytes += (store.folder(sid) / LOG_FILE).stat().st_size
-        except (OSError, StorageError):
-            continue  # the export itself reports it
-    return min(n_cpus, len(ids)) if n_bytes >= PARALLEL_MIN_LOG_BYTES else 1
+    sizes = _log_sizes(store, ids)
+    total = sum(sizes)
+    if total < PARALLEL_MIN_LOG_BYTES:
+        return 1
+    n = min(n_cpus, len(ids))
+    parallel = max(total / n, max(sizes)) + WORKER_START_LOG_BYTES
+    return n if parallel < 0.8 * total else 1
+
+
+def _batches(sizes: Sequence[int], n_workers: int) -> list[range]:
+    """Consecutive sessions grouped into tasks: at least TASK_MIN_LOG_BYTES each, and small
+    enough that each worker gets about four (so one slow task does not leave the others
+    idle at the end)."""
+    target = max(TASK_MIN_LOG_BYTES, sum(sizes) // (4 * n_workers))
+    batches, start, held = [], 0, 0
+    for i, size in enumerate(sizes):
+        held += size
+        if held >= target:
+            batches.append(range(start, i + 1))
+            start, held = i + 1, 0
+    if start < len(sizes):
+        batches.append(range(start, len(sizes)))
+    return batches
 
 
 def _parts_from_pool(
@@ -402,8 +460,9 @@ def _parts_from_pool(
     named after `part_stem`; the caller deletes each part file once it has appended it.
 
     Spawn, not fork: the GUI runs Qt threads, and a forked child of a threaded process can hang
-    on a lock some other thread held. A few sessions are queued ahead of the one being written,
-    so the workers stay busy while memory holds only a few sessions' CSV. If the pool cannot
+    on a lock some other thread held. Consecutive sessions go to the workers in batches
+    (`_batches`); a few batches are queued ahead of the one being written, so the workers stay
+    busy while only a few part files exist at a time. If the pool cannot
     start or a worker fails, the remaining sessions are done in this process (same bytes) and
     `notes` says why.
     """
@@ -412,41 +471,45 @@ def _parts_from_pool(
     from concurrent.futures import ProcessPoolExecutor
 
     root = str(store.root)
-    part_files = [f"{part_stem}.{i}.part" for i in range(len(ids))]
-    n_done = 0
+    batches = _batches(_log_sizes(store, ids), n_workers)
+    part_files = [f"{part_stem}.{i}.part" for i in range(len(batches))]
+    n_done = 0  # batches handed on
     pool = None
+
+    def submit(i: int) -> Future[list[_SessionPart]]:
+        assert pool is not None
+        sids = [ids[k] for k in batches[i]]
+        return pool.submit(
+            _sessions_part_in_worker, root, sids, filters, part_files[i], is_text_raw
+        )
+
     try:
         pool = ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("spawn"))
-        pending: deque[Future[_SessionPart]] = deque()
-        queue = iter(enumerate(ids))
-        for i, sid in islice(queue, 2 * n_workers):
-            pending.append(
-                pool.submit(_session_part_in_worker, root, sid, filters, part_files[i], is_text_raw)
-            )
+        pending: deque[Future[list[_SessionPart]]] = deque()
+        queue = iter(range(len(batches)))
+        for i in islice(queue, 2 * n_workers):
+            pending.append(submit(i))
         while pending:
-            part = pending.popleft().result()
-            for i, sid in islice(queue, 1):
-                pending.append(
-                    pool.submit(
-                        _session_part_in_worker, root, sid, filters, part_files[i], is_text_raw
-                    )
-                )
-            n_done += 1
-            yield part
+            parts = pending.popleft().result()
+            for i in islice(queue, 1):
+                pending.append(submit(i))
+            yield from parts
+            n_done += 1  # after: a batch closed half way is deleted below
     except Exception as exc:  # a worker died or the pool could not start: finish here
+        n_left = sum(len(b) for b in batches[n_done:])
         notes.append(
             f"the export could not use worker processes ({type(exc).__name__}: "
             f"{' '.join(str(exc).split())[:160]}); "
-            f"{len(ids) - n_done} session(s) were exported in the main process instead (a "
+            f"{n_left} session(s) were exported in the main process instead (a "
             'script that exports should start the export under `if __name__ == "__main__":`)'
         )
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-        for name in part_files[n_done:]:  # sessions not handed on: a failure or a cancel
+        for name in part_files[n_done:]:  # batches not handed on: a failure or a cancel
             Path(name).unlink(missing_ok=True)
-    for sid in ids[n_done:]:
-        yield _session_part(store, sid, filters, True, is_text_raw)
+    for k in (k for b in batches[n_done:] for k in b):
+        yield _session_part(store, ids[k], filters, True, is_text_raw)
 
 
 def iter_export_csv(
@@ -493,6 +556,8 @@ def iter_export_csv(
     notes: list[str] = []
     tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex[:8]}.tmp")
     is_renamed = False
+    t0 = time.perf_counter()
+    n_workers = 1
     # One pass, session by session, so a million rows never sit in memory at once: rows go to
     # a hidden temporary file while the data is checked, and the file is only renamed into
     # place if every selected session passed. Any problem deletes it instead.
@@ -549,12 +614,29 @@ def iter_export_csv(
             gc.enable()
         if not is_renamed:
             tmp.unlink(missing_ok=True)
+    elapsed_s = time.perf_counter() - t0
     if problems:
+        log.info(
+            "export to %s not written (%d problem(s), the first: %s)", out, len(problems),
+            problems[0][:200],
+        )  # fmt: skip
         yield ExportReport(
             False, None, tuple(chosen), 0, tuple(problems), tuple(warnings), tuple(skipped)
         )
         return
+    log.info(
+        "exported %d rows of %d session(s) (%s) to %s in %.2f s (%.0f rows/s, %s; %d skipped, "
+        "%d warning(s))", n_rows, len(chosen), _brief_ids(chosen), out, elapsed_s,
+        n_rows / elapsed_s if elapsed_s > 0 else 0.0,
+        "one process" if n_workers == 1 else f"{n_workers} worker processes", len(skipped),
+        len(warnings),
+    )  # fmt: skip
     yield ExportReport(True, out, tuple(chosen), n_rows, (), tuple(warnings), tuple(skipped))
+
+
+def _brief_ids(ids: Sequence[str], n_shown: int = 5) -> str:
+    shown = ", ".join(ids[:n_shown])
+    return shown + (f" and {len(ids) - n_shown} more" if len(ids) > n_shown else "")
 
 
 def export_csv(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
 import tempfile
 from datetime import date
@@ -176,6 +177,18 @@ def test_named_pilot_session_is_skipped_with_a_reason(two_sessions, tmp_path):
     report = export_csv(two_sessions, ["a", "p"], tmp_path / "x.csv")
     assert report.ok and report.session_ids == ("a",)
     assert report.skipped == (("p", "pilot session (use --include-pilot)"),)
+
+
+def test_each_export_is_logged_with_what_how_many_and_where(two_sessions, tmp_path, caplog):
+    out = tmp_path / "x.csv"
+    with caplog.at_level(logging.INFO, logger="robota_gui.storage.csv_export"):
+        report = export_csv(two_sessions, ["a", "b"], out)
+        refused = export_csv(two_sessions, ["a"], out)  # exists: not written
+    assert report.ok and not refused.ok
+    done, not_done = [r.getMessage() for r in caplog.records]
+    assert done.startswith(f"exported {report.n_rows} rows of 2 session(s) (a, b) to {out}")
+    assert "rows/s" in done and "one process" in done
+    assert not_done.startswith(f"export to {out} not written (1 problem(s)")
 
 
 def test_gap_in_indices_blocks_the_export(two_sessions, tmp_path):

@@ -135,7 +135,31 @@ def test_auto_uses_workers_only_for_big_exports(four_sessions, monkeypatch):
     assert csv_export._n_export_workers(four_sessions, ids, 1) == 1
     assert csv_export._n_export_workers(four_sessions, ids[:1], None) == 1
     monkeypatch.setattr(csv_export, "PARALLEL_MIN_LOG_BYTES", 1)
+    monkeypatch.setattr(csv_export, "WORKER_START_LOG_BYTES", 0)
     monkeypatch.setattr(csv_export, "_usable_cpus", lambda: 2)
     assert csv_export._n_export_workers(four_sessions, ids, None) == 2
     monkeypatch.setattr(csv_export, "_usable_cpus", lambda: 1)
     assert csv_export._n_export_workers(four_sessions, ids, None) == 1
+
+
+def test_auto_never_gives_workers_an_export_they_would_lose(four_sessions, monkeypatch):
+    """One session holding most of the rows cannot be split: the busiest worker would take
+    about as long as one process, plus starting. Nor is a start worth a small export."""
+    ids = four_sessions.session_ids()
+    monkeypatch.setattr(csv_export, "_usable_cpus", lambda: 2)
+    mb = 1024 * 1024
+    sizes = {"balanced": [30 * mb] * 4, "one big": [100 * mb, mb, mb, mb], "small": [5 * mb] * 4}
+    chosen = {}
+    for name, given in sizes.items():
+        monkeypatch.setattr(csv_export, "_log_sizes", lambda store, ids, given=given: given)
+        chosen[name] = csv_export._n_export_workers(four_sessions, ids, None)
+    assert chosen == {"balanced": 2, "one big": 1, "small": 1}
+
+
+def test_batches_keep_the_sessions_in_order_and_cover_them_all():
+    mb = 1024 * 1024
+    sizes = [mb // 10] * 1000 + [50 * mb] + [mb] * 7
+    batches = csv_export._batches(sizes, 2)
+    assert [k for b in batches for k in b] == list(range(len(sizes)))
+    assert len(batches) < 60  # a thousand small sessions go in a few tasks, not a thousand
+    assert any(b.stop == 1001 for b in batches)  # the big one ends a batch: the rest go on
