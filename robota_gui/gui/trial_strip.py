@@ -9,7 +9,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from PySide6.QtCore import QRectF, QSize, Qt
+from PySide6.QtCore import QPointF, QRectF, QSize, Qt
 from PySide6.QtGui import QColor, QFontMetrics, QImage, QPainter, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
@@ -25,6 +25,8 @@ _PALETTE = np.array(
 _BLOCK_COLOURS = (QColor(215, 65, 55), QColor(230, 170, 40), QColor(60, 190, 90))
 _BLOCK_NAMES = ("learning (no success yet)", "to 10 successes", "to 20 successes")
 _SHORT_BLOCK_NAMES = ("learning", "to 10", "to 20")  # when the long one does not fit
+#: Pixels under each row of a wrapped strip for its blocks' underlines.
+_ROW_GAP = 4
 
 
 class TrialStrip(QWidget):
@@ -80,22 +82,60 @@ class TrialStrip(QWidget):
             self._show_blocks, self._highlight = show_blocks, highlight
             self.update()
 
-    def _layout(self) -> tuple[float, int, int]:
-        """Box size, boxes per row, rows that fit."""
+    def _layout(self) -> tuple[float, int, int, float]:
+        """Box size, boxes per row, rows that fit, row pitch (a wrapped strip with blocks
+        leaves `_ROW_GAP` under each row for their underlines)."""
         n = max(len(self._outcomes), 1)
         top = 16 if self.title else 2
         w = max(self.width() - 8, 10)
         h = max(self.height() - top - 18, 8)
         # Largest box (up to 18 px) such that all boxes fit in the rows available.
-        size = 18.0
+        size, gap = 18.0, 0.0
         while size > 2.0:
             per_row = max(int(w // size), 1)
             rows = math.ceil(n / per_row)
-            if rows * size <= h:
+            # Tiny boxes get a thinner gap: the boxes are the data.
+            gap = min(_ROW_GAP, max(2.0, size // 2)) if self._show_blocks and rows > 1 else 0.0
+            if rows * (size + gap) - gap <= h:
                 break
             size -= 1.0
         per_row = max(int(w // size), 1)
-        return size, per_row, max(int(h // size), 1)
+        pitch = size + gap
+        return size, per_row, max(int((h + gap) // pitch), 1), pitch
+
+    def block_segments(self) -> list[tuple[int, int, float, float, float]]:
+        """Where the blocks are marked: (block, row, x0, x1, y) per row a block covers, in
+        widget pixels (`_paint` draws these). Each segment spans exactly that block's boxes in
+        that row, just under it: a wrapped strip no longer draws a first-row block under the
+        last row's boxes."""
+        if not self._outcomes or not self._show_blocks:
+            return []
+        top = 16.0 if self.title else 2.0
+        size, per_row, max_rows, pitch = self._layout()
+        first = max(0, len(self._outcomes) - per_row * max_rows)
+        codes = self._codes
+        index_of_told = np.flatnonzero(codes != 3)
+        if index_of_told.size == 0:
+            return []
+        blocks = fig7_blocks(codes[index_of_told] == 1)
+        sizes = (blocks.first.size, blocks.second.size, blocks.third.size)
+        segments = []
+        for k in range(3):
+            if sizes[k] == 0:
+                continue
+            a = int(index_of_told[blocks.starts[k]]) - first
+            b = int(index_of_told[blocks.starts[k] + sizes[k] - 1]) - first
+            if b < 0:
+                continue
+            a = max(a, 0)
+            ra, ca = divmod(a, per_row)
+            rb, cb = divmod(b, per_row)
+            for r in range(ra, rb + 1):
+                c0 = ca if r == ra else 0
+                c1 = cb if r == rb else per_row - 1
+                y = top + r * pitch + size + 1
+                segments.append((k, r, 4 + c0 * size, 4 + (c1 + 1) * size - 1, y))
+        return segments
 
     def _boxes_image(self, first: int, size: float, per_row: int, rows_used: int) -> QImage:
         """The boxes at screen resolution, gaps included: one blit for thousands of trials
@@ -143,58 +183,63 @@ class TrialStrip(QWidget):
             top = 16.0
         if not self._outcomes:
             return
-        size, per_row, max_rows = self._layout()
+        size, per_row, max_rows, pitch = self._layout()
         first = max(0, len(self._outcomes) - per_row * max_rows)  # oldest rows scroll off
         shown = self._outcomes[first:]
         rows_used = math.ceil(len(shown) / per_row)
         image = self._boxes_image(first, size, per_row, rows_used)
-        p.drawImage(4, int(top), image)
+        px = int(size)
+        for r in range(rows_used):  # one blit per row: rows may have a gap between them
+            p.drawImage(QPointF(4, top + r * pitch), image, QRectF(0, r * px, image.width(), px))
         for i in self._marks:
             j = i - first
             if j < 0 or j >= len(shown) or size < 6:
                 continue
             r, c = divmod(j, per_row)
-            rect = QRectF(4 + c * size, top + r * size, size - 1, size - 1)
+            rect = QRectF(4 + c * size, top + r * pitch, size - 1, size - 1)
             p.setPen(Qt.PenStyle.NoPen)
             p.setBrush(QColor(255, 255, 255, 200))
             p.drawEllipse(rect.center(), size * 0.15, size * 0.15)
         if self._highlight is not None and 0 <= self._highlight - first < len(shown):
             r, c = divmod(self._highlight - first, per_row)
-            rect = QRectF(4 + c * size, top + r * size, size - 1, size - 1)
+            rect = QRectF(4 + c * size, top + r * pitch, size - 1, size - 1)
             p.setPen(QPen(QColor(255, 255, 255), 2))
             p.setBrush(Qt.BrushStyle.NoBrush)
             p.drawRect(rect.adjusted(-1, -1, 1, 1))
-        if not self._show_blocks:
+        segments = self.block_segments()
+        if not segments:
             return
-        codes = self._codes
-        index_of_told = np.flatnonzero(codes != 3)
-        if index_of_told.size == 0:
+        metrics = p.fontMetrics()
+        if rows_used == 1:
+            # One row: a bracket under each block, its name centred beneath.
+            for k, _r, x0, x1, y in segments:
+                y += 2
+                p.setPen(QPen(_BLOCK_COLOURS[k], 2))
+                p.drawLine(int(x0), int(y), int(x1), int(y))
+                p.drawLine(int(x0), int(y - 3), int(x0), int(y))
+                p.drawLine(int(x1), int(y - 3), int(x1), int(y))
+                name = _block_label(metrics, k, int(x1 - x0))
+                if name:
+                    p.drawText(QRectF(x0, y + 1, x1 - x0, 12), Qt.AlignmentFlag.AlignCenter, name)
             return
-        blocks = fig7_blocks(codes[index_of_told] == 1)
-        starts = blocks.starts
-        sizes = (blocks.first.size, blocks.second.size, blocks.third.size)
-        y = top + rows_used * size + 3
-        for k in range(3):
-            if sizes[k] == 0:
-                continue
-            a = index_of_told[starts[k]] - first
-            b = index_of_told[starts[k] + sizes[k] - 1] - first
-            if b < 0:
-                continue
-            a = max(a, 0)
-            ra, ca = divmod(a, per_row)
-            rb, cb = divmod(b, per_row)
-            pen = QPen(_BLOCK_COLOURS[k], 2)
-            p.setPen(pen)
-            # A bracket under the last row of the block (blocks spanning rows: under the end).
-            x0 = 4 + (ca if ra == rb else 0) * size
-            x1 = 4 + (cb + 1) * size - 1
-            p.drawLine(int(x0), int(y), int(x1), int(y))
-            p.drawLine(int(x0), int(y - 3), int(x0), int(y))
-            p.drawLine(int(x1), int(y - 3), int(x1), int(y))
-            name = _block_label(p.fontMetrics(), k, int(x1 - x0))
-            if name:
-                p.drawText(QRectF(x0, y + 1, x1 - x0, 12), Qt.AlignmentFlag.AlignCenter, name)
+        # Wrapped: each block underlined in every row it covers, and named once in a key
+        # below (a name under the last row would sit under other trials' boxes).
+        for k, _r, x0, x1, y in segments:
+            p.setPen(QPen(_BLOCK_COLOURS[k], 2))
+            p.drawLine(int(x0), int(y + 1), int(x1), int(y + 1))
+        x = 4.0
+        y_key = top + rows_used * pitch + 2
+        for k in sorted({seg[0] for seg in segments}):
+            name = _BLOCK_NAMES[k]
+            width = metrics.horizontalAdvance(name)
+            if x + 16 + width > self.width():
+                name = _SHORT_BLOCK_NAMES[k]
+                width = metrics.horizontalAdvance(name)
+            p.setPen(QPen(_BLOCK_COLOURS[k], 3))
+            p.drawLine(int(x), int(y_key + 6), int(x + 12), int(y_key + 6))
+            p.setPen(self.palette().text().color())
+            p.drawText(QRectF(x + 15, y_key, width + 4, 13), Qt.AlignmentFlag.AlignLeft, name)
+            x += 15 + width + 14
 
 
 def _block_label(metrics: QFontMetrics, k: int, width: int) -> str:
