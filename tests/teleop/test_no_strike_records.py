@@ -204,6 +204,7 @@ def test_a_launch_the_robot_refused_writes_no_row_and_says_why(
     wrapped = _Wrapped(rt_robot, refuse_first)
     messages: list[str] = []
     loop, holder = _play(wrapped, writer)
+    holder.max_trials = 1
     try:
         loop.start_session(writer, quota=3)
         wait_until(lambda: messages.append(loop.snapshot().message) or calls["n"] >= 2, 15.0)
@@ -242,6 +243,7 @@ def test_a_trial_the_robot_reports_never_started_writes_no_row(
     wrapped = _Wrapped(rt_robot, report_refusal)
     messages: list[str] = []
     loop, holder = _play(wrapped, writer)
+    holder.max_trials = 1
     try:
         loop.start_session(writer, quota=3)
         wait_until(
@@ -270,6 +272,7 @@ def test_a_launch_sent_but_never_answered_is_recorded(short_sim, writer, session
 
     wrapped = _Wrapped(robot, launched_unanswered)
     loop, holder = _play(wrapped, writer, result_timeout_ms=1500.0)
+    holder.max_trials = 2
     try:
         loop.start_session(writer, quota=3)
         first, second = loop.run_trials(2, timeout_s=30)
