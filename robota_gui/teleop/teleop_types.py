@@ -45,6 +45,24 @@ SYSTEM_END_CAUSES = (AbortCause.APP_CLOSED, AbortCause.WINDOW_LOST)
 STATES = tuple(state.value for state in TrialState)
 
 
+class RequestKind(enum.StrEnum):
+    """What another thread asks of the loop (queued, carried out on the loop thread)."""
+
+    START_SESSION = "start_session"
+    END_SESSION = "end_session"
+    LABEL = "label"
+    HOLD_REVIEW = "hold_review"
+    ACCEPT = "accept"
+    DISCARD = "discard"
+    ESTOP = "estop"
+    RESET_STOP = "reset_stop"
+    RESET_DONE = "reset_done"
+    SET_INPUT = "set_input"
+    SETTINGS = "settings"
+    ERROR = "error"
+    SHUTDOWN = "shutdown"
+
+
 class RobotSlot(Protocol):
     """Where the loop finds the robot: `RobotConnection` (robot may change on reconnect)."""
 
