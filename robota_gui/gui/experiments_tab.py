@@ -17,12 +17,14 @@ from PySide6.QtWidgets import (
     QAbstractItemView,
     QComboBox,
     QFormLayout,
+    QFrame,
     QHBoxLayout,
     QHeaderView,
     QLabel,
     QLineEdit,
     QProgressBar,
     QPushButton,
+    QScrollArea,
     QSpinBox,
     QSplitter,
     QTableWidget,
@@ -38,11 +40,12 @@ from robota_gui.experiments.experiment_runs import EXPERIMENTS, ExperimentConfig
 from robota_gui.experiments.runs_summary import (
     ExperimentProgress,
     ExperimentResult,
+    FigureSpec,
     markdown,
     write_result,
 )
 from robota_gui.experiments.volunteers import VolunteerProgress
-from robota_gui.gui.figures import figure_widget, render_figure
+from robota_gui.gui.figures import figure_widget, groups_min_width, render_figure
 from robota_gui.gui.generator_worker import GeneratorWorker
 
 #: Each experiment in words, and (tooltip) the paper's figure it reproduces.
@@ -335,7 +338,7 @@ class ExperimentsTab(QWidget):
             self.figures.removeTab(0)
             widget.deleteLater()
         for spec in result.figures:
-            self.figures.addTab(figure_widget(spec), figure_tab_title(spec.name))
+            self.figures.addTab(figure_page(spec), figure_tab_title(spec.name))
             self.figures.setTabToolTip(self.figures.count() - 1, spec.title)
         if saved and self.out_dir is not None:
             self.figure_paths = [render_figure(s, self.out_dir / f"{s.name}.png")
@@ -348,6 +351,21 @@ class ExperimentsTab(QWidget):
             self.worker.request_stop()
             self.worker.wait(30000)
         self._timer.stop()
+
+
+def figure_page(spec: FigureSpec) -> QWidget:
+    """A figure for its tab: a groups figure keeps the width at which its tick labels stay
+    apart, and scrolls sideways in a narrower window (they overlapped)."""
+    plot = figure_widget(spec)
+    if spec.kind != "groups":
+        return plot
+    plot.setMinimumWidth(groups_min_width(spec))
+    area = QScrollArea()
+    area.setFrameShape(QFrame.Shape.NoFrame)
+    area.setWidgetResizable(True)
+    area.setWidget(plot)
+    area.setObjectName(f"figure:{spec.name}")
+    return area
 
 
 def figure_tab_title(name: str) -> str:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pyqtgraph as pg
+from PySide6.QtCore import Qt
 from PySide6.QtGui import QPainter
 from PySide6.QtWidgets import QApplication, QWidget
 
@@ -54,33 +55,67 @@ def _white(plot: pg.PlotWidget) -> None:
     plot.getPlotItem().setContentsMargins(10, 14, 16, 10)
 
 
+#: The narrowest slot a group gets (pixels): `groups_min_width` keeps the tick labels apart.
+GROUP_SLOT_PX = 44
+
+
+def _group_parts(label: str) -> tuple[str, str]:
+    """("1D H", "MD-adapt") from "1D H MD-adapt": the run's prefix and the group's own name."""
+    prefix, _, name = label.rpartition(" ")
+    return prefix, name
+
+
+def tick_text(name: str) -> str:
+    """A group's tick label: split after each hyphen ("MD-" over "adapt"), so a dozen groups'
+    labels stay apart in a narrow figure."""
+    return name.replace("-", "-\n")
+
+
+def groups_min_width(spec: FigureSpec) -> int:
+    """The width at which no two of `spec`'s tick labels touch (plus the left axis)."""
+    return 90 + GROUP_SLOT_PX * max(len(spec.groups), 1)
+
+
 def draw_groups(plot: pg.PlotWidget, spec: FigureSpec) -> None:
-    """Each group's values as jittered points with the mean ± SD as a bar."""
+    """Each group's values as jittered points with the mean ± SD as a bar. Groups that share
+    a prefix ("1D H") are named once above their run, each tick only by its own name; the
+    bars of counts (never negative) stop at 0."""
     plot.clear()
     rng = np.random.default_rng(0)  # fixed jitter: the same figure every time
     ticks = []
-    for i, (label, values) in enumerate(spec.groups):
-        # Two lines ("H" over "MD-adapt") so a dozen groups' labels do not run together.
-        ticks.append((i, label.replace(" ", "\n", 1)))
-        vals = np.asarray(values, dtype=float)
-        vals = vals[np.isfinite(vals)]
+    finite = [np.asarray(v, dtype=float) for _, v in spec.groups]
+    finite = [v[np.isfinite(v)] for v in finite]
+    everything = np.concatenate(finite) if finite else np.zeros(0)
+    floor = 0.0 if everything.size == 0 or everything.min() >= 0 else -np.inf
+    high = 0.0
+    for i, ((label, _), vals) in enumerate(zip(spec.groups, finite, strict=True)):
+        ticks.append((i, tick_text(_group_parts(label)[1])))
         if vals.size == 0:
             continue
         x = i + rng.uniform(-0.18, 0.18, vals.size)
         plot.addItem(pg.ScatterPlotItem(x, vals, size=6, brush=pg.mkBrush(*POINT_COLOUR), pen=None))
         mean = float(vals.mean())
         sd = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
+        # Mean ± SD, cut at 0 for counts: "-0.4 trials" is no value a run can have.
+        below = min(sd, mean - floor)
         plot.addItem(
             pg.ErrorBarItem(
-                x=np.array([i]), y=np.array([mean]), height=np.array([2 * sd]), beam=0.3,
-                pen=pg.mkPen(0, 0, 0, width=2),
+                x=np.array([i]), y=np.array([mean]), top=np.array([sd]),
+                bottom=np.array([below]), beam=0.3, pen=pg.mkPen(0, 0, 0, width=2),
             )
         )  # fmt: skip
         plot.addItem(
             pg.ScatterPlotItem([i], [mean], size=11, symbol="d", brush=pg.mkBrush(0, 0, 0))
         )
+        high = max(high, mean + sd, float(vals.max()))
+    low = 0.0 if np.isfinite(floor) else float(min(everything.min(), 0.0))
+    span = max(high - low, 1.0)
+    top = high + 0.16 * span  # room for the run names above the bars
+    _draw_runs(plot, spec, top - 0.02 * span)
     bottom = plot.getAxis("bottom")
     bottom.setTicks([ticks])
+    # A label may reach past the axis' end by this much (the last one was hidden as "cut").
+    bottom.setStyle(hideOverlappingLabels=GROUP_SLOT_PX // 2)
     # Room for the two-line tick labels and the two-line legend under them.
     bottom.setHeight(88)
     plot.setLabel("left", spec.y_label)
@@ -89,6 +124,25 @@ def draw_groups(plot: pg.PlotWidget, spec: FigureSpec) -> None:
     plot.setLabel("bottom", " · ".join(parts[:half]) + "<br>" + " · ".join(parts[half:]))
     plot.setTitle(spec.title, color="k")
     plot.setXRange(-0.6, max(len(spec.groups) - 0.4, 0.6), padding=0)
+    plot.setYRange(low - 0.04 * span, top, padding=0)
+
+
+def _draw_runs(plot: pg.PlotWidget, spec: FigureSpec, y: float) -> None:
+    """The shared prefix of each run of groups ("1D H") above the run, and a faint line
+    between runs."""
+    prefixes = [_group_parts(label)[0] for label, _ in spec.groups]
+    start = 0
+    for i in range(1, len(prefixes) + 1):
+        if i < len(prefixes) and prefixes[i] == prefixes[start]:
+            continue
+        if prefixes[start]:
+            text = pg.TextItem(prefixes[start], color=(40, 40, 40), anchor=(0.5, 0))
+            text.setPos((start + i - 1) / 2, y)
+            plot.addItem(text)
+        if i < len(prefixes):
+            dashed = pg.mkPen(180, 180, 180, style=Qt.PenStyle.DashLine)
+            plot.addItem(pg.InfiniteLine(i - 0.5, angle=90, pen=dashed))
+        start = i
 
 
 def draw_outcomes(plot: pg.PlotWidget, spec: FigureSpec) -> None:
@@ -174,12 +228,15 @@ def _render_svg(widget: QWidget, path: Path) -> Path:
 def render_figure(spec: FigureSpec, path: str | Path) -> Path:
     """Render `spec` offscreen to `path` (PNG or SVG)."""
     ensure_app()
-    width = max(800, 90 * len(spec.groups)) if spec.kind == "groups" else 900
+    width = max(800, groups_min_width(spec)) if spec.kind == "groups" else 900
     height = max(320, 34 * len(spec.rows) + 120) if spec.kind == "outcomes" else 480
     plot = pg.PlotWidget()
     plot.resize(width, height)
     figure_widget(spec, plot)
-    # Lay the widget out before exporting: axis widths and the title need a laid-out scene.
+    # Lay the widget out before exporting (axis widths and the title need a laid-out scene),
+    # but never on the screen: shown bare, this parentless widget was a top-level window
+    # painted over the desktop, outside the app's window, while the results were drawn.
+    plot.setAttribute(Qt.WidgetAttribute.WA_DontShowOnScreen, True)
     plot.show()
     QApplication.processEvents()
     try:
