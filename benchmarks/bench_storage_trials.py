@@ -110,6 +110,19 @@ def bench_append(store: SessionStore, n: int, *, with_index: bool = True) -> tup
     return q[49], q[98]
 
 
+def bench_keep_index(store: SessionStore, n: int) -> tuple[float, float]:
+    """p50 and p99 of what keeping the index entry adds to each commit (no fsync in it)."""
+    writer = store.create(SessionMeta(session_id="keep", kind="human", subject_id="S01"))
+    times_ms = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        writer._keep_index()
+        times_ms.append((time.perf_counter() - t0) * 1e3)
+    writer.close()
+    q = statistics.quantiles(times_ms, n=100)
+    return q[49], q[98]
+
+
 def _load_average() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -161,8 +174,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="10x smaller sizes")
     parser.add_argument("--dir", help="folder to benchmark in (default: a temporary folder)")
+    parser.add_argument("--rounds", type=int, default=2, help="export rounds of each choice")
     args = parser.parse_args(argv)
     scale = 10 if args.quick else 1
+    rounds = args.rounds
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         store = SessionStore(Path(tmp) / "sessions")
         n_append = 500 // scale
@@ -173,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{'with its index entry' if with_index else 'no index entry'}): "
                 f"p50 {p50:.2f} ms, p99 {p99:.2f} ms"
             )
+        p50, p99 = bench_keep_index(store, 10 * n_append)
+        print(f"  of which the index entry alone: p50 {p50:.3f} ms, p99 {p99:.3f} ms")
 
         n_load = 100_000 // scale
         _fill_log(store, "big-0", n_load)
@@ -194,14 +211,19 @@ def main(argv: list[str] | None = None) -> int:
         def compare(what: str, ids: list[str]) -> ExportRun:
             """The automatic choice beside one process, on the same sessions, same bytes."""
             print(f"{what} (load average {_load_average()}):")
-            auto = _bench_export(store, out, None, ids)
-            print(f"  auto ({auto.how}): {auto}")
-            auto_digest = hashlib.sha256(out.read_bytes()).digest()
-            serial = _bench_export(store, out, 1, ids)
-            print(f"  workers=1 ({serial.how}): {serial}")
-            assert hashlib.sha256(out.read_bytes()).digest() == auto_digest, "the exports differ"
-            print(f"  auto / workers=1 wall time: {auto.wall_s / serial.wall_s:.2f}")
-            return serial
+            runs: dict[str, list[ExportRun]] = {"auto": [], "workers=1": []}
+            digests = set()
+            for _ in range(rounds):  # alternating, the best of each: others load this machine
+                for name, workers in (("auto", None), ("workers=1", 1)):
+                    runs[name].append(_bench_export(store, out, workers, ids))
+                    digests.add(hashlib.sha256(out.read_bytes()).digest())
+            assert len(digests) == 1, "the exports differ"
+            best = {name: min(r, key=lambda run: run.wall_s) for name, r in runs.items()}
+            for name, run in best.items():
+                print(f"  {name} ({run.how}), best of {rounds}: {run}")
+            ratio = best["auto"].wall_s / best["workers=1"].wall_s
+            print(f"  auto / workers=1 wall time: {ratio:.2f}")
+            return best["workers=1"]
 
         compare(f"export of one {n_load}-row session", ["big-0"])
         n_small = 1000 // scale

@@ -354,14 +354,6 @@ class SessionFolder:
     def write_durably(self, rel: str, data: bytes, *, is_replacing: bool = True) -> None:
         """A new file via a temporary name + fsync + rename in the same folder, so it is whole
         or absent. Without `is_replacing`, an existing entry of that name is refused."""
-        self._write_new(rel, data, is_replacing=is_replacing, is_synced=True)
-
-    def write_replacing(self, rel: str, data: bytes) -> None:
-        """Like `write_durably` but without fsync: whole or absent (or old) to a reader, but
-        after a power cut it may be lost; for caches, whose source stays the truth."""
-        self._write_new(rel, data, is_replacing=True, is_synced=False)
-
-    def _write_new(self, rel: str, data: bytes, *, is_replacing: bool, is_synced: bool) -> None:
         from robota_gui.storage.durable_files import sync_data, write_all
 
         folder = rel.rpartition("/")[0]
@@ -373,8 +365,7 @@ class SessionFolder:
         try:
             try:
                 write_all(fd, data)
-                if is_synced:
-                    sync_data(fd)
+                sync_data(fd)
             except OSError as exc:
                 raise self._error("write", rel, exc) from None
             finally:
@@ -383,11 +374,27 @@ class SessionFolder:
                 raise StorageError(f"{self.path / rel} already exists; it was not replaced")
             self._rename(tmp_rel, rel, is_replacing=True)
             is_placed = True
-            if is_synced:
-                self.fsync_dir(folder)
+            self.fsync_dir(folder)
         finally:
             if not is_placed:
                 self.unlink(tmp_rel, missing_ok=True)
+
+    def overwrite_name(self, name: str, data: bytes) -> None:
+        """Write `data` over the regular file `name` directly in this folder (made if missing,
+        never through a link), in place and without fsync. A reader may see it half written,
+        so only for files that carry their own check (index entries): replacing by rename
+        would make ext4 flush the data at once (its auto_da_alloc), several ms a trial."""
+        from robota_gui.storage.durable_files import write_all
+
+        fd = self.open(name, os.O_WRONLY | os.O_CREAT, verb="write")
+        try:
+            write_all(fd, data)  # from offset 0: the file is not opened to append
+            if os.fstat(fd).st_size > len(data):
+                os.ftruncate(fd, len(data))
+        except OSError as exc:
+            raise self._error("write", name, exc) from None
+        finally:
+            os.close(fd)
 
     def append(self, rel: str, line: bytes) -> None:
         """Append one line to an existing regular file and fsync it; a failed write leaves no

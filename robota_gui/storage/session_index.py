@@ -64,7 +64,7 @@ _COUNTS = ("n_trials", "n_hits", "n_misses", "n_aborted", "n_discarded")
 def fingerprint(folder: Path | str, *, is_full: bool = True) -> Fingerprint | None:
     """The status of what a session's summary is computed from, or None when the folder is not
     a plain folder (a link, gone): such a session is always read in full. Without `is_full`,
-    only the folder's and the log's (the first QUICK_LEN values), for a closed session."""
+    all but samples/'s (the first QUICK_LEN values), for a closed session."""
     base = os.fspath(folder)
     lstat = os.lstat
     try:
@@ -74,7 +74,7 @@ def fingerprint(folder: Path | str, *, is_full: bool = True) -> Fingerprint | No
     if not stat.S_ISDIR(found.st_mode):
         return None
     out = [found.st_ino, found.st_mode, found.st_mtime_ns, found.st_ctime_ns]
-    for name in _WATCHED if is_full else _WATCHED[:1]:
+    for name in _WATCHED if is_full else _WATCHED[:2]:
         try:
             s = lstat(f"{base}/{name}")
         except FileNotFoundError:
@@ -86,8 +86,9 @@ def fingerprint(folder: Path | str, *, is_full: bool = True) -> Fingerprint | No
     return tuple(out)
 
 
-#: The values of a fingerprint that a closed session is checked by: its folder's and its log's.
-QUICK_LEN = 9
+#: The values of a fingerprint that a closed session is checked by: its folder's, its log's
+#: and its metadata's.
+QUICK_LEN = 14
 
 
 def _fp_part(fp: Fingerprint, name: str) -> Fingerprint:
@@ -211,7 +212,7 @@ class SessionIndex:
                 if fp is None:
                     sf.unlink(name, missing_ok=True)
                 else:
-                    sf.write_replacing(name, encode_entry(summary, fp))
+                    sf.overwrite_name(name, encode_entry(summary, fp))
         except StorageError as exc:
             log.warning("the index entry of session %s was not updated: %s", session_id, exc)
             return
@@ -242,8 +243,8 @@ class SessionIndex:
         try:
             for sid in session_ids:
                 path = f"{base}/{sid}"
-                # A closed session is checked by its folder and its log (2 lstats); only an
-                # open one, which a writer may be adding samples to, by all its entries.
+                # A closed session is checked by its folder, log and metadata (3 lstats);
+                # only an open one, which a writer may be adding samples to, by samples/ too.
                 quick = fingerprint(path, is_full=False)
                 summary = None
                 if quick is not None:
@@ -295,7 +296,7 @@ class SessionIndex:
         except StorageError as exc:
             log.info("rebuilding the index entry of session %s: %s", sid, exc)
             return None
-        if len(stored_fp) != QUICK_LEN + 10:
+        if len(stored_fp) != QUICK_LEN + 5:
             return None
         return stored_fp, summary
 
