@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import os
 import threading
 from dataclasses import dataclass, fields
@@ -22,7 +23,14 @@ from robota_gui.inputs.interface import InputSource
 from robota_gui.inputs.mapping import default_profile_dir
 from robota_gui.robot.connection import RobotConnection
 from robota_gui.robot.control_arbiter import ControlArbiter
-from robota_gui.storage import SessionMeta, SessionStore, SessionWriter, StorageError
+from robota_gui.storage import (
+    SessionMeta,
+    SessionStore,
+    SessionWriter,
+    StorageError,
+    TrialRecord,
+)
+from robota_gui.storage.records import AbortCause, AbortedBy
 from robota_gui.teleop import TeleopLoop, TeleopSettings
 
 log = logging.getLogger(__name__)
@@ -111,6 +119,69 @@ class ControlCore:
         self.connection.disconnect()
 
 
+#: The words of a human trial in flight when its control core died (docs/data-format.md).
+CORE_LOST_WORDS = (
+    "the control core died during the trial; the ball was launched, its outcome is unknown"
+)
+
+
+@dataclass(frozen=True)
+class LostTrial:
+    """A human trial in flight when its control core died, as the window last saw it (the
+    core's pushed state and robot events): recorded by the next core as aborted. Its
+    teleoperated launch has no id, so the robot keeps no record to ask for (docs/protocol.md
+    section 5): what the robot reported before the death is all there is."""
+
+    started_at: str
+    ended_at: str
+    speed: float  # the LAUNCHED event's v; nan when the window saw none
+    commanded_speed: float  # the speed on the colour bar
+    delay_ms: float  # the STRIKE_STARTED event's dt; nan without a strike
+    theta1_deg: float
+    theta2_deg: float
+    aim_theta1_deg: float
+    aim_theta2_deg: float
+    t_launch_ms: float | None
+    t_strike_ms: float | None
+    state: str  # the trial's state last pushed: launched, striking or outcome
+    robot_outcome: str | None  # an outcome the dead core had but had not committed
+    input_name: str
+    strike_trigger: str
+    n_trials_seen: int  # the session's trials the window had seen committed
+
+    def fields(self) -> dict[str, Any]:
+        """`SessionWriter.append_trial`'s keyword values for the aborted trial."""
+        is_struck = math.isfinite(self.delay_ms)
+        extra: dict[str, object] = {
+            "t_launch_ms": self.t_launch_ms,
+            "t_strike_ms": self.t_strike_ms if is_struck else None,
+            "is_struck": is_struck,
+            "robot_outcome": self.robot_outcome,
+            "input": self.input_name,
+            "strike_trigger": self.strike_trigger,
+            "commanded_speed": self.commanded_speed,
+            "aim_theta1_deg": self.aim_theta1_deg,
+            "aim_theta2_deg": self.aim_theta2_deg,
+            "state_at_death": self.state,
+            "abort_cause": str(AbortCause.CORE_LOST),
+            "aborted_by": str(AbortedBy.SYSTEM),
+        }
+        if not math.isfinite(self.speed):
+            extra["is_launch_unconfirmed"] = True
+        return dict(
+            started_at=self.started_at,
+            ended_at=self.ended_at,
+            speed=self.speed,
+            delay_ms=self.delay_ms if is_struck else math.nan,
+            theta1_deg=self.theta1_deg if is_struck else math.nan,
+            theta2_deg=self.theta2_deg if is_struck else math.nan,
+            outcome="aborted",
+            outcome_source="none",
+            reason=CORE_LOST_WORDS,
+            extra=extra,
+        )
+
+
 class WriterTable:
     """The session writers a core holds for its client, by handle (a client names a writer by
     its handle; the `SessionWriter` with its lock and open file never leaves the core)."""
@@ -144,6 +215,30 @@ class WriterTable:
             writer.release()
         else:
             writer.close()
+
+    def record_lost_trial(self, session_id: str, trial: LostTrial) -> TrialRecord | None:
+        """Append the trial a dead core had in flight to its session (left open on disk by the
+        dead core), and leave the session open again, for the window to resume. None when the
+        dead core committed it after all (its last push came before its commit)."""
+        writer = self.store.resume(session_id)
+        try:
+            if self._was_committed(session_id, trial):
+                return None
+            record = writer.append_trial(**trial.fields())
+        finally:
+            writer.release()
+        log.warning(
+            "session %s: trial %d recorded as aborted: the control core died during it",
+            session_id,
+            record.trial_index,
+        )
+        return record
+
+    def _was_committed(self, session_id: str, trial: LostTrial) -> bool:
+        trials = self.store.load(session_id).trials
+        if trial.t_launch_ms is not None:
+            return any(t.extra.get("t_launch_ms") == trial.t_launch_ms for t in trials)
+        return len(trials) > trial.n_trials_seen
 
     def release_all(self) -> None:
         """Let go of every writer without closing its session (it stays open to resume)."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import logging
+import math
 import os
 import subprocess
 import sys
@@ -21,10 +22,11 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from robota_gui.core import core_channel
-from robota_gui.core.control_core import CoreOptions
+from robota_gui.core.control_core import CoreOptions, LostTrial
 from robota_gui.core.core_codec import converter
 from robota_gui.core.core_surface import CallSpec, spec_for
 from robota_gui.core.core_wire import (
@@ -88,6 +90,12 @@ class CoreProcess:
         self._t_spawned = time.monotonic()
         self._n_quick_deaths = 0
         self._robot_ms_at_death: tuple[int, float | None] = (-1, None)
+        # The robot's reports of the latest launch and its strike (teleoperated launches have
+        # no id: these and the teleop snapshot are all that tells of a human trial in flight).
+        self._launch_event: RobotEvent | None = None
+        self._strike_event: RobotEvent | None = None
+        #: The human trial in flight when the core died: (session id, trial), for the next core.
+        self._lost_trial: tuple[str, LostTrial] | None = None
         #: The scripted trial the core announced last (PushKind.IN_FLIGHT), with the
         #: generation of the core that announced it; None once its caller cleared it.
         self._in_flight: tuple[int, tuple[int, float, float, float, float]] | None = None
@@ -345,11 +353,59 @@ class CoreProcess:
             if closing:
                 return
 
+    def _trial_in_flight(self) -> tuple[str, LostTrial] | None:
+        """The human trial the dying core had in flight, from what it pushed (None: none)."""
+        snap = self.teleop_snapshot
+        if snap is None or snap.session_id is None or snap.is_practice:
+            return None
+        if snap.state not in ("launched", "striking", "outcome"):
+            return None
+        launch, strike = self._launch_event, self._strike_event
+        # Both processes read the same monotonic clock: a launch seen well before this trial's
+        # start (as the snapshot dates it) is an older trial's.
+        t_trial_s = snap.t_s - (snap.since_launch_s or 0.0)
+        if launch is not None and launch.t_host_s < t_trial_s - 1.0:
+            launch, strike = None, None
+        data = launch.data if launch is not None else {}
+        struck = strike.data if strike is not None else {}
+        nan = math.nan
+        now = datetime.now(UTC)
+        started = now - timedelta(seconds=snap.since_launch_s or 0.0)
+        outcome = snap.pending_outcome if snap.state == "outcome" else None
+        return snap.session_id, LostTrial(
+            started_at=started.isoformat(timespec="milliseconds"),
+            ended_at=now.isoformat(timespec="milliseconds"),
+            speed=_number(data.get("speed"), nan),
+            commanded_speed=float(snap.speed),
+            delay_ms=_number(struck.get("delay_ms"), nan),
+            theta1_deg=_number(struck.get("theta1_deg"), nan),
+            theta2_deg=_number(struck.get("theta2_deg"), nan),
+            aim_theta1_deg=float(snap.aim_theta1_deg),
+            aim_theta2_deg=float(snap.aim_theta2_deg),
+            t_launch_ms=launch.t_robot_ms if launch is not None else None,
+            t_strike_ms=strike.t_robot_ms if strike is not None else None,
+            state=str(snap.state),
+            robot_outcome=outcome,
+            input_name=str(snap.input_name),
+            strike_trigger=str(snap.strike_trigger),
+            n_trials_seen=len(self.trials),
+        )
+
     def _restore(self, generation: int, port: str | None, owner: str | None) -> None:
-        """Give the restarted core of `generation` what the dead one had: the robot (the same
-        port, without the operator clicking Connect) and its owner. Runs off the link thread,
-        which must read the answers."""
+        """Give the restarted core of `generation` what the dead one had: the human trial it
+        had in flight, recorded in its session; the robot (the same port, without the
+        operator clicking Connect); its owner. Runs off the link thread, which must read the
+        answers."""
         error = ""
+        lost, self._lost_trial = self._lost_trial, None
+        if lost is not None:
+            try:
+                self.call(Target.WRITERS, "record_lost_trial", *lost)
+            except Exception as exc:  # the session stays as it was: say so
+                self._problem(
+                    f"The trial in flight when the control core died could not be recorded in "
+                    f"session {lost[0]}: {getattr(exc, 'message', None) or exc}"
+                )
         try:
             if port is not None:
                 self.call(Target.CONNECTION, "connect", port)
@@ -441,6 +497,8 @@ class CoreProcess:
             # clock it showed last tells a reconciliation whether the robot rebooted since.
             state = self.status.latest_state if self.status is not None else None
             self._robot_ms_at_death = (self.n_restarts, state.t_robot_ms if state else None)
+            if not self._is_closing:
+                self._lost_trial = self._trial_in_flight()
             self.status = None
             self._changed.notify_all()
         for future, _spec in pending.values():
@@ -471,6 +529,11 @@ class CoreProcess:
         if kind == PushKind.EVENTS:
             with self._lock:
                 subscribers = list(self._event_subscribers)
+                for event in payload:
+                    if event.kind == "launched":
+                        self._launch_event, self._strike_event = event, None
+                    elif event.kind == "strike_started" and self._launch_event is not None:
+                        self._strike_event = self._strike_event or event
             for event in payload:
                 for callback in subscribers:
                     try:
@@ -544,3 +607,7 @@ def restore_thread_priority(before: int | None) -> None:
         log.info("could not restore this thread's priority: %s", exc)
         return
     _LOWERED.pop(tid, None)
+
+
+def _number(value: Any, default: float) -> float:
+    return float(value) if isinstance(value, int | float) and math.isfinite(value) else default

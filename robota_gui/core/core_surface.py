@@ -515,6 +515,8 @@ class WritersCalls(Protocol):
     lane: ClassVar[Lane] = Lane.ORDERED
     mirrors: ClassVar[tuple[type, ...]] = (WriterTable,)
 
+    # The trial a dead core had in flight, recorded by the next core (CoreProcess._restore).
+    record_lost_trial: Exported = exported(WriterTable.record_lost_trial)
     create: Exported = exported(WriterTable.create)
     resume: Exported = exported(WriterTable.resume)
     finish: Exported = exported(WriterTable.finish)

@@ -50,7 +50,8 @@ _SETTLE_S = 0.1
 _RESTART_WAIT_S = 60.0
 #: How often a reconciliation is tried again when the restarted core dies as well.
 _N_RECONCILE_TRIES = 3
-#: The cause recorded for a trial in flight when its control core died (docs/data-format.md).
+#: The cause recorded for a trial in flight when its control core died (docs/data-format.md);
+#: the driver's reconciliation starts its words with it too (`SerialRobot.reconcile_trial`).
 CORE_DIED = "the control core died during the trial"
 #: A trial whose command never reached the robot: not started (no row, run it again).
 CORE_DIED_UNSENT = "not started: the control core died before the trial reached the robot"
@@ -168,8 +169,8 @@ class RemoteRobot(surface.proxy_class(surface.RobotCalls)):  # type: ignore[misc
                 return self._unreadable(announced, commanded, exc.message)
             if not result.is_started:
                 return replace(result, reason=CORE_DIED_UNSENT, refusal=CORE_LOST_REFUSAL)
-            if result.outcome == "aborted":
-                why = f" ({result.reason})" if result.reason else ""
+            if result.outcome == "aborted" and not result.reason.startswith(CORE_DIED):
+                why = f" ({result.reason})" if result.reason else ""  # the robot's: watchdog
                 return replace(result, reason=f"{CORE_DIED}{why}")
             return result
         return self._unreadable(announced, commanded, "the control core kept dying")

@@ -1209,7 +1209,7 @@ class SerialRobot:
         with self._lock:
             self._trials[trial_id] = wait
         try:
-            return self._reconcile(wait, timeout_s, "the control core died")
+            return self._reconcile(wait, timeout_s, "the control core died during the trial")
         finally:
             with self._lock:
                 self._trials.pop(trial_id, None)

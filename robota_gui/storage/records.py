@@ -88,6 +88,7 @@ class AbortCause(enum.StrEnum):
     WINDOW_CLOSED = "window_closed"  # the window was closed during the trial
     WINDOW_LOST = "window_lost"  # the window process died (crashed, killed) during the trial
     APP_CLOSED = "app_closed"  # the program shut its control loop down
+    CORE_LOST = "core_lost"  # the control core died during the trial; a new one recorded it
     UNKNOWN = "unknown"  # recorded before these keys existed
 
 

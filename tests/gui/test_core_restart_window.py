@@ -1,6 +1,7 @@
-"""The window's side of a core that dies mid-session: the Human session tab lets go of the
-writer the dead core held (it names nothing in the new core), says so with the way on, and the
-session, left open on disk, resumes with every trial committed before the crash."""
+"""The window's side of a core that dies mid-trial: the new core records the trial in flight
+(aborted, the control core died) in the session the dead one left open, connects back to the
+robot by itself, the watcher shows the state it really has, the Human session tab lets go of
+the writer the dead core held and says so, and the session resumes."""
 
 from __future__ import annotations
 
@@ -42,6 +43,21 @@ def test_a_core_restart_mid_session_leaves_it_to_resume(qtbot, tmp_path):
         assert writer is not None
         session_id = writer.session_id
         qtbot.waitUntil(lambda: tab.teleop.snapshot().session_id == session_id, timeout=10000)
+        keyboard = services.keyboard
+
+        def beating(predicate):
+            def check() -> bool:
+                keyboard.heartbeat()  # as the window's key filter does while a key is down
+                return predicate()
+
+            return check
+
+        qtbot.waitUntil(beating(lambda: tab.teleop.snapshot().state == "armed"), timeout=10000)
+        keyboard.press("Space")  # launch: this trial is in flight when the core dies
+        keyboard.release("Space")
+        qtbot.waitUntil(
+            beating(lambda: (tab.teleop.snapshot().since_launch_s or 0.0) > 0.2), timeout=10000
+        )
 
         first = services.core.pid
         os.kill(first, signal.SIGKILL)
@@ -57,7 +73,16 @@ def test_a_core_restart_mid_session_leaves_it_to_resume(qtbot, tmp_path):
         assert session_id in tab.last_problem
 
         store = SessionStore(tmp_path / "sessions")
-        assert store.load(session_id).is_open  # the dead core never closed it
+        # The new core recorded the trial the dead one had in flight, and left it open.
+        qtbot.waitUntil(lambda: len(store.load(session_id).trials) == 1, timeout=20000)
+        loaded = store.load(session_id)
+        assert loaded.is_open  # the dead core never closed it
+        (lost,) = loaded.trials
+        assert lost.outcome == "aborted" and lost.outcome_source == "none"
+        assert lost.abort_cause == "core_lost" and lost.aborted_by == "system"
+        assert "control core died" in lost.reason
+        assert lost.speed == pytest.approx(lost.extra["commanded_speed"], abs=0.01)
+        assert lost.extra["t_launch_ms"] is not None  # the robot's LAUNCHED, as pushed
         # ... and the new core connects back to the same port without anyone clicking Connect.
         qtbot.waitUntil(lambda: window.watcher.snapshot().phase == "connected", timeout=20000)
         assert core.status.has_robot and core.status.port == "sim" and core.pid != first
