@@ -3,13 +3,22 @@
 A trial as "Learning from Failed Demonstrations in Unreliable Systems" (section I-A) describes
 it: the volunteer picks a launch speed on the colour bar and presses the switch; the right arm
 hits the catapult; the stick then starts the left arm's constant-speed swing towards the angles
-it points at. ΔT (launch to strike onset) is measured on the robot clock. The states and their
-transitions are data in `trial_machine`; the row a trial becomes is `trial_records`' job. This
-module is the thread: it polls the input at `control_hz`, drains robot events and requests
-(dispatched by `RequestKind`), feeds them to the machine, carries out what it decides (it owns
-every robot motion command of a human session, holding the `ControlArbiter` lease), and
-publishes an immutable `TeleopSnapshot` the GUI pulls on a timer. Nothing here blocks the
-caller on robot I/O except `run_trials`.
+it points at. ΔT (launch to strike onset) is measured on the robot clock.
+
+This module is the thread and the public requests: on every tick (`control_hz`) `step` feeds
+the queued requests, the robot's events, the input and the time to the parts that each do one
+job, and publishes an immutable `TeleopSnapshot` the GUI pulls on a timer. Nothing here blocks
+the caller on robot I/O except `run_trials`. The parts:
+
+- `trial_machine`: the states and transitions, as data;
+- `safety_policy`: input gaps, swing stops, the ball passing and late strikes, pure;
+- `robot_events`: the robot's reports folded into the trial, and what is left to do;
+- `trial_commit`: the commit path (the storage thread, the session's rows);
+- `request_table`: what each queued `RequestKind` does;
+- `input_handling`: the input's samples and events;
+- `trial_controller`: carrying out all of their decisions (every robot motion command of a
+  human session, holding the `ControlArbiter` lease);
+- `teleop_types`, `trial_records`: the data shared with callers, and a trial's row.
 
 Input loss (docs/data-format.md, "Input loss"): a gap in input (stale samples, an unplugged
 pad, a busy window) holds the arm and play resumes when the input returns; a ball in flight
@@ -35,12 +44,10 @@ from concurrent.futures import Future
 from typing import Any
 
 from robota_gui.inputs.interface import InputEvent, InputSource
-from robota_gui.robot.interface import JointLimits, Robot, RobotError, RobotEvent
+from robota_gui.robot.interface import JointLimits, RobotEvent
 from robota_gui.storage import SessionWriter, TrialRecord
-from robota_gui.storage.records import AbortCause, AbortedBy
-from robota_gui.teleop.input_handling import InputHandlers
+from robota_gui.teleop.request_table import RequestHandlers
 from robota_gui.teleop.teleop_types import (
-    END_CAUSES,
     LINK_LOST_MESSAGE,
     NO_STRIKE_REASON,
     STATES,
@@ -53,7 +60,7 @@ from robota_gui.teleop.teleop_types import (
     TeleopSettings,
     TeleopSnapshot,
 )
-from robota_gui.teleop.trial_machine import Transition, TrialEvent, TrialState
+from robota_gui.teleop.trial_machine import Transition
 
 __all__ = [
     "LINK_LOST_MESSAGE",
@@ -74,7 +81,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 
-class TeleopLoop(InputHandlers):
+class TeleopLoop(RequestHandlers):
     """The human-session controller. Thread-safe facade; the state lives on the loop thread.
 
     Headless use (a simulated volunteer)::
@@ -324,114 +331,3 @@ class TeleopLoop(InputHandlers):
     def command_latencies_ms(self) -> list[float]:
         """Input-to-command latencies of launches and strikes (for benchmarks)."""
         return list(self._latencies_ms)
-
-    # ----- requests (dispatched by kind)
-
-    def _handle_request(
-        self, kind: RequestKind, args: tuple[Any, ...], robot: Robot | None, now: float
-    ) -> None:
-        _REQUEST_TABLE[kind](self, robot, now, *args)
-
-    def _on_start_session(
-        self, robot: Robot | None, now: float, writer, quota: int, previous
-    ) -> None:
-        if self._m.state != TrialState.IDLE or self._writer is not None or self._is_practice:
-            self._finish_session(robot, now, "a new session was started", AbortCause.SESSION_ENDED)
-        if self._arbiter is not None:
-            # Again here: an end_session queued before this request released the lease.
-            try:
-                self._arbiter.acquire(TELEOP_OWNER)
-            except RobotError as exc:
-                self._message = exc.message
-                self._last_error = exc.message
-                return
-        self._writer = writer
-        self._is_practice = writer is None
-        self._quota = quota
-        self._store.begin_session(previous)
-        self._last_error = ""
-        self._m.fire(TrialEvent.SESSION_STARTED, now)
-        self._message = self._armed_message()
-
-    def _on_end_session(
-        self, robot: Robot | None, now: float, done: threading.Event, cause: SessionEndCause
-    ) -> None:
-        self._finish_session(robot, now, str(cause), END_CAUSES[SessionEndCause(cause)])
-        pending = self._pending_commit
-        if pending is not None:
-            pending.add_done_callback(lambda _f: done.set())
-        else:
-            done.set()
-
-    def _on_label_request(
-        self, robot: Robot | None, now: float, outcome: str, reason: str, source: str
-    ) -> None:
-        self._on_label(outcome, reason, source, now=now)
-
-    def _on_hold_review(self, robot: Robot | None, now: float) -> None:
-        t = self._m.trial
-        if t is not None and t.pending is not None:
-            t.is_review_held = True
-
-    def _on_accept(self, robot: Robot | None, now: float) -> None:
-        t = self._m.trial
-        if self._m.state == TrialState.OUTCOME and t is not None and t.pending is not None:
-            t.outcome, t.outcome_source = t.pending, "sensor"
-            self._commit(robot, now)
-
-    def _on_discard(
-        self, robot: Robot | None, now: float, index: int, reason: str, future: Future[None]
-    ) -> None:
-        self._store.discard(self._writer, index, reason, future)
-
-    def _on_estop_request(self, robot: Robot | None, now: float, reason: str) -> None:
-        self._latch(reason, robot, now, AbortCause.STOP_PRESSED, AbortedBy.OPERATOR)
-
-    def _on_reset_stop(self, robot: Robot | None, now: float, future: Future[None]) -> None:
-        self._safety.submit(self._do_reset_stop, future)
-
-    def _on_reset_done(self, robot: Robot | None, now: float) -> None:
-        self._stop_latched = False
-        self._stop_reason = ""
-        if self._m.state == TrialState.ARMED:
-            self._message = self._armed_message()
-
-    def _on_set_input(self, robot: Robot | None, now: float, source: InputSource) -> None:
-        if source not in self._inputs:
-            self._inputs.append(source)
-        if source is not self._active and self._m.is_in_flight:
-            self._abort(
-                "the input device was changed during the trial",
-                AbortCause.INPUT_CHANGED,
-                AbortedBy.OPERATOR,
-                robot,
-                now,
-            )
-        self._active = source
-
-    def _on_settings(self, robot: Robot | None, now: float, settings: TeleopSettings) -> None:
-        self.settings = settings
-
-    def _on_error(self, robot: Robot | None, now: float, message: str) -> None:
-        self._last_error = message
-
-    def _on_shutdown(self, robot: Robot | None, now: float) -> None:
-        self._finish_session(robot, now, "the application closed", AbortCause.APP_CLOSED)
-
-
-#: Each request kind and its handler (called with the loop, the robot, the tick's time, args).
-_REQUEST_TABLE: dict[RequestKind, Callable[..., None]] = {
-    RequestKind.START_SESSION: TeleopLoop._on_start_session,
-    RequestKind.END_SESSION: TeleopLoop._on_end_session,
-    RequestKind.LABEL: TeleopLoop._on_label_request,
-    RequestKind.HOLD_REVIEW: TeleopLoop._on_hold_review,
-    RequestKind.ACCEPT: TeleopLoop._on_accept,
-    RequestKind.DISCARD: TeleopLoop._on_discard,
-    RequestKind.ESTOP: TeleopLoop._on_estop_request,
-    RequestKind.RESET_STOP: TeleopLoop._on_reset_stop,
-    RequestKind.RESET_DONE: TeleopLoop._on_reset_done,
-    RequestKind.SET_INPUT: TeleopLoop._on_set_input,
-    RequestKind.SETTINGS: TeleopLoop._on_settings,
-    RequestKind.ERROR: TeleopLoop._on_error,
-    RequestKind.SHUTDOWN: TeleopLoop._on_shutdown,
-}
