@@ -466,6 +466,12 @@ def legacy_view_class():
                 size=7, symbol="x", pen=pg.mkPen(dv._FAILURE, width=1),
                 brush=pg.mkBrush(dv._FAILURE),
             )  # fmt: skip
+            # The old code swapped legends when the first hole for wear came; today's view
+            # has one legend per dimension (issue 25), so the swap only shows that one.
+            self._has_adaptation = False
+
+        def _show_legend(self, dim: int, has_adaptation: bool = False) -> None:
+            super()._show_legend(dim)
 
         def show_state(
             self,

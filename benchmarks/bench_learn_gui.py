@@ -235,8 +235,20 @@ def _measure(args: argparse.Namespace, busy) -> int:
             f"  drawn at the end: {frame.n_trials} trials, {len(frame.holes)} holes, "
             f"stage {frame.stage}"
         )
+    # A paint shows something new only when the run has made something new: the frames per
+    # second cannot exceed the new states per second, which the learner and the robot set.
+    # The timer's ticks handled per second are the rate the window itself kept up.
+    tick_rate = (tab.n_ticks - ticks0) / elapsed
+    states_rate = (tab.view.n_redraws - redraws0) / elapsed
     print(
-        f"  targets (issue 26): fps >= 25 {'met' if fps >= 25 else 'MISSED'}; "
+        f"  window: {tick_rate:.1f} timer ticks handled per second (of 30); the run made "
+        f"{n_trials / elapsed:.1f} trials and {n_frames / elapsed:.1f} density frames per "
+        f"second, {states_rate:.1f} states per second to draw"
+    )
+    bound = "" if fps >= 25 else f" (new states: {states_rate:.1f}/s)"
+    print(
+        f"  targets (issue 26): fps >= 25 {'met' if fps >= 25 else 'MISSED'}{bound}; "
+        f"ticks >= 25/s {'met' if tick_rate >= 25 else 'MISSED'}; "
         f"stall <= 50 ms {'met' if stall <= 50 else 'MISSED'}"
     )
     tab.shutdown()

@@ -163,6 +163,7 @@ class DensityView(QWidget):
         self.colour_bar = pg.ColorBarItem(
             values=LINEAR_LEVELS, colorMap=self.cmap, interactive=False
         )
+        self._bar_cmap = self.cmap
         # Filled down to the scale's floor by the curve itself: its fill path comes with the
         # curve's, where a separate fill item rebuilt a path from two curves in every frame.
         self.curve = pg.PlotDataItem(
@@ -270,7 +271,11 @@ class DensityView(QWidget):
         self._generation += 1
         self._hole_curve_data = None
         self.plot.clear()
-        if self.colour_bar.scene() is not None:
+        two_d = len(names) > 1
+        # The colour bar stays in its place from one 2-D run to the next: taken out and put
+        # back (and its map set anew), it cost about 20 of the 32 ms a configure took on the
+        # GUI thread, in the same event as the press of "run".
+        if self.colour_bar.scene() is not None and not two_d:
             self.plot_widget.removeItem(self.colour_bar)
         self._names = tuple(names)
         self._bounds = tuple((float(a), float(b)) for a, b in bounds)
@@ -328,7 +333,8 @@ class DensityView(QWidget):
             self.plot.setXRange(x_lo, x_hi, padding=0.015)
             self.plot.setYRange(y_lo, y_hi, padding=0.03)
             self._set_colour_bar()
-            self.plot_widget.addItem(self.colour_bar, row=1, col=1)
+            if self.colour_bar.scene() is None:
+                self.plot_widget.addItem(self.colour_bar, row=1, col=1)
             path = QPainterPath()
             if fitness is not None:
                 _add_fg_ellipse(path, fitness, ax)
@@ -338,13 +344,18 @@ class DensityView(QWidget):
         self._wear_words = ""
         self._show_legend(self._dim)
 
+    def _set_bar_map(self, cmap: pg.ColorMap) -> None:
+        if cmap is not self._bar_cmap:  # each setColorMap builds a lookup table: 6 ms
+            self._bar_cmap = cmap
+            self.colour_bar.setColorMap(cmap)
+
     def _set_colour_bar(self) -> None:
         if self.is_hole_map:
-            self.colour_bar.setColorMap(self.hole_cmap)
+            self._set_bar_map(self.hole_cmap)
             self.colour_bar.setLevels(HOLE_LEVELS)
             self.colour_bar.axis.setLabel(HOLE_MAP_LABEL + "  (0 = carved out)")
             return
-        self.colour_bar.setColorMap(self.cmap)
+        self._set_bar_map(self.cmap)
         if self.is_rank_scale:
             self.colour_bar.setLevels(RANK_LEVELS)
             self.colour_bar.axis.setLabel("density rank: share of the box less dense")

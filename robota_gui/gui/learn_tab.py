@@ -138,6 +138,7 @@ class LearnTab(QWidget):
         #: Closed while a frame is drawn: a fast run's threads then leave the GIL to the window.
         self.gate = FrameGate()
         self._n_redraws_seen = 0
+        self._is_starting = False  # start() lays the plot out once, for the run
         # Before the density thread and any run start (set once, never undone; the app has
         # done it already at start-up, a test or a benchmark may not have).
         one_blas_thread()
@@ -158,7 +159,7 @@ class LearnTab(QWidget):
     def _preview_space(self) -> None:
         """With no run to show, lay the plot out over the chosen space: its axes in the
         parameters' units and ranges, not an empty 0..1 box."""
-        if self.space is not None:
+        if self.space is not None or self._is_starting:
             return
         space = ParameterSpace(self.dims.currentData(), fixed_speed=1.0)  # speed: not drawn
         self.view.configure(space.names, space.bounds, None)
@@ -455,10 +456,17 @@ class LearnTab(QWidget):
         except LearningSetupError as exc:
             self._show_message(str(exc))
             return False
-        if settings is not None:
-            self.set_fields(settings, fast)
-        fast = self.fast.isChecked() if fast is None else fast
-        self.reset()
+        # The run lays the plot out when it starts (`_configure`): a preview of the chosen
+        # space now, twice (the fields, then the reset), cost the GUI thread 65 ms in the
+        # event of the press of "run" (bench_learn_gui's longest stall).
+        self._is_starting = True
+        try:
+            if settings is not None:
+                self.set_fields(settings, fast)
+            fast = self.fast.isChecked() if fast is None else fast
+            self.reset()
+        finally:
+            self._is_starting = False
         request = LearnRequest(
             settings=settings,
             resume_id=resume_id,

@@ -588,3 +588,17 @@ def test_before_a_run_the_plot_shows_the_chosen_space(qtbot, tab):
     x_lo, x_hi, y_lo, y_hi, _ = ranges()
     assert x_hi >= 2000.0 and y_lo <= 0.0 and 1.0 <= y_hi < 1.5  # the launch speed, 0..1
     assert "launch speed" in tab.view.plot.getAxis("left").labelText
+
+
+def test_pressing_run_lays_the_plot_out_once(qtbot, tab):
+    # Each layout costs the GUI thread about 30 ms; the press of "run" made three (a preview
+    # for the new fields, one for the reset, then the run's), the longest stall of a run.
+    assert tab.dims.currentData() == "delay"  # the tab opens on 1-D: the run changes it
+    laid_out = tab.view._generation
+    settings = LearnSettings(dims="delay,speed", oracle="fitness", n_trials=5, seed=1)
+    assert tab.start(settings, fast=True)
+    qtbot.waitUntil(lambda: _finished(tab) and tab.space is not None, timeout=30000)
+    assert tab.view._generation == laid_out + 1
+    assert tab.view.plot.getAxis("left").labelText == "launch speed v"  # laid out for 2-D
+    tab.reset()  # with no run: the preview of the fields' space, as before
+    assert tab.view._generation == laid_out + 2
