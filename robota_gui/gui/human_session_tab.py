@@ -40,7 +40,7 @@ from robota_gui.gui.trial_table import SessionScatter, TrialTable, note_text
 from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
 from robota_gui.services import AppServices
 from robota_gui.storage import SessionMeta, SessionWriter, StorageError, new_session_id
-from robota_gui.storage.records import format_value
+from robota_gui.storage.records import format_value, has_value
 from robota_gui.teleop import TELEOP_OWNER, SessionEndCause, TeleopSnapshot
 
 log = logging.getLogger(__name__)
@@ -311,6 +311,16 @@ class HumanSessionTab(QWidget):
                 f"{format_value(last_hit.delay_ms, '.0f')} ms after the launch."
             )
         return SIMULATOR_HINT if self.services.connection.simulator is not None else ROBOT_HINT
+
+    def hint_pose(self, snap: TeleopSnapshot) -> tuple[float, float] | None:
+        """The pose the hint points at: the last hit's, else the simulated robot's hitting
+        pose (None on another robot before its first hit)."""
+        for t in reversed(snap.trials):
+            if t.outcome == "hit" and not t.discarded and has_value(t.theta1_deg):
+                return (t.theta1_deg, t.theta2_deg)
+        if self.services.connection.simulator is not None:
+            return (HITTING_THETA1_DEG, HITTING_THETA2_DEG)
+        return None
 
     def _show_note(self) -> None:
         trial = self.table.selected_trial() or (
@@ -777,6 +787,7 @@ class HumanSessionTab(QWidget):
             text = f"launch speed v = <b style='color:{c.name()}'>{snap.speed:.2f}</b>"
         self.speed_label.setText(text)
         hint = self.hint_words(snap)
+        self.robot_view.set_target(self.hint_pose(snap) if hint else None)
         if self.hint_label.text() != hint:
             self.hint_label.setText(hint)
             self.hint_label.setVisible(bool(hint))

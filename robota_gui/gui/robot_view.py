@@ -30,6 +30,7 @@ class RobotView(QWidget):
         super().__init__(parent)
         self._state: RobotState | None = None
         self._aim: tuple[float, float] | None = None
+        self._target: tuple[float, float] | None = None
         self._trail: list[tuple[float, float]] = []
         self.caption_lines: list[str] = []  # as last painted
         self.setMinimumSize(320, 200)
@@ -62,6 +63,19 @@ class RobotView(QWidget):
             self._aim = aim_deg
             self.update()
 
+    @property
+    def target(self) -> tuple[float, float] | None:
+        return self._target
+
+    def set_target(self, pose_deg: tuple[float, float] | None) -> None:
+        """A pose to aim for (the hint: where the simulated robot hits, or the last hit's
+        pose): a faint green arm with a ring at the racket; None hides it."""
+        if pose_deg is not None:
+            pose_deg = (round(pose_deg[0], 1), round(pose_deg[1], 1))
+        if pose_deg != self._target:
+            self._target = pose_deg
+            self.update()
+
     def _arm_points(
         self, theta1_deg: float, theta2_deg: float
     ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
@@ -71,6 +85,21 @@ class RobotView(QWidget):
         el = (sh[0] - _LINK1_M * math.sin(t1), sh[1] - _LINK1_M * math.cos(t1))
         hand = (el[0] - _LINK2_M * math.sin(t1 + t2), el[1] - _LINK2_M * math.cos(t1 + t2))
         return sh, el, hand
+
+    def _ghost_arm(
+        self, p: QPainter, pose_deg: tuple[float, float], colour: QColor, style: Qt.PenStyle
+    ) -> QPointF:
+        """The striking arm at `pose_deg`, drawn as a thin line; returns the hand's point."""
+        sh, el, hand = self._arm_points(*pose_deg)
+        pen = QPen(colour, 3, style)
+        pen.setCapStyle(Qt.PenCapStyle.RoundCap)
+        p.setPen(pen)
+        p.setBrush(Qt.BrushStyle.NoBrush)
+        path = QPainterPath(self._to_px(*sh))
+        path.lineTo(self._to_px(*el))
+        path.lineTo(self._to_px(*hand))
+        p.drawPath(path)
+        return self._to_px(*hand)
 
     def _to_px(self, x: float, y: float) -> QPointF:
         # The drawing keeps clear of the caption's first line: on a wide, low view it filled
@@ -108,16 +137,11 @@ class RobotView(QWidget):
         p.drawLine(self._to_px(*a0), self._to_px(*a1))
         # Striking arm: at theta1 = -105 deg the upper arm hangs down; raising theta1 swings it
         # towards the ball's path, reaching it at the hitting pose (theta1 ~ 0, theta2 ~ 21).
+        if self._target is not None:
+            hand = self._ghost_arm(p, self._target, QColor(51, 105, 30, 150), Qt.PenStyle.DotLine)
+            p.drawEllipse(hand, 9.0, 9.0)
         if self._aim is not None:
-            gsh, gel, ghand = self._arm_points(*self._aim)
-            ghost = QPen(QColor("#7e57c2"), 3, Qt.PenStyle.DashLine)
-            ghost.setCapStyle(Qt.PenCapStyle.RoundCap)
-            p.setPen(ghost)
-            p.setBrush(Qt.BrushStyle.NoBrush)
-            gpath = QPainterPath(self._to_px(*gsh))
-            gpath.lineTo(self._to_px(*gel))
-            gpath.lineTo(self._to_px(*ghand))
-            p.drawPath(gpath)
+            self._ghost_arm(p, self._aim, QColor("#7e57c2"), Qt.PenStyle.DashLine)
         sh, el, hand = self._arm_points(
             st.theta1_deg if st else -105.0, st.theta2_deg if st else 0.0
         )

@@ -1,6 +1,8 @@
 """`python -m robota_gui.gui.screenshots DIR`: renders the main window in its main states (start,
-session armed, ball in flight, striking, trials with the scatter, STOP latched, link lost,
-dialogs) on the built-in simulator, plus the states other tabs offer via `screenshot_states`."""
+the same on a 1024 x 768 screen, session armed with the first-session hint, ball in flight,
+striking, ball passed, trials with the scatter, STOP latched, link lost, dialogs, a read-only
+second window) on the built-in simulator, plus the states other tabs offer via
+`screenshot_states`."""
 
 from __future__ import annotations
 
@@ -81,6 +83,9 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
 
             _wait(app, lambda: window.watcher.snapshot().phase == "connected")
             shot("01-start-connected")
+            window.resize(1004, 728)  # a 1024 x 768 screen less its taskbar and the frame
+            shot("01b-start-1024x768", settle_s=0.2)
+            window.resize(1440, 920)
 
             teleop = services.teleop
             tab = window.human_tab
@@ -94,6 +99,7 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
                 PlannedTrial(0.93, 300.0, HITTING_THETA1_DEG, HITTING_THETA2_DEG),
                 PlannedTrial(0.72, 420.0, -60.0, -80.0),
                 PlannedTrial(0.99, 180.0, HITTING_THETA1_DEG, HITTING_THETA2_DEG),
+                PlannedTrial(0.55, 2600.0, -20.0, 0.0),  # too late: the ball passes first
             ]
             limits = services.connection.robot.identity.limits
             volunteer = ScriptedVolunteer(plan, limits, is_repeating=True, launch_after_ms=400)
@@ -116,6 +122,13 @@ def render(out_dir: Path, *, with_joystick: bool = True) -> list[Path]:
 
             _wait(app, swinging)
             shot("04-striking", settle_s=0.0)
+
+            def passed() -> bool:
+                snap = teleop.snapshot()
+                return snap.state == "launched" and snap.is_ball_passed
+
+            _wait(app, passed, 40.0)
+            shot("04b-ball-passed", settle_s=0.0)
             _wait(app, lambda: len(teleop.snapshot().trials) >= 12, 40.0)
             _wait(app, lambda: teleop.snapshot().state == "reset")
             shot("05-trials-and-scatter")

@@ -19,6 +19,7 @@ from test_main_window import _services
 from robota_gui.gui.human_session_tab import BALL_PASSED_WORDS, SIMULATOR_HINT
 from robota_gui.gui.main_window import MainWindow, placed_geometry
 from robota_gui.gui.modal_heartbeat import ModalHeartbeat
+from robota_gui.robot.physics import HITTING_THETA1_DEG, HITTING_THETA2_DEG
 from robota_gui.storage import SessionStore
 
 CLOSE_TITLE = "Quit Robota Workbench?"
@@ -197,6 +198,8 @@ def test_once_the_ball_passed_no_strike_is_invited_and_the_banner_fits(qtbot, wi
     tab.start_practice()
     qtbot.waitUntil(lambda: "simulated robot hits" in tab.hint_label.text(), timeout=5000)
     assert tab.hint_label.text() == SIMULATOR_HINT and tab.hint_label.isVisible()
+    # The drawing shows the pose too: where the simulated robot hits.
+    assert tab.robot_view.target == (round(HITTING_THETA1_DEG, 1), round(HITTING_THETA2_DEG, 1))
     _launch_on_the_keyboard(qtbot, window, services)
 
     def passed_or_ended() -> bool:
