@@ -10,20 +10,25 @@ from robota_gui.robot.simulated_robota import SimulatedRobota
 
 
 class LoggingRobota(SimulatedRobota):
-    """The simulator with its own log: every launch, and the record it kept of its end."""
+    """The simulator with its own log: every launch in order (`launches`; teleoperated ones
+    have id 0), the scripted ones by id (`launch_log`), each with the record of its end."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.launches: list[dict[str, Any]] = []
         self.launch_log: dict[int, dict[str, Any]] = {}
         super().__init__(*args, **kwargs)
 
     def _launch(self, trial_id, speed, delay_ms, theta1_deg, theta2_deg, now) -> None:
         super()._launch(trial_id, speed, delay_ms, theta1_deg, theta2_deg, now)
-        assert trial_id not in self.launch_log, f"a second launch for id {trial_id}"
-        self.launch_log[trial_id] = {"v": speed, "tl": now}
+        entry = {"id": trial_id, "v": speed, "tl": now}
+        self.launches.append(entry)
+        if trial_id:
+            assert trial_id not in self.launch_log, f"a second launch for id {trial_id}"
+            self.launch_log[trial_id] = entry
 
     def _finish(self, f, outcome, why, t) -> None:
         super()._finish(f, outcome, why, t)
-        self.launch_log[f.trial_id].update(self._results.get(f.trial_id, {"out": outcome}))
+        self.launches[-1].update(self._results.get(f.trial_id, {"out": outcome}))
 
 
 def wait_until(predicate, timeout_s: float = 60.0, what: str = "condition") -> None:
@@ -38,7 +43,7 @@ def in_flight_for(handle, at_least_ms: float) -> bool:
     """A ball is in flight, launched at least `at_least_ms` ago on the robot clock."""
 
     def ask(fw: LoggingRobota) -> bool:
-        open_ones = [e for e in fw.launch_log.values() if "out" not in e]
-        return bool(open_ones) and fw.now_ms() - open_ones[-1]["tl"] >= at_least_ms
+        last = fw.launches[-1] if fw.launches else None
+        return last is not None and "out" not in last and fw.now_ms() - last["tl"] >= at_least_ms
 
     return handle.call(ask)
