@@ -87,6 +87,7 @@ class AbortCause(enum.StrEnum):
     SESSION_ENDED = "session_ended"  # the operator ended the session (or started a new one)
     WINDOW_CLOSED = "window_closed"  # the window was closed during the trial
     WINDOW_LOST = "window_lost"  # the window process died (crashed, killed) during the trial
+    WINDOW_STALLED = "window_stalled"  # the window fed no input for longer than a stall may last
     APP_CLOSED = "app_closed"  # the program shut its control loop down
     CORE_LOST = "core_lost"  # the control core died during the trial; a new one recorded it
     UNKNOWN = "unknown"  # recorded before these keys existed

@@ -9,10 +9,18 @@ abort), and keeps the trial's input and telemetry samples. `TeleopLoop.step` cal
 
 from __future__ import annotations
 
+import time
+
 from robota_gui.inputs.interface import InputEvent, InputSample, InputSource, StrikeTrigger
 from robota_gui.robot.interface import Robot
 from robota_gui.storage.records import AbortCause, AbortedBy
-from robota_gui.teleop.safety_policy import InputVerdict, input_abort_reason, judge_input
+from robota_gui.teleop.safety_policy import (
+    InputVerdict,
+    feeder_stall_ms,
+    input_abort_reason,
+    judge_input,
+    stall_abort_reason,
+)
 from robota_gui.teleop.stick_mapping import stick_to_angles
 from robota_gui.teleop.trial_controller import TrialController
 from robota_gui.teleop.trial_machine import TrialState
@@ -76,43 +84,64 @@ class InputHandlers(TrialController):
             self._gap_since_s, self._gap_tick = now, self._n_ticks
             self._message_before_gap = self._message
         gap_ms = (now - self._gap_since_s) * 1000.0 if self._gap_since_s is not None else 0.0
+        # A heartbeat source gone silent: the process feeding it (the window) stalled.
+        stall_ms = feeder_stall_ms(
+            has_heartbeat=callable(getattr(self._active, "heartbeat", None)),
+            is_input_ok=allowed,
+            input_age_ms=(time.monotonic() - sample.t_s) * 1000.0,
+        )
         if t is not None and m.is_mid_trial:
             t.input_gap_ms_max = max(t.input_gap_ms_max, gap_ms)
+            if stall_ms is not None:
+                t.window_stall_ms_max = max(t.window_stall_ms_max, stall_ms)
+        is_stall = stall_ms is not None and stall_ms <= self.settings.stall_allowance_ms
+        is_swinging = self._is_swinging(robot)
+        passed = t is not None and t.is_ball_passed
         verdict = judge_input(
             is_input_ok=allowed,
             gap_ms=gap_ms,
             abort_after_ms=self.settings.input_loss_abort_ms,
-            is_swinging=self._is_swinging(robot),
+            is_swinging=is_swinging,
             is_in_flight=m.is_in_flight,
-            is_ball_passed=bool(t is not None and t.is_ball_passed),
+            is_ball_passed=passed,
+            is_stall=is_stall,
         )
+        allowance_ms = self.settings.stall_allowance_ms
         if verdict is InputVerdict.STOP_SWING:
-            self._stop_swing(AbortCause.INPUT_LOST_IN_SWING, f"input lost: {sample.reason}")
-            self._abort(
-                f"input lost: {sample.reason} (the swing was stopped)",
-                AbortCause.INPUT_LOST_IN_SWING,
-                AbortedBy.SYSTEM,
-                robot,
-                now,
-            )
+            if stall_ms is not None:
+                cause = AbortCause.WINDOW_STALLED
+                reason = stall_abort_reason(
+                    stall_ms, allowance_ms=allowance_ms, passed=passed, swing=True
+                )
+                self._stop_swing(cause, reason)
+            else:
+                cause = AbortCause.INPUT_LOST_IN_SWING
+                self._stop_swing(cause, f"input lost: {sample.reason}")
+                reason = f"input lost: {sample.reason} (the swing was stopped)"
+            self._abort(reason, cause, AbortedBy.SYSTEM, robot, now)
         elif verdict is InputVerdict.ABORT:
-            self._abort(
-                input_abort_reason(
+            if stall_ms is not None:
+                cause = AbortCause.WINDOW_STALLED
+                reason = stall_abort_reason(
+                    stall_ms, allowance_ms=allowance_ms, passed=passed, swing=False
+                )
+            else:
+                cause = AbortCause.INPUT_LOST
+                reason = input_abort_reason(
                     sample.reason,
                     gap_ms=gap_ms,
                     abort_after_ms=self.settings.input_loss_abort_ms,
-                    passed=t is not None and t.is_ball_passed,
-                ),
-                AbortCause.INPUT_LOST,
-                AbortedBy.SYSTEM,
-                robot,
-                now,
-            )
+                    passed=passed,
+                )
+            self._abort(reason, cause, AbortedBy.SYSTEM, robot, now)
         elif verdict is InputVerdict.HOLD and self._was_motion_allowed:
-            # The gap begins: hold the arm at once, whatever the state.
-            if self._holds_lease():
+            # The gap begins: hold the arm at once, whatever the state; but a stall of the
+            # window leaves a swing alone (the swing's aim was fixed when it was sent).
+            if self._holds_lease() and not (is_stall and is_swinging):
                 self._stop_motion_safe()
-            if m.is_in_flight:
+            if m.is_in_flight and is_stall:
+                self._message = f"The window is busy ({sample.reason}). Play on when it returns."
+            elif m.is_in_flight:
                 self._message = f"Input lost: {sample.reason}. Holding; play on when it returns."
         elif verdict is InputVerdict.PLAY and self._gap_since_s is not None:
             self._gap_since_s = None

@@ -8,6 +8,9 @@ every control tick and carries out the answer (a STOP, an abort, a late strike's
 - Input gaps: a swing in progress is stopped on the tick the loss is seen; a ball in flight is
   given up only when the gap outlasts the limit or the ball passed during it; otherwise the
   arm is held until the input returns (`judge_input`).
+- Window stalls: a heartbeat source gone silent means the process feeding it (the window,
+  for the keyboard) stalled (`feeder_stall_ms`). Up to the stall allowance that only holds the
+  arm; past it the gap is a lost input, recorded as the window's stall.
 - A swing is in progress from the strike's sending until the robot reports the strike arm out
   of its swing, or our STOP halted it (`is_swinging`).
 - The ball passing and late strikes: once the robot says the ball passed unstruck, a late
@@ -43,20 +46,49 @@ def judge_input(
     is_swinging: bool,
     is_in_flight: bool,
     is_ball_passed: bool,
+    is_stall: bool = False,
 ) -> InputVerdict:
     """The input-loss policy, one tick at a time.
 
-    A swing in progress is stopped on the tick the loss is seen, whatever else holds; a ball in
-    flight is given up only when the gap outlasts `abort_after_ms` or the ball passed during
-    it; otherwise the arm is held until the input returns.
+    A stall of the process that feeds the input (`is_stall`: see `feeder_stall_ms`), while it
+    is shorter than the stall allowance, only holds the arm: the operator did nothing, and the
+    input comes back with the process. Otherwise a swing in progress is stopped on the tick the
+    loss is seen, whatever else holds; a ball in flight is given up only when the gap outlasts
+    `abort_after_ms` or the ball passed during it; otherwise the arm is held until the input
+    returns.
     """
     if is_input_ok:
         return InputVerdict.PLAY
+    if is_stall:
+        return InputVerdict.HOLD
     if is_swinging:
         return InputVerdict.STOP_SWING
     if is_in_flight and (gap_ms > abort_after_ms or is_ball_passed):
         return InputVerdict.ABORT
     return InputVerdict.HOLD
+
+
+#: A heartbeat older than this (ms) is a lapse: the feeding thread beats every 20 ms, and a
+#: source calls its input stale only past its timeout (100 ms by default).
+HEARTBEAT_LAPSE_MS = 50.0
+
+
+def feeder_stall_ms(*, has_heartbeat: bool, is_input_ok: bool, input_age_ms: float) -> float | None:
+    """How long the process feeding a heartbeat source (the window, for the keyboard) has been
+    silent, when that silence is why the input is lost; None for any other loss (a released
+    deadman, a held stop key, an unplugged or stale device with no heartbeat of its own)."""
+    if has_heartbeat and not is_input_ok and input_age_ms >= HEARTBEAT_LAPSE_MS:
+        return input_age_ms
+    return None
+
+
+def stall_abort_reason(stall_ms: float, *, allowance_ms: float, passed: bool, swing: bool) -> str:
+    """The words of an abort for a stall of the window past its allowance."""
+    what = f"the window stalled: no keyboard heartbeat for {stall_ms:.0f} ms, longer than the "
+    what += f"{allowance_ms:.0f} ms a stall is allowed"
+    if swing:
+        return f"{what} (the swing was stopped)"
+    return f"{what}; the ball passed during it" if passed else what
 
 
 def input_abort_reason(why: str, *, gap_ms: float, abort_after_ms: float, passed: bool) -> str:

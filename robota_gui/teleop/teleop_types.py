@@ -118,6 +118,13 @@ class TeleopSettings:
     # five times; and the ball has passed (≤ ~1 s) before it runs out for most trials, so a
     # long gap usually ends the trial through "ball passed" first.
     input_loss_abort_ms: float = 1000.0
+    # A silence of the process feeding a heartbeat input (the window, for the keyboard) up to
+    # this long is that process's stall, not a lost input: it only holds the arm, and neither
+    # stops a swing nor gives a ball up (the keyboard steers no swing; the core, not the
+    # window, feeds the robot's watchdog). 2.7 times the longest window stall measured under
+    # load (185 ms, issue 15; 100-168 ms with the core apart, docs/busy-machine.md). Past it
+    # the gap is handled as a lost input, recorded as `window_stalled`. 0: every lapse is lost.
+    stall_allowance_ms: float = 500.0
 
     def __post_init__(self) -> None:
         if self.strike_trigger not in ("auto", "deflection", "button"):
@@ -130,6 +137,8 @@ class TeleopSettings:
             raise ValueError("strike_threshold must be within 0.05..0.95")
         if not 100.0 <= self.input_loss_abort_ms <= 10_000.0:
             raise ValueError("input_loss_abort_ms must be within 100..10000")
+        if not 0.0 <= self.stall_allowance_ms <= 10_000.0:
+            raise ValueError("stall_allowance_ms must be within 0..10000")
 
 
 @dataclass(frozen=True)

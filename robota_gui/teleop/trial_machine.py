@@ -116,6 +116,8 @@ class TrialData:
     # The swing was halted by our STOP (acknowledged by the robot): no more STOPs for it.
     is_swing_stopped: bool = False
     input_gap_ms_max: float = 0.0  # the longest input gap seen during the trial
+    # The longest silence of the process feeding the input (the window, for the keyboard).
+    window_stall_ms_max: float = 0.0
     # The LAUNCH went out but its answer never came: the ball may be in flight. Until the robot
     # reports the launch, the trial's speed is not known (`trial_records`).
     is_launch_unconfirmed: bool = False

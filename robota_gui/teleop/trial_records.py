@@ -104,6 +104,8 @@ def trial_values(
     if t.outcome == "aborted":
         extra["abort_cause"] = str(t.abort_cause) if t.abort_cause else "unknown"
         extra["aborted_by"] = str(t.aborted_by) if t.aborted_by else "unknown"
+    if t.window_stall_ms_max > 0.0:
+        extra["window_stall_ms_max"] = round(t.window_stall_ms_max, 1)
     if t.is_swing_stopped:
         extra["is_swing_stopped"] = True
     if t.is_launch_unconfirmed:

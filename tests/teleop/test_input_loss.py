@@ -8,6 +8,7 @@ wall-clock milliseconds, so a busy machine cannot make them pass or fail."""
 from __future__ import annotations
 
 import contextlib
+import threading
 import time
 from dataclasses import replace
 
@@ -16,6 +17,7 @@ import pytest
 from teleop_test_helpers import TRIAL_TEST_LINK_SILENCE_S, TRIAL_TEST_TIMEOUT_S
 
 from robota_gui.inputs import (
+    KeyboardInput,
     ProfileStore,
     PygameJoystick,
     ScriptedFrame,
@@ -245,3 +247,99 @@ def test_a_pad_unplugged_mid_swing_stops_the_swing_20_times_in_20(rt_sim, writer
     assert len(committed) == 20
     assert len(loop.swing_stops()) >= 20  # a skipped try may have stopped a swing too
     assert loop.snapshot().n_swing_stops == len(loop.swing_stops())
+
+
+class _KeyboardPlayer:
+    """A volunteer on the real `KeyboardInput`, fed as the window feeds it: a heartbeat every
+    20 ms (the Qt filter's) and Space to launch, then to strike. `stall_when(snapshot)` says
+    when the feeding "window" stalls (no heartbeat, no key) and `resume_when(snapshot)` when it
+    comes back; a stall is ended by the loop's own state, never by a sleep."""
+
+    def __init__(self, stall_when, resume_when) -> None:
+        self.keyboard = KeyboardInput()
+        self.loop: TeleopLoop | None = None
+        self.stall_when, self.resume_when = stall_when, resume_when
+        self.is_stalled = False
+        self.n_stalls = 0
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._feed, name="window-feeder", daemon=True)
+
+    def start(self) -> None:
+        self.keyboard.start()
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._done.set()
+        self._thread.join(timeout=5.0)
+
+    def _tap(self) -> None:
+        self.keyboard.press("Space")
+        self.keyboard.release("Space")
+
+    def _feed(self) -> None:
+        launched = struck = False
+        while not self._done.wait(0.02):
+            snap = self.loop.snapshot() if self.loop is not None else None
+            if snap is None:
+                continue
+            if self.is_stalled:
+                if self.resume_when(snap):
+                    self.is_stalled = False
+                else:
+                    continue  # the window is stalled: it beats no heartbeat, sends no key
+            elif self.n_stalls == 0 and self.stall_when(snap):
+                self.is_stalled, self.n_stalls = True, 1
+                continue
+            self.keyboard.heartbeat()
+            if snap.state == "armed" and not launched:
+                launched = True
+                self._tap()
+            elif snap.state == "launched" and launched and not struck:
+                struck = True
+                self._tap()  # the button trigger: a second press strikes
+
+
+def _keyboard_trial(rt_robot, writer, player, **settings):
+    loop = _start(rt_robot, player.keyboard, strike_trigger="button", **settings)
+    player.loop = loop
+    player.start()
+    try:
+        loop.start_session(writer, quota=3)
+        (record,) = loop.run_trials(1, timeout_s=15)
+        return record, loop.swing_stops()
+    finally:
+        player.stop()
+        loop.stop()
+
+
+def test_a_window_stall_mid_swing_loses_no_trial(rt_robot, writer):
+    """Issue 25: keyboard trials were aborted as "input lost: no keyboard heartbeat for 107 ms"
+    on a busy machine. A stall of the window (here 150 ms, from the strike on) is the window's,
+    not the volunteer's: the swing runs on and the trial is decided as played."""
+    player = _KeyboardPlayer(
+        stall_when=lambda snap: snap.state == "striking",
+        resume_when=lambda snap: snap.input_gap_ms >= 150.0 or snap.state != "striking",
+    )
+    record, stops = _keyboard_trial(rt_robot, writer, player)
+    assert player.n_stalls == 1
+    assert record.outcome in ("hit", "miss"), record.reason
+    assert record.extra["is_struck"] is True and "is_swing_stopped" not in record.extra
+    assert stops == []  # no STOP was sent into the swing
+    assert record.extra["window_stall_ms_max"] >= 100.0  # the stall is measured and kept
+
+
+def test_a_window_stall_past_its_allowance_is_recorded_as_the_windows(rt_robot, writer):
+    """A stall longer than `stall_allowance_ms` gives the ball up, recorded as the window's
+    stall, decided by the system, with the measured gap: never as the operator's input loss."""
+    player = _KeyboardPlayer(
+        stall_when=lambda snap: snap.state == "launched",
+        resume_when=lambda snap: snap.state not in ("launched", "striking"),
+    )
+    record, _stops = _keyboard_trial(
+        rt_robot, writer, player, stall_allowance_ms=100.0, input_loss_abort_ms=300.0
+    )
+    assert record.outcome == "aborted"
+    assert (record.abort_cause, record.aborted_by) == (AbortCause.WINDOW_STALLED, AbortedBy.SYSTEM)
+    assert record.outcome_source == "none"  # nobody decided an outcome
+    assert record.reason.startswith("the window stalled: no keyboard heartbeat for ")
+    assert record.extra["window_stall_ms_max"] > 100.0

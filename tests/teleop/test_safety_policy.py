@@ -12,13 +12,16 @@ from hypothesis import strategies as st
 
 from robota_gui.storage.records import AbortCause
 from robota_gui.teleop.safety_policy import (
+    HEARTBEAT_LAPSE_MS,
     InputVerdict,
     TimeAction,
+    feeder_stall_ms,
     input_abort_reason,
     is_swinging,
     judge_input,
     judge_time,
     late_window_left_ms,
+    stall_abort_reason,
 )
 from robota_gui.teleop.teleop_types import NO_STRIKE_REASON
 from robota_gui.teleop.trial_machine import TrialState
@@ -38,10 +41,12 @@ times = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
 
 @pytest.mark.parametrize(
-    ("is_ok", "gap_ms", "swinging", "in_flight", "passed"),
-    list(itertools.product(BOOLS, GAPS, BOOLS, BOOLS, BOOLS)),
+    ("is_ok", "gap_ms", "swinging", "in_flight", "passed", "stall"),
+    list(itertools.product(BOOLS, GAPS, BOOLS, BOOLS, BOOLS, BOOLS)),
 )
-def test_every_input_case_gets_the_documented_verdict(is_ok, gap_ms, swinging, in_flight, passed):
+def test_every_input_case_gets_the_documented_verdict(
+    is_ok, gap_ms, swinging, in_flight, passed, stall
+):
     verdict = judge_input(
         is_input_ok=is_ok,
         gap_ms=gap_ms,
@@ -49,9 +54,12 @@ def test_every_input_case_gets_the_documented_verdict(is_ok, gap_ms, swinging, i
         is_swinging=swinging,
         is_in_flight=in_flight,
         is_ball_passed=passed,
+        is_stall=stall,
     )
     if is_ok:
         expected = InputVerdict.PLAY  # fresh input: play on, whatever else holds
+    elif stall:
+        expected = InputVerdict.HOLD  # the window's stall: never a STOP, never an abort
     elif swinging:
         expected = InputVerdict.STOP_SWING  # on the first tick of a gap, however short
     elif in_flight and (gap_ms > LIMIT_MS or passed):
@@ -75,6 +83,29 @@ def test_a_longer_gap_never_softens_the_verdict(short, extra, limit):
     b = judge_input(gap_ms=short + extra, is_ball_passed=False, **kw)
     assert (a, b) != (InputVerdict.ABORT, InputVerdict.HOLD)
     assert a is (InputVerdict.ABORT if short > limit else InputVerdict.HOLD)
+
+
+@pytest.mark.parametrize(
+    ("heartbeat", "is_ok", "age_ms"),
+    list(itertools.product(BOOLS, BOOLS, (0.0, 20.0, HEARTBEAT_LAPSE_MS, 107.0, 1e6))),
+)
+def test_only_a_silent_heartbeat_source_is_a_stall(heartbeat, is_ok, age_ms):
+    """A released deadman or a held stop key (fresh heartbeat), a pad (no heartbeat) or fresh
+    input is never the window's stall; a lost input with a lapsed heartbeat is, for its age."""
+    stall = feeder_stall_ms(has_heartbeat=heartbeat, is_input_ok=is_ok, input_age_ms=age_ms)
+    is_stall = heartbeat and not is_ok and age_ms >= HEARTBEAT_LAPSE_MS
+    assert stall == (age_ms if is_stall else None)
+
+
+def test_a_stall_past_its_allowance_is_named_as_the_windows():
+    words = stall_abort_reason(612.4, allowance_ms=500, passed=True, swing=False)
+    assert words == (
+        "the window stalled: no keyboard heartbeat for 612 ms, longer than the 500 ms a stall "
+        "is allowed; the ball passed during it"
+    )
+    assert stall_abort_reason(600, allowance_ms=500, passed=False, swing=True).endswith(
+        "(the swing was stopped)"
+    )
 
 
 def test_the_abort_reason_names_the_gap_or_the_ball():
