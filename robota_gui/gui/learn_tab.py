@@ -642,14 +642,32 @@ class LearnTab(QWidget):
         )
         self.message.setText(text)
 
+    def running_work(self) -> list[str]:
+        """What closing the window would end, in words for its confirmation ([] for nothing)."""
+        work = []
+        if self.is_running:
+            which = f" {self.session_id}" if self.session_id else ""
+            work.append(
+                f"Robot learns: the learning run{which} ends after the trial in flight; its "
+                "session stays open and is offered for resume at the next start."
+            )
+        baseline = self.baseline_worker
+        if baseline is not None and baseline.isRunning():
+            work.append("Robot learns: the repeat of the first success is stopped.")
+        return work
+
     def shutdown(self) -> None:
         """Called by the window on close: stop the run between trials and wait for it."""
         self.timer.stop()
         self.gate.open()
-        for worker in (self.worker, self.baseline_worker):
-            if worker is not None and worker.isRunning():
-                worker.control.stop()
-                worker.wait(8000)
+        if self.worker is not None and self.worker.isRunning():
+            # Left open, not stopped: the next start offers it for resume (issue 25).
+            self.worker.leave_open()
+            self.worker.wait(8000)
+        baseline = self.baseline_worker
+        if baseline is not None and baseline.isRunning():
+            baseline.control.stop()
+            baseline.wait(8000)
         if self.density is not None:
             self.density.stop()
 

@@ -122,6 +122,7 @@ class LearnWorker(QThread):
         self._alert = ""  # a robot event that paused the run, shown until it continues
         self._error = ""
         self.session: LearningSession | None = None  # read only after the thread finished
+        self._leaving_open = threading.Event()
 
     # ------------------------------------------------------------------ thread-safe reads
     def snapshot(self) -> RunSnapshot | None:
@@ -156,6 +157,13 @@ class LearnWorker(QThread):
     def _set_message(self, text: str) -> None:
         with self._lock:
             self._message = text
+
+    def leave_open(self) -> None:
+        """Any thread: end the run after the trial in flight without finishing its session,
+        so it stays open and is offered for resume (the window is closing). A stop, instead,
+        ends the session as stopped: closed with the window, a run was then not offered for
+        resume, though `learn --resume` resumed it (issue 25)."""
+        self._leaving_open.set()
 
     # ------------------------------------------------------------------ the thread
     def run(self) -> None:  # QThread override: runs on the worker thread
@@ -294,9 +302,18 @@ class LearnWorker(QThread):
         self.session = session
         with self._lock:
             self._info = (session.settings, session.space, session.session_id)
+        steps = session.steps()
+        try:
+            self._follow(session, steps)
+        finally:
+            # Closing the generator before it is done leaves the session open (resumable).
+            steps.close()
+
+    def _follow(self, session: LearningSession, steps) -> None:
+        req = self.request
         n_seen = 0
         pause_at = req.pause_at_trial
-        for snap in session.steps():
+        for snap in steps:
             new = session.run.events_since(n_seen)
             n_seen += len(new)
             with self._lock:
@@ -321,9 +338,12 @@ class LearnWorker(QThread):
             ):
                 self.control.pause()
                 pause_at = None  # once: Run continues from there
+            if self._leaving_open.is_set():
+                return
             if snap.status in (RunStatus.PAUSED, RunStatus.FAULT):
                 while not self.control.wait_runnable(0.25):
-                    pass
+                    if self._leaving_open.is_set():
+                        return
             elif self.gate is not None:
                 self.gate.wait()  # the window is drawing: let it have the GIL
             else:

@@ -602,3 +602,27 @@ def test_pressing_run_lays_the_plot_out_once(qtbot, tab):
     assert tab.view.plot.getAxis("left").labelText == "launch speed v"  # laid out for 2-D
     tab.reset()  # with no run: the preview of the fields' space, as before
     assert tab.view._generation == laid_out + 2
+
+
+def test_a_run_closed_with_the_window_is_offered_for_resume(qtbot, tab, services):
+    # The window's close stopped the run, which ended its session as stopped: the next start
+    # said "no learning run left open", though `learn --resume ID` resumed it (issue 25).
+    settings = LearnSettings(dims="delay", oracle="fitness", n_trials=100_000, seed=4)
+    assert tab.start(settings, fast=True)
+    qtbot.waitUntil(lambda: len(tab.events) >= 10, timeout=30000)
+    session_id = tab.session_id
+    assert session_id
+    (words,) = tab.running_work()  # what the close confirmation says
+    assert session_id in words and "offered for resume" in words
+    tab.shutdown()  # what the window does on close
+    assert not tab.worker.isRunning()
+    assert session_id in [s.session_id for s in services.store.unclosed()]
+    again = LearnTab(services)  # the window opened again
+    qtbot.addWidget(again)
+    again.refresh_open_runs()
+    assert again.open_runs.findData(session_id) >= 0
+    assert again.start(resume_id=session_id, fast=True)
+    qtbot.waitUntil(lambda: len(again.events) > len(tab.events), timeout=30000)
+    again.worker.control.stop()
+    qtbot.waitUntil(lambda: not again.worker.isRunning(), timeout=30000)
+    again.shutdown()
