@@ -1,10 +1,12 @@
 """Human trials (teleoperation): the trial state machine and its control loop, Qt-free.
 
-`trial_machine` holds the states and transitions as data (`TrialState`, `TrialEvent`,
-`TRANSITIONS`), `trial_records` the mapping of a finished trial to its row, and
 `TeleopLoop(slot, inputs, arbiter=..., settings=TeleopSettings(...))` polls an `InputSource`,
 commands the robot and saves each trial through a `SessionWriter`; the GUI pulls
-`TeleopLoop.snapshot()`. `stick_to_angles` maps the stick onto the joint ranges;
+`TeleopLoop.snapshot()`. One job per module (docs/architecture.md, "The teleop loop"): the
+states as data (`trial_machine`), the safety policy (`safety_policy`, pure), the robot's
+reports (`robot_events`), the commit path (`trial_commit`), the requests (`request_table`),
+the input (`input_handling`), carrying out (`trial_controller`), a trial's row
+(`trial_records`). `stick_to_angles` maps the stick onto the joint ranges;
 `ScriptedVolunteer(plan).bind(loop).input` is a machine player for demos and tests.
 """
 
