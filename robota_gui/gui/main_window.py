@@ -278,7 +278,8 @@ class MainWindow(QMainWindow):
         from PySide6.QtWidgets import QFileDialog
 
         current = str(self.services.store.root)
-        chosen = QFileDialog.getExistingDirectory(self, "Sessions folder", current)
+        with self.modal_heartbeat.active():
+            chosen = QFileDialog.getExistingDirectory(self, "Sessions folder", current)
         if chosen:
             self.set_sessions_folder(chosen)
 
