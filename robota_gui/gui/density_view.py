@@ -257,6 +257,8 @@ class DensityView(QWidget):
         self._hole_key: tuple | None = None
         self._hole_curve_data: np.ndarray | None = None
         self._marker_key: tuple | None = None
+        #: Per outline class, what its path was built from (see `_draw_holes`).
+        self._class_shapes: list[tuple | None] = [None] * (N_DEPTH_CLASSES + 1)
         self._wear_words = ""
 
     # ------------------------------------------------------------------ set-up
@@ -625,19 +627,26 @@ class DensityView(QWidget):
             cy = holes.centres[:, ax[1]]
             sy = holes.sds[:, ax[1]]
         newest = slice(max(0, n - MAX_HOLE_OUTLINES), n)
-        paths = []
-        for k in range(N_DEPTH_CLASSES + 1):
+        items = [*self.hole_items, self.adapt_item]
+        span = LOG_LEVELS[1] - LOG_LEVELS[0] if self.log_scale else 1.0
+        for k, item in enumerate(items):
             sel = np.flatnonzero(style[newest] == k) + newest.start
+            # A new hole changes one or two classes (its own, and that of the hole whose
+            # outline it replaces among the newest): the others keep their path, whose
+            # building and layout were most of a frame's share of the holes.
+            shape = np.stack([cx[sel], cy[sel], sx[sel], sy[sel], holes.heights[sel]])
+            key = (self._generation, self._dim, span)
+            last = self._class_shapes[k]
+            if last is not None and last[0] == key and np.array_equal(last[1], shape):
+                continue
+            self._class_shapes[k] = (key, shape)
             if self._dim == 1:
                 # Fig 5: the hole on the axis, its width a bar of ±1 SD, its depth the bar height.
-                span = LOG_LEVELS[1] - LOG_LEVELS[0] if self.log_scale else 1.0
-                paths.append(_bars_path(cx[sel], sx[sel], y_axis, 0.04 * holes.heights[sel] * span))
+                path = _bars_path(cx[sel], sx[sel], y_axis, 0.04 * holes.heights[sel] * span)
             else:
                 dashed = k == N_DEPTH_CLASSES
-                paths.append(_ellipses_path(cx[sel], cy[sel], sx[sel], sy[sel], dashed=dashed))
-        for item, path in zip(self.hole_items, paths, strict=False):
+                path = _ellipses_path(cx[sel], cy[sel], sx[sel], sy[sel], dashed=dashed)
             item.setPath(path)
-        self.adapt_item.setPath(paths[N_DEPTH_CLASSES])
         self.hole_centres.set_points(cx, cy, style)
 
 

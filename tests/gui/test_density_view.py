@@ -510,3 +510,28 @@ def test_the_1d_axis_says_why_holes_sit_right_of_their_failures(qtbot):
     still = _frame(MultiDonut([(0.0, 2000.0)], fitness=md.fitness, seed=5), shape=200)
     view.show_state(still, still.holes, trials, None, None)
     assert view.wear_words == "" and view.plot.getAxis("bottom").labelText == "ΔT (ms)"
+
+
+def test_a_new_hole_rebuilds_only_the_outlines_of_its_own_classes(qtbot, monkeypatch):
+    import robota_gui.gui.density_view as density_view
+    from robota_gui.learning import Hole
+
+    view = DensityView()
+    qtbot.addWidget(view)
+    view.configure(("delay_ms", "speed"), [(0.0, 2000.0), (0.0, 1.0)], table1_fitness(2))
+    cov = np.diag([100.0**2, 0.05**2])
+    holes = [Hole(np.array([100.0 * k, 0.5]), cov, (k % 4) / 4 + 0.1, k, False) for k in range(8)]
+    no_trials = ViewTrials(points=np.empty((0, 2)), outcomes=np.empty(0, bool))
+    view.show_state(None, holes, no_trials, None, None)
+    before = [item.path() for item in view.hole_items]
+    built = []
+    real = density_view._ellipses_path
+    monkeypatch.setattr(
+        density_view, "_ellipses_path", lambda *a, **k: built.append(1) or real(*a, **k)
+    )
+    deep = Hole(np.array([1700.0, 0.5]), cov, 0.95, 8, False)
+    view.show_state(None, [*holes, deep], no_trials, None, None)
+    assert len(built) == 1  # the deepest class only
+    after = [item.path() for item in view.hole_items]
+    assert after[:3] == before[:3] and after[3] != before[3]
+    assert after[3].elementCount() > before[3].elementCount()
