@@ -87,6 +87,9 @@ def draw_groups(plot: pg.PlotWidget, spec: FigureSpec) -> None:
     finite = [v[np.isfinite(v)] for v in finite]
     everything = np.concatenate(finite) if finite else np.zeros(0)
     floor = 0.0 if everything.size == 0 or everything.min() >= 0 else -np.inf
+    # A rate (0..1) never passes 1 either.
+    is_rate = "rate" in spec.y_label and (everything.size == 0 or everything.max() <= 1.0)
+    ceiling = 1.0 if is_rate else np.inf
     high = 0.0
     for i, ((label, _), vals) in enumerate(zip(spec.groups, finite, strict=True)):
         ticks.append((i, tick_text(_group_parts(label)[1])))
@@ -96,20 +99,21 @@ def draw_groups(plot: pg.PlotWidget, spec: FigureSpec) -> None:
         plot.addItem(pg.ScatterPlotItem(x, vals, size=6, brush=pg.mkBrush(*POINT_COLOUR), pen=None))
         mean = float(vals.mean())
         sd = float(vals.std(ddof=1)) if vals.size > 1 else 0.0
-        # Mean ± SD, cut at 0 for counts: "-0.4 trials" is no value a run can have.
-        below = min(sd, mean - floor)
+        # Mean ± SD, cut at 0 for counts ("-0.4 trials" is no value a run can have) and at 1
+        # for rates.
+        below, above = min(sd, mean - floor), min(sd, ceiling - mean)
         plot.addItem(
             pg.ErrorBarItem(
-                x=np.array([i]), y=np.array([mean]), top=np.array([sd]),
+                x=np.array([i]), y=np.array([mean]), top=np.array([above]),
                 bottom=np.array([below]), beam=0.3, pen=pg.mkPen(0, 0, 0, width=2),
             )
         )  # fmt: skip
         plot.addItem(
             pg.ScatterPlotItem([i], [mean], size=11, symbol="d", brush=pg.mkBrush(0, 0, 0))
         )
-        high = max(high, mean + sd, float(vals.max()))
+        high = max(high, mean + above, float(vals.max()))
     low = 0.0 if np.isfinite(floor) else float(min(everything.min(), 0.0))
-    span = max(high - low, 1.0)
+    span = max(high - low, 1.0 if not is_rate else 0.2)
     top = high + 0.16 * span  # room for the run names above the bars
     _draw_runs(plot, spec, top - 0.02 * span)
     bottom = plot.getAxis("bottom")

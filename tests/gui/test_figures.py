@@ -44,6 +44,20 @@ def test_the_bars_of_counts_stop_at_zero(qtbot):
     assert plot.getPlotItem().viewRange()[1][0] > -0.6  # the axis barely shows below 0
 
 
+def test_the_bars_of_rates_stop_at_one(qtbot):
+    spec = FigureSpec(
+        name="humans_measure2",
+        title="Fig 9",
+        kind="groups",
+        y_label="success rate",
+        groups=(("1D humans", (1.0, 1.0, 0.6)), ("1D MD", (0.2, 0.4, 0.3))),
+    )
+    plot = figure_widget(spec)
+    qtbot.addWidget(plot)
+    for bar in _bars(plot):
+        assert float(bar.opts["y"][0] + bar.opts["top"][0]) <= 1.0 + 1e-9
+
+
 def test_the_tick_labels_stay_apart_and_the_last_is_drawn(qtbot):
     spec = _spec()
     page = figure_page(spec)
