@@ -25,6 +25,8 @@ from dataclasses import replace
 from datetime import UTC, datetime
 from typing import Any
 
+import numpy as np
+
 from robota_gui.inputs.interface import InputEvent, InputSample, InputSource, StrikeTrigger
 from robota_gui.robot.interface import JointLimits, Robot, RobotError, RobotEvent
 from robota_gui.storage import SessionWriter, TrialRecord
@@ -72,9 +74,10 @@ def _utc_now() -> datetime:
     return datetime.now(UTC)
 
 
-def _p99(values: Sequence[float]) -> float | None:
-    ordered = sorted(values)
-    return ordered[min(int(0.99 * len(ordered)), len(ordered) - 1)] if ordered else None
+def p99(values: Sequence[float]) -> float | None:
+    """The 99th percentile as an observed value (the one at or above the 99 % point), None
+    for no values: what the snapshot has always shown."""
+    return float(np.percentile(values, 99, method="higher")) if len(values) else None
 
 
 class TrialController:
@@ -692,13 +695,13 @@ class TrialController:
             n_valid=self._store.n_valid(),
             trials=self._store.trials(),
             loop_hz=hz,
-            command_latency_p99_ms=_p99(self._latencies_ms),
+            command_latency_p99_ms=p99(self._latencies_ms),
             last_error=self._last_error,
             owner=self._arbiter.owner if self._arbiter is not None else None,
             transitions=tuple(t.transitions) if t is not None else (),
             since_launch_s=(now - t.t_launch_host_s) if t is not None else None,
             is_ball_passed=bool(t is not None and t.is_ball_passed and t.outcome is None),
-            loop_jitter_p99_ms=_p99(self._lateness_ms),
+            loop_jitter_p99_ms=p99(self._lateness_ms),
             input_gap_ms=gap_ms,
             is_arm_held=self._gap_since_s is not None,
             n_swing_stops=len(self._swing_stops),

@@ -1,5 +1,5 @@
 """The commit path without a robot: a practice session's rows, the discard rule, the quota
-count and the waiting of `run_trials`."""
+count and the waiting of `run_trials`; and the snapshot's p99 figures."""
 
 from __future__ import annotations
 
@@ -8,9 +8,12 @@ from concurrent.futures import Future
 from datetime import UTC, datetime
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from robota_gui.storage import StorageError
 from robota_gui.teleop.trial_commit import TrialStore, commit_payload
+from robota_gui.teleop.trial_controller import p99
 from robota_gui.teleop.trial_machine import Transition, TrialData, TrialState
 
 
@@ -99,3 +102,12 @@ def test_wait_committed_wakes_on_the_commit():
         assert woke.is_set()
     finally:
         store.shutdown()
+
+
+@settings(derandomize=True, max_examples=300)
+@given(st.lists(st.floats(0.0, 1e4, allow_nan=False), max_size=2500))
+def test_the_snapshots_p99_is_the_value_it_always_was(values):
+    """np.percentile (method "higher") replaced a hand-made index: the same observed value."""
+    ordered = sorted(values)
+    old = ordered[min(int(0.99 * len(ordered)), len(ordered) - 1)] if ordered else None
+    assert p99(values) == old
