@@ -585,6 +585,7 @@ class HumanSessionTab(QWidget):
             )
         for thread in self._closing:
             thread.join(10.0)
+        self.modal_heartbeat.close()
 
     # ----- labels, discards
 
