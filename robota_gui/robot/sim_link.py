@@ -777,6 +777,10 @@ class SimulatorProcess:
     def is_running(self) -> bool:
         return self._proc.poll() is None
 
+    @property
+    def pid(self) -> int:
+        return self._proc.pid
+
     def close(self) -> None:
         """Stop the child (SIGINT, so it removes its pty link; SIGKILL after 5 s); idempotent."""
         import signal
