@@ -123,6 +123,10 @@ def bench_keep_index(store: SessionStore, n: int) -> tuple[float, float]:
     return q[49], q[98]
 
 
+def _idle() -> float:
+    return csv_export._idle_cpus()
+
+
 def _load_average() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -208,13 +212,15 @@ def main(argv: list[str] | None = None) -> int:
 
         out = Path(tmp) / "export.csv"
 
-        def compare(what: str, ids: list[str]) -> ExportRun:
-            """The automatic choice beside one process, on the same sessions, same bytes."""
-            print(f"{what} (load average {_load_average()}):")
-            runs: dict[str, list[ExportRun]] = {"auto": [], "workers=1": []}
+        def compare(what: str, ids: list[str], *, also: tuple[int, ...] = ()) -> ExportRun:
+            """The automatic choice beside one process (and `also` those numbers of workers),
+            on the same sessions, same bytes."""
+            print(f"{what} (load average {_load_average()}, idle CPUs {_idle():.1f}):")
+            choices = [("auto", None), ("workers=1", 1)] + [(f"workers={n}", n) for n in also]
+            runs: dict[str, list[ExportRun]] = {name: [] for name, _ in choices}
             digests = set()
             for _ in range(rounds):  # alternating, the best of each: others load this machine
-                for name, workers in (("auto", None), ("workers=1", 1)):
+                for name, workers in choices:
                     runs[name].append(_bench_export(store, out, workers, ids))
                     digests.add(hashlib.sha256(out.read_bytes()).digest())
             assert len(digests) == 1, "the exports differ"
@@ -236,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(1, 10):
             _fill_log(store, f"big-{k}", n_load)
         big = [f"big-{k}" for k in range(10)]
-        serial = compare(f"export of 10 sessions x {n_load} rows", big)
+        serial = compare(f"export of 10 sessions x {n_load} rows", big, also=(2,))
         report = serial.report
         t0 = time.perf_counter()
         for sid in report.session_ids:

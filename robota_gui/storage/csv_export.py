@@ -408,17 +408,29 @@ def _log_sizes(store: SessionStore, ids: Sequence[str]) -> list[int]:
     return sizes
 
 
+def _idle_cpus() -> float:
+    """CPUs no one is using (the usable ones less the 1-minute load average), or all of them
+    where the load average is not known (Windows)."""
+    try:
+        return max(0.0, _usable_cpus() - os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return float(_usable_cpus())
+
+
 def _n_export_workers(store: SessionStore, ids: Sequence[str], workers: int | None) -> int:
     """How many worker processes to use; 1 means in this process.
 
     The automatic choice estimates both ways in bytes of log to read and format: one process
     does them all; n workers are done when the busiest has done its share, which is never
     less than the biggest session (a session is not split), after starting. Workers are used
-    only when that is clearly shorter, so they never lose to one process.
+    only when that is clearly shorter, and only as many as there are CPUs idle beside this
+    process: on a machine whose CPUs are all busy, a second worker gets no CPU of its own
+    (measured: 2 workers took 1.16 times as long as one process under a load of 14 on 2
+    cores), so they never lose to one process.
     """
     if workers is not None:
         return max(1, min(workers, len(ids)))
-    n_cpus = _usable_cpus()
+    n_cpus = min(_usable_cpus(), 1 + int(_idle_cpus()))
     # A subclass may read differently from what SessionStore(root) in a worker would.
     if n_cpus < 2 or len(ids) < 2 or type(store) is not SessionStore:
         return 1

@@ -137,8 +137,13 @@ def test_auto_uses_workers_only_for_big_exports(four_sessions, monkeypatch):
     monkeypatch.setattr(csv_export, "PARALLEL_MIN_LOG_BYTES", 1)
     monkeypatch.setattr(csv_export, "WORKER_START_LOG_BYTES", 0)
     monkeypatch.setattr(csv_export, "_usable_cpus", lambda: 2)
+    monkeypatch.setattr(csv_export, "_idle_cpus", lambda: 1.6)
     assert csv_export._n_export_workers(four_sessions, ids, None) == 2
+    monkeypatch.setattr(csv_export, "_idle_cpus", lambda: 0.7)  # the other CPU is busy
+    assert csv_export._n_export_workers(four_sessions, ids, None) == 1
+    assert csv_export._n_export_workers(four_sessions, ids, 2) == 2  # asked for: given
     monkeypatch.setattr(csv_export, "_usable_cpus", lambda: 1)
+    monkeypatch.setattr(csv_export, "_idle_cpus", lambda: 1.0)
     assert csv_export._n_export_workers(four_sessions, ids, None) == 1
 
 
@@ -147,6 +152,7 @@ def test_auto_never_gives_workers_an_export_they_would_lose(four_sessions, monke
     about as long as one process, plus starting. Nor is a start worth a small export."""
     ids = four_sessions.session_ids()
     monkeypatch.setattr(csv_export, "_usable_cpus", lambda: 2)
+    monkeypatch.setattr(csv_export, "_idle_cpus", lambda: 2.0)
     mb = 1024 * 1024
     sizes = {"balanced": [30 * mb] * 4, "one big": [100 * mb, mb, mb, mb], "small": [5 * mb] * 4}
     chosen = {}
