@@ -513,13 +513,18 @@ class MainWindow(QMainWindow):
             return
         saved_room = self.settings.get("window/screen_room")
         size = saved_room if isinstance(saved_room, QSize) else None
-        self.setGeometry(placed_geometry(self.geometry(), size, room))
+        # The rect as it was saved: restoreGeometry may already have cut it to a screen.
+        saved_rect = self.settings.get("window/rect")
+        rect = saved_rect if isinstance(saved_rect, QRect) else self.geometry()
+        self.setGeometry(placed_geometry(rect, size, room))
 
     def _save_geometry(self) -> None:
         self.settings.save_layout(self.saveGeometry(), self.saveState())
         room = self._screen_room()
         if room is not None:
             self.settings.set("window/screen_room", room.size())
+        if not (self.isMaximized() or self.isFullScreen()):
+            self.settings.set("window/rect", self.geometry())
 
     def closeEvent(self, event: QCloseEvent) -> None:  # Qt override
         if self._is_closed:

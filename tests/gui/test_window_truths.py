@@ -43,6 +43,15 @@ def window(qtbot, services):
     w.shutdown()
 
 
+@pytest.fixture
+def steady_keyboard(window):
+    """The keyboard kept fresh whatever this busy machine does to the GUI thread: the tests
+    that use it are about the panel's words, not the input's freshness (a stall would end
+    their trial as the window's)."""
+    with window.modal_heartbeat.active():
+        yield
+
+
 def _launch_on_the_keyboard(qtbot, window, services) -> None:
     teleop = services.teleop
     assert teleop.active_input is services.keyboard
@@ -176,7 +185,7 @@ def test_a_deliberate_disconnect_is_not_a_lost_link(qtbot, window, services):
     assert "disconnected" in tab.message_label.text()
 
 
-def test_in_flight_the_panel_shows_the_speed_launched_at(qtbot, window, services):
+def test_in_flight_the_panel_shows_the_speed_launched_at(qtbot, window, services, steady_keyboard):
     tab = window.human_tab
     tab.start_practice()
     _launch_on_the_keyboard(qtbot, window, services)
@@ -193,7 +202,9 @@ def test_in_flight_the_panel_shows_the_speed_launched_at(qtbot, window, services
     assert "next v" in text
 
 
-def test_once_the_ball_passed_no_strike_is_invited_and_the_banner_fits(qtbot, window, services):
+def test_once_the_ball_passed_no_strike_is_invited_and_the_banner_fits(
+    qtbot, window, services, steady_keyboard
+):
     tab = window.human_tab
     tab.start_practice()
     qtbot.waitUntil(lambda: "simulated robot hits" in tab.hint_label.text(), timeout=5000)
@@ -287,7 +298,7 @@ def test_a_window_fitted_to_a_small_screen_grows_back_on_a_larger_one():
     assert small.contains(moved) and moved.width() <= 1024
 
 
-def test_the_notes_are_whole_beside_the_narrow_table(qtbot, window, services):
+def test_the_notes_are_whole_beside_the_narrow_table(qtbot, window, services, steady_keyboard):
     tab = window.human_tab
     tab.start_practice()
     _launch_on_the_keyboard(qtbot, window, services)
@@ -299,3 +310,24 @@ def test_the_notes_are_whole_beside_the_narrow_table(qtbot, window, services):
     tip = tab.table.model().data(tab.table.model().index(0, 0), Qt.ItemDataRole.ToolTipRole)
     assert tip == trial.reason
     window.stop_control.reset(confirm=False)
+
+
+def test_the_window_reopens_at_full_size_on_a_larger_screen(qtbot, tmp_path, monkeypatch):
+    ini = tmp_path / "settings.ini"
+    small, large = QRect(0, 0, 1024, 768), QRect(0, 0, 1920, 1080)
+    monkeypatch.setattr(MainWindow, "_screen_room", lambda self: small)
+    services = _services(tmp_path, settings_path=ini)
+    window = MainWindow(services, connect_on_start=False)
+    qtbot.addWidget(window)
+    assert window.size() == QSize(1004, 728)  # fitted to the small screen
+    window.shutdown()
+    services.close()
+
+    monkeypatch.setattr(MainWindow, "_screen_room", lambda self: large)
+    services = _services(tmp_path, settings_path=ini)
+    window = MainWindow(services, connect_on_start=False)
+    qtbot.addWidget(window)
+    assert window.size() == QSize(1320, 860), window.size()
+    assert large.contains(window.geometry())
+    window.shutdown()
+    services.close()
