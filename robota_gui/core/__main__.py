@@ -26,6 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     from robota_gui.core.core_codec import converter
     from robota_gui.core.core_server import CoreServer
     from robota_gui.core.core_wire import Kind, MessageError, dumps, loads
+    from robota_gui.core.launch_journal import JOURNAL_ARG, LaunchJournal
     from robota_gui.logging_setup import LOG_LEVEL_ENV, configure_logging
 
     # Ctrl-C in the terminal reaches the whole process group: the window closes itself and
@@ -33,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parser = argparse.ArgumentParser(prog="python -m robota_gui.core", description=__doc__)
     parser.add_argument(core_channel.CHANNEL_ARG, required=True, help="given by the window")
+    parser.add_argument(JOURNAL_ARG, type=int, default=None, help="given by the window")
     try:
         args = parser.parse_args(argv)
         channel = core_channel.from_handover(args.channel)
@@ -56,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     core = ControlCore(options)
     channel.send(dumps([Kind.READY, os.getpid()]))
-    server = CoreServer(core, channel)
+    journal = LaunchJournal(args.journal) if args.journal is not None else None
+    server = CoreServer(core, channel, journal)
 
     def on_term(_signum: int, _frame: object) -> None:
         # Raised inside the reader's blocking recv: it then ends the session as a lost

@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
+from dataclasses import replace
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
@@ -41,6 +42,7 @@ from robota_gui.core.core_wire import (
     dumps,
     loads,
 )
+from robota_gui.core.launch_journal import JOURNAL_ARG, LaunchJournal
 from robota_gui.robot.interface import RobotEvent
 
 log = logging.getLogger(__name__)
@@ -96,6 +98,7 @@ class CoreProcess:
         self._strike_event: RobotEvent | None = None
         #: The human trial in flight when the core died: (session id, trial), for the next core.
         self._lost_trial: tuple[str, LostTrial] | None = None
+        self._journal: LaunchJournal | None = None  # the running core's (launch_journal.py)
         #: The scripted trial the core announced last (PushKind.IN_FLIGHT), with the
         #: generation of the core that announced it; None once its caller cleared it.
         self._in_flight: tuple[int, tuple[int, float, float, float, float]] | None = None
@@ -293,6 +296,8 @@ class CoreProcess:
                 proc.kill()
                 proc.wait(timeout=5.0)
         self._thread.join(timeout=5.0)
+        if self._journal is not None:
+            self._journal.close()
 
     # ----- the link thread -----------------------------------------------------------------------
     def _run(self, started: Future[None]) -> None:
@@ -358,9 +363,20 @@ class CoreProcess:
         snap = self.teleop_snapshot
         if snap is None or snap.session_id is None or snap.is_practice:
             return None
-        if snap.state not in ("launched", "striking", "outcome"):
-            return None
         launch, strike = self._launch_event, self._strike_event
+        noted = self._journal.last_launch() if self._journal is not None else None
+        state = str(snap.state)
+        t_sent = [t for t in (noted and noted[0], launch and launch.t_host_s) if t]
+        if state == "armed" and t_sent and max(t_sent) > snap.t_s:
+            # A launch went out after the last snapshot (the core noted it in the journal just
+            # before, and pushes the robot's LAUNCHED at once; the snapshot waits for the next
+            # tick): the ball was, or may have been, launched from the armed state.
+            state, since_launch_s = "launched", max(time.monotonic() - min(t_sent), 0.0)
+            snap = replace(snap, state=state, since_launch_s=since_launch_s)
+            if noted is not None and launch is not None and launch.t_host_s < noted[0]:
+                launch, strike = None, None  # the LAUNCHED seen is an older trial's
+        if state not in ("launched", "striking", "outcome"):
+            return None
         # Both processes read the same monotonic clock: a launch seen well before this trial's
         # start (as the snapshot dates it) is an older trial's.
         t_trial_s = snap.t_s - (snap.since_launch_s or 0.0)
@@ -376,7 +392,7 @@ class CoreProcess:
             started_at=started.isoformat(timespec="milliseconds"),
             ended_at=now.isoformat(timespec="milliseconds"),
             speed=_number(data.get("speed"), nan),
-            commanded_speed=float(snap.speed),
+            commanded_speed=float(noted[1] if noted is not None else snap.speed),
             delay_ms=_number(struck.get("delay_ms"), nan),
             theta1_deg=_number(struck.get("theta1_deg"), nan),
             theta2_deg=_number(struck.get("theta2_deg"), nan),
@@ -384,7 +400,7 @@ class CoreProcess:
             aim_theta2_deg=float(snap.aim_theta2_deg),
             t_launch_ms=launch.t_robot_ms if launch is not None else None,
             t_strike_ms=strike.t_robot_ms if strike is not None else None,
-            state=str(snap.state),
+            state=state,
             robot_outcome=outcome,
             input_name=str(snap.input_name),
             strike_trigger=str(snap.strike_trigger),
@@ -429,8 +445,11 @@ class CoreProcess:
 
     def _spawn(self) -> None:
         mine, theirs = core_channel.open_pair()
+        journal = LaunchJournal.create()
         try:
             args, popen_options = core_channel.handover(theirs)
+            args += [JOURNAL_ARG, str(journal.fd)]
+            popen_options["pass_fds"] = (*popen_options["pass_fds"], journal.fd)
             proc = subprocess.Popen(
                 [sys.executable, "-m", "robota_gui.core", *args],
                 stdin=subprocess.DEVNULL,
@@ -444,6 +463,7 @@ class CoreProcess:
             )
         except BaseException:
             mine.close()
+            journal.close()
             raise
         finally:
             theirs.close()  # the child has its own copy; ours would hide its exit from us
@@ -452,12 +472,16 @@ class CoreProcess:
             self._wait_ready(proc, mine)
         except BaseException:
             mine.close()
+            journal.close()
             proc.kill()
             proc.wait()
             raise
         with self._lock:
+            old, self._journal = self._journal, journal
             self._proc, self._channel = proc, mine
             self._t_spawned = time.monotonic()
+        if old is not None:
+            old.close()  # read when its core died (_trial_in_flight)
 
     def _wait_ready(self, proc: subprocess.Popen[bytes], channel: core_channel.Channel) -> None:
         deadline = time.monotonic() + self._start_timeout_s

@@ -43,6 +43,7 @@ from robota_gui.core.core_wire import (
     encode_push,
     loads,
 )
+from robota_gui.core.launch_journal import LaunchJournal
 from robota_gui.robot.interface import RobotError, RobotEvent, TrialResult
 from robota_gui.teleop import SessionEndCause
 
@@ -54,15 +55,19 @@ __all__ = ["CoreServer", "CoreStatus", "JoystickStatus"]
 class CoreServer:
     """Serves one window over `channel` (a `core_channel.Channel`)."""
 
-    def __init__(self, core: ControlCore, channel: Channel) -> None:
+    def __init__(
+        self, core: ControlCore, channel: Channel, journal: LaunchJournal | None = None
+    ) -> None:
         self.core = core
+        self._journal = journal
         self._channel = channel
         self._send_lock = threading.Lock()
         self._events: collections.deque[RobotEvent] = collections.deque(maxlen=5000)
-        self._unsubscribe = core.connection.subscribe(self._events.append)
+        self._unsubscribe = core.connection.subscribe(self._on_robot_event)
         self._pool = ThreadPoolExecutor(4, thread_name_prefix="core-call")
         self._ordered = ThreadPoolExecutor(1, thread_name_prefix="core-ordered")
         self._stop = threading.Event()
+        self._wake = threading.Event()  # push now, before the next tick (a launch)
         self._is_shutdown_asked = False
         self._pads: dict[int, Any] = {}
         self._trial_lock = threading.Lock()
@@ -158,7 +163,17 @@ class CoreServer:
         obj = self._objects[spec.target]()
         if obj is None:
             raise RobotError("link_lost", f"No {spec.target} in the control core now.")
-        return getattr(obj, spec.name)(*args, **kwargs)
+        try:
+            return getattr(obj, spec.name)(*args, **kwargs)
+        finally:
+            if spec.target is Target.CONNECTION:
+                self._note_launches()
+
+    def _note_launches(self) -> None:
+        """Have the robot note each teleoperated launch in the journal before it goes out."""
+        robot = self.core.connection.robot
+        if self._journal is not None and robot is not None:
+            robot.before_launch = self._journal.note_launch
 
     # ----- the calls the core answers itself ---------------------------------------------------
     def _ping(self) -> str:
@@ -286,9 +301,17 @@ class CoreServer:
             next_t += period_s
             delay = next_t - time.monotonic()
             if delay > 0:
-                self._stop.wait(delay)
+                self._wake.wait(delay)
+                self._wake.clear()
             else:
                 next_t = time.monotonic()
+
+    def _on_robot_event(self, event: RobotEvent) -> None:
+        self._events.append(event)
+        if event.kind == "launched":
+            # A teleoperated launch has no id for the robot to be asked about later: the window
+            # hears of it at once, so a core killed now still leaves the launch behind.
+            self._wake.set()
 
     def _status(self) -> CoreStatus:
         core = self.core

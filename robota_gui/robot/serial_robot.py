@@ -279,6 +279,9 @@ class SerialRobot:
         #: ERR ESTOP): while latched no motion command goes out.
         self._is_estop_latched = False
         self._n_estop_events = 0
+        #: Called with the speed just before a teleoperated LAUNCH goes out (a control core
+        #: notes it where a kill cannot lose it: that launch has no id to ask the robot about).
+        self.before_launch: Callable[[float], None] | None = None
 
     # ----- connection
 
@@ -1103,6 +1106,12 @@ class SerialRobot:
     def launch(self, speed: float) -> float:
         lim = self._limits()
         v = round(lim.clamp(_finite(speed), 0.0, 0.0)[0], 3)
+        hook = self.before_launch
+        if hook is not None and not self._is_estop_latched:  # latched: nothing goes out
+            try:
+                hook(v)
+            except Exception:  # a note that failed must not cost the launch
+                _log.exception("%s: the launch note failed", self.url)
         self._request("LAUNCH", {"v": v})
         return v
 

@@ -6,6 +6,7 @@ to the robot's own launch log (issue 29)."""
 from __future__ import annotations
 
 import logging
+import math
 import os
 import random
 import signal
@@ -52,7 +53,7 @@ def test_a_human_session_killed_mid_trial_20_times_keeps_every_launch(tmp_path):
         return in_flight_for(handle, at_ms) or "out" in launches()[-1]
 
     sid = new_session_id("kill")
-    n_struck = 0
+    n_struck = n_at_launch = 0
     try:
         services.connection.connect()
         writer = services.session_writers.create(
@@ -63,18 +64,23 @@ def test_a_human_session_killed_mid_trial_20_times_keeps_every_launch(tmp_path):
             wait_until(beating(lambda: teleop.snapshot().state == "armed"), 30.0, "armed")
             n_before = len(launches())
             press_space()  # the launch
-            wait_until(beating(lambda n0=n_before: len(launches()) > n0), 10.0, "the launch")
-            if rng.random() < 0.5:  # a strike, a while after the launch
+            wait_until(lambda n0=n_before: len(launches()) > n0, 10.0, "the launch")
+            at_launch = rng.random() < 0.3
+            if at_launch:  # the moment the robot launched: before the core heard of it
+                os.kill(core.pid, signal.SIGKILL)
+                n_at_launch += 1
+            elif rng.random() < 0.5:  # a strike, a while after the launch
                 strike_ms = rng.uniform(150.0, 450.0)
                 wait_until(beating(lambda t=strike_ms: in_flight_for(handle, t)), 10.0, "flight")
                 press_space()
                 n_struck += 1
             # At a seeded moment of the flight, or once it is over (the outcome then waits
             # for the operator's review, or was committed already).
-            kill_ms = rng.uniform(60.0, 1200.0)
-            wait_until(beating(lambda t=kill_ms: flown(t)), 10.0, "the moment to kill")
             generation = core.n_restarts
-            os.kill(core.pid, signal.SIGKILL)
+            if not at_launch:
+                kill_ms = rng.uniform(60.0, 1200.0)
+                wait_until(beating(lambda t=kill_ms: flown(t)), 10.0, "the moment to kill")
+                os.kill(core.pid, signal.SIGKILL)
             wait_until(lambda g=generation: core.wait_restarted(g, 0.0), 60.0, f"restart {n + 1}")
             # Every launch so far has its row: the dead core's commits and the new core's one.
             wait_until(lambda: len(store.load(sid).trials) == len(launches()), 20.0, "the row")
@@ -85,7 +91,7 @@ def test_a_human_session_killed_mid_trial_20_times_keeps_every_launch(tmp_path):
         handle.close()
     rows = store.load(sid).trials
     assert len(rows) == len(logged) and len(rows) >= N_KILLS
-    n_lost = 0
+    n_lost = n_unconfirmed = 0
     for row, launch in zip(rows, logged, strict=True):
         assert launch["id"] == 0  # teleoperated
         if row.extra.get("t_launch_ms") is not None:
@@ -93,11 +99,16 @@ def test_a_human_session_killed_mid_trial_20_times_keeps_every_launch(tmp_path):
         if row.abort_cause == "core_lost":
             n_lost += 1
             assert row.outcome == "aborted" and row.aborted_by == "system"
-            assert row.extra["t_launch_ms"] is not None, row  # the robot's LAUNCHED, as pushed
-            assert row.speed == pytest.approx(launch["v"], abs=1e-3)
+            if row.extra["t_launch_ms"] is not None:  # the robot's LAUNCHED, as pushed
+                assert row.speed == pytest.approx(launch["v"], abs=1e-3)
+            else:  # killed before it heard the robot: the launch it noted, unconfirmed
+                n_unconfirmed += 1
+                assert row.extra["is_launch_unconfirmed"] and math.isnan(row.speed)
+                assert row.extra["commanded_speed"] == pytest.approx(launch["v"], abs=1e-3)
     assert n_lost >= N_KILLS // 2, n_lost
     logging.getLogger(__name__).warning(
-        "%d kills of a human session: %d launches, %d rows matching them (%d recorded by the "
-        "next core as core_lost, %d strikes sent)",
-        N_KILLS, len(logged), len(rows), n_lost, n_struck,
+        "%d kills of a human session (%d the instant the robot launched): %d launches, %d rows "
+        "matching them (%d recorded by the next core as core_lost, %d of them from the journal "
+        "alone), %d strikes sent",
+        N_KILLS, n_at_launch, len(logged), len(rows), n_lost, n_unconfirmed, n_struck,
     )  # fmt: skip
