@@ -205,7 +205,9 @@ class LearnTab(QWidget):
             self.wear_model.addItem(f"{info.model.value}: {info.summary}", info.model.value)
         self.wear_model.setCurrentIndex(self.wear_model.findData(WearModel.SLOWER_LAUNCHES.value))
         self.wear_model.setToolTip(
-            "How fast mode's private simulator wears (docs/simulator.md, 'Wear models')"
+            "How fast mode's private simulator wears (docs/simulator.md, 'Wear models'). "
+            "Without fast mode the run is on the window's own robot, which wears as its "
+            "settings say (recorded in the session)"
         )
         self.log_scale = QCheckBox("log-scale density")
         self.log_scale.toggled.connect(self._on_log_scale)
@@ -245,6 +247,7 @@ class LearnTab(QWidget):
         stop_row.addWidget(QLabel("hits"))
         form.addRow("Stop after", stop_row)
         form.addRow("Seed", self.seed)
+        self.fast.toggled.connect(self._update_buttons)
         form.addRow(self.fast)
         form.addRow("Simulator wears", self.wear_model)
         form.addRow(self.adapt)
@@ -632,6 +635,9 @@ class LearnTab(QWidget):
             self.adapt,
         ):
             field.setEnabled(not busy)
+        # The wear model is the private simulator's: a run on the window's own robot wears as
+        # that robot does (its settings are in the session), whatever the box said (issue 25).
+        self.wear_model.setEnabled(not busy and self.fast.isChecked())
 
     def _show_message(self, text: str) -> None:
         is_problem = text.startswith(("Robot", "Emergency", "Display", "No success")) or (

@@ -57,6 +57,18 @@ class LearnRequest:
     baseline_of: str = ""
 
 
+def fast_simulator_setup(request: LearnRequest) -> dict:
+    """The robot section of a fast run's session: its private simulator, in the keys `learn`
+    records for its built-in one (`learn --resume` reads them back)."""
+    return {
+        "port": "sim",
+        "sim_seed": request.sim_seed,
+        "sim_wear_per_launch": request.sim_wear_per_launch,
+        "sim_realtime": False,
+        "sim_wear_model": request.sim_wear_model,
+    }
+
+
 #: Shown while the run waits for the operator to reset a latched emergency stop.
 ESTOP_PAUSE_WORDS = (
     "Emergency stop latched: run paused, nothing is sent to the robot and no trial is "
@@ -296,6 +308,11 @@ class LearnWorker(QThread):
             assert req.settings is not None
             config = self.services.config.as_dict()
             config["robot"]["port"] = self.services.connection.port  # the robot it runs on
+            if req.fast and self._needs_robot():
+                # The private simulator it runs on, as `learn` records its built-in one: the
+                # session recorded the window's robot settings instead (no wear model, a wear
+                # of 0), so neither the record nor `learn --resume` could run it again.
+                config["robot"].update(fast_simulator_setup(req))
             session = LearningSession.start(
                 req.settings, store, robot, config=config, control=self.control
             )

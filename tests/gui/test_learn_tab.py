@@ -626,3 +626,47 @@ def test_a_run_closed_with_the_window_is_offered_for_resume(qtbot, tab, services
     again.worker.control.stop()
     qtbot.waitUntil(lambda: not again.worker.isRunning(), timeout=30000)
     again.shutdown()
+
+
+def test_a_fast_run_records_its_simulator_and_runs_as_learn_does(qtbot, tab, services, tmp_path):
+    # The session recorded the window's robot settings (no wear model, a wear of 0), not
+    # the private simulator it ran on (issue 25 item 4).
+    import subprocess
+    import sys
+
+    from robota_gui.storage import SessionStore
+
+    tab.fast.setChecked(False)  # the window's own robot: the private one's model is not used
+    assert not tab.wear_model.isEnabled()
+    tab.fast.setChecked(True)
+    assert tab.wear_model.isEnabled()
+    settings = LearnSettings(dims="delay", oracle="fitness-then-robot", n_trials=6, seed=0)
+    assert tab.start(settings, fast=True)
+    qtbot.waitUntil(lambda: _finished(tab), timeout=60000)
+    window = services.store.load(tab.session_id)
+    robot = window.meta.config["robot"]
+    assert robot["port"] == "sim" and robot["sim_seed"] == 0 and robot["sim_realtime"] is False
+    assert robot["sim_wear_model"] == tab.wear_model.currentData() == "slower-launches"
+    assert "sim_wear_per_launch" in robot
+    # `learn` with the same settings records the same simulator and gets the same outcomes.
+    root = tmp_path / "learn"
+    subprocess.run(
+        [sys.executable, "-m", "robota_gui", "--sessions", str(root), "learn", "--dims",
+         "delay", "--oracle", "fitness-then-robot", "--trials", "6", "--seed", "0", "--fast",
+         "--quiet"],
+        check=True, capture_output=True, timeout=120,
+    )  # fmt: skip
+    store = SessionStore(root)
+    (summary,) = store.list()
+    cli = store.load(summary.session_id)
+    keys = ("port", "sim_seed", "sim_wear_per_launch", "sim_realtime")
+    assert {k: cli.meta.config["robot"][k] for k in keys} == {k: robot[k] for k in keys}
+    # `learn` records no model for its default one, the window names it.
+    assert (cli.meta.config["robot"]["sim_wear_model"] or "slower-launches") == robot[
+        "sim_wear_model"
+    ]
+
+    def outcomes(loaded) -> list[tuple[float, str]]:
+        return [(round(t.delay_ms, 6), t.outcome) for t in loaded.trials]
+
+    assert outcomes(window) == outcomes(cli)
