@@ -150,7 +150,7 @@ def draw_instance(seed: int, dims: str = "delay,speed") -> WearInstance:
     """The family's instance ``seed`` for a learner in ``dims`` (pure: the same every call).
 
     The (ΔT, v) move is uniform in angle (so a later strike and a harder launch together is a
-    quarter of the instances), of a length in 0.5-1 of each axis's largest move; in 4-D the
+    quarter of the instances), of a length in 0.7-1 of each axis's largest move; in 4-D the
     joints move as well, by an angle and a length of their own, and the (ΔT, v) move is the
     2-D form's.
     """
@@ -167,7 +167,7 @@ def draw_instance(seed: int, dims: str = "delay,speed") -> WearInstance:
     unit /= np.linalg.norm(unit)
     joints = rng.normal(size=2)
     joints /= np.linalg.norm(joints)
-    c = 0.5 + 0.5 * length
+    c = 0.7 + 0.3 * length
     dt, dv = c * unit
     shift_ms = dt * (MAX_LATER_MS if dt > 0 else MAX_EARLIER_MS)
     speed_shift = dv * MAX_SPEED_SHIFT
@@ -184,7 +184,7 @@ def draw_instance(seed: int, dims: str = "delay,speed") -> WearInstance:
         Shape.SATURATING: 0.2 + 0.55 * rate_u,
         Shape.LINEAR: 0.08 + 0.12 * rate_u,
         Shape.JUMP: 0.0,
-        Shape.RANDOM_WALK: 0.15 + 0.2 * rate_u,
+        Shape.RANDOM_WALK: 0.3 + 0.3 * rate_u,
     }[shape]
     nlo, nhi = NARROWING_RANGE
     return WearInstance(
