@@ -219,6 +219,12 @@ class CoreProcess:
                 self._changed.wait(left)
 
     @property
+    def pending_calls(self) -> int:
+        """Calls sent and not answered yet."""
+        with self._lock:
+            return len(self._pending)
+
+    @property
     def is_closing(self) -> bool:
         """`close` was called: a call that lost its core will not see another."""
         return self._is_closing

@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -178,3 +179,57 @@ def test_calls_after_the_core_is_closed_say_so(tmp_path, realtime_sim):
     services.close()
     with pytest.raises(CoreGone):
         services.connection.connect()
+
+
+def test_a_trial_the_dead_core_never_sent_is_no_launch_and_no_row(core_services, realtime_sim):
+    """The core is frozen, a scripted trial is asked of it (the request waits, unread, in the
+    channel), then the core is killed: the trial never reached the robot. The call returns it
+    as not started (no row, the run sends it again), and the robot launched nothing."""
+    from robota_gui.core.remote_devices import CORE_DIED_UNSENT, CORE_LOST_REFUSAL
+
+    services = core_services
+    services.connection.connect()
+    robot = services.connection.robot
+    core = services.core
+    n_launches = realtime_sim.call(lambda fw: fw.n_launches)
+    pid, generation = core.pid, core.n_restarts
+    os.kill(pid, signal.SIGSTOP)
+    results = []
+    caller = threading.Thread(target=lambda: results.append(robot.run_trial(0.9, 500, -30, -20)))
+    caller.start()
+    wait_until(lambda: core.pending_calls > 0, what="the call to be sent")
+    os.kill(pid, signal.SIGKILL)
+    caller.join(60.0)
+    (result,) = results
+    assert not result.is_started and result.refusal == CORE_LOST_REFUSAL, result
+    assert result.reason == CORE_DIED_UNSENT and result.trial_id == 0
+    assert core.n_restarts == generation + 1
+    assert realtime_sim.call(lambda fw: fw.n_launches) == n_launches
+    # The restarted core is connected back to the robot, and the next trial runs there.
+    assert robot.run_trial(0.9, 500.0, -30.0, -20.0).outcome in ("hit", "miss")
+    assert realtime_sim.call(lambda fw: fw.n_launches) == n_launches + 1
+
+
+def test_the_watcher_shows_a_restarted_core_that_could_not_reconnect(tmp_path):
+    """The robot is gone while the core is dead: the new core cannot connect back, and the
+    robot watcher says so ("failed", with the reason), never "connected"."""
+    from robota_gui.gui.robot_watcher import RobotWatcher
+
+    sim = start_embedded_simulator(seed=4, realtime=True)
+    config = Config(robot=RobotConfig(port=sim.url), sessions=SessionsConfig(root=str(tmp_path)))
+    services = build_services(config, use_joystick=False, separate_core=True)
+    watcher = RobotWatcher(services.connection)
+    try:
+        watcher.connect().result(30.0)
+        assert watcher.snapshot().phase == "connected"
+        sim.close()  # the robot goes (its port with it) ...
+        first = services.core.pid
+        os.kill(first, signal.SIGKILL)  # ... and so does the core
+        wait_until(lambda: watcher.snapshot().phase != "connected", what="the watcher")
+        wait_until(lambda: services.core.pid != first and not services.core.is_reconnecting)
+        shown = watcher.snapshot()
+        assert shown.phase == "failed" and shown.light == "red", shown
+        assert shown.error and services.connection.reconnect_error == shown.error
+    finally:
+        watcher.close()
+        services.close()
