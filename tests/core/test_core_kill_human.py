@@ -20,7 +20,12 @@ from robota_gui.robot.sim_link import start_embedded_simulator
 from robota_gui.services import build_services
 from robota_gui.storage import SessionMeta, SessionStore, new_session_id
 
-pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX ptys and signals")
+pytestmark = [
+    pytest.mark.skipif(sys.platform == "win32", reason="POSIX ptys and signals"),
+    # Real-time robots and a core started again after each kill (about 1-5 s each on 2 cores).
+    pytest.mark.timing,
+    pytest.mark.timeout(600),
+]
 
 N_KILLS = 20
 

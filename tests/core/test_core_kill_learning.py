@@ -23,7 +23,12 @@ from robota_gui.learning.run_loop import RunStatus
 from robota_gui.robot.sim_link import start_embedded_simulator
 from robota_gui.storage import SessionStore
 
-pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX ptys and signals")
+pytestmark = [
+    pytest.mark.skipif(sys.platform == "win32", reason="POSIX ptys and signals"),
+    # Real-time robots and a core started again after each kill (about 1-5 s each on 2 cores).
+    pytest.mark.timing,
+    pytest.mark.timeout(600),
+]
 
 #: The launches (1-based, in the robot's log) during which the core is killed: one trial in
 #: between completes, so the run's limit of aborts in a row is never what stops it.
