@@ -55,6 +55,8 @@ WIDTH_SCALES = (1.0, 0.5, 0.3)
 MAX_DRAW_ROUNDS = 20
 #: Candidate points per parameter for `best`.
 N_CANDIDATES = 101
+#: `best` leaves out the stories that weigh less than this fraction of the likeliest one.
+NEGLIGIBLE_WEIGHT = 1e-20
 
 
 class WearHypotheses:
@@ -205,6 +207,14 @@ class WearHypotheses:
             return self._solved
         centre, half = self._state(self.n_told)
         w = self.weights
+        # Stories the outcomes have all but ruled out are left out of the candidate tables:
+        # after 40 robot trials 95 % of them weigh less than 1e-20 of the likeliest, and the
+        # tables (two normal CDFs per story and candidate) were 90-160 ms of every ask, on the
+        # learner's thread and again on the heatmap's. What they add to a line is below its
+        # rounding wherever the line is not itself negligible.
+        live = w >= NEGLIGIBLE_WEIGHT * float(w.max())
+        if not live.all():
+            centre, half, w = centre[live], half[live], w[live]
         tables = [self._inside(j, self._candidates[j], centre, half) for j in range(self.dim)]
         lines = [w @ tab for tab in tables]
         pick = [int(np.argmax(line)) for line in lines]
