@@ -44,7 +44,9 @@ def _robot_strike(t: TrialData) -> tuple[float, float, float, float | None]:
         # late strike, whose TRIAL_DONE came first), or the result never came (a reboot, the
         # link lost). ΔT is onset - launch on the robot clock, never host time.
         t_launch_ms = robot_launch_ms(t)
-        delay = t.t_strike_ms - t_launch_ms if t_launch_ms is not None else NO_VALUE
+        # Both stamps come in ms to 3 decimals: so does their difference (951.447, not the
+        # 951.4470000000001 a float subtraction leaves in trials.jsonl).
+        delay = round(t.t_strike_ms - t_launch_ms, 3) if t_launch_ms is not None else NO_VALUE
         t1, t2 = reported or (NO_VALUE, NO_VALUE)
         return delay, float(t1), float(t2), t.t_strike_ms
     # No strike: the robot said so (dt=-), or never reported one. Its t1/t2 then are a pose
@@ -97,7 +99,8 @@ def trial_values(
         "commanded_speed": t.speed_sent,
         "aim_theta1_deg": float(shown[0]),
         "aim_theta2_deg": float(shown[1]),
-        "transitions": [[tr.state, tr.t_host_s, tr.t_robot_ms] for tr in t.transitions],
+        # Host times to the microsecond: the clock's float noise below it says nothing.
+        "transitions": [[tr.state, round(tr.t_host_s, 6), tr.t_robot_ms] for tr in t.transitions],
         "practice": is_practice,
         "input_gap_ms_max": round(t.input_gap_ms_max, 1),
     }

@@ -118,7 +118,7 @@ def test_a_strike_after_the_ball_passed_is_a_miss_with_the_robot_clock_delay(
     assert record.outcome_source == "sensor"
     assert record.reason == ""
     # ΔT: the robot's STRIKE_STARTED stamp minus its LAUNCHED stamp, nothing from the host.
-    assert record.delay_ms == strike.t_robot_ms - launched.t_robot_ms
+    assert record.delay_ms == round(strike.t_robot_ms - launched.t_robot_ms, 3)
     assert done.t_robot_ms - launched.t_robot_ms < record.delay_ms < 2000.0
     assert (record.theta1_deg, record.theta2_deg) == (
         strike.data["theta1_deg"],
@@ -248,7 +248,7 @@ def test_without_a_hit_sensor_the_operator_labels_a_late_strike(writer, wait_unt
     (strike,) = events["strike_started"]
     assert (record.outcome, record.outcome_source) == ("miss", "operator")
     assert record.extra["robot_outcome"] == "unknown"
-    assert record.delay_ms == strike.t_robot_ms - launched.t_robot_ms
+    assert record.delay_ms == round(strike.t_robot_ms - launched.t_robot_ms, 3)
     assert record.extra["is_late_strike"] is True
 
 

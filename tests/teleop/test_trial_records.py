@@ -41,6 +41,17 @@ def test_delta_t_is_the_robot_clocks_onset_minus_launch():
     assert "abort_cause" not in values["extra"]
 
 
+def test_robot_clock_differences_carry_no_float_noise():
+    """Issue 25 item 13: trials.jsonl held 951.4470000000001 for a ΔT of two 3-decimal stamps."""
+    t = _struck_trial()
+    t.t_launch_ms, t.t_strike_ms = 100.1, 1156.047  # 1156.047 - 100.1 = 1055.9470000000001
+    t.transitions = [Transition(TrialState.ARMED, 5.000000123456)]
+    t.outcome, t.outcome_source = "miss", "sensor"
+    values = _values(t)
+    assert repr(values["delay_ms"]) == "1055.947"
+    assert values["extra"]["transitions"][0][1] == 5.0
+
+
 def test_an_abort_is_saved_with_its_cause_and_decider_and_reads_back(sessions_dir):
     m = TrialMachine()
     m.state = TrialState.LAUNCHED
