@@ -39,7 +39,10 @@ checking rows by named `TrialColumn`), `session_store` (the store and its writer
   `SessionWriter` is thread-safe. `close()` marks the session closed, `release()` lets it go
   but leaves it open to be resumed. Used as a context manager it closes on success and
   releases on an exception.
-- `load`/`list` never change files and are safe while a writer appends (e.g. a data tab).
+- `load`/`list` never change a session's files and are safe while a writer appends (e.g. a
+  data tab). `list` reads the session index (`session_index`: `.index/<id>.json`, one summary
+  per session, kept by the writer in each commit); an entry whose session changed is rebuilt
+  from the log and written back there.
   `SessionSummary.is_active` means a live writer holds it; `is_open and not is_active` means a
   crash left it open (these are what `unclosed()` returns).
 - Every failure is a `StorageError` whose message is meant for the operator. A damaged or
