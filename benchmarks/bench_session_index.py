@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
 import tempfile
 import time
@@ -48,13 +47,16 @@ def _fill(root: Path, n_sessions: int, n_trials: int) -> None:
         (folder / LOG_FILE).write_bytes(log)
 
 
-def _time(fn, repeats: int) -> tuple[float, object]:
-    times, result = [], None
+def _time(fn, repeats: int) -> tuple[tuple[float, float], object]:
+    """((median wall ms, its CPU ms), the result). The CPU time beside the wall time shows how
+    much of the wall time other programs took: on a loaded machine the wall time is theirs."""
+    runs, result = [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         result = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1000, result
+        runs.append(((time.perf_counter() - t0) * 1000, (time.process_time() - cpu0) * 1000))
+    runs.sort()
+    return runs[len(runs) // 2], result
 
 
 def _change_one(store: SessionStore, sid: str) -> None:
@@ -66,14 +68,14 @@ def _change_one(store: SessionStore, sid: str) -> None:
         )  # fmt: skip
 
 
-def bench(root: Path, n_sessions: int, n_trials: int, repeats: int) -> dict[str, float]:
+def bench(
+    root: Path, n_sessions: int, n_trials: int, repeats: int
+) -> dict[str, tuple[float, float]]:
     _fill(root, n_sessions, n_trials)
     store = SessionStore(root)
     figures = {}
     figures["logs"], old = _time(store._list_from_logs, 1 if n_sessions > 2000 else repeats)
-    t0 = time.perf_counter()
-    store.list()  # the first listing builds the missing entries
-    figures["first (builds the index)"] = (time.perf_counter() - t0) * 1000
+    figures["first (builds the index)"], _ = _time(store.list, 1)  # builds the entries
     figures["index, new process"], new = _time(lambda: SessionStore(root).list(), repeats)
     assert new == old, "the index lists something else than the logs"
     store.list()
@@ -100,10 +102,10 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="bench-index-") as tmp:
             figures = bench(Path(tmp) / "sessions", n, args.trials, args.repeats)
         print(f"{n} sessions x {args.trials} trials:")
-        for what, ms in figures.items():
-            print(f"  {what:<26} {ms:9.1f} ms")
-        ratio = figures["logs, one changed"] / figures["index, one changed"]
-        print(f"  logs / index (one changed) {ratio:8.1f}x")
+        for what, (wall_ms, cpu_ms) in figures.items():
+            print(f"  {what:<26} {wall_ms:9.1f} ms wall, {cpu_ms:9.1f} ms CPU")
+        ratio = figures["logs, one changed"][0] / figures["index, one changed"][0]
+        print(f"  logs / index (one changed) {ratio:8.1f}x wall")
     return 0
 
 
