@@ -265,11 +265,14 @@ class SessionFolder:
                 raise StorageError(f"{self.path / name} is not a regular file: refused")
             if found.st_size > max_bytes:
                 raise StorageError(f"{self.path / name} is too big to be read")
+            want = found.st_size + 1  # one more: a file that grew meanwhile shows it
             chunks = []
-            while chunk := os.read(fd, max(found.st_size + 1, 4096)):
+            while chunk := os.read(fd, want):
                 chunks.append(chunk)
                 if sum(map(len, chunks)) > max_bytes:
                     raise StorageError(f"{self.path / name} is too big to be read")
+                if len(chunk) < want:  # a short read of a regular file is its end
+                    break
             return b"".join(chunks)
         except OSError as exc:
             raise self._error("read", name, exc) from None
