@@ -218,6 +218,16 @@ class CoreProcess:
                     return False
                 self._changed.wait(left)
 
+    def note_owner(self, who: str, *, is_held: bool) -> None:
+        """The window made `who` the arbiter's owner (`RemoteArbiter`), or released it: an
+        owner to make so again in a restarted core. An owner the core took itself (the teleop
+        loop's "Human session") ends with its core: that session ended with it."""
+        with self._lock:
+            if is_held:
+                self._owner = who
+            elif self._owner == who:
+                self._owner = None
+
     @property
     def pending_calls(self) -> int:
         """Calls sent and not answered yet."""
@@ -577,9 +587,8 @@ class CoreProcess:
         with self._changed:
             if kind == PushKind.STATUS:
                 self.status = payload
-                if self._restoring is None:  # the robot and owner to give a restarted core
+                if self._restoring is None:  # the robot to give a restarted core
                     self._robot_port = payload.port if payload.has_robot else None
-                    self._owner = payload.owner
             elif kind == PushKind.IN_FLIGHT:
                 self._in_flight = (self.n_restarts, payload)
             elif kind == PushKind.TELEOP:

@@ -413,10 +413,12 @@ class RemoteArbiter(surface.proxy_class(surface.ArbiterCalls)):  # type: ignore[
 
     def acquire(self, who: str) -> None:
         super().acquire(who)
+        self._link.note_owner(who, is_held=True)  # given back to a restarted core
         self._link.wait_status(lambda s: s.owner == who, _STATUS_WAIT_S)
 
     def release(self, who: str) -> None:
         super().release(who)
+        self._link.note_owner(who, is_held=False)
         # Reads come from the pushed state: wait for one that shows the release.
         self._link.wait_status(lambda s: s.owner != who, _STATUS_WAIT_S)
 

@@ -86,6 +86,7 @@ def test_a_core_restart_mid_session_leaves_it_to_resume(qtbot, tmp_path):
         # ... and the new core connects back to the same port without anyone clicking Connect.
         qtbot.waitUntil(lambda: window.watcher.snapshot().phase == "connected", timeout=20000)
         assert core.status.has_robot and core.status.port == "sim" and core.pid != first
+        assert core.status.owner is None  # the session that held the robot died with its core
         resumed = tab.resume_session(session_id)
         assert resumed is not None and resumed.session_id == session_id
         qtbot.waitUntil(lambda: tab.teleop.snapshot().session_id == session_id, timeout=10000)
