@@ -109,18 +109,21 @@ class _Listed(NamedTuple):
     signature: FolderSignature
     summaries: tuple[SessionSummary, ...] | None
     error: str
+    cpu_s: float  # what looking (and listing) cost the worker thread
 
 
 def _list_sessions(store: SessionStore, last: FolderSignature | None) -> _Listed:
     """The worker's job: the folder's signature (a stat per session), then the listing
     unless the signature equals `last`. Never run on the GUI thread."""
+    t0 = time.thread_time()
     signature = folder_signature(store.root)
     if last is not None and signature == last:
-        return _Listed(signature, None, "")
+        return _Listed(signature, None, "", time.thread_time() - t0)
     try:
-        return _Listed(signature, tuple(store.list()), "")
+        summaries = tuple(store.list())
     except StorageError as exc:
-        return _Listed(signature, (), f"Cannot read the sessions folder: {exc}")
+        return _Listed(signature, (), f"Cannot read the sessions folder: {exc}", 0.0)
+    return _Listed(signature, summaries, "", time.thread_time() - t0)
 
 
 class DataTab(QWidget):
@@ -350,8 +353,12 @@ class DataTab(QWidget):
         listed = w.latest()
         if w.error or not isinstance(listed, _Listed):
             self.status.setText(f"Listing the sessions failed: {w.error}")
-        elif listed.summaries is not None:
-            self._show_listing(listed)
+        else:
+            # A big archive costs a stat per session each look: look less often then, so
+            # following the folder never takes more than a tenth of a CPU.
+            self._folder_timer.setInterval(max(FOLDER_POLL_MS, int(10_000 * listed.cpu_s)))
+            if listed.summaries is not None:
+                self._show_listing(listed)
         again, self._list_again = self._list_again, None
         if again is not None:
             self._start_listing(force=again)

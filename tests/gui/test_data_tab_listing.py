@@ -4,6 +4,7 @@ thread, which shows that a listing is under way and only receives the finished r
 from __future__ import annotations
 
 import threading
+import time
 
 import pytest
 from PySide6.QtCore import QTimer
@@ -86,3 +87,24 @@ def test_a_session_recorded_meanwhile_shows_up_after_the_listing(held_tab, qtbot
     assert tab.follow_folder() is False  # a listing is under way: looked at after it
     held.go.set()
     qtbot.waitUntil(lambda: tab.browser.rowCount() == 2 and not tab.is_listing, timeout=10000)
+
+
+def test_a_costly_look_at_the_folder_makes_the_tab_look_less_often(held_tab, qtbot, monkeypatch):
+    import robota_gui.gui.data_tab as data_tab
+
+    tab, held = held_tab, held_tab.held
+    held.go.set()
+    qtbot.waitUntil(lambda: tab.n_listings == 1 and not tab.is_listing, timeout=10000)
+    assert tab._folder_timer.interval() == data_tab.FOLDER_POLL_MS
+    real = data_tab.folder_signature
+
+    def costly(root):  # a big archive: the look costs 0.2 s of the worker thread's CPU
+        start = time.thread_time()
+        while time.thread_time() - start < 0.2:
+            pass
+        return real(root)
+
+    monkeypatch.setattr(data_tab, "folder_signature", costly)
+    assert tab.follow_folder()
+    qtbot.waitUntil(lambda: not tab.is_listing, timeout=10000)
+    assert tab._folder_timer.interval() >= 2000  # at most a tenth of a CPU spent looking
