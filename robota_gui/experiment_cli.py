@@ -38,6 +38,13 @@ def register(subparsers: Any) -> None:
         help="the simulated robot's clock speed-up, 1 = real time (4); a robot at --port "
         "keeps its own clock, so the two are refused together",
     )
+    demo.add_argument(
+        "--virtual-clock",
+        action="store_true",
+        help="play on the simulator's firmware on a virtual clock instead of through the "
+        "teleop loop in real time: the same sessions for a seed at any load (as the "
+        "experiments' volunteers)",
+    )
     demo.add_argument("--export", metavar="CSV", help="CSV to write (default: none)")
     demo.set_defaults(func=cmd_demo_data)
 
@@ -140,8 +147,13 @@ def cmd_demo_data(args: argparse.Namespace) -> int:
                 "--time-scale speeds up the built-in simulated robot only; a robot at --port "
                 "plays in real time"
             )
+        if args.virtual_clock and args.time_scale is not None:
+            raise ExperimentError("--time-scale is for the real-time path, not --virtual-clock")
         time_scale = DEFAULT_TIME_SCALE if args.time_scale is None else args.time_scale
-        request = DemoDataRequest(args.subjects, args.trials, args.seed, time_scale, port=port)
+        request = DemoDataRequest(
+            args.subjects, args.trials, args.seed, time_scale, port=port,
+            is_virtual_clock=args.virtual_clock,
+        )  # fmt: skip
         store = _store(args)
     except (ExperimentError, StorageError, OSError) as exc:
         return _fail(str(exc), 2)

@@ -37,6 +37,9 @@ class DemoDataRequest:
     #: robot of its own per volunteer, its clock `time_scale` times faster. A robot on a port
     #: keeps the wall clock, so its volunteers play in real time.
     port: str | None = None
+    #: Play on the simulator's firmware on a virtual clock (`record_virtual_sessions`): the
+    #: same sessions for a seed at any load, as the experiments' volunteers; not with a port.
+    is_virtual_clock: bool = False
 
     def __post_init__(self) -> None:
         if not 1 <= self.n_subjects <= 200:
@@ -47,6 +50,11 @@ class DemoDataRequest:
             raise ExperimentError("--time-scale must be between 1 (real time) and 20")
         if self.port is not None and not self.port.strip():
             raise ExperimentError("--port needs a port or URL")
+        if self.port is not None and self.is_virtual_clock:
+            raise ExperimentError(
+                "--virtual-clock plays on the built-in simulator; a robot at --port keeps the "
+                "wall clock"
+            )
 
 
 def generate_demo_data(
@@ -54,6 +62,11 @@ def generate_demo_data(
 ) -> Iterator[VolunteerProgress]:
     """Record `request.n_subjects` synthetic human sessions in `store` (see volunteers.py)."""
     profiles = make_profiles(request.n_subjects, request.seed, request.prefix)
+    if request.is_virtual_clock:
+        yield from record_virtual_sessions(
+            store, profiles, request.n_trials, seed=request.seed, operator="demo-data", stop=stop
+        )
+        return
     yield from record_volunteer_sessions(
         store, profiles, request.n_trials, seed=request.seed, time_scale=request.time_scale,
         stop=stop, port=request.port,
@@ -169,11 +182,7 @@ def subjects_for(
     demo_root.mkdir(parents=True, exist_ok=True, mode=0o700)  # sessions are private
     demo_store = SessionStore(demo_root)
     if not human_subjects(demo_store):
-        request = DemoDataRequest()
-        profiles = make_profiles(request.n_subjects, request.seed, request.prefix)
-        yield from record_virtual_sessions(
-            demo_store, profiles, request.n_trials, seed=request.seed, stop=stop
-        )
+        yield from generate_demo_data(demo_store, DemoDataRequest(is_virtual_clock=True), stop)
     subjects = human_subjects(demo_store)
     message = choose_volunteers(subjects).message
     yield VolunteerChoice(tuple(subjects), (), f"{message}, simulated into {demo_root}")

@@ -303,7 +303,7 @@ def record_virtual_sessions(
             kind="human",
             operator=operator,
             subject_id=profile.subject_id,
-            notes="synthetic: simulated volunteer on a virtual clock (robota-gui experiment)",
+            notes="synthetic: simulated volunteer on a virtual clock",
             app_version=__version__,
             robot=_identity_dict(identity),
             rng_seed=int(seed),

@@ -153,3 +153,20 @@ def test_init_never_mixes_synthetic_volunteers_with_real_ones_unasked(tmp_path, 
     printed, summary = run("--volunteers", "synthetic")
     assert "left out 1 real (S07)" in printed
     assert "S07" not in summary
+
+
+def test_demo_data_on_the_virtual_clock_records_the_same_trials_twice(tmp_path, capsys):
+    for name in ("a", "b"):
+        args = ["--sessions", str(tmp_path / name), "demo-data", "--subjects", "2", "--trials",
+                "5", "--seed", "3", "--virtual-clock"]  # fmt: skip
+        assert main(args) == 0
+    a, b = (human_subjects(SessionStore(tmp_path / n)) for n in ("a", "b"))
+    assert [s.trials for s in a] != []
+    assert [[(t.speed, t.delay_ms, t.outcome) for t in s.trials] for s in a] == [
+        [(t.speed, t.delay_ms, t.outcome) for t in s.trials] for s in b
+    ]
+    assert "recorded 2 synthetic human sessions" in capsys.readouterr().out
+    args = ["--sessions", str(tmp_path / "c"), "--port", "/dev/null", "demo-data",
+            "--virtual-clock"]  # fmt: skip
+    assert main(args) == 2
+    assert "--virtual-clock plays on the built-in simulator" in capsys.readouterr().err
