@@ -62,7 +62,12 @@ class CoreProcess:
         *,
         start_timeout_s: float = 60.0,
         max_restarts: int = 5,
+        transport: str | None = None,
     ) -> None:
+        """`transport`: `socketpair` or `stdio` (`core_channel`); None: the platform's own."""
+        self._transport = transport or core_channel.default_transport()
+        if self._transport not in core_channel.TRANSPORTS:
+            raise ValueError(f"no core transport {self._transport!r}")
         self._options = options
         self._options_plain = _OPTIONS.encode(options)  # a bad option fails here, not in the core
         self._start_timeout_s = start_timeout_s
@@ -74,7 +79,7 @@ class CoreProcess:
         self._ids = itertools.count(1)
         self._event_subscribers: list[Callable[[RobotEvent], None]] = []
         self._problem_subscribers: list[Callable[[str], None]] = []
-        self._channel: core_channel.Channel | None = None
+        self._channel: core_channel.ChannelEnd | None = None
         self._proc: subprocess.Popen[bytes] | None = None
         self._is_closing = False
         self.status: CoreStatus | None = None
@@ -460,16 +465,29 @@ class CoreProcess:
             self._changed.notify_all()
 
     def _spawn(self) -> None:
-        mine, theirs = core_channel.open_pair()
-        journal = LaunchJournal.create()
+        mine: core_channel.ChannelEnd | None = None
+        theirs: core_channel.Channel | None = None
+        # The launch journal is a descriptor the core inherits (POSIX); where descriptors
+        # cannot be handed over, a human trial in flight is known from the pushed state alone.
+        journal = LaunchJournal.create() if sys.platform != "win32" else None
         try:
-            args, popen_options = core_channel.handover(theirs)
-            args += [JOURNAL_ARG, str(journal.fd)]
-            popen_options["pass_fds"] = (*popen_options["pass_fds"], journal.fd)
+            if self._transport == core_channel.STDIO:
+                args = [core_channel.CHANNEL_ARG, core_channel.STDIO]
+                popen_options: dict[str, Any] = {
+                    **core_channel.stdio_popen_options(),
+                    "pass_fds": (),
+                }
+            else:
+                mine, theirs = core_channel.open_pair()
+                args, popen_options = core_channel.handover(theirs)
+                popen_options["stdin"] = popen_options["stdout"] = subprocess.DEVNULL
+            if journal is not None:
+                args += [JOURNAL_ARG, str(journal.fd)]
+                popen_options["pass_fds"] = (*popen_options["pass_fds"], journal.fd)
+            if sys.platform == "win32":
+                popen_options.pop("pass_fds", None)
             proc = subprocess.Popen(
                 [sys.executable, "-m", "robota_gui.core", *args],
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL,
                 # Its own session: Linux's scheduler then shares the CPU between it and the
                 # window's session as two groups (autogroup), so however many threads the
                 # window or programs started from the same terminal run, the core keeps a
@@ -477,18 +495,24 @@ class CoreProcess:
                 start_new_session=sys.platform != "win32",
                 **popen_options,
             )
+            if mine is None:
+                mine = core_channel.window_end_of(proc)
         except BaseException:
-            mine.close()
-            journal.close()
+            if mine is not None:
+                mine.close()
+            if journal is not None:
+                journal.close()
             raise
         finally:
-            theirs.close()  # the child has its own copy; ours would hide its exit from us
+            if theirs is not None:
+                theirs.close()  # the child has its own copy; ours would hide its exit from us
         try:
             mine.send(dumps([Kind.START, self._options_plain]))
             self._wait_ready(proc, mine)
         except BaseException:
             mine.close()
-            journal.close()
+            if journal is not None:
+                journal.close()
             proc.kill()
             proc.wait()
             raise
@@ -499,7 +523,7 @@ class CoreProcess:
         if old is not None:
             old.close()  # read when its core died (_trial_in_flight)
 
-    def _wait_ready(self, proc: subprocess.Popen[bytes], channel: core_channel.Channel) -> None:
+    def _wait_ready(self, proc: subprocess.Popen[bytes], channel: core_channel.ChannelEnd) -> None:
         deadline = time.monotonic() + self._start_timeout_s
         while not channel.poll(0.25):
             if proc.poll() is not None or time.monotonic() > deadline:

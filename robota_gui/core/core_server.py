@@ -28,7 +28,7 @@ from dataclasses import replace
 from typing import Any, ClassVar
 
 from robota_gui.core.control_core import ControlCore
-from robota_gui.core.core_channel import Channel
+from robota_gui.core.core_channel import ChannelEnd
 from robota_gui.core.core_surface import CallSpec, Lane, spec_for
 from robota_gui.core.core_wire import (
     PUSH_HZ,
@@ -53,10 +53,10 @@ __all__ = ["CoreServer", "CoreStatus", "JoystickStatus"]
 
 
 class CoreServer:
-    """Serves one window over `channel` (a `core_channel.Channel`)."""
+    """Serves one window over `channel` (either transport of `core_channel`)."""
 
     def __init__(
-        self, core: ControlCore, channel: Channel, journal: LaunchJournal | None = None
+        self, core: ControlCore, channel: ChannelEnd, journal: LaunchJournal | None = None
     ) -> None:
         self.core = core
         self._journal = journal

@@ -18,6 +18,7 @@ import pytest
 
 from robota_gui.config import Config, RobotConfig, SessionsConfig
 from robota_gui.core.control_core import CoreOptions
+from robota_gui.core.core_channel import STDIO, TRANSPORTS
 from robota_gui.core.core_client import CoreProcess
 from robota_gui.core.core_codec import WireTypeError, converter
 from robota_gui.core.core_wire import CoreGone, Target, decode_error, encode_error
@@ -34,14 +35,20 @@ from robota_gui.robot.interface import (
 REPLY_S = 10.0  # an answer, not a timeout: far below the 30 s a lost reply would wait
 
 
-@pytest.fixture(scope="module")
-def core(tmp_path_factory):
+@pytest.fixture(scope="module", params=TRANSPORTS)
+def core(request, tmp_path_factory):
+    """A core on each transport: the socket pair (POSIX's) and stdio (Windows', and the path
+    that needs no AF_UNIX and no fd passing), both run here on Linux (issue 27)."""
     root = tmp_path_factory.mktemp("channel")
     config = Config(
         robot=RobotConfig(port="sim", sim_seed=2, sim_realtime=True),
         sessions=SessionsConfig(root=str(root / "s")),
     )
-    link = CoreProcess(CoreOptions(config=config, use_joystick=False, start_teleop=False))
+    link = CoreProcess(
+        CoreOptions(config=config, use_joystick=False, start_teleop=False),
+        transport=request.param,
+    )
+    link.transport = request.param
     yield link
     link.close()
 
@@ -137,7 +144,10 @@ def test_the_core_has_no_listening_socket_and_no_key(core):
         flags, inode = int(cols[3], 16), cols[6]
         if inode in inodes and flags & 0x10000:  # __SO_ACCEPTCON: a listening socket
             listening.append(line)
-    assert inodes  # the channel itself
+    if core.transport == STDIO:  # the channel is two anonymous pipes, off fds 0 and 1
+        assert os.readlink(f"/proc/{pid}/fd/0") == "/dev/null"
+    else:
+        assert inodes  # the channel itself
     assert listening == []
 
 

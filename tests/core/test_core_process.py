@@ -15,6 +15,7 @@ import pytest
 
 from robota_gui.app import build_services
 from robota_gui.config import Config, RobotConfig, SessionsConfig
+from robota_gui.core.core_channel import TRANSPORT_ENV, TRANSPORTS
 from robota_gui.core.core_wire import CoreGone, Target
 from robota_gui.robot.sim_link import start_embedded_simulator
 from robota_gui.storage import SessionStore
@@ -58,8 +59,11 @@ def realtime_sim():
     handle.close()
 
 
-@pytest.fixture
-def core_services(tmp_path, realtime_sim):
+@pytest.fixture(params=TRANSPORTS)
+def core_services(request, tmp_path, realtime_sim, monkeypatch):
+    """The window's services with the core apart, on each transport (issue 27: the stdio
+    path, Windows', runs on Linux too)."""
+    monkeypatch.setenv(TRANSPORT_ENV, request.param)
     config = Config(
         robot=RobotConfig(port=realtime_sim.url), sessions=SessionsConfig(root=str(tmp_path / "s"))
     )
