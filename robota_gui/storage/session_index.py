@@ -18,6 +18,7 @@ link there is refused like anywhere else, and it is private (0700, files 0600).
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -44,6 +45,10 @@ log = logging.getLogger(__name__)
 
 INDEX_DIR = ".index"
 INDEX_VERSION = 1
+#: Every entry of the last cold listing in one file; a session id never starts with a dot.
+SNAPSHOT_NAME = ".listing.json"
+#: A listing that had to read this many entries or logs writes the snapshot again.
+SNAPSHOT_AFTER_READS = 50
 #: What an entry's file may hold at most (a summary with MAX_PROBLEMS_LISTED long problems).
 MAX_ENTRY_BYTES = 4 * 1024 * 1024
 _MAX_MESSAGE_CHARS = 20_000
@@ -107,22 +112,19 @@ def summary_from_counts(**values: Any) -> SessionSummary:
     )
 
 
-def encode_entry(summary: SessionSummary, fp: Fingerprint) -> bytes:
-    """An entry's bytes: a CRC32 line, then the JSON it checks."""
+def _stored(summary: SessionSummary, fp: Fingerprint) -> dict[str, Any]:
     stored = {name: getattr(summary, name) for name in _STORED_FIELDS}
     stored["problems"] = list(summary.problems)
     stored["warnings"] = list(summary.warnings)
-    payload = json.dumps(
-        {"index_version": INDEX_VERSION, "fingerprint": list(fp), "summary": stored},
-        ensure_ascii=False,
-        separators=(",", ":"),
-    ).encode()
+    return {"fingerprint": list(fp), "summary": stored}
+
+
+def _with_crc(top: dict[str, Any]) -> bytes:
+    payload = json.dumps(top, ensure_ascii=False, separators=(",", ":")).encode()
     return b"%08x\n" % zlib.crc32(payload) + payload
 
 
-def decode_entry(data: bytes, session_id: str) -> tuple[SessionSummary, Fingerprint]:
-    """The summary and fingerprint of an entry; StorageError when it is damaged or holds a
-    value no listing of this program wrote (then the entry is rebuilt from the log)."""
+def _checked_top(data: bytes) -> dict[str, Any]:
     head, sep, payload = data.partition(b"\n")
     if not sep or len(head) != 8 or head != b"%08x" % zlib.crc32(payload):
         raise StorageError("its CRC32 check fails")
@@ -132,9 +134,28 @@ def decode_entry(data: bytes, session_id: str) -> tuple[SessionSummary, Fingerpr
         raise StorageError(f"it is not valid JSON: {exc}") from None
     if not isinstance(top, dict) or top.get("index_version") != INDEX_VERSION:
         raise StorageError("it is of another index version")
+    return top
+
+
+def encode_entry(summary: SessionSummary, fp: Fingerprint) -> bytes:
+    """An entry's bytes: a CRC32 line, then the JSON it checks."""
+    return _with_crc({"index_version": INDEX_VERSION, **_stored(summary, fp)})
+
+
+def decode_entry(data: bytes, session_id: str) -> tuple[SessionSummary, Fingerprint]:
+    """The summary and fingerprint of an entry; StorageError when it is damaged or holds a
+    value no listing of this program wrote (then the entry is rebuilt from the log)."""
+    return _decode_stored(_checked_top(data), session_id)
+
+
+def _decode_stored(top: Any, session_id: str) -> tuple[SessionSummary, Fingerprint]:
+    if not isinstance(top, dict):
+        raise StorageError("it is not an entry")
     fp, values = top.get("fingerprint"), top.get("summary")
-    if not isinstance(fp, list) or not all(type(v) is int for v in fp):
+    if not isinstance(fp, list) or set(map(type, fp)) != {int}:
         raise StorageError("its fingerprint is not a list of integers")
+    if len(fp) != QUICK_LEN + 5:
+        raise StorageError("its fingerprint is not of this index version")
     if not isinstance(values, dict) or set(values) != set(_STORED_FIELDS):
         raise StorageError("its summary does not have the summary's fields")
     problem = _check_values(values, session_id)
@@ -145,15 +166,46 @@ def decode_entry(data: bytes, session_id: str) -> tuple[SessionSummary, Fingerpr
     return summary_from_counts(**values), tuple(fp)
 
 
+def encode_snapshot(seen: dict[str, tuple[Fingerprint, SessionSummary]]) -> bytes:
+    """Every entry a listing saw, in one file (a new process reads one file, not 10 000)."""
+    entries = {sid: _stored(summary, fp) for sid, (fp, summary) in seen.items()}
+    return _with_crc({"index_version": INDEX_VERSION, "entries": entries})
+
+
+def decode_snapshot(data: bytes) -> dict[str, tuple[Fingerprint, SessionSummary]]:
+    """The entries of a snapshot whose values hold (each checked as an entry is); a damaged
+    snapshot gives StorageError, an implausible entry in it is left out."""
+    entries = _checked_top(data).get("entries")
+    if not isinstance(entries, dict):
+        raise StorageError("it holds no entries")
+    out = {}
+    for sid, stored in entries.items():
+        try:
+            summary, fp = _decode_stored(stored, sid)
+        except StorageError:
+            continue  # that session's own entry, or its log, is read instead
+        out[sid] = (fp, summary)
+    return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _is_short_line(text: str, limit: int) -> bool:
+    # Remembered: 10 000 entries hold a few dozen subjects, operators and dates.
+    return is_clean_text(text) and len(text) <= limit and not has_control_chars(text)
+
+
+_KINDS = frozenset((*SESSION_KINDS, "?"))
+
+
 def _check_values(values: dict[str, Any], session_id: str) -> str:
     if values["session_id"] != session_id:
         return "it names another session"
-    if values["kind"] not in (*SESSION_KINDS, "?"):
+    if type(values["kind"]) is not str or values["kind"] not in _KINDS:
         return "its kind is unknown"
     for name in ("subject_id", "operator", "created_at"):
         text = values[name]
         limit = MAX_UID_CHARS if name == "created_at" else MAX_NAME_CHARS
-        if not is_clean_text(text) or len(text) > limit or has_control_chars(text):
+        if type(text) is not str or not _is_short_line(text, limit):
             return f"its {name} is not a short line of text"
     for name in _COUNTS:
         if type(values[name]) is not int or values[name] < 0:
@@ -240,6 +292,11 @@ class SessionIndex:
         base = os.fspath(self.root)
         with self._mutex:
             seen = dict(self._seen)  # a copy: a writer's commit may update it meanwhile
+        if not seen:  # this process's first listing: the last cold listing's entries
+            seen = self._read_snapshot()  # each still checked by its fingerprint below
+            with self._mutex:
+                for sid, known in seen.items():
+                    self._seen.setdefault(sid, known)
         try:
             for sid in session_ids:
                 path = f"{base}/{sid}"
@@ -281,7 +338,33 @@ class SessionIndex:
             n_entries,
             n_rebuilt,
         )
+        if n_entries + n_rebuilt >= SNAPSHOT_AFTER_READS:
+            self._write_snapshot([s.session_id for s in out])
         return out
+
+    def _read_snapshot(self) -> dict[str, tuple[Fingerprint, SessionSummary]]:
+        index_dir = self._open_dir(create=False)
+        if index_dir is None:
+            return {}
+        try:
+            with index_dir:
+                data = index_dir.read_name(SNAPSHOT_NAME, 64 * MAX_ENTRY_BYTES)
+            return {} if data is None else decode_snapshot(data)
+        except StorageError as exc:
+            log.info("the index snapshot is not used (each entry is read instead): %s", exc)
+            return {}
+
+    def _write_snapshot(self, session_ids: list[str]) -> None:
+        with self._mutex:
+            seen = {sid: self._seen[sid] for sid in session_ids if sid in self._seen}
+        sf = self._open_dir(create=True)
+        if sf is None:
+            return
+        try:
+            with sf:
+                sf.overwrite_name(SNAPSHOT_NAME, encode_snapshot(seen))
+        except StorageError as exc:
+            log.warning("the index snapshot was not written: %s", exc)
 
     def _from_entry(
         self, index_dir: SessionFolder | None, sid: str
@@ -295,8 +378,6 @@ class SessionIndex:
             summary, stored_fp = decode_entry(data, sid)
         except StorageError as exc:
             log.info("rebuilding the index entry of session %s: %s", sid, exc)
-            return None
-        if len(stored_fp) != QUICK_LEN + 5:
             return None
         return stored_fp, summary
 

@@ -12,6 +12,7 @@ import gc
 import io
 import json
 import logging
+import operator
 import os
 import re
 import stat
@@ -97,6 +98,9 @@ MAX_PROBLEMS_LISTED = 200
 #: session.json holds a few kB; anything this big was not written by the store.
 MAX_META_BYTES = 16 * 1024 * 1024
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
+
+
+_by_creation = operator.attrgetter("created_at", "session_id")  # the listing's order
 
 
 @functools.lru_cache(maxsize=1 << 16)
@@ -512,13 +516,13 @@ class SessionStore:
         summaries = self._index.summaries(
             self.session_ids(), self._summary_from_log, self._is_active
         )
-        summaries.sort(key=lambda s: (s.created_at, s.session_id))
+        summaries.sort(key=_by_creation)
         return summaries
 
     def _list_from_logs(self) -> builtins.list[SessionSummary]:
         """`list` as it was before the index: every log parsed (benchmarks and tests compare)."""
         summaries = [self._summary_from_log(sid)[0] for sid in self.session_ids()]
-        summaries.sort(key=lambda s: (s.created_at, s.session_id))
+        summaries.sort(key=_by_creation)
         return summaries
 
     def _summary_from_log(self, session_id: str) -> tuple[SessionSummary, bool]:

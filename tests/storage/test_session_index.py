@@ -9,7 +9,13 @@ import stat
 import pytest
 
 from robota_gui.storage import SessionStore
-from robota_gui.storage.session_index import INDEX_DIR, decode_entry, encode_entry
+from robota_gui.storage.session_folder import SessionFolder
+from robota_gui.storage.session_index import (
+    INDEX_DIR,
+    SNAPSHOT_NAME,
+    decode_entry,
+    encode_entry,
+)
 from robota_gui.storage.trial_log import LOG_FILE
 
 
@@ -180,3 +186,55 @@ def test_an_index_folder_that_is_a_link_is_never_written_through(three, tmp_path
         w.discard(1, "checking")
     assert fresh.list() == fresh._list_from_logs()
     assert list(outside.iterdir()) == []
+
+
+@pytest.fixture
+def many(store, make_meta, add_trial):
+    """60 closed sessions: enough for a listing to write the snapshot of the entries."""
+    for k in range(60):
+        with store.create(make_meta(f"m{k:02d}")) as w:
+            add_trial(w, k)
+    (store.root / INDEX_DIR / SNAPSHOT_NAME).unlink(missing_ok=True)
+    return store
+
+
+def _entry_reads(store: SessionStore, monkeypatch) -> list[str]:
+    """The per-session entries a store reads from now on (a spy on the real reader)."""
+    seen: list[str] = []
+    real = SessionFolder.read_name
+
+    def read_name(self, name, max_bytes):
+        seen.append(name)
+        return real(self, name, max_bytes)
+
+    monkeypatch.setattr(SessionFolder, "read_name", read_name)
+    return seen
+
+
+def test_a_new_process_reads_one_snapshot_not_every_entry(many, add_trial, monkeypatch):
+    SessionStore(many.root).list()  # reads the 60 entries, then writes them in one file
+    assert (many.root / INDEX_DIR / SNAPSHOT_NAME).is_file()
+    with many.resume("m07") as w:
+        add_trial(w, 99)
+    reads = _entry_reads(many, monkeypatch)
+    fresh = SessionStore(many.root)
+    assert fresh.list() == many._list_from_logs()
+    assert reads == [SNAPSHOT_NAME, "m07.json"]  # the changed session's entry alone
+
+
+def test_a_damaged_or_crafted_snapshot_is_not_trusted(many, monkeypatch):
+    SessionStore(many.root).list()
+    path = many.root / INDEX_DIR / SNAPSHOT_NAME
+    data = path.read_bytes()
+    for bad in (data[:-3], data.replace(b'"subject_id":"S07"', b'"subject_id":"\\u001b[2J"')):
+        path.write_bytes(bad)
+        assert SessionStore(many.root).list() == many._list_from_logs()
+    # crafted with a CRC that holds: the bad entry is left out, its session's own entry read
+    from robota_gui.storage.session_index import _checked_top, _with_crc
+
+    top = _checked_top(data)
+    top["entries"]["m03"]["summary"]["n_hits"] = 7
+    path.write_bytes(_with_crc(top))
+    reads = _entry_reads(many, monkeypatch)
+    assert SessionStore(many.root).list() == many._list_from_logs()
+    assert reads[0] == SNAPSHOT_NAME and "m03.json" in reads
