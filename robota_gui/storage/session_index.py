@@ -295,8 +295,8 @@ class SessionIndex:
         if not seen:  # this process's first listing: the last cold listing's entries
             seen = self._read_snapshot()  # each still checked by its fingerprint below
             with self._mutex:
-                for sid, known in seen.items():
-                    self._seen.setdefault(sid, known)
+                for sid, candidate in seen.items():
+                    self._seen.setdefault(sid, candidate)
         try:
             for sid in session_ids:
                 path = f"{base}/{sid}"
