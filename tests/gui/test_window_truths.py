@@ -47,9 +47,9 @@ def window(qtbot, services):
 def steady_keyboard(window):
     """The keyboard kept fresh whatever this busy machine does to the GUI thread: the tests
     that use it are about the panel's words, not the input's freshness (a stall would end
-    their trial as the window's)."""
+    their trial as the window's). Yields the heartbeat, beating."""
     with window.modal_heartbeat.active():
-        yield
+        yield window.modal_heartbeat
 
 
 def _launch_on_the_keyboard(qtbot, window, services) -> None:
@@ -186,6 +186,7 @@ def test_a_deliberate_disconnect_is_not_a_lost_link(qtbot, window, services):
 
 
 def test_in_flight_the_panel_shows_the_speed_launched_at(qtbot, window, services, steady_keyboard):
+    assert steady_keyboard.is_beating
     tab = window.human_tab
     tab.start_practice()
     _launch_on_the_keyboard(qtbot, window, services)
@@ -205,6 +206,7 @@ def test_in_flight_the_panel_shows_the_speed_launched_at(qtbot, window, services
 def test_once_the_ball_passed_no_strike_is_invited_and_the_banner_fits(
     qtbot, window, services, steady_keyboard
 ):
+    assert steady_keyboard.is_beating
     tab = window.human_tab
     tab.start_practice()
     qtbot.waitUntil(lambda: "simulated robot hits" in tab.hint_label.text(), timeout=5000)
@@ -299,6 +301,7 @@ def test_a_window_fitted_to_a_small_screen_grows_back_on_a_larger_one():
 
 
 def test_the_notes_are_whole_beside_the_narrow_table(qtbot, window, services, steady_keyboard):
+    assert steady_keyboard.is_beating
     tab = window.human_tab
     tab.start_practice()
     _launch_on_the_keyboard(qtbot, window, services)
