@@ -13,13 +13,9 @@ has been read and dispatched.
 from __future__ import annotations
 
 import contextlib
-import errno
 import logging
 import math
-import os
 import random
-import select
-import socket
 import statistics
 import threading
 import time
@@ -38,6 +34,15 @@ from robota_gui.robot.interface import (
     RobotState,
     TrialResult,
 )
+from robota_gui.robot.port_io import (
+    SOCKET_CHUNK,
+    has_unread,
+    has_unread_safe,
+    is_uart,
+    open_error,
+    open_port,
+    read_some,
+)
 from robota_gui.robot.protocol import (
     ERROR_CODES,
     PROTOCOL_MAJOR,
@@ -50,20 +55,13 @@ from robota_gui.robot.protocol import (
 )
 from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 
+#: What others import from here (`is_uart` and `open_error` live in port_io.py).
+__all__ = ["ESTOP_WORDS", "KEEPALIVE_MS", "N_HELLO_TRIES", "SerialRobot", "is_uart", "open_error"]
+
 _log = logging.getLogger(__name__)
-#: How long one read waits for a first byte; the link thread does its housekeeping in between.
-_READ_TIMEOUT_S = 0.01
-#: One socket read takes up to this much (pyserial's socket `in_waiting` says only 0 or 1, and
-#: its `read(n)` waits its whole timeout for n bytes: a 1 MB/s robot needs neither).
-_SOCKET_CHUNK = 1 << 18
 #: Keep-alive after this much silence. The protocol allows up to 100 ms; half of it leaves a
 #: 250 ms robot watchdog 200 ms of host stall (a busy machine) instead of 150.
 KEEPALIVE_MS = 50.0
-#: A write that makes no progress for this long means a wedged port. pyserial measures its
-#: write timeout from the start of the call, so a process stalled that long by the OS after
-#: the bytes went out also "timed out"; the link was then dropped for a write that succeeded.
-#: It must therefore be far longer than the worst stall of a busy machine.
-_WRITE_STALL_S = 5.0
 #: Telemetry samples kept for `recent_states` (2 s at 1000 Hz).
 N_HISTORY = 2000
 #: How often a waiting run_trial asks for the result when telemetry gives no hint.
@@ -162,49 +160,6 @@ def _new_nonce() -> str:
     return f"{random.getrandbits(32):08X}"
 
 
-def is_uart(url: str) -> bool:
-    """A real serial line (baud-limited), not a pty, a socket or another pyserial URL."""
-    if "://" in url:
-        return False
-    try:
-        real = os.path.realpath(url)
-    except OSError:
-        return True
-    return not (real.startswith("/dev/pts/") or real.startswith("/dev/pty"))
-
-
-def open_error(url: str, exc: BaseException) -> RobotError:
-    """A pyserial open failure in words an operator can act on."""
-    text = str(exc)
-    code = getattr(exc, "errno", None)
-    lowered = text.lower()
-    if code in (errno.EBUSY, errno.EAGAIN) or "busy" in lowered or "exclusively lock" in lowered:
-        return RobotError(
-            "port_busy",
-            f"{url} is busy: another program (or another Robota Workbench) has it open. "
-            "Close it and try again.",
-        )
-    if (
-        code in (errno.EACCES, errno.EPERM)
-        or "permission" in lowered
-        or "access is denied" in lowered
-    ):
-        return RobotError(
-            "permission",
-            f"Permission denied opening {url}. On Linux add yourself to the 'dialout' group "
-            "(sudo usermod -aG dialout $USER), then log out and back in.",
-        )
-    if code == errno.ENOENT or "no such file" in lowered or "cannot find" in lowered:
-        return RobotError(
-            "not_found",
-            f"There is no port {url}. Is the robot plugged in and powered? "
-            "`robota-gui ports` lists the ports this computer sees.",
-        )
-    if "refused" in lowered:
-        return RobotError("not_found", f"Nothing is listening at {url}. Is the simulator running?")
-    return RobotError("link_lost", f"Could not open {url}: {text}")
-
-
 class SerialRobot:
     """A Robota on a serial port or any pyserial URL (`/dev/ttyUSB0`, `COM3`,
     `socket://host:port`, the pty path of the built-in simulator). Implements `Robot`."""
@@ -264,7 +219,7 @@ class SerialRobot:
         self._needs_hello = False
         self._session_id: str | None = None
         self._session_ready = threading.Event()  # cleared from a reboot until the re-HELLO
-        self._read_buffer = bytearray(_SOCKET_CHUNK)
+        self._read_buffer = bytearray(SOCKET_CHUNK)
         self._hello_t_ms: float | None = None  # the robot clock in the last HELLO reply
         #: The robot clock in the latest EVT or reply of this boot (TEL is decoded lazily).
         self._event_t_ms = -math.inf
@@ -355,22 +310,7 @@ class SerialRobot:
         self.disconnect()
 
     def _open(self) -> serial.SerialBase:
-        kwargs: dict[str, object] = {
-            "baudrate": self.baudrate,
-            "timeout": _READ_TIMEOUT_S,
-            "write_timeout": _WRITE_STALL_S,
-        }
-        if "://" not in self.url:
-            kwargs["exclusive"] = True  # a second program must not share the robot
-        try:
-            ser = serial.serial_for_url(self.url, **kwargs)
-        except (serial.SerialException, OSError) as exc:
-            raise open_error(self.url, exc) from None
-        except ValueError as exc:
-            raise RobotError("not_found", f"{self.url} is not a usable port: {exc}") from None
-        with contextlib.suppress(serial.SerialException, OSError):
-            ser.reset_input_buffer()  # stale bytes from before we opened it
-        return ser
+        return open_port(self.url, self.baudrate)
 
     def _next_seq(self) -> int:
         with self._lock:
@@ -392,7 +332,7 @@ class SerialRobot:
         once what the OS holds has been read. The parser and the frames after the reply go to
         the link thread (`_attach`)."""
         parser = FrameParser()
-        buffer = bytearray(_SOCKET_CHUNK)
+        buffer = bytearray(SOCKET_CHUNK)
         n_bytes = 0
         seq, hello = self._hello_bytes()
         tries = max(N_HELLO_TRIES, 1 + self.n_retries)
@@ -407,7 +347,7 @@ class SerialRobot:
             give_up_s = deadline + _SETTLE_MAX_S
             while True:
                 try:
-                    data = _read_some(ser, buffer)
+                    data = read_some(ser, buffer)
                 except (serial.SerialException, OSError, ValueError) as exc:
                     raise RobotError("link_lost", f"{self.url} failed: {exc}") from None
                 n_bytes += len(data)
@@ -419,7 +359,7 @@ class SerialRobot:
                         self._handed_over = (parser, frames[i + 1 :])
                         return identity
                 now = _host_now()
-                if now >= deadline and (now >= give_up_s or not _has_unread_safe(ser)):
+                if now >= deadline and (now >= give_up_s or not has_unread_safe(ser)):
                     break
         self._n_bad_frames_before += parser.n_bad_frames
         if n_bytes and parser.n_frames == 0:
@@ -542,7 +482,7 @@ class SerialRobot:
             self._dispatch_all(frames, _host_now())
         io_errors = (serial.SerialException, OSError, TypeError, AttributeError, ValueError)
         try:
-            data = _read_some(ser, self._read_buffer)
+            data = read_some(ser, self._read_buffer)
         except io_errors as exc:
             # TypeError/AttributeError/ValueError: pyserial racing with close() on another
             # thread (a closed socket's fd is -1).
@@ -557,7 +497,7 @@ class SerialRobot:
         # arrived before `t_check` has been seen, and a timeout may be decided.
         t_check = _host_now()
         try:
-            is_unread = _has_unread(ser)
+            is_unread = has_unread(ser)
         except io_errors:
             is_unread = True  # the next read reports the fault
         if not is_unread:
@@ -1423,50 +1363,6 @@ class SerialRobot:
             commanded_theta1_deg=w.t1,
             commanded_theta2_deg=w.t2,
         )
-
-
-def _socket_of(ser: serial.SerialBase) -> socket.socket | None:
-    sock = getattr(ser, "_socket", None)  # pyserial's socket:// port
-    return sock if isinstance(sock, socket.socket) else None
-
-
-def _read_some(ser: serial.SerialBase, buffer: bytearray) -> bytes:
-    """Everything the OS holds now, or what arrives within _READ_TIMEOUT_S when it holds
-    nothing; never a byte at a time (a robot may send 1 MB/s)."""
-    sock = _socket_of(ser)
-    if sock is not None:
-        ready, _, _ = select.select([sock], [], [], _READ_TIMEOUT_S)
-        if not ready:
-            return b""
-        try:
-            n = sock.recv_into(buffer)
-        except (BlockingIOError, InterruptedError):
-            return b""
-        if n == 0:
-            raise serial.SerialException("the robot closed the connection")
-        return bytes(memoryview(buffer)[:n])
-    n = ser.in_waiting
-    if n:
-        return ser.read(n)
-    data = ser.read(1)  # waits up to the port's timeout for a first byte
-    n = ser.in_waiting if data else 0
-    return data + ser.read(n) if n else data
-
-
-def _has_unread(ser: serial.SerialBase) -> bool:
-    """The OS holds bytes from the robot that the link thread has not read."""
-    sock = _socket_of(ser)
-    if sock is not None:
-        ready, _, _ = select.select([sock], [], [], 0)
-        return bool(ready)
-    return ser.in_waiting > 0
-
-
-def _has_unread_safe(ser: serial.SerialBase) -> bool:
-    try:
-        return _has_unread(ser)
-    except (serial.SerialException, OSError, ValueError):
-        return False  # the next read reports the fault
 
 
 def _opt_num(frame: Frame, key: str) -> float | None:
