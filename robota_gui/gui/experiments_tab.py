@@ -47,6 +47,7 @@ from robota_gui.experiments.runs_summary import (
 from robota_gui.experiments.volunteers import VolunteerProgress
 from robota_gui.gui.figures import figure_widget, groups_min_width, render_figure
 from robota_gui.gui.generator_worker import GeneratorWorker
+from robota_gui.user_dirs import default_output_dir
 
 #: Each experiment in words, and (tooltip) the paper's figure it reproduces.
 DESCRIPTIONS = {
@@ -161,7 +162,8 @@ class ExperimentsTab(QWidget):
         self.fitness_combo.addItem("fitted on the volunteers' hits", "sessions")
         self.fitness_combo.addItem("the paper's published values", "table1")
         self.fitness_combo.setItemData(1, "Table I of the paper", Qt.ItemDataRole.ToolTipRole)
-        self.out_edit = QLineEdit(str(Path(self.store.root).parent / "experiments"))
+        # The user's data folder, never beside a sessions folder in a checkout (issue 25 item 10).
+        self.out_edit = QLineEdit(str(default_output_dir("experiments")))
         self.run_button = QPushButton("Run")
         self.stop_button = QPushButton("Stop")
         self.stop_button.setEnabled(False)

@@ -82,3 +82,20 @@ def test_results_that_cannot_be_saved_are_still_shown(tab, qtbot, tmp_path):
     assert tab.figures.count() == 2 and tab.figure_paths == []
     words = tab.status.text()
     assert "could not be written" in words and "shown here" in words
+
+
+def test_results_go_to_the_users_data_folder_not_beside_the_sessions(qtbot, tmp_path, monkeypatch):
+    """Issue 25 item 10: with ./sessions in a checkout, results/ landed in the checkout."""
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    config = Config(sessions=SessionsConfig(root=str(tmp_path / "checkout" / "sessions")))
+    services = build_services(config, profile_dir=tmp_path / "p", use_joystick=False,
+                              start_teleop=False)  # fmt: skip
+    tab = ExperimentsTab(services)
+    qtbot.addWidget(tab)
+    try:
+        out = tab.out_edit.text()
+        assert out.startswith(str(tmp_path / "data")) and out.endswith("experiments")
+        assert not out.startswith(str(tmp_path / "checkout"))
+    finally:
+        tab.shutdown()
+        services.close()
