@@ -1,4 +1,5 @@
-"""Operator input: the `InputSource` protocol, pygame joysticks, keyboard and scripted input.
+"""Owns operator input: the `InputSource` protocol, pygame joysticks, keyboard, scripted input.
+May import user_dirs only (and pygame) (docs/architecture.md, Package map).
 
 Importing this package does not import pygame; `PygameJoystick.start()` does.
 """

@@ -1,5 +1,8 @@
-"""The MultiDonut learner of "Learning from Failed Demonstrations in Unreliable Systems":
-a headless numpy/scipy library (no Qt, no devices), usable from a notebook or a script.
+"""Owns the MultiDonut learner, its holes, the Fitness Gaussian and the density grid.
+May import nothing of ours: numpy and scipy only (docs/architecture.md, Package map).
+
+The learner of "Learning from Failed Demonstrations in Unreliable Systems", headless (no Qt,
+no devices), usable from a notebook or a script.
 """
 
 from robota_gui.learning.density_grid import DensityGrid

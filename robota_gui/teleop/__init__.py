@@ -1,4 +1,5 @@
-"""Human trials (teleoperation): the trial state machine and its control loop, Qt-free.
+"""Owns human trials: the trial state machine, safety policy, control loop and commit path.
+May import robot, inputs, storage (docs/architecture.md, Package map); Qt-free.
 
 `TeleopLoop(slot, inputs, arbiter=..., settings=TeleopSettings(...))` polls an `InputSource`,
 commands the robot and saves each trial through a `SessionWriter`; the GUI pulls
