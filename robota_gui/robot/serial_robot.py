@@ -53,6 +53,18 @@ from robota_gui.robot.protocol import (
     identity_from_frame,
     state_from_frame,
 )
+from robota_gui.robot.trial_results import (
+    REBOOTED_LAUNCHED,
+    REBOOTED_MAYBE,
+    TrialWait,
+    aborted,
+    finite,
+    int_field,
+    nan_or,
+    not_started,
+    opt_num,
+    result_from_record,
+)
 from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 
 #: What others import from here (`is_uart` and `open_error` live in port_io.py).
@@ -88,9 +100,6 @@ _BUSY_RETRIED = ("LAUNCH", "TRIAL", "HOME", "MAINT")
 _SETTLE_MAX_S = 30.0
 #: A TRIAL proven never to have run (no reply, then UNKNOWN_TRIAL) is sent again this often.
 _N_TRIAL_RESENDS = 2
-_NOT_STARTED = "trial not started"
-_REBOOTED_LAUNCHED = "the robot rebooted after launching"
-_REBOOTED_MAYBE = "the robot rebooted; it may have launched"
 #: How long a trial cut by a lost link waits for the reconnect to ask the robot what happened.
 _RECONCILE_WAIT_S = 3.0
 #: Section 6: on a UART the host asks for at most half of the line's frames (10 bits a byte,
@@ -121,35 +130,6 @@ class _Pending:
 class _StopResend(Exception):
     """The launching command of a trial is not sent again: it launched, the robot rebooted
     under it, or the e-stop latched since. Its events (or its reconciliation) tell the rest."""
-
-
-@dataclass
-class _TrialWait:
-    """One trial in hand: what the host commanded and everything the robot said about it."""
-
-    trial_id: int
-    v: float  # commanded, clamped and rounded
-    dt: float
-    t1: float
-    t2: float
-    event: threading.Event = field(default_factory=threading.Event)
-    #: TRIAL_DONE, a RESULT `state=done` or an ACK `state=done` (protocol 1.2 repeat).
-    done: Frame | None = None
-    abort_reason: str = ""
-    #: The abort is the robot's own word (it rebooted): nothing left to reconcile.
-    is_final: bool = False
-    #: LAUNCHED or an ACK was seen: it ran, whatever happens to the replies, across reboots
-    #: and reconnects.
-    is_launched: bool = False
-    #: The robot rebooted while this trial was in hand: its records of it are gone.
-    saw_boot: bool = False
-    speed: float = math.nan  # LAUNCHED v (or the LAUNCH ACK's v)
-    t_launch_ms: float | None = None  # LAUNCHED t
-    t_ack_ms: float | None = None  # the ACK's t (= tl)
-    #: EVT STRIKE_STARTED with this id: the robot's report of the strike when no TRIAL_DONE
-    #: comes (a reboot after the strike).
-    strike: Frame | None = None
-    t_sent_s: float = math.nan  # host time the launching command's last copy was written
 
 
 def _host_now() -> float:
@@ -190,7 +170,7 @@ class SerialRobot:
         self._write_lock = threading.Lock()
         self._lock = threading.Lock()  # state, pending, trials, subscribers, stats
         self._pending: dict[int, _Pending] = {}
-        self._trials: dict[int, _TrialWait] = {}
+        self._trials: dict[int, TrialWait] = {}
         self._subscribers: list[Callable[[RobotEvent], None]] = []
         # Telemetry is kept as received and decoded when asked for: at 2 kHz most samples are
         # never looked at. (frame, host time); `_latest_state` caches the newest decoded one.
@@ -409,7 +389,7 @@ class SerialRobot:
             )
         self._caps = capabilities(frame)
         self._session_id = frame.get("sid") or None
-        self._hello_t_ms = _opt_num(frame, "t")
+        self._hello_t_ms = opt_num(frame, "t")
         return identity
 
     def _attach(self, ser: serial.SerialBase, identity: RobotIdentity) -> None:
@@ -630,7 +610,7 @@ class SerialRobot:
                 self._rtts_ms.append((now - p.t_sent_s) * 1000.0)
             p.frame = frame
         # What the reply says of the robot is noted before its requester wakes up.
-        t = _opt_num(frame, "t")
+        t = opt_num(frame, "t")
         if t is not None and t > self._event_t_ms:
             self._event_t_ms = t
         if frame.verb == "ERR":
@@ -663,7 +643,7 @@ class SerialRobot:
                 return  # optional capability (section 7)
             self._emit("error", None, None, {"message": f"{p.verb} refused: {_err_words(frame)}"})
 
-    def _wait_of(self, frame: Frame) -> _TrialWait | None:
+    def _wait_of(self, frame: Frame) -> TrialWait | None:
         trial = frame.get("id")
         if not trial or not trial.isdigit() or trial == "0":
             return None
@@ -676,13 +656,13 @@ class SerialRobot:
         if wait is None:
             return
         wait.is_launched = True
-        t = _opt_num(frame, "t")
+        t = opt_num(frame, "t")
         if is_ack:
             wait.t_ack_ms = t
         else:
             wait.t_launch_ms = t
         if math.isnan(wait.speed):
-            v = _opt_num(frame, "v")
+            v = opt_num(frame, "v")
             wait.speed = v if v is not None else math.nan
 
     def _on_event(self, frame: Frame, now: float) -> None:
@@ -716,8 +696,8 @@ class SerialRobot:
                 wait.event.set()
             # Subscribers get the TrialResult fields (teleoperated launches have trial_id 0).
             nan = math.nan
-            known = wait or _TrialWait(_int_field(frame, "id"), nan, nan, nan, nan)
-            result = self._result_from_record(known, frame)
+            known = wait or TrialWait(int_field(frame, "id"), nan, nan, nan, nan)
+            result = result_from_record(known, frame, self._identity)
             event = replace(event, data={**asdict(result), "wire": wire})
         self._deliver(event)
 
@@ -735,7 +715,7 @@ class SerialRobot:
             if t.done is None:
                 # A trial it launched stays launched; one it may have received is not "not
                 # started" either: its records went with the reboot.
-                t.abort_reason = _REBOOTED_LAUNCHED if t.is_launched else _REBOOTED_MAYBE
+                t.abort_reason = REBOOTED_LAUNCHED if t.is_launched else REBOOTED_MAYBE
                 t.is_final = True
                 t.event.set()
 
@@ -807,7 +787,7 @@ class SerialRobot:
         fields: Mapping[str, object],
         n_retries: int | None = None,
         *,
-        trial: _TrialWait | None = None,
+        trial: TrialWait | None = None,
     ) -> Frame:
         """Send and wait for ACK; retries reuse the sequence number, so the robot never acts
         twice. A BUSY refusal did nothing, so it is sent again as a new command after the
@@ -846,7 +826,7 @@ class SerialRobot:
         verb: str,
         fields: Mapping[str, object],
         n_retries: int | None,
-        trial: _TrialWait | None = None,
+        trial: TrialWait | None = None,
     ) -> Frame:
         if not self._is_connected:
             raise RobotError("link_lost", self._not_connected_words())
@@ -894,7 +874,7 @@ class SerialRobot:
             raise RobotError("link_lost", f"{verb} not confirmed: {p.failure}")
         return p.frame
 
-    def _check_trial_resend(self, trial: _TrialWait, p: _Pending) -> None:
+    def _check_trial_resend(self, trial: TrialWait, p: _Pending) -> None:
         """May the launching command of `trial` go out again? Raises when it may not."""
         if trial.is_launched or trial.saw_boot or self._is_estop_latched:
             # Latched since the first copy: no motion command goes out; RESULT tells whether
@@ -1034,7 +1014,7 @@ class SerialRobot:
 
     def stream_setpoint(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
         lim = self._limits()
-        _, t1, t2 = lim.clamp(lim.speed_min, _finite(theta1_deg), _finite(theta2_deg))
+        _, t1, t2 = lim.clamp(lim.speed_min, finite(theta1_deg), finite(theta2_deg))
         t1, t2 = round(t1, 3), round(t2, 3)
         # Streamed at the control rate: never wait; a refusal arrives as an "error" event.
         self._send_nowait("SET", {"t1": t1, "t2": t2})
@@ -1045,7 +1025,7 @@ class SerialRobot:
 
     def launch(self, speed: float) -> float:
         lim = self._limits()
-        v = round(lim.clamp(_finite(speed), 0.0, 0.0)[0], 3)
+        v = round(lim.clamp(finite(speed), 0.0, 0.0)[0], 3)
         hook = self.before_launch
         if hook is not None and not self._is_estop_latched:  # latched: nothing goes out
             try:
@@ -1057,7 +1037,7 @@ class SerialRobot:
 
     def start_strike(self, theta1_deg: float, theta2_deg: float) -> tuple[float, float]:
         lim = self._limits()
-        _, t1, t2 = lim.clamp(lim.speed_min, _finite(theta1_deg), _finite(theta2_deg))
+        _, t1, t2 = lim.clamp(lim.speed_min, finite(theta1_deg), finite(theta2_deg))
         t1, t2 = round(t1, 3), round(t2, 3)
         self._request("STRIKE", {"t1": t1, "t2": t2})
         return t1, t2
@@ -1101,16 +1081,16 @@ class SerialRobot:
             trial_id = self._trial_id
         try:
             lim = self._limits()
-            v, t1, t2 = lim.clamp(_finite(speed), _finite(theta1_deg), _finite(theta2_deg))
-            dt = min(max(_finite(delay_ms), 0.0), lim.delay_max_ms)
+            v, t1, t2 = lim.clamp(finite(speed), finite(theta1_deg), finite(theta2_deg))
+            dt = min(max(finite(delay_ms), 0.0), lim.delay_max_ms)
         except (RobotError, ValueError) as exc:
             reason = exc.message if isinstance(exc, RobotError) else str(exc)
-            v, dt, t1, t2 = (_nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
-            return _not_started(_TrialWait(trial_id, v, dt, t1, t2), reason, "")
-        wait = _TrialWait(trial_id, round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3))
+            v, dt, t1, t2 = (nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
+            return not_started(TrialWait(trial_id, v, dt, t1, t2), reason, "")
+        wait = TrialWait(trial_id, round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3))
         if self._is_estop_latched:
             # Section 8: nothing goes on the wire; nothing happened, so no record either.
-            return _not_started(wait, ESTOP_WORDS, "ESTOP")
+            return not_started(wait, ESTOP_WORDS, "ESTOP")
         with self._lock:
             self._trials[trial_id] = wait
         try:
@@ -1147,11 +1127,11 @@ class SerialRobot:
         rebooted since (section 4), so its ignorance proves nothing."""
         try:
             lim = self._limits()
-            v, t1, t2 = lim.clamp(_finite(speed), _finite(theta1_deg), _finite(theta2_deg))
-            dt = min(max(_finite(delay_ms), 0.0), lim.delay_max_ms)
+            v, t1, t2 = lim.clamp(finite(speed), finite(theta1_deg), finite(theta2_deg))
+            dt = min(max(finite(delay_ms), 0.0), lim.delay_max_ms)
         except (RobotError, ValueError):
-            v, dt, t1, t2 = (_nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
-        wait = _TrialWait(trial_id, round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3))
+            v, dt, t1, t2 = (nan_or(x) for x in (speed, delay_ms, theta1_deg, theta2_deg))
+        wait = TrialWait(trial_id, round(v, 3), round(dt, 3), round(t1, 3), round(t2, 3))
         hello_ms = self._hello_t_ms
         if seen_robot_ms is not None and hello_ms is not None:
             wait.saw_boot = hello_ms < seen_robot_ms
@@ -1163,7 +1143,7 @@ class SerialRobot:
             with self._lock:
                 self._trials.pop(trial_id, None)
 
-    def _run_trial(self, w: _TrialWait, timeout_s: float) -> TrialResult:
+    def _run_trial(self, w: TrialWait, timeout_s: float) -> TrialResult:
         # _request adds the session id: a retry reaching a rebooted robot is refused.
         fields = {"id": w.trial_id, "v": w.v, "dt": w.dt, "t1": w.t1, "t2": w.t2}
         for attempt in range(1 + _N_TRIAL_RESENDS):
@@ -1185,11 +1165,11 @@ class SerialRobot:
                     continue
                 return result
             if ack.get("state") == "done":  # protocol 1.2: a repeat, answered with its record
-                return self._result_from_record(w, ack)
+                return result_from_record(w, ack, self._identity)
             return self._await_trial(w, timeout_s)
         raise AssertionError("unreachable")
 
-    def _run_launch_strike(self, w: _TrialWait, timeout_s: float) -> TrialResult:
+    def _run_launch_strike(self, w: TrialWait, timeout_s: float) -> TrialResult:
         """The host's fallback for a robot without `trial` (section 5): LAUNCH with the trial's
         id, then STRIKE when `dt` ms have passed since the LAUNCH went out. The link's latency
         is the same both ways, so the robot runs close to `dt`; its STRIKE_STARTED and
@@ -1205,7 +1185,7 @@ class SerialRobot:
         if ack is None and not w.is_launched:
             return self._reconcile_stopped(w, timeout_s, "LAUNCH")
         if ack is not None and ack.get("state") == "done":
-            return self._result_from_record(w, ack)
+            return result_from_record(w, ack, self._identity)
         strike_s = w.t_sent_s + w.dt / 1000.0
         while _host_now() < strike_s - 0.002 and not w.event.is_set():
             w.event.wait(min(strike_s - 0.002 - _host_now(), 0.05))
@@ -1219,32 +1199,32 @@ class SerialRobot:
                 _log.warning("%s: trial %d: strike not run: %s", self.url, w.trial_id, exc.message)
         return self._await_trial(w, timeout_s)
 
-    def _reconcile_stopped(self, w: _TrialWait, timeout_s: float, verb: str) -> TrialResult:
+    def _reconcile_stopped(self, w: TrialWait, timeout_s: float, verb: str) -> TrialResult:
         """The launching command was not sent again (`_StopResend`): what became of it."""
         result = self._reconcile(w, timeout_s, f"no reply to {verb}")
         if not result.is_started and self._is_estop_latched:
-            return _not_started(w, ESTOP_WORDS, "ESTOP")  # proven not run; the latch stops it
+            return not_started(w, ESTOP_WORDS, "ESTOP")  # proven not run; the latch stops it
         return result
 
-    def _refused(self, w: _TrialWait, exc: RobotError) -> TrialResult:
+    def _refused(self, w: TrialWait, exc: RobotError) -> TrialResult:
         """The robot (or the host, for a latched e-stop) refused the launching command."""
         code = exc.refusal
         if w.is_launched:
             # A copy ran (its ACK or LAUNCHED was seen); this refusal is of a later copy.
-            reason = _REBOOTED_LAUNCHED if code == "NO_SESSION" or w.saw_boot else exc.message
-            return _aborted(w, reason)
+            reason = REBOOTED_LAUNCHED if code == "NO_SESSION" or w.saw_boot else exc.message
+            return aborted(w, reason)
         if code == "REPEATED":
-            return _aborted(
+            return aborted(
                 w,
                 f"the robot ran this trial already and no longer keeps its record ({exc.message})",
             )
         if code in _NOT_STARTED_REFUSALS and not (code == "NO_SESSION" and w.saw_boot):
-            return _not_started(w, exc.message, code)
+            return not_started(w, exc.message, code)
         if w.saw_boot:
-            return _aborted(w, _REBOOTED_MAYBE)
-        return _aborted(w, f"the robot refused the trial: {exc.message}")
+            return aborted(w, REBOOTED_MAYBE)
+        return aborted(w, f"the robot refused the trial: {exc.message}")
 
-    def _await_trial(self, w: _TrialWait, timeout_s: float) -> TrialResult:
+    def _await_trial(self, w: TrialWait, timeout_s: float) -> TrialResult:
         deadline = _host_now() + timeout_s
         # A noisy line may eat the replies to RESULT too: keep asking a while longer, as long
         # as the robot is there (only "no reply" extends it).
@@ -1257,9 +1237,9 @@ class SerialRobot:
             slice_s = min(0.02, max(deadline - _host_now(), 0.0))
             if w.event.wait(slice_s):
                 if w.done is not None:
-                    return self._result_from_record(w, w.done)
+                    return result_from_record(w, w.done, self._identity)
                 if w.is_final:
-                    return _aborted(w, w.abort_reason)
+                    return aborted(w, w.abort_reason)
                 return self._reconcile(w, timeout_s, w.abort_reason)
             now = _host_now()
             state = self.latest_state()
@@ -1279,16 +1259,16 @@ class SerialRobot:
                     continue
                 if exc.code == "rejected":
                     if exc.refusal == "UNKNOWN_TRIAL" and w.saw_boot:
-                        return _aborted(w, w.abort_reason or _REBOOTED_LAUNCHED)
-                    return _aborted(w, "the robot lost the trial")
+                        return aborted(w, w.abort_reason or REBOOTED_LAUNCHED)
+                    return aborted(w, "the robot lost the trial")
                 limit = noisy_deadline if exc.code == "no_reply" else deadline
                 if _host_now() >= limit:
-                    return _aborted(w, f"no result: {exc.message}")
+                    return aborted(w, f"no result: {exc.message}")
                 continue
             if frame.get("state") == "done":
-                return self._result_from_record(w, frame)
+                return result_from_record(w, frame, self._identity)
             if _host_now() >= deadline:
-                return _aborted(w, f"no result within {timeout_s:.1f} s")
+                return aborted(w, f"no result within {timeout_s:.1f} s")
 
     def _result_through_noise(self, trial_id: int, timeout_s: float) -> Frame:
         """RESULT, asked again while the link is up but the replies do not get through (a
@@ -1301,109 +1281,45 @@ class SerialRobot:
                 if exc.refusal or exc.code != "no_reply" or _host_now() >= end_s:
                     raise
 
-    def _reconcile(self, w: _TrialWait, timeout_s: float, reason: str) -> TrialResult:
+    def _reconcile(self, w: TrialWait, timeout_s: float, reason: str) -> TrialResult:
         """What became of a trial whose launching command got no reply or whose link was cut:
         its events, or the robot's record after a reconnect (records survive a new HELLO),
         decide. After a reboot under it the robot has no record: it stays "may have run"."""
         if w.done is not None:
-            return self._result_from_record(w, w.done)
+            return result_from_record(w, w.done, self._identity)
         end_s = _host_now() + _RECONCILE_WAIT_S
         while not self._session_ready.is_set() and self._running and _host_now() < end_s:
             if w.is_final:
-                return _aborted(w, w.abort_reason)
+                return aborted(w, w.abort_reason)
             self._session_ready.wait(0.05)
         if w.done is not None:
-            return self._result_from_record(w, w.done)
+            return result_from_record(w, w.done, self._identity)
         if w.is_final:
-            return _aborted(w, w.abort_reason)
+            return aborted(w, w.abort_reason)
         try:
             frame = self._result_through_noise(w.trial_id, timeout_s)
         except RobotError as exc:
             if w.done is not None:
-                return self._result_from_record(w, w.done)
+                return result_from_record(w, w.done, self._identity)
             if w.is_final:
-                return _aborted(w, w.abort_reason)
+                return aborted(w, w.abort_reason)
             if exc.refusal == "UNKNOWN_TRIAL" and not w.is_launched and not w.saw_boot:
-                return _not_started(w, reason, "UNKNOWN_TRIAL")
+                return not_started(w, reason, "UNKNOWN_TRIAL")
             what = "launched" if w.is_launched else "may have launched"
-            return _aborted(w, f"{reason}; the robot {what} (no result: {exc.message})")
+            return aborted(w, f"{reason}; the robot {what} (no result: {exc.message})")
         if frame.get("state") == "done":
-            return self._result_from_record(w, frame)
+            return result_from_record(w, frame, self._identity)
         # It is running: wait for it as for any trial (a fresh wait, the link may be new).
         w.is_launched = True
         w.event.clear()
         w.abort_reason = ""
         return self._await_trial(w, timeout_s)
 
-    def _result_from_record(self, w: _TrialWait, frame: Frame) -> TrialResult:
-        """The robot's record of a trial (TRIAL_DONE, or RESULT/ACK `state=done`): what it
-        did, nan where an event did not happen (`ts=-`: no strike)."""
-        outcome = frame.get("out") or "aborted"
-        if outcome not in ("hit", "miss", "aborted", "unknown"):
-            outcome = "aborted"
-        has_sensor = self._identity is not None and self._identity.has_hit_sensor
-        t_strike = _opt_num(frame, "ts")
-        is_struck = t_strike is not None
-        t_launch = _opt_num(frame, "tl")
-        if t_launch is None:
-            t_launch = w.t_launch_ms if w.t_launch_ms is not None else w.t_ack_ms
-        return TrialResult(
-            trial_id=_int_field(frame, "id") or w.trial_id,
-            speed=_nan_if_none(_opt_num(frame, "v")),
-            delay_ms=_nan_if_none(_opt_num(frame, "dt")) if is_struck else math.nan,
-            theta1_deg=_nan_if_none(_opt_num(frame, "t1")) if is_struck else math.nan,
-            theta2_deg=_nan_if_none(_opt_num(frame, "t2")) if is_struck else math.nan,
-            outcome=outcome,  # type: ignore[arg-type]
-            outcome_source="none" if outcome == "aborted" or not has_sensor else "sensor",
-            reason=(frame.get("why") or "").replace("_", " "),
-            t_launch_ms=t_launch,
-            t_strike_ms=t_strike,
-            commanded_speed=w.v,
-            commanded_delay_ms=w.dt,
-            commanded_theta1_deg=w.t1,
-            commanded_theta2_deg=w.t2,
-        )
-
-
-def _opt_num(frame: Frame, key: str) -> float | None:
-    """A finite number field, or None when missing, `-` or malformed."""
-    text = frame.get(key)
-    if text is None or text == "-":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        return None
-    return value if math.isfinite(value) else None
-
-
-def _nan_if_none(value: float | None) -> float:
-    return math.nan if value is None else value
-
-
-def _nan_or(x: object) -> float:
-    try:
-        return float(x)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def _int_field(frame: Frame, key: str) -> int:
-    text = frame.get(key) or ""
-    return int(text) if text.isdigit() else 0
-
 
 def _stamp(frame: Frame) -> float:
     """A TEL's robot time, -inf when it has none."""
-    value = _opt_num(frame, "t")
+    value = opt_num(frame, "t")
     return -math.inf if value is None else value
-
-
-def _finite(x: float) -> float:
-    value = float(x)
-    if not math.isfinite(value):
-        raise ValueError(f"{x!r} is not a finite number")
-    return value
 
 
 def _busy_wait_s(frame: Frame) -> float:
@@ -1421,47 +1337,3 @@ def _busy_wait_s(frame: Frame) -> float:
 def _err_words(frame: Frame) -> str:
     code = frame.get("code") or "?"
     return f"{ERROR_CODES.get(code, 'refused')} ({code})"
-
-
-def _aborted(w: _TrialWait, reason: str) -> TrialResult:
-    """A trial that ran, or may have, without a record from the robot: what its events said
-    (LAUNCHED's v and t, STRIKE_STARTED's dt, t and angles), nan for the rest."""
-    strike = w.strike
-    t_launch = w.t_launch_ms if w.t_launch_ms is not None else w.t_ack_ms
-    return TrialResult(
-        trial_id=w.trial_id,
-        speed=w.speed if w.is_launched else math.nan,
-        delay_ms=_nan_if_none(_opt_num(strike, "dt")) if strike is not None else math.nan,
-        theta1_deg=_nan_if_none(_opt_num(strike, "t1")) if strike is not None else math.nan,
-        theta2_deg=_nan_if_none(_opt_num(strike, "t2")) if strike is not None else math.nan,
-        outcome="aborted",
-        outcome_source="none",
-        reason=reason or "aborted",
-        t_launch_ms=t_launch,
-        t_strike_ms=_opt_num(strike, "t") if strike is not None else None,
-        commanded_speed=w.v,
-        commanded_delay_ms=w.dt,
-        commanded_theta1_deg=w.t1,
-        commanded_theta2_deg=w.t2,
-    )
-
-
-def _not_started(w: _TrialWait, reason: str, refusal: str) -> TrialResult:
-    """A trial proven never to have run: nothing to report but the command and the refusal."""
-    assert not w.is_launched, "a launched trial is never 'not started'"
-    return TrialResult(
-        trial_id=w.trial_id,
-        speed=math.nan,
-        delay_ms=math.nan,
-        theta1_deg=math.nan,
-        theta2_deg=math.nan,
-        outcome="aborted",
-        outcome_source="none",
-        reason=f"{_NOT_STARTED}: {reason}" if reason else _NOT_STARTED,
-        commanded_speed=w.v,
-        commanded_delay_ms=w.dt,
-        commanded_theta1_deg=w.t1,
-        commanded_theta2_deg=w.t2,
-        is_started=False,
-        refusal=refusal,
-    )
