@@ -90,8 +90,10 @@ def _targets(
     parts = [
         f"{mine.mean:.2f} (target ≥ {target}: {'met' if gap >= 0 else f'missed by {-gap:.2f}'})"
     ]
+    all_ahead = True
     for peer in (p.value for p in UNTOLD_PEERS if p.value in learners):
         m, se = paired_margin(results, group, robust, peer)
+        all_ahead = all_ahead and math.isfinite(se) and m > 2 * se
         if not math.isfinite(m):
             parts.append(f"vs {peer}: no seed where both trained")
         elif not math.isfinite(se):
@@ -111,9 +113,9 @@ def _targets(
         parts.append(
             f"{behind:.2f} behind the told learner (target ≤ {TARGET_GAP_TO_TOLD}: {verdict})"
         )
-    n_ahead = sum(1 for p in parts if "NOT ahead" in p)
-    if n_ahead == 0 and model == FAMILY:
-        parts.append("ahead of every untold peer by more than 2 SE")
+    if model == FAMILY:
+        verdict = "met" if all_ahead else "NOT met (or not measurable: see above)"
+        parts.append(f"ahead of every untold peer by more than 2 SE: {verdict}")
     print(f"- {name}: " + "; ".join(parts))
 
 
