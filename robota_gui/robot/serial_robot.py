@@ -19,9 +19,8 @@ import random
 import statistics
 import threading
 import time
-from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, replace
 
 import serial
 
@@ -34,6 +33,7 @@ from robota_gui.robot.interface import (
     RobotState,
     TrialResult,
 )
+from robota_gui.robot.link_state import LinkState, Pending, host_now
 from robota_gui.robot.port_io import (
     SOCKET_CHUNK,
     has_unread,
@@ -68,14 +68,19 @@ from robota_gui.robot.trial_results import (
 from robota_gui.robot.wire import MAX_SEQ, Frame, FrameParser, encode
 
 #: What others import from here (`is_uart` and `open_error` live in port_io.py).
-__all__ = ["ESTOP_WORDS", "KEEPALIVE_MS", "N_HELLO_TRIES", "SerialRobot", "is_uart", "open_error"]
+__all__ = [
+    "ESTOP_WORDS",
+    "KEEPALIVE_MS",
+    "N_HELLO_TRIES",
+    "SerialRobot",
+    "is_uart",
+    "open_error",
+]
 
 _log = logging.getLogger(__name__)
 #: Keep-alive after this much silence. The protocol allows up to 100 ms; half of it leaves a
 #: 250 ms robot watchdog 200 ms of host stall (a busy machine) instead of 150.
 KEEPALIVE_MS = 50.0
-#: Telemetry samples kept for `recent_states` (2 s at 1000 Hz).
-N_HISTORY = 2000
 #: How often a waiting run_trial asks for the result when telemetry gives no hint.
 _RESULT_POLL_S = 0.5
 _BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
@@ -117,30 +122,16 @@ _MOTION_VERBS = ("HOME", "SET", "LAUNCH", "STRIKE", "TRIAL")
 ESTOP_WORDS = "The emergency stop is latched: nothing moves until the operator resets it (RESET)."
 
 
-@dataclass
-class _Pending:
-    verb: str
-    t_sent_s: float
-    event: threading.Event = field(default_factory=threading.Event)
-    frame: Frame | None = None
-    failure: str = ""
-    is_waited: bool = True
-
-
 class _StopResend(Exception):
     """The launching command of a trial is not sent again: it launched, the robot rebooted
     under it, or the e-stop latched since. Its events (or its reconciliation) tell the rest."""
-
-
-def _host_now() -> float:
-    return time.monotonic()
 
 
 def _new_nonce() -> str:
     return f"{random.getrandbits(32):08X}"
 
 
-class SerialRobot:
+class SerialRobot(LinkState):
     """A Robota on a serial port or any pyserial URL (`/dev/ttyUSB0`, `COM3`,
     `socket://host:port`, the pty path of the built-in simulator). Implements `Robot`."""
 
@@ -164,56 +155,7 @@ class SerialRobot:
         self.heartbeat_s = heartbeat_ms / 1000.0
         self.n_retries = n_retries
         self.link_silence_s = link_silence_s
-        self._ser: serial.SerialBase | None = None
-        self._identity: RobotIdentity | None = None
-        self._caps: frozenset[str] = frozenset()
-        self._write_lock = threading.Lock()
-        self._lock = threading.Lock()  # state, pending, trials, subscribers, stats
-        self._pending: dict[int, _Pending] = {}
-        self._trials: dict[int, TrialWait] = {}
-        self._subscribers: list[Callable[[RobotEvent], None]] = []
-        # Telemetry is kept as received and decoded when asked for: at 2 kHz most samples are
-        # never looked at. (frame, host time); `_latest_state` caches the newest decoded one.
-        self._latest_tel: tuple[Frame, float] | None = None
-        self._latest_state: RobotState | None = None
-        self._seq = 0
-        # Section 4: trial ids start at a random value, so that RESULT never finds another
-        # host's trial in the robot's records.
-        self._trial_id = random.randint(1, 900_000_000)
-        self._parser = FrameParser()
-        self._n_bad_frames_before = 0
-        self._n_timeouts = 0
-        self._n_telemetry = 0
-        self._n_lost = 0
-        self._n_reconnects = 0
-        self._last_unsolicited_seq: int | None = None
-        self._tel_times: deque[float] = deque(maxlen=2000)
-        self._history: deque[tuple[Frame, float]] = deque(maxlen=N_HISTORY)
-        self._rtts_ms: deque[float] = deque(maxlen=500)
-        self._last_error = ""
-        self._last_tx_s = 0.0
-        self._last_rx_s = 0.0
-        self._is_connected = False
-        self._running = False
-        self._thread: threading.Thread | None = None
-        self._needs_hello = False
-        self._session_id: str | None = None
-        self._session_ready = threading.Event()  # cleared from a reboot until the re-HELLO
-        self._read_buffer = bytearray(SOCKET_CHUNK)
-        self._hello_t_ms: float | None = None  # the robot clock in the last HELLO reply
-        #: The robot clock in the latest EVT or reply of this boot (TEL is decoded lazily).
-        self._event_t_ms = -math.inf
-        #: The handshake's parser and the frames it read after the HELLO reply, for `_attach`.
-        self._handed_over: tuple[FrameParser, list[Frame]] | None = None
-        self._unhandled: list[Frame] = []
-        self._rehello: tuple[int, bytes] | None = None  # the link thread's HELLO, for retries
-        self._rehello_sent_s = 0.0
-        # The link thread had read and dispatched everything the OS held at this host time.
-        self._settled_s = 0.0
-        #: Section 8, as the robot last said (EVT ESTOP/ESTOP_RESET, TEL or STATE `es`, an
-        #: ERR ESTOP): while latched no motion command goes out.
-        self._is_estop_latched = False
-        self._n_estop_events = 0
+        super().__init__()
         #: Called with the speed just before a teleoperated LAUNCH goes out (a control core
         #: notes it where a kill cannot lose it: that launch has no id to ask the robot about).
         self.before_launch: Callable[[float], None] | None = None
@@ -292,18 +234,17 @@ class SerialRobot:
     def _open(self) -> serial.SerialBase:
         return open_port(self.url, self.baudrate)
 
-    def _next_seq(self) -> int:
-        with self._lock:
-            self._seq = self._seq % MAX_SEQ + 1
-            return self._seq
-
     def _hello_bytes(self) -> tuple[int, bytes]:
         """A HELLO for a new connection: a random starting seq and a fresh nonce (section 4),
         so no robot can answer it, or the frames after it, from another host's memory."""
         with self._lock:
             self._seq = random.randint(1, MAX_SEQ)
             seq = self._seq
-        fields = {"proto": PROTOCOL_VERSION, "host": "robota-gui", "nonce": _new_nonce()}
+        fields = {
+            "proto": PROTOCOL_VERSION,
+            "host": "robota-gui",
+            "nonce": _new_nonce(),
+        }
         return seq, encode(seq, "HELLO", fields)
 
     def _handshake(self, ser: serial.SerialBase) -> RobotIdentity:
@@ -323,7 +264,7 @@ class SerialRobot:
                 ser.write(hello)
             except (serial.SerialException, OSError) as exc:
                 raise RobotError("link_lost", f"Could not write to {self.url}: {exc}") from None
-            deadline = _host_now() + self.timeout_s
+            deadline = host_now() + self.timeout_s
             give_up_s = deadline + _SETTLE_MAX_S
             while True:
                 try:
@@ -333,12 +274,15 @@ class SerialRobot:
                 n_bytes += len(data)
                 frames = parser.feed(data)
                 for i, frame in enumerate(frames):
-                    is_reply = frame.verb in ("ACK", "ERR") and frame.get("cmd") in (None, "HELLO")
+                    is_reply = frame.verb in ("ACK", "ERR") and frame.get("cmd") in (
+                        None,
+                        "HELLO",
+                    )
                     if frame.seq == seq and is_reply:
                         identity = self._check_hello(frame)
                         self._handed_over = (parser, frames[i + 1 :])
                         return identity
-                now = _host_now()
+                now = host_now()
                 if now >= deadline and (now >= give_up_s or not has_unread_safe(ser)):
                     break
         self._n_bad_frames_before += parser.n_bad_frames
@@ -379,7 +323,8 @@ class SerialRobot:
             raise RobotError("not_robota", "The robot's identity reply is malformed.") from None
         if identity.model != ROBOT_MODEL:
             raise RobotError(
-                "not_robota", f"The device is a '{identity.model}', not a {ROBOT_MODEL}."
+                "not_robota",
+                f"The device is a '{identity.model}', not a {ROBOT_MODEL}.",
             )
         if identity.protocol_version.partition(".")[0] != str(PROTOCOL_MAJOR):
             raise RobotError(
@@ -402,33 +347,9 @@ class SerialRobot:
             self._ser = ser
             self._identity = identity
             self._last_unsolicited_seq = None
-            self._last_rx_s = self._last_tx_s = _host_now()
+            self._last_rx_s = self._last_tx_s = host_now()
             self._is_connected = True
         self._session_ready.set()
-
-    def _drop_link(self, reason: str, emit: bool = True) -> None:
-        with self._lock:
-            ser, self._ser = self._ser, None
-            was_connected = self._is_connected
-            self._is_connected = False
-            self._session_ready.clear()
-            if emit:
-                self._last_error = reason
-            pending = list(self._pending.values())
-            self._pending.clear()
-            trials = list(self._trials.values())
-        if ser is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
-                ser.close()
-        for p in pending:
-            p.failure = reason
-            p.event.set()
-        for t in trials:
-            t.abort_reason = reason
-            t.event.set()
-        if emit and was_connected:
-            _log.warning("%s: %s", self.url, reason)
-            self._emit("link_lost", None, None, {"message": reason})
 
     # ----- link thread
 
@@ -459,8 +380,14 @@ class SerialRobot:
             return
         if self._unhandled:
             frames, self._unhandled = self._unhandled, []
-            self._dispatch_all(frames, _host_now())
-        io_errors = (serial.SerialException, OSError, TypeError, AttributeError, ValueError)
+            self._dispatch_all(frames, host_now())
+        io_errors = (
+            serial.SerialException,
+            OSError,
+            TypeError,
+            AttributeError,
+            ValueError,
+        )
         try:
             data = read_some(ser, self._read_buffer)
         except io_errors as exc:
@@ -469,13 +396,13 @@ class SerialRobot:
             if self._running:
                 self._drop_link(f"link lost: {exc}")
             return
-        now = _host_now()
+        now = host_now()
         if data:
             self._last_rx_s = now
             self._dispatch_all(self._parser.feed(data), now)
         # Only now, with what was read dispatched: if the OS holds nothing, every reply that
         # arrived before `t_check` has been seen, and a timeout may be decided.
-        t_check = _host_now()
+        t_check = host_now()
         try:
             is_unread = has_unread(ser)
         except io_errors:
@@ -504,7 +431,7 @@ class SerialRobot:
         assert self._rehello is not None
         seq, data = self._rehello
         with self._lock:
-            self._pending.setdefault(seq, _Pending("HELLO", now, is_waited=False))
+            self._pending.setdefault(seq, Pending("HELLO", now, is_waited=False))
         self._rehello_sent_s = now
         self._write(data)
 
@@ -542,11 +469,6 @@ class SerialRobot:
             self._ask_latch()
             self._emit("link_restored", None, None, {"message": f"reconnected to {self.url}"})
             return
-
-    def _sleep_while_running(self, delay_s: float) -> None:
-        end = _host_now() + delay_s
-        while self._running and _host_now() < end:
-            time.sleep(min(0.02, delay_s))
 
     def _prune_pending(self, now: float) -> None:
         with self._lock:
@@ -592,13 +514,6 @@ class SerialRobot:
                 self._n_lost += gap
         self._last_unsolicited_seq = seq
 
-    def _set_estop_latched(self, is_latched: bool, source: str) -> None:
-        if is_latched != self._is_estop_latched:
-            _log.info(
-                "%s: e-stop %s (%s)", self.url, "latched" if is_latched else "released", source
-            )
-        self._is_estop_latched = is_latched
-
     def _on_reply(self, frame: Frame, now: float) -> None:
         with self._lock:
             p = self._pending.get(frame.seq)
@@ -641,7 +556,12 @@ class SerialRobot:
                 self._session_lost()
             if code == "UNSUPPORTED" and p.verb == "TELEM":
                 return  # optional capability (section 7)
-            self._emit("error", None, None, {"message": f"{p.verb} refused: {_err_words(frame)}"})
+            self._emit(
+                "error",
+                None,
+                None,
+                {"message": f"{p.verb} refused: {_err_words(frame)}"},
+            )
 
     def _wait_of(self, frame: Frame) -> TrialWait | None:
         trial = frame.get("id")
@@ -701,10 +621,6 @@ class SerialRobot:
             event = replace(event, data={**asdict(result), "wire": wire})
         self._deliver(event)
 
-    def _session_lost(self) -> None:
-        self._session_ready.clear()
-        self._needs_hello = True
-
     def _abort_trials_on_boot(self) -> None:
         with self._lock:
             trials = list(self._trials.values())
@@ -732,47 +648,14 @@ class SerialRobot:
 
         return unsubscribe
 
-    def _emit(
-        self, kind: str, t_robot_ms: float | None, trial_id: int | None, data: Mapping[str, object]
-    ) -> None:
-        self._deliver(RobotEvent(kind, t_robot_ms, _host_now(), trial_id, dict(data)))
-
-    def _deliver(self, event: RobotEvent) -> None:
-        with self._lock:
-            subscribers = list(self._subscribers)
-        for callback in subscribers:
-            try:
-                callback(event)
-            except Exception:  # a broken subscriber must not kill the link thread
-                _log.exception("robot event subscriber %r failed", callback)
-
     # ----- requests
-
-    def _write(self, data: bytes) -> None:
-        ser = self._ser
-        if ser is None:
-            raise RobotError("link_lost", self._not_connected_words())
-        try:
-            with self._write_lock:
-                ser.write(data)
-                self._last_tx_s = _host_now()
-        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
-            # An I/O error on write loses the link as one on read does (section 10): the link
-            # thread reconnects.
-            if self._running and self._ser is ser:
-                self._drop_link(f"link lost: could not write: {exc}")
-            raise RobotError("link_lost", f"Could not write to {self.url}: {exc}") from None
-
-    def _not_connected_words(self) -> str:
-        extra = f" ({self._last_error})" if self._last_error else ""
-        return f"The robot at {self.url} is not connected{extra}."
 
     def _send_nowait(self, verb: str, fields: Mapping[str, object]) -> int:
         """Send without waiting; the reply is matched (round-trip time, ERR as an event)."""
         self._refuse_motion_if_latched(verb)
         seq = self._next_seq()
         with self._lock:
-            self._pending[seq] = _Pending(verb, _host_now(), is_waited=False)
+            self._pending[seq] = Pending(verb, host_now(), is_waited=False)
         try:
             self._write(encode(seq, verb, fields))
         except RobotError:
@@ -796,14 +679,14 @@ class SerialRobot:
         `trial`: the command launches this trial. Its copies are not resent once it is known
         to have launched or the robot rebooted under it (`_StopResend`), nor towards a 1.1
         robot while what it sent is not all read (then "no reply": the caller reconciles)."""
-        give_up_s = _host_now() + BUSY_GIVE_UP_S
+        give_up_s = host_now() + BUSY_GIVE_UP_S
         while True:
             frame = self._request_once(verb, fields, n_retries, trial)
             if (
                 frame.verb == "ERR"
                 and frame.get("code") == "BUSY"
                 and verb in _BUSY_RETRIED
-                and _host_now() < give_up_s
+                and host_now() < give_up_s
             ):
                 self._sleep_while_running(_busy_wait_s(frame))
                 continue
@@ -813,7 +696,9 @@ class SerialRobot:
             if code == "NO_SESSION":
                 self._session_lost()
             raise RobotError(
-                _ERR_TO_CODE.get(code, "rejected"), f"{verb}: {_err_words(frame)}", refusal=code
+                _ERR_TO_CODE.get(code, "rejected"),
+                f"{verb}: {_err_words(frame)}",
+                refusal=code,
             )
         return frame
 
@@ -835,14 +720,15 @@ class SerialRobot:
             self.timeout_s * (1 + self.n_retries)
         ):
             raise RobotError(
-                "link_lost", f"{verb} not sent: the robot rebooted and has not answered HELLO"
+                "link_lost",
+                f"{verb} not sent: the robot rebooted and has not answered HELLO",
             )
         self._refuse_motion_if_latched(verb)  # it may have latched while we waited
         if verb in ("LAUNCH", "TRIAL"):
             fields = {**fields, "sid": self._session_id}
         seq = self._next_seq()
         data = encode(seq, verb, fields)
-        p = _Pending(verb, _host_now())
+        p = Pending(verb, host_now())
         with self._lock:
             self._pending[seq] = p
         try:
@@ -852,7 +738,7 @@ class SerialRobot:
                     self._check_trial_resend(trial, p)
                 elif n:
                     self._refuse_motion_if_latched(verb)  # latched since the first copy
-                p.t_sent_s = _host_now()
+                p.t_sent_s = host_now()
                 if trial is not None:
                     trial.t_sent_s = p.t_sent_s  # before the write: a BOOT may follow it
                 self._write(data)
@@ -874,7 +760,7 @@ class SerialRobot:
             raise RobotError("link_lost", f"{verb} not confirmed: {p.failure}")
         return p.frame
 
-    def _check_trial_resend(self, trial: TrialWait, p: _Pending) -> None:
+    def _check_trial_resend(self, trial: TrialWait, p: Pending) -> None:
         """May the launching command of `trial` go out again? Raises when it may not."""
         if trial.is_launched or trial.saw_boot or self._is_estop_latched:
             # Latched since the first copy: no motion command goes out; RESULT tells whether
@@ -900,7 +786,7 @@ class SerialRobot:
         except ValueError:
             return False
 
-    def _wait_reply(self, p: _Pending) -> bool:
+    def _wait_reply(self, p: Pending) -> bool:
         """Wait one timeout for the reply; then, before calling it unanswered, until the link
         thread has read and dispatched everything the OS held when the timeout ran out."""
         if p.event.wait(self.timeout_s):
@@ -912,13 +798,15 @@ class SerialRobot:
         is gone, or `_SETTLE_MAX_S` passed); returns whether `event` is set."""
         if threading.current_thread() is self._thread:
             return event.is_set()  # a subscriber waiting on the link thread: nothing to wait for
-        end_s = _host_now() + _SETTLE_MAX_S
+        end_s = host_now() + _SETTLE_MAX_S
         while self._settled_s < after_s and self._is_connected and self._running:
             if event.wait(0.005):
                 return True
-            if _host_now() >= end_s:
+            if host_now() >= end_s:
                 _log.warning(
-                    "%s: still reading a backlog %.0f s after a timeout", self.url, _SETTLE_MAX_S
+                    "%s: still reading a backlog %.0f s after a timeout",
+                    self.url,
+                    _SETTLE_MAX_S,
                 )
                 break
         return event.is_set()
@@ -961,7 +849,7 @@ class SerialRobot:
 
     def query_state(self) -> RobotState:
         frame = self._request("STATE", {})
-        state = state_from_frame(frame, _host_now())
+        state = state_from_frame(frame, host_now())
         self._latest_state = state
         return state
 
@@ -982,7 +870,7 @@ class SerialRobot:
             return 0
 
     def stats(self) -> LinkStats:
-        now = _host_now()
+        now = host_now()
         times = list(self._tel_times)
         recent = [t for t in times if now - t <= 1.0]
         hz = float(len(recent))
@@ -1187,16 +1075,21 @@ class SerialRobot:
         if ack is not None and ack.get("state") == "done":
             return result_from_record(w, ack, self._identity)
         strike_s = w.t_sent_s + w.dt / 1000.0
-        while _host_now() < strike_s - 0.002 and not w.event.is_set():
-            w.event.wait(min(strike_s - 0.002 - _host_now(), 0.05))
-        while _host_now() < strike_s and not w.event.is_set():
+        while host_now() < strike_s - 0.002 and not w.event.is_set():
+            w.event.wait(min(strike_s - 0.002 - host_now(), 0.05))
+        while host_now() < strike_s and not w.event.is_set():
             time.sleep(0)  # the last 2 ms: the OS timer is too coarse for ΔT
         if not w.event.is_set():  # not already over (the ball passed, an e-stop, a reboot)
             try:
                 self._request("STRIKE", {"t1": w.t1, "t2": w.t2})
             except RobotError as exc:
                 # The trial goes on without a strike; the robot's record says so (dt=-).
-                _log.warning("%s: trial %d: strike not run: %s", self.url, w.trial_id, exc.message)
+                _log.warning(
+                    "%s: trial %d: strike not run: %s",
+                    self.url,
+                    w.trial_id,
+                    exc.message,
+                )
         return self._await_trial(w, timeout_s)
 
     def _reconcile_stopped(self, w: TrialWait, timeout_s: float, verb: str) -> TrialResult:
@@ -1225,23 +1118,23 @@ class SerialRobot:
         return aborted(w, f"the robot refused the trial: {exc.message}")
 
     def _await_trial(self, w: TrialWait, timeout_s: float) -> TrialResult:
-        deadline = _host_now() + timeout_s
+        deadline = host_now() + timeout_s
         # A noisy line may eat the replies to RESULT too: keep asking a while longer, as long
         # as the robot is there (only "no reply" extends it).
         noisy_deadline = deadline + 2 * timeout_s
-        next_poll_s = _host_now() + _RESULT_POLL_S
+        next_poll_s = host_now() + _RESULT_POLL_S
         t_hint_ms = w.t_ack_ms if w.t_ack_ms is not None else math.inf
         if w.t_launch_ms is not None:
             t_hint_ms = min(t_hint_ms, w.t_launch_ms)
         while True:
-            slice_s = min(0.02, max(deadline - _host_now(), 0.0))
+            slice_s = min(0.02, max(deadline - host_now(), 0.0))
             if w.event.wait(slice_s):
                 if w.done is not None:
                     return result_from_record(w, w.done, self._identity)
                 if w.is_final:
                     return aborted(w, w.abort_reason)
                 return self._reconcile(w, timeout_s, w.abort_reason)
-            now = _host_now()
+            now = host_now()
             state = self.latest_state()
             # Telemetry says the trial is over but TRIAL_DONE has not come (lost on a noisy
             # line), or it has been a while: ask the robot for its record.
@@ -1262,23 +1155,23 @@ class SerialRobot:
                         return aborted(w, w.abort_reason or REBOOTED_LAUNCHED)
                     return aborted(w, "the robot lost the trial")
                 limit = noisy_deadline if exc.code == "no_reply" else deadline
-                if _host_now() >= limit:
+                if host_now() >= limit:
                     return aborted(w, f"no result: {exc.message}")
                 continue
             if frame.get("state") == "done":
                 return result_from_record(w, frame, self._identity)
-            if _host_now() >= deadline:
+            if host_now() >= deadline:
                 return aborted(w, f"no result within {timeout_s:.1f} s")
 
     def _result_through_noise(self, trial_id: int, timeout_s: float) -> Frame:
         """RESULT, asked again while the link is up but the replies do not get through (a
         noisy line), for up to `timeout_s`; a refusal or a lost link ends it at once."""
-        end_s = _host_now() + timeout_s
+        end_s = host_now() + timeout_s
         while True:
             try:
                 return self._request("RESULT", {"id": trial_id})
             except RobotError as exc:
-                if exc.refusal or exc.code != "no_reply" or _host_now() >= end_s:
+                if exc.refusal or exc.code != "no_reply" or host_now() >= end_s:
                     raise
 
     def _reconcile(self, w: TrialWait, timeout_s: float, reason: str) -> TrialResult:
@@ -1287,8 +1180,8 @@ class SerialRobot:
         decide. After a reboot under it the robot has no record: it stays "may have run"."""
         if w.done is not None:
             return result_from_record(w, w.done, self._identity)
-        end_s = _host_now() + _RECONCILE_WAIT_S
-        while not self._session_ready.is_set() and self._running and _host_now() < end_s:
+        end_s = host_now() + _RECONCILE_WAIT_S
+        while not self._session_ready.is_set() and self._running and host_now() < end_s:
             if w.is_final:
                 return aborted(w, w.abort_reason)
             self._session_ready.wait(0.05)
