@@ -19,7 +19,7 @@ import random
 import statistics
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import asdict, replace
 
 import serial
@@ -33,7 +33,14 @@ from robota_gui.robot.interface import (
     RobotState,
     TrialResult,
 )
-from robota_gui.robot.link_state import LinkState, Pending, host_now
+from robota_gui.robot.link_requests import (
+    ESTOP_WORDS,
+    SETTLE_MAX_S,
+    LinkRequests,
+    StopResend,
+    err_words,
+)
+from robota_gui.robot.link_state import Pending, host_now
 from robota_gui.robot.port_io import (
     SOCKET_CHUNK,
     has_unread,
@@ -44,7 +51,6 @@ from robota_gui.robot.port_io import (
     read_some,
 )
 from robota_gui.robot.protocol import (
-    ERROR_CODES,
     PROTOCOL_MAJOR,
     PROTOCOL_VERSION,
     ROBOT_MODEL,
@@ -91,18 +97,6 @@ N_HELLO_TRIES = 6
 #: try is a fresh chance for the reply (about 230 bytes) to arrive whole. Only damaged frames
 #: that begin like a Robota frame count: another device's `$`-led lines say nothing of a robot.
 N_HELLO_TRIES_NOISY = 20
-#: Section 9: a command refused with BUSY did nothing; send it again after `retry` ms (bounded),
-#: as a new command, for at most this long.
-BUSY_GIVE_UP_S = 5.0
-_BUSY_WAIT_S = (0.02, 0.5)
-_BUSY_WAIT_DEFAULT_S = 0.05
-#: Commands worth waiting for when the robot is busy. Not STRIKE or SET: a teleoperated swing
-#: that cannot start now must not start late.
-_BUSY_RETRIED = ("LAUNCH", "TRIAL", "HOME", "MAINT")
-#: A timeout is decided only once the link thread has read and dispatched everything the OS
-#: held when it ran out (section 4: a late host is not a silent robot). This bounds that wait
-#: for a host that cannot keep up at all; towards a 1.1 robot a TRIAL is then still not resent.
-_SETTLE_MAX_S = 30.0
 #: A TRIAL proven never to have run (no reply, then UNKNOWN_TRIAL) is sent again this often.
 _N_TRIAL_RESENDS = 2
 #: How long a trial cut by a lost link waits for the reconnect to ask the robot what happened.
@@ -110,28 +104,16 @@ _RECONCILE_WAIT_S = 3.0
 #: Section 6: on a UART the host asks for at most half of the line's frames (10 bits a byte,
 #: about 80 bytes a telemetry frame).
 _UART_TEL_BYTES = 160
-#: ERR codes that map to their own RobotError code; the rest are "rejected".
-#: Commands the robot accepts without a session (so they need not wait for a re-HELLO).
-_SESSIONLESS = ("HELLO", "PING", "STATE", "ESTOP")
-_ERR_TO_CODE = {"ESTOP": "estop", "VERSION": "version", "NO_SESSION": "link_lost"}
 #: Refusals of a TRIAL (or LAUNCH) that prove it never ran (contract of issue 24): NO_SESSION
 #: only while no ACK or LAUNCHED was seen and the robot did not reboot under it.
 _NOT_STARTED_REFUSALS = ("BUSY", "RANGE", "ESTOP", "UNSUPPORTED", "NO_SESSION")
-#: Section 8: refused while the e-stop is latched. The host does not send them at all then.
-_MOTION_VERBS = ("HOME", "SET", "LAUNCH", "STRIKE", "TRIAL")
-ESTOP_WORDS = "The emergency stop is latched: nothing moves until the operator resets it (RESET)."
-
-
-class _StopResend(Exception):
-    """The launching command of a trial is not sent again: it launched, the robot rebooted
-    under it, or the e-stop latched since. Its events (or its reconciliation) tell the rest."""
 
 
 def _new_nonce() -> str:
     return f"{random.getrandbits(32):08X}"
 
 
-class SerialRobot(LinkState):
+class SerialRobot(LinkRequests):
     """A Robota on a serial port or any pyserial URL (`/dev/ttyUSB0`, `COM3`,
     `socket://host:port`, the pty path of the built-in simulator). Implements `Robot`."""
 
@@ -265,7 +247,7 @@ class SerialRobot(LinkState):
             except (serial.SerialException, OSError) as exc:
                 raise RobotError("link_lost", f"Could not write to {self.url}: {exc}") from None
             deadline = host_now() + self.timeout_s
-            give_up_s = deadline + _SETTLE_MAX_S
+            give_up_s = deadline + SETTLE_MAX_S
             while True:
                 try:
                     data = read_some(ser, buffer)
@@ -560,7 +542,7 @@ class SerialRobot(LinkState):
                 "error",
                 None,
                 None,
-                {"message": f"{p.verb} refused: {_err_words(frame)}"},
+                {"message": f"{p.verb} refused: {err_words(frame)}"},
             )
 
     def _wait_of(self, frame: Frame) -> TrialWait | None:
@@ -647,169 +629,6 @@ class SerialRobot(LinkState):
                     self._subscribers.remove(callback)
 
         return unsubscribe
-
-    # ----- requests
-
-    def _send_nowait(self, verb: str, fields: Mapping[str, object]) -> int:
-        """Send without waiting; the reply is matched (round-trip time, ERR as an event)."""
-        self._refuse_motion_if_latched(verb)
-        seq = self._next_seq()
-        with self._lock:
-            self._pending[seq] = Pending(verb, host_now(), is_waited=False)
-        try:
-            self._write(encode(seq, verb, fields))
-        except RobotError:
-            with self._lock:
-                self._pending.pop(seq, None)
-            raise
-        return seq
-
-    def _request(
-        self,
-        verb: str,
-        fields: Mapping[str, object],
-        n_retries: int | None = None,
-        *,
-        trial: TrialWait | None = None,
-    ) -> Frame:
-        """Send and wait for ACK; retries reuse the sequence number, so the robot never acts
-        twice. A BUSY refusal did nothing, so it is sent again as a new command after the
-        robot's `retry` hint (section 9). Raises RobotError for ERR, no reply, or a lost link.
-
-        `trial`: the command launches this trial. Its copies are not resent once it is known
-        to have launched or the robot rebooted under it (`_StopResend`), nor towards a 1.1
-        robot while what it sent is not all read (then "no reply": the caller reconciles)."""
-        give_up_s = host_now() + BUSY_GIVE_UP_S
-        while True:
-            frame = self._request_once(verb, fields, n_retries, trial)
-            if (
-                frame.verb == "ERR"
-                and frame.get("code") == "BUSY"
-                and verb in _BUSY_RETRIED
-                and host_now() < give_up_s
-            ):
-                self._sleep_while_running(_busy_wait_s(frame))
-                continue
-            break
-        if frame.verb == "ERR":
-            code = frame.get("code") or "?"
-            if code == "NO_SESSION":
-                self._session_lost()
-            raise RobotError(
-                _ERR_TO_CODE.get(code, "rejected"),
-                f"{verb}: {_err_words(frame)}",
-                refusal=code,
-            )
-        return frame
-
-    def _refuse_motion_if_latched(self, verb: str) -> None:
-        if verb in _MOTION_VERBS and self._is_estop_latched:
-            raise RobotError("estop", f"{verb} not sent: {ESTOP_WORDS}", refusal="ESTOP")
-
-    def _request_once(
-        self,
-        verb: str,
-        fields: Mapping[str, object],
-        n_retries: int | None,
-        trial: TrialWait | None = None,
-    ) -> Frame:
-        if not self._is_connected:
-            raise RobotError("link_lost", self._not_connected_words())
-        self._refuse_motion_if_latched(verb)
-        if verb not in _SESSIONLESS and not self._session_ready.wait(
-            self.timeout_s * (1 + self.n_retries)
-        ):
-            raise RobotError(
-                "link_lost",
-                f"{verb} not sent: the robot rebooted and has not answered HELLO",
-            )
-        self._refuse_motion_if_latched(verb)  # it may have latched while we waited
-        if verb in ("LAUNCH", "TRIAL"):
-            fields = {**fields, "sid": self._session_id}
-        seq = self._next_seq()
-        data = encode(seq, verb, fields)
-        p = Pending(verb, host_now())
-        with self._lock:
-            self._pending[seq] = p
-        try:
-            tries = 1 + (self.n_retries if n_retries is None else n_retries)
-            for n in range(tries):
-                if n and trial is not None:
-                    self._check_trial_resend(trial, p)
-                elif n:
-                    self._refuse_motion_if_latched(verb)  # latched since the first copy
-                p.t_sent_s = host_now()
-                if trial is not None:
-                    trial.t_sent_s = p.t_sent_s  # before the write: a BOOT may follow it
-                self._write(data)
-                if self._wait_reply(p):
-                    break
-                with self._lock:
-                    self._n_timeouts += 1
-            else:
-                self._last_error = f"no reply to {verb}"
-                raise RobotError(
-                    "no_reply",
-                    f"The robot did not answer {verb} within {self.timeout_s:.1f} s "
-                    f"({tries} tries).",
-                )
-        finally:
-            with self._lock:
-                self._pending.pop(seq, None)
-        if p.frame is None:
-            raise RobotError("link_lost", f"{verb} not confirmed: {p.failure}")
-        return p.frame
-
-    def _check_trial_resend(self, trial: TrialWait, p: Pending) -> None:
-        """May the launching command of `trial` go out again? Raises when it may not."""
-        if trial.is_launched or trial.saw_boot or self._is_estop_latched:
-            # Latched since the first copy: no motion command goes out; RESULT tells whether
-            # that copy ran.
-            raise _StopResend()
-        if not self._speaks(1, 2) and self._settled_s < p.t_sent_s + self.timeout_s:
-            # A 1.1 robot remembers only its last 64 replies: a copy sent while its answer may
-            # still wait unread could launch a second ball (issue 24, item 1).
-            raise RobotError(
-                "no_reply",
-                f"no reply to {p.verb} read within {_SETTLE_MAX_S:.0f} s, and this robot "
-                "(protocol 1.1) may not be sent it again",
-            )
-
-    def _speaks(self, major: int, minor: int) -> bool:
-        """The robot's HELLO said protocol `major.minor` or newer (same major)."""
-        ident = self._identity
-        if ident is None:
-            return False
-        got_major, _, got_minor = ident.protocol_version.partition(".")
-        try:
-            return (int(got_major), int(got_minor or 0)) >= (major, minor)
-        except ValueError:
-            return False
-
-    def _wait_reply(self, p: Pending) -> bool:
-        """Wait one timeout for the reply; then, before calling it unanswered, until the link
-        thread has read and dispatched everything the OS held when the timeout ran out."""
-        if p.event.wait(self.timeout_s):
-            return True
-        return self._wait_settled(p.event, p.t_sent_s + self.timeout_s)
-
-    def _wait_settled(self, event: threading.Event, after_s: float) -> bool:
-        """Wait until the link thread has settled past `after_s` (or `event` is set, the link
-        is gone, or `_SETTLE_MAX_S` passed); returns whether `event` is set."""
-        if threading.current_thread() is self._thread:
-            return event.is_set()  # a subscriber waiting on the link thread: nothing to wait for
-        end_s = host_now() + _SETTLE_MAX_S
-        while self._settled_s < after_s and self._is_connected and self._running:
-            if event.wait(0.005):
-                return True
-            if host_now() >= end_s:
-                _log.warning(
-                    "%s: still reading a backlog %.0f s after a timeout",
-                    self.url,
-                    _SETTLE_MAX_S,
-                )
-                break
-        return event.is_set()
 
     # ----- state
 
@@ -1037,7 +856,7 @@ class SerialRobot(LinkState):
         for attempt in range(1 + _N_TRIAL_RESENDS):
             try:
                 ack = self._request("TRIAL", fields, trial=w)
-            except _StopResend:
+            except StopResend:
                 return self._reconcile_stopped(w, timeout_s, "TRIAL")
             except RobotError as exc:
                 if exc.refusal:
@@ -1064,7 +883,7 @@ class SerialRobot(LinkState):
         TRIAL_DONE say the ΔT it ran, and that is what is recorded."""
         try:
             ack = self._request("LAUNCH", {"v": w.v, "id": w.trial_id}, trial=w)
-        except _StopResend:
+        except StopResend:
             ack = None
         except RobotError as exc:
             if exc.refusal:
@@ -1093,7 +912,7 @@ class SerialRobot(LinkState):
         return self._await_trial(w, timeout_s)
 
     def _reconcile_stopped(self, w: TrialWait, timeout_s: float, verb: str) -> TrialResult:
-        """The launching command was not sent again (`_StopResend`): what became of it."""
+        """The launching command was not sent again (`StopResend`): what became of it."""
         result = self._reconcile(w, timeout_s, f"no reply to {verb}")
         if not result.is_started and self._is_estop_latched:
             return not_started(w, ESTOP_WORDS, "ESTOP")  # proven not run; the latch stops it
@@ -1213,20 +1032,3 @@ def _stamp(frame: Frame) -> float:
     """A TEL's robot time, -inf when it has none."""
     value = opt_num(frame, "t")
     return -math.inf if value is None else value
-
-
-def _busy_wait_s(frame: Frame) -> float:
-    """How long to wait before resending a command refused with BUSY."""
-    try:
-        retry_s = float(frame.get("retry") or "nan") / 1000.0
-    except ValueError:
-        retry_s = math.nan
-    if not math.isfinite(retry_s) or retry_s <= 0:
-        return _BUSY_WAIT_DEFAULT_S
-    low, high = _BUSY_WAIT_S
-    return min(max(retry_s, low), high)
-
-
-def _err_words(frame: Frame) -> str:
-    code = frame.get("code") or "?"
-    return f"{ERROR_CODES.get(code, 'refused')} ({code})"
