@@ -219,8 +219,8 @@ def main(argv: list[str] | None = None) -> int:
             choices = [("auto", None), ("workers=1", 1)] + [(f"workers={n}", n) for n in also]
             runs: dict[str, list[ExportRun]] = {name: [] for name, _ in choices}
             digests = set()
-            for _ in range(rounds):  # alternating, the best of each: others load this machine
-                for name, workers in choices:
+            for r in range(rounds):  # alternating, the best of each: others load this machine
+                for name, workers in choices if r % 2 == 0 else choices[::-1]:
                     runs[name].append(_bench_export(store, out, workers, ids))
                     digests.add(hashlib.sha256(out.read_bytes()).digest())
             assert len(digests) == 1, "the exports differ"
