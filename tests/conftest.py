@@ -32,6 +32,24 @@ def _log_file_in_a_temporary_folder(tmp_path_factory):
     os.environ.pop(LOG_FILE_ENV, None)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _user_folders_in_a_temporary_folder(tmp_path_factory):
+    """Settings, data (exports, experiments' results) and state go to a folder of the run's,
+    never the developer's own (robota_gui.user_dirs; XDG on Linux). The cache is left alone:
+    the firmware's build is kept there between runs."""
+    base = tmp_path_factory.mktemp("user")
+    names = ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_STATE_HOME")
+    before = {name: os.environ.get(name) for name in names}
+    for name in names:
+        os.environ[name] = str(base / name.lower())
+    yield base
+    for name, value in before.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

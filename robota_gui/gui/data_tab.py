@@ -54,6 +54,7 @@ from robota_gui.storage import (
 from robota_gui.storage.folder_signature import FolderSignature, folder_signature
 from robota_gui.storage.records import printable
 from robota_gui.storage.session_folder import make_private_dir
+from robota_gui.user_dirs import default_output_dir
 
 BROWSER_COLUMNS = (
     "session", "kind", "subject", "date", "trials", "hit rate", "pilot", "state", "synthetic",
@@ -644,13 +645,14 @@ class DataTab(QWidget):
             self.start_export(path)
 
     def dialog_path(self, file_name: str) -> str:
-        """Where a save dialog opens: the folder last saved to, else `exports/` beside the
-        sessions folder (made if need be), never the folder the app happened to start in.
-        Not the sessions folder itself: an export is refused there, so a file in it is never
+        """Where a save dialog opens: the folder last saved to, else `exports/` in the user's
+        data folder (made if need be), never the folder the app happened to start in, nor
+        beside a sessions folder that is `./sessions` in a checkout (issue 25 item 10). Not
+        the sessions folder itself: an export is refused there, so a file in it is never
         taken for a session."""
         if self._dialog_dir:
             return str(Path(self._dialog_dir) / file_name)
-        exports = Path(self.store.root).parent / EXPORTS_FOLDER
+        exports = default_output_dir(EXPORTS_FOLDER)
         try:
             make_private_dir(exports, parents=True)  # exports hold volunteers' data too
         except OSError:

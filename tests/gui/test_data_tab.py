@@ -8,6 +8,7 @@ from robota_gui.config import Config, SessionsConfig
 from robota_gui.experiments.demo_data import DemoDataRequest
 from robota_gui.gui.data_tab import BROWSER_COLUMNS, DataTab
 from robota_gui.storage import SessionMeta, SessionStore, read_csv
+from robota_gui.user_dirs import default_output_dir
 
 
 def _fill_store(root, rng):
@@ -251,9 +252,11 @@ def test_the_browser_follows_the_sessions_folder_by_itself(tab, qtbot, rng):
     assert tab.n_listings == n_listed  # nothing changed since: nothing listed again
 
 
-def test_save_dialogs_open_beside_the_sessions_folder_and_the_export_works(tab, tmp_path):
+def test_save_dialogs_open_in_the_users_exports_folder_and_the_export_works(tab, tmp_path):
     path = Path(tab.dialog_path("trials.csv"))
-    assert path == tab.store.root.parent / "exports" / "trials.csv" and path.parent.is_dir()
+    # The user's data folder, never beside the sessions folder (./sessions in a checkout).
+    assert path == default_output_dir("exports") / "trials.csv" and path.parent.is_dir()
+    assert not path.is_relative_to(tab.store.root.parent)
     tab.select_sessions(["human-S01"])
     assert tab.export_selection(path).startswith("Exported 1 session(s)")
 

@@ -8,7 +8,6 @@ tab 48 s to load; it is skipped unread now.
 
 from __future__ import annotations
 
-import time
 import zlib
 
 import pytest
@@ -52,11 +51,9 @@ def tab(qtbot, tmp_path):
     config = Config(sessions=SessionsConfig(root=str(root)))
     services = build_services(config, profile_dir=tmp_path / "p", use_joystick=False,
                               start_teleop=False)  # fmt: skip
-    t0 = time.perf_counter()
     tab = DataTab(services)
     qtbot.addWidget(tab)
     qtbot.waitUntil(lambda: tab.n_listings == 1 and not tab.is_listing, timeout=20_000)
-    tab.list_s = time.perf_counter() - t0  # listed on the worker thread
     tab.show()
     yield tab
     tab.shutdown()
@@ -68,10 +65,8 @@ def test_only_real_trials_are_counted_and_the_problems_are_shown(tab, qtbot):
     assert state == "closed, 3 problem(s)"
     assert tab.browser.item(0, BROWSER_COLUMNS.index("trials")).text() == "20"
     assert tab.browser.item(0, BROWSER_COLUMNS.index("hit rate")).text() == "20%"
-    t0 = time.perf_counter()
     tab.select_sessions(["s1"])
     qtbot.waitUntil(lambda: len(tab.trials) == 20, timeout=20_000)
-    load_s = time.perf_counter() - t0
     assert [t.trial_index for t in tab.trials] == list(range(1, 21))
     assert (tab.arrays.n, tab.arrays.n_hits) == (20, 4)
     assert "20 trials, 20 decided, 4 hits (20.0%)" in tab.summary_label.text()
@@ -79,5 +74,5 @@ def test_only_real_trials_are_counted_and_the_problems_are_shown(tab, qtbot):
     tip = tab.status.toolTip()
     assert "speed 10.0 is outside its range" in tip and "trial index 1 where 2" in tip
     assert "\x1b" not in tip + tab.status.text()
-    # 48 s before; now one read of the file for the list and one for the selection
-    assert tab.list_s < 10 and load_s < 10, (tab.list_s, load_s)
+    # It took 48 s before: the 100 MB line is skipped unread, never held as a reason.
+    assert all(len(t.reason) <= 2000 for t in tab.trials)

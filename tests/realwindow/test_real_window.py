@@ -312,8 +312,11 @@ def test_an_operators_day_in_the_real_window(tmp_path):
             op.see("button", "Save", window="Export trials")
             op.shot("export-dialog")
             op.key("Return")
-            exported = tmp_path / "exports" / "trials.csv"
+            # The dialog opens in exports/ of the user's data folder (the app's XDG_DATA_HOME
+            # here), never beside the sessions folder.
+            exported = home / ".local" / "share" / "robota-gui" / "exports" / "trials.csv"
             wait_for("the CSV", lambda: exported.exists() and "exported" in op.labels().lower())
+            assert not (tmp_path / "exports").exists()
             op.shot("exported")
             op.focus("Robota Workbench")
             op.key("ctrl+q")
