@@ -3,6 +3,8 @@ real-time simulator on a pty: what is on disk is what the simulator executed."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import session_play
 from session_play import PadPlayer, TrialRecorder
@@ -59,6 +61,14 @@ def test_twenty_trial_session_through_the_virtual_pad(qtbot, window, app_service
             continue
         assert row.outcome == executed["outcome"]
         assert row.speed == executed["speed"]
+        if row.extra.get("is_late_strike"):
+            # A starved player struck after the ball passed: the robot's trial ended with no
+            # strike (dt=-), and the row keeps the late swing's ΔT from the robot's own
+            # STRIKE_STARTED and LAUNCHED stamps, a miss (docs/data-format.md).
+            assert math.isnan(executed["delay_ms"]) and row.outcome == "miss"
+            passed, launched = row.extra.get("t_ball_passed_ms"), row.extra.get("t_launch_ms")
+            assert passed is None or launched is None or row.delay_ms > passed - launched
+            continue
         assert row.delay_ms == executed["delay_ms"]
         assert row.theta1_deg == executed["theta1_deg"]
         assert row.theta2_deg == executed["theta2_deg"]

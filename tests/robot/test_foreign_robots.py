@@ -496,7 +496,8 @@ def test_without_the_trial_capability_the_host_launches_and_strikes_itself():
     # ΔT is the robot's measure of the host-timed strike, close to the command.
     assert result.commanded_delay_ms == 300.0
     assert result.delay_ms == pytest.approx(300.0, abs=40.0)
-    assert result.t_strike_ms - result.t_launch_ms == pytest.approx(result.delay_ms, abs=1e-3)
+    # tl, ts and dt are each given to 3 decimals: their difference may be off by 1.5 us.
+    assert result.t_strike_ms - result.t_launch_ms == pytest.approx(result.delay_ms, abs=2e-3)
     # Subscribers get the same fields.
     assert done[0].trial_id == result.trial_id
     assert done[0].data["delay_ms"] == result.delay_ms
