@@ -16,6 +16,7 @@ from __future__ import annotations
 import errno
 import os
 import re
+import shutil
 import stat
 import uuid
 from pathlib import Path
@@ -487,38 +488,24 @@ class SessionFolder:
 
 def remove_tree(path: Path) -> None:
     """Remove a folder and what it holds without following a link (a link inside is removed,
-    its target never touched). Raises OSError."""
-    if not HAS_FD_OPS:  # pragma: no cover - Windows
-        import shutil
-
+    its target never touched): `shutil.rmtree`, whose fd-based walk resists link attacks
+    where the platform allows it (`shutil.rmtree.avoids_symlink_attacks`), started from the
+    parent's descriptor. A link or a file in place of the folder: that entry alone goes.
+    Raises OSError."""
+    if not HAS_FD_OPS or not shutil.rmtree.avoids_symlink_attacks:  # pragma: no cover
         if _is_link(path):
             raise OSError(errno.ELOOP, "is a symbolic link", str(path))
         shutil.rmtree(path)
         return
     parent_fd = os.open(path.parent, os.O_RDONLY | _O_DIRECTORY | _O_CLOEXEC)
     try:
-        _remove_at(parent_fd, path.name)
+        mode = os.stat(path.name, dir_fd=parent_fd, follow_symlinks=False).st_mode
+        if not stat.S_ISDIR(mode):
+            os.unlink(path.name, dir_fd=parent_fd)
+            return
+        shutil.rmtree(path.name, dir_fd=parent_fd)
     finally:
         os.close(parent_fd)
-
-
-def _remove_at(parent_fd: int, name: str) -> None:
-    try:
-        fd = os.open(
-            name, os.O_RDONLY | _O_DIRECTORY | _O_NOFOLLOW | _O_CLOEXEC | _O_NONBLOCK,
-            dir_fd=parent_fd,
-        )  # fmt: skip
-    except OSError as exc:
-        if exc.errno in (*_LINK_ERRNOS, errno.ENOTDIR):
-            os.unlink(name, dir_fd=parent_fd)  # a file or a link: the entry alone goes
-            return
-        raise
-    try:
-        for child in os.listdir(fd):
-            _remove_at(fd, child)
-    finally:
-        os.close(fd)
-    os.rmdir(name, dir_fd=parent_fd)
 
 
 def walk_names(path: Path) -> list[str]:
