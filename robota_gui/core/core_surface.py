@@ -12,6 +12,9 @@ objects it stands for (`mirrors`) carries one marker:
 `surface_problems` says where a surface, its facade and the core's handlers disagree; the
 surface test runs it on every target, so a method added to a mirrored class fails a test until
 it is declared.
+
+Over 800 lines on purpose: it is the declaration itself, every target's calls with their
+types in one place, so that a reviewer sees all that may cross in one file.
 """
 
 from __future__ import annotations

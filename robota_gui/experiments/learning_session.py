@@ -3,6 +3,10 @@
 Glue between `robota_gui.learning.run_loop` (pure), a `Robot` (each sample a scripted trial via
 `run_trial`) and `robota_gui.storage`. The session's metadata holds the seed, the settings and the
 initial points, so a run interrupted by a crash resumes exactly (`LearningSession.resume`).
+
+Over 800 lines on purpose: the settings, the recorder, the robot executor and the session
+that ties them are one job, a learning run kept on disk, and change together (a new
+setting is planned, recorded and resumed here).
 """
 
 from __future__ import annotations

@@ -1,7 +1,11 @@
 """The Data tab: browse recorded sessions (filter, multi-select) and analyse the selection: its
 trials, the v against ΔT scatter (Fig 4), Table I, the Fitness Gaussian in 1-D and 2-D (Fig 6),
 CSV / PNG / SVG export, a trial's samples replayed; CSV export and demo data run off the GUI
-thread."""
+thread.
+
+Over 800 lines on purpose: one tab's widgets and their slots; the listing, export, replay,
+figures and statistics it shows are in storage, experiments and gui modules of their own.
+"""
 
 from __future__ import annotations
 

@@ -2,6 +2,9 @@
 the distribution, or of the holes alone), holes as ellipses (their width) coloured by depth,
 trials, the next sample and the Fitness Gaussian's success region; 1-D: the density curve, the
 holes' factor as a curve of its own, and the holes on the axis (the paper's Fig 5).
+
+Over 800 lines on purpose: the 1-D and 2-D drawings share their layers, legend and colour
+scale; the grid it draws is computed in robota_gui.learning.density_grid.
 """
 
 from __future__ import annotations

@@ -4,6 +4,10 @@ table, discard / re-record, and the session's v against ΔT scatter (Fig 4 style
 
 The teleop loop does the work on its own thread; this tab only sends requests and pulls
 `TeleopSnapshot`s on the window's timer.
+
+Over 800 lines on purpose: the tab's layout and the slots that answer it read together; its
+parts that stand alone (drawing, strip, table, dialogs, the modal heartbeat) are modules
+of their own, and the trial logic is in robota_gui.teleop.
 """
 
 from __future__ import annotations

@@ -1,6 +1,9 @@
 """The "Robot learns" tab: a live MultiDonut run (paper sections II-IV) with its distribution,
 holes, trials, metrics, a scrubber to replay any past trial, and the Fig 10 comparison with the
 "repeat the first success" baseline. The run itself happens in a `LearnWorker` thread.
+
+Over 800 lines on purpose: the tab's settings form, controls, views and the slots that tie
+them to its worker; the run itself is in gui.learn_worker and experiments.learning_session.
 """
 
 from __future__ import annotations

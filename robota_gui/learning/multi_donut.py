@@ -4,6 +4,9 @@ learner. Its options (`MultiDonutOptions`, in `donut_options`) and value types (
 
 All internal work happens in standardised coordinates: each parameter mapped to [0, 1] by its
 bounds (the paper also scaled ΔT to [0, 1]). See docs/learning.md for every constant.
+
+Over 800 lines on purpose: Algorithm 1's ask and tell share the learner's state (samples,
+holes, stage) at every step; its options and value types are modules of their own.
 """
 
 from __future__ import annotations

@@ -2,6 +2,10 @@
 
 `start_embedded_simulator()` is what the app and the tests use: it returns a handle whose
 `.url` a `SerialRobot` opens with pyserial exactly like a USB port.
+
+Over 800 lines on purpose: one job, reaching the simulated robot (its pty and TCP ends, its
+thread or child process, fault injection on the wire, and the cleanup of what a killed one
+left behind), each part small and used by the others.
 """
 
 from __future__ import annotations

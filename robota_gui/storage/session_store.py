@@ -2,6 +2,10 @@
 
 The trial log is append-only JSON lines (format in `trial_log`); one fsynced append is the
 commit point of a trial. See docs/data-format.md for the files and their fields.
+
+Over 800 lines on purpose: the store, its writer and recovery share one set of invariants
+(the commit point, the lock, what recovery may move), kept in one file so that they are
+read together; the line format, durable writes, the index and the folder are apart.
 """
 
 from __future__ import annotations
