@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 import numpy as np
 import pytest
@@ -20,6 +23,14 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
 
+# Settings, data (exports, experiments' results) and state go to a folder of the run's, never
+# the developer's own (robota_gui.user_dirs; XDG on Linux), for the tests and every process
+# they start. The cache is left alone: the firmware's build is kept there between runs.
+_USER_FOLDERS = tempfile.mkdtemp(prefix="robota-tests-user-")
+atexit.register(shutil.rmtree, _USER_FOLDERS, ignore_errors=True)
+for _name in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_STATE_HOME"):
+    os.environ[_name] = os.path.join(_USER_FOLDERS, _name.lower())
+
 
 @pytest.fixture(scope="session", autouse=True)
 def _log_file_in_a_temporary_folder(tmp_path_factory):
@@ -30,24 +41,6 @@ def _log_file_in_a_temporary_folder(tmp_path_factory):
     os.environ[LOG_FILE_ENV] = str(path)
     yield path
     os.environ.pop(LOG_FILE_ENV, None)
-
-
-@pytest.fixture(scope="session", autouse=True)
-def _user_folders_in_a_temporary_folder(tmp_path_factory):
-    """Settings, data (exports, experiments' results) and state go to a folder of the run's,
-    never the developer's own (robota_gui.user_dirs; XDG on Linux). The cache is left alone:
-    the firmware's build is kept there between runs."""
-    base = tmp_path_factory.mktemp("user")
-    names = ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_STATE_HOME")
-    before = {name: os.environ.get(name) for name in names}
-    for name in names:
-        os.environ[name] = str(base / name.lower())
-    yield base
-    for name, value in before.items():
-        if value is None:
-            os.environ.pop(name, None)
-        else:
-            os.environ[name] = value
 
 
 @pytest.fixture
