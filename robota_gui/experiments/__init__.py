@@ -1,4 +1,5 @@
-"""The paper's experiments, their baselines and the simulated volunteers, headless.
+"""Owns the paper's experiments, learning runs on a robot, baselines, peers and volunteers.
+May import teleop, learning, robot, inputs, storage (docs/architecture.md, Package map).
 
 - `learning_session`: a MultiDonut learning run on a robot, written trial by trial to a session
   (resumable after a crash); `baselines`/`ablations`: repeat-a-success, uniform random search and

@@ -1,4 +1,6 @@
-"""The robot link: `Robot` protocol, wire format, `SerialRobot` driver and the simulated Robota."""
+"""Owns the robot link: `Robot` protocol, wire format, `SerialRobot`, the simulated Robota.
+May import nothing of ours, only pyserial (docs/architecture.md, Package map).
+"""
 
 from robota_gui.robot.interface import (
     JointLimits,

@@ -1,4 +1,5 @@
-"""Sessions on disk: a crash-safe trial log per session, recovery after a crash, CSV export.
+"""Owns sessions on disk: the crash-safe trial log, recovery, the index and CSV export.
+May import config and progress only, never a device (docs/architecture.md, Package map).
 
 Layout and columns: docs/data-format.md. Modules by job: `durable_files` (fsynced writes and
 appends, the writer lock), `trial_log` (the line format with its CRC32 checks, parsing and
