@@ -1,6 +1,10 @@
 """The simulated Robota firmware: the protocol state machine of docs/protocol.md, driven by an
 injectable clock, with `RobotaPhysics` deciding ball flights and hits. No I/O here: bytes in,
 bytes out (the pty/TCP transport and link faults live in `sim_link.py`).
+
+Over 800 lines on purpose: one command handler per verb of docs/protocol.md beside the state
+they share (session, trial memory, latch, watchdog), so that the robot side of the protocol
+reads as one transcription of the document; the physics and wear are modules of their own.
 """
 
 from __future__ import annotations
