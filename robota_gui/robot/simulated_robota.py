@@ -217,7 +217,9 @@ class SimulatedRobota:
         self._next_tel_ms = 0.0
         self._last_tel_ms = -math.inf  # stamp of the latest TEL sent
         self.n_boots += 1
-        self._event("BOOT", fw=self.firmware_version)
+        # At 0 on its own clock by definition: on a busy machine the real-time clock can tick
+        # between the boot's first line and this one (a capture once said t=1.000).
+        self._event("BOOT", fw=self.firmware_version, t=0.0)
 
     def reboot(self) -> None:
         """Power-cycle: everything volatile is lost, including a trial in progress."""

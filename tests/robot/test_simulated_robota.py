@@ -576,3 +576,15 @@ def test_stop_before_a_scripted_strike_cancels_it():
     assert events(frames, "STRIKE_STARTED") == []
     (done,) = events(frames, "TRIAL_DONE")
     assert done.get("out") == "miss" and done.get("dt") == "-" and done.get("ts") == "-"
+
+
+def test_boot_is_stamped_zero_even_when_the_clock_ticks_during_it():
+    """A capture on a busy machine said BOOT t=1.000: the real-time clock had moved between
+    the boot's first line and its event. The robot clock counts from the boot: BOOT is 0."""
+    ticks = iter(range(1_000_000))
+    fw = SimulatedRobota(seed=0, clock_ms=lambda: float(next(ticks)))  # 1 ms a reading
+    (boot,) = [x for x in fw.take_output().decode().splitlines() if "ev=BOOT" in x]
+    assert " t=0.000" in boot, boot
+    fw.reboot()
+    (again,) = [x for x in fw.take_output().decode().splitlines() if "ev=BOOT" in x]
+    assert " t=0.000" in again, again
