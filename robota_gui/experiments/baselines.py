@@ -18,6 +18,9 @@ class RepeatResult:
 
     x: tuple[float, ...]
     outcomes: tuple[bool | None, ...]
+    #: Set when the robot kept refusing the point (its code, e.g. RANGE) or its e-stop is
+    #: latched (ESTOP): the repeats stopped there, and the refused tries are not outcomes.
+    refusal: str = ""
 
     @property
     def n_successes(self) -> int:
@@ -36,26 +39,38 @@ def repeat_point(
     n_trials: int,
     record: Callable[[TrialEvent], None] | None = None,
     stop: Callable[[], bool] | None = None,
+    max_refusals: int = 3,
 ) -> RepeatResult:
     """Run the same point ``n_trials`` times (the "repeat the first success" strategy).
 
     ``record`` gets each trial as a robot-phase `TrialEvent` (stage "fitted" is meaningless
-    here, so the learner's EMPTY stage is given); ``stop()`` True ends it early.
+    here, so the learner's EMPTY stage is given); ``stop()`` True ends it early. A try the
+    robot provably never ran (`Execution.is_started` False) is no trial and no event, as in a
+    learning run: it is tried again, up to ``max_refusals`` in a row, and a latched e-stop
+    ends the repeats at once (`RepeatResult.refusal` says why).
     """
     from robota_gui.learning.multi_donut import Stage
-    from robota_gui.learning.run_loop import Phase
+    from robota_gui.learning.run_loop import ESTOP_REFUSAL, Phase
 
     point = np.asarray(x, dtype=float)
     outcomes: list[bool | None] = []
-    for i in range(n_trials):
+    refusal, n_refused = "", 0
+    while len(outcomes) < n_trials:
         if stop is not None and stop():
             break
         result = execute(point.copy())
+        if not result.is_started:
+            n_refused += 1
+            if result.refusal == ESTOP_REFUSAL or n_refused >= max_refusals:
+                refusal = result.refusal or "refused"
+                break
+            continue
+        n_refused = 0
         outcomes.append(result.success)
         if record is not None:
             record(
                 TrialEvent(
-                    index=i + 1,
+                    index=len(outcomes),
                     x=tuple(float(v) for v in point),
                     phase=Phase.ROBOT,
                     is_init=False,
@@ -67,7 +82,7 @@ def repeat_point(
                     info=dict(result.info),
                 )
             )
-    return RepeatResult(x=tuple(float(v) for v in point), outcomes=tuple(outcomes))
+    return RepeatResult(x=tuple(float(v) for v in point), outcomes=tuple(outcomes), refusal=refusal)
 
 
 def first_success(events: Sequence[TrialEvent]) -> TrialEvent | None:

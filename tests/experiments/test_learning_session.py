@@ -196,6 +196,22 @@ def test_repeat_baseline_runs_one_point_on_the_robot(sim_robot):
     assert first_success(seen) is seen[result.outcomes.index(True)]
 
 
+def test_repeat_baseline_into_a_latched_stop_records_nothing(sim_robot):
+    """A repeat the robot never ran is no trial (issue 24): into a latched e-stop the
+    baseline stops at once, with no event; after the reset the repeats count from 1."""
+    space = ParameterSpace("delay", fixed_speed=0.91)
+    from robota_gui.experiments.learning_session import RobotExecutor
+
+    sim_robot.emergency_stop()
+    seen = []
+    result = repeat_point(RobotExecutor(sim_robot, space), (300.0,), 5, record=seen.append)
+    assert result.outcomes == () and seen == [] and result.refusal == "ESTOP"
+    sim_robot.reset_stop()
+    again = repeat_point(RobotExecutor(sim_robot, space), (300.0,), 2, record=seen.append)
+    assert len(again.outcomes) == 2 and [e.index for e in seen] == [1, 2]
+    assert again.refusal == ""
+
+
 def test_cli_runs_each_oracle_and_prints_metrics(sessions_dir, capsys):
     for oracle in ("fitness", "robot", "fitness-then-robot"):
         code = cli_main(
