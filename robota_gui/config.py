@@ -53,6 +53,9 @@ class TeleopConfig:
     # A ball in flight survives an input gap this long (the arm is held meanwhile); five times
     # the window stalls a loaded machine shows (docs/data-format.md, "Input loss").
     input_loss_abort_ms: int = field(default=1000, metadata=_limits(100, 10_000, "ms"))
+    # A lapse of the keyboard's heartbeat up to this long is the window's stall: it holds the
+    # arm, never stops a swing or gives a ball up (0: every lapse is a lost input).
+    stall_allowance_ms: int = field(default=500, metadata=_limits(0, 5000, "ms"))
 
 
 @dataclass(frozen=True)

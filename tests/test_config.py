@@ -124,7 +124,11 @@ def test_every_other_setting_reaches_its_user(tmp_path):
     config = Config(
         sessions=SessionsConfig(root=str(tmp_path / "elsewhere")),
         teleop=TeleopConfig(
-            trial_quota=7, control_hz=333, input_timeout_ms=55, input_loss_abort_ms=2500
+            trial_quota=7,
+            control_hz=333,
+            input_timeout_ms=55,
+            input_loss_abort_ms=2500,
+            stall_allowance_ms=250,
         ),
     )
     services = build_services(config, profile_dir=tmp_path / "p", use_joystick=False,
@@ -137,6 +141,7 @@ def test_every_other_setting_reaches_its_user(tmp_path):
             ("teleop", "input_loss_abort_ms"): (
                 services.teleop.settings.input_loss_abort_ms == 2500
             ),
+            ("teleop", "stall_allowance_ms"): services.teleop.settings.stall_allowance_ms == 250,
             # The human-session tab reads the quota from the config it is handed whole.
             ("teleop", "trial_quota"): services.config.teleop.trial_quota == 7,
         }

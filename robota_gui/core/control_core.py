@@ -41,6 +41,7 @@ def teleop_settings(config: Config) -> TeleopSettings:
     return TeleopSettings(
         control_hz=float(config.teleop.control_hz),
         input_loss_abort_ms=float(config.teleop.input_loss_abort_ms),
+        stall_allowance_ms=float(config.teleop.stall_allowance_ms),
     )
 
 
