@@ -35,7 +35,12 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from robota_gui.experiments.demo_data import run_experiment, subjects_for
+from robota_gui.experiments.demo_data import (
+    VOLUNTEER_CHOICES,
+    VolunteerChoice,
+    run_experiment,
+    subjects_for,
+)
 from robota_gui.experiments.experiment_runs import EXPERIMENTS, ExperimentConfig
 from robota_gui.experiments.runs_summary import (
     ExperimentProgress,
@@ -99,15 +104,27 @@ def usable_folder(folder: Path) -> str | None:
 
 
 def _experiment_job(
-    name: str, config: ExperimentConfig, store, out: Path, fitness: str = "sessions"
+    name: str,
+    config: ExperimentConfig,
+    store,
+    out: Path,
+    fitness: str = "sessions",
+    *,
+    volunteers: str = "auto",
+    notes: list[str] | None = None,
 ):
-    """The worker's generator: volunteers (demo data if needed), the runs, the files."""
+    """The worker's generator: volunteers (demo data if needed), the runs, the files.
+    `notes` gets the words of which volunteers were used and which left out (issue 25 item
+    12: never mixed unasked), for the tab to keep on screen while the run goes on."""
 
     def job(stop) -> Iterator[object]:
         subjects = []
-        for item in subjects_for(name, store, out / "demo-sessions", stop):
+        for item in subjects_for(name, store, out / "demo-sessions", stop, volunteers=volunteers):
             if isinstance(item, VolunteerProgress):
                 yield item
+            elif isinstance(item, VolunteerChoice):
+                if notes is not None:
+                    notes.append(item.message)
             else:
                 subjects = item
         for item in run_experiment(name, config, subjects, stop, fitness=fitness):
@@ -162,6 +179,14 @@ class ExperimentsTab(QWidget):
         self.fitness_combo.addItem("fitted on the volunteers' hits", "sessions")
         self.fitness_combo.addItem("the paper's published values", "table1")
         self.fitness_combo.setItemData(1, "Table I of the paper", Qt.ItemDataRole.ToolTipRole)
+        self.volunteers_combo = QComboBox()
+        self.volunteers_combo.addItems(VOLUNTEER_CHOICES)
+        self.volunteers_combo.setToolTip(
+            "Which recorded volunteers the experiment starts from: auto takes the real ones "
+            "when there are any (the synthetic ones are then left out, and said so), else the "
+            "synthetic; real, synthetic or all (mixed) choose. With none, simulated volunteers "
+            "are played on a virtual clock."
+        )
         # The user's data folder, never beside a sessions folder in a checkout (issue 25 item 10).
         self.out_edit = QLineEdit(str(default_output_dir("experiments")))
         self.run_button = QPushButton("Run")
@@ -172,6 +197,9 @@ class ExperimentsTab(QWidget):
         self.progress.setValue(0)
         self.status = QLabel("Choose an experiment and press Run.")
         self.status.setWordWrap(True)
+        self.volunteer_label = QLabel("")  # which volunteers the running experiment uses
+        self.volunteer_label.setWordWrap(True)
+        self._volunteer_notes: list[str] = []
 
         form = QFormLayout()
         form.addRow("Experiment", self.name_combo)
@@ -179,6 +207,7 @@ class ExperimentsTab(QWidget):
         form.addRow("Runs (seeds)", self.runs_spin)
         form.addRow("First seed", self.seed_spin)
         form.addRow("Humans judged by", self.fitness_combo)
+        form.addRow("Volunteers", self.volunteers_combo)
         form.addRow("Output folder", self.out_edit)
         buttons = QHBoxLayout()
         buttons.addWidget(self.run_button)
@@ -188,6 +217,7 @@ class ExperimentsTab(QWidget):
         controls.addLayout(form)
         controls.addLayout(buttons)
         controls.addWidget(self.status)
+        controls.addWidget(self.volunteer_label)
 
         self.summary = QTableWidget(0, len(SUMMARY_COLUMNS))
         self.summary.setHorizontalHeaderLabels(SUMMARY_COLUMNS)
@@ -227,6 +257,7 @@ class ExperimentsTab(QWidget):
         return {
             "experiment": self.name_combo, "runs": self.runs_spin, "seed": self.seed_spin,
             "fitness": self.fitness_combo, "out": self.out_edit,
+            "volunteers": self.volunteers_combo,
         }  # fmt: skip
 
     def _say(self, words: str) -> None:
@@ -239,6 +270,7 @@ class ExperimentsTab(QWidget):
         self.description.setToolTip(term)
         self._controls.fit()
         self.fitness_combo.setEnabled(name == "humans")
+        self.volunteers_combo.setEnabled(name != "unreliability")  # the one with no volunteers
 
     @property
     def is_busy(self) -> bool:
@@ -259,7 +291,17 @@ class ExperimentsTab(QWidget):
         self.result = None
         self.figure_paths = []
         fitness = self.fitness_combo.currentData() or "sessions"
-        job = _experiment_job(name, config, self.store, self.out_dir, fitness)
+        self._volunteer_notes = []
+        self.volunteer_label.setText("")
+        job = _experiment_job(
+            name,
+            config,
+            self.store,
+            self.out_dir,
+            fitness,
+            volunteers=self.volunteers_combo.currentText(),
+            notes=self._volunteer_notes,
+        )
         self.worker = GeneratorWorker(job, self)
         self.run_button.setEnabled(False)
         self.stop_button.setEnabled(True)
@@ -291,6 +333,8 @@ class ExperimentsTab(QWidget):
             self._timer.stop()
             return
         item = w.latest()
+        if self._volunteer_notes and not self.volunteer_label.text():
+            self.volunteer_label.setText(self._volunteer_notes[-1])
         if isinstance(item, ExperimentProgress):
             self.progress.setValue(int(100 * item.n_done / max(item.n_total, 1)))
             self._say(f"{item.n_done}/{item.n_total}: {item.message}")

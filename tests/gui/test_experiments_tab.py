@@ -99,3 +99,30 @@ def test_results_go_to_the_users_data_folder_not_beside_the_sessions(qtbot, tmp_
     finally:
         tab.shutdown()
         services.close()
+
+
+def test_the_tab_says_which_volunteers_it_used_and_which_it_left_out(tab, qtbot, tmp_path):
+    """Issue 25 item 12 in the window too: real and synthetic volunteers are never mixed
+    unasked, and the tab says what it left out for as long as the run goes."""
+    from robota_gui.experiments.volunteers import make_profiles, record_virtual_sessions
+    from robota_gui.storage import SessionMeta
+
+    store = tab.store
+    list(record_virtual_sessions(store, make_profiles(2, seed=0), 6))
+    meta = SessionMeta(
+        session_id="real-S07", kind="human", operator="lab", subject_id="S07", synthetic=False
+    )
+    writer = store.create(meta)
+    for i in range(6):
+        writer.append_trial(
+            started_at="2026-12-01T10:00:00Z", ended_at="2026-12-01T10:00:02Z",
+            speed=0.9, delay_ms=300.0 + 40.0 * i, theta1_deg=0.0, theta2_deg=21.27,
+            outcome="hit" if i % 2 else "miss", outcome_source="sensor",
+        )  # fmt: skip
+    writer.close()
+    assert tab.volunteers_combo.currentText() == "auto"
+    tab.start("init", ExperimentConfig(runs=1, max_trials=40), tmp_path / "out")
+    qtbot.waitUntil(lambda: tab.run_button.isEnabled(), timeout=120_000)
+    words = tab.volunteer_label.text()
+    assert "1 real (S07)" in words and "left out 2 synthetic (SIM01, SIM02)" in words
+    assert tab.result is not None
