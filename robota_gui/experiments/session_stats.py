@@ -239,7 +239,13 @@ def fitness_separation(trials: TrialArrays, dims: int) -> Separation:
             f"fitting a Fitness Gaussian needs at least 2 hits with a ΔT (have {trials.n_hits})"
         )
     pts = trials.points(dims)
-    fg = FitnessGaussian.fit(pts[trials.is_hit], min_sd=MIN_SD[dims])
+    try:
+        fg = FitnessGaussian.fit(pts[trials.is_hit], min_sd=MIN_SD[dims])
+    except ValueError:  # the hits lie on a line: no Gaussian spans the plane
+        raise StatsError(
+            f"a {dims}-D Fitness Gaussian cannot be fitted to these {trials.n_hits} hits: they "
+            "lie on one line in (ΔT, speed); more hits are needed"
+        ) from None
     f = fg.fitness(pts)
     fg = fg.with_threshold(youden_threshold(f[trials.is_hit], f[~trials.is_hit]))
     inside = fg.is_success(pts)

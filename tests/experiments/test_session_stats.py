@@ -90,6 +90,17 @@ def test_too_few_hits_is_said_in_words(rng):
     assert math.isnan(table1(decided_trials(recs))[0].mean_hits)
 
 
+def test_two_hits_on_one_line_are_said_in_words_not_raised(rng):
+    """Two hits whose ΔT and speed both differ lie on a line: a 2-D Gaussian cannot be fitted
+    (its covariance is singular). The Data tab logged that as a ValueError; it is words now."""
+    recs = [r._replace(outcome="miss") for r in _records(rng)[:20]]
+    recs[0] = recs[0]._replace(outcome="hit", speed=0.90, delay_ms=300.0)
+    recs[1] = recs[1]._replace(outcome="hit", speed=0.95, delay_ms=600.0)
+    with pytest.raises(StatsError, match=r"2-D.*2 hits"):
+        fitness_separation(decided_trials(recs), 2)
+    assert fitness_separation(decided_trials(recs), 1).n_true_hit >= 1  # 1-D still fits
+
+
 def test_compare_with_paper_flags_values_outside_tolerance(rng):
     stats = table1(decided_trials(_records(rng)))
     checks = {c.what: c for c in compare_with_paper(stats, 0.5)}
